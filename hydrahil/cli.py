@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from importlib import metadata
 
 from hydrahil.errors import HydrahilError
 
@@ -16,6 +17,15 @@ class OneLineErrorParser(argparse.ArgumentParser):
         self.exit(2, f"error: {message} (see '{self.prog} --help')\n")
 
 
+def _installed_version() -> str:
+    """Version of the installed distribution; the package's own in a source checkout."""
+    try:
+        return metadata.version("hydrahil")
+    except metadata.PackageNotFoundError:
+        from hydrahil import __version__
+        return __version__
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with every subcommand."""
     import importlib
@@ -25,6 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="CAN-bus hardware-in-the-loop emulator for electro-hydraulic drives. "
                     "Start with 'hydrahil demo' (no vcan, no root).")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_installed_version()}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in SUBCOMMANDS:
         importlib.import_module(f"hydrahil.commands.{name}").add_subparser(subparsers)

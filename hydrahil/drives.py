@@ -3,12 +3,27 @@ from __future__ import annotations
 
 import importlib
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 
 from hydrahil.bus.contract import SignalContract
 from hydrahil.errors import ConfigError
 
-DBC_DIR = Path(__file__).resolve().parent.parent / "dbc"
+
+def _matrix_directory() -> Path:
+    """Directory of the drives' CAN matrices.
+
+    An installed package carries them as ``hydrahil/dbc`` (copied from the repository's
+    ``dbc/`` at build time); a source checkout or an editable install reads ``dbc/`` at
+    the top of the repository.
+    """
+    packaged = resources.files("hydrahil").joinpath("dbc")
+    if packaged.is_dir():
+        return Path(str(packaged))
+    return Path(__file__).resolve().parent.parent / "dbc"
+
+
+DBC_DIR = _matrix_directory()
 
 
 @dataclass(frozen=True)

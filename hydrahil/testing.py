@@ -15,7 +15,8 @@ and asserts on the captured trace::
         trace.assert_latency_p99(budget_us=2000)
         trace.assert_reactions()           # every fault followed by the emulator's expected reaction
 
-Or with the fixture (``from hydrahil.testing import hil_plant`` in a conftest.py)::
+Or with the ``hil_plant`` fixture, which the installed package's pytest plugin
+(:mod:`hydrahil.pytest_plugin`) gives every test session::
 
     def test_fail_safe(hil_plant):     # plant on an in-process virtual bus
         trace = hil_plant.run(0.5)     # no controller at all
@@ -28,7 +29,6 @@ import threading
 from dataclasses import dataclass
 
 import numpy as np
-import pytest
 
 from hydrahil.bus.transport import open_bus
 from hydrahil.errors import ConfigError
@@ -212,8 +212,9 @@ class PlantUnderTest:
         self.close()
 
 
-@pytest.fixture()
-def hil_plant(request):
-    """A :class:`PlantUnderTest` on a fresh in-process virtual channel."""
-    with PlantUnderTest(channel=f"hil-{request.node.name}") as plant:
-        yield plant
+def __getattr__(name: str):
+    """``hil_plant`` from :mod:`hydrahil.pytest_plugin`, imported (with pytest) only when asked for."""
+    if name == "hil_plant":
+        from hydrahil.pytest_plugin import hil_plant
+        return hil_plant
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

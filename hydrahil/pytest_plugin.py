@@ -1,0 +1,18 @@
+"""pytest plugin of :mod:`hydrahil.testing`: the ``hil_plant`` fixture.
+
+Registered through the ``pytest11`` entry point, so installing hydrahil is enough for
+tests to ask for ``hil_plant``; ``from hydrahil.testing import hil_plant`` in a
+``conftest.py`` also works.
+"""
+from __future__ import annotations
+
+import pytest
+
+from hydrahil.testing import PlantUnderTest
+
+
+@pytest.fixture()
+def hil_plant(request):
+    """A :class:`~hydrahil.testing.PlantUnderTest` on a fresh in-process virtual channel."""
+    with PlantUnderTest(channel=f"hil-{request.node.name}") as plant:
+        yield plant

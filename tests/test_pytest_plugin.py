@@ -1,0 +1,28 @@
+"""hydrahil.testing imports without pytest; the ``hil_plant`` fixture lives in the pytest plugin."""
+import subprocess
+import sys
+
+from hydrahil import pytest_plugin, testing
+
+WITHOUT_PYTEST = """
+import sys
+sys.modules["pytest"] = None          # any "import pytest" now raises ImportError
+import hydrahil.testing
+assert hydrahil.testing.PlantUnderTest
+try:
+    hydrahil.testing.hil_plant
+except ImportError:
+    print("fixture needs pytest")
+"""
+
+
+def test_testing_imports_without_pytest():
+    done = subprocess.run([sys.executable, "-c", WITHOUT_PYTEST], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split("\n")[0] == "fixture needs pytest"
+
+
+def test_fixture_import_from_testing_is_the_plugin_fixture():
+    from hydrahil.testing import hil_plant
+    assert hil_plant is pytest_plugin.hil_plant
+    assert "hil_plant" not in vars(testing)
