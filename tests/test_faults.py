@@ -5,11 +5,10 @@ import subprocess
 import sys
 import threading
 
-import can
 import pytest
 
 from hydrahil.errors import ConfigError
-from hydrahil.faults import KINDS, load_scenario, make_fault, parse_fault
+from hydrahil.faults import KINDS, load_scenario, parse_fault
 from hydrahil.faults.effects import EFFECTS, make_effect
 from hydrahil.faults.injector import FaultInjector
 from hydrahil.nodes.factory import build_controller_node, build_plant_node

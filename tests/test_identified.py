@@ -8,7 +8,6 @@ import pytest
 import scipy.linalg
 from scipy.signal import residue
 
-from hydrahil.bus.link import CanLink
 from hydrahil.cli import main
 from hydrahil.controllers.fsmc import FSMC
 from hydrahil.controllers.fuzzy_sign import FuzzySign, centroid

@@ -64,7 +64,7 @@ def test_plant_fails_safe_after_n_command_cycles_and_recovers():
     assert reaction == 3 + 1
     assert plant.plant.xv_cmd == 0.0 and plant.faults["FaultCommandTimeout"] == 1
     t = run_ticks(plant, controller, pw, cw, 20, t0=t, drop_commands=True)
-    status = decode_status(pw.frames, plant.codec, "PlantStatus")
+    status = decode_status(pw.frames, plant.codec, "PlantStatus")  # noqa: F841
     t = run_ticks(plant, controller, pw, cw, 2, t0=t)
     assert plant.state is PlantState.RUNNING and plant.faults["FaultCommandTimeout"] == 0
     assert plant.fail_safe_entries == 1

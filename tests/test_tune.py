@@ -1,7 +1,6 @@
 """Tuning: robust-stability check, closed-form ITSE, SCA and PSO, objectives, ``hydrahil tune``."""
 import json
 import math
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest

@@ -53,7 +53,8 @@ def installed(tmp_path_factory):
     sdist = _build("build_sdist", source, tmp / "sdist")
     with tarfile.open(sdist) as archive:
         sdist_names = archive.getnames()
-        archive.extractall(tmp / "unpacked", filter="data")
+        safe = {"filter": "data"} if hasattr(tarfile, "data_filter") else {}     # Python >= 3.11.4
+        archive.extractall(tmp / "unpacked", **safe)
     (unpacked,) = (tmp / "unpacked").iterdir()
     wheel = _build("build_wheel", unpacked, tmp / "wheel")
     with zipfile.ZipFile(wheel) as archive:

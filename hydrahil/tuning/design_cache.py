@@ -46,7 +46,7 @@ def _with_packages(names: set[str]) -> set[str]:
 def _imported_names(name: str, path: Path, source: bytes) -> set[str]:
     """Every hydrahil name module ``name`` imports anywhere in ``source``, and its packages."""
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
-    names = set()
+    names: set[str] = set()
     for node in ast.walk(ast.parse(source, str(path))):
         if isinstance(node, ast.Import):
             names.update(alias.name for alias in node.names)
