@@ -26,3 +26,9 @@ def test_fixture_import_from_testing_is_the_plugin_fixture():
     from hydrahil.testing import hil_plant
     assert hil_plant is pytest_plugin.hil_plant
     assert "hil_plant" not in vars(testing)
+
+
+def test_plugin_loads_without_the_emulator():
+    probe = "import sys, hydrahil.pytest_plugin; print('hydrahil.testing' in sys.modules)"
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120, check=True)
+    assert done.stdout.strip() == "False"
