@@ -13,7 +13,7 @@ from hydrahil.errors import ConfigError
 from hydrahil.plants.valve_cylinder import ValveCylinderParams
 from hydrahil.tuning.costs import aggregate, evaluate_cost
 from hydrahil.tuning.linear_step import step_errors, step_itse
-from hydrahil.tuning.objectives import LawGainObjective, PrintedGainObjective, make_trajectory
+from hydrahil.gain_search import LawGainObjective, PrintedGainObjective, make_trajectory
 from hydrahil.tuning.pso import particle_swarm
 from hydrahil.tuning.robustness import printed_closed_loop_matrix
 from hydrahil.tuning.sampled_design import OperatingPoint

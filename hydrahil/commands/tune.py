@@ -30,7 +30,7 @@ class GainSpace:
 
 def _printed_space() -> GainSpace:
     from hydrahil.controllers.robust_pi import PRINTED_GAINS
-    from hydrahil.tuning.objectives import PrintedGainObjective
+    from hydrahil.gain_search import PrintedGainObjective
 
     printed = {eq: tuple(PrintedGainObjective.multipliers(*PRINTED_GAINS[eq])) for eq in ("eq35", "eq39")}
     # multipliers of Eq. (35)'s [k1, k2, k3, K2] (box not given: half to twice)
@@ -73,7 +73,7 @@ def add_subparser(subparsers) -> None:
 
 def _search_arguments(parser, law: str, model: str, cost: str, agents: int, iterations: int) -> None:
     from hydrahil.tuning.costs import AGGREGATES, COSTS
-    from hydrahil.tuning.objectives import EVALUATIONS, TRAJECTORIES
+    from hydrahil.gain_search import EVALUATIONS, TRAJECTORIES
 
     parser.add_argument("--model", default=model, choices=("valve-cylinder", "identified", "eha"),
                         help="drive (default: %(default)s)")
@@ -131,7 +131,7 @@ def run_check(args) -> int:
 
 def search_problem(args):
     """``(objective, space)`` for the flags."""
-    from hydrahil.tuning.objectives import LawGainObjective, PrintedGainObjective
+    from hydrahil.gain_search import LawGainObjective, PrintedGainObjective
 
     if args.law == "robust-pi-printed":
         if args.model != "valve-cylinder":

@@ -15,27 +15,12 @@ import math
 
 import numpy as np
 
+from hydrahil.controllers.reference_base import Reference
+from hydrahil.controllers.smooth_references import parse_smooth_reference
 from hydrahil.errors import ConfigError
 
 FORMS = ("step:POS[@TIME], sine:AMP[:FREQ_HZ[:OFFSET]], multistep:P1,P2,...[@PERIOD_S], "
          "smoothstep:P1,P2,...[@PERIOD_S[:RISE_S]], REF1|REF2|... (see smooth_references)")
-
-
-class Reference:
-    """A reference trajectory; call it with a time [s] (scalar or array) to get r [m]."""
-
-    def __init__(self, text: str):
-        self.text = text
-
-    def __call__(self, t):
-        raise NotImplementedError
-
-    def breaks(self, t_end: float) -> list[float]:
-        """Times in (0, t_end) where r jumps [s]; integrators restart there."""
-        return []
-
-    def __repr__(self) -> str:
-        return f"{type(self).__name__}({self.text!r})"
 
 
 class StepReference(Reference):
@@ -116,8 +101,7 @@ def parse_reference(text: str) -> Reference:
     kind = kind.strip().lower()
     if not sep or not body.strip():
         raise _bad(whole, "expected KIND:VALUES")
-    from hydrahil.controllers.smooth_references import parse_smooth_reference
-    smooth = parse_smooth_reference(whole, kind, body, _number, _bad)
+    smooth = parse_smooth_reference(whole, kind, body, _number, _bad, parse_reference)
     if smooth is not None:
         return smooth
     if kind == "step":

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from hydrahil.controllers.reference_derivatives import PolynomialDerivatives
-from hydrahil.controllers.references import Reference
+from hydrahil.controllers.reference_base import Reference
 
 #: Samples fitted by a least-squares cubic for the derivatives of a smooth reference.
 #: The controller node samples the reference at event times, which jitter by a frame
@@ -83,15 +83,14 @@ class AxesReference(Reference):
         return sorted({b for axis in self.axes for b in axis.breaks(t_end)})
 
 
-def parse_smooth_reference(whole: str, kind: str, body: str, number, bad) -> Reference | None:
+def parse_smooth_reference(whole: str, kind: str, body: str, number, bad, parse) -> Reference | None:
     """The ``smoothstep`` and per-axis forms, or None for another kind.
 
-    ``number(field, whole)`` and ``bad(whole, why)`` are the parser's own helpers.
+    ``number(field, whole)``, ``bad(whole, why)`` and ``parse(text)`` (one axis's
+    reference) are the parser's own helpers.
     """
-    from hydrahil.controllers.references import parse_reference
-
     if "|" in whole:
-        return AxesReference(whole, [parse_reference(part) for part in whole.split("|")])
+        return AxesReference(whole, [parse(part) for part in whole.split("|")])
     if kind != "smoothstep":
         return None
     levels, timing_sep, timing = body.partition("@")

@@ -3,7 +3,7 @@
 Candidates are evaluated a population at a time through any ``concurrent.futures``
 executor (``executor.map``); without one, a :class:`~concurrent.futures.ProcessPoolExecutor`
 is made for the run. Objectives must therefore be picklable callables
-``objective(x) -> float`` (module-level classes, see :mod:`hydrahil.tuning.objectives`).
+``objective(x) -> float`` (module-level classes, see :mod:`hydrahil.gain_search`).
 """
 from __future__ import annotations
 

@@ -1,4 +1,8 @@
-"""Picklable tuning objectives: gains -> cost, for the searches of chapters 1 and 3.
+"""Picklable gain-search objectives: gains -> cost, for the searches of chapters 1 and 3.
+
+They run a drive's law in a simulated loop (:mod:`hydrahil.sim`), so they sit above
+the simulation layers; the searches themselves and the gain design stay in
+:mod:`hydrahil.tuning`, below the laws.
 
 :class:`PrintedGainObjective` (chapter 1): the printed integral state feedback of the
 valve cylinder, position ``x`` = multipliers of the Eq. (35) gains ``[k1, k2, k3, K2]``.

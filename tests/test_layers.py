@@ -1,0 +1,183 @@
+"""The package's layers: imports go one way, from higher layers to lower ones.
+
+The import graph is built statically (``ast``) from every module of ``hydrahil``.
+Every import counts, wherever it stands: at the top, inside a function (a lazy
+import is a dependency all the same, only a later one) or under ``TYPE_CHECKING``;
+so do ``importlib.import_module("hydrahil....")`` calls and ``"hydrahil.x.y:Name"``
+strings, which :mod:`hydrahil.drives` resolves with importlib.
+
+A *unit* is a subpackage (``hydrahil.controllers``) or a top-level module
+(``hydrahil.drives``). Units may not import each other in a cycle, modules may not
+either, and every import of another unit must go to a lower layer of :data:`LAYERS`.
+"""
+from __future__ import annotations
+
+import ast
+import re
+from pathlib import Path
+
+import hydrahil
+
+PACKAGE = Path(hydrahil.__file__).resolve().parent
+
+#: Units from the lowest layer up; a unit may import only units of lower layers.
+LAYERS = (
+    ("errors",),
+    ("bus", "plants"),
+    ("metrics", "runtime"),
+    ("tuning",),          # gain design and generic searches: plants and metrics only
+    ("controllers",),     # laws; robust-pi takes its designed gains from tuning
+    ("drives",),          # registry of plant, matrix and laws per model
+    ("nodes",),
+    ("faults",),
+    ("sim",),
+    ("gain_search", "study", "testing"),
+    ("commands",),
+    ("cli",),
+    ("__main__",),
+)
+
+_LOADED_BY_NAME = re.compile(r"^(hydrahil(?:\.\w+)+):\w+$")
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _modules() -> dict[str, Path]:
+    return {_module_name(p): p for p in sorted(PACKAGE.rglob("*.py"))}
+
+
+def _imported(tree: ast.AST, module: str, is_package: bool, modules) -> set[str]:
+    """Modules of hydrahil that ``module`` imports, by full name."""
+    package = module if is_package else module.rpartition(".")[0]
+    found = set()
+
+    def add(name: str) -> None:
+        while name and name not in modules:   # an attribute of a module: the module
+            name = name.rpartition(".")[0]
+        if name:
+            found.add(name)
+
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                if alias.name.startswith("hydrahil"):
+                    add(alias.name)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            if target.split(".")[0] == "hydrahil":
+                for alias in node.names:
+                    add(f"{target}.{alias.name}")
+        elif isinstance(node, ast.Constant) and isinstance(node.value, str):
+            match = _LOADED_BY_NAME.match(node.value)
+            if match:
+                add(match.group(1))
+        elif isinstance(node, ast.JoinedStr) and node.values:   # import_module(f"hydrahil.commands.{x}")
+            head = node.values[0]
+            if isinstance(head, ast.Constant) and str(head.value).startswith("hydrahil."):
+                add(str(head.value).rstrip("."))
+    found.discard(module)
+    return found
+
+
+def import_graph() -> dict[str, set[str]]:
+    """Module -> the hydrahil modules it imports."""
+    modules = _modules()
+    return {name: _imported(ast.parse(path.read_text(), str(path)), name, path.name == "__init__.py", modules)
+            for name, path in modules.items()}
+
+
+def unit(module: str) -> str:
+    """``hydrahil.controllers.pid`` -> ``controllers``; ``hydrahil.drives`` -> ``drives``."""
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else "hydrahil"
+
+
+def unit_graph(graph) -> dict[str, dict[str, list[tuple[str, str]]]]:
+    """Unit -> imported unit -> the module imports behind it."""
+    units: dict[str, dict[str, list[tuple[str, str]]]] = {}
+    for module, imported in graph.items():
+        for target in imported:
+            a, b = unit(module), unit(target)
+            units.setdefault(a, {})
+            if a != b and "hydrahil" not in (a, b):
+                units[a].setdefault(b, []).append((module, target))
+    return units
+
+
+def find_cycle(edges: dict[str, set[str]]) -> list[str] | None:
+    """One cycle of the directed graph ``edges`` as ``[a, b, ..., a]``, or None."""
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(node):
+        state[node] = 1
+        stack.append(node)
+        for nxt in sorted(edges.get(node, ())):
+            if state.get(nxt) == 1:
+                return stack[stack.index(nxt):] + [nxt]
+            if nxt not in state:
+                cycle = visit(nxt)
+                if cycle:
+                    return cycle
+        stack.pop()
+        state[node] = 2
+        return None
+
+    for start in sorted(edges):
+        if start not in state:
+            cycle = visit(start)
+            if cycle:
+                return cycle
+    return None
+
+
+def _explain(cycle, units) -> str:
+    steps = []
+    for a, b in zip(cycle, cycle[1:]):
+        why = ", ".join(f"{m} imports {t}" for m, t in sorted(units[a][b])[:3])
+        steps.append(f"  {a} -> {b}   ({why})")
+    return "\n".join(steps)
+
+
+def test_no_import_cycle_between_subpackages():
+    units = unit_graph(import_graph())
+    cycle = find_cycle({a: set(targets) for a, targets in units.items()})
+    assert cycle is None, ("import cycle between subpackages of hydrahil: " + " -> ".join(cycle)
+                           + "\n" + _explain(cycle, units)
+                           + "\nmove the code to the layer it belongs to (see LAYERS in tests/test_layers.py)")
+
+
+def test_no_import_cycle_between_modules():
+    cycle = find_cycle(import_graph())
+    assert cycle is None, "import cycle between modules of hydrahil: " + " -> ".join(cycle)
+
+
+def test_imports_go_down_the_declared_layers():
+    layer = {name: level for level, names in enumerate(LAYERS) for name in names}
+    units = unit_graph(import_graph())
+    unknown = sorted(set(units) - set(layer) - {"hydrahil"})
+    assert not unknown, (f"hydrahil.{', hydrahil.'.join(unknown)} not in LAYERS of tests/test_layers.py: "
+                         "add each to the layer it belongs to")
+    upward = [f"  {a} (layer {layer[a]}) -> {b} (layer {layer[b]}): "
+              + ", ".join(f"{m} imports {t}" for m, t in sorted(why)[:3])
+              for a, targets in sorted(units.items()) for b, why in sorted(targets.items())
+              if layer[b] >= layer[a]]
+    assert not upward, "imports against the layer order of tests/test_layers.py:\n" + "\n".join(upward)
+
+
+def test_graph_sees_every_kind_of_import(tmp_path):
+    """The checks above are only as good as the graph: lazy, relative and by-name imports count."""
+    graph = import_graph()
+    assert "hydrahil.plants.valve_cylinder" in graph["hydrahil.controllers.robust_pi"]      # top-level
+    assert "hydrahil.sim.over_can" in graph["hydrahil.gain_search"]                        # in a function
+    assert "hydrahil.controllers.pid" in graph["hydrahil.drives"]                          # "module:Class"
+    assert "hydrahil.commands" in graph["hydrahil.cli"]                                    # import_module(f"...")
+    assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == ["a", "b", "c", "a"]
+    assert find_cycle({"a": {"b"}, "b": set()}) is None
