@@ -11,7 +11,7 @@ from hydrahil.nodes.controller_node import ControllerNode
 from hydrahil.nodes.factory import load_matrix
 from hydrahil.nodes.plant_node import PlantNode
 from hydrahil.runtime.lockstep import run_lockstep
-from hydrahil.sim.sampled import simulate_emulator_loop
+from hydrahil.sim.drive_loop import run_sampled_loop
 
 
 def _nodes(codec, law_name="robust-pi", reference="step:0.1"):
@@ -26,8 +26,8 @@ def test_ideal_link_and_infinite_resolution_equal_the_sampled_loop():
     plant, controller = _nodes(codec)
     run_lockstep({"plant": plant, "controller": controller}, CanLink(None), duration=0.5)
     lockstep = np.array([row[2] for row in controller.trace])  # measured position per law step
-    t, direct = simulate_emulator_loop(VALVE_CYLINDER.make_plant(), make_law("robust-pi", VALVE_CYLINDER, 1e-3),
-                                       parse_reference("step:0.1"), 0.5)
+    direct = run_sampled_loop(VALVE_CYLINDER.make_plant(), make_law("robust-pi", VALVE_CYLINDER, 1e-3),
+                              parse_reference("step:0.1"), 0.5, delay_cycles=1, advance_first=True).position
     n = min(len(lockstep), len(direct))
     assert n >= 499
     assert direct[-1] == pytest.approx(0.1, abs=5e-3)

@@ -1,10 +1,19 @@
-"""Sampled loop of any emulated drive and law on exact states: no bus, no quantisation.
+"""The one bus-free sampled loop of a plant and a law: exact sensor values, no quantisation.
 
-At each cycle ``t_k = k T`` the law gets the plant's sensor signals (exact, in DBC
-units) and ``r(t_k)``; its command reaches the plant ``delay_cycles`` cycles later and
-is held for one cycle. ``delay_cycles = 0`` is the book's sampled loop (a 1 ms
-Simulink sample time); ``1`` is the emulator nodes' timing without the bus. The plant
-integrates with its own fixed-step method (checked against Radau in the tests).
+Every cycle of ``T = law.cycle_s`` the law gets the plant's sensor signals (exact, in
+DBC units) and the reference; its command reaches the plant ``delay_cycles`` cycles
+later and is held for one cycle. Before the first command arrives the plant holds its
+fail-safe input.
+
+* ``delay_cycles = 0``: the book's sampled loop (a 1 ms Simulink sample time);
+* ``delay_cycles = 1, advance_first = True``: the emulator nodes' timing without the
+  bus. The plant node ticks by advancing one cycle and then publishing, so the first
+  sample is taken after one cycle; the command computed from it acts one cycle later.
+  Lockstep runs over an ideal link with an infinite-resolution matrix reproduce it
+  exactly (``tests/test_lockstep.py``).
+
+The plant integrates with its own method: the emulator's fixed-step RK4 (checked
+against Radau in the tests) or, in :mod:`hydrahil.sim.ideal`, scipy's ``solve_ivp``.
 """
 from __future__ import annotations
 
@@ -21,27 +30,37 @@ class SampledRun:
     Attributes
     ----------
     t : ndarray
-        Sample times [s].
+        Sample times since the start [s].
     reference : ndarray
-        ``r(t_k)`` [m].
-    position : ndarray
-        Sampled piston position [m].
+        The reference the law was given at each sample [SI]; evaluated at ``t - t[0]``
+        (the controller's clock starts at its first sample).
+    signals : dict of ndarray
+        Every sensor signal per sample [DBC units].
     command : dict of ndarray
         Each command signal per cycle, as computed by the law [DBC units].
+    tracked : str
+        Name of the signal compared with the reference.
     """
 
     t: np.ndarray
     reference: np.ndarray
-    position: np.ndarray
+    signals: dict
     command: dict
+    tracked: str = "PistonPosition"
+
+    @property
+    def position(self) -> np.ndarray:
+        """The tracked signal per sample (the piston position [m] by default)."""
+        return self.signals[self.tracked]
 
     @property
     def error(self) -> np.ndarray:
-        """``r - x`` [m]."""
+        """``r - x`` [SI]."""
         return self.reference - self.position
 
 
-def run_sampled_loop(plant, law, reference, t_end: float, delay_cycles: int = 0) -> SampledRun:
+def run_sampled_loop(plant, law, reference, t_end: float, delay_cycles: int = 0,
+                     advance_first: bool = False, tracked: str = "PistonPosition") -> SampledRun:
     """Run ``law`` on ``plant`` for ``t_end`` seconds (whole cycles).
 
     Parameters
@@ -51,11 +70,15 @@ def run_sampled_loop(plant, law, reference, t_end: float, delay_cycles: int = 0)
     law : ControlLaw
         Reset first; stepped every ``law.cycle_s``.
     reference : callable
-        ``r(t)`` [m].
+        ``r(t)`` [SI], ``t`` counted from the first sample.
     t_end : float
         Run length [s].
     delay_cycles : int
         Cycles between sampling and the command acting.
+    advance_first : bool
+        Advance the plant one cycle before its first sample (the plant node's tick).
+    tracked : str
+        Sensor signal compared with the reference.
     """
     if delay_cycles < 0:
         raise ValueError("delay_cycles must be >= 0")
@@ -63,14 +86,17 @@ def run_sampled_loop(plant, law, reference, t_end: float, delay_cycles: int = 0)
     plant.fail_safe()
     cycle = law.cycle_s
     n = int(round(t_end / cycle))
-    t = np.arange(n) * cycle
-    r = np.array([float(reference(tk)) for tk in t])
-    x = np.empty(n)
+    clock = np.arange(n) * cycle
+    r = np.array([float(reference(tk)) for tk in clock])
+    samples: dict[str, list[float]] = {}
     commands: dict[str, list[float]] = {}
-    waiting = deque()
+    waiting: deque = deque()
+    if advance_first:
+        plant.advance(cycle)
     for k in range(n):
         signals = plant.sensors()
-        x[k] = signals["PistonPosition"]
+        for name, value in signals.items():
+            samples.setdefault(name, []).append(value)
         out = law.step(signals, r[k])
         for name, value in out.items():
             commands.setdefault(name, []).append(value)
@@ -78,4 +104,6 @@ def run_sampled_loop(plant, law, reference, t_end: float, delay_cycles: int = 0)
         if len(waiting) > delay_cycles:
             plant.apply_command(waiting.popleft())
         plant.advance(cycle)
-    return SampledRun(t, r, x, {name: np.asarray(v) for name, v in commands.items()})
+    t = clock + cycle if advance_first else clock
+    return SampledRun(t, r, {name: np.asarray(v) for name, v in samples.items()},
+                      {name: np.asarray(v) for name, v in commands.items()}, tracked)

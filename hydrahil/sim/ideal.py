@@ -15,7 +15,6 @@ Both start from rest (:func:`equilibrium_state`) and report on a fine time grid.
 """
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +23,7 @@ from scipy.integrate import solve_ivp
 from hydrahil.metrics import performance
 from hydrahil.plants.valve_cylinder import (ValveCylinderParams, derivatives,
                                             equilibrium_state, saturate_spool)
+from hydrahil.sim.drive_loop import run_sampled_loop
 
 RTOL = 1e-9
 #: Relative part of the absolute tolerance, applied to the state scales below.
@@ -142,10 +142,77 @@ def simulate_continuous_printed(params: ValveCylinderParams, gains, reference, t
     return _result(t_out, y_out[:, :5], reference, cmd)
 
 
+class IntegratedValveCylinder:
+    """The valve cylinder as a plant of :func:`~hydrahil.sim.drive_loop.run_sampled_loop`,
+    integrated afresh by ``solve_ivp`` over each held interval, its trajectory kept.
+
+    Parameters
+    ----------
+    params : ValveCylinderParams
+    x0 : float
+        Start position [m], at rest.
+    substeps : int
+        Output points per cycle; 1 keeps the samples only and skips the dense output.
+    method : str
+        ``solve_ivp`` method of each interval.
+    """
+
+    def __init__(self, params: ValveCylinderParams, x0: float = 0.0, substeps: int = 10,
+                 method: str = "DOP853"):
+        self.params, self.substeps, self.method = params, substeps, method
+        self.state = np.array(equilibrium_state(params, x0))
+        self.spool = 0.0
+        self.intervals = 0
+        self.cycle_s = 0.0
+        self._atol = _atol(params)
+        self.t_out: list = []
+        self.y_out: list = []
+        self.u_out: list = []
+
+    def apply_command(self, signals: dict[str, float]) -> None:
+        """Hold ``ValveCommand`` [% of rated opening] as the (saturated) spool command."""
+        self.spool = saturate_spool(signals["ValveCommand"] / 100.0 * self.params.xv_max, self.params)
+
+    def fail_safe(self) -> None:
+        """Close the spool."""
+        self.spool = 0.0
+
+    def sensors(self) -> dict[str, float]:
+        """The exact state in DBC names and units."""
+        return plant_signals(self.state, self.spool, self.params)
+
+    def advance(self, dt: float) -> None:
+        """Integrate one held interval of ``dt`` [s] and keep its output points."""
+        self.cycle_s = dt
+        t_k, t_next = self.intervals * dt, (self.intervals + 1) * dt
+        u = (self.spool,)
+        dense = self.substeps > 1
+        sol = solve_ivp(lambda t, y: derivatives(t, y, u, self.params), (t_k, t_next), self.state,
+                        method=self.method, rtol=RTOL, atol=self._atol, dense_output=dense,
+                        first_step=t_next - t_k)
+        if not sol.success:
+            raise RuntimeError(f"sampled loop integration failed at t={t_k:.4f} s: {sol.message}")
+        t = t_k + np.arange(self.substeps) / self.substeps * dt
+        self.t_out.append(t)
+        self.y_out.append(sol.sol(t).T if dense else self.state[None, :])
+        self.u_out.append(np.full(self.substeps, self.spool))
+        self.state = sol.y[:, -1]
+        self.intervals += 1
+
+    def trajectory(self):
+        """``(t, states, spool)`` on the output grid, the end of the last interval included."""
+        t = np.concatenate([*self.t_out, [self.intervals * self.cycle_s]])
+        y = np.vstack([*self.y_out, self.state[None, :]])
+        u = np.concatenate([*self.u_out, [self.spool]])
+        return t, y, u
+
+
 def simulate_sampled(params: ValveCylinderParams, law, reference, t_end: float = 10.0,
                      delay_cycles: int = 1, x0: float = 0.0, substeps: int = 10,
                      method: str = "DOP853") -> LoopResult:
-    """Sampled-data loop: ``law.step`` every cycle, command held and delayed.
+    """The sampled loop (:func:`~hydrahil.sim.drive_loop.run_sampled_loop`) on the
+    reference-grade integration of the plant: ``law.step`` every cycle, command held
+    and delayed.
 
     Parameters
     ----------
@@ -169,39 +236,9 @@ def simulate_sampled(params: ValveCylinderParams, law, reference, t_end: float =
     method : str
         ``solve_ivp`` method for each cycle.
     """
-    if delay_cycles < 0:
-        raise ValueError("delay_cycles must be >= 0")
-    law.reset()
-    cycle = law.cycle_s
-    n_cycles = int(round(t_end / cycle))
-    pending = deque([0.0] * delay_cycles)
-    state = np.array(equilibrium_state(params, x0))
-    atol = _atol(params)
-    applied = 0.0
-    t_out = np.empty(n_cycles * substeps + 1)
-    y_out = np.empty((len(t_out), 5))
-    u_out = np.empty(len(t_out))
-    frac = np.arange(substeps) / substeps
-    for k in range(n_cycles):
-        t_k = k * cycle
-        out = law.step(plant_signals(state, applied, params), float(reference(t_k)))
-        pending.append(out["ValveCommand"] / 100.0 * params.xv_max)
-        applied = saturate_spool(pending.popleft(), params)
-        u = (applied,)
-        t_next = (k + 1) * cycle
-        sol = solve_ivp(lambda t, y: derivatives(t, y, u, params), (t_k, t_next), state,
-                        method=method, rtol=RTOL, atol=atol, dense_output=substeps > 1,
-                        first_step=t_next - t_k)
-        if not sol.success:
-            raise RuntimeError(f"sampled loop integration failed at t={t_k:.4f} s: {sol.message}")
-        rows = slice(k * substeps, (k + 1) * substeps)
-        t_out[rows] = t_k + frac * cycle
-        y_out[rows] = sol.sol(t_out[rows]).T if substeps > 1 else state
-        u_out[rows] = applied
-        state = sol.y[:, -1]
-    t_out[-1] = n_cycles * cycle
-    y_out[-1] = state
-    u_out[-1] = applied
+    plant = IntegratedValveCylinder(params, x0, substeps, method)
+    run_sampled_loop(plant, law, reference, t_end, delay_cycles)
+    t, y, u = plant.trajectory()
     if params.tau_v == 0.0:
-        y_out[:, 4] = u_out
-    return _result(t_out, y_out, reference, u_out)
+        y[:, 4] = u
+    return _result(t, y, reference, u)
