@@ -1,16 +1,20 @@
 """Faults as written by users: text, scenario files, the CLI and hydrahil.testing; what they do to frames."""
 import json
 import math
+import re
 import subprocess
 import sys
 import threading
+from pathlib import Path
 
 import can
 import pytest
 
 from hydrahil.errors import ConfigError
 from hydrahil.faults import KINDS, load_scenario, make_fault, parse_fault
-from hydrahil.faults.effects import EFFECTS, make_effect
+from hydrahil.faults.options import REQUIRED
+from hydrahil.faults.base import Effect
+from hydrahil.faults.effects import make_effect
 from hydrahil.faults.injector import FaultInjector
 from hydrahil.nodes.factory import build_controller_node, build_plant_node
 from hydrahil.testing import PlantUnderTest
@@ -18,8 +22,40 @@ from nodes_harness import Wire
 from test_cli_errors import assert_one_line_error
 
 
-def test_every_kind_has_an_effect():
-    assert set(EFFECTS) == set(KINDS)
+#: Hook of the node an effect of each family uses (a sensor dropout silences its frame).
+STAGES = {"sensor": {"sensor", "frame"}, "frame": {"frame"}, "plant": {"plant"}, "flood": {"flood"}}
+
+
+@pytest.mark.parametrize("name", sorted(KINDS))
+def test_each_kind_is_one_entry_with_an_effect_of_its_family(name):
+    kind = KINDS[name]
+    assert kind.name == name and issubclass(kind.effect, Effect)
+    assert kind.effect.stage in STAGES[kind.family], (name, kind.effect.stage)
+    assert kind.reaction and kind.doc
+    given = {o.name: "x" if o.type is str else (1.0 if o.high is None else o.high)
+             for o in kind.options if o.default is REQUIRED}
+    given.update({"high": 1.0} if name == "saturation" else {})  # needs one of its limits
+    spec = make_fault(name, 0.0, 1.0, **given)
+    assert type(make_effect(spec)) is kind.effect
+    assert all(spec[o.name] == o.default for o in kind.options if o.name not in given)
+
+
+def _documented_kinds() -> dict[str, set[str]]:
+    """Kind -> option names, from the table of kinds in docs/safety.md."""
+    table = {}
+    for line in (Path(__file__).parent.parent / "docs" / "safety.md").read_text().splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 3 and re.fullmatch(r"`[a-z-]+`", cells[0]):
+            table[cells[0].strip("`")] = set(re.findall(r"`([A-Za-z0-9_]+)`", cells[1])) & {
+                o.name for k in KINDS.values() for o in k.options}
+    return table
+
+
+def test_docs_list_every_kind_with_its_options():
+    documented = _documented_kinds()
+    assert set(documented) == set(KINDS), "docs/safety.md: kinds table differs from hydrahil.faults.kinds.KINDS"
+    for name, kind in KINDS.items():
+        assert documented[name] == {o.name for o in kind.options}, name
 
 
 def test_text_form_round_trips_with_defaults_filled_in():

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 from hydrahil.errors import ConfigError
-from hydrahil.faults.spec import FaultSpec
 
 
 class Effect:
@@ -26,11 +25,20 @@ class Effect:
     #: "sensor", "frame", "plant" or "flood": which hook of the node it uses.
     stage = ""
 
-    def __init__(self, spec: FaultSpec):
+    def __init__(self, spec):
         self.spec = spec
         self.active = False
         self.activated_at: float | None = None
         self.applied_at: float | None = None
+
+    @classmethod
+    def build(cls, spec, bitrate: float | None = None, period_s: float = 1e-3) -> "Effect":
+        """The effect of ``spec``; ``bitrate`` [bit/s] and ``period_s`` [s] matter to a flood only."""
+        return cls(spec)
+
+    @staticmethod
+    def check_options(values: dict, where: str) -> None:
+        """Refuse option values that are in range one by one but not together (:class:`ConfigError`)."""
 
     def bind(self, node) -> None:
         """Check the fault against ``node`` before the run; :class:`ConfigError` when it cannot act."""

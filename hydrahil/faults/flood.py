@@ -43,6 +43,10 @@ class Flood(Effect):
             self.per_tick += 1  # more than the tick holds: the flood never runs dry
         self.sent = 0
 
+    @classmethod
+    def build(cls, spec, bitrate=None, period_s=1e-3):
+        return cls(spec, bitrate, period_s)
+
     @property
     def frames_added(self):
         return self.sent

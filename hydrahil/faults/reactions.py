@@ -1,7 +1,8 @@
 """The safety reactions expected of each fault, checked while the run goes.
 
 For every opened fault :func:`expected_watches` says what must follow and within how
-many plant cycles (the table of ``docs/safety.md``); :class:`ReactionMonitor`, a stage
+many plant cycles (the table of ``docs/safety.md``; each kind's flags in
+:data:`~hydrahil.faults.kinds.KINDS`); :class:`ReactionMonitor`, a stage
 of the plant node, looks after every plant tick at what the previous tick left behind
 and records each reaction's measured time, plus invariants that hold at every tick.
 
@@ -16,6 +17,7 @@ from collections import Counter
 from dataclasses import dataclass
 from typing import Callable
 
+from hydrahil.faults.kinds import KINDS
 from hydrahil.nodes.controller_node import ControllerState
 from hydrahil.nodes.plant_node import PlantState
 
@@ -27,10 +29,6 @@ RECOVERY_CYCLES = 3
 FLOOD_DRAIN_CYCLES = 2
 #: Flood load up to which the loop (about 35 % of 1 Mbit/s) must keep running [-].
 HARMLESS_FLOOD_LOAD = 0.5
-#: Frame kinds that keep every frame they hit from the receiver.
-OUTAGE_KINDS = ("drop", "delay", "freeze-counter", "bad-crc", "wrong-dlc", "bus-off", "dropout")
-#: Receiver rejection reason of each mangling kind.
-REJECTION = {"bad-crc": "crc", "wrong-dlc": "length", "freeze-counter": "counter", "duplicate": "counter"}
 _EPS = 1e-9
 #: Plant states that count as safe once commands are gone (never ran, fail-safe, FAULT).
 SAFE_PLANT_STATES = (PlantState.INIT, PlantState.FAIL_SAFE, PlantState.FAULT)
@@ -250,7 +248,7 @@ def _outage(effect, node, now: float, monitor) -> tuple[str, float, float] | Non
     spec = effect.spec
     if spec.kind == "non-finite":
         return "controller", math.inf, math.inf
-    if spec.kind not in OUTAGE_KINDS or (spec.kind == "drop" and effect.rate < 1.0):
+    if not KINDS[spec.kind].outage or (spec.kind == "drop" and effect.rate < 1.0):
         return None
     side = "controller" if spec.kind == "dropout" or spec.options.get("sender") == "plant" else "plant"
     heard = {c.frame_id for c in (monitor.plant.rx if side == "plant" else monitor.plant.sensor_codecs)}
@@ -304,7 +302,7 @@ def _harmless(effect, sides, monitor) -> bool:
         return False
     if kind == "flood":  # in real time a flood loads the receivers' CPU: only the invariants hold
         return monitor.arbitrated and effect.spec["load"] <= HARMLESS_FLOOD_LOAD
-    if kind in OUTAGE_KINDS:
+    if KINDS[kind].outage:
         return not sides
     return True  # other sensor, plant and frame faults (duplicates)
 
@@ -356,8 +354,8 @@ def expected_watches(effect, node, now: float, monitor: ReactionMonitor) -> list
         first = _first_hit_cycles(effect, node) if effect.stage == "frame" else 0
         watch("applied", lambda: effect.applied_at is not None, within=first)
     receiver = controller if spec.options.get("sender") == "plant" else plant
-    if spec.kind in REJECTION and receiver is not None and {c.frame_id for c in receiver.rx} & set(effect.codecs):
-        reason = REJECTION[spec.kind]
+    reason = KINDS[spec.kind].rejected_as
+    if reason and receiver is not None and {c.frame_id for c in receiver.rx} & set(effect.codecs):
         watch(f"rejected ({reason}) at the {'controller' if receiver is controller else 'plant'}",
               _grew(lambda: receiver.inbox.rejected[reason]), within=_first_hit_cycles(effect, node) + 1)
     if spec.kind == "bus-off":

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import random
 
+from hydrahil.errors import ConfigError
 from hydrahil.faults.base import Effect
 
 
@@ -82,6 +83,14 @@ class Noise(SensorFault):
 
 class Saturation(SensorFault):
     """The reading is clipped to ``[low, high]`` (either may be open)."""
+
+    @staticmethod
+    def check_options(values, where):
+        low, high = values["low"], values["high"]
+        if low is None and high is None:
+            raise ConfigError(f"{where}: saturation needs low, high or both")
+        if low is not None and high is not None and not low < high:
+            raise ConfigError(f"{where}: low must be below high, got {low:g} and {high:g}")
 
     def reading(self, value, t):
         low, high = self.spec["low"], self.spec["high"]
