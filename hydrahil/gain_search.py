@@ -58,6 +58,24 @@ def make_trajectory(spec: str, duration_s: float = 100.0):
     return parse_reference(text)
 
 
+def gain_space(model: str, law: str):
+    """The :class:`~hydrahil.controllers.base.GainSpace` the law ``law`` of ``model`` declares, or None."""
+    from hydrahil.drives import get_drive
+
+    drive = get_drive(model)
+    if law not in drive.laws:
+        return None
+    return drive.law_class(law).gain_space
+
+
+def searchable_laws() -> list[tuple[str, str]]:
+    """Every ``(model, law)`` whose law declares a gain space."""
+    from hydrahil.drives import DRIVES
+
+    return [(model, law) for model, drive in DRIVES.items() for law in drive.laws
+            if gain_space(model, law) is not None]
+
+
 def grid_points(points: str):
     """Valve-cylinder parameter sets: the 162-point ``grid`` or the ``nominal`` point."""
     from hydrahil.plants.valve_cylinder import ValveCylinderParams, uncertainty_grid
@@ -106,19 +124,16 @@ class PrintedGainObjective:
     @staticmethod
     def gains(multipliers):
         """``(K1, K2)`` for the multipliers of Eq. (35)'s ``[k1, k2, k3, K2]``."""
-        from hydrahil.controllers.robust_pi import PRINTED_GAINS
+        from hydrahil.controllers.robust_pi import gains_from_multipliers
 
-        k1, k2 = PRINTED_GAINS["eq35"]
-        m = np.asarray(multipliers, dtype=float)
-        return tuple(float(v) for v in np.asarray(k1) * m[:3]), float(k2 * m[3])
+        return gains_from_multipliers(multipliers)
 
     @staticmethod
     def multipliers(k1, k2) -> np.ndarray:
         """Inverse of :meth:`gains`."""
-        from hydrahil.controllers.robust_pi import PRINTED_GAINS
+        from hydrahil.controllers.robust_pi import multipliers_of
 
-        b1, b2 = PRINTED_GAINS["eq35"]
-        return np.append(np.asarray(k1, dtype=float) / np.asarray(b1), k2 / b2)
+        return multipliers_of(k1, k2)
 
     def __call__(self, multipliers) -> float:
         k1, k2 = self.gains(multipliers)

@@ -4,7 +4,6 @@ from __future__ import annotations
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -16,36 +15,6 @@ grid (tune check), and the gain searches of the book: the sine-cosine algorithm 
 chapter 1 (tune sca) and the particle swarm of chapter 3 (tune pso), seeded, with the
 candidates evaluated in parallel on the ideal loop (default) or in lockstep over CAN.
 Each search prints the tuned gains next to the printed ones, with both costs."""
-
-
-@dataclass(frozen=True)
-class GainSpace:
-    """Searchable gains of one law: names, box, printed (or default) values."""
-
-    names: tuple
-    low: tuple
-    high: tuple
-    printed: dict
-
-
-def _printed_space() -> GainSpace:
-    from hydrahil.controllers.robust_pi import PRINTED_GAINS
-    from hydrahil.gain_search import PrintedGainObjective
-
-    printed = {eq: tuple(PrintedGainObjective.multipliers(*PRINTED_GAINS[eq])) for eq in ("eq35", "eq39")}
-    # multipliers of Eq. (35)'s [k1, k2, k3, K2] (box not given: half to twice)
-    return GainSpace(("k1", "k2", "k3", "K2"), (0.5,) * 4, (2.0,) * 4, printed)
-
-
-#: (model, law) -> gain space; the boxes are not given in the book.
-GAIN_SPACES = {
-    ("identified", "pid"): GainSpace(("kp", "ki", "kd"), (0.0, 0.0, 0.0), (50.0, 50.0, 5.0),
-                                     {"printed": (20.57, 15.07, 2.22)}),
-    ("identified", "fsmc"): GainSpace(("lam", "eps", "k"), (10.0, 0.0, 0.0), (500.0, 10.0, 50.0),
-                                      {"printed": (259.30, 3.08, 10.97)}),
-    ("eha", "flatness"): GainSpace(("K1", "K2", "K3", "K4"), (5.0, 10.0, 20.0, 40.0),
-                                   (100.0, 300.0, 800.0, 1500.0), {"default": (50.0, 150.0, 400.0, 600.0)}),
-}
 
 
 def add_subparser(subparsers) -> None:
@@ -72,10 +41,11 @@ def add_subparser(subparsers) -> None:
 
 
 def _search_arguments(parser, law: str, model: str, cost: str, agents: int, iterations: int) -> None:
-    from hydrahil.tuning.costs import AGGREGATES, COSTS
+    from hydrahil.drives import DRIVES
     from hydrahil.gain_search import EVALUATIONS, TRAJECTORIES
+    from hydrahil.tuning.costs import AGGREGATES, COSTS
 
-    parser.add_argument("--model", default=model, choices=("valve-cylinder", "identified", "eha"),
+    parser.add_argument("--model", default=model, choices=tuple(DRIVES),
                         help="drive (default: %(default)s)")
     parser.add_argument("--law", default=law, help="law whose gains are searched (default: %(default)s)")
     parser.add_argument("--agents", "--swarm", dest="agents", type=common.positive_int, default=agents,
@@ -131,19 +101,16 @@ def run_check(args) -> int:
 
 def search_problem(args):
     """``(objective, space)`` for the flags."""
-    from hydrahil.gain_search import LawGainObjective, PrintedGainObjective
+    from hydrahil.gain_search import LawGainObjective, PrintedGainObjective, gain_space, searchable_laws
 
+    space = gain_space(args.model, args.law)
+    if space is None:
+        known = ", ".join(f"--model {m} --law {law}" for m, law in searchable_laws())
+        raise ConfigError(f"no gain search for --model {args.model} --law {args.law}; choose {known}")
     if args.law == "robust-pi-printed":
-        if args.model != "valve-cylinder":
-            raise ConfigError("robust-pi-printed is a law of the valve-cylinder model")
         objective = PrintedGainObjective(cost=args.cost, aggregate=args.aggregate,
                                          evaluation=args.evaluate or "linear", points=args.points)
-        return objective, _printed_space()
-    space = GAIN_SPACES.get((args.model, args.law))
-    if space is None:
-        known = ", ".join(f"--model {m} --law {law}" for m, law in [("valve-cylinder", "robust-pi-printed"),
-                                                                   *GAIN_SPACES])
-        raise ConfigError(f"no gain search for --model {args.model} --law {args.law}; choose {known}")
+        return objective, space
     if args.evaluate == "linear":
         raise ConfigError("--evaluate linear is for robust-pi-printed only")
     objective = LawGainObjective(args.model, args.law, space.names, args.trajectory, args.duration,

@@ -1,6 +1,34 @@
 """Base class of the discrete-time control laws run by the controller node."""
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class GainSpace:
+    """The searchable gains of a law, declared by the law class.
+
+    Attributes
+    ----------
+    names : tuple of str
+        The gains, keyword options of the law (of :class:`~hydrahil.controllers.robust_pi.RobustPIPrinted`:
+        multipliers of its Eq. (35) gains).
+    low, high : tuple of float
+        Search box, one bound per gain (the book gives none).
+    printed : dict
+        Label -> gain values of the book (``printed``) or of the project (``default``).
+    """
+
+    names: tuple[str, ...]
+    low: tuple[float, ...]
+    high: tuple[float, ...]
+    printed: dict
+
+    def __post_init__(self):
+        sizes = {len(self.names), len(self.low), len(self.high), *(len(v) for v in self.printed.values())}
+        if len(sizes) != 1:
+            raise ValueError(f"gain space {self.names}: names, bounds and values differ in length")
+
 
 class ControlLaw:
     """A control law seen through the CAN matrix.
@@ -14,6 +42,8 @@ class ControlLaw:
 
     #: name used by ``--law``
     name = "base"
+    #: gains a search may tune (None: not searchable)
+    gain_space: GainSpace | None = None
 
     def __init__(self, cycle_s: float):
         if not cycle_s > 0:

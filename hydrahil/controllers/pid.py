@@ -15,6 +15,7 @@ Two additions for the deployment path, both inactive in the book's setting:
 """
 from __future__ import annotations
 
+from hydrahil.controllers.base import GainSpace
 from hydrahil.controllers.delay_compensated import DelayCompensatedLaw
 from hydrahil.plants import identified
 from hydrahil.plants.identified import BOOK_POSITION_UNIT_M, IdentifiedParams
@@ -36,6 +37,8 @@ class PID(DelayCompensatedLaw):
     """
 
     name = "pid"
+    gain_space = GainSpace(tuple(PRINTED_GAINS), (0.0, 0.0, 0.0), (50.0, 50.0, 5.0),
+                           {"printed": tuple(PRINTED_GAINS.values())})
     reference_order = 1
     plant_model = identified
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hydrahil.controllers.base import ControlLaw
+from hydrahil.controllers.base import ControlLaw, GainSpace
 from hydrahil.errors import ConfigError
 from hydrahil.plants.valve_cylinder import ValveCylinderParams
 from hydrahil.tuning.design_cache import cached_gains
@@ -28,6 +28,21 @@ PRINTED_GAINS = {
 }
 
 PA_PER_BAR = 1e5
+#: The printed gains the searches scale: ``x = [k1, k2, k3, K2]`` multiplies these.
+SEARCHED_FROM = "eq35"
+
+
+def gains_from_multipliers(multipliers) -> tuple[tuple[float, float, float], float]:
+    """``(K1, K2)`` for the multipliers of Eq. (35)'s ``[k1, k2, k3, K2]``."""
+    k1, k2 = PRINTED_GAINS[SEARCHED_FROM]
+    m = np.asarray(multipliers, dtype=float)
+    return tuple(float(v) for v in np.asarray(k1) * m[:3]), float(k2 * m[3])
+
+
+def multipliers_of(k1, k2) -> np.ndarray:
+    """Inverse of :func:`gains_from_multipliers`."""
+    b1, b2 = PRINTED_GAINS[SEARCHED_FROM]
+    return np.append(np.asarray(k1, dtype=float) / np.asarray(b1), k2 / b2)
 
 
 def _load_pressure(signals: dict[str, float]) -> float:
@@ -58,6 +73,9 @@ class RobustPIPrinted(ControlLaw):
     """
 
     name = "robust-pi-printed"
+    #: multipliers of Eq. (35)'s gains, half to twice (box not given)
+    gain_space = GainSpace(("k1", "k2", "k3", "K2"), (0.5,) * 4, (2.0,) * 4,
+                           {eq: tuple(float(m) for m in multipliers_of(*PRINTED_GAINS[eq])) for eq in ("eq35", "eq39")})
 
     def __init__(self, params: ValveCylinderParams | None = None, cycle_s: float = 1e-3,
                  gains: str = "eq39"):
