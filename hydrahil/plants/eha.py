@@ -19,6 +19,7 @@ import math
 from dataclasses import dataclass, fields
 
 from hydrahil.errors import ConfigError
+from hydrahil.plants.end_stops import hold_in_stroke
 from hydrahil.plants.held_input import integrate_held
 from hydrahil.plants.integrators import substeps_for
 from hydrahil.plants.parameters import Overridable, check_parameters
@@ -133,15 +134,6 @@ def state_from_signals(signals: dict[str, float], p: EHAParams) -> list[float]:
     """State ``[x, v, p_l, xv]`` [SI] from the sensor signals [DBC units]."""
     return [signals["PistonPosition"], signals["PistonVelocity"], signals["LoadPressure"] * 1e5,
             signals["SpoolPosition"] / 100.0 * p.rated_opening]
-
-
-def hold_in_stroke(state: list[float], stroke: float) -> bool:
-    """Clip the position to [0, stroke] and stop the piston there; True when it touched."""
-    if 0.0 <= state[0] <= stroke:
-        return False
-    state[0] = min(max(state[0], 0.0), stroke)
-    state[1] = 0.0
-    return True
 
 
 def advance_state(state, u: float, p: EHAParams, dt: float, t: float = 0.0):

@@ -17,18 +17,23 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass
 
 from hydrahil.errors import ConfigError
 from hydrahil.plants.base import Plant
-from hydrahil.plants.integrators import rk4_step, substeps_for
+from hydrahil.plants.command_guard import CommandGuard
+from hydrahil.plants.end_stops import hold_in_stroke
+from hydrahil.plants.held_input import integrate_held
+from hydrahil.plants.integrators import substeps_for
+from hydrahil.plants.lag import lagged
+from hydrahil.plants.parameters import Overridable, check_parameters
 
 STATE_NAMES = ("x", "v", "p1", "p2", "xv")
 INPUT_NAMES = ("xv_cmd",)
 
 
 @dataclass(frozen=True)
-class ValveCylinderParams:
+class ValveCylinderParams(Overridable):
     """Physical parameters, SI units. Defaults: Table 1 of book chapter 1.
 
     Values the book does not give are marked; they are plausible industrial choices.
@@ -53,27 +58,10 @@ class ValveCylinderParams:
     Cl: float = 0.0           # internal leakage across the piston [m^3/(s Pa)] (not given: 0 = none)
 
     def __post_init__(self):
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if not math.isfinite(value):
-                raise ConfigError(f"parameter {f.name} must be finite, got {value}")
-        positive = ("Ps", "m", "beta", "A", "V0", "rho", "Cd", "w", "L", "xv_max", "dp_lam")
-        for name in positive:
-            if getattr(self, name) <= 0:
-                raise ConfigError(f"parameter {name} must be > 0, got {getattr(self, name)}")
-        for name in ("d", "k", "tau_v", "Pt", "Cl"):
-            if getattr(self, name) < 0:
-                raise ConfigError(f"parameter {name} must be >= 0, got {getattr(self, name)}")
+        check_parameters(self, positive=("Ps", "m", "beta", "A", "V0", "rho", "Cd", "w", "L", "xv_max", "dp_lam"),
+                         nonnegative=("d", "k", "tau_v", "Pt", "Cl"))
         if self.Pt >= self.Ps:
             raise ConfigError("tank pressure Pt must be below supply pressure Ps")
-
-    def with_overrides(self, **overrides) -> "ValveCylinderParams":
-        """Copy with some parameters replaced; unknown names are refused."""
-        known = {f.name for f in fields(self)}
-        unknown = set(overrides) - known
-        if unknown:
-            raise ConfigError(f"unknown plant parameter(s): {', '.join(sorted(unknown))}")
-        return replace(self, **overrides)
 
 
 #: Uncertainty box of Table 1: parameter -> (low, high).
@@ -124,11 +112,7 @@ def derivatives(t: float, state, u, p: ValveCylinderParams) -> list[float]:
     With ``tau_v == 0`` the spool state is ignored and the saturated command is used.
     """
     x, v, p1, p2, xv = state
-    xv_cmd = saturate_spool(u[0], p)
-    if p.tau_v > 0.0:
-        dxv = (xv_cmd - xv) / p.tau_v
-    else:
-        xv, dxv = xv_cmd, 0.0
+    xv, dxv = lagged(saturate_spool(u[0], p), xv, p.tau_v)
     gain = p.Cd * p.w * xv * math.sqrt(2.0 / p.rho)
     if xv >= 0.0:
         q1 = gain * orifice_root(p.Ps - p1, p.dp_lam)
@@ -210,6 +194,11 @@ class ValveCylinderPlant(Plant):
         Physical parameters; Table 1 by default.
     x0 : float
         Initial piston position [m], at rest.
+
+    Attributes
+    ----------
+    guard : CommandGuard
+        Counts of saturated and rejected (non-finite) commands.
     """
 
     name = "valve-cylinder"
@@ -225,13 +214,15 @@ class ValveCylinderPlant(Plant):
             raise ConfigError(f"the supply cannot hold the load at x0={x0} m: |k x0 + F0| = "
                               f"{abs(p.k * x0 + p.F0):.0f} N > A (Ps - Pt) = {p.A * (p.Ps - p.Pt):.0f} N")
         self.state = equilibrium_state(self.params, x0)
+        self.guard = CommandGuard({"ValveCommand": (-100.0, 100.0)})
         self.xv_cmd = 0.0
         self.end_stop = False
         self.substeps_used = 0
 
     def apply_command(self, signals: dict[str, float]) -> None:
-        """Hold ``ValveCommand`` [% of rated opening] as the spool command."""
-        self.xv_cmd = signals["ValveCommand"] / 100.0 * self.params.xv_max
+        """Hold ``ValveCommand`` [% of rated opening] as the spool command; out of range
+        clipped, non-finite closes the spool."""
+        self.xv_cmd = self.guard.admit("ValveCommand", signals["ValveCommand"]) / 100.0 * self.params.xv_max
 
     def fail_safe(self) -> None:
         """Close the spool."""
@@ -248,16 +239,8 @@ class ValveCylinderPlant(Plant):
     def _advance(self, dt: float) -> None:
         p = self.params
         n = substeps_for(spectral_bound(self.state, self.xv_cmd, p), dt)
-        h = dt / n
-        u = (self.xv_cmd,)
-        state, t = self.state, self.t
-        self.end_stop = False
-        for i in range(n):
-            state = rk4_step(derivatives, t + i * h, state, u, p, h)
-            if state[0] < 0.0 or state[0] > p.L:
-                state[0] = min(max(state[0], 0.0), p.L)
-                state[1] = 0.0
-                self.end_stop = True
+        state, self.end_stop = integrate_held(derivatives, self.state, (self.xv_cmd,), p, dt, n, self.t,
+                                              lambda s: hold_in_stroke(s, p.L))
         if p.tau_v == 0.0:
             state[4] = saturate_spool(self.xv_cmd, p)
         self.state = state
