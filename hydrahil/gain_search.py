@@ -65,7 +65,7 @@ def gain_space(model: str, law: str):
     drive = get_drive(model)
     if law not in drive.laws:
         return None
-    return drive.law_class(law).gain_space
+    return drive.law_class(law).gain_space()
 
 
 def searchable_laws() -> list[tuple[str, str]]:

@@ -1,6 +1,7 @@
 """Base class of the discrete-time control laws run by the controller node."""
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass
 
 
@@ -42,8 +43,20 @@ class ControlLaw:
 
     #: name used by ``--law``
     name = "base"
-    #: gains a search may tune (None: not searchable)
-    gain_space: GainSpace | None = None
+    #: Searchable gains: keyword option -> ``(low, high)`` of the search box (None: not searchable).
+    gain_box: dict[str, tuple[float, float]] | None = None
+    #: What the keyword defaults of those gains are: the book's ``printed`` ones or the project's ``default``.
+    gain_defaults = "printed"
+
+    @classmethod
+    def gain_space(cls) -> GainSpace | None:
+        """The searchable gains, from :attr:`gain_box` and the defaults of the constructor."""
+        if cls.gain_box is None:
+            return None
+        parameters = inspect.signature(cls).parameters
+        names = tuple(cls.gain_box)
+        low, high = zip(*cls.gain_box.values())
+        return GainSpace(names, low, high, {cls.gain_defaults: tuple(parameters[n].default for n in names)})
 
     def __init__(self, cycle_s: float):
         if not cycle_s > 0:

@@ -45,7 +45,6 @@ from __future__ import annotations
 
 import math
 
-from hydrahil.controllers.base import GainSpace
 from hydrahil.controllers.delay_compensated import DelayCompensatedLaw
 from hydrahil.plants import eha
 from hydrahil.plants.eha import EHAParams, metering_drop, orifice_slope
@@ -72,8 +71,8 @@ class FlatnessLaw(DelayCompensatedLaw):
     """
 
     name = "flatness"
-    gain_space = GainSpace(("K1", "K2", "K3", "K4"), (5.0, 10.0, 20.0, 40.0), (100.0, 300.0, 800.0, 1500.0),
-                           {"default": GAINS})
+    gain_box = {"K1": (5.0, 100.0), "K2": (10.0, 300.0), "K3": (20.0, 800.0), "K4": (40.0, 1500.0)}
+    gain_defaults = "default"
     reference_order = 4
     plant_model = eha
 

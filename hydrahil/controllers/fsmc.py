@@ -18,7 +18,6 @@ fuzzy sign does not chatter on quantisation.
 """
 from __future__ import annotations
 
-from hydrahil.controllers.base import GainSpace
 from hydrahil.controllers.delay_compensated import DelayCompensatedLaw
 from hydrahil.controllers.fuzzy_sign import FuzzySign
 from hydrahil.plants import identified
@@ -45,8 +44,7 @@ class FSMC(DelayCompensatedLaw):
     """
 
     name = "fsmc"
-    gain_space = GainSpace(tuple(PRINTED_GAINS), (10.0, 0.0, 0.0), (500.0, 10.0, 50.0),
-                           {"printed": tuple(PRINTED_GAINS.values())})
+    gain_box = {"lam": (10.0, 500.0), "eps": (0.0, 10.0), "k": (0.0, 50.0)}
     reference_order = 3
     plant_model = identified
 

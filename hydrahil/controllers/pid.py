@@ -15,7 +15,6 @@ Two additions for the deployment path, both inactive in the book's setting:
 """
 from __future__ import annotations
 
-from hydrahil.controllers.base import GainSpace
 from hydrahil.controllers.delay_compensated import DelayCompensatedLaw
 from hydrahil.plants import identified
 from hydrahil.plants.identified import BOOK_POSITION_UNIT_M, IdentifiedParams
@@ -37,8 +36,7 @@ class PID(DelayCompensatedLaw):
     """
 
     name = "pid"
-    gain_space = GainSpace(tuple(PRINTED_GAINS), (0.0, 0.0, 0.0), (50.0, 50.0, 5.0),
-                           {"printed": tuple(PRINTED_GAINS.values())})
+    gain_box = {"kp": (0.0, 50.0), "ki": (0.0, 50.0), "kd": (0.0, 5.0)}
     reference_order = 1
     plant_model = identified
 

@@ -73,9 +73,12 @@ class RobustPIPrinted(ControlLaw):
     """
 
     name = "robust-pi-printed"
-    #: multipliers of Eq. (35)'s gains, half to twice (box not given)
-    gain_space = GainSpace(("k1", "k2", "k3", "K2"), (0.5,) * 4, (2.0,) * 4,
-                           {eq: tuple(float(m) for m in multipliers_of(*PRINTED_GAINS[eq])) for eq in ("eq35", "eq39")})
+
+    @classmethod
+    def gain_space(cls) -> GainSpace:
+        """Multipliers of Eq. (35)'s ``[k1, k2, k3, K2]``, half to twice (box not given)."""
+        printed = {eq: tuple(float(m) for m in multipliers_of(*gains)) for eq, gains in PRINTED_GAINS.items()}
+        return GainSpace(("k1", "k2", "k3", "K2"), (0.5,) * 4, (2.0,) * 4, printed)
 
     def __init__(self, params: ValveCylinderParams | None = None, cycle_s: float = 1e-3,
                  gains: str = "eq39"):
