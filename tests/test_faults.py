@@ -1,7 +1,6 @@
 """Faults as written by users: text, scenario files, the CLI and hydrahil.testing; what they do to frames."""
 import json
 import math
-import re
 import subprocess
 import sys
 import threading
@@ -12,6 +11,7 @@ import pytest
 
 from hydrahil.errors import ConfigError
 from hydrahil.faults import KINDS, load_scenario, make_fault, parse_fault
+from hydrahil.faults.kinds import markdown_table
 from hydrahil.faults.options import REQUIRED
 from hydrahil.faults.base import Effect
 from hydrahil.faults.effects import make_effect
@@ -40,22 +40,10 @@ def test_each_kind_is_one_entry_with_an_effect_of_its_family(name):
     assert all(spec[o.name] == o.default for o in kind.options if o.name not in given)
 
 
-def _documented_kinds() -> dict[str, set[str]]:
-    """Kind -> option names, from the table of kinds in docs/safety.md."""
-    table = {}
-    for line in (Path(__file__).parent.parent / "docs" / "safety.md").read_text().splitlines():
-        cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        if len(cells) == 3 and re.fullmatch(r"`[a-z-]+`", cells[0]):
-            table[cells[0].strip("`")] = set(re.findall(r"`([A-Za-z0-9_]+)`", cells[1])) & {
-                o.name for k in KINDS.values() for o in k.options}
-    return table
-
-
-def test_docs_list_every_kind_with_its_options():
-    documented = _documented_kinds()
-    assert set(documented) == set(KINDS), "docs/safety.md: kinds table differs from hydrahil.faults.kinds.KINDS"
-    for name, kind in KINDS.items():
-        assert documented[name] == {o.name for o in kind.options}, name
+def test_docs_table_of_kinds_is_the_registry():
+    docs = (Path(__file__).parent.parent / "docs" / "safety.md").read_text()
+    assert markdown_table() in docs, ("docs/safety.md: the table of fault kinds differs from hydrahil.faults.kinds; "
+                                      "paste the output of hydrahil.faults.kinds.markdown_table()")
 
 
 def test_text_form_round_trips_with_defaults_filled_in():

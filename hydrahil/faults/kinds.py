@@ -116,3 +116,23 @@ KINDS: dict[str, Kind] = {k.name: k for k in (
          (Option("id", int, 0, "CAN ID of the flood (0 wins every arbitration)", low=0, high=0x7FF),
           Option("load", float, 1.0, "share of the bus it asks for [-]", low=0.0, high=1.0, above=True))),
 )}
+
+
+def _option_cell(option: Option) -> str:
+    text = option.doc
+    if option.choices:
+        text += f"; {', '.join(f'`{c}`' for c in option.choices)}"
+    elif option.low is not None or option.high is not None:
+        text += f"; {option.interval()}"
+    if option.default is not REQUIRED and option.default is not None:
+        text += f"; default `{option.default}`" if isinstance(option.default, str) else \
+            f"; default {option.default:g}"
+    return f"`{option.name}` ({text})"
+
+
+def markdown_table() -> str:
+    """The kinds as the Markdown table of ``docs/safety.md`` (kind, options, what it does, reaction)."""
+    rows = ["| kind | family | options | what it does | expected reaction |", "|---|---|---|---|---|"]
+    rows += [f"| `{k.name}` | {k.family} | {'<br>'.join(_option_cell(o) for o in k.options)} | {k.doc} | {k.reaction} |"
+             for k in KINDS.values()]
+    return "\n".join(rows)
