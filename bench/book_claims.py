@@ -55,8 +55,8 @@ def ch1_linear(equation: str) -> dict:
     """Closed-form ITSE over the grid (linearised at x = 0) and the Hurwitz verdict."""
     from hydrahil.commands.tune import check_verdict
     from hydrahil.controllers.robust_pi import PRINTED_GAINS
-    from hydrahil.tuning.linear_step import step_itse
     from hydrahil.gain_search import grid_points
+    from hydrahil.tuning.linear_step import step_itse
     from hydrahil.tuning.robustness import printed_closed_loop_matrix
     from hydrahil.tuning.sampled_design import OperatingPoint
 
@@ -73,8 +73,8 @@ def ch1_linear(equation: str) -> dict:
 
 def over_can(model: str, law: str, reference: str, duration_s: float, options: dict | None = None) -> dict:
     """ITSE, MSE, RMS / max error and saturations of one lockstep run at 1 kHz, 1 Mbit/s."""
-    from hydrahil.sim.over_can import measured_errors, run_over_can
     from hydrahil.gain_search import make_trajectory
+    from hydrahil.sim.over_can import measured_errors, run_over_can
 
     plant, controller = run_over_can(model, law, make_trajectory(reference, duration_s), duration_s,
                                      law_options=options)
@@ -89,8 +89,8 @@ def over_can(model: str, law: str, reference: str, duration_s: float, options: d
 def ideal(model: str, law: str, reference: str, duration_s: float) -> dict:
     """The same figures on the ideal sampled loop (exact states, no delay)."""
     from hydrahil.drives import get_drive
-    from hydrahil.sim.drive_loop import run_sampled_loop
     from hydrahil.gain_search import make_trajectory
+    from hydrahil.sim.drive_loop import run_sampled_loop
 
     drive = get_drive(model)
     run = run_sampled_loop(drive.make_plant(), drive.make_law(law, 1e-3, delay_cycles=0),
@@ -110,8 +110,8 @@ def _figures(t, e) -> dict:
 
 def run_all(quick: bool, pool) -> dict:
     """Every run of the comparison, in parallel."""
-    from hydrahil.plants.valve_cylinder import ValveCylinderParams
     from hydrahil.gain_search import grid_points
+    from hydrahil.plants.valve_cylinder import ValveCylinderParams
 
     ch3_s = 5.0 if quick else 20.0
     points = [ValveCylinderParams()] if quick else grid_points("grid")

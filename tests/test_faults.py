@@ -11,11 +11,11 @@ import pytest
 
 from hydrahil.errors import ConfigError
 from hydrahil.faults import KINDS, load_scenario, make_fault, parse_fault
-from hydrahil.faults.kinds import markdown_table
-from hydrahil.faults.options import REQUIRED
 from hydrahil.faults.base import Effect
 from hydrahil.faults.effects import make_effect
 from hydrahil.faults.injector import FaultInjector
+from hydrahil.faults.kinds import markdown_table
+from hydrahil.faults.options import REQUIRED
 from hydrahil.nodes.factory import build_controller_node, build_plant_node
 from hydrahil.testing import PlantUnderTest
 from nodes_harness import Wire

@@ -10,10 +10,10 @@ from scipy.signal import lsim
 from hydrahil.cli import main
 from hydrahil.controllers.robust_pi import PRINTED_GAINS
 from hydrahil.errors import ConfigError
+from hydrahil.gain_search import LawGainObjective, PrintedGainObjective, make_trajectory
 from hydrahil.plants.valve_cylinder import ValveCylinderParams
 from hydrahil.tuning.costs import aggregate, evaluate_cost
 from hydrahil.tuning.linear_step import step_errors, step_itse
-from hydrahil.gain_search import LawGainObjective, PrintedGainObjective, make_trajectory
 from hydrahil.tuning.pso import particle_swarm
 from hydrahil.tuning.robustness import printed_closed_loop_matrix
 from hydrahil.tuning.sampled_design import OperatingPoint

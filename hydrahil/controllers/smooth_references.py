@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from hydrahil.controllers.reference_derivatives import PolynomialDerivatives
 from hydrahil.controllers.reference_base import Reference
+from hydrahil.controllers.reference_derivatives import PolynomialDerivatives
 
 #: Samples fitted by a least-squares cubic for the derivatives of a smooth reference.
 #: The controller node samples the reference at event times, which jitter by a frame

@@ -23,8 +23,8 @@ from hydrahil.plants.end_stops import hold_in_stroke
 from hydrahil.plants.held_input import integrate_held
 from hydrahil.plants.integrators import substeps_for
 from hydrahil.plants.parameters import Overridable, check_parameters
-from hydrahil.plants.voltage_input import VoltageDrivenPlant, saturate_voltage
 from hydrahil.plants.valve_cylinder import ValveCylinderParams, orifice_root
+from hydrahil.plants.voltage_input import VoltageDrivenPlant, saturate_voltage
 
 STATE_NAMES = ("x", "v", "p_l", "xv")
 INPUT_NAMES = ("u",)
