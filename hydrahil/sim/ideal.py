@@ -4,10 +4,11 @@ Two loops, both integrated with ``scipy.integrate.solve_ivp``:
 
 * the book's printed law in continuous time, its integral state appended to the
   plant ODE (Radau: the pressure-feedback pole near 1e6 rad/s makes it stiff);
-* a sampled-data loop: a :class:`~hydrahil.controllers.base.ControlLaw` is stepped
-  every ``law.cycle_s`` on the exact plant state in DBC units, its command is held
-  (zero-order hold) and reaches the valve ``delay_cycles`` cycles later; the plant is
-  integrated afresh over each held interval. Within one cycle the plant is not stiff
+* a sampled-data loop: the one loop of :mod:`hydrahil.sim.drive_loop` (a
+  :class:`~hydrahil.controllers.base.ControlLaw` stepped every ``law.cycle_s`` on the
+  exact plant state in DBC units, its command held and reaching the valve
+  ``delay_cycles`` cycles later) on :class:`IntegratedValveCylinder`, which integrates
+  the plant afresh over each held interval. Within one cycle the plant is not stiff
   at these time scales, so an explicit high-order method (DOP853) is the default
   there; it agrees with Radau to 1e-9 m.
 
@@ -21,7 +22,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from hydrahil.metrics import performance
-from hydrahil.plants.valve_cylinder import (ValveCylinderParams, derivatives,
+from hydrahil.plants.valve_cylinder import (ValveCylinderParams, ValveCylinderPlant, derivatives,
                                             equilibrium_state, saturate_spool)
 from hydrahil.sim.drive_loop import run_sampled_loop
 
@@ -79,17 +80,6 @@ def _result(t, states, reference, command) -> LoopResult:
     return LoopResult(t, states, r, command, performance.itse(t, r - states[:, 0]))
 
 
-def plant_signals(state, spool: float, p: ValveCylinderParams) -> dict[str, float]:
-    """Exact plant state in DBC names and units (m, m/s, bar, % of rated opening).
-
-    ``spool`` [m] is the spool position reported when the valve has no lag state.
-    """
-    xv = state[4] if p.tau_v > 0.0 else spool
-    return {"PistonPosition": float(state[0]), "PistonVelocity": float(state[1]),
-            "PressureA": float(state[2]) * 1e-5, "PressureB": float(state[3]) * 1e-5,
-            "SpoolPosition": 100.0 * float(xv) / p.xv_max}
-
-
 def simulate_continuous_printed(params: ValveCylinderParams, gains, reference, t_end: float = 10.0,
                                 saturate: bool = True, x0: float = 0.0,
                                 dt_out: float = 1e-4) -> LoopResult:
@@ -142,9 +132,9 @@ def simulate_continuous_printed(params: ValveCylinderParams, gains, reference, t
     return _result(t_out, y_out[:, :5], reference, cmd)
 
 
-class IntegratedValveCylinder:
-    """The valve cylinder as a plant of :func:`~hydrahil.sim.drive_loop.run_sampled_loop`,
-    integrated afresh by ``solve_ivp`` over each held interval, its trajectory kept.
+class IntegratedValveCylinder(ValveCylinderPlant):
+    """The emulator's valve cylinder integrated afresh by ``solve_ivp`` over each held
+    interval, its trajectory kept (commands, fail-safe and sensors as the emulator's).
 
     Parameters
     ----------
@@ -159,9 +149,9 @@ class IntegratedValveCylinder:
 
     def __init__(self, params: ValveCylinderParams, x0: float = 0.0, substeps: int = 10,
                  method: str = "DOP853"):
-        self.params, self.substeps, self.method = params, substeps, method
-        self.state = np.array(equilibrium_state(params, x0))
-        self.spool = 0.0
+        super().__init__(params, x0)
+        self.state = np.array(self.state)
+        self.substeps, self.method = substeps, method
         self.intervals = 0
         self.cycle_s = 0.0
         self._atol = _atol(params)
@@ -169,23 +159,11 @@ class IntegratedValveCylinder:
         self.y_out: list = []
         self.u_out: list = []
 
-    def apply_command(self, signals: dict[str, float]) -> None:
-        """Hold ``ValveCommand`` [% of rated opening] as the (saturated) spool command."""
-        self.spool = saturate_spool(signals["ValveCommand"] / 100.0 * self.params.xv_max, self.params)
-
-    def fail_safe(self) -> None:
-        """Close the spool."""
-        self.spool = 0.0
-
-    def sensors(self) -> dict[str, float]:
-        """The exact state in DBC names and units."""
-        return plant_signals(self.state, self.spool, self.params)
-
-    def advance(self, dt: float) -> None:
-        """Integrate one held interval of ``dt`` [s] and keep its output points."""
+    def _advance(self, dt: float) -> None:
         self.cycle_s = dt
         t_k, t_next = self.intervals * dt, (self.intervals + 1) * dt
-        u = (self.spool,)
+        spool = saturate_spool(self.xv_cmd, self.params)
+        u = (spool,)
         dense = self.substeps > 1
         sol = solve_ivp(lambda t, y: derivatives(t, y, u, self.params), (t_k, t_next), self.state,
                         method=self.method, rtol=RTOL, atol=self._atol, dense_output=dense,
@@ -195,7 +173,7 @@ class IntegratedValveCylinder:
         t = t_k + np.arange(self.substeps) / self.substeps * dt
         self.t_out.append(t)
         self.y_out.append(sol.sol(t).T if dense else self.state[None, :])
-        self.u_out.append(np.full(self.substeps, self.spool))
+        self.u_out.append(np.full(self.substeps, spool))
         self.state = sol.y[:, -1]
         self.intervals += 1
 
@@ -203,7 +181,7 @@ class IntegratedValveCylinder:
         """``(t, states, spool)`` on the output grid, the end of the last interval included."""
         t = np.concatenate([*self.t_out, [self.intervals * self.cycle_s]])
         y = np.vstack([*self.y_out, self.state[None, :]])
-        u = np.concatenate([*self.u_out, [self.spool]])
+        u = np.concatenate([*self.u_out, [saturate_spool(self.xv_cmd, self.params)]])
         return t, y, u
 
 
