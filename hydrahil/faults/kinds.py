@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from hydrahil.faults import actuator, frames, sensor
+from hydrahil.faults.base import Effect
 from hydrahil.faults.flood import Flood
 from hydrahil.faults.options import REQUIRED, Option
 
@@ -43,7 +44,7 @@ class Kind:
     name: str
     family: str
     doc: str
-    effect: type
+    effect: type[Effect]
     reaction: str
     options: tuple[Option, ...] = ()
     outage: bool = False

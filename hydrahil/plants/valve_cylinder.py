@@ -82,7 +82,7 @@ def uncertainty_grid(nominal: ValveCylinderParams | None = None) -> list[ValveCy
     nominal and high.
     """
     nominal = nominal or ValveCylinderParams()
-    levels = {"Ps": UNCERTAINTY_BOX["Ps"]}
+    levels: dict[str, tuple[float, ...]] = {"Ps": UNCERTAINTY_BOX["Ps"]}
     for name in ("m", "d", "beta", "k"):
         low, high = UNCERTAINTY_BOX[name]
         levels[name] = (low, getattr(nominal, name), high)

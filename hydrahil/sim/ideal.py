@@ -150,7 +150,6 @@ class IntegratedValveCylinder(ValveCylinderPlant):
     def __init__(self, params: ValveCylinderParams, x0: float = 0.0, substeps: int = 10,
                  method: str = "DOP853"):
         super().__init__(params, x0)
-        self.state = np.array(self.state)
         self.substeps, self.method = substeps, method
         self.intervals = 0
         self.cycle_s = 0.0
@@ -172,15 +171,15 @@ class IntegratedValveCylinder(ValveCylinderPlant):
             raise RuntimeError(f"sampled loop integration failed at t={t_k:.4f} s: {sol.message}")
         t = t_k + np.arange(self.substeps) / self.substeps * dt
         self.t_out.append(t)
-        self.y_out.append(sol.sol(t).T if dense else self.state[None, :])
+        self.y_out.append(sol.sol(t).T if dense else np.array([self.state]))
         self.u_out.append(np.full(self.substeps, spool))
-        self.state = sol.y[:, -1]
+        self.state = list(sol.y[:, -1])
         self.intervals += 1
 
     def trajectory(self):
         """``(t, states, spool)`` on the output grid, the end of the last interval included."""
         t = np.concatenate([*self.t_out, [self.intervals * self.cycle_s]])
-        y = np.vstack([*self.y_out, self.state[None, :]])
+        y = np.vstack([*self.y_out, np.array([self.state])])
         u = np.concatenate([*self.u_out, [saturate_spool(self.xv_cmd, self.params)]])
         return t, y, u
 
