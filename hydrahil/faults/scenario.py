@@ -10,7 +10,7 @@ TOML::
 
 JSON: ``{"fault": [{"kind": "drop", "start_s": 1.0, "duration_s": 0.05, ...}]}``.
 ``duration_s`` may be left out (the fault lasts to the end of the run); every other key
-of an entry is an option of its kind (:data:`hydrahil.faults.spec.KINDS`).
+of an entry is an option of its kind (:data:`hydrahil.faults.kinds.KINDS`).
 """
 from __future__ import annotations
 

@@ -12,10 +12,8 @@ import math
 from dataclasses import dataclass, field
 
 from hydrahil.errors import ConfigError
-from hydrahil.faults.kinds import KINDS, Kind
-from hydrahil.faults.options import REQUIRED, Option, parse_number
-
-__all__ = ["KINDS", "LATEST_START_S", "REQUIRED", "FaultSpec", "Kind", "Option", "make_fault", "parse_fault"]
+from hydrahil.faults.kinds import KINDS
+from hydrahil.faults.options import REQUIRED, parse_number
 
 #: Longest fault window start accepted [s] (about 11.6 days).
 LATEST_START_S = 1e6
