@@ -250,7 +250,7 @@ def _outage(effect, node, now: float, monitor) -> tuple[str, float, float] | Non
         return "controller", math.inf, math.inf
     if not KINDS[spec.kind].outage or (spec.kind == "drop" and effect.rate < 1.0):
         return None
-    side = "controller" if spec.kind == "dropout" or spec.options.get("sender") == "plant" else "plant"
+    side = "controller" if spec.family == "sensor" or spec.options.get("sender") == "plant" else "plant"
     heard = {c.frame_id for c in (monitor.plant.rx if side == "plant" else monitor.plant.sensor_codecs)}
     hit = heard & set(effect.codecs)
     if not hit:
