@@ -172,7 +172,7 @@ def test_imports_go_down_the_declared_layers():
     assert not upward, "imports against the layer order of tests/test_layers.py:\n" + "\n".join(upward)
 
 
-def test_graph_sees_every_kind_of_import(tmp_path):
+def test_graph_sees_every_kind_of_import():
     """The checks above are only as good as the graph: lazy, relative and by-name imports count."""
     graph = import_graph()
     assert "hydrahil.plants.valve_cylinder" in graph["hydrahil.controllers.robust_pi"]      # top-level
