@@ -4,21 +4,45 @@ import math
 import subprocess
 import sys
 import threading
+from pathlib import Path
 
 import pytest
 
 from hydrahil.errors import ConfigError
-from hydrahil.faults import KINDS, load_scenario, parse_fault
-from hydrahil.faults.effects import EFFECTS, make_effect
+from hydrahil.faults import KINDS, load_scenario, make_fault, parse_fault
+from hydrahil.faults.base import Effect
+from hydrahil.faults.effects import make_effect
 from hydrahil.faults.injector import FaultInjector
+from hydrahil.faults.kinds import markdown_table
+from hydrahil.faults.options import REQUIRED
 from hydrahil.nodes.factory import build_controller_node, build_plant_node
 from hydrahil.testing import PlantUnderTest
 from nodes_harness import Wire
 from test_cli_errors import assert_one_line_error
 
 
-def test_every_kind_has_an_effect():
-    assert set(EFFECTS) == set(KINDS)
+#: Hook of the node an effect of each family uses (a sensor dropout silences its frame).
+STAGES = {"sensor": {"sensor", "frame"}, "frame": {"frame"}, "plant": {"plant"}, "flood": {"flood"}}
+
+
+@pytest.mark.parametrize("name", sorted(KINDS))
+def test_each_kind_is_one_entry_with_an_effect_of_its_family(name):
+    kind = KINDS[name]
+    assert kind.name == name and issubclass(kind.effect, Effect)
+    assert kind.effect.stage in STAGES[kind.family], (name, kind.effect.stage)
+    assert kind.reaction and kind.doc
+    given = {o.name: "x" if o.type is str else (1.0 if o.high is None else o.high)
+             for o in kind.options if o.default is REQUIRED}
+    given.update({"high": 1.0} if name == "saturation" else {})  # needs one of its limits
+    spec = make_fault(name, 0.0, 1.0, **given)
+    assert type(make_effect(spec)) is kind.effect
+    assert all(spec[o.name] == o.default for o in kind.options if o.name not in given)
+
+
+def test_docs_table_of_kinds_is_the_registry():
+    docs = (Path(__file__).parent.parent / "docs" / "safety.md").read_text()
+    assert markdown_table() in docs, ("docs/safety.md: the table of fault kinds differs from hydrahil.faults.kinds; "
+                                      "paste the output of hydrahil.faults.kinds.markdown_table()")
 
 
 def test_text_form_round_trips_with_defaults_filled_in():

@@ -1,6 +1,35 @@
 """Base class of the discrete-time control laws run by the controller node."""
 from __future__ import annotations
 
+import inspect
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class GainSpace:
+    """The searchable gains of a law, declared by the law class.
+
+    Attributes
+    ----------
+    names : tuple of str
+        The gains, keyword options of the law (of :class:`~hydrahil.controllers.robust_pi.RobustPIPrinted`:
+        multipliers of its Eq. (35) gains).
+    low, high : tuple of float
+        Search box, one bound per gain (the book gives none).
+    printed : dict
+        Label -> gain values of the book (``printed``) or of the project (``default``).
+    """
+
+    names: tuple[str, ...]
+    low: tuple[float, ...]
+    high: tuple[float, ...]
+    printed: dict
+
+    def __post_init__(self):
+        sizes = {len(self.names), len(self.low), len(self.high), *(len(v) for v in self.printed.values())}
+        if len(sizes) != 1:
+            raise ValueError(f"gain space {self.names}: names, bounds and values differ in length")
+
 
 class ControlLaw:
     """A control law seen through the CAN matrix.
@@ -14,6 +43,20 @@ class ControlLaw:
 
     #: name used by ``--law``
     name = "base"
+    #: Searchable gains: keyword option -> ``(low, high)`` of the search box (None: not searchable).
+    gain_box: dict[str, tuple[float, float]] | None = None
+    #: What the keyword defaults of those gains are: the book's ``printed`` ones or the project's ``default``.
+    gain_defaults = "printed"
+
+    @classmethod
+    def gain_space(cls) -> GainSpace | None:
+        """The searchable gains, from :attr:`gain_box` and the defaults of the constructor."""
+        if cls.gain_box is None:
+            return None
+        parameters = inspect.signature(cls).parameters
+        names = tuple(cls.gain_box)
+        low, high = zip(*cls.gain_box.values())
+        return GainSpace(names, low, high, {cls.gain_defaults: tuple(parameters[n].default for n in names)})
 
     def __init__(self, cycle_s: float):
         if not cycle_s > 0:

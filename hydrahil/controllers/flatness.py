@@ -71,6 +71,8 @@ class FlatnessLaw(DelayCompensatedLaw):
     """
 
     name = "flatness"
+    gain_box = {"K1": (5.0, 100.0), "K2": (10.0, 300.0), "K3": (20.0, 800.0), "K4": (40.0, 1500.0)}
+    gain_defaults = "default"
     reference_order = 4
     plant_model = eha
 

@@ -44,6 +44,7 @@ class FSMC(DelayCompensatedLaw):
     """
 
     name = "fsmc"
+    gain_box = {"lam": (10.0, 500.0), "eps": (0.0, 10.0), "k": (0.0, 50.0)}
     reference_order = 3
     plant_model = identified
 

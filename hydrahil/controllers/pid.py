@@ -36,6 +36,7 @@ class PID(DelayCompensatedLaw):
     """
 
     name = "pid"
+    gain_box = {"kp": (0.0, 50.0), "ki": (0.0, 50.0), "kd": (0.0, 5.0)}
     reference_order = 1
     plant_model = identified
 
