@@ -81,7 +81,7 @@ def over_can(model: str, law: str, reference: str, duration_s: float, options: d
     t, e = measured_errors(controller)
     command = controller.command_codecs[0].signal_names[0]
     limit = controller.codec.signal(command).maximum
-    commands = np.asarray(controller.trace, dtype=float)[:, 1 + 2 * len(controller.trace_signals())]
+    commands = controller.trace[command]
     return _figures(t, e) | {"plant_state": plant.state.name.lower(),
                              "command_saturation_share": float(np.mean(np.abs(commands) >= 0.999 * limit))}
 

@@ -40,6 +40,8 @@ class Drive:
         plant signal of the contract).
     position_bounds : tuple of (low, high)
         Bounds of the tracked signals whose violations are counted; empty for none.
+    default_reference : str
+        Reference used when none is given, one axis per tracked signal.
     """
 
     name: str
@@ -56,6 +58,7 @@ class Drive:
     laws: dict = field(default_factory=dict)
     tracked: tuple[str, ...] = ()
     position_bounds: tuple[tuple[float, float], ...] = ()
+    default_reference: str = "step:0.1"
 
     def tracked_signals(self) -> tuple[str, ...]:
         """Signals compared with the reference, one per axis."""
@@ -195,6 +198,7 @@ ARM2 = Drive(
     params="hydrahil.plants.arm2:Arm2Params",
     laws={"flatness": "hydrahil.controllers.arm2_flatness:Arm2Flatness"},
     tracked=("Joint1Angle", "Joint2Angle"),
+    default_reference="smoothstep:0,0.5,-0.3@2:1.5|smoothstep:0,-0.6,0.4@2:1.5",  # [rad], joint 1 | joint 2
 )
 
 DRIVES = {d.name: d for d in (VALVE_CYLINDER, EHA, IDENTIFIED, PUMP_CYLINDER, ARM2)}

@@ -16,6 +16,7 @@ import numpy as np
 
 from hydrahil.bus.busload import bus_load
 from hydrahil.metrics import performance
+from hydrahil.trace import reference_name
 
 BITRATES = (125_000, 250_000, 500_000, 1_000_000)
 CYCLES_MS = (0.5, 1.0, 2.0, 5.0, 10.0)
@@ -107,8 +108,8 @@ def run_point(point: StudyPoint, itse_ideal_value: float) -> StudyResult:
     controller = ControllerNode(drive, codec, law, reference, trigger="cycle")
     link = CanLink(point.bitrate, seed=point.seed, tx_queue_depth=TX_QUEUE_DEPTH)
     run_lockstep({"plant": plant, "controller": controller}, link, point.duration_s)
-    trace = np.asarray(controller.trace)
-    t, r, x = trace[:, 0], trace[:, 1], trace[:, 2]
+    trace, position = controller.trace, drive.tracked_signals()[0]
+    t, r, x = trace.time, trace[reference_name(position)], trace[position]
     e = r - x
     stable, note = judge_stability(t, e, r[-1] - x[0], plant.state.name.lower())
     _, offered = bus_load(codec, point.bitrate)

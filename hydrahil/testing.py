@@ -40,15 +40,29 @@ from hydrahil.metrics.latency import percentiles_us
 from hydrahil.nodes.factory import build_plant_node
 from hydrahil.nodes.plant_node import PlantState
 from hydrahil.runtime.realtime import run_realtime
+from hydrahil.trace import LabelledTrace
 
 
 @dataclass
 class Trace:
-    """What the plant saw during a run: per tick time [s], states (SI), held command, node state."""
+    """What the plant saw during a run, read by signal name.
 
-    t: np.ndarray
-    states: np.ndarray
-    command: np.ndarray
+    Attributes
+    ----------
+    plant : LabelledTrace
+        The plant node's trace: time [s] since start, states [SI], held inputs [SI] and
+        the true sensor signals [DBC units] (layout in :mod:`hydrahil.trace`).
+    tracked_name : str
+        The drive's first tracked signal (``PistonPosition`` [m] for the cylinders,
+        ``Joint1Angle`` [rad] for the arm), which the settling and overshoot checks judge.
+    node_states : ndarray
+        :class:`PlantState` of the node at every tick.
+    latencies_s : ndarray
+        Sensor-to-command latencies measured at the plant [s].
+    """
+
+    plant: LabelledTrace
+    tracked_name: str
     node_states: np.ndarray
     latencies_s: np.ndarray
     ticks: int
@@ -57,17 +71,37 @@ class Trace:
     reaction_failures: tuple = ()
 
     @property
-    def position(self) -> np.ndarray:
-        """Piston position [m]."""
-        return self.states[:, 0]
+    def t(self) -> np.ndarray:
+        """Time of every tick since the plant started [s]."""
+        return self.plant.time
+
+    def signal(self, name: str) -> np.ndarray:
+        """Column ``name`` of the plant's trace (a state, held input or sensor signal)."""
+        return self.plant[name]
+
+    def unit(self, name: str) -> str:
+        """Unit of column ``name``."""
+        return self.plant.unit(name)
+
+    @property
+    def tracked(self) -> np.ndarray:
+        """The true value of :attr:`tracked_name` at every tick [:attr:`tracked_unit`]."""
+        return self.signal(self.tracked_name)
+
+    @property
+    def tracked_unit(self) -> str:
+        """Unit of :attr:`tracked` (m or rad)."""
+        return self.unit(self.tracked_name)
 
     def settling_time(self, target: float, band: float = 0.02) -> float:
-        """Time [s] after which the position stays within ``band`` of the step to ``target``."""
-        return performance.settling_time(self.t, self.position, target, band, x0=float(self.position[0]))
+        """Time [s] after which :attr:`tracked` stays within ``band`` of the step to ``target``."""
+        x = self.tracked
+        return performance.settling_time(self.t, x, target, band, x0=float(x[0]))
 
     def overshoot(self, target: float) -> float:
-        """Overshoot past ``target`` as a fraction of the step [-]."""
-        return performance.overshoot(self.t, self.position, target, float(self.position[0]))
+        """Overshoot of :attr:`tracked` past ``target`` as a fraction of the step [-]."""
+        x = self.tracked
+        return performance.overshoot(self.t, x, target, float(x[0]))
 
     def latency_us(self) -> dict:
         """Sensor-to-command latency percentiles [us] measured at the plant."""
@@ -79,12 +113,12 @@ class Trace:
         return float(self.t[hits[0]]) if hits.size else None
 
     def assert_settles(self, target: float, within_s: float, band: float = 0.02) -> None:
-        """Fail unless the position settles at ``target`` within ``within_s`` seconds."""
+        """Fail unless :attr:`tracked` settles at ``target`` within ``within_s`` seconds."""
         settling = self.settling_time(target, band)
         assert settling <= within_s, f"settling time {settling:.3f} s > {within_s} s"
 
     def assert_overshoot_below(self, target: float, fraction: float) -> None:
-        """Fail when the overshoot exceeds ``fraction`` of the step."""
+        """Fail when the overshoot of :attr:`tracked` past ``target`` exceeds ``fraction`` of the step."""
         value = self.overshoot(target)
         assert value <= fraction, f"overshoot {value:.1%} > {fraction:.1%}"
 
@@ -197,9 +231,9 @@ class PlantUnderTest:
             reactions = tuple(session.monitor.rows())
             failures = tuple(f"{w.fault}: {w.reaction} {w.verdict}" for w in session.monitor.failures())
             failures += tuple(f"{name} ({count}x)" for name, count in session.monitor.violations.items())
-        rows = np.asarray(self.node.trace)
-        return Trace(rows[:, 0], rows[:, 1:-1], rows[:, -1], np.asarray(self.scenario.node_states),
-                     np.asarray(self.node.latencies), self.stats.ticks, self.stats.overruns, reactions, failures)
+        return Trace(self.node.trace, self.node.drive.tracked_signals()[0],
+                     np.asarray(self.scenario.node_states), np.asarray(self.node.latencies),
+                     self.stats.ticks, self.stats.overruns, reactions, failures)
 
     def close(self) -> None:
         """Release the bus."""

@@ -96,5 +96,6 @@ def test_flatness_tracks_smooth_joint_setpoints_over_can():
           "rms [mrad]", np.round(np.array(summary["rms_error"]) * 1e3, 3))
     assert plant.state.name == "RUNNING" and summary["rejected_total"] == 0
     assert max(summary["max_error"]) < 5e-3
-    trace = np.asarray(controller.trace)
-    assert trace[-1, 3] == pytest.approx(-0.3, abs=1e-3) and trace[-1, 4] == pytest.approx(0.4, abs=1e-3)
+    trace = controller.trace
+    assert trace["Joint1Angle"][-1] == pytest.approx(-0.3, abs=1e-3)
+    assert trace["Joint2Angle"][-1] == pytest.approx(0.4, abs=1e-3)

@@ -117,7 +117,7 @@ def test_flatness_is_stable_over_can_at_1khz(over_can):
     plant, controller, t, e = over_can
     assert plant.state.name == "RUNNING" and controller.steps >= 3990
     rms, peak = float(np.sqrt(np.mean(e ** 2))), float(np.abs(e).max())
-    u = np.asarray(controller.trace)[:, 3]
+    u = controller.trace["ValveVoltage"]
     print(f"\nflatness over CAN: RMS {rms * 1e3:.4f} mm, max {peak * 1e3:.4f} mm, |du| max "
           f"{np.abs(np.diff(u)).max():.3f} V")
     assert rms < 0.05e-3 and peak < 0.2e-3

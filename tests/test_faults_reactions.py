@@ -159,5 +159,5 @@ def test_a_bus_refusing_frames_in_real_time_is_counted_and_survived():
     assert plant.send_errors >= 150  # about 200 ms of frames refused, counted, not fatal
     assert plant_stats.ticks + plant_stats.skipped == pytest.approx(1000, abs=2)
     assert controller.stale_entries >= 1  # it noticed
-    assert any(row[0] > 0.6 for row in controller.trace)  # and ran the law again afterwards
+    assert controller.trace.time.max() > 0.6  # and ran the law again afterwards
     assert plant.plant.state[0] == pytest.approx(0.05, abs=2e-3)

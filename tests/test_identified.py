@@ -162,7 +162,7 @@ def test_laws_are_stable_over_can_at_1khz(over_can, law):
     assert plant.state.name == "RUNNING" and controller.steps >= 1990
     tail = e[t > 1.0] * 1e3
     rms = float(np.sqrt(np.mean(tail ** 2)))
-    u = np.asarray(controller.trace)[:, 3]
+    u = controller.trace["ValveVoltage"]
     print(f"\n{law} over CAN: tail RMS {rms:.4f} mm, tail |du| max {np.abs(np.diff(u[t > 1.0])).max():.3f} V")
     assert rms < (0.2 if law == "pid" else 0.01)
     assert np.abs(np.diff(u[t > 1.0])).max() < 0.2          # no chatter

@@ -25,7 +25,7 @@ def test_ideal_link_and_infinite_resolution_equal_the_sampled_loop():
     codec = matrix_variant(load_matrix(VALVE_CYLINDER), None)
     plant, controller = _nodes(codec)
     run_lockstep({"plant": plant, "controller": controller}, CanLink(None), duration=0.5)
-    lockstep = np.array([row[2] for row in controller.trace])  # measured position per law step
+    lockstep = controller.trace["PistonPosition"]  # received position per law step
     t, direct = simulate_emulator_loop(VALVE_CYLINDER.make_plant(), make_law("robust-pi", VALVE_CYLINDER, 1e-3),
                                        parse_reference("step:0.1"), 0.5)
     n = min(len(lockstep), len(direct))
@@ -37,7 +37,7 @@ def test_ideal_link_and_infinite_resolution_equal_the_sampled_loop():
 def test_quantised_matrix_differs_from_ideal_but_tracks():
     plant, controller = _nodes(load_matrix(VALVE_CYLINDER))
     run_lockstep({"plant": plant, "controller": controller}, CanLink(1_000_000, seed=0), duration=0.5)
-    x = np.array([row[2] for row in controller.trace])
+    x = controller.trace["PistonPosition"]
     # quantised to the DBC's 1 um resolution
     assert np.allclose(np.round(x / 1e-6) * 1e-6, x, atol=1e-12)
     assert x[-1] == pytest.approx(0.1, abs=5e-3)

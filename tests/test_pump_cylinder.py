@@ -100,8 +100,7 @@ def _over_can(law, reference, duration, params=None):
     controller = build_controller_node("pump-cylinder", law, reference)
     stats = run_lockstep({"plant": plant, "controller": controller}, CanLink(1_000_000, seed=0), duration)
     summary = controller_summary(controller, stats["controller"], horizon_s=duration)
-    states = np.asarray(plant.trace)[:, 1:6]
-    peak_bar = float(states[:, 2:4].max() * 1e-5)
+    peak_bar = float(max(plant.trace["p1"].max(), plant.trace["p2"].max()) * 1e-5)
     print(f"{law:4s} {reference[:10]:10s} max {summary['max_error'] * 1e3:.3f} mm  rms "
           f"{summary['rms_error'] * 1e3:.3f} mm  violations {summary['bound_violations']}  peak {peak_bar:.1f} bar")
     return summary, plant

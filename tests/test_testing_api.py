@@ -43,7 +43,7 @@ def test_user_ecu_settles_and_rides_a_load_step():
 def test_plant_without_controller_stays_closed(hil_plant):
     trace = hil_plant.run(0.3)
     trace.assert_never_running()
-    assert abs(trace.position).max() == 0.0
+    assert abs(trace.tracked).max() == 0.0 and trace.tracked_unit == "m"
 
 
 def test_controller_loss_reaches_fail_safe_within_budget():

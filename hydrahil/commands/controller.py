@@ -13,8 +13,9 @@ Decodes and E2E-checks the sensor messages, runs the law on every complete new s
 sensor frames (--trigger event) or on its own cycle (--trigger cycle), and sends the
 command message. Sends a zero command and reports StaleSensors when sensor frames stop
 or fail E2E for --stale-cycles sensor cycles; recovers by itself.
-References: step:POS[@TIME], sine:AMP[:FREQ_HZ[:OFFSET]], multistep:P1,P2,...[@PERIOD]
-(metres, seconds, hertz)."""
+References: step:POS[@TIME], sine:AMP[:FREQ_HZ[:OFFSET]], multistep:P1,P2,...[@PERIOD],
+smoothstep:P1,P2,...[@PERIOD[:RISE]] (metres or radians, seconds, hertz); a drive with
+two tracked axes (arm2) takes one per axis, REF1|REF2."""
 
 
 def add_subparser(subparsers) -> None:
@@ -32,7 +33,8 @@ def add_law_arguments(parser) -> None:
     parser.add_argument("--law", default=None, help="control law (default: the model's, robust-pi)")
     parser.add_argument("--gains", default=None, choices=("eq35", "eq39"),
                         help="printed gain set of robust-pi-printed (default: eq39)")
-    parser.add_argument("--reference", default="step:0.1", help="reference (default: %(default)s)")
+    parser.add_argument("--reference", default=None,
+                        help="reference, REF1|REF2 for one per axis (default: the model's, step:0.1)")
     parser.add_argument("--trigger", default="event", choices=TRIGGERS,
                         help="run the law on each new sensor set or on its own cycle (default: event)")
     parser.add_argument("--cycle-ms", type=common.positive_float, default=None, metavar="MS",

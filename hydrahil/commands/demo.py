@@ -129,7 +129,7 @@ def recorded_timing(args, drive, codec):
     from hydrahil.metrics.recording import read_recording, sensor_to_command_latency
     from hydrahil.runtime.lockstep import NodeTiming
 
-    recorded = analyze(args.latency_from, drive, codec, args.reference)
+    recorded = analyze(args.latency_from, drive, codec, args.reference or drive.default_reference)
     samples = sensor_to_command_latency(read_recording(args.latency_from, codec), drive.sensor_messages,
                                         drive.command_messages)
     if samples.size == 0:

@@ -102,6 +102,31 @@ def _number(field: str, whole: str) -> float:
     return value
 
 
+def reference_axes(reference) -> int:
+    """Number of axes of ``reference``: the length of the tuple it gives, else 1."""
+    value = reference(0.0)
+    return len(value) if isinstance(value, tuple) else 1
+
+
+def check_reference_axes(reference, tracked) -> None:
+    """Refuse a reference without exactly one value per tracked signal.
+
+    Raises
+    ------
+    ConfigError
+        Naming the tracked signals and the per-axis form ``REF1|REF2``.
+    """
+    count, tracked = reference_axes(reference), tuple(tracked)
+    if count == len(tracked):
+        return
+    text = getattr(reference, "text", repr(reference))
+    axes = "1 axis" if count == 1 else f"{count} axes"
+    form = "one reference" if len(tracked) == 1 else "one reference per axis as REF1|REF2, e.g. " + \
+        "|".join("step:0.1" for _ in tracked)
+    raise ConfigError(f"reference {text!r} has {axes} but the drive tracks {len(tracked)} "
+                      f"({', '.join(tracked)}): give {form}")
+
+
 def parse_reference(text: str) -> Reference:
     """Reference from its text form (see the module docstring).
 

@@ -5,7 +5,8 @@ import numpy as np
 
 from hydrahil.metrics import performance
 from hydrahil.metrics.latency import percentiles_us
-from hydrahil.metrics.tracking import tracking_errors
+from hydrahil.metrics.tracking import tracking_errors, within
+from hydrahil.trace import reference_name
 
 
 def timing_summary(stats, node) -> dict:
@@ -24,24 +25,25 @@ def rejection_summary(node) -> dict:
 
 
 def tracking_summary(controller_node, horizon_s: float | None = None) -> dict:
-    """ITSE, MSE, overshoot, settling time (first axis), max/RMS error and bound violations."""
-    if not controller_node.trace:
+    """ITSE, MSE, overshoot, settling time (first axis), max/RMS error and bound violations.
+
+    Read from the controller's labelled trace (received signals against the reference),
+    rows up to ``horizon_s`` [s] after the reference started.
+    """
+    trace = controller_node.trace
+    if not len(trace):
         return {"itse": float("nan"), "mse_mm2": float("nan"), "overshoot_pct": float("nan"),
-                "settling_time_s": float("nan"), "final_error": float("nan"), **tracking_errors(())}
-    trace = np.asarray(controller_node.trace)
-    axes = len(controller_node.trace_signals())  # first axis: columns 1 (r) and 1 + axes (x)
-    t, r, x = trace[:, 0], trace[:, 1], trace[:, 1 + axes]
-    if horizon_s is not None:
-        keep = t <= horizon_s + 1e-9
-        t, r, x = t[keep], r[keep], x[keep]
+                "settling_time_s": float("nan"), "final_error": float("nan"), **tracking_errors(trace)}
+    first = trace.tracked()[0]
+    keep = within(trace, horizon_s)
+    t, r, x = trace.time[keep], trace[reference_name(first)][keep], trace[first][keep]
     e = r - x
     return {"itse": performance.itse(t, e),
             "mse_mm2": float(np.mean((e * 1e3) ** 2)),
             "overshoot_pct": 100.0 * performance.overshoot(t, x, r[-1], x[0]),
             "settling_time_s": performance.settling_time(t, x, r[-1]),
             "final_error": float(e[-1]),
-            **tracking_errors(trace[keep] if horizon_s is not None else trace, axes,
-                              controller_node.drive.position_bounds)}
+            **tracking_errors(trace, controller_node.drive.position_bounds, horizon_s)}
 
 
 def plant_summary(node, stats) -> dict:

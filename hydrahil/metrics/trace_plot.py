@@ -1,9 +1,13 @@
-"""PNG of any drive's run: tracked axes against their references, and the held commands."""
+"""PNG of any drive's run: tracked axes against their references, and the held inputs.
+
+Every axis is labelled with the signal's name and unit, read from the labelled traces
+(:mod:`hydrahil.trace`).
+"""
 from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
+from hydrahil.trace import reference_name
 
 #: State layout the detailed valve plot (:func:`hydrahil.metrics.plots.plot_run`) is drawn for.
 VALVE_STATES = ("x", "v", "p1", "p2", "xv")
@@ -17,25 +21,32 @@ def plot_any_run(plant_node, controller_node, path: Path) -> Path:
     return plot_tracking(plant_node, controller_node, path)
 
 
+def reference_offset_s(plant_node, controller_node) -> float:
+    """Plant-trace time at which the controller's reference started [s]."""
+    return (controller_node.t_ref0 or plant_node.t0) - plant_node.t0
+
+
 def plot_tracking(plant_node, controller_node, path: Path) -> Path:
-    """Each tracked axis with its reference (controller's view) and the plant's held commands."""
+    """Each tracked axis (true at the plant, received at the controller, reference) and the held inputs."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    names = controller_node.trace_signals()
-    axes_count = len(names)
-    ctrl = np.asarray(controller_node.trace) if controller_node.trace else np.empty((0, 1 + 2 * axes_count))
-    trace = np.asarray(plant_node.trace)
-    offset = (controller_node.t_ref0 or plant_node.t0) - plant_node.t0
-    held = trace[:, 1 + len(plant_node.plant.state_names):]
-    fig, axes = plt.subplots(axes_count + 1, 1, sharex=True, figsize=(9, 3 + 2.5 * axes_count))
-    for i, name in enumerate(names):
-        if len(ctrl):
-            axes[i].plot(ctrl[:, 0] + offset, ctrl[:, 1 + i], "--", label="reference")
-            axes[i].plot(ctrl[:, 0] + offset, ctrl[:, 1 + axes_count + i], label=f"{name} (received)")
-        axes[i].set_ylabel(name)
-    axes[-1].plot(trace[:, 0], held, label=[f"held command {j + 1} [SI]" for j in range(held.shape[1])])
+    ctrl, plant = controller_node.trace, plant_node.trace
+    names = ctrl.tracked()
+    t_ctrl = ctrl.time + reference_offset_s(plant_node, controller_node)
+    fig, axes = plt.subplots(len(names) + 1, 1, sharex=True, figsize=(9, 3 + 2.5 * len(names)))
+    for ax, name in zip(axes, names):
+        if name in plant:
+            ax.plot(plant.time, plant[name], label=f"{name} (plant, true)")
+        ax.plot(t_ctrl, ctrl[name], ":", label=f"{name} (received)")
+        ax.plot(t_ctrl, ctrl[reference_name(name)], "--", label="reference")
+        ax.set_ylabel(ctrl.label(name))
+    inputs = plant.names("input")
+    for name in inputs:
+        axes[-1].plot(plant.time, plant[name], label=f"{plant.label(name)} held by the plant")
+    units = {plant.unit(name) for name in inputs}
+    axes[-1].set_ylabel(f"held input [{units.pop()}]" if len(units) == 1 else "held input")
     axes[-1].set_xlabel("time since plant start [s]")
     for ax in axes:
         ax.grid(True, alpha=0.3)

@@ -1,40 +1,67 @@
-"""Tracking errors and bound violations from a controller-layout trace ``(t, *r, *x, ...)``."""
+"""Tracking errors and bound violations of a controller trace, axis by axis and by name."""
 from __future__ import annotations
 
 import numpy as np
 
+from hydrahil.trace import reference_name
 
-def tracking_errors(trace, axes: int = 1, bounds=()) -> dict:
+
+def within(trace, horizon_s: float | None):
+    """Row selector of ``trace``: rows with ``t <= horizon_s`` [s], all when None."""
+    return slice(None) if horizon_s is None else trace.time <= horizon_s + 1e-9
+
+
+def axis_errors(trace, horizon_s: float | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Time and ``reference - measured`` of every tracked axis of a controller trace.
+
+    Parameters
+    ----------
+    trace : LabelledTrace
+        Controller layout (:mod:`hydrahil.trace`).
+    horizon_s : float, optional
+        Keep rows with ``t <= horizon_s`` only [s].
+
+    Returns
+    -------
+    t : ndarray
+        Time since the reference started [s].
+    errors : dict
+        Tracked signal name -> error [unit of the signal].
+    """
+    keep = within(trace, horizon_s)
+    return trace.time[keep], {name: (trace[reference_name(name)] - trace[name])[keep] for name in trace.tracked()}
+
+
+def tracking_errors(trace, bounds=(), horizon_s: float | None = None) -> dict:
     """Largest and RMS error over all axes, and samples outside the bounds.
 
     Parameters
     ----------
-    trace : array_like
-        Rows ``(t, r_1..r_axes, x_1..x_axes, ...)`` [s, SI units of each axis].
-    axes : int
-        Number of tracked axes.
+    trace : LabelledTrace
+        Controller layout (:mod:`hydrahil.trace`).
     bounds : sequence of (low, high)
-        Bounds per axis; empty for none.
+        Bounds per tracked axis [unit of the signal]; empty for none.
+    horizon_s : float, optional
+        Keep rows with ``t <= horizon_s`` only [s].
 
     Returns
     -------
     dict
-        ``max_error`` and ``rms_error`` [axis unit] (per axis as lists when
-        ``axes > 1``), ``bound_violations`` (samples of any axis outside its bounds).
+        ``max_error`` and ``rms_error`` [unit of the signal] (per axis as lists when
+        more than one axis is tracked), ``bound_violations`` (samples of any axis
+        outside its bounds).
     """
-    trace = np.asarray(trace, dtype=float)
-    if trace.size == 0:
+    names = trace.tracked()
+    if len(trace) == 0:
         return {"max_error": float("nan"), "rms_error": float("nan"), "bound_violations": 0}
-    r = trace[:, 1:1 + axes]
-    x = trace[:, 1 + axes:1 + 2 * axes]
-    e = np.abs(r - x)
-    max_error = e.max(axis=0)
-    rms_error = np.sqrt(np.mean(e * e, axis=0))
-    outside = np.zeros(len(trace), dtype=bool)
-    for axis, (low, high) in enumerate(bounds):
-        outside |= (x[:, axis] < low) | (x[:, axis] > high)
-    if axes == 1:
-        return {"max_error": float(max_error[0]), "rms_error": float(rms_error[0]),
-                "bound_violations": int(outside.sum())}
-    return {"max_error": [float(v) for v in max_error], "rms_error": [float(v) for v in rms_error],
-            "bound_violations": int(outside.sum())}
+    t, errors = axis_errors(trace, horizon_s)
+    keep = within(trace, horizon_s)
+    max_error = [float(np.max(np.abs(errors[n]))) for n in names]
+    rms_error = [float(np.sqrt(np.mean(errors[n] ** 2))) for n in names]
+    outside = np.zeros(len(t), dtype=bool)
+    for name, (low, high) in zip(names, bounds):
+        x = trace[name][keep]
+        outside |= (x < low) | (x > high)
+    if len(names) == 1:
+        return {"max_error": max_error[0], "rms_error": rms_error[0], "bound_violations": int(outside.sum())}
+    return {"max_error": max_error, "rms_error": rms_error, "bound_violations": int(outside.sum())}

@@ -12,8 +12,10 @@ from __future__ import annotations
 from enum import IntEnum
 
 from hydrahil.bus.codec import MatrixCodec, NonFiniteSignal
+from hydrahil.controllers.references import check_reference_axes
 from hydrahil.drives import Drive
 from hydrahil.nodes.base import Node
+from hydrahil.trace import controller_trace, values_of
 
 TRIGGERS = ("event", "cycle")
 
@@ -36,10 +38,25 @@ class ControllerNode(Node):
     law : ControlLaw
         Its ``cycle_s`` is the node's cycle.
     reference : callable
-        r(t) [SI], t from the first valid sensor set [s].
+        r(t) [SI], t from the first valid sensor set [s]: a float for a drive with one
+        tracked signal, a tuple of one value per tracked signal otherwise.
     trigger : {"event", "cycle"}
     stale_cycles : int
         Sensor cycles without a complete valid set before the zero command.
+    record : bool
+        Keep :attr:`trace`, one row every law step.
+
+    Attributes
+    ----------
+    trace : LabelledTrace
+        Time [s] since the reference started, the reference and the received value of
+        each tracked signal and the commands sent [DBC units] (layout in
+        :mod:`hydrahil.trace`).
+
+    Raises
+    ------
+    ConfigError
+        The reference has not one value per tracked signal.
     """
 
     def __init__(self, drive: Drive, codec: MatrixCodec, law, reference, trigger: str = "event",
@@ -68,8 +85,12 @@ class ControllerNode(Node):
         self.law_errors = 0
         self.zero_command = {name: 0.0 for c in self.command_codecs for name in c.signal_names}
         self.record = record
-        self._tracked = self.trace_signals()  # looked up once, used every law step
-        self.trace: list[tuple] = []
+        tracked = self.trace_signals()
+        check_reference_axes(reference, tracked)
+        self.trace = controller_trace({n: codec.signal(n).unit or "" for n in tracked},
+                                      {n: codec.signal(n).unit or "" for n in self.zero_command})
+        self._tracked_values = values_of(tracked)  # built once, used every law step
+        self._command_values = values_of(self.zero_command)
 
     def on_frame(self, msg, now):
         accepted = self.inbox.accept(msg.arbitration_id, msg.data)
@@ -116,7 +137,7 @@ class ControllerNode(Node):
             return
         if self.record:
             self.trace.append((t, *(r if isinstance(r, tuple) else (r,)),
-                               *(self.signals[n] for n in self._tracked), *commands.values()))
+                               *self._tracked_values(self.signals), *self._command_values(commands)))
 
     def trace_signals(self) -> tuple[str, ...]:
         """Decoded signals recorded with every law step, one per axis (measured positions)."""

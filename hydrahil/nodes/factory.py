@@ -30,11 +30,11 @@ def build_plant_node(model: str = "valve-cylinder", dbc=None, timeout_cycles: in
     return PlantNode(drive, codec, plant, timeout_cycles=timeout_cycles, record=record)
 
 
-def build_controller_node(model: str = "valve-cylinder", law: str | None = None, reference="step:0.1",
+def build_controller_node(model: str = "valve-cylinder", law: str | None = None, reference=None,
                           dbc=None, cycle_s: float | None = None, trigger: str = "event",
                           stale_cycles: int = 3, law_options: dict | None = None,
                           record: bool = True) -> ControllerNode:
-    """A controller node for ``model`` running ``law`` (the drive's default when None)."""
+    """A controller node for ``model`` running ``law`` and ``reference`` (the drive's defaults when None)."""
     from hydrahil.controllers import make_law
     from hydrahil.controllers.references import parse_reference
 
@@ -42,6 +42,8 @@ def build_controller_node(model: str = "valve-cylinder", law: str | None = None,
     codec = load_matrix(drive, dbc)
     if cycle_s is None:
         cycle_s = max(codec.by_name[n].cycle_s for n in drive.command_messages)
+    if reference is None:
+        reference = drive.default_reference
     ref = parse_reference(reference) if isinstance(reference, str) else reference
     control_law = make_law(law or drive.default_law, drive, cycle_s, **(law_options or {}))
     return ControllerNode(drive, codec, control_law, ref, trigger=trigger,

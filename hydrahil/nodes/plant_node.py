@@ -10,6 +10,7 @@ the status frame raises ``FaultCommandTimeout``; the next valid command recovers
 """
 from __future__ import annotations
 
+import math
 from array import array
 from enum import IntEnum
 
@@ -17,6 +18,7 @@ from hydrahil.bus.codec import MatrixCodec, NonFiniteSignal
 from hydrahil.drives import Drive
 from hydrahil.nodes.base import Node
 from hydrahil.plants.base import PlantDiverged
+from hydrahil.trace import LabelledTrace, plant_trace, values_of
 
 
 class PlantState(IntEnum):
@@ -39,7 +41,13 @@ class PlantNode(Node):
     timeout_cycles : int
         Command cycles without a valid command before the fail-safe reaction.
     record : bool
-        Keep a trace of every tick (time, state, held command) for reports.
+        Keep :attr:`trace`, one row every tick, for reports.
+
+    Attributes
+    ----------
+    trace : LabelledTrace
+        Time [s] since start, the plant's states [SI], the inputs it holds [SI] and its
+        true sensor signals [DBC units] (layout in :mod:`hydrahil.trace`).
     """
 
     def __init__(self, drive: Drive, codec: MatrixCodec, plant, timeout_cycles: int = 3,
@@ -66,7 +74,9 @@ class PlantNode(Node):
         self._overruns_reported = 0
         self._fail_safe_entries_reported = 0
         self.record = record
-        self.trace: list[tuple] = []
+        self.trace = self._empty_trace()
+        self._output_values = values_of(self.trace.names("output"))
+        self._outputs = self._no_outputs = (math.nan,) * len(self.trace.names("output"))
 
     def start(self, now, send, clock=None):
         super().start(now, send, clock)
@@ -98,8 +108,16 @@ class PlantNode(Node):
         if self.due(self.status_codec.name):
             self.emit(self.status_codec, self._status_values(), now)
         if self.record:
-            self.trace.append((now - self.t0, *self.plant.state, *self.held_commands()))
+            self.trace.append((now - self.t0, *self.plant.state, *self.held_commands(), *self._outputs))
+            self._outputs = self._no_outputs
         self.ticks += 1
+
+    def _empty_trace(self) -> LabelledTrace:
+        """The plant's trace layout, labelled from its declarations and the matrix's units."""
+        plant = self.plant
+        outputs = {n: self.codec.signal(n).unit or "" for n in plant.sensors()}
+        return plant_trace(dict(zip(plant.state_names, plant.state_units, strict=True)),
+                           dict(zip(plant.held_command_names, plant.held_command_units, strict=True)), outputs)
 
     def plant_command(self) -> float:
         """The spool (or motor) command the plant holds now [SI]."""
@@ -111,6 +129,8 @@ class PlantNode(Node):
 
     def _publish_sensors(self, now):
         signals = self.plant.sensors()
+        if self.record:
+            self._outputs = self._output_values(signals)
         for stage in self.stages:
             signals = stage.filter_sensors(signals, now)
         try:

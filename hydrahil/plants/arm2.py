@@ -188,6 +188,9 @@ class Arm2Plant(Plant):
 
     name = "arm2"
     state_names = STATE_NAMES
+    state_units = ("rad", "rad/s", "rad", "rad/s", "Pa", "m", "Pa", "m")
+    held_command_names = ("xv_cmd1", "xv_cmd2")
+    held_command_units = ("m", "m")
 
     def __init__(self, params: Arm2Params | None = None, x0=0.0):
         super().__init__()

@@ -19,6 +19,11 @@ class Plant:
 
     name = "base"
     state_names: tuple[str, ...] = ()
+    #: SI unit of each state.
+    state_units: tuple[str, ...] = ()
+    #: Name and SI unit of each input held between frames (the node's ``held_commands``).
+    held_command_names: tuple[str, ...] = ()
+    held_command_units: tuple[str, ...] = ()
 
     def __init__(self):
         self.t = 0.0

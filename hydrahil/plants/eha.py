@@ -168,6 +168,9 @@ class EHAPlant(VoltageDrivenPlant):
 
     name = "eha"
     state_names = STATE_NAMES
+    state_units = ("m", "m/s", "Pa", "m")
+    held_command_names = ("u",)
+    held_command_units = ("V",)
 
     def __init__(self, params: EHAParams | None = None, x0: float = 0.0):
         super().__init__(params or EHAParams())

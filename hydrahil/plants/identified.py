@@ -89,6 +89,9 @@ class IdentifiedPlant(VoltageDrivenPlant):
 
     name = "identified"
     state_names = STATE_NAMES
+    state_units = ("m", "m/s", "m/s^2")
+    held_command_names = ("u",)
+    held_command_units = ("V",)
 
     def __init__(self, params: IdentifiedParams | None = None, x0: float = 0.0):
         super().__init__(params or IdentifiedParams())

@@ -252,6 +252,9 @@ class PumpCylinderPlant(Plant):
 
     name = "pump-cylinder"
     state_names = STATE_NAMES
+    state_units = ("m", "m/s", "Pa", "Pa", "rad/s")
+    held_command_names = ("w_cmd",)
+    held_command_units = ("rad/s",)
     command_signal = "MotorSpeedCommand"
 
     def __init__(self, params: PumpCylinderParams | None = None, x0: float = 0.0):

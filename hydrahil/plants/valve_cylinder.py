@@ -214,6 +214,9 @@ class ValveCylinderPlant(Plant):
 
     name = "valve-cylinder"
     state_names = STATE_NAMES
+    state_units = ("m", "m/s", "Pa", "Pa", "m")
+    held_command_names = ("xv_cmd",)
+    held_command_units = ("m",)
 
     def __init__(self, params: ValveCylinderParams | None = None, x0: float = 0.0):
         super().__init__()

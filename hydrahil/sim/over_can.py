@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from hydrahil.bus.link import CanLink
+from hydrahil.metrics.tracking import axis_errors
 from hydrahil.nodes.factory import build_controller_node, build_plant_node
 from hydrahil.runtime.lockstep import run_lockstep
 
@@ -52,9 +53,6 @@ def run_over_can(model: str, law: str, reference, duration_s: float, params: dic
 
 
 def measured_errors(controller) -> tuple[np.ndarray, np.ndarray]:
-    """``(t, r - x)`` of the first axis from the controller's trace [s, m]."""
-    if not controller.trace:
-        return np.empty(0), np.empty(0)
-    trace = np.asarray(controller.trace, dtype=float)
-    axes = len(controller.trace_signals())
-    return trace[:, 0], trace[:, 1] - trace[:, 1 + axes]
+    """``(t, r - x)`` of the first tracked axis from the controller's trace [s, unit of the signal]."""
+    t, errors = axis_errors(controller.trace)
+    return t, errors[controller.trace.tracked()[0]]
