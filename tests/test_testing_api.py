@@ -1,6 +1,7 @@
 """hydrahil.testing used as a user would: a controller under test on the same bus."""
 import threading
 
+import numpy as np
 import pytest
 
 from hydrahil.bus.transport import open_bus
@@ -26,18 +27,54 @@ def _controller_in_thread(channel, duration, stop):
     return thread
 
 
+LOAD_STEP_N = 100.0
+
+
+def _oil_spring(params, x):
+    """Stiffness of the oil columns and load spring with the valve closed at position ``x`` [N/m]."""
+    v1, v2 = params.V0 + params.A * x, params.V0 + params.A * (params.L - x)
+    return params.beta * params.A ** 2 * (1.0 / v1 + 1.0 / v2) + params.k
+
+
 def test_user_ecu_settles_and_rides_a_load_step():
     with PlantUnderTest(channel="hil-ecu-1") as hil:
         stop = threading.Event()
         ecu = _controller_in_thread("hil-ecu-1", 2.0, stop)
-        hil.at(1.0, F0=100.0)
+        hil.at(1.0, F0=LOAD_STEP_N)
         trace = hil.run(2.0)
         ecu.join()
+        params = hil.node.plant.params
     trace.assert_settles(0.1, within_s=1.0, band=0.05)
     assert trace.first_time_in(PlantState.RUNNING) is not None
     assert trace.latency_us()["n"] > 100
     with pytest.raises(AssertionError, match="budget"):
         trace.assert_latency_p99(budget_us=0.001)  # the helper really compares
+    # The step compresses the oil columns before the valve answers: the piston gives way by
+    # between the static deflection F/k and twice it (an undamped spring's step response),
+    # then the integral action brings it back; at rest the chambers carry the load, F/A.
+    t, x = trace.t, trace.tracked
+    before, after = (t > 0.6) & (t < 1.0), (t > 1.0) & (t < 1.2)
+    static_m = LOAD_STEP_N / _oil_spring(params, 0.1)
+    dip = float(np.median(x[before]) - x[after].min())
+    print(f"load step: dip {dip * 1e6:.1f} um, static deflection {static_m * 1e6:.1f} um")
+    assert static_m <= dip <= 2.0 * static_m
+    load = params.A * (trace.signal("p1") - trace.signal("p2"))  # [N]
+    rise = np.median(load[t > 1.8]) - np.median(load[before])
+    print(f"load carried by the chambers rose by {rise:.1f} N")
+    assert rise == pytest.approx(LOAD_STEP_N, rel=0.03)
+
+
+def test_overshoot_check_judges_the_tracked_signal():
+    with PlantUnderTest(channel="hil-ecu-3") as hil:
+        ecu = _controller_in_thread("hil-ecu-3", 1.0, threading.Event())
+        trace = hil.run(1.0)
+        ecu.join()
+    assert trace.tracked_unit == "m"
+    trace.assert_overshoot_below(0.1, 0.01)
+    # settled at 0.1 m, the piston is 11 % of the step past a 0.09 m target
+    assert trace.overshoot(0.09) == pytest.approx(0.01 / 0.09, abs=0.005)
+    with pytest.raises(AssertionError, match="overshoot 11"):
+        trace.assert_overshoot_below(0.09, 0.05)
 
 
 def test_plant_without_controller_stays_closed(hil_plant):

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from hydrahil.metrics.trace_plot import reference_offset_s
+from hydrahil.metrics.trace_plot import finish_figure, reference_offset_s, save_figure
 from hydrahil.trace import reference_name
 
 MM_PER_M = 1e3
@@ -11,6 +11,11 @@ BAR_PER_PA = 1e-5
 
 
 def plot_run(plant_node, controller_node, path: Path) -> Path:
+    """PNG of :func:`run_figure`."""
+    return save_figure(run_figure(plant_node, controller_node), path)
+
+
+def run_figure(plant_node, controller_node):
     """Position and reference, chamber pressures, spool command and position over time."""
     import matplotlib
     matplotlib.use("Agg")
@@ -33,13 +38,5 @@ def plot_run(plant_node, controller_node, path: Path) -> Path:
     axes[2].plot(t, plant["xv"] * rated_pct, ":", label="xv, spool position")
     axes[2].set_ylabel("spool [% of rated opening]")
     axes[2].set_xlabel("time since plant start [s]")
-    for ax in axes:
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
-    fig.suptitle(f"{plant_node.drive.name} / {controller_node.law.name} over CAN")
-    fig.tight_layout()
-    try:
-        fig.savefig(path, dpi=100)
-    finally:
-        plt.close(fig)
-    return path
+    finish_figure(fig, f"{plant_node.drive.name} / {controller_node.law.name} over CAN")
+    return fig

@@ -27,6 +27,11 @@ def reference_offset_s(plant_node, controller_node) -> float:
 
 
 def plot_tracking(plant_node, controller_node, path: Path) -> Path:
+    """PNG of :func:`tracking_figure`."""
+    return save_figure(tracking_figure(plant_node, controller_node), path)
+
+
+def tracking_figure(plant_node, controller_node):
     """Each tracked axis (true at the plant, received at the controller, reference) and the held inputs."""
     import matplotlib
     matplotlib.use("Agg")
@@ -48,11 +53,23 @@ def plot_tracking(plant_node, controller_node, path: Path) -> Path:
     units = {plant.unit(name) for name in inputs}
     axes[-1].set_ylabel(f"held input [{units.pop()}]" if len(units) == 1 else "held input")
     axes[-1].set_xlabel("time since plant start [s]")
-    for ax in axes:
+    finish_figure(fig, f"{plant_node.drive.name} / {controller_node.law.name} over CAN")
+    return fig
+
+
+def finish_figure(fig, title: str) -> None:
+    """Grid and legend on every axis, the title, a tight layout."""
+    for ax in fig.axes:
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize=8)
-    fig.suptitle(f"{plant_node.drive.name} / {controller_node.law.name} over CAN")
+    fig.suptitle(title)
     fig.tight_layout()
+
+
+def save_figure(fig, path: Path) -> Path:
+    """Write ``fig`` as a PNG to ``path`` and release it."""
+    import matplotlib.pyplot as plt
+
     try:
         fig.savefig(path, dpi=100)
     finally:

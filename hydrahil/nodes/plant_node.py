@@ -115,6 +115,9 @@ class PlantNode(Node):
     def _empty_trace(self) -> LabelledTrace:
         """The plant's trace layout, labelled from its declarations and the matrix's units."""
         plant = self.plant
+        if len(plant.held_command_names) != len(self.held_commands()):
+            raise ValueError(f"{plant.name}: held_command_names do not label its {len(self.held_commands())} "
+                             "held commands")
         outputs = {n: self.codec.signal(n).unit or "" for n in plant.sensors()}
         return plant_trace(dict(zip(plant.state_names, plant.state_units, strict=True)),
                            dict(zip(plant.held_command_names, plant.held_command_units, strict=True)), outputs)

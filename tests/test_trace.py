@@ -1,0 +1,91 @@
+"""Labelled traces: what the nodes record is read by name, with units, never by position."""
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+
+from hydrahil.bus.link import CanLink
+from hydrahil.cli import main
+from hydrahil.drives import DRIVES
+from hydrahil.errors import ConfigError
+from hydrahil.metrics.plots import run_figure
+from hydrahil.metrics.trace_plot import tracking_figure
+from hydrahil.nodes.factory import build_controller_node, build_plant_node
+from hydrahil.runtime.lockstep import run_lockstep
+from hydrahil.trace import Column, LabelledTrace
+
+ARM_SETPOINTS = "smoothstep:0,0.3@0.3:0.2|smoothstep:0,-0.3@0.3:0.2"  # [rad], at the new level from 0.5 s
+
+
+def test_columns_are_read_by_name_and_follow_new_rows():
+    trace = LabelledTrace([Column("t", "s", "time"), Column("x", "m", "state"), Column("u", "V", "input")])
+    trace.append((0.0, 1.0, 5.0))
+    assert list(trace["x"]) == [1.0]
+    trace.append((0.001, 2.0, 6.0))
+    assert list(trace["x"]) == [1.0, 2.0] and list(trace.time) == [0.0, 0.001] and len(trace) == 2
+    assert trace.unit("u") == "V" and trace.label("x") == "x [m]" and trace.names("input") == ("u",)
+    assert trace.to_numpy().shape == (2, 3)
+    with pytest.raises(KeyError, match="columns: t, x, u"):
+        trace["PistonPosition"]
+    with pytest.raises(ValueError, match="first column"):
+        LabelledTrace([Column("x", "m", "state")])
+
+
+@pytest.mark.parametrize("model", sorted(DRIVES))
+def test_every_drive_labels_its_traces(model):
+    drive = DRIVES[model]
+    plant, controller = build_plant_node(model), build_controller_node(model)
+    tracked = drive.tracked_signals()
+    p, c = plant.trace, controller.trace
+    assert p.names("state") == plant.plant.state_names
+    assert all(p.unit(n) for n in p.names("state") + p.names("input"))
+    assert set(tracked) <= set(p.names("output"))
+    assert c.tracked() == tracked and c.names("measured") == tracked
+    for name in tracked:
+        assert c.unit(name) == c.unit(f"reference:{name}") == controller.codec.signal(name).unit
+        assert p.unit(name) == c.unit(name)
+    assert c.names("command") == tuple(s for m in drive.command_messages
+                                        for s in controller.codec.by_name[m].signal_names)
+
+
+def test_arm_trace_and_plot_keep_each_joint_in_its_column():
+    plant = build_plant_node("arm2")
+    controller = build_controller_node("arm2", reference=ARM_SETPOINTS)
+    run_lockstep({"plant": plant, "controller": controller}, CanLink(1_000_000, seed=0), 0.58)
+    c = controller.trace
+    assert c["Joint1Angle"][-1] == pytest.approx(0.3, abs=0.02)
+    assert c["Joint2Angle"][-1] == pytest.approx(-0.3, abs=0.02)
+    assert np.abs(c["ValveCommand2"]).max() > 1.0  # [%], a column of its own
+    fig = tracking_figure(plant, controller)
+    try:
+        labels = [ax.get_ylabel() for ax in fig.axes]
+        assert labels == ["Joint1Angle [rad]", "Joint2Angle [rad]", "held input [m]"]
+        joint2 = np.concatenate([line.get_ydata() for line in fig.axes[1].get_lines()])
+        assert np.abs(joint2).max() < 0.35  # angles in rad, no valve command in %
+    finally:
+        plt.close(fig)
+
+
+def test_valve_plot_draws_named_columns():
+    plant, controller = build_plant_node(), build_controller_node()
+    run_lockstep({"plant": plant, "controller": controller}, CanLink(1_000_000, seed=0), 0.3)
+    fig = run_figure(plant, controller)
+    try:
+        position = fig.axes[0].get_lines()[0].get_ydata()
+        assert np.allclose(position, plant.trace["x"] * 1e3)
+        assert fig.axes[0].get_ylabel() == "piston position [mm]"
+        assert fig.axes[1].get_ylabel() == "chamber pressure [bar]"
+    finally:
+        plt.close(fig)
+
+
+@pytest.mark.parametrize(("model", "reference", "tracks"), [
+    ("arm2", "step:0.1", "tracks 2 (Joint1Angle, Joint2Angle)"),
+    ("valve-cylinder", "step:0.1|step:0.2", "tracks 1 (PistonPosition)"),
+])
+def test_reference_without_one_value_per_axis_is_one_error_line(model, reference, tracks, capsys):
+    code = main(["demo", "--model", model, "--clock", "virtual", "--duration", "0.1", "--plot", "none",
+                 "--reference", reference])
+    err = capsys.readouterr().err
+    assert code != 0 and err.count("\n") == 1 and err.startswith("error: ") and tracks in err
+    with pytest.raises(ConfigError, match="REF1|REF2" if model == "arm2" else "one reference"):
+        build_controller_node(model, reference=reference)
