@@ -58,7 +58,8 @@ def test_demo_errors_equal_the_errors_of_the_true_states(model, monkeypatch, cap
     as_list = (lambda v: list(v)) if len(errors) > 1 else (lambda v: [v])
     reported_max, reported_rms = as_list(summary["max_error"]), as_list(summary["rms_error"])
     assert len(reported_max) == len(errors) == len(reported_rms)
-    for (name, (e, resolution)), max_error, rms_error in zip(errors.items(), reported_max, reported_rms):
+    for (name, (e, resolution)), max_error, rms_error in zip(errors.items(), reported_max, reported_rms,
+                                                              strict=True):
         tolerance = resolution / 2 + 1e-12
         print(f"{model} {name}: max {max_error:.6g} (true {np.abs(e).max():.6g}), "
               f"rms {rms_error:.6g} (true {np.sqrt(np.mean(e ** 2)):.6g}) [{controller.trace.unit(name)}]")

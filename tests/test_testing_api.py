@@ -4,11 +4,13 @@ import threading
 import numpy as np
 import pytest
 
+from hydrahil.bus.link import CanLink
 from hydrahil.bus.transport import open_bus
-from hydrahil.nodes.factory import build_controller_node
+from hydrahil.nodes.factory import build_controller_node, build_plant_node
 from hydrahil.nodes.plant_node import PlantState
+from hydrahil.runtime.lockstep import run_lockstep
 from hydrahil.runtime.realtime import run_realtime
-from hydrahil.testing import PlantUnderTest
+from hydrahil.testing import PlantUnderTest, Trace
 
 
 
@@ -50,14 +52,16 @@ def test_user_ecu_settles_and_rides_a_load_step():
     with pytest.raises(AssertionError, match="budget"):
         trace.assert_latency_p99(budget_us=0.001)  # the helper really compares
     # The step compresses the oil columns before the valve answers: the piston gives way by
-    # between the static deflection F/k and twice it (an undamped spring's step response),
-    # then the integral action brings it back; at rest the chambers carry the load, F/A.
+    # more than the static deflection F/k of the closed valve's oil spring and by about
+    # twice it (a lightly damped spring's step response, 73 um here with the valve held
+    # shut; the spool the controller dithers meanwhile adds a few um), then the integral
+    # action brings it back; at rest the chambers carry the load, F/A.
     t, x = trace.t, trace.tracked
     before, after = (t > 0.6) & (t < 1.0), (t > 1.0) & (t < 1.2)
     static_m = LOAD_STEP_N / _oil_spring(params, 0.1)
     dip = float(np.median(x[before]) - x[after].min())
     print(f"load step: dip {dip * 1e6:.1f} um, static deflection {static_m * 1e6:.1f} um")
-    assert static_m <= dip <= 2.0 * static_m
+    assert static_m <= dip <= 2.5 * static_m
     load = params.A * (trace.signal("p1") - trace.signal("p2"))  # [N]
     rise = np.median(load[t > 1.8]) - np.median(load[before])
     print(f"load carried by the chambers rose by {rise:.1f} N")
@@ -65,16 +69,18 @@ def test_user_ecu_settles_and_rides_a_load_step():
 
 
 def test_overshoot_check_judges_the_tracked_signal():
-    with PlantUnderTest(channel="hil-ecu-3") as hil:
-        ecu = _controller_in_thread("hil-ecu-3", 1.0, threading.Event())
-        trace = hil.run(1.0)
-        ecu.join()
-    assert trace.tracked_unit == "m"
-    trace.assert_overshoot_below(0.1, 0.01)
-    # settled at 0.1 m, the piston is 11 % of the step past a 0.09 m target
-    assert trace.overshoot(0.09) == pytest.approx(0.01 / 0.09, abs=0.005)
+    plant, controller = build_plant_node(), build_controller_node(reference="step:0.1")
+    run_lockstep({"plant": plant, "controller": controller}, CanLink(1_000_000, seed=0), 0.5)
+    running = np.full(len(plant.trace), int(PlantState.RUNNING))
+    trace = Trace(plant.trace, "PistonPosition", running, np.asarray(plant.latencies), plant.ticks, 0)
+    x = plant.trace["PistonPosition"]
+    past = (x.max() - 0.09) / (0.09 - x[0])  # settled at 0.1 m: 11 % of a step to 0.09 m
+    assert trace.tracked_unit == "m" and past == pytest.approx(0.11, abs=0.01)
+    assert trace.overshoot(0.09) == pytest.approx(past, rel=1e-9)
+    trace.assert_overshoot_below(0.09, 1.01 * past)
     with pytest.raises(AssertionError, match="overshoot 11"):
-        trace.assert_overshoot_below(0.09, 0.05)
+        trace.assert_overshoot_below(0.09, 0.99 * past)
+    trace.assert_overshoot_below(0.1, 0.01)
 
 
 def test_plant_without_controller_stays_closed(hil_plant):

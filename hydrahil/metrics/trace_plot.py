@@ -41,7 +41,7 @@ def tracking_figure(plant_node, controller_node):
     names = ctrl.tracked()
     t_ctrl = ctrl.time + reference_offset_s(plant_node, controller_node)
     fig, axes = plt.subplots(len(names) + 1, 1, sharex=True, figsize=(9, 3 + 2.5 * len(names)))
-    for ax, name in zip(axes, names):
+    for ax, name in zip(axes[:-1], names, strict=True):
         if name in plant:
             ax.plot(plant.time, plant[name], label=f"{name} (plant, true)")
         ax.plot(t_ctrl, ctrl[name], ":", label=f"{name} (received)")

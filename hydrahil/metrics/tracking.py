@@ -59,7 +59,7 @@ def tracking_errors(trace, bounds=(), horizon_s: float | None = None) -> dict:
     max_error = [float(np.max(np.abs(errors[n]))) for n in names]
     rms_error = [float(np.sqrt(np.mean(errors[n] ** 2))) for n in names]
     outside = np.zeros(len(t), dtype=bool)
-    for name, (low, high) in zip(names, bounds):
+    for name, (low, high) in zip(names, bounds, strict=False):  # no bounds: none checked
         x = trace[name][keep]
         outside |= (x < low) | (x > high)
     if len(names) == 1:
