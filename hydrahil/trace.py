@@ -109,13 +109,14 @@ class LabelledTrace:
         return tuple(n[len(REFERENCE_PREFIX):] for n in self.names("reference"))
 
     def to_numpy(self) -> np.ndarray:
-        """All rows as a ``(len, columns)`` float array (cached until the next append)."""
+        """All rows as a read-only ``(len, columns)`` float array (cached until the next append)."""
         if len(self._array) != len(self._rows):
             self._array = np.array(self._rows, dtype=float).reshape(len(self._rows), len(self.columns))
+            self._array.flags.writeable = False  # columns are views of it
         return self._array
 
     def __getitem__(self, name: str) -> np.ndarray:
-        """Column ``name`` as a float array (a view of :meth:`to_numpy`)."""
+        """Column ``name`` as a read-only float array (a view of :meth:`to_numpy`)."""
         index = self._index.get(name)
         if index is None:
             self.column(name)  # raises naming the columns
