@@ -178,9 +178,9 @@ def headline(results: dict) -> dict:
         jit = results["jitter"].get(label, {}).get("1000")
         if lat is None or jit is None:
             return None
-        return {"latency_p50_us": lat["latency_us"]["p50"], "latency_p99_us": lat["latency_us"]["p99"],
+        return {"plant_round_trip_p50_us": lat["plant_round_trip_us"]["p50"], "plant_round_trip_p99_us": lat["plant_round_trip_us"]["p99"],
                 "echo_p50_us": lat["echo_us"]["p50"], "echo_p99_us": lat["echo_us"]["p99"],
-                "latency_to_echo_p50": lat["latency_to_echo_p50"], "latency_to_echo_p99": lat["latency_to_echo_p99"],
+                "plant_round_trip_to_echo_p50": lat["plant_round_trip_to_echo_p50"], "plant_round_trip_to_echo_p99": lat["plant_round_trip_to_echo_p99"],
                 "jitter_p99_us": jit["late_p99_us"], "misses": jit["misses"], "cycles": jit["cycles"],
                 "deadlines": jit["deadlines"]}
 

@@ -13,16 +13,15 @@ import time
 from hydrahil.bus.transport import open_bus
 from hydrahil.metrics.latency import percentiles_us
 from hydrahil.runtime.host import prepare_realtime, release_realtime
-from hydrahil.runtime.realtime import run_realtime
+from hydrahil.runtime.realtime import SPIN_S, run_realtime
 
 from bench.nodes import plant_at
 
 RATES_HZ = (1000, 2000, 5000)
-SPIN_S = 200e-6  # the plant CLI's default spin [s]
 
 
 def spin_for(period_s: float) -> float:
-    """Spin before each deadline [s]: the CLI's 200 us, at most a quarter period."""
+    """Spin before each deadline [s]: the CLI's :data:`~hydrahil.runtime.realtime.SPIN_S`, at most a quarter period."""
     return min(SPIN_S, period_s / 4)
 
 

@@ -33,9 +33,9 @@ NODE_KEYS = ("cycles", "overruns", "skipped", "tick_late_p50_us", "tick_late_p99
 
 def _figures(latency_us: dict, echo_s: list[float]) -> dict:
     echo_us = percentiles_us(echo_s)
-    ratio = {f"latency_to_echo_{p}": (latency_us[p] / echo_us[p] if echo_us["n"] and latency_us["n"] else float("nan"))
+    ratio = {f"plant_round_trip_to_echo_{p}": (latency_us[p] / echo_us[p] if echo_us["n"] and latency_us["n"] else float("nan"))
              for p in ("p50", "p99")}
-    return {"latency_us": latency_us, "echo_us": echo_us, **ratio}
+    return {"plant_round_trip_us": latency_us, "echo_us": echo_us, **ratio}
 
 
 def _node_figures(summary: dict) -> dict:
@@ -65,9 +65,9 @@ def run_virtual(templates, duration: float, echo_count: int, fifo_priority: int 
         release_realtime(tuning)
     p = plant_summary(plant, plant_stats)
     c = controller_summary(controller, controller_stats)
-    return {**_figures(p["latency_us"], echo), "plant": _node_figures(p), "controller": _node_figures(c),
+    return {**_figures(p["plant_round_trip_us"], echo), "plant": _node_figures(p), "controller": _node_figures(c),
             "host": {k: v for k, v in tuning.items() if k != "previous"},
-            "samples": {"latency_s": list(plant.latencies), "echo_s": echo}}
+            "samples": {"plant_round_trip_s": list(plant.latencies), "echo_s": echo}}
 
 
 def _fifo_prefix(fifo_priority: int | None) -> list[str]:
@@ -113,5 +113,5 @@ def run_udp(netns: str, channel: str, duration: float, echo_count: int, fifo_pri
     for side in host.values():
         if side:
             side.pop("previous", None)
-    return {**_figures(p["latency_us"], echo), "plant": _node_figures(p), "controller": _node_figures(c),
-            "host": host, "samples": {"latency_s": None, "echo_s": echo}}
+    return {**_figures(p["plant_round_trip_us"], echo), "plant": _node_figures(p), "controller": _node_figures(c),
+            "host": host, "samples": {"plant_round_trip_s": None, "echo_s": echo}}

@@ -23,18 +23,18 @@ def plot_latency(variants: dict, path: Path) -> Path:
     fig, axes = plt.subplots(len(variants), 1, figsize=(9, 3.2 * len(variants)), squeeze=False)
     for ax, (label, result) in zip(axes[:, 0], variants.items()):
         echo = np.asarray(result["samples"]["echo_s"]) * 1e6
-        latency = result["samples"]["latency_s"]
+        latency = result["samples"]["plant_round_trip_s"]
         latency = np.asarray(latency) * 1e6 if latency else np.empty(0)
-        marks = [result[k][p] for k in ("latency_us", "echo_us") for p in ("p50", "p99", "max")]
+        marks = [result[k][p] for k in ("plant_round_trip_us", "echo_us") for p in ("p50", "p99", "max")]
         values = np.concatenate([echo, latency, [m for m in marks if m is not None and np.isfinite(m)]])
         values = values[values > 0]
         low, high = (values.min(), values.max()) if len(values) else (1.0, 1e4)
         bins = np.geomspace(low * 0.9, high * 1.1, 120)
         ax.hist(echo, bins=bins, alpha=0.6, label=f"raw python-can echo (n={len(echo)})")
         if len(latency):
-            ax.hist(latency, bins=bins, alpha=0.6, label=f"sensor-to-command latency (n={len(latency)})")
+            ax.hist(latency, bins=bins, alpha=0.6, label=f"plant round trip (n={len(latency)})")
         for key, style in (("p50", "--"), ("p99", ":")):
-            ax.axvline(result["latency_us"][key], color="C1", linestyle=style, label=f"latency {key}")
+            ax.axvline(result["plant_round_trip_us"][key], color="C1", linestyle=style, label=f"plant round trip {key}")
             ax.axvline(result["echo_us"][key], color="C0", linestyle=style, label=f"echo {key}")
         ax.set_xscale("log")
         ax.set_title(label, fontsize=10)

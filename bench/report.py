@@ -50,10 +50,10 @@ def _latency_rows(latency: dict) -> list[tuple[str, dict]]:
     def cells(key):
         return {v: key(r) for v, r in latency.items()}
     return [
-        ("latency p50 / p99 [us]", cells(lambda r: _pair(r["latency_us"]["p50"], r["latency_us"]["p99"]))),
+        ("plant round trip p50 / p99 [us]", cells(lambda r: _pair(r["plant_round_trip_us"]["p50"], r["plant_round_trip_us"]["p99"]))),
         ("echo floor p50 / p99 [us]", cells(lambda r: _pair(r["echo_us"]["p50"], r["echo_us"]["p99"]))),
-        ("latency / echo at p50 / p99", cells(lambda r: _pair(r["latency_to_echo_p50"], r["latency_to_echo_p99"], 2))),
-        ("plant misses in latency run", cells(lambda r: f"{r['plant']['misses']} of {r['plant']['deadlines']}")),
+        ("plant round trip / echo at p50 / p99", cells(lambda r: _pair(r["plant_round_trip_to_echo_p50"], r["plant_round_trip_to_echo_p99"], 2))),
+        ("plant misses in round-trip run", cells(lambda r: f"{r['plant']['misses']} of {r['plant']['deadlines']}")),
     ]
 
 

@@ -94,7 +94,7 @@ def soak_virtual(templates, duration: float, interval: float, progress=None) -> 
             "plant_misses": p["overruns"] + p["skipped"], "plant_cycles": p["cycles"],
             "plant_deadlines": p["cycles"] + p["skipped"],
             "controller_misses": c["overruns"] + c["skipped"], "controller_cycles": c["cycles"],
-            "latency_us": p["latency_us"], "lost_at_plant": p["lost"], "lost_at_controller": c["lost"]}
+            "plant_round_trip_us": p["plant_round_trip_us"], "lost_at_plant": p["lost"], "lost_at_controller": c["lost"]}
 
 
 def soak_udp(netns: str, channel: str, duration: float, interval: float, progress=None) -> dict:
@@ -129,16 +129,13 @@ def soak_udp(netns: str, channel: str, duration: float, interval: float, progres
             "plant_misses": summary["overruns"] + summary["skipped"], "plant_cycles": summary["cycles"],
             "plant_deadlines": summary["cycles"] + summary["skipped"],
             "controller_misses": c["overruns"] + c["skipped"], "controller_cycles": c["cycles"],
-            "latency_us": summary["latency_us"], "lost_at_plant": summary["lost"], "lost_at_controller": c["lost"]}
+            "plant_round_trip_us": summary["plant_round_trip_us"], "lost_at_plant": summary["lost"], "lost_at_controller": c["lost"]}
 
 
 def main() -> int:
     """The plant side of :func:`soak_udp`: ``hydrahil plant`` defaults plus a sampler thread."""
-    from hydrahil.bus.transport import open_bus
     from hydrahil.commands.common import stop_on_signals
-    from hydrahil.nodes.factory import build_plant_node
-    from hydrahil.runtime.host import prepare_realtime
-    from hydrahil.runtime.realtime import run_realtime
+    from hydrahil.run_spec import BusSpec, HostSpec, RunSpec
 
     parser = argparse.ArgumentParser(description="plant node of the soak, sampled")
     parser.add_argument("-i", "--interface", default="udp_multicast")
@@ -146,18 +143,20 @@ def main() -> int:
     parser.add_argument("--duration", type=float, required=True)
     parser.add_argument("--interval", type=float, default=10.0)
     args = parser.parse_args()
-    node = build_plant_node(timeout_cycles=200, record=False)  # as the plant CLI
-    bus = open_bus(args.interface, args.channel)
+    spec = RunSpec(timeout_cycles=200, record=False, duration_s=args.duration,  # as the plant CLI
+                   bus=BusSpec(args.interface, args.channel), host=HostSpec())
+    node = spec.plant_node()
+    bus = spec.bus.open()
 
     def emit(sample):
         print(json.dumps(sample), flush=True)
 
     try:
         with stop_on_signals() as stop:
-            host = prepare_realtime()
+            host = spec.host.prepare()
             sampler_stop = threading.Event()
             sampler = _sampler({"plant": node}, args.interval, sampler_stop, emit)
-            stats = run_realtime(node, bus, args.duration, stop)
+            stats = spec.run_realtime(node, bus, stop)
             sampler_stop.set()
             sampler.join()
     finally:

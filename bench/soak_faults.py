@@ -110,18 +110,16 @@ def heap_growth_outside_records(before, after) -> dict:
 
 def soak(minutes: float, seed: int, sample_s: float, trace_memory: bool = False) -> dict:
     """Run the soak; a summary dict (``exception`` holds a traceback if the run broke)."""
-    from hydrahil.bus.link import CanLink
-    from hydrahil.faults import FaultSession
-    from hydrahil.nodes.factory import build_controller_node, build_plant_node
+    from hydrahil.run_spec import LinkSpec, RunSpec
 
     duration = minutes * 60.0
-    faults = random_faults(minutes, seed)
-    plant = build_plant_node(record=False)
-    controller = build_controller_node(reference="sine:0.02:0.5:0.1", record=False)
-    session = FaultSession(plant, controller, faults, bitrate=1_000_000)
-    link = CanLink(1_000_000, seed=seed, tx_queue_depth=10)
+    spec = RunSpec(reference="sine:0.02:0.5:0.1", record=False, clock="virtual", duration_s=duration,
+                   faults=tuple(random_faults(minutes, seed)), link=LinkSpec(1_000_000, seed=seed))
+    plant, controller = spec.nodes()
+    session = spec.fault_session(plant, controller, bitrate=spec.link.bitrate)
+    link = spec.link.build()
     nodes = session.nodes()
-    samples, latency_p99_us, snapshots = [], [], []
+    samples, round_trip_p99_us, snapshots = [], [], []
     next_sample = [0.0]
 
     def records_mb() -> float:
@@ -135,7 +133,7 @@ def soak(minutes: float, seed: int, sample_s: float, trace_memory: bool = False)
         next_sample[0] += sample_s
         if plant.latencies:
             ordered = sorted(plant.latencies)
-            latency_p99_us.append(ordered[int(0.99 * (len(ordered) - 1))] * 1e6)
+            round_trip_p99_us.append(ordered[int(0.99 * (len(ordered) - 1))] * 1e6)
             del plant.latencies[:]  # list or array
         if trace_memory and not snapshots and t >= 0.1 * duration:
             snapshots.append(tracemalloc.take_snapshot())  # after warm-up
@@ -164,11 +162,11 @@ def soak(minutes: float, seed: int, sample_s: float, trace_memory: bool = False)
                     "faults_opened": session.monitor.faults_opened,
                     "reactions_failed": len(session.monitor.failures())})
     return {"minutes": minutes, "seed": seed, "wall_s": wall, "realtime_factor": duration / wall,
-            "faults_scheduled": len(faults), "exception": exception,
+            "faults_scheduled": len(spec.faults), "exception": exception,
             "memory": {**memory_figures(samples), "heap_growth": heap},
             "kinds": per_kind(session.monitor), "invariant_violations": dict(session.monitor.violations),
             "frames": session.frame_accounting(link), "plant_state": plant.state.name,
-            "latency_p99_us_max": max(latency_p99_us, default=float("nan")), "samples": samples}
+            "plant_round_trip_p99_us_max": max(round_trip_p99_us, default=float("nan")), "samples": samples}
 
 
 def memory_figures(samples: list[dict]) -> dict:

@@ -1,19 +1,28 @@
-"""``hydrahil`` command line: one module per subcommand in :mod:`hydrahil.commands`."""
+"""``hydrahil`` command line: one module per subcommand in :mod:`hydrahil.commands`.
+
+Exit codes: 0 success; 2 a value on the command line (or in a file it names) is out of
+range, unknown or does not fit the rest (argparse's own usage errors, and every
+:class:`~hydrahil.errors.ConfigError`), refused before any run; 1 anything else that
+stopped the command (a DBC that does not load, a bus that does not open, ...); 130
+interrupted. Errors are one ``error:`` line on stderr (a traceback with ``--debug``).
+"""
 from __future__ import annotations
 
 import argparse
 import sys
 
-from hydrahil.errors import HydrahilError
+from hydrahil.errors import ConfigError, HydrahilError
 
 SUBCOMMANDS = ("demo", "plant", "controller", "study", "analyze", "busload", "tune")
+#: Exit code of a bad value on the command line (argparse's own).
+USAGE_ERROR = 2
 
 
 class OneLineErrorParser(argparse.ArgumentParser):
     """argparse with usage errors as one ``error:`` line pointing at ``--help``."""
 
     def error(self, message):
-        self.exit(2, f"error: {message} (see '{self.prog} --help')\n")
+        self.exit(USAGE_ERROR, f"error: {message} (see '{self.prog} --help')\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -42,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.debug:
             raise
         print(f"error: {exc}", file=sys.stderr)
-        return 1
+        return USAGE_ERROR if isinstance(exc, ConfigError) else 1
     except KeyboardInterrupt:
         return 130
 

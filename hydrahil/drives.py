@@ -69,12 +69,17 @@ class Drive:
         """A fresh plant of this drive; ``params`` overrides, ``options`` go to its constructor."""
         return _load(self.plant)(self.make_params(params), **options)
 
-    def make_law(self, name: str, cycle_s: float, params: dict | None = None, **options):
-        """The law ``name`` for this drive, run every ``cycle_s`` [s]; unknown names refused."""
+    def law_class(self, name: str):
+        """The class of law ``name`` of this drive; unknown names refused."""
         if name not in self.laws:
             raise ConfigError(f"unknown law {name!r} for model {self.name}; choose from: {', '.join(self.laws)}")
+        return _load(self.laws[name])
+
+    def make_law(self, name: str, cycle_s: float, params: dict | None = None, **options):
+        """The law ``name`` for this drive, run every ``cycle_s`` [s]; unknown names refused."""
+        law_class = self.law_class(name)
         try:
-            return _load(self.laws[name])(params=self.make_params(params), cycle_s=cycle_s, **options)
+            return law_class(params=self.make_params(params), cycle_s=cycle_s, **options)
         except TypeError as exc:
             raise ConfigError(f"law {name}: {exc}") from None
 

@@ -15,13 +15,12 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from hydrahil.bus.busload import bus_load
+from hydrahil.bus.link import TX_QUEUE_DEPTH
 from hydrahil.metrics import performance
 
 BITRATES = (125_000, 250_000, 500_000, 1_000_000)
 CYCLES_MS = (0.5, 1.0, 2.0, 5.0, 10.0)
 RESOLUTIONS = (1.0, 10.0, 100.0)
-#: Transmit queue of every node: Linux's default txqueuelen for CAN devices.
-TX_QUEUE_DEPTH = 10
 
 
 @dataclass(frozen=True)

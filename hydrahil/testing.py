@@ -30,16 +30,15 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from hydrahil.bus.transport import open_bus
 from hydrahil.errors import ConfigError
 from hydrahil.faults import FaultSession, make_fault
 from hydrahil.faults.effects import make_effect
 from hydrahil.faults.reactions import REALTIME_SLACK_CYCLES
 from hydrahil.metrics import performance
 from hydrahil.metrics.latency import percentiles_us
-from hydrahil.nodes.factory import build_plant_node
 from hydrahil.nodes.plant_node import PlantState
-from hydrahil.runtime.realtime import run_realtime
+from hydrahil.run_spec import BusSpec, RunSpec
+from hydrahil.runtime.realtime import SHARED_SPIN_S, run_realtime
 
 
 @dataclass
@@ -138,15 +137,21 @@ class PlantUnderTest:
     interface, channel : str
         python-can bus of the controller under test (default: in-process ``virtual``).
     model, dbc, params, timeout_cycles, x0
-        As for ``hydrahil plant``.
+        As for ``hydrahil plant`` (the same :class:`~hydrahil.run_spec.RunSpec`, checked the same way).
+    spin_s : float
+        Busy-wait before each deadline [s] (default: none, as the plant shares its process
+        with the test and, often, the controller under test).
     """
 
     def __init__(self, interface: str = "virtual", channel: str = "hydrahil-hil", model: str = "valve-cylinder",
                  dbc=None, params: dict | None = None, timeout_cycles: int = 3, x0: float = 0.0,
-                 spin_s: float = 0.0):
-        self.node = build_plant_node(model, dbc, timeout_cycles, params, x0)
+                 spin_s: float = SHARED_SPIN_S):
+        self.spec = RunSpec(model=model, dbc=None if dbc is None else str(dbc), params=dict(params or {}),
+                            timeout_cycles=timeout_cycles, x0=x0, spin_s=spin_s, duration_s=None,
+                            bus=BusSpec(interface, channel))
+        self.node = self.spec.plant_node()
         self.scenario = _Scenario(self.node)
-        self.bus = open_bus(interface, channel)
+        self.bus = self.spec.bus.open()
         self.spin_s = spin_s
         self.stats = None
         self.faults: list = []

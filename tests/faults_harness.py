@@ -1,9 +1,9 @@
 """Faulted lockstep runs for the fault tests: one call, the session, the link and every frame."""
 from __future__ import annotations
 
-from hydrahil.bus.link import CanLink
-from hydrahil.faults import FaultSession, parse_fault
-from hydrahil.nodes.factory import build_controller_node, build_plant_node
+from hydrahil.bus.link import TX_QUEUE_DEPTH
+from hydrahil.faults import parse_fault
+from hydrahil.run_spec import LinkSpec, RunSpec
 
 
 class FrameList:
@@ -17,13 +17,17 @@ class FrameList:
 
 
 def run_faulted(*faults, duration=0.3, timeout_cycles=3, stale_cycles=3, trigger="event", bitrate=1_000_000,
-                tx_queue_depth=10, logger=None, record=False, **link_options):
-    """Plant and controller in lockstep with ``faults`` (command-line form); returns (session, link, frames)."""
-    plant = build_plant_node(timeout_cycles=timeout_cycles, record=record)
-    controller = build_controller_node(reference="step:0.05", trigger=trigger, stale_cycles=stale_cycles,
-                                       record=record)
-    session = FaultSession(plant, controller, [parse_fault(f) for f in faults], bitrate=bitrate)
-    link = CanLink(bitrate, seed=1, tx_queue_depth=tx_queue_depth, **link_options)
+                tx_queue_depth=TX_QUEUE_DEPTH, logger=None, record=False, **link_options):
+    """Plant and controller in lockstep with ``faults`` (command-line form); returns (session, link, frames).
+
+    The run is the one ``hydrahil demo --clock virtual`` makes of the same options.
+    """
+    spec = RunSpec(reference="step:0.05", trigger=trigger, stale_cycles=stale_cycles, timeout_cycles=timeout_cycles,
+                   record=record, clock="virtual", duration_s=duration, faults=tuple(parse_fault(f) for f in faults),
+                   link=LinkSpec(bitrate, seed=1, tx_queue_depth=tx_queue_depth, **link_options))
+    plant, controller = spec.nodes()
+    session = spec.fault_session(plant, controller, bitrate=bitrate)
+    link = spec.link.build()
     frames = logger or FrameList()
     session.run_lockstep(link, duration, logger=frames)
     return session, link, frames

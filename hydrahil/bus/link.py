@@ -25,6 +25,8 @@ from hydrahil.errors import ConfigError
 CRC15_POLYNOMIAL = 0x4599
 #: Classic CAN bit rates the link accepts [bit/s].
 BITRATE_RANGE = (125_000, 1_000_000)
+#: Frames a node's transmit queue holds in every run: Linux's default txqueuelen for CAN devices.
+TX_QUEUE_DEPTH = 10
 #: Highest CAN FD data-phase bit rate the link accepts [bit/s].
 FD_DATA_BITRATE_MAX = 8_000_000
 #: Times this little before the link time are rounding and are taken as the link time [s].

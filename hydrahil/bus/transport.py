@@ -1,18 +1,9 @@
-"""Opening python-can buses from CLI flags, config files or arguments."""
+"""Opening python-can buses from arguments or python-can's config files."""
 from __future__ import annotations
 
-import argparse
-
 import can
-import can.cli
 
 from hydrahil.errors import BusError
-
-
-def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
-    """python-can's own bus flags: ``-i/--interface``, ``-c/--channel``, ``-b/--bitrate``, ..."""
-    can.cli.add_bus_arguments(parser, group_title="bus (as python-can's tools; unset flags "
-                                                  "fall back to python-can's config file and CAN_* env vars)")
 
 
 def _one_line(exc: BaseException) -> str:
@@ -33,14 +24,3 @@ def open_bus(interface: str | None = None, channel=None, bitrate: int | None = N
         return can.Bus(**config, **kwargs)
     except Exception as exc:
         raise BusError(f"cannot open bus {config or '(from python-can config)'}: {_one_line(exc)}") from None
-
-
-def open_bus_from_namespace(namespace: argparse.Namespace) -> can.BusABC:
-    """Open the bus described by :func:`add_bus_arguments` flags."""
-    extra = dict(getattr(namespace, "bus_kwargs", None) or {})
-    for key in ("fd", "data_bitrate", "timing", "can_filters"):
-        value = getattr(namespace, key, None)
-        if value is not None:
-            extra[key] = value
-    return open_bus(getattr(namespace, "interface", None), getattr(namespace, "channel", None),
-                    getattr(namespace, "bitrate", None), **extra)

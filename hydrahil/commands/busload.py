@@ -5,8 +5,7 @@ import json
 
 from hydrahil.bus.busload import bus_load
 from hydrahil.commands import common
-from hydrahil.drives import get_drive
-from hydrahil.nodes.factory import load_matrix
+from hydrahil.run_spec import RANGES, RunSpec
 
 
 def add_subparser(subparsers) -> None:
@@ -15,14 +14,15 @@ def add_subparser(subparsers) -> None:
         description="Bus load of every cyclic message at its GenMsgCycleTime, with worst-case "
                     "bit stuffing and the 3-bit interframe space, at the given bit rates.")
     common.add_model_arguments(parser)
-    parser.add_argument("--bitrate", type=int, action="append", metavar="BIT/S",
-                        help="bit rate(s) to report (default: 500000 and 1000000)")
+    parser.add_argument("--bitrate", type=common.in_range("bitrate"), action="append", metavar="BIT/S",
+                        help=f"bit rate(s) to report, each {RANGES['bitrate'].text()} "
+                             "(default: 500000 and 1000000)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.set_defaults(run=run)
 
 
 def run(args) -> int:
-    codec = load_matrix(get_drive(args.model), args.dbc)
+    codec = RunSpec(model=args.model, dbc=args.dbc).codec
     rates = args.bitrate or [500_000, 1_000_000]
     lines, _ = bus_load(codec, rates[0])
     totals = {rate: bus_load(codec, rate)[1] for rate in rates}

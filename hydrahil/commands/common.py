@@ -9,18 +9,17 @@ import threading
 from contextlib import contextmanager
 
 import can
+import can.cli
 
 from hydrahil.drives import DRIVES
 from hydrahil.errors import ConfigError
-from hydrahil.runtime.host import prepare_realtime
+from hydrahil.nodes.controller_node import TRIGGERS
+from hydrahil.run_spec import RANGES, BusSpec, HostSpec, LinkSpec, RunSpec, frame_logger  # noqa: F401 (re-exported)
 
 
 def positive_float(text: str) -> float:
     """argparse type: a finite number > 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    value = _number(text, float)
     if not value > 0 or value == float("inf"):
         raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
     return value
@@ -28,13 +27,49 @@ def positive_float(text: str) -> float:
 
 def positive_int(text: str) -> int:
     """argparse type: an integer >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    value = _number(text, int)
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be >= 1, got {text}")
     return value
+
+
+def _number(text: str, kind):
+    try:
+        return kind(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"not {'an integer' if kind is int else 'a number'}: {text!r}") from None
+
+
+def in_range(name: str, scale: float = 1.0, unit: str | None = None):
+    """argparse type: a number whose SI value (``scale`` x the given one) lies in ``RANGES[name]``.
+
+    ``unit`` names the unit the option is given in (default: the range's SI unit).
+    """
+    bound = RANGES[name]
+
+    def parse(text: str):
+        value = _number(text, int if bound.integer and scale == 1.0 else float)
+        if not bound.contains(value * scale):
+            raise argparse.ArgumentTypeError(f"must be {bound.text(scale, unit)}, got {text}")
+        return value
+
+    parse.__name__ = name  # argparse names the type in its messages
+    return parse
+
+
+def number_list(name: str, scale: float = 1.0, unit: str | None = None):
+    """argparse type: a comma-separated list of numbers, each as :func:`in_range`."""
+    one = in_range(name, scale, unit)
+
+    def parse(text: str) -> tuple:
+        items = [item for item in text.split(",") if item.strip()]
+        if not items:
+            raise argparse.ArgumentTypeError(f"not a comma-separated list of numbers: {text!r}")
+        return tuple(one(item) for item in items)
+
+    parse.__name__ = f"{name} list"
+    return parse
 
 
 def add_model_arguments(parser: argparse.ArgumentParser) -> None:
@@ -47,13 +82,31 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
 
 def add_run_arguments(parser: argparse.ArgumentParser, default_duration: float | None) -> None:
     """``--duration``, ``--log``, ``--json``."""
-    parser.add_argument("--duration", type=positive_float, default=default_duration, metavar="S",
-                        help="run time in seconds (default: %s)" %
-                             ("until SIGINT/SIGTERM" if default_duration is None else f"{default_duration:g}"))
+    parser.add_argument("--duration", type=in_range("duration_s"), default=default_duration, metavar="S",
+                        help="run time in seconds, %s (default: %s)" % (
+                            RANGES["duration_s"].text(),
+                            "until SIGINT/SIGTERM" if default_duration is None else f"{default_duration:g}"))
     parser.add_argument("--log", default=None, metavar="FILE",
                         help="record every frame in a python-can log format chosen by the suffix "
                              "(.log candump, .asc, .blf, .csv, .trc)")
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
+
+
+def add_law_arguments(parser) -> None:
+    """``--law``, ``--gains``, ``--reference``, ``--trigger``, ``--cycle-ms``, ``--stale-cycles``."""
+    parser.add_argument("--law", default=None, help="control law (default: the model's, robust-pi)")
+    parser.add_argument("--gains", default=None, metavar="SET",
+                        help="printed gain set of the law (e.g. eq35 or eq39 of robust-pi-printed; "
+                             "a law without printed gains refuses it)")
+    parser.add_argument("--reference", default="step:0.1", help="reference (default: %(default)s)")
+    parser.add_argument("--trigger", default="event", choices=TRIGGERS,
+                        help="run the law on each new sensor set or on its own cycle (default: event)")
+    parser.add_argument("--cycle-ms", type=in_range("cycle_s", 1e-3, "ms"), default=None, metavar="MS",
+                        help=f"controller cycle, {RANGES['cycle_s'].text(1e-3, 'ms')} "
+                             "(default: GenMsgCycleTime of the command message)")
+    parser.add_argument("--stale-cycles", type=in_range("stale_cycles"), default=3, metavar="N",
+                        help=f"sensor cycles without valid data before the zero command, "
+                             f"{RANGES['stale_cycles'].text()} (default: 3)")
 
 
 def parse_params(items: list[str] | None) -> dict[str, float]:
@@ -64,26 +117,12 @@ def parse_params(items: list[str] | None) -> dict[str, float]:
         if not sep:
             raise ConfigError(f"--param wants NAME=VALUE, got {item!r}")
         try:
-            params[name.strip()] = float(value)
-        except ValueError:
+            params[name.strip()] = RANGES["param"].check(f"--param {name.strip()}", float(value))
+        except ValueError as exc:
+            if isinstance(exc, ConfigError):
+                raise
             raise ConfigError(f"--param {name}: not a number: {value!r}") from None
     return params
-
-
-@contextmanager
-def frame_logger(path: str | None):
-    """A python-can ``Logger`` for ``path`` (None: no recording), stopped on exit."""
-    if path is None:
-        yield None
-        return
-    try:
-        logger = can.Logger(path)
-    except (ValueError, OSError) as exc:
-        raise ConfigError(f"cannot record to {path}: {exc}") from None
-    try:
-        yield logger
-    finally:
-        logger.stop()
 
 
 @contextmanager
@@ -126,37 +165,82 @@ def emit_summary(summary: dict, as_json: bool, title: str) -> None:
         print(format_summary(summary, title))
 
 
-def fifo_priority(text: str) -> int:
-    """argparse type: a SCHED_FIFO priority, 1..99."""
-    value = positive_int(text)
-    if value > 99:
-        raise argparse.ArgumentTypeError(f"must be 1..99, got {text}")
-    return value
-
-
-def cpu_index(text: str) -> int:
-    """argparse type: a CPU number >= 0."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
-    return value
-
-
 def add_host_arguments(parser) -> None:
     """``--rt-priority``, ``--cpu``, ``--timer-slack-ns``, ``--no-gc-freeze`` (host tuning of the loop)."""
     group = parser.add_argument_group("host tuning (applied where permitted, reported under 'host')")
-    group.add_argument("--rt-priority", type=fifo_priority, default=None, metavar="N",
-                       help="run the loop under SCHED_FIFO at priority N (1..99; keep it modest)")
-    group.add_argument("--cpu", type=cpu_index, default=None, metavar="N", help="pin the loop to CPU N")
-    group.add_argument("--timer-slack-ns", type=positive_int, default=None, metavar="NS",
-                       help="let timed waits end at most NS late (Linux default 50000; SCHED_FIFO has none)")
+    group.add_argument("--rt-priority", type=in_range("rt_priority"), default=None, metavar="N",
+                       help=f"run the loop under SCHED_FIFO at priority N ({RANGES['rt_priority'].text()}; "
+                            "keep it modest)")
+    group.add_argument("--cpu", type=in_range("cpu"), default=None, metavar="N",
+                       help=f"pin the loop to CPU N ({RANGES['cpu'].text()})")
+    group.add_argument("--timer-slack-ns", type=in_range("timer_slack_ns"), default=None, metavar="NS",
+                       help=f"let timed waits end at most NS late ({RANGES['timer_slack_ns'].text()}; "
+                            "Linux default 50000; SCHED_FIFO has none)")
     group.add_argument("--no-gc-freeze", dest="gc_freeze", action="store_false",
                        help="keep Python's cyclic garbage collector running during the loop")
 
 
-def prepare_host(args) -> dict:
-    """Apply the host-tuning flags; the tunings in effect."""
-    return prepare_realtime(args.gc_freeze, args.rt_priority, args.cpu, args.timer_slack_ns)
+def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
+    """python-can's own bus flags: ``-i/--interface``, ``-c/--channel``, ``-b/--bitrate``, ..."""
+    can.cli.add_bus_arguments(parser, group_title="bus (as python-can's tools; unset flags "
+                                                  "fall back to python-can's config file and CAN_* env vars)")
+
+
+def bus_spec(args) -> BusSpec:
+    """The bus described by :func:`add_bus_arguments` flags."""
+    options = dict(getattr(args, "bus_kwargs", None) or {})
+    for key in ("fd", "data_bitrate", "timing", "can_filters"):
+        value = getattr(args, key, None)
+        if value is not None:
+            options[key] = value
+    return BusSpec(getattr(args, "interface", None), getattr(args, "channel", None),
+                   getattr(args, "bitrate", None), options)
+
+
+def host_spec(args) -> HostSpec | None:
+    """The host tuning of :func:`add_host_arguments` flags (None: the command has none)."""
+    if not hasattr(args, "gc_freeze"):
+        return None
+    return HostSpec(args.gc_freeze, args.rt_priority, args.cpu, args.timer_slack_ns)
+
+
+def link_spec(args) -> LinkSpec:
+    """The modelled link of ``--link-bitrate``, ``--seed``, ``--latency-us`` ... (defaults where absent)."""
+    given = {name: getattr(args, option) for name, option in (
+        ("bitrate", "link_bitrate"), ("seed", "seed"), ("drop", "drop"), ("corrupt", "corrupt"))
+        if getattr(args, option, None) is not None}
+    for name, option in (("latency_s", "latency_us"), ("jitter_s", "jitter_us")):
+        if getattr(args, option, None) is not None:
+            given[name] = getattr(args, option) * 1e-6
+    return LinkSpec(**given)
+
+
+def fault_specs(args) -> tuple:
+    """The faults of ``--scenario`` then ``--fault``, checked."""
+    from hydrahil.faults import load_scenario, parse_fault
+
+    scenario = getattr(args, "scenario", None)
+    specs = load_scenario(scenario) if scenario else []
+    return tuple(specs + [parse_fault(text) for text in getattr(args, "fault", None) or []])
+
+
+def run_spec(args, **fixed) -> RunSpec:
+    """The one :class:`RunSpec` of a subcommand's parsed flags; ``fixed`` sets what the command decides.
+
+    Flags a subcommand does not have keep the :class:`RunSpec` defaults.
+    """
+    fields = {name: getattr(args, option) for name, option in (
+        ("model", "model"), ("dbc", "dbc"), ("x0", "x0"), ("timeout_cycles", "timeout_cycles"),
+        ("law", "law"), ("gains", "gains"), ("reference", "reference"), ("trigger", "trigger"),
+        ("stale_cycles", "stale_cycles"), ("clock", "clock"), ("log", "log"), ("echo_count", "echo_count"),
+        ("latency_from", "latency_from")) if hasattr(args, option)}
+    if hasattr(args, "duration"):
+        fields["duration_s"] = args.duration
+    if getattr(args, "cycle_ms", None) is not None:
+        fields["cycle_s"] = args.cycle_ms * 1e-3
+    if getattr(args, "spin_us", None) is not None:
+        fields["spin_s"] = args.spin_us * 1e-6
+    fields.update(params=parse_params(getattr(args, "param", None)), faults=fault_specs(args),
+                  link=link_spec(args), bus=bus_spec(args), host=host_spec(args))
+    fields.update(fixed)
+    return RunSpec(**fields)

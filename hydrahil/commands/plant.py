@@ -1,12 +1,10 @@
 """``hydrahil plant``: the plant emulator node on a python-can bus."""
 from __future__ import annotations
 
-from hydrahil.bus.transport import add_bus_arguments, open_bus_from_namespace
 from hydrahil.commands import common
-from hydrahil.commands.fault_options import add_fault_arguments, attach_faults
+from hydrahil.commands.fault_options import add_fault_arguments
 from hydrahil.metrics.report import plant_summary
-from hydrahil.nodes.factory import build_plant_node
-from hydrahil.runtime.realtime import run_realtime
+from hydrahil.run_spec import RANGES, SPIN_S
 
 DESCRIPTION = """Emulate a hydraulic drive on a CAN bus. Publishes the sensor messages of
 the model's DBC at their GenMsgCycleTime on absolute deadlines, integrates the plant
@@ -17,31 +15,34 @@ closes the spool (fail-safe, FaultCommandTimeout) when no valid command arrived 
 
 def add_subparser(subparsers) -> None:
     parser = subparsers.add_parser("plant", help="run the plant emulator node", description=DESCRIPTION)
-    add_bus_arguments(parser)
+    common.add_bus_arguments(parser)
     common.add_model_arguments(parser)
     common.add_run_arguments(parser, None)
-    parser.add_argument("--timeout-cycles", type=common.positive_int, default=3, metavar="N",
-                        help="command cycles without a valid command before fail-safe (default: 3)")
-    parser.add_argument("--x0", type=float, default=0.0, metavar="M", help="initial piston position [m]")
+    parser.add_argument("--timeout-cycles", type=common.in_range("timeout_cycles"), default=3, metavar="N",
+                        help=f"command cycles without a valid command before fail-safe, "
+                             f"{RANGES['timeout_cycles'].text()} (default: 3)")
+    parser.add_argument("--x0", type=float, default=0.0, metavar="X",
+                        help="initial position in the unit of the model's first tracked signal (m or rad), "
+                             "within that signal's DBC range (default: 0)")
     parser.add_argument("--param", action="append", metavar="NAME=VALUE",
                         help="override a plant parameter in SI units, e.g. --param m=13.4 --param tau_v=0.002")
-    parser.add_argument("--spin-us", type=float, default=200.0, metavar="US",
-                        help="busy-wait this long before each deadline (default: 200)")
+    parser.add_argument("--spin-us", type=common.in_range("spin_s", 1e-6, "us"), default=SPIN_S * 1e6,
+                        metavar="US", help=f"busy-wait this long before each deadline, "
+                                           f"{RANGES['spin_s'].text(1e-6, 'us')} (default: %(default)g)")
     common.add_host_arguments(parser)
     add_fault_arguments(parser)
     parser.set_defaults(run=run)
 
 
 def run(args) -> int:
-    node = build_plant_node(args.model, args.dbc, args.timeout_cycles, common.parse_params(args.param), args.x0,
-                            record=False)
-    faults = attach_faults(args, node)
-    bus = open_bus_from_namespace(args)
+    spec = common.run_spec(args, record=False)
+    node = spec.plant_node()
+    faults = spec.fault_session(node)
+    bus = spec.bus.open()
     try:
-        with common.frame_logger(args.log) as logger, common.stop_on_signals() as stop:
-            host = common.prepare_host(args)
-            stats = run_realtime(node, bus, args.duration, stop, spin_s=args.spin_us * 1e-6,
-                                 logger=logger, progress=common.progress_callback())
+        with spec.frame_logger() as logger, common.stop_on_signals() as stop:
+            host = spec.host.prepare()
+            stats = spec.run_realtime(node, bus, stop, logger=logger, progress=common.progress_callback())
     finally:
         bus.shutdown()
     summary = {**plant_summary(node, stats), "host": host}

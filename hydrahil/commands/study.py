@@ -1,22 +1,12 @@
 """``hydrahil study``: what bit rate, controller cycle and resolution cost the loop."""
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 
 from hydrahil import study
 from hydrahil.commands import common
-
-
-def _floats(text: str) -> tuple[float, ...]:
-    try:
-        values = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a comma-separated list of numbers: {text!r}") from None
-    if not values or any(not v > 0 for v in values):
-        raise argparse.ArgumentTypeError(f"values must be > 0: {text!r}")
-    return values
+from hydrahil.run_spec import RANGES
 
 
 def add_subparser(subparsers) -> None:
@@ -27,17 +17,21 @@ def add_subparser(subparsers) -> None:
                     "every physical signal's DBC resolution), each compared with the ideal sampled "
                     "loop of the same law: ITSE over CAN / ITSE ideal, overshoot, settling time, "
                     "bus load; unstable points are marked.")
-    parser.add_argument("--bitrates", type=_floats, default=study.BITRATES, metavar="LIST",
-                        help="bit rates [bit/s] (default: 125000,250000,500000,1000000)")
-    parser.add_argument("--cycles-ms", type=_floats, default=study.CYCLES_MS, metavar="LIST",
-                        help="controller cycles [ms] (default: 0.5,1,2,5,10)")
-    parser.add_argument("--resolutions", type=_floats, default=study.RESOLUTIONS, metavar="LIST",
-                        help="resolution factors, 1 = the DBC's (default: 1,10,100)")
+    parser.add_argument("--bitrates", type=common.number_list("bitrate"), default=study.BITRATES, metavar="LIST",
+                        help=f"bit rates, each {RANGES['bitrate'].text()} (default: 125000,250000,500000,1000000)")
+    parser.add_argument("--cycles-ms", type=common.number_list("cycle_s", 1e-3, "ms"), default=study.CYCLES_MS,
+                        metavar="LIST", help=f"controller cycles, each {RANGES['cycle_s'].text(1e-3, 'ms')} "
+                                             "(default: 0.5,1,2,5,10)")
+    parser.add_argument("--resolutions", type=common.number_list("resolution"), default=study.RESOLUTIONS,
+                        metavar="LIST", help=f"resolution factors, 1 = the DBC's, each "
+                                             f"{RANGES['resolution'].text()} (default: 1,10,100)")
     parser.add_argument("--law", default="robust-pi", help="control law (default: %(default)s)")
     parser.add_argument("--reference", default="step:0.1", help="reference (default: %(default)s)")
-    parser.add_argument("--duration", type=common.positive_float, default=2.0, metavar="S",
-                        help="simulated seconds per point (default: %(default)s)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--duration", type=common.in_range("study_duration_s"), default=2.0, metavar="S",
+                        help=f"simulated seconds per point, {RANGES['study_duration_s'].text()} "
+                             "(default: %(default)s)")
+    parser.add_argument("--seed", type=common.in_range("seed"), default=0,
+                        help=f"seed of the links, {RANGES['seed'].text()} (default: 0)")
     parser.add_argument("--plot", default="hydrahil-study.png", metavar="FILE",
                         help="PNG heat maps (default: %(default)s; 'none' to skip)")
     parser.add_argument("--json", action="store_true", help="print the results as one JSON object")
@@ -54,12 +48,11 @@ def _progress(done: int, total: int) -> None:
 
 
 def run(args) -> int:
-    from hydrahil.controllers import make_law
     from hydrahil.controllers.references import parse_reference
     from hydrahil.drives import VALVE_CYLINDER
 
     parse_reference(args.reference)
-    make_law(args.law, VALVE_CYLINDER, 1e-3)  # refuse an unknown law before starting workers
+    VALVE_CYLINDER.law_class(args.law)  # refuse an unknown law before starting workers
     points = [study.StudyPoint(int(b), c, r, args.law, args.reference, args.duration, args.seed)
               for r in args.resolutions for c in args.cycles_ms for b in args.bitrates]
     results = study.run_study(points, progress=_progress)

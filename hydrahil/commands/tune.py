@@ -10,6 +10,7 @@ import numpy as np
 
 from hydrahil.commands import common
 from hydrahil.errors import ConfigError
+from hydrahil.run_spec import RANGES
 
 DESCRIPTION = """Robust-stability check of the chapter-1 printed law over the uncertainty
 grid (tune check), and the gain searches of the book: the sine-cosine algorithm of
@@ -29,10 +30,11 @@ class GainSpace:
 
 
 def _printed_space() -> GainSpace:
-    from hydrahil.controllers.robust_pi import PRINTED_GAINS
+    from hydrahil.controllers.robust_pi import PRINTED_GAINS, RobustPIPrinted
     from hydrahil.tuning.objectives import PrintedGainObjective
 
-    printed = {eq: tuple(PrintedGainObjective.multipliers(*PRINTED_GAINS[eq])) for eq in ("eq35", "eq39")}
+    printed = {eq: tuple(PrintedGainObjective.multipliers(*PRINTED_GAINS[eq]))
+               for eq in RobustPIPrinted.printed_gain_sets}
     # multipliers of Eq. (35)'s [k1, k2, k3, K2] (box not given: half to twice)
     return GainSpace(("k1", "k2", "k3", "K2"), (0.5,) * 4, (2.0,) * 4, printed)
 
@@ -55,10 +57,11 @@ def add_subparser(subparsers) -> None:
 
     check = actions.add_parser("check", help="printed law: Hurwitz (or sampled radius) over the grid")
     check.add_argument("--law", default="robust-pi-printed", choices=("robust-pi-printed",))
-    check.add_argument("--gains", default="eq39", choices=("eq35", "eq39"), help="printed gain set")
-    check.add_argument("--dt", type=common.positive_float, default=None, metavar="SECONDS",
-                       help="check the law sampled at this period with one cycle of delay "
-                            "(default: continuous time)")
+    check.add_argument("--gains", default="eq39", metavar="SET",
+                       help="printed gain set of the law (default: %(default)s)")
+    check.add_argument("--dt", type=common.in_range("cycle_s"), default=None, metavar="SECONDS",
+                       help=f"check the law sampled at this period with one cycle of delay, "
+                            f"{RANGES['cycle_s'].text()} (default: continuous time)")
     check.add_argument("--json", action="store_true", help="print the verdict as one JSON object")
     check.set_defaults(run=run_check)
 
@@ -78,11 +81,12 @@ def _search_arguments(parser, law: str, model: str, cost: str, agents: int, iter
     parser.add_argument("--model", default=model, choices=("valve-cylinder", "identified", "eha"),
                         help="drive (default: %(default)s)")
     parser.add_argument("--law", default=law, help="law whose gains are searched (default: %(default)s)")
-    parser.add_argument("--agents", "--swarm", dest="agents", type=common.positive_int, default=agents,
-                        metavar="N", help="population size (default: %(default)s)")
-    parser.add_argument("--iterations", type=common.positive_int, default=iterations, metavar="N",
-                        help="iterations (default: %(default)s)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the search (default: 0)")
+    parser.add_argument("--agents", "--swarm", dest="agents", type=common.in_range("count"), default=agents,
+                        metavar="N", help=f"population size, {RANGES['count'].text()} (default: %(default)s)")
+    parser.add_argument("--iterations", type=common.in_range("count"), default=iterations, metavar="N",
+                        help=f"iterations, {RANGES['count'].text()} (default: %(default)s)")
+    parser.add_argument("--seed", type=common.in_range("seed"), default=0,
+                        help=f"seed of the search, {RANGES['seed'].text()} (default: 0)")
     parser.add_argument("--cost", default=cost, choices=sorted(COSTS), help="cost (default: %(default)s)")
     parser.add_argument("--aggregate", default="mean", choices=sorted(AGGREGATES),
                         help="combination over the grid points (robust-pi-printed; default: mean)")
@@ -94,10 +98,10 @@ def _search_arguments(parser, law: str, model: str, cost: str, agents: int, iter
     parser.add_argument("--trajectory", default="chaotic",
                         help=f"reference of a law's run: {', '.join(TRAJECTORIES)} or any reference form "
                              "(default: chaotic)")
-    parser.add_argument("--duration", type=common.positive_float, default=1.0, metavar="S",
-                        help="length of a law's run (default: 1 s)")
-    parser.add_argument("--workers", type=common.positive_int, default=None, metavar="N",
-                        help="parallel evaluations (default: one per CPU)")
+    parser.add_argument("--duration", type=common.in_range("study_duration_s"), default=1.0, metavar="S",
+                        help=f"length of a law's run, {RANGES['study_duration_s'].text()} (default: 1 s)")
+    parser.add_argument("--workers", type=common.in_range("workers"), default=None, metavar="N",
+                        help=f"parallel evaluations, {RANGES['workers'].text()} (default: one per CPU)")
     parser.add_argument("--executor", default="process", choices=("process", "thread"),
                         help="concurrent.futures executor of the evaluations (default: process)")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
@@ -125,6 +129,11 @@ def check_verdict(gains: str, dt: float | None) -> dict:
 
 
 def run_check(args) -> int:
+    from hydrahil.controllers.robust_pi import RobustPIPrinted
+
+    if args.gains not in RobustPIPrinted.printed_gain_sets:
+        raise ConfigError(f"gains {args.gains!r} are not a printed gain set of law {args.law} "
+                          f"(choose from: {', '.join(RobustPIPrinted.printed_gain_sets)})")
     common.emit_summary(check_verdict(args.gains, args.dt), args.json, "tune check")
     return 0
 

@@ -14,6 +14,8 @@ class ControlLaw:
 
     #: name used by ``--law``
     name = "base"
+    #: names of the printed gain sets the law takes as ``gains="..."`` (``--gains``)
+    printed_gain_sets: tuple[str, ...] = ()
 
     def __init__(self, cycle_s: float):
         if not cycle_s > 0:

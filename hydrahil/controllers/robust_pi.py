@@ -58,6 +58,7 @@ class RobustPIPrinted(ControlLaw):
     """
 
     name = "robust-pi-printed"
+    printed_gain_sets = tuple(PRINTED_GAINS)
 
     def __init__(self, params: ValveCylinderParams | None = None, cycle_s: float = 1e-3,
                  gains: str = "eq39"):

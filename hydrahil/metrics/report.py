@@ -51,7 +51,7 @@ def plant_summary(node, stats) -> dict:
             "fail_safe_entries": node.fail_safe_entries, "fault": node.fault_message or None,
             "sensor_saturations": sum(sum(c.saturations.values()) for c in node.sensor_codecs),
             "commands_guarded": getattr(getattr(node.plant, "guard", None), "total", 0),
-            "latency_us": percentiles_us(node.latencies)}
+            "plant_round_trip_us": percentiles_us(node.latencies)}
 
 
 def controller_summary(node, stats, horizon_s: float | None = None) -> dict:

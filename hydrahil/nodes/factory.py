@@ -22,10 +22,14 @@ def load_matrix(drive: Drive, dbc: str | Path | None = None) -> MatrixCodec:
 
 
 def build_plant_node(model: str = "valve-cylinder", dbc=None, timeout_cycles: int = 3,
-                     params: dict | None = None, x0: float = 0.0, record: bool = True) -> PlantNode:
-    """A plant emulator node for ``model`` with optional parameter overrides."""
+                     params: dict | None = None, x0: float = 0.0, record: bool = True,
+                     codec: MatrixCodec | None = None) -> PlantNode:
+    """A plant emulator node for ``model`` with optional parameter overrides.
+
+    ``codec``: the matrix already loaded by :func:`load_matrix` (else ``dbc`` is loaded).
+    """
     drive = get_drive(model)
-    codec = load_matrix(drive, dbc)
+    codec = codec or load_matrix(drive, dbc)
     plant = drive.make_plant(params=params or {}, x0=x0)
     return PlantNode(drive, codec, plant, timeout_cycles=timeout_cycles, record=record)
 
@@ -33,13 +37,16 @@ def build_plant_node(model: str = "valve-cylinder", dbc=None, timeout_cycles: in
 def build_controller_node(model: str = "valve-cylinder", law: str | None = None, reference="step:0.1",
                           dbc=None, cycle_s: float | None = None, trigger: str = "event",
                           stale_cycles: int = 3, law_options: dict | None = None,
-                          record: bool = True) -> ControllerNode:
-    """A controller node for ``model`` running ``law`` (the drive's default when None)."""
+                          record: bool = True, codec: MatrixCodec | None = None) -> ControllerNode:
+    """A controller node for ``model`` running ``law`` (the drive's default when None).
+
+    ``codec``: the matrix already loaded by :func:`load_matrix` (else ``dbc`` is loaded).
+    """
     from hydrahil.controllers import make_law
     from hydrahil.controllers.references import parse_reference
 
     drive = get_drive(model)
-    codec = load_matrix(drive, dbc)
+    codec = codec or load_matrix(drive, dbc)
     if cycle_s is None:
         cycle_s = max(codec.by_name[n].cycle_s for n in drive.command_messages)
     ref = parse_reference(reference) if isinstance(reference, str) else reference

@@ -7,7 +7,7 @@ import sys
 import threading
 
 from hydrahil.bus.transport import open_bus
-from hydrahil.runtime.realtime import run_realtime
+from hydrahil.runtime.realtime import SHARED_SPIN_S, run_realtime
 
 _channels = itertools.count()
 
@@ -29,7 +29,7 @@ def run_pair(plant_node, controller_node, duration: float, interface: str = "vir
 
     def target(role, node, log):
         try:
-            results[role] = run_realtime(node, buses[role], duration, stop, spin_s=0.0, logger=log)
+            results[role] = run_realtime(node, buses[role], duration, stop, spin_s=SHARED_SPIN_S, logger=log)
         except BaseException as exc:  # surfaced in the caller's thread
             errors.append(exc)
             stop.set()

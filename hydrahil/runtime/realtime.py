@@ -21,6 +21,11 @@ from hydrahil.errors import BusError
 
 #: Frames taken without waiting before each tick (bounds the time a flood can steal).
 MAX_DRAIN = 1000
+#: Busy-wait before each deadline of a node alone in its process [s].
+SPIN_S = 200e-6
+#: Busy-wait of a node whose process runs other threads too [s]: none, since a spinning
+#: thread holds the interpreter lock for the whole switch interval.
+SHARED_SPIN_S = 0.0
 
 
 @dataclass
@@ -40,7 +45,7 @@ class TickStats:
 
 
 def run_realtime(node, bus: can.BusABC, duration: float | None, stop: threading.Event | None = None,
-                 spin_s: float = 200e-6, overrun_tolerance_s: float | None = None,
+                 spin_s: float = SPIN_S, overrun_tolerance_s: float | None = None,
                  logger=None, progress=None) -> TickStats:
     """Run ``node`` on ``bus`` for ``duration`` seconds (None: until ``stop`` is set).
 

@@ -1,0 +1,367 @@
+"""One run described once: drive, nodes, link, bus, faults, recorders and their checked ranges.
+
+A :class:`RunSpec` holds plain values only. It is checked when made (every number
+against its :data:`RANGES` entry, the law's options against the law class, the trace
+against :data:`TRACE_TICKS_LIMIT`) so that a bad value is refused before any run, and
+it builds everything a run needs: the plant and controller nodes, the modelled link
+(:class:`LinkSpec`), the python-can bus (:class:`BusSpec`), the fault session, the
+frame recorder and the host tuning (:class:`HostSpec`). The command line makes one
+per run; :class:`hydrahil.testing.PlantUnderTest` makes one too.
+"""
+from __future__ import annotations
+
+import math
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import can
+
+from hydrahil.bus.link import BITRATE_RANGE, TX_QUEUE_DEPTH, CanLink
+from hydrahil.drives import Drive, get_drive
+from hydrahil.errors import ConfigError
+from hydrahil.nodes.controller_node import TRIGGERS
+from hydrahil.runtime.realtime import SPIN_S
+
+CLOCKS = ("realtime", "virtual")
+#: Ticks a traced node may record in one run (a trace row costs a few hundred bytes).
+TRACE_TICKS_LIMIT = 1_000_000
+
+
+@dataclass(frozen=True)
+class Range:
+    """Allowed values of one number: ``low <= value <= high`` (``low`` excluded when ``open_low``).
+
+    ``unit`` is the SI unit the range is given in; ``integer`` asks for a whole number.
+    """
+
+    low: float
+    high: float
+    unit: str = ""
+    integer: bool = False
+    open_low: bool = False
+
+    def text(self, scale: float = 1.0, unit: str | None = None) -> str:
+        """The range in a unit ``scale`` SI units large, e.g. ``"0.5..100 ms"``."""
+        unit = self.unit if unit is None else unit
+        low, high = (_shown(v / scale) for v in (self.low, self.high))
+        span = f"> {low} and <= {high}" if self.open_low else f"{low}..{high}"
+        return f"{span} {unit}".strip()
+
+    def contains(self, value) -> bool:
+        """Whether ``value`` (SI) is allowed."""
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            return False
+        if self.integer and value != int(value):
+            return False
+        above = value > self.low if self.open_low else value >= self.low
+        return above and value <= self.high
+
+    def check(self, name: str, value, scale: float = 1.0, unit: str | None = None):
+        """``value`` (SI) if allowed, else a :class:`ConfigError` naming ``name`` and the range."""
+        if not self.contains(value):
+            shown = value / scale if isinstance(value, (int, float)) and not isinstance(value, bool) else value
+            raise ConfigError(f"{name} must be {self.text(scale, unit)}, got {shown!r}")
+        return value
+
+
+def _shown(value: float) -> str:
+    return str(int(value)) if math.isfinite(value) and value == int(value) and abs(value) < 1e10 else f"{value:g}"
+
+
+#: Range of every number of a run, in SI units (``RunSpec`` field or option name -> range).
+RANGES = {
+    "duration_s": Range(0.0, 7 * 86400.0, "s", open_low=True),
+    "cycle_s": Range(0.5e-3, 0.1, "s"),
+    "timeout_cycles": Range(1, 1000, integer=True),
+    "stale_cycles": Range(1, 1000, integer=True),
+    "spin_s": Range(0.0, 1e-3, "s"),
+    "echo_count": Range(1, 100_000, integer=True),
+    "bitrate": Range(*BITRATE_RANGE, "bit/s", integer=True),
+    "seed": Range(0, 2**32 - 1, integer=True),
+    "latency_s": Range(0.0, 1.0, "s"),
+    "jitter_s": Range(0.0, 1.0, "s"),
+    "drop": Range(0.0, 1.0),
+    "corrupt": Range(0.0, 1.0),
+    "param": Range(-1e12, 1e12),
+    "rt_priority": Range(1, 99, integer=True),
+    "cpu": Range(0, 1023, integer=True),
+    "timer_slack_ns": Range(1, 1e9, "ns", integer=True),
+    "resolution": Range(0.0, 1000.0, open_low=True),
+    "count": Range(1, 100_000, integer=True),
+    "study_duration_s": Range(0.0, 600.0, "s", open_low=True),
+    "workers": Range(1, 256, integer=True),
+}
+
+
+def x0_range(drive: Drive) -> Range:
+    """Allowed initial position of ``drive``: the range its first tracked signal travels in the DBC."""
+    name = drive.tracked_signals()[0]
+    contract = next(c for c in drive.contract if c.name == name)
+    low = -math.inf if contract.minimum is None else contract.minimum
+    high = math.inf if contract.maximum is None else contract.maximum
+    return Range(low, high, contract.unit)
+
+
+@dataclass(frozen=True)
+class LinkSpec:
+    """The modelled CAN link of a lockstep run (see :class:`~hydrahil.bus.link.CanLink`).
+
+    ``bitrate`` [bit/s] (None: an ideal link), ``seed`` of jitter, drops and corruption,
+    ``latency_s`` and ``jitter_s`` [s], ``drop`` and ``corrupt`` probabilities, and
+    ``tx_queue_depth`` frames per transmit queue (bounded as a SocketCAN device's
+    ``txqueuelen``, so a flood cannot queue without limit).
+    """
+
+    bitrate: int | None = 1_000_000
+    seed: int = 0
+    latency_s: float = 0.0
+    jitter_s: float = 0.0
+    drop: float = 0.0
+    corrupt: float = 0.0
+    tx_queue_depth: int | None = TX_QUEUE_DEPTH
+
+    def __post_init__(self):
+        if self.bitrate is not None:
+            RANGES["bitrate"].check("link bit rate", self.bitrate)
+        for name in ("seed", "latency_s", "jitter_s", "drop", "corrupt"):
+            RANGES[name].check(name, getattr(self, name))
+
+    def build(self) -> CanLink:
+        """A fresh link."""
+        return CanLink(self.bitrate, seed=self.seed, latency_s=self.latency_s, jitter_s=self.jitter_s,
+                       drop=self.drop, corrupt=self.corrupt, tx_queue_depth=self.tx_queue_depth)
+
+
+@dataclass(frozen=True)
+class BusSpec:
+    """A python-can bus; unset values fall back to python-can's config file and ``CAN_*`` variables.
+
+    ``options`` are further ``can.Bus`` keywords (``fd``, ``data_bitrate``, ``timing``, ...).
+    """
+
+    interface: str | None = None
+    channel: str | int | None = None
+    bitrate: int | None = None
+    options: dict = field(default_factory=dict)
+
+    def open(self) -> can.BusABC:
+        """Open the bus (a :class:`~hydrahil.errors.BusError` when it cannot be)."""
+        from hydrahil.bus.transport import open_bus
+        return open_bus(self.interface, self.channel, self.bitrate, **self.options)
+
+
+@dataclass(frozen=True)
+class HostSpec:
+    """Host tuning of a real-time node (see :func:`hydrahil.runtime.host.prepare_realtime`)."""
+
+    gc_freeze: bool = True
+    rt_priority: int | None = None
+    cpu: int | None = None
+    timer_slack_ns: int | None = None
+
+    def __post_init__(self):
+        for name in ("rt_priority", "cpu", "timer_slack_ns"):
+            if getattr(self, name) is not None:
+                RANGES[name].check(name, getattr(self, name))
+
+    def prepare(self) -> dict:
+        """Apply the tunings; those in effect."""
+        from hydrahil.runtime.host import prepare_realtime
+        return prepare_realtime(self.gc_freeze, self.rt_priority, self.cpu, self.timer_slack_ns)
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """Everything one run is made of, checked when made (a :class:`ConfigError` for a bad value).
+
+    Attributes
+    ----------
+    model : str
+        Drive name (:data:`hydrahil.drives.DRIVES`).
+    dbc : str or None
+        CAN matrix instead of the drive's own.
+    duration_s : float or None
+        Run time [s]; None: until stopped (real time only).
+    params : dict
+        Plant parameter overrides (SI).
+    x0 : float
+        Initial position of the plant [unit of the drive's first tracked signal].
+    timeout_cycles : int
+        Command cycles without a valid command before the plant's fail-safe.
+    law : str or None
+        Control law (None: the drive's default).
+    gains : str or None
+        Printed gain set of the law (one of its class's ``printed_gain_sets``).
+    reference : str
+        Reference of the controller (``step:0.1``, ...).
+    trigger : {"event", "cycle"}
+    cycle_s : float or None
+        Controller cycle [s] (None: the command message's ``GenMsgCycleTime``).
+    stale_cycles : int
+        Sensor cycles without valid data before the controller's zero command.
+    faults : tuple of FaultSpec
+        Faults to inject (checked by :func:`hydrahil.faults.parse_fault`).
+    clock : {"realtime", "virtual"}
+        Wall clock, or lockstep on :attr:`link`.
+    link : LinkSpec
+        The modelled link of a virtual-clock run.
+    bus : BusSpec
+        The python-can bus of a real-time node.
+    host : HostSpec or None
+        Host tuning of a real-time node (None: none).
+    spin_s : float
+        Busy-wait before each deadline of a real-time node [s].
+    log : str or None
+        Record every frame to this python-can log file.
+    record : bool
+        Keep the nodes' traces (for tracking metrics and plots).
+    echo_count : int
+        Round trips of the raw python-can echo measured next to a real-time demo.
+    latency_from : str or None
+        Recording whose sensor-to-command latencies delay the controller in lockstep.
+    """
+
+    model: str = "valve-cylinder"
+    dbc: str | None = None
+    duration_s: float | None = 10.0
+    params: dict = field(default_factory=dict)
+    x0: float = 0.0
+    timeout_cycles: int = 3
+    law: str | None = None
+    gains: str | None = None
+    reference: str = "step:0.1"
+    trigger: str = "event"
+    cycle_s: float | None = None
+    stale_cycles: int = 3
+    faults: tuple = ()
+    clock: str = "realtime"
+    link: LinkSpec = field(default_factory=LinkSpec)
+    bus: BusSpec = field(default_factory=BusSpec)
+    host: HostSpec | None = None
+    spin_s: float = SPIN_S
+    log: str | None = None
+    record: bool = True
+    echo_count: int = 1000
+    latency_from: str | None = None
+
+    def __post_init__(self):
+        drive = get_drive(self.model)
+        for name in ("timeout_cycles", "stale_cycles", "spin_s", "echo_count"):
+            RANGES[name].check(name, getattr(self, name))
+        for name in ("duration_s", "cycle_s"):
+            if getattr(self, name) is not None:
+                RANGES[name].check(name, getattr(self, name))
+        if self.duration_s is None and self.clock == "virtual":
+            raise ConfigError("a virtual-clock run needs a duration")
+        x0_range(drive).check("x0", self.x0)
+        for name, value in self.params.items():
+            RANGES["param"].check(f"parameter {name}", value)
+        if self.clock not in CLOCKS:
+            raise ConfigError(f"clock must be one of {', '.join(CLOCKS)}, got {self.clock!r}")
+        if self.trigger not in TRIGGERS:
+            raise ConfigError(f"trigger must be one of {', '.join(TRIGGERS)}, got {self.trigger!r}")
+        self._check_law_options(drive)
+
+    def _check_law_options(self, drive: Drive) -> None:
+        law = self.law_name
+        if law not in drive.laws:
+            raise ConfigError(f"unknown law {law!r} for model {drive.name}; choose from: {', '.join(drive.laws)}")
+        if self.gains is None:
+            return
+        sets = drive.law_class(law).printed_gain_sets
+        if self.gains not in sets:
+            offer = f"choose from: {', '.join(sets)}" if sets else "it takes no printed gain set"
+            raise ConfigError(f"gains {self.gains!r} are not a printed gain set of law {law} ({offer})")
+
+    # -- what the run is made of ----------------------------------------------------
+
+    @cached_property
+    def drive(self) -> Drive:
+        """The emulated drive."""
+        return get_drive(self.model)
+
+    @property
+    def law_name(self) -> str:
+        """The controller's law: :attr:`law` or the drive's default."""
+        return self.law or self.drive.default_law
+
+    @cached_property
+    def codec(self):
+        """The drive's CAN matrix (or :attr:`dbc`), loaded and contract-checked once."""
+        from hydrahil.nodes.factory import load_matrix
+        return load_matrix(self.drive, self.dbc)
+
+    def law_options(self) -> dict:
+        """Keyword options of the law."""
+        return {"gains": self.gains} if self.gains is not None else {}
+
+    def check_trace(self, period_s: float) -> None:
+        """Refuse a traced run of a node ticking every ``period_s`` [s] that would record too much."""
+        if not self.record or self.duration_s is None:
+            return
+        ticks = self.duration_s / period_s
+        if ticks > TRACE_TICKS_LIMIT:
+            raise ConfigError(f"duration {self.duration_s:g} s records {ticks:.0f} ticks of trace, more than "
+                              f"{TRACE_TICKS_LIMIT}: at most {TRACE_TICKS_LIMIT * period_s:g} s at a "
+                              f"{period_s * 1e3:g} ms cycle")
+
+    def plant_node(self):
+        """A fresh plant node (its trace checked by :meth:`check_trace`)."""
+        from hydrahil.nodes.factory import build_plant_node
+        node = build_plant_node(self.model, self.dbc, self.timeout_cycles, dict(self.params), self.x0,
+                                record=self.record, codec=self.codec)
+        self.check_trace(node.period_s)
+        return node
+
+    def controller_node(self):
+        """A fresh controller node (its trace checked by :meth:`check_trace` before the law is made)."""
+        from hydrahil.nodes.factory import build_controller_node
+        if self.cycle_s is not None:
+            self.check_trace(self.cycle_s)  # before a law design for the cycle
+        node = build_controller_node(self.model, self.law, self.reference, self.dbc, self.cycle_s, self.trigger,
+                                     self.stale_cycles, self.law_options(), record=self.record, codec=self.codec)
+        self.check_trace(node.period_s)
+        return node
+
+    def nodes(self) -> tuple:
+        """``(plant, controller)``, fresh."""
+        return self.plant_node(), self.controller_node()
+
+    def fault_session(self, plant, controller=None, bitrate: float | None = None):
+        """The :class:`~hydrahil.faults.FaultSession` of :attr:`faults` on the nodes, None without faults.
+
+        ``bitrate`` sizes floods on a modelled link [bit/s] (lockstep runs only).
+        """
+        if not self.faults:
+            return None
+        from hydrahil.faults import FaultSession
+        from hydrahil.faults.reactions import REALTIME_SLACK_CYCLES
+        lockstep = self.clock == "virtual"
+        return FaultSession(plant, controller, self.faults, bitrate=bitrate if lockstep else None,
+                            lockstep=lockstep, slack_cycles=0.0 if lockstep else REALTIME_SLACK_CYCLES)
+
+    def frame_logger(self):
+        """Context manager: the recorder of :attr:`log` (None without one)."""
+        return frame_logger(self.log)
+
+    def run_realtime(self, node, bus, stop=None, logger=None, progress=None):
+        """Run ``node`` on ``bus`` on the wall clock with this run's duration and spin."""
+        from hydrahil.runtime.realtime import run_realtime
+        return run_realtime(node, bus, self.duration_s, stop, spin_s=self.spin_s, logger=logger, progress=progress)
+
+
+@contextmanager
+def frame_logger(path: str | None):
+    """A python-can ``Logger`` for ``path`` (None: no recording), stopped on exit."""
+    if path is None:
+        yield None
+        return
+    try:
+        logger = can.Logger(path)
+    except (ValueError, OSError) as exc:
+        raise ConfigError(f"cannot record to {path}: {exc}") from None
+    try:
+        yield logger
+    finally:
+        logger.stop()
