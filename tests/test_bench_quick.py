@@ -15,8 +15,8 @@ import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 
-POSITIVE = ("latency_p50_us", "latency_p99_us", "echo_p50_us", "echo_p99_us", "latency_to_echo_p50",
-            "latency_to_echo_p99", "cycles", "lockstep_realtime_factor", "codec_encode_us",
+POSITIVE = ("plant_round_trip_p50_us", "plant_round_trip_p99_us", "echo_p50_us", "echo_p99_us",
+            "plant_round_trip_to_echo_p50", "plant_round_trip_to_echo_p99", "cycles", "lockstep_realtime_factor", "codec_encode_us",
             "codec_decode_us", "plant_step_us")
 NON_NEGATIVE = ("jitter_p99_us", "misses")
 MACHINE = ("cpu_model", "nproc", "kernel", "python", "packages")

@@ -153,5 +153,5 @@ def test_tune_pso_small_run(capsys):
 
 
 def test_tune_refuses_unknown_pairs(capsys):
-    assert main(["tune", "pso", "--model", "eha", "--law", "pid"]) == 1
+    assert main(["tune", "pso", "--model", "eha", "--law", "pid"]) == 2  # a bad value on the command line
     assert "no gain search" in capsys.readouterr().err

@@ -204,8 +204,8 @@ def test_hydrahil_plant_with_hydrahil_controller(start, netns):
     assert p["frames_accepted"] >= 0.8 * p["cycles"], p
     assert abs(c["final_error"]) < 1e-3, c
     assert math.isfinite(c["itse"]) and c["itse"] >= 0.0, c
-    assert p["latency_us"]["n"] >= 0.5 * p["cycles"], p
-    assert p["latency_us"]["p50"] < 1000.0, p["latency_us"]  # answered within the cycle
+    assert p["plant_round_trip_us"]["n"] >= 0.5 * p["cycles"], p
+    assert p["plant_round_trip_us"]["p50"] < 1000.0, p["plant_round_trip_us"]  # answered within the cycle
     assert c["state"] == "stale" and c["stale_entries"] >= 1, c  # it noticed the plant leave
 
 
