@@ -1,4 +1,4 @@
-"""Bad input on the command line: one ``error:`` line, non-zero exit, no traceback."""
+"""Bad input on the command line: one ``error:`` line, no traceback; exit 2 for a bad value, 1 for the rest."""
 import subprocess
 import sys
 
@@ -12,8 +12,8 @@ def hydrahil(*args, timeout=60):
                           timeout=timeout)
 
 
-def assert_one_line_error(result, fragment):
-    assert result.returncode != 0
+def assert_one_line_error(result, fragment, code):
+    assert result.returncode == code, (result.returncode, result.stderr)
     assert "Traceback" not in result.stderr
     lines = [line for line in result.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("error:"), result.stderr
@@ -39,45 +39,45 @@ def dbc_without_position(tmp_path):
 @pytest.mark.parametrize("command", ["plant", "controller"])
 def test_missing_dbc(command, tmp_path):
     assert_one_line_error(hydrahil(command, "-i", "virtual", "--dbc", str(tmp_path / "none.dbc"),
-                                   "--duration", "0.1"), "not found")
+                                   "--duration", "0.1"), "not found", 1)
 
 
 @pytest.mark.parametrize("command", ["plant", "controller", "busload"])
 def test_broken_dbc(command, broken_dbc):
     args = [command, "--dbc", str(broken_dbc)] + (["-i", "virtual"] if command != "busload" else [])
-    assert_one_line_error(hydrahil(*args), "cannot load DBC")
+    assert_one_line_error(hydrahil(*args), "cannot load DBC", 1)
 
 
 def test_dbc_missing_a_contract_signal(dbc_without_position):
     assert_one_line_error(hydrahil("plant", "-i", "virtual", "--dbc", str(dbc_without_position)),
-                          "PistonPosition")
+                          "PistonPosition", 1)
 
 
 def test_unknown_interface():
-    assert_one_line_error(hydrahil("plant", "-i", "no-such-bus", "--duration", "0.1"), "interface")
+    assert_one_line_error(hydrahil("plant", "-i", "no-such-bus", "--duration", "0.1"), "interface", 2)
 
 
 def test_interface_that_cannot_open():
     # a real interface name whose channel does not exist here
     assert_one_line_error(hydrahil("plant", "-i", "socketcan", "-c", "nocan9", "--duration", "0.1"),
-                          "cannot open bus")
+                          "cannot open bus", 1)
 
 
 @pytest.mark.parametrize("reference", ["wobble", "step:abc", "sine:", "multistep:", "step:0.1@-1"])
 def test_nonsense_reference(reference):
     assert_one_line_error(hydrahil("controller", "-i", "virtual", "--reference", reference,
-                                   "--duration", "0.1"), "reference")
+                                   "--duration", "0.1"), "reference", 2)
 
 
 def test_unknown_law():
     assert_one_line_error(hydrahil("controller", "-i", "virtual", "--law", "magic", "--duration", "0.1"),
-                          "unknown law")
+                          "unknown law", 2)
 
 
 def test_bad_plant_parameter():
-    assert_one_line_error(hydrahil("plant", "-i", "virtual", "--param", "m=-3", "--duration", "0.1"), "m")
+    assert_one_line_error(hydrahil("plant", "-i", "virtual", "--param", "m=-3", "--duration", "0.1"), "m", 2)
     assert_one_line_error(hydrahil("plant", "-i", "virtual", "--param", "mass=3", "--duration", "0.1"),
-                          "unknown plant parameter")
+                          "unknown plant parameter", 2)
 
 
 def test_help_explains_itself():
@@ -86,3 +86,11 @@ def test_help_explains_itself():
         assert result.returncode == 0
         assert "--dbc" in result.stdout and "usage" in result.stdout
     assert "-i" in hydrahil("plant", "--help").stdout and "--bitrate" in hydrahil("plant", "--help").stdout
+
+
+def test_bad_values_exit_2_before_anything_runs():
+    # argparse's own usage error and a value the run specification refuses share the exit code
+    assert_one_line_error(hydrahil("demo", "--clock", "sundial"), "invalid choice", 2)
+    assert_one_line_error(hydrahil("demo", "--cycle-ms", "0.0001"), "0.5..100 ms", 2)
+    assert_one_line_error(hydrahil("demo", "--model", "eha", "--gains", "eq35"), "printed gain set", 2)
+    assert_one_line_error(hydrahil("plant", "-i", "virtual", "--x0", "2"), "x0", 2)
