@@ -3,9 +3,8 @@ from __future__ import annotations
 
 import copy
 
-from hydrahil.drives import get_drive
-from hydrahil.nodes.factory import build_controller_node, build_plant_node, load_matrix
 from hydrahil.nodes.plant_node import PlantNode
+from hydrahil.run_spec import RunSpec
 
 MODEL = "valve-cylinder"
 REFERENCE = "step:0.1"
@@ -21,19 +20,20 @@ class NodeTemplates:
     def __init__(self, model: str = MODEL, reference: str = REFERENCE):
         self.model = model
         self.reference = reference
+        self.spec = RunSpec(model=model, reference=reference, duration_s=None)
         self._plant = None
         self._controller = None
 
     def plant(self) -> PlantNode:
         """A fresh plant node (CLI defaults: 1 ms cycle, trace recorded)."""
         if self._plant is None:
-            self._plant = build_plant_node(self.model)
+            self._plant = self.spec.plant_node()
         return copy.deepcopy(self._plant)
 
     def controller(self):
         """A fresh controller node (the model's default law, event trigger)."""
         if self._controller is None:
-            self._controller = build_controller_node(self.model, reference=self.reference)
+            self._controller = self.spec.controller_node()
         return copy.deepcopy(self._controller)
 
     def pair(self):
@@ -44,7 +44,6 @@ class NodeTemplates:
 def plant_at(period_s: float, model: str = MODEL, record: bool = True, timeout_cycles: int = 3,
              x0: float = 0.0) -> PlantNode:
     """A plant node ticking every ``period_s`` [s] (sensor messages still at their DBC cycle), piston at ``x0`` [m]."""
-    drive = get_drive(model)
-    codec = load_matrix(drive)
-    return PlantNode(drive, codec, drive.make_plant(params={}, x0=x0), timeout_cycles=timeout_cycles,
-                     record=record, period_s=period_s)
+    spec = RunSpec(model=model, timeout_cycles=timeout_cycles, x0=x0, record=record, duration_s=None)
+    return PlantNode(spec.drive, spec.codec, spec.drive.make_plant(params={}, x0=x0),
+                     timeout_cycles=timeout_cycles, record=record, period_s=period_s)

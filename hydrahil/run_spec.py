@@ -73,8 +73,8 @@ def _shown(value: float) -> str:
 RANGES = {
     "duration_s": Range(0.0, 7 * 86400.0, "s", open_low=True),
     "cycle_s": Range(0.5e-3, 0.1, "s"),
-    "timeout_cycles": Range(1, 1000, integer=True),
-    "stale_cycles": Range(1, 1000, integer=True),
+    "timeout_cycles": Range(1, 1_000_000, integer=True),
+    "stale_cycles": Range(1, 1_000_000, integer=True),
     "spin_s": Range(0.0, 1e-3, "s"),
     "echo_count": Range(1, 100_000, integer=True),
     "bitrate": Range(*BITRATE_RANGE, "bit/s", integer=True),

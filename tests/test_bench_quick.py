@@ -29,7 +29,7 @@ def results(tmp_path_factory):
                            "--phase-seconds", "0.5", "--rt-priority", "0"],
                           cwd=REPO, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    assert "latency p50 / p99" in proc.stdout, proc.stdout
+    assert "plant round trip p50 / p99" in proc.stdout, proc.stdout
     return out, json.loads((out / "latest.json").read_text())
 
 

@@ -6,7 +6,7 @@ import sys
 
 from hydrahil import study
 from hydrahil.commands import common
-from hydrahil.run_spec import RANGES
+from hydrahil.run_spec import RANGES, RunSpec
 
 
 def add_subparser(subparsers) -> None:
@@ -52,7 +52,9 @@ def run(args) -> int:
     from hydrahil.drives import VALVE_CYLINDER
 
     parse_reference(args.reference)
-    VALVE_CYLINDER.law_class(args.law)  # refuse an unknown law before starting workers
+    for cycle_ms in args.cycles_ms:  # refuse what a point would refuse before starting workers
+        RunSpec(model=VALVE_CYLINDER.name, law=args.law, reference=args.reference, duration_s=args.duration,
+                cycle_s=cycle_ms * 1e-3, trigger="cycle", clock="virtual").check_trace(cycle_ms * 1e-3)
     points = [study.StudyPoint(int(b), c, r, args.law, args.reference, args.duration, args.seed)
               for r in args.resolutions for c in args.cycles_ms for b in args.bitrates]
     results = study.run_study(points, progress=_progress)
