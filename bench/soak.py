@@ -135,7 +135,7 @@ def soak_udp(netns: str, channel: str, duration: float, interval: float, progres
 def main() -> int:
     """The plant side of :func:`soak_udp`: ``hydrahil plant`` defaults plus a sampler thread."""
     from hydrahil.commands.common import stop_on_signals
-    from hydrahil.run_spec import BusSpec, HostSpec, RunSpec
+    from hydrahil.run_spec import BusSpec, RunSpec
 
     parser = argparse.ArgumentParser(description="plant node of the soak, sampled")
     parser.add_argument("-i", "--interface", default="udp_multicast")
@@ -144,7 +144,7 @@ def main() -> int:
     parser.add_argument("--interval", type=float, default=10.0)
     args = parser.parse_args()
     spec = RunSpec(timeout_cycles=200, record=False, duration_s=args.duration,  # as the plant CLI
-                   bus=BusSpec(args.interface, args.channel), host=HostSpec())
+                   bus=BusSpec(args.interface, args.channel))
     node = spec.plant_node()
     bus = spec.bus.open()
 

@@ -208,8 +208,9 @@ class RunSpec:
         The modelled link of a virtual-clock run.
     bus : BusSpec
         The python-can bus of a real-time node.
-    host : HostSpec or None
-        Host tuning of a real-time node (None: none).
+    host : HostSpec
+        Host tuning of a real-time node, applied by :meth:`HostSpec.prepare` (the
+        ``plant`` and ``controller`` commands do; a node in a shared process does not).
     spin_s : float
         Busy-wait before each deadline of a real-time node [s].
     log : str or None
@@ -238,7 +239,7 @@ class RunSpec:
     clock: str = "realtime"
     link: LinkSpec = field(default_factory=LinkSpec)
     bus: BusSpec = field(default_factory=BusSpec)
-    host: HostSpec | None = None
+    host: HostSpec = field(default_factory=HostSpec)
     spin_s: float = SPIN_S
     log: str | None = None
     record: bool = True

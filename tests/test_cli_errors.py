@@ -12,8 +12,9 @@ def hydrahil(*args, timeout=60):
                           timeout=timeout)
 
 
-def assert_one_line_error(result, fragment, code):
-    assert result.returncode == code, (result.returncode, result.stderr)
+def assert_one_line_error(result, fragment, code=None):
+    """One ``error:`` line holding ``fragment``, no traceback, exit ``code`` (None: any but 0)."""
+    assert result.returncode != 0 if code is None else result.returncode == code, (result.returncode, result.stderr)
     assert "Traceback" not in result.stderr
     lines = [line for line in result.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("error:"), result.stderr

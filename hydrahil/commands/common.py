@@ -197,10 +197,10 @@ def bus_spec(args) -> BusSpec:
                    getattr(args, "bitrate", None), options)
 
 
-def host_spec(args) -> HostSpec | None:
-    """The host tuning of :func:`add_host_arguments` flags (None: the command has none)."""
+def host_spec(args) -> HostSpec:
+    """The host tuning of :func:`add_host_arguments` flags (the defaults where the command has none)."""
     if not hasattr(args, "gc_freeze"):
-        return None
+        return HostSpec()
     return HostSpec(args.gc_freeze, args.rt_priority, args.cpu, args.timer_slack_ns)
 
 
