@@ -26,9 +26,9 @@ def add_subparser(subparsers) -> None:
                              "within that signal's DBC range (default: 0)")
     parser.add_argument("--param", action="append", metavar="NAME=VALUE",
                         help="override a plant parameter in SI units, e.g. --param m=13.4 --param tau_v=0.002")
-    parser.add_argument("--spin-us", type=common.in_range("spin_s", 1e-6, "us"), default=SPIN_S * 1e6,
+    parser.add_argument("--spin-us", type=common.in_range("spin_s", 1e-6, "us"), default=None,
                         metavar="US", help=f"busy-wait this long before each deadline, "
-                                           f"{RANGES['spin_s'].text(1e-6, 'us')} (default: %(default)g)")
+                                           f"{RANGES['spin_s'].text(1e-6, 'us')} (default: {SPIN_S * 1e6:g})")
     common.add_host_arguments(parser)
     add_fault_arguments(parser)
     parser.set_defaults(run=run)
