@@ -15,8 +15,8 @@ import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 
-POSITIVE = ("latency_p50_us", "latency_p99_us", "echo_p50_us", "echo_p99_us", "latency_to_echo_p50",
-            "latency_to_echo_p99", "cycles", "lockstep_realtime_factor", "codec_encode_us",
+POSITIVE = ("plant_round_trip_p50_us", "plant_round_trip_p99_us", "echo_p50_us", "echo_p99_us",
+            "plant_round_trip_to_echo_p50", "plant_round_trip_to_echo_p99", "cycles", "lockstep_realtime_factor", "codec_encode_us",
             "codec_decode_us", "plant_step_us")
 NON_NEGATIVE = ("jitter_p99_us", "misses")
 MACHINE = ("cpu_model", "nproc", "kernel", "python", "packages")
@@ -29,7 +29,7 @@ def results(tmp_path_factory):
                            "--phase-seconds", "0.5", "--rt-priority", "0"],
                           cwd=REPO, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    assert "latency p50 / p99" in proc.stdout, proc.stdout
+    assert "plant round trip p50 / p99" in proc.stdout, proc.stdout
     return out, json.loads((out / "latest.json").read_text())
 
 

@@ -57,6 +57,8 @@ class ControlLaw:
         names = tuple(cls.gain_box)
         low, high = zip(*cls.gain_box.values())
         return GainSpace(names, low, high, {cls.gain_defaults: tuple(parameters[n].default for n in names)})
+    #: names of the printed gain sets the law takes as ``gains="..."`` (``--gains``)
+    printed_gain_sets: tuple[str, ...] = ()
 
     def __init__(self, cycle_s: float):
         if not cycle_s > 0:

@@ -73,6 +73,7 @@ class RobustPIPrinted(ControlLaw):
     """
 
     name = "robust-pi-printed"
+    printed_gain_sets = tuple(PRINTED_GAINS)
 
     @classmethod
     def gain_space(cls) -> GainSpace:
