@@ -31,8 +31,9 @@ def test_every_sent_frame_is_recorded_and_analysed(tmp_path, suffix):
     # frames still on the wire or in flight at the end are not on the recording yet
     assert sent - 3 <= summary["frames"] <= sent
     assert summary["rejected"] == {"crc": 0, "counter": 0, "length": 0} and summary["lost"] == 0
-    assert summary["latency_us"]["n"] > 400
-    assert 0 < summary["latency_us"]["p50"] < 1000
+    assert summary["duplicate_frames"] == 0 and summary["damage"] is None and summary["format"] == suffix[1:]
+    assert summary["controller_reaction_us"]["n"] > 400
+    assert 0 < summary["controller_reaction_us"]["p50"] < 1000
     assert summary["messages"]["PlantMotion"]["cycle_us"]["p50"] == pytest.approx(1000, abs=5)
     assert summary["itse"] > 0
 

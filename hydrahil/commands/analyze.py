@@ -1,7 +1,7 @@
-"""``hydrahil analyze``: latency, cycle times, E2E errors and tracking from a recording."""
+"""``hydrahil analyze``: controller reaction, cycle times, E2E errors and tracking from a recording."""
 from __future__ import annotations
 
-import json
+import sys
 
 import numpy as np
 
@@ -9,17 +9,24 @@ from hydrahil.commands import common
 from hydrahil.drives import get_drive
 from hydrahil.metrics import performance
 from hydrahil.metrics.latency import percentiles_us
-from hydrahil.metrics.recording import read_recording, sensor_to_command_latency
+from hydrahil.metrics.log_files import FORMAT_NAMES
+from hydrahil.metrics.recording import controller_reactions, read_recording
 from hydrahil.nodes.factory import load_matrix
+
+#: What ``controller_reaction_us`` measures, as printed.
+CONTROLLER_REACTION = "controller reaction (last sensor frame of a set -> next command frame, recording timestamps)"
 
 
 def add_subparser(subparsers) -> None:
     parser = subparsers.add_parser(
-        "analyze", help="analyse a recorded bus (.log, .asc, .blf, .csv, .trc)",
+        "analyze", help="analyse a recorded bus (.log, .asc, .blf, .csv, .trc, candump output)",
         description="Decode a recording with the model's DBC (or --dbc), check E2E on every frame, "
                     "and report per-message cycle times, rejected and lost frames, the "
-                    "sensor-to-command latency and, with --reference, the tracking metrics.")
-    parser.add_argument("log", metavar="LOG", help="recording in any python-can log format")
+                    "controller's reaction time and, with --reference, the tracking metrics. "
+                    "The format is told by the content; a damaged file is read up to the damage "
+                    "and a warning says where it is.")
+    parser.add_argument("log", metavar="LOG",
+                        help="recording in any python-can log format, or candump's default output")
     common.add_model_arguments(parser)
     parser.add_argument("--reference", default=None,
                         help="reference the controller followed (e.g. step:0.1) for ITSE/MSE; "
@@ -29,12 +36,16 @@ def add_subparser(subparsers) -> None:
 
 
 def analyze(path, drive, codec, reference=None) -> dict:
-    """The analysis of one recording as a flat dict."""
+    """The analysis of one recording as a flat dict; a damaged file's ``warning:`` goes to stderr."""
     recording = read_recording(path, codec)
-    latency = sensor_to_command_latency(recording, drive.sensor_messages, drive.command_messages)
-    summary = {"log": str(path), "frames": recording.frames, "foreign_frames": recording.foreign,
+    if recording.damage is not None:
+        print(f"warning: {recording.damage}", file=sys.stderr)
+    reactions = controller_reactions(recording, drive.sensor_messages, drive.command_messages)
+    summary = {"log": str(path), "format": recording.format, "damage": recording.damage,
+               "frames": recording.frames, "duplicate_frames": recording.copies,
+               "foreign_frames": recording.foreign,
                "rejected": {k.value: v for k, v in recording.rejected.items()}, "lost": recording.lost,
-               "latency_us": percentiles_us(latency),
+               "controller_reaction_us": percentiles_us(reactions),
                "messages": {name: {"frames": len(track.times), "cycle_us": track.cycle_stats()}
                             for name, track in recording.tracks.items() if track.times}}
     if reference is not None:
@@ -53,13 +64,14 @@ def run(args) -> int:
     drive = get_drive(args.model)
     summary = analyze(args.log, drive, load_matrix(drive, args.dbc), args.reference)
     if args.json:
-        print(json.dumps(summary, default=float))
+        print(common.summary_json(summary))
         return 0
-    print(f"{summary['log']}: {summary['frames']} frames, {summary['foreign_frames']} foreign, "
+    print(f"{summary['log']} ({FORMAT_NAMES.get(summary['format'], summary['format'])}): {summary['frames']} frames, "
+          f"{summary['duplicate_frames']} duplicates skipped, {summary['foreign_frames']} foreign, "
           f"rejected {summary['rejected']}, lost {summary['lost']}")
-    lat = summary["latency_us"]
-    print(f"sensor-to-command latency: n={lat['n']} p50={lat['p50']:.1f} us p99={lat['p99']:.1f} us "
-          f"max={lat['max']:.1f} us")
+    reaction = summary["controller_reaction_us"]
+    print(f"{CONTROLLER_REACTION}: n={reaction['n']} p50={reaction['p50']:.1f} us "
+          f"p99={reaction['p99']:.1f} us max={reaction['max']:.1f} us")
     print(f"{'message':<20} {'frames':>7} {'cycle p50 us':>13} {'p99 us':>9} {'max us':>9}")
     for name, m in summary["messages"].items():
         c = m["cycle_us"] or {"p50": float("nan"), "p99": float("nan"), "max": float("nan")}

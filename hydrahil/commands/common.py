@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import numbers
 import signal
 import sys
 import threading
@@ -114,14 +116,31 @@ def progress_callback():
     return print_progress if sys.stderr.isatty() else None
 
 
+def finite_or_none(value):
+    """``value`` with every NaN or infinite float, at any depth, replaced by None (JSON ``null``)."""
+    if isinstance(value, dict):
+        return {key: finite_or_none(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [finite_or_none(item) for item in value]
+    if isinstance(value, numbers.Real) and not isinstance(value, numbers.Integral):
+        value = float(value)
+        return value if math.isfinite(value) else None
+    return value
+
+
+def summary_json(summary: dict) -> str:
+    """``summary`` as strict JSON: no ``NaN``/``Infinity`` (:func:`finite_or_none`)."""
+    return json.dumps(finite_or_none(summary), default=float, allow_nan=False)
+
+
 def emit_summary(summary: dict, as_json: bool, title: str) -> None:
-    """Print ``summary`` as JSON or as one screen of text."""
+    """Print ``summary`` as strict JSON or as one screen of text."""
     from hydrahil.metrics.report import format_summary
 
     if sys.stderr.isatty():
         print(file=sys.stderr)
     if as_json:
-        print(json.dumps(summary, default=float, allow_nan=True))
+        print(summary_json(summary))
     else:
         print(format_summary(summary, title))
 

@@ -90,8 +90,8 @@ def run(args) -> int:
         summary = demo_summary(plant, stats["plant"], controller, stats["controller"], [], args.duration)
         if recorded is not None:
             summary.update(recorded_log=args.latency_from, itse_recorded=recorded["itse"],
-                           recorded_latency_p50_us=recorded["latency_us"]["p50"],
-                           recorded_latency_p99_us=recorded["latency_us"]["p99"],
+                           recorded_latency_p50_us=recorded["controller_reaction_us"]["p50"],
+                           recorded_latency_p99_us=recorded["controller_reaction_us"]["p99"],
                            itse_lockstep_to_recorded=summary["itse"] / recorded["itse"])
         summary.update(bus=f"modelled {args.link_bitrate} bit/s, seed {args.seed}",
                        lockstep_realtime_factor=args.duration / wall,
@@ -126,12 +126,12 @@ def recorded_timing(args, drive, codec):
     """Ideal link, controller delays drawn from a recording's latencies, and its analysis."""
     from hydrahil.bus.link import CanLink
     from hydrahil.commands.analyze import analyze
-    from hydrahil.metrics.recording import read_recording, sensor_to_command_latency
+    from hydrahil.metrics.recording import controller_reactions, read_recording
     from hydrahil.runtime.lockstep import NodeTiming
 
     recorded = analyze(args.latency_from, drive, codec, args.reference)
-    samples = sensor_to_command_latency(read_recording(args.latency_from, codec), drive.sensor_messages,
-                                        drive.command_messages)
+    samples = controller_reactions(read_recording(args.latency_from, codec), drive.sensor_messages,
+                                   drive.command_messages)
     if samples.size == 0:
         raise ConfigError(f"{args.latency_from}: no sensor-to-command pairs to take latencies from")
     timing = {"controller": NodeTiming(delay_samples_s=tuple(samples), seed=args.seed)}

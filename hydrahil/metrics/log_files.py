@@ -1,0 +1,300 @@
+"""Recording files: the format told by the content, frames read up to the first damage.
+
+python-can picks its log reader by the file's suffix and raises on the first record it
+cannot parse. :class:`LogFile` lets the content decide (a candump ``.log`` named
+``.asc`` still reads; candump's default output reads too) and, on a file cut short (a
+logger killed mid-write) or damaged, yields every frame before the damage and keeps a
+:class:`Problem` saying where it is and what was wrong.
+"""
+from __future__ import annotations
+
+import gzip
+import logging
+import re
+import struct
+import zlib
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import can
+from can.io.asc import ASC_MESSAGE_REGEX
+from can.io.blf import BLFParseError
+
+from hydrahil.errors import ConfigError
+from hydrahil.metrics.candump_text import CANDUMP_LINE, CandumpTextReader
+
+#: What each format is called in messages; the keys are python-can's suffixes without the dot.
+FORMAT_NAMES = {"log": "candump -l log", "asc": "Vector ASC log", "blf": "Vector BLF log",
+                "csv": "python-can CSV log", "trc": "PEAK TRC log", "db": "python-can SQLite log",
+                "mf4": "ASAM MF4 log", "candump": "candump output"}
+_TEXT_FORMATS = {"log", "asc", "csv", "trc", "candump"}
+_BINARY_FORMATS = {"blf", "mf4"}
+_HEAD_BYTES = 1 << 16
+
+#: Signs of each text format on one of a file's first lines, checked in this order.
+_TEXT_SIGNS = (
+    ("csv", re.compile(r"timestamp,arbitration_id,")),
+    ("trc", re.compile(r";")),
+    ("asc", re.compile(r"date\s|base\s+(hex|dec)\b|begin\s+triggerblock|(no\s+)?internal\s+events|//",
+                       re.IGNORECASE)),
+    ("asc", ASC_MESSAGE_REGEX),
+    ("log", re.compile(r"\(\s*[\d.]+\)\s+\S+\s+[0-9A-Fa-f]{1,8}#")),
+    ("candump", re.compile(r"(\x1b\[[0-9;]*m)*" + CANDUMP_LINE.pattern)),
+)
+_MAGIC = ((b"LOGG", "blf"), (b"SQLite format 3\x00", "db"), (b"MDF     ", "mf4"))
+#: What a python-can reader raises on content it cannot parse.
+_UNREADABLE = (ValueError, IndexError, KeyError, TypeError, EOFError, OSError, struct.error, zlib.error,
+               BLFParseError, NotImplementedError)
+
+
+def _readers() -> dict:
+    readers = {suffix.lstrip("."): reader for suffix, reader in can.io.MESSAGE_READERS.items()}
+    readers["candump"] = CandumpTextReader
+    return readers
+
+
+def _is_binary(head: bytes) -> bool:
+    return any(b < 9 or 13 < b < 27 or 27 < b < 32 for b in head[:1024])
+
+
+def format_by_content(head: bytes) -> str | None:
+    """The format key of a recording that starts with ``head``; None when unrecognised."""
+    for magic, key in _MAGIC:
+        if head.startswith(magic):
+            return key
+    if _is_binary(head):
+        return None
+    lines = [line.strip() for line in head.decode("utf-8", errors="replace").splitlines() if line.strip()]
+    for line in lines[:20]:
+        for key, sign in _TEXT_SIGNS:
+            if sign.match(line):
+                return key
+    return None
+
+
+def describe(head: bytes) -> str:
+    """What the start of a file looks like, for a message."""
+    if not head:
+        return "the file is empty"
+    if _is_binary(head):
+        return f"binary data starting {head[:8].hex(' ')}"
+    lines = [line.strip() for line in head.decode("utf-8", errors="replace").splitlines() if line.strip()]
+    return f"text starting {lines[0][:60]!r}" if lines else "blank text"
+
+
+def _incomplete(msg: can.Message) -> str | None:
+    """Why a parsed frame cannot be whole (fewer data bytes than its DLC); None if it can."""
+    if msg.is_remote_frame or msg.is_error_frame:
+        return None
+    wanted = msg.dlc if msg.is_fd else min(msg.dlc, 8)
+    if len(msg.data) < wanted:
+        return f"frame 0x{msg.arbitration_id:X} has {len(msg.data)} data bytes, its DLC says {msg.dlc}; skipped"
+    return None
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One place where a recording is damaged: ``position`` ("line 12", "byte 4096") and what."""
+
+    position: str
+    text: str
+
+
+class _Lines:
+    """The text lines of a binary stream, counted; notes a last line without line end."""
+
+    def __init__(self, stream):
+        self._stream = stream
+        self.number = 0
+        self.unfinished: str | None = None
+
+    def __iter__(self):
+        return self
+
+    def __next__(self) -> str:
+        try:
+            raw = self._stream.readline()
+        except EOFError:  # a compressed file cut short: the damage is on the next line
+            self.number += 1
+            raise
+        if not raw:
+            raise StopIteration
+        self.number += 1
+        line = raw.decode("utf-8", errors="replace")
+        if not raw.endswith(b"\n"):
+            self.unfinished = line
+        return line
+
+    def position(self) -> str:
+        return f"line {self.number}"
+
+    def close(self) -> None:
+        self._stream.close()
+
+
+class _Bytes:
+    """A binary stream that notes the first read cut short by the end of the file."""
+
+    def __init__(self, stream):
+        self._stream = stream
+        self.offset = 0
+        self.record_start = 0
+        self.cut: Problem | None = None
+
+    def read(self, size: int = -1) -> bytes:
+        self.record_start = self.offset
+        data = self._stream.read(size)
+        self.offset += len(data)
+        if self.cut is None and size is not None and 0 < len(data) < size:
+            self.cut = Problem(f"byte {self.record_start}", f"the file ends {len(data)} bytes into a "
+                                                            f"{size}-byte record (cut short?)")
+        return data
+
+    def position(self) -> str:
+        return f"byte {self.record_start}"
+
+    def close(self) -> None:
+        self._stream.close()
+
+
+class _FrameCount:
+    """Position of a reader that opens the file itself: frames read so far."""
+
+    def __init__(self):
+        self.frames = 0
+
+    def position(self) -> str:
+        return f"after frame {self.frames}"
+
+    def close(self) -> None:
+        pass
+
+
+class _PythonCanWarnings(logging.Handler):
+    """python-can's logged warnings (skipped lines, unknown objects) as problems at their position."""
+
+    def __init__(self, source, problems: list[Problem]):
+        super().__init__(logging.WARNING)
+        self.source, self.problems = source, problems
+        self.logger = logging.getLogger("can.io")
+
+    def emit(self, record):
+        if getattr(self.source, "unfinished", None) is None:  # else reported as the unfinished last line
+            self.problems.append(Problem(self.source.position(), record.getMessage()))
+
+    def __enter__(self):
+        self.logger.addHandler(self)
+        self._propagate, self.logger.propagate = self.logger.propagate, False
+        return self
+
+    def __exit__(self, *exc):
+        self.logger.removeHandler(self)
+        self.logger.propagate = self._propagate
+
+
+class LogFile:
+    """A recording on disk, read by its content's format up to the first damage.
+
+    Iterating yields the frames as :class:`can.Message`; afterwards :attr:`problems`
+    lists where the file was damaged and :meth:`damage` sums them up in one line.
+    Raises ConfigError when the file is missing or its format cannot be told.
+    """
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise ConfigError(f"recording not found: {self.path}")
+        with self.path.open("rb") as stream:
+            raw = stream.read(_HEAD_BYTES)
+        self.compressed = raw.startswith(b"\x1f\x8b")
+        suffixes = [s.lower() for s in self.path.suffixes]
+        if self.compressed:
+            try:
+                self.head = zlib.decompressobj(wbits=31).decompress(raw, _HEAD_BYTES)
+            except zlib.error:
+                self.head = b""
+            suffixes = suffixes[:-1] if suffixes[-1:] == [".gz"] else suffixes
+        else:
+            self.head = raw
+        readers = _readers()
+        self.suffix_format = suffixes[-1].lstrip(".") if suffixes and suffixes[-1].lstrip(".") in readers else None
+        content_format = format_by_content(self.head)
+        self.by_content = content_format is not None
+        self.format = content_format or self.suffix_format
+        if self.format is None:
+            known = ", ".join(f".{key}" for key in sorted(readers) if key != "candump")
+            raise ConfigError(f"{self.path}: cannot tell the format of this recording: {describe(self.head)}; "
+                              f"hydrahil reads {known} and candump's default output")
+        self._reader = readers[self.format]
+        self.problems: list[Problem] = []
+        self.frames = 0
+
+    @property
+    def name(self) -> str:
+        """The format's name, e.g. ``Vector ASC log``."""
+        return FORMAT_NAMES.get(self.format, f".{self.format} log")
+
+    def _open(self):
+        if self.format not in _TEXT_FORMATS | _BINARY_FORMATS:
+            return _FrameCount(), str(self.path)  # python-can opens it itself (sqlite)
+        stream = gzip.open(self.path, "rb") if self.compressed else self.path.open("rb")
+        source = _Lines(stream) if self.format in _TEXT_FORMATS else _Bytes(stream)
+        return source, source
+
+    def __iter__(self) -> Iterator[can.Message]:
+        self.problems, self.frames = [], 0
+        source, file = self._open()
+        self._last_line_kept = False
+        try:
+            with _PythonCanWarnings(source, self.problems):
+                yield from self._frames(source, file)
+        finally:
+            source.close()
+        if getattr(source, "unfinished", None) is not None:
+            self.problems.append(Problem(source.position(), "the last line has no line end (file cut short?); " +
+                                         ("its frame is whole and was kept" if self._last_line_kept else "not read")))
+        if getattr(source, "cut", None) is not None:
+            self.problems.append(source.cut)
+
+    def _whole(self, msg: can.Message, source) -> str | None:
+        """Why ``msg`` cannot be trusted whole; None if it can."""
+        problem = _incomplete(msg)
+        unfinished = getattr(source, "unfinished", None)
+        if unfinished is None or problem is not None:
+            return problem
+        # the last line, cut somewhere: whole if its data is followed by more of the line
+        if self.format == "log" and not unfinished.rstrip().endswith((" R", " T")):
+            return "unfinished"  # candump -l data has no length to check it against
+        self._last_line_kept = True
+        return None
+
+    def _frames(self, source, file) -> Iterator[can.Message]:
+        try:
+            for msg in self._reader(file):
+                problem = self._whole(msg, source)
+                if problem is not None:
+                    if getattr(source, "unfinished", None) is None:
+                        self.problems.append(Problem(source.position(), problem))
+                    continue
+                self.frames += 1
+                if isinstance(source, _FrameCount):
+                    source.frames = self.frames
+                yield msg
+        except _UNREADABLE as exc:
+            if getattr(source, "unfinished", None) is not None or getattr(source, "cut", None) is not None:
+                return  # the file ends mid-record: reported after the loop
+            if not self.by_content and self.frames == 0:
+                raise ConfigError(f"{self.path}: not a {self.name} ({source.position()}: cannot read it: {exc}); "
+                                  f"its content looks like {describe(self.head)}") from None
+            what = "the compressed data ends early (file cut short?)" if isinstance(exc, EOFError) else \
+                f"cannot read it as a {self.name}: {exc}"
+            self.problems.append(Problem(source.position(), what))
+
+    def damage(self) -> str | None:
+        """One line: the file, where the first damage is and what; None for an undamaged file."""
+        if not self.problems:
+            return None
+        first = self.problems[0]
+        more = f"; {len(self.problems) - 1} more problem(s) after it" if len(self.problems) > 1 else ""
+        return f"{self.path}: {first.position}: {first.text}{more}; {self.frames} frames read"
