@@ -11,6 +11,7 @@ from __future__ import annotations
 import gzip
 import logging
 import re
+import sqlite3
 import struct
 import zlib
 from collections.abc import Iterator
@@ -22,12 +23,11 @@ from can.io.asc import ASC_MESSAGE_REGEX
 from can.io.blf import BLFParseError
 
 from hydrahil.errors import ConfigError
-from hydrahil.metrics.candump_text import CANDUMP_LINE, CandumpTextReader
+from hydrahil.metrics.candump_text import CANDUMP_PATTERNS, CandumpTextReader
 
 #: What each format is called in messages; the keys are python-can's suffixes without the dot.
-FORMAT_NAMES = {"log": "candump -l log", "asc": "Vector ASC log", "blf": "Vector BLF log",
-                "csv": "python-can CSV log", "trc": "PEAK TRC log", "db": "python-can SQLite log",
-                "mf4": "ASAM MF4 log", "candump": "candump output"}
+FORMAT_NAMES = {"log": "candump -l", "asc": "Vector ASC", "blf": "Vector BLF", "csv": "python-can CSV",
+                "trc": "PEAK TRC", "db": "python-can SQLite", "mf4": "ASAM MF4", "candump": "candump output"}
 _TEXT_FORMATS = {"log", "asc", "csv", "trc", "candump"}
 _BINARY_FORMATS = {"blf", "mf4"}
 _HEAD_BYTES = 1 << 16
@@ -40,12 +40,12 @@ _TEXT_SIGNS = (
                        re.IGNORECASE)),
     ("asc", ASC_MESSAGE_REGEX),
     ("log", re.compile(r"\(\s*[\d.]+\)\s+\S+\s+[0-9A-Fa-f]{1,8}#")),
-    ("candump", re.compile(r"(\x1b\[[0-9;]*m)*" + CANDUMP_LINE.pattern)),
+    *(("candump", pattern) for pattern in CANDUMP_PATTERNS),
 )
 _MAGIC = ((b"LOGG", "blf"), (b"SQLite format 3\x00", "db"), (b"MDF     ", "mf4"))
 #: What a python-can reader raises on content it cannot parse.
 _UNREADABLE = (ValueError, IndexError, KeyError, TypeError, EOFError, OSError, struct.error, zlib.error,
-               BLFParseError, NotImplementedError)
+               sqlite3.Error, BLFParseError, NotImplementedError)
 
 
 def _readers() -> dict:
@@ -101,13 +101,30 @@ class Problem:
     text: str
 
 
-class _Lines:
+class _Source:
+    """Where a reader is in a file, and how the file ended."""
+
+    #: the text of a last line without line end (text files)
+    unfinished: str | None = None
+    #: a read cut short by the end of the file (binary files)
+    cut: Problem | None = None
+    #: lines or bytes seen whole: none means the file holds no more than a fragment
+    whole = True
+
+    def position(self) -> str:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        pass
+
+
+class _Lines(_Source):
     """The text lines of a binary stream, counted; notes a last line without line end."""
 
     def __init__(self, stream):
         self._stream = stream
         self.number = 0
-        self.unfinished: str | None = None
+        self.broken = False
 
     def __iter__(self):
         return self
@@ -117,6 +134,7 @@ class _Lines:
             raw = self._stream.readline()
         except EOFError:  # a compressed file cut short: the damage is on the next line
             self.number += 1
+            self.broken = True
             raise
         if not raw:
             raise StopIteration
@@ -126,6 +144,13 @@ class _Lines:
             self.unfinished = line
         return line
 
+    def readline(self) -> str:
+        return next(self, "")
+
+    @property
+    def whole(self) -> bool:
+        return self.number > (self.unfinished is not None) + self.broken
+
     def position(self) -> str:
         return f"line {self.number}"
 
@@ -133,22 +158,36 @@ class _Lines:
         self._stream.close()
 
 
-class _Bytes:
-    """A binary stream that notes the first read cut short by the end of the file."""
+class _Bytes(_Source):
+    """A binary stream that notes the first read cut short by the end of the file.
+
+    A read that comes back empty is a clean end of the file, unless more is read after
+    it: then the file ended where a record should have been.
+    """
 
     def __init__(self, stream):
         self._stream = stream
         self.offset = 0
         self.record_start = 0
-        self.cut: Problem | None = None
+        self._empty_read: int | None = None
+
+    @property
+    def whole(self) -> bool:
+        return self.cut is None or self.cut.position != "byte 0"
 
     def read(self, size: int = -1) -> bytes:
+        if self.cut is None and self._empty_read is not None:
+            self.cut = Problem(f"byte {self.offset}", f"the file ends before a {self._empty_read}-byte record "
+                                                      "(cut short?)")
         self.record_start = self.offset
         data = self._stream.read(size)
         self.offset += len(data)
-        if self.cut is None and size is not None and 0 < len(data) < size:
-            self.cut = Problem(f"byte {self.record_start}", f"the file ends {len(data)} bytes into a "
-                                                            f"{size}-byte record (cut short?)")
+        if self.cut is None and size is not None and len(data) < size:
+            if data:
+                self.cut = Problem(f"byte {self.record_start}", f"the file ends {len(data)} bytes into a "
+                                                                f"{size}-byte record (cut short?)")
+            else:
+                self._empty_read = size
         return data
 
     def position(self) -> str:
@@ -158,8 +197,8 @@ class _Bytes:
         self._stream.close()
 
 
-class _FrameCount:
-    """Position of a reader that opens the file itself: frames read so far."""
+class _FrameCount(_Source):
+    """Position of a reader that opens the file itself (sqlite): frames read so far."""
 
     def __init__(self):
         self.frames = 0
@@ -167,20 +206,17 @@ class _FrameCount:
     def position(self) -> str:
         return f"after frame {self.frames}"
 
-    def close(self) -> None:
-        pass
-
 
 class _PythonCanWarnings(logging.Handler):
     """python-can's logged warnings (skipped lines, unknown objects) as problems at their position."""
 
-    def __init__(self, source, problems: list[Problem]):
+    def __init__(self, source: _Source, problems: list[Problem]):
         super().__init__(logging.WARNING)
         self.source, self.problems = source, problems
         self.logger = logging.getLogger("can.io")
 
     def emit(self, record):
-        if getattr(self.source, "unfinished", None) is None:  # else reported as the unfinished last line
+        if self.source.unfinished is None:  # else reported as the unfinished last line
             self.problems.append(Problem(self.source.position(), record.getMessage()))
 
     def __enter__(self):
@@ -198,7 +234,8 @@ class LogFile:
 
     Iterating yields the frames as :class:`can.Message`; afterwards :attr:`problems`
     lists where the file was damaged and :meth:`damage` sums them up in one line.
-    Raises ConfigError when the file is missing or its format cannot be told.
+    Raises ConfigError when the file is missing, when its format cannot be told, or when
+    content of no known format yields no frame under its suffix's reader.
     """
 
     def __init__(self, path: str | Path):
@@ -218,78 +255,84 @@ class LogFile:
         else:
             self.head = raw
         readers = _readers()
-        self.suffix_format = suffixes[-1].lstrip(".") if suffixes and suffixes[-1].lstrip(".") in readers else None
+        suffix = suffixes[-1].lstrip(".") if suffixes else ""
         content_format = format_by_content(self.head)
         self.by_content = content_format is not None
-        self.format = content_format or self.suffix_format
+        self.format = content_format or (suffix if suffix in readers else None)
         if self.format is None:
             known = ", ".join(f".{key}" for key in sorted(readers) if key != "candump")
-            raise ConfigError(f"{self.path}: cannot tell the format of this recording: {describe(self.head)}; "
-                              f"hydrahil reads {known} and candump's default output")
+            raise ConfigError(f"{self.path}: cannot tell the format of this recording: its content looks like "
+                              f"{describe(self.head)}; hydrahil reads {known} and candump's default output")
         self._reader = readers[self.format]
         self.problems: list[Problem] = []
         self.frames = 0
+        self._last_line_kept = False
 
     @property
     def name(self) -> str:
-        """The format's name, e.g. ``Vector ASC log``."""
-        return FORMAT_NAMES.get(self.format, f".{self.format} log")
+        """The format's name, e.g. ``Vector ASC``."""
+        return FORMAT_NAMES.get(self.format, f".{self.format}")
 
-    def _open(self):
+    def _open(self) -> tuple[_Source, object]:
         if self.format not in _TEXT_FORMATS | _BINARY_FORMATS:
-            return _FrameCount(), str(self.path)  # python-can opens it itself (sqlite)
+            return _FrameCount(), str(self.path)  # python-can opens it itself
         stream = gzip.open(self.path, "rb") if self.compressed else self.path.open("rb")
         source = _Lines(stream) if self.format in _TEXT_FORMATS else _Bytes(stream)
         return source, source
 
+    def _not_this_format(self) -> ConfigError:
+        return ConfigError(f"{self.path}: not readable as {self.name}: its content looks like {describe(self.head)}")
+
     def __iter__(self) -> Iterator[can.Message]:
-        self.problems, self.frames = [], 0
+        self.problems, self.frames, self._last_line_kept = [], 0, False
         source, file = self._open()
-        self._last_line_kept = False
         try:
             with _PythonCanWarnings(source, self.problems):
                 yield from self._frames(source, file)
         finally:
             source.close()
-        if getattr(source, "unfinished", None) is not None:
+        if not self.by_content and self.frames == 0 and source.whole:
+            raise self._not_this_format()
+        if source.unfinished is not None:
             self.problems.append(Problem(source.position(), "the last line has no line end (file cut short?); " +
                                          ("its frame is whole and was kept" if self._last_line_kept else "not read")))
-        if getattr(source, "cut", None) is not None:
+        if source.cut is not None:
             self.problems.append(source.cut)
 
-    def _whole(self, msg: can.Message, source) -> str | None:
-        """Why ``msg`` cannot be trusted whole; None if it can."""
+    def _trusted(self, msg: can.Message, source: _Source) -> bool:
+        """Whether ``msg`` is whole; a frame short of its DLC is noted as a problem."""
         problem = _incomplete(msg)
-        unfinished = getattr(source, "unfinished", None)
-        if unfinished is None or problem is not None:
-            return problem
-        # the last line, cut somewhere: whole if its data is followed by more of the line
-        if self.format == "log" and not unfinished.rstrip().endswith((" R", " T")):
-            return "unfinished"  # candump -l data has no length to check it against
+        if source.unfinished is None:
+            if problem is not None:
+                self.problems.append(Problem(source.position(), problem))
+            return problem is None
+        # from the last line, cut somewhere: whole if it is complete up to its data
+        # (candump -l data has no length to check it against: only python-can's direction flag follows it)
+        if problem is not None or (self.format == "log" and not source.unfinished.rstrip().endswith((" R", " T"))):
+            return False
         self._last_line_kept = True
-        return None
+        return True
 
-    def _frames(self, source, file) -> Iterator[can.Message]:
+    def _frames(self, source: _Source, file) -> Iterator[can.Message]:
         try:
             for msg in self._reader(file):
-                problem = self._whole(msg, source)
-                if problem is not None:
-                    if getattr(source, "unfinished", None) is None:
-                        self.problems.append(Problem(source.position(), problem))
+                if not self._trusted(msg, source):
                     continue
                 self.frames += 1
                 if isinstance(source, _FrameCount):
                     source.frames = self.frames
                 yield msg
         except _UNREADABLE as exc:
-            if getattr(source, "unfinished", None) is not None or getattr(source, "cut", None) is not None:
+            if source.unfinished is not None or source.cut is not None:
                 return  # the file ends mid-record: reported after the loop
+            if isinstance(exc, EOFError):
+                self.problems.append(Problem(source.position(), "the compressed data ends early (file cut short?)"))
+                return
             if not self.by_content and self.frames == 0:
-                raise ConfigError(f"{self.path}: not a {self.name} ({source.position()}: cannot read it: {exc}); "
-                                  f"its content looks like {describe(self.head)}") from None
-            what = "the compressed data ends early (file cut short?)" if isinstance(exc, EOFError) else \
-                f"cannot read it as a {self.name}: {exc}"
-            self.problems.append(Problem(source.position(), what))
+                raise self._not_this_format() from None
+            if isinstance(exc, NotImplementedError) and self.frames == 0:  # e.g. MF4 without asammdf
+                raise ConfigError(f"{self.path}: cannot read {self.name}: {exc}") from None
+            self.problems.append(Problem(source.position(), f"cannot read it as {self.name}: {exc}"))
 
     def damage(self) -> str | None:
         """One line: the file, where the first damage is and what; None for an undamaged file."""

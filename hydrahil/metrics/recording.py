@@ -6,6 +6,7 @@ DBC and the frames' timestamps are used. Damaged files read up to the damage
 """
 from __future__ import annotations
 
+import math
 from collections import Counter, deque
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -138,13 +139,13 @@ def controller_reactions(recording: Recording, sensor_messages, command_messages
 
     Measured on the recording's timestamps. A set is complete at the last arrival of a
     frame of each sensor message since the previous command; commands with no complete
-    set before them are skipped.
+    set before them are skipped, and so are frames without a time (NaN).
     """
     events = []
     for name in sensor_messages:
-        events += [(t, 0, name) for t in recording.tracks[name].times]
+        events += [(t, 0, name) for t in recording.tracks[name].times if math.isfinite(t)]
     for name in command_messages:
-        events += [(t, 1, name) for t in recording.tracks[name].times]
+        events += [(t, 1, name) for t in recording.tracks[name].times if math.isfinite(t)]
     events.sort()
     wanted = set(sensor_messages)
     seen, set_time, reactions = set(), None, []
