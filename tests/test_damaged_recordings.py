@@ -141,7 +141,7 @@ def check_cut(original: Path, position: int, folder: Path) -> list[str]:
         wanted_position = "byte "
         clean = folder / f"clean{position}.blf"  # the objects wholly before the cut
         clean.write_bytes(content[:max((e for e in blf_clean_ends(content) if e <= position), default=0)])
-        before = python_can_frames(clean) if position >= 144 else []
+        before = python_can_frames(clean)
         if ours != whole[:len(ours)] or len(ours) < len(before):
             problems.append(f"{where}: read {len(ours)} frames, not a prefix of the file's or fewer than the "
                             f"{len(before)} in its whole objects")

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 import numpy as np
 
@@ -41,7 +42,7 @@ def analyze(path, drive, codec, reference=None) -> dict:
     if recording.damage is not None:
         print(f"warning: {recording.damage}", file=sys.stderr)
     reactions = controller_reactions(recording, drive.sensor_messages, drive.command_messages)
-    summary = {"log": str(path), "format": recording.format, "damage": recording.damage,
+    summary: dict[str, Any] = {"log": str(path), "format": recording.format, "damage": recording.damage,
                "frames": recording.frames, "duplicate_frames": recording.copies,
                "foreign_frames": recording.foreign,
                "rejected": {k.value: v for k, v in recording.rejected.items()}, "lost": recording.lost,

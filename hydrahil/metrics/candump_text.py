@@ -15,9 +15,10 @@ without ``-t`` a frame's time is unknown (NaN). Error frames are skipped.
 from __future__ import annotations
 
 import datetime
+import io
 import re
 from collections.abc import Iterator
-from typing import Any
+from typing import Any, cast
 
 import can
 from can.io.generic import TextIOMessageReader
@@ -47,13 +48,13 @@ class CandumpTextReader(TextIOMessageReader):
         super().__init__(file, mode="r")
 
     def __iter__(self) -> Iterator[can.Message]:
-        for line, frame in Parser(self.file).iterlines(keep_unknowns=True):
-            if frame is None:
-                if line.strip() and not line.startswith("\t"):  # blank, or -e's error-frame explanation
-                    if not any(p.match(line) for p in CANDUMP_PATTERNS):
-                        raise ValueError(f"not a candump frame line: {line.strip()[:60]!r}")
-                continue  # an error frame
-            length = int(_LENGTH.search(line)[1])
+        for line, frame in Parser(cast(io.TextIOBase, self.file)).iterlines(keep_unknowns=True):
+            if frame is None:  # blank, -e's error-frame explanation, an error frame, or no frame at all
+                if line.strip() and not line.startswith("\t") and not any(p.match(line) for p in CANDUMP_PATTERNS):
+                    raise ValueError(f"not a candump frame line: {line.strip()[:60]!r}")
+                continue
+            announced = _LENGTH.search(line)
+            length = int(announced[1]) if announced else len(frame.data)
             if not frame.is_remote_frame and len(frame.data) < length:
                 raise ValueError(f"[{length}] announces {length} data bytes, the line has {len(frame.data)}")
             yield can.Message(timestamp=_seconds(frame.timestamp), arbitration_id=frame.frame_id,

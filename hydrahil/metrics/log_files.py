@@ -108,8 +108,10 @@ class _Source:
     unfinished: str | None = None
     #: a read cut short by the end of the file (binary files)
     cut: Problem | None = None
-    #: lines or bytes seen whole: none means the file holds no more than a fragment
-    whole = True
+    @property
+    def whole(self) -> bool:
+        """Whether a whole line or record was read (else the file is no more than a fragment)."""
+        return True
 
     def position(self) -> str:
         raise NotImplementedError
@@ -258,12 +260,13 @@ class LogFile:
         suffix = suffixes[-1].lstrip(".") if suffixes else ""
         content_format = format_by_content(self.head)
         self.by_content = content_format is not None
-        self.format = content_format or (suffix if suffix in readers else None)
-        if self.format is None:
+        chosen = content_format or (suffix if suffix in readers else None)
+        if chosen is None:
             known = ", ".join(f".{key}" for key in sorted(readers) if key != "candump")
             raise ConfigError(f"{self.path}: cannot tell the format of this recording: its content looks like "
                               f"{describe(self.head)}; hydrahil reads {known} and candump's default output")
-        self._reader = readers[self.format]
+        self.format: str = chosen
+        self._reader = readers[chosen]
         self.problems: list[Problem] = []
         self.frames = 0
         self._last_line_kept = False

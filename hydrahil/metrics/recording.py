@@ -51,6 +51,7 @@ class CopyFilter:
     ``window_s`` [s] and was logged in another direction or on another channel (each
     direction and channel copies an original once), or when it is that very record again
     (same time too). A frame sent twice by a node is logged twice in one place: no copy.
+    Frames without a time are never copies.
     """
 
     def __init__(self, window_s: float = COPY_WINDOW_S):
@@ -61,8 +62,10 @@ class CopyFilter:
 
     def is_copy(self, msg: can.Message) -> bool:
         """Whether ``msg`` is a copy of a frame seen before (counted in :attr:`copies`)."""
-        key = (msg.arbitration_id, msg.is_extended_id, bytes(msg.data))
         where, t = (msg.is_rx, msg.channel), msg.timestamp
+        if not math.isfinite(t):
+            return False  # a frame without time (candump without -t): copies cannot be told
+        key = (msg.arbitration_id, msg.is_extended_id, bytes(msg.data))
         while self._order and self._order[0][0] < t - self.window_s:
             _, old = self._order.popleft()
             originals = self._recent[old]
@@ -95,9 +98,9 @@ class Recording:
     lost: int
     frames: int
     foreign: int
-    copies: int = 0
-    format: str = ""
-    damage: str | None = None
+    copies: int
+    format: str
+    damage: str | None
 
     def signal(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """Times [s] and values [DBC units] of one signal."""
