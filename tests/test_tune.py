@@ -140,7 +140,7 @@ def test_tune_sca_prints_tuned_gains_next_to_the_printed(capsys):
     out = run_cli(capsys, *args)
     assert out == {**run_cli(capsys, *args), "wall_s": out["wall_s"]}      # seeded
     assert set(out["gains_tuned"]) == set(out["gains_eq39"]) == {"k1", "k2", "k3", "K2"}
-    assert out["cost_eq35"] == math.inf and math.isfinite(out["cost_eq39"])
+    assert out["cost_eq35"] is None and math.isfinite(out["cost_eq39"])  # infinite (unstable): null in JSON
     assert out["cost_tuned"] <= out["history"][0] and out["evaluations"] == 16
 
 
