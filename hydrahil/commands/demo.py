@@ -135,13 +135,13 @@ def run_wall_clock(spec: RunSpec, plant, controller) -> dict:
 def recorded_timing(spec: RunSpec):
     """Ideal link, controller delays drawn from a recording's reaction times, and its figures."""
     from hydrahil.commands.analyze import analyze
-    from hydrahil.metrics.recording import read_recording, sensor_to_command_latency
+    from hydrahil.metrics.recording import controller_reactions, read_recording
     from hydrahil.runtime.lockstep import NodeTiming
 
     drive, codec = spec.drive, spec.codec
     recorded = analyze(spec.latency_from, drive, codec, spec.reference or drive.default_reference)
-    samples = sensor_to_command_latency(read_recording(spec.latency_from, codec), drive.sensor_messages,
-                                        drive.command_messages)
+    samples = controller_reactions(read_recording(spec.latency_from, codec), drive.sensor_messages,
+                                   drive.command_messages)
     if samples.size == 0:
         raise ConfigError(f"{spec.latency_from}: no sensor-to-command pairs to take latencies from")
     timing = {"controller": NodeTiming(delay_samples_s=tuple(samples), seed=spec.link.seed)}
