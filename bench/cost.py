@@ -73,7 +73,7 @@ def codec_costs(matrix, repeat: int = 7, number: int = 2000) -> dict:
             return message.decode(frame, decode_choices=False, scaling=True)
 
         t = median_call_s({"encode": lambda: codec.encode(values),
-                           "decode": lambda: inbox.accept(frame_id, next(cycle)),
+                           "decode": lambda: inbox.accept(frame_id, codec.is_extended_id, next(cycle)),
                            "cantools_encode": cantools_encode, "cantools_decode": cantools_decode},
                           number, repeat)
         if inbox.accepted == accepted or sum(inbox.rejected.values()):

@@ -20,7 +20,7 @@ def codec():
 def test_round_trip_is_exact_to_one_resolution_step(codec):
     motion = codec.by_name["PlantMotion"]
     values = {"PistonPosition": 0.1234567, "PistonVelocity": -0.123456}
-    decoded = FrameInbox([motion]).accept(motion.frame_id, motion.encode(values))[1]
+    decoded = FrameInbox([motion]).accept(motion.frame_id, False, motion.encode(values))[1]
     assert decoded["PistonPosition"] == pytest.approx(0.123457, abs=1e-12)  # nearest 1 um
     assert decoded["PistonVelocity"] == pytest.approx(-0.1235, abs=1e-12)   # nearest 0.1 mm/s
 
@@ -46,7 +46,7 @@ def test_out_of_range_saturates_and_is_counted_never_wraps(codec):
     pressure = codec.by_name["PlantPressure"]
     inbox = FrameInbox([pressure])
     payload = pressure.encode({"PressureA": 900.0, "PressureB": -3.0, "SpoolPosition": 130.0})
-    decoded = inbox.accept(pressure.frame_id, payload)[1]
+    decoded = inbox.accept(pressure.frame_id, False, payload)[1]
     assert decoded["PressureA"] == pytest.approx(600.0)
     assert decoded["PressureB"] == 0.0
     assert decoded["SpoolPosition"] == pytest.approx(100.0)
@@ -71,15 +71,15 @@ def test_bad_crc_repeated_counter_and_wrong_length_are_rejected_and_counted(code
     good = command.encode({"ValveCommand": 12.5})
     corrupted = bytearray(command.encode({"ValveCommand": 12.5}))
     corrupted[2] ^= 0x01
-    assert inbox.accept(command.frame_id, good)[1]["ValveCommand"] == pytest.approx(12.5)
-    assert inbox.accept(command.frame_id, good) is None            # same counter again
-    assert inbox.accept(command.frame_id, bytes(corrupted)) is None  # bit flip
-    assert inbox.accept(command.frame_id, good[:3]) is None          # short DLC
-    assert inbox.accept(command.frame_id, good + b"\x00") is None    # long DLC
+    assert inbox.accept(command.frame_id, False, good)[1]["ValveCommand"] == pytest.approx(12.5)
+    assert inbox.accept(command.frame_id, False, good) is None            # same counter again
+    assert inbox.accept(command.frame_id, False, bytes(corrupted)) is None  # bit flip
+    assert inbox.accept(command.frame_id, False, good[:3]) is None          # short DLC
+    assert inbox.accept(command.frame_id, False, good + b"\x00") is None    # long DLC
     assert inbox.rejected["counter"] == 1 and inbox.rejected["crc"] == 1 and inbox.rejected["length"] == 2
     assert inbox.accepted == 1
-    assert inbox.accept(0x7FF, good) is None                          # foreign id: ignored, not counted
-    assert sum(inbox.rejected.values()) == 4
+    assert inbox.accept(0x7FF, False, good) is None                   # foreign id: not checked
+    assert sum(inbox.rejected.values()) == 4 and inbox.foreign == 1
 
 
 def test_wrong_data_id_fails_crc(codec):
@@ -88,7 +88,7 @@ def test_wrong_data_id_fails_crc(codec):
     payload = motion.encode({"PistonPosition": 0.1, "PistonVelocity": 0.0})
     inbox = FrameInbox([pressure])
     # a motion payload presented under the pressure frame's id (other data id) is rejected
-    assert inbox.accept(pressure.frame_id, payload) is None
+    assert inbox.accept(pressure.frame_id, False, payload) is None
     assert inbox.rejected["crc"] == 1
 
 
@@ -97,7 +97,7 @@ def test_lost_frames_are_counted_from_counter_jumps(codec):
     inbox = FrameInbox([motion])
     frames = [motion.encode({"PistonPosition": 0.0, "PistonVelocity": 0.0}) for _ in range(6)]
     for i in (0, 1, 4, 5):
-        assert inbox.accept(motion.frame_id, frames[i]) is not None
+        assert inbox.accept(motion.frame_id, False, frames[i]) is not None
     assert inbox.lost == 2
 
 

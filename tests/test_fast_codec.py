@@ -27,7 +27,7 @@ from hypothesis import strategies as st
 
 from hydrahil.bus.codec import FrameInbox, MatrixCodec, NonFiniteSignal
 from hydrahil.bus.e2e import E2EReceiver, Verdict, protect
-from hydrahil.bus.packing import profile2_crc
+from hydrahil.bus.crc import profile2_crc
 from hydrahil.bus.variants import matrix_variant
 
 DBC_DIR = Path(__file__).resolve().parents[1] / "dbc"
@@ -227,7 +227,7 @@ def test_decode_is_bit_exact_with_cantools(source, variant, name, data):
         with pytest.raises(type(exc)):
             codec.decode(payload)
         return
-    accepted = FrameInbox([codec]).accept(codec.frame_id, payload)
+    accepted = FrameInbox([codec]).accept(codec.frame_id, codec.is_extended_id, payload)
     assert accepted is not None and accepted[0] is codec
     _assert_same_decoded(accepted[1], expected)
     _assert_same_decoded(codec.decode(bytes(payload)), expected)
@@ -288,7 +288,7 @@ def test_multiplexed_message_keeps_the_cantools_path():
     raw = {"E2E_CRC": 0, "E2E_Counter": 0, "Page": 1, "PageOne": -3.5}
     payload = bytearray(codec.message.encode(raw))
     protect(payload, 1, codec.data_id)
-    _, decoded = FrameInbox([codec]).accept(codec.frame_id, bytes(payload))
+    _, decoded = FrameInbox([codec]).accept(codec.frame_id, codec.is_extended_id, bytes(payload))
     assert decoded == {"E2E_CRC": payload[0], "E2E_Counter": 1, "Page": 1, "PageOne": -3.5}
     with pytest.raises(cantools.database.EncodeError):  # strict cantools wants one page's signals
         codec.encode({"Page": 0, "PageZero": 1.0, "PageOne": 1.0})
@@ -337,7 +337,7 @@ def test_protect_and_receiver_use_the_same_crc_as_cantools():
     protect(payload, 7, 200)
     assert payload[1] == 0x37 and payload[0] == compute_profile2_crc(bytes(payload), 200)
     receiver = E2EReceiver(200, 8)
-    assert receiver.check(bytes(payload)) is Verdict.OK
+    assert receiver.check(bytes(payload)) is Verdict.INITIAL  # the first frame heard
     payload[5] ^= 0x10
     assert receiver.check(bytes(payload)) is Verdict.CRC
     assert E2EReceiver(200, 1).check(b"\x00") is Verdict.CRC  # too short for profile 2

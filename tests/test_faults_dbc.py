@@ -39,7 +39,7 @@ HOSTILE = {
     "no_e2e_layout.dbc": (_edited(" SG_ E2E_Counter : 8|4@1+ (1,0) [0|15] \"\" Plant\n", ""), "lacks the E2E layout"),
     "binary.dbc": (bytes(range(256)) * 64, "cannot load DBC"),
     "empty.dbc": ("", "cannot load DBC"),
-    "many_messages.dbc": (_many_messages(2000), "message Extra0 has no E2E_DataID"),
+    "many_messages.dbc": (_many_messages(2000), "message Extra0 lacks the E2E layout"),
     "huge.dbc": (BASE + 'CM_ "' + "x" * DBC_SIZE_LIMIT + '";\n', "larger than 8 MiB"),
 }
 

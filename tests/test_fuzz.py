@@ -14,7 +14,7 @@ from hydrahil.faults.scenario import faults_from_document
 from hydrahil.nodes.factory import build_controller_node, build_plant_node, load_matrix
 
 CODEC = load_matrix(VALVE_CYLINDER)
-IDS = sorted(CODEC.by_id)
+IDS = sorted(frame_id for frame_id, _ in CODEC.by_id)
 FUZZ = settings(max_examples=300, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
 
 
@@ -23,7 +23,7 @@ def frames(draw):
     """Any frame a bus can carry, and frames of the matrix's IDs with right lengths and CRCs."""
     kind = draw(st.sampled_from(["random", "matrix", "protected", "remote", "error", "fd"]))
     if kind in ("matrix", "protected"):
-        codec = CODEC.by_id[draw(st.sampled_from(IDS))]
+        codec = CODEC.by_id[draw(st.sampled_from(IDS)), False]
         data = bytearray(draw(st.binary(min_size=codec.length, max_size=codec.length)))
         if kind == "protected":  # passes the CRC: the decoder and the handlers see random content
             protect(data, draw(st.integers(0, 15)), codec.data_id)
@@ -52,7 +52,7 @@ def _started(node):
 def test_inbox_accepts_or_counts_every_frame(batch):
     inbox = build_plant_node(record=False).inbox
     for msg in batch:
-        accepted = inbox.accept(msg.arbitration_id, msg.data)
+        accepted = inbox.accept(msg.arbitration_id, msg.is_extended_id, msg.data)
         if accepted is not None:
             _, values = accepted
             assert all(math.isfinite(v) for v in values.values())
@@ -95,7 +95,7 @@ def test_codec_saturates_or_refuses_any_value_and_round_trips(name, data):
     except NonFiniteSignal:
         assert not all(math.isfinite(v) for v in physical.values())
         return
-    assert len(payload) == codec.length and codec.receiver().check(payload).value == "ok"
+    assert len(payload) == codec.length and codec.receiver().check(payload).value == "initial"
     decoded = codec.decode(payload)
     for signal, value in physical.items():
         cantools_signal = codec.message.get_signal_by_name(signal)

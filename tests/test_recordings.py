@@ -30,7 +30,7 @@ def test_every_sent_frame_is_recorded_and_analysed(tmp_path, suffix):
     sent = plant.frames_sent + controller.frames_sent
     # frames still on the wire or in flight at the end are not on the recording yet
     assert sent - 3 <= summary["frames"] <= sent
-    assert summary["rejected"] == {"crc": 0, "counter": 0, "length": 0} and summary["lost"] == 0
+    assert summary["rejected"] == {"crc": 0, "counter": 0, "length": 0, "wrong_sequence": 0, "sync": 0} and summary["lost"] == 0
     assert summary["latency_us"]["n"] > 400
     assert 0 < summary["latency_us"]["p50"] < 1000
     assert summary["messages"]["PlantMotion"]["cycle_us"]["p50"] == pytest.approx(1000, abs=5)

@@ -21,15 +21,19 @@ from pathlib import Path
 import cantools
 from cantools.database.can import Message
 
-from hydrahil.bus.e2e import E2EReceiver, Verdict, protect
+from hydrahil.bus.e2e import (COUNT_SATURATION, MAX_DELTA_COUNTER_INIT, MAX_NO_NEW_OR_REPEATED_DATA, PASSING, REJECTING,
+                               SYNC_COUNTER_INIT, E2EReceiver, protect)
 from hydrahil.bus.packing import Unsupported, compile_message
 from hydrahil.errors import DbcError, HydrahilError
 
-CYCLE_ATTRIBUTE = "GenMsgCycleTime"
 DATA_ID_ATTRIBUTE = "E2E_DataID"
+#: Profile-2 check configuration: DBC attribute -> (:class:`E2EReceiver` argument, default
+#: when neither the message nor the DBC's ``BA_DEF_DEF_`` sets it).
+CHECK_ATTRIBUTES = {"E2E_MaxDeltaCounterInit": ("max_delta_counter_init", MAX_DELTA_COUNTER_INIT),
+                    "E2E_SyncCounterInit": ("sync_counter_init", SYNC_COUNTER_INIT),
+                    "E2E_MaxNoNewOrRepeatedData": ("max_no_new_or_repeated_data", MAX_NO_NEW_OR_REPEATED_DATA)}
 #: Largest DBC file loaded [bytes]; the largest real matrices are a few MiB.
 DBC_SIZE_LIMIT = 8 * 1024 * 1024
-_OK = Verdict.OK  # Enum member lookups are slow on the per-frame path
 
 
 class NonFiniteSignal(HydrahilError, ValueError):
@@ -75,9 +79,13 @@ class _WarningsOf(logging.Handler):
         self.logger.propagate = self._propagate
 
 
-def _attribute(message: Message, name: str):
+def _attribute(database, message: Message, name: str):
+    """The message's value of attribute ``name``, else the DBC's default (``BA_DEF_DEF_``), else None."""
     attributes = message.dbc.attributes if message.dbc is not None else {}
-    return attributes[name].value if name in attributes else None
+    if name in attributes:
+        return attributes[name].value
+    definitions = database.dbc.attribute_definitions if database.dbc is not None else {}
+    return definitions[name].default_value if name in definitions else None
 
 
 def _find_signal(message: Message, start: int, length: int):
@@ -97,7 +105,10 @@ class MessageCodec:
     data_id : int
         E2E profile-2 data ID.
     cycle_s : float
-        Cycle time from ``GenMsgCycleTime`` [s]; 0 when the message is not cyclic.
+        Cycle time (cantools' ``Message.cycle_time``: ``GenMsgCycleTime`` or its DBC
+        default) [s]; 0 when the message is not cyclic.
+    check_config : dict
+        Profile-2 check configuration, keyword arguments of :class:`E2EReceiver`.
     fallback_reason : str or None
         None when encode/decode use the precompiled path, else why the message keeps
         cantools' generic path (same results, several times slower).
@@ -108,6 +119,7 @@ class MessageCodec:
     cycle_s: float
     crc_name: str
     counter_name: str
+    check_config: dict = field(default_factory=dict)
     saturations: Counter = field(default_factory=Counter)
 
     def __post_init__(self):
@@ -167,7 +179,7 @@ class MessageCodec:
 
     def receiver(self) -> E2EReceiver:
         """A fresh receive-side E2E state for this message."""
-        return E2EReceiver(self.data_id, self.length)
+        return E2EReceiver(self.data_id, self.length, **self.check_config)
 
     def decode(self, data: bytes) -> dict[str, float]:
         """Decode an already checked payload into physical values [DBC units]."""
@@ -189,15 +201,16 @@ class MatrixCodec:
         self.path = Path(path)
         self.database = load_database(self.path) if database is None else database
         self.by_name: dict[str, MessageCodec] = {}
-        self.by_id: dict[int, MessageCodec] = {}
+        #: Keyed by (frame ID, extended): a 29-bit ID is another frame than the same 11-bit one.
+        self.by_id: dict[tuple[int, bool], MessageCodec] = {}
         for message in self.database.messages:
             codec = self._build(message)
             self.by_name[message.name] = codec
-            self.by_id[message.frame_id] = codec
+            self.by_id[message.frame_id, codec.is_extended_id] = codec
 
     def _build(self, message: Message) -> MessageCodec:
-        cycle_ms = _attribute(message, CYCLE_ATTRIBUTE) or 0
-        data_id = _attribute(message, DATA_ID_ATTRIBUTE)
+        cycle_ms = message.cycle_time or 0
+        data_id = _attribute(self.database, message, DATA_ID_ATTRIBUTE)
         crc = _find_signal(message, 0, 8)
         counter = _find_signal(message, 8, 4)
         where = f"{self.path.name}: message {message.name}"
@@ -212,7 +225,14 @@ class MatrixCodec:
             raise DbcError(f"{where} has {message.length} bytes, more than its frame carries ({capacity})")
         if not 0 <= int(data_id) <= 255:
             raise DbcError(f"{where}: {DATA_ID_ATTRIBUTE} {data_id} is not a byte (0..255)")
-        return MessageCodec(message, int(data_id), cycle_ms / 1000.0, crc.name, counter.name)
+        check_config = {}
+        for name, (argument, default) in CHECK_ATTRIBUTES.items():
+            value = _attribute(self.database, message, name)
+            value = default if value is None else value
+            if not 0 <= int(value) <= COUNT_SATURATION:
+                raise DbcError(f"{where}: {name} {value} is not a counter step (0..{COUNT_SATURATION})")
+            check_config[argument] = int(value)
+        return MessageCodec(message, int(data_id), cycle_ms / 1000.0, crc.name, counter.name, check_config)
 
     def message_for_signal(self, signal: str) -> MessageCodec:
         """The message codec that carries ``signal``."""
@@ -231,26 +251,35 @@ class FrameInbox:
     """Receive side of a node: E2E-checks frames of the messages it listens to.
 
     ``accept`` returns the decoded values of a valid frame, or None for a frame that is
-    not for this node or that failed a check; failures are counted by reason.
+    not for this node (another ID, or the same ID in the other format: ``foreign``) or
+    that failed a check. ``rejected`` counts the failures and ``passed`` the accepted
+    frames, both by verdict value (:class:`~hydrahil.bus.e2e.Verdict`).
     """
 
     def __init__(self, codecs: list[MessageCodec]):
-        self._entries = {c.frame_id: (c, c.receiver()) for c in codecs}
-        self.rejected = Counter({v: 0 for v in (Verdict.CRC, Verdict.COUNTER, Verdict.LENGTH)})
-        self.accepted = 0
+        self._entries = {(c.frame_id, c.is_extended_id): (c, c.receiver()) for c in codecs}
+        self.rejected = Counter({v: 0 for v in REJECTING})
+        self.passed = Counter({v: 0 for v in PASSING})
+        self.foreign = 0
 
-    def accept(self, frame_id: int, data: bytes) -> tuple[MessageCodec, dict[str, float]] | None:
+    def accept(self, frame_id: int, is_extended_id: bool, data: bytes) -> tuple[MessageCodec, dict[str, float]] | None:
         """Check and decode one frame; None when foreign or rejected."""
-        entry = self._entries.get(frame_id)
+        entry = self._entries.get((frame_id, is_extended_id))
         if entry is None:
+            self.foreign += 1
             return None
         codec, receiver = entry
         verdict = receiver.check(data)
-        if verdict is not _OK:
+        if verdict not in _PASSING:
             self.rejected[verdict] += 1
             return None
-        self.accepted += 1
+        self.passed[verdict] += 1
         return codec, codec.decode(data)
+
+    @property
+    def accepted(self) -> int:
+        """Frames that passed the E2E check."""
+        return sum(self.passed.values())
 
     @property
     def lost(self) -> int:
@@ -258,6 +287,9 @@ class FrameInbox:
         return sum(receiver.lost for _, receiver in self._entries.values())
 
     def reset_counters(self) -> None:
-        """After a receive timeout: the next counter jumps are no loss (:meth:`E2EReceiver.reset`)."""
+        """After a receive timeout: the next new counter passes (:meth:`E2EReceiver.reset`)."""
         for _, receiver in self._entries.values():
             receiver.reset()
+
+
+_PASSING = PASSING  # a module global: no attribute lookup per frame

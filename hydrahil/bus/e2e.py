@@ -1,29 +1,53 @@
 """AUTOSAR E2E profile 2 as laid down by the CAN-matrix contract.
 
-CRC-8 (AUTOSAR polynomial, table-driven, equal to ``cantools.autosar``'s
-``compute_profile2_crc``) in byte 0, a 4-bit alive counter in the low nibble of byte 1,
-one data ID per message.
+CRC-8 (AUTOSAR polynomial, :mod:`hydrahil.bus.crc`) in byte 0, a 4-bit alive counter in
+the low nibble of byte 1, one data ID per message (profile 2's DataIDList holding the
+same ID for every counter value).
+
+The receive side is the profile-2 check state machine (AUTOSAR E2E library,
+``E2E_P02Check``; legacy mapping of its status: INITIAL passes, SYNC does not). It is
+run once per received frame, so each call has new data; :meth:`E2EReceiver.no_new_data`
+is the call without. A frame of the wrong length or CRC leaves the state untouched (it
+is no frame of the sender, and must not widen the counter window for the next one).
 """
 from __future__ import annotations
 
 from enum import Enum
 
-from hydrahil.bus.packing import profile2_crc
+from hydrahil.bus.crc import profile2_crc
 
 COUNTER_MODULO = 16
+#: Where AUTOSAR saturates MaxDeltaCounter and NoNewOrRepeatedDataCounter.
+COUNT_SATURATION = 15
+#: Defaults of the profile-2 check configuration when the DBC sets none.
+MAX_DELTA_COUNTER_INIT = 1
+SYNC_COUNTER_INIT = 0
+MAX_NO_NEW_OR_REPEATED_DATA = 2
 
 
 class Verdict(str, Enum):
-    """Outcome of an E2E check on a received frame."""
+    """Outcome of the E2E check of one received frame (value: its key in the counts)."""
 
-    OK = "ok"
-    LENGTH = "length"      # wrong DLC: never decoded
-    CRC = "crc"            # CRC mismatch: corrupted or wrong data ID
-    COUNTER = "counter"    # alive counter repeated: stale or duplicated frame
+    OK = "ok"                          # counter advanced by one
+    OK_SOME_LOST = "ok_some_lost"      # counter advanced by 2..MaxDeltaCounter: frames lost
+    INITIAL = "initial"                # first frame, or first new counter after a timeout
+    LENGTH = "length"                  # wrong DLC: never decoded
+    CRC = "crc"                        # CRC mismatch: corrupted or wrong data ID (WRONGCRC)
+    REPEATED = "counter"               # alive counter repeated: stale or duplicated frame
+    WRONG_SEQUENCE = "wrong_sequence"  # counter jumped beyond MaxDeltaCounter
+    SYNC = "sync"                      # new counter, but still resynchronising
+    NO_NEW_DATA = "no_new_data"        # a receive cycle without a frame
 
+
+#: Verdicts whose frame is used.
+PASSING = frozenset({Verdict.OK, Verdict.OK_SOME_LOST, Verdict.INITIAL})
+#: Verdicts of a received frame that is rejected (counted, never decoded).
+REJECTING = (Verdict.CRC, Verdict.REPEATED, Verdict.LENGTH, Verdict.WRONG_SEQUENCE, Verdict.SYNC)
 
 # Enum member lookups are slow on the per-frame path
-_OK, _LENGTH, _CRC, _COUNTER = Verdict.OK, Verdict.LENGTH, Verdict.CRC, Verdict.COUNTER
+_OK, _SOME_LOST, _INITIAL = Verdict.OK, Verdict.OK_SOME_LOST, Verdict.INITIAL
+_LENGTH, _CRC, _REPEATED = Verdict.LENGTH, Verdict.CRC, Verdict.REPEATED
+_WRONG_SEQUENCE, _SYNC, _NO_NEW_DATA = Verdict.WRONG_SEQUENCE, Verdict.SYNC, Verdict.NO_NEW_DATA
 
 
 def protect(payload: bytearray, counter: int, data_id: int) -> None:
@@ -33,42 +57,101 @@ def protect(payload: bytearray, counter: int, data_id: int) -> None:
 
 
 class E2EReceiver:
-    """Receive-side state of one message: checks length, CRC and alive counter.
+    """Receive-side state of one message: length, CRC and the profile-2 counter check.
 
-    A frame passes when its length is the DBC length, its CRC matches and its counter
-    differs from the last accepted one. ``lost`` counts frames skipped by counter jumps.
+    Parameters
+    ----------
+    data_id : int
+        E2E data ID (0..255).
+    length : int
+        Payload length the DBC gives [bytes].
+    max_delta_counter_init : int
+        AUTOSAR ``MaxDeltaCounterInit``: the next frame may skip up to this many
+        counter values (the window grows by one per further check without a pass).
+    sync_counter_init : int
+        AUTOSAR ``SyncCounterInit``: frames in sequence needed after a counter jump
+        beyond the window before frames pass again (0: the jump is simply rejected).
+    max_no_new_or_repeated_data : int
+        AUTOSAR ``MaxNoNewOrRepeatedData``: repeated (or missing) frames tolerated in a
+        row before the next new one is taken for a resynchronisation.
+
+    ``lost`` counts the counter values skipped by passing frames.
     """
 
-    __slots__ = ("data_id", "length", "last_counter", "lost", "after_gap")
+    __slots__ = ("data_id", "length", "max_delta_counter_init", "sync_counter_init",
+                 "max_no_new_or_repeated_data", "last_counter", "max_delta_counter",
+                 "sync_counter", "no_new_or_repeated", "lost", "after_gap")
 
-    def __init__(self, data_id: int, length: int):
+    def __init__(self, data_id: int, length: int, max_delta_counter_init: int = MAX_DELTA_COUNTER_INIT,
+                 sync_counter_init: int = SYNC_COUNTER_INIT,
+                 max_no_new_or_repeated_data: int = MAX_NO_NEW_OR_REPEATED_DATA):
         self.data_id = data_id
         self.length = length
-        self.last_counter: int | None = None
+        self.max_delta_counter_init = max_delta_counter_init
+        self.sync_counter_init = sync_counter_init
+        self.max_no_new_or_repeated_data = max_no_new_or_repeated_data
+        self.last_counter: int | None = None  # None: waiting for the first frame
+        self.max_delta_counter = 0
+        self.sync_counter = 0
+        self.no_new_or_repeated = 0
         self.lost = 0
         self.after_gap = False
 
     def check(self, data: bytes) -> Verdict:
-        """Judge one payload and, when it passes, remember its counter."""
+        """Judge one received payload and update the counter state."""
         if len(data) != self.length:
             return _LENGTH
         if profile2_crc(data, self.data_id) != data[0]:
             return _CRC
         counter = data[1] & 0x0F
-        if counter == self.last_counter:
-            return _COUNTER
-        if self.after_gap:
+        if self.max_delta_counter < COUNT_SATURATION:
+            self.max_delta_counter += 1
+        last = self.last_counter
+        if last is None or (self.after_gap and counter != last):
             self.after_gap = False
-        elif self.last_counter is not None:
-            self.lost += (counter - self.last_counter - 1) % COUNTER_MODULO
+            self.last_counter = counter
+            self.max_delta_counter = self.max_delta_counter_init
+            self.no_new_or_repeated = self.sync_counter = 0
+            return _INITIAL
+        delta = (counter - last) % COUNTER_MODULO
+        if delta == 0:
+            if self.no_new_or_repeated < COUNT_SATURATION:
+                self.no_new_or_repeated += 1
+            return _REPEATED
+        if delta > self.max_delta_counter:
+            self.no_new_or_repeated = 0
+            self.sync_counter = self.sync_counter_init
+            if self.sync_counter > 0:
+                self.max_delta_counter = self.max_delta_counter_init
+                self.last_counter = counter
+            return _WRONG_SEQUENCE
+        self.max_delta_counter = self.max_delta_counter_init
         self.last_counter = counter
-        return _OK
+        self.lost += delta - 1
+        if self.no_new_or_repeated > self.max_no_new_or_repeated_data:
+            self.no_new_or_repeated = 0
+            self.sync_counter = self.sync_counter_init
+            return _SYNC
+        self.no_new_or_repeated = 0
+        if self.sync_counter > 0:
+            self.sync_counter -= 1
+            return _SYNC
+        return _OK if delta == 1 else _SOME_LOST
+
+    def no_new_data(self) -> Verdict:
+        """A receive cycle without a frame: widens the counter window by one."""
+        if self.max_delta_counter < COUNT_SATURATION:
+            self.max_delta_counter += 1
+        if self.no_new_or_repeated < COUNT_SATURATION:
+            self.no_new_or_repeated += 1
+        return _NO_NEW_DATA
 
     def reset(self) -> None:
         """Start over after a gap (receive timeout; the sender may have restarted).
 
-        The next counter jump is not counted as loss. A repeat of the last accepted
-        counter is still rejected: a frozen sender must not pass after each timeout,
-        so a restarted sender whose first counter repeats it is heard from its second.
+        The next new counter passes as INITIAL, whatever its jump, and is not counted
+        as loss. A repeat of the last accepted counter is still rejected: a frozen
+        sender must not pass after each timeout, so a restarted sender whose first
+        counter repeats it is heard from its second.
         """
         self.after_gap = True

@@ -1,4 +1,4 @@
-"""Precompiled per-message pack/unpack and a table-driven profile-2 CRC-8.
+"""Precompiled per-message pack/unpack (the CRC is :mod:`hydrahil.bus.crc`'s).
 
 cantools' generic path (signal dicts through ``bitstruct``, a range check per signal)
 and ``crccheck``'s bit-by-bit CRC cost tens of microseconds per frame, which bounds the
@@ -34,38 +34,7 @@ from typing import Callable
 from cantools.database.conversion import (IdentityConversion, LinearConversion,
                                           LinearIntegerConversion, NamedSignalConversion)
 
-CRC8_AUTOSAR_POLY = 0x2F
-
-
-def _crc8_table(poly: int) -> tuple[int, ...]:
-    table = []
-    for byte in range(256):
-        crc = byte
-        for _ in range(8):
-            crc = ((crc << 1) ^ poly) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
-        table.append(crc)
-    return tuple(table)
-
-
-#: CRC-8 AUTOSAR (poly 0x2F, MSB first), one step per byte: ``crc = TABLE[crc ^ byte]``.
-CRC8_AUTOSAR_TABLE = _crc8_table(CRC8_AUTOSAR_POLY)
-
-
-def profile2_crc(payload, data_id: int, _table=CRC8_AUTOSAR_TABLE) -> int | None:
-    """E2E profile-2 CRC of ``payload`` (any bytes-like) and ``data_id``.
-
-    CRC-8 AUTOSAR (init 0xFF, final XOR 0xFF) over ``payload[1:]`` followed by the data
-    ID byte; equal to ``cantools.autosar.compute_profile2_crc(payload, data_id)``,
-    including ``None`` for payloads shorter than 2 bytes.
-    """
-    if len(payload) < 2:
-        return None
-    if not 0 <= data_id <= 255:
-        raise ValueError("byte must be in range(0, 256)")  # what cantools' bytearray raises
-    crc = 0xFF
-    for byte in payload[1:]:
-        crc = _table[crc ^ byte]
-    return _table[crc ^ data_id] ^ 0xFF
+from hydrahil.bus.crc import profile2_crc
 
 
 class Unsupported(Exception):

@@ -17,10 +17,17 @@ def timing_summary(stats, node) -> dict:
 
 
 def rejection_summary(node) -> dict:
-    """Accepted, rejected (by reason) and lost frames of one node's inbox."""
-    rejected = {str(k.value): v for k, v in node.inbox.rejected.items()}
-    return {"frames_accepted": node.inbox.accepted, "rejected": rejected,
-            "rejected_total": sum(rejected.values()), "lost": node.inbox.lost}
+    """E2E verdicts of one node's inbox: accepted frames by verdict, rejected by reason, lost.
+
+    ``passed``: ok, ok_some_lost, initial; ``rejected``: crc, length, counter (repeated),
+    wrong_sequence, sync (see :class:`hydrahil.bus.e2e.Verdict`); ``foreign``: frames of
+    IDs (or ID formats) the node does not listen to.
+    """
+    inbox = node.inbox
+    rejected = {str(k.value): v for k, v in inbox.rejected.items()}
+    passed = {str(k.value): v for k, v in inbox.passed.items()}
+    return {"frames_accepted": sum(passed.values()), "passed": passed, "rejected": rejected,
+            "rejected_total": sum(rejected.values()), "lost": inbox.lost, "foreign": inbox.foreign}
 
 
 def tracking_summary(controller_node, horizon_s: float | None = None) -> dict:

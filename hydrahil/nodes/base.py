@@ -7,9 +7,12 @@ import can
 
 from hydrahil.bus.busload import frame_bits_worst_case
 from hydrahil.bus.codec import FrameInbox, MatrixCodec, MessageCodec
+from hydrahil.bus.e2e import Verdict
 from hydrahil.errors import ConfigError
 
 COUNT_LIMITS = {12: 4095, 8: 255}
+_CRC, _LENGTH, _REPEATED = Verdict.CRC, Verdict.LENGTH, Verdict.REPEATED
+_WRONG_SEQUENCE, _SYNC = Verdict.WRONG_SEQUENCE, Verdict.SYNC
 
 
 def base_period(codecs: list[MessageCodec]) -> float:
@@ -94,7 +97,12 @@ class Node:
         self.send_errors += 1
 
     def rejection_signals(self) -> dict[str, int]:
-        """Counts of rejected frames as status-frame signals (saturating)."""
+        """Counts of rejected frames as status-frame signals (saturating).
+
+        ``RejectedCounter`` counts every frame the alive-counter check rejected
+        (repeated, wrong sequence, resynchronising).
+        """
         r = self.inbox.rejected
-        return {"RejectedCrc": min(r["crc"], 4095), "RejectedCounter": min(r["counter"], 4095),
-                "RejectedLength": min(r["length"], 255)}
+        counter = r[_REPEATED] + r[_WRONG_SEQUENCE] + r[_SYNC]
+        return {"RejectedCrc": min(r[_CRC], 4095), "RejectedCounter": min(counter, 4095),
+                "RejectedLength": min(r[_LENGTH], 255)}

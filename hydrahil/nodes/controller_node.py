@@ -72,7 +72,7 @@ class ControllerNode(Node):
         self.trace: list[tuple] = []
 
     def on_frame(self, msg, now):
-        accepted = self.inbox.accept(msg.arbitration_id, msg.data)
+        accepted = self.inbox.accept(msg.arbitration_id, msg.is_extended_id, msg.data)
         if accepted is None:
             return
         codec, values = accepted

@@ -74,7 +74,7 @@ class PlantNode(Node):
         self.plant.fail_safe()
 
     def on_frame(self, msg, now):
-        accepted = self.inbox.accept(msg.arbitration_id, msg.data)
+        accepted = self.inbox.accept(msg.arbitration_id, msg.is_extended_id, msg.data)
         if accepted is None:
             return
         _, values = accepted
