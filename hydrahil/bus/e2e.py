@@ -6,9 +6,12 @@ same ID for every counter value).
 
 The receive side is the profile-2 check state machine (AUTOSAR E2E library,
 ``E2E_P02Check``; legacy mapping of its status: INITIAL passes, SYNC does not). It is
-run once per received frame, so each call has new data; :meth:`E2EReceiver.no_new_data`
-is the call without. A frame of the wrong length or CRC leaves the state untouched (it
-is no frame of the sender, and must not widen the counter window for the next one).
+run once per received frame, each a call with new data, and once per cycle of the
+message in which no frame came (:meth:`E2EReceiver.no_new_data`, see
+:meth:`~hydrahil.bus.codec.FrameInbox.end_cycle`), the call without: each silent cycle
+widens the counter window by one, as AUTOSAR's cyclic calls do. A frame of the wrong
+length or CRC leaves the state untouched (it is no frame of the sender and must not
+widen the window for the next one).
 """
 from __future__ import annotations
 
@@ -22,7 +25,7 @@ COUNT_SATURATION = 15
 #: Defaults of the profile-2 check configuration when the DBC sets none.
 MAX_DELTA_COUNTER_INIT = 1
 SYNC_COUNTER_INIT = 0
-MAX_NO_NEW_OR_REPEATED_DATA = 2
+MAX_NO_NEW_OR_REPEATED_DATA = COUNT_SATURATION  # never exceeded: the node's receive timeout resynchronises
 
 
 class Verdict(str, Enum):
@@ -75,12 +78,13 @@ class E2EReceiver:
         AUTOSAR ``MaxNoNewOrRepeatedData``: repeated (or missing) frames tolerated in a
         row before the next new one is taken for a resynchronisation.
 
-    ``lost`` counts the counter values skipped by passing frames.
+    ``lost`` counts the counter values skipped by passing frames; ``heard`` is set by
+    every frame with a valid CRC (cleared by the caller's receive cycle).
     """
 
     __slots__ = ("data_id", "length", "max_delta_counter_init", "sync_counter_init",
                  "max_no_new_or_repeated_data", "last_counter", "max_delta_counter",
-                 "sync_counter", "no_new_or_repeated", "lost", "after_gap")
+                 "sync_counter", "no_new_or_repeated", "lost", "after_gap", "heard")
 
     def __init__(self, data_id: int, length: int, max_delta_counter_init: int = MAX_DELTA_COUNTER_INIT,
                  sync_counter_init: int = SYNC_COUNTER_INIT,
@@ -96,6 +100,7 @@ class E2EReceiver:
         self.no_new_or_repeated = 0
         self.lost = 0
         self.after_gap = False
+        self.heard = False
 
     def check(self, data: bytes) -> Verdict:
         """Judge one received payload and update the counter state."""
@@ -104,6 +109,7 @@ class E2EReceiver:
         if profile2_crc(data, self.data_id) != data[0]:
             return _CRC
         counter = data[1] & 0x0F
+        self.heard = True
         if self.max_delta_counter < COUNT_SATURATION:
             self.max_delta_counter += 1
         last = self.last_counter

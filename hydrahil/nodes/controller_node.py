@@ -90,6 +90,7 @@ class ControllerNode(Node):
 
     def on_tick(self, now):
         self.run_stages(now)
+        self.inbox.end_cycle()  # a sensor message silent for its cycle widens its counter window
         if self.state is ControllerState.RUNNING and now - self.last_valid_set > self.stale_after_s:
             self.state = ControllerState.STALE
             self.stale_entries += 1

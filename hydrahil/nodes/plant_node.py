@@ -85,6 +85,7 @@ class PlantNode(Node):
 
     def on_tick(self, now):
         self.run_stages(now)
+        self.inbox.end_cycle()  # a silent command cycle widens the counter window
         if self.state is not PlantState.FAULT:
             try:
                 self.plant.advance(now - self.last_tick)

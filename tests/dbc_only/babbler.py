@@ -1,0 +1,115 @@
+"""A third node that knows nothing but the DBC and babbles on the matrix's own IDs.
+
+It imports nothing from hydrahil: python-can for the bus, cantools for the matrix.
+Every ``1 / rate`` seconds it sends one frame on a matrix ID drawn at random, of the
+message's DBC length and with random bytes (so about one frame in 256 passes the
+8-bit CRC by chance), or, with ``--impostor``, well-formed frames: the command
+message with a valid E2E profile-2 CRC and counter and a fixed command, under the
+29-bit (extended) ID of the same number as the command's 11-bit one.
+
+Use it as a lockstep node (:class:`Babbler`: ``period_s``, ``start``, ``on_frame``,
+``on_tick``, ``stop``) or as a process on a real bus (``main``), which prints one JSON
+line with the number of frames sent.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import random
+import time
+
+import can
+import cantools
+
+from e2e_profile2 import data_id, protect, spin_until  # noqa: E402  (beside this script)
+
+
+class Babbler:
+    """Random payloads on the matrix's IDs, or profile-2-valid impostor commands.
+
+    Parameters
+    ----------
+    db : cantools Database
+    rate_hz : float
+        Frames sent per second [1/s].
+    seed : int
+    impostor : str or None
+        Name of a message to imitate under the 29-bit ID of its number (valid CRC and
+        counter, every signal at ``impostor_value``) instead of babbling.
+    """
+
+    def __init__(self, db, rate_hz: float, seed: int = 0, impostor: str | None = None,
+                 impostor_value: float | None = None):
+        self.period_s = 1.0 / rate_hz
+        self.messages = list(db.messages)
+        self.rng = random.Random(seed)
+        self.impostor = db.get_message_by_name(impostor) if impostor else None
+        self.impostor_value = impostor_value
+        self.counter = 0
+        self.sent = 0
+        self._send = None
+
+    def start(self, now, send, clock=None):
+        self._send = send
+
+    def on_frame(self, msg, now):
+        pass
+
+    def stop(self, now):
+        pass
+
+    def frame(self) -> can.Message:
+        """The next frame to send."""
+        if self.impostor is not None:
+            return self._impostor_frame()
+        message = self.rng.choice(self.messages)
+        data = bytes(self.rng.getrandbits(8) for _ in range(message.length))
+        return can.Message(arbitration_id=message.frame_id, is_extended_id=message.is_extended_frame,
+                           data=data)
+
+    def _impostor_frame(self) -> can.Message:
+        message = self.impostor
+        values = {}
+        for s in message.signals:
+            if (s.start, s.length) in ((0, 8), (8, 4)):
+                values[s.name] = 0
+            else:
+                values[s.name] = s.maximum if self.impostor_value is None else self.impostor_value
+        payload = bytearray(message.encode(values, scaling=True, strict=True))
+        self.counter = (self.counter + 1) % 16
+        return can.Message(arbitration_id=message.frame_id, is_extended_id=True,
+                           data=protect(payload, self.counter, data_id(message)))
+
+    def on_tick(self, now):
+        msg = self.frame()
+        msg.timestamp = now
+        self.sent += 1
+        self._send(msg)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--dbc", required=True, help="CAN matrix (DBC)")
+    parser.add_argument("-i", "--interface", default="udp_multicast")
+    parser.add_argument("-c", "--channel", default="239.74.163.2")
+    parser.add_argument("--duration", type=float, default=2.0, help="run time [s]")
+    parser.add_argument("--rate", type=float, default=2500.0, help="frames per second")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--impostor", default=None, help="message to imitate under a 29-bit ID")
+    args = parser.parse_args(argv)
+    db = cantools.database.load_file(args.dbc, database_format="dbc", strict=True)
+    babbler = Babbler(db, args.rate, args.seed, args.impostor)
+    with can.Bus(interface=args.interface, channel=args.channel, receive_own_messages=False) as bus:
+        babbler.start(0.0, bus.send)
+        start = time.perf_counter()
+        deadline = start
+        while deadline - start < args.duration:
+            babbler.on_tick(deadline - start)
+            deadline += babbler.period_s
+            spin_until(deadline, babbler.period_s)
+    print(json.dumps({"sent": babbler.sent}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
