@@ -88,3 +88,61 @@ def test_missing_and_broken_files_give_one_line_errors(tmp_path):
     with pytest.raises(DbcError, match="cannot load") as info:
         MatrixCodec(broken)
     assert "\n" not in str(info.value)
+
+
+def _without_status_cycle_times(tmp_path):
+    """The shipped matrix with the 10 ms status cycles given only as the DBC default."""
+    path = _variant(tmp_path, 'BA_DEF_DEF_ "GenMsgCycleTime" 0;', 'BA_DEF_DEF_ "GenMsgCycleTime" 10;')
+    text = path.read_text()
+    for frame_id in (384, 385):
+        line = f'BA_ "GenMsgCycleTime" BO_ {frame_id} 10;\n'
+        assert line in text
+        text = text.replace(line, "")
+    path.write_text(text)
+    return path
+
+
+def test_a_cycle_time_given_only_as_the_dbc_default_is_the_cycle_time(tmp_path):
+    from hydrahil.bus.busload import bus_load
+
+    shipped = load_matrix(VALVE_CYLINDER)
+    defaulted = load_matrix(VALVE_CYLINDER, _without_status_cycle_times(tmp_path))
+    assert defaulted.by_name["PlantStatus"].cycle_s == defaulted.by_name["ControllerStatus"].cycle_s == 0.01
+    assert {c.name: c.cycle_s for c in defaulted.by_name.values()} == {c.name: c.cycle_s for c in shipped.by_name.values()}
+    assert bus_load(defaulted, 1_000_000)[1] == pytest.approx(0.392)  # 0.365 when the default was read as 0
+
+
+def test_status_frames_follow_a_default_cycle_time_in_a_run(tmp_path):
+    from faults_harness import FrameList
+    from hydrahil.bus.link import CanLink
+    from hydrahil.nodes.factory import build_controller_node, build_plant_node
+    from hydrahil.runtime.lockstep import run_lockstep
+
+    dbc = _without_status_cycle_times(tmp_path)
+    nodes = {"plant": build_plant_node(dbc=dbc, record=False),
+             "controller": build_controller_node(dbc=dbc, record=False)}
+    frames = FrameList()
+    run_lockstep(nodes, CanLink(1_000_000, seed=1), 0.5, logger=frames)
+    sent = [m.arbitration_id for m in frames.frames]
+    assert sent.count(0x180) == sent.count(0x181) == 50 and sent.count(0x100) >= 499  # not 499 each
+
+
+def test_e2e_attributes_fall_back_to_the_dbc_defaults_then_to_the_code_defaults(tmp_path):
+    from hydrahil.bus.e2e import MAX_DELTA_COUNTER_INIT
+
+    path = _variant(tmp_path, 'BA_ "E2E_DataID" BO_ 257 33;\n', 'BA_ "E2E_MaxDeltaCounterInit" BO_ 128 3;\n')
+    path.write_text(path.read_text().replace('BA_DEF_DEF_ "E2E_DataID" 0;', 'BA_DEF_DEF_ "E2E_DataID" 99;'))
+    codec = MatrixCodec(path)
+    assert codec.by_name["PlantPressure"].data_id == 99 and codec.by_name["PlantMotion"].data_id == 32
+    assert codec.by_name["ValveCommandFrame"].receiver().max_delta_counter_init == 3   # the message's value
+    assert codec.by_name["PlantMotion"].receiver().max_delta_counter_init == 1         # the DBC's default
+    bare = _variant(tmp_path, 'BA_DEF_ BO_ "E2E_MaxDeltaCounterInit" INT 0 15;\n', "", name="bare.dbc")
+    bare.write_text(bare.read_text().replace('BA_DEF_DEF_ "E2E_MaxDeltaCounterInit" 1;\n', ""))
+    assert MatrixCodec(bare).by_name["PlantMotion"].receiver().max_delta_counter_init == MAX_DELTA_COUNTER_INIT
+
+
+def test_a_counter_window_that_is_no_counter_step_is_refused(tmp_path):
+    path = _variant(tmp_path, 'BA_DEF_ BO_ "E2E_MaxDeltaCounterInit" INT 0 15;', 'BA_DEF_ BO_ "E2E_MaxDeltaCounterInit" INT 0 99;')
+    path.write_text(path.read_text().replace('BA_DEF_DEF_ "E2E_MaxDeltaCounterInit" 1;', 'BA_DEF_DEF_ "E2E_MaxDeltaCounterInit" 16;'))
+    with pytest.raises(DbcError, match="E2E_MaxDeltaCounterInit 16"):
+        MatrixCodec(path)
