@@ -9,7 +9,7 @@ from hydrahil.nodes.factory import build_plant_node, load_matrix
 from hydrahil.nodes.plant_node import PlantState
 from hydrahil.runtime.inprocess import run_pair
 
-from nodes_harness import connect, run_ticks
+from nodes_harness import Wire, connect, run_ticks
 
 
 class ProportionalLaw(ControlLaw):
@@ -37,6 +37,25 @@ def decode_status(frames, codec, name):
     return [mc.decode(f.data) for f in frames if f.arbitration_id == mc.frame_id]
 
 
+class TappedWire(Wire):
+    """A wire that also keeps every frame sent through it (``deliver`` empties ``frames``)."""
+
+    def __init__(self):
+        super().__init__()
+        self.sent = []
+
+    def send(self, msg):
+        self.sent.append(msg)
+        super().send(msg)
+
+
+def connect_tapped(plant, controller):
+    pw, cw = TappedWire(), TappedWire()
+    plant.start(0.0, pw.send)
+    controller.start(0.0, cw.send)
+    return pw, cw
+
+
 @pytest.mark.parametrize("trigger", ["event", "cycle"])
 def test_lockstep_pair_tracks_the_step(trigger):
     plant, controller = make_pair(trigger=trigger)
@@ -50,7 +69,7 @@ def test_lockstep_pair_tracks_the_step(trigger):
 
 def test_plant_fails_safe_after_n_command_cycles_and_recovers():
     plant, controller = make_pair(timeout_cycles=3)
-    pw, cw = connect(plant, controller)
+    pw, cw = connect_tapped(plant, controller)
     t = run_ticks(plant, controller, pw, cw, 50)
     assert plant.state is PlantState.RUNNING and plant.plant.xv_cmd != 0.0
     reaction = None
@@ -63,11 +82,18 @@ def test_plant_fails_safe_after_n_command_cycles_and_recovers():
     # are the three plant cycles without a new valid command: fail-safe at the third
     assert reaction == 3 + 1
     assert plant.plant.xv_cmd == 0.0 and plant.faults["FaultCommandTimeout"] == 1
+    pw.sent.clear()
     t = run_ticks(plant, controller, pw, cw, 20, t0=t, drop_commands=True)
-    status = decode_status(pw.frames, plant.codec, "PlantStatus")
+    status = decode_status(pw.sent, plant.codec, "PlantStatus")
+    assert len(status) == 2  # 10 ms status cycle
+    assert all(s["PlantState"] == int(PlantState.FAIL_SAFE) and s["FaultCommandTimeout"] == 1 for s in status)
+    pw.sent.clear()
     t = run_ticks(plant, controller, pw, cw, 2, t0=t)
     assert plant.state is PlantState.RUNNING and plant.faults["FaultCommandTimeout"] == 0
     assert plant.fail_safe_entries == 1
+    t = run_ticks(plant, controller, pw, cw, 10, t0=t)
+    status = decode_status(pw.sent, plant.codec, "PlantStatus")
+    assert status[-1]["PlantState"] == int(PlantState.RUNNING) and status[-1]["FaultCommandTimeout"] == 0
 
 
 def test_fault_bit_is_published_in_the_status_frame():
@@ -104,18 +130,37 @@ def test_corrupted_commands_are_rejected_counted_and_never_used():
 
 def test_controller_goes_stale_sends_zero_and_recovers():
     plant, controller = make_pair(stale_cycles=3)
-    pw, cw = connect(plant, controller)
+    pw, cw = connect_tapped(plant, controller)
     t = run_ticks(plant, controller, pw, cw, 30)
     assert controller.state is ControllerState.RUNNING
+    command = plant.codec.by_name["ValveCommandFrame"]
+    assert command.decode(cw.sent[-1].data)["ValveCommand"] != 0.0  # tracking: a command on the way
+    cw.sent.clear()
     t = run_ticks(plant, controller, pw, cw, 5, t0=t, drop_sensors=True)
     assert controller.state is ControllerState.STALE and controller.stale_entries == 1
-    command = plant.codec.by_name["ValveCommandFrame"]
-    zero_sent = [command.decode(m.data)["ValveCommand"] for m in cw.frames if m.arbitration_id == command.frame_id]
+    zero_sent = [command.decode(m.data)["ValveCommand"] for m in cw.sent if m.arbitration_id == command.frame_id]
+    # no sensor set for ticks 1..5: 3 sensor cycles after the last set (tick 3) it is stale and
+    # sends the zero command every tick; before, the event trigger sends nothing without a set
+    assert zero_sent == [0.0, 0.0, 0.0]
     run_ticks(plant, controller, pw, cw, 1, t0=t, drop_sensors=True)
     assert plant.plant.xv_cmd == 0.0  # the plant received and applied the zero command
-    run_ticks(plant, controller, pw, cw, 3, t0=t + 1e-3)
+    cw.sent.clear()
+    run_ticks(plant, controller, pw, cw, 12, t0=t + 1e-3)
     assert controller.state is ControllerState.RUNNING
-    del zero_sent
+    heartbeat = decode_status(cw.sent, controller.codec, "ControllerStatus")
+    assert heartbeat and heartbeat[-1]["ControllerState"] == int(ControllerState.RUNNING)
+    assert heartbeat[-1]["StaleSensors"] == 0
+
+
+def test_heartbeat_reports_stale_sensors():
+    plant, controller = make_pair(stale_cycles=3)
+    pw, cw = connect_tapped(plant, controller)
+    t = run_ticks(plant, controller, pw, cw, 30)
+    cw.sent.clear()
+    run_ticks(plant, controller, pw, cw, 20, t0=t, drop_sensors=True)
+    heartbeat = decode_status(cw.sent, controller.codec, "ControllerStatus")
+    assert len(heartbeat) == 2
+    assert heartbeat[-1]["ControllerState"] == int(ControllerState.STALE) and heartbeat[-1]["StaleSensors"] == 1
 
 
 def test_back_to_back_real_time_on_virtual_bus():
