@@ -281,11 +281,11 @@ class FrameInbox:
             return None
         codec, receiver = entry
         verdict = receiver.check(data)
-        if verdict not in _PASSING:
-            self.rejected[verdict] += 1
-            return None
-        self.passed[verdict] += 1
-        return codec, codec.decode(data)
+        if verdict in _PASSING:
+            self.passed[verdict] += 1
+            return codec, codec.decode(data)
+        self.rejected[verdict] += 1
+        return None
 
     @property
     def accepted(self) -> int:

@@ -110,8 +110,9 @@ class E2EReceiver:
             return _CRC
         counter = data[1] & 0x0F
         self.heard = True
-        if self.max_delta_counter < COUNT_SATURATION:
-            self.max_delta_counter += 1
+        window = self.max_delta_counter
+        if window < COUNT_SATURATION:
+            window += 1
         last = self.last_counter
         if last is None or (self.after_gap and counter != last):
             self.after_gap = False
@@ -120,16 +121,23 @@ class E2EReceiver:
             self.no_new_or_repeated = self.sync_counter = 0
             return _INITIAL
         delta = (counter - last) % COUNTER_MODULO
+        if delta == 1 and not (self.no_new_or_repeated or self.sync_counter):  # the usual frame
+            self.max_delta_counter = self.max_delta_counter_init
+            self.last_counter = counter
+            return _OK
         if delta == 0:
+            self.max_delta_counter = window
             if self.no_new_or_repeated < COUNT_SATURATION:
                 self.no_new_or_repeated += 1
             return _REPEATED
-        if delta > self.max_delta_counter:
+        if delta > window:
             self.no_new_or_repeated = 0
             self.sync_counter = self.sync_counter_init
             if self.sync_counter > 0:
                 self.max_delta_counter = self.max_delta_counter_init
                 self.last_counter = counter
+            else:
+                self.max_delta_counter = window
             return _WRONG_SEQUENCE
         self.max_delta_counter = self.max_delta_counter_init
         self.last_counter = counter
