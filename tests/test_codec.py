@@ -93,26 +93,27 @@ def test_wrong_data_id_fails_crc(codec):
 
 
 def test_lost_frames_are_counted_from_counter_jumps(codec):
-    motion = codec.by_name["PlantMotion"]
-    inbox = FrameInbox([motion], period_s=motion.cycle_s)
+    motion = codec.by_name["PlantMotion"]  # 1 ms cycle
+    inbox = FrameInbox([motion])
     frames = [motion.encode({"PistonPosition": 0.0, "PistonVelocity": 0.0}) for _ in range(6)]
-    for i, frame in enumerate(frames):
-        if i not in (2, 3):  # 2 and 3 are lost: their cycles pass in silence
-            assert inbox.accept(motion.frame_id, False, frame) is not None
-        inbox.end_cycle()
+    for i in (0, 1, 4, 5):  # 2 and 3 are lost: their cycles pass in silence
+        assert inbox.accept(motion.frame_id, False, frames[i], 0.5 + i * 1e-3) is not None
     assert inbox.lost == 2 and inbox.no_new_data == 2
     assert inbox.passed == {"initial": 1, "ok": 2, "ok_some_lost": 1}
 
 
 def test_a_counter_jump_the_silent_cycles_do_not_explain_is_a_wrong_sequence(codec):
     motion = codec.by_name["PlantMotion"]  # E2E_MaxDeltaCounterInit 1: one frame may be lost unseen
-    inbox = FrameInbox([motion], period_s=motion.cycle_s)
+    inbox = FrameInbox([motion])
     frames = [motion.encode({"PistonPosition": 0.0, "PistonVelocity": 0.0}) for _ in range(8)]
-    for i in (0, 2, 5):
-        inbox.accept(motion.frame_id, False, frames[i])
-        inbox.end_cycle()
+    for i, t in ((0, 0.0), (2, 1e-3), (5, 2e-3)):  # arriving one cycle apart: counters skipped
+        inbox.accept(motion.frame_id, False, frames[i], t)
     assert inbox.passed == {"initial": 1, "ok": 0, "ok_some_lost": 1}
-    assert inbox.rejected["wrong_sequence"] == 1 and inbox.lost == 1
+    assert inbox.rejected["wrong_sequence"] == 1 and inbox.lost == 1 and inbox.no_new_data == 0
+    again = FrameInbox([motion])
+    for i in (0, 2, 5):  # without receive times: no silent cycles either
+        again.accept(motion.frame_id, False, frames[i])
+    assert again.rejected["wrong_sequence"] == 1
 
 
 def test_a_29_bit_frame_is_not_the_11_bit_message_of_the_same_number(codec):

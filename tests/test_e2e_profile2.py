@@ -136,6 +136,16 @@ def test_a_frame_failing_length_or_crc_leaves_the_counter_state_alone():
     assert receiver.check(frame(3)) is Verdict.WRONG_SEQUENCE
 
 
+def test_silent_cycles_from_receive_times_widen_the_window():
+    receiver = E2EReceiver(DATA_ID, LENGTH, cycle_s=1e-3, max_delta_counter_init=1)
+    assert receiver.check(frame(0), 0.010) is Verdict.INITIAL
+    assert receiver.check(frame(6), 0.0161) is Verdict.OK_SOME_LOST  # 5 cycles lost, 5 silent
+    assert receiver.silent_cycles == 5 and receiver.lost == 5
+    assert receiver.check(frame(10), 0.0170) is Verdict.WRONG_SEQUENCE  # 3 lost, none silent
+    assert receiver.check(frame(7), 0.01705) is Verdict.OK  # a copy 50 us later: no silent cycle
+    assert receiver.silent_cycles == 5
+
+
 def test_after_a_timeout_a_new_counter_passes_and_a_frozen_one_does_not():
     receiver = E2EReceiver(DATA_ID, LENGTH, max_delta_counter_init=1)
     receiver.check(frame(4))

@@ -179,7 +179,7 @@ class MessageCodec:
 
     def receiver(self) -> E2EReceiver:
         """A fresh receive-side E2E state for this message."""
-        return E2EReceiver(self.data_id, self.length, **self.check_config)
+        return E2EReceiver(self.data_id, self.length, self.cycle_s, **self.check_config)
 
     def decode(self, data: bytes) -> dict[str, float]:
         """Decode an already checked payload into physical values [DBC units]."""
@@ -254,33 +254,27 @@ class FrameInbox:
     not for this node (another ID, or the same ID in the other format: ``foreign``) or
     that failed a check. ``rejected`` counts the failures and ``passed`` the accepted
     frames, both by verdict value (:class:`~hydrahil.bus.e2e.Verdict`).
-
-    Parameters
-    ----------
-    codecs : list of MessageCodec
-        The messages listened to.
-    period_s : float, optional
-        The node's receive cycle [s]: :meth:`end_cycle` is called once per cycle.
     """
 
-    def __init__(self, codecs: list[MessageCodec], period_s: float | None = None):
+    def __init__(self, codecs: list[MessageCodec]):
         self._entries = {(c.frame_id, c.is_extended_id): (c, c.receiver()) for c in codecs}
         self.rejected = Counter({v: 0 for v in REJECTING})
         self.passed = Counter({v: 0 for v in PASSING})
         self.foreign = 0
-        self.no_new_data = 0
-        #: [receiver, node cycles per message cycle, silent node cycles so far]
-        self._cycles = [[r, max(1, round(c.cycle_s / period_s)), 0] for c, r in self._entries.values()
-                        if period_s and c.cycle_s > 0]
 
-    def accept(self, frame_id: int, is_extended_id: bool, data: bytes) -> tuple[MessageCodec, dict[str, float]] | None:
-        """Check and decode one frame; None when foreign or rejected."""
+    def accept(self, frame_id: int, is_extended_id: bool, data: bytes,
+               now: float | None = None) -> tuple[MessageCodec, dict[str, float]] | None:
+        """Check and decode one frame received at ``now`` [s]; None when foreign or rejected.
+
+        The receive times let message cycles that passed without a frame widen the
+        counter window (:class:`~hydrahil.bus.e2e.E2EReceiver`).
+        """
         entry = self._entries.get((frame_id, is_extended_id))
         if entry is None:
             self.foreign += 1
             return None
         codec, receiver = entry
-        verdict = receiver.check(data)
+        verdict = receiver.check(data, now)
         if verdict in _PASSING:
             self.passed[verdict] += 1
             return codec, codec.decode(data)
@@ -297,20 +291,10 @@ class FrameInbox:
         """Frames missed according to alive-counter jumps."""
         return sum(receiver.lost for _, receiver in self._entries.values())
 
-    def end_cycle(self) -> None:
-        """One receive cycle of the node is over: a message silent for its whole cycle gets
-        NONEWDATA (:meth:`E2EReceiver.no_new_data`), which widens its counter window by one."""
-        for entry in self._cycles:
-            receiver = entry[0]
-            if receiver.heard:
-                receiver.heard = False
-                entry[2] = 0
-                continue
-            entry[2] += 1
-            if entry[2] >= entry[1]:
-                entry[2] = 0
-                receiver.no_new_data()
-                self.no_new_data += 1
+    @property
+    def no_new_data(self) -> int:
+        """Message cycles that passed without a frame (NONEWDATA), by receive times."""
+        return sum(receiver.silent_cycles for _, receiver in self._entries.values())
 
     def reset_counters(self) -> None:
         """After a receive timeout: the next new counter passes (:meth:`E2EReceiver.reset`)."""

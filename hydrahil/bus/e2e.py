@@ -6,12 +6,12 @@ same ID for every counter value).
 
 The receive side is the profile-2 check state machine (AUTOSAR E2E library,
 ``E2E_P02Check``; legacy mapping of its status: INITIAL passes, SYNC does not). It is
-run once per received frame, each a call with new data, and once per cycle of the
-message in which no frame came (:meth:`E2EReceiver.no_new_data`, see
-:meth:`~hydrahil.bus.codec.FrameInbox.end_cycle`), the call without: each silent cycle
-widens the counter window by one, as AUTOSAR's cyclic calls do. A frame of the wrong
-length or CRC leaves the state untouched (it is no frame of the sender and must not
-widen the window for the next one).
+run once per received frame, each a call with new data; the cycles of the message
+that passed without a frame since the last one (from the receive times and the DBC
+cycle time) are the calls without (:meth:`E2EReceiver.no_new_data`): each widens the
+counter window by one, as AUTOSAR's cyclic calls do. A frame of the wrong length or CRC
+leaves the state untouched (it is no frame of the sender and must not widen the window
+for the next one).
 """
 from __future__ import annotations
 
@@ -68,6 +68,8 @@ class E2EReceiver:
         E2E data ID (0..255).
     length : int
         Payload length the DBC gives [bytes].
+    cycle_s : float
+        Cycle time of the message [s]; 0: no silent cycles are counted.
     max_delta_counter_init : int
         AUTOSAR ``MaxDeltaCounterInit``: the next frame may skip up to this many
         counter values (the window grows by one per further check without a pass).
@@ -78,19 +80,21 @@ class E2EReceiver:
         AUTOSAR ``MaxNoNewOrRepeatedData``: repeated (or missing) frames tolerated in a
         row before the next new one is taken for a resynchronisation.
 
-    ``lost`` counts the counter values skipped by passing frames; ``heard`` is set by
-    every frame with a valid CRC (cleared by the caller's receive cycle).
+    ``lost`` counts the counter values skipped by passing frames, ``silent_cycles`` the
+    message cycles that passed without a frame.
     """
 
-    __slots__ = ("data_id", "length", "max_delta_counter_init", "sync_counter_init",
+    __slots__ = ("data_id", "length", "cycle_s", "max_delta_counter_init", "sync_counter_init",
                  "max_no_new_or_repeated_data", "last_counter", "max_delta_counter",
-                 "sync_counter", "no_new_or_repeated", "lost", "after_gap", "heard")
+                 "sync_counter", "no_new_or_repeated", "lost", "silent_cycles", "after_gap", "last_heard")
 
-    def __init__(self, data_id: int, length: int, max_delta_counter_init: int = MAX_DELTA_COUNTER_INIT,
+    def __init__(self, data_id: int, length: int, cycle_s: float = 0.0,
+                 max_delta_counter_init: int = MAX_DELTA_COUNTER_INIT,
                  sync_counter_init: int = SYNC_COUNTER_INIT,
                  max_no_new_or_repeated_data: int = MAX_NO_NEW_OR_REPEATED_DATA):
         self.data_id = data_id
         self.length = length
+        self.cycle_s = cycle_s
         self.max_delta_counter_init = max_delta_counter_init
         self.sync_counter_init = sync_counter_init
         self.max_no_new_or_repeated_data = max_no_new_or_repeated_data
@@ -99,17 +103,26 @@ class E2EReceiver:
         self.sync_counter = 0
         self.no_new_or_repeated = 0
         self.lost = 0
+        self.silent_cycles = 0
         self.after_gap = False
-        self.heard = False
+        self.last_heard: float | None = None
 
-    def check(self, data: bytes) -> Verdict:
-        """Judge one received payload and update the counter state."""
+    def check(self, data: bytes, now: float | None = None) -> Verdict:
+        """Judge one payload received at ``now`` [s] and update the counter state.
+
+        Without ``now`` (or without a cycle time) no silent cycles are counted.
+        """
         if len(data) != self.length:
             return _LENGTH
         if profile2_crc(data, self.data_id) != data[0]:
             return _CRC
+        if now is not None and self.cycle_s > 0.0:
+            last_heard, self.last_heard = self.last_heard, now
+            if last_heard is not None:
+                silent = int((now - last_heard) / self.cycle_s + 0.5) - 1
+                if silent > 0:
+                    self.no_new_data(silent)
         counter = data[1] & 0x0F
-        self.heard = True
         window = self.max_delta_counter
         if window < COUNT_SATURATION:
             window += 1
@@ -152,12 +165,11 @@ class E2EReceiver:
             return _SYNC
         return _OK if delta == 1 else _SOME_LOST
 
-    def no_new_data(self) -> Verdict:
-        """A receive cycle without a frame: widens the counter window by one."""
-        if self.max_delta_counter < COUNT_SATURATION:
-            self.max_delta_counter += 1
-        if self.no_new_or_repeated < COUNT_SATURATION:
-            self.no_new_or_repeated += 1
+    def no_new_data(self, cycles: int = 1) -> Verdict:
+        """``cycles`` receive cycles without a frame: each widens the counter window by one."""
+        self.silent_cycles += cycles
+        self.max_delta_counter = min(self.max_delta_counter + cycles, COUNT_SATURATION)
+        self.no_new_or_repeated = min(self.no_new_or_repeated + cycles, COUNT_SATURATION)
         return _NO_NEW_DATA
 
     def reset(self) -> None:

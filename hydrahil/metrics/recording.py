@@ -69,7 +69,7 @@ def read_recording(path: str | Path, codec: MatrixCodec) -> Recording:
             if msg.is_error_frame or msg.is_remote_frame:
                 continue
             frames += 1
-            accepted = inbox.accept(msg.arbitration_id, msg.is_extended_id, msg.data)
+            accepted = inbox.accept(msg.arbitration_id, msg.is_extended_id, msg.data, msg.timestamp)
             if accepted is None:
                 if (msg.arbitration_id, msg.is_extended_id) not in codec.by_id:
                     foreign += 1

@@ -21,13 +21,15 @@ def rejection_summary(node) -> dict:
 
     ``passed``: ok, ok_some_lost, initial; ``rejected``: crc, length, counter (repeated),
     wrong_sequence, sync (see :class:`hydrahil.bus.e2e.Verdict`); ``foreign``: frames of
-    IDs (or ID formats) the node does not listen to.
+    IDs (or ID formats) the node does not listen to; ``no_new_data``: message cycles
+    that passed without a frame.
     """
     inbox = node.inbox
     rejected = {str(k.value): v for k, v in inbox.rejected.items()}
     passed = {str(k.value): v for k, v in inbox.passed.items()}
     return {"frames_accepted": sum(passed.values()), "passed": passed, "rejected": rejected,
-            "rejected_total": sum(rejected.values()), "lost": inbox.lost, "foreign": inbox.foreign}
+            "rejected_total": sum(rejected.values()), "lost": inbox.lost, "foreign": inbox.foreign,
+            "no_new_data": inbox.no_new_data}
 
 
 def tracking_summary(controller_node, horizon_s: float | None = None) -> dict:

@@ -41,8 +41,8 @@ class Node:
         self.codec = codec
         self.tx = [codec.by_name[name] for name in tx]
         self.rx = [codec.by_name[name] for name in rx]
+        self.inbox = FrameInbox(self.rx)
         self.period_s = period_s or base_period(self.tx)
-        self.inbox = FrameInbox(self.rx, self.period_s)
         self.every = {c.name: max(1, round(c.cycle_s / self.period_s)) for c in self.tx}
         self.send_errors = 0
         self.frames_sent = 0

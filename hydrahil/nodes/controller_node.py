@@ -72,7 +72,7 @@ class ControllerNode(Node):
         self.trace: list[tuple] = []
 
     def on_frame(self, msg, now):
-        accepted = self.inbox.accept(msg.arbitration_id, msg.is_extended_id, msg.data)
+        accepted = self.inbox.accept(msg.arbitration_id, msg.is_extended_id, msg.data, now)
         if accepted is None:
             return
         codec, values = accepted
@@ -90,7 +90,6 @@ class ControllerNode(Node):
 
     def on_tick(self, now):
         self.run_stages(now)
-        self.inbox.end_cycle()  # a sensor message silent for its cycle widens its counter window
         if self.state is ControllerState.RUNNING and now - self.last_valid_set > self.stale_after_s:
             self.state = ControllerState.STALE
             self.stale_entries += 1

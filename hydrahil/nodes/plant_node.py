@@ -74,7 +74,7 @@ class PlantNode(Node):
         self.plant.fail_safe()
 
     def on_frame(self, msg, now):
-        accepted = self.inbox.accept(msg.arbitration_id, msg.is_extended_id, msg.data)
+        accepted = self.inbox.accept(msg.arbitration_id, msg.is_extended_id, msg.data, now)
         if accepted is None:
             return
         _, values = accepted
@@ -85,7 +85,6 @@ class PlantNode(Node):
 
     def on_tick(self, now):
         self.run_stages(now)
-        self.inbox.end_cycle()  # a silent command cycle widens the counter window
         if self.state is not PlantState.FAULT:
             try:
                 self.plant.advance(now - self.last_tick)
