@@ -160,7 +160,7 @@ def test_after_a_timeout_a_new_counter_passes_and_a_frozen_one_does_not():
 def test_the_e2e_module_does_not_load_the_code_generator():
     code = ("import sys, hydrahil.bus.e2e; "
             "sys.exit('hydrahil.bus.packing' in sys.modules)")
-    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
 
 
 @pytest.mark.parametrize("length", [2, 4, 8, 64])
