@@ -93,7 +93,7 @@ class ControllerNode(Node):
         self._command_values = values_of(self.zero_command)
 
     def on_frame(self, msg, now):
-        accepted = self.inbox.accept(msg.arbitration_id, msg.data)
+        accepted = self.inbox.accept(msg.arbitration_id, msg.is_extended_id, msg.data, now)
         if accepted is None:
             return
         codec, values = accepted
