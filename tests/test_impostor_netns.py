@@ -18,7 +18,7 @@ from test_two_process_netns import (BUS, RUN_S, TARGET, VALVE_COMMAND, hydrahil_
 pytestmark = pytest.mark.netns
 
 
-def test_a_29_bit_impostor_on_the_bus_is_foreign_to_the_plant(start, netns):
+def test_a_29_bit_impostor_on_the_bus_is_foreign_to_the_plant(start, netns):  # noqa: F811 (fixture)
     ctrl = minimal_controller(start)
     on_bus(netns, ctrl, VALVE_COMMAND)
     impostor = start("babbler", *BUS, "--duration", RUN_S + 3, "--rate", 1000, "--impostor", "ValveCommandFrame")

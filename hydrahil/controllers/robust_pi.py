@@ -32,7 +32,7 @@ PA_PER_BAR = 1e5
 SEARCHED_FROM = "eq35"
 
 
-def gains_from_multipliers(multipliers) -> tuple[tuple[float, float, float], float]:
+def gains_from_multipliers(multipliers) -> tuple[tuple[float, ...], float]:
     """``(K1, K2)`` for the multipliers of Eq. (35)'s ``[k1, k2, k3, K2]``."""
     k1, k2 = PRINTED_GAINS[SEARCHED_FROM]
     m = np.asarray(multipliers, dtype=float)
