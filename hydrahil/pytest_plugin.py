@@ -1,7 +1,7 @@
 """pytest plugin of :mod:`hydrahil.testing`: the ``hil_plant`` fixture.
 
 Registered through the ``pytest11`` entry point, so installing hydrahil is enough for
-tests to ask for ``hil_plant``; ``from hydrahil.testing import hil_plant`` in a
+tests to ask for ``hil_plant``; ``pytest_plugins = ["hydrahil.pytest_plugin"]`` in a
 ``conftest.py`` also works. The emulator is imported when a test first asks for the
 fixture, not when pytest starts.
 """

@@ -249,11 +249,3 @@ class PlantUnderTest:
 
     def __exit__(self, *exc):
         self.close()
-
-
-def __getattr__(name: str):
-    """``hil_plant`` from :mod:`hydrahil.pytest_plugin`, imported (with pytest) only when asked for."""
-    if name == "hil_plant":
-        from hydrahil.pytest_plugin import hil_plant
-        return hil_plant
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

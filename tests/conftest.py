@@ -6,5 +6,3 @@ import netns as _netns
 #: Session-scoped: the name of a fresh network namespace holding only ``lo`` (multicast
 #: routed to it); tests using it are skipped, with the reason, where none can be made.
 netns = _netns.netns_fixture(scope="session")
-
-from hydrahil.testing import hil_plant  # noqa: E402,F401  (the user-facing fixture, used as users would)

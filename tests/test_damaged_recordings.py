@@ -233,7 +233,7 @@ def test_content_of_no_known_format_is_one_error_line(tmp_path, content, suffix)
     path.write_bytes(content)
     result = subprocess.run([sys.executable, "-m", "hydrahil", "analyze", str(path)],
                             capture_output=True, text=True, timeout=60)
-    assert result.returncode == 1 and result.stdout == ""
+    assert result.returncode == 2 and result.stdout == ""   # a bad input file, like any bad value
     (line,) = result.stderr.splitlines()
     assert line.startswith("error: ") and str(path) in line and "looks like" in line, line
     assert ("binary data" if content.startswith(b"\x89") else "text starting 'hello world'") in line

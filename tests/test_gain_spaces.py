@@ -33,6 +33,6 @@ def test_printed_law_space_holds_both_printed_sets_as_multipliers():
 
 
 def test_tune_refuses_a_law_without_a_space(capsys):
-    assert main(["tune", "pso", "--model", "pump-cylinder", "--law", "ndc"]) == 1
+    assert main(["tune", "pso", "--model", "pump-cylinder", "--law", "ndc"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "no gain search" in err and "--model identified --law fsmc" in err

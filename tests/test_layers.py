@@ -23,6 +23,7 @@ PACKAGE = Path(hydrahil.__file__).resolve().parent
 #: Units from the lowest layer up; a unit may import only units of lower layers.
 LAYERS = (
     ("errors",),
+    ("trace",),           # labelled traces: what nodes write and every report reads
     ("bus", "plants"),
     ("metrics", "runtime"),
     ("tuning",),          # gain design and generic searches: plants and metrics only
@@ -31,7 +32,9 @@ LAYERS = (
     ("nodes",),
     ("faults",),
     ("sim",),
+    ("run_spec",),        # one run described once: builds nodes, link, bus, faults
     ("gain_search", "study", "testing"),
+    ("pytest_plugin",),
     ("commands",),
     ("cli",),
     ("__main__",),

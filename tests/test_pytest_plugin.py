@@ -10,7 +10,7 @@ sys.modules["pytest"] = None          # any "import pytest" now raises ImportErr
 import hydrahil.testing
 assert hydrahil.testing.PlantUnderTest
 try:
-    hydrahil.testing.hil_plant
+    import hydrahil.pytest_plugin
 except ImportError:
     print("fixture needs pytest")
 """
@@ -22,9 +22,8 @@ def test_testing_imports_without_pytest():
     assert done.stdout.split("\n")[0] == "fixture needs pytest"
 
 
-def test_fixture_import_from_testing_is_the_plugin_fixture():
-    from hydrahil.testing import hil_plant
-    assert hil_plant is pytest_plugin.hil_plant
+def test_fixture_lives_in_the_plugin_not_in_testing():
+    assert callable(pytest_plugin.hil_plant)
     assert "hil_plant" not in vars(testing)
 
 

@@ -21,7 +21,7 @@ def _lockstep_positions(duration_s):
     plant = PlantNode(EHA, codec, EHA.make_plant(x0=X0))
     controller = ControllerNode(EHA, codec, EHA.make_law("flatness", 1e-3), parse_reference(REFERENCE))
     run_lockstep({"plant": plant, "controller": controller}, CanLink(None), duration=duration_s)
-    return np.array([row[2] for row in controller.trace])
+    return controller.trace["PistonPosition"]  # received position per law step
 
 
 @pytest.mark.parametrize("advance_first, equal", [(True, True), (False, False)])

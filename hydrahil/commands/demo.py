@@ -76,7 +76,7 @@ def run(args) -> int:
     else:
         summary = run_wall_clock(spec, plant, controller)
     if args.plot.lower() != "none":
-        from hydrahil.metrics.trace_plot import plot_any_run
+        from hydrahil.metrics.plots import plot_any_run
         plot_any_run(plant, controller, Path(args.plot))
         summary["plot"] = args.plot
     common.emit_summary(summary, args.json, "demo")

@@ -1,13 +1,22 @@
-"""PNG figure of a valve-cylinder run (matplotlib, no display needed)."""
+"""PNG figures of a run: the detailed valve-cylinder figure, or the tracking figure of any drive."""
 from __future__ import annotations
 
 from pathlib import Path
 
-from hydrahil.metrics.trace_plot import finish_figure, reference_offset_s, save_figure
+from hydrahil.metrics.trace_plot import finish_figure, plot_tracking, reference_offset_s, save_figure
 from hydrahil.trace import reference_name
 
 MM_PER_M = 1e3
 BAR_PER_PA = 1e-5
+#: State layout the detailed valve plot (:func:`plot_run`) is drawn for.
+VALVE_STATES = ("x", "v", "p1", "p2", "xv")
+
+
+def plot_any_run(plant_node, controller_node, path: Path) -> Path:
+    """The valve plot (:func:`plot_run`) for the valve layout, else the tracking plot of any drive."""
+    if tuple(plant_node.plant.state_names) == VALVE_STATES:
+        return plot_run(plant_node, controller_node, path)
+    return plot_tracking(plant_node, controller_node, path)
 
 
 def plot_run(plant_node, controller_node, path: Path) -> Path:

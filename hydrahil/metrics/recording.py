@@ -125,7 +125,8 @@ def read_recording(path: str | Path, codec: MatrixCodec) -> Recording:
         if msg.is_error_frame or msg.is_remote_frame or copies.is_copy(msg):
             continue
         frames += 1
-        accepted = inbox.accept(msg.arbitration_id, msg.is_extended_id, msg.data, msg.timestamp)
+        now = msg.timestamp if math.isfinite(msg.timestamp) else None  # untimed candump output
+        accepted = inbox.accept(msg.arbitration_id, msg.is_extended_id, msg.data, now)
         if accepted is None:
             if (msg.arbitration_id, msg.is_extended_id) not in codec.by_id:
                 foreign += 1

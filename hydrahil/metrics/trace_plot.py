@@ -9,17 +9,6 @@ from pathlib import Path
 
 from hydrahil.trace import reference_name
 
-#: State layout the detailed valve plot (:func:`hydrahil.metrics.plots.plot_run`) is drawn for.
-VALVE_STATES = ("x", "v", "p1", "p2", "xv")
-
-
-def plot_any_run(plant_node, controller_node, path: Path) -> Path:
-    """The valve plot for the valve layout, else :func:`plot_tracking`."""
-    if tuple(plant_node.plant.state_names) == VALVE_STATES:
-        from hydrahil.metrics.plots import plot_run
-        return plot_run(plant_node, controller_node, path)
-    return plot_tracking(plant_node, controller_node, path)
-
 
 def reference_offset_s(plant_node, controller_node) -> float:
     """Plant-trace time at which the controller's reference started [s]."""
