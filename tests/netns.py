@@ -10,6 +10,10 @@ route for 224.0.0.0/4 through it, so no frame of a test can leave the machine:
 Use :func:`skip_reason` to decide whether such tests can run here (root, ``ip netns``,
 ``msgpack``), :func:`network_namespace` to make one for the duration of a ``with``
 block, and :func:`run_in` / :func:`popen_in` to run commands inside it.
+
+Where these tests must run (as root, or with ``CI=true``: see :func:`required`) a
+namespace that cannot be made fails the tests instead of skipping them, so a CI runner
+that lost ``ip netns add`` cannot stay green without them.
 """
 from __future__ import annotations
 
@@ -83,6 +87,24 @@ def skip_reason() -> str | None:
     return None
 
 
+def required() -> bool:
+    """Whether namespace tests must run here: as root, or with ``CI`` set to true (or 1)."""
+    is_root = hasattr(os, "geteuid") and os.geteuid() == 0
+    return is_root or os.environ.get("CI", "").strip().lower() in ("true", "1")
+
+
+def require_or_skip() -> None:
+    """Return when a namespace can be made; else skip the test, or fail it where :func:`required`."""
+    import pytest
+
+    reason = skip_reason()
+    if reason is None:
+        return
+    if required():
+        pytest.fail(f"{reason} (namespace tests are required as root or with CI=true)", pytrace=False)
+    pytest.skip(reason)
+
+
 @contextmanager
 def network_namespace(prefix: str = "hil"):
     """Make a fresh namespace (only ``lo``, multicast routed to it), yield its name, delete it."""
@@ -151,7 +173,7 @@ def wait_for_frame(name: str, frame_id: int, timeout: float = 20.0, channel: str
 
 
 def netns_fixture(scope: str = "session", prefix: str = "hil"):
-    """A pytest fixture yielding the name of a fresh namespace, skipping when impossible.
+    """A pytest fixture yielding the name of a fresh namespace (see :func:`require_or_skip`).
 
     In a conftest: ``netns = netns_fixture()``.
     """
@@ -159,9 +181,7 @@ def netns_fixture(scope: str = "session", prefix: str = "hil"):
 
     @pytest.fixture(scope=scope)
     def _netns():
-        reason = skip_reason()
-        if reason:
-            pytest.skip(reason)
+        require_or_skip()
         with network_namespace(prefix) as name:
             yield name
 
