@@ -1,7 +1,8 @@
 """Tuning: robust-stability check, closed-form ITSE, SCA and PSO, objectives, ``hydrahil tune``."""
 import json
 import math
-from concurrent.futures import ThreadPoolExecutor
+import os
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from hydrahil.plants.valve_cylinder import ValveCylinderParams
 from hydrahil.tuning.costs import aggregate, evaluate_cost
 from hydrahil.tuning.linear_step import step_errors, step_itse
 from hydrahil.tuning.objectives import LawGainObjective, PrintedGainObjective, make_trajectory
+from hydrahil.tuning.population import executor_for
 from hydrahil.tuning.pso import particle_swarm
 from hydrahil.tuning.robustness import printed_closed_loop_matrix
 from hydrahil.tuning.sampled_design import OperatingPoint
@@ -108,7 +110,18 @@ def test_search_finds_the_minimum_seeded_through_any_executor(search, tolerance)
     assert all(b <= a for a, b in zip(result.history, result.history[1:]))
 
 
+def evaluating_process(position) -> float:
+    """A cost that is the id of the process that evaluates it."""
+    return float(os.getpid())
+
+
 def test_default_executor_is_a_process_pool():
+    with executor_for(None) as pool:
+        assert type(pool) is ProcessPoolExecutor
+    # Every evaluation of a search without an executor runs in another process ...
+    result = sine_cosine(evaluating_process, [0.0], [1.0], agents=3, iterations=1)
+    assert result.evaluations == 6 and result.best_cost != os.getpid()
+    # ... where the objectives of the laws arrive intact (they pickle).
     result = sine_cosine(PrintedGainObjective(points="nominal"), [0.5] * 4, [2.0] * 4, agents=3,
                          iterations=1, start=[1.0, 1.0, 1.0, 0.874])
     assert math.isfinite(result.best_cost) and result.evaluations == 6
@@ -141,15 +154,28 @@ def test_tune_sca_prints_tuned_gains_next_to_the_printed(capsys):
     assert out == {**run_cli(capsys, *args), "wall_s": out["wall_s"]}      # seeded
     assert set(out["gains_tuned"]) == set(out["gains_eq39"]) == {"k1", "k2", "k3", "K2"}
     assert out["cost_eq35"] == math.inf and math.isfinite(out["cost_eq39"])
-    assert out["cost_tuned"] <= out["history"][0] and out["evaluations"] == 16
+    assert out["evaluations"] == 16 and out["cost_tuned"] == out["history"][-1]
+    # Each printed cost is the mean grid ITSE of those gains; the tuned one that of the tuned gains.
+    objective = PrintedGainObjective()
+    def cost_of(gains):
+        return objective(objective.multipliers([gains["k1"], gains["k2"], gains["k3"]], gains["K2"]))
+    assert out["cost_eq39"] == pytest.approx(cost_of(out["gains_eq39"]), rel=1e-9)
+    assert out["cost_tuned"] == pytest.approx(cost_of(out["gains_tuned"]), rel=1e-9)
+    assert math.isfinite(out["cost_tuned"])          # left the infeasible eq35 start
 
 
 def test_tune_pso_small_run(capsys):
     out = run_cli(capsys, "tune", "pso", "--model", "identified", "--law", "pid", "--agents", "4",
                   "--iterations", "2", "--duration", "0.2", "--executor", "thread", "--json")
     assert out["gains_printed"] == {"kp": 20.57, "ki": 15.07, "kd": 2.22}
-    assert out["cost_tuned"] <= out["cost_printed"]     # the printed gains start the swarm
     assert out["evaluation"] == "ideal" and out["trajectory"] == "chaotic"
+    # The reported costs are those of the reported gains on the same 0.2 s chaotic run ...
+    objective = LawGainObjective("identified", "pid", ("kp", "ki", "kd"), "chaotic", 0.2, "sum-abs", "ideal")
+    assert out["cost_printed"] == pytest.approx(objective([20.57, 15.07, 2.22]), rel=1e-9)
+    tuned = [out["gains_tuned"][name] for name in ("kp", "ki", "kd")]
+    assert out["cost_tuned"] == pytest.approx(objective(tuned), rel=1e-9)
+    # ... and the swarm (started at the printed gains) found better ones.
+    assert out["cost_tuned"] < 0.9 * out["cost_printed"] and tuned != [20.57, 15.07, 2.22]
 
 
 def test_tune_refuses_unknown_pairs(capsys):
