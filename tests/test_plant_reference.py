@@ -1,4 +1,5 @@
-"""The emulator's fixed-step plant against scipy Radau on the same held inputs."""
+"""The valve plant against references: scipy Radau on the same held inputs, and its linear model
+against central differences of its own right-hand side."""
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -64,10 +65,50 @@ def test_spectral_bound_covers_jacobian_over_the_box():
     print(f"largest |eig| / bound = {worst:.3f}")
 
 
-def test_linearisation_matches_finite_difference_at_center():
+def _load_flow_rates(params, z):
+    """``[dx, dv, dP_L]`` of :func:`derivatives` at ``z = [x, v, P_L, xv]``, with P1 + P2 = Ps + Pt."""
+    x, v, p_load, xv = z
+    mean = (params.Ps + params.Pt) / 2.0
+    dx, dv, dp1, dp2, _ = derivatives(0.0, [x, v, mean + p_load / 2.0, mean - p_load / 2.0, 0.0], (xv,), params)
+    return np.array([dx, dv, dp1 - dp2])
+
+
+def central_difference_jacobian(params, x0, steps=(1e-4, 1e-4, 1e2, 1e-6)):
+    """``[A | B]`` of the load-flow form at rest at ``x0``, by central differences.
+
+    ``steps`` per variable ``x`` [m], ``v`` [m/s], ``P_L`` [Pa], ``xv`` [m].
+    """
+    z = np.array([x0, 0.0, 0.0, 0.0])
+    columns = []
+    for j, h in enumerate(steps):
+        e = np.zeros(4)
+        e[j] = h
+        columns.append((_load_flow_rates(params, z + e) - _load_flow_rates(params, z - e)) / (2.0 * h))
+    return np.column_stack(columns)
+
+
+def test_linearised_matrices_equal_central_difference_jacobian_at_the_operating_points():
+    worst = 0.0
+    leaky = ValveCylinderParams(Cl=1e-12)  # internal leakage, 0 in Table 1, enters A[2, 2]
+    for params in (*uncertainty_grid(), leaky):
+        for x0 in (0.0, 0.1, params.L / 2.0):  # the design's stroke positions
+            a, b = linearised_matrices(params, x0)
+            model = np.hstack([a, b])
+            numeric = central_difference_jacobian(params, x0)
+            # Entry by entry (a zero entry against 1e-9 of its row's largest); the
+            # orifice's laminar transition (1 bar against Ps / 2) makes the flow gain
+            # 3e-5 smaller than Kq.
+            scale = np.abs(model) + 1e-9 * np.abs(model).max(axis=1, keepdims=True)
+            error = np.abs(numeric - model) / scale
+            assert error.max() < 1e-4, (params, x0, model, numeric)
+            worst = max(worst, float(error.max()))
+    assert linearised_matrices(leaky, 0.1)[0][2, 2] < 0.0
+    print(f"largest relative |J_fd - [A B]| = {worst:.2e}")
+
+
+def test_linear_model_has_a_lightly_damped_hydraulic_mode_near_550_rad_s():
     params = ValveCylinderParams()
     a, b = linearised_matrices(params, 0.0)
-    # hydraulic natural frequency of the linear model, lightly damped, near 550 rad/s
     eig = np.linalg.eigvals(a)
     omega = np.max(np.abs(eig.imag))
     assert 450 < omega < 650
