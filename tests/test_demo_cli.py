@@ -2,7 +2,7 @@
 seeded recordings, and recordings in every suffix python-can writes.
 
 Keys of the demo's summary used here that name a latency are looked up in
-:func:`recorded_latency_keys` only.
+:func:`recorded_latency_keys` and :func:`lockstep_latency_p50_us` only.
 """
 import contextlib
 import io
@@ -29,6 +29,11 @@ def demo_json(*args: str) -> dict:
 def recorded_latency_keys(summary: dict) -> list[str]:
     """The summary's latency figures of the replayed recording [us]."""
     return [k for k in summary if k.startswith("recorded_") and k.endswith("_us")]
+
+
+def lockstep_latency_p50_us(summary: dict) -> float:
+    """The demo's median sensor-to-command latency measured at the plant [us]."""
+    return summary["latency_p50_us"]
 
 
 def frames_of(path) -> list[can.Message]:
@@ -68,7 +73,10 @@ def test_latency_from_replays_a_realtime_recording(realtime_run):
     assert len(keys) >= 2, sorted(replay)
     for key in keys:
         assert math.isfinite(replay[key]) and replay[key] > 0, (key, replay[key])
-    # The recorded delays change the lockstep run; without them it is the plain run.
+    # The recorded delays are replayed: the lockstep run's latency is the recorded one
+    # (both medians of sensor-to-command delays, over the same link), not the plain run's.
+    recorded_p50 = replay[next(k for k in keys if "p50" in k)]
+    assert lockstep_latency_p50_us(replay) == pytest.approx(recorded_p50, rel=0.3)
     assert replay["itse"] != plain["itse"]
 
 
