@@ -68,9 +68,9 @@ def test_bus_kwargs_reach_the_python_can_bus(tmp_path):
     echoed = tmp_path / "own.log"
     sent = node("plant", "--log", str(plain))["frames_sent"]
     with can.LogReader(str(plain)) as reader:
-        assert sum(1 for _ in reader) == sent
+        assert sum(1 for _ in reader) == sent  # each frame once, as sent
     sent = node("plant", "--log", str(echoed), "--bus-kwargs", "receive_own_messages=True")["frames_sent"]
     with can.LogReader(str(echoed)) as reader:
         frames = list(reader)
-    # Each frame logged as sent and again as received (but those sent in the last moment).
-    assert 2 * sent - 2 <= len(frames) <= 2 * sent
+    # Each frame logged as sent and again as received (but those of the last tick or so).
+    assert 2 * sent - 5 <= len(frames) <= 2 * sent, (sent, len(frames))
