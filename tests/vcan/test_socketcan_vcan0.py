@@ -2,8 +2,10 @@
 
 Run with ``bash tests/vcan/run``, which boots a kernel with vcan0 under QEMU (TCG) and
 runs these tests there; elsewhere they are skipped. TCG makes the guest's Python several
-times slower than the host's, so the checks are functional: frames arrive intact, in
-order, E2E-valid, and the loop closes. Nothing here claims real-time performance.
+times slower than the host's: at the matrix's 1 ms cycles the checks are functional
+(frames arrive intact, in order, E2E-valid, each node hears the other); the closed loop's
+tracking is judged on a variant of the matrix with 20 ms cycles (``slow_matrix.py``),
+which the guest keeps. Nothing here claims real-time performance.
 """
 from __future__ import annotations
 
@@ -20,6 +22,7 @@ from pathlib import Path
 import can
 import cantools
 import pytest
+from slow_matrix import FINAL_ERROR_M, OVERSHOOT_PCT, SETTLING_S, plant_param_args, write_slow_matrix
 
 pytestmark = pytest.mark.vcan
 
@@ -30,11 +33,13 @@ DBC = REPO / "dbc" / "valve_cylinder.dbc"
 #: take several seconds there.
 START_TIMEOUT_S = 600.0
 EXIT_TIMEOUT_S = 120.0
-#: Watchdogs of the closed-loop test (--timeout-cycles, --stale-cycles): 1000 cycles (1 s)
+#: The plant's run in the closed-loop test: 200 cycles of 20 ms.
+SLOW_PLANT_S = 4.0
+#: Watchdogs of the closed-loop test (--timeout-cycles, --stale-cycles): 25 cycles (0.5 s)
 #: instead of the default 3. The emulated guest on a shared host stalls a Python process
 #: for tens to hundreds of ms; what is checked is that each node kept the other alive all
-#: along, not how fast.
-PATIENT = "1000"
+#: along and the step was tracked, not how fast a node reacts.
+SLOW_PATIENCE = "25"
 
 
 def open_bus(**kwargs) -> can.BusABC:
@@ -240,25 +245,26 @@ def test_plant_publishes_on_vcan0(db):
     assert rate <= 1100, f"PlantMotion at {rate:.0f} Hz"
 
 
-def test_plant_and_controller_close_the_loop(db):
-    """Two processes on vcan0: the controller drives the plant to a 0.1 m step.
+# --- the closed loop at a cycle the guest keeps ------------------------------------------
+
+def close_the_loop(controller_args: list[str], plant_args: list[str], command_id: int) -> tuple[dict, dict]:
+    """Run a controller and then a plant on vcan0; their JSON summaries ``(plant, controller)``.
 
     The controller starts first and is stopped (SIGTERM, which still prints its summary)
-    only after the plant has finished its 3 s: had the controller stopped first, the plant
-    would correctly time out into fail-safe in its last milliseconds. The controller's
-    ``--duration`` is only a safety cap; both processes' start-up (imports) takes seconds
-    under TCG, so their start times cannot be lined up otherwise.
+    only after the plant has finished its ``--duration``: had the controller stopped
+    first, the plant would correctly time out into fail-safe in its last cycles. The
+    controller's ``--duration`` is only a safety cap; both processes' start-up (imports)
+    takes seconds under TCG, so their start times cannot be lined up otherwise.
     """
-    command = db.get_message_by_name("ValveCommandFrame")
-    watch = open_bus(can_filters=[{"can_id": command.frame_id, "can_mask": 0x7FF, "extended": False}])
+    watch = open_bus(can_filters=[{"can_id": command_id, "can_mask": 0x7FF, "extended": False}])
     controller = plant = None
     try:
         controller = hydrahil("controller", "--reference", "step:0.1", "--duration", "900", "--json",
-                              "--stale-cycles", PATIENT)
+                              *controller_args)
         # The controller sends zero commands until it hears the plant: it is up.
-        wait_for_frame(watch, command.frame_id, controller, "controller")
+        wait_for_frame(watch, command_id, controller, "controller")
         watch.shutdown()
-        plant = hydrahil("plant", "--duration", "3", "--json", "--timeout-cycles", PATIENT)
+        plant = hydrahil("plant", "--json", *plant_args)
         plant_summary = summary_of(plant, "plant")
         controller.send_signal(signal.SIGTERM)
         controller_summary = summary_of(controller, "controller")
@@ -268,41 +274,44 @@ def test_plant_and_controller_close_the_loop(db):
             if proc is not None and proc.poll() is None:
                 proc.kill()
                 proc.wait()
+    print(f"\nplant: {json.dumps(plant_summary)}\ncontroller: {json.dumps(controller_summary)}")
+    return plant_summary, controller_summary
 
-    report = f"\nplant: {json.dumps(plant_summary)}\ncontroller: {json.dumps(controller_summary)}"
-    print(report)
-    p, c = plant_summary, controller_summary
-    for node in (p, c):
-        # vcan never corrupts a frame: no CRC or length failure, ever.
-        assert node["rejected"]["crc"] == node["rejected"]["length"] == 0, report
-        # The alive counter has 4 bits. A node starved past its receive buffer loses
-        # frames, and a loss of 15 (mod 16) makes the next frame repeat the last accepted
-        # counter, which E2E rightly rejects; so an overloaded guest may show a few
-        # counter rejections (a node at its full rate must show none, checked below).
-        assert node["rejected"]["counter"] <= max(2, 0.01 * node["frames_accepted"]), report
-    assert p["fault"] is None and p["state"] == "running", report
-    assert p["fail_safe_entries"] == 0, report  # commands kept coming (within PATIENT cycles)
-    assert 3000 - 2 <= p["cycles"] + p["skipped"] <= 3150, report
-    assert c["law_steps"] > 0, report
-    # One law step per complete sensor set (event trigger); a few sets may be lost to a
-    # receive buffer that overflowed while the controller was descheduled.
-    assert c["law_steps"] >= 0.5 * p["cycles"], report
-    # The plant heard its controller on most of its ticks.
-    assert p["frames_accepted"] >= 0.5 * p["cycles"], report
-    if p["cycles"] >= 0.9 * 3000:
-        # The loop ran at its 1 kHz design rate: E2E spotless and the step tracked to
-        # within 2 mm.
-        assert p["rejected_total"] == 0 and c["rejected_total"] == 0, report
-        assert abs(c["final_error"]) < 2e-3, report
-    else:
-        # The plant could not keep its 1 ms cycle. Under TCG it costs more CPU than real
-        # time (each late tick integrates a longer gap, which makes the next one later
-        # still): seen 10-70 ticks in its 3 s. The law's gains are designed for a 1 ms
-        # sample with one cycle of delay; sampled tens of ms apart the loop overshoots
-        # (80-258 % seen, into the end stop) or has barely started, so the tracking is
-        # not judged. What remains meaningful is the path: the controller decoded the
-        # plant's sensor sets and the plant took its commands (asserted above), E2E
-        # clean at CRC and length, and the piston stayed inside its stroke.
-        position = 0.1 - c["final_error"]
-        assert 0.0 <= position <= 0.5, report
-        assert c["max_error"] > 0 and c["law_steps"] >= 0.5 * p["cycles"], report
+
+@pytest.fixture(scope="module")
+def slow_dbc(tmp_path_factory) -> Path:
+    return write_slow_matrix(tmp_path_factory.mktemp("dbc") / "valve_cylinder_slow.dbc")
+
+
+def test_closed_loop_tracks_a_step_at_20ms_cycles(slow_dbc):
+    """Two processes on vcan0 with 20 ms sensor and command cycles: the step is tracked.
+
+    ``robust-pi`` designs its gains for the 20 ms command cycle of the matrix (on the
+    host: ``tests/vcan/run`` fills the design cache); the plant's oil is softer so that
+    the guest integrates it in real time (see ``slow_matrix.py``, whose bounds
+    ``test_slow_matrix.py`` checks in lockstep on the host). Here the plant must keep
+    every tick, each node hear the other on every cycle with clean E2E, and the step
+    settle as in lockstep.
+    """
+    slow = cantools.database.load_file(str(slow_dbc))
+    cycle_s = slow.get_message_by_name("PlantMotion").cycle_time * 1e-3
+    assert cycle_s == pytest.approx(20e-3) and slow.get_message_by_name("ValveCommandFrame").cycle_time == 20
+    p, c = close_the_loop(
+        ["--dbc", str(slow_dbc), "--stale-cycles", SLOW_PATIENCE],
+        ["--dbc", str(slow_dbc), *plant_param_args(), "--duration", str(SLOW_PLANT_S),
+         "--timeout-cycles", SLOW_PATIENCE],
+        slow.get_message_by_name("ValveCommandFrame").frame_id)
+    report = f"\nplant: {json.dumps(p)}\ncontroller: {json.dumps(c)}"
+    due = round(SLOW_PLANT_S / cycle_s)
+    assert due - 2 <= p["cycles"] + p["skipped"] <= due + 5, report
+    # The guest keeps this cycle: (nearly) every tick ran, and each one heard its command.
+    assert p["cycles"] >= 0.95 * due, report
+    assert p["frames_accepted"] >= 0.9 * p["cycles"], report
+    assert c["law_steps"] >= 0.9 * p["cycles"], report
+    assert p["rejected_total"] == 0 and c["rejected_total"] == 0, report
+    assert p["fault"] is None and p["state"] == "running" and p["fail_safe_entries"] == 0, report
+    # Tracking, as in lockstep: settled inside the 2 % band, little overshoot, at rest
+    # on the setpoint at the end.
+    assert c["settling_time_s"] <= SETTLING_S, report
+    assert c["overshoot_pct"] < OVERSHOOT_PCT, report
+    assert abs(c["final_error"]) < FINAL_ERROR_M, report
