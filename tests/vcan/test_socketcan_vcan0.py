@@ -3,9 +3,9 @@
 Run with ``bash tests/vcan/run``, which boots a kernel with vcan0 under QEMU (TCG) and
 runs these tests there; elsewhere they are skipped. TCG makes the guest's Python several
 times slower than the host's: at the matrix's 1 ms cycles the checks are functional
-(frames arrive intact, in order, E2E-valid, each node hears the other); the closed loop's
-tracking is judged on a variant of the matrix with 20 ms cycles (``slow_matrix.py``),
-which the guest keeps. Nothing here claims real-time performance.
+(frames arrive intact, in order, E2E-valid); the two nodes' closed loop, tracking
+included, is judged on a variant of the matrix with 20 ms cycles and a plant the guest
+integrates in real time (``slow_matrix.py``). Nothing here claims real-time performance.
 """
 from __future__ import annotations
 
