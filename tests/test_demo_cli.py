@@ -32,8 +32,8 @@ def recorded_latency_keys(summary: dict) -> list[str]:
 
 
 def lockstep_latency_p50_us(summary: dict) -> float:
-    """The demo's median sensor-to-command latency measured at the plant [us]."""
-    return summary["latency_p50_us"]
+    """The demo's median plant round trip (sensor frame sent -> command received, plant's clock) [us]."""
+    return summary["plant_round_trip_p50_us"]
 
 
 def frames_of(path) -> list[can.Message]:

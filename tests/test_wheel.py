@@ -60,18 +60,19 @@ def installed(tmp_path_factory):
     with zipfile.ZipFile(wheel) as archive:
         wheel_names = archive.namelist()
 
+    # nothing of the checkout may leak into the fresh venv, at install time or at run time
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV")}
+    env["XDG_CACHE_HOME"] = str(tmp / "cache")
     venv = tmp / "venv"
     _run(sys.executable, "-m", "venv", "--without-pip", str(venv), cwd=tmp).check_returncode()
     python = venv / "bin" / "python"
     done = _run(sys.executable, "-m", "pip", "--python", str(python), "install", "-q", "--no-deps", "--no-index",
-                str(wheel), cwd=tmp)
+                str(wheel), cwd=tmp, env=env)
     assert done.returncode == 0, done.stderr
     site = _run(str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])", cwd=tmp)
     dependencies = {sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]}
     (Path(site.stdout.strip()) / "dependencies.pth").write_text("\n".join(sorted(dependencies)) + "\n")
 
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV")}
-    env["XDG_CACHE_HOME"] = str(tmp / "cache")
     elsewhere = tmp / "elsewhere"
     elsewhere.mkdir()
     return python, env, elsewhere, sdist_names, wheel_names
