@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import importlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 
@@ -130,6 +130,10 @@ VALVE_CYLINDER = Drive(
           "robust-pi-printed": "hydrahil.controllers.robust_pi:RobustPIPrinted"},
 )
 
+#: The same drive on J1939 at 250 kbit/s: 29-bit IDs (priority, proprietary PGN, source
+#: address), 4 ms cycles; same signals, so the same plant, laws and contract.
+VALVE_CYLINDER_J1939 = replace(VALVE_CYLINDER, name="valve-cylinder-j1939", dbc=DBC_DIR / "valve_cylinder_j1939.dbc")
+
 EHA = Drive(
     name="eha",
     dbc=DBC_DIR / "eha.dbc",
@@ -221,7 +225,7 @@ ARM2 = Drive(
     default_reference="smoothstep:0,0.5,-0.3@2:1.5|smoothstep:0,-0.6,0.4@2:1.5",  # [rad], joint 1 | joint 2
 )
 
-DRIVES = {d.name: d for d in (VALVE_CYLINDER, EHA, IDENTIFIED, PUMP_CYLINDER, ARM2)}
+DRIVES = {d.name: d for d in (VALVE_CYLINDER, VALVE_CYLINDER_J1939, EHA, IDENTIFIED, PUMP_CYLINDER, ARM2)}
 
 
 def get_drive(name: str) -> Drive:
