@@ -1,7 +1,9 @@
 """The price of the deployment path: lockstep runs over CAN against the ideal loop.
 
 Each study point runs the same plant and law in lockstep over a modelled link at one
-bit rate, controller cycle and sensor resolution (a matrix variant), and compares its
+bit rate, controller cycle and sensor resolution (a matrix variant) of one CAN matrix
+(the drive's own by default, or another that meets its contract, e.g. the J1939
+matrix), and compares its
 ITSE with the ideal sampled-data loop of the same law (scipy, no bus, no
 quantisation, one cycle of delay). Points run in parallel through any
 ``concurrent.futures`` executor.
@@ -11,6 +13,7 @@ from __future__ import annotations
 import math
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -26,7 +29,10 @@ RESOLUTIONS = (1.0, 10.0, 100.0)
 
 @dataclass(frozen=True)
 class StudyPoint:
-    """One configuration: bit rate [bit/s], controller cycle [ms], resolution factor [-]."""
+    """One configuration: bit rate [bit/s], controller cycle [ms], resolution factor [-].
+
+    ``dbc`` is the CAN matrix (None: the valve-cylinder drive's own).
+    """
 
     bitrate: int
     cycle_ms: float
@@ -35,6 +41,13 @@ class StudyPoint:
     reference: str = "step:0.1"
     duration_s: float = 2.0
     seed: int = 0
+    dbc: str | None = None
+
+    @property
+    def matrix(self) -> str:
+        """File name of the point's CAN matrix."""
+        from hydrahil.drives import VALVE_CYLINDER
+        return Path(self.dbc).name if self.dbc else VALVE_CYLINDER.dbc.name
 
 
 @dataclass(frozen=True)
@@ -53,7 +66,8 @@ class StudyResult:
 
     def row(self) -> dict:
         """Flat dict for tables and JSON."""
-        return {**asdict(self.point), **{k: v for k, v in asdict(self).items() if k != "point"}}
+        return {**asdict(self.point), "matrix": self.point.matrix,
+                **{k: v for k, v in asdict(self).items() if k != "point"}}
 
 
 def ideal_itse(law_name: str, cycle_ms: float, reference: str, duration_s: float) -> float:
@@ -94,7 +108,7 @@ def run_point(point: StudyPoint, itse_ideal_value: float) -> StudyResult:
     from hydrahil.runtime.lockstep import run_lockstep
 
     drive = VALVE_CYLINDER
-    codec = load_matrix(drive)
+    codec = load_matrix(drive, point.dbc)
     if point.resolution != 1.0:
         codec = matrix_variant(codec, point.resolution)
     reference = parse_reference(point.reference)
@@ -143,32 +157,33 @@ def run_study(points: list[StudyPoint], executor: Executor | None = None, progre
 
 def format_table(results: list[StudyResult]) -> str:
     """The deployment-price table, one line per point."""
-    head = f"{'bit/s':>8} {'cycle ms':>8} {'res x':>6} {'ITSE CAN':>11} {'ITSE ideal':>11} " \
+    width = max([6] + [len(r.point.matrix) for r in results])
+    head = f"{'matrix':<{width}} {'bit/s':>8} {'cycle ms':>8} {'res x':>6} {'ITSE CAN':>11} {'ITSE ideal':>11} " \
            f"{'ratio':>7} {'OS %':>6} {'ts s':>7} {'load':>6}  note"
     lines = [head]
     for r in results:
         p = r.point
         ratio = f"{r.itse_ratio:7.3f}" if math.isfinite(r.itse_ratio) else "    inf"
-        lines.append(f"{p.bitrate:>8} {p.cycle_ms:>8g} {p.resolution:>6g} {r.itse_can:11.4e} "
+        lines.append(f"{p.matrix:<{width}} {p.bitrate:>8} {p.cycle_ms:>8g} {p.resolution:>6g} {r.itse_can:11.4e} "
                      f"{r.itse_ideal:11.4e} {ratio} {r.overshoot_pct:6.2f} {r.settling_time_s:7.3f} "
                      f"{r.bus_load:6.1%}  {'UNSTABLE ' + r.note if not r.stable else ''}")
     return "\n".join(lines)
 
 
 def plot_study(results: list[StudyResult], path) -> None:
-    """Heat maps of the ITSE ratio over bit rate and cycle, one per resolution."""
+    """Heat maps of the ITSE ratio over bit rate and cycle, one per matrix and resolution."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    resolutions = sorted({r.point.resolution for r in results})
+    panels = sorted({(r.point.matrix, r.point.resolution) for r in results})
     bitrates = sorted({r.point.bitrate for r in results})
     cycles = sorted({r.point.cycle_ms for r in results})
-    fig, axes = plt.subplots(1, len(resolutions), figsize=(4.5 * len(resolutions), 4), squeeze=False)
-    for ax, res in zip(axes[0], resolutions):
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.5 * len(panels), 4), squeeze=False)
+    for ax, (matrix, res) in zip(axes[0], panels):
         grid = np.full((len(cycles), len(bitrates)), np.nan)
         for r in results:
-            if r.point.resolution == res:
+            if (r.point.matrix, r.point.resolution) == (matrix, res):
                 value = r.itse_ratio if r.stable else np.nan
                 grid[cycles.index(r.point.cycle_ms), bitrates.index(r.point.bitrate)] = value
         image = ax.imshow(np.log10(grid), origin="lower", cmap="viridis", aspect="auto")
@@ -176,7 +191,7 @@ def plot_study(results: list[StudyResult], path) -> None:
         ax.set_yticks(range(len(cycles)), [f"{c:g}" for c in cycles])
         ax.set_xlabel("bit rate")
         ax.set_ylabel("controller cycle [ms]")
-        ax.set_title(f"log10 ITSE CAN/ideal, resolution x{res:g}\n(blank: unstable)")
+        ax.set_title(f"{matrix}: log10 ITSE CAN/ideal, resolution x{res:g}\n(blank: unstable)")
         for (i, j), value in np.ndenumerate(grid):
             ax.text(j, i, "unst." if np.isnan(value) else f"{value:.2f}", ha="center", va="center",
                     color="w", fontsize=8)

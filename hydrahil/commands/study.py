@@ -25,6 +25,10 @@ def add_subparser(subparsers) -> None:
     parser.add_argument("--resolutions", type=common.number_list("resolution"), default=study.RESOLUTIONS,
                         metavar="LIST", help=f"resolution factors, 1 = the DBC's, each "
                                              f"{RANGES['resolution'].text()} (default: 1,10,100)")
+    parser.add_argument("--dbc", action="append", default=None, metavar="FILE",
+                        help="CAN matrix meeting the valve-cylinder contract, e.g. "
+                             "dbc/valve_cylinder_j1939.dbc; repeat to compare matrices "
+                             "(default: the drive's own)")
     parser.add_argument("--law", default="robust-pi", help="control law (default: %(default)s)")
     parser.add_argument("--reference", default="step:0.1", help="reference (default: %(default)s)")
     parser.add_argument("--duration", type=common.in_range("study_duration_s"), default=2.0, metavar="S",
@@ -50,13 +54,18 @@ def _progress(done: int, total: int) -> None:
 def run(args) -> int:
     from hydrahil.controllers.references import parse_reference
     from hydrahil.drives import VALVE_CYLINDER
+    from hydrahil.nodes.factory import load_matrix
 
     parse_reference(args.reference)
     for cycle_ms in args.cycles_ms:  # refuse what a point would refuse before starting workers
         RunSpec(model=VALVE_CYLINDER.name, law=args.law, reference=args.reference, duration_s=args.duration,
                 cycle_s=cycle_ms * 1e-3, trigger="cycle", clock="virtual").check_trace(cycle_ms * 1e-3)
-    points = [study.StudyPoint(int(b), c, r, args.law, args.reference, args.duration, args.seed)
-              for r in args.resolutions for c in args.cycles_ms for b in args.bitrates]
+    matrices = args.dbc or [None]
+    for dbc in matrices:  # a matrix that breaks the contract is refused before starting workers
+        if dbc is not None:
+            load_matrix(VALVE_CYLINDER, dbc)
+    points = [study.StudyPoint(int(b), c, r, args.law, args.reference, args.duration, args.seed, dbc)
+              for dbc in matrices for r in args.resolutions for c in args.cycles_ms for b in args.bitrates]
     results = study.run_study(points, progress=_progress)
     if args.plot.lower() != "none":
         study.plot_study(results, args.plot)
