@@ -308,22 +308,25 @@ class RunSpec:
                               f"{period_s * 1e3:g} ms cycle")
 
     def plant_node(self):
-        """A fresh plant node (its trace checked by :meth:`check_trace`)."""
+        """A fresh plant node (its trace checked by :meth:`check_trace`); on J1939 it claims its address."""
+        from hydrahil.bus.j1939 import claiming
         from hydrahil.nodes.factory import build_plant_node
         node = build_plant_node(self.model, self.dbc, self.timeout_cycles, dict(self.params), self.x0,
                                 record=self.record, codec=self.codec)
         self.check_trace(node.period_s)
-        return node
+        return claiming(node)
 
     def controller_node(self):
-        """A fresh controller node (its trace checked by :meth:`check_trace` before the law is made)."""
+        """A fresh controller node (its trace checked by :meth:`check_trace` before the law is made);
+        on J1939 it claims its address."""
+        from hydrahil.bus.j1939 import claiming
         from hydrahil.nodes.factory import build_controller_node
         if self.cycle_s is not None:
             self.check_trace(self.cycle_s)  # before a law design for the cycle
         node = build_controller_node(self.model, self.law, self.reference, self.dbc, self.cycle_s, self.trigger,
                                      self.stale_cycles, self.law_options(), record=self.record, codec=self.codec)
         self.check_trace(node.period_s)
-        return node
+        return claiming(node)
 
     def nodes(self) -> tuple:
         """``(plant, controller)``, fresh."""

@@ -97,6 +97,7 @@ def judge_stability(t, e, step: float, plant_state: str) -> tuple[bool, str]:
 
 def run_point(point: StudyPoint, itse_ideal_value: float) -> StudyResult:
     """Lockstep run of one point."""
+    from hydrahil.bus.j1939 import claiming
     from hydrahil.bus.link import CanLink
     from hydrahil.bus.variants import matrix_variant
     from hydrahil.controllers import make_law
@@ -120,7 +121,7 @@ def run_point(point: StudyPoint, itse_ideal_value: float) -> StudyResult:
     law = make_law(point.law, drive, point.cycle_ms * 1e-3)
     controller = ControllerNode(drive, codec, law, reference, trigger="cycle")
     link = CanLink(point.bitrate, seed=point.seed, tx_queue_depth=TX_QUEUE_DEPTH)
-    run_lockstep({"plant": plant, "controller": controller}, link, point.duration_s)
+    run_lockstep({"plant": claiming(plant), "controller": claiming(controller)}, link, point.duration_s)
     trace, position = controller.trace, drive.tracked_signals()[0]
     t, r, x = trace.time, trace[reference_name(position)], trace[position]
     e = r - x

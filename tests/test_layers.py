@@ -22,7 +22,7 @@ PACKAGE = Path(hydrahil.__file__).resolve().parent
 
 #: Units from the lowest layer up; a unit may import only units of lower layers.
 LAYERS = (
-    ("errors",),
+    ("errors", "trace"),  # trace: labelled arrays, imports nothing of hydrahil
     ("bus", "plants"),
     ("metrics", "runtime"),
     ("tuning",),          # gain design and generic searches: plants and metrics only
@@ -31,7 +31,9 @@ LAYERS = (
     ("nodes",),
     ("faults",),
     ("sim",),
+    ("run_spec",),        # one run's options, checked, building nodes and links
     ("gain_search", "study", "testing"),
+    ("pytest_plugin",),   # the hil_plant fixture of testing
     ("commands",),
     ("cli",),
     ("__main__",),
