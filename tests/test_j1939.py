@@ -170,3 +170,19 @@ def test_request_for_address_claimed_is_answered_and_other_frames_go_to_the_node
     late = j1939.AddressClaim(Name(identity_number=8), 0x90)
     late.start(0.0)
     assert not late.may_talk(0.2) and late.may_talk(0.25)   # 128..247: after the 250 ms veto
+
+
+def test_study_prices_the_j1939_matrix_against_ideal_and_native_loops():
+    from concurrent.futures import ThreadPoolExecutor
+
+    from hydrahil import study
+    points = [study.StudyPoint(250_000, 4.0, 1.0, duration_s=1.0, dbc=str(DBC)),
+              study.StudyPoint(250_000, 4.0, 1.0, duration_s=1.0),
+              study.StudyPoint(1_000_000, 1.0, 1.0, duration_s=1.0)]
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        j1939_250k, native_250k, native_1m = study.run_study(points, executor=pool)
+    assert j1939_250k.stable and 1.0 < j1939_250k.itse_ratio < 1.4 and j1939_250k.bus_load < 0.5
+    assert not native_250k.stable and "exceeds the bus" in native_250k.note
+    assert native_1m.stable and j1939_250k.itse_can < 1.3 * native_1m.itse_can
+    table = study.format_table([j1939_250k, native_1m])
+    assert "valve_cylinder_j1939.dbc" in table and "valve_cylinder.dbc" in table and "UNSTABLE" not in table
