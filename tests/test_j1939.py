@@ -186,3 +186,15 @@ def test_study_prices_the_j1939_matrix_against_ideal_and_native_loops():
     assert native_1m.stable and j1939_250k.itse_can < 1.3 * native_1m.itse_can
     table = study.format_table([j1939_250k, native_1m])
     assert "valve_cylinder_j1939.dbc" in table and "valve_cylinder.dbc" in table and "UNSTABLE" not in table
+
+
+def test_robust_pi_designed_for_the_4_ms_cycle_is_stable_over_the_grid():
+    import dataclasses
+
+    from hydrahil.controllers.robust_pi import RobustPI
+    from hydrahil.tuning.robustness import sampled_robustness
+    designed = RobustPI(cycle_s=0.004).gains   # the J1939 matrix's command cycle
+    verdict = sampled_robustness(designed, delay_cycles=1)
+    assert len(verdict.points) == 864 and verdict.stable and verdict.worst_radius < 0.97   # 0.965
+    reused = sampled_robustness(dataclasses.replace(RobustPI(cycle_s=0.001).gains, cycle_s=0.004))
+    assert verdict.worst_radius < reused.worst_radius   # 0.995: the 1 ms gains, slower at 4 ms
