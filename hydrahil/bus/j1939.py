@@ -21,6 +21,7 @@ follow a lockstep run, so it serves as the independent peer in the tests.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import can
 
@@ -105,10 +106,10 @@ class Name:
         return self.value.to_bytes(8, "little")
 
     @classmethod
-    def from_bytes(cls, data: bytes) -> Name:
+    def from_bytes(cls, data: bytes | bytearray) -> Name:
         """The NAME of an address-claimed frame's data."""
         value = int.from_bytes(bytes(data[:8]), "little")
-        fields = {field: (value >> shift) & ((1 << bits) - 1) for field, shift, bits in cls._LAYOUT}
+        fields: dict[str, Any] = {field: (value >> shift) & ((1 << bits) - 1) for field, shift, bits in cls._LAYOUT}
         fields["arbitrary_address_capable"] = bool(fields["arbitrary_address_capable"])
         return cls(**fields)
 
