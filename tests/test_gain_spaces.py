@@ -5,7 +5,8 @@ from hydrahil.cli import main
 from hydrahil.drives import get_drive
 from hydrahil.gain_search import PrintedGainObjective, gain_space, searchable_laws
 
-SEARCHABLE = [("valve-cylinder", "robust-pi-printed"), ("eha", "flatness"), ("identified", "pid"),
+SEARCHABLE = [("valve-cylinder", "robust-pi-printed"), ("valve-cylinder-j1939", "robust-pi-printed"),
+              ("eha", "flatness"), ("identified", "pid"),
               ("identified", "fsmc")]
 
 
