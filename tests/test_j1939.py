@@ -198,3 +198,17 @@ def test_robust_pi_designed_for_the_4_ms_cycle_is_stable_over_the_grid():
     assert len(verdict.points) == 864 and verdict.stable and verdict.worst_radius < 0.97   # 0.965
     reused = sampled_robustness(dataclasses.replace(RobustPI(cycle_s=0.001).gains, cycle_s=0.004))
     assert verdict.worst_radius < reused.worst_radius   # 0.995: the 1 ms gains, slower at 4 ms
+
+
+def test_real_time_loop_on_the_in_process_bus_claims_then_tracks_the_step():
+    from hydrahil.run_spec import RunSpec
+    from hydrahil.runtime.inprocess import run_pair
+    spec = RunSpec(model="valve-cylinder-j1939", duration_s=1.5)
+    plant, controller = spec.nodes()
+    assert isinstance(plant, ClaimingNode) and isinstance(controller, ClaimingNode)
+    run_pair(plant, controller, 1.5)
+    assert plant.claim.state == controller.claim.state == ClaimState.CLAIMED
+    assert plant.held_back == controller.held_back == 0
+    t, x = controller.trace.time, controller.trace["PistonPosition"]
+    assert performance.settling_time(t, x, 0.1) < 0.6 and abs(0.1 - x[-1]) < 1e-4
+    assert sum(plant.inbox.rejected.values()) == sum(controller.inbox.rejected.values()) == 0
