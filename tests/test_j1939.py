@@ -56,7 +56,7 @@ def test_j1939_matrix_fits_250_kbit_with_margin_where_the_native_one_does_not():
     assert native_load > 1.5             # 157 %: the 1 kHz matrix does not fit
 
 
-def _frames_of(run):
+def _recorded_frames():
     frames = []
 
     class Recorder(can.Listener):
@@ -70,7 +70,7 @@ def test_lockstep_at_250_kbit_claims_addresses_then_tracks_the_step():
     plant = build_plant_node("valve-cylinder-j1939")
     controller = build_controller_node("valve-cylinder-j1939")
     assert controller.law.cycle_s == pytest.approx(0.004)   # robust-pi designed for the 4 ms cycle
-    frames, recorder = _frames_of(None)
+    frames, recorder = _recorded_frames()
     link = CanLink(250_000)
     run_lockstep({"plant": j1939.claiming(plant), "controller": j1939.claiming(controller)}, link, 1.5,
                  logger=recorder)
