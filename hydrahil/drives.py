@@ -38,8 +38,8 @@ class Drive:
         Default CAN matrix.
     sensor_messages, command_messages : tuple of str
         Messages the plant sends every cycle / the controller sends every cycle.
-    plant_status, controller_status : str
-        Status (heartbeat) messages of each node.
+    plant_status, controller_status : str or None
+        Status (heartbeat) messages of each node (None: the node sends none).
     contract : tuple of SignalContract
     exclusive : tuple of str
         Signals that travel alone in their message.
@@ -63,8 +63,8 @@ class Drive:
     dbc: Path
     sensor_messages: tuple[str, ...]
     command_messages: tuple[str, ...]
-    plant_status: str
-    controller_status: str
+    plant_status: str | None
+    controller_status: str | None
     contract: tuple[SignalContract, ...]
     exclusive: tuple[str, ...]
     default_law: str

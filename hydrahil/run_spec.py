@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import can
@@ -221,6 +221,9 @@ class RunSpec:
         Round trips of the raw python-can echo measured next to a real-time demo.
     latency_from : str or None
         Recording whose sensor-to-command latencies delay the controller in lockstep.
+    binding : str or None
+        Binding file mapping the model's signals onto any DBC (:mod:`hydrahil.bus.binding`);
+        its DBC is :attr:`dbc` or the one the file names.
     """
 
     model: str = "valve-cylinder"
@@ -245,6 +248,7 @@ class RunSpec:
     record: bool = True
     echo_count: int = 1000
     latency_from: str | None = None
+    binding: str | None = None
 
     def __post_init__(self):
         drive = get_drive(self.model)
@@ -279,8 +283,14 @@ class RunSpec:
 
     @cached_property
     def drive(self) -> Drive:
-        """The emulated drive."""
-        return get_drive(self.model)
+        """The emulated drive; with a :attr:`binding`, its messages are the bound DBC's."""
+        drive = get_drive(self.model)
+        if self.binding is None:
+            return drive
+        codec = self.codec
+        return replace(drive, dbc=codec.path, sensor_messages=codec.sensor_messages,
+                       command_messages=codec.command_messages, plant_status=codec.plant_status,
+                       controller_status=codec.controller_status)
 
     @property
     def law_name(self) -> str:
@@ -289,7 +299,12 @@ class RunSpec:
 
     @cached_property
     def codec(self):
-        """The drive's CAN matrix (or :attr:`dbc`), loaded and contract-checked once."""
+        """The drive's CAN matrix (or :attr:`dbc`), loaded and contract-checked once.
+
+        With a :attr:`binding`: the :class:`~hydrahil.bus.binding.BoundMatrix` of the DBC.
+        """
+        if self.binding is not None:
+            return bound_matrix(get_drive(self.model), self.binding, self.dbc)
         from hydrahil.nodes.factory import load_matrix
         return load_matrix(self.drive, self.dbc)
 
@@ -310,7 +325,7 @@ class RunSpec:
     def plant_node(self):
         """A fresh plant node (its trace checked by :meth:`check_trace`)."""
         from hydrahil.nodes.factory import build_plant_node
-        node = build_plant_node(self.model, self.dbc, self.timeout_cycles, dict(self.params), self.x0,
+        node = build_plant_node(self.drive, self.dbc, self.timeout_cycles, dict(self.params), self.x0,
                                 record=self.record, codec=self.codec)
         self.check_trace(node.period_s)
         return node
@@ -320,7 +335,7 @@ class RunSpec:
         from hydrahil.nodes.factory import build_controller_node
         if self.cycle_s is not None:
             self.check_trace(self.cycle_s)  # before a law design for the cycle
-        node = build_controller_node(self.model, self.law, self.reference, self.dbc, self.cycle_s, self.trigger,
+        node = build_controller_node(self.drive, self.law, self.reference, self.dbc, self.cycle_s, self.trigger,
                                      self.stale_cycles, self.law_options(), record=self.record, codec=self.codec)
         self.check_trace(node.period_s)
         return node
@@ -350,6 +365,16 @@ class RunSpec:
         """Run ``node`` on ``bus`` on the wall clock with this run's duration and spin."""
         from hydrahil.runtime.realtime import run_realtime
         return run_realtime(node, bus, self.duration_s, stop, spin_s=self.spin_s, logger=logger, progress=progress)
+
+
+def bound_matrix(drive: Drive, binding: str, dbc: str | None = None):
+    """The :class:`~hydrahil.bus.binding.BoundMatrix` of ``binding`` for ``drive`` on ``dbc`` (or the file's DBC)."""
+    from hydrahil.bus.binding import BoundMatrix, load_binding
+    bound = load_binding(binding)
+    path = dbc or bound.dbc
+    if path is None:
+        raise ConfigError(f"binding {binding} names no DBC (dbc = \"FILE\"); give --dbc")
+    return BoundMatrix(path, bound, drive.contract)
 
 
 @contextmanager

@@ -175,14 +175,17 @@ class PlantUnderTest:
     spin_s : float
         Busy-wait before each deadline [s] (default: none, as the plant shares its process
         with the test and, often, the controller under test).
+    binding : str or Path, optional
+        Binding file putting the model's signals onto the controller's own DBC
+        (``--binding``; :mod:`hydrahil.bus.binding`).
     """
 
     def __init__(self, interface: str = "virtual", channel: str = "hydrahil-hil", model: str = "valve-cylinder",
                  dbc=None, params: dict | None = None, timeout_cycles: int = 3, x0: float = 0.0,
-                 spin_s: float = SHARED_SPIN_S):
+                 spin_s: float = SHARED_SPIN_S, binding=None):
         self.spec = RunSpec(model=model, dbc=None if dbc is None else str(dbc), params=dict(params or {}),
                             timeout_cycles=timeout_cycles, x0=x0, spin_s=spin_s, duration_s=None,
-                            bus=BusSpec(interface, channel))
+                            bus=BusSpec(interface, channel), binding=None if binding is None else str(binding))
         self.node = self.spec.plant_node()
         self.scenario = _Scenario(self.node)
         self.bus = self.spec.bus.open()

@@ -17,12 +17,13 @@ import math
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 import cantools
 from cantools.database.can import Message
 
 from hydrahil.bus.e2e import (COUNT_SATURATION, MAX_DELTA_COUNTER_INIT, MAX_NO_NEW_OR_REPEATED_DATA, PASSING, REJECTING,
-                               SYNC_COUNTER_INIT, E2EReceiver, protect)
+                               SYNC_COUNTER_INIT, E2EReceiver, Verdict, protect)
 from hydrahil.bus.packing import Unsupported, compile_message
 from hydrahil.errors import DbcError, HydrahilError
 
@@ -88,6 +89,27 @@ def _attribute(database, message: Message, name: str):
     return definitions[name].default_value if name in definitions else None
 
 
+def saturated(message_name: str, limits, values: dict[str, float], saturations: Counter) -> dict[str, float]:
+    """``values`` of the signals in ``limits`` ((name, low, high), DBC units) saturated at their range.
+
+    Each saturation is counted in ``saturations``; a NaN or infinite value is a
+    :class:`NonFiniteSignal`.
+    """
+    data = {}
+    for name, low, high in limits:
+        value = values[name]
+        if not math.isfinite(value):
+            raise NonFiniteSignal(f"{message_name}.{name} is {value}")
+        if low is not None and value < low:
+            value = low
+            saturations[name] += 1
+        elif high is not None and value > high:
+            value = high
+            saturations[name] += 1
+        data[name] = value
+    return data
+
+
 def _find_signal(message: Message, start: int, length: int):
     for signal in message.signals:
         if signal.start == start and signal.length == length and signal.byte_order == "little_endian":
@@ -113,6 +135,9 @@ class MessageCodec:
         None when encode/decode use the precompiled path, else why the message keeps
         cantools' generic path (same results, several times slower).
     """
+
+    #: Whether frames carry E2E profile 2 (a :class:`PlainMessageCodec` does not).
+    protected: ClassVar[bool] = True
 
     message: Message
     data_id: int
@@ -160,18 +185,8 @@ class MessageCodec:
 
     def _encode_cantools(self, values: dict[str, float]) -> bytes:
         """The generic path: cantools encode and protect."""
-        data = {self.crc_name: 0, self.counter_name: 0}
-        for name, low, high in self._limits:
-            value = values[name]
-            if not math.isfinite(value):
-                raise NonFiniteSignal(f"{self.name}.{name} is {value}")
-            if low is not None and value < low:
-                value = low
-                self.saturations[name] += 1
-            elif high is not None and value > high:
-                value = high
-                self.saturations[name] += 1
-            data[name] = value
+        data = {self.crc_name: 0, self.counter_name: 0,
+                **saturated(self.name, self._limits, values, self.saturations)}
         payload = bytearray(self.message.encode(data, scaling=True, strict=True))
         self._counter = (self._counter + 1) % 16
         protect(payload, self._counter, self.data_id)
@@ -188,51 +203,130 @@ class MessageCodec:
         return self.message.decode(bytes(data), decode_choices=False, scaling=True)
 
 
+class PlainMessageCodec(MessageCodec):
+    """Encode and decode one message the DBC does not protect (no E2E attributes).
+
+    Values are saturated at the DBC range and quantised as for a protected message;
+    received frames are checked for length only (:class:`LengthCheck`), so a silent
+    or frozen sender shows only as a receive timeout.
+
+    Parameters
+    ----------
+    message : cantools Message
+    cycle_s : float
+        Cycle time [s]; 0 when the message is not cyclic.
+    """
+
+    protected: ClassVar[bool] = False
+
+    def __init__(self, message: Message, cycle_s: float):  # noqa: D107 (no E2E fields to pass)
+        self.message = message
+        self.cycle_s = cycle_s
+        self.check_config = {}
+        self.saturations = Counter()
+        self.frame_id = message.frame_id
+        self.name = message.name
+        self.length = message.length
+        self.is_extended_id = message.is_extended_frame
+        self.is_fd = message.is_fd
+        self._limits = [(s.name, s.minimum, s.maximum) for s in message.signals]
+        self.signal_names = tuple(name for name, _, _ in self._limits)
+        self._fast_encode = self._fast_decode = None
+        self.fallback_reason = "unprotected message: cantools path"
+
+    def encode(self, values: dict[str, float]) -> bytes:
+        """Saturate and quantise ``values`` [DBC units] into a payload."""
+        return self.message.encode(saturated(self.name, self._limits, values, self.saturations),
+                                   scaling=True, strict=True)
+
+    def receiver(self) -> "LengthCheck":  # type: ignore[override]
+        """A fresh receive-side check (length only)."""
+        return LengthCheck(self.length)
+
+
+class LengthCheck:
+    """Receive check of an unprotected message: the DLC only (nothing counted lost)."""
+
+    lost = 0
+    silent_cycles = 0
+
+    def __init__(self, length: int):
+        self.length = length
+
+    def check(self, data: bytes, now: float | None = None) -> Verdict:
+        """``OK`` for a payload of the DBC length, else ``LENGTH``."""
+        return Verdict.OK if len(data) == self.length else Verdict.LENGTH
+
+    def reset(self) -> None:
+        """Nothing to resynchronise."""
+
+
+def build_protected(database, message: Message, dbc_name: str) -> MessageCodec:
+    """The E2E profile-2 codec of ``message``; a :class:`DbcError` when its attributes or layout are incomplete."""
+    cycle_ms = message.cycle_time or 0
+    data_id = _attribute(database, message, DATA_ID_ATTRIBUTE)
+    crc = _find_signal(message, 0, 8)
+    counter = _find_signal(message, 8, 4)
+    where = f"{dbc_name}: message {message.name}"
+    if data_id is None:
+        raise DbcError(f"{where} has no {DATA_ID_ATTRIBUTE} attribute (E2E profile 2 required)")
+    if crc is None or counter is None:
+        raise DbcError(f"{where} lacks the E2E layout (CRC in byte 0, counter in the low nibble of byte 1)")
+    if message.length < 2:
+        raise DbcError(f"{where} is shorter than the 2 bytes E2E profile 2 needs")
+    capacity = 64 if message.is_fd else 8
+    if message.length > capacity:
+        raise DbcError(f"{where} has {message.length} bytes, more than its frame carries ({capacity})")
+    if not 0 <= int(data_id) <= 255:
+        raise DbcError(f"{where}: {DATA_ID_ATTRIBUTE} {data_id} is not a byte (0..255)")
+    check_config = {}
+    for name, (argument, default) in CHECK_ATTRIBUTES.items():
+        value = _attribute(database, message, name)
+        value = default if value is None else value
+        if not 0 <= int(value) <= COUNT_SATURATION:
+            raise DbcError(f"{where}: {name} {value} is not a counter step (0..{COUNT_SATURATION})")
+        check_config[argument] = int(value)
+    return MessageCodec(message, int(data_id), cycle_ms / 1000.0, crc.name, counter.name, check_config)
+
+
 class MatrixCodec:
-    """All protected messages of one DBC, built once.
+    """The messages of one DBC, built once.
 
     Parameters
     ----------
     path : str or Path
         The DBC file.
+    database : cantools Database, optional
+        Already loaded from ``path``.
+    messages : iterable of str, optional
+        Build only these messages (default: all).
+    allow_unprotected : bool
+        Build a message without an ``E2E_DataID`` as a :class:`PlainMessageCodec`
+        (staleness by timeout only) instead of refusing the DBC. A message that has
+        the attribute must still have the whole profile-2 layout.
     """
 
-    def __init__(self, path: str | Path, database=None):
+    def __init__(self, path: str | Path, database=None, messages=None, allow_unprotected: bool = False):
         self.path = Path(path)
         self.database = load_database(self.path) if database is None else database
         self.by_name: dict[str, MessageCodec] = {}
         #: Keyed by (frame ID, extended): a 29-bit ID is another frame than the same 11-bit one.
         self.by_id: dict[tuple[int, bool], MessageCodec] = {}
+        wanted = None if messages is None else set(messages)
         for message in self.database.messages:
-            codec = self._build(message)
+            if wanted is not None and message.name not in wanted:
+                continue
+            if allow_unprotected and _attribute(self.database, message, DATA_ID_ATTRIBUTE) is None:
+                codec: MessageCodec = PlainMessageCodec(message, (message.cycle_time or 0) / 1000.0)
+            else:
+                codec = build_protected(self.database, message, self.path.name)
             self.by_name[message.name] = codec
             self.by_id[message.frame_id, codec.is_extended_id] = codec
 
-    def _build(self, message: Message) -> MessageCodec:
-        cycle_ms = message.cycle_time or 0
-        data_id = _attribute(self.database, message, DATA_ID_ATTRIBUTE)
-        crc = _find_signal(message, 0, 8)
-        counter = _find_signal(message, 8, 4)
-        where = f"{self.path.name}: message {message.name}"
-        if data_id is None:
-            raise DbcError(f"{where} has no {DATA_ID_ATTRIBUTE} attribute (E2E profile 2 required)")
-        if crc is None or counter is None:
-            raise DbcError(f"{where} lacks the E2E layout (CRC in byte 0, counter in the low nibble of byte 1)")
-        if message.length < 2:
-            raise DbcError(f"{where} is shorter than the 2 bytes E2E profile 2 needs")
-        capacity = 64 if message.is_fd else 8
-        if message.length > capacity:
-            raise DbcError(f"{where} has {message.length} bytes, more than its frame carries ({capacity})")
-        if not 0 <= int(data_id) <= 255:
-            raise DbcError(f"{where}: {DATA_ID_ATTRIBUTE} {data_id} is not a byte (0..255)")
-        check_config = {}
-        for name, (argument, default) in CHECK_ATTRIBUTES.items():
-            value = _attribute(self.database, message, name)
-            value = default if value is None else value
-            if not 0 <= int(value) <= COUNT_SATURATION:
-                raise DbcError(f"{where}: {name} {value} is not a counter step (0..{COUNT_SATURATION})")
-            check_config[argument] = int(value)
-        return MessageCodec(message, int(data_id), cycle_ms / 1000.0, crc.name, counter.name, check_config)
+    @property
+    def unprotected(self) -> tuple[str, ...]:
+        """Messages built without E2E protection (their staleness is judged by timeout only)."""
+        return tuple(name for name, codec in self.by_name.items() if not codec.protected)
 
     def message_for_signal(self, signal: str) -> MessageCodec:
         """The message codec that carries ``signal``."""

@@ -7,12 +7,11 @@ from typing import Any
 import numpy as np
 
 from hydrahil.commands import common
-from hydrahil.drives import get_drive
 from hydrahil.metrics import performance
 from hydrahil.metrics.latency import percentiles_us
 from hydrahil.metrics.log_files import FORMAT_NAMES
 from hydrahil.metrics.recording import controller_reactions, read_recording
-from hydrahil.nodes.factory import load_matrix
+from hydrahil.run_spec import RunSpec
 
 #: What ``controller_reaction_us`` measures, as printed.
 CONTROLLER_REACTION = "controller reaction (last sensor frame of a set -> next command frame, recording timestamps)"
@@ -62,8 +61,8 @@ def analyze(path, drive, codec, reference=None) -> dict:
 
 
 def run(args) -> int:
-    drive = get_drive(args.model)
-    summary = analyze(args.log, drive, load_matrix(drive, args.dbc), args.reference)
+    spec = RunSpec(model=args.model, dbc=args.dbc, binding=args.binding)
+    summary = analyze(args.log, spec.drive, spec.codec, args.reference)
     if args.json:
         print(common.summary_json(summary))
         return 0

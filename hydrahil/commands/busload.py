@@ -22,7 +22,7 @@ def add_subparser(subparsers) -> None:
 
 
 def run(args) -> int:
-    codec = RunSpec(model=args.model, dbc=args.dbc).codec
+    codec = RunSpec(model=args.model, dbc=args.dbc, binding=args.binding).codec
     rates = args.bitrate or [500_000, 1_000_000]
     lines, _ = bus_load(codec, rates[0])
     totals = {rate: bus_load(codec, rate)[1] for rate in rates}

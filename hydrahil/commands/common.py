@@ -75,11 +75,15 @@ def number_list(name: str, scale: float = 1.0, unit: str | None = None):
 
 
 def add_model_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--model`` and ``--dbc``."""
+    """``--model``, ``--dbc`` and ``--binding``."""
     parser.add_argument("--model", default="valve-cylinder", choices=sorted(DRIVES),
                         help="emulated drive (default: %(default)s)")
     parser.add_argument("--dbc", default=None, metavar="FILE",
                         help="CAN matrix to use instead of the model's own DBC in dbc/")
+    parser.add_argument("--binding", default=None, metavar="FILE.toml",
+                        help="map the model's signals onto the messages of any DBC ([signals] "
+                             "PistonPosition = \"MESSAGE.SIGNAL\"; units converted); the DBC is --dbc "
+                             "or the one the file names (see 'hydrahil matrix check')")
 
 
 def add_run_arguments(parser: argparse.ArgumentParser, default_duration: float | None) -> None:
@@ -253,7 +257,7 @@ def run_spec(args, **fixed) -> RunSpec:
         ("model", "model"), ("dbc", "dbc"), ("x0", "x0"), ("timeout_cycles", "timeout_cycles"),
         ("law", "law"), ("gains", "gains"), ("reference", "reference"), ("trigger", "trigger"),
         ("stale_cycles", "stale_cycles"), ("clock", "clock"), ("log", "log"), ("echo_count", "echo_count"),
-        ("latency_from", "latency_from")) if hasattr(args, option)}
+        ("latency_from", "latency_from"), ("binding", "binding")) if hasattr(args, option)}
     if hasattr(args, "duration"):
         fields["duration_s"] = args.duration
     if getattr(args, "cycle_ms", None) is not None:

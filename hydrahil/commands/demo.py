@@ -10,7 +10,7 @@ from hydrahil.commands import common
 from hydrahil.commands.fault_options import add_fault_arguments
 from hydrahil.errors import ConfigError
 from hydrahil.metrics.latency import echo_round_trips, percentiles_us
-from hydrahil.metrics.report import controller_summary, plant_summary
+from hydrahil.metrics.report import controller_summary, plant_summary, unprotected_messages
 from hydrahil.run_spec import CLOCKS, RANGES, LinkSpec, RunSpec
 from hydrahil.runtime.inprocess import run_pair
 
@@ -182,4 +182,5 @@ def demo_summary(plant, plant_stats, controller, controller_stats, echo, duratio
         "plant_round_trip_to_echo_p99": round_trip["p99"] / echo_stats["p99"] if echo else None,
         "sensor_saturations": p["sensor_saturations"], "command_saturations": c["command_saturations"],
         "commands_guarded_at_plant": p["commands_guarded"],
+        "unprotected_messages": unprotected_messages(plant, controller),
     }

@@ -55,6 +55,11 @@ def tracking_summary(controller_node, horizon_s: float | None = None) -> dict:
             **tracking_errors(trace, controller_node.drive.position_bounds, horizon_s)}
 
 
+def unprotected_messages(*nodes) -> list[str]:
+    """Messages the nodes send or receive without E2E protection (staleness by timeout only)."""
+    return sorted({c.name for node in nodes for c in (*node.tx, *node.rx) if not c.protected})
+
+
 def plant_summary(node, stats) -> dict:
     """Summary of a plant node's run."""
     return {"role": "plant", "model": node.drive.name, "state": node.state.name.lower(),
@@ -62,7 +67,8 @@ def plant_summary(node, stats) -> dict:
             "fail_safe_entries": node.fail_safe_entries, "fault": node.fault_message or None,
             "sensor_saturations": sum(sum(c.saturations.values()) for c in node.sensor_codecs),
             "commands_guarded": getattr(getattr(node.plant, "guard", None), "total", 0),
-            "plant_round_trip_us": percentiles_us(node.latencies)}
+            "plant_round_trip_us": percentiles_us(node.latencies),
+            "unprotected_messages": unprotected_messages(node)}
 
 
 def controller_summary(node, stats, horizon_s: float | None = None) -> dict:
@@ -72,7 +78,7 @@ def controller_summary(node, stats, horizon_s: float | None = None) -> dict:
             "state": node.state.name.lower(), **timing_summary(stats, node), **rejection_summary(node),
             "law_steps": node.steps, "stale_entries": node.stale_entries,
             "command_saturations": sum(sum(c.saturations.values()) for c in node.command_codecs),
-            **tracking_summary(node, horizon_s)}
+            "unprotected_messages": unprotected_messages(node), **tracking_summary(node, horizon_s)}
 
 
 def _fmt(value) -> str:

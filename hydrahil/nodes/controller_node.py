@@ -63,15 +63,17 @@ class ControllerNode(Node):
                  stale_cycles: int = 3, record: bool = True):
         if trigger not in TRIGGERS:
             raise ValueError(f"trigger must be one of {TRIGGERS}, got {trigger!r}")
-        super().__init__(codec, list(drive.command_messages) + [drive.controller_status],
-                         list(drive.sensor_messages), period_s=law.cycle_s)
+        status = [drive.controller_status] if drive.controller_status else []
+        super().__init__(codec, list(drive.command_messages) + status, list(drive.sensor_messages),
+                         period_s=law.cycle_s)
         self.drive = drive
         self.law = law
         self.reference = reference
         self.trigger = trigger
         self.command_codecs = [codec.by_name[n] for n in drive.command_messages]
-        self.status_codec = codec.by_name[drive.controller_status]
-        self.every[self.status_codec.name] = max(1, round(self.status_codec.cycle_s / self.period_s))
+        self.status_codec = codec.by_name[drive.controller_status] if drive.controller_status else None
+        if self.status_codec is not None:
+            self.every[self.status_codec.name] = max(1, round(self.status_codec.cycle_s / self.period_s))
         sensor_cycle = max(c.cycle_s for c in self.rx)
         self.stale_after_s = stale_cycles * sensor_cycle
         self.state = ControllerState.INIT
@@ -120,7 +122,7 @@ class ControllerNode(Node):
                 self._control(now)
         else:
             self._send_commands(self.zero_command, now)
-        if self.due(self.status_codec.name):
+        if self.status_codec is not None and self.due(self.status_codec.name):
             self.emit(self.status_codec, self._status_values(), now)
         self.ticks += 1
 

@@ -16,25 +16,25 @@ def load_matrix(drive: Drive, dbc: str | Path | None = None) -> MatrixCodec:
     codec = MatrixCodec(dbc or drive.dbc)
     check_contract(codec, drive.contract, drive.exclusive)
     for name in (*drive.sensor_messages, *drive.command_messages, drive.plant_status, drive.controller_status):
-        if name not in codec.by_name:
+        if name is not None and name not in codec.by_name:
             raise DbcError(f"{codec.path.name}: message {name} is missing")
     return codec
 
 
-def build_plant_node(model: str = "valve-cylinder", dbc=None, timeout_cycles: int = 3,
+def build_plant_node(model: str | Drive = "valve-cylinder", dbc=None, timeout_cycles: int = 3,
                      params: dict | None = None, x0: float = 0.0, record: bool = True,
                      codec: MatrixCodec | None = None) -> PlantNode:
-    """A plant emulator node for ``model`` with optional parameter overrides.
+    """A plant emulator node for ``model`` (a name or a :class:`Drive`) with optional parameter overrides.
 
     ``codec``: the matrix already loaded by :func:`load_matrix` (else ``dbc`` is loaded).
     """
-    drive = get_drive(model)
+    drive = model if isinstance(model, Drive) else get_drive(model)
     codec = codec or load_matrix(drive, dbc)
     plant = drive.make_plant(params=params or {}, x0=x0)
     return PlantNode(drive, codec, plant, timeout_cycles=timeout_cycles, record=record)
 
 
-def build_controller_node(model: str = "valve-cylinder", law: str | None = None, reference=None,
+def build_controller_node(model: str | Drive = "valve-cylinder", law: str | None = None, reference=None,
                           dbc=None, cycle_s: float | None = None, trigger: str = "event",
                           stale_cycles: int = 3, law_options: dict | None = None,
                           record: bool = True, codec: MatrixCodec | None = None) -> ControllerNode:
@@ -45,7 +45,7 @@ def build_controller_node(model: str = "valve-cylinder", law: str | None = None,
     from hydrahil.controllers import make_law
     from hydrahil.controllers.references import parse_reference
 
-    drive = get_drive(model)
+    drive = model if isinstance(model, Drive) else get_drive(model)
     codec = codec or load_matrix(drive, dbc)
     if cycle_s is None:
         cycle_s = max(codec.by_name[n].cycle_s for n in drive.command_messages)

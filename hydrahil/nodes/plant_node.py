@@ -52,14 +52,14 @@ class PlantNode(Node):
 
     def __init__(self, drive: Drive, codec: MatrixCodec, plant, timeout_cycles: int = 3,
                  record: bool = True, period_s: float | None = None):
-        super().__init__(codec, list(drive.sensor_messages) + [drive.plant_status],
-                         list(drive.command_messages), period_s)
+        status = [drive.plant_status] if drive.plant_status else []
+        super().__init__(codec, list(drive.sensor_messages) + status, list(drive.command_messages), period_s)
         if timeout_cycles < 1:
             raise ValueError("timeout_cycles must be >= 1")
         self.drive = drive
         self.plant = plant
         self.sensor_codecs = [codec.by_name[n] for n in drive.sensor_messages]
-        self.status_codec = codec.by_name[drive.plant_status]
+        self.status_codec = codec.by_name[drive.plant_status] if drive.plant_status else None
         command_cycle = max(c.cycle_s for c in self.rx)
         self.timeout_ticks = max(1, round(timeout_cycles * command_cycle / self.period_s))
         self.state = PlantState.INIT
@@ -105,7 +105,7 @@ class PlantNode(Node):
         if self.state is not PlantState.FAULT:
             self._publish_sensors(now)
         self._take_command()
-        if self.due(self.status_codec.name):
+        if self.status_codec is not None and self.due(self.status_codec.name):
             self.emit(self.status_codec, self._status_values(), now)
         if self.record:
             self.trace.append((now - self.t0, *self.plant.state, *self.held_commands(), *self._outputs))
