@@ -214,7 +214,7 @@ class BoundMatrix(MatrixCodec):
                            + (f" (nor {', '.join(missing[1:])})" if missing[1:] else ""))
         self.signals = {}
         for name, (message_name, signal_name) in binding.signals.items():
-            self.signals[name] = _bound_signal(database, where, name, message_name, signal_name, units.get(name))
+            self.signals[name] = bind_signal(database, where, name, message_name, signal_name, units.get(name))
         by_sender = {"plant": [], "controller": []}
         for item in contract:
             message = self.signals[item.name].message
@@ -253,8 +253,13 @@ class BoundMatrix(MatrixCodec):
         return super().signal(name)
 
 
-def _bound_signal(database, where: str, name: str, message_name: str, signal_name: str,
-                  model_unit: str | None) -> BoundSignal:
+def bind_signal(database, where: str, name: str, message_name: str, signal_name: str,
+                model_unit: str | None) -> BoundSignal:
+    """``name`` bound to ``message_name.signal_name`` of ``database``, converted to ``model_unit``.
+
+    A :class:`DbcError` (prefixed ``where``) when the DBC lacks it, it is multiplexed, or
+    its unit does not convert (None: not a model signal, taken in the DBC's unit).
+    """
     try:
         message = database.get_message_by_name(message_name)
     except KeyError:

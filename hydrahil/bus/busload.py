@@ -28,6 +28,20 @@ def frame_bits_worst_case(dlc_bytes: int, extended_id: bool = False, fd: bool = 
     return fixed + data + (stuffable + data - 1) // 4 + INTERFRAME_SPACE_BITS
 
 
+def frame_bits_mean(dlc_bytes: int, extended_id: bool = False, fd: bool = False) -> float:
+    """Bits of one data frame with the stuffing random data needs on average, plus the IFS.
+
+    In a random bit stream a stuff bit follows, on average, every 30 stuffable bits
+    (a run of five equal bits grows from one in 2 + 4 + 8 + 16 expected bits). CAN FD
+    frames are counted at their worst case (:func:`frame_bits_worst_case`).
+    """
+    if fd:
+        return float(frame_bits_worst_case(dlc_bytes, extended_id, fd))
+    worst = frame_bits_worst_case(dlc_bytes, extended_id)
+    stuffable = (54 if extended_id else 34) + 8 * dlc_bytes
+    return worst - (stuffable - 1) // 4 + stuffable / 30
+
+
 @dataclass(frozen=True)
 class LoadLine:
     """Bus-load share of one cyclic message."""

@@ -1,0 +1,241 @@
+"""``hydrahil matrix check``: what a CAN matrix (and a binding onto it) fits and costs, before any run.
+
+Per message: its ID, length, cycle, frame length on the wire and protection; the
+worst-case and mean bus load at the bit rate; with a binding, per model signal its
+resolution and range in SI against what the model needs and the plant reaches, and
+the sensor cycles against the law's. Only what cannot work is refused, one ``error:``
+line each: a model signal without a binding (or bound to a signal the DBC lacks), a
+unit that does not convert, bound messages that exceed the bus. When the load is
+above :data:`SUSTAINED_LOAD_LIMIT`, cycle times that fit are suggested.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+from hydrahil.bus.binding import Binding, BoundMatrix, bind_signal, load_binding
+from hydrahil.bus.busload import frame_bits_mean, frame_bits_worst_case
+from hydrahil.bus.codec import DATA_ID_ATTRIBUTE, _attribute, build_protected, load_database
+from hydrahil.bus.units import to_si
+from hydrahil.commands import common
+from hydrahil.drives import DRIVES, Drive, get_drive
+from hydrahil.errors import DbcError, HydrahilError
+from hydrahil.run_spec import RANGES
+
+#: Sustained bus load treated as safe in practice [fraction of the bit rate].
+SUSTAINED_LOAD_LIMIT = 0.7
+DEFAULT_BITRATE = 1_000_000
+
+
+def add_subparser(subparsers) -> None:
+    parser = subparsers.add_parser("matrix", help="check a CAN matrix (and a binding onto it) before a run",
+                                   description=__doc__.splitlines()[0].split(": ", 1)[1])
+    actions = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
+    check = actions.add_parser(
+        "check", help="messages, bus load, protection and, with --binding, what each model signal gets",
+        description="Report a DBC's messages (ID, bytes, cycle, bits on the wire, E2E or none) and its "
+                    "worst-case and mean bus load; with --binding, each model signal's resolution and "
+                    "range against the model's needs and the cycles against the law's. Refuses only "
+                    "what cannot work, one error: line each.")
+    check.add_argument("--dbc", default=None, metavar="FILE",
+                       help="the matrix (default: the binding's DBC, else the model's own)")
+    check.add_argument("--binding", default=None, metavar="FILE.toml", help="binding of the model's signals")
+    check.add_argument("--model", default="valve-cylinder", choices=sorted(DRIVES),
+                       help="emulated drive the binding is for (default: %(default)s)")
+    check.add_argument("-b", "--bitrate", type=common.in_range("bitrate"), default=DEFAULT_BITRATE,
+                       metavar="BIT/S", help=f"bit rate, {RANGES['bitrate'].text()} (default: {DEFAULT_BITRATE})")
+    check.add_argument("--json", action="store_true", help="print one JSON object")
+    check.set_defaults(run=run)
+
+
+def run(args) -> int:
+    drive = get_drive(args.model)
+    binding = load_binding(args.binding) if args.binding else None
+    dbc = args.dbc or (binding.dbc if binding else None) or drive.dbc
+    report = check_matrix(Path(dbc), args.bitrate, drive, binding)
+    for line in report["warnings"]:
+        print(f"warning: {line}", file=sys.stderr)
+    if args.json:
+        print(common.summary_json(report))
+    else:
+        print_report(report)
+    for line in report["errors"]:
+        print(f"error: {line}", file=sys.stderr)
+    return 1 if report["errors"] else 0
+
+
+def check_matrix(dbc: Path, bitrate: int, drive: Drive, binding: Binding | None = None) -> dict:
+    """The check of ``dbc`` at ``bitrate`` [bit/s] (with ``binding`` for ``drive``) as one dict.
+
+    ``errors`` lists what cannot work, ``warnings`` what works at a cost. A DBC that
+    does not load is a :class:`DbcError`.
+    """
+    database = load_database(dbc)
+    errors: list[str] = []
+    warnings: list[str] = []
+    messages = [_message_line(database, m, dbc.name) for m in database.messages]
+    for line in messages:
+        if line["problem"]:
+            warnings.append(f"message {line['name']}: {line['problem']}")
+    report: dict = {"dbc": str(dbc), "bitrate": bitrate, "messages": messages,
+                    "load": _load(messages, bitrate),
+                    "unprotected": [m["name"] for m in messages if m["protection"] == "none"],
+                    "errors": errors, "warnings": warnings}
+    if binding is None:
+        _judge_load(report["load"], messages, bitrate, "the matrix", warnings)
+        return report
+    where = f"{dbc.name} through {binding.path.name if binding.path else 'the binding'}"
+    signals = []
+    for item in drive.contract:
+        if item.name not in binding.signals:
+            errors.append(f"{where}: model signal {item.name} ({item.sender}, {item.unit}) has no binding")
+            continue
+        try:
+            bound = bind_signal(database, where, item.name, *binding.signals[item.name], item.unit)
+        except DbcError as exc:
+            errors.append(str(exc))
+            continue
+        signals.append(_signal_line(item, bound, warnings))
+    report["model"] = drive.name
+    report["binding"] = str(binding.path) if binding.path else None
+    report["signals"] = signals
+    if errors:
+        return report
+    try:
+        matrix = BoundMatrix(dbc, binding, drive.contract, database)
+    except HydrahilError as exc:
+        errors.append(str(exc))
+        return report
+    used = {*matrix.sensor_messages, *matrix.command_messages,
+            *(m for m in (matrix.plant_status, matrix.controller_status) if m)}
+    bound_lines = [m for m in messages if m["name"] in used]
+    report["bound_load"] = _load(bound_lines, bitrate)
+    report["bound_unprotected"] = list(matrix.unprotected)
+    law_cycle = max(matrix.by_name[n].cycle_s for n in matrix.command_messages)
+    report["law_cycle_ms"] = law_cycle * 1e3
+    report["sensor_cycles_ms"] = {n: matrix.by_name[n].cycle_s * 1e3 for n in matrix.sensor_messages}
+    for name, cycle_ms in report["sensor_cycles_ms"].items():
+        if cycle_ms > law_cycle * 1e3 * (1 + 1e-9):
+            warnings.append(f"sensor message {name} every {cycle_ms:g} ms is slower than the law's "
+                            f"{law_cycle * 1e3:g} ms cycle: the law reuses its readings")
+    if report["bound_load"]["worst_case"] > 1.0:
+        errors.append(f"{where}: the bound messages need {report['bound_load']['worst_case']:.1%} of "
+                      f"{bitrate} bit/s (worst case); {_suggestion(bound_lines, bitrate)}")
+    else:
+        _judge_load(report["bound_load"], bound_lines, bitrate, "the bound messages", warnings)
+    return report
+
+
+def _message_line(database, message, dbc_name: str) -> dict:
+    """One message of the report: ID, bytes, cycle, bits on the wire, protection."""
+    problem = None
+    try:
+        bits = frame_bits_worst_case(message.length, message.is_extended_frame, message.is_fd)
+        mean_bits = frame_bits_mean(message.length, message.is_extended_frame, message.is_fd)
+    except ValueError as exc:
+        bits = mean_bits = None
+        problem = str(exc)
+    protection = "none"
+    if _attribute(database, message, DATA_ID_ATTRIBUTE) is not None:
+        try:
+            codec = build_protected(database, message, dbc_name)
+            protection = f"E2E profile 2, data ID {codec.data_id}"
+        except (DbcError, ValueError, TypeError) as exc:
+            protection = "E2E incomplete"
+            problem = problem or str(exc).split(": ", 1)[-1]
+    return {"name": message.name, "id": message.frame_id, "extended": message.is_extended_frame,
+            "fd": message.is_fd, "bytes": message.length, "cycle_ms": message.cycle_time or 0,
+            "bits": bits, "mean_bits": mean_bits, "protection": protection, "problem": problem}
+
+
+def _load(lines: list[dict], bitrate: int) -> dict:
+    """Worst-case and mean load of the cyclic ``lines`` [fraction of ``bitrate``]."""
+    cyclic = [m for m in lines if m["cycle_ms"] and m["bits"] is not None]
+    worst = sum(m["bits"] / (m["cycle_ms"] * 1e-3) for m in cyclic) / bitrate
+    mean = sum(m["mean_bits"] / (m["cycle_ms"] * 1e-3) for m in cyclic) / bitrate
+    return {"worst_case": worst, "mean": mean, "cyclic_messages": len(cyclic),
+            "not_cyclic": [m["name"] for m in lines if not m["cycle_ms"]]}
+
+
+def _judge_load(load: dict, lines: list[dict], bitrate: int, what: str, warnings: list[str]) -> None:
+    if load["worst_case"] > SUSTAINED_LOAD_LIMIT:
+        warnings.append(f"{what} need {load['worst_case']:.1%} of {bitrate} bit/s (worst case), more than "
+                        f"the {SUSTAINED_LOAD_LIMIT:.0%} sustained load treated as safe; {_suggestion(lines, bitrate)}")
+
+
+def _suggestion(lines: list[dict], bitrate: int) -> str:
+    """Cycle times (whole ms, each the same multiple of its own) that bring the load to the limit."""
+    cyclic = [m for m in lines if m["cycle_ms"] and m["bits"] is not None]
+    worst = sum(m["bits"] / (m["cycle_ms"] * 1e-3) for m in cyclic) / bitrate
+    factor = worst / SUSTAINED_LOAD_LIMIT
+    suggested = {m["name"]: max(1, math.ceil(m["cycle_ms"] * factor - 1e-9)) for m in cyclic}
+    load = sum(m["bits"] / (suggested[m["name"]] * 1e-3) for m in cyclic) / bitrate
+    shown = ", ".join(f"{name} {ms} ms" for name, ms in list(suggested.items())[:8])
+    more = f" and {len(suggested) - 8} more x{factor:.2g}" if len(suggested) > 8 else ""
+    return f"cycles that fit: {shown}{more} ({load:.1%})"
+
+
+def _signal_line(item, bound, warnings: list[str]) -> dict:
+    """One bound model signal: resolution and range in SI against the model's needs."""
+    si_factor, si_unit = to_si(item.unit)
+    resolution_si, need_si = bound.scale * si_factor, item.resolution * si_factor
+    fine = resolution_si <= need_si * (1 + 1e-9)
+    if not fine:
+        warnings.append(f"{item.name}: resolution {resolution_si:.3g} {si_unit} of {bound.message}."
+                        f"{bound.dbc_signal} is coarser than the {need_si:.3g} {si_unit} the model resolves")
+    reach = []
+    if item.minimum is not None and (bound.minimum is None or bound.minimum > item.minimum + _slack(item.minimum)):
+        reach.append(f"down to {item.minimum:g}")
+    if item.maximum is not None and (bound.maximum is None or bound.maximum < item.maximum - _slack(item.maximum)):
+        reach.append(f"up to {item.maximum:g}")
+    if reach:
+        warnings.append(f"{item.name}: range {bound.minimum}..{bound.maximum} {item.unit} of {bound.message}."
+                        f"{bound.dbc_signal} does not reach {' and '.join(reach)} {item.unit} the plant reaches "
+                        "(values saturate there)")
+    return {"name": item.name, "sender": item.sender, "bound_to": f"{bound.message}.{bound.dbc_signal}",
+            "dbc_unit": bound.dbc_unit, "unit": item.unit, "si_unit": si_unit,
+            "resolution_si": resolution_si, "needed_resolution_si": need_si, "resolution_ok": fine,
+            "minimum": bound.minimum, "maximum": bound.maximum,
+            "plant_reaches": [item.minimum, item.maximum], "range_ok": not reach}
+
+
+def _slack(value: float) -> float:
+    """Rounding slack of a range end converted between units."""
+    return 1e-9 * max(1.0, abs(value))
+
+
+def print_report(report: dict) -> None:
+    """The report as text."""
+    load = report["load"]
+    print(f"{Path(report['dbc']).name}: {len(report['messages'])} messages at {report['bitrate']} bit/s")
+    print(f"{'message':<24} {'id':>10} {'ext':>3} {'bytes':>5} {'cycle ms':>8} {'bits':>5} {'load':>7}  protection")
+    for m in report["messages"][:200]:
+        share = (m["bits"] / (m["cycle_ms"] * 1e-3) / report["bitrate"]) if m["cycle_ms"] and m["bits"] else None
+        print(f"{m['name'][:24]:<24} {m['id']:>#10x} {'yes' if m['extended'] else 'no':>3} {m['bytes']:>5} "
+              f"{m['cycle_ms'] or '-':>8} {m['bits'] if m['bits'] is not None else '-':>5} "
+              f"{'-' if share is None else f'{share:.2%}':>7}  {m['protection']}")
+    if len(report["messages"]) > 200:
+        print(f"... and {len(report['messages']) - 200} more")
+    print(f"bus load: worst case {load['worst_case']:.1%}, mean {load['mean']:.1%} "
+          f"({load['cyclic_messages']} cyclic messages; {len(load['not_cyclic'])} without a cycle time)")
+    if report["unprotected"]:
+        print(f"unprotected (staleness by receive timeout only): {', '.join(report['unprotected'][:20])}"
+              + (f" and {len(report['unprotected']) - 20} more" if len(report["unprotected"]) > 20 else ""))
+    if "signals" not in report:
+        return
+    print(f"binding {report['binding']} for model {report['model']}:")
+    print(f"{'signal':<20} {'bound to':<28} {'unit':<12} {'resolution':>12} {'needed':>10}  range")
+    for s in report["signals"]:
+        print(f"{s['name']:<20} {s['bound_to']:<28} {s['dbc_unit'] + ' -> ' + s['unit']:<12} "
+              f"{s['resolution_si']:>10.3g} {s['si_unit']:<1} {s['needed_resolution_si']:>8.3g} "
+              f"{'ok' if s['resolution_ok'] else 'COARSE':<6}  {s['minimum']:g}..{s['maximum']:g} {s['unit']} "
+              f"{'ok' if s['range_ok'] else 'SHORT'}" if s["minimum"] is not None and s["maximum"] is not None
+              else f"{s['name']:<20} {s['bound_to']:<28} unbounded range")
+    if "bound_load" in report:
+        b = report["bound_load"]
+        print(f"bound messages: worst case {b['worst_case']:.1%}, mean {b['mean']:.1%}; law cycle "
+              f"{report['law_cycle_ms']:g} ms; sensor cycles "
+              + ", ".join(f"{n} {c:g} ms" for n, c in report["sensor_cycles_ms"].items()))
+        print(f"bound and unprotected: {', '.join(report['bound_unprotected']) or 'none'}")
