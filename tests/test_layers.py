@@ -31,6 +31,7 @@ LAYERS = (
     ("nodes",),
     ("faults",),
     ("sim",),
+    ("run_spec",),        # one run described once: it builds nodes, link, bus and faults
     ("gain_search", "study", "testing"),
     ("commands",),
     ("cli",),

@@ -215,7 +215,7 @@ class BoundMatrix(MatrixCodec):
         self.signals = {}
         for name, (message_name, signal_name) in binding.signals.items():
             self.signals[name] = bind_signal(database, where, name, message_name, signal_name, units.get(name))
-        by_sender = {"plant": [], "controller": []}
+        by_sender: dict[str, list[str]] = {"plant": [], "controller": []}
         for item in contract:
             message = self.signals[item.name].message
             if message not in by_sender[item.sender]:

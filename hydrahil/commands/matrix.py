@@ -10,7 +10,6 @@ above :data:`SUSTAINED_LOAD_LIMIT`, cycle times that fit are suggested.
 """
 from __future__ import annotations
 
-import json
 import math
 import sys
 from pathlib import Path
@@ -131,6 +130,8 @@ def check_matrix(dbc: Path, bitrate: int, drive: Drive, binding: Binding | None 
 def _message_line(database, message, dbc_name: str) -> dict:
     """One message of the report: ID, bytes, cycle, bits on the wire, protection."""
     problem = None
+    bits: int | None
+    mean_bits: float | None
     try:
         bits = frame_bits_worst_case(message.length, message.is_extended_frame, message.is_fd)
         mean_bits = frame_bits_mean(message.length, message.is_extended_frame, message.is_fd)
