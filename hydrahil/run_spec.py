@@ -351,11 +351,33 @@ class RunSpec:
         """
         if not self.faults:
             return None
+        self.check_faults(self.faults)
         from hydrahil.faults import FaultSession
         from hydrahil.faults.reactions import REALTIME_SLACK_CYCLES
         lockstep = self.clock == "virtual"
         return FaultSession(plant, controller, self.faults, bitrate=bitrate if lockstep else None,
                             lockstep=lockstep, slack_cycles=0.0 if lockstep else REALTIME_SLACK_CYCLES)
+
+    def check_faults(self, faults) -> None:
+        """Refuse faults the matrix cannot show: their reactions are judged from the plant's
+        status message, and CRC and alive-counter faults need E2E-protected messages."""
+        if not faults or self.binding is None:
+            return
+        from hydrahil.faults.kinds import KINDS
+        drive, codec = self.drive, self.codec
+        if drive.plant_status is None:
+            raise ConfigError(f"fault {faults[0].text}: reactions are judged from the plant's status message, "
+                              f"and binding {self.binding} names none ([messages] plant_status)")
+        for spec in faults:
+            if KINDS[spec.kind].rejected_as not in ("crc", "counter"):
+                continue
+            status = drive.plant_status if spec["sender"] == "plant" else drive.controller_status
+            sent = drive.sensor_messages if spec["sender"] == "plant" else drive.command_messages
+            hit = [spec["message"]] if spec["message"] else [*sent, *([status] if status else [])]
+            bare = [name for name in hit if name in codec.by_name and not codec.by_name[name].protected]
+            if bare:
+                raise ConfigError(f"fault {spec.text} acts on E2E fields, and {', '.join(bare)} "
+                                  "carry none (unprotected in the DBC)")
 
     def frame_logger(self):
         """Context manager: the recorder of :attr:`log` (None without one)."""

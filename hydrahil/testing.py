@@ -209,6 +209,7 @@ class PlantUnderTest:
         spec = make_fault(kind, start_s, duration_s, **options)
         if spec.family == "frame" and spec["sender"] != "plant":
             raise ConfigError(f"fault {spec.text}: the controller under test is not ours to fault")
+        self.spec.check_faults((spec,))
         make_effect(spec).bind(self.node)  # refuse bad signal, message or parameter names now
         self.faults.append(spec)
         return self

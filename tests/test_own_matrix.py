@@ -196,3 +196,20 @@ def test_every_cantools_dbc_gives_a_report_or_one_error(cantools_dbc_files):
                 assert "bus load: worst case" in out, (path.name, out)
             outcomes["clean" if code == 0 else "refused"] += 1
     assert outcomes["clean"] >= 100, outcomes
+
+
+def test_faults_need_the_status_message_and_e2e_faults_a_protected_message():
+    with_status = DATA / "foreign_cylinder_status.toml"
+    demo = ("demo", "--clock", "virtual", "--duration", "1.2", "--plot", "none", "--json")
+    code, _, err = run_cli(*demo, "--binding", BINDING, "--fault", "drop:0.5:0.05:sender=controller")
+    (line,) = error_lines(err)
+    assert code != 0 and "plant_status" in line
+    code, _, err = run_cli(*demo, "--binding", with_status, "--fault", "bad-crc:0.5:0.05:sender=controller")
+    (line,) = error_lines(err)
+    assert code != 0 and "VALVE_CMD" in line and "unprotected" in line
+    code, out, err = run_cli(*demo, "--binding", with_status, "--fault", "drop:0.5:0.05:sender=controller")
+    assert code == 0, err
+    summary = json.loads(out)
+    assert summary["fail_safe_entries"] == 1
+    assert summary["reactions_checked"] == 4 and summary["reactions_failed"] == 0, summary["reactions"]
+    assert any("FaultCommandTimeout in status ok" in r for r in summary["reactions"])
