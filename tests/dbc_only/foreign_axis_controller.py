@@ -8,9 +8,16 @@ It imports nothing from hydrahil: python-can for the bus, cantools for the matri
 from the newest ``CYL_POS`` frame (0 % until the first one). kp = 0.3 %/mm (300 %/m):
 a loop time constant of about 0.12 s with the valve-cylinder drive, far below its
 hydraulic resonance.
+
+Use it in a thread (:class:`AxisController`) or as a process (``main``: until
+``--duration`` or SIGTERM, then one JSON line with what it saw).
 """
 from __future__ import annotations
 
+import argparse
+import json
+import signal
+import sys
 import threading
 import time
 
@@ -70,3 +77,26 @@ class AxisController:
             self.sent += 1
             if time.perf_counter() > deadline + 10 * self.period_s:
                 deadline = time.perf_counter()  # fell behind: skip, never send in a burst
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--dbc", required=True)
+    parser.add_argument("-i", "--interface", default="udp_multicast")
+    parser.add_argument("-c", "--channel", default="239.74.163.2")
+    parser.add_argument("--duration", type=float, default=10.0, help="run time [s]")
+    parser.add_argument("--reference-mm", type=float, default=100.0)
+    args = parser.parse_args(argv)
+    done = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: done.set())
+    controller = AxisController(args.dbc, args.interface, args.channel, args.reference_mm)
+    controller.start()
+    done.wait(args.duration)
+    controller.stop()
+    print(json.dumps({"role": "foreign-axis-controller", "position_mm": controller.position_mm,
+                      "positions_heard": controller.positions_heard, "commands_sent": controller.sent}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
