@@ -267,6 +267,8 @@ class RunSpec:
         if self.trigger not in TRIGGERS:
             raise ConfigError(f"trigger must be one of {', '.join(TRIGGERS)}, got {self.trigger!r}")
         self._check_law_options(drive)
+        if self.binding is not None:
+            self.codec  # noqa: B018 (a binding that does not fit its DBC is refused now)
 
     def _check_law_options(self, drive: Drive) -> None:
         law = self.law_name

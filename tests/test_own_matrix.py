@@ -213,3 +213,22 @@ def test_faults_need_the_status_message_and_e2e_faults_a_protected_message():
     assert summary["fail_safe_entries"] == 1
     assert summary["reactions_checked"] == 4 and summary["reactions_failed"] == 0, summary["reactions"]
     assert any("FaultCommandTimeout in status ok" in r for r in summary["reactions"])
+
+
+@pytest.mark.parametrize("edit, refusal", [
+    (lambda t: t.replace('sensor = ["CYL_POS", "CYL_PRESS", "VALVE_FB"]', 'sensor = ["CYL_POS", "CYL_PRESS"]'),
+     "SpoolPosition travels in VALVE_FB, which is not a sensor message"),
+    (lambda t: t.replace('"CYL_PRESS.PressB"', '"CYL_PRESS.PressA"'), "CYL_PRESS.PressA is bound to more than one"),
+    (lambda t: t.replace('command = ["VALVE_CMD"]', 'command = ["VALVE_CMD"]\nplant_status = "CYL_POS"'),
+     "CYL_POS has more than one role"),
+    (lambda t: t.replace('"CYL_POS.Speed"', '"CYL_POS.Sped"'), "CYL_POS.Sped, which the DBC does not have"),
+    (lambda t: t.replace('"VALVE_CMD.Enable" = 1', '"VALVE_CMD.Enabled" = 1'), "constant VALVE_CMD.Enabled"),
+    (lambda t: t + "\n[extra]\n", "unknown key(s) extra"),
+])
+def test_a_binding_that_cannot_work_is_one_error(tmp_path, edit, refusal):
+    binding = tmp_path / "binding.toml"
+    binding.write_text(edit(BINDING.read_text().replace('dbc = "foreign_cylinder.dbc"', f'dbc = "{FOREIGN_DBC}"')))
+    for command in (("busload",), ("matrix", "check")):
+        code, _, err = run_cli(*command, "--binding", binding)
+        (line,) = error_lines(err)
+        assert code != 0 and refusal in line, line

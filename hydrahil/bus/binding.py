@@ -223,11 +223,20 @@ class BoundMatrix(MatrixCodec):
         self.sensor_messages = binding.sensor_messages or tuple(by_sender["plant"])
         self.command_messages = binding.command_messages or tuple(by_sender["controller"])
         self.plant_status, self.controller_status = binding.plant_status, binding.controller_status
-        overlap = set(self.sensor_messages) & set(self.command_messages)
-        if overlap:
-            raise DbcError(f"{where}: message {sorted(overlap)[0]} cannot carry both sensor and command signals")
+        for item in contract:
+            roles = self.sensor_messages if item.sender == "plant" else self.command_messages
+            if self.signals[item.name].message not in roles:
+                raise DbcError(f"{where}: {item.name} travels in {self.signals[item.name].message}, which is not "
+                               f"a {'sensor' if item.sender == 'plant' else 'command'} message of the binding")
+        targets = [(s.message, s.dbc_signal) for s in self.signals.values()]
+        twice = sorted({t for t in targets if targets.count(t) > 1})
+        if twice:
+            raise DbcError(f"{where}: {'.'.join(twice[0])} is bound to more than one model signal")
         used = [*self.sensor_messages, *self.command_messages,
                 *(m for m in (self.plant_status, self.controller_status) if m)]
+        repeated = sorted({m for m in used if used.count(m) > 1})
+        if repeated:
+            raise DbcError(f"{where}: message {repeated[0]} has more than one role (sensor, command, status)")
         for name in used:
             _check_message(database, where, name)
         for message_name, signal_name in binding.constants:
