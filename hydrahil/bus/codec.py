@@ -89,6 +89,11 @@ def _attribute(database, message: Message, name: str):
     return definitions[name].default_value if name in definitions else None
 
 
+def e2e_data_id(database, message: Message):
+    """The message's ``E2E_DataID`` (its own or the DBC's default), None when the DBC gives none."""
+    return _attribute(database, message, DATA_ID_ATTRIBUTE)
+
+
 def saturated(message_name: str, limits, values: dict[str, float], saturations: Counter) -> dict[str, float]:
     """``values`` of the signals in ``limits`` ((name, low, high), DBC units) saturated at their range.
 
@@ -316,7 +321,7 @@ class MatrixCodec:
         for message in self.database.messages:
             if wanted is not None and message.name not in wanted:
                 continue
-            if allow_unprotected and _attribute(self.database, message, DATA_ID_ATTRIBUTE) is None:
+            if allow_unprotected and e2e_data_id(self.database, message) is None:
                 codec: MessageCodec = PlainMessageCodec(message, (message.cycle_time or 0) / 1000.0)
             else:
                 codec = build_protected(self.database, message, self.path.name)

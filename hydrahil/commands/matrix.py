@@ -16,7 +16,7 @@ from pathlib import Path
 
 from hydrahil.bus.binding import Binding, BoundMatrix, bind_signal, load_binding
 from hydrahil.bus.busload import frame_bits_mean, frame_bits_worst_case
-from hydrahil.bus.codec import DATA_ID_ATTRIBUTE, _attribute, build_protected, load_database
+from hydrahil.bus.codec import build_protected, e2e_data_id, load_database
 from hydrahil.bus.units import to_si
 from hydrahil.commands import common
 from hydrahil.drives import DRIVES, Drive, get_drive
@@ -139,7 +139,7 @@ def _message_line(database, message, dbc_name: str) -> dict:
         bits = mean_bits = None
         problem = str(exc)
     protection = "none"
-    if _attribute(database, message, DATA_ID_ATTRIBUTE) is not None:
+    if e2e_data_id(database, message) is not None:
         try:
             codec = build_protected(database, message, dbc_name)
             protection = f"E2E profile 2, data ID {codec.data_id}"
