@@ -1,18 +1,36 @@
 """Client of the latency floor: round trips of frames answered by ``bench/echo_peer.py``.
 
-    python -m bench.echo_client -i udp_multicast -c 239.74.163.2 --count 2000
+    python -m bench.echo_client -i udp_multicast -c 239.74.163.2 --count 2000 [--period-ms 1]
 
 prints one JSON object: ``round_trips_s`` (list, s) and ``lost`` (frames never answered).
+With ``--period-ms`` the frames leave on a fixed period (like a sensor set) instead of
+back to back, so that the peer wakes from an idle wait for each as a node does.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import sys
+import time
 
 import can
 
 from hydrahil.metrics.latency import round_trips
+
+
+def paced_round_trips(bus: can.BusABC, count: int, frame_id: int, period_s: float) -> tuple[list[float], int]:
+    """:func:`~hydrahil.metrics.latency.round_trips` one frame every ``period_s`` [s]."""
+    times: list[float] = []
+    lost = 0
+    start = time.perf_counter()
+    for i in range(count):
+        wait = start + i * period_s - time.perf_counter()
+        if wait > 0:
+            time.sleep(wait)
+        one, missed = round_trips(bus, 1, frame_id, timeout=max(period_s, 0.1))
+        times += one
+        lost += missed
+    return times, lost
 
 
 def main() -> int:
@@ -21,9 +39,13 @@ def main() -> int:
     parser.add_argument("-c", "--channel", default="239.74.163.2")
     parser.add_argument("--id", type=lambda s: int(s, 0), default=0x7F0)
     parser.add_argument("--count", type=int, default=2000)
+    parser.add_argument("--period-ms", type=float, default=None)
     args = parser.parse_args()
     with can.Bus(interface=args.interface, channel=args.channel) as bus:
-        times, lost = round_trips(bus, args.count, args.id)
+        if args.period_ms is None:
+            times, lost = round_trips(bus, args.count, args.id)
+        else:
+            times, lost = paced_round_trips(bus, args.count, args.id, args.period_ms * 1e-3)
     print(json.dumps({"round_trips_s": times, "lost": lost}))
     return 0
 
