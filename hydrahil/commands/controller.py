@@ -25,7 +25,7 @@ def add_subparser(subparsers) -> None:
 
 
 def run(args) -> int:
-    spec = common.run_spec(args)
+    spec = common.run_spec(args, record=False)  # tracking figures are kept running, no trace
     node = spec.controller_node()
     bus = spec.bus.open()
     try:

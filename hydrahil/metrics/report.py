@@ -37,9 +37,14 @@ def tracking_summary(controller_node, horizon_s: float | None = None) -> dict:
     """ITSE, MSE, overshoot, settling time (first axis), max/RMS error and bound violations.
 
     Read from the controller's labelled trace (received signals against the reference),
-    rows up to ``horizon_s`` [s] after the reference started.
+    rows up to ``horizon_s`` [s] after the reference started; without a trace, from
+    its running figures (:class:`~hydrahil.metrics.streaming.TrackingAccumulator`,
+    every law step; ``horizon_s`` must then be None).
     """
     trace = controller_node.trace
+    tracking = getattr(controller_node, "tracking", None)
+    if not len(trace) and tracking is not None and tracking.n and horizon_s is None:
+        return tracking.figures()
     if not len(trace):
         return {"itse": float("nan"), "mse_mm2": float("nan"), "overshoot_pct": float("nan"),
                 "settling_time_s": float("nan"), "final_error": float("nan"), **tracking_errors(trace)}

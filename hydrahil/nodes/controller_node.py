@@ -14,6 +14,7 @@ from enum import IntEnum
 from hydrahil.bus.codec import MatrixCodec, NonFiniteSignal
 from hydrahil.controllers.references import check_reference_axes
 from hydrahil.drives import Drive
+from hydrahil.metrics.streaming import TrackingAccumulator
 from hydrahil.nodes.base import Node
 from hydrahil.trace import controller_trace, values_of
 
@@ -44,7 +45,7 @@ class ControllerNode(Node):
     stale_cycles : int
         Sensor cycles without a complete valid set before the zero command.
     record : bool
-        Keep :attr:`trace`, one row every law step.
+        Keep :attr:`trace`, one row every law step (:attr:`tracking` is kept either way).
 
     Attributes
     ----------
@@ -73,6 +74,10 @@ class ControllerNode(Node):
         self.status_codec = codec.by_name[drive.controller_status]
         self.every[self.status_codec.name] = max(1, round(self.status_codec.cycle_s / self.period_s))
         sensor_cycle = max(c.cycle_s for c in self.rx)
+        self._next_frame_s = min(c.cycle_s for c in self.rx)
+        #: When the next sensor frame is due on the node's clock [s] (None: unknown), for
+        #: a real-time driver that polls for it (:mod:`hydrahil.runtime.realtime`).
+        self.frame_due: float | None = None
         self.stale_after_s = stale_cycles * sensor_cycle
         self.state = ControllerState.INIT
         self.signals: dict[str, float] = {}
@@ -90,6 +95,7 @@ class ControllerNode(Node):
         self.trace = controller_trace({n: codec.signal(n).unit or "" for n in tracked},
                                       {n: codec.signal(n).unit or "" for n in self.zero_command})
         self._tracked_values = values_of(tracked)  # built once, used every law step
+        self.tracking = TrackingAccumulator(len(tracked), drive.position_bounds)
         self._command_values = values_of(self.zero_command)
 
     def on_frame(self, msg, now):
@@ -97,6 +103,7 @@ class ControllerNode(Node):
         if accepted is None:
             return
         codec, values = accepted
+        self.frame_due = now + self._next_frame_s
         self.signals.update(values)
         self.fresh.add(codec.name)
         if self.fresh >= self.sensor_names:
@@ -135,9 +142,15 @@ class ControllerNode(Node):
             self.law_errors += 1
             self._send_commands(self.zero_command, now)
             return
+        self.record_step(t, r, self.signals, commands)
+
+    def record_step(self, t: float, r, signals: dict[str, float], commands: dict[str, float]) -> None:
+        """Add one law step at ``t`` [s] since the reference started to :attr:`tracking` (and the trace)."""
+        references = r if isinstance(r, tuple) else (r,)
+        measured = self._tracked_values(signals)
+        self.tracking.add(t, references, measured)
         if self.record:
-            self.trace.append((t, *(r if isinstance(r, tuple) else (r,)),
-                               *self._tracked_values(self.signals), *self._command_values(commands)))
+            self.trace.append((t, *references, *measured, *self._command_values(commands)))
 
     def trace_signals(self) -> tuple[str, ...]:
         """Decoded signals recorded with every law step, one per axis (measured positions)."""

@@ -6,6 +6,11 @@ by tens of microseconds to milliseconds on a loaded host. Deadlines never drift:
 k-th tick is due at ``start + k * period``. A tick that starts later than its deadline
 plus ``overrun_tolerance_s`` is an overrun; ticks missed entirely are skipped and
 counted, never run late in a burst.
+
+A node that knows when its next frame is due (``frame_due``: a time on the driver's
+clock [s], or None) is polled, not woken, from ``spin_s`` before that time until the
+frame came or ``spin_s`` after it: a thread woken from an idle wait by a datagram
+starts its work tens of microseconds late, and on a cold core.
 """
 from __future__ import annotations
 
@@ -94,12 +99,18 @@ def run_realtime(node, bus: can.BusABC, duration: float | None, stop: threading.
         deadline = start + k * period
         if end is not None and deadline > end + 1e-9:
             break
+        wake = deadline - spin_s
         while True:
             now = clock()
-            remaining = deadline - now - spin_s
-            if remaining <= 0:
+            if now >= wake:
                 break
-            receive(remaining)
+            due = getattr(node, "frame_due", None)
+            if spin_s > 0 and due is not None and due - spin_s <= now < due + spin_s:
+                receive(0.0)  # the frame is due: poll for it
+            elif spin_s > 0 and due is not None and now < due - spin_s < wake:
+                receive(due - spin_s - now)
+            else:
+                receive(wake - now)
         while clock() < deadline:  # spin, still taking frames so none waits a whole period
             if spin_s > 0:
                 receive(0.0)
