@@ -9,8 +9,9 @@ from hydrahil.controllers import make_law
 from hydrahil.controllers.references import parse_reference
 from hydrahil.drives import VALVE_CYLINDER, get_drive
 from hydrahil.metrics import performance
+from hydrahil.metrics.latency import percentiles_us
 from hydrahil.metrics.report import tracking_summary
-from hydrahil.metrics.streaming import TrackingAccumulator
+from hydrahil.metrics.streaming import DurationHistogram, TrackingAccumulator
 from hydrahil.nodes.controller_node import ControllerNode
 from hydrahil.nodes.factory import load_matrix
 from hydrahil.nodes.plant_node import PlantNode
@@ -70,3 +71,32 @@ def test_settling_time_across_a_reference_change_matches_the_sampled_definition(
     assert f["overshoot_pct"] == 0.0
     assert f["bound_violations"] == np.count_nonzero(x > 0.05) > 0
     assert f["final_error"] == pytest.approx(0.1 * math.exp(-0.699 / 0.05), rel=1e-6)
+
+
+def test_duration_histogram_percentiles_match_numpy_to_the_bin_width():
+    rng = np.random.default_rng(7)
+    samples = np.concatenate([rng.gamma(3.0, 20e-6, 20000), [0.0, -1e-6, 3.5e-3, 0.7, 5.0]])
+    hist = DurationHistogram()
+    for s in samples:
+        hist.append(float(s))
+    got, want = hist.percentiles_us((0, 50, 90, 99)), percentiles_us(samples, (0, 50, 90, 99))
+    assert got["n"] == want["n"] == len(samples) == len(hist)
+    assert got["max"] == want["max"]
+    for p in ("p50", "p90", "p99"):
+        assert got[p] == pytest.approx(want[p], abs=0.1)
+    assert got["p0"] == pytest.approx(0.05)  # negatives count in the first bin
+    assert len(hist.counts) == DurationHistogram.FINE_BINS + DurationHistogram.COARSE_BINS
+
+
+def test_untraced_nodes_keep_no_sample_per_tick():
+    from hydrahil.metrics.report import plant_summary
+    from hydrahil.runtime.realtime import TickStats
+
+    codec = load_matrix(VALVE_CYLINDER)
+    plant = PlantNode(VALVE_CYLINDER, codec, VALVE_CYLINDER.make_plant(), record=False)
+    assert isinstance(plant.latencies, DurationHistogram)
+    for d in (120e-6, 80e-6, 100e-6):
+        plant.latencies.append(d)
+    summary = plant_summary(plant, TickStats(lateness=DurationHistogram()))
+    assert summary["plant_round_trip_us"]["p50"] == pytest.approx(100.0, abs=0.1)
+    assert summary["plant_round_trip_us"]["n"] == 3

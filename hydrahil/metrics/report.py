@@ -4,14 +4,14 @@ from __future__ import annotations
 import numpy as np
 
 from hydrahil.metrics import performance
-from hydrahil.metrics.latency import percentiles_us
+from hydrahil.metrics.streaming import duration_percentiles_us
 from hydrahil.metrics.tracking import tracking_errors, within
 from hydrahil.trace import reference_name
 
 
 def timing_summary(stats, node) -> dict:
     """Cycles, overruns and tick lateness of one node's run."""
-    late = percentiles_us(stats.lateness, points=(50, 99))
+    late = duration_percentiles_us(stats.lateness, points=(50, 99))
     return {"cycles": stats.ticks, "overruns": stats.overruns, "skipped": stats.skipped,
             "tick_late_p50_us": late["p50"], "tick_late_p99_us": late["p99"],
             "frames_sent": node.frames_sent, "send_errors": node.send_errors}
@@ -67,7 +67,7 @@ def plant_summary(node, stats) -> dict:
             "fail_safe_entries": node.fail_safe_entries, "fault": node.fault_message or None,
             "sensor_saturations": sum(sum(c.saturations.values()) for c in node.sensor_codecs),
             "commands_guarded": getattr(getattr(node.plant, "guard", None), "total", 0),
-            "plant_round_trip_us": percentiles_us(node.latencies)}
+            "plant_round_trip_us": duration_percentiles_us(node.latencies)}
 
 
 def controller_summary(node, stats, horizon_s: float | None = None) -> dict:

@@ -3,12 +3,18 @@
 :class:`TrackingAccumulator` gives what :func:`hydrahil.metrics.report.tracking_summary`
 reads from a controller trace (ITSE, MSE, overshoot, settling time and final error of
 the first axis; largest and RMS error of every axis; samples outside the bounds) from
-a few running sums, in constant memory. The sums are plain running sums, so the figures
+a few running sums, in constant memory; :class:`DurationHistogram` counts latencies
+and tick lateness in fixed bins instead of keeping every one. The sums are plain running sums, so the figures
 equal the trace's to rounding (relative 1e-12 over a million steps).
 """
 from __future__ import annotations
 
 import math
+from array import array
+
+import numpy as np
+
+from hydrahil.metrics.latency import percentiles_us
 
 NAN = float("nan")
 #: Settling band as a fraction of the step (the default of :func:`~hydrahil.metrics.performance.settling_time`).
@@ -106,3 +112,66 @@ class TrackingAccumulator:
                 "settling_time_s": self._settling_time(), "final_error": self.r_last - self.x_last,
                 "max_error": max_error[0] if single else max_error,
                 "rms_error": rms_error[0] if single else rms_error, "bound_violations": self.violations}
+
+
+class DurationHistogram:
+    """Durations [s] counted in fixed bins instead of kept: constant memory however long the run.
+
+    Bins of 0.1 us up to 2 ms and of 100 us up to 2 s; longer durations count in the
+    last bin. The largest and the number of durations are exact; percentiles are exact
+    to the bin width (0.1 us below 2 ms), interpolated like ``numpy.percentile``
+    between the bin centres. Has ``append`` and ``len`` like the ``array`` it replaces.
+    """
+
+    FINE_S, FINE_BINS = 1e-7, 20_000
+    COARSE_S, COARSE_BINS = 1e-4, 20_000
+
+    __slots__ = ("counts", "n", "max_s", "_fine_limit")
+
+    def __init__(self):
+        self.counts = array("q", bytes(8 * (self.FINE_BINS + self.COARSE_BINS)))
+        self.n = 0
+        self.max_s = -math.inf
+        self._fine_limit = self.FINE_S * self.FINE_BINS
+
+    def __len__(self) -> int:
+        return self.n
+
+    def append(self, duration_s: float) -> None:
+        """Count one duration [s] (negative ones in the first bin)."""
+        if duration_s < self._fine_limit:
+            index = int(duration_s / self.FINE_S) if duration_s > 0.0 else 0
+        else:
+            index = self.FINE_BINS + min(int(duration_s / self.COARSE_S), self.COARSE_BINS - 1)
+        self.counts[index] += 1
+        self.n += 1
+        if duration_s > self.max_s:
+            self.max_s = duration_s
+
+    def _centre_s(self, index: int) -> float:
+        if index < self.FINE_BINS:
+            return (index + 0.5) * self.FINE_S
+        return (index - self.FINE_BINS + 0.5) * self.COARSE_S
+
+    def percentiles_us(self, points=(50, 90, 99, 99.9)) -> dict[str, float]:
+        """Like :func:`hydrahil.metrics.latency.percentiles_us`, from the bins [us]."""
+        if not self.n:
+            return {f"p{p:g}": NAN for p in points} | {"max": NAN, "n": 0}
+        cumulative = np.cumsum(self.counts)
+        stats = {}
+        for p in points:
+            rank = (self.n - 1) * p / 100.0
+            low, frac = int(rank), rank - int(rank)
+            values = [self._centre_s(int(np.searchsorted(cumulative, k, side="right"))) for k in (low, low + 1)]
+            value = values[0] if frac == 0.0 or low + 1 >= self.n else values[0] + frac * (values[1] - values[0])
+            stats[f"p{p:g}"] = min(value, self.max_s) * 1e6
+        stats["max"] = self.max_s * 1e6
+        stats["n"] = self.n
+        return stats
+
+
+def duration_percentiles_us(samples, points=(50, 90, 99, 99.9)) -> dict[str, float]:
+    """Percentiles [us] of durations kept as samples [s] or counted in a :class:`DurationHistogram`."""
+    if isinstance(samples, DurationHistogram):
+        return samples.percentiles_us(points)
+    return percentiles_us(samples, points)

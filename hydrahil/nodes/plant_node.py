@@ -16,6 +16,7 @@ from enum import IntEnum
 
 from hydrahil.bus.codec import MatrixCodec, NonFiniteSignal
 from hydrahil.drives import Drive
+from hydrahil.metrics.streaming import DurationHistogram
 from hydrahil.nodes.base import Node
 from hydrahil.plants.base import PlantDiverged
 from hydrahil.trace import LabelledTrace, plant_trace, values_of
@@ -41,7 +42,8 @@ class PlantNode(Node):
     timeout_cycles : int
         Command cycles without a valid command before the fail-safe reaction.
     record : bool
-        Keep :attr:`trace`, one row every tick, for reports.
+        Keep :attr:`trace`, one row every tick, for reports, and every round trip in
+        :attr:`latencies` (else counted in a :class:`DurationHistogram`: constant memory).
 
     Attributes
     ----------
@@ -70,7 +72,8 @@ class PlantNode(Node):
         self.fail_safe_entries = 0
         self.last_tick = 0.0
         self.last_sensor_tx = None
-        self.latencies = array("d")  # [s], 8 bytes a command
+        #: Sensor-to-command round trips [s]: every one when recording, else counted in bins.
+        self.latencies: array | DurationHistogram = array("d") if record else DurationHistogram()
         self._overruns_reported = 0
         self._fail_safe_entries_reported = 0
         self.record = record

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import can
 
 from hydrahil.errors import BusError
+from hydrahil.metrics.streaming import DurationHistogram
 
 
 #: Frames taken without waiting before each tick (bounds the time a flood can steal).
@@ -35,12 +36,12 @@ SHARED_SPIN_S = 0.0
 
 @dataclass
 class TickStats:
-    """Timing of the ticks of one run [s]."""
+    """Timing of the ticks of one run [s]; ``lateness`` every tick's, or counted in bins."""
 
     ticks: int = 0
     overruns: int = 0
     skipped: int = 0
-    lateness: array = field(default_factory=lambda: array("d"))  # 8 bytes a tick
+    lateness: array | DurationHistogram = field(default_factory=lambda: array("d"))  # 8 bytes a tick
 
     def record(self, late: float, tolerance: float) -> None:
         self.ticks += 1
@@ -64,7 +65,8 @@ def run_realtime(node, bus: can.BusABC, duration: float | None, stop: threading.
     period = node.period_s
     tolerance = period / 2 if overrun_tolerance_s is None else overrun_tolerance_s
     clock = time.perf_counter
-    stats = TickStats()
+    # a node that keeps no trace keeps no per-tick samples either: memory stays flat
+    stats = TickStats() if getattr(node, "record", True) else TickStats(lateness=DurationHistogram())
 
     def send(msg: can.Message) -> None:
         msg.timestamp = time.time()  # recordings share python-can's receive time base
