@@ -107,14 +107,16 @@ def variants(priority: int, fifo_ok: bool) -> dict:
     return runs
 
 
-def run_cost(plan: Plan) -> dict:
+def run_cost(plan: Plan, templates) -> dict:
     from bench.cost import codec_costs, plant_costs
+    from bench.stages import stage_costs
     from hydrahil.drives import get_drive
     from hydrahil.nodes.factory import load_matrix
 
-    note("cost: codec per frame, plant per cycle")
+    note("cost: codec per frame, plant per cycle, controller per stage")
     return {"codec": codec_costs(load_matrix(get_drive("valve-cylinder")), plan.cost_repeat, plan.cost_number),
-            "plant": plant_costs(plan.cost_repeat, max(1, plan.cost_number // 2))}
+            "plant": plant_costs(plan.cost_repeat, max(1, plan.cost_number // 2)),
+            "stages": stage_costs(max(200, plan.cost_number), templates)}
 
 
 def run_jitter(plan: Plan, runs: dict) -> dict:
@@ -239,7 +241,7 @@ def main(argv=None) -> int:
             from bench.namespace import helpers
             netns = stack.enter_context(helpers().network_namespace("bench"))
             note(f"network namespace {netns} (only lo, multicast routed to it), channel {CHANNEL}")
-        results["cost"] = run_cost(plan)
+        results["cost"] = run_cost(plan, templates)
         results["jitter"] = run_jitter(plan, runs)
         results["latency"] = run_latency(plan, bus, netns, templates, runs, notes)
         results["lockstep"] = run_lockstep(plan, templates)

@@ -7,6 +7,8 @@ import shutil
 import time
 from pathlib import Path
 
+from bench.stages import format_stages
+
 LATEST = "latest.json"
 
 
@@ -101,6 +103,8 @@ def format_table(results: dict) -> str:
         lines.append(f"{name:<{width}}  " + "".join(f"{cells.get(v, '-'):>{col}}" for v in variants))
     for name, value in single.items():
         lines.append(f"{name:<{width}}  {value:>{col}}")
+    if "stages" in results["cost"]:
+        lines.append(format_stages(results["cost"]["stages"]))
     for note in results.get("notes", []):
         lines.append(f"note: {note}")
     return "\n".join(lines)
