@@ -10,6 +10,8 @@ from hydrahil.bus.transport import open_bus
 from hydrahil.runtime.realtime import SHARED_SPIN_S, run_realtime
 
 _channels = itertools.count()
+#: Interpreter switch interval while both nodes run [s] (Python's default: 5 ms).
+SWITCH_INTERVAL_S = 20e-6
 
 
 def run_pair(plant_node, controller_node, duration: float, interface: str = "virtual",
@@ -18,14 +20,16 @@ def run_pair(plant_node, controller_node, duration: float, interface: str = "vir
 
     Threads share the interpreter lock, so neither spins before its deadlines (a
     spinning thread would hold the lock for the whole switch interval); both block in
-    ``recv`` until the deadline instead. Returns ``(plant_stats, controller_stats)``.
+    ``recv`` until the deadline instead. A frame wakes the receiving thread, which then
+    waits for the lock until the sender blocks or the switch interval ends: the
+    interval is cut to 20 us for the run. Returns ``(plant_stats, controller_stats)``.
     """
     channel = channel or f"hydrahil-{os.getpid()}-{next(_channels)}"
     stop = stop or threading.Event()
     results, errors = {}, []
     buses = {role: open_bus(interface, channel) for role in ("plant", "controller")}
     previous_interval = sys.getswitchinterval()
-    sys.setswitchinterval(1e-4)
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
 
     def target(role, node, log):
         try:
