@@ -32,6 +32,8 @@ class StepReference(Reference):
         self.at = at
 
     def __call__(self, t):
+        if type(t) is float:  # one law step: the same value without numpy's per-call cost
+            return self.position if t >= self.at else 0.0
         value = np.where(np.asarray(t) >= self.at, self.position, 0.0)
         return float(value) if value.ndim == 0 else value
 
