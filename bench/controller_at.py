@@ -32,11 +32,11 @@ def main() -> int:
     parser.add_argument("--stale-cycles", type=int, default=1000)
     parser.add_argument("--duration", type=float, default=None)
     args = parser.parse_args()
-    node = build_controller_node(cycle_s=args.cycle_us * 1e-6, trigger=args.trigger,
-                                 stale_cycles=args.stale_cycles, reference="step:0.1", record=False)
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
+    node = build_controller_node(cycle_s=args.cycle_us * 1e-6, trigger=args.trigger,
+                                 stale_cycles=args.stale_cycles, reference="step:0.1", record=False)
     bus = open_bus(args.interface, args.channel)
     try:
         host = prepare_realtime(gc_freeze=True, fifo_priority=args.rt_priority)

@@ -28,7 +28,7 @@ from hydrahil.drives import get_drive
 from hydrahil.metrics.latency import echo_round_trips, percentiles_us
 from hydrahil.nodes.factory import load_matrix
 
-from bench.namespace import REPO
+from bench.namespace import REPO, helpers
 from bench.processes import HYDRAHIL, PATIENT_CYCLES, STARTUP_S, Processes, host_flags, last_json
 from bench.progress import note
 
@@ -167,7 +167,9 @@ def run_rate(netns: str, rate_hz: int, duration: float, priority: int | None = N
         controller = procs.start([*_fifo(priority), sys.executable, "-m", "bench.controller_at", *bus,
                                   "--cycle-us", f"{1e6 / rate_hz:g}",
                                   *([] if priority is None else ["--rt-priority", str(priority)])])
-        time.sleep(1.0)
+        status_id = load_matrix(get_drive(MODEL)).by_name[get_drive(MODEL).controller_status].frame_id
+        if not helpers().wait_for_frame(netns, status_id, timeout=STARTUP_S, channel=channel):
+            raise RuntimeError(f"no frame of the {rate_hz} Hz controller after {STARTUP_S} s")
         plant = procs.start([*HYDRAHIL, "plant", *bus, "--json", "--duration", str(duration),
                              "--timeout-cycles", str(PATIENT_CYCLES), *host_flags(priority)])
         p = last_json(plant, "hydrahil plant", timeout=duration + STARTUP_S)
@@ -251,7 +253,7 @@ def _line(label: str, f: dict) -> str:
 
 def main(argv=None) -> int:
     from bench.__main__ import fifo_permitted
-    from bench.namespace import helpers, unavailable
+    from bench.namespace import unavailable
     from bench.nodes import NodeTemplates
     from bench.stages import format_stages, stage_costs
 
