@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from array import array
 
 import can
 
@@ -9,6 +10,7 @@ from hydrahil.bus.busload import frame_bits_worst_case
 from hydrahil.bus.codec import FrameInbox, MatrixCodec, MessageCodec
 from hydrahil.bus.e2e import Verdict
 from hydrahil.errors import ConfigError
+from hydrahil.metrics.streaming import DurationHistogram
 
 COUNT_LIMITS = {12: 4095, 8: 255}
 _CRC, _LENGTH, _REPEATED = Verdict.CRC, Verdict.LENGTH, Verdict.REPEATED
@@ -57,6 +59,11 @@ class Node:
         #: Stages in this node's path, attached before ``start`` (see :mod:`hydrahil.faults`):
         #: ``wrap_send(send)``, ``before_tick(node, now)``, ``filter_sensors(signals, now)``.
         self.stages: list = []
+
+    def duration_store(self) -> array | DurationHistogram:
+        """A store of durations [s] (tick lateness, round trips): every one kept while the
+        node records its trace, else counted in bins (constant memory)."""
+        return array("d") if getattr(self, "record", True) else DurationHistogram()
 
     def start(self, now: float, send, clock=None) -> None:
         """Begin at time ``now`` [s], sending through ``send(can.Message)``.

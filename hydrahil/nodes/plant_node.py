@@ -72,11 +72,11 @@ class PlantNode(Node):
         self.fail_safe_entries = 0
         self.last_tick = 0.0
         self.last_sensor_tx = None
+        self.record = record
         #: Sensor-to-command round trips [s]: every one when recording, else counted in bins.
-        self.latencies: array | DurationHistogram = array("d") if record else DurationHistogram()
+        self.latencies: array | DurationHistogram = self.duration_store()
         self._overruns_reported = 0
         self._fail_safe_entries_reported = 0
-        self.record = record
         self.trace = self._empty_trace()
         self._output_values = values_of(self.trace.names("output"))
         self._outputs = self._no_outputs = (math.nan,) * len(self.trace.names("output"))

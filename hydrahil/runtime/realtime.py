@@ -18,11 +18,11 @@ import threading
 import time
 from array import array
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import can
 
 from hydrahil.errors import BusError
-from hydrahil.metrics.streaming import DurationHistogram
 
 
 #: Frames taken without waiting before each tick (bounds the time a flood can steal).
@@ -34,6 +34,14 @@ SPIN_S = 200e-6
 SHARED_SPIN_S = 0.0
 
 
+class DurationStore(Protocol):
+    """Where durations [s] go: an ``array`` keeps each, a histogram counts them."""
+
+    def append(self, duration_s: float, /) -> None: ...
+
+    def __len__(self) -> int: ...
+
+
 @dataclass
 class TickStats:
     """Timing of the ticks of one run [s]; ``lateness`` every tick's, or counted in bins."""
@@ -41,7 +49,7 @@ class TickStats:
     ticks: int = 0
     overruns: int = 0
     skipped: int = 0
-    lateness: array | DurationHistogram = field(default_factory=lambda: array("d"))  # 8 bytes a tick
+    lateness: DurationStore = field(default_factory=lambda: array("d"))  # array: 8 bytes a tick
 
     def record(self, late: float, tolerance: float) -> None:
         self.ticks += 1
@@ -56,7 +64,8 @@ def run_realtime(node, bus: can.BusABC, duration: float | None, stop: threading.
     """Run ``node`` on ``bus`` for ``duration`` seconds (None: until ``stop`` is set).
 
     ``node`` provides ``period_s``, ``start(now)``, ``on_frame(msg, now)`` and
-    ``on_tick(now)``, and sends through the ``send`` callable given to ``start``.
+    ``on_tick(now)``, and sends through the ``send`` callable given to ``start``; its
+    ``duration_store()``, if any, makes the store of the ticks' lateness.
     ``logger`` (a python-can listener such as ``can.Logger``) records every frame
     received and sent; sent frames are stamped with ``time.time()``, the time base
     python-can gives received frames, so recordings have one time axis.
@@ -65,8 +74,8 @@ def run_realtime(node, bus: can.BusABC, duration: float | None, stop: threading.
     period = node.period_s
     tolerance = period / 2 if overrun_tolerance_s is None else overrun_tolerance_s
     clock = time.perf_counter
-    # a node that keeps no trace keeps no per-tick samples either: memory stays flat
-    stats = TickStats() if getattr(node, "record", True) else TickStats(lateness=DurationHistogram())
+    new_store = getattr(node, "duration_store", None)  # a node may count lateness instead of keeping it
+    stats = TickStats() if new_store is None else TickStats(lateness=new_store())
 
     def send(msg: can.Message) -> None:
         msg.timestamp = time.time()  # recordings share python-can's receive time base
