@@ -29,6 +29,9 @@ class ControllerState(IntEnum):
     STALE = 2
 
 
+_RUNNING, _STALE = ControllerState.RUNNING, ControllerState.STALE  # no Enum lookup per frame
+
+
 class ControllerNode(Node):
     """A control law on a CAN bus.
 
@@ -70,6 +73,7 @@ class ControllerNode(Node):
         self.law = law
         self.reference = reference
         self.trigger = trigger
+        self._on_event = trigger == "event"
         self.command_codecs = [codec.by_name[n] for n in drive.command_messages]
         self.status_codec = codec.by_name[drive.controller_status]
         self.every[self.status_codec.name] = max(1, round(self.status_codec.cycle_s / self.period_s))
@@ -111,9 +115,8 @@ class ControllerNode(Node):
             self.last_valid_set = now
             if self.t_ref0 is None:
                 self.t_ref0 = now
-            if self.state is not ControllerState.RUNNING:
-                self.state = ControllerState.RUNNING
-            if self.trigger == "event":
+            self.state = _RUNNING
+            if self._on_event:
                 self._control(now)
 
     def on_tick(self, now):
@@ -137,7 +140,8 @@ class ControllerNode(Node):
         commands = self.law.step(self.signals, r)
         self.steps += 1
         try:
-            self._send_commands(commands, now)
+            for codec in self.command_codecs:
+                self.emit(codec, commands, now)
         except NonFiniteSignal:
             self.law_errors += 1
             self._send_commands(self.zero_command, now)
