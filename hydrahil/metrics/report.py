@@ -4,14 +4,14 @@ from __future__ import annotations
 import numpy as np
 
 from hydrahil.metrics import performance
-from hydrahil.metrics.latency import percentiles_us
+from hydrahil.metrics.streaming import duration_percentiles_us
 from hydrahil.metrics.tracking import tracking_errors, within
 from hydrahil.trace import reference_name
 
 
 def timing_summary(stats, node) -> dict:
     """Cycles, overruns and tick lateness of one node's run."""
-    late = percentiles_us(stats.lateness, points=(50, 99))
+    late = duration_percentiles_us(stats.lateness, points=(50, 99))
     return {"cycles": stats.ticks, "overruns": stats.overruns, "skipped": stats.skipped,
             "tick_late_p50_us": late["p50"], "tick_late_p99_us": late["p99"],
             "frames_sent": node.frames_sent, "send_errors": node.send_errors}
@@ -37,9 +37,14 @@ def tracking_summary(controller_node, horizon_s: float | None = None) -> dict:
     """ITSE, MSE, overshoot, settling time (first axis), max/RMS error and bound violations.
 
     Read from the controller's labelled trace (received signals against the reference),
-    rows up to ``horizon_s`` [s] after the reference started.
+    rows up to ``horizon_s`` [s] after the reference started; without a trace, from
+    its running figures (:class:`~hydrahil.metrics.streaming.TrackingAccumulator`,
+    every law step; ``horizon_s`` must then be None).
     """
     trace = controller_node.trace
+    tracking = getattr(controller_node, "tracking", None)
+    if not len(trace) and tracking is not None and tracking.n and horizon_s is None:
+        return tracking.figures()
     if not len(trace):
         return {"itse": float("nan"), "mse_mm2": float("nan"), "overshoot_pct": float("nan"),
                 "settling_time_s": float("nan"), "final_error": float("nan"), **tracking_errors(trace)}
@@ -67,7 +72,7 @@ def plant_summary(node, stats) -> dict:
             "fail_safe_entries": node.fail_safe_entries, "fault": node.fault_message or None,
             "sensor_saturations": sum(sum(c.saturations.values()) for c in node.sensor_codecs),
             "commands_guarded": getattr(getattr(node.plant, "guard", None), "total", 0),
-            "plant_round_trip_us": percentiles_us(node.latencies),
+            "plant_round_trip_us": duration_percentiles_us(node.latencies),
             "unprotected_messages": unprotected_messages(node)}
 
 

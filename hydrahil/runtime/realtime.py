@@ -6,6 +6,11 @@ by tens of microseconds to milliseconds on a loaded host. Deadlines never drift:
 k-th tick is due at ``start + k * period``. A tick that starts later than its deadline
 plus ``overrun_tolerance_s`` is an overrun; ticks missed entirely are skipped and
 counted, never run late in a burst.
+
+A node that knows when its next frame is due (``frame_due``: a time on the driver's
+clock [s], or None) is polled, not woken, from ``spin_s`` before that time until the
+frame came or ``spin_s`` after it: a thread woken from an idle wait by a datagram
+starts its work tens of microseconds late, and on a cold core.
 """
 from __future__ import annotations
 
@@ -13,6 +18,7 @@ import threading
 import time
 from array import array
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import can
 
@@ -28,14 +34,22 @@ SPIN_S = 200e-6
 SHARED_SPIN_S = 0.0
 
 
+class DurationStore(Protocol):
+    """Where durations [s] go: an ``array`` keeps each, a histogram counts them."""
+
+    def append(self, duration_s: float, /) -> None: ...
+
+    def __len__(self) -> int: ...
+
+
 @dataclass
 class TickStats:
-    """Timing of the ticks of one run [s]."""
+    """Timing of the ticks of one run [s]; ``lateness`` every tick's, or counted in bins."""
 
     ticks: int = 0
     overruns: int = 0
     skipped: int = 0
-    lateness: array = field(default_factory=lambda: array("d"))  # 8 bytes a tick
+    lateness: DurationStore = field(default_factory=lambda: array("d"))  # array: 8 bytes a tick
 
     def record(self, late: float, tolerance: float) -> None:
         self.ticks += 1
@@ -50,7 +64,8 @@ def run_realtime(node, bus: can.BusABC, duration: float | None, stop: threading.
     """Run ``node`` on ``bus`` for ``duration`` seconds (None: until ``stop`` is set).
 
     ``node`` provides ``period_s``, ``start(now)``, ``on_frame(msg, now)`` and
-    ``on_tick(now)``, and sends through the ``send`` callable given to ``start``.
+    ``on_tick(now)``, and sends through the ``send`` callable given to ``start``; its
+    ``duration_store()``, if any, makes the store of the ticks' lateness.
     ``logger`` (a python-can listener such as ``can.Logger``) records every frame
     received and sent; sent frames are stamped with ``time.time()``, the time base
     python-can gives received frames, so recordings have one time axis.
@@ -59,7 +74,8 @@ def run_realtime(node, bus: can.BusABC, duration: float | None, stop: threading.
     period = node.period_s
     tolerance = period / 2 if overrun_tolerance_s is None else overrun_tolerance_s
     clock = time.perf_counter
-    stats = TickStats()
+    new_store = getattr(node, "duration_store", None)  # a node may count lateness instead of keeping it
+    stats = TickStats() if new_store is None else TickStats(lateness=new_store())
 
     def send(msg: can.Message) -> None:
         msg.timestamp = time.time()  # recordings share python-can's receive time base
@@ -94,12 +110,18 @@ def run_realtime(node, bus: can.BusABC, duration: float | None, stop: threading.
         deadline = start + k * period
         if end is not None and deadline > end + 1e-9:
             break
+        wake = deadline - spin_s
         while True:
             now = clock()
-            remaining = deadline - now - spin_s
-            if remaining <= 0:
+            if now >= wake:
                 break
-            receive(remaining)
+            due = getattr(node, "frame_due", None)
+            if spin_s > 0 and due is not None and due - spin_s <= now < due + spin_s:
+                receive(0.0)  # the frame is due: poll for it
+            elif spin_s > 0 and due is not None and now < due - spin_s < wake:
+                receive(due - spin_s - now)
+            else:
+                receive(wake - now)
         while clock() < deadline:  # spin, still taking frames so none waits a whole period
             if spin_s > 0:
                 receive(0.0)
