@@ -31,6 +31,7 @@ from pathlib import Path
 
 from bench.progress import note
 from bench.soak import rss_mb
+from hydrahil.metrics.streaming import duration_percentiles_us
 
 #: Sensor signals and a magnitude [DBC unit] for offsets, noise and drifts.
 SIGNAL_SCALES = {"PistonPosition": 0.01, "PistonVelocity": 0.05, "PressureA": 20.0, "PressureB": 20.0,
@@ -131,10 +132,9 @@ def soak(minutes: float, seed: int, sample_s: float, trace_memory: bool = False)
         if t + 1e-9 < next_sample[0]:
             return
         next_sample[0] += sample_s
-        if plant.latencies:
-            ordered = sorted(plant.latencies)
-            round_trip_p99_us.append(ordered[int(0.99 * (len(ordered) - 1))] * 1e6)
-            del plant.latencies[:]  # list or array
+        if len(plant.latencies):
+            round_trip_p99_us.append(duration_percentiles_us(plant.latencies, points=(99,))["p99"])
+            plant.latencies = plant.duration_store()  # this window's round trips only
         if trace_memory and not snapshots and t >= 0.1 * duration:
             snapshots.append(tracemalloc.take_snapshot())  # after warm-up
         samples.append({"t_s": t, "wall_s": time.perf_counter() - wall, "rss_mb": rss_mb(),
