@@ -14,7 +14,7 @@ from importlib import metadata
 
 from hydrahil.errors import ConfigError, HydrahilError
 
-SUBCOMMANDS = ("demo", "plant", "controller", "study", "analyze", "busload", "tune")
+SUBCOMMANDS = ("demo", "plant", "controller", "study", "sweep", "analyze", "busload", "tune")
 #: Exit code of a bad value on the command line (argparse's own).
 USAGE_ERROR = 2
 

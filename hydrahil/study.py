@@ -11,15 +11,16 @@ quantisation, one cycle of delay). Points run in parallel through any
 from __future__ import annotations
 
 import math
+import time
 from concurrent.futures import Executor, ProcessPoolExecutor
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from hydrahil.bus.busload import bus_load
-from hydrahil.bus.link import TX_QUEUE_DEPTH
-from hydrahil.metrics import performance
+from hydrahil.run_spec import LinkSpec, RunSpec
+from hydrahil.runtime.lockstep import run_lockstep
 from hydrahil.trace import reference_name
 
 BITRATES = (125_000, 250_000, 500_000, 1_000_000)
@@ -95,45 +96,87 @@ def judge_stability(t, e, step: float, plant_state: str) -> tuple[bool, str]:
     return True, ""
 
 
+@dataclass
+class LockstepRun:
+    """One lockstep run of a :class:`RunSpec`: its nodes and link after the run.
+
+    ``stats`` are the tick statistics per node, ``faults`` the fault session (None
+    without faults), ``wall_s`` the wall time of the run [s].
+    """
+
+    spec: RunSpec
+    plant: object
+    controller: object
+    link: object
+    stats: dict
+    faults: object
+    wall_s: float
+
+
+def watchdog_cycles(spec: RunSpec) -> int:
+    """Command cycles of the plant's watchdog for a controller on its own cycle ``spec.cycle_s``.
+
+    Three of the controller's cycles, as a matrix with the command's GenMsgCycleTime set
+    to that cycle would allow.
+    """
+    drive = spec.drive
+    command_cycle_s = max(spec.codec.by_name[n].cycle_s for n in drive.command_messages)
+    return 3 * max(1, math.ceil(spec.cycle_s / command_cycle_s - 1e-9))
+
+
+def run_in_lockstep(spec: RunSpec, codec=None) -> LockstepRun:
+    """Build ``spec``'s nodes (on ``codec``, a matrix variant, when given) and run them in lockstep.
+
+    The run ``hydrahil demo --clock virtual`` makes of the same spec: its link, its faults
+    (floods from a node of their own), nothing recorded to a log.
+    """
+    if codec is not None:
+        spec = replace(spec)
+        spec.__dict__["codec"] = codec  # the cached matrix of the spec's nodes
+    plant, controller = spec.nodes()
+    link = spec.link.build()
+    faults = spec.fault_session(plant, controller, bitrate=link.bitrate)
+    wall = time.perf_counter()
+    if faults is None:
+        stats = run_lockstep({"plant": plant, "controller": controller}, link, spec.duration_s)
+    else:
+        stats = faults.run_lockstep(link, spec.duration_s)
+    return LockstepRun(spec, plant, controller, link, stats, faults, time.perf_counter() - wall)
+
+
+def point_spec(point: StudyPoint) -> RunSpec:
+    """The lockstep run of ``point``: controller on its own cycle, watchdog scaled to it."""
+    from hydrahil.drives import VALVE_CYLINDER
+
+    spec = RunSpec(model=VALVE_CYLINDER.name, dbc=point.dbc, duration_s=point.duration_s, law=point.law,
+                   reference=point.reference, trigger="cycle", cycle_s=point.cycle_ms * 1e-3, clock="virtual",
+                   link=LinkSpec(point.bitrate, seed=point.seed))
+    return replace(spec, timeout_cycles=watchdog_cycles(spec))
+
+
 def run_point(point: StudyPoint, itse_ideal_value: float) -> StudyResult:
     """Lockstep run of one point."""
-    from hydrahil.bus.j1939 import claiming
-    from hydrahil.bus.link import CanLink
     from hydrahil.bus.variants import matrix_variant
-    from hydrahil.controllers import make_law
-    from hydrahil.controllers.references import parse_reference
-    from hydrahil.drives import VALVE_CYLINDER
-    from hydrahil.nodes.controller_node import ControllerNode
-    from hydrahil.nodes.factory import load_matrix
-    from hydrahil.nodes.plant_node import PlantNode
-    from hydrahil.runtime.lockstep import run_lockstep
+    from hydrahil.metrics.report import tracking_summary
 
-    drive = VALVE_CYLINDER
-    codec = load_matrix(drive, point.dbc)
-    if point.resolution != 1.0:
-        codec = matrix_variant(codec, point.resolution)
-    reference = parse_reference(point.reference)
-    command_cycle_ms = max(codec.by_name[n].cycle_s for n in drive.command_messages) * 1e3
-    # the plant's watchdog allows three of the controller's cycles, as a matrix with the
-    # command's GenMsgCycleTime set to that cycle would
-    timeout = 3 * max(1, math.ceil(point.cycle_ms / command_cycle_ms))
-    plant = PlantNode(drive, codec, drive.make_plant(), timeout_cycles=timeout, record=False)
-    law = make_law(point.law, drive, point.cycle_ms * 1e-3)
-    controller = ControllerNode(drive, codec, law, reference, trigger="cycle")
-    link = CanLink(point.bitrate, seed=point.seed, tx_queue_depth=TX_QUEUE_DEPTH)
-    run_lockstep({"plant": claiming(plant), "controller": claiming(controller)}, link, point.duration_s)
-    trace, position = controller.trace, drive.tracked_signals()[0]
-    t, r, x = trace.time, trace[reference_name(position)], trace[position]
-    e = r - x
-    stable, note = judge_stability(t, e, r[-1] - x[0], plant.state.name.lower())
-    _, offered = bus_load(codec, point.bitrate)
+    spec = point_spec(point)
+    codec = matrix_variant(spec.codec, point.resolution) if point.resolution != 1.0 else None
+    run = run_in_lockstep(spec, codec)
+    stable, note = judge_run(run)
+    _, offered = bus_load(run.plant.codec, point.bitrate)
     if offered > 1.0:
-        note = f"{note}; offered load {offered:.0%} exceeds the bus ({link.tx_overflow} frames refused)"
-    itse_can = performance.itse(t, e)
-    return StudyResult(point, itse_can, itse_ideal_value, itse_can / itse_ideal_value,
-                       100.0 * performance.overshoot(t, x, r[-1], x[0]),
-                       performance.settling_time(t, x, r[-1]), link.busy_time_s / point.duration_s,
-                       stable, note)
+        note = f"{note}; offered load {offered:.0%} exceeds the bus ({run.link.tx_overflow} frames refused)"
+    tracking = tracking_summary(run.controller, horizon_s=point.duration_s)
+    itse_can = tracking["itse"]
+    return StudyResult(point, itse_can, itse_ideal_value, itse_can / itse_ideal_value, tracking["overshoot_pct"],
+                       tracking["settling_time_s"], run.link.busy_time_s / point.duration_s, stable, note)
+
+
+def judge_run(run: LockstepRun) -> tuple[bool, str]:
+    """:func:`judge_stability` of a run's first tracked axis."""
+    trace, position = run.controller.trace, run.spec.drive.tracked_signals()[0]
+    t, r, x = trace.time, trace[reference_name(position)], trace[position]
+    return judge_stability(t, r - x, r[-1] - x[0], run.plant.state.name.lower())
 
 
 def run_study(points: list[StudyPoint], executor: Executor | None = None, progress=None) -> list[StudyResult]:

@@ -23,6 +23,7 @@ PACKAGE = Path(hydrahil.__file__).resolve().parent
 #: Units from the lowest layer up; a unit may import only units of lower layers.
 LAYERS = (
     ("errors",),
+    ("executors",),       # process and thread pools, dask.distributed clusters
     ("trace",),           # labelled traces: what nodes write and every report reads
     ("bus", "plants"),
     ("metrics", "runtime"),
@@ -34,6 +35,7 @@ LAYERS = (
     ("sim",),
     ("run_spec",),        # one run described once: builds nodes, link, bus, faults
     ("gain_search", "study", "testing"),
+    ("sweep",),           # many lockstep runs; each as a study point runs
     ("pytest_plugin",),
     ("commands",),
     ("cli",),
