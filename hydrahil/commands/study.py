@@ -6,6 +6,7 @@ import sys
 
 from hydrahil import study
 from hydrahil.commands import common
+from hydrahil.commands.executor_options import add_executor_arguments, executor
 from hydrahil.run_spec import RANGES, RunSpec
 
 
@@ -39,6 +40,7 @@ def add_subparser(subparsers) -> None:
     parser.add_argument("--plot", default="hydrahil-study.png", metavar="FILE",
                         help="PNG heat maps (default: %(default)s; 'none' to skip)")
     parser.add_argument("--json", action="store_true", help="print the results as one JSON object")
+    add_executor_arguments(parser)
     parser.set_defaults(run=run)
 
 
@@ -66,7 +68,8 @@ def run(args) -> int:
             load_matrix(VALVE_CYLINDER, dbc)
     points = [study.StudyPoint(int(b), c, r, args.law, args.reference, args.duration, args.seed, dbc)
               for dbc in matrices for r in args.resolutions for c in args.cycles_ms for b in args.bitrates]
-    results = study.run_study(points, progress=_progress)
+    with executor(args) as pool:
+        results = study.run_study(points, executor=pool, progress=_progress)
     if args.plot.lower() != "none":
         study.plot_study(results, args.plot)
     if args.json:

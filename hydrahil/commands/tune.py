@@ -3,11 +3,11 @@ from __future__ import annotations
 
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 
 import numpy as np
 
 from hydrahil.commands import common
+from hydrahil.commands.executor_options import add_executor_arguments, executor
 from hydrahil.errors import ConfigError
 from hydrahil.run_spec import RANGES
 
@@ -69,10 +69,7 @@ def _search_arguments(parser, law: str, model: str, cost: str, agents: int, iter
                              "(default: chaotic)")
     parser.add_argument("--duration", type=common.in_range("study_duration_s"), default=1.0, metavar="S",
                         help=f"length of a law's run, {RANGES['study_duration_s'].text()} (default: 1 s)")
-    parser.add_argument("--workers", type=common.in_range("workers"), default=None, metavar="N",
-                        help=f"parallel evaluations, {RANGES['workers'].text()} (default: one per CPU)")
-    parser.add_argument("--executor", default="process", choices=("process", "thread"),
-                        help="concurrent.futures executor of the evaluations (default: process)")
+    add_executor_arguments(parser)
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
 
@@ -140,17 +137,14 @@ def run_search(args) -> int:
     from hydrahil.tuning.sca import sine_cosine
 
     objective, space = search_problem(args)
-    pool = (ProcessPoolExecutor if args.executor == "process" else ThreadPoolExecutor)(args.workers)
     start = next(iter(space.printed.values()))
     wall = time.perf_counter()
-    try:
+    with executor(args) as pool:
         search = sine_cosine if args.algorithm == "sca" else particle_swarm
         size = {"agents": args.agents} if args.algorithm == "sca" else {"swarm": args.agents}
         result = search(objective, space.low, space.high, iterations=args.iterations, seed=args.seed,
                         start=start, executor=pool, progress=_progress(args.algorithm), **size)
         printed_costs = dict(zip(space.printed, pool.map(objective, [np.array(v) for v in space.printed.values()])))
-    finally:
-        pool.shutdown()
     summary = search_summary(args, objective, space, result, printed_costs, time.perf_counter() - wall)
     common.emit_summary(summary, args.json, f"tune {args.algorithm}")
     return 0

@@ -8,13 +8,14 @@ is made for the run. Objectives must therefore be picklable callables
 from __future__ import annotations
 
 import math
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from hydrahil.errors import ConfigError
+from hydrahil.executors import open_executor
 
 
 @dataclass(frozen=True)
@@ -69,11 +70,8 @@ def executor_for(executor: Executor | None):
     if executor is not None:
         yield executor
         return
-    pool = ProcessPoolExecutor()
-    try:
+    with open_executor("process") as pool:
         yield pool
-    finally:
-        pool.shutdown()
 
 
 class PopulationSearch:
