@@ -15,13 +15,21 @@ import time
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from hydrahil.bus.busload import bus_load
+from hydrahil.errors import ConfigError
 from hydrahil.run_spec import LinkSpec, RunSpec
 from hydrahil.runtime.lockstep import run_lockstep
 from hydrahil.trace import reference_name
+
+if TYPE_CHECKING:
+    from hydrahil.bus.link import CanLink
+    from hydrahil.faults import FaultSession
+    from hydrahil.nodes.controller_node import ControllerNode
+    from hydrahil.nodes.plant_node import PlantNode
 
 BITRATES = (125_000, 250_000, 500_000, 1_000_000)
 CYCLES_MS = (0.5, 1.0, 2.0, 5.0, 10.0)
@@ -105,11 +113,11 @@ class LockstepRun:
     """
 
     spec: RunSpec
-    plant: object
-    controller: object
-    link: object
+    plant: PlantNode
+    controller: ControllerNode
+    link: CanLink
     stats: dict
-    faults: object
+    faults: FaultSession | None
     wall_s: float
 
 
@@ -130,6 +138,9 @@ def run_in_lockstep(spec: RunSpec, codec=None) -> LockstepRun:
     The run ``hydrahil demo --clock virtual`` makes of the same spec: its link, its faults
     (floods from a node of their own), nothing recorded to a log.
     """
+    duration = spec.duration_s
+    if duration is None:
+        raise ConfigError("a lockstep run needs a duration")
     if codec is not None:
         spec = replace(spec)
         spec.__dict__["codec"] = codec  # the cached matrix of the spec's nodes
@@ -138,9 +149,9 @@ def run_in_lockstep(spec: RunSpec, codec=None) -> LockstepRun:
     faults = spec.fault_session(plant, controller, bitrate=link.bitrate)
     wall = time.perf_counter()
     if faults is None:
-        stats = run_lockstep({"plant": plant, "controller": controller}, link, spec.duration_s)
+        stats = run_lockstep({"plant": plant, "controller": controller}, link, duration)
     else:
-        stats = faults.run_lockstep(link, spec.duration_s)
+        stats = faults.run_lockstep(link, duration)
     return LockstepRun(spec, plant, controller, link, stats, faults, time.perf_counter() - wall)
 
 

@@ -72,7 +72,8 @@ class SweepRun:
         spec = RunSpec(model=self.model, duration_s=self.duration_s, params=dict(self.params), law=self.law,
                        reference=self.reference, faults=tuple(parse_fault(text) for text in self.faults),
                        clock="virtual", link=LinkSpec(self.bitrate, seed=self.seed, **self.link),
-                       **({} if self.cycle_ms is None else {"trigger": "cycle", "cycle_s": self.cycle_ms * 1e-3}))
+                       trigger="event" if self.cycle_ms is None else "cycle",
+                       cycle_s=None if self.cycle_ms is None else self.cycle_ms * 1e-3)
         return spec if self.cycle_ms is None else replace(spec, timeout_cycles=watchdog_cycles(spec))
 
 
