@@ -20,6 +20,8 @@ virtual --seed SEED repeats it), however the sweep is split. Writes the table as
 (and JSON with --json) and a PNG of the ITSE of every run; prints the speed."""
 #: The aggregate speed asked of a sweep of the 162-point grid x 10 s on two cores.
 AGGREGATE_GOAL = 2000.0
+#: Simulated seconds of that sweep.
+GOAL_SIMULATED_S = 162 * 10.0
 
 
 def add_subparser(subparsers) -> None:
@@ -149,9 +151,11 @@ def run(args) -> int:
 def goal_note(speed: sweep.Throughput) -> str:
     """The measured speed against the aggregate goal, and the per-run speed that would reach it."""
     parallel = speed.aggregate_factor / speed.per_run_factor if speed.per_run_factor > 0 else float("nan")
-    return (f"aggregate {speed.aggregate_factor:.0f}x real time ({speed.per_run_factor:.1f}x per run, "
-            f"{parallel:.2f} runs at a time); {AGGREGATE_GOAL:.0f}x aggregate at this parallelism needs "
-            f"{AGGREGATE_GOAL / max(parallel, 1e-9):.0f}x per run")
+    grid_s = GOAL_SIMULATED_S / speed.aggregate_factor
+    return (f"aggregate {speed.aggregate_factor:.1f}x real time ({speed.per_run_factor:.1f}x per run, "
+            f"{parallel:.2f} runs at a time): the 162-point grid x 10 s takes {grid_s / 60:.1f} min; "
+            f"{AGGREGATE_GOAL:.0f}x aggregate ({GOAL_SIMULATED_S / AGGREGATE_GOAL:.2f} s) needs "
+            f"{AGGREGATE_GOAL / max(parallel, 1e-9):.0f}x per run at this parallelism")
 
 
 def _cpus() -> int:
