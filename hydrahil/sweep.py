@@ -239,10 +239,10 @@ def plot_sweep(rows: list[dict], path) -> None:
     plt.close(fig)
 
 
-def progress_line(done: int, total: int, elapsed_s: float) -> str:
-    """``[####....] 12/162 runs  8 s, ETA 1:40`` [s]."""
+def progress_line(done: int, total: int, elapsed_s: float, unit: str = "runs") -> str:
+    """``[####....] 12/162 runs  8 s, ETA 1:40`` after ``elapsed_s`` [s]."""
     width = 30
     filled = width * done // total
     eta = elapsed_s / done * (total - done) if done else math.nan
     eta_text = f"{int(eta // 60)}:{int(eta % 60):02d}" if math.isfinite(eta) else "?"
-    return f"[{'#' * filled}{'.' * (width - filled)}] {done}/{total} runs  {elapsed_s:.0f} s, ETA {eta_text}"
+    return f"[{'#' * filled}{'.' * (width - filled)}] {done}/{total} {unit}  {elapsed_s:.0f} s, ETA {eta_text}"

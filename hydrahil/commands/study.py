@@ -2,11 +2,12 @@
 from __future__ import annotations
 
 import json
-import sys
+import time
 
 from hydrahil import study
 from hydrahil.commands import common
 from hydrahil.commands.executor_options import add_executor_arguments, executor
+from hydrahil.commands.sweep import progress_reporter
 from hydrahil.run_spec import RANGES, RunSpec
 
 
@@ -44,15 +45,6 @@ def add_subparser(subparsers) -> None:
     parser.set_defaults(run=run)
 
 
-def _progress(done: int, total: int) -> None:
-    width = 30
-    filled = width * done // total
-    print(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} points", end="", file=sys.stderr,
-          flush=True)
-    if done == total:
-        print(file=sys.stderr)
-
-
 def run(args) -> int:
     from hydrahil.controllers.references import parse_reference
     from hydrahil.drives import VALVE_CYLINDER
@@ -69,7 +61,7 @@ def run(args) -> int:
     points = [study.StudyPoint(int(b), c, r, args.law, args.reference, args.duration, args.seed, dbc)
               for dbc in matrices for r in args.resolutions for c in args.cycles_ms for b in args.bitrates]
     with executor(args) as pool:
-        results = study.run_study(points, executor=pool, progress=_progress)
+        results = study.run_study(points, executor=pool, progress=progress_reporter(time.perf_counter(), "points"))
     if args.plot.lower() != "none":
         study.plot_study(results, args.plot)
     if args.json:

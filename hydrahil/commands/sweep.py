@@ -126,7 +126,7 @@ def run(args) -> int:
     with executor(args) as pool:
         chunk = args.chunk or max(1, len(runs) // (4 * (args.workers or _cpus())))
         started = time.perf_counter()
-        results = sweep.run_sweep(runs, pool, chunk, progress=_progress(started))
+        results = sweep.run_sweep(runs, pool, chunk, progress=progress_reporter(started))
         wall = time.perf_counter() - started
     rows = sweep.table([r.row for r in results])
     speed = sweep.throughput(results, wall)
@@ -163,7 +163,9 @@ def _cpus() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
-def _progress(started: float):
+def progress_reporter(started: float, unit: str = "runs"):
+    """``progress(done, total)`` printing :func:`hydrahil.sweep.progress_line` on stderr: updated in
+    place on a terminal, else a line per tenth of the work. ``started`` is a ``perf_counter`` time [s]."""
     tty = sys.stderr.isatty()
     shown = [0]
 
@@ -171,7 +173,7 @@ def _progress(started: float):
         if not tty and done < total and (done - shown[0]) * 10 < total:
             return  # a line per tenth of the sweep off a terminal
         shown[0] = done
-        line = sweep.progress_line(done, total, time.perf_counter() - started)
+        line = sweep.progress_line(done, total, time.perf_counter() - started, unit)
         print(f"\r{line}" if tty else line, end="\n" if (not tty or done == total) else "", file=sys.stderr,
               flush=True)
     return report
