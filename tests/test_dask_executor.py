@@ -17,7 +17,10 @@ distributed = pytest.importorskip("distributed", reason="dask.distributed is not
 def scheduler():
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
                                   host="127.0.0.1", protocol="tcp") as cluster:
-        assert len(cluster.workers) == 2
+        with distributed.Client(cluster) as client:
+            workers = client.scheduler_info()["workers"]
+        assert len(workers) == 2 and all(address.startswith("tcp://127.0.0.1:") for address in workers)
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
         yield cluster.scheduler_address
 
 
