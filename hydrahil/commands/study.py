@@ -2,10 +2,12 @@
 from __future__ import annotations
 
 import json
-import sys
+import time
 
 from hydrahil import study
 from hydrahil.commands import common
+from hydrahil.commands.executor_options import add_executor_arguments, executor
+from hydrahil.commands.sweep import progress_reporter
 from hydrahil.run_spec import RANGES, RunSpec
 
 
@@ -39,16 +41,8 @@ def add_subparser(subparsers) -> None:
     parser.add_argument("--plot", default="hydrahil-study.png", metavar="FILE",
                         help="PNG heat maps (default: %(default)s; 'none' to skip)")
     parser.add_argument("--json", action="store_true", help="print the results as one JSON object")
+    add_executor_arguments(parser)
     parser.set_defaults(run=run)
-
-
-def _progress(done: int, total: int) -> None:
-    width = 30
-    filled = width * done // total
-    print(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} points", end="", file=sys.stderr,
-          flush=True)
-    if done == total:
-        print(file=sys.stderr)
 
 
 def run(args) -> int:
@@ -66,7 +60,8 @@ def run(args) -> int:
             load_matrix(VALVE_CYLINDER, dbc)
     points = [study.StudyPoint(int(b), c, r, args.law, args.reference, args.duration, args.seed, dbc)
               for dbc in matrices for r in args.resolutions for c in args.cycles_ms for b in args.bitrates]
-    results = study.run_study(points, progress=_progress)
+    with executor(args) as pool:
+        results = study.run_study(points, executor=pool, progress=progress_reporter(time.perf_counter(), "points"))
     if args.plot.lower() != "none":
         study.plot_study(results, args.plot)
     if args.json:
