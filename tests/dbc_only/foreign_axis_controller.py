@@ -1,7 +1,7 @@
 """A position controller that knows nothing but a foreign axis matrix (no E2E, 29-bit IDs, mm).
 
 It imports nothing from hydrahil: python-can for the bus, cantools for the matrix. Every
-``period_s`` it sends ``VALVE_CMD`` with
+``period_s`` (by default ``VALVE_CMD``'s cycle time in the DBC) it sends ``VALVE_CMD`` with
 
     SpoolSetpoint [%] = kp * (reference - Position),  saturated at +-100 %,  Enable = 1
 
@@ -36,13 +36,17 @@ class AxisController:
         python-can bus.
     reference_mm : float
         Position reference [mm].
+    period_s : float, optional
+        Command cycle [s]; default: ``VALVE_CMD``'s ``GenMsgCycleTime`` in the DBC.
     """
 
     def __init__(self, dbc: str, interface: str, channel: str, reference_mm: float = 100.0,
-                 kp: float = 0.3, period_s: float = 1e-3):
+                 kp: float = 0.3, period_s: float | None = None):
         db = cantools.database.load_file(dbc, database_format="dbc", strict=True)
         self.position_message = db.get_message_by_name("CYL_POS")
         self.command = db.get_message_by_name("VALVE_CMD")
+        if period_s is None:
+            period_s = self.command.cycle_time * 1e-3
         self.bus = can.Bus(interface=interface, channel=channel)
         self.reference_mm, self.kp, self.period_s = reference_mm, kp, period_s
         self.position_mm: float | None = None
@@ -93,7 +97,8 @@ def main(argv=None) -> int:
     controller.start()
     done.wait(args.duration)
     controller.stop()
-    print(json.dumps({"role": "foreign-axis-controller", "position_mm": controller.position_mm,
+    print(json.dumps({"role": "foreign-axis-controller", "period_s": controller.period_s,
+                      "position_mm": controller.position_mm,
                       "positions_heard": controller.positions_heard, "commands_sent": controller.sent}))
     return 0
 

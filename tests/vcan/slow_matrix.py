@@ -40,13 +40,16 @@ OVERSHOOT_PCT = 10.0
 FINAL_ERROR_M = 1e-3
 
 
-def write_slow_matrix(path: str | Path, factor: int = CYCLE_FACTOR) -> Path:
-    """Write ``dbc/valve_cylinder.dbc`` with each cycle time times ``factor`` to ``path``."""
-    database = cantools.database.load_file(str(DBC))
+def write_slow_matrix(path: str | Path, factor: int = CYCLE_FACTOR, source: str | Path = DBC) -> Path:
+    """Write the matrix ``source`` (default ``dbc/valve_cylinder.dbc``) with each cycle time
+    [ms] times ``factor`` to ``path``; a cycle from the ``GenMsgCycleTime`` default becomes
+    the message's own attribute."""
+    database = cantools.database.load_file(str(source))
     for message in database.messages:
         cycle_ms = message.cycle_time * factor
         message.cycle_time = cycle_ms
-        message.dbc.attributes["GenMsgCycleTime"].value = cycle_ms
+        if "GenMsgCycleTime" in message.dbc.attributes:
+            message.dbc.attributes["GenMsgCycleTime"].value = cycle_ms
     path = Path(path)
     path.write_text(database.as_dbc_string())
     return path
