@@ -32,7 +32,7 @@ PLANT_S = 3.0
 REFERENCE_MM = 100.0
 #: Tracking bounds on vcan0. On the host (virtual bus, real time) the 100 mm step enters
 #: the 5 % band after 0.8 s and ends 0.01 mm off without overshoot; on the guest's vcan0
-#: after 0.65 to 0.75 s, peak 99.99 mm, 0.011 to 0.014 mm off (three runs).
+#: after 0.65 to 0.76 s, peak 99.99 mm, 0.011 to 0.014 mm off (four runs).
 SETTLING_S = 2.0
 BAND_MM = 5.0
 OVERSHOOT_MM = 10.0
@@ -104,7 +104,7 @@ def test_foreign_controller_drives_the_bound_plant_on_vcan0(slow_binding):
     assert plant_summary["frames_sent"] - from_plant < 3, (plant_summary["frames_sent"], from_plant)
     # The plant kept the 20 ms cycle, heard a command on (nearly) every tick, no E2E anywhere.
     # Every deadline is accounted for; under TCG on a loaded host the plant skips some
-    # ticks (counted, never run late in a burst): 150, 142 and 128 of 150 kept, seen with
+    # ticks (counted, never run late in a burst): 150, 150, 149, 142 and 128 of 150 kept with
     # a host load of 3 on 2 cores (128 while this test still read the bus during the run).
     due = round(PLANT_S / (position.cycle_time * 1e-3))
     assert due - 2 <= plant_summary["cycles"] + plant_summary["skipped"] <= due + 5, report
