@@ -4,11 +4,13 @@ Exit codes: 0 success; 2 a value on the command line (or in a file it names) is 
 range, unknown or does not fit the rest (argparse's own usage errors, and every
 :class:`~hydrahil.errors.ConfigError`), refused before any run; 1 anything else that
 stopped the command (a DBC that does not load, a bus that does not open, ...); 130
-interrupted. Errors are one ``error:`` line on stderr (a traceback with ``--debug``).
+interrupted; 141 the reader of stdout went away (``hydrahil ... | head``), as a shell
+reports SIGPIPE. Errors are one ``error:`` line on stderr (a traceback with ``--debug``).
 """
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from importlib import metadata
 
@@ -17,6 +19,8 @@ from hydrahil.errors import ConfigError, HydrahilError
 SUBCOMMANDS = ("demo", "plant", "controller", "study", "sweep", "analyze", "busload", "tune", "matrix")
 #: Exit code of a bad value on the command line (argparse's own).
 USAGE_ERROR = 2
+#: Exit code when stdout's reader closed the pipe (128 + SIGPIPE, as shells report it).
+BROKEN_PIPE = 141
 
 
 class OneLineErrorParser(argparse.ArgumentParser):
@@ -65,6 +69,10 @@ def main(argv: list[str] | None = None) -> int:
         return USAGE_ERROR if isinstance(exc, ConfigError) else 1
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:  # the reader went away (e.g. ``| head``): end quietly, as Unix tools do
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # so the flush at exit finds no broken pipe
+        return BROKEN_PIPE
 
 
 if __name__ == "__main__":
