@@ -29,11 +29,15 @@ def test_coarse_resolution_costs_more_than_the_dbc_resolution():
     assert coarse.itse_ratio > fine.itse_ratio
 
 
+def _no_constant(name):
+    raise AssertionError(f"{name} in JSON output")
+
+
 def test_study_command_prints_the_sweep_and_draws_its_png(tmp_path, capsys):
     png = tmp_path / "study.png"
     assert main(["study", "--bitrates", "1000000,125000", "--cycles-ms", "1", "--resolutions", "1",
                  "--duration", "0.3", "--plot", str(png), "--json"]) == 0
-    points = json.loads(capsys.readouterr().out)["points"]
+    points = json.loads(capsys.readouterr().out, parse_constant=_no_constant)["points"]   # strict JSON
     assert [(p["bitrate"], p["cycle_ms"], p["resolution"]) for p in points] == [(1_000_000, 1.0, 1.0),
                                                                               (125_000, 1.0, 1.0)]
     fast, slow = points

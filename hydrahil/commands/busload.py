@@ -1,7 +1,6 @@
 """``hydrahil busload``: worst-case bus load of a CAN matrix."""
 from __future__ import annotations
 
-import json
 
 from hydrahil.bus.busload import bus_load
 from hydrahil.commands import common
@@ -27,7 +26,7 @@ def run(args) -> int:
     lines, _ = bus_load(codec, rates[0])
     totals = {rate: bus_load(codec, rate)[1] for rate in rates}
     if args.json:
-        print(json.dumps({"dbc": str(codec.path), "messages": [
+        print(common.summary_json({"dbc": str(codec.path), "messages": [
             {"name": l.name, "id": l.frame_id, "cycle_ms": l.cycle_s * 1e3, "bits": l.bits} for l in lines],
             "load": {str(rate): load for rate, load in totals.items()}}))
         return 0

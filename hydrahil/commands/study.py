@@ -1,7 +1,6 @@
 """``hydrahil study``: what bit rate, controller cycle and resolution cost the loop."""
 from __future__ import annotations
 
-import json
 import time
 
 from hydrahil import study
@@ -65,7 +64,7 @@ def run(args) -> int:
     if args.plot.lower() != "none":
         study.plot_study(results, args.plot)
     if args.json:
-        print(json.dumps({"points": [r.row() for r in results]}, default=float))
+        print(common.summary_json({"points": [r.row() for r in results]}))
     else:
         print(study.format_table(results))
         unstable = [r for r in results if not r.stable]
