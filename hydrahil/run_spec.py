@@ -341,9 +341,36 @@ class RunSpec:
         if self.cycle_s is not None:
             self.check_trace(self.cycle_s)  # before a law design for the cycle
         node = build_controller_node(self.drive, self.law, self.reference, self.dbc, self.cycle_s, self.trigger,
-                                     self.stale_cycles, self.law_options(), record=self.record, codec=self.codec)
+                                     self.stale_cycles, self.law_options(), record=self.record, codec=self.codec,
+                                     pairing_window_s=self.pairing_window_s())
         self.check_trace(node.period_s)
         return claiming(node)
+
+    @property
+    def topology(self):
+        """The binding's :class:`~hydrahil.bus.topology.Topology` (None: the drive is one plant node)."""
+        return None if self.binding is None else self.codec.topology
+
+    def pairing_window_s(self) -> float | None:
+        """The controller's pairing window [s]: the topology's (default half the sensor cycle), else none."""
+        topology = self.topology
+        if topology is None or topology.pairing != "window":
+            return None
+        if topology.pairing_window_s is not None:
+            return topology.pairing_window_s
+        return 0.5 * max(self.codec.by_name[n].cycle_s for n in self.drive.sensor_messages)
+
+    def device_nodes(self) -> dict:
+        """The drive's nodes by name, fresh: each device of the topology (the valve first), else ``{"plant": ...}``."""
+        topology = self.topology
+        if topology is None:
+            return {"plant": self.plant_node()}
+        from hydrahil.nodes.device_node import build_device_nodes
+        drive = self.drive
+        plant = drive.make_plant(params=dict(self.params), x0=self.x0)
+        nodes = build_device_nodes(drive, self.codec, topology, plant, self.timeout_cycles, record=self.record)
+        self.check_trace(min(node.period_s for node in nodes.values()))
+        return nodes
 
     def nodes(self) -> tuple:
         """``(plant, controller)``, fresh."""

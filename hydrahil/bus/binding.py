@@ -35,6 +35,7 @@ from pathlib import Path
 
 from hydrahil.bus.codec import MatrixCodec, MessageCodec, load_database
 from hydrahil.bus.contract import SignalContract
+from hydrahil.bus.topology import Topology, parse_topology
 from hydrahil.bus.units import UnitError, factor_to
 from hydrahil.errors import ConfigError, DbcError
 
@@ -69,6 +70,8 @@ class Binding:
     plant_status: str | None = None
     controller_status: str | None = None
     constants: dict[tuple[str, str], float] = field(default_factory=dict)
+    #: The drive split into devices (:mod:`hydrahil.bus.topology`); None: one plant node.
+    topology: Topology | None = None
 
 
 def load_binding(path: str | Path) -> Binding:
@@ -82,10 +85,10 @@ def load_binding(path: str | Path) -> Binding:
         content = tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"binding {path}: not TOML: {str(exc).splitlines()[0]}") from None
-    unknown = set(content) - {"dbc", "signals", "messages", "constants"}
+    unknown = set(content) - {"dbc", "signals", "messages", "constants", "topology", "device"}
     if unknown:
         raise ConfigError(f"binding {path}: unknown key(s) {', '.join(sorted(unknown))} "
-                          "(expected dbc, [signals], [constants], [messages])")
+                          "(expected dbc, [signals], [constants], [messages], [topology], [[device]])")
     dbc = content.get("dbc")
     if dbc is not None and not isinstance(dbc, str):
         raise ConfigError(f"binding {path}: dbc must be a file name, got {dbc!r}")
@@ -118,8 +121,9 @@ def load_binding(path: str | Path) -> Binding:
     for key in ("plant_status", "controller_status"):
         if key in messages and not isinstance(messages[key], str):
             raise ConfigError(f"binding {path}: messages.{key} must be one message name")
+    topology = parse_topology(f"binding {path}", content.get("topology"), content.get("device"))
     return Binding(path, None if dbc is None else (path.parent / dbc), signals, roles["sensor"], roles["command"],
-                   messages.get("plant_status"), messages.get("controller_status"), constants)
+                   messages.get("plant_status"), messages.get("controller_status"), constants, topology)
 
 
 @dataclass(frozen=True)
@@ -223,6 +227,9 @@ class BoundMatrix(MatrixCodec):
         self.sensor_messages = binding.sensor_messages or tuple(by_sender["plant"])
         self.command_messages = binding.command_messages or tuple(by_sender["controller"])
         self.plant_status, self.controller_status = binding.plant_status, binding.controller_status
+        self.topology = binding.topology
+        if self.topology is not None:
+            self.topology.check(where, self.sensor_messages)
         for item in contract:
             roles = self.sensor_messages if item.sender == "plant" else self.command_messages
             if self.signals[item.name].message not in roles:

@@ -6,14 +6,25 @@ message has arrived since the last run (the lowest latency a CAN ECU can reach);
 valid sensor set arrived for ``stale_cycles`` sensor cycles, the node sends a zero
 command every cycle, raises ``StaleSensors`` and freezes the law; the next valid set
 recovers by itself. The reference starts at the first valid sensor set.
+
+Readings of different devices pair by age: every law step records the spread of the
+receive times of the readings it used (:attr:`ControllerNode.pairing_spread`) and
+counts steps with a reading older than one sensor cycle. With a pairing window, an
+event-triggered step waits until every reading is younger than the window (a lost
+frame of one device would otherwise pair the other's newest reading with a reading a
+cycle old from then on); a set that stays inconsistent for a sensor cycle runs anyway
+and is counted in :attr:`ControllerNode.pairings_forced`.
 """
 from __future__ import annotations
 
+import math
+from array import array
 from enum import IntEnum
 
 from hydrahil.bus.codec import MatrixCodec, NonFiniteSignal
 from hydrahil.controllers.references import check_reference_axes
 from hydrahil.drives import Drive
+from hydrahil.metrics.streaming import DurationHistogram
 from hydrahil.metrics.streaming import TrackingAccumulator
 from hydrahil.nodes.base import Node
 from hydrahil.trace import controller_trace, values_of
@@ -49,6 +60,9 @@ class ControllerNode(Node):
         Sensor cycles without a complete valid set before the zero command.
     record : bool
         Keep :attr:`trace`, one row every law step (:attr:`tracking` is kept either way).
+    pairing_window_s : float or None
+        Largest age [s] of a reading an event-triggered law step uses; None: the newest
+        reading of each message, whatever its age.
 
     Attributes
     ----------
@@ -64,7 +78,7 @@ class ControllerNode(Node):
     """
 
     def __init__(self, drive: Drive, codec: MatrixCodec, law, reference, trigger: str = "event",
-                 stale_cycles: int = 3, record: bool = True):
+                 stale_cycles: int = 3, record: bool = True, pairing_window_s: float | None = None):
         if trigger not in TRIGGERS:
             raise ValueError(f"trigger must be one of {TRIGGERS}, got {trigger!r}")
         status = [drive.controller_status] if drive.controller_status else []
@@ -85,6 +99,17 @@ class ControllerNode(Node):
         #: a real-time driver that polls for it (:mod:`hydrahil.runtime.realtime`).
         self.frame_due: float | None = None
         self.stale_after_s = stale_cycles * sensor_cycle
+        self.sensor_cycle_s = sensor_cycle
+        self.pairing_window_s = pairing_window_s
+        #: Receive time of the newest valid reading of each sensor message [s].
+        self.received_at = {c.name: -math.inf for c in self.rx}
+        #: Receive-time spread of the readings each law step used [s].
+        self.pairing_spread = array("d") if record else DurationHistogram()
+        #: Law steps run with a reading older than one sensor cycle.
+        self.stale_pairings = 0
+        self.pairings_held = 0
+        self.pairings_forced = 0
+        self._held_since: float | None = None
         self.state = ControllerState.INIT
         self.signals: dict[str, float] = {}
         self.fresh: set[str] = set()
@@ -111,8 +136,11 @@ class ControllerNode(Node):
         codec, values = accepted
         self.frame_due = now + self._next_frame_s
         self.signals.update(values)
+        self.received_at[codec.name] = now
         self.fresh.add(codec.name)
         if self.fresh >= self.sensor_names:
+            if self.pairing_window_s is not None and not self._consistent(now):
+                return
             self.fresh.clear()
             self.last_valid_set = now
             if self.t_ref0 is None:
@@ -136,11 +164,31 @@ class ControllerNode(Node):
             self.emit(self.status_codec, self._status_values(), now)
         self.ticks += 1
 
+    def _consistent(self, now: float) -> bool:
+        """Whether every reading is within the pairing window of ``now`` [s] (or has waited a
+        sensor cycle for it: then the step runs anyway, counted)."""
+        if now - min(self.received_at.values()) <= self.pairing_window_s:
+            self._held_since = None
+            return True
+        if self._held_since is None:
+            self._held_since = now
+        if now - self._held_since < self.sensor_cycle_s:
+            self.pairings_held += 1
+            return False
+        self._held_since = None
+        self.pairings_forced += 1
+        return True
+
     def _control(self, now):
         t = now - self.t_ref0
         r = self.reference(t)
         commands = self.law.step(self.signals, r)
         self.steps += 1
+        received = self.received_at.values()
+        oldest = min(received)
+        self.pairing_spread.append(max(received) - oldest)
+        if now - oldest > self.sensor_cycle_s:
+            self.stale_pairings += 1
         try:
             for codec in self.command_codecs:
                 self.emit(codec, commands, now)

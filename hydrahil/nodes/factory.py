@@ -37,10 +37,12 @@ def build_plant_node(model: str | Drive = "valve-cylinder", dbc=None, timeout_cy
 def build_controller_node(model: str | Drive = "valve-cylinder", law: str | None = None, reference=None,
                           dbc=None, cycle_s: float | None = None, trigger: str = "event",
                           stale_cycles: int = 3, law_options: dict | None = None,
-                          record: bool = True, codec: MatrixCodec | None = None) -> ControllerNode:
+                          record: bool = True, codec: MatrixCodec | None = None,
+                          pairing_window_s: float | None = None) -> ControllerNode:
     """A controller node for ``model`` running ``law`` and ``reference`` (the drive's defaults when None).
 
-    ``codec``: the matrix already loaded by :func:`load_matrix` (else ``dbc`` is loaded).
+    ``codec``: the matrix already loaded by :func:`load_matrix` (else ``dbc`` is loaded);
+    ``pairing_window_s``: see :class:`ControllerNode`.
     """
     from hydrahil.controllers import make_law
     from hydrahil.controllers.references import parse_reference
@@ -54,4 +56,4 @@ def build_controller_node(model: str | Drive = "valve-cylinder", law: str | None
     ref = parse_reference(reference) if isinstance(reference, str) else reference
     control_law = make_law(law or drive.default_law, drive, cycle_s, **(law_options or {}))
     return ControllerNode(drive, codec, control_law, ref, trigger=trigger,
-                          stale_cycles=stale_cycles, record=record)
+                          stale_cycles=stale_cycles, record=record, pairing_window_s=pairing_window_s)

@@ -11,6 +11,7 @@ the status frame raises ``FaultCommandTimeout``; the next valid command recovers
 from __future__ import annotations
 
 import math
+import threading
 from array import array
 from enum import IntEnum
 
@@ -78,13 +79,18 @@ class PlantNode(Node):
         self._overruns_reported = 0
         self._fail_safe_entries_reported = 0
         self.trace = self._empty_trace()
+        #: Held while the plant is integrated or sampled (sensor devices sample it from their threads).
+        self.plant_lock = threading.Lock()
+        self._started = False
         self._output_values = values_of(self.trace.names("output"))
         self._outputs = self._no_outputs = (math.nan,) * len(self.trace.names("output"))
 
     def start(self, now, send, clock=None):
         super().start(now, send, clock)
-        self.last_tick = now
-        self.plant.fail_safe()
+        with self.plant_lock:
+            self.last_tick = now
+            self.plant.fail_safe()
+            self._started = True
 
     def on_frame(self, msg, now):
         accepted = self.inbox.accept(msg.arbitration_id, msg.is_extended_id, msg.data, now)
@@ -98,12 +104,8 @@ class PlantNode(Node):
 
     def on_tick(self, now):
         self.run_stages(now)
-        if self.state is not PlantState.FAULT:
-            try:
-                self.plant.advance(now - self.last_tick)
-            except PlantDiverged as exc:
-                self._fault(str(exc))
-        self.last_tick = now
+        with self.plant_lock:
+            self.advance_to(now)
         self.faults["FaultEndStop"] = int(getattr(self.plant, "end_stop", False))
         if self.state is not PlantState.FAULT:
             self._publish_sensors(now)
@@ -114,6 +116,30 @@ class PlantNode(Node):
             self.trace.append((now - self.t0, *self.plant.state, *self.held_commands(), *self._outputs))
             self._outputs = self._no_outputs
         self.ticks += 1
+
+    def advance_to(self, now: float) -> None:
+        """Integrate the plant from the last time it was advanced to ``now`` [s] with the
+        held command (never backwards); the caller holds :attr:`plant_lock`."""
+        if now < self.last_tick:
+            return
+        if self.state is not PlantState.FAULT:
+            try:
+                self.plant.advance(now - self.last_tick)
+            except PlantDiverged as exc:
+                self._fault(str(exc))
+        self.last_tick = now
+
+    def sample(self, now: float) -> dict[str, float] | None:
+        """The plant's sensor signals at ``now`` [s, DBC units], integrated up to it; None in FAULT."""
+        with self.plant_lock:
+            if self._started:
+                self.advance_to(now)
+            if self.state is PlantState.FAULT:
+                return None
+            signals = self.plant.sensors()
+        for stage in self.stages:
+            signals = stage.filter_sensors(signals, now)
+        return signals
 
     def _empty_trace(self) -> LabelledTrace:
         """The plant's trace layout, labelled from its declarations and the matrix's units."""

@@ -29,7 +29,8 @@ class NodeTiming:
     compute_delay_s : float
         Time from a node's decision to its frame entering the transmit queue [s].
     phase_s : float
-        Time of the node's first tick after start [s] (default: one period).
+        Time of the node's first tick after start [s] (default: the node's ``phase_s``
+        if it has one, else one period).
     delay_samples_s : sequence of float, optional
         Measured delays [s]; when given, each frame the node sends waits one of them
         (drawn with ``seed``) instead of ``compute_delay_s``: how a recorded run's
@@ -84,7 +85,8 @@ def run_lockstep(nodes: dict, link, duration: float, timing: dict | None = None,
     for name, node in nodes.items():
         node_timing = timing.get(name, NodeTiming())
         periods[name] = node.period_s * (1.0 + node_timing.drift_ppm * 1e-6)
-        phases[name] = periods[name] if node_timing.phase_s is None else node_timing.phase_s
+        phase = node_timing.phase_s if node_timing.phase_s is not None else getattr(node, "phase_s", None)
+        phases[name] = periods[name] if phase is None else phase
         next_tick[name] = phases[name]
         ticks[name] = 0
         delay = node_timing.delay_source()

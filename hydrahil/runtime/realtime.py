@@ -65,7 +65,8 @@ def run_realtime(node, bus: can.BusABC, duration: float | None, stop: threading.
 
     ``node`` provides ``period_s``, ``start(now)``, ``on_frame(msg, now)`` and
     ``on_tick(now)``, and sends through the ``send`` callable given to ``start``; its
-    ``duration_store()``, if any, makes the store of the ticks' lateness.
+    ``duration_store()``, if any, makes the store of the ticks' lateness, and its
+    ``phase_s`` (None: one period), the time of its first tick after start [s].
     ``logger`` (a python-can listener such as ``can.Logger``) records every frame
     received and sent; sent frames are stamped with ``time.time()``, the time base
     python-can gives received frames, so recordings have one time axis.
@@ -105,6 +106,9 @@ def run_realtime(node, bus: can.BusABC, duration: float | None, stop: threading.
     node.start(start, send, clock)
     k = 1
     end = None if duration is None else start + duration
+    phase = getattr(node, "phase_s", None)
+    if phase is not None:
+        start += phase - period  # the k-th tick at start + phase + (k - 1) * period
     next_progress = start + 1.0
     while not stop.is_set():
         deadline = start + k * period
