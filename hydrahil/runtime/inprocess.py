@@ -1,4 +1,4 @@
-"""Both nodes in one process, each in its own thread, on an in-process python-can bus."""
+"""Nodes in one process, each in its own thread, on an in-process python-can bus."""
 from __future__ import annotations
 
 import itertools
@@ -18,28 +18,41 @@ def run_pair(plant_node, controller_node, duration: float, interface: str = "vir
              channel: str | None = None, logger=None, stop: threading.Event | None = None):
     """Run plant and controller nodes side by side for ``duration`` [s].
 
-    Threads share the interpreter lock, so neither spins before its deadlines (a
-    spinning thread would hold the lock for the whole switch interval); both block in
+    Returns ``(plant_stats, controller_stats)``; see :func:`run_nodes`.
+    """
+    stats = run_nodes({"controller": controller_node, "plant": plant_node}, duration, interface, channel,
+                      logger, stop, logged="plant")
+    return stats["plant"], stats["controller"]
+
+
+def run_nodes(nodes: dict, duration: float, interface: str = "virtual", channel: str | None = None,
+              logger=None, stop: threading.Event | None = None, logged: str | None = None) -> dict:
+    """Run ``nodes`` (name -> node) side by side, one thread and bus each, for ``duration`` [s].
+
+    Threads share the interpreter lock, so none spins before its deadlines (a
+    spinning thread would hold the lock for the whole switch interval); each blocks in
     ``recv`` until the deadline instead. A frame wakes the receiving thread, which then
     waits for the lock until the sender blocks or the switch interval ends: the
-    interval is cut to 20 us for the run. Returns ``(plant_stats, controller_stats)``.
+    interval is cut to 20 us for the run. ``logger`` records the frames the node
+    ``logged`` (default: the last) sends and receives. Returns tick statistics by name.
     """
     channel = channel or f"hydrahil-{os.getpid()}-{next(_channels)}"
     stop = stop or threading.Event()
+    logged = logged or list(nodes)[-1]
     results, errors = {}, []
-    buses = {role: open_bus(interface, channel) for role in ("plant", "controller")}
+    buses = {name: open_bus(interface, channel) for name in nodes}
     previous_interval = sys.getswitchinterval()
     sys.setswitchinterval(SWITCH_INTERVAL_S)
 
-    def target(role, node, log):
+    def target(name, node, log):
         try:
-            results[role] = run_realtime(node, buses[role], duration, stop, spin_s=SHARED_SPIN_S, logger=log)
+            results[name] = run_realtime(node, buses[name], duration, stop, spin_s=SHARED_SPIN_S, logger=log)
         except BaseException as exc:  # surfaced in the caller's thread
             errors.append(exc)
             stop.set()
 
-    threads = [threading.Thread(target=target, args=("controller", controller_node, None), name="controller"),
-               threading.Thread(target=target, args=("plant", plant_node, logger), name="plant")]
+    threads = [threading.Thread(target=target, args=(name, node, logger if name == logged else None), name=name)
+               for name, node in nodes.items()]
     try:
         for thread in threads:
             thread.start()
@@ -56,4 +69,4 @@ def run_pair(plant_node, controller_node, duration: float, interface: str = "vir
             bus.shutdown()
     if errors:
         raise errors[0]
-    return results["plant"], results["controller"]
+    return results

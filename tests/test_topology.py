@@ -1,0 +1,112 @@
+"""Devices as their own nodes: a split topology with drifting clocks, in lockstep and real time."""
+from __future__ import annotations
+
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hydrahil.bus.link import CanLink
+from hydrahil.errors import ConfigError
+from hydrahil.nodes.device_node import LoseFrames, SensorDeviceNode
+from hydrahil.nodes.plant_node import PlantNode
+from hydrahil.run_spec import RunSpec
+from hydrahil.runtime.inprocess import run_nodes
+from hydrahil.runtime.lockstep import run_lockstep
+
+DATA = Path(__file__).parent / "data"
+SPLIT = str(DATA / "foreign_cylinder_split.toml")
+IDS = {"valve": 2566849299 & 0x1FFFFFFF, "position": 2566848785 & 0x1FFFFFFF, "pressure": 2566849042 & 0x1FFFFFFF}
+
+
+class Recorder:
+    def __init__(self):
+        self.frames = []
+
+    def on_message_received(self, msg):
+        self.frames.append((msg.arbitration_id, msg.timestamp))
+
+
+def split_run(duration=3.0, lose=None, window="file", seed=1):
+    spec = RunSpec(binding=SPLIT, clock="virtual", duration_s=duration, reference="step:0.1")
+    nodes, controller = spec.device_nodes(), spec.controller_node()
+    if window != "file":
+        controller.pairing_window_s = window
+    if lose is not None:
+        nodes[lose].stages.append(LoseFrames(0.05, seed))
+    recorder = Recorder()
+    run_lockstep({**nodes, "controller": controller}, CanLink(1_000_000), duration, logger=recorder)
+    return spec, nodes, controller, recorder
+
+
+def test_split_topology_closes_the_loop_with_drifting_clocks():
+    spec, nodes, controller, _ = split_run()
+    assert [type(n) for n in nodes.values()] == [PlantNode, SensorDeviceNode, SensorDeviceNode]
+    drifts = {d.name: d.drift_ppm for d in spec.topology.devices}
+    assert drifts["position"] == 100.0 and drifts["pressure"] == -100.0
+    figures = controller.tracking.figures()
+    assert figures["final_error"] < 1e-3 and figures["overshoot_pct"] < 5.0
+    assert nodes["valve"].plant.state[0] == pytest.approx(0.1, abs=1e-3)
+    assert nodes["valve"].fail_safe_entries == 0
+
+
+def test_each_device_sends_at_its_own_cycle_and_phase():
+    spec, nodes, _, recorder = split_run(duration=2.0)
+    frames = np.array(recorder.frames)
+    for device in spec.topology.devices:
+        t = frames[frames[:, 0] == IDS[device.name], 1]
+        ticks = device.phase_s + np.arange(len(t)) * 1e-3 * (1 + device.drift_ppm * 1e-6)
+        # each frame arrives after its tick by its frame time, or an arbitration wait more
+        late = t - ticks
+        assert len(t) == pytest.approx(2.0 / 1e-3, abs=2), device.name
+        assert 40e-6 < late.min() and late.max() < 0.4e-3, device.name
+
+
+def test_pairing_spread_and_the_protection_after_lost_frames():
+    _, _, clean, _ = split_run(window=None)
+    _, _, newest, _ = split_run(lose="position", window=None)
+    _, _, held, _ = split_run(lose="position")
+    spread = {name: np.percentile(np.asarray(c.pairing_spread), 50) for name, c in
+              (("clean", clean), ("newest", newest), ("held", held))}
+    # a lost position frame pairs the next position with the pressure of the cycle before
+    assert spread["newest"] > spread["clean"] + 100e-6
+    assert newest.stale_pairings > 0
+    # the window holds the step until a consistent set came: the spread stays the clean one
+    assert spread["held"] == pytest.approx(spread["clean"], abs=5e-6)
+    assert max(held.pairing_spread) <= held.pairing_window_s and held.stale_pairings == 0
+    assert held.pairings_held > 0 and held.pairings_forced == 0
+    for c in (clean, newest, held):
+        assert c.tracking.figures()["final_error"] < 1e-3
+
+
+def test_without_a_topology_the_plant_is_one_node():
+    spec = RunSpec(clock="virtual", duration_s=1.0)
+    assert list(spec.device_nodes()) == ["plant"] and spec.pairing_window_s() is None
+
+
+@pytest.mark.parametrize("text, message", [
+    ("[[device]]\nname = 'a'\nrole = 'sensor'\nmessages = ['CYL_POS', 'CYL_PRESS', 'VALVE_FB']\n",
+     "exactly one device of role valve"),
+    ("[[device]]\nname = 'v'\nrole = 'valve'\nmessages = ['VALVE_FB']\n"
+     "[[device]]\nname = 'p'\nmessages = ['CYL_POS']\n", "CYL_PRESS is sent by no device"),
+    ("[[device]]\nname = 'v'\nrole = 'valve'\nmessages = ['VALVE_FB', 'CYL_POS', 'CYL_PRESS']\n"
+     "drift_ppm = 1e6\n", "drift_ppm must be a number"),
+])
+def test_a_bad_topology_is_one_error(tmp_path, text, message):
+    base = (DATA / "foreign_cylinder.toml").read_text()
+    path = tmp_path / "split.toml"
+    path.write_text(base.replace('dbc = "foreign_cylinder.dbc"', f'dbc = "{DATA / "foreign_cylinder.dbc"}"') + text)
+    with pytest.raises(ConfigError, match=message):
+        RunSpec(binding=str(path), clock="virtual", duration_s=1.0)
+
+
+def test_split_topology_in_real_time_on_the_inprocess_bus():
+    spec = RunSpec(binding=SPLIT, duration_s=1.0, reference="step:0.1")
+    nodes, controller = spec.device_nodes(), spec.controller_node()
+    stats = run_nodes({**nodes, "controller": controller}, 1.0)
+    assert set(stats) == {"valve", "position", "pressure", "controller"}
+    assert all(node.frames_sent > 100 for node in nodes.values())
+    assert controller.steps > 100 and len(controller.pairing_spread) == controller.steps
+    assert abs(nodes["valve"].plant.state[0] - 0.1) < 0.02
+
