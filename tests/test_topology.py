@@ -23,9 +23,11 @@ IDS = {"valve": 2566849299 & 0x1FFFFFFF, "position": 2566848785 & 0x1FFFFFFF, "p
 class Recorder:
     def __init__(self):
         self.frames = []
+        self.data = []
 
     def on_message_received(self, msg):
         self.frames.append((msg.arbitration_id, msg.timestamp))
+        self.data.append(bytes(msg.data))
 
 
 def split_run(duration=3.0, lose=None, window="file", seed=1):
@@ -61,6 +63,22 @@ def test_each_device_sends_at_its_own_cycle_and_phase():
         late = t - ticks
         assert len(t) == pytest.approx(2.0 / 1e-3, abs=2), device.name
         assert 40e-6 < late.min() and late.max() < 0.4e-3, device.name
+
+
+def test_a_sensor_samples_the_plant_at_its_own_tick():
+    spec, nodes, _, recorder = split_run(duration=0.5)
+    position = spec.topology.devices[1]
+    frames = np.array(recorder.frames)
+    chosen = frames[:, 0] == IDS["position"]
+    decode = spec.codec.by_name["CYL_POS"].decode
+    sampled = np.array([decode(d)["PistonPosition"] for d, c in zip(recorder.data, chosen) if c])
+    ticks = position.phase_s + np.arange(len(sampled)) * 1e-3 * (1 + position.drift_ppm * 1e-6)
+    valve = nodes["valve"].trace
+    # the valve's trace holds the plant at the valve's ticks; the command is held between them
+    true = np.interp(ticks, valve.time, valve[valve.names("state")[0]])
+    moving = np.abs(np.gradient(true)) > 1e-6
+    assert moving.sum() > 50
+    assert np.max(np.abs(sampled - true)[moving]) < 20e-6
 
 
 def test_pairing_spread_and_the_protection_after_lost_frames():
