@@ -10,9 +10,9 @@ from hydrahil.commands import common
 from hydrahil.commands.fault_options import add_fault_arguments
 from hydrahil.errors import ConfigError
 from hydrahil.metrics.latency import echo_round_trips, percentiles_us
-from hydrahil.metrics.report import controller_summary, plant_summary, unprotected_messages
+from hydrahil.metrics.report import controller_summary, device_summary, plant_summary, unprotected_messages
 from hydrahil.run_spec import CLOCKS, RANGES, LinkSpec, RunSpec
-from hydrahil.runtime.inprocess import run_pair
+from hydrahil.runtime.inprocess import run_nodes, run_pair
 
 DESCRIPTION = """Run plant emulator and controller as two nodes in one process and report
 ITSE, overshoot, settling time, bus load and the plant's round trip (sensor frame sent
@@ -70,11 +70,14 @@ def add_link_arguments(parser) -> None:
 
 def run(args) -> int:
     spec = common.run_spec(args)
-    plant, controller = spec.nodes()
+    if spec.topology is not None and spec.faults:
+        raise ConfigError("faults act on a one-node plant; give a binding without [[device]]")
+    devices = spec.device_nodes()
+    plant, controller = next(iter(devices.values())), spec.controller_node()
     if spec.clock == "virtual":
-        summary = run_virtual(spec, plant, controller)
+        summary = run_virtual(spec, plant, controller, devices)
     else:
-        summary = run_wall_clock(spec, plant, controller)
+        summary = run_wall_clock(spec, plant, controller, devices)
     if args.plot.lower() != "none":
         from hydrahil.metrics.plots import plot_any_run
         plot_any_run(plant, controller, Path(args.plot))
@@ -83,24 +86,30 @@ def run(args) -> int:
     return 0
 
 
-def run_virtual(spec: RunSpec, plant, controller) -> dict:
-    """Lockstep run of the two nodes on the modelled link; the demo's summary."""
+def run_virtual(spec: RunSpec, plant, controller, devices: dict | None = None) -> dict:
+    """Lockstep run of the nodes on the modelled link; the demo's summary.
+
+    ``devices``: the drive's nodes by name (default: ``plant`` alone), ``plant`` the first.
+    """
     from hydrahil.runtime.lockstep import run_lockstep
 
     link, timing, recorded = spec.link.build(), {}, None
     if spec.latency_from:
         link, timing, recorded = recorded_timing(spec)
+    devices = devices or {"plant": plant}
     faults = spec.fault_session(plant, controller, bitrate=link.bitrate)
     with spec.frame_logger() as logger:
         wall = time.perf_counter()
         if faults is None:
-            stats = run_lockstep({"plant": plant, "controller": controller}, link, spec.duration_s, timing=timing,
+            stats = run_lockstep({**devices, "controller": controller}, link, spec.duration_s, timing=timing,
                                  logger=logger, progress=common.progress_callback())
         else:  # records the frames still in flight at the end too
             stats = faults.run_lockstep(link, spec.duration_s, logger=logger, timing=timing,
                                         progress=common.progress_callback())
         wall = time.perf_counter() - wall
-    summary = demo_summary(plant, stats["plant"], controller, stats["controller"], [], spec.duration_s)
+    summary = demo_summary(plant, stats[next(iter(devices))], controller, stats["controller"], [], spec.duration_s)
+    if len(devices) > 1:
+        summary["devices"] = device_summary(devices, stats)
     if recorded is not None:
         summary.update(recorded)
         summary["itse_lockstep_to_recorded"] = summary["itse"] / recorded["itse_recorded"]
@@ -113,8 +122,11 @@ def run_virtual(spec: RunSpec, plant, controller) -> dict:
     return summary
 
 
-def run_wall_clock(spec: RunSpec, plant, controller) -> dict:
-    """Real-time run of the two nodes next to a raw python-can echo; the demo's summary."""
+def run_wall_clock(spec: RunSpec, plant, controller, devices: dict | None = None) -> dict:
+    """Real-time run of the nodes next to a raw python-can echo; the demo's summary.
+
+    ``devices``: the drive's nodes by name (default: ``plant`` alone), ``plant`` the first.
+    """
     echo_channel = f"hydrahil-echo-{time.monotonic_ns()}"
     echo_buses = [open_bus("virtual", echo_channel) for _ in range(2)]
     try:
@@ -124,8 +136,15 @@ def run_wall_clock(spec: RunSpec, plant, controller) -> dict:
             bus.shutdown()
     faults = spec.fault_session(plant, controller)
     with spec.frame_logger() as logger, common.stop_on_signals() as stop:
-        plant_stats, controller_stats = run_pair(plant, controller, spec.duration_s, logger=logger, stop=stop)
+        if devices is None or len(devices) == 1:
+            plant_stats, controller_stats = run_pair(plant, controller, spec.duration_s, logger=logger, stop=stop)
+        else:
+            stats = run_nodes({"controller": controller, **devices}, spec.duration_s, logger=logger, stop=stop,
+                              logged=next(iter(devices)))
+            plant_stats, controller_stats = stats[next(iter(devices))], stats["controller"]
     summary = demo_summary(plant, plant_stats, controller, controller_stats, echo, spec.duration_s)
+    if devices is not None and len(devices) > 1:
+        summary["devices"] = device_summary(devices, stats)
     if faults is not None:
         faults.finish(plant.clock())
         summary.update(faults.summary())
@@ -172,6 +191,8 @@ def demo_summary(plant, plant_stats, controller, controller_stats, echo, duratio
         "rejected_at_plant": p["rejected_total"], "rejected_at_controller": c["rejected_total"],
         "lost_at_plant": p["lost"], "lost_at_controller": c["lost"],
         "fail_safe_entries": p["fail_safe_entries"], "stale_entries": c["stale_entries"],
+        "pairing_age_spread_us": c["pairing_age_spread_us"], "stale_pairings": c["stale_pairings"],
+        "pairings_held": c["pairings_held"], "pairings_forced": c["pairings_forced"],
         "plant_state": p["state"], "fault": p["fault"],
         "bus_load_1mbit_worst_case": worst_load,
         "bus_load_1mbit_measured": measured_bits / duration / BITRATE_FOR_LOAD,

@@ -3,7 +3,8 @@ from __future__ import annotations
 
 from hydrahil.commands import common
 from hydrahil.commands.fault_options import add_fault_arguments
-from hydrahil.metrics.report import plant_summary
+from hydrahil.errors import ConfigError
+from hydrahil.metrics.report import device_summary, plant_summary
 from hydrahil.run_spec import RANGES, SPIN_S
 
 DESCRIPTION = """Emulate a hydraulic drive on a CAN bus. Publishes the sensor messages of
@@ -36,6 +37,8 @@ def add_subparser(subparsers) -> None:
 
 def run(args) -> int:
     spec = common.run_spec(args, record=False)
+    if spec.topology is not None:
+        return run_devices(spec, args)
     node = spec.plant_node()
     faults = spec.fault_session(node)
     bus = spec.bus.open()
@@ -49,5 +52,21 @@ def run(args) -> int:
     if faults is not None:
         faults.finish(node.clock())
         summary.update(faults.summary())
+    common.emit_summary(summary, args.json, "plant")
+    return 0
+
+
+def run_devices(spec, args) -> int:
+    """Every device node of the binding's topology, each on its own bus, one thread each."""
+    from hydrahil.runtime.inprocess import run_nodes
+    if spec.faults:
+        raise ConfigError("faults act on a one-node plant; give a binding without [[device]]")
+    nodes = spec.device_nodes()
+    with spec.frame_logger() as logger, common.stop_on_signals() as stop:
+        host = spec.host.prepare()
+        stats = run_nodes(nodes, spec.duration_s, logger=logger, stop=stop, logged=next(iter(nodes)),
+                          open_one=spec.bus.open)
+    valve, name = next(iter(nodes.values())), next(iter(nodes))
+    summary = {**plant_summary(valve, stats[name]), "host": host, "devices": device_summary(nodes, stats)}
     common.emit_summary(summary, args.json, "plant")
     return 0

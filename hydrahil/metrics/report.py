@@ -81,9 +81,28 @@ def controller_summary(node, stats, horizon_s: float | None = None) -> dict:
     return {"role": "controller", "law": node.law.name, "trigger": node.trigger,
             "reference": getattr(node.reference, "text", str(node.reference)),
             "state": node.state.name.lower(), **timing_summary(stats, node), **rejection_summary(node),
-            "law_steps": node.steps, "stale_entries": node.stale_entries,
+            "law_steps": node.steps, "stale_entries": node.stale_entries, **pairing_summary(node),
             "command_saturations": sum(sum(c.saturations.values()) for c in node.command_codecs),
             "unprotected_messages": unprotected_messages(node), **tracking_summary(node, horizon_s)}
+
+
+def pairing_summary(node) -> dict:
+    """How the controller paired readings of different messages: receive-time spread [us]
+    of each law step's set, steps with a reading older than one sensor cycle, sets held
+    back by the pairing window and sets run anyway."""
+    spread = duration_percentiles_us(node.pairing_spread, points=(50, 99))
+    return {"pairing_age_spread_us": {"p50": spread["p50"], "p99": spread["p99"], "max": spread["max"]},
+            "stale_pairings": node.stale_pairings, "pairing_window_us": None if node.pairing_window_s is None
+            else node.pairing_window_s * 1e6, "pairings_held": node.pairings_held,
+            "pairings_forced": node.pairings_forced}
+
+
+def device_summary(nodes: dict, stats: dict) -> dict:
+    """Per device node of a topology: its cycles, frames sent, tick period [us] and phase [us]."""
+    return {name: {"cycles": stats[name].ticks, "frames_sent": node.frames_sent,
+                   "period_us": node.period_s * 1e6,
+                   "phase_us": None if getattr(node, "phase_s", None) is None else node.phase_s * 1e6}
+            for name, node in nodes.items()}
 
 
 def _fmt(value) -> str:

@@ -25,8 +25,9 @@ def run_pair(plant_node, controller_node, duration: float, interface: str = "vir
     return stats["plant"], stats["controller"]
 
 
-def run_nodes(nodes: dict, duration: float, interface: str = "virtual", channel: str | None = None,
-              logger=None, stop: threading.Event | None = None, logged: str | None = None) -> dict:
+def run_nodes(nodes: dict, duration: float | None, interface: str = "virtual", channel: str | None = None,
+              logger=None, stop: threading.Event | None = None, logged: str | None = None,
+              open_one=None) -> dict:
     """Run ``nodes`` (name -> node) side by side, one thread and bus each, for ``duration`` [s].
 
     Threads share the interpreter lock, so none spins before its deadlines (a
@@ -34,13 +35,16 @@ def run_nodes(nodes: dict, duration: float, interface: str = "virtual", channel:
     ``recv`` until the deadline instead. A frame wakes the receiving thread, which then
     waits for the lock until the sender blocks or the switch interval ends: the
     interval is cut to 20 us for the run. ``logger`` records the frames the node
-    ``logged`` (default: the last) sends and receives. Returns tick statistics by name.
+    ``logged`` (default: the last) sends and receives. ``open_one()`` opens each node's
+    bus (default: ``interface`` on ``channel``); ``duration`` None runs until ``stop``.
+    Returns tick statistics by name.
     """
     channel = channel or f"hydrahil-{os.getpid()}-{next(_channels)}"
     stop = stop or threading.Event()
     logged = logged or list(nodes)[-1]
     results, errors = {}, []
-    buses = {name: open_bus(interface, channel) for name in nodes}
+    open_one = open_one or (lambda: open_bus(interface, channel))
+    buses = {name: open_one() for name in nodes}
     previous_interval = sys.getswitchinterval()
     sys.setswitchinterval(SWITCH_INTERVAL_S)
 
