@@ -1,0 +1,78 @@
+"""ITSE over CAN / ideal, side by side: the native matrix at 1 Mbit/s, the J1939 matrix at
+250 kbit/s and the foreign matrix split into devices on drifting clocks.
+
+``python -m bench.topology_price [--duration S]`` runs each loop in lockstep (event
+trigger, the law designed for the matrix's command cycle) and the ideal sampled-data
+loop of the same law and cycle (:func:`hydrahil.study.ideal_itse`); the split topology
+runs once clean and twice with 5 % of the position sensor's frames lost (seeded):
+pairing by newest reading, and held to the pairing window.
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from hydrahil.metrics.streaming import duration_percentiles_us
+from hydrahil.nodes.device_node import LoseFrames
+from hydrahil.run_spec import LinkSpec, RunSpec
+from hydrahil.runtime.lockstep import run_lockstep
+from hydrahil.study import ideal_itse
+
+SPLIT = Path(__file__).resolve().parents[1] / "tests" / "data" / "foreign_cylinder_split.toml"
+REFERENCE = "step:0.1"
+LOSS = 0.05
+
+
+def price(label: str, spec: RunSpec, lose: str | None = None, window: str = "file") -> dict:
+    """One lockstep run of ``spec`` and its figures against the ideal loop."""
+    nodes, controller = spec.device_nodes(), spec.controller_node()
+    if window != "file":
+        controller.pairing_window_s = None
+    if lose is not None:
+        nodes[lose].stages.append(LoseFrames(LOSS, seed=1))
+    run_lockstep({**nodes, "controller": controller}, spec.link.build(), spec.duration_s)
+    cycle_s = controller.period_s
+    ideal = ideal_itse(spec.law_name, cycle_s * 1e3, REFERENCE, spec.duration_s)
+    itse = controller.tracking.figures()["itse"]
+    spread = duration_percentiles_us(controller.pairing_spread, points=(50,))
+    return {"loop": label, "bitrate": spec.link.bitrate, "cycle_ms": cycle_s * 1e3, "itse_can": itse,
+            "itse_ideal": ideal, "ratio": itse / ideal, "spread_p50_us": spread["p50"],
+            "spread_max_us": spread["max"], "stale": controller.stale_pairings,
+            "held": controller.pairings_held}
+
+
+def rows(duration_s: float) -> list[dict]:
+    """The table's rows."""
+    def spec(bitrate, **kw):
+        return RunSpec(clock="virtual", duration_s=duration_s, reference=REFERENCE, record=False,
+                       link=LinkSpec(bitrate), **kw)
+    split = spec(1_000_000, binding=str(SPLIT))
+    return [price("native matrix", spec(1_000_000)),
+            price("J1939 matrix", spec(250_000, model="valve-cylinder-j1939")),
+            price("split, drifting clocks", split),
+            price(f"split, {LOSS:.0%} position lost, newest", split, lose="position", window="newest"),
+            price(f"split, {LOSS:.0%} position lost, window", split, lose="position")]
+
+
+def format_rows(table: list[dict]) -> str:
+    """The rows as a text table."""
+    head = (f"{'loop':<34} {'bit/s':>9} {'cycle ms':>8} {'ITSE CAN':>11} {'ITSE ideal':>11} {'CAN/ideal':>9} "
+            f"{'spread p50 us':>13} {'max us':>7} {'stale':>5} {'held':>5}")
+    lines = [head, "-" * len(head)]
+    for r in table:
+        lines.append(f"{r['loop']:<34} {r['bitrate']:>9} {r['cycle_ms']:>8g} {r['itse_can']:11.4e} "
+                     f"{r['itse_ideal']:11.4e} {r['ratio']:9.4f} {r['spread_p50_us']:13.0f} "
+                     f"{r['spread_max_us']:7.0f} {r['stale']:>5} {r['held']:>5}")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=3.0, help="simulated seconds per run (default: 3)")
+    args = parser.parse_args(argv)
+    print(format_rows(rows(args.duration)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
