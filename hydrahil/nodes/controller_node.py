@@ -167,7 +167,8 @@ class ControllerNode(Node):
     def _consistent(self, now: float) -> bool:
         """Whether every reading is within the pairing window of ``now`` [s] (or has waited a
         sensor cycle for it: then the step runs anyway, counted)."""
-        if now - min(self.received_at.values()) <= self.pairing_window_s:
+        window = self.pairing_window_s
+        if window is None or now - min(self.received_at.values()) <= window:
             self._held_since = None
             return True
         if self._held_since is None:

@@ -82,6 +82,8 @@ class PlantNode(Node):
         #: Held while the plant is integrated or sampled (sensor devices sample it from their threads).
         self.plant_lock = threading.Lock()
         self._started = False
+        #: Time of the first tick after start [s] (None: one period; a device of a topology sets it).
+        self.phase_s: float | None = None
         self._output_values = values_of(self.trace.names("output"))
         self._outputs = self._no_outputs = (math.nan,) * len(self.trace.names("output"))
 
