@@ -128,3 +128,41 @@ def test_split_topology_in_real_time_on_the_inprocess_bus():
     assert controller.steps > 100 and len(controller.pairing_spread) == controller.steps
     assert abs(nodes["valve"].plant.state[0] - 0.1) < 0.02
 
+
+
+class SilentAfter:
+    """A stage that stops a node's frames after ``t`` [s]."""
+
+    def __init__(self, t):
+        self.t = t
+
+    def wrap_send(self, send):
+        return lambda msg: None if msg.timestamp > self.t else send(msg)
+
+    def before_tick(self, node, now):
+        pass
+
+
+def test_the_valve_fails_safe_on_its_timeout_and_the_sensors_keep_sending():
+    spec = RunSpec(binding=SPLIT, clock="virtual", duration_s=1.0, reference="step:0.1")
+    nodes, controller = spec.device_nodes(), spec.controller_node()
+    controller.stages.append(SilentAfter(0.5))
+    recorder = Recorder()
+    run_lockstep({**nodes, "controller": controller}, CanLink(1_000_000), 1.0, logger=recorder)
+    valve = nodes["valve"]
+    assert valve.fail_safe_entries == 1 and valve.state.name == "FAIL_SAFE"
+    frames = np.array(recorder.frames)
+    late = frames[frames[:, 1] > 0.6]
+    for name in ("position", "pressure", "valve"):
+        assert np.sum(late[:, 0] == IDS[name]) == pytest.approx(400, abs=2), name
+
+
+def test_hydrahil_plant_runs_every_device_node(capsys):
+    from hydrahil.cli import main
+    assert main(["plant", "--interface", "virtual", "--channel", "topology-cli", "--binding", SPLIT,
+                 "--duration", "0.3", "--json"]) == 0
+    import json
+    summary = json.loads(capsys.readouterr().out)
+    assert set(summary["devices"]) == {"valve", "position", "pressure"}
+    assert all(d["frames_sent"] > 100 for d in summary["devices"].values())
+    assert summary["devices"]["position"]["phase_us"] == pytest.approx(300)
