@@ -342,7 +342,8 @@ class RunSpec:
             self.check_trace(self.cycle_s)  # before a law design for the cycle
         node = build_controller_node(self.drive, self.law, self.reference, self.dbc, self.cycle_s, self.trigger,
                                      self.stale_cycles, self.law_options(), record=self.record, codec=self.codec,
-                                     pairing_window_s=self.pairing_window_s())
+                                     pairing_window_s=self.pairing_window_s(),
+                                     pairing="window" if self.topology is None else self.topology.pairing)
         self.check_trace(node.period_s)
         return claiming(node)
 
@@ -354,7 +355,7 @@ class RunSpec:
     def pairing_window_s(self) -> float | None:
         """The controller's pairing window [s]: the topology's (default half the sensor cycle), else none."""
         topology = self.topology
-        if topology is None or topology.pairing != "window":
+        if topology is None or topology.pairing == "newest":
             return None
         if topology.pairing_window_s is not None:
             return topology.pairing_window_s

@@ -9,6 +9,7 @@ import pytest
 
 from hydrahil.bus.link import CanLink
 from hydrahil.errors import ConfigError
+from hydrahil.metrics.report import plant_itse
 from hydrahil.nodes.device_node import LoseFrames, SensorDeviceNode
 from hydrahil.nodes.plant_node import PlantNode
 from hydrahil.run_spec import RunSpec
@@ -82,20 +83,24 @@ def test_a_sensor_samples_the_plant_at_its_own_tick():
 
 
 def test_pairing_spread_and_the_protection_after_lost_frames():
-    _, _, clean, _ = split_run(window=None)
-    _, _, newest, _ = split_run(lose="position", window=None)
-    _, _, held, _ = split_run(lose="position")
+    _, nodes, clean, _ = split_run()
+    _, nodes_newest, newest, _ = split_run(lose="position", window=None)
+    _, nodes_held, held, _ = split_run(lose="position")
     spread = {name: np.percentile(np.asarray(c.pairing_spread), 50) for name, c in
               (("clean", clean), ("newest", newest), ("held", held))}
     # a lost position frame pairs the next position with the pressure of the cycle before
     assert spread["newest"] > spread["clean"] + 100e-6
     assert newest.stale_pairings > 0
-    # the window holds the step until a consistent set came: the spread stays the clean one
+    # the window holds the step until a consistent set came: the spread stays the clean one,
+    # and a step is not lost with the frame: it runs when the set's last message came
     assert spread["held"] == pytest.approx(spread["clean"], abs=5e-6)
-    assert max(held.pairing_spread) <= held.pairing_window_s and held.stale_pairings == 0
-    assert held.pairings_held > 0 and held.pairings_forced == 0
-    for c in (clean, newest, held):
-        assert c.tracking.figures()["final_error"] < 1e-3
+    assert held.pairings_held > 0 and held.steps_with_missed_frames > 0
+    assert held.steps > newest.steps + 30
+    itse = {name: plant_itse(n["valve"], c) for name, n, c in
+            (("clean", nodes, clean), ("newest", nodes_newest, newest), ("held", nodes_held, held))}
+    cost_newest, cost_held = itse["newest"] - itse["clean"], itse["held"] - itse["clean"]
+    assert cost_newest > 0.05 * itse["clean"]
+    assert abs(cost_held) < 0.2 * cost_newest
 
 
 def test_without_a_topology_the_plant_is_one_node():

@@ -3,7 +3,7 @@
 In a binding file::
 
     [topology]
-    pairing = "window"              # "window" (default) or "newest"
+    pairing = "window"              # "window" (default), "extrapolate" or "newest"
     pairing_window_s = 0.0005       # default: half the sensor cycle
 
     [[device]]
@@ -32,7 +32,7 @@ from dataclasses import dataclass
 from hydrahil.errors import ConfigError
 
 ROLES = ("valve", "sensor")
-PAIRINGS = ("window", "newest")
+PAIRINGS = ("window", "extrapolate", "newest")
 _DEVICE_KEYS = {"name", "role", "messages", "drift_ppm", "phase_s", "cycle_s"}
 _TOPOLOGY_KEYS = {"pairing", "pairing_window_s"}
 #: Largest clock error of a device [ppm].
@@ -58,9 +58,10 @@ class Topology:
     Attributes
     ----------
     devices : tuple of DeviceSpec
-    pairing : {"window", "newest"}
+    pairing : {"window", "extrapolate", "newest"}
         ``window``: a law step waits until every reading is younger than
-        ``pairing_window_s``; ``newest``: it runs on the newest reading of each message.
+        ``pairing_window_s``; ``extrapolate``: it runs and extrapolates each older
+        reading to its time; ``newest``: it runs on the newest reading of each message.
     pairing_window_s : float or None
         Age window [s]; None: half the sensor cycle.
     """

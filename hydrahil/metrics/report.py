@@ -60,6 +60,20 @@ def tracking_summary(controller_node, horizon_s: float | None = None) -> dict:
             **tracking_errors(trace, controller_node.drive.position_bounds, horizon_s)}
 
 
+def plant_itse(plant_node, controller_node) -> float:
+    """ITSE of the plant's true position (its trace's first state) against the controller's
+    reference, from the reference's start [SI unit^2 s^2]: what the loop did, whatever the
+    controller saw (NaN without a trace or a start)."""
+    trace, start = plant_node.trace, controller_node.t_ref0
+    if not len(trace) or start is None:
+        return float("nan")
+    t = trace.time
+    keep = t >= start
+    t = t[keep] - start
+    r = np.array([controller_node.reference(v) for v in t], dtype=float)
+    return performance.itse(t, r - trace[trace.names("state")[0]][keep])
+
+
 def unprotected_messages(*nodes) -> list[str]:
     """Messages the nodes send or receive without E2E protection (staleness by timeout only)."""
     return sorted({c.name for node in nodes for c in (*node.tx, *node.rx) if not c.protected})

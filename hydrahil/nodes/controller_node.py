@@ -61,8 +61,14 @@ class ControllerNode(Node):
     record : bool
         Keep :attr:`trace`, one row every law step (:attr:`tracking` is kept either way).
     pairing_window_s : float or None
-        Largest age [s] of a reading an event-triggered law step uses; None: the newest
-        reading of each message, whatever its age.
+        Age window [s] of the ``pairing``; None: the newest reading of each message,
+        whatever its age.
+    pairing : {"window", "extrapolate"}
+        With a window: ``window`` holds an event-triggered law step until every reading
+        is younger than the window; ``extrapolate`` runs it and extrapolates each older
+        reading linearly to the step's time from its last two readings. Either runs a
+        step when the message that last completed a set arrives and the set is short
+        only of frames lost this cycle.
 
     Attributes
     ----------
@@ -78,7 +84,8 @@ class ControllerNode(Node):
     """
 
     def __init__(self, drive: Drive, codec: MatrixCodec, law, reference, trigger: str = "event",
-                 stale_cycles: int = 3, record: bool = True, pairing_window_s: float | None = None):
+                 stale_cycles: int = 3, record: bool = True, pairing_window_s: float | None = None,
+                 pairing: str = "window"):
         if trigger not in TRIGGERS:
             raise ValueError(f"trigger must be one of {TRIGGERS}, got {trigger!r}")
         status = [drive.controller_status] if drive.controller_status else []
@@ -101,6 +108,15 @@ class ControllerNode(Node):
         self.stale_after_s = stale_cycles * sensor_cycle
         self.sensor_cycle_s = sensor_cycle
         self.pairing_window_s = pairing_window_s
+        self.pairing = pairing
+        #: Per sensor message: receive time [s] and values of the reading before the newest.
+        self.previous: dict[str, tuple[float, dict]] = {}
+        self._newest: dict[str, dict] = {}
+        self.pairings_extrapolated = 0
+        #: The message whose reading last completed a set: its arrival is when a step is due.
+        self.closing: str | None = None
+        #: Law steps run when the closing message came but a frame of another had been lost.
+        self.steps_with_missed_frames = 0
         #: Receive time of the newest valid reading of each sensor message [s].
         self.received_at = {c.name: -math.inf for c in self.rx}
         #: Receive-time spread of the readings each law step used [s].
@@ -136,17 +152,28 @@ class ControllerNode(Node):
         codec, values = accepted
         self.frame_due = now + self._next_frame_s
         self.signals.update(values)
+        if self.pairing_window_s is not None:
+            name = codec.name
+            if name in self._newest:
+                self.previous[name] = (self.received_at[name], self._newest[name])
+            self._newest[name] = values
         self.received_at[codec.name] = now
         self.fresh.add(codec.name)
         if self.fresh >= self.sensor_names:
-            if self.pairing_window_s is not None and not self._consistent(now):
+            if self.pairing_window_s is not None and self.pairing == "window" and not self._consistent(now):
                 return
+            self.closing = codec.name
             self.fresh.clear()
             self.last_valid_set = now
             if self.t_ref0 is None:
                 self.t_ref0 = now
             self.state = _RUNNING
             if self._on_event:
+                self._control(now)
+        elif codec.name == self.closing and self.pairing_window_s is not None and self._missed_only(now):
+            self.fresh.clear()
+            self.steps_with_missed_frames += 1
+            if self._on_event and self.state is _RUNNING:
                 self._control(now)
 
     def on_tick(self, now):
@@ -180,10 +207,35 @@ class ControllerNode(Node):
         self.pairings_forced += 1
         return True
 
+    def _missed_only(self, now: float) -> bool:
+        """Whether the set is short only of frames lost this cycle: every reading younger than
+        a sensor cycle plus the window at ``now`` [s]."""
+        window = self.pairing_window_s or 0.0
+        return now - min(self.received_at.values()) <= self.sensor_cycle_s + window
+
+    def _extrapolated(self, now: float) -> dict[str, float]:
+        """The signals with each reading older than the pairing window extrapolated to ``now`` [s]."""
+        signals = self.signals
+        window = self.pairing_window_s
+        for name, at in self.received_at.items():
+            if window is None or now - at <= window or name not in self.previous:
+                continue
+            before, old = self.previous[name]
+            if at <= before:
+                continue
+            if signals is self.signals:
+                signals = dict(signals)
+                self.pairings_extrapolated += 1
+            rate = (now - at) / (at - before)
+            for key, value in self._newest[name].items():
+                signals[key] = value + (value - old[key]) * rate
+        return signals
+
     def _control(self, now):
         t = now - self.t_ref0
         r = self.reference(t)
-        commands = self.law.step(self.signals, r)
+        signals = self._extrapolated(now) if self.pairing == "extrapolate" else self.signals
+        commands = self.law.step(signals, r)
         self.steps += 1
         received = self.received_at.values()
         oldest = min(received)

@@ -38,11 +38,11 @@ def build_controller_node(model: str | Drive = "valve-cylinder", law: str | None
                           dbc=None, cycle_s: float | None = None, trigger: str = "event",
                           stale_cycles: int = 3, law_options: dict | None = None,
                           record: bool = True, codec: MatrixCodec | None = None,
-                          pairing_window_s: float | None = None) -> ControllerNode:
+                          pairing_window_s: float | None = None, pairing: str = "window") -> ControllerNode:
     """A controller node for ``model`` running ``law`` and ``reference`` (the drive's defaults when None).
 
     ``codec``: the matrix already loaded by :func:`load_matrix` (else ``dbc`` is loaded);
-    ``pairing_window_s``: see :class:`ControllerNode`.
+    ``pairing_window_s``, ``pairing``: see :class:`ControllerNode`.
     """
     from hydrahil.controllers import make_law
     from hydrahil.controllers.references import parse_reference
@@ -56,4 +56,5 @@ def build_controller_node(model: str | Drive = "valve-cylinder", law: str | None
     ref = parse_reference(reference) if isinstance(reference, str) else reference
     control_law = make_law(law or drive.default_law, drive, cycle_s, **(law_options or {}))
     return ControllerNode(drive, codec, control_law, ref, trigger=trigger,
-                          stale_cycles=stale_cycles, record=record, pairing_window_s=pairing_window_s)
+                          stale_cycles=stale_cycles, record=record, pairing_window_s=pairing_window_s,
+                          pairing=pairing)
