@@ -3,7 +3,9 @@
 
 ``python -m bench.topology_price [--duration S]`` runs each loop in lockstep (event
 trigger, the law designed for the matrix's command cycle) and the ideal sampled-data
-loop of the same law and cycle (:func:`hydrahil.study.ideal_itse`); the split topology
+loop of the same law and cycle (:func:`hydrahil.study.ideal_itse`); ITSE CAN is the
+controller's view (as in ``hydrahil study``), ITSE plant the plant's true position
+(:func:`hydrahil.metrics.report.plant_itse`). The split topology
 runs once clean and twice with 5 % of the position sensor's frames lost (seeded):
 pairing by newest reading, and held to the pairing window.
 """
@@ -12,6 +14,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from hydrahil.metrics.report import plant_itse
 from hydrahil.metrics.streaming import duration_percentiles_us
 from hydrahil.nodes.device_node import LoseFrames
 from hydrahil.run_spec import LinkSpec, RunSpec
@@ -27,16 +30,17 @@ def price(label: str, spec: RunSpec, lose: str | None = None, window: str = "fil
     """One lockstep run of ``spec`` and its figures against the ideal loop."""
     nodes, controller = spec.device_nodes(), spec.controller_node()
     if window != "file":
-        controller.pairing_window_s = None
+        controller.pairing_window_s = None  # pairing by the newest reading
     if lose is not None:
         nodes[lose].stages.append(LoseFrames(LOSS, seed=1))
     run_lockstep({**nodes, "controller": controller}, spec.link.build(), spec.duration_s)
     cycle_s = controller.period_s
     ideal = ideal_itse(spec.law_name, cycle_s * 1e3, REFERENCE, spec.duration_s)
     itse = controller.tracking.figures()["itse"]
+    true = plant_itse(next(iter(nodes.values())), controller)
     spread = duration_percentiles_us(controller.pairing_spread, points=(50,))
     return {"loop": label, "bitrate": spec.link.bitrate, "cycle_ms": cycle_s * 1e3, "itse_can": itse,
-            "itse_ideal": ideal, "ratio": itse / ideal, "spread_p50_us": spread["p50"],
+            "itse_ideal": ideal, "ratio": itse / ideal, "itse_plant": true, "steps": controller.steps, "spread_p50_us": spread["p50"],
             "spread_max_us": spread["max"], "stale": controller.stale_pairings,
             "held": controller.pairings_held}
 
@@ -44,7 +48,7 @@ def price(label: str, spec: RunSpec, lose: str | None = None, window: str = "fil
 def rows(duration_s: float) -> list[dict]:
     """The table's rows."""
     def spec(bitrate, **kw):
-        return RunSpec(clock="virtual", duration_s=duration_s, reference=REFERENCE, record=False,
+        return RunSpec(clock="virtual", duration_s=duration_s, reference=REFERENCE,
                        link=LinkSpec(bitrate), **kw)
     split = spec(1_000_000, binding=str(SPLIT))
     return [price("native matrix", spec(1_000_000)),
@@ -56,13 +60,13 @@ def rows(duration_s: float) -> list[dict]:
 
 def format_rows(table: list[dict]) -> str:
     """The rows as a text table."""
-    head = (f"{'loop':<34} {'bit/s':>9} {'cycle ms':>8} {'ITSE CAN':>11} {'ITSE ideal':>11} {'CAN/ideal':>9} "
-            f"{'spread p50 us':>13} {'max us':>7} {'stale':>5} {'held':>5}")
+    head = (f"{'loop':<34} {'bit/s':>8} {'cycle ms':>8} {'ITSE CAN':>10} {'ITSE ideal':>10} {'CAN/ideal':>9} "
+            f"{'ITSE plant':>10} {'steps':>5} {'spread p50 us':>13} {'max us':>6} {'stale':>5} {'held':>4}")
     lines = [head, "-" * len(head)]
     for r in table:
-        lines.append(f"{r['loop']:<34} {r['bitrate']:>9} {r['cycle_ms']:>8g} {r['itse_can']:11.4e} "
-                     f"{r['itse_ideal']:11.4e} {r['ratio']:9.4f} {r['spread_p50_us']:13.0f} "
-                     f"{r['spread_max_us']:7.0f} {r['stale']:>5} {r['held']:>5}")
+        lines.append(f"{r['loop']:<34} {r['bitrate']:>8} {r['cycle_ms']:>8g} {r['itse_can']:10.4e} "
+                     f"{r['itse_ideal']:10.4e} {r['ratio']:9.4f} {r['itse_plant']:10.4e} {r['steps']:>5} "
+                     f"{r['spread_p50_us']:13.0f} {r['spread_max_us']:6.0f} {r['stale']:>5} {r['held']:>4}")
     return "\n".join(lines)
 
 

@@ -193,6 +193,7 @@ def demo_summary(plant, plant_stats, controller, controller_stats, echo, duratio
         "fail_safe_entries": p["fail_safe_entries"], "stale_entries": c["stale_entries"],
         "pairing_age_spread_us": c["pairing_age_spread_us"], "stale_pairings": c["stale_pairings"],
         "pairings_held": c["pairings_held"], "pairings_forced": c["pairings_forced"],
+        "steps_with_missed_frames": c["steps_with_missed_frames"],
         "plant_state": p["state"], "fault": p["fault"],
         "bus_load_1mbit_worst_case": worst_load,
         "bus_load_1mbit_measured": measured_bits / duration / BITRATE_FOR_LOAD,

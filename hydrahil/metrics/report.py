@@ -103,12 +103,14 @@ def controller_summary(node, stats, horizon_s: float | None = None) -> dict:
 def pairing_summary(node) -> dict:
     """How the controller paired readings of different messages: receive-time spread [us]
     of each law step's set, steps with a reading older than one sensor cycle, sets held
-    back by the pairing window and sets run anyway."""
+    back by the pairing window and sets run anyway, steps with extrapolated readings and
+    steps run although a frame of the set was lost."""
     spread = duration_percentiles_us(node.pairing_spread, points=(50, 99))
     return {"pairing_age_spread_us": {"p50": spread["p50"], "p99": spread["p99"], "max": spread["max"]},
             "stale_pairings": node.stale_pairings, "pairing_window_us": None if node.pairing_window_s is None
             else node.pairing_window_s * 1e6, "pairings_held": node.pairings_held,
-            "pairings_forced": node.pairings_forced}
+            "pairings_forced": node.pairings_forced, "pairings_extrapolated": node.pairings_extrapolated,
+            "steps_with_missed_frames": node.steps_with_missed_frames}
 
 
 def device_summary(nodes: dict, stats: dict) -> dict:
