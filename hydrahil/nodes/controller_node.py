@@ -170,7 +170,7 @@ class ControllerNode(Node):
             self.state = _RUNNING
             if self._on_event:
                 self._control(now)
-        elif codec.name == self.closing and self.pairing_window_s is not None and self._missed_only(now):
+        elif self.pairing_window_s is not None and codec.name == self.closing and self._missed_only(now):
             self.fresh.clear()
             self.steps_with_missed_frames += 1
             if self._on_event and self.state is _RUNNING:
