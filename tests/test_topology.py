@@ -171,3 +171,32 @@ def test_hydrahil_plant_runs_every_device_node(capsys):
     assert set(summary["devices"]) == {"valve", "position", "pressure"}
     assert all(d["frames_sent"] > 100 for d in summary["devices"].values())
     assert summary["devices"]["position"]["phase_us"] == pytest.approx(300)
+
+
+def test_extrapolate_carries_a_reading_older_than_the_window_to_the_step():
+    import can
+    spec = RunSpec(binding=SPLIT, clock="virtual", duration_s=1.0, reference="step:0.1")
+    controller = spec.controller_node()
+    controller.pairing = "extrapolate"
+    controller.start(0.0, lambda msg: None)
+    seen = []
+    step = controller.law.step
+    controller.law.step = lambda signals, r: seen.append(dict(signals)) or step(signals, r)
+    codec = spec.codec.by_name
+
+    def frame(name, values, t):
+        c = codec[name]
+        msg = can.Message(arbitration_id=c.frame_id, is_extended_id=c.is_extended_id, data=c.encode(values))
+        controller.on_frame(msg, t)
+
+    for k, pressure in enumerate((10.0, 20.0)):  # two full cycles: pressure, spool, position
+        frame("CYL_PRESS", {"PressureA": pressure, "PressureB": 5.0}, k * 1e-3)
+        frame("VALVE_FB", {"SpoolPosition": 0.0}, k * 1e-3 + 50e-6)
+        frame("CYL_POS", {"PistonPosition": 0.01, "PistonVelocity": 0.0}, k * 1e-3 + 100e-6)
+    # the third cycle's pressure frame is lost: the step runs at the position frame
+    frame("VALVE_FB", {"SpoolPosition": 0.0}, 2.05e-3)
+    frame("CYL_POS", {"PistonPosition": 0.01, "PistonVelocity": 0.0}, 2.1e-3)
+    assert len(seen) == 3 and controller.steps_with_missed_frames == 1
+    assert seen[1]["PressureA"] == pytest.approx(20.0)
+    assert seen[2]["PressureA"] == pytest.approx(31.0, abs=0.1)  # 20 bar at 1 ms, 10 bar/ms, to 2.1 ms
+    assert controller.pairings_extrapolated == 1
