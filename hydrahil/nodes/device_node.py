@@ -71,6 +71,7 @@ def build_device_nodes(drive: Drive, codec: MatrixCodec, topology: Topology, pla
     valve = PlantNode(valve_drive, codec, plant, timeout_cycles=timeout_cycles, record=record,
                       period_s=device_period(valve_spec, codec, command_cycle))
     valve.phase_s = valve_spec.phase_s
+    valve.share_plant()
     nodes: dict[str, Node] = {valve_spec.name: valve}
     for spec in topology.devices:
         if spec.role == "sensor":

@@ -10,6 +10,7 @@ the status frame raises ``FaultCommandTimeout``; the next valid command recovers
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 from array import array
@@ -79,8 +80,9 @@ class PlantNode(Node):
         self._overruns_reported = 0
         self._fail_safe_entries_reported = 0
         self.trace = self._empty_trace()
-        #: Held while the plant is integrated or sampled (sensor devices sample it from their threads).
-        self.plant_lock = threading.Lock()
+        #: Held while the plant is integrated or sampled: a lock once sensor devices sample it
+        #: from their threads (:meth:`share_plant`), else no lock at all.
+        self.plant_lock: contextlib.AbstractContextManager = contextlib.nullcontext()
         self._started = False
         #: Time of the first tick after start [s] (None: one period; a device of a topology sets it).
         self.phase_s: float | None = None
@@ -130,6 +132,10 @@ class PlantNode(Node):
             except PlantDiverged as exc:
                 self._fault(str(exc))
         self.last_tick = now
+
+    def share_plant(self) -> None:
+        """Let other nodes sample the plant from their threads (:meth:`sample`): lock it."""
+        self.plant_lock = threading.Lock()
 
     def sample(self, now: float) -> dict[str, float] | None:
         """The plant's sensor signals at ``now`` [s, DBC units], integrated up to it; None in FAULT."""
