@@ -6,14 +6,25 @@ message has arrived since the last run (the lowest latency a CAN ECU can reach);
 valid sensor set arrived for ``stale_cycles`` sensor cycles, the node sends a zero
 command every cycle, raises ``StaleSensors`` and freezes the law; the next valid set
 recovers by itself. The reference starts at the first valid sensor set.
+
+Readings of different devices pair by age: every law step records the spread of the
+receive times of the readings it used (:attr:`ControllerNode.pairing_spread`) and
+counts steps with a reading older than one sensor cycle. With a pairing window, an
+event-triggered step waits until every reading is younger than the window (a lost
+frame of one device would otherwise pair the other's newest reading with a reading a
+cycle old from then on); a set that stays inconsistent for a sensor cycle runs anyway
+and is counted in :attr:`ControllerNode.pairings_forced`.
 """
 from __future__ import annotations
 
+import math
+from array import array
 from enum import IntEnum
 
 from hydrahil.bus.codec import MatrixCodec, NonFiniteSignal
 from hydrahil.controllers.references import check_reference_axes
 from hydrahil.drives import Drive
+from hydrahil.metrics.streaming import DurationHistogram
 from hydrahil.metrics.streaming import TrackingAccumulator
 from hydrahil.nodes.base import Node
 from hydrahil.trace import controller_trace, values_of
@@ -49,6 +60,15 @@ class ControllerNode(Node):
         Sensor cycles without a complete valid set before the zero command.
     record : bool
         Keep :attr:`trace`, one row every law step (:attr:`tracking` is kept either way).
+    pairing_window_s : float or None
+        Age window [s] of the ``pairing``; None: the newest reading of each message,
+        whatever its age.
+    pairing : {"window", "extrapolate"}
+        With a window: ``window`` holds an event-triggered law step until every reading
+        is younger than the window; ``extrapolate`` runs it and extrapolates each older
+        reading linearly to the step's time from its last two readings. Either runs a
+        step when the message that last completed a set arrives and the set is short
+        only of frames lost this cycle.
 
     Attributes
     ----------
@@ -64,7 +84,8 @@ class ControllerNode(Node):
     """
 
     def __init__(self, drive: Drive, codec: MatrixCodec, law, reference, trigger: str = "event",
-                 stale_cycles: int = 3, record: bool = True):
+                 stale_cycles: int = 3, record: bool = True, pairing_window_s: float | None = None,
+                 pairing: str = "window"):
         if trigger not in TRIGGERS:
             raise ValueError(f"trigger must be one of {TRIGGERS}, got {trigger!r}")
         status = [drive.controller_status] if drive.controller_status else []
@@ -85,6 +106,26 @@ class ControllerNode(Node):
         #: a real-time driver that polls for it (:mod:`hydrahil.runtime.realtime`).
         self.frame_due: float | None = None
         self.stale_after_s = stale_cycles * sensor_cycle
+        self.sensor_cycle_s = sensor_cycle
+        self.pairing_window_s = pairing_window_s
+        self.pairing = pairing
+        #: Per sensor message: receive time [s] and values of the reading before the newest.
+        self.previous: dict[str, tuple[float, dict]] = {}
+        self._newest: dict[str, dict] = {}
+        self.pairings_extrapolated = 0
+        #: The message whose reading last completed a set: its arrival is when a step is due.
+        self.closing: str | None = None
+        #: Law steps run when the closing message came but a frame of another had been lost.
+        self.steps_with_missed_frames = 0
+        #: Receive time of the newest valid reading of each sensor message [s].
+        self.received_at = {c.name: -math.inf for c in self.rx}
+        #: Receive-time spread of the readings each law step used [s].
+        self.pairing_spread = array("d") if record else DurationHistogram()
+        #: Law steps run with a reading older than one sensor cycle.
+        self.stale_pairings = 0
+        self.pairings_held = 0
+        self.pairings_forced = 0
+        self._held_since: float | None = None
         self.state = ControllerState.INIT
         self.signals: dict[str, float] = {}
         self.fresh: set[str] = set()
@@ -111,14 +152,28 @@ class ControllerNode(Node):
         codec, values = accepted
         self.frame_due = now + self._next_frame_s
         self.signals.update(values)
+        if self.pairing_window_s is not None:
+            name = codec.name
+            if name in self._newest:
+                self.previous[name] = (self.received_at[name], self._newest[name])
+            self._newest[name] = values
+        self.received_at[codec.name] = now
         self.fresh.add(codec.name)
         if self.fresh >= self.sensor_names:
+            if self.pairing_window_s is not None and self.pairing == "window" and not self._consistent(now):
+                return
+            self.closing = codec.name
             self.fresh.clear()
             self.last_valid_set = now
             if self.t_ref0 is None:
                 self.t_ref0 = now
             self.state = _RUNNING
             if self._on_event:
+                self._control(now)
+        elif self.pairing_window_s is not None and codec.name == self.closing and self._missed_only(now):
+            self.fresh.clear()
+            self.steps_with_missed_frames += 1
+            if self._on_event and self.state is _RUNNING:
                 self._control(now)
 
     def on_tick(self, now):
@@ -136,11 +191,57 @@ class ControllerNode(Node):
             self.emit(self.status_codec, self._status_values(), now)
         self.ticks += 1
 
+    def _consistent(self, now: float) -> bool:
+        """Whether every reading is within the pairing window of ``now`` [s] (or has waited a
+        sensor cycle for it: then the step runs anyway, counted)."""
+        window = self.pairing_window_s
+        if window is None or now - min(self.received_at.values()) <= window:
+            self._held_since = None
+            return True
+        if self._held_since is None:
+            self._held_since = now
+        if now - self._held_since < self.sensor_cycle_s:
+            self.pairings_held += 1
+            return False
+        self._held_since = None
+        self.pairings_forced += 1
+        return True
+
+    def _missed_only(self, now: float) -> bool:
+        """Whether the set is short only of frames lost this cycle: every reading younger than
+        a sensor cycle plus the window at ``now`` [s]."""
+        window = self.pairing_window_s or 0.0
+        return now - min(self.received_at.values()) <= self.sensor_cycle_s + window
+
+    def _extrapolated(self, now: float) -> dict[str, float]:
+        """The signals with each reading older than the pairing window extrapolated to ``now`` [s]."""
+        signals = self.signals
+        window = self.pairing_window_s
+        for name, at in self.received_at.items():
+            if window is None or now - at <= window or name not in self.previous:
+                continue
+            before, old = self.previous[name]
+            if at <= before:
+                continue
+            if signals is self.signals:
+                signals = dict(signals)
+                self.pairings_extrapolated += 1
+            rate = (now - at) / (at - before)
+            for key, value in self._newest[name].items():
+                signals[key] = value + (value - old[key]) * rate
+        return signals
+
     def _control(self, now):
         t = now - self.t_ref0
         r = self.reference(t)
-        commands = self.law.step(self.signals, r)
+        signals = self._extrapolated(now) if self.pairing == "extrapolate" else self.signals
+        commands = self.law.step(signals, r)
         self.steps += 1
+        received = self.received_at.values()
+        oldest = min(received)
+        self.pairing_spread.append(max(received) - oldest)
+        if now - oldest > self.sensor_cycle_s:
+            self.stale_pairings += 1
         try:
             for codec in self.command_codecs:
                 self.emit(codec, commands, now)
