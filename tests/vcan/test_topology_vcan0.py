@@ -4,10 +4,10 @@
 runs the valve driver, the position sensor and the pressure transducer of the foreign
 axis as three nodes (their own drifting clocks and phases) in one process, and
 ``tests/dbc_only/foreign_axis_controller.py`` (python-can and cantools only) runs as
-another. As in ``test_foreign_matrix_vcan0.py`` the matrix's cycles are 20 times slower
-(20 ms, a cycle the emulated guest keeps) and the oil softer; the topology's phases and
-pairing window are scaled by the same factor. A raw python-can socket in this test sees
-every frame. Run with ``bash tests/vcan/run``; elsewhere skipped.
+another. As in ``test_foreign_matrix_vcan0.py`` the matrix's cycles are slower and the oil
+softer, here 40 times (40 ms: three device threads in one process keep that cycle in the
+emulated guest, not 20 ms); the topology's phases and pairing window are scaled alike.
+A raw python-can socket in this test sees every frame. Run with ``bash tests/vcan/run``; elsewhere skipped.
 """
 from __future__ import annotations
 
@@ -22,17 +22,21 @@ from pathlib import Path
 import cantools
 import numpy as np
 import pytest
-from slow_matrix import CYCLE_FACTOR, plant_param_args, write_slow_matrix
+from slow_matrix import plant_param_args, write_slow_matrix
 from test_foreign_matrix_vcan0 import (BAND_MM, CONTROLLER, FINAL_ERROR_MM, FOREIGN_DBC, KEPT_TICKS, OVERSHOOT_MM,
                                        PLANT_S, REFERENCE_MM, SETTLING_S, settling_time)
 from test_socketcan_vcan0 import SLOW_PATIENCE, hydrahil, open_bus, summary_of, wait_for_frame
 
 SPLIT_BINDING = Path(__file__).resolve().parents[1] / "data" / "foreign_cylinder_split.toml"
-#: A device's median frame spacing on the guest's vcan0, off its 20 ms cycle by at most this [s].
-PERIOD_TOLERANCE_S = 1e-3
+#: Each cycle time of the foreign matrix (1 ms) times this. At 20 ms the three device threads
+#: kept 108, 113 and 131 of 150 ticks in the guest (ticks 6.8 ms late at the median, while the
+#: one-node plant of test_foreign_matrix_vcan0 kept 150 of 150 in the same run).
+SPLIT_FACTOR = 40
+#: A device's median frame spacing on the guest's vcan0, off its cycle by at most this [s].
+PERIOD_TOLERANCE_S = 2e-3
 
 
-def slow_topology(text: str, factor: int = CYCLE_FACTOR) -> str:
+def slow_topology(text: str, factor: int = SPLIT_FACTOR) -> str:
     """The split binding ``text`` naming the slow matrix, every ``phase_s`` and the
     ``pairing_window_s`` [s] times ``factor``."""
     assert 'dbc = "foreign_cylinder.dbc"' in text
@@ -43,8 +47,8 @@ def slow_topology(text: str, factor: int = CYCLE_FACTOR) -> str:
 
 @pytest.fixture
 def slow_split(tmp_path) -> Path:
-    """The foreign matrix at 20 ms cycles and a split binding naming it, both in ``tmp_path``."""
-    write_slow_matrix(tmp_path / "foreign_cylinder_slow.dbc", source=FOREIGN_DBC)
+    """The foreign matrix at 40 ms cycles and a split binding naming it, both in ``tmp_path``."""
+    write_slow_matrix(tmp_path / "foreign_cylinder_slow.dbc", SPLIT_FACTOR, source=FOREIGN_DBC)
     binding = tmp_path / "foreign_cylinder_split_slow.toml"
     binding.write_text(slow_topology(SPLIT_BINDING.read_text()))
     return binding
@@ -53,8 +57,8 @@ def slow_split(tmp_path) -> Path:
 def test_slow_topology_scales_phases_and_window():
     fast, slow = tomllib.loads(SPLIT_BINDING.read_text()), tomllib.loads(slow_topology(SPLIT_BINDING.read_text()))
     assert slow["dbc"] == "foreign_cylinder_slow.dbc"
-    assert slow["topology"]["pairing_window_s"] == pytest.approx(CYCLE_FACTOR * fast["topology"]["pairing_window_s"])
-    assert [d["phase_s"] for d in slow["device"]] == pytest.approx([CYCLE_FACTOR * d["phase_s"] for d in fast["device"]])
+    assert slow["topology"]["pairing_window_s"] == pytest.approx(SPLIT_FACTOR * fast["topology"]["pairing_window_s"])
+    assert [d["phase_s"] for d in slow["device"]] == pytest.approx([SPLIT_FACTOR * d["phase_s"] for d in fast["device"]])
     assert [d["drift_ppm"] for d in slow["device"]] == [d["drift_ppm"] for d in fast["device"]]
 
 
@@ -64,7 +68,7 @@ def test_split_devices_and_the_foreign_controller_on_vcan0(slow_split):
     slow_dbc = slow_split.with_name("foreign_cylinder_slow.dbc")
     db = cantools.database.load_file(str(slow_dbc))
     position, command = db.get_message_by_name("CYL_POS"), db.get_message_by_name("VALVE_CMD")
-    assert {m.cycle_time for m in db.messages} == {20}
+    assert {m.cycle_time for m in db.messages} == {SPLIT_FACTOR}
     reader = open_bus()  # every frame on vcan0, 11-bit or 29-bit
     controller = plant = None
     try:
@@ -120,8 +124,8 @@ def test_split_devices_and_the_foreign_controller_on_vcan0(slow_split):
         assert figures["frames_sent"] - len(sent) < 3, (name, figures, len(sent))
         assert np.median(np.diff(sent)) == pytest.approx(cycle_s, abs=PERIOD_TOLERANCE_S), (name, report)
     assert plant_summary["frames_accepted"] >= 0.9 * plant_summary["cycles"], report
-    # The controller ran the DBC's 20 ms cycle and heard the position device.
-    assert controller_summary["period_s"] == pytest.approx(0.02), report
+    # The controller ran the DBC's 40 ms cycle and heard the position device.
+    assert controller_summary["period_s"] == pytest.approx(SPLIT_FACTOR * 1e-3), report
     assert controller_summary["positions_heard"] >= 0.9 * devices["position"]["cycles"], report
     # Tracking in mm on the wire: 100 mm is the model's 0.1 m step.
     assert mm[0] == pytest.approx(0.0, abs=1.0), report
