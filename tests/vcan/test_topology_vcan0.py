@@ -23,8 +23,8 @@ import cantools
 import numpy as np
 import pytest
 from slow_matrix import plant_param_args, write_slow_matrix
-from test_foreign_matrix_vcan0 import (BAND_MM, CONTROLLER, FINAL_ERROR_MM, FOREIGN_DBC, KEPT_TICKS, OVERSHOOT_MM,
-                                       PLANT_S, REFERENCE_MM, SETTLING_S, settling_time)
+from test_foreign_matrix_vcan0 import (BAND_MM, CONTROLLER, FINAL_ERROR_MM, FOREIGN_DBC, OVERSHOOT_MM, PLANT_S,
+                                       REFERENCE_MM, SETTLING_S, settling_time)
 from test_socketcan_vcan0 import SLOW_PATIENCE, hydrahil, open_bus, summary_of, wait_for_frame
 
 SPLIT_BINDING = Path(__file__).resolve().parents[1] / "data" / "foreign_cylinder_split.toml"
@@ -32,6 +32,10 @@ SPLIT_BINDING = Path(__file__).resolve().parents[1] / "data" / "foreign_cylinder
 #: kept 108, 113 and 131 of 150 ticks in the guest (ticks 6.8 ms late at the median, while the
 #: one-node plant of test_foreign_matrix_vcan0 kept 150 of 150 in the same run).
 SPLIT_FACTOR = 40
+#: Share of its 40 ms ticks each device must keep on the guest: 75 of 75 each with this test
+#: alone in the guest, 63, 61 and 66 of 75 in the whole guest suite on a loaded host (the
+#: step still settled in 0.59 s).
+KEPT_TICKS = 0.7
 #: A device's median frame spacing on the guest's vcan0, off its cycle by at most this [s].
 PERIOD_TOLERANCE_S = 2e-3
 
