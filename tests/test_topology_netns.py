@@ -86,7 +86,7 @@ def test_split_devices_and_the_foreign_controller_on_udp_multicast(netns, tmp_pa
     assert plant_summary["fail_safe_entries"] == 0 and plant_summary["rejected_total"] == 0, report
     assert plant_summary["sensor_saturations"] == 0, report
     # The valve node takes the command and sends its feedback; the sensors are their own nodes.
-    assert plant_summary["unprotected_messages"] == ["VALVE_CMD", "VALVE_FB"], report
+    assert plant_summary["unprotected_messages"] == ["CYL_POS", "CYL_PRESS", "VALVE_CMD", "VALVE_FB"], report
     devices = plant_summary["devices"]
     assert list(devices) == [device["name"] for device in topology["device"]], report
 

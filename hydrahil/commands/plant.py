@@ -4,7 +4,7 @@ from __future__ import annotations
 from hydrahil.commands import common
 from hydrahil.commands.fault_options import add_fault_arguments
 from hydrahil.errors import ConfigError
-from hydrahil.metrics.report import device_summary, plant_summary
+from hydrahil.metrics.report import device_summary, plant_summary, unprotected_messages
 from hydrahil.run_spec import RANGES, SPIN_S
 
 DESCRIPTION = """Emulate a hydraulic drive on a CAN bus. Publishes the sensor messages of
@@ -67,6 +67,7 @@ def run_devices(spec, args) -> int:
         stats = run_nodes(nodes, spec.duration_s, logger=logger, stop=stop, logged=next(iter(nodes)),
                           open_one=spec.bus.open)
     valve, name = next(iter(nodes.values())), next(iter(nodes))
-    summary = {**plant_summary(valve, stats[name]), "host": host, "devices": device_summary(nodes, stats)}
+    summary = {**plant_summary(valve, stats[name]), "host": host, "devices": device_summary(nodes, stats),
+               "unprotected_messages": unprotected_messages(*nodes.values())}   # every device's messages
     common.emit_summary(summary, args.json, "plant")
     return 0

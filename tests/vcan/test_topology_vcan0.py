@@ -110,7 +110,7 @@ def test_split_devices_and_the_foreign_controller_on_vcan0(slow_split):
     assert plant_summary["fault"] is None and plant_summary["state"] == "running", report
     assert plant_summary["fail_safe_entries"] == 0 and plant_summary["rejected_total"] == 0, report
     assert plant_summary["sensor_saturations"] == 0, report
-    assert plant_summary["unprotected_messages"] == ["VALVE_CMD", "VALVE_FB"], report
+    assert plant_summary["unprotected_messages"] == ["CYL_POS", "CYL_PRESS", "VALVE_CMD", "VALVE_FB"], report
     # Each device node ran its own clock and phase and sent its own message at its cycle.
     devices = plant_summary["devices"]
     assert list(devices) == [device["name"] for device in topology["device"]], report
