@@ -15,7 +15,6 @@ import shutil
 import struct
 import subprocess
 import sys
-import tarfile
 from pathlib import Path
 
 import can
@@ -23,37 +22,21 @@ import pytest
 
 from hydrahil.cli import main
 from hydrahil.metrics.log_files import LogFile
+from sdist_files import sdist_files
 
 NEWLINE = b"\n"
 SUFFIXES = (".log", ".asc", ".blf", ".csv", ".trc")
 #: python-can test logs: every suffix its LogReader reads, and gzip-compressed ones.
 _PYTHON_CAN_SUFFIXES = (".asc", ".blf", ".csv", ".log", ".trc", ".gz")
-_OFFLINE = ("NewConnectionError", "Max retries exceeded", "Temporary failure in name resolution",
-            "Network is unreachable", "No matching distribution found", "Could not fetch URL")
 
 
 @pytest.fixture(scope="session")
 def python_can_logs(pytestconfig) -> list[Path]:
     """The recordings in the installed python-can version's sdist (test/data)."""
-    cache = Path(pytestconfig.cache.mkdir(f"python-can-{can.__version__}-sdist"))
-    data = cache / "data"
-    if not (data / "complete").exists():
-        download = subprocess.run([sys.executable, "-m", "pip", "download", "--no-deps", "--no-binary", ":all:",
-                                   f"python-can=={can.__version__}", "-d", str(cache)],
-                                  capture_output=True, text=True, timeout=600)
-        if download.returncode != 0:
-            if any(sign in download.stderr for sign in _OFFLINE):
-                pytest.skip(f"PyPI unreachable, python-can's sdist not fetched: {download.stderr.strip()[-200:]}")
-            pytest.fail(f"pip download python-can failed: {download.stderr[-2000:]}")
-        shutil.rmtree(data, ignore_errors=True)
-        data.mkdir()
-        (sdist,) = cache.glob("python_can-*.tar.gz")
-        with tarfile.open(sdist) as tar:
-            for member in tar.getmembers():
-                parts = Path(member.name).parts
-                if member.isfile() and parts[1:3] == ("test", "data") and member.name.endswith(_PYTHON_CAN_SUFFIXES):
-                    (data / Path(member.name).name).write_bytes(tar.extractfile(member).read())
-        (data / "complete").touch()
+    data = sdist_files(pytestconfig, "python-can", can.__version__,
+                       keep=lambda name: (Path(name).parts[1:3] == ("test", "data")
+                                          and name.endswith(_PYTHON_CAN_SUFFIXES)),
+                       name_of=lambda name: Path(name).name)
     logs = sorted(p for p in data.iterdir() if p.name.endswith(_PYTHON_CAN_SUFFIXES))
     assert len(logs) >= 20, logs
     return logs

@@ -11,10 +11,7 @@ import contextlib
 import io
 import json
 import math
-import shutil
-import subprocess
 import sys
-import tarfile
 from pathlib import Path
 
 import can
@@ -26,13 +23,12 @@ from hydrahil.bus.units import UnitError, factor_to
 from hydrahil.cli import main
 from hydrahil.drives import VALVE_CYLINDER
 from hydrahil.testing import PlantUnderTest
+from sdist_files import sdist_files
 
 DATA = Path(__file__).resolve().parent / "data"
 FOREIGN_DBC = DATA / "foreign_cylinder.dbc"
 BINDING = DATA / "foreign_cylinder.toml"
 sys.path.insert(0, str(Path(__file__).resolve().parent / "dbc_only"))
-_OFFLINE = ("NewConnectionError", "Max retries exceeded", "Temporary failure in name resolution",
-            "Network is unreachable", "No matching distribution found", "Could not fetch URL")
 
 
 def run_cli(*argv) -> tuple[int, str, str]:
@@ -160,25 +156,9 @@ def test_a_dbc_only_controller_drives_the_plant_through_the_binding():
 @pytest.fixture(scope="session")
 def cantools_dbc_files(pytestconfig) -> list[Path]:
     """The DBC files in the installed cantools version's sdist."""
-    cache = Path(pytestconfig.cache.mkdir(f"cantools-{cantools.__version__}-sdist"))
-    data = cache / "dbc"
-    if not (data / "complete").exists():
-        download = subprocess.run([sys.executable, "-m", "pip", "download", "--no-deps", "--no-binary", ":all:",
-                                   f"cantools=={cantools.__version__}", "-d", str(cache)],
-                                  capture_output=True, text=True, timeout=600)
-        if download.returncode != 0:
-            if any(sign in download.stderr for sign in _OFFLINE):
-                pytest.skip(f"PyPI unreachable, cantools' sdist not fetched: {download.stderr.strip()[-200:]}")
-            pytest.fail(f"pip download cantools failed: {download.stderr[-2000:]}")
-        shutil.rmtree(data, ignore_errors=True)
-        data.mkdir()
-        (sdist,) = cache.glob("cantools-*.tar.gz")
-        with tarfile.open(sdist) as tar:
-            for member in tar.getmembers():
-                if member.isfile() and member.name.lower().endswith(".dbc"):
-                    flat = member.name.split("/", 1)[1].replace("/", "__")
-                    (data / flat).write_bytes(tar.extractfile(member).read())
-        (data / "complete").touch()
+    data = sdist_files(pytestconfig, "cantools", cantools.__version__,
+                       keep=lambda name: name.lower().endswith(".dbc"),
+                       name_of=lambda name: name.split("/", 1)[1].replace("/", "__"))
     files = sorted(data.glob("*.dbc"))
     assert len(files) >= 80, files
     return files
