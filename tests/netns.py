@@ -22,10 +22,30 @@ import itertools
 import os
 import shutil
 import subprocess
+import json
 from contextlib import contextmanager
+from pathlib import Path
 
 #: IPv4 multicast group that python-can's ``udp_multicast`` uses by default.
 CHANNEL = "239.74.163.2"
+#: The checkout the node processes import hydrahil from.
+REPO = Path(__file__).resolve().parent.parent
+
+
+def node_env() -> dict:
+    """Environment of a node process: this checkout first on PYTHONPATH, no python-can config."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
+    for name in ("CAN_INTERFACE", "CAN_CHANNEL", "CAN_BITRATE", "CAN_CONFIG"):
+        env.pop(name, None)
+    return env
+
+
+def last_json(proc, timeout: float = 60.0) -> dict:
+    """The last non-empty stdout line of a finished node process, as JSON (its summary)."""
+    out, err = proc.communicate(timeout=timeout)
+    assert proc.returncode == 0, err[-3000:]
+    return json.loads([line for line in out.splitlines() if line.strip()][-1])
 
 _serial = itertools.count()
 

@@ -6,8 +6,6 @@ knows nothing but the foreign DBC. Both run inside a private network namespace.
 """
 from __future__ import annotations
 
-import json
-import os
 import signal
 import sys
 import time
@@ -15,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from netns import CHANNEL, popen_in, wait_for_frame
+from netns import CHANNEL, last_json, node_env, popen_in, wait_for_frame
 
 pytestmark = pytest.mark.netns
 
@@ -26,33 +24,19 @@ BUS = ["-i", "udp_multicast", "-c", CHANNEL]
 VALVE_CMD = 0x0CFF0427
 
 
-def _env() -> dict:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
-    for name in ("CAN_INTERFACE", "CAN_CHANNEL", "CAN_BITRATE", "CAN_CONFIG"):
-        env.pop(name, None)
-    return env
-
-
-def _last_json(proc) -> dict:
-    out, err = proc.communicate(timeout=60)
-    assert proc.returncode == 0, err[-3000:]
-    return json.loads([line for line in out.splitlines() if line.strip()][-1])
-
-
 def test_foreign_controller_process_drives_the_plant_through_the_binding(netns):
     controller = popen_in(netns, [sys.executable, str(CONTROLLER), "--dbc", str(DATA / "foreign_cylinder.dbc"),
-                                  *BUS, "--duration", "60"], cwd=REPO, env=_env())
+                                  *BUS, "--duration", "60"], cwd=REPO, env=node_env())
     plant = None
     try:
         assert wait_for_frame(netns, VALVE_CMD, timeout=30.0), "the foreign controller never sent VALVE_CMD"
         plant = popen_in(netns, [sys.executable, "-m", "hydrahil", "plant", *BUS, "--duration", "3", "--json",
                                  "--timeout-cycles", "200", "--binding", str(DATA / "foreign_cylinder.toml")],
-                         cwd=REPO, env=_env())
-        plant_summary = _last_json(plant)
+                         cwd=REPO, env=node_env())
+        plant_summary = last_json(plant)
         time.sleep(0.3)
         controller.send_signal(signal.SIGTERM)
-        seen = _last_json(controller)
+        seen = last_json(controller)
     finally:
         for proc in (controller, plant):
             if proc is not None and proc.poll() is None:

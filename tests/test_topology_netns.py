@@ -9,7 +9,6 @@ plant's ``--log`` (read back with python-can) shows every device's frames on the
 from __future__ import annotations
 
 import json
-import os
 import signal
 import sys
 import time
@@ -21,7 +20,7 @@ import cantools
 import numpy as np
 import pytest
 
-from netns import CHANNEL, popen_in, wait_for_frame
+from netns import CHANNEL, last_json, node_env, popen_in, wait_for_frame
 
 pytestmark = pytest.mark.netns
 
@@ -40,34 +39,20 @@ KEPT_TICKS = 0.8
 PERIOD_TOLERANCE_S = 20e-6
 
 
-def _env() -> dict:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
-    for name in ("CAN_INTERFACE", "CAN_CHANNEL", "CAN_BITRATE", "CAN_CONFIG"):
-        env.pop(name, None)
-    return env
-
-
-def _last_json(proc) -> dict:
-    out, err = proc.communicate(timeout=60)
-    assert proc.returncode == 0, err[-3000:]
-    return json.loads([line for line in out.splitlines() if line.strip()][-1])
-
-
 def run_split(netns, binding: Path, log: Path) -> tuple[dict, dict]:
     """The controller, then the split plant for ``PLANT_S`` s; both summaries."""
     controller = popen_in(netns, [sys.executable, str(CONTROLLER), "--dbc", str(FOREIGN_DBC), *BUS,
-                                  "--duration", "60", "--reference-mm", str(REFERENCE_MM)], cwd=REPO, env=_env())
+                                  "--duration", "60", "--reference-mm", str(REFERENCE_MM)], cwd=REPO, env=node_env())
     plant = None
     try:
         assert wait_for_frame(netns, 0x0CFF0427, timeout=30.0), "the foreign controller never sent VALVE_CMD"
         plant = popen_in(netns, [sys.executable, "-m", "hydrahil", "plant", *BUS, "--duration", str(PLANT_S),
                                  "--json", "--timeout-cycles", "200", "--binding", str(binding), "--log", str(log)],
-                         cwd=REPO, env=_env())
-        plant_summary = _last_json(plant)
+                         cwd=REPO, env=node_env())
+        plant_summary = last_json(plant)
         time.sleep(0.3)
         controller.send_signal(signal.SIGTERM)
-        controller_summary = _last_json(controller)
+        controller_summary = last_json(controller)
     finally:
         for proc in (controller, plant):
             if proc is not None and proc.poll() is None:

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -25,7 +24,7 @@ from pathlib import Path
 
 import pytest
 
-from netns import CHANNEL, popen_in, wait_for_frame
+from netns import CHANNEL, node_env, popen_in, wait_for_frame
 
 pytestmark = pytest.mark.netns
 
@@ -47,14 +46,6 @@ VALVE_COMMAND, PLANT_MOTION, CONTROLLER_STATUS = 0x080, 0x100, 0x181
 PATIENT = 200
 
 
-def _env() -> dict:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
-    for name in ("CAN_INTERFACE", "CAN_CHANNEL", "CAN_BITRATE", "CAN_CONFIG"):
-        env.pop(name, None)
-    return env
-
-
 def _label(proc: subprocess.Popen) -> str:
     return " ".join(Path(str(a)).name for a in proc.args[4:8])
 
@@ -69,7 +60,7 @@ def start(netns):
             argv = [sys.executable, "-m", "hydrahil", *args]
         else:
             argv = [sys.executable, str(MINIMAL / f"{kind}.py"), "--dbc", str(DBC), *args]
-        proc = popen_in(netns, argv, cwd=REPO, env=_env())
+        proc = popen_in(netns, argv, cwd=REPO, env=node_env())
         procs.append(proc)
         return proc
 
