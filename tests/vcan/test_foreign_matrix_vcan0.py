@@ -58,24 +58,25 @@ def settling_time(stamps: list[float], values: list[float], target: float, band:
     return (outside[-1] if outside else stamps[0]) - stamps[0]
 
 
-def test_foreign_controller_drives_the_bound_plant_on_vcan0(slow_binding):
-    slow_dbc = slow_binding.with_name("foreign_cylinder_slow.dbc")
-    db = cantools.database.load_file(str(slow_dbc))
-    position, command = db.get_message_by_name("CYL_POS"), db.get_message_by_name("VALVE_CMD")
-    assert {m.cycle_time for m in db.messages} == {20}
-    ids = {m.frame_id for m in db.messages}
+def run_with_foreign_controller(binding: Path, dbc: Path, position) -> tuple[list, dict, dict, list, list, str]:
+    """The DBC-only controller on vcan0, then ``hydrahil plant --binding`` for ``PLANT_S`` s.
+
+    Returns every frame seen on vcan0, the plant's and the controller's summaries, the
+    times [s] and values [mm] of the ``position`` message's frames, and a report to print.
+    """
+    command = cantools.database.load_file(str(dbc)).get_message_by_name("VALVE_CMD")
     reader = open_bus()  # every frame on vcan0, 11-bit or 29-bit
     controller = plant = None
     try:
         controller = subprocess.Popen(
-            [sys.executable, str(CONTROLLER), "--dbc", str(slow_dbc), "-i", "socketcan", "-c", "vcan0",
+            [sys.executable, str(CONTROLLER), "--dbc", str(dbc), "-i", "socketcan", "-c", "vcan0",
              "--duration", "900", "--reference-mm", str(REFERENCE_MM)],
             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         frames = [wait_for_frame(reader, command.frame_id, controller, "foreign controller")]
-        plant = hydrahil("plant", "--binding", str(slow_binding), *plant_param_args(), "--duration", str(PLANT_S),
+        plant = hydrahil("plant", "--binding", str(binding), *plant_param_args(), "--duration", str(PLANT_S),
                          "--timeout-cycles", SLOW_PATIENCE, "--json")
         # The frames wait in the reader's large socket buffer, read after the run: the
-        # guest's two vCPUs go to the two nodes meanwhile.
+        # guest's two vCPUs go to the nodes meanwhile.
         plant_summary = summary_of(plant, "plant")
         controller.send_signal(signal.SIGTERM)
         controller_summary = summary_of(controller, "foreign controller")
@@ -95,6 +96,17 @@ def test_foreign_controller_drives_the_bound_plant_on_vcan0(slow_binding):
               f"\n{len(frames)} frames, {len(mm)} CYL_POS; settling "
               f"{settling_time(stamps, mm, REFERENCE_MM, BAND_MM) if mm else None} s, peak {max(mm, default=None)} mm")
     print(report)
+    return frames, plant_summary, controller_summary, stamps, mm, report
+
+
+def test_foreign_controller_drives_the_bound_plant_on_vcan0(slow_binding):
+    slow_dbc = slow_binding.with_name("foreign_cylinder_slow.dbc")
+    db = cantools.database.load_file(str(slow_dbc))
+    position, command = db.get_message_by_name("CYL_POS"), db.get_message_by_name("VALVE_CMD")
+    assert {m.cycle_time for m in db.messages} == {20}
+    ids = {m.frame_id for m in db.messages}
+    frames, plant_summary, controller_summary, stamps, mm, report = run_with_foreign_controller(
+        slow_binding, slow_dbc, position)
 
     # Only the foreign matrix's four 29-bit frames on the wire, every one of them.
     assert all(f.is_extended_id for f in frames), report

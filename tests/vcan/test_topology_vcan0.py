@@ -11,21 +11,16 @@ A raw python-can socket in this test sees every frame. Run with ``bash tests/vca
 """
 from __future__ import annotations
 
-import json
 import re
-import signal
-import subprocess
-import sys
 import tomllib
 from pathlib import Path
 
 import cantools
 import numpy as np
 import pytest
-from slow_matrix import plant_param_args, write_slow_matrix
-from test_foreign_matrix_vcan0 import (BAND_MM, CONTROLLER, FINAL_ERROR_MM, FOREIGN_DBC, OVERSHOOT_MM, PLANT_S,
-                                       REFERENCE_MM, SETTLING_S, settling_time)
-from test_socketcan_vcan0 import SLOW_PATIENCE, hydrahil, open_bus, summary_of, wait_for_frame
+from slow_matrix import write_slow_matrix
+from test_foreign_matrix_vcan0 import (BAND_MM, FINAL_ERROR_MM, FOREIGN_DBC, OVERSHOOT_MM, PLANT_S,
+                                       REFERENCE_MM, SETTLING_S, run_with_foreign_controller, settling_time)
 
 SPLIT_BINDING = Path(__file__).resolve().parents[1] / "data" / "foreign_cylinder_split.toml"
 #: Each cycle time of the foreign matrix (1 ms) times this. At 20 ms the three device threads
@@ -73,36 +68,8 @@ def test_split_devices_and_the_foreign_controller_on_vcan0(slow_split):
     db = cantools.database.load_file(str(slow_dbc))
     position, command = db.get_message_by_name("CYL_POS"), db.get_message_by_name("VALVE_CMD")
     assert {m.cycle_time for m in db.messages} == {SPLIT_FACTOR}
-    reader = open_bus()  # every frame on vcan0, 11-bit or 29-bit
-    controller = plant = None
-    try:
-        controller = subprocess.Popen(
-            [sys.executable, str(CONTROLLER), "--dbc", str(slow_dbc), "-i", "socketcan", "-c", "vcan0",
-             "--duration", "900", "--reference-mm", str(REFERENCE_MM)],
-            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        frames = [wait_for_frame(reader, command.frame_id, controller, "foreign controller")]
-        plant = hydrahil("plant", "--binding", str(slow_split), *plant_param_args(), "--duration", str(PLANT_S),
-                         "--timeout-cycles", SLOW_PATIENCE, "--json")
-        # The frames wait in the reader's socket buffer, read after the run.
-        plant_summary = summary_of(plant, "plant")
-        controller.send_signal(signal.SIGTERM)
-        controller_summary = summary_of(controller, "foreign controller")
-        while (msg := reader.recv(timeout=0.5)) is not None:
-            frames.append(msg)
-    finally:
-        reader.shutdown()
-        for proc in (controller, plant):
-            if proc is not None and proc.poll() is None:
-                proc.kill()
-                proc.wait()
-
-    positions = [(f.timestamp, position.decode(bytes(f.data))["Position"]) for f in frames
-                 if f.arbitration_id == position.frame_id]
-    stamps, mm = [t for t, _ in positions], [x for _, x in positions]
-    report = (f"\nplant: {json.dumps(plant_summary)}\ncontroller: {json.dumps(controller_summary)}"
-              f"\n{len(frames)} frames, {len(mm)} CYL_POS; settling "
-              f"{settling_time(stamps, mm, REFERENCE_MM, BAND_MM) if mm else None} s, peak {max(mm, default=None)} mm")
-    print(report)
+    frames, plant_summary, controller_summary, stamps, mm, report = run_with_foreign_controller(
+        slow_split, slow_dbc, position)
 
     # Only the foreign matrix's four 29-bit frames on the wire, every one of them.
     assert all(f.is_extended_id for f in frames), report
