@@ -25,7 +25,7 @@ from pathlib import Path
 
 from hydrahil.bus.transport import open_bus
 from hydrahil.drives import get_drive
-from hydrahil.metrics.latency import echo_round_trips, percentiles_us
+from hydrahil.metrics.latency import echo_round_trips, echoing, percentiles_us
 from hydrahil.nodes.factory import load_matrix
 
 from bench.namespace import REPO, helpers
@@ -220,27 +220,10 @@ def run_virtual(templates, duration: float, echo_count: int) -> dict:
 
 def paced_echo(bus_a, bus_b, count: int, frame_id: int, period_s: float = 1e-3) -> None:
     """``count`` frames on ``bus_a``, one every ``period_s``, answered by a thread on ``bus_b``."""
-    import threading
-
-    import can
-
     from bench.echo_client import paced_round_trips
 
-    stop = threading.Event()
-
-    def answer():
-        while not stop.is_set():
-            msg = bus_b.recv(timeout=0.05)
-            if msg is not None and msg.arbitration_id == frame_id:
-                bus_b.send(can.Message(arbitration_id=frame_id + 1, data=msg.data, is_extended_id=False))
-
-    thread = threading.Thread(target=answer, daemon=True)
-    thread.start()
-    try:
+    with echoing(bus_b, frame_id):
         paced_round_trips(bus_a, count, frame_id, period_s)
-    finally:
-        stop.set()
-        thread.join(timeout=1.0)
 
 
 def _line(label: str, f: dict) -> str:

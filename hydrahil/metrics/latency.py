@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import threading
 import time
+from contextlib import contextmanager
 
 import can
 import numpy as np
@@ -19,28 +20,36 @@ def percentiles_us(samples_s, points=(50, 90, 99, 99.9)) -> dict[str, float]:
     return stats
 
 
-def echo_round_trips(bus_a: can.BusABC, bus_b: can.BusABC, count: int = 1000,
-                     frame_id: int = 0x7F0, timeout: float = 1.0) -> list[float]:
-    """Round-trip times [s] of ``count`` frames sent on ``bus_a`` and echoed at once by ``bus_b``.
+@contextmanager
+def echoing(bus: can.BusABC, frame_id: int = 0x7F0):
+    """While in the block, a thread on ``bus`` answers each frame ``frame_id`` with ``frame_id + 1``.
 
-    The echo side runs in a thread of this process and does nothing but ``recv`` and
-    ``send``: the floor of any Python node's sensor-to-command latency on that bus.
+    The echo side does nothing but ``recv`` and ``send``: the floor of any Python node's
+    sensor-to-command latency on that bus.
     """
     stop = threading.Event()
 
     def echo():
         while not stop.is_set():
-            msg = bus_b.recv(timeout=0.05)
+            msg = bus.recv(timeout=0.05)
             if msg is not None and msg.arbitration_id == frame_id:
-                bus_b.send(can.Message(arbitration_id=frame_id + 1, data=msg.data, is_extended_id=False))
+                bus.send(can.Message(arbitration_id=frame_id + 1, data=msg.data, is_extended_id=False))
 
     thread = threading.Thread(target=echo, name="echo", daemon=True)
     thread.start()
     try:
-        times, _ = round_trips(bus_a, count, frame_id, timeout)
+        yield
     finally:
         stop.set()
         thread.join(timeout=1.0)
+
+
+def echo_round_trips(bus_a: can.BusABC, bus_b: can.BusABC, count: int = 1000,
+                     frame_id: int = 0x7F0, timeout: float = 1.0) -> list[float]:
+    """Round-trip times [s] of ``count`` frames sent on ``bus_a`` and echoed at once by ``bus_b``
+    (:func:`echoing`)."""
+    with echoing(bus_b, frame_id):
+        times, _ = round_trips(bus_a, count, frame_id, timeout)
     return times
 
 
