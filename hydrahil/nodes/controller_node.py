@@ -150,19 +150,19 @@ class ControllerNode(Node):
         if accepted is None:
             return
         codec, values = accepted
+        name = codec.name
         self.frame_due = now + self._next_frame_s
         self.signals.update(values)
         if self.pairing_window_s is not None:
-            name = codec.name
             if name in self._newest:
                 self.previous[name] = (self.received_at[name], self._newest[name])
             self._newest[name] = values
-        self.received_at[codec.name] = now
-        self.fresh.add(codec.name)
+        self.received_at[name] = now
+        self.fresh.add(name)
         if self.fresh >= self.sensor_names:
             if self.pairing_window_s is not None and self.pairing == "window" and not self._consistent(now):
                 return
-            self.closing = codec.name
+            self.closing = name
             self.fresh.clear()
             self.last_valid_set = now
             if self.t_ref0 is None:
@@ -170,7 +170,7 @@ class ControllerNode(Node):
             self.state = _RUNNING
             if self._on_event:
                 self._control(now)
-        elif self.pairing_window_s is not None and codec.name == self.closing and self._missed_only(now):
+        elif self.pairing_window_s is not None and name == self.closing and self._missed_only(now):
             self.fresh.clear()
             self.steps_with_missed_frames += 1
             if self._on_event and self.state is _RUNNING:
