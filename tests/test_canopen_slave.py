@@ -108,20 +108,21 @@ class Frames(can.Listener):
 
 
 @contextmanager
-def master_and_slave(slave: CanopenSlave):
-    """A ``canopen`` master (network, RemoteNode, frame recorder) and ``slave`` running in real time."""
+def master_and_slave(slave: CanopenSlave, master_od=None):
+    """A ``canopen`` master (network, RemoteNode with ``master_od``, frame recorder) and
+    ``slave`` running in real time; yields once the slave's boot-up arrived."""
     channel = f"hydrahil-coslave-{os.getpid()}-{next(_channels)}"
     frames = Frames()
     network = canopen.Network()
     network.listeners.append(frames)
     network.connect(interface="virtual", channel=channel, receive_own_messages=False)
-    node = network.add_node(NODE, device_od())
+    node = network.add_node(slave.node_id, master_od or device_od())
     bus = can.Bus(interface="virtual", channel=channel)
     stop = threading.Event()
     thread = threading.Thread(target=run_realtime, args=(slave, bus, None, stop), kwargs={"spin_s": 0.0})
     thread.start()
     try:
-        _wait_for(lambda: frames.with_id(0x700 + NODE))
+        wait_for(lambda: frames.with_id(0x700 + slave.node_id))
         yield network, node, frames
     finally:
         stop.set()
@@ -130,7 +131,7 @@ def master_and_slave(slave: CanopenSlave):
         bus.shutdown()
 
 
-def _wait_for(condition, timeout=2.0):
+def wait_for(condition, timeout=2.0):
     end = time.monotonic() + timeout
     while not condition():
         if time.monotonic() > end:
@@ -139,7 +140,7 @@ def _wait_for(condition, timeout=2.0):
     return condition()
 
 
-def _abort_code(call) -> int:
+def abort_code(call) -> int:
     """The abort code ``call`` (an SDO request) raised.
 
     Not ``pytest.raises``: canopen's segmented-download stream sends a closing segment
@@ -176,15 +177,15 @@ def test_nmt_start_stop_pre_operational_and_the_heartbeat_state():
         for command, state in (("OPERATIONAL", "OPERATIONAL"), ("STOPPED", "STOPPED"),
                                ("PRE-OPERATIONAL", "PRE-OPERATIONAL"), ("OPERATIONAL", "OPERATIONAL")):
             node.nmt.state = command
-            _wait_for(lambda: slave.nmt_state == state)
+            wait_for(lambda: slave.nmt_state == state)
             node.nmt.wait_for_heartbeat(1.0)
             assert node.nmt.state == state   # the heartbeat's state byte
         node.nmt.state = "STOPPED"
-        _wait_for(lambda: slave.nmt_state == "STOPPED")
+        wait_for(lambda: slave.nmt_state == "STOPPED")
         with pytest.raises(SdoCommunicationError):   # no SDO in STOPPED
             node.sdo[0x1000].raw
         node.nmt.state = "PRE-OPERATIONAL"
-        _wait_for(lambda: slave.nmt_state == "PRE-OPERATIONAL")
+        wait_for(lambda: slave.nmt_state == "PRE-OPERATIONAL")
         assert node.sdo[0x1000].raw & 0xFFFF == 406
     assert [c[1:] for c in slave.calls if c[0] == "nmt"][:2] == [("INITIALISING", "PRE-OPERATIONAL"),
                                                                   ("PRE-OPERATIONAL", "OPERATIONAL")]
@@ -196,11 +197,11 @@ def test_reset_communication_restores_communication_objects_and_reset_node_every
         node.sdo[0x1017].raw = 20
         node.sdo[LIMITED].raw = 55
         node.nmt.state = "RESET COMMUNICATION"
-        _wait_for(lambda: len(frames.with_id(0x700 + NODE)) and slave.summary()["boot_ups"] == 2)
+        wait_for(lambda: len(frames.with_id(0x700 + NODE)) and slave.summary()["boot_ups"] == 2)
         assert node.sdo[0x1017].raw == 100 and node.sdo[LIMITED].raw == 55
         assert ("reset node",) not in slave.calls
         node.nmt.state = "RESET"
-        _wait_for(lambda: slave.summary()["boot_ups"] == 3)
+        wait_for(lambda: slave.summary()["boot_ups"] == 3)
         assert node.sdo[LIMITED].raw == 10
         boot_ups = [m for m in frames.with_id(0x700 + NODE) if bytes(m.data) == b"\x00"]
     assert len(boot_ups) == 3 and ("reset node",) in slave.calls
@@ -239,7 +240,7 @@ def test_tpdo_on_every_sync_and_every_second_sync_with_the_masters_mapping():
         node.tpdo[2].enabled = True
         node.tpdo[2].save()
         node.nmt.state = "OPERATIONAL"
-        _wait_for(lambda: slave.nmt_state == "OPERATIONAL")
+        wait_for(lambda: slave.nmt_state == "OPERATIONAL")
         for _ in range(6):
             network.sync.transmit()
             time.sleep(0.02)
@@ -280,7 +281,7 @@ def test_invalid_cob_id_silences_a_tpdo():
         time.sleep(0.1)
         assert frames.with_id(0x180 + NODE) == []
         node.sdo[0x1800][1].raw = 0x180 + NODE   # valid again, event timer 1 ms
-        _wait_for(lambda: len(frames.with_id(0x180 + NODE)) > 10)
+        wait_for(lambda: len(frames.with_id(0x180 + NODE)) > 10)
 
 
 def test_rpdo_writes_its_objects_then_calls_on_rpdo():
@@ -288,11 +289,11 @@ def test_rpdo_writes_its_objects_then_calls_on_rpdo():
     with master_and_slave(slave) as (_, node, _frames):
         node.rpdo.read()
         node.nmt.state = "OPERATIONAL"
-        _wait_for(lambda: slave.nmt_state == "OPERATIONAL")
+        wait_for(lambda: slave.nmt_state == "OPERATIONAL")
         node.rpdo[1][0].raw = -300
         node.rpdo[1][1].raw = -2_000_000
         node.rpdo[1].transmit()
-        _wait_for(lambda: any(c[0] == "rpdo" for c in slave.calls))
+        wait_for(lambda: any(c[0] == "rpdo" for c in slave.calls))
         assert node.sdo[SETPOINT].raw == -300 and node.sdo[WIDE].raw == -2_000_000
     assert ("rpdo", 1, -300, -2_000_000) in slave.calls and slave.summary()["rpdo"] == 1
 
@@ -302,17 +303,17 @@ def test_bad_sdo_requests_get_their_abort_codes():
     with master_and_slave(slave) as (_, node, _frames):
         sdo = node.sdo
         codes = {
-            "no object": _abort_code(lambda: sdo.upload(0x2FFF, 0)),
-            "no subindex": _abort_code(lambda: sdo.upload(0x1018, 9)),
-            "read-only": _abort_code(lambda: sdo.download(0x1000, 0, b"\x00\x00\x00\x00")),
-            "read-only, segmented": _abort_code(lambda: sdo.download(0x1008, 0, b"a longer name")),
-            "length": _abort_code(lambda: sdo.download(0x1017, 0, b"\x01\x02\x03\x04")),
-            "too high": _abort_code(lambda: sdo.download(LIMITED, 0, struct.pack("<H", 101))),
-            "unmappable": _abort_code(lambda: sdo.download(0x1A00, 1, struct.pack("<L", 0x10080020))),
-            "mapped too long": _abort_code(lambda: [sdo.download(0x1A00, k, struct.pack("<L", 0x60040020))
+            "no object": abort_code(lambda: sdo.upload(0x2FFF, 0)),
+            "no subindex": abort_code(lambda: sdo.upload(0x1018, 9)),
+            "read-only": abort_code(lambda: sdo.download(0x1000, 0, b"\x00\x00\x00\x00")),
+            "read-only, segmented": abort_code(lambda: sdo.download(0x1008, 0, b"a longer name")),
+            "length": abort_code(lambda: sdo.download(0x1017, 0, b"\x01\x02\x03\x04")),
+            "too high": abort_code(lambda: sdo.download(LIMITED, 0, struct.pack("<H", 101))),
+            "unmappable": abort_code(lambda: sdo.download(0x1A00, 1, struct.pack("<L", 0x10080020))),
+            "mapped too long": abort_code(lambda: [sdo.download(0x1A00, k, struct.pack("<L", 0x60040020))
                                                     for k in (1, 2, 3)] and sdo.download(0x1A00, 0, b"\x03")),
-            "read-only into an RPDO": _abort_code(lambda: sdo.download(0x1600, 1, struct.pack("<L", 0x20000010))),
-            "history not cleared to 0": _abort_code(lambda: sdo.download(0x1003, 0, b"\x01")),
+            "read-only into an RPDO": abort_code(lambda: sdo.download(0x1600, 1, struct.pack("<L", 0x20000010))),
+            "history not cleared to 0": abort_code(lambda: sdo.download(0x1003, 0, b"\x01")),
         }
         assert sdo.upload(0x1017, 0) == b"\x64\x00"   # still answering
     assert codes == {"no object": 0x06020000, "no subindex": 0x06090011, "read-only": 0x06010002,
@@ -336,19 +337,19 @@ def test_emcy_frame_error_register_and_history():
 
 
 # --- direct calls and lockstep ----------------------------------------------------------------
-def _message(can_id, data):
+def message(can_id, data):
     return can.Message(arbitration_id=can_id, data=data, is_extended_id=False)
 
 
 def test_malformed_frames_are_counted_and_dropped():
     slave, sent = Device(), []
     slave.start(0.0, sent.append)
-    for frame in (_message(0x600 + NODE, b"\x40\x00"), _message(0x000, b"\x01"), _message(0x000, b"\x07\x05"),
-                  _message(0x080, b"\x01\x02"), _message(0x600 + NODE, b"\x60" + bytes(7)),
-                  _message(0x600 + NODE, b"\xe0" + bytes(7))):
+    for frame in (message(0x600 + NODE, b"\x40\x00"), message(0x000, b"\x01"), message(0x000, b"\x07\x05"),
+                  message(0x080, b"\x01\x02"), message(0x600 + NODE, b"\x60" + bytes(7)),
+                  message(0x600 + NODE, b"\xe0" + bytes(7))):
         slave.on_frame(frame, 0.001)
-    slave.on_frame(_message(0x000, b"\x01\x05"), 0.002)
-    slave.on_frame(_message(0x200 + NODE, b"\x01\x02"), 0.003)   # RPDO shorter than its mapping
+    slave.on_frame(message(0x000, b"\x01\x05"), 0.002)
+    slave.on_frame(message(0x200 + NODE, b"\x01\x02"), 0.003)   # RPDO shorter than its mapping
     summary = slave.summary()
     assert summary["malformed"] == 5 and summary["rpdo"] == 0 and summary["emcy"] == 1
     aborts = [struct.unpack_from("<L", m.data, 4)[0] for m in sent if m.arbitration_id == 0x580 + NODE]
@@ -374,7 +375,7 @@ class ScriptedMaster:
     def on_tick(self, now):
         while self.script and self.script[0][0] <= now + 1e-9:
             _, can_id, data = self.script.pop(0)
-            self._send(_message(can_id, data))
+            self._send(message(can_id, data))
 
     def stop(self, now):
         pass
@@ -399,10 +400,10 @@ class SentFrames:
         pass
 
 
-def _lockstep(script, duration=0.2):
+def run_scripted(script, duration=0.2, slave=None):
     """The bus as it was logged, and the slave's frames as it sent them."""
     frames, sent = Frames(), SentFrames()
-    slave = Device()
+    slave = slave or Device()
     slave.stages.append(sent)
     run_lockstep({"master": ScriptedMaster(script), "device": slave}, CanLink(1_000_000, seed=1), duration,
                  logger=frames)
@@ -424,9 +425,11 @@ SCRIPT = [(0.0100, 0x600 + NODE, bytes([0x2B, 0x17, 0x10, 0, 10, 0, 0, 0])),    
 
 
 def test_lockstep_runs_are_identical_and_keep_the_configured_timing():
-    slave, frames, own = _lockstep(SCRIPT)
-    _, again, _ = _lockstep(SCRIPT)
+    slave, frames, own = run_scripted(SCRIPT)
+    _, again, _ = run_scripted(SCRIPT)
     assert frames == again and len(frames) > 60
+    assert min(t for t, i, _ in own if i in (0x185, 0x285)) > 0.02   # PDOs only once OPERATIONAL
+    assert max(t for t, i, _ in own if i in (0x185, 0x285)) < 0.15   # and not after reset communication
     beats = [t for t, i, d in own if i == 0x700 + NODE and d != b"\x00"]
     assert beats[0] == 0.02 and beats[-1] == 0.15 and {round(b - a, 6) for a, b in zip(beats, beats[1:])} == {0.01}
     event = [t for t, i, _ in own if i == 0x185 and t < 0.15]
@@ -438,6 +441,6 @@ def test_lockstep_runs_are_identical_and_keep_the_configured_timing():
 
 
 def test_heartbeat_starts_at_its_period_after_boot_up():
-    _, frames, _ = _lockstep([], duration=0.35)
+    _, frames, _ = run_scripted([], duration=0.35)
     beats = [t for t, i, _ in frames if i == 0x700 + NODE]
     assert len(beats) == 4 and [round(t - beats[0], 6) for t in beats] == [0.0, 0.1, 0.2, 0.3]
