@@ -73,6 +73,7 @@ class Device(CanopenSlave):
         self.calls: list[tuple] = []
         self.raise_emcy = threading.Event()
         self.ticks = 0
+        self.rpdo_times: list[float] = []
 
     def device_tick(self, now):
         self.ticks += 1
@@ -86,6 +87,7 @@ class Device(CanopenSlave):
 
     def on_rpdo(self, number, now):
         self.calls.append(("rpdo", number, self.value(SETPOINT), self.value(WIDE)))
+        self.rpdo_times.append(now)
 
     def on_nmt_state(self, old, new):
         self.calls.append(("nmt", old, new))
@@ -438,6 +440,7 @@ def test_lockstep_runs_are_identical_and_keep_the_configured_timing():
     assert [i for _, i, d in own if d == b"\x00"] == [0x700 + NODE] * 2   # boot-up, and after reset comm
     rpdo_at = next(k for k, c in enumerate(slave.calls) if c[0] == "rpdo")
     assert slave.calls[rpdo_at - 1] == ("sync", 0) and slave.calls[rpdo_at] == ("rpdo", 1, 77, -5)
+    assert 0.05 < slave.rpdo_times[0] < 0.0501   # received at 0.0455, applied at the next SYNC
 
 
 def test_heartbeat_starts_at_its_period_after_boot_up():
