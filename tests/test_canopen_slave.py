@@ -447,3 +447,22 @@ def test_heartbeat_starts_at_its_period_after_boot_up():
     _, frames, _ = run_scripted([], duration=0.35)
     beats = [t for t, i, _ in frames if i == 0x700 + NODE]
     assert len(beats) == 4 and [round(t - beats[0], 6) for t in beats] == [0.0, 0.1, 0.2, 0.3]
+
+
+class Watcher(Device):
+    def on_heartbeat_lost(self, producer_id, now):
+        self.calls.append(("lost", producer_id, round(now, 6)))
+
+
+def test_heartbeat_consumer_raises_emcy_once_when_the_master_falls_silent():
+    consumer = struct.pack("<L", 1 << 16 | 25)   # node 1, 25 ms
+    script = [(0.005, 0x600 + NODE, bytes([0x23, 0x16, 0x10, 0x01]) + consumer),
+              *((0.010 + 0.01 * k, 0x701, b"\x05") for k in range(5)),     # last one at 0.05
+              *((0.150 + 0.01 * k, 0x701, b"\x05") for k in range(3)),     # back, then silent from 0.17
+              (0.180, 0x701, b"\x05\x00")]                                   # malformed: not a heartbeat
+    slave, _, sent = run_scripted(script, 0.3, Watcher())
+    lost = [c for c in slave.calls if c[0] == "lost"]
+    assert [c[1] for c in lost] == [1, 1] and 0.075 < lost[0][2] <= 0.077 and 0.195 < lost[1][2] <= 0.197
+    emcy = [d for _, i, d in sent if i == 0x080 + NODE]
+    assert emcy == [struct.pack("<HB5s", 0x8130, 0x11, b"\x01")] * 2
+    assert slave.summary()["heartbeats_lost"] == 2
