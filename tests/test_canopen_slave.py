@@ -466,3 +466,35 @@ def test_heartbeat_consumer_raises_emcy_once_when_the_master_falls_silent():
     emcy = [d for _, i, d in sent if i == 0x080 + NODE]
     assert emcy == [struct.pack("<HB5s", 0x8130, 0x11, b"\x01")] * 2
     assert slave.summary()["heartbeats_lost"] == 2
+
+
+def _expedited_write(index, subindex, value: int, size: int) -> can.Message:
+    command = 0x23 | (4 - size) << 2
+    return message(0x600 + NODE, bytes([command]) + struct.pack("<HBL", index, subindex, value))
+
+
+def test_event_hook_type_0_tpdo_and_a_moved_sync_cob_id():
+    slave, sent = Device(), []
+    slave.start(0.0, sent.append)
+    for index, subindex, value, size in ((0x1800, 5, 0, 2),                    # TPDO1: no event timer
+                                         (0x1801, 2, 0, 1), (0x1801, 1, 0x285, 4),   # TPDO2: acyclic sync
+                                         (0x1005, 0, 0x81, 4)):                # SYNC now on 0x081
+        slave.on_frame(_expedited_write(index, subindex, value, size), 0.001)
+    slave.on_frame(message(0x000, bytes([0x01, NODE])), 0.002)
+
+    def tpdos(t0):
+        return [m.arbitration_id for m in sent if m.timestamp > t0 and m.arbitration_id in (0x185, 0x285)]
+
+    slave.on_tick(0.003)                    # entering OPERATIONAL sends the event-driven TPDO once
+    assert tpdos(0.002) == [0x185]
+    slave.on_tick(0.004)
+    slave.mark_changed(COUNTER)             # mapped by neither
+    slave.on_tick(0.005)
+    assert tpdos(0.003) == []
+    slave.mark_changed(0x6004)              # position: in both
+    slave.on_tick(0.006)
+    slave.on_frame(message(0x080, b""), 0.0065)   # the old SYNC COB-ID: nothing
+    slave.on_frame(message(0x081, b""), 0.007)
+    slave.on_frame(message(0x081, b""), 0.008)    # nothing changed since the last SYNC
+    assert tpdos(0.005) == [0x185, 0x285] and slave.summary()["sync"] == 2
+    assert [m.timestamp for m in sent if m.arbitration_id == 0x285] == [0.007]

@@ -12,10 +12,13 @@ from hydrahil.errors import ConfigError
 _NAME = re.compile(r"^[a-z0-9_]+$")
 
 
+def _eds_dir():
+    return resources.files("hydrahil.devices").joinpath("eds")
+
+
 def shipped_eds() -> list[str]:
     """Names of the shipped EDS files, without the ``.eds`` suffix, sorted."""
-    folder = resources.files("hydrahil.devices").joinpath("eds")
-    return sorted(entry.name[:-4] for entry in folder.iterdir() if entry.name.endswith(".eds"))
+    return sorted(entry.name[:-4] for entry in _eds_dir().iterdir() if entry.name.endswith(".eds"))
 
 
 def eds_path(name: str) -> Path:
@@ -26,8 +29,8 @@ def eds_path(name: str) -> Path:
     ConfigError
         ``name`` is not one of :func:`shipped_eds`.
     """
-    path = resources.files("hydrahil.devices").joinpath("eds", f"{name}.eds")
-    if not _NAME.match(name) or not path.is_file():
+    path = _eds_dir().joinpath(f"{name}.eds") if _NAME.match(name) else None
+    if path is None or not path.is_file():
         raise ConfigError(f"unknown EDS {name!r}; shipped: {', '.join(shipped_eds()) or 'none'}")
     return Path(str(path))
 
