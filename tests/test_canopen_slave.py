@@ -311,15 +311,24 @@ def test_bad_sdo_requests_get_their_abort_codes():
             "read-only, segmented": abort_code(lambda: sdo.download(0x1008, 0, b"a longer name")),
             "length": abort_code(lambda: sdo.download(0x1017, 0, b"\x01\x02\x03\x04")),
             "too high": abort_code(lambda: sdo.download(LIMITED, 0, struct.pack("<H", 101))),
+            "mapping a valid PDO": abort_code(lambda: sdo.download(0x1A00, 0, b"\x00")),
+        }
+        sdo.download(0x1800, 1, struct.pack("<L", 0x80000180 + NODE))   # TPDO1 invalid
+        codes["mapping before 0 entries"] = abort_code(lambda: sdo.download(0x1A00, 1, struct.pack("<L", 0x60040020)))
+        sdo.download(0x1A00, 0, b"\x00")
+        codes |= {
             "unmappable": abort_code(lambda: sdo.download(0x1A00, 1, struct.pack("<L", 0x10080020))),
             "mapped too long": abort_code(lambda: [sdo.download(0x1A00, k, struct.pack("<L", 0x60040020))
-                                                    for k in (1, 2, 3)] and sdo.download(0x1A00, 0, b"\x03")),
-            "read-only into an RPDO": abort_code(lambda: sdo.download(0x1600, 1, struct.pack("<L", 0x20000010))),
+                                                   for k in (1, 2, 3)] and sdo.download(0x1A00, 0, b"\x03")),
             "history not cleared to 0": abort_code(lambda: sdo.download(0x1003, 0, b"\x01")),
         }
+        sdo.download(0x1400, 1, struct.pack("<L", 0x80000200 + NODE))   # RPDO1 invalid, 0 entries
+        sdo.download(0x1600, 0, b"\x00")
+        codes["read-only into an RPDO"] = abort_code(lambda: sdo.download(0x1600, 1, struct.pack("<L", 0x20000010)))
         assert sdo.upload(0x1017, 0) == b"\x64\x00"   # still answering
     assert codes == {"no object": 0x06020000, "no subindex": 0x06090011, "read-only": 0x06010002,
                      "read-only, segmented": 0x06010002, "length": 0x06070010, "too high": 0x06090031,
+                     "mapping a valid PDO": 0x08000022, "mapping before 0 entries": 0x08000022,
                      "unmappable": 0x06040041, "mapped too long": 0x06040042,
                      "read-only into an RPDO": 0x06040041, "history not cleared to 0": 0x06090030}
     assert slave.summary()["sdo_aborts"] >= len(codes)   # canopen's client sends a segment after an abort

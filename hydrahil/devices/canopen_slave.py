@@ -623,7 +623,11 @@ class CanopenSlave:
             self._invalidate_pdos()
 
     def _check_pdo_write(self, index: int, subindex: int, data: bytes) -> None:
-        """Refuse a PDO parameter the device cannot honour, with the CiA 301 abort code."""
+        """Refuse a PDO parameter the device cannot honour, with the CiA 301 abort code.
+
+        A mapping changes only as CiA 301 lays down: PDO invalid (COB-ID bit 31), number of
+        entries 0, entries, number of entries (checked: at most 64 bits), PDO valid.
+        """
         is_map = RPDO_MAP <= index < RPDO_MAP + PDO_RANGE or TPDO_MAP <= index < TPDO_MAP + PDO_RANGE
         is_comm = RPDO_COMM <= index < RPDO_COMM + PDO_RANGE or TPDO_COMM <= index < TPDO_COMM + PDO_RANGE
         receive = index < TPDO_COMM
@@ -633,6 +637,9 @@ class CanopenSlave:
                 raise SdoAbortedError(sdo.ABORT_INVALID_VALUE)   # change the COB-ID of a valid PDO
         elif is_comm and subindex == 2 and 241 <= data[0] <= 251:
             raise SdoAbortedError(sdo.ABORT_INVALID_VALUE)       # reserved transmission types
+        elif is_map and (not self._u(index - (RPDO_MAP - RPDO_COMM), 1) & COB_ID_INVALID
+                         or subindex and self._u(index, 0)):
+            raise SdoAbortedError(sdo.ABORT_APPLICATION_DEVICE_STATE)   # CiA 301 order: invalid PDO, 0 entries
         elif is_map and subindex == 0:
             count = data[0]
             od = self.local.object_dictionary[index]
