@@ -245,7 +245,9 @@ def test_tpdo_on_every_sync_and_every_second_sync_with_the_masters_mapping():
         wait_for(lambda: slave.nmt_state == "OPERATIONAL")
         for _ in range(6):
             network.sync.transmit()
-            time.sleep(0.02)
+            time.sleep(0.01)
+        wait_for(lambda: slave.summary()["sync"] == 6)
+        time.sleep(0.05)
         first, second = frames.with_id(0x180 + NODE), frames.with_id(0x280 + NODE)
     assert len(first) == 6 and len(second) == 3
     counts = [struct.unpack("<HB", bytes(m.data)) for m in first]
