@@ -186,21 +186,20 @@ class CanopenSlave:
         self._now = now
         if msg.is_error_frame or msg.is_remote_frame:
             return
-        can_id, data = msg.arbitration_id, bytes(msg.data)
+        can_id, data, basic = msg.arbitration_id, bytes(msg.data), not msg.is_extended_id
         try:
-            if can_id == NMT_COB_ID and not msg.is_extended_id:
+            if can_id == NMT_COB_ID and basic:
                 self._on_nmt(data, now)
+            elif basic and HEARTBEAT_BASE < can_id <= HEARTBEAT_BASE + 127:   # NMT error control: any state
+                self._on_heartbeat(can_id - HEARTBEAT_BASE, data, now)
             elif self.nmt_state == STOPPED:
-                if not msg.is_extended_id and HEARTBEAT_BASE < can_id <= HEARTBEAT_BASE + 127:
-                    self._on_heartbeat(can_id - HEARTBEAT_BASE, data, now)
-            elif can_id == SDO_RX_BASE + self.node_id and not msg.is_extended_id:
+                return
+            elif can_id == SDO_RX_BASE + self.node_id and basic:
                 self._on_sdo(data)
             elif (can_id, msg.is_extended_id) == self._sync_id():
                 self._on_sync(data, now)
             elif self.nmt_state == OPERATIONAL and (can_id, msg.is_extended_id) in self._rpdo_table():
                 self._on_rpdo(self._rpdo_table()[can_id, msg.is_extended_id], data, now)
-            elif not msg.is_extended_id and HEARTBEAT_BASE < can_id <= HEARTBEAT_BASE + 127:
-                self._on_heartbeat(can_id - HEARTBEAT_BASE, data, now)
         except (SdoAbortedError, struct.error, ValueError, KeyError, TypeError, objectdictionary.ObjectDictionaryError):
             self.counts["malformed"] += 1
 
