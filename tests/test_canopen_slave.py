@@ -509,3 +509,21 @@ def test_event_hook_type_0_tpdo_and_a_moved_sync_cob_id():
     slave.on_frame(message(0x081, b""), 0.008)    # nothing changed since the last SYNC
     assert tpdos(0.005) == [0x185, 0x285] and slave.summary()["sync"] == 2
     assert [m.timestamp for m in sent if m.arbitration_id == 0x285] == [0.007]
+
+
+def test_a_minimal_dictionary_uses_the_predefined_connection_set():
+    od = canopen.ObjectDictionary()
+    od.add_object(_var("Device type", 0x1000, 0, odt.UNSIGNED32, "ro", 0x00000196))
+    od.add_object(_var("Error register", 0x1001, 0, odt.UNSIGNED8, "ro", 0))
+    slave, sent = CanopenSlave(od, NODE, PERIOD_S), []
+    slave.start(0.0, sent.append)
+    slave.on_frame(message(0x600 + NODE, bytes([0x40, 0x00, 0x10, 0, 0, 0, 0, 0])), 0.001)
+    slave.on_frame(message(0x000, bytes([0x01, 0])), 0.002)   # all nodes
+    slave.on_frame(message(0x080, b""), 0.003)
+    for k in range(1, 1001):
+        slave.on_tick(k * PERIOD_S)
+    slave.emcy(0x5000, 0)
+    assert [(m.arbitration_id, bytes(m.data)) for m in sent] == [
+        (0x700 + NODE, b"\x00"), (0x580 + NODE, bytes([0x43, 0x00, 0x10, 0, 0x96, 0x01, 0, 0])),
+        (0x080 + NODE, bytes([0x00, 0x50, 0x01, 0, 0, 0, 0, 0]))]   # no heartbeat, no PDO
+    assert slave.value(0x1001) == 1 and slave.summary()["sync"] == 1

@@ -395,13 +395,8 @@ class CanopenSlave:
 
     def _consumer_times(self) -> dict[int, float]:
         """Monitored producers (0x1016): node ID -> heartbeat time [s]."""
-        od = self.local.object_dictionary
-        if 0x1016 not in od:
-            return {}
         times = {}
-        for subindex in od[0x1016]:
-            if subindex == 0:
-                continue
+        for subindex in self._subindices(0x1016)[1:]:
             entry = self._u(0x1016, subindex)
             producer, time_ms = (entry >> 16) & 0x7F, entry & 0xFFFF
             if producer and time_ms:
@@ -530,7 +525,7 @@ class CanopenSlave:
             extended = bool(cob & COB_ID_EXTENDED)
             pdo = PdoConfig(k + 1, cob & (0x1FFFFFFF if extended else 0x7FF), extended,
                             not cob & COB_ID_INVALID, self._u(comm_base + k, 2))
-            if comm_base == TPDO_COMM and 5 in od[comm_base + k]:
+            if comm_base == TPDO_COMM and 5 in self._subindices(comm_base + k):
                 pdo.event_timer_ms = self._u(comm_base + k, 5)
             for subindex in range(1, self._u(map_base + k, 0) + 1):
                 entry = self._u(map_base + k, subindex)
@@ -641,8 +636,7 @@ class CanopenSlave:
             raise SdoAbortedError(sdo.ABORT_APPLICATION_DEVICE_STATE)   # CiA 301 order: invalid PDO, 0 entries
         elif is_map and subindex == 0:
             count = data[0]
-            od = self.local.object_dictionary[index]
-            if count > max(k for k in od):
+            if count > max(self._subindices(index)):
                 raise SdoAbortedError(sdo.ABORT_VALUE_TOO_HIGH)
             if sum(self._u(index, k) & 0xFF for k in range(1, count + 1)) > PDO_MAX_BITS:
                 raise SdoAbortedError(sdo.ABORT_PDO_LENGTH_EXCEEDED)
@@ -664,10 +658,9 @@ class CanopenSlave:
 
     # --- EMCY and the store --------------------------------------------------------------------
     def _push_error(self, code: int) -> None:
-        od = self.local.object_dictionary
-        if 0x1003 not in od:
+        depth = max(self._subindices(0x1003), default=0)
+        if not depth:
             return
-        depth = max(k for k in od[0x1003])
         history = [self._u(0x1003, k) for k in range(1, self._u(0x1003, 0) + 1)]
         history = ([code & 0xFFFF] + history)[:depth]
         self._store(0x1003, 0, bytes([len(history)]))
@@ -686,6 +679,13 @@ class CanopenSlave:
         extended = bool(cob & COB_ID_EXTENDED)
         payload = struct.pack("<HB5s", code & 0xFFFF, register, bytes(data[:5]))
         self.transmit(cob & (0x1FFFFFFF if extended else 0x7FF), payload, extended)
+
+    def _subindices(self, index: int) -> list[int]:
+        """Sub-indices of object ``index`` in ascending order: [0] for a variable, [] if absent."""
+        obj = self.local.object_dictionary.get(index)
+        if obj is None:
+            return []
+        return sorted(obj) if isinstance(obj, (objectdictionary.ODRecord, objectdictionary.ODArray)) else [0]
 
     def _store(self, index: int, subindex: int, raw: bytes) -> None:
         self.local.data_store.setdefault(index, {})[subindex] = raw

@@ -47,7 +47,9 @@ class EncoderNode(CanopenSlave):
                  od: canopen.ObjectDictionary | None = None, name: str = ""):
         if od is None:
             od = load_eds(EDS_NAME, node_id)
-            od[TPDO_COMM][5].default = max(1, round(period_s * 1e3))
+            event_timer = od.get_variable(TPDO_COMM, 5)
+            if event_timer is not None:
+                event_timer.default = max(1, round(period_s * 1e3))
         super().__init__(od, node_id, period_s, name or f"encoder-{node_id}")
         self.sample = sample
         self.invalid_samples = 0
