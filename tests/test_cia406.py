@@ -3,10 +3,17 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import struct
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
 
 import canopen
 import pytest
+
+import hydrahil
 from canopen import objectdictionary as odt
 from test_canopen_slave import SCRIPT, master_and_slave, run_scripted, wait_for
 
@@ -54,6 +61,20 @@ def test_unknown_eds_and_node_ids_are_config_errors():
         load_eds("cia406_encoder", 128)
     with pytest.raises(ConfigError, match="resolved for node ID 3"):
         CanopenSlave(load_eds("cia406_encoder", 3), 4, 0.001)
+
+
+def test_shipped_eds_loads_from_a_zipped_package(tmp_path):
+    package = Path(hydrahil.__file__).parent
+    archive = tmp_path / "hydrahil.zip"
+    with zipfile.ZipFile(archive, "w") as zipped:
+        for path in package.rglob("*"):
+            if path.is_file() and "__pycache__" not in path.parts:
+                zipped.write(path, path.relative_to(package.parent))
+    code = ("import hydrahil.devices.eds as e; od = e.load_eds('cia406_encoder', 9); "
+            "print(e.__file__.startswith(%r), hex(od[0x1800][1].default))" % str(archive))
+    out = subprocess.run([sys.executable, "-c", code], env={**os.environ, "PYTHONPATH": str(archive)},
+                         cwd=tmp_path, capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["True", "0x189"]
 
 
 def test_master_reads_position_and_speed_from_the_event_driven_tpdo():
