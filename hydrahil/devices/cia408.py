@@ -132,6 +132,9 @@ class ValveDevice(CanopenSlave):
         self.record = record
         self.profile = ValveProfile(REACTIONS if reactions is None else reactions)
         self.local.add_write_callback(self._on_write)
+        #: 100 % of the rated opening [increments] (0x6311, a constant).
+        self.full_scale = self.value(SPOOL_REFERENCE)
+        self._spool_actual = 0
         self._ticks_since_command = 0
         self._at_end_stop = False
         self._outputs = values_of(self.trace.names("output"))
@@ -203,9 +206,10 @@ class ValveDevice(CanopenSlave):
         self.engine.share_plant()
 
     def _store_actuals(self, signals: dict[str, float]) -> None:
-        reference = self.value(SPOOL_REFERENCE)
+        reference = self.full_scale
         spool_pct = signals["SpoolPosition"]
-        self.set_value(SPOOL_ACTUAL, 0, to_int16(spool_pct / 100.0 * reference))
+        self._spool_actual = to_int16(spool_pct / 100.0 * reference)
+        self.set_value(SPOOL_ACTUAL, 0, self._spool_actual)
         if "PressureA" in signals:
             load_bar = signals["PressureA"] - signals["PressureB"]
             self.set_value(PORT_A_PRESSURE, 0, to_int16(signals["PressureA"] * 100.0))
@@ -219,8 +223,7 @@ class ValveDevice(CanopenSlave):
         figures["spool_peak_pct"] = max(figures["spool_peak_pct"], abs(spool_pct))
 
     def _take_spool_command(self) -> None:
-        profile = self.profile
-        reference = self.value(SPOOL_REFERENCE)
+        profile, reference = self.profile, self.full_scale
         demand = profile.spool_setpoint(self.value(SPOOL_SETPOINT), self.value(SPOOL_HOLD))
         profile.limit_touched = abs(demand) > reference
         self.figures["setpoints_clipped"] += profile.limit_touched
@@ -229,7 +232,7 @@ class ValveDevice(CanopenSlave):
             self.plant.apply_command({self.command_signal: 100.0 * demand / reference * self.units_per_percent})
         profile.control_deviation = (self.value(CONTROL_MODE) == CLOSED_LOOP
                                      and profile.state in (ValveState.HOLD, ValveState.ACTIVE)
-                                     and abs(demand - self.value(SPOOL_ACTUAL)) > DEVIATION_LIMIT)
+                                     and abs(demand - self._spool_actual) > DEVIATION_LIMIT)
 
     # --- faults ------------------------------------------------------------------------------
     def _raise(self, fault: str) -> None:
