@@ -75,8 +75,10 @@ def test_command_timeout_counts_ticks_without_a_command(bench):
     bench.ticks(5, each=lambda: bench.rpdo(0x07, 4096))
     assert bench.state == "FAULT_HOLD" and bench.plant.xv_cmd == 0.0 and bench.emcy_codes() == [0x8250]
     assert bench.valve.summary()["control_words_refused"] == 5
+    assert bench.valve.value(0x1001) == 0x11
     bench.ticks(3, each=lambda: bench.rpdo(0x0F, 4096))   # one reset edge
     assert bench.state == "ACTIVE" and bench.plant.xv_cmd > 0
+    assert bench.emcy_codes() == [0x8250, 0x0000] and bench.valve.value(0x1001) == 0
 
 
 def test_timeout_off_and_only_in_active(bench):

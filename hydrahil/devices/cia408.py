@@ -27,7 +27,8 @@ spool closed in every one):
 - end stop: the piston reached an end of its stroke (an event: a reset may follow at once;
   the next arrival at a stop raises it again); EMCY 0xFF01.
 
-A control word the state machine refuses is stored and answered like any other; the
+A reset that takes the valve out of its fault state clears the error register and sends
+the EMCY "error reset" (0x0000). A control word the state machine refuses is stored and answered like any other; the
 status word shows the state it kept (the profile: the control word bits do not raise
 the state of a fault state).
 """
@@ -252,7 +253,10 @@ class ValveDevice(CanopenSlave):
             for fault in COMMUNICATION_FAULTS:
                 self.profile.clear(fault)
         if index == CONTROL_WORD:
+            faulted = self.profile.state.is_fault
             self.profile.command(od.decode_raw(data))
+            if faulted and not self.profile.state.is_fault:
+                self.clear_emcy()   # the reset took: error register 0, EMCY 0x0000
             self._publish_status()
 
     def _publish_status(self) -> None:
