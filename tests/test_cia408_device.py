@@ -91,6 +91,7 @@ def test_boot_up_identity_and_heartbeat(rig):
 
 
 def test_enable_command_the_spool_and_see_the_piston_move(rig):
+    rig.node.sdo[0x2103].raw = 500         # command timeout [ms]: room for a loaded host
     rig.node.nmt.send_command(0x01)
     rig.node.tpdo.read(from_od=True)
     rig.node.rpdo.read(from_od=True)
@@ -141,6 +142,7 @@ def test_command_timeout_sends_emcy_and_closes_the_spool(rig):
     # refused as the profile says: the word is taken, the state is not raised
     rig.node.sdo[0x6040].raw = 0x07
     assert rig.status() & 0xF == 0b0011
+    rig.node.sdo[0x2103].raw = 0           # no second timeout while the spool opens again
     rig.node.sdo[0x6040].raw = 0x0F        # reset edge, the command is back: to HOLD and on to ACTIVE
     assert rig.status() == 0x0F
     assert wait_until(lambda: rig.node.sdo[0x6301].raw == 4096)
