@@ -527,3 +527,13 @@ def test_a_minimal_dictionary_uses_the_predefined_connection_set():
         (0x700 + NODE, b"\x00"), (0x580 + NODE, bytes([0x43, 0x00, 0x10, 0, 0x96, 0x01, 0, 0])),
         (0x080 + NODE, bytes([0x00, 0x50, 0x01, 0, 0, 0, 0, 0]))]   # no heartbeat, no PDO
     assert slave.value(0x1001) == 1 and slave.summary()["sync"] == 1
+
+
+def test_error_history_keeps_the_newest_first_up_to_its_depth():
+    slave = Device()
+    slave.start(0.0, lambda msg: None)
+    for code in (0x1000, 0x2310, 0x3210, 0x4210, 0x5000):
+        slave.emcy(code, 0)
+    assert [slave.value(0x1003, k) for k in range(5)] == [4, 0x5000, 0x4210, 0x3210, 0x2310]
+    slave.clear_emcy()
+    assert slave.value(0x1001) == 0 and slave.value(0x1003, 0) == 4   # an error reset keeps the history
