@@ -28,9 +28,15 @@ spool closed in every one):
   the next arrival at a stop raises it again); EMCY 0xFF01.
 
 A reset that takes the valve out of its fault state clears the error register and sends
-the EMCY "error reset" (0x0000). A control word the state machine refuses is stored and answered like any other; the
-status word shows the state it kept (the profile: the control word bits do not raise
-the state of a fault state).
+the EMCY "error reset" (0x0000). A control word the state machine refuses is stored and
+answered like any other; the status word shows the state it kept (the profile: the
+control word bits do not raise the state of a fault state).
+
+:meth:`ValveDevice.summary` adds to the slave's counts: ``device_state``, ``status_word``,
+``control_words_refused``, ``transitions`` (taken, by TR number), ``emcy_by_fault``,
+``fault`` (the divergence message), ``state_ticks`` (ticks per state),
+``commands_guarded``, and the running figures ``piston_min_m``, ``piston_max_m``,
+``spool_peak_pct`` [% of the rated opening] and ``setpoint_clipped_ticks``.
 """
 from __future__ import annotations
 
@@ -142,7 +148,7 @@ class ValveDevice(CanopenSlave):
         self.state_ticks: Counter = Counter()
         self.emcy_sent: Counter = Counter()
         self.figures = {"piston_min_m": math.inf, "piston_max_m": -math.inf, "spool_peak_pct": 0.0,
-                        "setpoints_clipped": 0}
+                        "setpoint_clipped_ticks": 0}
         self._publish_status()
 
     @property
@@ -227,7 +233,7 @@ class ValveDevice(CanopenSlave):
         profile, reference = self.profile, self.full_scale
         demand = profile.spool_setpoint(self.value(SPOOL_SETPOINT), self.value(SPOOL_HOLD))
         profile.limit_touched = abs(demand) > reference
-        self.figures["setpoints_clipped"] += profile.limit_touched
+        self.figures["setpoint_clipped_ticks"] += profile.limit_touched
         demand = min(max(demand, -reference), reference)
         with self.engine.plant_lock:
             self.plant.apply_command({self.command_signal: 100.0 * demand / reference * self.units_per_percent})
