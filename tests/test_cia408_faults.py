@@ -152,6 +152,7 @@ def test_setpoint_beyond_full_scale_is_clipped_and_flagged(bench):
     bench.ticks(2)
     assert bench.valve.value(0x6041) & 0x400
     assert bench.valve.value(0x6301) == 16384
+    assert bench.valve.summary()["setpoint_clipped_ticks"] == 2
     bench.rpdo(0x07, 100)
     bench.ticks(2)
     assert not bench.valve.value(0x6041) & 0x400

@@ -7,6 +7,8 @@ per control word 0x0..0xF (bits R M H D); ``*`` marks a word whose request is re
 from __future__ import annotations
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hydrahil.devices.cia408_profile import FAULT_REACTIONS, ValveProfile, ValveState, requested_level
 
@@ -199,3 +201,35 @@ def test_every_fault_has_a_reaction_that_ends_in_a_fault_state():
     for reaction in FAULT_REACTIONS.values():
         assert 0 <= reaction.target_level <= 2
         assert reaction.error_register & 0x01   # generic error bit with every error
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.one_of(st.integers(0, 0xFFFF), st.sampled_from(sorted(FAULT_REACTIONS)),
+                          st.sampled_from(["done", "clear"])), max_size=60))
+def test_sequences_never_leave_a_fault_without_a_reset(events):
+    """Whatever the order of words, faults and reaction ends: a fault state is left only on a
+    rising R with no fault condition present, and the control word never raises its level."""
+    p = ValveProfile()
+    p.initialised()
+    for event in events:
+        before, conditions, previous = p.state, set(p.conditions), p.control_word
+        if isinstance(event, int):
+            after = p.command(event)
+            if before in (S.FAULT_INIT, S.FAULT_DISABLED, S.FAULT_HOLD):
+                reset = bool(event & 0x8 and not previous & 0x8) and not conditions
+                assert after.is_fault != reset
+                if after.is_fault:
+                    assert after.level <= before.level
+        elif event == "done":
+            after = p.reaction_done()
+        elif event == "clear":
+            for name in conditions:
+                p.clear(name)
+            after = p.state
+        else:
+            new = p.fault(event)
+            after = p.state
+            assert new == (event not in conditions)
+            assert after is (S.FAULT_REACTION if new else before)
+        assert after is not S.NOT_READY
+        assert p.spool_setpoint(100, 50) == {S.ACTIVE: 100, S.HOLD: 50}.get(after, 0)
