@@ -103,7 +103,7 @@ def test_enable_command_the_spool_and_see_the_piston_move(rig):
         assert wait_until(lambda: rig.status() == 0x0F)
         assert wait_until(lambda: rig.node.sdo[0x6301].raw == 4096)
         x0 = rig.encoder.sdo[0x6004].raw
-        rig.network.sync.transmit()
+        rig.network.sync.start(0.01)
         tpdo = rig.node.tpdo[1]
         assert tpdo.wait_for_reception(2.0)
         assert tpdo["Status word"].raw == 0x0F
@@ -112,6 +112,7 @@ def test_enable_command_the_spool_and_see_the_piston_move(rig):
         assert wait_until(lambda: rig.encoder.sdo[0x6004].raw > x0 + 1000)   # > 1 mm more [um]
     finally:
         rpdo.stop()
+        rig.network.sync.stop()
 
 
 def test_hold_holds_the_hold_setpoint(rig):
