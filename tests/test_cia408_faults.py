@@ -179,3 +179,26 @@ def test_mode_writes_refused_while_the_loop_runs(bench):
     bench.rpdo(0x01, 0)
     assert bench.sdo_write(0x6043, 2, "<b") == (True, 0)
     assert bench.sdo_write(0x6042, 2, "<b") == (False, 0x06090031)   # only setpoint via bus
+
+
+def test_plant_runs_in_every_nmt_state():
+    b = Bench()                                      # PRE-OPERATIONAL: SDO only
+    b.sdo_write(0x2103, 0, "<H")
+    b.sdo_write(0x6300, 4096, "<h")
+    b.sdo_write(0x6040, 0x07, "<H")
+    b.ticks(10)
+    x = b.plant.state[0]
+    assert b.valve.nmt_state == "PRE-OPERATIONAL" and b.state == "ACTIVE" and x > 0
+    b.frame(0x000, bytes([0x02, NODE_ID]))           # STOPPED: the spool stays where the valve holds it
+    b.ticks(10)
+    assert b.valve.nmt_state == "STOPPED" and b.plant.state[0] > x
+
+
+def test_command_timeout_in_stopped_closes_the_spool_without_an_emcy_frame(bench):
+    bench.sdo_write(0x2103, 5, "<H")
+    bench.ticks(3, each=lambda: bench.rpdo(0x07, 4096))
+    bench.frame(0x000, bytes([0x02, NODE_ID]))
+    bench.ticks(10, each=lambda: bench.rpdo(0x07, 4096))   # RPDOs are not taken in STOPPED
+    assert bench.state == "FAULT_HOLD" and bench.plant.xv_cmd == 0.0
+    assert not bench.emcy_codes() and bench.valve.summary()["emcy_suppressed"] == 1
+    assert bench.valve.value(0x1001) == 0x11
