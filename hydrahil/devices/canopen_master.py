@@ -1,0 +1,417 @@
+"""hydrahil's CANopen master: a controller node that drives CANopen devices through ``canopen``.
+
+The master is a :class:`canopen.Network` with one :class:`canopen.RemoteNode` per device
+(object dictionary from the shipped EDS, :func:`hydrahil.devices.eds.load_eds`), whose
+frames go wherever the present phase routes them:
+
+Configuration (once, before operation; canopen's blocking SDO client)
+    NMT reset communication and the boot-up of every device, NMT pre-operational,
+    heartbeat producer 0x1017 and consumer 0x1016 on each device, then the device part
+    (:class:`MasterProfile`: PDO mapping, modes), then NMT start. It runs over a
+    configuration transport (:mod:`hydrahil.devices.config_exchange`): in lockstep a
+    synchronous exchange at one instant, in real time a ``can.Notifier`` on the bus.
+Operation (Node protocol: ``start``, ``on_frame``, ``on_tick``, ``stop``)
+    Every tick sends SYNC (the law's cycle) and, every heartbeat period, the master's
+    heartbeat. Until the device is enabled, each tick takes one step of its control-word
+    sequence. The TPDOs answering a SYNC are the drive's signals [DBC units]; a complete
+    fresh set runs the law, whose commands go out by RPDO.
+Reaction
+    A device heartbeat missing for longer than the consumer time, or an EMCY (any code
+    but error reset), is counted and written down (:attr:`CanopenMaster.reactions`); the
+    master disables the device (:meth:`MasterProfile.disable`) and sends that fail-safe
+    command every cycle from then on, latched until the run ends, and stops the law.
+"""
+from __future__ import annotations
+
+import math
+from enum import IntEnum
+from typing import Callable, Protocol
+
+import can
+import canopen
+from canopen.sdo.exceptions import SdoAbortedError, SdoCommunicationError
+
+from hydrahil.bus.busload import frame_bits_worst_case
+from hydrahil.controllers.references import check_reference_axes
+from hydrahil.errors import BusError, ConfigError
+from hydrahil.metrics.streaming import TrackingAccumulator
+from hydrahil.trace import controller_trace, values_of
+
+HEARTBEAT_COB = 0x700
+SDO_REQUEST_COB = 0x600
+NMT_OPERATIONAL_STATE = 0x05
+#: Heartbeat producer time of the devices and of the master [ms].
+HEARTBEAT_MS = 20
+#: Consumer time over producer time: a heartbeat is missed after this many periods.
+CONSUMER_FACTOR = 2.5
+#: Time a device has to send its boot-up after reset communication [s].
+BOOT_TIMEOUT_S = 10.0
+#: Reactions kept in :attr:`CanopenMaster.reactions` (all are counted).
+REACTIONS_KEPT = 20
+
+
+class MasterProfile(Protocol):
+    """The device-specific part of the master (CiA 408 valve, CiA 402 drive, ...).
+
+    Attributes
+    ----------
+    name : str
+        Device kind shown in summaries (``cia408``).
+    devices : dict
+        The nodes it drives: name -> ``(node ID, object dictionary)``, the object
+        dictionary a shipped EDS name (:func:`hydrahil.devices.eds.load_eds`) or a
+        :class:`canopen.ObjectDictionary`. The first is the device that is enabled.
+    """
+
+    name: str
+    devices: dict[str, tuple[int, object]]
+
+    def configure(self, nodes: dict[str, canopen.RemoteNode]) -> None:
+        """Configure the devices by SDO (blocking canopen calls: PDO mapping, modes); pre-operational."""
+
+    def enable_step(self, now: float) -> bool:
+        """Send the next control word toward enabled (by RPDO, zero setpoint); True once enabled."""
+
+    def write_commands(self, commands: dict[str, float]) -> None:
+        """Send the law's commands [DBC units] by RPDO."""
+
+    def measurements(self) -> dict[str, float] | None:
+        """The drive's signals [DBC units] when a fresh complete set of TPDOs arrived since the
+        last set returned, else None."""
+
+    def disable(self) -> None:
+        """Send the fail-safe command: device disabled, zero setpoint (by RPDO)."""
+
+
+class MasterState(IntEnum):
+    """Phase of the master."""
+
+    CONFIGURING = 0
+    ENABLING = 1
+    RUNNING = 2
+    FAULT = 3
+
+
+class ConfigTransport(Protocol):
+    """How configuration frames travel while canopen's SDO client waits for answers."""
+
+    def open(self, network: canopen.Network) -> Callable[[can.Message], None]:
+        """Begin: frames received go to ``network.notify``; returns the send of the phase."""
+
+    def wait(self, done: Callable[[], bool], timeout_s: float) -> bool:
+        """Whether ``done()`` holds, waiting up to ``timeout_s`` [s] for frames to arrive."""
+
+    def close(self) -> None:
+        """End of the configuration phase."""
+
+
+class RoutedNetwork(canopen.Network):
+    """A :class:`canopen.Network` that hands each frame to :attr:`route` instead of a bus.
+
+    ``route(can.Message)`` is set by the phase (configuration transport, runtime send);
+    ``clock()`` stamps the frames [s]. :attr:`last_sent` is the last frame sent.
+    """
+
+    def __init__(self, clock: Callable[[], float] = lambda: 0.0):
+        super().__init__(bus=None)
+        self.route: Callable[[can.Message], None] | None = None
+        self.clock = clock
+        self.last_sent: can.Message | None = None
+
+    def send_message(self, can_id: int, data, remote: bool = False) -> None:
+        if self.route is None:
+            raise BusError("the CANopen master sent a frame before it was started")
+        msg = can.Message(arbitration_id=can_id, is_extended_id=can_id > 0x7FF, data=bytes(data),
+                          is_remote_frame=remote, timestamp=self.clock())
+        self.last_sent = msg
+        self.route(msg)
+
+
+def sdo_failure(exc: Exception, request: can.Message | None) -> BusError:
+    """A :class:`BusError` naming the node and object of the failed SDO ``request``."""
+    where = "CANopen configuration"
+    if request is not None and SDO_REQUEST_COB < request.arbitration_id <= SDO_REQUEST_COB + 127 \
+            and len(request.data) >= 4:
+        index = request.data[1] | request.data[2] << 8
+        where = f"CANopen node {request.arbitration_id - SDO_REQUEST_COB}, SDO 0x{index:04X}:{request.data[3]:02X}"
+    kind = "abort" if isinstance(exc, SdoAbortedError) else "failed"
+    return BusError(f"{where}: {kind}: {exc}")
+
+
+class CanopenMaster:
+    """A control law driving CANopen devices: a Node for :func:`~hydrahil.runtime.lockstep.run_lockstep`
+    and :func:`~hydrahil.runtime.realtime.run_realtime`.
+
+    Parameters
+    ----------
+    drive : Drive
+        The drive whose law runs (signal names and units of its contract).
+    profile : MasterProfile
+    law : ControlLaw
+        Its ``cycle_s`` is the SYNC period [s].
+    reference : callable
+        r(t) [SI], t from the first signal set after the device is enabled [s].
+    transport : ConfigTransport, optional
+        Configuration transport used by :meth:`start` when :meth:`configure` was not called.
+    master_node_id : int
+        Node ID of the master's heartbeat (consumed by the devices, 0x1016).
+    heartbeat_ms : int
+        Heartbeat producer time of devices and master [ms]; consumer time
+        ``CONSUMER_FACTOR`` times that.
+    record : bool
+        Keep :attr:`trace` (one row per law step); :attr:`tracking` is kept either way.
+
+    Attributes
+    ----------
+    trace : LabelledTrace
+        As :class:`~hydrahil.nodes.controller_node.ControllerNode`'s: time since the reference
+        started [s], reference and measured value of each tracked signal, commands [DBC units].
+    reactions : list of (float, str)
+        Time [s] and text of each reaction to a missed heartbeat or an EMCY (the first
+        :data:`REACTIONS_KEPT`).
+    """
+
+    trigger = "sync"
+
+    def __init__(self, drive, profile: MasterProfile, law, reference, transport: ConfigTransport | None = None,
+                 master_node_id: int = 1, heartbeat_ms: int = HEARTBEAT_MS, record: bool = True,
+                 boot_timeout_s: float = BOOT_TIMEOUT_S):
+        self.drive = drive
+        self.profile = profile
+        self.law = law
+        self.reference = reference
+        self.transport = transport
+        self.period_s = law.cycle_s
+        self.master_node_id = master_node_id
+        self.heartbeat_ms = heartbeat_ms
+        self.consumer_s = CONSUMER_FACTOR * heartbeat_ms * 1e-3
+        self.boot_timeout_s = boot_timeout_s
+        self._heartbeat_every = max(1, round(heartbeat_ms * 1e-3 / self.period_s))
+        self.network = RoutedNetwork(self._now)
+        self.nodes: dict[str, canopen.RemoteNode] = {}
+        for name, (node_id, od) in profile.devices.items():
+            if isinstance(od, str):
+                from hydrahil.devices.eds import load_eds
+                od = load_eds(od, node_id)
+            node = self.network.add_node(canopen.RemoteNode(node_id, od))
+            node.emcy.add_callback(lambda entry, _name=name: self._on_emcy(_name, entry))
+            self.network.subscribe(HEARTBEAT_COB + node_id, self._on_heartbeat)
+            self.nodes[name] = node
+        ids = [node.id for node in self.nodes.values()]
+        if master_node_id in ids or len(set(ids)) != len(ids):
+            raise ConfigError(f"CANopen node IDs must differ: devices {ids}, master {master_node_id}")
+        self.state = MasterState.CONFIGURING
+        self.configured = False
+        self.booted: set[int] = set()
+        self.last_heartbeat: dict[int, float] = {}
+        self.silent: set[int] = set()
+        self.heartbeat_misses = 0
+        self.emcy_received = 0
+        self.emcy_resets = 0
+        self.fault_reactions = 0
+        self.reactions: list[tuple[float, str]] = []
+        self.fault: str | None = None
+        self.steps = self.syncs = self.ticks = self.law_errors = 0
+        self.frames_sent = self.bits_sent = self.send_errors = self.overruns = 0
+        self.enabled_at: float | None = None
+        self.t_ref0: float | None = None
+        self.t0 = 0.0
+        self.clock: Callable[[], float] | None = None
+        self._frame_now = 0.0
+        self.record = record
+        tracked = drive.tracked_signals()
+        check_reference_axes(reference, tracked)
+        units = {c.name: c.unit for c in drive.contract}
+        commands = [c.name for c in drive.contract if c.sender == "controller"]
+        self.zero_command = {name: 0.0 for name in commands}
+        self.trace = controller_trace({n: units[n] for n in tracked}, {n: units[n] for n in commands})
+        self.tracking = TrackingAccumulator(len(tracked), drive.position_bounds)
+        self._tracked_values = values_of(tracked)
+        self._command_values = values_of(commands)
+
+    # -- configuration ----------------------------------------------------------------
+
+    def configure(self, transport: ConfigTransport) -> None:
+        """Configure every device over ``transport`` and start them (NMT operational).
+
+        Raises
+        ------
+        BusError
+            A device sent no boot-up, or refused or did not answer an SDO request.
+        """
+        self.network.route = transport.open(self.network)
+        try:
+            for node in self.nodes.values():
+                node.nmt.state = "RESET COMMUNICATION"
+            ids = {node.id for node in self.nodes.values()}
+            if not transport.wait(lambda: ids <= self.booted, self.boot_timeout_s):
+                missing = ", ".join(str(i) for i in sorted(ids - self.booted))
+                raise BusError(f"no boot-up from CANopen node {missing} within {self.boot_timeout_s:g} s "
+                               "after reset communication")
+            for node in self.nodes.values():
+                node.nmt.state = "PRE-OPERATIONAL"
+                self._configure_heartbeat(node)
+            self.profile.configure(dict(self.nodes))
+            for node in self.nodes.values():
+                node.nmt.state = "OPERATIONAL"
+        except (SdoAbortedError, SdoCommunicationError) as exc:
+            raise sdo_failure(exc, self.network.last_sent) from None
+        finally:
+            transport.close()
+        self.configured = True
+        self.state = MasterState.ENABLING
+
+    def _configure_heartbeat(self, node: canopen.RemoteNode) -> None:
+        """Heartbeat producer time 0x1017 and, where the device has one, consumer 0x1016 sub 1
+        watching the master."""
+        node.sdo[0x1017].raw = self.heartbeat_ms
+        if 0x1016 in node.object_dictionary:
+            consumer_ms = math.ceil(self.consumer_s * 1e3)
+            node.sdo[0x1016][1].raw = self.master_node_id << 16 | consumer_ms
+
+    # -- Node protocol ----------------------------------------------------------------
+
+    def _now(self) -> float:
+        return self.clock() if self.clock is not None else self._frame_now
+
+    def start(self, now: float, send, clock=None) -> None:
+        """Begin operation at ``now`` [s] sending through ``send``; configures first if not yet done."""
+        self.t0 = now
+        self.clock = clock or (lambda: now)
+        self._frame_now = now
+        if not self.configured:
+            if self.transport is None:
+                raise ConfigError("the CANopen master needs a configuration transport")
+            self.configure(self.transport)
+        self.network.route = self._counted(send)
+        self.last_heartbeat = {node.id: now for node in self.nodes.values()}  # supervision from now on
+
+    def _counted(self, send):
+        def counted(msg: can.Message) -> None:
+            self.frames_sent += 1
+            self.bits_sent += frame_bits_worst_case(len(msg.data), msg.is_extended_id, False)
+            try:
+                send(msg)
+            except can.CanError as exc:
+                self.on_send_error(exc)
+        return counted
+
+    def on_frame(self, msg: can.Message, now: float) -> None:
+        if msg.is_error_frame or msg.is_remote_frame:
+            return
+        self._frame_now = now
+        self.network.notify(msg.arbitration_id, msg.data, now)
+        signals = self.profile.measurements()
+        if signals is not None and self.state is MasterState.RUNNING:
+            self._control(signals, now)
+
+    def on_tick(self, now: float) -> None:
+        self._frame_now = now
+        self._supervise(now)
+        if self.state is MasterState.ENABLING:
+            if self.profile.enable_step(now):
+                self.state = MasterState.RUNNING
+                self.enabled_at = now
+        elif self.state is MasterState.FAULT:
+            self.profile.disable()
+        self.network.sync.transmit()
+        self.syncs += 1
+        if self.ticks % self._heartbeat_every == 0:
+            self.network.send_message(HEARTBEAT_COB + self.master_node_id, [NMT_OPERATIONAL_STATE])
+        self.ticks += 1
+
+    def stop(self, now: float) -> None:
+        """End of the run: the device is disabled."""
+        if self.configured and self.network.route is not None:
+            self.profile.disable()
+
+    def on_send_error(self, exc: Exception) -> None:
+        """A frame could not be sent: counted, not fatal."""
+        self.send_errors += 1
+
+    # -- law ------------------------------------------------------------------------------
+
+    def _control(self, signals: dict[str, float], now: float) -> None:
+        if self.t_ref0 is None:
+            self.t_ref0 = now
+        t = now - self.t_ref0
+        r = self.reference(t)
+        commands = self.law.step(signals, r)
+        if not all(math.isfinite(commands.get(name, math.nan)) for name in self.zero_command):
+            self.law_errors += 1
+            commands = self.zero_command
+        self.profile.write_commands(commands)
+        self.steps += 1
+        references = r if isinstance(r, tuple) else (r,)
+        measured = self._tracked_values(signals)
+        self.tracking.add(t, references, measured)
+        if self.record:
+            self.trace.append((t, *references, *measured, *self._command_values(commands)))
+
+    def trace_signals(self) -> tuple[str, ...]:
+        """Signals recorded with every law step, one per axis."""
+        return self.drive.tracked_signals()
+
+    # -- supervision ----------------------------------------------------------------------
+
+    def _on_heartbeat(self, can_id: int, data, timestamp: float) -> None:
+        node_id = can_id - HEARTBEAT_COB
+        if data and data[0] & 0x7F == 0:
+            self.booted.add(node_id)
+        if node_id in self.last_heartbeat:
+            self.last_heartbeat[node_id] = self._frame_now
+            self.silent.discard(node_id)
+
+    def _on_emcy(self, name: str, entry) -> None:
+        if entry.code & 0xFF00 == 0:
+            self.emcy_resets += 1
+            return
+        self.emcy_received += 1
+        if self.configured:
+            self.react(f"EMCY 0x{entry.code:04X} from {name} (node {self.nodes[name].id}): {entry.get_desc()}")
+
+    def _supervise(self, now: float) -> None:
+        for node_id, last in self.last_heartbeat.items():
+            if node_id not in self.silent and now - last > self.consumer_s:
+                self.silent.add(node_id)
+                self.heartbeat_misses += 1
+                self.react(f"heartbeat of node {node_id} missed ({(now - last) * 1e3:.0f} ms, "
+                           f"consumer time {self.consumer_s * 1e3:g} ms)")
+
+    def react(self, reason: str) -> None:
+        """Fail-safe: count and write down ``reason``, disable the device, stop the law."""
+        self.fault_reactions += 1
+        if len(self.reactions) < REACTIONS_KEPT:
+            self.reactions.append((self._now(), reason))
+        if self.fault is None:
+            self.fault = reason
+        self.state = MasterState.FAULT
+        self.profile.disable()
+
+    # -- report ---------------------------------------------------------------------------
+
+    def pdo_layout(self) -> list[str]:
+        """The enabled PDOs of every device: direction, COB-ID, transmission type, mapped objects."""
+        lines = []
+        for name, node in self.nodes.items():
+            for kind, maps in (("RPDO", node.rpdo.map), ("TPDO", node.tpdo.map)):
+                for number, pdo in maps.items():
+                    if not pdo.enabled or pdo.cob_id is None:
+                        continue
+                    objects = ", ".join(f"0x{v.index:04X}:{v.subindex:02X}" for v in pdo.map)
+                    lines.append(f"{name} {kind}{number} 0x{pdo.cob_id:03X} type {pdo.trans_type}: {objects}")
+        return lines
+
+    def summary(self) -> dict:
+        """Counts and states of the run: SYNC, law steps, heartbeat misses, EMCY, reactions."""
+        return {"role": "canopen-master", "device": self.profile.name, "law": self.law.name,
+                "reference": getattr(self.reference, "text", str(self.reference)),
+                "state": self.state.name.lower(), "nodes": {name: node.id for name, node in self.nodes.items()},
+                "master_node_id": self.master_node_id, "sync_period_ms": self.period_s * 1e3,
+                "heartbeat_ms": self.heartbeat_ms, "consumer_ms": self.consumer_s * 1e3,
+                "syncs_sent": self.syncs, "law_steps": self.steps, "law_errors": self.law_errors,
+                "enabled_at_s": self.enabled_at, "frames_sent": self.frames_sent, "send_errors": self.send_errors,
+                "heartbeat_misses": self.heartbeat_misses, "emcy_received": self.emcy_received,
+                "emcy_resets": self.emcy_resets, "fault_reactions": self.fault_reactions, "fault": self.fault,
+                "reactions": [f"{t:.4f} s: {text}" for t, text in self.reactions],
+                "pdo_layout": self.pdo_layout()}

@@ -1,0 +1,150 @@
+"""The master's side of a CiA 408 proportional valve and the CiA 406 encoder on its cylinder.
+
+:class:`Valve408Master` is the :class:`~hydrahil.devices.canopen_master.MasterProfile` of
+the valve-cylinder drive: it maps the PDOs, sets the modes, walks the device state
+machine to ACTIVE through the control word and turns PDO values into the drive's
+signals and back.
+
+PDO layout (configured by SDO, every other PDO of the two nodes disabled)
+    valve RPDO1 (asynchronous, 255): control word 0x6040, spool setpoint 0x6300
+    valve TPDO1 (every SYNC, 1): status word 0x6041, spool actual 0x6301,
+    port A / B pressure 0x2101 / 0x2102
+    encoder TPDO1 (every SYNC, 1): position value 0x6004, speed 0x6030 sub 1
+
+Device state machine (status word bits 0-3 R M H D; control word bits 0-3 R M H D)
+    INIT 1000 -> control word 0001 -> DISABLED 1001 -> 0011 -> HOLD 1011 -> 0111 ->
+    ACTIVE 1111. A fault state (R = 0, any other bit set) is left by a rising edge of
+    the control word's reset bit R.
+"""
+from __future__ import annotations
+
+import canopen
+
+VALVE_NODE_ID = 16
+CONTROL_WORD, STATUS_WORD = 0x6040, 0x6041
+DEVICE_MODE, CONTROL_MODE = 0x6042, 0x6043
+SPOOL_SETPOINT, SPOOL_ACTUAL, SPOOL_REFERENCE = 0x6300, 0x6301, 0x6311
+PRESSURE_A, PRESSURE_B = 0x2101, 0x2102
+POSITION_VALUE, MEASURING_STEP, SPEED_VALUE = 0x6004, 0x6005, 0x6030
+#: 0x6042 device mode: setpoint via bus.
+SETPOINT_VIA_BUS = 1
+#: 0x6043 control modes.
+SPOOL_OPEN_LOOP, SPOOL_CLOSED_LOOP = 1, 2
+#: Spool setpoint / actual value at 100 % [increments] (0x6311 default).
+FULL_SCALE = 16384
+#: Status word bits 0-3 (R M H D) of each state, and the control word that leads on from it.
+INIT, DISABLED, HOLD, ACTIVE = 0b1000, 0b1001, 0b1011, 0b1111
+READY_BIT = 0b1000
+NEXT_CONTROL_WORD = {INIT: 0b0001, DISABLED: 0b0011, HOLD: 0b0111, ACTIVE: 0b0111}
+DISABLE_WORD = 0b0000
+PRESSURE_BAR_PER_INCREMENT = 0.01
+SPEED_M_S_PER_INCREMENT = 1e-4       # 0x6030: 0.1 mm/s
+DEFAULT_STEP_NM = 1000
+SYNCHRONOUS, ASYNCHRONOUS = 1, 255
+
+
+class Valve408Master:
+    """:class:`~hydrahil.devices.canopen_master.MasterProfile` of a CiA 408 valve and its CiA 406 encoder.
+
+    Parameters
+    ----------
+    node_id : int
+        Valve node ID (1..127).
+    encoder_node_id : int or None
+        Encoder node ID (None: ``node_id + 1``).
+    control_mode : int
+        0x6043: 1 spool position open loop, 2 closed loop.
+    """
+
+    name = "cia408"
+
+    def __init__(self, node_id: int = VALVE_NODE_ID, encoder_node_id: int | None = None,
+                 control_mode: int = SPOOL_CLOSED_LOOP):
+        encoder_node_id = node_id + 1 if encoder_node_id is None else encoder_node_id
+        self.devices = {"valve": (node_id, "cia408_valve"), "encoder": (encoder_node_id, "cia406_encoder")}
+        self.control_mode = control_mode
+        self.full_scale = FULL_SCALE
+        self.metres_per_increment = DEFAULT_STEP_NM * 1e-9
+        self.control_word = DISABLE_WORD
+        self._fresh: set[str] = set()
+        self._command = self._status = self._inputs = None
+
+    # -- configuration ------------------------------------------------------------------
+
+    def configure(self, nodes: dict[str, canopen.RemoteNode]) -> None:
+        valve, encoder = nodes["valve"], nodes["encoder"]
+        valve.sdo[DEVICE_MODE].raw = SETPOINT_VIA_BUS
+        valve.sdo[CONTROL_MODE].raw = self.control_mode
+        if SPOOL_REFERENCE in valve.object_dictionary:
+            self.full_scale = valve.sdo[SPOOL_REFERENCE].raw
+        if MEASURING_STEP in encoder.object_dictionary:
+            self.metres_per_increment = encoder.sdo[MEASURING_STEP][1].raw * 1e-9
+        self._command = map_only(valve.rpdo, [(CONTROL_WORD, 0), (SPOOL_SETPOINT, 0)], ASYNCHRONOUS)
+        self._status = map_only(valve.tpdo, [(STATUS_WORD, 0), (SPOOL_ACTUAL, 0), (PRESSURE_A, 0),
+                                             (PRESSURE_B, 0)], SYNCHRONOUS)
+        self._inputs = map_only(encoder.tpdo, [(POSITION_VALUE, 0), (SPEED_VALUE, 1)], SYNCHRONOUS)
+        for name, pdo in (("valve", self._status), ("encoder", self._inputs)):
+            pdo.add_callback(lambda _pdo, _name=name: self._fresh.add(_name))
+        self._control_word, self._setpoint = self._command.map
+        self._status_word, self._spool, self._pressure_a, self._pressure_b = self._status.map
+        self._position, self._speed = self._inputs.map
+
+    # -- operation ----------------------------------------------------------------------
+
+    def status(self) -> int | None:
+        """Bits 0-3 (R M H D) of the last status word received (None: none yet)."""
+        return None if not self._status.is_received else self._status_word.raw & 0xF
+
+    def enable_step(self, now: float) -> bool:
+        state = self.status()
+        if state is None:
+            word = DISABLE_WORD
+        elif state in NEXT_CONTROL_WORD:
+            word = NEXT_CONTROL_WORD[state]
+        elif state & READY_BIT == 0 and state:  # a fault state: rising edge of the reset bit
+            word = (state & 0b0111) | (READY_BIT if not self.control_word & READY_BIT else 0)
+        else:
+            word = DISABLE_WORD
+        self._send(word, 0)
+        return state == ACTIVE
+
+    def write_commands(self, commands: dict[str, float]) -> None:
+        self._send(NEXT_CONTROL_WORD[ACTIVE], commands["ValveCommand"] / 100.0 * self.full_scale)
+
+    def disable(self) -> None:
+        self._send(DISABLE_WORD, 0)
+
+    def _send(self, control_word: int, setpoint: float) -> None:
+        self.control_word = control_word
+        self._control_word.raw = control_word
+        self._setpoint.raw = max(-32768, min(32767, round(setpoint)))
+        self._command.transmit()
+
+    def measurements(self) -> dict[str, float] | None:
+        if len(self._fresh) < 2:
+            return None
+        self._fresh.clear()
+        return {"PistonPosition": self._position.raw * self.metres_per_increment,
+                "PistonVelocity": self._speed.raw * SPEED_M_S_PER_INCREMENT,
+                "PressureA": self._pressure_a.raw * PRESSURE_BAR_PER_INCREMENT,
+                "PressureB": self._pressure_b.raw * PRESSURE_BAR_PER_INCREMENT,
+                "SpoolPosition": self._spool.raw * 100.0 / self.full_scale}
+
+
+def map_only(pdos, objects: list[tuple[int, int]], trans_type: int):
+    """Map ``objects`` (index, subindex) into PDO 1 of ``pdos`` with ``trans_type``, disable the
+    others, and save them to the node by SDO; PDO 1."""
+    pdos.read()
+    for number, pdo in pdos.map.items():
+        if number == 1:
+            pdo.clear()
+            for index, subindex in objects:
+                pdo.add_variable(index, subindex)
+            pdo.trans_type = trans_type
+            if trans_type == SYNCHRONOUS and 5 in pdo.com_record.od:
+                pdo.event_timer = 0  # sent on SYNC only
+            pdo.enabled = True
+        else:
+            pdo.enabled = False
+        pdo.save()
+    return pdos.map[1]
