@@ -19,11 +19,16 @@ import can
 
 from hydrahil.bus.link import BITRATE_RANGE, TX_QUEUE_DEPTH, CanLink
 from hydrahil.drives import Drive, get_drive
-from hydrahil.errors import ConfigError
+from hydrahil.errors import ConfigError, HydrahilError
 from hydrahil.nodes.controller_node import TRIGGERS
 from hydrahil.runtime.realtime import SPIN_S
 
 CLOCKS = ("realtime", "virtual")
+#: How the drive speaks on the bus: hydrahil's own CAN matrix, or as CANopen devices.
+DEVICES = ("native", "cia408", "cia402")
+#: The drive each CANopen device kind emulates, and its default node ID.
+CANOPEN_MODELS = {"cia408": "valve-cylinder", "cia402": "pump-cylinder"}
+CANOPEN_NODE_IDS = {"cia408": 16, "cia402": 32}
 #: Ticks a traced node may record in one run (a trace row costs a few hundred bytes).
 TRACE_TICKS_LIMIT = 1_000_000
 
@@ -91,6 +96,7 @@ RANGES = {
     "count": Range(1, 100_000, integer=True),
     "study_duration_s": Range(0.0, 600.0, "s", open_low=True),
     "workers": Range(1, 256, integer=True),
+    "node_id": Range(1, 127, integer=True),
 }
 
 
@@ -224,6 +230,16 @@ class RunSpec:
     binding : str or None
         Binding file mapping the model's signals onto any DBC (:mod:`hydrahil.bus.binding`);
         its DBC is :attr:`dbc` or the one the file names.
+    device : {"native", "cia408", "cia402"}
+        ``native``: hydrahil's CAN matrix; ``cia408``: the valve-cylinder as a CiA 408 valve
+        and a CiA 406 encoder, driven by hydrahil's CANopen master; ``cia402``: the
+        pump-cylinder's servo motor as a CiA 402 drive and its encoder.
+    node_id : int or None
+        CANopen node ID of the device (None: 16 for cia408, 32 for cia402).
+    encoder_node_id : int or None
+        CANopen node ID of the position encoder (None: :attr:`node_id` + 1).
+    master_node_id : int
+        CANopen node ID of the master's heartbeat.
     """
 
     model: str = "valve-cylinder"
@@ -249,6 +265,10 @@ class RunSpec:
     echo_count: int = 1000
     latency_from: str | None = None
     binding: str | None = None
+    device: str = "native"
+    node_id: int | None = None
+    encoder_node_id: int | None = None
+    master_node_id: int = 1
 
     def __post_init__(self):
         drive = get_drive(self.model)
@@ -267,8 +287,39 @@ class RunSpec:
         if self.trigger not in TRIGGERS:
             raise ConfigError(f"trigger must be one of {', '.join(TRIGGERS)}, got {self.trigger!r}")
         self._check_law_options(drive)
+        self._check_device()
         if self.binding is not None:
             self.codec  # noqa: B018 (a binding that does not fit its DBC is refused now)
+
+    def _check_device(self) -> None:
+        if self.device not in DEVICES:
+            raise ConfigError(f"device must be one of {', '.join(DEVICES)}, got {self.device!r}")
+        if self.device == "native":
+            for name in ("node_id", "encoder_node_id"):
+                if getattr(self, name) is not None:
+                    raise ConfigError(f"{name.replace('_', ' ')} is for a CANopen device (--device "
+                                      f"{' or '.join(CANOPEN_MODELS)}), not the native matrix")
+            return
+        if self.model != CANOPEN_MODELS[self.device]:
+            raise ConfigError(f"device {self.device} emulates model {CANOPEN_MODELS[self.device]}, "
+                              f"not {self.model}")
+        for option, given in (("binding", self.binding), ("dbc", self.dbc), ("faults", self.faults),
+                              ("latency_from", self.latency_from)):
+            if given:
+                raise ConfigError(f"{option.replace('_', ' ')} acts on the native CAN matrix, "
+                                  f"not on device {self.device}")
+        ids = self.canopen_node_ids()
+        for name, value in ids.items():
+            RANGES["node_id"].check(f"{name} node ID", value)
+        if len(set(ids.values())) != len(ids):
+            raise ConfigError("CANopen node IDs must differ, got "
+                              + ", ".join(f"{name} {value}" for name, value in ids.items()))
+
+    def canopen_node_ids(self) -> dict[str, int]:
+        """CANopen node IDs of the device, its encoder and the master (device kinds other than native)."""
+        node_id = CANOPEN_NODE_IDS[self.device] if self.node_id is None else self.node_id
+        encoder = node_id + 1 if self.encoder_node_id is None else self.encoder_node_id
+        return {"device": node_id, "encoder": encoder, "master": self.master_node_id}
 
     def _check_law_options(self, drive: Drive) -> None:
         law = self.law_name
@@ -373,6 +424,49 @@ class RunSpec:
         self.check_trace(min(node.period_s for node in nodes.values()))
         return nodes
 
+    # -- CANopen devices ---------------------------------------------------------------
+
+    @property
+    def canopen(self) -> bool:
+        """Whether the drive runs as CANopen devices (:attr:`device` other than native)."""
+        return self.device != "native"
+
+    def law_cycle_s(self) -> float:
+        """The controller's cycle [s]: :attr:`cycle_s`, else the command message's ``GenMsgCycleTime``."""
+        if self.cycle_s is not None:
+            return self.cycle_s
+        return max(self.codec.by_name[n].cycle_s for n in self.drive.command_messages)
+
+    def canopen_devices(self) -> dict:
+        """The drive's CANopen device nodes by name, fresh (the device first, then its encoder)."""
+        ids = self.canopen_node_ids()
+        plant = self.drive.make_plant(params=dict(self.params), x0=self.x0)
+        build = _canopen_part(self.device, "build_valve_devices" if self.device == "cia408"
+                              else "build_drive_devices")
+        nodes = build(self.drive, plant, node_id=ids["device"], encoder_node_id=ids["encoder"])
+        self.check_trace(min(node.period_s for node in nodes.values()))
+        return nodes
+
+    def canopen_master(self, transport=None):
+        """hydrahil's CANopen master for the devices of :meth:`canopen_devices`, fresh; ``transport``
+        configures them when it starts (:mod:`hydrahil.devices.config_exchange`)."""
+        from hydrahil.controllers import make_law
+        from hydrahil.controllers.references import parse_reference
+        from hydrahil.devices.canopen_master import CanopenMaster
+
+        ids = self.canopen_node_ids()
+        drive, cycle_s = self.drive, self.law_cycle_s()
+        self.check_trace(cycle_s)
+        if self.device == "cia408":
+            from hydrahil.devices.cia408_master import Valve408Master
+            profile = Valve408Master(ids["device"], ids["encoder"])
+        else:
+            profile = _canopen_part("cia402_master", "Drive402Master")(ids["device"], ids["encoder"])
+        law = make_law(self.law_name, drive, cycle_s, **self.law_options())
+        reference = parse_reference(self.reference or drive.default_reference)
+        return CanopenMaster(drive, profile, law, reference, transport, master_node_id=ids["master"],
+                             record=self.record)
+
     def nodes(self) -> tuple:
         """``(plant, controller)``, fresh."""
         return self.plant_node(), self.controller_node()
@@ -420,6 +514,17 @@ class RunSpec:
         """Run ``node`` on ``bus`` on the wall clock with this run's duration and spin."""
         from hydrahil.runtime.realtime import run_realtime
         return run_realtime(node, bus, self.duration_s, stop, spin_s=self.spin_s, logger=logger, progress=progress)
+
+
+def _canopen_part(module: str, name: str):
+    """``name`` of ``hydrahil.devices.<module>`` (``cia408`` -> its device module); a
+    :class:`HydrahilError` when this build does not have it."""
+    import importlib
+    full = f"hydrahil.devices.{module}"
+    try:
+        return getattr(importlib.import_module(full), name)
+    except (ImportError, AttributeError):
+        raise HydrahilError(f"{full}.{name} is not part of this build of hydrahil") from None
 
 
 def bound_matrix(drive: Drive, binding: str, dbc: str | None = None):

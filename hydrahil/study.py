@@ -155,6 +155,44 @@ def run_in_lockstep(spec: RunSpec, codec=None) -> LockstepRun:
     return LockstepRun(spec, plant, controller, link, stats, faults, time.perf_counter() - wall)
 
 
+@dataclass
+class CanopenRun:
+    """One lockstep run of a :class:`RunSpec` with a CANopen :attr:`~RunSpec.device`: the device
+    nodes (behind the configuration exchange), the master and the link after the run.
+
+    ``stats`` are the tick statistics per node (the master's under ``controller``),
+    ``wall_s`` the wall time of the run [s].
+    """
+
+    spec: RunSpec
+    devices: dict
+    master: object
+    link: CanLink
+    stats: dict
+    wall_s: float
+
+
+def run_canopen_in_lockstep(spec: RunSpec, logger=None, progress=None) -> CanopenRun:
+    """The CANopen devices of ``spec`` and hydrahil's master in lockstep on ``spec.link``.
+
+    The master configures the devices at t = 0 through a
+    :class:`~hydrahil.devices.config_exchange.DirectExchange` (SDO answers within the
+    request's instant), then SYNC, PDOs and heartbeats travel over the modelled link.
+    ``logger`` records the frames of the link (not those of the configuration).
+    """
+    from hydrahil.devices.config_exchange import DirectExchange
+
+    if spec.duration_s is None:
+        raise ConfigError("a lockstep run needs a duration")
+    exchange = DirectExchange()
+    devices = exchange.attach(spec.canopen_devices())
+    master = spec.canopen_master(exchange)
+    link = spec.link.build()
+    wall = time.perf_counter()
+    stats = run_lockstep({**devices, "controller": master}, link, spec.duration_s, logger=logger, progress=progress)
+    return CanopenRun(spec, devices, master, link, stats, time.perf_counter() - wall)
+
+
 def point_spec(point: StudyPoint) -> RunSpec:
     """The lockstep run of ``point``: controller on its own cycle, watchdog scaled to it."""
     from hydrahil.drives import VALVE_CYLINDER

@@ -16,7 +16,8 @@ import can.cli
 from hydrahil.drives import DRIVES
 from hydrahil.errors import ConfigError
 from hydrahil.nodes.controller_node import TRIGGERS
-from hydrahil.run_spec import RANGES, BusSpec, HostSpec, LinkSpec, RunSpec, frame_logger  # noqa: F401 (re-exported)
+from hydrahil.run_spec import (  # noqa: F401 (re-exported)
+    CANOPEN_MODELS, CANOPEN_NODE_IDS, DEVICES, RANGES, BusSpec, HostSpec, LinkSpec, RunSpec, frame_logger)
 
 
 def positive_float(text: str) -> float:
@@ -84,6 +85,28 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
                         help="map the model's signals onto the messages of any DBC ([signals] "
                              "PistonPosition = \"MESSAGE.SIGNAL\"; units converted); the DBC is --dbc "
                              "or the one the file names (see 'hydrahil matrix check')")
+
+
+def add_device_arguments(parser: argparse.ArgumentParser, role: str) -> None:
+    """``--device``, ``--node-id``, ``--encoder-node-id``, ``--master-node-id``; ``role`` says what
+    this command runs of a CANopen device (``devices``, ``master`` or ``both``)."""
+    runs = {"devices": "runs the device and its encoder as CANopen slaves",
+            "master": "runs hydrahil's CANopen master (NMT, SDO configuration, SYNC, PDOs, heartbeat and "
+                      "EMCY supervision) against them",
+            "both": "runs the devices and hydrahil's CANopen master"}[role]
+    group = parser.add_argument_group("CANopen device (--device cia408 or cia402)")
+    models = ", ".join(f"{kind} = {model}" for kind, model in CANOPEN_MODELS.items())
+    group.add_argument("--device", choices=DEVICES, default="native",
+                       help=f"how the drive speaks: native (hydrahil's CAN matrix, default) or as a CANopen "
+                            f"device ({models}, CiA 406 encoder beside it); this command {runs}")
+    ids = ", ".join(f"{kind} {node_id}" for kind, node_id in CANOPEN_NODE_IDS.items())
+    group.add_argument("--node-id", type=in_range("node_id"), default=None, metavar="N",
+                       help=f"CANopen node ID of the device, {RANGES['node_id'].text()} (default: {ids})")
+    group.add_argument("--encoder-node-id", type=in_range("node_id"), default=None, metavar="N",
+                       help="CANopen node ID of the position encoder (default: --node-id + 1)")
+    group.add_argument("--master-node-id", type=in_range("node_id"), default=1, metavar="N",
+                       help="CANopen node ID of the master's heartbeat, watched by the devices "
+                            "(default: %(default)s)")
 
 
 def add_run_arguments(parser: argparse.ArgumentParser, default_duration: float | None) -> None:
@@ -257,7 +280,8 @@ def run_spec(args, **fixed) -> RunSpec:
         ("model", "model"), ("dbc", "dbc"), ("x0", "x0"), ("timeout_cycles", "timeout_cycles"),
         ("law", "law"), ("gains", "gains"), ("reference", "reference"), ("trigger", "trigger"),
         ("stale_cycles", "stale_cycles"), ("clock", "clock"), ("log", "log"), ("echo_count", "echo_count"),
-        ("latency_from", "latency_from"), ("binding", "binding")) if hasattr(args, option)}
+        ("latency_from", "latency_from"), ("binding", "binding"), ("device", "device"), ("node_id", "node_id"),
+        ("encoder_node_id", "encoder_node_id"), ("master_node_id", "master_node_id")) if hasattr(args, option)}
     if hasattr(args, "duration"):
         fields["duration_s"] = args.duration
     if getattr(args, "cycle_ms", None) is not None:

@@ -11,7 +11,13 @@ command message. Sends a zero command and reports StaleSensors when sensor frame
 or fail E2E for --stale-cycles sensor cycles; recovers by itself.
 References: step:POS[@TIME], sine:AMP[:FREQ_HZ[:OFFSET]], multistep:P1,P2,...[@PERIOD],
 smoothstep:P1,P2,...[@PERIOD[:RISE]] (metres or radians, seconds, hertz); a drive with
-two tracked axes (arm2) takes one per axis, REF1|REF2."""
+two tracked axes (arm2) takes one per axis, REF1|REF2.
+With --device cia408 (valve-cylinder) or cia402 (pump-cylinder) it is a CANopen master
+instead: it resets and configures the devices at --node-id and --encoder-node-id over
+SDO (PDO mapping, heartbeat producer and consumer, modes), starts them (NMT), sends SYNC
+at the law's cycle, walks the device state machine to its enabled state through the
+control word, sends the commands by RPDO and reads the signals from the TPDOs; a missed
+heartbeat or an EMCY disables the device and is reported under 'reactions'."""
 
 
 def add_subparser(subparsers) -> None:
@@ -20,12 +26,16 @@ def add_subparser(subparsers) -> None:
     common.add_model_arguments(parser)
     common.add_run_arguments(parser, None)
     common.add_law_arguments(parser)
+    common.add_device_arguments(parser, "master")
     common.add_host_arguments(parser)
     parser.set_defaults(run=run)
 
 
 def run(args) -> int:
     spec = common.run_spec(args, record=False)  # tracking figures are kept running, no trace
+    if spec.canopen:
+        from hydrahil.commands.canopen_run import run_master
+        return run_master(spec, args)
     node = spec.controller_node()
     bus = spec.bus.open()
     try:

@@ -21,7 +21,11 @@ to command received, on the plant's clock). With
 'virtual' bus, next to a raw python-can echo on the same bus as the latency floor.
 With --clock virtual they run in lockstep on a modelled CAN link (bit rate, stuff bits,
 arbitration, latency, jitter, drops, corruption; seeded), as fast as the CPU allows.
-Writes a PNG of position, pressures and spool."""
+Writes a PNG of position, pressures and spool.
+With --device cia408 the valve-cylinder runs as a CiA 408 valve and a CiA 406 encoder
+driven by hydrahil's CANopen master (--device cia402: the pump-cylinder's CiA 402 drive);
+with --clock virtual the run is deterministic and its ITSE is printed beside that of the
+native matrix and of the ideal sampled-data loop."""
 
 BITRATE_FOR_LOAD = 1_000_000
 
@@ -42,6 +46,7 @@ def add_subparser(subparsers) -> None:
                         help="wall clock on the virtual bus, or lockstep on a modelled link")
     add_link_arguments(parser)
     add_fault_arguments(parser)
+    common.add_device_arguments(parser, "both")
     parser.set_defaults(run=run)
 
 
@@ -70,6 +75,10 @@ def add_link_arguments(parser) -> None:
 
 def run(args) -> int:
     spec = common.run_spec(args)
+    if spec.canopen:
+        from hydrahil.commands.canopen_run import run_demo
+        summary, plant, controller = run_demo(spec)
+        return finish(summary, plant, controller, args)
     if spec.topology is not None and spec.faults:
         raise ConfigError("faults act on a one-node plant; give a binding without [[device]]")
     devices = spec.device_nodes()
@@ -78,6 +87,11 @@ def run(args) -> int:
         summary = run_virtual(spec, plant, controller, devices)
     else:
         summary = run_wall_clock(spec, plant, controller, devices)
+    return finish(summary, plant, controller, args)
+
+
+def finish(summary: dict, plant, controller, args) -> int:
+    """Plot the run (unless ``--plot none``) and print the summary."""
     if args.plot.lower() != "none":
         from hydrahil.metrics.plots import plot_any_run
         plot_any_run(plant, controller, Path(args.plot))

@@ -11,7 +11,12 @@ DESCRIPTION = """Emulate a hydraulic drive on a CAN bus. Publishes the sensor me
 the model's DBC at their GenMsgCycleTime on absolute deadlines, integrates the plant
 between frames with the newest valid command held, checks E2E on every command, and
 closes the spool (fail-safe, FaultCommandTimeout) when no valid command arrived for
---timeout-cycles command cycles. Stop with SIGINT/SIGTERM or --duration."""
+--timeout-cycles command cycles. Stop with SIGINT/SIGTERM or --duration.
+With --device cia408 the valve-cylinder runs as CANopen devices instead: a CiA 408
+proportional valve at --node-id and a CiA 406 position encoder at --encoder-node-id, each
+with boot-up, NMT, SDO server, heartbeat, SYNC and event-timer TPDOs, RPDOs and EMCY, for
+any CANopen master (object dictionaries: the EDS files shipped in hydrahil/devices/eds);
+--device cia402 does the same for the pump-cylinder's servo drive (CiA 402)."""
 
 
 def add_subparser(subparsers) -> None:
@@ -30,6 +35,7 @@ def add_subparser(subparsers) -> None:
     parser.add_argument("--spin-us", type=common.in_range("spin_s", 1e-6, "us"), default=None,
                         metavar="US", help=f"busy-wait this long before each deadline, "
                                            f"{RANGES['spin_s'].text(1e-6, 'us')} (default: {SPIN_S * 1e6:g})")
+    common.add_device_arguments(parser, "devices")
     common.add_host_arguments(parser)
     add_fault_arguments(parser)
     parser.set_defaults(run=run)
@@ -37,6 +43,9 @@ def add_subparser(subparsers) -> None:
 
 def run(args) -> int:
     spec = common.run_spec(args, record=False)
+    if spec.canopen:
+        from hydrahil.commands.canopen_run import run_devices
+        return run_devices(spec, args)
     if spec.topology is not None:
         return run_devices(spec, args)
     node = spec.plant_node()

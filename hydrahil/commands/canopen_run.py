@@ -1,0 +1,123 @@
+"""The commands' CANopen paths (``--device cia408`` / ``cia402``): devices, master, and both in one demo."""
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import replace
+
+from hydrahil.commands import common
+from hydrahil.metrics.report import timing_summary, tracking_summary
+from hydrahil.run_spec import RunSpec
+
+
+def master_summary(master, stats, horizon_s: float | None = None) -> dict:
+    """The CANopen master's summary: its counts and reactions, tick timing and tracking figures."""
+    return {**master.summary(), **timing_summary(stats, master), **tracking_summary(master, horizon_s)}
+
+
+def device_summaries(devices: dict, stats: dict) -> dict:
+    """Per device node: its own summary (NMT state, SDO, PDO, EMCY counts) and its cycles."""
+    return {name: {**node.summary(), "cycles": stats[name].ticks} for name, node in devices.items()}
+
+
+def run_devices(spec: RunSpec, args) -> int:
+    """``hydrahil plant --device ...``: the device and its encoder, one thread and bus each."""
+    from hydrahil.runtime.inprocess import run_nodes
+
+    devices = spec.canopen_devices()
+    with spec.frame_logger() as logger, common.stop_on_signals() as stop:
+        host = spec.host.prepare()
+        stats = run_nodes(devices, spec.duration_s, logger=logger, stop=stop, logged=next(iter(devices)),
+                          open_one=spec.bus.open)
+    summary = {"role": "canopen-devices", "device": spec.device, "model": spec.model,
+               "nodes": {name: node.node_id for name, node in devices.items()}, "host": host,
+               "devices": device_summaries(devices, stats)}
+    common.emit_summary(summary, args.json, "plant")
+    return 0
+
+
+def run_master(spec: RunSpec, args) -> int:
+    """``hydrahil controller --device ...``: configure the devices on the bus, then run the master."""
+    from hydrahil.devices.config_exchange import NotifierExchange
+
+    master = spec.canopen_master()
+    bus = spec.bus.open()
+    try:
+        with spec.frame_logger() as logger, common.stop_on_signals() as stop:
+            master.configure(NotifierExchange(bus))
+            host = spec.host.prepare()
+            stats = spec.run_realtime(master, bus, stop, logger=logger, progress=common.progress_callback())
+    finally:
+        bus.shutdown()
+    common.emit_summary({**master_summary(master, stats), "host": host}, args.json, "controller")
+    return 0
+
+
+def run_demo(spec: RunSpec) -> tuple[dict, object, object]:
+    """``hydrahil demo --device ...``: the devices and the master on either clock; the summary,
+    the device node and the master (for the plot)."""
+    if spec.clock == "virtual":
+        return lockstep_demo(spec)
+    return wall_clock_demo(spec)
+
+
+def lockstep_demo(spec: RunSpec) -> tuple[dict, object, object]:
+    """Lockstep run over CANopen, and ITSE beside the native matrix's and the ideal loop's."""
+    from hydrahil.study import ideal_itse, run_canopen_in_lockstep, run_in_lockstep
+
+    with spec.frame_logger() as logger:
+        run = run_canopen_in_lockstep(spec, logger=logger, progress=common.progress_callback())
+    duration, master = spec.duration_s, run.master
+    native = run_in_lockstep(replace(spec, device="native", node_id=None, encoder_node_id=None, log=None))
+    itse_native = tracking_summary(native.controller, horizon_s=duration)["itse"]
+    itse_ideal = None
+    if spec.drive.name == "valve-cylinder":
+        reference = spec.reference or spec.drive.default_reference
+        itse_ideal = ideal_itse(spec.law_name, master.period_s * 1e3, reference, duration)
+    summary = master_summary(master, run.stats["controller"], horizon_s=duration)
+    itse = summary["itse"]
+    summary.update(model=spec.model, duration_s=duration, bus=f"modelled {spec.link.bitrate} bit/s, seed "
+                   f"{spec.link.seed}", itse_canopen=itse, itse_native_matrix=itse_native, itse_ideal=itse_ideal,
+                   itse_canopen_to_native=itse / itse_native if itse_native else None,
+                   itse_canopen_to_ideal=itse / itse_ideal if itse_ideal else None,
+                   bus_load_measured=run.link.busy_time_s / duration, frames_dropped=run.link.dropped,
+                   lockstep_realtime_factor=duration / run.wall_s,
+                   devices=device_summaries(run.devices, run.stats))
+    return summary, next(iter(run.devices.values())), master
+
+
+def wall_clock_demo(spec: RunSpec) -> tuple[dict, object, object]:
+    """Real-time run on python-can's in-process bus: the devices in their threads, the master
+    configuring them over a notifier, then in its own real-time loop."""
+    from hydrahil.bus.transport import open_bus
+    from hydrahil.devices.config_exchange import NotifierExchange
+    from hydrahil.runtime.inprocess import run_nodes
+    from hydrahil.runtime.realtime import SHARED_SPIN_S, run_realtime
+
+    channel = f"hydrahil-canopen-{time.monotonic_ns()}"
+    devices, master = spec.canopen_devices(), spec.canopen_master()
+    stop, device_stats, errors = threading.Event(), {}, []
+
+    def run_devices_thread():
+        try:
+            device_stats.update(run_nodes(devices, None, channel=channel, stop=stop))
+        except BaseException as exc:  # surfaced in the caller's thread
+            errors.append(exc)
+
+    thread = threading.Thread(target=run_devices_thread, name="canopen-devices")
+    bus = open_bus("virtual", channel)
+    thread.start()
+    try:
+        with common.stop_on_signals() as interrupted:
+            master.configure(NotifierExchange(bus))
+            stats = run_realtime(master, bus, spec.duration_s, interrupted, spin_s=SHARED_SPIN_S)
+    finally:
+        stop.set()
+        thread.join()
+        bus.shutdown()
+    if errors:
+        raise errors[0]
+    summary = master_summary(master, stats, horizon_s=spec.duration_s)
+    summary.update(model=spec.model, duration_s=spec.duration_s, bus="virtual (in-process, wall clock)",
+                   itse_canopen=summary["itse"], devices=device_summaries(devices, device_stats))
+    return summary, next(iter(devices.values())), master
