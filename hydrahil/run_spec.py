@@ -297,20 +297,20 @@ class RunSpec:
         if self.device == "native":
             for name in ("node_id", "encoder_node_id"):
                 if getattr(self, name) is not None:
-                    raise ConfigError(f"{name.replace('_', ' ')} is for a CANopen device (--device "
+                    raise ConfigError(f"--{name.replace('_', '-')} is for a CANopen device (--device "
                                       f"{' or '.join(CANOPEN_MODELS)}), not the native matrix")
             return
         if self.model != CANOPEN_MODELS[self.device]:
             raise ConfigError(f"device {self.device} emulates model {CANOPEN_MODELS[self.device]}, "
                               f"not {self.model}")
-        for option, given in (("binding", self.binding), ("dbc", self.dbc), ("faults", self.faults),
-                              ("latency_from", self.latency_from)):
+        for option, given in (("--binding", self.binding), ("--dbc", self.dbc), ("--fault/--scenario", self.faults),
+                              ("--latency-from", self.latency_from)):
             if given:
-                raise ConfigError(f"{option.replace('_', ' ')} acts on the native CAN matrix, "
-                                  f"not on device {self.device}")
+                raise ConfigError(f"{option} works on the native CAN matrix only, not on device {self.device}")
         ids = self.canopen_node_ids()
         for name, value in ids.items():
-            RANGES["node_id"].check(f"{name} node ID", value)
+            if not RANGES["node_id"].contains(value):
+                raise ConfigError(f"{name} node ID must be {RANGES['node_id'].text()}, got {value}")
         if len(set(ids.values())) != len(ids):
             raise ConfigError("CANopen node IDs must differ, got "
                               + ", ".join(f"{name} {value}" for name, value in ids.items()))

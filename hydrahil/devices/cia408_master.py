@@ -13,8 +13,8 @@ PDO layout (configured by SDO, every other PDO of the two nodes disabled)
 
 Device state machine (status word bits 0-3 R M H D; control word bits 0-3 R M H D)
     INIT 1000 -> control word 0001 -> DISABLED 1001 -> 0011 -> HOLD 1011 -> 0111 ->
-    ACTIVE 1111. A fault state (R = 0, any other bit set) is left by a rising edge of
-    the control word's reset bit R.
+    ACTIVE 1111. A fault state (R = 0) is left by a rising edge of the control word's
+    reset bit R, which the enabling sequence raises every other cycle.
 """
 from __future__ import annotations
 
@@ -101,10 +101,8 @@ class Valve408Master:
             word = DISABLE_WORD
         elif state in NEXT_CONTROL_WORD:
             word = NEXT_CONTROL_WORD[state]
-        elif state & READY_BIT == 0 and state:  # a fault state: rising edge of the reset bit
-            word = (state & 0b0111) | (READY_BIT if not self.control_word & READY_BIT else 0)
-        else:
-            word = DISABLE_WORD
+        else:  # a fault state (or not ready): the reset bit rises every other cycle
+            word = (state & 0b0111) | (0 if self.control_word & READY_BIT else READY_BIT)
         self._send(word, 0)
         return state == ACTIVE
 
