@@ -50,7 +50,6 @@ def price(duration_s: float) -> dict:
             "overshoot_pct_canopen": figures["overshoot_pct"], "settling_time_s_canopen": figures["settling_time_s"],
             "bus_load_native": native.link.busy_time_s / duration_s,
             "bus_load_canopen": canopen.link.busy_time_s / duration_s,
-            "frames_sent_canopen": master.frames_sent + sum(d.frames_sent for d in canopen.devices.values()),
             "law_steps_canopen": summary["law_steps"], "syncs_sent": summary["syncs_sent"],
             "fault_reactions": summary["fault_reactions"]}
 

@@ -443,7 +443,7 @@ class RunSpec:
         plant = self.drive.make_plant(params=dict(self.params), x0=self.x0)
         build = _canopen_part(self.device, "build_valve_devices" if self.device == "cia408"
                               else "build_drive_devices")
-        nodes = build(self.drive, plant, node_id=ids["device"], encoder_node_id=ids["encoder"])
+        nodes = build(self.drive, plant, node_id=ids["device"], encoder_node_id=ids["encoder"], record=self.record)
         self.check_trace(min(node.period_s for node in nodes.values()))
         return nodes
 

@@ -241,6 +241,7 @@ class CanopenMaster:
         """
         self.network.route = transport.open(self.network)
         try:
+            self.booted.clear()  # boot-ups from now on only
             for node in self.nodes.values():
                 node.nmt.state = "RESET COMMUNICATION"
             ids = {node.id for node in self.nodes.values()}
