@@ -82,8 +82,9 @@ def test_the_configuration_is_what_a_plain_canopen_slave_stores():
     assert [encoder.stored(0x1A00, s) for s in range(3)] == [2, 0x60040020, 0x60300110]
     assert encoder.stored(0x1800, 2) == 1 and encoder.stored(0x1800, 5) == 0  # on SYNC, no event timer
     for slave in slaves.values():
-        for number in (2, 3, 4):
-            assert slave.stored(0x1800 + number - 1, 1) & 1 << 31, f"TPDO{number} left valid"
+        others = [index for index in range(0x1801, 0x1A00) if index in slave.local.object_dictionary]
+        assert all(slave.stored(index, 1) & 1 << 31 for index in others), "a TPDO besides TPDO1 left valid"
+    assert len([i for i in range(0x1801, 0x1A00) if i in valve.local.object_dictionary]) == 3
     assert "valve TPDO1 0x190 type 1: 0x6041:00, 0x6301:00, 0x2101:00, 0x2102:00" in master.pdo_layout()
 
 
