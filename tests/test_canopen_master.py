@@ -115,9 +115,9 @@ def test_the_closed_loop_over_canopen_settles_like_the_native_one(canopen_run, n
     native = tracking_summary(native_run.controller, horizon_s=SPEC.duration_s)
     assert master.state is MasterState.RUNNING and master.fault_reactions == 0
     assert abs(figures["final_error"]) < 1e-3                       # within 1 mm of the 0.1 m step
-    assert figures["itse"] / native["itse"] == pytest.approx(1.0, abs=0.5)   # within a factor 1.5
+    assert figures["itse"] / native["itse"] == pytest.approx(1.0, rel=0.05)  # within 5 %
     cycles = SPEC.duration_s / master.period_s
-    assert master.syncs_sent == pytest.approx(cycles, abs=1)
+    assert master.syncs == pytest.approx(cycles, abs=1)
     assert master.steps >= cycles - 10                                # one law step per SYNC once enabled
     assert master.enabled_at is not None and master.enabled_at <= 5 * master.period_s  # INIT, DISABLED, HOLD
 
@@ -165,10 +165,9 @@ def run_with_stage(device: str, stage) -> tuple:
     devices[device].stages.append(stage)
     taps = exchange.attach(devices)
     master = SPEC.canopen_master(exchange)
-    frames = []
-    listener = can.Listener()
-    listener.on_message_received = frames.append
-    run_lockstep({**taps, "controller": master}, SPEC.link.build(), 1.0, logger=listener)
+    frames = can.BufferedReader()
+    run_lockstep({**taps, "controller": master}, SPEC.link.build(), 1.0, logger=frames)
+    frames = list(iter(lambda: frames.get_message(0.0), None))
     return master, frames
 
 
