@@ -3,14 +3,12 @@ from __future__ import annotations
 
 import logging
 import warnings
-from pathlib import Path
-
 import canopen
 import pytest
 
-import hydrahil
+from hydrahil.devices.eds import eds_path
 
-EDS = Path(hydrahil.__file__).parent / "devices" / "eds" / "cia402_drive.eds"
+EDS = eds_path("cia402_drive")
 
 
 @pytest.fixture

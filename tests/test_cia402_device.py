@@ -1,0 +1,159 @@
+"""The CiA 402 drive as a CANopen device, driven by canopen's own 402 master (BaseNode402)
+over a python-can virtual bus, the drive and its encoder in threads of the real-time loop."""
+from __future__ import annotations
+
+import threading
+import time
+import uuid
+
+import canopen
+import pytest
+from canopen.profiles.p402 import BaseNode402
+from canopen.sdo import SdoAbortedError
+
+from hydrahil.devices.cia402 import DriveDevice, DriveState, build_drive_devices, encoder_position
+from hydrahil.devices.eds import eds_path
+from hydrahil.drives import get_drive
+from hydrahil.runtime.inprocess import run_nodes
+
+DRIVE_ID, ENCODER_ID = 32, 33
+SYNC_S = 0.01
+
+
+def wait_until(condition, timeout=5.0, step=0.005):
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(step)
+    return True
+
+
+@pytest.fixture
+def rig():
+    """Drive and encoder running; a canopen master with the drive as BaseNode402, set up
+    over SDO, OPERATIONAL, SYNC every 10 ms and RPDO1 sent every 10 ms."""
+    channel = f"cia402-{uuid.uuid4().hex}"
+    drive = get_drive("pump-cylinder")
+    plant = drive.make_plant()
+    devices = build_drive_devices(drive, plant, node_id=DRIVE_ID)
+    network = canopen.Network()
+    network.connect(interface="virtual", channel=channel, receive_own_messages=False)
+    node = BaseNode402(DRIVE_ID, str(eds_path("cia402_drive")))
+    for name in ("TIMEOUT_SWITCH_STATE_FINAL", "TIMEOUT_SWITCH_STATE_SINGLE", "TIMEOUT_CHECK_TPDO"):
+        setattr(node, name, 5.0)  # a loaded host; no timing is judged here
+    encoder = canopen.RemoteNode(ENCODER_ID, str(eds_path("cia406_encoder")))
+    network.add_node(node)
+    network.add_node(encoder)
+    stop = threading.Event()
+    runner = threading.Thread(target=run_nodes, args=(devices, None, "virtual", channel), kwargs={"stop": stop})
+    runner.start()
+    try:
+        assert wait_until(lambda: devices["drive"].nmt_state == "PRE-OPERATIONAL")
+        node.nmt.state = "PRE-OPERATIONAL"
+        node.setup_402_state_machine()
+        network.sync.start(SYNC_S)
+        node.nmt.state = "OPERATIONAL"
+        encoder.nmt.state = "OPERATIONAL"
+        node.rpdo[1].start(SYNC_S)
+        yield node, encoder, devices["drive"], network
+    finally:
+        stop.set()
+        runner.join()
+        network.sync.stop()
+        node.rpdo[1].stop()
+        network.disconnect()
+
+
+def velocity_actual(node) -> float:
+    """Velocity actual value of the last TPDO1 [rpm]."""
+    return node.tpdo_values[0x606C] * 0.1
+
+
+def test_canopen_402_master_enables_commands_and_quick_stops(rig):
+    node, encoder, device, _ = rig
+    assert node.sdo[0x1000].raw & 0xFFFF == 402
+    assert node.op_mode == "PROFILED VELOCITY"
+    node.sdo[0x6085].raw = 2000  # quick stop deceleration [rpm/s]: slow enough to watch
+    node.state = "OPERATION ENABLED"
+    assert node.state == "OPERATION ENABLED" and device.profile.state is DriveState.OPERATION_ENABLED
+
+    position_before = encoder.sdo[0x6004].raw
+    node.rpdo[1]["Target velocity"].phys = 600.0  # rpm
+    assert wait_until(lambda: abs(velocity_actual(node) - 600.0) < 1.0)
+    assert wait_until(lambda: node.statusword & 0x400)  # target reached
+    time.sleep(0.1)
+    extended_um = encoder.sdo[0x6004].raw - position_before
+    assert extended_um > 1000  # the piston moved out: > 1 mm at 600 rpm in 0.1 s and more
+    assert encoder.sdo[0x6004].raw * 1e-6 == pytest.approx(
+        encoder_position(device.plant.state[0], device.plant.params.L / 2), abs=0.01)
+
+    speeds = []
+    node.tpdo[1].add_callback(lambda pdo: speeds.append((time.monotonic(), velocity_actual(node), node.state)))
+    node.controlword = 0x02  # quick stop
+    assert wait_until(lambda: node.state == "SWITCH ON DISABLED")  # quick stop option code 2
+    stopping = [(t, v) for t, v, state in speeds if state == "QUICK STOP ACTIVE"]
+    assert len(stopping) >= 10  # 600 rpm at 2000 rpm/s: 0.3 s of TPDOs every 10 ms
+    assert all(b[1] <= a[1] for a, b in zip(stopping, stopping[1:]))
+    (t0, v0), (t1, v1) = stopping[1], stopping[-2]
+    assert (v0 - v1) / (t1 - t0) == pytest.approx(2000.0, rel=0.3)
+    assert velocity_actual(node) == 0.0
+
+
+def test_forbidden_transitions_and_values_are_refused(rig):
+    node, _, device, _ = rig
+    assert wait_until(lambda: node.state == "SWITCH ON DISABLED")
+    node.controlword = 0x0F  # enable operation straight from SWITCH ON DISABLED: forbidden
+    time.sleep(0.1)
+    assert node.state == "SWITCH ON DISABLED" and device.profile.refused >= 1
+    node.controlword = 0x07  # switch on needs READY TO SWITCH ON first
+    time.sleep(0.1)
+    assert node.state == "SWITCH ON DISABLED"
+    for index, value in ((0x6060, 1), (0x605A, 3), (0x6083, 0)):  # profile position, current limit, no ramp
+        with pytest.raises(SdoAbortedError) as refused:
+            node.sdo[index].raw = value
+        assert refused.value.code in (0x06090030, 0x06090032)
+    assert node.sdo[0x6060].raw == 3 and node.sdo[0x605A].raw == 2
+    node.state = "OPERATION ENABLED"  # still reachable the legal way
+    assert node.state == "OPERATION ENABLED"
+
+
+def test_emcy_and_fault_on_a_command_timeout(rig):
+    node, _, device, _ = rig
+    node.state = "OPERATION ENABLED"
+    node.rpdo[1]["Target velocity"].phys = 300.0
+    assert wait_until(lambda: velocity_actual(node) > 290.0)
+    node.rpdo[1].stop()  # the master stops commanding; the deadline is 100 ms (0x1400 sub 5)
+    error = node.emcy.wait(0x8250, timeout=5.0)
+    assert error is not None and error.register & 0x11 == 0x11
+    assert wait_until(lambda: node.state == "FAULT")
+    assert node.sdo[0x603F].raw == 0x8250 and velocity_actual(node) == 0.0
+    assert device.faults["command_timeout"] == 1
+    node.rpdo[1].start(SYNC_S)
+    node.reset_from_fault()  # fault reset, then on to OPERATION ENABLED
+    assert node.state == "OPERATION ENABLED"
+    assert wait_until(lambda: any(e.code == 0 for e in node.emcy.log))  # error reset EMCY
+    assert node.sdo[0x1001].raw == 0
+
+
+def test_device_refuses_to_move_unless_operation_enabled():
+    """Lockstep-free check of the device alone: a target velocity moves nothing before
+    OPERATION ENABLED, and the demand ramps with 0x6083 once there."""
+    drive = get_drive("pump-cylinder")
+    device = DriveDevice(drive, drive.make_plant(), period_s=1e-3)
+    sent = []
+    device.start(0.0, sent.append)
+    device.local.set_data(0x60FF, 0, (6000).to_bytes(4, "little", signed=True))
+    device.local.set_data(0x6083, 0, (100_000).to_bytes(4, "little"))  # 100 rpm per 1 ms tick
+    for k in range(1, 20):
+        device.on_tick(k * 1e-3)
+    assert device.plant.w_cmd == 0.0 and abs(device.plant.state[0]) < 1e-5  # settling at rest only
+    for word in (0x06, 0x07, 0x0F):
+        device.local.set_data(0x6040, 0, word.to_bytes(2, "little"))
+    device.on_tick(0.020)
+    assert device.profile.demand == pytest.approx(100.0)
+    for k in range(21, 30):
+        device.on_tick(k * 1e-3)
+    assert device.profile.demand == pytest.approx(600.0)
+    assert device.trace["w_cmd"][-1] == pytest.approx(600.0 / 60 * 2 * 3.141592653589793)
+    assert device.trace["PistonPosition"][-1] > 1e-4
