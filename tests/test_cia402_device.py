@@ -6,6 +6,7 @@ import threading
 import time
 import uuid
 
+import can
 import canopen
 import pytest
 from canopen.profiles.p402 import BaseNode402
@@ -157,3 +158,64 @@ def test_device_refuses_to_move_unless_operation_enabled():
     assert device.profile.demand == pytest.approx(600.0)
     assert device.trace["w_cmd"][-1] == pytest.approx(600.0 / 60 * 2 * 3.141592653589793)
     assert device.trace["PistonPosition"][-1] > 1e-4
+
+
+def enabled_device(x0: float = 0.0, target_rpm: float = 0.0):
+    """A drive device alone (frames into a list), OPERATION ENABLED at 2 ms, target velocity set."""
+    drive = get_drive("pump-cylinder")
+    device = DriveDevice(drive, drive.make_plant(x0=x0), period_s=1e-3)
+    sent = []
+    device.start(0.0, sent.append)
+    device.on_tick(1e-3)  # initialised: SWITCH ON DISABLED
+    device.local.set_data(0x60FF, 0, round(target_rpm * 10).to_bytes(4, "little", signed=True))
+    for word in (0x06, 0x07, 0x0F):
+        device.local.set_data(0x6040, 0, word.to_bytes(2, "little"))
+    device.on_tick(2e-3)
+    assert device.profile.state is DriveState.OPERATION_ENABLED
+    return device, sent
+
+
+def emcy_codes(sent, node_id=32):
+    return [int.from_bytes(m.data[:2], "little") for m in sent if m.arbitration_id == 0x80 + node_id]
+
+
+def ticks(device, start_s: float, seconds: float, dt: float = 1e-3):
+    for k in range(1, round(seconds / dt) + 1):
+        device.on_tick(start_s + k * dt)
+
+
+def test_end_stop_gives_emcy_and_fault():
+    device, sent = enabled_device(x0=0.14, target_rpm=1500.0)  # 10 mm before the extended end
+    ticks(device, 2e-3, 0.5)
+    assert emcy_codes(sent) == [0xFF01]
+    assert device.profile.state is DriveState.FAULT and device.profile.error_code == 0xFF01
+    assert device.faults["end_stop"] == 1 and device.plant.w_cmd == 0.0
+    assert device.value(0x1001) & 0x81 == 0x81  # generic and manufacturer-specific error
+    assert device.value(0x603F) == 0xFF01
+
+
+def test_non_finite_state_gives_emcy_and_a_fault_no_reset_clears():
+    device, sent = enabled_device(target_rpm=300.0)
+    ticks(device, 2e-3, 0.02)
+    device.plant.state[2] = float("nan")
+    ticks(device, 0.022, 0.002)
+    assert emcy_codes(sent) == [0x6100]
+    assert device.profile.state is DriveState.FAULT and device.plant.w_cmd == 0.0
+    assert device.sample(0.05) is None and "not finite" in device.fault_message
+    for word in (0x00, 0x80):  # fault reset
+        device.local.set_data(0x6040, 0, word.to_bytes(2, "little"))
+    ticks(device, 0.024, 0.002)
+    assert device.profile.state is DriveState.FAULT and emcy_codes(sent) == [0x6100]
+    assert device.value(0x6041) & 0x4F == 0x08  # the status word says FAULT
+
+
+def test_lost_master_heartbeat_faults_an_enabled_drive():
+    device, sent = enabled_device(target_rpm=300.0)
+    device.local.set_data(0x1016, 1, (1 << 16 | 50).to_bytes(4, "little"))  # watch node 1, 50 ms
+    device.on_frame(can.Message(arbitration_id=0x701, data=[0x05], is_extended_id=False), 0.0015)
+    ticks(device, 2e-3, 0.04)
+    assert device.profile.state is DriveState.OPERATION_ENABLED  # 40 ms: still within 50 ms
+    ticks(device, 0.042, 0.03)
+    assert emcy_codes(sent) == [0x8130]
+    assert device.profile.state in (DriveState.FAULT_REACTION_ACTIVE, DriveState.FAULT)
+    assert device.profile.error_code == 0x8130 and device.faults["heartbeat_lost"] == 1

@@ -28,7 +28,7 @@ import canopen
 from canopen.sdo import SdoAbortedError
 from canopen.sdo import constants as sdo
 
-from hydrahil.devices.canopen_slave import CanopenSlave
+from hydrahil.devices.canopen_slave import INITIALISING, CanopenSlave
 from hydrahil.devices.cia406 import EncoderNode
 from hydrahil.devices.eds import load_eds
 from hydrahil.drives import Drive
@@ -510,7 +510,7 @@ class DriveDevice(CanopenSlave):
 
     def on_nmt_state(self, old: str, new: str) -> None:
         """A reset (node or communication) takes the parameters from the reset store."""
-        if new == "INITIALISING":
+        if new == INITIALISING:
             self._load_parameters()
 
     def on_reset_node(self) -> None:
