@@ -21,6 +21,8 @@ The encoder counts from the retracted end of the stroke (see
 """
 from __future__ import annotations
 
+from typing import Any, cast
+
 import canopen
 from canopen.profiles.p402 import BaseNode402, OperationMode, State402
 
@@ -90,8 +92,9 @@ def as_402_node(node: canopen.RemoteNode) -> BaseNode402:
         if type(node) is not canopen.RemoteNode:
             raise ConfigError(f"CANopen node {node.id}: a {type(node).__name__} cannot act as a CiA 402 drive")
         node.__class__ = BaseNode402
-        node.tpdo_values, node.tpdo_pointers, node.rpdo_pointers = {}, {}, {}
-    return node
+        drive = cast(BaseNode402, node)
+        drive.tpdo_values, drive.tpdo_pointers, drive.rpdo_pointers = {}, {}, {}
+    return cast(BaseNode402, node)
 
 
 class Drive402Master:
@@ -121,7 +124,7 @@ class Drive402Master:
         self.metres_per_increment = 1e-6
         self.amperes_per_increment = 1e-2
         self.control_word = State402.CW_DISABLE_VOLTAGE
-        self.drive: BaseNode402 | None = None
+        self.drive: BaseNode402  # by configure
         self._fresh: set[int] = set()
         self._expected: set[int] = set()
 
@@ -144,7 +147,8 @@ class Drive402Master:
                 map_pdos(getattr(node, kind), layout)
         drive.setup_402_state_machine(read_pdos=False)
         self.drive = drive
-        self._command = drive.rpdo_pointers[CONTROLWORD].pdo_parent
+        self._pointers = cast(dict[int, Any], drive.rpdo_pointers)  # PDO variables by index
+        self._command = self._pointers[CONTROLWORD].pdo_parent
         self._inputs = encoder.tpdo[1]
         self._position, self._speed = self._inputs.map
         received = [drive.tpdo[1], drive.tpdo[2], self._inputs]
@@ -173,7 +177,7 @@ class Drive402Master:
 
     def _send(self, control_word: int, rpm: float) -> None:
         self.control_word = control_word
-        pointers = self.drive.rpdo_pointers
+        pointers = self._pointers
         pointers[CONTROLWORD].raw = control_word
         pointers[TARGET_VELOCITY].raw = min(max(round(rpm / RPM_PER_INCREMENT), _I32[0]), _I32[1])
         pointers[MODE].raw = OperationMode.PROFILED_VELOCITY
