@@ -5,9 +5,11 @@ from __future__ import annotations
 import threading
 import time
 import uuid
+from types import SimpleNamespace
 
 import can
 import canopen
+import numpy as np
 import pytest
 from canopen.profiles.p402 import BaseNode402
 from canopen.sdo import SdoAbortedError
@@ -15,6 +17,7 @@ from canopen.sdo import SdoAbortedError
 from hydrahil.devices.cia402 import DriveDevice, DriveState, build_drive_devices, encoder_position
 from hydrahil.devices.eds import eds_path
 from hydrahil.drives import get_drive
+from hydrahil.plants.pump_cylinder import RPM_PER_RAD_S
 from hydrahil.runtime.inprocess import run_nodes
 
 DRIVE_ID, ENCODER_ID = 32, 33
@@ -57,10 +60,13 @@ def rig():
         node.nmt.state = "OPERATIONAL"
         encoder.nmt.state = "OPERATIONAL"
         node.rpdo[1].start(SYNC_S)
-        yield node, encoder, devices["drive"], network
+
+        def halt():
+            stop.set()
+            runner.join()
+        yield SimpleNamespace(node=node, encoder=encoder, device=devices["drive"], halt=halt)
     finally:
-        stop.set()
-        runner.join()
+        halt()
         network.sync.stop()
         node.rpdo[1].stop()
         network.disconnect()
@@ -72,7 +78,7 @@ def velocity_actual(node) -> float:
 
 
 def test_canopen_402_master_enables_commands_and_quick_stops(rig):
-    node, encoder, device, _ = rig
+    node, encoder, device = rig.node, rig.encoder, rig.device
     assert node.sdo[0x1000].raw & 0xFFFF == 402
     assert node.op_mode == "PROFILED VELOCITY"
     node.sdo[0x6085].raw = 2000  # quick stop deceleration [rpm/s]: slow enough to watch
@@ -90,19 +96,22 @@ def test_canopen_402_master_enables_commands_and_quick_stops(rig):
         encoder_position(device.plant.state[0], device.plant.params.L / 2), abs=0.01)
 
     speeds = []
-    node.tpdo[1].add_callback(lambda pdo: speeds.append((time.monotonic(), velocity_actual(node), node.state)))
+    node.tpdo[1].add_callback(lambda pdo: speeds.append((velocity_actual(node), node.state)))
     node.controlword = 0x02  # quick stop
     assert wait_until(lambda: node.state == "SWITCH ON DISABLED")  # quick stop option code 2
-    stopping = [(t, v) for t, v, state in speeds if state == "QUICK STOP ACTIVE"]
-    assert len(stopping) >= 10  # 600 rpm at 2000 rpm/s: 0.3 s of TPDOs every 10 ms
-    assert all(b[1] <= a[1] for a, b in zip(stopping, stopping[1:]))
-    (t0, v0), (t1, v1) = stopping[1], stopping[-2]
-    assert (v0 - v1) / (t1 - t0) == pytest.approx(2000.0, rel=0.3)
+    stopping = [v for v, state in speeds if state == "QUICK STOP ACTIVE"]
+    assert len([v for v in stopping if 0.0 < v < 590.0]) >= 5  # 600 rpm at 2000 rpm/s: 0.3 s of SYNCs
+    assert all(b <= a for a, b in zip(stopping, stopping[1:]))
     assert velocity_actual(node) == 0.0
+    rig.halt()
+    t, rpm = device.trace["t"], device.trace["w_cmd"] * RPM_PER_RAD_S
+    peak = np.flatnonzero(rpm > 599.9)[-1]
+    ramp = slice(peak + 1, peak + 1 + np.flatnonzero(rpm[peak + 1:] == 0.0)[0])
+    assert (rpm[ramp][0] - rpm[ramp][-1]) / (t[ramp][-1] - t[ramp][0]) == pytest.approx(2000.0, rel=0.02)
 
 
 def test_forbidden_transitions_and_values_are_refused(rig):
-    node, _, device, _ = rig
+    node, device = rig.node, rig.device
     assert wait_until(lambda: node.state == "SWITCH ON DISABLED")
     node.controlword = 0x0F  # enable operation straight from SWITCH ON DISABLED: forbidden
     time.sleep(0.1)
@@ -120,7 +129,7 @@ def test_forbidden_transitions_and_values_are_refused(rig):
 
 
 def test_emcy_and_fault_on_a_command_timeout(rig):
-    node, _, device, _ = rig
+    node, device = rig.node, rig.device
     node.state = "OPERATION ENABLED"
     node.rpdo[1]["Target velocity"].phys = 300.0
     assert wait_until(lambda: velocity_actual(node) > 290.0)
