@@ -97,6 +97,7 @@ RANGES = {
     "study_duration_s": Range(0.0, 600.0, "s", open_low=True),
     "workers": Range(1, 256, integer=True),
     "node_id": Range(1, 127, integer=True),
+    "heartbeat_s": Range(1e-3, 65.535, "s"),
 }
 
 
@@ -240,6 +241,9 @@ class RunSpec:
         CANopen node ID of the position encoder (None: :attr:`node_id` + 1).
     master_node_id : int
         CANopen node ID of the master's heartbeat.
+    heartbeat_s : float
+        Heartbeat producer time of the CANopen devices and the master [s] (whole ms); each
+        side misses a heartbeat after 2.5 times that.
     """
 
     model: str = "valve-cylinder"
@@ -269,6 +273,7 @@ class RunSpec:
     node_id: int | None = None
     encoder_node_id: int | None = None
     master_node_id: int = 1
+    heartbeat_s: float = 0.05
 
     def __post_init__(self):
         drive = get_drive(self.model)
@@ -307,6 +312,7 @@ class RunSpec:
                               ("--latency-from", self.latency_from)):
             if given:
                 raise ConfigError(f"{option} works on the native CAN matrix only, not on device {self.device}")
+        RANGES["heartbeat_s"].check("heartbeat", self.heartbeat_s, 1e-3, "ms")
         ids = self.canopen_node_ids()
         for name, value in ids.items():
             if not RANGES["node_id"].contains(value):
@@ -465,7 +471,7 @@ class RunSpec:
         law = make_law(self.law_name, drive, cycle_s, **self.law_options())
         reference = parse_reference(self.reference or drive.default_reference)
         return CanopenMaster(drive, profile, law, reference, transport, master_node_id=ids["master"],
-                             record=self.record)
+                             heartbeat_ms=round(self.heartbeat_s * 1e3), record=self.record)
 
     def nodes(self) -> tuple:
         """``(plant, controller)``, fresh."""

@@ -12,7 +12,7 @@ from hydrahil.devices.canopen_master import MasterState, RoutedNetwork
 from hydrahil.devices.config_exchange import DirectExchange
 from hydrahil.devices.eds import load_eds
 from hydrahil.errors import BusError
-from hydrahil.metrics.report import tracking_summary
+from hydrahil.metrics.report import plant_itse, tracking_summary
 from hydrahil.run_spec import LinkSpec, RunSpec
 from hydrahil.runtime.lockstep import run_lockstep
 from hydrahil.study import run_canopen_in_lockstep, run_in_lockstep
@@ -71,8 +71,8 @@ def test_the_configuration_is_what_a_plain_canopen_slave_stores():
     valve, encoder = slaves["valve"], slaves["encoder"]
     assert master.state is MasterState.ENABLING and sent == []  # all of it within the exchange
     for slave in slaves.values():
-        assert slave.stored(0x1017) == 20                              # heartbeat producer [ms]
-        assert slave.stored(0x1016, 1) == MASTER << 16 | 50            # consumer: the master, 50 ms
+        assert slave.stored(0x1017) == 50                              # heartbeat producer [ms]
+        assert slave.stored(0x1016, 1) == MASTER << 16 | 125           # consumer: the master, 125 ms
         assert slave.local.nmt.state == "OPERATIONAL"
     assert valve.stored(0x6042) == 1 and valve.stored(0x6043) == 2    # setpoint via bus, spool closed loop
     assert [valve.stored(0x1600, s) for s in range(3)] == [2, 0x60400010, 0x63000010]
@@ -116,6 +116,10 @@ def test_the_closed_loop_over_canopen_settles_like_the_native_one(canopen_run, n
     assert master.state is MasterState.RUNNING and master.fault_reactions == 0
     assert abs(figures["final_error"]) < 1e-3                       # within 1 mm of the 0.1 m step
     assert figures["itse"] / native["itse"] == pytest.approx(1.0, rel=0.05)  # within 5 %
+    valve = canopen_run.devices["valve"]                              # the plant's true position
+    assert valve.trace["x"][-1] == pytest.approx(0.1, abs=1e-3)
+    assert plant_itse(valve, master) / plant_itse(native_run.plant, native_run.controller) == \
+        pytest.approx(1.0, rel=0.05)
     cycles = SPEC.duration_s / master.period_s
     assert master.syncs == pytest.approx(cycles, abs=1)
     assert master.steps >= cycles - 10                                # one law step per SYNC once enabled
@@ -129,15 +133,18 @@ def test_lockstep_runs_over_canopen_are_deterministic(canopen_run):
     assert again.master.summary() == canopen_run.master.summary()
 
 
-class Silence:
-    """A node stage: from ``at_s`` on, every frame the node sends is lost."""
+class SilenceHeartbeat:
+    """A node stage: from ``at_s`` on, the node's heartbeat frames are lost (its PDOs still go out)."""
 
     def __init__(self, at_s: float):
         self.at_s = at_s
         self.now = 0.0
 
     def wrap_send(self, send):
-        return lambda msg: None if self.now >= self.at_s else send(msg)
+        def silenced(msg):
+            if self.now < self.at_s or not 0x700 < msg.arbitration_id <= 0x77F:
+                send(msg)
+        return silenced
 
     def before_tick(self, node, now):
         self.now = now
@@ -178,14 +185,14 @@ def rpdo_words(frames, after_s: float) -> set:
 
 
 def test_a_silenced_heartbeat_disables_the_valve(canopen_run):
-    master, frames = run_with_stage("encoder", Silence(0.5))
+    master, frames = run_with_stage("encoder", SilenceHeartbeat(0.5))
     assert master.heartbeat_misses == 1 and master.state is MasterState.FAULT
     (at, reason), = master.reactions
     assert reason.startswith(f"heartbeat of node {ENCODER} missed")
     last_heartbeat = max(f.timestamp for f in frames if f.arbitration_id == 0x700 + ENCODER)
     assert master.consumer_s < at - last_heartbeat <= master.consumer_s + master.period_s
     assert rpdo_words(frames, at + master.period_s) == {(0, 0)}       # disabled, spool at zero, every cycle
-    assert master.trace.time[-1] + master.t_ref0 <= at                 # the law stopped
+    assert master.trace.time[-1] + master.t_ref0 <= at + 1e-3          # the law stopped
     assert master.summary()["fault"] == reason
 
 

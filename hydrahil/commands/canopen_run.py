@@ -55,10 +55,10 @@ def run_master(spec: RunSpec, args) -> int:
 
 def run_demo(spec: RunSpec) -> tuple[dict, object, object]:
     """``hydrahil demo --device ...``: the devices and the master on either clock; the summary,
-    the device node and the master (for the plot)."""
-    if spec.clock == "virtual":
-        return lockstep_demo(spec)
-    return wall_clock_demo(spec)
+    the plant node of the device (its ``engine``, which integrates and traces the plant) and
+    the master, for the plot."""
+    summary, device, master = lockstep_demo(spec) if spec.clock == "virtual" else wall_clock_demo(spec)
+    return summary, getattr(device, "engine", device), master
 
 
 def lockstep_demo(spec: RunSpec) -> tuple[dict, object, object]:
@@ -74,15 +74,16 @@ def lockstep_demo(spec: RunSpec) -> tuple[dict, object, object]:
     if spec.drive.name == "valve-cylinder":
         reference = spec.reference or spec.drive.default_reference
         itse_ideal = ideal_itse(spec.law_name, master.period_s * 1e3, reference, duration)
-    summary = master_summary(master, run.stats["controller"], horizon_s=duration)
-    itse = summary["itse"]
-    summary.update(model=spec.model, duration_s=duration, bus=f"modelled {spec.link.bitrate} bit/s, seed "
-                   f"{spec.link.seed}", itse_canopen=itse, itse_native_matrix=itse_native, itse_ideal=itse_ideal,
-                   itse_canopen_to_native=itse / itse_native if itse_native else None,
-                   itse_canopen_to_ideal=itse / itse_ideal if itse_ideal else None,
-                   bus_load_measured=run.link.busy_time_s / duration, frames_dropped=run.link.dropped,
-                   lockstep_realtime_factor=duration / run.wall_s,
-                   devices=device_summaries(run.devices, run.stats))
+    figures = master_summary(master, run.stats["controller"], horizon_s=duration)
+    itse = figures["itse"]
+    summary = {"model": spec.model, "device": spec.device, "duration_s": duration,
+               "bus": f"modelled {spec.link.bitrate} bit/s, seed {spec.link.seed}",
+               "itse_canopen": itse, "itse_native_matrix": itse_native, "itse_ideal": itse_ideal,
+               "itse_canopen_to_native": itse / itse_native if itse_native else None,
+               "itse_canopen_to_ideal": itse / itse_ideal if itse_ideal else None,
+               "bus_load_measured": run.link.busy_time_s / duration, "frames_dropped": run.link.dropped,
+               "lockstep_realtime_factor": duration / run.wall_s, **figures,
+               "devices": device_summaries(run.devices, run.stats)}
     return summary, next(iter(run.devices.values())), master
 
 
@@ -117,7 +118,8 @@ def wall_clock_demo(spec: RunSpec) -> tuple[dict, object, object]:
         bus.shutdown()
     if errors:
         raise errors[0]
-    summary = master_summary(master, stats, horizon_s=spec.duration_s)
-    summary.update(model=spec.model, duration_s=spec.duration_s, bus="virtual (in-process, wall clock)",
-                   itse_canopen=summary["itse"], devices=device_summaries(devices, device_stats))
+    figures = master_summary(master, stats, horizon_s=spec.duration_s)
+    summary = {"model": spec.model, "device": spec.device, "duration_s": spec.duration_s,
+               "bus": "virtual (in-process, wall clock)", "itse_canopen": figures["itse"], **figures,
+               "devices": device_summaries(devices, device_stats)}
     return summary, next(iter(devices.values())), master

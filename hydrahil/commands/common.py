@@ -107,6 +107,10 @@ def add_device_arguments(parser: argparse.ArgumentParser, role: str) -> None:
     group.add_argument("--master-node-id", type=in_range("node_id"), default=1, metavar="N",
                        help="CANopen node ID of the master's heartbeat, watched by the devices "
                             "(default: %(default)s)")
+    group.add_argument("--heartbeat-ms", type=in_range("heartbeat_s", 1e-3, "ms"), default=50, metavar="MS",
+                       help=f"heartbeat producer time of the devices and the master, "
+                            f"{RANGES['heartbeat_s'].text(1e-3, 'ms')}; either side reacts to a heartbeat "
+                            "missing for 2.5 times that (default: %(default)s)")
 
 
 def add_run_arguments(parser: argparse.ArgumentParser, default_duration: float | None) -> None:
@@ -288,6 +292,8 @@ def run_spec(args, **fixed) -> RunSpec:
         fields["cycle_s"] = args.cycle_ms * 1e-3
     if getattr(args, "spin_us", None) is not None:
         fields["spin_s"] = args.spin_us * 1e-6
+    if getattr(args, "heartbeat_ms", None) is not None:
+        fields["heartbeat_s"] = args.heartbeat_ms * 1e-3
     fields.update(params=parse_params(getattr(args, "param", None)), faults=fault_specs(args),
                   link=link_spec(args), bus=bus_spec(args), host=host_spec(args))
     fields.update(fixed)

@@ -14,7 +14,8 @@ Operation (Node protocol: ``start``, ``on_frame``, ``on_tick``, ``stop``)
     Every tick sends SYNC (the law's cycle) and, every heartbeat period, the master's
     heartbeat. Until the device is enabled, each tick takes one step of its control-word
     sequence. The TPDOs answering a SYNC are the drive's signals [DBC units]; a complete
-    fresh set runs the law, whose commands go out by RPDO.
+    fresh set runs the law, whose commands go out by RPDO. Without a fresh set there is
+    no law step and no RPDO: the device's own command timeout then makes it safe.
 Reaction
     A device heartbeat missing for longer than the consumer time, or an EMCY (any code
     but error reset), is counted and written down (:attr:`CanopenMaster.reactions`); the
@@ -41,7 +42,7 @@ HEARTBEAT_COB = 0x700
 SDO_REQUEST_COB = 0x600
 NMT_OPERATIONAL_STATE = 0x05
 #: Heartbeat producer time of the devices and of the master [ms].
-HEARTBEAT_MS = 20
+HEARTBEAT_MS = 50
 #: Consumer time over producer time: a heartbeat is missed after this many periods.
 CONSUMER_FACTOR = 2.5
 #: Time a device has to send its boot-up after reset communication [s].
@@ -166,8 +167,10 @@ class CanopenMaster:
     trace : LabelledTrace
         As :class:`~hydrahil.nodes.controller_node.ControllerNode`'s: time since the reference
         started [s], reference and measured value of each tracked signal, commands [DBC units].
+    enabled_at : float or None
+        When the device reported itself enabled [s since start].
     reactions : list of (float, str)
-        Time [s] and text of each reaction to a missed heartbeat or an EMCY (the first
+        Time [s since start] and text of each reaction to a missed heartbeat or an EMCY (the first
         :data:`REACTIONS_KEPT`).
     """
 
@@ -312,7 +315,7 @@ class CanopenMaster:
         if self.state is MasterState.ENABLING:
             if self.profile.enable_step(now):
                 self.state = MasterState.RUNNING
-                self.enabled_at = now
+                self.enabled_at = now - self.t0
         elif self.state is MasterState.FAULT:
             self.profile.disable()
         self.network.sync.transmit()
@@ -383,7 +386,7 @@ class CanopenMaster:
         """Fail-safe: count and write down ``reason``, disable the device, stop the law."""
         self.fault_reactions += 1
         if len(self.reactions) < REACTIONS_KEPT:
-            self.reactions.append((self._now(), reason))
+            self.reactions.append((self._now() - self.t0, reason))
         if self.fault is None:
             self.fault = reason
         self.state = MasterState.FAULT
