@@ -68,3 +68,39 @@ def test_help_explains_the_device_options(command, says):
     for fragment in ("--device {native,cia408,cia402}", "--node-id N", "--encoder-node-id N",
                      "cia408 = valve-cylinder", says):
         assert fragment in text, fragment
+
+
+def demo_json(*extra):
+    result = hydrahil("demo", "--device", "cia408", "--json", "--plot", "none", *extra)
+    assert result.returncode == 0, result.stderr
+    return json.loads(result.stdout)
+
+
+def test_the_lockstep_demo_is_deterministic_and_prices_canopen():
+    first, second = (demo_json("--clock", "virtual", "--duration", "1") for _ in range(2))
+    for summary in (first, second):
+        summary.pop("lockstep_realtime_factor")
+    assert first == second
+    assert first["state"] == "running" and first["fault_reactions"] == 0
+    assert first["itse_canopen"] == first["itse"]
+    assert first["itse_canopen_to_native"] == pytest.approx(first["itse_canopen"] / first["itse_native_matrix"])
+    assert first["itse_canopen_to_ideal"] == pytest.approx(first["itse_canopen"] / first["itse_ideal"])
+    assert 0.9 < first["itse_canopen_to_native"] < 1.1
+    assert first["pdo_layout"] == ["valve RPDO1 0x210 type 255: 0x6040:00, 0x6300:00",
+                                   "valve TPDO1 0x190 type 1: 0x6041:00, 0x6301:00, 0x2101:00, 0x2102:00",
+                                   "encoder TPDO1 0x191 type 1: 0x6004:00, 0x6030:01"]
+    assert first["devices"]["valve"]["device_state"] == "ACTIVE"
+
+
+def test_the_lockstep_demo_takes_other_node_ids():
+    summary = demo_json("--clock", "virtual", "--duration", "0.2", "--node-id", "40", "--encoder-node-id", "9",
+                        "--master-node-id", "100")
+    assert summary["nodes"] == {"valve": 40, "encoder": 9} and summary["master_node_id"] == 100
+    assert summary["state"] == "running"
+    assert "encoder TPDO1 0x189 type 1: 0x6004:00, 0x6030:01" in summary["pdo_layout"]
+
+
+def test_the_wall_clock_demo_configures_and_enables_the_valve():
+    summary = demo_json("--duration", "0.5")
+    assert summary["enabled_at_s"] is not None and summary["law_steps"] > 0   # no timing judged here
+    assert summary["devices"]["valve"]["sdo_aborts"] == 0
