@@ -29,6 +29,8 @@ DEVICES = ("native", "cia408", "cia402")
 #: The drive each CANopen device kind emulates, and its default node ID.
 CANOPEN_MODELS = {"cia408": "valve-cylinder", "cia402": "pump-cylinder"}
 CANOPEN_NODE_IDS = {"cia408": 16, "cia402": 32}
+#: The shipped EDS files of each device kind (:mod:`hydrahil.devices.eds`): the device, then its encoder.
+CANOPEN_EDS = {"cia408": ("cia408_valve", "cia406_encoder"), "cia402": ("cia402_drive", "cia406_encoder")}
 #: Ticks a traced node may record in one run (a trace row costs a few hundred bytes).
 TRACE_TICKS_LIMIT = 1_000_000
 
@@ -467,7 +469,8 @@ class RunSpec:
             from hydrahil.devices.cia408_master import Valve408Master
             profile = Valve408Master(ids["device"], ids["encoder"])
         else:
-            profile = _canopen_part("cia402_master", "Drive402Master")(ids["device"], ids["encoder"])
+            profile = _canopen_part("cia402_master", "Drive402Master")(ids["device"], ids["encoder"],
+                                                                       params=drive.make_params(dict(self.params)))
         law = make_law(self.law_name, drive, cycle_s, **self.law_options())
         reference = parse_reference(self.reference or drive.default_reference)
         return CanopenMaster(drive, profile, law, reference, transport, master_node_id=ids["master"],

@@ -6,6 +6,7 @@ import time
 from dataclasses import replace
 
 from hydrahil.commands import common
+from hydrahil.errors import ConfigError
 from hydrahil.metrics.report import timing_summary, tracking_summary
 from hydrahil.run_spec import RunSpec
 
@@ -33,6 +34,28 @@ def run_devices(spec: RunSpec, args) -> int:
                "nodes": {name: node.node_id for name, node in devices.items()}, "host": host,
                "devices": device_summaries(devices, stats)}
     common.emit_summary(summary, args.json, "plant")
+    return 0
+
+
+def write_eds(spec: RunSpec, directory: str) -> int:
+    """``hydrahil plant --device ... --write-eds DIR``: the device's and its encoder's EDS files,
+    as shipped (COB-IDs as ``$NODEID`` formulas), into ``directory``; one line per file."""
+    import shutil
+    from pathlib import Path
+
+    from hydrahil.devices.eds import eds_path
+    from hydrahil.run_spec import CANOPEN_EDS
+
+    target = Path(directory)
+    ids = spec.canopen_node_ids()
+    try:
+        target.mkdir(parents=True, exist_ok=True)
+        for role, name in zip(("device", "encoder"), CANOPEN_EDS[spec.device]):
+            written = target / f"{name}.eds"
+            shutil.copyfile(eds_path(name), written)
+            print(f"{written}  (node ID {ids[role]})")
+    except OSError as exc:
+        raise ConfigError(f"cannot write the EDS files to {directory}: {exc.strerror or exc}") from None
     return 0
 
 

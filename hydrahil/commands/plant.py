@@ -36,6 +36,9 @@ def add_subparser(subparsers) -> None:
                         metavar="US", help=f"busy-wait this long before each deadline, "
                                            f"{RANGES['spin_s'].text(1e-6, 'us')} (default: {SPIN_S * 1e6:g})")
     common.add_device_arguments(parser, "devices")
+    parser.add_argument("--write-eds", default=None, metavar="DIR",
+                        help="with --device: write the device's and its encoder's EDS files (as shipped) "
+                             "into DIR for a CANopen master's configuration tool, and exit")
     common.add_host_arguments(parser)
     add_fault_arguments(parser)
     parser.set_defaults(run=run)
@@ -43,9 +46,11 @@ def add_subparser(subparsers) -> None:
 
 def run(args) -> int:
     spec = common.run_spec(args, record=False)
+    if args.write_eds is not None and not spec.canopen:
+        raise ConfigError("--write-eds writes the EDS files of a CANopen device: give --device cia408 or cia402")
     if spec.canopen:
-        from hydrahil.commands.canopen_run import run_devices
-        return run_devices(spec, args)
+        from hydrahil.commands.canopen_run import run_devices, write_eds
+        return write_eds(spec, args.write_eds) if args.write_eds is not None else run_devices(spec, args)
     if spec.topology is not None:
         return run_devices(spec, args)
     node = spec.plant_node()

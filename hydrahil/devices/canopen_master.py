@@ -62,6 +62,9 @@ class MasterProfile(Protocol):
         The nodes it drives: name -> ``(node ID, object dictionary)``, the object
         dictionary a shipped EDS name (:func:`hydrahil.devices.eds.load_eds`) or a
         :class:`canopen.ObjectDictionary`. The first is the device that is enabled.
+    node_classes : dict, optional
+        Name -> the ``canopen.RemoteNode`` subclass the master builds for that device
+        (e.g. ``canopen.profiles.p402.BaseNode402``); default ``RemoteNode``.
     """
 
     name: str
@@ -196,7 +199,8 @@ class CanopenMaster:
             if isinstance(od, str):
                 from hydrahil.devices.eds import load_eds
                 od = load_eds(od, node_id)
-            node = self.network.add_node(canopen.RemoteNode(node_id, od))
+            node_class = getattr(profile, "node_classes", {}).get(name, canopen.RemoteNode)
+            node = self.network.add_node(node_class(node_id, od))
             node.emcy.add_callback(lambda entry, _name=name: self._on_emcy(_name, entry))
             self.network.subscribe(HEARTBEAT_COB + node_id, self._on_heartbeat)
             self.nodes[name] = node
