@@ -104,3 +104,26 @@ def test_the_wall_clock_demo_configures_and_enables_the_valve():
     summary = demo_json("--duration", "0.5")
     assert summary["enabled_at_s"] is not None and summary["law_steps"] > 0   # no timing judged here
     assert summary["devices"]["valve"]["sdo_aborts"] == 0
+
+
+def test_the_pump_cylinder_runs_over_cia402():
+    summary = demo_json("--clock", "virtual", "--duration", "0.5")  # the valve for comparison of the keys
+    pump = json.loads(hydrahil("demo", "--device", "cia402", "--model", "pump-cylinder", "--clock", "virtual",
+                               "--duration", "0.5", "--json", "--plot", "none").stdout)
+    assert pump["state"] == "running" and pump["nodes"] == {"drive": 32, "encoder": 33}
+    assert pump["itse_ideal"] is None and 0.9 < pump["itse_canopen_to_native"] < 1.1  # no ideal loop of the pump
+    assert set(summary) == set(pump)
+
+
+def test_the_plant_writes_the_shipped_eds_files(tmp_path):
+    from hydrahil.devices.eds import eds_path
+    result = hydrahil("plant", "--device", "cia408", "--node-id", "20", "--write-eds", str(tmp_path / "eds"))
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.splitlines() == [f"{tmp_path / 'eds' / 'cia408_valve.eds'}  (node ID 20)",
+                                          f"{tmp_path / 'eds' / 'cia406_encoder.eds'}  (node ID 21)"]
+    for name in ("cia408_valve", "cia406_encoder"):
+        assert (tmp_path / "eds" / f"{name}.eds").read_bytes() == eds_path(name).read_bytes()
+    assert_one_line_error(hydrahil("plant", "--write-eds", str(tmp_path)), "--write-eds writes the EDS files")
+    (tmp_path / "file").write_text("")
+    assert_one_line_error(hydrahil("plant", "--device", "cia408", "--write-eds", str(tmp_path / "file")),
+                          "cannot write the EDS files to")
