@@ -27,6 +27,7 @@ from hydrahil.trace import reference_name
 
 if TYPE_CHECKING:
     from hydrahil.bus.link import CanLink
+    from hydrahil.devices.canopen_master import CanopenMaster
     from hydrahil.faults import FaultSession
     from hydrahil.nodes.controller_node import ControllerNode
     from hydrahil.nodes.plant_node import PlantNode
@@ -166,7 +167,7 @@ class CanopenRun:
 
     spec: RunSpec
     devices: dict
-    master: object
+    master: CanopenMaster
     link: CanLink
     stats: dict
     wall_s: float

@@ -91,6 +91,7 @@ def lockstep_demo(spec: RunSpec) -> tuple[dict, object, object]:
     with spec.frame_logger() as logger:
         run = run_canopen_in_lockstep(spec, logger=logger, progress=common.progress_callback())
     duration, master = spec.duration_s, run.master
+    assert duration is not None  # a virtual-clock RunSpec has one
     native = run_in_lockstep(replace(spec, device="native", node_id=None, encoder_node_id=None, log=None))
     itse_native = tracking_summary(native.controller, horizon_s=duration)["itse"]
     itse_ideal = None

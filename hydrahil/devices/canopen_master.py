@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from enum import IntEnum
+from functools import partial
 from typing import Callable, Protocol
 
 import can
@@ -177,8 +178,6 @@ class CanopenMaster:
         :data:`REACTIONS_KEPT`).
     """
 
-    trigger = "sync"
-
     def __init__(self, drive, profile: MasterProfile, law, reference, transport: ConfigTransport | None = None,
                  master_node_id: int = 1, heartbeat_ms: int = HEARTBEAT_MS, record: bool = True,
                  boot_timeout_s: float = BOOT_TIMEOUT_S):
@@ -195,16 +194,18 @@ class CanopenMaster:
         self._heartbeat_every = max(1, round(heartbeat_ms * 1e-3 / self.period_s))
         self.network = RoutedNetwork(self._now)
         self.nodes: dict[str, canopen.RemoteNode] = {}
+        #: Node ID of each device by name.
+        self.node_ids: dict[str, int] = {name: node_id for name, (node_id, _) in profile.devices.items()}
         for name, (node_id, od) in profile.devices.items():
             if isinstance(od, str):
                 from hydrahil.devices.eds import load_eds
                 od = load_eds(od, node_id)
             node_class = getattr(profile, "node_classes", {}).get(name, canopen.RemoteNode)
             node = self.network.add_node(node_class(node_id, od))
-            node.emcy.add_callback(lambda entry, _name=name: self._on_emcy(_name, entry))
+            node.emcy.add_callback(partial(self._on_emcy, name))
             self.network.subscribe(HEARTBEAT_COB + node_id, self._on_heartbeat)
             self.nodes[name] = node
-        ids = [node.id for node in self.nodes.values()]
+        ids = list(self.node_ids.values())
         if master_node_id in ids or len(set(ids)) != len(ids):
             raise ConfigError(f"CANopen node IDs must differ: devices {ids}, master {master_node_id}")
         self.state = MasterState.CONFIGURING
@@ -251,7 +252,7 @@ class CanopenMaster:
             self.booted.clear()  # boot-ups from now on only
             for node in self.nodes.values():
                 node.nmt.state = "RESET COMMUNICATION"
-            ids = {node.id for node in self.nodes.values()}
+            ids = set(self.node_ids.values())
             if not transport.wait(lambda: ids <= self.booted, self.boot_timeout_s):
                 missing = ", ".join(str(i) for i in sorted(ids - self.booted))
                 raise BusError(f"no boot-up from CANopen node {missing} within {self.boot_timeout_s:g} s "
@@ -292,7 +293,7 @@ class CanopenMaster:
                 raise ConfigError("the CANopen master needs a configuration transport")
             self.configure(self.transport)
         self.network.route = self._counted(send)
-        self.last_heartbeat = {node.id: now for node in self.nodes.values()}  # supervision from now on
+        self.last_heartbeat = {node_id: now for node_id in self.node_ids.values()}  # supervision from now on
 
     def _counted(self, send):
         def counted(msg: can.Message) -> None:
@@ -376,7 +377,7 @@ class CanopenMaster:
             return
         self.emcy_received += 1
         if self.configured:
-            self.react(f"EMCY 0x{entry.code:04X} from {name} (node {self.nodes[name].id}): {entry.get_desc()}")
+            self.react(f"EMCY 0x{entry.code:04X} from {name} (node {self.node_ids[name]}): {entry.get_desc()}")
 
     def _supervise(self, now: float) -> None:
         for node_id, last in self.last_heartbeat.items():
@@ -403,7 +404,7 @@ class CanopenMaster:
         lines = []
         for name, node in self.nodes.items():
             for kind, maps in (("RPDO", node.rpdo.map), ("TPDO", node.tpdo.map)):
-                for number, pdo in maps.items():
+                for number, pdo in (maps or {}).items():
                     if not pdo.enabled or pdo.cob_id is None:
                         continue
                     objects = ", ".join(f"0x{v.index:04X}:{v.subindex:02X}" for v in pdo.map)
@@ -414,7 +415,7 @@ class CanopenMaster:
         """Counts and states of the run: SYNC, law steps, heartbeat misses, EMCY, reactions."""
         return {"role": "canopen-master", "device": self.profile.name, "law": self.law.name,
                 "reference": getattr(self.reference, "text", str(self.reference)),
-                "state": self.state.name.lower(), "nodes": {name: node.id for name, node in self.nodes.items()},
+                "state": self.state.name.lower(), "nodes": dict(self.node_ids),
                 "master_node_id": self.master_node_id, "sync_period_ms": self.period_s * 1e3,
                 "heartbeat_ms": self.heartbeat_ms, "consumer_ms": self.consumer_s * 1e3,
                 "syncs_sent": self.syncs, "law_steps": self.steps, "law_errors": self.law_errors,

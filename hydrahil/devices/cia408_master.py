@@ -18,7 +18,10 @@ Device state machine (status word bits 0-3 R M H D; control word bits 0-3 R M H 
 """
 from __future__ import annotations
 
+from functools import partial
+
 import canopen
+from canopen.pdo import PdoMap, PdoVariable
 
 VALVE_NODE_ID = 16
 CONTROL_WORD, STATUS_WORD = 0x6040, 0x6041
@@ -57,6 +60,17 @@ class Valve408Master:
     """
 
     name = "cia408"
+    _command: PdoMap
+    _status: PdoMap
+    _inputs: PdoMap
+    _control_word: PdoVariable
+    _setpoint: PdoVariable
+    _status_word: PdoVariable
+    _spool: PdoVariable
+    _pressure_a: PdoVariable
+    _pressure_b: PdoVariable
+    _position: PdoVariable
+    _speed: PdoVariable
 
     def __init__(self, node_id: int = VALVE_NODE_ID, encoder_node_id: int | None = None,
                  control_mode: int = SPOOL_CLOSED_LOOP):
@@ -67,7 +81,6 @@ class Valve408Master:
         self.metres_per_increment = DEFAULT_STEP_NM * 1e-9
         self.control_word = DISABLE_WORD
         self._fresh: set[str] = set()
-        self._command = self._status = self._inputs = None
 
     # -- configuration ------------------------------------------------------------------
 
@@ -84,16 +97,19 @@ class Valve408Master:
                                              (PRESSURE_B, 0)], SYNCHRONOUS)
         self._inputs = map_only(encoder.tpdo, [(POSITION_VALUE, 0), (SPEED_VALUE, 1)], SYNCHRONOUS)
         for name, pdo in (("valve", self._status), ("encoder", self._inputs)):
-            pdo.add_callback(lambda _pdo, _name=name: self._fresh.add(_name))
+            pdo.add_callback(partial(self._received, name))
         self._control_word, self._setpoint = self._command.map
         self._status_word, self._spool, self._pressure_a, self._pressure_b = self._status.map
         self._position, self._speed = self._inputs.map
+
+    def _received(self, name: str, pdo: PdoMap) -> None:
+        self._fresh.add(name)
 
     # -- operation ----------------------------------------------------------------------
 
     def status(self) -> int | None:
         """Bits 0-3 (R M H D) of the last status word received (None: none yet)."""
-        return None if not self._status.is_received else self._status_word.raw & 0xF
+        return None if not self._status.is_received else int(self._status_word.raw) & 0xF
 
     def enable_step(self, now: float) -> bool:
         state = self.status()
@@ -122,14 +138,14 @@ class Valve408Master:
         if len(self._fresh) < 2:
             return None
         self._fresh.clear()
-        return {"PistonPosition": self._position.raw * self.metres_per_increment,
-                "PistonVelocity": self._speed.raw * SPEED_M_S_PER_INCREMENT,
-                "PressureA": self._pressure_a.raw * PRESSURE_BAR_PER_INCREMENT,
-                "PressureB": self._pressure_b.raw * PRESSURE_BAR_PER_INCREMENT,
-                "SpoolPosition": self._spool.raw * 100.0 / self.full_scale}
+        return {"PistonPosition": int(self._position.raw) * self.metres_per_increment,
+                "PistonVelocity": int(self._speed.raw) * SPEED_M_S_PER_INCREMENT,
+                "PressureA": int(self._pressure_a.raw) * PRESSURE_BAR_PER_INCREMENT,
+                "PressureB": int(self._pressure_b.raw) * PRESSURE_BAR_PER_INCREMENT,
+                "SpoolPosition": int(self._spool.raw) * 100.0 / self.full_scale}
 
 
-def map_only(pdos, objects: list[tuple[int, int]], trans_type: int):
+def map_only(pdos, objects: list[tuple[int, int]], trans_type: int) -> PdoMap:
     """Map ``objects`` (index, subindex) into PDO 1 of ``pdos`` with ``trans_type``, disable the
     others, and save them to the node by SDO; PDO 1."""
     pdos.read()

@@ -29,21 +29,25 @@ from hydrahil.errors import BusError
 POLL_S = 0.005
 
 
+def _not_started(msg: can.Message) -> None:
+    raise RuntimeError("a device sent a frame before it was started")
+
+
 class DeviceTap:
     """A device node behind a :class:`DirectExchange`: Node protocol, every other attribute the device's."""
 
     def __init__(self, device, exchange: DirectExchange):
         self.device = device
         self.exchange = exchange
-        self._send = None
-        self._clock = lambda: 0.0
+        self._send: Callable[[can.Message], None] = _not_started
+        self.clock: Callable[[], float] = lambda: 0.0
 
     def __getattr__(self, name):
         return getattr(self.device, name)
 
     def start(self, now: float, send, clock=None) -> None:
         self._send = send
-        self._clock = clock or (lambda: now)
+        self.clock = clock or (lambda: now)
         self.device.start(now, self._route, clock)
 
     def _route(self, msg: can.Message) -> None:
@@ -102,7 +106,7 @@ class DirectExchange:
         """A frame of the master: to every device now."""
         self.frames += 1
         for tap in self._taps:
-            tap.device.on_frame(msg, tap._clock())
+            tap.device.on_frame(msg, tap.clock())
 
     def from_device(self, sender: DeviceTap, msg: can.Message) -> None:
         """A frame of a device: to the master and the other devices now."""
@@ -113,7 +117,7 @@ class DirectExchange:
             self._network.notify(msg.arbitration_id, msg.data, msg.timestamp)
         for tap in self._taps:
             if tap is not sender:
-                tap.device.on_frame(msg, tap._clock())
+                tap.device.on_frame(msg, tap.clock())
 
 
 class NotifierExchange:
