@@ -311,9 +311,12 @@ class RunSpec:
             raise ConfigError(f"device {self.device} emulates model {CANOPEN_MODELS[self.device]}, "
                               f"not {self.model}")
         for option, given in (("--binding", self.binding), ("--dbc", self.dbc), ("--fault/--scenario", self.faults),
-                              ("--latency-from", self.latency_from)):
+                              ("--latency-from", self.latency_from), ("--trigger", self.trigger != "event"),
+                              ("--stale-cycles", self.stale_cycles != 3), ("--timeout-cycles", self.timeout_cycles != 3)):
             if given:
-                raise ConfigError(f"{option} works on the native CAN matrix only, not on device {self.device}")
+                raise ConfigError(f"{option} works on the native CAN matrix only, not on device {self.device} "
+                                  "(its master runs the law on each SYNC's TPDOs; the device has its own "
+                                  "command timeout)")
         RANGES["heartbeat_s"].check("heartbeat", self.heartbeat_s, 1e-3, "ms")
         ids = self.canopen_node_ids()
         for name, value in ids.items():

@@ -41,6 +41,9 @@ def assert_one_line_error(result, fragment, code=2):
     (["plant", "--node-id", "16"], "--node-id is for a CANopen device"),
     (["demo", "--device", "cia408", "--fault", "drop:0:1"], "--fault/--scenario works on the native CAN matrix"),
     (["demo", "--device", "bogus"], "invalid choice: 'bogus'"),
+    (["controller", "--device", "cia408", "--trigger", "cycle"], "--trigger works on the native CAN matrix only"),
+    (["plant", "--device", "cia408", "--timeout-cycles", "9"], "--timeout-cycles works on the native CAN matrix"),
+    (["demo", "--device", "cia408", "--heartbeat-ms", "0"], "--heartbeat-ms: must be 1..65535 ms, got 0"),
 ])
 def test_bad_device_combinations_are_refused_in_one_line(argv, fragment):
     assert_one_line_error(hydrahil(*argv, "--duration", "0.1"), fragment)
