@@ -29,6 +29,8 @@ DEVICES = ("native", "cia408", "cia402")
 #: The drive each CANopen device kind emulates, and its default node ID.
 CANOPEN_MODELS = {"cia408": "valve-cylinder", "cia402": "pump-cylinder"}
 CANOPEN_NODE_IDS = {"cia408": 16, "cia402": 32}
+#: The shipped EDS files of each device kind (:mod:`hydrahil.devices.eds`): the device, then its encoder.
+CANOPEN_EDS = {"cia408": ("cia408_valve", "cia406_encoder"), "cia402": ("cia402_drive", "cia406_encoder")}
 #: Ticks a traced node may record in one run (a trace row costs a few hundred bytes).
 TRACE_TICKS_LIMIT = 1_000_000
 
@@ -97,6 +99,7 @@ RANGES = {
     "study_duration_s": Range(0.0, 600.0, "s", open_low=True),
     "workers": Range(1, 256, integer=True),
     "node_id": Range(1, 127, integer=True),
+    "heartbeat_s": Range(1e-3, 65.535, "s"),
 }
 
 
@@ -240,6 +243,9 @@ class RunSpec:
         CANopen node ID of the position encoder (None: :attr:`node_id` + 1).
     master_node_id : int
         CANopen node ID of the master's heartbeat.
+    heartbeat_s : float
+        Heartbeat producer time of the CANopen devices and the master [s] (whole ms); each
+        side misses a heartbeat after 2.5 times that.
     """
 
     model: str = "valve-cylinder"
@@ -269,6 +275,7 @@ class RunSpec:
     node_id: int | None = None
     encoder_node_id: int | None = None
     master_node_id: int = 1
+    heartbeat_s: float = 0.05
 
     def __post_init__(self):
         drive = get_drive(self.model)
@@ -304,9 +311,13 @@ class RunSpec:
             raise ConfigError(f"device {self.device} emulates model {CANOPEN_MODELS[self.device]}, "
                               f"not {self.model}")
         for option, given in (("--binding", self.binding), ("--dbc", self.dbc), ("--fault/--scenario", self.faults),
-                              ("--latency-from", self.latency_from)):
+                              ("--latency-from", self.latency_from), ("--trigger", self.trigger != "event"),
+                              ("--stale-cycles", self.stale_cycles != 3), ("--timeout-cycles", self.timeout_cycles != 3)):
             if given:
-                raise ConfigError(f"{option} works on the native CAN matrix only, not on device {self.device}")
+                raise ConfigError(f"{option} works on the native CAN matrix only, not on device {self.device} "
+                                  "(its master runs the law on each SYNC's TPDOs; the device has its own "
+                                  "command timeout)")
+        RANGES["heartbeat_s"].check("heartbeat", self.heartbeat_s, 1e-3, "ms")
         ids = self.canopen_node_ids()
         for name, value in ids.items():
             if not RANGES["node_id"].contains(value):
@@ -461,11 +472,12 @@ class RunSpec:
             from hydrahil.devices.cia408_master import Valve408Master
             profile = Valve408Master(ids["device"], ids["encoder"])
         else:
-            profile = _canopen_part("cia402_master", "Drive402Master")(ids["device"], ids["encoder"])
+            profile = _canopen_part("cia402_master", "Drive402Master")(ids["device"], ids["encoder"],
+                                                                       params=drive.make_params(dict(self.params)))
         law = make_law(self.law_name, drive, cycle_s, **self.law_options())
         reference = parse_reference(self.reference or drive.default_reference)
         return CanopenMaster(drive, profile, law, reference, transport, master_node_id=ids["master"],
-                             record=self.record)
+                             heartbeat_ms=round(self.heartbeat_s * 1e3), record=self.record)
 
     def nodes(self) -> tuple:
         """``(plant, controller)``, fresh."""

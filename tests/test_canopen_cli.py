@@ -41,6 +41,9 @@ def assert_one_line_error(result, fragment, code=2):
     (["plant", "--node-id", "16"], "--node-id is for a CANopen device"),
     (["demo", "--device", "cia408", "--fault", "drop:0:1"], "--fault/--scenario works on the native CAN matrix"),
     (["demo", "--device", "bogus"], "invalid choice: 'bogus'"),
+    (["controller", "--device", "cia408", "--trigger", "cycle"], "--trigger works on the native CAN matrix only"),
+    (["plant", "--device", "cia408", "--timeout-cycles", "9"], "--timeout-cycles works on the native CAN matrix"),
+    (["demo", "--device", "cia408", "--heartbeat-ms", "0"], "--heartbeat-ms: must be 1..65535 ms, got 0"),
 ])
 def test_bad_device_combinations_are_refused_in_one_line(argv, fragment):
     assert_one_line_error(hydrahil(*argv, "--duration", "0.1"), fragment)
@@ -68,3 +71,62 @@ def test_help_explains_the_device_options(command, says):
     for fragment in ("--device {native,cia408,cia402}", "--node-id N", "--encoder-node-id N",
                      "cia408 = valve-cylinder", says):
         assert fragment in text, fragment
+
+
+def demo_json(*extra):
+    result = hydrahil("demo", "--device", "cia408", "--json", "--plot", "none", *extra)
+    assert result.returncode == 0, result.stderr
+    return json.loads(result.stdout)
+
+
+def test_the_lockstep_demo_is_deterministic_and_prices_canopen():
+    first, second = (demo_json("--clock", "virtual", "--duration", "1") for _ in range(2))
+    for summary in (first, second):
+        summary.pop("lockstep_realtime_factor")
+    assert first == second
+    assert first["state"] == "running" and first["fault_reactions"] == 0
+    assert first["itse_canopen"] == first["itse"]
+    assert first["itse_canopen_to_native"] == pytest.approx(first["itse_canopen"] / first["itse_native_matrix"])
+    assert first["itse_canopen_to_ideal"] == pytest.approx(first["itse_canopen"] / first["itse_ideal"])
+    assert 0.9 < first["itse_canopen_to_native"] < 1.1
+    assert first["pdo_layout"] == ["valve RPDO1 0x210 type 255: 0x6040:00, 0x6300:00",
+                                   "valve TPDO1 0x190 type 1: 0x6041:00, 0x6301:00, 0x2101:00, 0x2102:00",
+                                   "encoder TPDO1 0x191 type 1: 0x6004:00, 0x6030:01"]
+    assert first["devices"]["valve"]["device_state"] == "ACTIVE"
+
+
+def test_the_lockstep_demo_takes_other_node_ids():
+    summary = demo_json("--clock", "virtual", "--duration", "0.2", "--node-id", "40", "--encoder-node-id", "9",
+                        "--master-node-id", "100")
+    assert summary["nodes"] == {"valve": 40, "encoder": 9} and summary["master_node_id"] == 100
+    assert summary["state"] == "running"
+    assert "encoder TPDO1 0x189 type 1: 0x6004:00, 0x6030:01" in summary["pdo_layout"]
+
+
+def test_the_wall_clock_demo_configures_and_enables_the_valve():
+    summary = demo_json("--duration", "0.5")
+    assert summary["enabled_at_s"] is not None and summary["law_steps"] > 0   # no timing judged here
+    assert summary["devices"]["valve"]["sdo_aborts"] == 0
+
+
+def test_the_pump_cylinder_runs_over_cia402():
+    summary = demo_json("--clock", "virtual", "--duration", "0.5")  # the valve for comparison of the keys
+    pump = json.loads(hydrahil("demo", "--device", "cia402", "--model", "pump-cylinder", "--clock", "virtual",
+                               "--duration", "0.5", "--json", "--plot", "none").stdout)
+    assert pump["state"] == "running" and pump["nodes"] == {"drive": 32, "encoder": 33}
+    assert pump["itse_ideal"] is None and 0.9 < pump["itse_canopen_to_native"] < 1.1  # no ideal loop of the pump
+    assert set(summary) == set(pump)
+
+
+def test_the_plant_writes_the_shipped_eds_files(tmp_path):
+    from hydrahil.devices.eds import eds_path
+    result = hydrahil("plant", "--device", "cia408", "--node-id", "20", "--write-eds", str(tmp_path / "eds"))
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.splitlines() == [f"{tmp_path / 'eds' / 'cia408_valve.eds'}  (node ID 20)",
+                                          f"{tmp_path / 'eds' / 'cia406_encoder.eds'}  (node ID 21)"]
+    for name in ("cia408_valve", "cia406_encoder"):
+        assert (tmp_path / "eds" / f"{name}.eds").read_bytes() == eds_path(name).read_bytes()
+    assert_one_line_error(hydrahil("plant", "--write-eds", str(tmp_path)), "--write-eds writes the EDS files")
+    (tmp_path / "file").write_text("")
+    assert_one_line_error(hydrahil("plant", "--device", "cia408", "--write-eds", str(tmp_path / "file")),
+                          "cannot write the EDS files to")

@@ -14,7 +14,8 @@ Operation (Node protocol: ``start``, ``on_frame``, ``on_tick``, ``stop``)
     Every tick sends SYNC (the law's cycle) and, every heartbeat period, the master's
     heartbeat. Until the device is enabled, each tick takes one step of its control-word
     sequence. The TPDOs answering a SYNC are the drive's signals [DBC units]; a complete
-    fresh set runs the law, whose commands go out by RPDO.
+    fresh set runs the law, whose commands go out by RPDO. Without a fresh set there is
+    no law step and no RPDO: the device's own command timeout then makes it safe.
 Reaction
     A device heartbeat missing for longer than the consumer time, or an EMCY (any code
     but error reset), is counted and written down (:attr:`CanopenMaster.reactions`); the
@@ -25,6 +26,7 @@ from __future__ import annotations
 
 import math
 from enum import IntEnum
+from functools import partial
 from typing import Callable, Protocol
 
 import can
@@ -41,7 +43,7 @@ HEARTBEAT_COB = 0x700
 SDO_REQUEST_COB = 0x600
 NMT_OPERATIONAL_STATE = 0x05
 #: Heartbeat producer time of the devices and of the master [ms].
-HEARTBEAT_MS = 20
+HEARTBEAT_MS = 50
 #: Consumer time over producer time: a heartbeat is missed after this many periods.
 CONSUMER_FACTOR = 2.5
 #: Time a device has to send its boot-up after reset communication [s].
@@ -61,6 +63,9 @@ class MasterProfile(Protocol):
         The nodes it drives: name -> ``(node ID, object dictionary)``, the object
         dictionary a shipped EDS name (:func:`hydrahil.devices.eds.load_eds`) or a
         :class:`canopen.ObjectDictionary`. The first is the device that is enabled.
+    node_classes : dict, optional
+        Name -> the ``canopen.RemoteNode`` subclass the master builds for that device
+        (e.g. ``canopen.profiles.p402.BaseNode402``); default ``RemoteNode``.
     """
 
     name: str
@@ -166,12 +171,12 @@ class CanopenMaster:
     trace : LabelledTrace
         As :class:`~hydrahil.nodes.controller_node.ControllerNode`'s: time since the reference
         started [s], reference and measured value of each tracked signal, commands [DBC units].
+    enabled_at : float or None
+        When the device reported itself enabled [s since start].
     reactions : list of (float, str)
-        Time [s] and text of each reaction to a missed heartbeat or an EMCY (the first
+        Time [s since start] and text of each reaction to a missed heartbeat or an EMCY (the first
         :data:`REACTIONS_KEPT`).
     """
-
-    trigger = "sync"
 
     def __init__(self, drive, profile: MasterProfile, law, reference, transport: ConfigTransport | None = None,
                  master_node_id: int = 1, heartbeat_ms: int = HEARTBEAT_MS, record: bool = True,
@@ -189,15 +194,18 @@ class CanopenMaster:
         self._heartbeat_every = max(1, round(heartbeat_ms * 1e-3 / self.period_s))
         self.network = RoutedNetwork(self._now)
         self.nodes: dict[str, canopen.RemoteNode] = {}
+        #: Node ID of each device by name.
+        self.node_ids: dict[str, int] = {name: node_id for name, (node_id, _) in profile.devices.items()}
         for name, (node_id, od) in profile.devices.items():
             if isinstance(od, str):
                 from hydrahil.devices.eds import load_eds
                 od = load_eds(od, node_id)
-            node = self.network.add_node(canopen.RemoteNode(node_id, od))
-            node.emcy.add_callback(lambda entry, _name=name: self._on_emcy(_name, entry))
+            node_class = getattr(profile, "node_classes", {}).get(name, canopen.RemoteNode)
+            node = self.network.add_node(node_class(node_id, od))
+            node.emcy.add_callback(partial(self._on_emcy, name))
             self.network.subscribe(HEARTBEAT_COB + node_id, self._on_heartbeat)
             self.nodes[name] = node
-        ids = [node.id for node in self.nodes.values()]
+        ids = list(self.node_ids.values())
         if master_node_id in ids or len(set(ids)) != len(ids):
             raise ConfigError(f"CANopen node IDs must differ: devices {ids}, master {master_node_id}")
         self.state = MasterState.CONFIGURING
@@ -244,7 +252,7 @@ class CanopenMaster:
             self.booted.clear()  # boot-ups from now on only
             for node in self.nodes.values():
                 node.nmt.state = "RESET COMMUNICATION"
-            ids = {node.id for node in self.nodes.values()}
+            ids = set(self.node_ids.values())
             if not transport.wait(lambda: ids <= self.booted, self.boot_timeout_s):
                 missing = ", ".join(str(i) for i in sorted(ids - self.booted))
                 raise BusError(f"no boot-up from CANopen node {missing} within {self.boot_timeout_s:g} s "
@@ -285,7 +293,7 @@ class CanopenMaster:
                 raise ConfigError("the CANopen master needs a configuration transport")
             self.configure(self.transport)
         self.network.route = self._counted(send)
-        self.last_heartbeat = {node.id: now for node in self.nodes.values()}  # supervision from now on
+        self.last_heartbeat = {node_id: now for node_id in self.node_ids.values()}  # supervision from now on
 
     def _counted(self, send):
         def counted(msg: can.Message) -> None:
@@ -312,7 +320,7 @@ class CanopenMaster:
         if self.state is MasterState.ENABLING:
             if self.profile.enable_step(now):
                 self.state = MasterState.RUNNING
-                self.enabled_at = now
+                self.enabled_at = now - self.t0
         elif self.state is MasterState.FAULT:
             self.profile.disable()
         self.network.sync.transmit()
@@ -369,7 +377,7 @@ class CanopenMaster:
             return
         self.emcy_received += 1
         if self.configured:
-            self.react(f"EMCY 0x{entry.code:04X} from {name} (node {self.nodes[name].id}): {entry.get_desc()}")
+            self.react(f"EMCY 0x{entry.code:04X} from {name} (node {self.node_ids[name]}): {entry.get_desc()}")
 
     def _supervise(self, now: float) -> None:
         for node_id, last in self.last_heartbeat.items():
@@ -383,7 +391,7 @@ class CanopenMaster:
         """Fail-safe: count and write down ``reason``, disable the device, stop the law."""
         self.fault_reactions += 1
         if len(self.reactions) < REACTIONS_KEPT:
-            self.reactions.append((self._now(), reason))
+            self.reactions.append((self._now() - self.t0, reason))
         if self.fault is None:
             self.fault = reason
         self.state = MasterState.FAULT
@@ -396,7 +404,7 @@ class CanopenMaster:
         lines = []
         for name, node in self.nodes.items():
             for kind, maps in (("RPDO", node.rpdo.map), ("TPDO", node.tpdo.map)):
-                for number, pdo in maps.items():
+                for number, pdo in (maps or {}).items():
                     if not pdo.enabled or pdo.cob_id is None:
                         continue
                     objects = ", ".join(f"0x{v.index:04X}:{v.subindex:02X}" for v in pdo.map)
@@ -407,7 +415,7 @@ class CanopenMaster:
         """Counts and states of the run: SYNC, law steps, heartbeat misses, EMCY, reactions."""
         return {"role": "canopen-master", "device": self.profile.name, "law": self.law.name,
                 "reference": getattr(self.reference, "text", str(self.reference)),
-                "state": self.state.name.lower(), "nodes": {name: node.id for name, node in self.nodes.items()},
+                "state": self.state.name.lower(), "nodes": dict(self.node_ids),
                 "master_node_id": self.master_node_id, "sync_period_ms": self.period_s * 1e3,
                 "heartbeat_ms": self.heartbeat_ms, "consumer_ms": self.consumer_s * 1e3,
                 "syncs_sent": self.syncs, "law_steps": self.steps, "law_errors": self.law_errors,
