@@ -9,12 +9,11 @@ import can
 import canopen
 import numpy as np
 import pytest
-from canopen.profiles.p402 import BaseNode402
 from test_canopen_master import RaiseEmcy
 
 from hydrahil.devices.canopen_master import MasterState
 from hydrahil.devices.cia402 import DriveProfile, DriveState
-from hydrahil.devices.cia402_master import LAYOUT, as_402_node, next_control_word
+from hydrahil.devices.cia402_master import LAYOUT, Drive402Master, next_control_word
 from hydrahil.devices.config_exchange import DirectExchange
 from hydrahil.devices.eds import load_eds
 from hydrahil.errors import ConfigError
@@ -121,14 +120,8 @@ def test_the_fail_safe_is_a_quick_stop_on_the_quick_stop_ramp():
     assert w[-1] == 0.0
 
 
-def test_a_plain_remote_node_becomes_a_402_node_in_place():
+def test_a_plain_remote_node_is_refused():
     network = canopen.Network()
     node = network.add_node(canopen.RemoteNode(DRIVE, load_eds("cia402_drive", DRIVE)))
-    seen = []
-    node.emcy.add_callback(seen.append)
-    assert as_402_node(node) is node and isinstance(node, BaseNode402)
-    assert node.tpdo_values == {} and node.rpdo_pointers == {} and node.TIMEOUT_CHECK_TPDO > 0
-    network.notify(0x80 + DRIVE, bytes([0x50, 0x82, 0x11, 0, 0, 0, 0, 0]), 0.0)
-    assert [e.code for e in seen] == [0x8250]  # its subscriptions still hold
-    with pytest.raises(ConfigError, match="cannot act as a CiA 402 drive"):
-        as_402_node(canopen.LocalNode(5, load_eds("cia402_drive", 5)))
+    with pytest.raises(ConfigError, match="drives a canopen BaseNode402"):
+        Drive402Master().configure({"drive": node, "encoder": node})

@@ -84,19 +84,6 @@ def map_pdos(pdos, layout: dict[int, tuple[list[tuple[int, int]], int]]) -> None
         pdo.save()
 
 
-def as_402_node(node: canopen.RemoteNode) -> BaseNode402:
-    """``node`` as a ``BaseNode402``: itself if it is one, else given that class in place
-    (``BaseNode402`` adds only its empty value caches to a ``RemoteNode``), so that whoever
-    holds the node keeps its subscriptions and callbacks."""
-    if not isinstance(node, BaseNode402):
-        if type(node) is not canopen.RemoteNode:
-            raise ConfigError(f"CANopen node {node.id}: a {type(node).__name__} cannot act as a CiA 402 drive")
-        node.__class__ = BaseNode402
-        drive = cast(BaseNode402, node)
-        drive.tpdo_values, drive.tpdo_pointers, drive.rpdo_pointers = {}, {}, {}
-    return cast(BaseNode402, node)
-
-
 class Drive402Master:
     """:class:`~hydrahil.devices.canopen_master.MasterProfile` of a CiA 402 drive in profile
     velocity mode and the CiA 406 encoder on its cylinder.
@@ -113,7 +100,7 @@ class Drive402Master:
     """
 
     name = "cia402"
-    #: canopen node class of each device, for a master that builds them from the profile.
+    #: canopen node class of each device (the master builds them).
     node_classes = {"drive": BaseNode402}
 
     def __init__(self, node_id: int = DRIVE_NODE_ID, encoder_node_id: int | None = None,
@@ -132,7 +119,10 @@ class Drive402Master:
     def configure(self, nodes: dict[str, canopen.RemoteNode]) -> None:
         """Profile velocity mode, quick stop option code, PDO layout (:data:`LAYOUT`), then
         canopen's 402 setup on the mapped PDOs; the nodes are pre-operational."""
-        drive, encoder = as_402_node(nodes["drive"]), nodes["encoder"]
+        drive, encoder = nodes["drive"], nodes["encoder"]
+        if not isinstance(drive, BaseNode402):
+            raise ConfigError(f"CANopen node {drive.id}: the CiA 402 master drives a canopen BaseNode402 "
+                              f"(node_classes), not a {type(drive).__name__}")
         if not drive.is_op_mode_supported("PROFILED VELOCITY"):
             raise ConfigError(f"CANopen node {drive.id} does not support profile velocity mode (0x6502)")
         drive.sdo[MODE].raw = OperationMode.PROFILED_VELOCITY
