@@ -245,7 +245,9 @@ def test_tpdo_on_every_sync_and_every_second_sync_with_the_masters_mapping():
         wait_for(lambda: slave.nmt_state == "OPERATIONAL")
         for _ in range(6):
             network.sync.transmit()
-            time.sleep(0.02)
+            time.sleep(0.01)
+        wait_for(lambda: slave.summary()["sync"] == 6)
+        time.sleep(0.05)
         first, second = frames.with_id(0x180 + NODE), frames.with_id(0x280 + NODE)
     assert len(first) == 6 and len(second) == 3
     counts = [struct.unpack("<HB", bytes(m.data)) for m in first]
@@ -311,15 +313,24 @@ def test_bad_sdo_requests_get_their_abort_codes():
             "read-only, segmented": abort_code(lambda: sdo.download(0x1008, 0, b"a longer name")),
             "length": abort_code(lambda: sdo.download(0x1017, 0, b"\x01\x02\x03\x04")),
             "too high": abort_code(lambda: sdo.download(LIMITED, 0, struct.pack("<H", 101))),
+            "mapping a valid PDO": abort_code(lambda: sdo.download(0x1A00, 0, b"\x00")),
+        }
+        sdo.download(0x1800, 1, struct.pack("<L", 0x80000180 + NODE))   # TPDO1 invalid
+        codes["mapping before 0 entries"] = abort_code(lambda: sdo.download(0x1A00, 1, struct.pack("<L", 0x60040020)))
+        sdo.download(0x1A00, 0, b"\x00")
+        codes |= {
             "unmappable": abort_code(lambda: sdo.download(0x1A00, 1, struct.pack("<L", 0x10080020))),
             "mapped too long": abort_code(lambda: [sdo.download(0x1A00, k, struct.pack("<L", 0x60040020))
-                                                    for k in (1, 2, 3)] and sdo.download(0x1A00, 0, b"\x03")),
-            "read-only into an RPDO": abort_code(lambda: sdo.download(0x1600, 1, struct.pack("<L", 0x20000010))),
+                                                   for k in (1, 2, 3)] and sdo.download(0x1A00, 0, b"\x03")),
             "history not cleared to 0": abort_code(lambda: sdo.download(0x1003, 0, b"\x01")),
         }
+        sdo.download(0x1400, 1, struct.pack("<L", 0x80000200 + NODE))   # RPDO1 invalid, 0 entries
+        sdo.download(0x1600, 0, b"\x00")
+        codes["read-only into an RPDO"] = abort_code(lambda: sdo.download(0x1600, 1, struct.pack("<L", 0x20000010)))
         assert sdo.upload(0x1017, 0) == b"\x64\x00"   # still answering
     assert codes == {"no object": 0x06020000, "no subindex": 0x06090011, "read-only": 0x06010002,
                      "read-only, segmented": 0x06010002, "length": 0x06070010, "too high": 0x06090031,
+                     "mapping a valid PDO": 0x08000022, "mapping before 0 entries": 0x08000022,
                      "unmappable": 0x06040041, "mapped too long": 0x06040042,
                      "read-only into an RPDO": 0x06040041, "history not cleared to 0": 0x06090030}
     assert slave.summary()["sdo_aborts"] >= len(codes)   # canopen's client sends a segment after an abort
@@ -498,3 +509,21 @@ def test_event_hook_type_0_tpdo_and_a_moved_sync_cob_id():
     slave.on_frame(message(0x081, b""), 0.008)    # nothing changed since the last SYNC
     assert tpdos(0.005) == [0x185, 0x285] and slave.summary()["sync"] == 2
     assert [m.timestamp for m in sent if m.arbitration_id == 0x285] == [0.007]
+
+
+def test_a_minimal_dictionary_uses_the_predefined_connection_set():
+    od = canopen.ObjectDictionary()
+    od.add_object(_var("Device type", 0x1000, 0, odt.UNSIGNED32, "ro", 0x00000196))
+    od.add_object(_var("Error register", 0x1001, 0, odt.UNSIGNED8, "ro", 0))
+    slave, sent = CanopenSlave(od, NODE, PERIOD_S), []
+    slave.start(0.0, sent.append)
+    slave.on_frame(message(0x600 + NODE, bytes([0x40, 0x00, 0x10, 0, 0, 0, 0, 0])), 0.001)
+    slave.on_frame(message(0x000, bytes([0x01, 0])), 0.002)   # all nodes
+    slave.on_frame(message(0x080, b""), 0.003)
+    for k in range(1, 1001):
+        slave.on_tick(k * PERIOD_S)
+    slave.emcy(0x5000, 0)
+    assert [(m.arbitration_id, bytes(m.data)) for m in sent] == [
+        (0x700 + NODE, b"\x00"), (0x580 + NODE, bytes([0x43, 0x00, 0x10, 0, 0x96, 0x01, 0, 0])),
+        (0x080 + NODE, bytes([0x00, 0x50, 0x01, 0, 0, 0, 0, 0]))]   # no heartbeat, no PDO
+    assert slave.value(0x1001) == 1 and slave.summary()["sync"] == 1
