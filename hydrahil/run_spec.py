@@ -26,8 +26,8 @@ from hydrahil.runtime.realtime import SPIN_S
 CLOCKS = ("realtime", "virtual")
 #: How the drive speaks on the bus: hydrahil's own CAN matrix, or as CANopen devices.
 DEVICES = ("native", "cia408", "cia402")
-#: The drive each CANopen device kind emulates, and its default node ID.
-CANOPEN_MODELS = {"cia408": "valve-cylinder", "cia402": "pump-cylinder"}
+#: The drives each CANopen device kind emulates, and its default node ID.
+CANOPEN_MODELS = {"cia408": ("valve-cylinder", "eha"), "cia402": ("pump-cylinder",)}
 CANOPEN_NODE_IDS = {"cia408": 16, "cia402": 32}
 #: The shipped EDS files of each device kind (:mod:`hydrahil.devices.eds`): the device, then its encoder.
 CANOPEN_EDS = {"cia408": ("cia408_valve", "cia406_encoder"), "cia402": ("cia402_drive", "cia406_encoder")}
@@ -307,8 +307,8 @@ class RunSpec:
                     raise ConfigError(f"--{name.replace('_', '-')} is for a CANopen device (--device "
                                       f"{' or '.join(CANOPEN_MODELS)}), not the native matrix")
             return
-        if self.model != CANOPEN_MODELS[self.device]:
-            raise ConfigError(f"device {self.device} emulates model {CANOPEN_MODELS[self.device]}, "
+        if self.model not in CANOPEN_MODELS[self.device]:
+            raise ConfigError(f"device {self.device} emulates model {' or '.join(CANOPEN_MODELS[self.device])}, "
                               f"not {self.model}")
         for option, given in (("--binding", self.binding), ("--dbc", self.dbc), ("--fault/--scenario", self.faults),
                               ("--latency-from", self.latency_from), ("--trigger", self.trigger != "event"),
@@ -470,7 +470,8 @@ class RunSpec:
         self.check_trace(cycle_s)
         if self.device == "cia408":
             from hydrahil.devices.cia408_master import Valve408Master
-            profile = Valve408Master(ids["device"], ids["encoder"])
+            profile = Valve408Master(ids["device"], ids["encoder"], drive=drive,
+                                     params=drive.make_params(dict(self.params)))
         else:
             profile = _canopen_part("cia402_master", "Drive402Master")(ids["device"], ids["encoder"],
                                                                        params=drive.make_params(dict(self.params)))

@@ -29,7 +29,7 @@ def assert_one_line_error(result, fragment, code=2):
 
 
 @pytest.mark.parametrize("argv, fragment", [
-    (["demo", "--device", "cia408", "--model", "arm2"], "emulates model valve-cylinder, not arm2"),
+    (["demo", "--device", "cia408", "--model", "arm2"], "emulates model valve-cylinder or eha, not arm2"),
     (["controller", "--device", "cia408", "--model", "pump-cylinder"], "not pump-cylinder"),
     (["plant", "--device", "cia402"], "emulates model pump-cylinder, not valve-cylinder"),
     (["demo", "--device", "cia408", "--node-id", "0"], "--node-id: must be 1..127, got 0"),
@@ -69,7 +69,7 @@ def test_help_explains_the_device_options(command, says):
     assert result.returncode == 0
     text = " ".join(result.stdout.split())
     for fragment in ("--device {native,cia408,cia402}", "--node-id N", "--encoder-node-id N",
-                     "cia408 = valve-cylinder", says):
+                     "cia408 = valve-cylinder or eha, cia402 = pump-cylinder", says):
         assert fragment in text, fragment
 
 

@@ -126,6 +126,17 @@ def test_the_closed_loop_over_canopen_settles_like_the_native_one(canopen_run, n
     assert master.enabled_at is not None and master.enabled_at <= 5 * master.period_s  # INIT, DISABLED, HOLD
 
 
+def test_the_eha_runs_over_the_valve_with_its_load_pressure():
+    spec = replace(SPEC, model="eha")
+    run = run_canopen_in_lockstep(spec)
+    native = run_in_lockstep(replace(spec, device="native"))
+    master = run.master
+    assert "valve TPDO1 0x190 type 1: 0x6041:00, 0x6301:00, 0x6381:00" in master.pdo_layout()
+    assert master.state is MasterState.RUNNING and master.fault_reactions == 0
+    assert tracking_summary(master)["itse"] / tracking_summary(native.controller)["itse"] == \
+        pytest.approx(1.0, rel=0.05)
+
+
 def test_lockstep_runs_over_canopen_are_deterministic(canopen_run):
     again = run_canopen_in_lockstep(SPEC)
     assert np.array_equal(again.master.trace.to_numpy(), canopen_run.master.trace.to_numpy())

@@ -95,7 +95,7 @@ def add_device_arguments(parser: argparse.ArgumentParser, role: str) -> None:
                       "EMCY supervision) against them",
             "both": "runs the devices and hydrahil's CANopen master"}[role]
     group = parser.add_argument_group("CANopen device (--device cia408 or cia402)")
-    models = ", ".join(f"{kind} = {model}" for kind, model in CANOPEN_MODELS.items())
+    models = ", ".join(f"{kind} = {' or '.join(models)}" for kind, models in CANOPEN_MODELS.items())
     group.add_argument("--device", choices=DEVICES, default="native",
                        help=f"how the drive speaks: native (hydrahil's CAN matrix, default) or as a CANopen "
                             f"device ({models}, CiA 406 encoder beside it); this command {runs}")

@@ -8,7 +8,8 @@ signals and back.
 PDO layout (configured by SDO, every other PDO of the two nodes disabled)
     valve RPDO1 (asynchronous, 255): control word 0x6040, spool setpoint 0x6300
     valve TPDO1 (every SYNC, 1): status word 0x6041, spool actual 0x6301,
-    port A / B pressure 0x2101 / 0x2102
+    port A / B pressure 0x2101 / 0x2102 (a drive without port pressures, the EHA: load
+    pressure 0x6381, 16384 = 100 % of the supply pressure)
     encoder TPDO1 (every SYNC, 1): position value 0x6004, speed 0x6030 sub 1
 
 Device state machine (status word bits 0-3 R M H D; control word bits 0-3 R M H D)
@@ -23,11 +24,14 @@ from functools import partial
 import canopen
 from canopen.pdo import PdoMap, PdoVariable
 
+from hydrahil.drives import VALVE_CYLINDER, Drive
+from hydrahil.errors import ConfigError
+
 VALVE_NODE_ID = 16
 CONTROL_WORD, STATUS_WORD = 0x6040, 0x6041
 DEVICE_MODE, CONTROL_MODE = 0x6042, 0x6043
 SPOOL_SETPOINT, SPOOL_ACTUAL, SPOOL_REFERENCE = 0x6300, 0x6301, 0x6311
-PRESSURE_A, PRESSURE_B = 0x2101, 0x2102
+PRESSURE_A, PRESSURE_B, LOAD_PRESSURE = 0x2101, 0x2102, 0x6381
 POSITION_VALUE, MEASURING_STEP, SPEED_VALUE = 0x6004, 0x6005, 0x6030
 #: 0x6042 device mode: setpoint via bus.
 SETPOINT_VIA_BUS = 1
@@ -57,6 +61,12 @@ class Valve408Master:
         Encoder node ID (None: ``node_id + 1``).
     control_mode : int
         0x6043: 1 spool position open loop, 2 closed loop.
+    drive : Drive
+        The drive the valve moves (valve-cylinder or EHA): its one command signal, symmetric
+        about zero, is the spool setpoint (its maximum = 100 %).
+    params : optional
+        The drive's plant parameters; their supply pressure ``Ps`` [Pa] scales 0x6381 for
+        a drive without port pressures (default: the drive's nominal ones).
     """
 
     name = "cia408"
@@ -67,14 +77,19 @@ class Valve408Master:
     _setpoint: PdoVariable
     _status_word: PdoVariable
     _spool: PdoVariable
-    _pressure_a: PdoVariable
-    _pressure_b: PdoVariable
+    _pressures: list[PdoVariable]
     _position: PdoVariable
     _speed: PdoVariable
 
     def __init__(self, node_id: int = VALVE_NODE_ID, encoder_node_id: int | None = None,
-                 control_mode: int = SPOOL_CLOSED_LOOP):
+                 control_mode: int = SPOOL_CLOSED_LOOP, drive: Drive = VALVE_CYLINDER, params=None):
         encoder_node_id = node_id + 1 if encoder_node_id is None else encoder_node_id
+        commands = [c for c in drive.contract if c.sender == "controller"]
+        if len(commands) != 1 or commands[0].maximum is None or commands[0].minimum != -commands[0].maximum:
+            raise ConfigError(f"a CiA 408 valve takes one spool command; model {drive.name} has none")
+        self.command, self.units_per_percent = commands[0].name, commands[0].maximum / 100.0
+        self.port_pressures = any(c.name == "PressureA" for c in drive.contract)
+        self.supply_bar = None if self.port_pressures else (params or drive.make_params()).Ps * 1e-5
         self.devices = {"valve": (node_id, "cia408_valve"), "encoder": (encoder_node_id, "cia406_encoder")}
         self.control_mode = control_mode
         self.full_scale = FULL_SCALE
@@ -93,13 +108,13 @@ class Valve408Master:
         if MEASURING_STEP in encoder.object_dictionary:
             self.metres_per_increment = encoder.sdo[MEASURING_STEP][1].raw * 1e-9
         self._command = map_only(valve.rpdo, [(CONTROL_WORD, 0), (SPOOL_SETPOINT, 0)], ASYNCHRONOUS)
-        self._status = map_only(valve.tpdo, [(STATUS_WORD, 0), (SPOOL_ACTUAL, 0), (PRESSURE_A, 0),
-                                             (PRESSURE_B, 0)], SYNCHRONOUS)
+        pressures = [(PRESSURE_A, 0), (PRESSURE_B, 0)] if self.port_pressures else [(LOAD_PRESSURE, 0)]
+        self._status = map_only(valve.tpdo, [(STATUS_WORD, 0), (SPOOL_ACTUAL, 0), *pressures], SYNCHRONOUS)
         self._inputs = map_only(encoder.tpdo, [(POSITION_VALUE, 0), (SPEED_VALUE, 1)], SYNCHRONOUS)
         for name, pdo in (("valve", self._status), ("encoder", self._inputs)):
             pdo.add_callback(partial(self._received, name))
         self._control_word, self._setpoint = self._command.map
-        self._status_word, self._spool, self._pressure_a, self._pressure_b = self._status.map
+        self._status_word, self._spool, *self._pressures = self._status.map
         self._position, self._speed = self._inputs.map
 
     def _received(self, name: str, pdo: PdoMap) -> None:
@@ -123,7 +138,8 @@ class Valve408Master:
         return state == ACTIVE
 
     def write_commands(self, commands: dict[str, float]) -> None:
-        self._send(NEXT_CONTROL_WORD[ACTIVE], commands["ValveCommand"] / 100.0 * self.full_scale)
+        self._send(NEXT_CONTROL_WORD[ACTIVE],
+                   commands[self.command] / self.units_per_percent / 100.0 * self.full_scale)
 
     def disable(self) -> None:
         self._send(DISABLE_WORD, 0)
@@ -138,11 +154,15 @@ class Valve408Master:
         if len(self._fresh) < 2:
             return None
         self._fresh.clear()
-        return {"PistonPosition": int(self._position.raw) * self.metres_per_increment,
-                "PistonVelocity": int(self._speed.raw) * SPEED_M_S_PER_INCREMENT,
-                "PressureA": int(self._pressure_a.raw) * PRESSURE_BAR_PER_INCREMENT,
-                "PressureB": int(self._pressure_b.raw) * PRESSURE_BAR_PER_INCREMENT,
-                "SpoolPosition": int(self._spool.raw) * 100.0 / self.full_scale}
+        signals = {"PistonPosition": int(self._position.raw) * self.metres_per_increment,
+                   "PistonVelocity": int(self._speed.raw) * SPEED_M_S_PER_INCREMENT,
+                   "SpoolPosition": int(self._spool.raw) * 100.0 / self.full_scale}
+        if self.supply_bar is None:
+            signals["PressureA"], signals["PressureB"] = (int(v.raw) * PRESSURE_BAR_PER_INCREMENT
+                                                          for v in self._pressures)
+        else:
+            signals["LoadPressure"] = int(self._pressures[0].raw) / self.full_scale * self.supply_bar
+        return signals
 
 
 def map_only(pdos, objects: list[tuple[int, int]], trans_type: int) -> PdoMap:
