@@ -186,21 +186,20 @@ class CanopenSlave:
         self._now = now
         if msg.is_error_frame or msg.is_remote_frame:
             return
-        can_id, data = msg.arbitration_id, bytes(msg.data)
+        can_id, data, basic = msg.arbitration_id, bytes(msg.data), not msg.is_extended_id
         try:
-            if can_id == NMT_COB_ID and not msg.is_extended_id:
+            if can_id == NMT_COB_ID and basic:
                 self._on_nmt(data, now)
+            elif basic and HEARTBEAT_BASE < can_id <= HEARTBEAT_BASE + 127:   # NMT error control: any state
+                self._on_heartbeat(can_id - HEARTBEAT_BASE, data, now)
             elif self.nmt_state == STOPPED:
-                if not msg.is_extended_id and HEARTBEAT_BASE < can_id <= HEARTBEAT_BASE + 127:
-                    self._on_heartbeat(can_id - HEARTBEAT_BASE, data, now)
-            elif can_id == SDO_RX_BASE + self.node_id and not msg.is_extended_id:
+                return
+            elif can_id == SDO_RX_BASE + self.node_id and basic:
                 self._on_sdo(data)
             elif (can_id, msg.is_extended_id) == self._sync_id():
                 self._on_sync(data, now)
             elif self.nmt_state == OPERATIONAL and (can_id, msg.is_extended_id) in self._rpdo_table():
                 self._on_rpdo(self._rpdo_table()[can_id, msg.is_extended_id], data, now)
-            elif not msg.is_extended_id and HEARTBEAT_BASE < can_id <= HEARTBEAT_BASE + 127:
-                self._on_heartbeat(can_id - HEARTBEAT_BASE, data, now)
         except (SdoAbortedError, struct.error, ValueError, KeyError, TypeError, objectdictionary.ObjectDictionaryError):
             self.counts["malformed"] += 1
 
@@ -396,13 +395,8 @@ class CanopenSlave:
 
     def _consumer_times(self) -> dict[int, float]:
         """Monitored producers (0x1016): node ID -> heartbeat time [s]."""
-        od = self.local.object_dictionary
-        if 0x1016 not in od:
-            return {}
         times = {}
-        for subindex in od[0x1016]:
-            if subindex == 0:
-                continue
+        for subindex in self._subindices(0x1016)[1:]:
             entry = self._u(0x1016, subindex)
             producer, time_ms = (entry >> 16) & 0x7F, entry & 0xFFFF
             if producer and time_ms:
@@ -531,7 +525,7 @@ class CanopenSlave:
             extended = bool(cob & COB_ID_EXTENDED)
             pdo = PdoConfig(k + 1, cob & (0x1FFFFFFF if extended else 0x7FF), extended,
                             not cob & COB_ID_INVALID, self._u(comm_base + k, 2))
-            if comm_base == TPDO_COMM and 5 in od[comm_base + k]:
+            if comm_base == TPDO_COMM and 5 in self._subindices(comm_base + k):
                 pdo.event_timer_ms = self._u(comm_base + k, 5)
             for subindex in range(1, self._u(map_base + k, 0) + 1):
                 entry = self._u(map_base + k, subindex)
@@ -623,7 +617,11 @@ class CanopenSlave:
             self._invalidate_pdos()
 
     def _check_pdo_write(self, index: int, subindex: int, data: bytes) -> None:
-        """Refuse a PDO parameter the device cannot honour, with the CiA 301 abort code."""
+        """Refuse a PDO parameter the device cannot honour, with the CiA 301 abort code.
+
+        A mapping changes only as CiA 301 lays down: PDO invalid (COB-ID bit 31), number of
+        entries 0, entries, number of entries (checked: at most 64 bits), PDO valid.
+        """
         is_map = RPDO_MAP <= index < RPDO_MAP + PDO_RANGE or TPDO_MAP <= index < TPDO_MAP + PDO_RANGE
         is_comm = RPDO_COMM <= index < RPDO_COMM + PDO_RANGE or TPDO_COMM <= index < TPDO_COMM + PDO_RANGE
         receive = index < TPDO_COMM
@@ -633,10 +631,12 @@ class CanopenSlave:
                 raise SdoAbortedError(sdo.ABORT_INVALID_VALUE)   # change the COB-ID of a valid PDO
         elif is_comm and subindex == 2 and 241 <= data[0] <= 251:
             raise SdoAbortedError(sdo.ABORT_INVALID_VALUE)       # reserved transmission types
+        elif is_map and (not self._u(index - (RPDO_MAP - RPDO_COMM), 1) & COB_ID_INVALID
+                         or subindex and self._u(index, 0)):
+            raise SdoAbortedError(sdo.ABORT_APPLICATION_DEVICE_STATE)   # CiA 301 order: invalid PDO, 0 entries
         elif is_map and subindex == 0:
             count = data[0]
-            od = self.local.object_dictionary[index]
-            if count > max(k for k in od):
+            if count > max(self._subindices(index)):
                 raise SdoAbortedError(sdo.ABORT_VALUE_TOO_HIGH)
             if sum(self._u(index, k) & 0xFF for k in range(1, count + 1)) > PDO_MAX_BITS:
                 raise SdoAbortedError(sdo.ABORT_PDO_LENGTH_EXCEEDED)
@@ -658,10 +658,9 @@ class CanopenSlave:
 
     # --- EMCY and the store --------------------------------------------------------------------
     def _push_error(self, code: int) -> None:
-        od = self.local.object_dictionary
-        if 0x1003 not in od:
+        depth = max(self._subindices(0x1003), default=0)
+        if not depth:
             return
-        depth = max(k for k in od[0x1003])
         history = [self._u(0x1003, k) for k in range(1, self._u(0x1003, 0) + 1)]
         history = ([code & 0xFFFF] + history)[:depth]
         self._store(0x1003, 0, bytes([len(history)]))
@@ -680,6 +679,13 @@ class CanopenSlave:
         extended = bool(cob & COB_ID_EXTENDED)
         payload = struct.pack("<HB5s", code & 0xFFFF, register, bytes(data[:5]))
         self.transmit(cob & (0x1FFFFFFF if extended else 0x7FF), payload, extended)
+
+    def _subindices(self, index: int) -> list[int]:
+        """Sub-indices of object ``index`` in ascending order: [0] for a variable, [] if absent."""
+        obj = self.local.object_dictionary.get(index)
+        if obj is None:
+            return []
+        return sorted(obj) if isinstance(obj, (objectdictionary.ODRecord, objectdictionary.ODArray)) else [0]
 
     def _store(self, index: int, subindex: int, raw: bytes) -> None:
         self.local.data_store.setdefault(index, {})[subindex] = raw
