@@ -130,3 +130,26 @@ def test_the_plant_writes_the_shipped_eds_files(tmp_path):
     (tmp_path / "file").write_text("")
     assert_one_line_error(hydrahil("plant", "--device", "cia408", "--write-eds", str(tmp_path / "file")),
                           "cannot write the EDS files to")
+
+
+def test_the_controller_command_masters_the_devices_on_a_bus(capsys):
+    import threading
+
+    from hydrahil.cli import main
+    from hydrahil.runtime.inprocess import run_nodes
+
+    devices, stop = RunSpec(device="cia408", record=False).canopen_devices(), threading.Event()
+    channel = f"canopen-controller-{os.getpid()}"
+    thread = threading.Thread(target=run_nodes, args=(devices, None), kwargs={"channel": channel, "stop": stop})
+    thread.start()
+    try:
+        code = main(["controller", "--device", "cia408", "-i", "virtual", "-c", channel, "--duration", "0.5",
+                     "--json"])
+    finally:
+        stop.set()
+        thread.join()
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["enabled_at_s"] is not None and summary["law_steps"] > 0   # no timing judged here
+    assert devices["valve"].summary()["sdo_aborts"] == 0 and devices["valve"].summary()["nmt_state"] == "OPERATIONAL"
+    assert devices["valve"].summary()["device_state"] == "INIT"              # disabled when the master stopped
