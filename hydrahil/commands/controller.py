@@ -34,8 +34,8 @@ def add_subparser(subparsers) -> None:
 def run(args) -> int:
     spec = common.run_spec(args, record=False)  # tracking figures are kept running, no trace
     if spec.canopen:
-        from hydrahil.commands.canopen_run import run_master
-        return run_master(spec, args)
+        from hydrahil.commands import canopen_run
+        return canopen_run.run_master(spec, args)
     node = spec.controller_node()
     bus = spec.bus.open()
     try:

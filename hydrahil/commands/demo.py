@@ -76,8 +76,8 @@ def add_link_arguments(parser) -> None:
 def run(args) -> int:
     spec = common.run_spec(args)
     if spec.canopen:
-        from hydrahil.commands.canopen_run import run_demo
-        summary, plant, controller = run_demo(spec)
+        from hydrahil.commands import canopen_run
+        summary, plant, controller = canopen_run.run_demo(spec)
         return finish(summary, plant, controller, args)
     if spec.topology is not None and spec.faults:
         raise ConfigError("faults act on a one-node plant; give a binding without [[device]]")

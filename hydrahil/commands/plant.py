@@ -49,8 +49,10 @@ def run(args) -> int:
     if args.write_eds is not None and not spec.canopen:
         raise ConfigError("--write-eds writes the EDS files of a CANopen device: give --device cia408 or cia402")
     if spec.canopen:
-        from hydrahil.commands.canopen_run import run_devices, write_eds
-        return write_eds(spec, args.write_eds) if args.write_eds is not None else run_devices(spec, args)
+        from hydrahil.commands import canopen_run
+        if args.write_eds is not None:
+            return canopen_run.write_eds(spec, args.write_eds)
+        return canopen_run.run_devices(spec, args)
     if spec.topology is not None:
         return run_devices(spec, args)
     node = spec.plant_node()
