@@ -176,6 +176,21 @@ class RaiseEmcy:
             node.emcy(self.code, 0x80)
 
 
+class NmtCommand:
+    """A node stage: at ``at_s`` the node handles NMT command ``command`` as if the bus had sent it."""
+
+    def __init__(self, at_s: float, command: int):
+        self.at_s, self.command, self.done = at_s, command, False
+
+    def wrap_send(self, send):
+        return send
+
+    def before_tick(self, node, now):
+        if now >= self.at_s and not self.done:
+            self.done = True
+            node.on_frame(can.Message(arbitration_id=0, is_extended_id=False, data=[self.command, node.node_id]), now)
+
+
 def run_with_stage(device: str, stage) -> tuple:
     """A lockstep run with ``stage`` on the ``device`` node; the master and the frames on the bus."""
     exchange = DirectExchange()
@@ -215,3 +230,13 @@ def test_an_emcy_disables_the_valve():
     assert 0.4 <= at <= 0.4 + 2e-3
     assert rpdo_words(frames, at + master.period_s) == {(0, 0)}
     assert master.summary()["emcy_received"] == 1
+
+
+@pytest.mark.parametrize("command, state", [(0x80, "PRE-OPERATIONAL"), (0x81, "INITIALISING")])
+def test_a_device_that_leaves_operational_disables_the_valve(command, state):
+    master, frames = run_with_stage("encoder", NmtCommand(0.3, command))  # pre-operational; reset node
+    assert master.state is MasterState.FAULT and master.heartbeat_misses == 0
+    at, reason = master.reactions[0]
+    assert reason == f"node {ENCODER} is not OPERATIONAL: NMT state {state}"
+    assert 0.3 <= at <= 0.3 + master.heartbeat_ms * 1e-3 + 2e-3                # its next heartbeat, or boot-up
+    assert rpdo_words(frames, at + master.period_s) == {(0, 0)}

@@ -17,8 +17,9 @@ Operation (Node protocol: ``start``, ``on_frame``, ``on_tick``, ``stop``)
     fresh set runs the law, whose commands go out by RPDO. Without a fresh set there is
     no law step and no RPDO: the device's own command timeout then makes it safe.
 Reaction
-    A device heartbeat missing for longer than the consumer time, or an EMCY (any code
-    but error reset), is counted and written down (:attr:`CanopenMaster.reactions`); the
+    A device heartbeat missing for longer than the consumer time, a heartbeat that reports
+    a state other than OPERATIONAL (a reset device's boot-up too), or an EMCY (any code
+    but error reset) is counted and written down (:attr:`CanopenMaster.reactions`); the
     master disables the device (:meth:`MasterProfile.disable`) and sends that fail-safe
     command every cycle from then on, latched until the run ends, and stops the law.
 """
@@ -31,10 +32,12 @@ from typing import Callable, Protocol
 
 import can
 import canopen
+from canopen.nmt import NMT_STATES
 from canopen.sdo.exceptions import SdoAbortedError, SdoCommunicationError
 
 from hydrahil.bus.busload import frame_bits_worst_case
 from hydrahil.controllers.references import check_reference_axes
+from hydrahil.devices.eds import load_eds
 from hydrahil.errors import BusError, ConfigError
 from hydrahil.metrics.streaming import TrackingAccumulator
 from hydrahil.trace import controller_trace, values_of
@@ -198,7 +201,6 @@ class CanopenMaster:
         self.node_ids: dict[str, int] = {name: node_id for name, (node_id, _) in profile.devices.items()}
         for name, (node_id, od) in profile.devices.items():
             if isinstance(od, str):
-                from hydrahil.devices.eds import load_eds
                 od = load_eds(od, node_id)
             node_class = getattr(profile, "node_classes", {}).get(name, canopen.RemoteNode)
             node = self.network.add_node(node_class(node_id, od))
@@ -213,6 +215,8 @@ class CanopenMaster:
         self.booted: set[int] = set()
         self.last_heartbeat: dict[int, float] = {}
         self.silent: set[int] = set()
+        self.operational: set[int] = set()
+        self.left_operational: set[int] = set()
         self.heartbeat_misses = 0
         self.emcy_received = 0
         self.emcy_resets = 0
@@ -365,11 +369,22 @@ class CanopenMaster:
 
     def _on_heartbeat(self, can_id: int, data, timestamp: float) -> None:
         node_id = can_id - HEARTBEAT_COB
-        if data and data[0] & 0x7F == 0:
+        state = data[0] & 0x7F if data else None
+        if state == 0:
             self.booted.add(node_id)
-        if node_id in self.last_heartbeat:
-            self.last_heartbeat[node_id] = self._frame_now
-            self.silent.discard(node_id)
+        if node_id not in self.last_heartbeat:  # not in operation yet
+            return
+        now = self._frame_now
+        self.last_heartbeat[node_id] = now
+        self.silent.discard(node_id)
+        if state == NMT_OPERATIONAL_STATE:
+            self.operational.add(node_id)
+        elif node_id not in self.left_operational and (node_id in self.operational
+                                                       or now - self.t0 > self.consumer_s):
+            # a heartbeat sent before NMT start may still arrive just after it
+            self.left_operational.add(node_id)
+            self.react(f"node {node_id} is not OPERATIONAL: NMT state "
+                       f"{NMT_STATES.get(state, state) if state is not None else 'missing'}")
 
     def _on_emcy(self, name: str, entry) -> None:
         if entry.code & 0xFF00 == 0:
