@@ -113,7 +113,8 @@ def lockstep_demo(spec: RunSpec) -> tuple[dict, object, object]:
 
 def wall_clock_demo(spec: RunSpec) -> tuple[dict, object, object]:
     """Real-time run on python-can's in-process bus: the devices in their threads, the master
-    configuring them over a notifier, then in its own real-time loop."""
+    configuring them over a notifier, then in its own real-time loop (``--log`` records the
+    frames the master sends and receives in operation)."""
     from hydrahil.bus.transport import open_bus
     from hydrahil.devices.config_exchange import NotifierExchange
     from hydrahil.runtime.inprocess import run_nodes
@@ -133,9 +134,9 @@ def wall_clock_demo(spec: RunSpec) -> tuple[dict, object, object]:
     bus = open_bus("virtual", channel)
     thread.start()
     try:
-        with common.stop_on_signals() as interrupted:
+        with spec.frame_logger() as logger, common.stop_on_signals() as interrupted:
             master.configure(NotifierExchange(bus))
-            stats = run_realtime(master, bus, spec.duration_s, interrupted, spin_s=SHARED_SPIN_S)
+            stats = run_realtime(master, bus, spec.duration_s, interrupted, spin_s=SHARED_SPIN_S, logger=logger)
     finally:
         stop.set()
         thread.join()
