@@ -126,6 +126,17 @@ def test_the_closed_loop_over_canopen_settles_like_the_native_one(canopen_run, n
     assert master.enabled_at is not None and master.enabled_at <= 5 * master.period_s  # INIT, DISABLED, HOLD
 
 
+def test_the_eha_runs_over_the_valve_with_its_load_pressure():
+    spec = replace(SPEC, model="eha")
+    run = run_canopen_in_lockstep(spec)
+    native = run_in_lockstep(replace(spec, device="native"))
+    master = run.master
+    assert "valve TPDO1 0x190 type 1: 0x6041:00, 0x6301:00, 0x6381:00" in master.pdo_layout()
+    assert master.state is MasterState.RUNNING and master.fault_reactions == 0
+    assert tracking_summary(master)["itse"] / tracking_summary(native.controller)["itse"] == \
+        pytest.approx(1.0, rel=0.05)
+
+
 def test_lockstep_runs_over_canopen_are_deterministic(canopen_run):
     again = run_canopen_in_lockstep(SPEC)
     assert np.array_equal(again.master.trace.to_numpy(), canopen_run.master.trace.to_numpy())
@@ -163,6 +174,21 @@ class RaiseEmcy:
         if now >= self.at_s and not self.raised:
             self.raised = True
             node.emcy(self.code, 0x80)
+
+
+class NmtCommand:
+    """A node stage: at ``at_s`` the node handles NMT command ``command`` as if the bus had sent it."""
+
+    def __init__(self, at_s: float, command: int):
+        self.at_s, self.command, self.done = at_s, command, False
+
+    def wrap_send(self, send):
+        return send
+
+    def before_tick(self, node, now):
+        if now >= self.at_s and not self.done:
+            self.done = True
+            node.on_frame(can.Message(arbitration_id=0, is_extended_id=False, data=[self.command, node.node_id]), now)
 
 
 def run_with_stage(device: str, stage) -> tuple:
@@ -204,3 +230,13 @@ def test_an_emcy_disables_the_valve():
     assert 0.4 <= at <= 0.4 + 2e-3
     assert rpdo_words(frames, at + master.period_s) == {(0, 0)}
     assert master.summary()["emcy_received"] == 1
+
+
+@pytest.mark.parametrize("command, state", [(0x80, "PRE-OPERATIONAL"), (0x81, "INITIALISING")])
+def test_a_device_that_leaves_operational_disables_the_valve(command, state):
+    master, frames = run_with_stage("encoder", NmtCommand(0.3, command))  # pre-operational; reset node
+    assert master.state is MasterState.FAULT and master.heartbeat_misses == 0
+    at, reason = master.reactions[0]
+    assert reason == f"node {ENCODER} is not OPERATIONAL: NMT state {state}"
+    assert 0.3 <= at <= 0.3 + master.heartbeat_ms * 1e-3 + 2e-3                # its next heartbeat, or boot-up
+    assert rpdo_words(frames, at + master.period_s) == {(0, 0)}
