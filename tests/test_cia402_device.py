@@ -113,12 +113,12 @@ def test_canopen_402_master_enables_commands_and_quick_stops(rig):
 def test_forbidden_transitions_and_values_are_refused(rig):
     node, device = rig.node, rig.device
     assert wait_until(lambda: node.state == "SWITCH ON DISABLED")
-    node.controlword = 0x0F  # enable operation straight from SWITCH ON DISABLED: forbidden
-    time.sleep(0.1)
-    assert node.state == "SWITCH ON DISABLED" and device.profile.refused >= 1
-    node.controlword = 0x07  # switch on needs READY TO SWITCH ON first
-    time.sleep(0.1)
-    assert node.state == "SWITCH ON DISABLED"
+    for word in (0x0F, 0x07):  # enable operation, switch on: both need READY TO SWITCH ON first
+        before = device.profile.refused
+        node.controlword = word
+        assert wait_until(lambda: device.profile.controlword == word and device.profile.refused > before)
+        node.check_statusword()
+        assert node.state == "SWITCH ON DISABLED"
     for index, value in ((0x6060, 1), (0x605A, 3), (0x6083, 0)):  # profile position, current limit, no ramp
         with pytest.raises(SdoAbortedError) as refused:
             node.sdo[index].raw = value
