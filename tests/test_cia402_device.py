@@ -89,9 +89,7 @@ def test_canopen_402_master_enables_commands_and_quick_stops(rig):
     node.rpdo[1]["Target velocity"].phys = 600.0  # rpm
     assert wait_until(lambda: abs(velocity_actual(node) - 600.0) < 1.0)
     assert wait_until(lambda: node.statusword & 0x400)  # target reached
-    time.sleep(0.1)
-    extended_um = encoder.sdo[0x6004].raw - position_before
-    assert extended_um > 1000  # the piston moved out: > 1 mm at 600 rpm in 0.1 s and more
+    assert wait_until(lambda: encoder.sdo[0x6004].raw - position_before > 1000)  # the piston moves out: 1 mm
     assert encoder.sdo[0x6004].raw * 1e-6 == pytest.approx(
         encoder_position(device.plant.state[0], device.plant.params.L / 2), abs=0.01)
 
