@@ -1,12 +1,12 @@
 """The price of CANopen: the valve-cylinder's ITSE over CiA 408 / 406 against the native matrix and the ideal loop.
 
-``python -m bench.canopen_price [--duration S] [--out FILE.json]`` makes one run of each,
+``python -m bench.canopen_price [--duration S] [--bitrate BIT/S] [--out FILE.json]`` makes one run of each,
 same law, reference and controller cycle:
 
 - ideal: the sampled-data loop (scipy, exact states, one cycle of delay;
   :func:`hydrahil.study.ideal_itse`);
-- native matrix: plant and controller nodes in lockstep at 1 Mbit/s (event trigger);
-- CANopen: the CiA 408 valve and the CiA 406 encoder in lockstep at 1 Mbit/s, driven by
+- native matrix: plant and controller nodes in lockstep at 1 Mbit/s (``--bitrate``; event trigger);
+- CANopen: the CiA 408 valve and the CiA 406 encoder in lockstep on the same link, driven by
   hydrahil's master (SYNC at the law's cycle, TPDOs on every SYNC, commands by RPDO).
 
 ITSE is the controller's view of the first tracked signal from its reference's start.
@@ -29,9 +29,9 @@ BITRATE = 1_000_000
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "canopen_price.json"
 
 
-def price(duration_s: float) -> dict:
-    """One run each of the ideal loop, the native matrix and CANopen; their figures."""
-    spec = RunSpec(clock="virtual", duration_s=duration_s, reference=REFERENCE, link=LinkSpec(BITRATE),
+def price(duration_s: float, bitrate: int = BITRATE) -> dict:
+    """One run each of the ideal loop, the native matrix and CANopen at ``bitrate`` [bit/s]; their figures."""
+    spec = RunSpec(clock="virtual", duration_s=duration_s, reference=REFERENCE, link=LinkSpec(bitrate),
                    device="cia408")
     canopen = run_canopen_in_lockstep(spec)
     native = run_in_lockstep(replace(spec, device="native"))
@@ -41,7 +41,7 @@ def price(duration_s: float) -> dict:
     itse_native = tracking_summary(native.controller, horizon_s=duration_s)["itse"]
     figures = tracking_summary(master, horizon_s=duration_s)
     summary = master.summary()
-    return {"duration_s": duration_s, "reference": REFERENCE, "law": spec.law_name, "bitrate": BITRATE,
+    return {"duration_s": duration_s, "reference": REFERENCE, "law": spec.law_name, "bitrate": bitrate,
             "cycle_ms": cycle_ms, "sync_period_ms": summary["sync_period_ms"],
             "heartbeat_ms": summary["heartbeat_ms"], "pdo_layout": summary["pdo_layout"],
             "itse_ideal": itse_ideal, "itse_native": itse_native, "itse_canopen": figures["itse"],
@@ -73,9 +73,10 @@ def format_price(row: dict) -> str:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=2.0, help="simulated seconds per run (default: 2)")
+    parser.add_argument("--bitrate", type=int, default=BITRATE, help="modelled bit rate [bit/s] (default: %(default)s)")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="JSON file (default: %(default)s)")
     args = parser.parse_args(argv)
-    row = price(args.duration)
+    row = price(args.duration, args.bitrate)
     print(format_price(row))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(row, indent=1, allow_nan=False) + "\n")
