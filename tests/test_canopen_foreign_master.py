@@ -1,0 +1,211 @@
+"""hydrahil's CiA 408 valve and its CiA 406 encoder driven by a master nobody on the team wrote.
+
+``tests/canopen_only_master.py`` knows nothing but ``canopen``, python-can and the two
+EDS files hydrahil ships; here it runs in this process, the valve-cylinder's CANopen
+nodes in threads of their own on a python-can ``virtual`` bus (real time). What it saw
+(one JSON summary) is checked item by item against CiA 301, CiA 408 and the EDS:
+:func:`assert_master_saw_a_cia408_valve` is shared with the ``udp_multicast`` and the
+vcan0 tests, which run the same master and ``hydrahil plant --device cia408`` as two
+processes.
+"""
+from __future__ import annotations
+
+import ast
+import itertools
+import json
+import os
+import sys
+import threading
+from pathlib import Path
+
+import canopen
+import pytest
+
+TESTS = Path(__file__).resolve().parent
+MASTER = TESTS / "canopen_only_master.py"
+EDS_DIR = TESTS.parent / "hydrahil" / "devices" / "eds"
+VALVE_EDS, ENCODER_EDS = EDS_DIR / "cia408_valve.eds", EDS_DIR / "cia406_encoder.eds"
+NODE_ID, ENCODER_NODE_ID = 16, 17
+#: 0x2103, the valve's command timeout [ms] (manufacturer object of its EDS; default 50 ms):
+#: long enough that a Python master stalled by a busy host does not trip it while it
+#: sends its RPDOs, short enough for a quick test of the EMCY it raises.
+COMMAND_TIMEOUT_MS = 500
+#: EMCY code of the command timeout (the EDS's comment on 0x2103).
+COMMAND_TIMEOUT_EMCY = 0x8250
+#: Increments of the encoder's 0x6004: 1000 nm = 1 um each (0x6005 sub 1 default).
+INCREMENTS_PER_M = 1e6
+_channels = itertools.count()
+
+
+def master_args(interface: str, channel: str, *extra: str, command_timeout_ms: int = COMMAND_TIMEOUT_MS) -> list[str]:
+    """The foreign master's command line for the valve at ``NODE_ID`` on ``interface``/``channel``."""
+    return ["-i", interface, "-c", channel, "--node-id", str(NODE_ID), "--encoder-node-id", str(ENCODER_NODE_ID),
+            "--eds", str(VALVE_EDS), "--encoder-eds", str(ENCODER_EDS),
+            "--set", f"0x2103={command_timeout_ms}", *extra]
+
+
+def mapping(entries) -> list[tuple[int, int, int]]:
+    return [tuple(e) for e in entries]
+
+
+def assert_master_saw_a_cia408_valve(s: dict, heartbeat_tolerance: float = 0.2,
+                                     command_timeout_ms: int = COMMAND_TIMEOUT_MS) -> None:
+    """Every item of the foreign master's summary ``s``, against CiA 301/408/406 and the EDS."""
+    valve_od = canopen.import_od(str(VALVE_EDS), NODE_ID)
+    encoder_od = canopen.import_od(str(ENCODER_EDS), ENCODER_NODE_ID)
+    assert s["failed"] == [] and s["errors"] == [], s
+
+    # Boot-up of both nodes, heard before anything was asked of them.
+    assert s["boot_up"] == {"valve": True, "encoder": True, "after_reset_node": False}, s["boot_up"]
+
+    # Identity over SDO, as the EDS declares it; 0x1008 needs a segmented upload.
+    for label, od in (("valve", valve_od), ("encoder", encoder_od)):
+        ident = s["identity"][label]
+        assert ident["device_type"] == od[0x1000].default, ident
+        assert ident["device_name"] == od[0x1008].default and ident["device_name_bytes"] > 4, ident
+        assert [ident[k] for k in ("vendor_id", "product_code", "revision", "serial")] == \
+               [od[0x1018][sub].default for sub in (1, 2, 3, 4)], ident
+    assert s["identity"]["valve"]["profile"] == 408 and s["identity"]["encoder"]["profile"] == 406
+
+    # Heartbeat producer on both, consumer (the master's node 1) on the valve.
+    hb = s["heartbeat_config"]
+    assert hb["valve_readback"] == hb["encoder_readback"] == hb["producer_ms"], hb
+    assert hb["consumer"] >> 16 == 1, hb
+
+    # PDOs as found: the EDS's defaults (RPDO1 control word + setpoint, TPDO1 on every SYNC).
+    found = s["pdo"]["as_found"]
+    assert mapping(found["valve_rpdo1"]["map"]) == [(0x6040, 0, 16), (0x6300, 0, 16)], found
+    assert found["valve_rpdo1"]["cob_id"] == 0x200 + NODE_ID
+    assert mapping(found["valve_tpdo1"]["map"]) == [(0x6041, 0, 16), (0x6301, 0, 16), (0x2101, 0, 16),
+                                                    (0x2102, 0, 16)], found
+    assert found["valve_tpdo1"]["cob_id"] == 0x180 + NODE_ID and found["valve_tpdo1"]["trans_type"] == 1
+    assert {k for k in found if k.startswith("valve_")} == {"valve_rpdo1", "valve_tpdo1"}, found  # the rest disabled
+    enc = found["encoder_tpdo1"]
+    assert enc["cob_id"] == 0x180 + ENCODER_NODE_ID and (0x6004, 0, 32) in mapping(enc["map"]), enc
+    assert enc["trans_type"] >= 254 and enc["event_timer"] == 1, enc   # asynchronous, every 1 ms
+    assert s["pdo"]["device_mode"] == 1 and s["pdo"]["control_mode"] == 1, s["pdo"]
+    assert s["pdo"]["written"] == {"0x2103:0": command_timeout_ms}, s["pdo"]
+
+    # NMT start; the device state machine starts in INIT.
+    assert s["nmt_start"] == {"valve": "OPERATIONAL", "encoder": "OPERATIONAL",
+                              "initial_status_word": s["nmt_start"]["initial_status_word"],
+                              "initial_state": "INIT"}, s["nmt_start"]
+
+    # SYNC: one TPDO1 from each node per SYNC; heartbeat and event timer at their periods.
+    sync = s["sync"]
+    assert sync["syncs"] >= 20 and 0.9 * sync["syncs"] <= sync["tpdo1"] <= sync["syncs"] + 1, sync
+    assert 0.9 * sync["syncs"] <= sync["encoder_tpdo1"] <= sync["syncs"] + 1, sync
+    for key in ("valve_heartbeat", "encoder_heartbeat"):
+        assert sync[key]["n"] >= 3, sync
+        assert sync[key]["median_ms"] == pytest.approx(hb["producer_ms"], rel=heartbeat_tolerance), sync
+    assert sync["tpdo2_event"]["median_ms"] == pytest.approx(
+        s["pdo"]["mapped"]["valve_tpdo2"]["event_timer_ms"], rel=heartbeat_tolerance), sync
+
+    # The CiA 408 state machine by control word, each state in the status word's RMHD bits;
+    # the spool closed in DISABLED, at the hold setpoint in HOLD, at 0x6300 in ACTIVE.
+    st = s["states"]
+    assert st["disabled"]["status_word"] & 0xF == 0b1001 and st["disabled"]["spool"] == pytest.approx(0, abs=164)
+    hold = s["pdo"]["hold_setpoint"]
+    assert st["hold"]["status_word"] & 0xF == 0b1011 and st["hold"]["spool"] == pytest.approx(hold, abs=164), st
+    assert st["active"]["status_word"] & 0xF == 0b1111, st
+    assert st["active"]["spool"] == pytest.approx(1638, abs=164) and st["active"]["spool_sdo"] == pytest.approx(
+        1638, abs=164), st
+    # 10 % of the rated opening for a few tenths of a second: the piston travels centimetres.
+    assert st["encoder"]["moved"] > 0.01 * INCREMENTS_PER_M, st["encoder"]
+    assert st["encoder"]["tpdo_position"] is not None
+
+    # Command timeout: EMCY 0x8250, not before the timeout; a fault state closes the spool;
+    # ACTIVE without a fault reset is refused; a rising reset bit leaves the fault.
+    ct = s["command_timeout"]
+    assert ct["code"] == COMMAND_TIMEOUT_EMCY and ct["register"] & 0x01, ct   # error register: generic error bit
+    assert ct["emcy_after_s"] >= 0.9 * command_timeout_ms * 1e-3, ct
+    assert ct["fault_state"] in ("FAULT_HOLD", "FAULT_DISABLED") and ct["fault_spool"] == pytest.approx(0, abs=164), ct
+    assert ct["forbidden"]["from"] == ct["fault_state"] and ct["forbidden"]["to"] == ct["fault_state"], ct
+    assert ct["reset"]["state"] == "DISABLED" and ct["reset"]["error_reset_emcy"], ct
+    codes = [e["code"] for e in s["emcys"]]
+    assert codes.count(f"0x{COMMAND_TIMEOUT_EMCY:04X}") == 1 and "0x0000" in codes, s["emcys"]
+
+    # NMT STOPPED: heartbeat only; PRE-OPERATIONAL: SDO but no PDO.
+    assert s["nmt"]["STOPPED"] == {"heartbeat": "STOPPED", "tpdo1_during_syncs": 0, "sdo": "no answer"}, s["nmt"]
+    assert s["nmt"]["PRE-OPERATIONAL"] == {"heartbeat": "PRE-OPERATIONAL", "tpdo1_during_syncs": 0,
+                                           "sdo": "answered"}, s["nmt"]
+
+    # Bad SDO requests: CiA 301 abort codes; truncated frames do not stop the server.
+    assert s["bad_sdo"]["codes"] == {"no_object": "0x06020000", "no_subindex": "0x06090011",
+                                     "read_only": "0x06010002", "wrong_length": "0x06070010",
+                                     "unknown_command": "0x05040001"}, s["bad_sdo"]
+    assert s["bad_sdo"]["device_type_after"] == valve_od[0x1000].default, s["bad_sdo"]
+
+    # Reset communication: 0x1017 back to its default, 0x6314 kept; reset node: both defaults.
+    r = s["resets"]
+    assert r["defaults"] == {"heartbeat_ms": valve_od[0x1017].default, "hold_setpoint": valve_od[0x6314].default}
+    assert r["reset_communication"]["boot_up"] and r["reset_node"]["boot_up"], r
+    assert r["reset_communication"]["heartbeat_ms"] == r["reset_node"]["heartbeat_ms"] == valve_od[0x1017].default
+    assert r["reset_communication"]["hold_setpoint"] == hold != valve_od[0x6314].default, r
+    assert r["reset_node"]["hold_setpoint"] == valve_od[0x6314].default, r
+    assert r["reset_node"]["status_word"] & 0xF == 0b1000, r
+
+
+def imported_roots(path: Path) -> set[str]:
+    """Top-level names of every module the file ``path`` imports."""
+    roots = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            roots |= {alias.name.split(".")[0] for alias in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            assert node.level == 0, f"relative import in {path.name}"
+            roots.add(node.module.split(".")[0])
+        elif isinstance(node, ast.Name):
+            assert node.id != "__import__", f"__import__ in {path.name}"
+    return roots
+
+
+def test_the_master_imports_only_canopen_python_can_and_the_standard_library():
+    roots = imported_roots(MASTER)
+    foreign = roots - set(sys.stdlib_module_names) - {"__future__"}
+    assert foreign == {"canopen", "can"}, foreign
+    assert "importlib" not in roots and "runpy" not in roots
+
+
+def run_master_beside_the_devices(capsys, devices: dict, *extra: str) -> tuple[int, dict, dict]:
+    """The foreign master in this thread, ``devices`` on a fresh ``virtual`` channel in another.
+
+    The devices start once the master listens, so it hears their boot-ups. Returns the
+    master's exit code, its summary and the devices' tick statistics.
+    """
+    import canopen_only_master
+    from hydrahil.runtime.inprocess import run_nodes
+
+    channel = f"foreign-master-{os.getpid()}-{next(_channels)}"
+    stop, results = threading.Event(), {}
+
+    def devices_thread():
+        try:
+            results["stats"] = run_nodes(devices, None, "virtual", channel, stop=stop)
+        except BaseException as exc:  # surfaced below
+            results["error"] = exc
+
+    thread = threading.Thread(target=devices_thread, name="cia408-devices")
+    try:
+        code = canopen_only_master.main(master_args("virtual", channel, *extra), on_ready=thread.start)
+    finally:
+        stop.set()
+        if thread.ident is not None:
+            thread.join(timeout=30)
+    assert "error" not in results, results
+    out = capsys.readouterr().out
+    return code, json.loads(out.strip().splitlines()[-1]), results["stats"]
+
+
+def test_foreign_master_drives_the_cia408_valve_and_reads_its_encoder(capsys):
+    from hydrahil.run_spec import RunSpec
+
+    devices = RunSpec(device="cia408", node_id=NODE_ID, encoder_node_id=ENCODER_NODE_ID).canopen_devices()
+    code, seen, stats = run_master_beside_the_devices(capsys, devices)
+    with capsys.disabled():
+        print("\nmaster:", json.dumps(seen))
+        print("devices:", json.dumps({name: node.summary() for name, node in devices.items()}, default=str))
+    assert_master_saw_a_cia408_valve(seen)
+    assert code == 0
+    assert [node.node_id for node in devices.values()] == [NODE_ID, ENCODER_NODE_ID]
+    assert all(stats[name].ticks > 0 for name in devices), stats

@@ -1,0 +1,65 @@
+"""The foreign CANopen master and ``hydrahil plant --device cia408`` as two processes on a real vcan0.
+
+The same pair as ``tests/test_canopen_netns.py`` on SocketCAN in the QEMU guest (``bash
+tests/vcan/run``; elsewhere skipped): the master (``tests/canopen_only_master.py``,
+``canopen`` and python-can only, ``hydrahil`` unimportable in its process) starts first,
+the plant once the master's heartbeat is on vcan0. The guest's Python is several times
+slower than the host's (TCG), so the cycles are slow and the waits long: a 50 ms SYNC,
+200 ms heartbeats and event timer, a 2 s command timeout, and a wider band for the
+periods. Every check is functional; nothing here claims timing.
+"""
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+
+import pytest
+from test_canopen_foreign_master import (ENCODER_NODE_ID, MASTER, NODE_ID, assert_master_saw_a_cia408_valve,
+                                         master_args)
+from test_canopen_netns import WITHOUT_HYDRAHIL
+from test_socketcan_vcan0 import EXIT_TIMEOUT_S, REPO, hydrahil, open_bus, summary_of, wait_for_frame
+
+pytestmark = pytest.mark.vcan
+
+MASTER_HEARTBEAT = 0x701
+COMMAND_TIMEOUT_MS = 2000
+#: Slow cycles for the emulated guest: SYNC [ms], heartbeat and TPDO2 event timer [ms].
+GUEST_TIMING = ["--sync-ms", "50", "--heartbeat-ms", "200", "--event-timer-ms", "200", "--observe-s", "4",
+                "--move-s", "0.5", "--patience", "60", "--sdo-timeout", "5", "--boot-timeout", "600"]
+#: Band around the heartbeat and event-timer periods under TCG (relative).
+PERIOD_BAND = 0.5
+MASTER_TIMEOUT_S = 900.0
+
+
+def test_foreign_master_drives_the_cia408_plant_on_vcan0():
+    reader = open_bus(can_filters=[{"can_id": MASTER_HEARTBEAT, "can_mask": 0x7FF, "extended": False}])
+    master = plant = None
+    try:
+        master = subprocess.Popen(
+            [sys.executable, "-c", WITHOUT_HYDRAHIL, str(MASTER),
+             *master_args("socketcan", "vcan0", *GUEST_TIMING, command_timeout_ms=COMMAND_TIMEOUT_MS)],
+            cwd=REPO, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        wait_for_frame(reader, MASTER_HEARTBEAT, master, "foreign master")
+        plant = hydrahil("plant", "--device", "cia408", "--node-id", str(NODE_ID), "--encoder-node-id",
+                         str(ENCODER_NODE_ID), "--duration", "3600", "--json")
+        try:
+            out, err = master.communicate(timeout=MASTER_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            master.kill()
+            out, err = master.communicate()
+        plant.send_signal(signal.SIGTERM)
+        devices = summary_of(plant, "plant", timeout=EXIT_TIMEOUT_S)
+    finally:
+        reader.shutdown()
+        for proc in (master, plant):
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    assert out.strip(), f"the master printed nothing\nstderr:\n{err[-3000:]}"
+    seen = json.loads(out.strip().splitlines()[-1])
+    print("master:", json.dumps(seen), "\nplant:", json.dumps(devices))
+    assert_master_saw_a_cia408_valve(seen, heartbeat_tolerance=PERIOD_BAND, command_timeout_ms=COMMAND_TIMEOUT_MS)
+    assert master.returncode == 0, err[-3000:]
+    assert set(devices["nodes"].values()) == {NODE_ID, ENCODER_NODE_ID}, devices
