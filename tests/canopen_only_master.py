@@ -33,6 +33,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
+import os
 import statistics
 import struct
 import sys
@@ -139,11 +141,12 @@ class TpdoLog:
 class Master:
     """The CANopen master: one ``canopen.Network``, the valve and its encoder as ``RemoteNode``."""
 
-    def __init__(self, args: argparse.Namespace, network: canopen.Network):
+    def __init__(self, args: argparse.Namespace, network: canopen.Network, valve_od: canopen.ObjectDictionary,
+                 encoder_od: canopen.ObjectDictionary):
         self.args = args
         self.network = network
-        self.valve = network.add_node(args.node_id, args.eds)
-        self.encoder = network.add_node(args.encoder_node_id, args.encoder_eds)
+        self.valve = network.add_node(args.node_id, valve_od)
+        self.encoder = network.add_node(args.encoder_node_id, encoder_od)
         for node in (self.valve, self.encoder):
             node.sdo.RESPONSE_TIMEOUT = args.sdo_timeout
         self.watch = {node.id: Watch(network, node) for node in (self.valve, self.encoder)}
@@ -591,6 +594,17 @@ def main(argv=None, on_ready=None) -> int:
     args = parser().parse_args(argv)
     if args.encoder_node_id is None:
         args.encoder_node_id = args.node_id + 1
+    # The SDO client logs the timeouts this master provokes on purpose; the summary has them.
+    logging.getLogger("canopen").setLevel(logging.CRITICAL)
+    ods = []
+    for path, node_id in ((args.eds, args.node_id), (args.encoder_eds, args.encoder_node_id)):
+        try:
+            if not os.path.isfile(path):
+                raise OSError("no such file")
+            ods.append(canopen.import_od(path, node_id))
+        except (OSError, ValueError, KeyError) as exc:
+            print(f"error: cannot read the EDS {path}: {exc}", file=sys.stderr)
+            return 2
     network = canopen.Network()
     try:
         network.connect(interface=args.interface, channel=args.channel)
@@ -598,7 +612,7 @@ def main(argv=None, on_ready=None) -> int:
         print(f"error: cannot open {args.interface} {args.channel}: {exc}", file=sys.stderr)
         return 2
     try:
-        summary = Master(args, network).run(on_ready)
+        summary = Master(args, network, *ods).run(on_ready)
     finally:
         network.disconnect()
     print(json.dumps(summary))
