@@ -73,6 +73,7 @@ class Device(CanopenSlave):
         self.calls: list[tuple] = []
         self.raise_emcy = threading.Event()
         self.ticks = 0
+        self.rpdo_times: list[float] = []
 
     def device_tick(self, now):
         self.ticks += 1
@@ -86,6 +87,7 @@ class Device(CanopenSlave):
 
     def on_rpdo(self, number, now):
         self.calls.append(("rpdo", number, self.value(SETPOINT), self.value(WIDE)))
+        self.rpdo_times.append(now)
 
     def on_nmt_state(self, old, new):
         self.calls.append(("nmt", old, new))
@@ -309,15 +311,24 @@ def test_bad_sdo_requests_get_their_abort_codes():
             "read-only, segmented": abort_code(lambda: sdo.download(0x1008, 0, b"a longer name")),
             "length": abort_code(lambda: sdo.download(0x1017, 0, b"\x01\x02\x03\x04")),
             "too high": abort_code(lambda: sdo.download(LIMITED, 0, struct.pack("<H", 101))),
+            "mapping a valid PDO": abort_code(lambda: sdo.download(0x1A00, 0, b"\x00")),
+        }
+        sdo.download(0x1800, 1, struct.pack("<L", 0x80000180 + NODE))   # TPDO1 invalid
+        codes["mapping before 0 entries"] = abort_code(lambda: sdo.download(0x1A00, 1, struct.pack("<L", 0x60040020)))
+        sdo.download(0x1A00, 0, b"\x00")
+        codes |= {
             "unmappable": abort_code(lambda: sdo.download(0x1A00, 1, struct.pack("<L", 0x10080020))),
             "mapped too long": abort_code(lambda: [sdo.download(0x1A00, k, struct.pack("<L", 0x60040020))
-                                                    for k in (1, 2, 3)] and sdo.download(0x1A00, 0, b"\x03")),
-            "read-only into an RPDO": abort_code(lambda: sdo.download(0x1600, 1, struct.pack("<L", 0x20000010))),
+                                                   for k in (1, 2, 3)] and sdo.download(0x1A00, 0, b"\x03")),
             "history not cleared to 0": abort_code(lambda: sdo.download(0x1003, 0, b"\x01")),
         }
+        sdo.download(0x1400, 1, struct.pack("<L", 0x80000200 + NODE))   # RPDO1 invalid, 0 entries
+        sdo.download(0x1600, 0, b"\x00")
+        codes["read-only into an RPDO"] = abort_code(lambda: sdo.download(0x1600, 1, struct.pack("<L", 0x20000010)))
         assert sdo.upload(0x1017, 0) == b"\x64\x00"   # still answering
     assert codes == {"no object": 0x06020000, "no subindex": 0x06090011, "read-only": 0x06010002,
                      "read-only, segmented": 0x06010002, "length": 0x06070010, "too high": 0x06090031,
+                     "mapping a valid PDO": 0x08000022, "mapping before 0 entries": 0x08000022,
                      "unmappable": 0x06040041, "mapped too long": 0x06040042,
                      "read-only into an RPDO": 0x06040041, "history not cleared to 0": 0x06090030}
     assert slave.summary()["sdo_aborts"] >= len(codes)   # canopen's client sends a segment after an abort
@@ -438,9 +449,61 @@ def test_lockstep_runs_are_identical_and_keep_the_configured_timing():
     assert [i for _, i, d in own if d == b"\x00"] == [0x700 + NODE] * 2   # boot-up, and after reset comm
     rpdo_at = next(k for k, c in enumerate(slave.calls) if c[0] == "rpdo")
     assert slave.calls[rpdo_at - 1] == ("sync", 0) and slave.calls[rpdo_at] == ("rpdo", 1, 77, -5)
+    assert 0.05 < slave.rpdo_times[0] < 0.0501   # received at 0.0455, applied at the next SYNC
 
 
 def test_heartbeat_starts_at_its_period_after_boot_up():
     _, frames, _ = run_scripted([], duration=0.35)
     beats = [t for t, i, _ in frames if i == 0x700 + NODE]
     assert len(beats) == 4 and [round(t - beats[0], 6) for t in beats] == [0.0, 0.1, 0.2, 0.3]
+
+
+class Watcher(Device):
+    def on_heartbeat_lost(self, producer_id, now):
+        self.calls.append(("lost", producer_id, round(now, 6)))
+
+
+def test_heartbeat_consumer_raises_emcy_once_when_the_master_falls_silent():
+    consumer = struct.pack("<L", 1 << 16 | 25)   # node 1, 25 ms
+    script = [(0.005, 0x600 + NODE, bytes([0x23, 0x16, 0x10, 0x01]) + consumer),
+              *((0.010 + 0.01 * k, 0x701, b"\x05") for k in range(5)),     # last one at 0.05
+              *((0.150 + 0.01 * k, 0x701, b"\x05") for k in range(3)),     # back, then silent from 0.17
+              (0.180, 0x701, b"\x05\x00")]                                   # malformed: not a heartbeat
+    slave, _, sent = run_scripted(script, 0.3, Watcher())
+    lost = [c for c in slave.calls if c[0] == "lost"]
+    assert [c[1] for c in lost] == [1, 1] and 0.075 < lost[0][2] <= 0.077 and 0.195 < lost[1][2] <= 0.197
+    emcy = [d for _, i, d in sent if i == 0x080 + NODE]
+    assert emcy == [struct.pack("<HB5s", 0x8130, 0x11, b"\x01")] * 2
+    assert slave.summary()["heartbeats_lost"] == 2
+
+
+def _expedited_write(index, subindex, value: int, size: int) -> can.Message:
+    command = 0x23 | (4 - size) << 2
+    return message(0x600 + NODE, bytes([command]) + struct.pack("<HBL", index, subindex, value))
+
+
+def test_event_hook_type_0_tpdo_and_a_moved_sync_cob_id():
+    slave, sent = Device(), []
+    slave.start(0.0, sent.append)
+    for index, subindex, value, size in ((0x1800, 5, 0, 2),                    # TPDO1: no event timer
+                                         (0x1801, 2, 0, 1), (0x1801, 1, 0x285, 4),   # TPDO2: acyclic sync
+                                         (0x1005, 0, 0x81, 4)):                # SYNC now on 0x081
+        slave.on_frame(_expedited_write(index, subindex, value, size), 0.001)
+    slave.on_frame(message(0x000, bytes([0x01, NODE])), 0.002)
+
+    def tpdos(t0):
+        return [m.arbitration_id for m in sent if m.timestamp > t0 and m.arbitration_id in (0x185, 0x285)]
+
+    slave.on_tick(0.003)                    # entering OPERATIONAL sends the event-driven TPDO once
+    assert tpdos(0.002) == [0x185]
+    slave.on_tick(0.004)
+    slave.mark_changed(COUNTER)             # mapped by neither
+    slave.on_tick(0.005)
+    assert tpdos(0.003) == []
+    slave.mark_changed(0x6004)              # position: in both
+    slave.on_tick(0.006)
+    slave.on_frame(message(0x080, b""), 0.0065)   # the old SYNC COB-ID: nothing
+    slave.on_frame(message(0x081, b""), 0.007)
+    slave.on_frame(message(0x081, b""), 0.008)    # nothing changed since the last SYNC
+    assert tpdos(0.005) == [0x185, 0x285] and slave.summary()["sync"] == 2
+    assert [m.timestamp for m in sent if m.arbitration_id == 0x285] == [0.007]
