@@ -29,7 +29,7 @@ def assert_one_line_error(result, fragment, code=2):
 
 
 @pytest.mark.parametrize("argv, fragment", [
-    (["demo", "--device", "cia408", "--model", "arm2"], "emulates model valve-cylinder, not arm2"),
+    (["demo", "--device", "cia408", "--model", "arm2"], "emulates model valve-cylinder or eha, not arm2"),
     (["controller", "--device", "cia408", "--model", "pump-cylinder"], "not pump-cylinder"),
     (["plant", "--device", "cia402"], "emulates model pump-cylinder, not valve-cylinder"),
     (["demo", "--device", "cia408", "--node-id", "0"], "--node-id: must be 1..127, got 0"),
@@ -69,7 +69,7 @@ def test_help_explains_the_device_options(command, says):
     assert result.returncode == 0
     text = " ".join(result.stdout.split())
     for fragment in ("--device {native,cia408,cia402}", "--node-id N", "--encoder-node-id N",
-                     "cia408 = valve-cylinder", says):
+                     "cia408 = valve-cylinder or eha, cia402 = pump-cylinder", says):
         assert fragment in text, fragment
 
 
@@ -130,3 +130,26 @@ def test_the_plant_writes_the_shipped_eds_files(tmp_path):
     (tmp_path / "file").write_text("")
     assert_one_line_error(hydrahil("plant", "--device", "cia408", "--write-eds", str(tmp_path / "file")),
                           "cannot write the EDS files to")
+
+
+def test_the_controller_command_masters_the_devices_on_a_bus(capsys):
+    import threading
+
+    from hydrahil.cli import main
+    from hydrahil.runtime.inprocess import run_nodes
+
+    devices, stop = RunSpec(device="cia408", record=False).canopen_devices(), threading.Event()
+    channel = f"canopen-controller-{os.getpid()}"
+    thread = threading.Thread(target=run_nodes, args=(devices, None), kwargs={"channel": channel, "stop": stop})
+    thread.start()
+    try:
+        code = main(["controller", "--device", "cia408", "-i", "virtual", "-c", channel, "--duration", "0.5",
+                     "--json"])
+    finally:
+        stop.set()
+        thread.join()
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["enabled_at_s"] is not None and summary["law_steps"] > 0   # no timing judged here
+    assert devices["valve"].summary()["sdo_aborts"] == 0 and devices["valve"].summary()["nmt_state"] == "OPERATIONAL"
+    assert devices["valve"].summary()["device_state"] == "INIT"              # disabled when the master stopped

@@ -21,6 +21,8 @@ The encoder counts from the retracted end of the stroke (see
 """
 from __future__ import annotations
 
+from typing import Any, cast
+
 import canopen
 from canopen.profiles.p402 import BaseNode402, OperationMode, State402
 
@@ -82,18 +84,6 @@ def map_pdos(pdos, layout: dict[int, tuple[list[tuple[int, int]], int]]) -> None
         pdo.save()
 
 
-def as_402_node(node: canopen.RemoteNode) -> BaseNode402:
-    """``node`` as a ``BaseNode402``: itself if it is one, else given that class in place
-    (``BaseNode402`` adds only its empty value caches to a ``RemoteNode``), so that whoever
-    holds the node keeps its subscriptions and callbacks."""
-    if not isinstance(node, BaseNode402):
-        if type(node) is not canopen.RemoteNode:
-            raise ConfigError(f"CANopen node {node.id}: a {type(node).__name__} cannot act as a CiA 402 drive")
-        node.__class__ = BaseNode402
-        node.tpdo_values, node.tpdo_pointers, node.rpdo_pointers = {}, {}, {}
-    return node
-
-
 class Drive402Master:
     """:class:`~hydrahil.devices.canopen_master.MasterProfile` of a CiA 402 drive in profile
     velocity mode and the CiA 406 encoder on its cylinder.
@@ -110,7 +100,7 @@ class Drive402Master:
     """
 
     name = "cia402"
-    #: canopen node class of each device, for a master that builds them from the profile.
+    #: canopen node class of each device (the master builds them).
     node_classes = {"drive": BaseNode402}
 
     def __init__(self, node_id: int = DRIVE_NODE_ID, encoder_node_id: int | None = None,
@@ -121,7 +111,7 @@ class Drive402Master:
         self.metres_per_increment = 1e-6
         self.amperes_per_increment = 1e-2
         self.control_word = State402.CW_DISABLE_VOLTAGE
-        self.drive: BaseNode402 | None = None
+        self.drive: BaseNode402  # by configure
         self._fresh: set[int] = set()
         self._expected: set[int] = set()
 
@@ -129,7 +119,10 @@ class Drive402Master:
     def configure(self, nodes: dict[str, canopen.RemoteNode]) -> None:
         """Profile velocity mode, quick stop option code, PDO layout (:data:`LAYOUT`), then
         canopen's 402 setup on the mapped PDOs; the nodes are pre-operational."""
-        drive, encoder = as_402_node(nodes["drive"]), nodes["encoder"]
+        drive, encoder = nodes["drive"], nodes["encoder"]
+        if not isinstance(drive, BaseNode402):
+            raise ConfigError(f"CANopen node {drive.id}: the CiA 402 master drives a canopen BaseNode402 "
+                              f"(node_classes), not a {type(drive).__name__}")
         if not drive.is_op_mode_supported("PROFILED VELOCITY"):
             raise ConfigError(f"CANopen node {drive.id} does not support profile velocity mode (0x6502)")
         drive.sdo[MODE].raw = OperationMode.PROFILED_VELOCITY
@@ -144,7 +137,8 @@ class Drive402Master:
                 map_pdos(getattr(node, kind), layout)
         drive.setup_402_state_machine(read_pdos=False)
         self.drive = drive
-        self._command = drive.rpdo_pointers[CONTROLWORD].pdo_parent
+        self._pointers = cast(dict[int, Any], drive.rpdo_pointers)  # PDO variables by index
+        self._command = self._pointers[CONTROLWORD].pdo_parent
         self._inputs = encoder.tpdo[1]
         self._position, self._speed = self._inputs.map
         received = [drive.tpdo[1], drive.tpdo[2], self._inputs]
@@ -173,7 +167,7 @@ class Drive402Master:
 
     def _send(self, control_word: int, rpm: float) -> None:
         self.control_word = control_word
-        pointers = self.drive.rpdo_pointers
+        pointers = self._pointers
         pointers[CONTROLWORD].raw = control_word
         pointers[TARGET_VELOCITY].raw = min(max(round(rpm / RPM_PER_INCREMENT), _I32[0]), _I32[1])
         pointers[MODE].raw = OperationMode.PROFILED_VELOCITY
