@@ -112,7 +112,7 @@ class Watch:
     def wait(self, condition, timeout: float) -> bool:
         """Wait up to ``timeout`` [s] until ``condition()`` holds; whether it does."""
         with self.changed:
-            return self.changed.wait_for(condition, timeout)
+            return bool(self.changed.wait_for(condition, timeout))
 
     def heartbeat_state(self, since: float) -> str | None:
         """The NMT state of the last heartbeat heard after ``since`` (None: none)."""

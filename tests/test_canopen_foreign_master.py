@@ -53,7 +53,7 @@ def assert_master_saw_a_cia408_valve(s: dict, heartbeat_tolerance: float = 0.2,
     """Every item of the foreign master's summary ``s``, against CiA 301/408/406 and the EDS."""
     valve_od = canopen.import_od(str(VALVE_EDS), NODE_ID)
     encoder_od = canopen.import_od(str(ENCODER_EDS), ENCODER_NODE_ID)
-    assert s["failed"] == [] and s["errors"] == [], s
+    assert s["errors"] == [], s["errors"]     # no phase ended in an exception
 
     # Boot-up of both nodes, heard before anything was asked of them.
     assert s["boot_up"] == {"valve": True, "encoder": True, "after_reset_node": False}, s["boot_up"]
@@ -144,6 +144,8 @@ def assert_master_saw_a_cia408_valve(s: dict, heartbeat_tolerance: float = 0.2,
     assert r["reset_communication"]["hold_setpoint"] == hold != valve_od[0x6314].default, r
     assert r["reset_node"]["hold_setpoint"] == valve_od[0x6314].default, r
     assert r["reset_node"]["status_word"] & 0xF == 0b1000, r
+    # And every check the master made itself.
+    assert s["failed"] == [], s["failed"]
 
 
 def imported_roots(path: Path) -> set[str]:
