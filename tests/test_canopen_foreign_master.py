@@ -148,6 +148,19 @@ def assert_master_saw_a_cia408_valve(s: dict, heartbeat_tolerance: float = 0.2,
     assert s["failed"] == [], s["failed"]
 
 
+def assert_devices_counted(devices: dict) -> None:
+    """The devices' own summaries (name -> summary) after the foreign master's run: the five
+    bad SDO requests aborted, the two truncated ones counted as malformed, the command
+    timeout's EMCY and its error reset, the forbidden control word refused."""
+    valve, encoder = devices["valve"], devices["encoder"]
+    assert (valve["node_id"], encoder["node_id"]) == (NODE_ID, ENCODER_NODE_ID), devices
+    assert valve["sdo_aborts"] == 5 and valve["malformed"] == 2, valve
+    assert valve["emcy"] == 2 and valve["emcy_by_fault"] == {"command_timeout": 1}, valve
+    assert valve["control_words_refused"] >= 1 and valve["fault"] is None, valve
+    assert valve["boot_ups"] == 3 and encoder["boot_ups"] == 1, devices   # power-on, reset communication, reset node
+    assert encoder["sdo_aborts"] == 0 and encoder["malformed"] == 0 and encoder["emcy"] == 0, encoder
+
+
 def imported_roots(path: Path) -> set[str]:
     """Top-level names of every module the file ``path`` imports."""
     roots = set()
@@ -209,5 +222,6 @@ def test_foreign_master_drives_the_cia408_valve_and_reads_its_encoder(capsys):
         print("devices:", json.dumps({name: node.summary() for name, node in devices.items()}, default=str))
     assert_master_saw_a_cia408_valve(seen)
     assert code == 0
-    assert [node.node_id for node in devices.values()] == [NODE_ID, ENCODER_NODE_ID]
+    assert list(devices) == ["valve", "encoder"]
+    assert_devices_counted({name: node.summary() for name, node in devices.items()})
     assert all(stats[name].ticks > 0 for name in devices), stats

@@ -17,8 +17,8 @@ import sys
 import pytest
 
 from netns import CHANNEL, REPO, last_json, node_env, popen_in, wait_for_frame
-from test_canopen_foreign_master import (ENCODER_NODE_ID, MASTER, NODE_ID, assert_master_saw_a_cia408_valve,
-                                         master_args)
+from test_canopen_foreign_master import (ENCODER_NODE_ID, MASTER, NODE_ID, assert_devices_counted,
+                                         assert_master_saw_a_cia408_valve, master_args)
 
 pytestmark = pytest.mark.netns
 
@@ -57,5 +57,5 @@ def test_foreign_master_process_drives_the_cia408_plant_process(netns):
     assert master.returncode in (0, 1), err[-3000:]
     assert_master_saw_a_cia408_valve(seen)
     assert master.returncode == 0
-    # The devices' own account: one node each, the EMCY and the aborts counted.
-    assert set(devices["nodes"].values()) == {NODE_ID, ENCODER_NODE_ID}, devices
+    assert devices["nodes"] == {"valve": NODE_ID, "encoder": ENCODER_NODE_ID}, devices
+    assert_devices_counted(devices["devices"])

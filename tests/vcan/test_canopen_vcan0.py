@@ -6,7 +6,8 @@ tests/vcan/run``; elsewhere skipped): the master (``tests/canopen_only_master.py
 the plant once the master's heartbeat is on vcan0. The guest's Python is several times
 slower than the host's (TCG), so the cycles are slow and the waits long: a 50 ms SYNC,
 200 ms heartbeats and event timer, a 2 s command timeout, and a wider band for the
-periods. Every check is functional; nothing here claims timing.
+periods; the plant's oil is the softer one of ``slow_matrix.py`` (cheaper physics). Every
+check is functional; nothing here claims timing.
 """
 from __future__ import annotations
 
@@ -16,8 +17,9 @@ import subprocess
 import sys
 
 import pytest
-from test_canopen_foreign_master import (ENCODER_NODE_ID, MASTER, NODE_ID, assert_master_saw_a_cia408_valve,
-                                         master_args)
+from slow_matrix import plant_param_args
+from test_canopen_foreign_master import (ENCODER_NODE_ID, MASTER, NODE_ID, assert_devices_counted,
+                                         assert_master_saw_a_cia408_valve, master_args)
 from test_canopen_netns import WITHOUT_HYDRAHIL
 from test_socketcan_vcan0 import EXIT_TIMEOUT_S, REPO, hydrahil, open_bus, summary_of, wait_for_frame
 
@@ -43,7 +45,7 @@ def test_foreign_master_drives_the_cia408_plant_on_vcan0():
             cwd=REPO, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         wait_for_frame(reader, MASTER_HEARTBEAT, master, "foreign master")
         plant = hydrahil("plant", "--device", "cia408", "--node-id", str(NODE_ID), "--encoder-node-id",
-                         str(ENCODER_NODE_ID), "--duration", "3600", "--json")
+                         str(ENCODER_NODE_ID), *plant_param_args(), "--duration", "3600", "--json")
         try:
             out, err = master.communicate(timeout=MASTER_TIMEOUT_S)
         except subprocess.TimeoutExpired:
@@ -62,4 +64,5 @@ def test_foreign_master_drives_the_cia408_plant_on_vcan0():
     print("master:", json.dumps(seen), "\nplant:", json.dumps(devices))
     assert_master_saw_a_cia408_valve(seen, heartbeat_tolerance=PERIOD_BAND, command_timeout_ms=COMMAND_TIMEOUT_MS)
     assert master.returncode == 0, err[-3000:]
-    assert set(devices["nodes"].values()) == {NODE_ID, ENCODER_NODE_ID}, devices
+    assert devices["nodes"] == {"valve": NODE_ID, "encoder": ENCODER_NODE_ID}, devices
+    assert_devices_counted(devices["devices"])
