@@ -16,6 +16,7 @@ import json
 import os
 import sys
 import threading
+import time
 from pathlib import Path
 
 import canopen
@@ -49,8 +50,12 @@ def mapping(entries) -> list[tuple[int, int, int]]:
 
 
 def assert_master_saw_a_cia408_valve(s: dict, heartbeat_tolerance: float = 0.2,
-                                     command_timeout_ms: int = COMMAND_TIMEOUT_MS) -> None:
-    """Every item of the foreign master's summary ``s``, against CiA 301/408/406 and the EDS."""
+                                     command_timeout_ms: int = COMMAND_TIMEOUT_MS, emcy_late_s: float = 1.0) -> None:
+    """Every item of the foreign master's summary ``s``, against CiA 301/408/406 and the EDS.
+
+    ``heartbeat_tolerance`` is the relative band of the heartbeat and event-timer periods;
+    ``emcy_late_s`` [s] how much later than 0x2103 after the last RPDO the EMCY may come.
+    """
     valve_od = canopen.import_od(str(VALVE_EDS), NODE_ID)
     encoder_od = canopen.import_od(str(ENCODER_EDS), ENCODER_NODE_ID)
     assert s["errors"] == [], s["errors"]     # no phase ended in an exception
@@ -118,7 +123,8 @@ def assert_master_saw_a_cia408_valve(s: dict, heartbeat_tolerance: float = 0.2,
     # ACTIVE without a fault reset is refused; a rising reset bit leaves the fault.
     ct = s["command_timeout"]
     assert ct["code"] == COMMAND_TIMEOUT_EMCY and ct["register"] & 0x01, ct   # error register: generic error bit
-    assert ct["emcy_after_s"] >= 0.9 * command_timeout_ms * 1e-3, ct
+    # The timeout is a time [ms], however many of its ticks a busy host let the device keep.
+    assert 0.9 * command_timeout_ms * 1e-3 <= ct["emcy_after_s"] <= command_timeout_ms * 1e-3 + emcy_late_s, ct
     assert ct["fault_state"] in ("FAULT_HOLD", "FAULT_DISABLED") and ct["fault_spool"] == pytest.approx(0, abs=164), ct
     assert ct["forbidden"]["from"] == ct["fault_state"] and ct["forbidden"]["to"] == ct["fault_state"], ct
     assert ct["reset"]["state"] == "DISABLED" and ct["reset"]["error_reset_emcy"], ct
@@ -225,3 +231,34 @@ def test_foreign_master_drives_the_cia408_valve_and_reads_its_encoder(capsys):
     assert list(devices) == ["valve", "encoder"]
     assert_devices_counted({name: node.summary() for name, node in devices.items()})
     assert all(stats[name].ticks > 0 for name in devices), stats
+
+
+class SlowTicks:
+    """``node`` with every tick ``extra_s`` [s] longer (a sleep): a host that leaves it only
+    some of its deadlines, which the real-time loop then skips and counts."""
+
+    def __init__(self, node, extra_s: float):
+        self._node, self._extra_s = node, extra_s
+
+    def __getattr__(self, name):
+        return getattr(self._node, name)
+
+    def on_tick(self, now: float) -> None:
+        self._node.on_tick(now)
+        time.sleep(self._extra_s)
+
+
+def test_the_command_timeout_is_a_time_when_the_valve_loses_ticks(capsys):
+    """The valve keeps about one 1 ms deadline in five; 0x2103 still means milliseconds."""
+    from hydrahil.run_spec import RunSpec
+
+    devices = RunSpec(device="cia408", node_id=NODE_ID, encoder_node_id=ENCODER_NODE_ID).canopen_devices()
+    slow = {"valve": SlowTicks(devices["valve"], 4e-3), "encoder": devices["encoder"]}
+    code, seen, stats = run_master_beside_the_devices(capsys, slow)
+    kept = stats["valve"].ticks / (stats["valve"].ticks + stats["valve"].skipped)
+    with capsys.disabled():
+        print(f"\nvalve kept {kept:.0%} of its ticks; command timeout:", json.dumps(seen.get("command_timeout")),
+              "\nchecks failed:", seen["failed"])
+    assert kept < 0.5, kept
+    assert_master_saw_a_cia408_valve(seen)
+    assert code == 0

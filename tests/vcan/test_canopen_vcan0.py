@@ -32,6 +32,9 @@ GUEST_TIMING = ["--sync-ms", "50", "--heartbeat-ms", "200", "--event-timer-ms", 
                 "--move-s", "0.5", "--patience", "60", "--sdo-timeout", "5", "--boot-timeout", "600"]
 #: Band around the heartbeat and event-timer periods under TCG (relative).
 PERIOD_BAND = 0.5
+#: How much later than the command timeout the EMCY may come: the guest keeps a few dozen of
+#: the valve's 1 ms ticks a second, and a heartbeat or TPDO there is seen up to 0.6 s late.
+EMCY_LATE_S = 5.0
 MASTER_TIMEOUT_S = 900.0
 
 
@@ -62,7 +65,8 @@ def test_foreign_master_drives_the_cia408_plant_on_vcan0():
     assert out.strip(), f"the master printed nothing\nstderr:\n{err[-3000:]}"
     seen = json.loads(out.strip().splitlines()[-1])
     print("master:", json.dumps(seen), "\nplant:", json.dumps(devices))
-    assert_master_saw_a_cia408_valve(seen, heartbeat_tolerance=PERIOD_BAND, command_timeout_ms=COMMAND_TIMEOUT_MS)
+    assert_master_saw_a_cia408_valve(seen, heartbeat_tolerance=PERIOD_BAND, command_timeout_ms=COMMAND_TIMEOUT_MS,
+                                     emcy_late_s=EMCY_LATE_S)
     assert master.returncode == 0, err[-3000:]
     assert devices["nodes"] == {"valve": NODE_ID, "encoder": ENCODER_NODE_ID}, devices
     assert_devices_counted(devices["devices"])
