@@ -5,6 +5,8 @@ import math
 
 import numpy as np
 
+from hydrahil.plants.jit import jitable
+
 #: |lambda * h| kept at or below this: classical RK4 is stable up to 2.83 on the
 #: imaginary axis; 0.25 keeps its per-step amplitude error near 2e-6 and phase error
 #: near 1e-5 rad for the lightly damped hydraulic mode.
@@ -33,6 +35,7 @@ def jacobian(f, state, u, p, scale) -> np.ndarray:
     return jac
 
 
+@jitable
 def substeps_for(spectral_radius: float, dt: float) -> int:
     """Number of RK4 substeps per ``dt`` [s] so that ``|lambda| * h <= RK4_LAMBDA_H``."""
     return max(1, math.ceil(spectral_radius * dt / RK4_LAMBDA_H))

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import fields, replace
+from functools import cached_property
 
 from hydrahil.errors import ConfigError
 
@@ -36,3 +37,8 @@ class Overridable:
         if unknown:
             raise ConfigError(f"unknown plant parameter(s): {', '.join(sorted(unknown))}")
         return replace(self, **overrides)
+
+    @cached_property
+    def kernel_values(self) -> tuple[float, ...]:
+        """Every parameter as a float, in field order: the argument of the compiled kernels."""
+        return tuple(float(getattr(self, f.name)) for f in fields(self))

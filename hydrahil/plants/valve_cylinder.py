@@ -22,9 +22,9 @@ from dataclasses import dataclass
 from hydrahil.errors import ConfigError
 from hydrahil.plants.base import Plant
 from hydrahil.plants.command_guard import CommandGuard
-from hydrahil.plants.end_stops import hold_in_stroke
-from hydrahil.plants.held_input import integrate_held
+from hydrahil.plants.end_stops import stop_at_ends
 from hydrahil.plants.integrators import substeps_for
+from hydrahil.plants.jit import Kernel, jitable, larger, smaller
 from hydrahil.plants.lag import lagged
 from hydrahil.plants.parameters import Overridable, check_parameters
 
@@ -93,9 +93,16 @@ def uncertainty_grid(nominal: ValveCylinderParams | None = None) -> list[ValveCy
 
 def saturate_spool(xv_cmd: float, p: ValveCylinderParams) -> float:
     """Spool command clipped to the rated opening [m]."""
-    return min(max(xv_cmd, -p.xv_max), p.xv_max)
+    return symmetric_clip(xv_cmd, p.xv_max)
 
 
+@jitable
+def symmetric_clip(value: float, limit: float) -> float:
+    """``value`` clipped to ``[-limit, limit]``."""
+    return smaller(larger(value, -limit), limit)
+
+
+@jitable
 def orifice_root(dp: float, dp_lam: float) -> float:
     """Signed square root of a pressure drop [sqrt(Pa)], linear (laminar) below ``dp_lam``.
 
@@ -106,31 +113,39 @@ def orifice_root(dp: float, dp_lam: float) -> float:
     return dp / (dp * dp + dp_lam * dp_lam) ** 0.25
 
 
+@jitable
+def rates(x: float, v: float, p1: float, p2: float, xv: float, xv_cmd: float, values) -> tuple:
+    """``(dx, dv, dp1, dp2, dxv)`` [SI per s] at the state with spool command ``xv_cmd`` [m];
+    ``values`` is :attr:`ValveCylinderParams.kernel_values`."""
+    Ps, m, d, beta, k, A, V0, rho, Cd, w, L, F0, Pt, xv_max, tau_v, dp_lam, Cl = values
+    xv, dxv = lagged(symmetric_clip(xv_cmd, xv_max), xv, tau_v)
+    gain = Cd * w * xv * math.sqrt(2.0 / rho)
+    if xv >= 0.0:
+        q1 = gain * orifice_root(Ps - p1, dp_lam)
+        q2 = gain * orifice_root(p2 - Pt, dp_lam)
+    else:
+        q1 = gain * orifice_root(p1 - Pt, dp_lam)
+        q2 = gain * orifice_root(Ps - p2, dp_lam)
+    v1 = V0 + A * x
+    v2 = V0 + A * (L - x)
+    q_leak = Cl * (p1 - p2)
+    dp1 = beta / v1 * (q1 - A * v - q_leak)
+    dp2 = beta / v2 * (A * v - q2 + q_leak)
+    if p1 <= 0.0 and dp1 < 0.0:  # cavitation: a chamber cannot be pulled below vapour pressure
+        dp1 = 0.0
+    if p2 <= 0.0 and dp2 < 0.0:
+        dp2 = 0.0
+    dv = (A * (p1 - p2) - d * v - k * x - F0) / m
+    return v, dv, dp1, dp2, dxv
+
+
 def derivatives(t: float, state, u, p: ValveCylinderParams) -> list[float]:
     """Right-hand side ``f(t, x, u, params)``; ``u[0]`` is the spool command [m].
 
     With ``tau_v == 0`` the spool state is ignored and the saturated command is used.
     """
     x, v, p1, p2, xv = state
-    xv, dxv = lagged(saturate_spool(u[0], p), xv, p.tau_v)
-    gain = p.Cd * p.w * xv * math.sqrt(2.0 / p.rho)
-    if xv >= 0.0:
-        q1 = gain * orifice_root(p.Ps - p1, p.dp_lam)
-        q2 = gain * orifice_root(p2 - p.Pt, p.dp_lam)
-    else:
-        q1 = gain * orifice_root(p1 - p.Pt, p.dp_lam)
-        q2 = gain * orifice_root(p.Ps - p2, p.dp_lam)
-    v1 = p.V0 + p.A * x
-    v2 = p.V0 + p.A * (p.L - x)
-    q_leak = p.Cl * (p1 - p2)
-    dp1 = p.beta / v1 * (q1 - p.A * v - q_leak)
-    dp2 = p.beta / v2 * (p.A * v - q2 + q_leak)
-    if p1 <= 0.0 and dp1 < 0.0:  # cavitation: a chamber cannot be pulled below vapour pressure
-        dp1 = 0.0
-    if p2 <= 0.0 and dp2 < 0.0:
-        dp2 = 0.0
-    dv = (p.A * (p1 - p2) - p.d * v - p.k * x - p.F0) / p.m
-    return [v, dv, dp1, dp2, dxv]
+    return list(rates(x, v, p1, p2, xv, u[0], p.kernel_values))
 
 
 def equilibrium_state(p: ValveCylinderParams, x0: float = 0.0) -> list[float]:
@@ -163,6 +178,26 @@ def linearised_matrices(p: ValveCylinderParams, x0: float = 0.0):
     return a, b
 
 
+@jitable
+def spectral_radius(x: float, p1: float, p2: float, xv: float, xv_cmd: float, values) -> float:
+    """:func:`spectral_bound` on floats; ``values`` is :attr:`ValveCylinderParams.kernel_values`."""
+    Ps, m, d, beta, k, A, V0, rho, Cd, w, L, F0, Pt, xv_max, tau_v, dp_lam, Cl = values
+    v1 = larger(V0 + A * x, V0)
+    v2 = larger(V0 + A * (L - x), V0)
+    omega_h = math.sqrt((beta * A * A * (1.0 / v1 + 1.0 / v2) + k) / m)
+    opening = larger(abs(xv), abs(symmetric_clip(xv_cmd, xv_max)))
+    gain = Cd * w * opening * math.sqrt(2.0 / rho)
+    lam = dp_lam * dp_lam
+    drops = (Ps - p1, p2 - Pt, p1 - Pt, Ps - p2)
+    slope = (drops[0] * drops[0] + lam) ** -0.25
+    for dp in drops[1:]:
+        slope = larger(slope, (dp * dp + lam) ** -0.25)
+    orifice = beta / smaller(v1, v2) * gain * slope
+    lag = 1.0 / tau_v if tau_v > 0.0 else 0.0
+    leakage = beta * Cl * (1.0 / v1 + 1.0 / v2)
+    return omega_h + d / m + orifice + lag + leakage
+
+
 def spectral_bound(state, xv_cmd: float, p: ValveCylinderParams) -> float:
     """Upper bound of the Jacobian's spectral radius near ``state`` [rad/s].
 
@@ -172,17 +207,43 @@ def spectral_bound(state, xv_cmd: float, p: ValveCylinderParams) -> float:
     lag rate. Used to pick the RK4 substep of each frame.
     """
     x, _, p1, p2, xv = state
-    v1 = max(p.V0 + p.A * x, p.V0)
-    v2 = max(p.V0 + p.A * (p.L - x), p.V0)
-    omega_h = math.sqrt((p.beta * p.A * p.A * (1.0 / v1 + 1.0 / v2) + p.k) / p.m)
-    opening = max(abs(xv), abs(saturate_spool(xv_cmd, p)))
-    gain = p.Cd * p.w * opening * math.sqrt(2.0 / p.rho)
-    drops = (p.Ps - p1, p2 - p.Pt, p1 - p.Pt, p.Ps - p2)
-    slope = max((dp * dp + p.dp_lam * p.dp_lam) ** -0.25 for dp in drops)
-    orifice = p.beta / min(v1, v2) * gain * slope
-    lag = 1.0 / p.tau_v if p.tau_v > 0.0 else 0.0
-    leakage = p.beta * p.Cl * (1.0 / v1 + 1.0 / v2)
-    return omega_h + p.d / p.m + orifice + lag + leakage
+    return spectral_radius(x, p1, p2, xv, xv_cmd, p.kernel_values)
+
+
+def advance_held(x: float, v: float, p1: float, p2: float, xv: float, xv_cmd: float, values, dt: float):
+    """One held-command interval of ``dt`` [s]: the RK4 substep count from the spectral
+    bound, the substeps with end stops after each, the ideal spool set at the end.
+
+    Returns ``(x, v, p1, p2, xv, substeps, touched)``; ``touched`` when an end stop was reached.
+    """
+    n = substeps_for(spectral_radius(x, p1, p2, xv, xv_cmd, values), dt)
+    stroke, xv_max, tau_v = values[10], values[13], values[14]
+    h = dt / n
+    half = h / 2
+    sixth = h / 6
+    touched = False
+    for _ in range(n):
+        a = rates(x, v, p1, p2, xv, xv_cmd, values)
+        b = rates(x + half * a[0], v + half * a[1], p1 + half * a[2], p2 + half * a[3], xv + half * a[4],
+                  xv_cmd, values)
+        c = rates(x + half * b[0], v + half * b[1], p1 + half * b[2], p2 + half * b[3], xv + half * b[4],
+                  xv_cmd, values)
+        e = rates(x + h * c[0], v + h * c[1], p1 + h * c[2], p2 + h * c[3], xv + h * c[4], xv_cmd, values)
+        x = x + sixth * (a[0] + 2 * b[0] + 2 * c[0] + e[0])
+        v = v + sixth * (a[1] + 2 * b[1] + 2 * c[1] + e[1])
+        p1 = p1 + sixth * (a[2] + 2 * b[2] + 2 * c[2] + e[2])
+        p2 = p2 + sixth * (a[3] + 2 * b[3] + 2 * c[3] + e[3])
+        xv = xv + sixth * (a[4] + 2 * b[4] + 2 * c[4] + e[4])
+        x, v, hit = stop_at_ends(x, v, 0.0, stroke)
+        touched = touched or hit
+    if tau_v == 0.0:
+        xv = symmetric_clip(xv_cmd, xv_max)
+    return x, v, p1, p2, xv, n, touched
+
+
+#: :func:`advance_held`, compiled where numba is available (see :mod:`hydrahil.plants.jit`).
+ADVANCE_HELD = Kernel(advance_held, "(float64, float64, float64, float64, float64, float64, UniTuple(float64, 17), "
+                                    "float64)")
 
 
 class ValveCylinderPlant(Plant):
@@ -240,11 +301,6 @@ class ValveCylinderPlant(Plant):
                 "PressureB": p2 * 1e-5, "SpoolPosition": 100.0 * xv / self.params.xv_max}
 
     def _advance(self, dt: float) -> None:
-        p = self.params
-        n = substeps_for(spectral_bound(self.state, self.xv_cmd, p), dt)
-        state, self.end_stop = integrate_held(derivatives, self.state, (self.xv_cmd,), p, dt, n, self.t,
-                                              lambda s: hold_in_stroke(s, p.L))
-        if p.tau_v == 0.0:
-            state[4] = saturate_spool(self.xv_cmd, p)
+        *state, self.substeps_used, self.end_stop = ADVANCE_HELD(*self.state, self.xv_cmd,
+                                                                 self.params.kernel_values, dt)
         self.state = state
-        self.substeps_used = n

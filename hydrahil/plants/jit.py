@@ -1,0 +1,169 @@
+"""The compiled path of the plant models: numba where it is installed and enabled.
+
+A plant's physics over one held-input interval is written once, as plain Python on
+floats and tuples (the subset numba compiles). :class:`Kernel` runs it compiled with
+``numba.njit`` (machine code cached on disk, loaded once per process) or, where numba
+is missing, disabled (``HYDRAHIL_JIT=0``) or fails, as the same Python function: both
+paths do the same arithmetic in the same order. A failed import or compilation falls
+back to Python with one ``warning:`` line on stderr.
+
+Functions a kernel calls are marked :func:`jitable`; they stay plain Python functions
+and are registered with numba only when a kernel is first compiled.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+#: Environment variable: ``0`` (or ``false``, ``no``, ``off``) runs every kernel as Python.
+ENV = "HYDRAHIL_JIT"
+#: numba's own variable for its cache directory; set to :func:`cache_dir` unless given.
+CACHE_ENV = "NUMBA_CACHE_DIR"
+
+_helpers: list = []
+_registered: set = set()
+_kernels: list[Kernel] = []
+_warned = False
+
+
+def jit_enabled() -> bool:
+    """Whether kernels may be compiled (``HYDRAHIL_JIT`` not set to 0/false/no/off)."""
+    return os.environ.get(ENV, "1").strip().lower() not in ("0", "false", "no", "off")
+
+
+def jitable(fn):
+    """Mark ``fn`` as callable from a kernel; it is returned unchanged."""
+    _helpers.append(fn)
+    return fn
+
+
+def cache_dir() -> Path | None:
+    """A writable directory for numba's cache: ``$XDG_CACHE_HOME/hydrahil/numba`` (default
+    ``~/.cache``), else one in the temporary directory; None when neither can be made.
+
+    Independent of where the package is installed, so a read-only install (a wheel in a
+    system site-packages, root in CI) caches too. numba keeps the entries of each source
+    directory apart and checks each source file's time stamp.
+    """
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    uid = os.getuid() if hasattr(os, "getuid") else "user"
+    for candidate in (Path(base) / "hydrahil" / "numba", Path(tempfile.gettempdir()) / f"hydrahil-numba-{uid}"):
+        try:
+            candidate.mkdir(parents=True, exist_ok=True)
+        except OSError:
+            continue
+        if os.access(candidate, os.W_OK | os.X_OK):
+            return candidate
+    return None
+
+
+def _warn(reason: str) -> None:
+    global _warned
+    if not _warned:
+        print(f"warning: compiled plant physics unavailable ({reason}); running it as Python, "
+              "same results, slower", file=sys.stderr)
+        _warned = True
+
+
+def _compile(fn, signature):
+    """``fn`` compiled by numba for ``signature`` (loaded from the cache when there)."""
+    cache = True
+    if CACHE_ENV not in os.environ and "numba" not in sys.modules:
+        directory = cache_dir()
+        if directory is None:
+            cache = False
+        else:
+            os.environ[CACHE_ENV] = str(directory)
+    import numba
+    from numba.extending import register_jitable
+
+    for helper in _helpers:
+        if helper not in _registered:
+            register_jitable(helper)
+            _registered.add(helper)
+    return numba.njit(signature, cache=cache)(fn)
+
+
+class Kernel:
+    """One plant function run compiled where possible, else as the Python function.
+
+    Parameters
+    ----------
+    fn : callable
+        The Python function (floats, tuples of floats, ints and bools in and out).
+    signature : str
+        Its numba argument types, e.g. ``"(float64, UniTuple(float64, 3))"``.
+
+    Attributes
+    ----------
+    pure : callable
+        ``fn`` itself.
+    compile_s : float or None
+        Wall time the first call spent importing numba and compiling or loading ``fn`` [s].
+    """
+
+    def __init__(self, fn, signature: str):
+        self.pure = fn
+        self.signature = signature
+        self.compile_s: float | None = None
+        self._impl = None
+        self.__doc__ = fn.__doc__
+        _kernels.append(self)
+
+    @property
+    def compiled(self) -> bool:
+        """Whether calls run machine code (resolving the kernel if not done yet)."""
+        return self.resolve() is not self.pure
+
+    def resolve(self):
+        """The callable this kernel runs: compiled once per process, or the Python function."""
+        if self._impl is None:
+            self._impl = self.pure
+            if jit_enabled():
+                start = time.perf_counter()
+                try:
+                    self._impl = _compile(self.pure, self.signature)
+                except Exception as exc:  # ImportError, numba's typing and lowering errors
+                    _warn(f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}".rstrip(": "))
+                self.compile_s = time.perf_counter() - start
+        return self._impl
+
+    def reset(self) -> None:
+        """Forget the resolution: the next call decides again (after ``HYDRAHIL_JIT`` changed)."""
+        self._impl = None
+
+    def __call__(self, *args):
+        impl = self._impl
+        if impl is None:
+            impl = self.resolve()
+        try:
+            return impl(*args)
+        except (ArithmeticError, ValueError):
+            raise
+        except Exception as exc:
+            if impl is self.pure:
+                raise
+            _warn(f"{type(exc).__name__} in {self.pure.__name__}")
+            self._impl = self.pure
+            return self.pure(*args)
+
+
+def reset_kernels() -> None:
+    """:meth:`Kernel.reset` every kernel."""
+    for kernel in _kernels:
+        kernel.reset()
+
+
+@jitable
+def larger(a: float, b: float) -> float:
+    """``max(a, b)`` as Python gives it (``a`` unless ``b > a``), compiled alike."""
+    return b if b > a else a
+
+
+@jitable
+def smaller(a: float, b: float) -> float:
+    """``min(a, b)`` as Python gives it (``a`` unless ``b < a``), compiled alike."""
+    return b if b < a else a
