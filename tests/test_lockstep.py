@@ -21,7 +21,9 @@ def _nodes(codec, law_name="robust-pi", reference="step:0.1"):
     return plant, controller
 
 
-def test_ideal_link_and_infinite_resolution_equal_the_sampled_loop():
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_ideal_link_and_infinite_resolution_equal_the_sampled_loop(kernel_path, compiled):
+    kernel_path(compiled)
     codec = matrix_variant(load_matrix(VALVE_CYLINDER), None)
     plant, controller = _nodes(codec)
     run_lockstep({"plant": plant, "controller": controller}, CanLink(None), duration=0.5)

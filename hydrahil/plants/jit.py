@@ -12,6 +12,7 @@ and are registered with numba only when a kernel is first compiled.
 """
 from __future__ import annotations
 
+import hashlib
 import os
 import sys
 import tempfile
@@ -20,7 +21,7 @@ from pathlib import Path
 
 #: Environment variable: ``0`` (or ``false``, ``no``, ``off``) runs every kernel as Python.
 ENV = "HYDRAHIL_JIT"
-#: numba's own variable for its cache directory; set to :func:`cache_dir` unless given.
+#: numba's own variable for its cache directory; when set, kernels are cached there.
 CACHE_ENV = "NUMBA_CACHE_DIR"
 
 _helpers: list = []
@@ -60,6 +61,25 @@ def cache_dir() -> Path | None:
     return None
 
 
+def sources_fingerprint() -> str:
+    """Hash of the plant sources (this package) and numba's version: the cache subdirectory.
+
+    numba checks only the time stamp of the file that defines a kernel, not of the
+    helpers it calls from other files nor its own options; a changed plant source
+    starts a fresh cache.
+    """
+    from importlib.metadata import PackageNotFoundError, version
+
+    digest = hashlib.sha1()
+    for source in sorted(Path(__file__).parent.glob("*.py")):
+        digest.update(source.name.encode() + b"\0" + source.read_bytes())
+    try:
+        digest.update(version("numba").encode())
+    except PackageNotFoundError:
+        pass
+    return digest.hexdigest()[:16]
+
+
 def _warn(reason: str) -> None:
     global _warned
     if not _warned:
@@ -69,22 +89,30 @@ def _warn(reason: str) -> None:
 
 
 def _compile(fn, signature):
-    """``fn`` compiled by numba for ``signature`` (loaded from the cache when there)."""
-    cache = True
-    if CACHE_ENV not in os.environ and "numba" not in sys.modules:
-        directory = cache_dir()
-        if directory is None:
-            cache = False
-        else:
-            os.environ[CACHE_ENV] = str(directory)
+    """``fn`` compiled by numba for ``signature`` (loaded from the cache when there).
+
+    The cache lives in :func:`cache_dir` under :func:`sources_fingerprint`, unless
+    ``NUMBA_CACHE_DIR`` names another; with no writable directory nothing is cached.
+    """
     import numba
+    from numba.core import config
     from numba.extending import register_jitable
 
     for helper in _helpers:
         if helper not in _registered:
             register_jitable(helper)
             _registered.add(helper)
-    return numba.njit(signature, cache=cache)(fn)
+    if os.environ.get(CACHE_ENV):
+        return numba.njit(signature, cache=True)(fn)
+    directory = cache_dir()
+    if directory is None:
+        return numba.njit(signature)(fn)
+    saved = config.CACHE_DIR
+    config.CACHE_DIR = str(directory / sources_fingerprint())  # read when the cache is set up
+    try:
+        return numba.njit(signature, cache=True)(fn)
+    finally:
+        config.CACHE_DIR = saved
 
 
 class Kernel:

@@ -1,0 +1,172 @@
+"""The compiled plant kernels against their Python path: identical states, frames and
+recordings; fallbacks with one warning; a disk cache that outlives the process."""
+import json
+import math
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from hydrahil.bus.link import CanLink
+from hydrahil.commands.common import frame_logger
+from hydrahil.nodes.factory import build_controller_node, build_plant_node
+from hydrahil.plants import jit
+from hydrahil.plants.valve_cylinder import ADVANCE_HELD, ValveCylinderParams, ValveCylinderPlant
+from hydrahil.runtime.lockstep import run_lockstep
+
+ROOT = Path(__file__).resolve().parents[1]
+numba = pytest.importorskip("numba")
+
+
+
+
+def _trajectory(params, steps=1500, x0=0.1, command=None):
+    """Every state, substep count and end-stop flag of a plant under a moving command."""
+    plant = ValveCylinderPlant(params, x0=x0)
+    command = command or (lambda k, x: 3e4 * (0.25 - x) + 40.0 * math.sin(k / 30.0))
+    rows = []
+    for k in range(steps):
+        plant.apply_command({"ValveCommand": command(k, plant.state[0])})
+        plant.advance(1e-3)
+        rows.append((*plant.state, plant.substeps_used, plant.end_stop))
+    return rows
+
+
+CASES = {
+    "table1": (ValveCylinderParams(), None),
+    "spool-lag": (ValveCylinderParams(tau_v=2e-3), None),
+    "leakage-no-spring": (ValveCylinderParams(k=0.0, Cl=1e-12), None),
+    "end-stops": (ValveCylinderParams(k=0.0), lambda k, x: 100.0 if (k // 400) % 2 else -100.0),
+}
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_compiled_and_python_paths_give_identical_states(kernel_path, case):
+    params, command = CASES[case]
+    kernel_path(False)
+    python = _trajectory(params, command=command)
+    kernel_path(True)
+    compiled = _trajectory(params, command=command)
+    assert compiled == python  # bit for bit, substep counts and end-stop flags too
+    if case == "end-stops":
+        assert sum(row[-1] for row in python) > 100
+
+
+def _recorded_run(path, compiled, kernel_path):
+    kernel_path(compiled)
+    plant = build_plant_node()
+    controller = build_controller_node(reference="step:0.1")
+    with frame_logger(str(path)) as logger:
+        run_lockstep({"plant": plant, "controller": controller},
+                     CanLink(1_000_000, seed=3, jitter_s=2e-5, drop=0.01), 0.4, logger=logger)
+    return plant.trace.to_numpy().copy(), path.read_bytes()
+
+
+def test_lockstep_recordings_are_byte_identical_on_both_paths(tmp_path, kernel_path):
+    trace_py, log_py = _recorded_run(tmp_path / "python.log", False, kernel_path)
+    trace_jit, log_jit = _recorded_run(tmp_path / "compiled.log", True, kernel_path)
+    assert len(log_py) > 20000
+    assert log_jit == log_py
+    assert trace_jit.tobytes() == trace_py.tobytes()
+
+
+def test_a_failed_compilation_warns_once_and_runs_the_python_path(monkeypatch, capsys, kernel_path):
+    kernel_path(False)
+    expected = _trajectory(ValveCylinderParams(), steps=200)
+
+    def broken(fn, signature):
+        raise numba.core.errors.TypingError("no typing for this")
+
+    monkeypatch.setenv(jit.ENV, "1")
+    monkeypatch.setattr(jit, "_compile", broken)
+    monkeypatch.setattr(jit, "_warned", False)
+    jit.reset_kernels()
+    assert _trajectory(ValveCylinderParams(), steps=200) == expected
+    assert not ADVANCE_HELD.compiled
+    err = capsys.readouterr().err
+    assert err.count("warning:") == 1 and "TypingError" in err and "Traceback" not in err
+
+
+def test_an_error_inside_the_compiled_call_falls_back_once(monkeypatch, capsys, kernel_path):
+    kernel_path(False)
+    expected = _trajectory(ValveCylinderParams(), steps=50)
+    kernel_path(True)
+    monkeypatch.setattr(jit, "_warned", False)
+
+    def failing(*args):
+        raise TypeError("No matching definition for argument type(s)")
+
+    monkeypatch.setattr(ADVANCE_HELD, "_impl", failing)
+    assert _trajectory(ValveCylinderParams(), steps=50) == expected
+    assert ADVANCE_HELD._impl is ADVANCE_HELD.pure
+    err = capsys.readouterr().err
+    assert err.count("warning:") == 1 and "Traceback" not in err
+
+
+def test_the_python_path_on_request_warns_nothing(monkeypatch, capsys, kernel_path):
+    monkeypatch.setattr(jit, "_warned", False)
+    kernel_path(False)
+    _trajectory(ValveCylinderParams(), steps=10)
+    assert capsys.readouterr().err == ""
+
+
+def test_cache_dir_falls_back_to_the_temporary_directory(monkeypatch, tmp_path):
+    blocker = tmp_path / "not-a-directory"
+    blocker.write_text("")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(blocker))
+    monkeypatch.setenv("TMPDIR", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
+    import tempfile
+    monkeypatch.setattr(tempfile, "tempdir", None)
+    directory = jit.cache_dir()
+    assert directory is not None and directory.is_dir()
+    assert directory.parent == tmp_path / "tmp"
+
+
+PROBE = textwrap.dedent("""
+    import json, sys
+    from hydrahil.plants.valve_cylinder import ADVANCE_HELD, ValveCylinderPlant
+    plant = ValveCylinderPlant(x0=0.2)
+    plant.apply_command({"ValveCommand": 30.0})
+    for _ in range(100):
+        plant.advance(1e-3)
+    stats = ADVANCE_HELD.resolve().stats if ADVANCE_HELD.compiled else None
+    print(json.dumps({"compiled": ADVANCE_HELD.compiled, "state": plant.state,
+                      "hits": sum(stats.cache_hits.values()) if stats else None,
+                      "misses": sum(stats.cache_misses.values()) if stats else None}))
+""")
+
+
+def _probe(env_changes: dict, tmp_path) -> tuple[dict, str]:
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", jit.ENV)}
+    env.update(PYTHONPATH=os.pathsep.join([*env_changes.pop("path", []), str(ROOT)]), **env_changes)
+    done = subprocess.run([sys.executable, "-c", PROBE], capture_output=True, text=True, env=env, timeout=300,
+                          cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout), done.stderr
+
+
+def test_a_second_process_loads_the_kernel_from_the_disk_cache(tmp_path):
+    cache_home = tmp_path / "cache"
+    first, _ = _probe({"XDG_CACHE_HOME": str(cache_home)}, tmp_path)
+    second, err = _probe({"XDG_CACHE_HOME": str(cache_home)}, tmp_path)
+    assert first["compiled"] and second["compiled"] and err == ""
+    assert first["misses"] == 1 and first["hits"] == 0
+    assert second["hits"] == 1 and second["misses"] == 0
+    assert list((cache_home / "hydrahil" / "numba").rglob("*.nbi"))
+    assert second["state"] == first["state"]
+
+
+def test_without_numba_one_warning_and_the_same_states(tmp_path):
+    fake = tmp_path / "fake"
+    (fake / "numba").mkdir(parents=True)
+    (fake / "numba" / "__init__.py").write_text("raise ImportError('numba is not installed here')\n")
+    compiled, _ = _probe({"XDG_CACHE_HOME": str(tmp_path / "cache")}, tmp_path)
+    python, err = _probe({"path": [str(fake)]}, tmp_path)
+    assert not python["compiled"]
+    assert python["state"] == compiled["state"]
+    lines = err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("warning:") and "numba is not installed here" in lines[0]
