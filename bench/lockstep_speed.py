@@ -1,13 +1,46 @@
-"""Simulated seconds per wall second of the closed loop in lockstep on a 1 Mbit/s modelled link."""
+"""Simulated seconds per wall second of the closed loop in lockstep on a 1 Mbit/s modelled link.
+
+``python -m bench.lockstep_speed [--duration S] [--repeat N] [--sweep-points N]`` prints,
+from one run of this process: the real-time factor of one lockstep run, of the bus-free
+sampled loop of the same plant and law, and of the plant alone on the same commands;
+the split of a lockstep run's wall time per simulated ms into plant, law, codec, link
+and node dispatch (medians over the repeats); and the aggregate factor of a sweep over
+part of the 162-point grid on 2 worker processes.
+
+The split comes from a second run of each repeat with the parts' entry points wrapped
+in timers (the timer's own cost per call, calibrated on a no-op, is taken off); node
+dispatch is what the unwrapped run costs beyond the other parts: the nodes' tick and
+frame handlers, ``can.Message`` objects, trace and tracking records and the lockstep
+loop itself.
+"""
 from __future__ import annotations
 
+import argparse
+import copy
 import statistics
 import time
+from collections import defaultdict
+from concurrent.futures import ProcessPoolExecutor
+
+import can
 
 from hydrahil.bus.link import CanLink
 from hydrahil.runtime.lockstep import run_lockstep
 
 BITRATE = 1_000_000
+#: Parts of a lockstep run's cost, in the order printed.
+PARTS = ("plant", "law", "codec", "link", "dispatch")
+#: The goal of issue-level speed: simulated seconds per wall second of one lockstep run.
+GOAL_FACTOR = 200.0
+
+
+def warm_kernels(templates) -> dict:
+    """Resolve the plant's compiled kernels before anything is timed; their state and load time."""
+    from hydrahil.plants.valve_cylinder import ADVANCE_HELD
+
+    plant = templates.plant().plant
+    plant.advance(1e-3)
+    return {"compiled": ADVANCE_HELD.compiled, "load_s": ADVANCE_HELD.compile_s}
 
 
 def lockstep_factor(templates, duration: float, repeat: int = 3) -> dict:
@@ -15,8 +48,9 @@ def lockstep_factor(templates, duration: float, repeat: int = 3) -> dict:
 
     Returns ``realtime_factor`` (``duration`` over the median wall time), the same over
     the median CPU time of this process (less sensitive to other jobs on the host) and
-    the wall and CPU times [s].
+    the wall and CPU times [s]. The plant's kernels are loaded before the first run.
     """
+    kernel = warm_kernels(templates)
     walls, cpus, cycles = [], [], 0
     for _ in range(repeat):
         plant, controller = templates.pair()
@@ -28,5 +62,191 @@ def lockstep_factor(templates, duration: float, repeat: int = 3) -> dict:
         cycles = stats["plant"].ticks
     wall = statistics.median(walls)
     return {"realtime_factor": duration / wall, "cpu_realtime_factor": duration / statistics.median(cpus),
-            "simulated_s": duration, "wall_s": walls, "cpu_s": cpus,
+            "simulated_s": duration, "wall_s": walls, "cpu_s": cpus, "kernel": kernel,
             "plant_cycles": cycles, "bitrate": BITRATE, "wall_us_per_cycle": wall / max(cycles, 1) * 1e6}
+
+
+class _Timers:
+    """Wall time and call count per part of callables wrapped by :meth:`wrap`."""
+
+    def __init__(self):
+        self.seconds: dict[str, float] = defaultdict(float)
+        self.calls: dict[str, int] = defaultdict(int)
+
+    def wrap(self, part: str, fn):
+        clock, seconds, calls = time.perf_counter, self.seconds, self.calls
+
+        def timed(*args):
+            start = clock()
+            try:
+                return fn(*args)
+            finally:
+                seconds[part] += clock() - start
+                calls[part] += 1
+        return timed
+
+
+def _timer_bias_s(number: int = 20000) -> float:
+    """Time a wrapped no-op adds inside its own timer [s per call]."""
+    timers = _Timers()
+    noop = timers.wrap("noop", lambda *args: None)
+    for _ in range(number):
+        noop(1, 2)
+    return timers.seconds["noop"] / number
+
+
+def _instrument(plant_node, controller_node, link, timers: _Timers) -> None:
+    """Wrap the entry points of each part on these instances (the classes stay untouched)."""
+    plant = plant_node.plant
+    for name in ("advance", "sensors", "apply_command"):
+        setattr(plant, name, timers.wrap("plant", getattr(plant, name)))
+    controller_node.law.step = timers.wrap("law", controller_node.law.step)
+    controller_node.reference = timers.wrap("law", controller_node.reference)
+    for node in (plant_node, controller_node):
+        for codec in node.tx:
+            codec.encode = timers.wrap("codec", codec.encode)
+        node.inbox.accept = timers.wrap("codec", node.inbox.accept)
+    for name in ("submit", "advance", "next_event_time"):
+        setattr(link, name, timers.wrap("link", getattr(link, name)))
+
+
+def _message_cost_s(number: int = 20000) -> float:
+    """Cost of one received ``can.Message`` as the link builds it [s]."""
+    start = time.perf_counter()
+    for _ in range(number):
+        can.Message(timestamp=0.0, arbitration_id=0x100, is_extended_id=False, is_remote_frame=False,
+                    channel=None, dlc=8, data=b"\0" * 8, is_fd=False, is_rx=True, bitrate_switch=False,
+                    error_state_indicator=False)
+    return (time.perf_counter() - start) / number
+
+
+def lockstep_split(templates, duration: float, repeat: int = 3) -> dict:
+    """Wall time of one lockstep run per simulated ms by part [us], medians over ``repeat``.
+
+    Each repeat runs the loop plainly (``total``) and once more with the parts timed.
+    """
+    warm_kernels(templates)
+    bias = _timer_bias_s()
+    per_ms = 1e6 / (duration * 1e3)
+    runs = []
+    for _ in range(repeat):
+        plant, controller = templates.pair()
+        t0 = time.perf_counter()
+        run_lockstep({"plant": plant, "controller": controller}, CanLink(BITRATE), duration)
+        total = time.perf_counter() - t0
+        plant, controller = templates.pair()
+        link, timers = CanLink(BITRATE), _Timers()
+        _instrument(plant, controller, link, timers)
+        run_lockstep({"plant": plant, "controller": controller}, link, duration)
+        parts = {part: max(0.0, timers.seconds[part] - bias * timers.calls[part]) for part in PARTS[:-1]}
+        parts["dispatch"] = total - sum(parts.values())
+        frames = plant.frames_sent + controller.frames_sent
+        runs.append({"total": total * per_ms, **{k: v * per_ms for k, v in parts.items()},
+                     "messages_per_ms": 2 * frames / (duration * 1e3)})
+    split = {key: statistics.median(run[key] for run in runs) for key in runs[0]}
+    split["message_us_each"] = _message_cost_s() * 1e6
+    split["repeat"] = repeat
+    return split
+
+
+def sampled_and_plant_factors(templates, duration: float, repeat: int = 3) -> dict:
+    """Real-time factors of the bus-free sampled loop (the nodes' timing, exact signals) and of
+    the plant alone on the commands that loop computed, medians over ``repeat``."""
+    from hydrahil.sim.drive_loop import run_sampled_loop
+
+    spec = templates.spec
+    law, reference = templates.controller().law, templates.controller().reference
+    loop_walls, plant_walls = [], []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        run = run_sampled_loop(spec.drive.make_plant(params={}, x0=0.0), copy.deepcopy(law), reference, duration,
+                               delay_cycles=1, advance_first=True)
+        loop_walls.append(time.perf_counter() - t0)
+        commands = [dict(zip(run.command, values)) for values in zip(*run.command.values())]
+        plant = spec.drive.make_plant(params={}, x0=0.0)
+        cycle = law.cycle_s
+        t0 = time.perf_counter()
+        plant.fail_safe()
+        plant.advance(cycle)
+        for k in range(len(commands)):
+            if k:  # one cycle of delay, as in the loop
+                plant.apply_command(commands[k - 1])
+            plant.advance(cycle)
+        plant_walls.append(time.perf_counter() - t0)
+    return {"sampled_loop_factor": duration / statistics.median(loop_walls),
+            "plant_alone_factor": duration / statistics.median(plant_walls)}
+
+
+def sweep_factor(points: int, duration: float, workers: int = 2) -> dict:
+    """Aggregate factor of a sweep over the first ``points`` of the 162-point grid, ``workers`` processes.
+
+    Wall time from submitting the first run to the last result, worker start-up included.
+    """
+    from hydrahil.sweep import grid_parameter_sets, run_sweep, sweep_runs, throughput
+
+    runs = sweep_runs(grid_parameter_sets()[:points], [()], [BITRATE], [None], 1, root_seed=0,
+                      duration_s=duration)
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(workers) as pool:
+        results = run_sweep(runs, pool, chunk=max(1, points // (2 * workers)))
+    speed = throughput(results, time.perf_counter() - t0)
+    return {**speed.summary(), "workers": workers, "points": points}
+
+
+def speed_report(templates, duration: float = 2.0, repeat: int = 3, sweep_points: int = 8,
+                 sweep_duration: float = 2.0) -> dict:
+    """Everything :func:`main` prints, measured one after another in this process."""
+    result = {"lockstep": lockstep_factor(templates, duration, repeat)}
+    result.update(sampled_and_plant_factors(templates, duration, repeat))
+    result["split_us_per_ms"] = lockstep_split(templates, duration, repeat)
+    result["sweep"] = sweep_factor(sweep_points, sweep_duration) if sweep_points else None
+    return result
+
+
+def goal_note(split: dict, goal: float = GOAL_FACTOR) -> str:
+    """What each part would need for ``goal`` x real time (its share of the budget per simulated ms)."""
+    budget = 1e3 / goal
+    shares = ", ".join(f"{part} {split[part]:.1f} us ({split[part] / budget:.1f}x the whole budget)"
+                       for part in PARTS)
+    return (f"{goal:g}x real time leaves {budget:.1f} us per simulated ms for everything; "
+            f"today {split['total']:.1f} us: {shares}")
+
+
+def format_speed(result: dict) -> str:
+    """The report as lines of text."""
+    lock, split = result["lockstep"], result["split_us_per_ms"]
+    kernel = lock["kernel"]
+    path = (f"compiled (numba, loaded in {kernel['load_s']:.2f} s)" if kernel["compiled"]
+            else "Python (numba missing or HYDRAHIL_JIT=0)")
+    lines = [f"plant kernels: {path}",
+             f"real-time factor, side by side: lockstep {lock['realtime_factor']:.1f}x  "
+             f"sampled loop (no bus) {result['sampled_loop_factor']:.1f}x  "
+             f"plant alone {result['plant_alone_factor']:.1f}x",
+             f"lockstep per simulated ms [us] (median of {split['repeat']}): total {split['total']:.1f}  "
+             + "  ".join(f"{part} {split[part]:.1f}" for part in PARTS),
+             f"  can.Message objects: {split['messages_per_ms']:.1f} per ms at {split['message_us_each']:.2f} us "
+             "each (in dispatch and link)"]
+    if result.get("sweep"):
+        s = result["sweep"]
+        lines.append(f"sweep: {s['runs']} grid points x {s['simulated_s'] / s['runs']:g} s on {s['workers']} "
+                     f"processes: aggregate {s['aggregate_realtime_factor']:.1f}x, per run "
+                     f"{s['per_run_realtime_factor']:.1f}x ({s['wall_s']:.1f} s wall)")
+    lines.append(goal_note(split))
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    from bench.nodes import NodeTemplates
+
+    parser = argparse.ArgumentParser(prog="python -m bench.lockstep_speed", description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=2.0, help="simulated seconds per run (default 2)")
+    parser.add_argument("--repeat", type=int, default=3, help="repeats; medians are printed (default 3)")
+    parser.add_argument("--sweep-points", type=int, default=8, help="grid points of the sweep, 0: none (default 8)")
+    args = parser.parse_args(argv)
+    print(format_speed(speed_report(NodeTemplates(), args.duration, args.repeat, args.sweep_points,
+                                    args.duration)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
