@@ -5,7 +5,7 @@ import netns as _netns
 import pytest
 
 from hydrahil.plants import jit
-from hydrahil.plants.valve_cylinder import ADVANCE_HELD
+import hydrahil.plants.eha  # noqa: F401  (its kernel among those switched)
 
 #: Session-scoped: the name of a fresh network namespace holding only ``lo`` (multicast
 #: routed to it); tests using it are skipped, with the reason, where none can be made.
@@ -20,7 +20,7 @@ def kernel_path(monkeypatch):
             pytest.importorskip("numba")
         monkeypatch.setenv(jit.ENV, "1" if compiled else "0")
         jit.reset_kernels()
-        assert ADVANCE_HELD.compiled is compiled
+        assert all(kernel.compiled is compiled for kernel in jit.kernels())
 
     yield use
     monkeypatch.delenv(jit.ENV, raising=False)

@@ -14,6 +14,7 @@ from hydrahil.bus.link import CanLink
 from hydrahil.commands.common import frame_logger
 from hydrahil.nodes.factory import build_controller_node, build_plant_node
 from hydrahil.plants import jit
+from hydrahil.plants.eha import EHAParams, EHAPlant
 from hydrahil.plants.valve_cylinder import ADVANCE_HELD, ValveCylinderParams, ValveCylinderPlant
 from hydrahil.runtime.lockstep import run_lockstep
 
@@ -23,35 +24,47 @@ numba = pytest.importorskip("numba")
 
 
 
-def _trajectory(params, steps=1500, x0=0.1, command=None):
+def _valve(k, x):
+    return {"ValveCommand": 3e4 * (0.25 - x) + 40.0 * math.sin(k / 30.0)}
+
+
+def _voltage(k, x):
+    return {"ValveVoltage": 200.0 * (0.25 - x) + 4.0 * math.sin(k / 25.0) + (12.0 if (k // 700) % 2 else 0.0)}
+
+
+def _trajectory(make_plant=lambda: ValveCylinderPlant(x0=0.1), command=_valve, steps=1500):
     """Every state, substep count and end-stop flag of a plant under a moving command."""
-    plant = ValveCylinderPlant(params, x0=x0)
-    command = command or (lambda k, x: 3e4 * (0.25 - x) + 40.0 * math.sin(k / 30.0))
+    plant = make_plant()
     rows = []
     for k in range(steps):
-        plant.apply_command({"ValveCommand": command(k, plant.state[0])})
+        plant.apply_command(command(k, plant.state[0]))
         plant.advance(1e-3)
         rows.append((*plant.state, plant.substeps_used, plant.end_stop))
     return rows
 
 
 CASES = {
-    "table1": (ValveCylinderParams(), None),
-    "spool-lag": (ValveCylinderParams(tau_v=2e-3), None),
-    "leakage-no-spring": (ValveCylinderParams(k=0.0, Cl=1e-12), None),
-    "end-stops": (ValveCylinderParams(k=0.0), lambda k, x: 100.0 if (k // 400) % 2 else -100.0),
+    "valve-table1": (lambda: ValveCylinderPlant(x0=0.1), _valve),
+    "valve-spool-lag": (lambda: ValveCylinderPlant(ValveCylinderParams(tau_v=2e-3), x0=0.1), _valve),
+    "valve-leakage-no-spring": (lambda: ValveCylinderPlant(ValveCylinderParams(k=0.0, Cl=1e-12), x0=0.1), _valve),
+    "valve-end-stops": (lambda: ValveCylinderPlant(ValveCylinderParams(k=0.0)),
+                        lambda k, x: {"ValveCommand": 100.0 if (k // 400) % 2 else -100.0}),
+    "eha": (lambda: EHAPlant(x0=0.1), _voltage),
+    "eha-load-no-spring": (lambda: EHAPlant(EHAParams(k=0.0, FL=500.0), x0=0.2), _voltage),
+    "eha-end-stops": (lambda: EHAPlant(EHAParams(k=0.0), x0=0.1),
+                      lambda k, x: {"ValveVoltage": 10.0 if (k // 600) % 2 == 0 else -10.0}),
 }
 
 
 @pytest.mark.parametrize("case", CASES)
 def test_compiled_and_python_paths_give_identical_states(kernel_path, case):
-    params, command = CASES[case]
+    make_plant, command = CASES[case]
     kernel_path(False)
-    python = _trajectory(params, command=command)
+    python = _trajectory(make_plant, command)
     kernel_path(True)
-    compiled = _trajectory(params, command=command)
+    compiled = _trajectory(make_plant, command)
     assert compiled == python  # bit for bit, substep counts and end-stop flags too
-    if case == "end-stops":
+    if case.endswith("end-stops"):
         assert sum(row[-1] for row in python) > 100
 
 
@@ -75,7 +88,7 @@ def test_lockstep_recordings_are_byte_identical_on_both_paths(tmp_path, kernel_p
 
 def test_a_failed_compilation_warns_once_and_runs_the_python_path(monkeypatch, capsys, kernel_path):
     kernel_path(False)
-    expected = _trajectory(ValveCylinderParams(), steps=200)
+    expected = _trajectory(steps=200)
 
     def broken(fn, signature):
         raise numba.core.errors.TypingError("no typing for this")
@@ -84,7 +97,7 @@ def test_a_failed_compilation_warns_once_and_runs_the_python_path(monkeypatch, c
     monkeypatch.setattr(jit, "_compile", broken)
     monkeypatch.setattr(jit, "_warned", False)
     jit.reset_kernels()
-    assert _trajectory(ValveCylinderParams(), steps=200) == expected
+    assert _trajectory(steps=200) == expected
     assert not ADVANCE_HELD.compiled
     err = capsys.readouterr().err
     assert err.count("warning:") == 1 and "TypingError" in err and "Traceback" not in err
@@ -92,7 +105,7 @@ def test_a_failed_compilation_warns_once_and_runs_the_python_path(monkeypatch, c
 
 def test_an_error_inside_the_compiled_call_falls_back_once(monkeypatch, capsys, kernel_path):
     kernel_path(False)
-    expected = _trajectory(ValveCylinderParams(), steps=50)
+    expected = _trajectory(steps=50)
     kernel_path(True)
     monkeypatch.setattr(jit, "_warned", False)
 
@@ -100,7 +113,7 @@ def test_an_error_inside_the_compiled_call_falls_back_once(monkeypatch, capsys, 
         raise TypeError("No matching definition for argument type(s)")
 
     monkeypatch.setattr(ADVANCE_HELD, "_impl", failing)
-    assert _trajectory(ValveCylinderParams(), steps=50) == expected
+    assert _trajectory(steps=50) == expected
     assert ADVANCE_HELD._impl is ADVANCE_HELD.pure
     err = capsys.readouterr().err
     assert err.count("warning:") == 1 and "Traceback" not in err
@@ -109,7 +122,7 @@ def test_an_error_inside_the_compiled_call_falls_back_once(monkeypatch, capsys, 
 def test_the_python_path_on_request_warns_nothing(monkeypatch, capsys, kernel_path):
     monkeypatch.setattr(jit, "_warned", False)
     kernel_path(False)
-    _trajectory(ValveCylinderParams(), steps=10)
+    _trajectory(steps=10)
     assert capsys.readouterr().err == ""
 
 

@@ -445,12 +445,14 @@ class CanLink:
 
     def next_event_time(self) -> float:
         """Earliest time at which a transmission starts or a frame arrives [s] (inf: none)."""
-        candidates = [self._arrivals[0][0]] if self._arrivals else []
+        arrival = self._arrivals[0][0] if self._arrivals else math.inf
         if self._queued:
-            candidates.append(self._bus_free)
+            start = self._bus_free
         elif self._submitted:
-            candidates.append(max(self._bus_free, self._submitted[0][0]))
-        return min(candidates, default=math.inf)
+            start = max(self._bus_free, self._submitted[0][0])
+        else:
+            return arrival
+        return start if start < arrival else arrival
 
     def _run_bus(self, t_until: float) -> None:
         submitted = self._submitted

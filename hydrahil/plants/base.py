@@ -56,7 +56,7 @@ class Plant:
         self._check_finite()
 
     def _check_finite(self) -> None:
-        if not all(math.isfinite(s) for s in self.state):
+        if not all(map(math.isfinite, self.state)):
             raise PlantDiverged(f"{self.name} state not finite at t={self.t:.6f} s: "
                                 + ", ".join(f"{n}={s}" for n, s in zip(self.state_names, self.state)))
 

@@ -19,12 +19,12 @@ import math
 from dataclasses import dataclass, fields
 
 from hydrahil.errors import ConfigError
-from hydrahil.plants.end_stops import hold_in_stroke
-from hydrahil.plants.held_input import integrate_held
+from hydrahil.plants.end_stops import stop_at_ends
 from hydrahil.plants.integrators import substeps_for
+from hydrahil.plants.jit import Kernel, jitable, larger, smaller
 from hydrahil.plants.parameters import Overridable, check_parameters
-from hydrahil.plants.valve_cylinder import ValveCylinderParams, orifice_root
-from hydrahil.plants.voltage_input import VoltageDrivenPlant, saturate_voltage
+from hydrahil.plants.valve_cylinder import ValveCylinderParams, orifice_root, symmetric_clip
+from hydrahil.plants.voltage_input import VoltageDrivenPlant
 
 STATE_NAMES = ("x", "v", "p_l", "xv")
 INPUT_NAMES = ("u",)
@@ -83,23 +83,38 @@ class EHAParams(Overridable):
 
 def metering_drop(p_l: float, xv: float, p: EHAParams) -> float:
     """Pressure drop across the open metering edges, ``Ps - sgn(xv) p_l`` [Pa]."""
-    return p.Ps - p_l if xv >= 0.0 else p.Ps + p_l
+    return edge_drop(p_l, xv, p.Ps)
 
 
+@jitable
+def edge_drop(p_l: float, xv: float, Ps: float) -> float:
+    """:func:`metering_drop` at supply pressure ``Ps`` [Pa]."""
+    return Ps - p_l if xv >= 0.0 else Ps + p_l
+
+
+@jitable
 def orifice_slope(dp: float, dp_lam: float) -> float:
     """Derivative of :func:`~hydrahil.plants.valve_cylinder.orifice_root` with respect to ``dp`` [1/sqrt(Pa)]."""
     return (dp * dp / 2.0 + dp_lam * dp_lam) / (dp * dp + dp_lam * dp_lam) ** 1.25
 
 
+@jitable
+def rates(x: float, v: float, p_l: float, xv: float, u: float, values) -> tuple:
+    """``(dx, dv, dp_l, dxv)`` [SI per s] at the state with valve voltage ``u`` [V];
+    ``values`` is :attr:`EHAParams.kernel_values`."""
+    Ps, m, b, k, Ap, be, Cd, w, rho, L, Vt, Ctl, Tsv, Ksv, u_max, FL, dp_lam = values
+    stiffness = 4.0 * be / Vt
+    flow = 4.0 * be * Cd * w / (Vt * math.sqrt(rho)) * orifice_root(edge_drop(p_l, xv, Ps), dp_lam) * xv
+    return (v,
+            (-k * x - b * v + Ap * p_l - FL) / m,
+            -stiffness * (Ap * v + Ctl * p_l) + flow,
+            (Ksv * symmetric_clip(u, u_max) - xv) / Tsv)
+
+
 def derivatives(t: float, state, u, p: EHAParams) -> list[float]:
     """Right-hand side ``f(t, x, u, params)``; ``u[0]`` is the valve voltage [V]."""
     x, v, p_l, xv = state
-    stiffness = 4.0 * p.be / p.Vt
-    flow = p.pressure_gain * orifice_root(metering_drop(p_l, xv, p), p.dp_lam) * xv
-    return [v,
-            (-p.k * x - p.b * v + p.Ap * p_l - p.FL) / p.m,
-            -stiffness * (p.Ap * v + p.Ctl * p_l) + flow,
-            (p.Ksv * saturate_voltage(u[0], p) - xv) / p.Tsv]
+    return list(rates(x, v, p_l, xv, u[0], p.kernel_values))
 
 
 def equilibrium_state(p: EHAParams, x0: float = 0.0) -> list[float]:
@@ -111,9 +126,27 @@ def equilibrium_state(p: EHAParams, x0: float = 0.0) -> list[float]:
     return [x0, 0.0, (p.k * x0 + p.FL) / p.Ap, 0.0]
 
 
+@jitable
+def natural_frequency(values) -> float:
+    """:func:`hydraulic_frequency` of :attr:`EHAParams.kernel_values` [rad/s]."""
+    Ps, m, b, k, Ap, be, Cd, w, rho, L, Vt, Ctl, Tsv, Ksv, u_max, FL, dp_lam = values
+    return math.sqrt((4.0 * be * Ap * Ap / Vt + k) / m)
+
+
 def hydraulic_frequency(p: EHAParams) -> float:
     """Undamped natural frequency of oil column and spring against the mass [rad/s]."""
-    return math.sqrt((4.0 * p.be * p.Ap * p.Ap / p.Vt + p.k) / p.m)
+    return natural_frequency(p.kernel_values)
+
+
+@jitable
+def spectral_radius(p_l: float, xv: float, u: float, values) -> float:
+    """:func:`spectral_bound` on floats; ``values`` is :attr:`EHAParams.kernel_values`."""
+    Ps, m, b, k, Ap, be, Cd, w, rho, L, Vt, Ctl, Tsv, Ksv, u_max, FL, dp_lam = values
+    opening = larger(abs(xv), abs(Ksv * symmetric_clip(u, u_max)))
+    slope = orifice_slope(smaller(abs(Ps - p_l), abs(Ps + p_l)), dp_lam)
+    leakage = 4.0 * be * Ctl / Vt
+    return (natural_frequency(values) + b / m + leakage
+            + 4.0 * be * Cd * w / (Vt * math.sqrt(rho)) * opening * slope + 1.0 / Tsv)
 
 
 def spectral_bound(state, u: float, p: EHAParams) -> float:
@@ -123,11 +156,7 @@ def spectral_bound(state, u: float, p: EHAParams) -> float:
     the orifice at the larger of spool position and command, and the valve rate.
     """
     _, _, p_l, xv = state
-    opening = max(abs(xv), abs(p.Ksv * saturate_voltage(u, p)))
-    slope = orifice_slope(min(abs(p.Ps - p_l), abs(p.Ps + p_l)), p.dp_lam)
-    leakage = 4.0 * p.be * p.Ctl / p.Vt
-    return (hydraulic_frequency(p) + p.b / p.m + leakage + p.pressure_gain * opening * slope
-            + 1.0 / p.Tsv)
+    return spectral_radius(p_l, xv, u, p.kernel_values)
 
 
 def state_from_signals(signals: dict[str, float], p: EHAParams) -> list[float]:
@@ -136,14 +165,39 @@ def state_from_signals(signals: dict[str, float], p: EHAParams) -> list[float]:
             signals["SpoolPosition"] / 100.0 * p.rated_opening]
 
 
+def advance_held(x: float, v: float, p_l: float, xv: float, u: float, values, dt: float):
+    """One held-voltage interval of ``dt`` [s]: RK4 substeps from the spectral bound, end
+    stops after each. Returns ``(x, v, p_l, xv, substeps, touched)``."""
+    n = substeps_for(spectral_radius(p_l, xv, u, values), dt)
+    stroke = values[9]
+    h = dt / n
+    half = h / 2
+    sixth = h / 6
+    touched = False
+    for _ in range(n):
+        a = rates(x, v, p_l, xv, u, values)
+        b = rates(x + half * a[0], v + half * a[1], p_l + half * a[2], xv + half * a[3], u, values)
+        c = rates(x + half * b[0], v + half * b[1], p_l + half * b[2], xv + half * b[3], u, values)
+        e = rates(x + h * c[0], v + h * c[1], p_l + h * c[2], xv + h * c[3], u, values)
+        x = x + sixth * (a[0] + 2 * b[0] + 2 * c[0] + e[0])
+        v = v + sixth * (a[1] + 2 * b[1] + 2 * c[1] + e[1])
+        p_l = p_l + sixth * (a[2] + 2 * b[2] + 2 * c[2] + e[2])
+        xv = xv + sixth * (a[3] + 2 * b[3] + 2 * c[3] + e[3])
+        x, v, hit = stop_at_ends(x, v, 0.0, stroke)
+        touched = touched or hit
+    return x, v, p_l, xv, n, touched
+
+
+#: :func:`advance_held`, compiled where numba is available (see :mod:`hydrahil.plants.jit`).
+ADVANCE_HELD = Kernel(advance_held, "(float64, float64, float64, float64, float64, UniTuple(float64, 17), float64)")
+
+
 def advance_state(state, u: float, p: EHAParams, dt: float, t: float = 0.0):
     """Integrate ``dt`` [s] with the voltage ``u`` [V] held: RK4 substeps, end stops.
 
     Returns ``(state, substeps, touched)``; ``touched`` when an end stop was reached.
     """
-    n = substeps_for(spectral_bound(state, u, p), dt)
-    state, touched = integrate_held(derivatives, state, (u,), p, dt, n, t,
-                                    lambda s: hold_in_stroke(s, p.L))
+    *state, n, touched = ADVANCE_HELD(*state, u, p.kernel_values, dt)
     return state, n, touched
 
 

@@ -179,6 +179,11 @@ class Kernel:
             return self.pure(*args)
 
 
+def kernels() -> list[Kernel]:
+    """Every kernel defined so far (one per imported plant model)."""
+    return list(_kernels)
+
+
 def reset_kernels() -> None:
     """:meth:`Kernel.reset` every kernel."""
     for kernel in _kernels:

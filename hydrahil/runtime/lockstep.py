@@ -89,10 +89,14 @@ def run_lockstep(nodes: dict, link, duration: float, timing: dict | None = None,
         phases[name] = periods[name] if phase is None else phase
         next_tick[name] = phases[name]
         ticks[name] = 0
-        delay = node_timing.delay_source()
+        if node_timing.delay_samples_s:
+            delay = node_timing.delay_source()
 
-        def send(msg, _name=name, _delay=delay):
-            link.submit(_name, msg, clock.now + _delay())
+            def send(msg, _name=name, _delay=delay):
+                link.submit(_name, msg, clock.now + _delay())
+        else:
+            def send(msg, _name=name, _delay=node_timing.compute_delay_s):
+                link.submit(_name, msg, clock.now + _delay)
 
         node.start(0.0, send, clock)
     order = list(nodes)
@@ -101,13 +105,16 @@ def run_lockstep(nodes: dict, link, duration: float, timing: dict | None = None,
     while True:
         t_tick = min(next_tick.values())
         horizon = min(t_tick, end)
-        while link.next_event_time() <= horizon:
-            for delivery in link.advance(link.next_event_time()):
-                clock.now = delivery.msg.timestamp
+        t_event = link.next_event_time()
+        while t_event <= horizon:
+            for delivery in link.advance(t_event):
+                msg = delivery.msg
+                clock.now = msg.timestamp
                 if delivery.receiver == LOG_NODE:
-                    logger.on_message_received(delivery.msg)
+                    logger.on_message_received(msg)
                 else:
-                    nodes[delivery.receiver].on_frame(delivery.msg, clock.now)
+                    nodes[delivery.receiver].on_frame(msg, clock.now)
+            t_event = link.next_event_time()
         if t_tick > end:
             break
         clock.now = t_tick
