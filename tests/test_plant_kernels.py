@@ -15,6 +15,7 @@ from hydrahil.commands.common import frame_logger
 from hydrahil.nodes.factory import build_controller_node, build_plant_node
 from hydrahil.plants import jit
 from hydrahil.plants.eha import EHAParams, EHAPlant
+from hydrahil.plants.pump_cylinder import PumpCylinderParams, PumpCylinderPlant
 from hydrahil.plants.valve_cylinder import ADVANCE_HELD, ValveCylinderParams, ValveCylinderPlant
 from hydrahil.runtime.lockstep import run_lockstep
 
@@ -30,6 +31,10 @@ def _valve(k, x):
 
 def _voltage(k, x):
     return {"ValveVoltage": 200.0 * (0.25 - x) + 4.0 * math.sin(k / 25.0) + (12.0 if (k // 700) % 2 else 0.0)}
+
+
+def _speed(k, x):
+    return {"MotorSpeedCommand": 2e4 * (0.05 - x) + 600.0 * math.sin(k / 40.0) + (1500.0 if (k // 900) % 2 else -1500.0)}
 
 
 def _trajectory(make_plant=lambda: ValveCylinderPlant(x0=0.1), command=_valve, steps=1500):
@@ -53,6 +58,11 @@ CASES = {
     "eha-load-no-spring": (lambda: EHAPlant(EHAParams(k=0.0, FL=500.0), x0=0.2), _voltage),
     "eha-end-stops": (lambda: EHAPlant(EHAParams(k=0.0), x0=0.1),
                       lambda k, x: {"ValveVoltage": 10.0 if (k // 600) % 2 == 0 else -10.0}),
+    "pump": (lambda: PumpCylinderPlant(), _speed),
+    "pump-motor-lag-relief": (lambda: PumpCylinderPlant(PumpCylinderParams(tau_m=5e-3, p_relief=40e5, F0=2e3),
+                                                        x0=-0.1), _speed),
+    "pump-end-stops": (lambda: PumpCylinderPlant(x0=0.1),
+                       lambda k, x: {"MotorSpeedCommand": 1500.0 if k < 1000 else -1500.0}),
 }
 
 

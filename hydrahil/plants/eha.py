@@ -99,7 +99,7 @@ def orifice_slope(dp: float, dp_lam: float) -> float:
 
 
 @jitable
-def rates(x: float, v: float, p_l: float, xv: float, u: float, values) -> tuple:
+def state_rates(x: float, v: float, p_l: float, xv: float, u: float, values) -> tuple:
     """``(dx, dv, dp_l, dxv)`` [SI per s] at the state with valve voltage ``u`` [V];
     ``values`` is :attr:`EHAParams.kernel_values`."""
     Ps, m, b, k, Ap, be, Cd, w, rho, L, Vt, Ctl, Tsv, Ksv, u_max, FL, dp_lam = values
@@ -114,7 +114,7 @@ def rates(x: float, v: float, p_l: float, xv: float, u: float, values) -> tuple:
 def derivatives(t: float, state, u, p: EHAParams) -> list[float]:
     """Right-hand side ``f(t, x, u, params)``; ``u[0]`` is the valve voltage [V]."""
     x, v, p_l, xv = state
-    return list(rates(x, v, p_l, xv, u[0], p.kernel_values))
+    return list(state_rates(x, v, p_l, xv, u[0], p.kernel_values))
 
 
 def equilibrium_state(p: EHAParams, x0: float = 0.0) -> list[float]:
@@ -175,10 +175,10 @@ def advance_held(x: float, v: float, p_l: float, xv: float, u: float, values, dt
     sixth = h / 6
     touched = False
     for _ in range(n):
-        a = rates(x, v, p_l, xv, u, values)
-        b = rates(x + half * a[0], v + half * a[1], p_l + half * a[2], xv + half * a[3], u, values)
-        c = rates(x + half * b[0], v + half * b[1], p_l + half * b[2], xv + half * b[3], u, values)
-        e = rates(x + h * c[0], v + h * c[1], p_l + h * c[2], xv + h * c[3], u, values)
+        a = state_rates(x, v, p_l, xv, u, values)
+        b = state_rates(x + half * a[0], v + half * a[1], p_l + half * a[2], xv + half * a[3], u, values)
+        c = state_rates(x + half * b[0], v + half * b[1], p_l + half * b[2], xv + half * b[3], u, values)
+        e = state_rates(x + h * c[0], v + h * c[1], p_l + h * c[2], xv + h * c[3], u, values)
         x = x + sixth * (a[0] + 2 * b[0] + 2 * c[0] + e[0])
         v = v + sixth * (a[1] + 2 * b[1] + 2 * c[1] + e[1])
         p_l = p_l + sixth * (a[2] + 2 * b[2] + 2 * c[2] + e[2])

@@ -28,9 +28,11 @@ from functools import cached_property
 from hydrahil.errors import ConfigError
 from hydrahil.plants.base import Plant
 from hydrahil.plants.command_guard import CommandGuard
-from hydrahil.plants.held_input import integrate_held
+from hydrahil.plants.end_stops import stop_at_ends
 from hydrahil.plants.integrators import substeps_for
+from hydrahil.plants.jit import Kernel, jitable, larger, smaller
 from hydrahil.plants.lag import lagged
+from hydrahil.plants.valve_cylinder import symmetric_clip
 from hydrahil.plants.parameters import Overridable, check_parameters
 
 STATE_NAMES = ("x", "v", "p1", "p2", "w")
@@ -115,7 +117,7 @@ class PumpCylinderParams(Overridable):
 
 def saturate_speed(w_cmd: float, p: PumpCylinderParams) -> float:
     """Motor speed command clipped to the driver's range [rad/s]."""
-    return min(max(w_cmd, -p.w_max), p.w_max)
+    return symmetric_clip(w_cmd, p.w_max)
 
 
 def driver_rpm(u: float, p: PumpCylinderParams) -> float:
@@ -123,6 +125,7 @@ def driver_rpm(u: float, p: PumpCylinderParams) -> float:
     return min(max(u, -p.u_max), p.u_max) * p.Kdr * RPM_PER_RAD_S
 
 
+@jitable
 def smooth_switch(v: float, sigma: float) -> float:
     """``1 / (1 + exp(-sigma v))`` without overflow [-]."""
     return 0.5 * (1.0 + math.tanh(0.5 * sigma * v))
@@ -133,11 +136,17 @@ def chamber_volumes(x: float, p: PumpCylinderParams) -> tuple[float, float]:
     return p.V10 + p.A1 * x, p.V20 - p.A2 * x
 
 
+@jitable
+def switched_flows(v: float, sigma: float, A1: float, A2: float) -> tuple[float, float]:
+    """:func:`check_valve_flows` for the switch slope ``sigma`` and the areas ``A1``, ``A2``."""
+    switch = smooth_switch(v, sigma)
+    difference = (A1 - A2) * v
+    return difference * (1.0 - switch), difference * switch
+
+
 def check_valve_flows(v: float, p: PumpCylinderParams) -> tuple[float, float]:
     """``(Qcv1, Qcv2)`` [m^3/s]: the area difference returned while retracting, drawn while extending."""
-    switch = smooth_switch(v, p.sigma)
-    difference = (p.A1 - p.A2) * v
-    return difference * (1.0 - switch), difference * switch
+    return switched_flows(v, p.sigma, p.A1, p.A2)
 
 
 def net_force_rate(x: float, v: float, p1: float, p2: float, p: PumpCylinderParams) -> tuple[float, float]:
@@ -154,29 +163,44 @@ def net_force_rate(x: float, v: float, p1: float, p2: float, p: PumpCylinderPara
     return f3, g3
 
 
+@jitable
+def resistance(v: float, b1: float, Fc: float, v_c: float, F_load: float, v_load: float, F0: float) -> float:
+    """:func:`resisting_force` from the friction and load parameters [N]."""
+    return (b1 * v + Fc * math.tanh(v / v_c) + F_load * math.tanh(v / v_load) + F0)
+
+
 def resisting_force(v: float, p: PumpCylinderParams) -> float:
     """Friction and load opposing the motion at velocity ``v`` [N]."""
-    return (p.b1 * v + p.Fc * math.tanh(v / p.v_c) + p.F_load * math.tanh(v / p.v_load) + p.F0)
+    return resistance(v, p.b1, p.Fc, p.v_c, p.F_load, p.v_load, p.F0)
+
+
+@jitable
+def state_rates(x: float, v: float, p1: float, p2: float, w: float, w_cmd: float, values) -> tuple:
+    """``(dx, dv, dp1, dp2, dw)`` [SI per s] at the state with speed command ``w_cmd`` [rad/s];
+    ``values`` is :attr:`PumpCylinderParams.kernel_values`."""
+    (m, A1, A2, L, V_line, beta, D, etaV, Kdr, u_max, CLi, b1, Fc, v_c, A_load, p_load, v_load, F0, sigma,
+     p_relief, K_relief, p0, tau_m, J_m, Kt, eta_m) = values
+    w, dw = lagged(symmetric_clip(w_cmd, Kdr * u_max), w, tau_m)
+    v1, v2 = V_line + A1 * L / 2.0 + A1 * x, V_line + A2 * L / 2.0 - A2 * x
+    q_pump = etaV * D * w
+    q_leak = CLi * (p1 - p2)
+    q_cv1, q_cv2 = switched_flows(v, sigma, A1, A2)
+    q_rv1 = K_relief * larger(p1 - p_relief, 0.0)
+    q_rv2 = K_relief * larger(p2 - p_relief, 0.0)
+    dp1 = beta / v1 * (q_pump - A1 * v - q_leak + q_cv1 - q_rv1)
+    dp2 = beta / v2 * (-q_pump + A2 * v + q_leak + q_cv2 - q_rv2)
+    if p1 <= 0.0 and dp1 < 0.0:  # a chamber cannot be pulled below tank pressure
+        dp1 = 0.0
+    if p2 <= 0.0 and dp2 < 0.0:
+        dp2 = 0.0
+    dv = (A1 * p1 - A2 * p2 - resistance(v, b1, Fc, v_c, A_load * p_load, v_load, F0)) / m
+    return v, dv, dp1, dp2, dw
 
 
 def derivatives(t: float, state, u, p: PumpCylinderParams) -> list[float]:
     """Right-hand side ``f(t, x, u, params)``; ``u[0]`` is the motor speed command [rad/s]."""
     x, v, p1, p2, w = state
-    w, dw = lagged(saturate_speed(u[0], p), w, p.tau_m)
-    v1, v2 = chamber_volumes(x, p)
-    q_pump = p.etaV * p.D * w
-    q_leak = p.CLi * (p1 - p2)
-    q_cv1, q_cv2 = check_valve_flows(v, p)
-    q_rv1 = p.K_relief * max(p1 - p.p_relief, 0.0)
-    q_rv2 = p.K_relief * max(p2 - p.p_relief, 0.0)
-    dp1 = p.beta / v1 * (q_pump - p.A1 * v - q_leak + q_cv1 - q_rv1)
-    dp2 = p.beta / v2 * (-q_pump + p.A2 * v + q_leak + q_cv2 - q_rv2)
-    if p1 <= 0.0 and dp1 < 0.0:  # a chamber cannot be pulled below tank pressure
-        dp1 = 0.0
-    if p2 <= 0.0 and dp2 < 0.0:
-        dp2 = 0.0
-    dv = (p.A1 * p1 - p.A2 * p2 - resisting_force(v, p)) / p.m
-    return [v, dv, dp1, dp2, dw]
+    return list(state_rates(x, v, p1, p2, w, u[0], p.kernel_values))
 
 
 def rest_state(p: PumpCylinderParams, x0: float = 0.0) -> list[float]:
@@ -190,6 +214,23 @@ def net_force(state, p: PumpCylinderParams) -> float:
     return p.A1 * state[2] - p.A2 * state[3]
 
 
+@jitable
+def decay_rates(x: float, p1: float, p2: float, values) -> tuple[float, float]:
+    """:func:`rates` on floats; ``values`` is :attr:`PumpCylinderParams.kernel_values`."""
+    (m, A1, A2, L, V_line, beta, D, etaV, Kdr, u_max, CLi, b1, Fc, v_c, A_load, p_load, v_load, F0, sigma,
+     p_relief, K_relief, p0, tau_m, J_m, Kt, eta_m) = values
+    v1 = larger(V_line + A1 * L / 2.0 + A1 * x, V_line)
+    v2 = larger(V_line + A2 * L / 2.0 - A2 * x, V_line)
+    coupling = 1.23 * (A1 - A2)
+    a1, a2 = A1 + coupling, A2 + coupling
+    omega_h = math.sqrt(beta * (a1 * a1 / v1 + a2 * a2 / v2) / m)
+    relief_open = larger(p1, p2) > 0.9 * p_relief
+    decay = beta / smaller(v1, v2) * (2.0 * CLi + (K_relief if relief_open else 0.0))
+    damping = (b1 + Fc / v_c + A_load * p_load / v_load) / m
+    lag = 1.0 / tau_m if tau_m > 0.0 else 0.0
+    return omega_h, decay + damping + lag
+
+
 def rates(state, w_cmd: float, p: PumpCylinderParams) -> tuple[float, float]:
     """``(oscillatory, real)`` bounds of the Jacobian's eigenvalues near ``state`` [rad/s].
 
@@ -198,16 +239,7 @@ def rates(state, w_cmd: float, p: PumpCylinderParams) -> tuple[float, float]:
     decay of the smaller chamber, the viscous, Coulomb and load slopes over the mass
     and the motor lag rate; these modes are overdamped decays.
     """
-    v1, v2 = chamber_volumes(state[0], p)
-    v1, v2 = max(v1, p.V_line), max(v2, p.V_line)
-    coupling = 1.23 * (p.A1 - p.A2)
-    a1, a2 = p.A1 + coupling, p.A2 + coupling
-    omega_h = math.sqrt(p.beta * (a1 * a1 / v1 + a2 * a2 / v2) / p.m)
-    relief_open = max(state[2], state[3]) > 0.9 * p.p_relief
-    decay = p.beta / min(v1, v2) * (2.0 * p.CLi + (p.K_relief if relief_open else 0.0))
-    damping = (p.b1 + p.Fc / p.v_c + p.F_load / p.v_load) / p.m
-    lag = 1.0 / p.tau_m if p.tau_m > 0.0 else 0.0
-    return omega_h, decay + damping + lag
+    return decay_rates(state[0], state[2], state[3], p.kernel_values)
 
 
 def spectral_bound(state, w_cmd: float, p: PumpCylinderParams) -> float:
@@ -215,22 +247,67 @@ def spectral_bound(state, w_cmd: float, p: PumpCylinderParams) -> float:
     return sum(rates(state, w_cmd, p))
 
 
+@jitable
+def substep_count(x: float, p1: float, p2: float, values, dt: float) -> int:
+    """:func:`substeps` on floats."""
+    oscillatory, real = decay_rates(x, p1, p2, values)
+    return max(substeps_for(oscillatory, dt), math.ceil(real * dt / RK4_REAL_LAMBDA_H), substeps_for(0.0, dt))
+
+
 def substeps(state, w_cmd: float, p: PumpCylinderParams, dt: float) -> int:
     """RK4 substeps per ``dt`` [s]: ``|lambda h|`` at most 0.25 (oscillatory) and 1 (real)."""
-    oscillatory, real = rates(state, w_cmd, p)
-    return max(substeps_for(oscillatory, dt), math.ceil(real * dt / RK4_REAL_LAMBDA_H),
-               substeps_for(0.0, dt))
+    return substep_count(state[0], state[2], state[3], p.kernel_values, dt)
+
+
+@jitable
+def stop_in_stroke(x: float, v: float, p1: float, p2: float, stroke: float) -> tuple:
+    """``(x, v, p1, p2, touched)``: chambers not below tank, the piston stopped at the ends of ``stroke`` [m]."""
+    p1, p2 = larger(p1, 0.0), larger(p2, 0.0)
+    half = stroke / 2.0
+    x, v, touched = stop_at_ends(x, v, -half, half)
+    return x, v, p1, p2, touched
 
 
 def hold_in_stroke(state: list[float], p: PumpCylinderParams) -> bool:
     """Stop the piston at the ends of the stroke, chambers not below tank; True at an end stop."""
-    state[2], state[3] = max(state[2], 0.0), max(state[3], 0.0)
-    half = p.L / 2.0
-    if -half <= state[0] <= half:
-        return False
-    state[0] = min(max(state[0], -half), half)
-    state[1] = 0.0
-    return True
+    state[0], state[1], state[2], state[3], touched = stop_in_stroke(*state[:4], p.L)
+    return touched
+
+
+def advance_held(x: float, v: float, p1: float, p2: float, w: float, w_cmd: float, values, dt: float):
+    """One held-command interval of ``dt`` [s]: the RK4 substep count, the substeps with
+    end stops and the tank floor after each, the ideal motor set at the end.
+
+    Returns ``(x, v, p1, p2, w, substeps, touched)``.
+    """
+    n = substep_count(x, p1, p2, values, dt)
+    stroke, w_max, tau_m = values[3], values[8] * values[9], values[22]
+    h = dt / n
+    half = h / 2
+    sixth = h / 6
+    touched = False
+    for _ in range(n):
+        a = state_rates(x, v, p1, p2, w, w_cmd, values)
+        b = state_rates(x + half * a[0], v + half * a[1], p1 + half * a[2], p2 + half * a[3], w + half * a[4],
+                        w_cmd, values)
+        c = state_rates(x + half * b[0], v + half * b[1], p1 + half * b[2], p2 + half * b[3], w + half * b[4],
+                        w_cmd, values)
+        e = state_rates(x + h * c[0], v + h * c[1], p1 + h * c[2], p2 + h * c[3], w + h * c[4], w_cmd, values)
+        x = x + sixth * (a[0] + 2 * b[0] + 2 * c[0] + e[0])
+        v = v + sixth * (a[1] + 2 * b[1] + 2 * c[1] + e[1])
+        p1 = p1 + sixth * (a[2] + 2 * b[2] + 2 * c[2] + e[2])
+        p2 = p2 + sixth * (a[3] + 2 * b[3] + 2 * c[3] + e[3])
+        w = w + sixth * (a[4] + 2 * b[4] + 2 * c[4] + e[4])
+        x, v, p1, p2, hit = stop_in_stroke(x, v, p1, p2, stroke)
+        touched = touched or hit
+    if tau_m == 0.0:
+        w = symmetric_clip(w_cmd, w_max)
+    return x, v, p1, p2, w, n, touched
+
+
+#: :func:`advance_held`, compiled where numba is available (see :mod:`hydrahil.plants.jit`).
+ADVANCE_HELD = Kernel(advance_held, "(float64, float64, float64, float64, float64, float64, UniTuple(float64, 26), "
+                                    "float64)")
 
 
 class PumpCylinderPlant(Plant):
@@ -301,11 +378,6 @@ class PumpCylinderPlant(Plant):
                 "MotorCurrent": self.motor_current()}
 
     def _advance(self, dt: float) -> None:
-        p = self.params
-        n = substeps(self.state, self.w_cmd, p, dt)
-        state, self.end_stop = integrate_held(derivatives, self.state, (self.w_cmd,), p, dt, n, self.t,
-                                              lambda s: hold_in_stroke(s, p))
-        if p.tau_m == 0.0:
-            state[4] = saturate_speed(self.w_cmd, p)
+        *state, self.substeps_used, self.end_stop = ADVANCE_HELD(*self.state, self.w_cmd,
+                                                                 self.params.kernel_values, dt)
         self.state = state
-        self.substeps_used = n

@@ -114,7 +114,7 @@ def orifice_root(dp: float, dp_lam: float) -> float:
 
 
 @jitable
-def rates(x: float, v: float, p1: float, p2: float, xv: float, xv_cmd: float, values) -> tuple:
+def state_rates(x: float, v: float, p1: float, p2: float, xv: float, xv_cmd: float, values) -> tuple:
     """``(dx, dv, dp1, dp2, dxv)`` [SI per s] at the state with spool command ``xv_cmd`` [m];
     ``values`` is :attr:`ValveCylinderParams.kernel_values`."""
     Ps, m, d, beta, k, A, V0, rho, Cd, w, L, F0, Pt, xv_max, tau_v, dp_lam, Cl = values
@@ -145,7 +145,7 @@ def derivatives(t: float, state, u, p: ValveCylinderParams) -> list[float]:
     With ``tau_v == 0`` the spool state is ignored and the saturated command is used.
     """
     x, v, p1, p2, xv = state
-    return list(rates(x, v, p1, p2, xv, u[0], p.kernel_values))
+    return list(state_rates(x, v, p1, p2, xv, u[0], p.kernel_values))
 
 
 def equilibrium_state(p: ValveCylinderParams, x0: float = 0.0) -> list[float]:
@@ -223,12 +223,12 @@ def advance_held(x: float, v: float, p1: float, p2: float, xv: float, xv_cmd: fl
     sixth = h / 6
     touched = False
     for _ in range(n):
-        a = rates(x, v, p1, p2, xv, xv_cmd, values)
-        b = rates(x + half * a[0], v + half * a[1], p1 + half * a[2], p2 + half * a[3], xv + half * a[4],
+        a = state_rates(x, v, p1, p2, xv, xv_cmd, values)
+        b = state_rates(x + half * a[0], v + half * a[1], p1 + half * a[2], p2 + half * a[3], xv + half * a[4],
                   xv_cmd, values)
-        c = rates(x + half * b[0], v + half * b[1], p1 + half * b[2], p2 + half * b[3], xv + half * b[4],
+        c = state_rates(x + half * b[0], v + half * b[1], p1 + half * b[2], p2 + half * b[3], xv + half * b[4],
                   xv_cmd, values)
-        e = rates(x + h * c[0], v + h * c[1], p1 + h * c[2], p2 + h * c[3], xv + h * c[4], xv_cmd, values)
+        e = state_rates(x + h * c[0], v + h * c[1], p1 + h * c[2], p2 + h * c[3], xv + h * c[4], xv_cmd, values)
         x = x + sixth * (a[0] + 2 * b[0] + 2 * c[0] + e[0])
         v = v + sixth * (a[1] + 2 * b[1] + 2 * c[1] + e[1])
         p1 = p1 + sixth * (a[2] + 2 * b[2] + 2 * c[2] + e[2])
