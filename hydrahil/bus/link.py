@@ -506,6 +506,7 @@ class CanLink:
             flipped[bit >> 3] ^= 0x80 >> (bit & 7)
             data = bytes(flipped)
         arrival = end + self.latency_s + u_jitter * self.jitter_s
+        arrivals, seq, sender_name = self._arrivals, self._seq, sender.name
         for node in self._node_list:
             if node is sender:
                 continue
@@ -515,9 +516,9 @@ class CanLink:
                               is_remote_frame=remote, channel=channel, dlc=dlc, data=data,
                               is_fd=is_fd, is_rx=True, bitrate_switch=brs,
                               error_state_indicator=esi)
-            self._seq += 1
-            heapq.heappush(self._arrivals,
-                           (t, self._seq, Delivery(node.name, msg, sender.name, start, end, corrupted)))
+            seq += 1
+            heapq.heappush(arrivals, (t, seq, Delivery(node.name, msg, sender_name, start, end, corrupted)))
+        self._seq = seq
 
     # -- bus load -------------------------------------------------------------------
 

@@ -178,11 +178,11 @@ class ControllerNode(Node):
 
     def on_tick(self, now):
         self.run_stages(now)
-        if self.state is ControllerState.RUNNING and now - self.last_valid_set > self.stale_after_s:
-            self.state = ControllerState.STALE
+        if self.state is _RUNNING and now - self.last_valid_set > self.stale_after_s:
+            self.state = _STALE
             self.stale_entries += 1
             self.inbox.reset_counters()  # a restarted plant's counter jump is no loss
-        if self.state is ControllerState.RUNNING:
+        if self.state is _RUNNING:
             if self.trigger == "cycle":
                 self._control(now)
         else:

@@ -165,7 +165,8 @@ class PlantNode(Node):
 
     def held_commands(self) -> tuple[float, ...]:
         """Every command the plant holds now [SI]: its ``held_commands``, else :meth:`plant_command`."""
-        return tuple(getattr(self.plant, "held_commands", (self.plant_command(),)))
+        held = getattr(self.plant, "held_commands", None)
+        return (self.plant_command(),) if held is None else tuple(held)
 
     def _publish_sensors(self, now):
         signals = self.plant.sensors()
