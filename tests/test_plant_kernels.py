@@ -104,6 +104,7 @@ def test_a_failed_compilation_warns_once_and_runs_the_python_path(monkeypatch, c
         raise numba.core.errors.TypingError("no typing for this")
 
     monkeypatch.setenv(jit.ENV, "1")
+    monkeypatch.setenv(jit.AFTER_ENV, "0")
     monkeypatch.setattr(jit, "_compile", broken)
     monkeypatch.setattr(jit, "_warned", False)
     jit.reset_kernels()
@@ -156,8 +157,9 @@ PROBE = textwrap.dedent("""
     plant.apply_command({"ValveCommand": 30.0})
     for _ in range(100):
         plant.advance(1e-3)
+    numba_loaded = "numba" in sys.modules
     stats = ADVANCE_HELD.resolve().stats if ADVANCE_HELD.compiled else None
-    print(json.dumps({"compiled": ADVANCE_HELD.compiled, "state": plant.state,
+    print(json.dumps({"compiled": ADVANCE_HELD.compiled, "state": plant.state, "numba_loaded": numba_loaded,
                       "hits": sum(stats.cache_hits.values()) if stats else None,
                       "misses": sum(stats.cache_misses.values()) if stats else None}))
 """)
@@ -170,6 +172,18 @@ def _probe(env_changes: dict, tmp_path) -> tuple[dict, str]:
                           cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     return json.loads(done.stdout), done.stderr
+
+
+def test_a_short_run_never_loads_numba_a_long_one_changes_path_unseen(tmp_path, monkeypatch, kernel_path):
+    short, _ = _probe({"XDG_CACHE_HOME": str(tmp_path / "cache")}, tmp_path)
+    assert not short["numba_loaded"] and short["compiled"]
+    kernel_path(False)
+    expected = _trajectory(steps=60)
+    monkeypatch.setenv(jit.ENV, "1")
+    monkeypatch.setenv(jit.AFTER_ENV, "25")
+    jit.reset_kernels()
+    assert _trajectory(steps=60) == expected
+    assert ADVANCE_HELD._impl not in (None, ADVANCE_HELD.pure)  # compiled after 25 calls
 
 
 def test_a_second_process_loads_the_kernel_from_the_disk_cache(tmp_path):

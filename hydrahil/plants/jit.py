@@ -4,8 +4,9 @@ A plant's physics over one held-input interval is written once, as plain Python 
 floats and tuples (the subset numba compiles). :class:`Kernel` runs it compiled with
 ``numba.njit`` (machine code cached on disk, loaded once per process) or, where numba
 is missing, disabled (``HYDRAHIL_JIT=0``) or fails, as the same Python function: both
-paths do the same arithmetic in the same order. A failed import or compilation falls
-back to Python with one ``warning:`` line on stderr.
+paths do the same arithmetic in the same order. A kernel runs as Python for its first
+:data:`PYTHON_CALLS` calls (short runs never load numba), then compiled. A failed
+import or compilation falls back to Python with one ``warning:`` line on stderr.
 
 Functions a kernel calls are marked :func:`jitable`; they stay plain Python functions
 and are registered with numba only when a kernel is first compiled.
@@ -21,6 +22,14 @@ from pathlib import Path
 
 #: Environment variable: ``0`` (or ``false``, ``no``, ``off``) runs every kernel as Python.
 ENV = "HYDRAHIL_JIT"
+#: Environment variable: calls each kernel runs as Python before it is compiled (default
+#: :data:`PYTHON_CALLS`); 0 compiles at the first call.
+AFTER_ENV = "HYDRAHIL_JIT_AFTER"
+#: Loading numba and a cached kernel costs a process about 0.4 s, as much as about 10^4
+#: held intervals of the Python path save compiled (10 s simulated at 1 kHz): a shorter
+#: run never pays it, a longer one at most twice over (both paths give the same numbers,
+#: so a run may change path between two calls).
+PYTHON_CALLS = 10_000
 #: numba's own variable for its cache directory; when set, kernels are cached there.
 CACHE_ENV = "NUMBA_CACHE_DIR"
 
@@ -33,6 +42,14 @@ _warned = False
 def jit_enabled() -> bool:
     """Whether kernels may be compiled (``HYDRAHIL_JIT`` not set to 0/false/no/off)."""
     return os.environ.get(ENV, "1").strip().lower() not in ("0", "false", "no", "off")
+
+
+def python_calls() -> int:
+    """Calls a kernel runs as Python before compiling: ``HYDRAHIL_JIT_AFTER`` or :data:`PYTHON_CALLS`."""
+    try:
+        return max(0, int(os.environ.get(AFTER_ENV, PYTHON_CALLS)))
+    except ValueError:
+        return PYTHON_CALLS
 
 
 def jitable(fn):
@@ -138,6 +155,7 @@ class Kernel:
         self.signature = signature
         self.compile_s: float | None = None
         self._impl = None
+        self._python_calls_left: int | None = None
         self.__doc__ = fn.__doc__
         _kernels.append(self)
 
@@ -160,12 +178,18 @@ class Kernel:
         return self._impl
 
     def reset(self) -> None:
-        """Forget the resolution: the next call decides again (after ``HYDRAHIL_JIT`` changed)."""
+        """Forget the resolution: the next calls decide again (after ``HYDRAHIL_JIT`` changed)."""
         self._impl = None
+        self._python_calls_left = None
 
     def __call__(self, *args):
         impl = self._impl
         if impl is None:
+            if self._python_calls_left is None:
+                self._python_calls_left = python_calls() if jit_enabled() else 0
+            if self._python_calls_left > 0:
+                self._python_calls_left -= 1
+                return self.pure(*args)
             impl = self.resolve()
         try:
             return impl(*args)
