@@ -34,13 +34,12 @@ PARTS = ("plant", "law", "codec", "link", "dispatch")
 GOAL_FACTOR = 200.0
 
 
-def warm_kernels(templates) -> dict:
-    """Resolve the plant's compiled kernels before anything is timed; their state and load time."""
+def warm_kernels() -> dict:
+    """Resolve the plant's compiled kernels before anything is timed; their state and load time [s]."""
     from hydrahil.plants.valve_cylinder import ADVANCE_HELD
 
-    plant = templates.plant().plant
-    plant.advance(1e-3)
-    return {"compiled": ADVANCE_HELD.compiled, "load_s": ADVANCE_HELD.compile_s}
+    compiled = ADVANCE_HELD.compiled  # resolves now, without the Python calls before it
+    return {"compiled": compiled, "load_s": ADVANCE_HELD.compile_s}
 
 
 def lockstep_factor(templates, duration: float, repeat: int = 3) -> dict:
@@ -50,7 +49,7 @@ def lockstep_factor(templates, duration: float, repeat: int = 3) -> dict:
     the median CPU time of this process (less sensitive to other jobs on the host) and
     the wall and CPU times [s]. The plant's kernels are loaded before the first run.
     """
-    kernel = warm_kernels(templates)
+    kernel = warm_kernels()
     walls, cpus, cycles = [], [], 0
     for _ in range(repeat):
         plant, controller = templates.pair()
@@ -125,7 +124,7 @@ def lockstep_split(templates, duration: float, repeat: int = 3) -> dict:
 
     Each repeat runs the loop plainly (``total``) and once more with the parts timed.
     """
-    warm_kernels(templates)
+    warm_kernels()
     bias = _timer_bias_s()
     per_ms = 1e6 / (duration * 1e3)
     runs = []
@@ -194,7 +193,7 @@ def sweep_factor(points: int, duration: float, workers: int = 2) -> dict:
 
 
 def speed_report(templates, duration: float = 2.0, repeat: int = 3, sweep_points: int = 8,
-                 sweep_duration: float = 2.0) -> dict:
+                 sweep_duration: float = 10.0) -> dict:
     """Everything :func:`main` prints, measured one after another in this process."""
     result = {"lockstep": lockstep_factor(templates, duration, repeat)}
     result.update(sampled_and_plant_factors(templates, duration, repeat))
@@ -242,9 +241,11 @@ def main(argv=None) -> int:
     parser.add_argument("--duration", type=float, default=2.0, help="simulated seconds per run (default 2)")
     parser.add_argument("--repeat", type=int, default=3, help="repeats; medians are printed (default 3)")
     parser.add_argument("--sweep-points", type=int, default=8, help="grid points of the sweep, 0: none (default 8)")
+    parser.add_argument("--sweep-duration", type=float, default=10.0,
+                        help="simulated seconds per sweep run (default 10, as the grid study)")
     args = parser.parse_args(argv)
     print(format_speed(speed_report(NodeTemplates(), args.duration, args.repeat, args.sweep_points,
-                                    args.duration)))
+                                    args.sweep_duration)))
     return 0
 
 
