@@ -151,10 +151,11 @@ def run_latency(plan: Plan, bus: str, netns: str | None, templates, runs: dict, 
 
 
 def run_lockstep(plan: Plan, templates) -> dict:
-    from bench.lockstep_speed import lockstep_factor
+    from bench.lockstep_speed import lockstep_factor, lockstep_split
 
-    note(f"lockstep: {plan.lockstep_repeat} x {plan.lockstep_s:g} s simulated")
-    return lockstep_factor(templates, plan.lockstep_s, plan.lockstep_repeat)
+    note(f"lockstep: {plan.lockstep_repeat} x {plan.lockstep_s:g} s simulated, then the split per simulated ms")
+    return {**lockstep_factor(templates, plan.lockstep_s, plan.lockstep_repeat),
+            "split_us_per_ms": lockstep_split(templates, plan.lockstep_s, plan.lockstep_repeat)}
 
 
 def run_soak(plan: Plan, bus: str, netns: str | None, templates) -> dict:

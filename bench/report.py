@@ -7,6 +7,7 @@ import shutil
 import time
 from pathlib import Path
 
+from bench.lockstep_speed import PARTS as LOCKSTEP_PARTS
 from bench.stages import format_stages
 
 LATEST = "latest.json"
@@ -87,6 +88,9 @@ def format_table(results: dict) -> str:
         "plant tick / advance per 1 ms cycle [us]": _pair(plant["plant_step_us"], plant["plant_advance_us"]),
         "lockstep factor (1 kHz, 1 Mbit/s link)": f"{_num(results['lockstep_realtime_factor'], 2)}x",
     }
+    split = results.get("lockstep", {}).get("split_us_per_ms")
+    if split:
+        single["lockstep per simulated ms [us]"] = "  ".join(f"{part} {_num(split[part], 1)}" for part in LOCKSTEP_PARTS)
     soak = results["soak"]
     if "skipped" in soak:
         single["soak"] = f"skipped ({soak['skipped']})"

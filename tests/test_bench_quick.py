@@ -71,3 +71,25 @@ def test_files_are_written(results):
     assert len(stamped) == 1 and json.loads(stamped[0].read_text()) == data
     for name in ("latency.png", "jitter.png"):
         assert (out / name).stat().st_size > 1000, name
+
+
+def test_lockstep_split_has_every_part(results):
+    out, data = results
+    split = data["lockstep"]["split_us_per_ms"]
+    for part in ("plant", "law", "codec", "link"):
+        assert math.isfinite(split[part]) and split[part] > 0, (part, split)
+    assert math.isfinite(split["dispatch"]) and split["total"] > split["plant"]
+
+
+def test_lockstep_speed_prints_factors_split_and_sweep_side_by_side():
+    proc = subprocess.run([sys.executable, "-m", "bench.lockstep_speed", "--duration", "0.2", "--repeat", "1",
+                           "--sweep-points", "2", "--sweep-duration", "0.2"],
+                          cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    text = proc.stdout
+    assert "lockstep" in text and "sampled loop (no bus)" in text and "plant alone" in text
+    split = next(line for line in text.splitlines() if line.startswith("lockstep per simulated ms"))
+    for part in ("plant", "law", "codec", "link", "dispatch"):
+        assert f" {part} " in split
+    assert "sweep: 2 grid points x 0.2 s on 2 processes: aggregate" in text
+    assert "200x real time leaves 5.0 us per simulated ms" in text
