@@ -124,3 +124,22 @@ def test_hil_plant_fixture_comes_with_the_installed_plugin(installed):
         "    hil_plant.run(0.2).assert_never_running()\n")
     done = _run(str(python), "-m", "pytest", "-q", "-p", "no:cacheprovider", "test_user_hil.py", cwd=elsewhere, env=env)
     assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_installed_package_compiles_its_plant_kernel_and_caches_outside_itself(installed):
+    python, env, elsewhere, *_ = installed
+    probe = ("import importlib.metadata as m, json\n"
+             "from hydrahil.plants.valve_cylinder import ADVANCE_HELD, ValveCylinderPlant\n"
+             "plant = ValveCylinderPlant()\n"
+             "plant.apply_command({'ValveCommand': 20.0})\n"
+             "plant.advance(1e-3)\n"
+             "print(json.dumps({'compiled': ADVANCE_HELD.compiled,\n"
+             "                  'requires': [r for r in m.requires('hydrahil') if r.startswith('numba')]}))\n")
+    done = _run(str(python), "-c", probe, cwd=elsewhere, env={**env, "HYDRAHIL_JIT_AFTER": "0"})
+    assert done.returncode == 0, done.stderr
+    assert done.stderr == ""
+    result = json.loads(done.stdout)
+    assert result["compiled"] and result["requires"] and "platform_machine" in result["requires"][0]
+    venv = python.parent.parent
+    assert not list(venv.rglob("*.nbi"))  # nothing written into the installed package
+    assert list((Path(env["XDG_CACHE_HOME"]) / "hydrahil" / "numba").rglob("*.nbi"))
