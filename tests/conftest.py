@@ -5,7 +5,8 @@ import netns as _netns
 import pytest
 
 from hydrahil.plants import jit
-import hydrahil.plants.eha  # noqa: F401  (their kernels among those switched)
+import hydrahil.plants.arm2  # noqa: F401  (their kernels among those switched)
+import hydrahil.plants.eha  # noqa: F401
 import hydrahil.plants.pump_cylinder  # noqa: F401
 
 #: Session-scoped: the name of a fresh network namespace holding only ``lo`` (multicast

@@ -14,6 +14,7 @@ from hydrahil.bus.link import CanLink
 from hydrahil.commands.common import frame_logger
 from hydrahil.nodes.factory import build_controller_node, build_plant_node
 from hydrahil.plants import jit
+from hydrahil.plants.arm2 import Arm2Plant
 from hydrahil.plants.eha import EHAParams, EHAPlant
 from hydrahil.plants.pump_cylinder import PumpCylinderParams, PumpCylinderPlant
 from hydrahil.plants.valve_cylinder import ADVANCE_HELD, ValveCylinderParams, ValveCylinderPlant
@@ -63,6 +64,11 @@ CASES = {
                                                         x0=-0.1), _speed),
     "pump-end-stops": (lambda: PumpCylinderPlant(x0=0.1),
                        lambda k, x: {"MotorSpeedCommand": 1500.0 if k < 1000 else -1500.0}),
+    "arm2": (lambda: Arm2Plant(x0=(0.5, -0.4)), lambda k, x: {
+        "ValveCommand1": 300.0 * (0.8 - x) + 30.0 * math.sin(k / 50.0),
+        "ValveCommand2": 80.0 if (k // 500) % 2 else -80.0}),
+    "arm2-end-stops": (lambda: Arm2Plant(x0=2.0), lambda k, x: {
+        "ValveCommand1": 100.0 if (k // 500) % 2 == 0 else -100.0, "ValveCommand2": 100.0}),
 }
 
 

@@ -28,11 +28,11 @@ import numpy as np
 from hydrahil.errors import ConfigError
 from hydrahil.plants.base import Plant
 from hydrahil.plants.command_guard import CommandGuard
-from hydrahil.plants.eha import orifice_slope
-from hydrahil.plants.held_input import integrate_held
+from hydrahil.plants.eha import edge_drop, orifice_slope
 from hydrahil.plants.integrators import substeps_for
+from hydrahil.plants.jit import Kernel, jitable, larger, smaller
 from hydrahil.plants.parameters import Overridable, check_parameters
-from hydrahil.plants.valve_cylinder import ValveCylinderParams, orifice_root
+from hydrahil.plants.valve_cylinder import ValveCylinderParams, orifice_root, symmetric_clip
 
 STATE_NAMES = ("th1", "w1", "th2", "w2", "pl1", "xv1", "pl2", "xv2")
 INPUT_NAMES = ("u1", "u2")
@@ -84,55 +84,115 @@ class Arm2Params(Overridable):
         return self.xv_max / 100.0
 
 
+@jitable
+def inertia(th2: float, l1: float, l2: float, m1: float, m2: float) -> tuple[float, float, float]:
+    """:func:`mass_matrix` from the link lengths [m] and point masses [kg]."""
+    c2 = math.cos(th2)
+    m22 = m2 * l2 * l2
+    m12 = m22 + m2 * l1 * l2 * c2
+    m11 = (m1 + m2) * l1 * l1 + m22 + 2.0 * m2 * l1 * l2 * c2
+    return m11, m12, m22
+
+
 def mass_matrix(th2: float, p: Arm2Params) -> tuple[float, float, float]:
     """``(M11, M12, M22)`` of the two-link arm [kg m^2]."""
-    c2 = math.cos(th2)
-    m22 = p.m2 * p.l2 * p.l2
-    m12 = m22 + p.m2 * p.l1 * p.l2 * c2
-    m11 = (p.m1 + p.m2) * p.l1 * p.l1 + m22 + 2.0 * p.m2 * p.l1 * p.l2 * c2
-    return m11, m12, m22
+    return inertia(th2, p.l1, p.l2, p.m1, p.m2)
+
+
+@jitable
+def joint_bias(th1: float, w1: float, th2: float, w2: float, values) -> tuple[float, float]:
+    """:func:`bias_torques` of :attr:`Arm2Params.kernel_values` [N m]."""
+    l1, l2, m1, m2, g, B1, B2, Dr1, Dr2, Vt1, Vt2, Ps, be, rho, Cd, w, Ctl, Tsv, xv_max, th_max, dp_lam = values
+    h = m2 * l1 * l2 * math.sin(th2)
+    c12 = math.cos(th1 + th2)
+    g1 = (m1 + m2) * g * l1 * math.cos(th1) + m2 * g * l2 * c12
+    g2 = m2 * g * l2 * c12
+    return -h * (w2 * w2 + 2.0 * w1 * w2) + g1 + B1 * w1, h * w1 * w1 + g2 + B2 * w2
 
 
 def bias_torques(th1: float, w1: float, th2: float, w2: float, p: Arm2Params) -> tuple[float, float]:
     """``C + G + B w`` per joint [N m]: Coriolis/centrifugal, gravity and viscous friction."""
-    h = p.m2 * p.l1 * p.l2 * math.sin(th2)
-    c12 = math.cos(th1 + th2)
-    g1 = (p.m1 + p.m2) * p.g * p.l1 * math.cos(th1) + p.m2 * p.g * p.l2 * c12
-    g2 = p.m2 * p.g * p.l2 * c12
-    return -h * (w2 * w2 + 2.0 * w1 * w2) + g1 + p.B1 * w1, h * w1 * w1 + g2 + p.B2 * w2
+    return joint_bias(th1, w1, th2, w2, p.kernel_values)
+
+
+@jitable
+def accelerations(th1: float, w1: float, th2: float, w2: float, pl1: float, pl2: float, values) -> tuple:
+    """:func:`joint_accelerations` on floats [rad/s^2]."""
+    l1, l2, m1, m2, g, B1, B2, Dr1, Dr2, Vt1, Vt2, Ps, be, rho, Cd, w, Ctl, Tsv, xv_max, th_max, dp_lam = values
+    m11, m12, m22 = inertia(th2, l1, l2, m1, m2)
+    b1, b2 = joint_bias(th1, w1, th2, w2, values)
+    r1, r2 = Dr1 * pl1 - b1, Dr2 * pl2 - b2
+    det = m11 * m22 - m12 * m12
+    return (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
 
 
 def joint_accelerations(state, p: Arm2Params) -> tuple[float, float]:
     """``M^-1 (tau - C - G - B w)`` [rad/s^2]."""
     th1, w1, th2, w2, pl1, _, pl2, _ = state
-    m11, m12, m22 = mass_matrix(th2, p)
-    b1, b2 = bias_torques(th1, w1, th2, w2, p)
-    r1, r2 = p.Dr1 * pl1 - b1, p.Dr2 * pl2 - b2
-    det = m11 * m22 - m12 * m12
-    return (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
+    return accelerations(th1, w1, th2, w2, pl1, pl2, p.kernel_values)
+
+
+@jitable
+def load_flow(pl: float, xv: float, values) -> float:
+    """:func:`valve_flow` of :attr:`Arm2Params.kernel_values` [m^3/s]."""
+    l1, l2, m1, m2, g, B1, B2, Dr1, Dr2, Vt1, Vt2, Ps, be, rho, Cd, w, Ctl, Tsv, xv_max, th_max, dp_lam = values
+    return Cd * w * xv * orifice_root(edge_drop(pl, xv, Ps), dp_lam) / math.sqrt(rho)
 
 
 def valve_flow(pl: float, xv: float, p: Arm2Params) -> float:
     """Load flow of one servo valve at load pressure ``pl`` and spool ``xv`` [m^3/s]."""
-    drop = p.Ps - pl if xv >= 0.0 else p.Ps + pl
-    return p.Cd * p.w * xv * orifice_root(drop, p.dp_lam) / math.sqrt(p.rho)
+    return load_flow(pl, xv, p.kernel_values)
+
+
+@jitable
+def state_rates(th1: float, w1: float, th2: float, w2: float, pl1: float, xv1: float, pl2: float, xv2: float,
+                u1: float, u2: float, values) -> tuple:
+    """Rates of the eight states [SI per s] with the valve commands ``u1``, ``u2`` [%]."""
+    l1, l2, m1, m2, g, B1, B2, Dr1, Dr2, Vt1, Vt2, Ps, be, rho, Cd, w, Ctl, Tsv, xv_max, th_max, dp_lam = values
+    a1, a2 = accelerations(th1, w1, th2, w2, pl1, pl2, values)
+    dpl1 = 4.0 * be / Vt1 * (load_flow(pl1, xv1, values) - Dr1 * w1 - Ctl * pl1)
+    dpl2 = 4.0 * be / Vt2 * (load_flow(pl2, xv2, values) - Dr2 * w2 - Ctl * pl2)
+    u1 = symmetric_clip(u1, 100.0)
+    u2 = symmetric_clip(u2, 100.0)
+    Ksv = xv_max / 100.0
+    return w1, a1, w2, a2, dpl1, (Ksv * u1 - xv1) / Tsv, dpl2, (Ksv * u2 - xv2) / Tsv
 
 
 def derivatives(t: float, state, u, p: Arm2Params) -> list[float]:
     """Right-hand side ``f(t, x, u, params)``; ``u`` are the two valve commands [%]."""
-    _, w1, _, w2, pl1, xv1, pl2, xv2 = state
-    a1, a2 = joint_accelerations(state, p)
-    dpl1 = 4.0 * p.be / p.Vt1 * (valve_flow(pl1, xv1, p) - p.Dr1 * w1 - p.Ctl * pl1)
-    dpl2 = 4.0 * p.be / p.Vt2 * (valve_flow(pl2, xv2, p) - p.Dr2 * w2 - p.Ctl * pl2)
-    u1 = min(max(u[0], -100.0), 100.0)
-    u2 = min(max(u[1], -100.0), 100.0)
-    return [w1, a1, w2, a2, dpl1, (p.Ksv * u1 - xv1) / p.Tsv, dpl2, (p.Ksv * u2 - xv2) / p.Tsv]
+    return list(state_rates(*state, u[0], u[1], p.kernel_values))
 
 
 def rest_state(p: Arm2Params, th1: float = 0.0, th2: float = 0.0) -> list[float]:
     """At rest at ``(th1, th2)`` [rad], spools closed, load pressures holding gravity."""
     b1, b2 = bias_torques(th1, 0.0, th2, 0.0, p)
     return [th1, 0.0, th2, 0.0, b1 / p.Dr1, 0.0, b2 / p.Dr2, 0.0]
+
+
+@jitable
+def valve_rate(pl: float, xv: float, ui: float, vt: float, values) -> float:
+    """Orifice decay plus leakage rate of one actuator of volume ``vt`` [m^3] at command ``ui`` [%] [1/s]."""
+    l1, l2, m1, m2, g, B1, B2, Dr1, Dr2, Vt1, Vt2, Ps, be, rho, Cd, w, Ctl, Tsv, xv_max, th_max, dp_lam = values
+    opening = larger(abs(xv), xv_max / 100.0 * smaller(abs(ui), 100.0))
+    slope = orifice_slope(smaller(abs(Ps - pl), abs(Ps + pl)), dp_lam)
+    return 4.0 * be / vt * (Cd * w * opening * slope / math.sqrt(rho) + Ctl)
+
+
+@jitable
+def spectral_radius(w1: float, th2: float, w2: float, pl1: float, xv1: float, pl2: float, xv2: float,
+                    u1: float, u2: float, values) -> float:
+    """:func:`spectral_bound` on floats."""
+    l1, l2, m1, m2, g, B1, B2, Dr1, Dr2, Vt1, Vt2, Ps, be, rho, Cd, w, Ctl, Tsv, xv_max, th_max, dp_lam = values
+    m11, m12, m22 = inertia(th2, l1, l2, m1, m2)
+    trace, det = m11 + m22, m11 * m22 - m12 * m12
+    inv_max = (trace + math.sqrt(larger(trace * trace - 4.0 * det, 0.0))) / (2.0 * det)
+    stiffness = 4.0 * be * larger(Dr1 * Dr1 / Vt1, Dr2 * Dr2 / Vt2)
+    omega = math.sqrt(stiffness * inv_max)
+    coupling = 4.0 * m2 * l1 * l2 * (abs(w1) + abs(w2)) * inv_max
+    friction = larger(B1, B2) * inv_max
+    orifice = larger(0.0, valve_rate(pl1, xv1, u1, Vt1, values))
+    orifice = larger(orifice, valve_rate(pl2, xv2, u2, Vt2, values))
+    return omega + coupling + friction + orifice + 1.0 / Tsv
 
 
 def spectral_bound(state, u, p: Arm2Params) -> float:
@@ -143,30 +203,57 @@ def spectral_bound(state, u, p: Arm2Params) -> float:
     decay rate at the larger of spool and command, leakage, and the valve rate.
     """
     _, w1, th2, w2, pl1, xv1, pl2, xv2 = state
-    m11, m12, m22 = mass_matrix(th2, p)
-    trace, det = m11 + m22, m11 * m22 - m12 * m12
-    inv_max = (trace + math.sqrt(max(trace * trace - 4.0 * det, 0.0))) / (2.0 * det)
-    stiffness = 4.0 * p.be * max(p.Dr1 * p.Dr1 / p.Vt1, p.Dr2 * p.Dr2 / p.Vt2)
-    omega = math.sqrt(stiffness * inv_max)
-    coupling = 4.0 * p.m2 * p.l1 * p.l2 * (abs(w1) + abs(w2)) * inv_max
-    friction = max(p.B1, p.B2) * inv_max
-    orifice = 0.0
-    for pl, xv, ui, vt in ((pl1, xv1, u[0], p.Vt1), (pl2, xv2, u[1], p.Vt2)):
-        opening = max(abs(xv), p.Ksv * min(abs(ui), 100.0))
-        slope = orifice_slope(min(abs(p.Ps - pl), abs(p.Ps + pl)), p.dp_lam)
-        orifice = max(orifice, 4.0 * p.be / vt * (p.Cd * p.w * opening * slope / math.sqrt(p.rho) + p.Ctl))
-    return omega + coupling + friction + orifice + 1.0 / p.Tsv
+    return spectral_radius(w1, th2, w2, pl1, xv1, pl2, xv2, u[0], u[1], p.kernel_values)
+
+
+@jitable
+def stop_joint(th: float, w: float, th_max: float) -> tuple[float, float, bool]:
+    """``(th, w, touched)``: a joint angle stopped at +-``th_max`` [rad], its rate zeroed there."""
+    if abs(th) > th_max:
+        return math.copysign(th_max, th), 0.0, True
+    return th, w, False
 
 
 def hold_in_travel(state: list[float], th_max: float) -> bool:
     """Stop a joint at +-``th_max``; True when one touched."""
+    state[0], state[1], first = stop_joint(state[0], state[1], th_max)
+    state[2], state[3], second = stop_joint(state[2], state[3], th_max)
+    return first or second
+
+
+def advance_held(th1, w1, th2, w2, pl1, xv1, pl2, xv2, u1: float, u2: float, values, dt: float):
+    """One held-command interval of ``dt`` [s]: RK4 substeps from the spectral bound, joint
+    stops after each. Returns the eight states, the substep count and whether a joint touched."""
+    n = substeps_for(spectral_radius(w1, th2, w2, pl1, xv1, pl2, xv2, u1, u2, values), dt)
+    th_max = values[19]
+    h = dt / n
+    half = h / 2
+    sixth = h / 6
     touched = False
-    for angle, rate in ((0, 1), (2, 3)):
-        if abs(state[angle]) > th_max:
-            state[angle] = math.copysign(th_max, state[angle])
-            state[rate] = 0.0
-            touched = True
-    return touched
+    for _ in range(n):
+        a = state_rates(th1, w1, th2, w2, pl1, xv1, pl2, xv2, u1, u2, values)
+        b = state_rates(th1 + half * a[0], w1 + half * a[1], th2 + half * a[2], w2 + half * a[3],
+                        pl1 + half * a[4], xv1 + half * a[5], pl2 + half * a[6], xv2 + half * a[7], u1, u2, values)
+        c = state_rates(th1 + half * b[0], w1 + half * b[1], th2 + half * b[2], w2 + half * b[3],
+                        pl1 + half * b[4], xv1 + half * b[5], pl2 + half * b[6], xv2 + half * b[7], u1, u2, values)
+        e = state_rates(th1 + h * c[0], w1 + h * c[1], th2 + h * c[2], w2 + h * c[3],
+                        pl1 + h * c[4], xv1 + h * c[5], pl2 + h * c[6], xv2 + h * c[7], u1, u2, values)
+        th1 = th1 + sixth * (a[0] + 2 * b[0] + 2 * c[0] + e[0])
+        w1 = w1 + sixth * (a[1] + 2 * b[1] + 2 * c[1] + e[1])
+        th2 = th2 + sixth * (a[2] + 2 * b[2] + 2 * c[2] + e[2])
+        w2 = w2 + sixth * (a[3] + 2 * b[3] + 2 * c[3] + e[3])
+        pl1 = pl1 + sixth * (a[4] + 2 * b[4] + 2 * c[4] + e[4])
+        xv1 = xv1 + sixth * (a[5] + 2 * b[5] + 2 * c[5] + e[5])
+        pl2 = pl2 + sixth * (a[6] + 2 * b[6] + 2 * c[6] + e[6])
+        xv2 = xv2 + sixth * (a[7] + 2 * b[7] + 2 * c[7] + e[7])
+        th1, w1, first = stop_joint(th1, w1, th_max)
+        th2, w2, second = stop_joint(th2, w2, th_max)
+        touched = touched or first or second
+    return th1, w1, th2, w2, pl1, xv1, pl2, xv2, n, touched
+
+
+#: :func:`advance_held`, compiled where numba is available (see :mod:`hydrahil.plants.jit`).
+ADVANCE_HELD = Kernel(advance_held, "(" + ", ".join(["float64"] * 10) + ", UniTuple(float64, 21), float64)")
 
 
 class Arm2Plant(Plant):
@@ -229,9 +316,5 @@ class Arm2Plant(Plant):
                 "Joint2LoadPressure": pl2 * 1e-5, "Joint2SpoolPosition": xv2 * scale}
 
     def _advance(self, dt: float) -> None:
-        p = self.params
-        u = tuple(self.u)
-        n = substeps_for(spectral_bound(self.state, u, p), dt)
-        self.state, self.end_stop = integrate_held(derivatives, self.state, u, p, dt, n, self.t,
-                                                   lambda s: hold_in_travel(s, p.th_max))
-        self.substeps_used = n
+        *self.state, self.substeps_used, self.end_stop = ADVANCE_HELD(*self.state, *self.u,
+                                                                      self.params.kernel_values, dt)
