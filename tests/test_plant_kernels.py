@@ -15,6 +15,7 @@ from hydrahil.commands.common import frame_logger
 from hydrahil.nodes.factory import build_controller_node, build_plant_node
 from hydrahil.plants import jit
 from hydrahil.plants.arm2 import Arm2Plant
+from hydrahil.plants.base import PlantDiverged
 from hydrahil.plants.eha import EHAParams, EHAPlant
 from hydrahil.plants.pump_cylinder import PumpCylinderParams, PumpCylinderPlant
 from hydrahil.plants.valve_cylinder import ADVANCE_HELD, ValveCylinderParams, ValveCylinderPlant
@@ -213,3 +214,11 @@ def test_without_numba_one_warning_and_the_same_states(tmp_path):
     assert python["state"] == compiled["state"]
     lines = err.splitlines()
     assert len(lines) == 1 and lines[0].startswith("warning:") and "numba is not installed here" in lines[0]
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_a_state_too_stiff_to_integrate_diverges_alike_on_both_paths(kernel_path, compiled):
+    kernel_path(compiled)
+    plant = ValveCylinderPlant(ValveCylinderParams(beta=1e300))  # ~1e146 substeps per ms
+    with pytest.raises(PlantDiverged, match="more RK4 substeps"):
+        plant.advance(1e-3)

@@ -35,7 +35,18 @@ def jacobian(f, state, u, p, scale) -> np.ndarray:
     return jac
 
 
+#: Most RK4 substeps one held interval may take; a stiffer state counts as diverged.
+MAX_SUBSTEPS = 2**31
+
+
 @jitable
 def substeps_for(spectral_radius: float, dt: float) -> int:
-    """Number of RK4 substeps per ``dt`` [s] so that ``|lambda| * h <= RK4_LAMBDA_H``."""
-    return max(1, math.ceil(spectral_radius * dt / RK4_LAMBDA_H))
+    """Number of RK4 substeps per ``dt`` [s] so that ``|lambda| * h <= RK4_LAMBDA_H``.
+
+    Raises OverflowError beyond :data:`MAX_SUBSTEPS` (or for a radius that is not a
+    number), alike in Python and compiled.
+    """
+    steps = spectral_radius * dt / RK4_LAMBDA_H
+    if not steps <= MAX_SUBSTEPS:
+        raise OverflowError("the state needs more RK4 substeps than MAX_SUBSTEPS")
+    return max(1, math.ceil(steps))
