@@ -193,6 +193,29 @@ def test_a_short_run_never_loads_numba_a_long_one_changes_path_unseen(tmp_path, 
     assert ADVANCE_HELD._impl not in (None, ADVANCE_HELD.pure)  # compiled after 25 calls
 
 
+REALTIME_PROBE = textwrap.dedent("""
+    import json
+    import can
+    from hydrahil.nodes.factory import build_plant_node
+    from hydrahil.plants.valve_cylinder import ADVANCE_HELD
+    from hydrahil.runtime.realtime import run_realtime
+    node = build_plant_node()
+    with can.Bus(interface="virtual", channel="kernel-probe") as bus:
+        stats = run_realtime(node, bus, 0.05)
+    print(json.dumps({"ticks": node.ticks, "compiled": ADVANCE_HELD._impl not in (None, ADVANCE_HELD.pure)}))
+""")
+
+
+def test_a_real_time_run_loads_its_kernels_before_the_clock_starts(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", jit.ENV, jit.AFTER_ENV)}
+    env.update(PYTHONPATH=str(ROOT), XDG_CACHE_HOME=str(tmp_path / "cache"))
+    done = subprocess.run([sys.executable, "-c", REALTIME_PROBE], capture_output=True, text=True, env=env,
+                          timeout=300, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout)
+    assert 0 < result["ticks"] < jit.PYTHON_CALLS and result["compiled"]
+
+
 def test_a_second_process_loads_the_kernel_from_the_disk_cache(tmp_path):
     cache_home = tmp_path / "cache"
     first, _ = _probe({"XDG_CACHE_HOME": str(cache_home)}, tmp_path)

@@ -17,6 +17,7 @@ import hashlib
 import os
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -36,6 +37,7 @@ CACHE_ENV = "NUMBA_CACHE_DIR"
 _helpers: list = []
 _registered: set = set()
 _kernels: list[Kernel] = []
+_resolving = threading.RLock()
 _warned = False
 
 
@@ -165,16 +167,21 @@ class Kernel:
         return self.resolve() is not self.pure
 
     def resolve(self):
-        """The callable this kernel runs: compiled once per process, or the Python function."""
-        if self._impl is None:
-            self._impl = self.pure
-            if jit_enabled():
-                start = time.perf_counter()
-                try:
-                    self._impl = _compile(self.pure, self.signature)
-                except Exception as exc:  # ImportError, numba's typing and lowering errors
-                    _warn(f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}".rstrip(": "))
-                self.compile_s = time.perf_counter() - start
+        """The callable this kernel runs: compiled once per process, or the Python function.
+
+        Threads resolving at once wait for the first (blocked, not holding the GIL).
+        """
+        with _resolving:
+            if self._impl is None:
+                impl = self.pure
+                if jit_enabled():
+                    start = time.perf_counter()
+                    try:
+                        impl = _compile(self.pure, self.signature)
+                    except Exception as exc:  # ImportError, numba's typing and lowering errors
+                        _warn(f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}".rstrip(": "))
+                    self.compile_s = time.perf_counter() - start
+                self._impl = impl
         return self._impl
 
     def reset(self) -> None:
@@ -206,6 +213,13 @@ class Kernel:
 def kernels() -> list[Kernel]:
     """Every kernel defined so far (one per imported plant model)."""
     return list(_kernels)
+
+
+def resolve_kernels() -> None:
+    """Compile (or load) every kernel defined so far now: what a real-time run does before its
+    clock starts, so that no call in it waits for numba."""
+    for kernel in _kernels:
+        kernel.resolve()
 
 
 def reset_kernels() -> None:

@@ -23,6 +23,7 @@ from typing import Protocol
 import can
 
 from hydrahil.errors import BusError
+from hydrahil.plants.jit import resolve_kernels
 
 
 #: Frames taken without waiting before each tick (bounds the time a flood can steal).
@@ -102,6 +103,7 @@ def run_realtime(node, bus: can.BusABC, duration: float | None, stop: threading.
             node.on_frame(msg, clock())
         return True
 
+    resolve_kernels()  # numba's load (~0.4 s) before the clock starts, never during the run
     start = clock()
     node.start(start, send, clock)
     k = 1
