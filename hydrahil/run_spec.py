@@ -324,10 +324,18 @@ class RunSpec:
                               f"{TRACE_TICKS_LIMIT}: at most {TRACE_TICKS_LIMIT * period_s:g} s at a "
                               f"{period_s * 1e3:g} ms cycle")
 
+    def ready_kernels(self) -> None:
+        """On the wall clock, load the compiled plant kernels now, before any bus is open (a lockstep
+        run lets them load once it is long enough to gain)."""
+        if self.clock == "realtime":
+            from hydrahil.plants.jit import resolve_kernels
+            resolve_kernels()
+
     def plant_node(self):
         """A fresh plant node (its trace checked by :meth:`check_trace`); on J1939 it claims its address."""
         from hydrahil.bus.j1939 import claiming
         from hydrahil.nodes.factory import build_plant_node
+        self.ready_kernels()
         node = build_plant_node(self.drive, self.dbc, self.timeout_cycles, dict(self.params), self.x0,
                                 record=self.record, codec=self.codec)
         self.check_trace(node.period_s)
@@ -338,6 +346,7 @@ class RunSpec:
         on J1939 it claims its address."""
         from hydrahil.bus.j1939 import claiming
         from hydrahil.nodes.factory import build_controller_node
+        self.ready_kernels()
         if self.cycle_s is not None:
             self.check_trace(self.cycle_s)  # before a law design for the cycle
         node = build_controller_node(self.drive, self.law, self.reference, self.dbc, self.cycle_s, self.trigger,
