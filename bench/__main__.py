@@ -112,7 +112,9 @@ def run_cost(plan: Plan, templates) -> dict:
     from bench.stages import stage_costs
     from hydrahil.drives import get_drive
     from hydrahil.nodes.factory import load_matrix
+    from hydrahil.plants.jit import resolve_kernels
 
+    resolve_kernels()  # the plant's cost as long runs see it: compiled where numba is
     note("cost: codec per frame, plant per cycle, controller per stage")
     return {"codec": codec_costs(load_matrix(get_drive("valve-cylinder")), plan.cost_repeat, plan.cost_number),
             "plant": plant_costs(plan.cost_repeat, max(1, plan.cost_number // 2)),
@@ -151,10 +153,11 @@ def run_latency(plan: Plan, bus: str, netns: str | None, templates, runs: dict, 
 
 
 def run_lockstep(plan: Plan, templates) -> dict:
-    from bench.lockstep_speed import lockstep_factor
+    from bench.lockstep_speed import lockstep_factor, lockstep_split
 
-    note(f"lockstep: {plan.lockstep_repeat} x {plan.lockstep_s:g} s simulated")
-    return lockstep_factor(templates, plan.lockstep_s, plan.lockstep_repeat)
+    note(f"lockstep: {plan.lockstep_repeat} x {plan.lockstep_s:g} s simulated, then the split per simulated ms")
+    return {**lockstep_factor(templates, plan.lockstep_s, plan.lockstep_repeat),
+            "split_us_per_ms": lockstep_split(templates, plan.lockstep_s, plan.lockstep_repeat)}
 
 
 def run_soak(plan: Plan, bus: str, netns: str | None, templates) -> dict:

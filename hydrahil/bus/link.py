@@ -445,12 +445,14 @@ class CanLink:
 
     def next_event_time(self) -> float:
         """Earliest time at which a transmission starts or a frame arrives [s] (inf: none)."""
-        candidates = [self._arrivals[0][0]] if self._arrivals else []
+        arrival = self._arrivals[0][0] if self._arrivals else math.inf
         if self._queued:
-            candidates.append(self._bus_free)
+            start = self._bus_free
         elif self._submitted:
-            candidates.append(max(self._bus_free, self._submitted[0][0]))
-        return min(candidates, default=math.inf)
+            start = max(self._bus_free, self._submitted[0][0])
+        else:
+            return arrival
+        return start if start < arrival else arrival
 
     def _run_bus(self, t_until: float) -> None:
         submitted = self._submitted
@@ -504,6 +506,7 @@ class CanLink:
             flipped[bit >> 3] ^= 0x80 >> (bit & 7)
             data = bytes(flipped)
         arrival = end + self.latency_s + u_jitter * self.jitter_s
+        arrivals, seq, sender_name = self._arrivals, self._seq, sender.name
         for node in self._node_list:
             if node is sender:
                 continue
@@ -513,9 +516,9 @@ class CanLink:
                               is_remote_frame=remote, channel=channel, dlc=dlc, data=data,
                               is_fd=is_fd, is_rx=True, bitrate_switch=brs,
                               error_state_indicator=esi)
-            self._seq += 1
-            heapq.heappush(self._arrivals,
-                           (t, self._seq, Delivery(node.name, msg, sender.name, start, end, corrupted)))
+            seq += 1
+            heapq.heappush(arrivals, (t, seq, Delivery(node.name, msg, sender_name, start, end, corrupted)))
+        self._seq = seq
 
     # -- bus load -------------------------------------------------------------------
 

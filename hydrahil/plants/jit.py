@@ -1,0 +1,240 @@
+"""The compiled path of the plant models: numba where it is installed and enabled.
+
+A plant's physics over one held-input interval is written once, as plain Python on
+floats and tuples (the subset numba compiles). :class:`Kernel` runs it compiled with
+``numba.njit`` (machine code cached on disk, loaded once per process) or, where numba
+is missing, disabled (``HYDRAHIL_JIT=0``) or fails, as the same Python function: both
+paths do the same arithmetic in the same order. A kernel runs as Python for its first
+:data:`PYTHON_CALLS` calls (short runs never load numba), then compiled. A failed
+import or compilation falls back to Python with one ``warning:`` line on stderr.
+
+Functions a kernel calls are marked :func:`jitable`; they stay plain Python functions
+and are registered with numba only when a kernel is first compiled.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+#: Environment variable: ``0`` (or ``false``, ``no``, ``off``) runs every kernel as Python.
+ENV = "HYDRAHIL_JIT"
+#: Environment variable: calls each kernel runs as Python before it is compiled (default
+#: :data:`PYTHON_CALLS`); 0 compiles at the first call.
+AFTER_ENV = "HYDRAHIL_JIT_AFTER"
+#: Loading numba and a cached kernel costs a process about 0.4 s, as much as about 10^4
+#: held intervals of the Python path save compiled (10 s simulated at 1 kHz): a shorter
+#: run never pays it, a longer one at most twice over (both paths give the same numbers,
+#: so a run may change path between two calls).
+PYTHON_CALLS = 10_000
+#: numba's own variable for its cache directory; when set, kernels are cached there.
+CACHE_ENV = "NUMBA_CACHE_DIR"
+
+_helpers: list = []
+_registered: set = set()
+_kernels: list[Kernel] = []
+_resolving = threading.RLock()
+_warned = False
+
+
+def jit_enabled() -> bool:
+    """Whether kernels may be compiled (``HYDRAHIL_JIT`` not set to 0/false/no/off)."""
+    return os.environ.get(ENV, "1").strip().lower() not in ("0", "false", "no", "off")
+
+
+def python_calls() -> int:
+    """Calls a kernel runs as Python before compiling: ``HYDRAHIL_JIT_AFTER`` or :data:`PYTHON_CALLS`."""
+    try:
+        return max(0, int(os.environ.get(AFTER_ENV, PYTHON_CALLS)))
+    except ValueError:
+        return PYTHON_CALLS
+
+
+def jitable(fn):
+    """Mark ``fn`` as callable from a kernel; it is returned unchanged."""
+    _helpers.append(fn)
+    return fn
+
+
+def cache_dir() -> Path | None:
+    """A writable directory for numba's cache: ``$XDG_CACHE_HOME/hydrahil/numba`` (default
+    ``~/.cache``), else one in the temporary directory; None when neither can be made.
+
+    Independent of where the package is installed, so a read-only install (a wheel in a
+    system site-packages, root in CI) caches too. numba keeps the entries of each source
+    directory apart and checks each source file's time stamp.
+    """
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    uid = os.getuid() if hasattr(os, "getuid") else "user"
+    for candidate in (Path(base) / "hydrahil" / "numba", Path(tempfile.gettempdir()) / f"hydrahil-numba-{uid}"):
+        try:
+            candidate.mkdir(parents=True, exist_ok=True)
+        except OSError:
+            continue
+        if os.access(candidate, os.W_OK | os.X_OK):
+            return candidate
+    return None
+
+
+def sources_fingerprint() -> str:
+    """Hash of the plant sources (this package) and numba's version: the cache subdirectory.
+
+    numba checks only the time stamp of the file that defines a kernel, not of the
+    helpers it calls from other files nor its own options; a changed plant source
+    starts a fresh cache.
+    """
+    from importlib.metadata import PackageNotFoundError, version
+
+    digest = hashlib.sha1()
+    for source in sorted(Path(__file__).parent.glob("*.py")):
+        digest.update(source.name.encode() + b"\0" + source.read_bytes())
+    try:
+        digest.update(version("numba").encode())
+    except PackageNotFoundError:
+        pass
+    return digest.hexdigest()[:16]
+
+
+def _warn(reason: str) -> None:
+    global _warned
+    if not _warned:
+        print(f"warning: compiled plant physics unavailable ({reason}); running it as Python, "
+              "same results, slower", file=sys.stderr)
+        _warned = True
+
+
+def _compile(fn, signature):
+    """``fn`` compiled by numba for ``signature`` (loaded from the cache when there).
+
+    The cache lives in :func:`cache_dir` under :func:`sources_fingerprint`, unless
+    ``NUMBA_CACHE_DIR`` names another; with no writable directory nothing is cached.
+    """
+    import numba
+    from numba.core import config
+    from numba.extending import register_jitable
+
+    for helper in _helpers:
+        if helper not in _registered:
+            register_jitable(helper)
+            _registered.add(helper)
+    if os.environ.get(CACHE_ENV):
+        return numba.njit(signature, cache=True)(fn)
+    directory = cache_dir()
+    if directory is None:
+        return numba.njit(signature)(fn)
+    saved = config.CACHE_DIR
+    config.CACHE_DIR = str(directory / sources_fingerprint())  # read when the cache is set up
+    try:
+        return numba.njit(signature, cache=True)(fn)
+    finally:
+        config.CACHE_DIR = saved
+
+
+class Kernel:
+    """One plant function run compiled where possible, else as the Python function.
+
+    Parameters
+    ----------
+    fn : callable
+        The Python function (floats, tuples of floats, ints and bools in and out).
+    signature : str
+        Its numba argument types, e.g. ``"(float64, UniTuple(float64, 3))"``.
+
+    Attributes
+    ----------
+    pure : callable
+        ``fn`` itself.
+    compile_s : float or None
+        Wall time the first call spent importing numba and compiling or loading ``fn`` [s].
+    """
+
+    def __init__(self, fn, signature: str):
+        self.pure = fn
+        self.signature = signature
+        self.compile_s: float | None = None
+        self._impl = None
+        self._python_calls_left: int | None = None
+        self.__doc__ = fn.__doc__
+        _kernels.append(self)
+
+    @property
+    def compiled(self) -> bool:
+        """Whether calls run machine code (resolving the kernel if not done yet)."""
+        return self.resolve() is not self.pure
+
+    def resolve(self):
+        """The callable this kernel runs: compiled once per process, or the Python function.
+
+        Threads resolving at once wait for the first (blocked, not holding the GIL).
+        """
+        with _resolving:
+            if self._impl is None:
+                impl = self.pure
+                if jit_enabled():
+                    start = time.perf_counter()
+                    try:
+                        impl = _compile(self.pure, self.signature)
+                    except Exception as exc:  # ImportError, numba's typing and lowering errors
+                        _warn(f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}".rstrip(": "))
+                    self.compile_s = time.perf_counter() - start
+                self._impl = impl
+        return self._impl
+
+    def reset(self) -> None:
+        """Forget the resolution: the next calls decide again (after ``HYDRAHIL_JIT`` changed)."""
+        self._impl = None
+        self._python_calls_left = None
+
+    def __call__(self, *args):
+        impl = self._impl
+        if impl is None:
+            if self._python_calls_left is None:
+                self._python_calls_left = python_calls() if jit_enabled() else 0
+            if self._python_calls_left > 0:
+                self._python_calls_left -= 1
+                return self.pure(*args)
+            impl = self.resolve()
+        try:
+            return impl(*args)
+        except (ArithmeticError, ValueError):
+            raise
+        except Exception as exc:
+            if impl is self.pure:
+                raise
+            _warn(f"{type(exc).__name__} in {self.pure.__name__}")
+            self._impl = self.pure
+            return self.pure(*args)
+
+
+def kernels() -> list[Kernel]:
+    """Every kernel defined so far (one per imported plant model)."""
+    return list(_kernels)
+
+
+def resolve_kernels() -> None:
+    """Compile (or load) every kernel defined so far now: what a real-time run does before its
+    clock starts, so that no call in it waits for numba."""
+    for kernel in _kernels:
+        kernel.resolve()
+
+
+def reset_kernels() -> None:
+    """:meth:`Kernel.reset` every kernel."""
+    for kernel in _kernels:
+        kernel.reset()
+
+
+@jitable
+def larger(a: float, b: float) -> float:
+    """``max(a, b)`` as Python gives it (``a`` unless ``b > a``), compiled alike."""
+    return b if b > a else a
+
+
+@jitable
+def smaller(a: float, b: float) -> float:
+    """``min(a, b)`` as Python gives it (``a`` unless ``b < a``), compiled alike."""
+    return b if b < a else a
