@@ -61,7 +61,7 @@ def bench():
     return b
 
 
-def test_command_timeout_counts_ticks_without_a_command(bench):
+def test_command_timeout_after_its_time_without_a_command(bench):
     assert bench.sdo_write(0x2103, 10, "<H") == (True, 0)
     bench.ticks(30, each=lambda: bench.rpdo(0x07, 4096))
     assert bench.state == "ACTIVE" and bench.plant.xv_cmd > 0
@@ -79,6 +79,19 @@ def test_command_timeout_counts_ticks_without_a_command(bench):
     bench.ticks(3, each=lambda: bench.rpdo(0x0F, 4096))   # one reset edge
     assert bench.state == "ACTIVE" and bench.plant.xv_cmd > 0
     assert bench.emcy_codes() == [0x8250, 0x0000] and bench.valve.value(0x1001) == 0
+
+
+def test_command_timeout_is_a_time_when_ticks_are_skipped(bench):
+    bench.sdo_write(0x2103, 10, "<H")
+    bench.rpdo(0x07, 4096)
+    bench.ticks(1)
+    for gap in (4, 4):                               # a busy host: one deadline in four kept
+        bench.t += (gap - 1) * PERIOD
+        bench.ticks(1)
+    assert bench.state == "ACTIVE"                   # 8 ms since the command
+    bench.t += 3 * PERIOD
+    bench.ticks(1)                                   # 12 ms
+    assert bench.state == "FAULT_REACTION" and bench.emcy_codes() == [0x8250]
 
 
 def test_timeout_off_and_only_in_active(bench):

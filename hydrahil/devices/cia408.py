@@ -21,7 +21,8 @@ Faults (EMCY, then the fault state of :data:`~hydrahil.devices.cia408_profile.FA
 spool closed in every one):
 
 - command timeout: in ACTIVE no write of 0x6040 or 0x6300 (RPDO or SDO) for 0x2103 ms
-  (0 = off); EMCY 0x8250. A lost heartbeat of a monitored node (0x1016; the slave sends
+  (0 = off), counted from the tick that took the last one, on the tick times (ticks the
+  real-time loop skipped count as time); EMCY 0x8250. A lost heartbeat of a monitored node (0x1016; the slave sends
   EMCY 0x8130) leads to the same fault state. Both are gone with the next command.
 - non-finite plant state: EMCY 0x6100; the plant stays frozen, no reset clears it.
 - end stop: the piston reached an end of its stroke (an event: a reset may follow at once;
@@ -142,7 +143,8 @@ class ValveDevice(CanopenSlave):
         #: 100 % of the rated opening [increments] (0x6311, a constant).
         self.full_scale = self.value(SPOOL_REFERENCE)
         self._spool_actual = 0
-        self._ticks_since_command = 0
+        self._command_taken = False      # a command arrived since the last tick
+        self._last_command_s = 0.0       # time of the tick that took the last command [s]
         self._at_end_stop = False
         self._outputs = values_of(self.trace.names("output"))
         self.state_ticks: Counter = Counter()
@@ -158,7 +160,7 @@ class ValveDevice(CanopenSlave):
     # --- Node protocol ---------------------------------------------------------------------
     def start(self, now, send, clock=None):
         self.engine.start(now, lambda msg: None, clock)
-        self._ticks_since_command = 0
+        self._last_command_s = now
         super().start(now, send, clock)
         self.profile.initialised()
         self._publish_status()
@@ -179,10 +181,12 @@ class ValveDevice(CanopenSlave):
             self._raise("end_stop")
             profile.clear("end_stop")   # an event: the fault state keeps it, a reset may follow
         self._at_end_stop = end_stop
-        self._ticks_since_command += 1
+        if self._command_taken:
+            self._last_command_s, self._command_taken = now, False
         timeout_ms = self.value(COMMAND_TIMEOUT)
+        # a time, not a count of ticks: a busy host may skip some (half a tick of rounding)
         if profile.state is ValveState.ACTIVE and timeout_ms and \
-                self._ticks_since_command > max(1, round(timeout_ms * 1e-3 / self.period_s)):
+                now - self._last_command_s >= timeout_ms * 1e-3 - self.period_s / 2:
             self._raise("command_timeout")
         if signals is not None:
             self._store_actuals(signals)
@@ -255,7 +259,7 @@ class ValveDevice(CanopenSlave):
         if index in (DEVICE_MODE, CONTROL_MODE) and self.profile.state in (ValveState.HOLD, ValveState.ACTIVE):
             raise SdoAbortedError(ABORT_DEVICE_STATE)
         if index in (CONTROL_WORD, SPOOL_SETPOINT):
-            self._ticks_since_command = 0
+            self._command_taken = True
             for fault in COMMUNICATION_FAULTS:
                 self.profile.clear(fault)
         if index == CONTROL_WORD:
