@@ -56,8 +56,10 @@ READY = 0b1000  # status word bit 3: no fault
 HEARTBEAT_STATES = {0: "INITIALISING", 4: "STOPPED", 5: "OPERATIONAL", 127: "PRE-OPERATIONAL"}
 #: CiA 301 abort codes that answer a write of the wrong length.
 WRONG_LENGTH = (0x06070010, 0x06070012, 0x06070013)
+#: CiA 301 EMCY codes: heartbeat consumer timeout, PDO not processed (length error).
+HEARTBEAT_LOST, PDO_LENGTH = 0x8130, 0x8210
 
-DEVICE_TYPE, DEVICE_NAME, IDENTITY = 0x1000, 0x1008, 0x1018
+DEVICE_TYPE, ERROR_REGISTER, ERROR_HISTORY, DEVICE_NAME, IDENTITY = 0x1000, 0x1001, 0x1003, 0x1008, 0x1018
 CONSUMER_HEARTBEAT, PRODUCER_HEARTBEAT = 0x1016, 0x1017
 CONTROL_WORD, STATUS_WORD, DEVICE_MODE, CONTROL_MODE = 0x6040, 0x6041, 0x6042, 0x6043
 SPOOL_SETPOINT, SPOOL_ACTUAL, SPOOL_HOLD_SETPOINT = 0x6300, 0x6301, 0x6314
@@ -160,6 +162,7 @@ class Master:
         self.control_word = 0
         self.setpoint = 0
         self.tpdo1 = self.tpdo2 = self.encoder_tpdo = None
+        self.heartbeat = None
 
     # --- bookkeeping -------------------------------------------------------------------
     def check(self, name: str, holds: bool) -> bool:
@@ -375,7 +378,7 @@ class Master:
         self.check("an encoder TPDO1 per SYNC", 0.9 * syncs <= out["encoder_tpdo1"] <= syncs + 1)
         timer = out["tpdo2_event"]["median_ms"]
         self.check("TPDO2 by its event timer", timer is not None
-                   and abs(timer - self.args.event_timer_ms) <= 0.2 * self.args.event_timer_ms)
+                   and abs(timer - self.args.event_timer_ms) <= self.args.period_band * self.args.event_timer_ms)
         return out
 
     def state_walk(self) -> dict:
@@ -427,6 +430,12 @@ class Master:
                     and state_name(self.status()) != "FAULT_REACTION")
         out["fault_state"] = state_name(self.status())
         self.check("fault state after the EMCY", self.status() is not None and not self.status() & READY)
+        out["error_register"] = self.valve.sdo[ERROR_REGISTER].raw
+        out["error_history"] = [self.valve.sdo[ERROR_HISTORY][k].raw
+                                for k in range(1, self.valve.sdo[ERROR_HISTORY][0].raw + 1)]
+        self.check("error register set", out["error_register"] & 0x01 == 1)
+        self.check("error history holds the EMCY", bool(out["error_history"])
+                   and out["error_history"][0] & 0xFFFF == out.get("code"))
         out["fault_spool"] = self.settle_spool(0, 1.0, rpdo=False)
         self.check("spool closed in the fault state", self.spool() is not None and abs(self.spool()) <= SPOOL_BAND)
         # A forbidden transition: ACTIVE commanded from a fault state without a fault reset.
@@ -446,9 +455,44 @@ class Master:
         self.cycles(0.1, until=lambda: any(c & 0xFF00 == 0 for _, c, _ in watch.emcys[emcys1:]))
         out["reset"]["error_reset_emcy"] = any(c & 0xFF00 == 0 for _, c, _ in watch.emcys[emcys1:])
         self.check("EMCY error reset after the fault reset", out["reset"]["error_reset_emcy"])
+        out["reset"]["error_register"] = self.valve.sdo[ERROR_REGISTER].raw
+        self.check("error register clear after the reset", out["reset"]["error_register"] == 0)
         self.control_word = DISABLED
         self.cycles(0.1)
         return out
+
+    def supervision(self) -> dict:
+        """The valve's heartbeat consumer (this master's heartbeat stops in ACTIVE) and its
+        check of an RPDO shorter than its mapping."""
+        watch = self.watch[self.valve.id]
+        self.setpoint = 0
+        self.walk(ACTIVE, "ACTIVE")
+        emcys0, consumer_s = len(watch.emcys), self.args.consumer_ms * 1e-3
+        self.heartbeat.stop()
+        t_stop = time.monotonic()
+        took = self.cycles(consumer_s + self.patience,
+                           until=lambda: any(c == HEARTBEAT_LOST for _, c, _ in watch.emcys[emcys0:]))
+        lost = {"emcy_after_s": None if took is None else round(time.monotonic() - t_stop, 3)}
+        self.check("EMCY on the lost master heartbeat", took is not None)
+        self.cycles(self.patience, until=lambda: self.status() is not None and not self.status() & READY
+                    and state_name(self.status()) != "FAULT_REACTION")
+        lost["state"] = state_name(self.status())
+        self.check("fault state on the lost master heartbeat", self.status() is not None and not self.status() & READY)
+        self.heartbeat = self.start_heartbeat()
+        self.control_word = DISABLED
+        self.cycles(0.1)
+        lost["reset"] = self.walk(DISABLED | RESET_FAULT, "DISABLED")["state"]
+        self.control_word = DISABLED
+        self.cycles(0.1)
+        # An RPDO shorter than its mapping: not applied, EMCY 0x8210.
+        emcys1 = len(watch.emcys)
+        before = self.status()
+        self.network.send_message(self.valve.rpdo[1].cob_id, bytes([ACTIVE, 0]))
+        took = self.cycles(self.patience, until=lambda: any(c == PDO_LENGTH for _, c, _ in watch.emcys[emcys1:]))
+        short = {"emcy": took is not None, "state_before": state_name(before), "state_after": state_name(self.status())}
+        self.check("EMCY on a short RPDO", took is not None)
+        self.check("a short RPDO is not applied", short["state_after"] == short["state_before"])
+        return {"heartbeat_lost": lost, "short_rpdo": short}
 
     def nmt_states(self) -> dict:
         """STOPPED: no PDO, no SDO; PRE-OPERATIONAL: no PDO, SDO answered."""
@@ -484,6 +528,19 @@ class Master:
             "wrong_length": self.abort_code(lambda: sdo.download(PRODUCER_HEARTBEAT, 0, u32)),
             "unknown_command": self.abort_code(lambda: sdo.request_response(bytes([0xE0, 0x00, 0x10, 0x00, 0, 0, 0, 0]))),
         }
+        # A segment request with the wrong toggle bit in a segmented upload (0x1008).
+        sdo.request_response(bytes([0x40, *struct.pack("<HB", DEVICE_NAME, 0), 0, 0, 0, 0]))
+        codes["toggle_bit"] = self.abort_code(lambda: sdo.request_response(bytes([0x70, 0, 0, 0, 0, 0, 0, 0])))
+        codes["value_too_high"] = self.abort_code(lambda: sdo.download(CONTROL_MODE, 0, bytes([5])))
+        codes["value_too_low"] = self.abort_code(lambda: sdo.download(DEVICE_MODE, 0, bytes([0])))
+        # The error history: cleared by writing 0 to its sub-index 0, any other value refused.
+        codes["history_nonzero"] = self.abort_code(lambda: sdo.download(ERROR_HISTORY, 0, bytes([1])))
+        sdo.download(ERROR_HISTORY, 0, bytes([0]))
+        history_after_clear = sdo[ERROR_HISTORY][0].raw
+        # A segmented download of a 2-byte object.
+        sdo.download(SPOOL_HOLD_SETPOINT, 0, struct.pack("<h", -500), force_segment=True)
+        segmented = sdo[SPOOL_HOLD_SETPOINT].raw
+        sdo[SPOOL_HOLD_SETPOINT].raw = self.args.hold_setpoint
         truncated = {}
         for label, frame in (("empty", b""), ("two_bytes", bytes([0x40, 0x00]))):
             try:
@@ -500,8 +557,15 @@ class Master:
         self.check("abort: wrong length", codes["wrong_length"] in WRONG_LENGTH)
         self.check("abort: unknown command specifier", codes["unknown_command"] == 0x05040001)
         self.check("answers after bad requests", still & 0xFFFF == 408)
+        self.check("abort: toggle bit", codes["toggle_bit"] == 0x05030000)
+        self.check("abort: value too high", codes["value_too_high"] == 0x06090031)
+        self.check("abort: value too low", codes["value_too_low"] == 0x06090032)
+        self.check("abort: error history written non-zero", codes["history_nonzero"] == 0x06090030)
+        self.check("error history cleared", history_after_clear == 0)
+        self.check("segmented download", segmented == -500)
         return {"codes": {k: None if v is None else f"0x{v:08X}" for k, v in codes.items()},
-                "truncated": truncated, "device_type_after": still}
+                "truncated": truncated, "device_type_after": still, "history_after_clear": history_after_clear,
+                "segmented_download": segmented}
 
     def resets(self) -> dict:
         """Reset communication keeps application objects; reset node restores every default."""
@@ -525,8 +589,12 @@ class Master:
         self.check("reset node: the device state is INIT", state_name(out["reset_node"]["status_word"]) == "INIT")
         return out
 
+    def start_heartbeat(self):
+        """This master's heartbeat (OPERATIONAL) every ``--heartbeat-ms``; the periodic task."""
+        return self.network.send_periodic(0x700 + self.args.master_id, [0x05], self.args.heartbeat_ms * 1e-3)
+
     def run(self, on_ready=None) -> dict:
-        heartbeat = self.network.send_periodic(0x700 + self.args.master_id, [0x05], self.args.heartbeat_ms * 1e-3)
+        self.heartbeat = self.start_heartbeat()
         try:
             if on_ready is not None:
                 on_ready()
@@ -539,14 +607,16 @@ class Master:
                 self.phase("sync", self.sync_and_heartbeat)
                 self.phase("states", self.state_walk)
                 self.phase("command_timeout", self.command_timeout)
+                self.phase("supervision", self.supervision)
                 self.phase("nmt", self.nmt_states)
             self.phase("bad_sdo", self.bad_sdo)
             self.phase("resets", self.resets)
         finally:
-            heartbeat.stop()
+            self.heartbeat.stop()
         hb = self.summary.get("sync", {}).get("valve_heartbeat", {})
         if hb.get("median_ms") is not None:
-            self.check("heartbeat period", abs(hb["median_ms"] - self.args.heartbeat_ms) <= 0.2 * self.args.heartbeat_ms)
+            self.check("heartbeat period",
+                       abs(hb["median_ms"] - self.args.heartbeat_ms) <= self.args.period_band * self.args.heartbeat_ms)
         self.summary["emcys"] = [{"t": round(t, 3), "code": f"0x{c:04X}", "register": r}
                                  for t, c, r in self.watch[self.valve.id].emcys]
         self.summary["syncs_sent"], self.summary["rpdos_sent"] = self.syncs, self.rpdos
@@ -575,8 +645,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--master-id", type=int, default=1, help="node ID of this master's heartbeat (default: 1)")
     p.add_argument("--sync-ms", type=float, default=10.0, help="SYNC period [ms] (default: 10)")
     p.add_argument("--heartbeat-ms", type=int, default=50, help="heartbeat producer time [ms] (default: 50)")
-    p.add_argument("--consumer-ms", type=int, default=2000, help="valve's heartbeat consumer time [ms] (default: 2000)")
+    p.add_argument("--consumer-ms", type=int, default=1000, help="valve's heartbeat consumer time [ms] (default: 1000)")
     p.add_argument("--event-timer-ms", type=int, default=50, help="valve TPDO2 event timer [ms] (default: 50)")
+    p.add_argument("--period-band", type=float, default=0.2,
+                   help="relative band of the heartbeat and event-timer periods' medians (default: 0.2)")
     p.add_argument("--setpoint", type=int, default=1638, help="spool setpoint in ACTIVE [16384 = 100 %%] (default: 10 %%)")
     p.add_argument("--hold-setpoint", type=int, default=328, help="spool hold setpoint [16384 = 100 %%] (default: 2 %%)")
     p.add_argument("--move-s", type=float, default=0.3, help="time the spool stays open in ACTIVE [s]")

@@ -128,8 +128,22 @@ def assert_master_saw_a_cia408_valve(s: dict, heartbeat_tolerance: float = 0.2,
     assert ct["fault_state"] in ("FAULT_HOLD", "FAULT_DISABLED") and ct["fault_spool"] == pytest.approx(0, abs=164), ct
     assert ct["forbidden"]["from"] == ct["fault_state"] and ct["forbidden"]["to"] == ct["fault_state"], ct
     assert ct["reset"]["state"] == "DISABLED" and ct["reset"]["error_reset_emcy"], ct
+    # Error register 0x1001 (generic + communication) and history 0x1003 while the fault lasts.
+    assert ct["error_register"] == ct["register"] and ct["error_history"][0] & 0xFFFF == COMMAND_TIMEOUT_EMCY, ct
+    assert ct["reset"]["error_register"] == 0, ct
+
+    # The valve's heartbeat consumer: this master's heartbeat stops in ACTIVE -> EMCY 0x8130
+    # after the consumer time, a fault state; an RPDO shorter than its mapping -> EMCY 0x8210,
+    # not applied.
+    sup = s["supervision"]
+    # Counted from the last heartbeat, up to one heartbeat period before the master stopped.
+    consumer_s, period_s = (hb["consumer"] & 0xFFFF) * 1e-3, hb["producer_ms"] * 1e-3
+    assert consumer_s - 2 * period_s <= sup["heartbeat_lost"]["emcy_after_s"] <= consumer_s + emcy_late_s, sup
+    assert sup["heartbeat_lost"]["state"] in ("FAULT_HOLD", "FAULT_DISABLED"), sup
+    assert sup["heartbeat_lost"]["reset"] == "DISABLED", sup
+    assert sup["short_rpdo"] == {"emcy": True, "state_before": "DISABLED", "state_after": "DISABLED"}, sup
     codes = [e["code"] for e in s["emcys"]]
-    assert codes.count(f"0x{COMMAND_TIMEOUT_EMCY:04X}") == 1 and "0x0000" in codes, s["emcys"]
+    assert codes == ["0x8250", "0x0000", "0x8130", "0x0000", "0x8210"], s["emcys"]
 
     # NMT STOPPED: heartbeat only; PRE-OPERATIONAL: SDO but no PDO.
     assert s["nmt"]["STOPPED"] == {"heartbeat": "STOPPED", "tpdo1_during_syncs": 0, "sdo": "no answer"}, s["nmt"]
@@ -139,8 +153,11 @@ def assert_master_saw_a_cia408_valve(s: dict, heartbeat_tolerance: float = 0.2,
     # Bad SDO requests: CiA 301 abort codes; truncated frames do not stop the server.
     assert s["bad_sdo"]["codes"] == {"no_object": "0x06020000", "no_subindex": "0x06090011",
                                      "read_only": "0x06010002", "wrong_length": "0x06070010",
-                                     "unknown_command": "0x05040001"}, s["bad_sdo"]
+                                     "unknown_command": "0x05040001", "toggle_bit": "0x05030000",
+                                     "value_too_high": "0x06090031", "value_too_low": "0x06090032",
+                                     "history_nonzero": "0x06090030"}, s["bad_sdo"]
     assert s["bad_sdo"]["device_type_after"] == valve_od[0x1000].default, s["bad_sdo"]
+    assert s["bad_sdo"]["segmented_download"] == -500 and s["bad_sdo"]["history_after_clear"] == 0, s["bad_sdo"]
 
     # Reset communication: 0x1017 back to its default, 0x6314 kept; reset node: both defaults.
     r = s["resets"]
@@ -155,13 +172,15 @@ def assert_master_saw_a_cia408_valve(s: dict, heartbeat_tolerance: float = 0.2,
 
 
 def assert_devices_counted(devices: dict) -> None:
-    """The devices' own summaries (name -> summary) after the foreign master's run: the five
-    bad SDO requests aborted, the two truncated ones counted as malformed, the command
-    timeout's EMCY and its error reset, the forbidden control word refused."""
+    """The devices' own summaries (name -> summary) after the foreign master's run: the nine
+    bad SDO requests aborted, the two truncated ones and the short RPDO counted as malformed,
+    the five EMCYs (command timeout, heartbeat lost, short RPDO, two error resets), the
+    forbidden control word refused."""
     valve, encoder = devices["valve"], devices["encoder"]
     assert (valve["node_id"], encoder["node_id"]) == (NODE_ID, ENCODER_NODE_ID), devices
-    assert valve["sdo_aborts"] == 5 and valve["malformed"] == 2, valve
-    assert valve["emcy"] == 2 and valve["emcy_by_fault"] == {"command_timeout": 1}, valve
+    assert valve["sdo_aborts"] == 9 and valve["malformed"] == 3, valve
+    assert valve["emcy"] == 5 and valve["emcy_by_fault"] == {"command_timeout": 1}, valve
+    assert valve["heartbeats_lost"] == 1, valve
     assert valve["control_words_refused"] >= 1 and valve["fault"] is None, valve
     assert valve["boot_ups"] == 3 and encoder["boot_ups"] == 1, devices   # power-on, reset communication, reset node
     assert encoder["sdo_aborts"] == 0 and encoder["malformed"] == 0 and encoder["emcy"] == 0, encoder

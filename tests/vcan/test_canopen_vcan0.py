@@ -5,7 +5,8 @@ tests/vcan/run``; elsewhere skipped): the master (``tests/canopen_only_master.py
 ``canopen`` and python-can only, ``hydrahil`` unimportable in its process) starts first,
 the plant once the master's heartbeat is on vcan0. The guest's Python is several times
 slower than the host's (TCG), so the cycles are slow and the waits long: a 50 ms SYNC,
-200 ms heartbeats and event timer, a 2 s command timeout, and a wider band for the
+200 ms heartbeats and event timer, a 2 s command timeout, a 5 s heartbeat consumer time,
+and a wider band for the
 periods; the plant's oil is the softer one of ``slow_matrix.py`` (cheaper physics). Every
 check is functional; nothing here claims timing.
 """
@@ -28,10 +29,11 @@ pytestmark = pytest.mark.vcan
 MASTER_HEARTBEAT = 0x701
 COMMAND_TIMEOUT_MS = 2000
 #: Slow cycles for the emulated guest: SYNC [ms], heartbeat and TPDO2 event timer [ms].
-GUEST_TIMING = ["--sync-ms", "50", "--heartbeat-ms", "200", "--event-timer-ms", "200", "--observe-s", "4",
-                "--move-s", "0.5", "--patience", "60", "--sdo-timeout", "5", "--boot-timeout", "600"]
 #: Band around the heartbeat and event-timer periods under TCG (relative).
 PERIOD_BAND = 0.5
+GUEST_TIMING = ["--sync-ms", "50", "--heartbeat-ms", "200", "--consumer-ms", "5000", "--event-timer-ms", "200",
+                "--period-band", str(PERIOD_BAND), "--observe-s", "4", "--move-s", "0.5", "--patience", "60",
+                "--sdo-timeout", "5", "--boot-timeout", "600"]
 #: How much later than the command timeout the EMCY may come: the guest keeps a few dozen of
 #: the valve's 1 ms ticks a second, and a heartbeat or TPDO there is seen up to 0.6 s late.
 EMCY_LATE_S = 5.0
