@@ -5,10 +5,9 @@ tests/vcan/run``; elsewhere skipped): the master (``tests/canopen_only_master.py
 ``canopen`` and python-can only, ``hydrahil`` unimportable in its process) starts first,
 the plant once the master's heartbeat is on vcan0. The guest's Python is several times
 slower than the host's (TCG), so the cycles are slow and the waits long: a 50 ms SYNC,
-200 ms heartbeats and event timer, a 2 s command timeout, a 5 s heartbeat consumer time,
-and a wider band for the
-periods; the plant's oil is the softer one of ``slow_matrix.py`` (cheaper physics). Every
-check is functional; nothing here claims timing.
+200 ms heartbeats and event timer, a 2 s command timeout, a 5 s heartbeat consumer time
+and a wider band for the periods; the plant's oil is the softer one of
+``slow_matrix.py`` (cheaper physics). Every check is functional; nothing here claims timing.
 """
 from __future__ import annotations
 
