@@ -65,6 +65,8 @@ CONTROL_WORD, STATUS_WORD, DEVICE_MODE, CONTROL_MODE = 0x6040, 0x6041, 0x6042, 0
 SPOOL_SETPOINT, SPOOL_ACTUAL, SPOOL_HOLD_SETPOINT = 0x6300, 0x6301, 0x6314
 PORT_PRESSURES = (0x2101, 0x2102)
 POSITION_VALUE = 0x6004
+#: COB-ID bit 31 of a PDO: not valid.
+PDO_INVALID = 1 << 31
 #: Band around a spool target that counts as reached: 1 % of the rated opening [16384 = 100 %].
 SPOOL_BAND = 164
 
@@ -537,6 +539,18 @@ class Master:
         codes["history_nonzero"] = self.abort_code(lambda: sdo.download(ERROR_HISTORY, 0, bytes([1])))
         sdo.download(ERROR_HISTORY, 0, bytes([0]))
         history_after_clear = sdo[ERROR_HISTORY][0].raw
+        # PDO rules (TPDO3, disabled as shipped): a COB-ID change of a valid PDO, a mapping of
+        # an object that cannot be mapped, a mapping beyond 64 bits.
+        com, mapping = 0x1802, 0x1A02
+        cob = sdo[com][1].raw
+        sdo[com][1].raw = cob & ~PDO_INVALID                       # valid as it is
+        codes["valid_cob_id_change"] = self.abort_code(lambda: sdo.download(com, 1, struct.pack("<L", cob + 1 & 0x7FF)))
+        sdo[com][1].raw = cob | PDO_INVALID
+        sdo[mapping][0].raw = 0
+        codes["not_mappable"] = self.abort_code(lambda: sdo.download(mapping, 1, struct.pack("<L", 0x10000020)))
+        for sub in range(1, 6):
+            sdo[mapping][sub].raw = 0x63010010                     # 5 x 16 bits
+        codes["pdo_too_long"] = self.abort_code(lambda: sdo.download(mapping, 0, bytes([5])))
         # A segmented download of a 2-byte object.
         sdo.download(SPOOL_HOLD_SETPOINT, 0, struct.pack("<h", -500), force_segment=True)
         segmented = sdo[SPOOL_HOLD_SETPOINT].raw
@@ -563,6 +577,9 @@ class Master:
         self.check("abort: error history written non-zero", codes["history_nonzero"] == 0x06090030)
         self.check("error history cleared", history_after_clear == 0)
         self.check("segmented download", segmented == -500)
+        self.check("abort: COB-ID of a valid PDO", codes["valid_cob_id_change"] == 0x06090030)
+        self.check("abort: object not mappable", codes["not_mappable"] == 0x06040041)
+        self.check("abort: PDO length exceeded", codes["pdo_too_long"] == 0x06040042)
         return {"codes": {k: None if v is None else f"0x{v:08X}" for k, v in codes.items()},
                 "truncated": truncated, "device_type_after": still, "history_after_clear": history_after_clear,
                 "segmented_download": segmented}
@@ -574,13 +591,23 @@ class Master:
         hold_default = od[SPOOL_HOLD_SETPOINT].default or 0
         out = {"defaults": {"heartbeat_ms": hb_default, "hold_setpoint": hold_default}}
         watch = self.watch[self.valve.id]
+        # 0x1017 = 0: no heartbeat at all.
+        self.valve.sdo[PRODUCER_HEARTBEAT].raw = 0
+        t0 = time.monotonic()
+        time.sleep(4 * self.args.heartbeat_ms * 1e-3 + 2 * self.args.sdo_timeout)
+        out["heartbeats_with_0x1017_0"] = sum(1 for t, _ in watch.heartbeats if t > t0 + self.args.heartbeat_ms * 1e-3)
+        self.check("no heartbeat with 0x1017 = 0", out["heartbeats_with_0x1017_0"] == 0)
         for label, command in (("reset_communication", 0x82), ("reset_node", 0x81)):
             booted = len(watch.bootups)
             self.valve.nmt.send_command(command)
             seen = watch.wait(lambda: len(watch.bootups) > booted, self.patience)
             out[label] = {"boot_up": seen, "heartbeat_ms": self.valve.sdo[PRODUCER_HEARTBEAT].raw,
                           "hold_setpoint": self.valve.sdo[SPOOL_HOLD_SETPOINT].raw,
-                          "status_word": self.valve.sdo[STATUS_WORD].raw}
+                          "status_word": self.valve.sdo[STATUS_WORD].raw,
+                          "tpdo2": [self.valve.sdo[0x1801][1].raw, self.valve.sdo[0x1801][5].raw,
+                                    self.valve.sdo[0x1A01][0].raw]}
+            self.check(f"TPDO2 as shipped after {label}", out[label]["tpdo2"] == [
+                od[0x1801][1].default, od[0x1801][5].default, od[0x1A01][0].default])
             self.check(f"boot-up after {label}", seen)
             self.check(f"heartbeat default after {label}", out[label]["heartbeat_ms"] == hb_default)
         self.check("reset communication keeps the hold setpoint",

@@ -38,9 +38,10 @@ INCREMENTS_PER_M = 1e6
 _channels = itertools.count()
 
 
-def master_args(interface: str, channel: str, *extra: str, command_timeout_ms: int = COMMAND_TIMEOUT_MS) -> list[str]:
-    """The foreign master's command line for the valve at ``NODE_ID`` on ``interface``/``channel``."""
-    return ["-i", interface, "-c", channel, "--node-id", str(NODE_ID), "--encoder-node-id", str(ENCODER_NODE_ID),
+def master_args(interface: str, channel: str, *extra: str, command_timeout_ms: int = COMMAND_TIMEOUT_MS,
+                node_id: int = NODE_ID, encoder_node_id: int = ENCODER_NODE_ID) -> list[str]:
+    """The foreign master's command line for the valve at ``node_id`` on ``interface``/``channel``."""
+    return ["-i", interface, "-c", channel, "--node-id", str(node_id), "--encoder-node-id", str(encoder_node_id),
             "--eds", str(VALVE_EDS), "--encoder-eds", str(ENCODER_EDS),
             "--set", f"0x2103={command_timeout_ms}", *extra]
 
@@ -50,14 +51,16 @@ def mapping(entries) -> list[tuple[int, int, int]]:
 
 
 def assert_master_saw_a_cia408_valve(s: dict, heartbeat_tolerance: float = 0.2,
-                                     command_timeout_ms: int = COMMAND_TIMEOUT_MS, emcy_late_s: float = 1.0) -> None:
+                                     command_timeout_ms: int = COMMAND_TIMEOUT_MS, emcy_late_s: float = 1.0,
+                                     node_id: int = NODE_ID, encoder_node_id: int = ENCODER_NODE_ID) -> None:
     """Every item of the foreign master's summary ``s``, against CiA 301/408/406 and the EDS.
 
     ``heartbeat_tolerance`` is the relative band of the heartbeat and event-timer periods;
     ``emcy_late_s`` [s] how much later than 0x2103 after the last RPDO the EMCY may come.
     """
-    valve_od = canopen.import_od(str(VALVE_EDS), NODE_ID)
-    encoder_od = canopen.import_od(str(ENCODER_EDS), ENCODER_NODE_ID)
+    valve_od = canopen.import_od(str(VALVE_EDS), node_id)
+    encoder_od = canopen.import_od(str(ENCODER_EDS), encoder_node_id)
+    assert (s["node_id"], s["encoder_node_id"]) == (node_id, encoder_node_id), s
     assert s["errors"] == [], s["errors"]     # no phase ended in an exception
 
     # Boot-up of both nodes, heard before anything was asked of them.
@@ -80,13 +83,13 @@ def assert_master_saw_a_cia408_valve(s: dict, heartbeat_tolerance: float = 0.2,
     # PDOs as found: the EDS's defaults (RPDO1 control word + setpoint, TPDO1 on every SYNC).
     found = s["pdo"]["as_found"]
     assert mapping(found["valve_rpdo1"]["map"]) == [(0x6040, 0, 16), (0x6300, 0, 16)], found
-    assert found["valve_rpdo1"]["cob_id"] == 0x200 + NODE_ID
+    assert found["valve_rpdo1"]["cob_id"] == 0x200 + node_id
     assert mapping(found["valve_tpdo1"]["map"]) == [(0x6041, 0, 16), (0x6301, 0, 16), (0x2101, 0, 16),
                                                     (0x2102, 0, 16)], found
-    assert found["valve_tpdo1"]["cob_id"] == 0x180 + NODE_ID and found["valve_tpdo1"]["trans_type"] == 1
+    assert found["valve_tpdo1"]["cob_id"] == 0x180 + node_id and found["valve_tpdo1"]["trans_type"] == 1
     assert {k for k in found if k.startswith("valve_")} == {"valve_rpdo1", "valve_tpdo1"}, found  # the rest disabled
     enc = found["encoder_tpdo1"]
-    assert enc["cob_id"] == 0x180 + ENCODER_NODE_ID and (0x6004, 0, 32) in mapping(enc["map"]), enc
+    assert enc["cob_id"] == 0x180 + encoder_node_id and (0x6004, 0, 32) in mapping(enc["map"]), enc
     assert enc["trans_type"] >= 254 and enc["event_timer"] == 1, enc   # asynchronous, every 1 ms
     assert s["pdo"]["device_mode"] == 1 and s["pdo"]["control_mode"] == 1, s["pdo"]
     assert s["pdo"]["written"] == {"0x2103:0": command_timeout_ms}, s["pdo"]
@@ -155,7 +158,8 @@ def assert_master_saw_a_cia408_valve(s: dict, heartbeat_tolerance: float = 0.2,
                                      "read_only": "0x06010002", "wrong_length": "0x06070010",
                                      "unknown_command": "0x05040001", "toggle_bit": "0x05030000",
                                      "value_too_high": "0x06090031", "value_too_low": "0x06090032",
-                                     "history_nonzero": "0x06090030"}, s["bad_sdo"]
+                                     "history_nonzero": "0x06090030", "valid_cob_id_change": "0x06090030",
+                                     "not_mappable": "0x06040041", "pdo_too_long": "0x06040042"}, s["bad_sdo"]
     assert s["bad_sdo"]["device_type_after"] == valve_od[0x1000].default, s["bad_sdo"]
     assert s["bad_sdo"]["segmented_download"] == -500 and s["bad_sdo"]["history_after_clear"] == 0, s["bad_sdo"]
 
@@ -167,18 +171,21 @@ def assert_master_saw_a_cia408_valve(s: dict, heartbeat_tolerance: float = 0.2,
     assert r["reset_communication"]["hold_setpoint"] == hold != valve_od[0x6314].default, r
     assert r["reset_node"]["hold_setpoint"] == valve_od[0x6314].default, r
     assert r["reset_node"]["status_word"] & 0xF == 0b1000, r
+    shipped_tpdo2 = [valve_od[0x1801][1].default, valve_od[0x1801][5].default, valve_od[0x1A01][0].default]
+    assert r["reset_communication"]["tpdo2"] == r["reset_node"]["tpdo2"] == shipped_tpdo2, r
+    assert r["heartbeats_with_0x1017_0"] == 0, r
     # And every check the master made itself.
     assert s["failed"] == [], s["failed"]
 
 
-def assert_devices_counted(devices: dict) -> None:
-    """The devices' own summaries (name -> summary) after the foreign master's run: the nine
+def assert_devices_counted(devices: dict, node_id: int = NODE_ID, encoder_node_id: int = ENCODER_NODE_ID) -> None:
+    """The devices' own summaries (name -> summary) after the foreign master's run: the twelve
     bad SDO requests aborted, the two truncated ones and the short RPDO counted as malformed,
     the five EMCYs (command timeout, heartbeat lost, short RPDO, two error resets), the
     forbidden control word refused."""
     valve, encoder = devices["valve"], devices["encoder"]
-    assert (valve["node_id"], encoder["node_id"]) == (NODE_ID, ENCODER_NODE_ID), devices
-    assert valve["sdo_aborts"] == 9 and valve["malformed"] == 3, valve
+    assert (valve["node_id"], encoder["node_id"]) == (node_id, encoder_node_id), devices
+    assert valve["sdo_aborts"] == 12 and valve["malformed"] == 3, valve
     assert valve["emcy"] == 5 and valve["emcy_by_fault"] == {"command_timeout": 1}, valve
     assert valve["heartbeats_lost"] == 1, valve
     assert valve["control_words_refused"] >= 1 and valve["fault"] is None, valve
