@@ -360,14 +360,23 @@ class Master:
         self.check("TPDO1 after NMT start", self.tpdo1.count > 0)
         return out
 
+    def quiet(self) -> None:
+        """No SYNC until the TPDOs answering the ones sent are all in (up to ``--patience``)."""
+        end = time.monotonic() + self.patience
+        counts = None
+        while time.monotonic() < end and counts != (self.tpdo1.count, self.encoder_tpdo.count):
+            counts = (self.tpdo1.count, self.encoder_tpdo.count)
+            time.sleep(max(5 * self.period, 0.1))
+
     def sync_and_heartbeat(self) -> dict:
-        """One second of cycles: TPDO1 per SYNC, TPDO2 by its timer, heartbeat spacing."""
+        """``--observe-s`` of cycles: TPDO1 per SYNC, TPDO2 by its timer, heartbeat spacing."""
+        self.control_word = 0
+        self.quiet()
         t0, syncs0, tpdo0 = time.monotonic(), self.syncs, self.tpdo1.count
         enc0 = self.encoder_tpdo.count
-        self.control_word = 0
         self.cycles(self.args.observe_s)
         t1 = time.monotonic()
-        time.sleep(2 * self.period)  # the answers to the last SYNC
+        self.quiet()
         syncs = self.syncs - syncs0
         beats = [t for t, s in self.watch[self.valve.id].heartbeats if t0 <= t <= t1]
         enc_beats = [t for t, s in self.watch[self.encoder.id].heartbeats if t0 <= t <= t1]
@@ -375,9 +384,9 @@ class Master:
         out = {"syncs": syncs, "tpdo1": self.tpdo1.count - tpdo0, "encoder_tpdo1": self.encoder_tpdo.count - enc0,
                "valve_heartbeat": interval_stats(beats), "encoder_heartbeat": interval_stats(enc_beats),
                "tpdo2_event": interval_stats(event)}
-        # One TPDO per SYNC: the answer to the SYNC before the window may fall into it.
-        self.check("a TPDO1 per SYNC", 0.9 * syncs <= out["tpdo1"] <= syncs + 1)
-        self.check("an encoder TPDO1 per SYNC", 0.9 * syncs <= out["encoder_tpdo1"] <= syncs + 1)
+        # One TPDO per SYNC: the window starts and ends with every answer in.
+        self.check("a TPDO1 per SYNC", 0.9 * syncs <= out["tpdo1"] <= syncs)
+        self.check("an encoder TPDO1 per SYNC", 0.9 * syncs <= out["encoder_tpdo1"] <= syncs)
         timer = out["tpdo2_event"]["median_ms"]
         self.check("TPDO2 by its event timer", timer is not None
                    and abs(timer - self.args.event_timer_ms) <= self.args.period_band * self.args.event_timer_ms)
@@ -392,18 +401,18 @@ class Master:
         out["disabled"]["spool"] = self.spool()
         self.check("spool closed in DISABLED", self.spool() is not None and abs(self.spool()) <= SPOOL_BAND)
         out["hold"] = self.walk(HOLD, "HOLD")
-        out["hold"]["spool"] = self.settle_spool(self.args.hold_setpoint, 1.0)
+        out["hold"]["spool"] = self.settle_spool(self.args.hold_setpoint, self.patience)
         self.check("spool at the hold setpoint in HOLD", self.spool() is not None
                    and abs(self.spool() - self.args.hold_setpoint) <= SPOOL_BAND)
         position0 = self.encoder.sdo.upload(POSITION_VALUE, 0)
         out["active"] = self.walk(ACTIVE, "ACTIVE")
-        out["active"]["spool"] = self.settle_spool(self.args.setpoint, 1.0)
+        out["active"]["spool"] = self.settle_spool(self.args.setpoint, self.patience)
         self.check("spool follows 0x6300 in ACTIVE", self.spool() is not None
                    and abs(self.spool() - self.args.setpoint) <= SPOOL_BAND)
         self.cycles(self.args.move_s)
         out["active"]["spool_sdo"] = self.valve.sdo[SPOOL_ACTUAL].raw
         self.setpoint = 0
-        self.settle_spool(0, 1.0)
+        self.settle_spool(0, self.patience)
         position1 = self.encoder.sdo.upload(POSITION_VALUE, 0)
         out["encoder"] = {"position_before": int.from_bytes(position0, "little"),
                           "position_after": int.from_bytes(position1, "little"),
@@ -438,7 +447,7 @@ class Master:
         self.check("error register set", out["error_register"] & 0x01 == 1)
         self.check("error history holds the EMCY", bool(out["error_history"])
                    and out["error_history"][0] & 0xFFFF == out.get("code"))
-        out["fault_spool"] = self.settle_spool(0, 1.0, rpdo=False)
+        out["fault_spool"] = self.settle_spool(0, self.patience, rpdo=False)
         self.check("spool closed in the fault state", self.spool() is not None and abs(self.spool()) <= SPOOL_BAND)
         # A forbidden transition: ACTIVE commanded from a fault state without a fault reset.
         before = self.status()

@@ -50,12 +50,13 @@ def mapping(entries) -> list[tuple[int, int, int]]:
     return [tuple(e) for e in entries]
 
 
-def assert_master_saw_a_cia408_valve(s: dict, heartbeat_tolerance: float = 0.2,
+def assert_master_saw_a_cia408_valve(s: dict, period_range: tuple[float, float] = (0.8, 1.2),
                                      command_timeout_ms: int = COMMAND_TIMEOUT_MS, emcy_late_s: float = 1.0,
                                      node_id: int = NODE_ID, encoder_node_id: int = ENCODER_NODE_ID) -> None:
     """Every item of the foreign master's summary ``s``, against CiA 301/408/406 and the EDS.
 
-    ``heartbeat_tolerance`` is the relative band of the heartbeat and event-timer periods;
+    ``period_range`` bounds the medians of the heartbeat and event-timer periods (factors of
+    the configured ones);
     ``emcy_late_s`` [s] how much later than 0x2103 after the last RPDO the EMCY may come.
     """
     valve_od = canopen.import_od(str(VALVE_EDS), node_id)
@@ -101,13 +102,13 @@ def assert_master_saw_a_cia408_valve(s: dict, heartbeat_tolerance: float = 0.2,
 
     # SYNC: one TPDO1 from each node per SYNC; heartbeat and event timer at their periods.
     sync = s["sync"]
-    assert sync["syncs"] >= 20 and 0.9 * sync["syncs"] <= sync["tpdo1"] <= sync["syncs"] + 1, sync
-    assert 0.9 * sync["syncs"] <= sync["encoder_tpdo1"] <= sync["syncs"] + 1, sync
-    for key in ("valve_heartbeat", "encoder_heartbeat"):
+    assert sync["syncs"] >= 20 and 0.9 * sync["syncs"] <= sync["tpdo1"] <= sync["syncs"], sync
+    assert 0.9 * sync["syncs"] <= sync["encoder_tpdo1"] <= sync["syncs"], sync
+    low, high = period_range
+    for key, period_ms in (("valve_heartbeat", hb["producer_ms"]), ("encoder_heartbeat", hb["producer_ms"]),
+                           ("tpdo2_event", s["pdo"]["mapped"]["valve_tpdo2"]["event_timer_ms"])):
         assert sync[key]["n"] >= 3, sync
-        assert sync[key]["median_ms"] == pytest.approx(hb["producer_ms"], rel=heartbeat_tolerance), sync
-    assert sync["tpdo2_event"]["median_ms"] == pytest.approx(
-        s["pdo"]["mapped"]["valve_tpdo2"]["event_timer_ms"], rel=heartbeat_tolerance), sync
+        assert low * period_ms <= sync[key]["median_ms"] <= high * period_ms, (key, sync)
 
     # The CiA 408 state machine by control word, each state in the status word's RMHD bits;
     # the spool closed in DISABLED, at the hold setpoint in HOLD, at 0x6300 in ACTIVE.

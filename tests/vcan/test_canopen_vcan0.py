@@ -6,7 +6,7 @@ tests/vcan/run``; elsewhere skipped): the master (``tests/canopen_only_master.py
 the plant once the master's heartbeat is on vcan0. The guest's Python is several times
 slower than the host's (TCG), so the cycles are slow and the waits long: a 50 ms SYNC,
 200 ms heartbeats and event timer, a 2 s command timeout, a 5 s heartbeat consumer time
-and a wider band for the periods; the plant's oil is the softer one of
+and wide bounds for the periods; the plant's oil is the softer one of
 ``slow_matrix.py`` (cheaper physics). Every check is functional; nothing here claims timing.
 """
 from __future__ import annotations
@@ -28,10 +28,14 @@ pytestmark = pytest.mark.vcan
 MASTER_HEARTBEAT = 0x701
 COMMAND_TIMEOUT_MS = 2000
 #: Slow cycles for the emulated guest: SYNC [ms], heartbeat and TPDO2 event timer [ms].
-#: Band around the heartbeat and event-timer periods under TCG (relative).
-PERIOD_BAND = 0.5
+#: Bounds of the heartbeat and event-timer periods' medians under TCG (factors of the
+#: configured 200 ms). Both run on the device's ticks, and the guest keeps a few dozen of the
+#: valve's 1 ms ticks a second: a quiet host gave 196 ms (heartbeat) and 227 ms (TPDO2), one
+#: with a load average of 6 on its 2 cores 780 ms and 1.35 s. The periods themselves are
+#: judged on the host (tests/test_canopen_foreign_master.py, tests/test_canopen_netns.py).
+PERIOD_RANGE = (0.5, 5.0)
 GUEST_TIMING = ["--sync-ms", "50", "--heartbeat-ms", "200", "--consumer-ms", "5000", "--event-timer-ms", "200",
-                "--period-band", str(PERIOD_BAND), "--observe-s", "4", "--move-s", "0.5", "--patience", "60",
+                "--period-band", "4", "--observe-s", "8", "--move-s", "0.5", "--patience", "60",
                 "--sdo-timeout", "5", "--boot-timeout", "600"]
 #: How much later than the command timeout the EMCY may come: the guest keeps a few dozen of
 #: the valve's 1 ms ticks a second, and a heartbeat or TPDO there is seen up to 0.6 s late.
@@ -66,7 +70,7 @@ def test_foreign_master_drives_the_cia408_plant_on_vcan0():
     assert out.strip(), f"the master printed nothing\nstderr:\n{err[-3000:]}"
     seen = json.loads(out.strip().splitlines()[-1])
     print("master:", json.dumps(seen), "\nplant:", json.dumps(devices))
-    assert_master_saw_a_cia408_valve(seen, heartbeat_tolerance=PERIOD_BAND, command_timeout_ms=COMMAND_TIMEOUT_MS,
+    assert_master_saw_a_cia408_valve(seen, period_range=PERIOD_RANGE, command_timeout_ms=COMMAND_TIMEOUT_MS,
                                      emcy_late_s=EMCY_LATE_S)
     assert master.returncode == 0, err[-3000:]
     assert devices["nodes"] == {"valve": NODE_ID, "encoder": ENCODER_NODE_ID}, devices
