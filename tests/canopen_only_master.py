@@ -17,13 +17,20 @@ proportional valve and reads its CiA 406 position encoder the way a PLC would:
    status word (RMHD bits); HOLD holds the hold setpoint 0x6314, ACTIVE follows 0x6300;
    the encoder's 0x6004 shows the piston moving;
 7. stops sending RPDOs: the command timeout must raise an EMCY and a fault state that
-   closes the spool; ACTIVE commanded without a fault reset must be refused (the state
-   stays a fault state); a rising reset bit leaves the fault (EMCY error reset);
-8. NMT stop (no PDO, no SDO) and pre-operational (no PDO, SDO);
-9. bad SDO requests: no object, no subindex, read-only write, wrong length, unknown
-   command specifier, truncated frames: abort codes, and the node still answers;
-10. reset communication (communication objects back to their defaults, application
-    objects kept) and reset node (everything back to defaults), each with a boot-up.
+   closes the spool (error register 0x1001, history 0x1003); ACTIVE commanded without a
+   fault reset must be refused (the state stays a fault state); a rising reset bit leaves
+   the fault (EMCY error reset);
+8. stops its own heartbeat in ACTIVE: the valve's consumer must raise EMCY 0x8130 and a
+   fault state; an RPDO shorter than its mapping must raise EMCY 0x8210 and be ignored;
+9. NMT stop (no PDO, no SDO) and pre-operational (no PDO, SDO);
+10. bad SDO requests: no object, no subindex, read-only write, wrong length, unknown
+    command specifier, wrong toggle bit, values beyond the EDS's limits, a non-zero
+    write to 0x1003 sub 0, PDO rules (COB-ID of a valid PDO, an unmappable object, more
+    than 64 bits), truncated frames: abort codes, and the node still answers; a
+    segmented download;
+11. 0x1017 = 0 (no heartbeat), reset communication (communication objects back to their
+    defaults, application objects kept) and reset node (everything back to defaults),
+    each with a boot-up.
 
 At the end it prints one JSON object (``failed`` lists the checks that did not hold)
 and exits 0 when all held, 1 otherwise; a bus that does not open gives one ``error:``
@@ -215,9 +222,11 @@ class Master:
         return None
 
     def status(self) -> int | None:
+        """The last status word 0x6041 received by TPDO1 (None: none yet)."""
         return self.tpdo1.values.get(STATUS_WORD)
 
     def spool(self) -> int | None:
+        """The last spool actual value 0x6301 received by TPDO1 [16384 = 100 %]."""
         return self.tpdo1.values.get(SPOOL_ACTUAL)
 
     def walk(self, control_word: int, state: str) -> dict:
@@ -233,7 +242,8 @@ class Master:
 
     def settle_spool(self, target: int, seconds: float, rpdo: bool = True) -> int | None:
         """Cycles until the spool actual value is within 1 % of ``target``; the last one seen."""
-        self.cycles(seconds, rpdo=rpdo, until=lambda: self.spool() is not None and abs(self.spool() - target) <= SPOOL_BAND)
+        self.cycles(seconds, rpdo=rpdo,
+                    until=lambda: self.spool() is not None and abs(self.spool() - target) <= SPOOL_BAND)
         return self.spool()
 
     # --- the phases -------------------------------------------------------------------
@@ -255,6 +265,7 @@ class Master:
         return {"valve": found[self.valve.id], "encoder": found[self.encoder.id], "after_reset_node": reset}
 
     def identity(self) -> dict:
+        """Device type, device name (segmented upload) and identity of both nodes."""
         out = {}
         for label, node, profile in (("valve", self.valve, 408), ("encoder", self.encoder, 406)):
             device_type = node.sdo[DEVICE_TYPE].raw
@@ -269,6 +280,7 @@ class Master:
         return out
 
     def heartbeat_config(self) -> dict:
+        """Heartbeat producer on both nodes, the valve consuming this master's heartbeat."""
         ms = self.args.heartbeat_ms
         consumer = (self.args.master_id << 16) | self.args.consumer_ms
         for node in (self.valve, self.encoder):
@@ -346,6 +358,7 @@ class Master:
                 "hold_setpoint": self.valve.sdo[SPOOL_HOLD_SETPOINT].raw}
 
     def start(self) -> dict:
+        """NMT start of both nodes, seen in their heartbeats; the first TPDO1."""
         t = time.monotonic()
         self.initial_status = self.valve.sdo[STATUS_WORD].raw
         for node in (self.valve, self.encoder):
@@ -537,7 +550,7 @@ class Master:
             "no_subindex": self.abort_code(lambda: sdo.upload(IDENTITY, 0x55)),
             "read_only": self.abort_code(lambda: sdo.download(DEVICE_TYPE, 0, u32)),
             "wrong_length": self.abort_code(lambda: sdo.download(PRODUCER_HEARTBEAT, 0, u32)),
-            "unknown_command": self.abort_code(lambda: sdo.request_response(bytes([0xE0, 0x00, 0x10, 0x00, 0, 0, 0, 0]))),
+            "unknown_command": self.abort_code(lambda: sdo.request_response(bytes([0xE0, 0, 0x10, 0, 0, 0, 0, 0]))),
         }
         # A segment request with the wrong toggle bit in a segmented upload (0x1008).
         sdo.request_response(bytes([0x40, *struct.pack("<HB", DEVICE_NAME, 0), 0, 0, 0, 0]))
@@ -685,8 +698,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--event-timer-ms", type=int, default=50, help="valve TPDO2 event timer [ms] (default: 50)")
     p.add_argument("--period-band", type=float, default=0.2,
                    help="relative band of the heartbeat and event-timer periods' medians (default: 0.2)")
-    p.add_argument("--setpoint", type=int, default=1638, help="spool setpoint in ACTIVE [16384 = 100 %%] (default: 10 %%)")
-    p.add_argument("--hold-setpoint", type=int, default=328, help="spool hold setpoint [16384 = 100 %%] (default: 2 %%)")
+    p.add_argument("--setpoint", type=int, default=1638,
+                   help="spool setpoint in ACTIVE [16384 = 100 %%] (default: 10 %%)")
+    p.add_argument("--hold-setpoint", type=int, default=328,
+                   help="spool hold setpoint [16384 = 100 %%] (default: 2 %%)")
     p.add_argument("--move-s", type=float, default=0.3, help="time the spool stays open in ACTIVE [s]")
     p.add_argument("--observe-s", type=float, default=1.0, help="time the SYNC and heartbeat are watched [s]")
     p.add_argument("--set", action="append", default=[], type=object_write, metavar="INDEX[:SUB]=VALUE",
