@@ -17,13 +17,20 @@ proportional valve and reads its CiA 406 position encoder the way a PLC would:
    status word (RMHD bits); HOLD holds the hold setpoint 0x6314, ACTIVE follows 0x6300;
    the encoder's 0x6004 shows the piston moving;
 7. stops sending RPDOs: the command timeout must raise an EMCY and a fault state that
-   closes the spool; ACTIVE commanded without a fault reset must be refused (the state
-   stays a fault state); a rising reset bit leaves the fault (EMCY error reset);
-8. NMT stop (no PDO, no SDO) and pre-operational (no PDO, SDO);
-9. bad SDO requests: no object, no subindex, read-only write, wrong length, unknown
-   command specifier, truncated frames: abort codes, and the node still answers;
-10. reset communication (communication objects back to their defaults, application
-    objects kept) and reset node (everything back to defaults), each with a boot-up.
+   closes the spool (error register 0x1001, history 0x1003); ACTIVE commanded without a
+   fault reset must be refused (the state stays a fault state); a rising reset bit leaves
+   the fault (EMCY error reset);
+8. stops its own heartbeat in ACTIVE: the valve's consumer must raise EMCY 0x8130 and a
+   fault state; an RPDO shorter than its mapping must raise EMCY 0x8210 and be ignored;
+9. NMT stop (no PDO, no SDO) and pre-operational (no PDO, SDO);
+10. bad SDO requests: no object, no subindex, read-only write, wrong length, unknown
+    command specifier, wrong toggle bit, values beyond the EDS's limits, a non-zero
+    write to 0x1003 sub 0, PDO rules (COB-ID of a valid PDO, an unmappable object, more
+    than 64 bits), truncated frames: abort codes, and the node still answers; a
+    segmented download;
+11. 0x1017 = 0 (no heartbeat), reset communication (communication objects back to their
+    defaults, application objects kept) and reset node (everything back to defaults),
+    each with a boot-up.
 
 At the end it prints one JSON object (``failed`` lists the checks that did not hold)
 and exits 0 when all held, 1 otherwise; a bus that does not open gives one ``error:``
@@ -56,13 +63,17 @@ READY = 0b1000  # status word bit 3: no fault
 HEARTBEAT_STATES = {0: "INITIALISING", 4: "STOPPED", 5: "OPERATIONAL", 127: "PRE-OPERATIONAL"}
 #: CiA 301 abort codes that answer a write of the wrong length.
 WRONG_LENGTH = (0x06070010, 0x06070012, 0x06070013)
+#: CiA 301 EMCY codes: heartbeat consumer timeout, PDO not processed (length error).
+HEARTBEAT_LOST, PDO_LENGTH = 0x8130, 0x8210
 
-DEVICE_TYPE, DEVICE_NAME, IDENTITY = 0x1000, 0x1008, 0x1018
+DEVICE_TYPE, ERROR_REGISTER, ERROR_HISTORY, DEVICE_NAME, IDENTITY = 0x1000, 0x1001, 0x1003, 0x1008, 0x1018
 CONSUMER_HEARTBEAT, PRODUCER_HEARTBEAT = 0x1016, 0x1017
 CONTROL_WORD, STATUS_WORD, DEVICE_MODE, CONTROL_MODE = 0x6040, 0x6041, 0x6042, 0x6043
 SPOOL_SETPOINT, SPOOL_ACTUAL, SPOOL_HOLD_SETPOINT = 0x6300, 0x6301, 0x6314
 PORT_PRESSURES = (0x2101, 0x2102)
 POSITION_VALUE = 0x6004
+#: COB-ID bit 31 of a PDO: not valid.
+PDO_INVALID = 1 << 31
 #: Band around a spool target that counts as reached: 1 % of the rated opening [16384 = 100 %].
 SPOOL_BAND = 164
 
@@ -160,6 +171,7 @@ class Master:
         self.control_word = 0
         self.setpoint = 0
         self.tpdo1 = self.tpdo2 = self.encoder_tpdo = None
+        self.heartbeat = None
 
     # --- bookkeeping -------------------------------------------------------------------
     def check(self, name: str, holds: bool) -> bool:
@@ -210,9 +222,11 @@ class Master:
         return None
 
     def status(self) -> int | None:
+        """The last status word 0x6041 received by TPDO1 (None: none yet)."""
         return self.tpdo1.values.get(STATUS_WORD)
 
     def spool(self) -> int | None:
+        """The last spool actual value 0x6301 received by TPDO1 [16384 = 100 %]."""
         return self.tpdo1.values.get(SPOOL_ACTUAL)
 
     def walk(self, control_word: int, state: str) -> dict:
@@ -228,7 +242,8 @@ class Master:
 
     def settle_spool(self, target: int, seconds: float, rpdo: bool = True) -> int | None:
         """Cycles until the spool actual value is within 1 % of ``target``; the last one seen."""
-        self.cycles(seconds, rpdo=rpdo, until=lambda: self.spool() is not None and abs(self.spool() - target) <= SPOOL_BAND)
+        self.cycles(seconds, rpdo=rpdo,
+                    until=lambda: self.spool() is not None and abs(self.spool() - target) <= SPOOL_BAND)
         return self.spool()
 
     # --- the phases -------------------------------------------------------------------
@@ -250,6 +265,7 @@ class Master:
         return {"valve": found[self.valve.id], "encoder": found[self.encoder.id], "after_reset_node": reset}
 
     def identity(self) -> dict:
+        """Device type, device name (segmented upload) and identity of both nodes."""
         out = {}
         for label, node, profile in (("valve", self.valve, 408), ("encoder", self.encoder, 406)):
             device_type = node.sdo[DEVICE_TYPE].raw
@@ -264,6 +280,7 @@ class Master:
         return out
 
     def heartbeat_config(self) -> dict:
+        """Heartbeat producer on both nodes, the valve consuming this master's heartbeat."""
         ms = self.args.heartbeat_ms
         consumer = (self.args.master_id << 16) | self.args.consumer_ms
         for node in (self.valve, self.encoder):
@@ -341,6 +358,7 @@ class Master:
                 "hold_setpoint": self.valve.sdo[SPOOL_HOLD_SETPOINT].raw}
 
     def start(self) -> dict:
+        """NMT start of both nodes, seen in their heartbeats; the first TPDO1."""
         t = time.monotonic()
         self.initial_status = self.valve.sdo[STATUS_WORD].raw
         for node in (self.valve, self.encoder):
@@ -355,14 +373,23 @@ class Master:
         self.check("TPDO1 after NMT start", self.tpdo1.count > 0)
         return out
 
+    def quiet(self) -> None:
+        """No SYNC until the TPDOs answering the ones sent are all in (up to ``--patience``)."""
+        end = time.monotonic() + self.patience
+        counts = None
+        while time.monotonic() < end and counts != (self.tpdo1.count, self.encoder_tpdo.count):
+            counts = (self.tpdo1.count, self.encoder_tpdo.count)
+            time.sleep(max(5 * self.period, 0.1))
+
     def sync_and_heartbeat(self) -> dict:
-        """One second of cycles: TPDO1 per SYNC, TPDO2 by its timer, heartbeat spacing."""
+        """``--observe-s`` of cycles: TPDO1 per SYNC, TPDO2 by its timer, heartbeat spacing."""
+        self.control_word = 0
+        self.quiet()
         t0, syncs0, tpdo0 = time.monotonic(), self.syncs, self.tpdo1.count
         enc0 = self.encoder_tpdo.count
-        self.control_word = 0
         self.cycles(self.args.observe_s)
         t1 = time.monotonic()
-        time.sleep(2 * self.period)  # the answers to the last SYNC
+        self.quiet()
         syncs = self.syncs - syncs0
         beats = [t for t, s in self.watch[self.valve.id].heartbeats if t0 <= t <= t1]
         enc_beats = [t for t, s in self.watch[self.encoder.id].heartbeats if t0 <= t <= t1]
@@ -370,12 +397,12 @@ class Master:
         out = {"syncs": syncs, "tpdo1": self.tpdo1.count - tpdo0, "encoder_tpdo1": self.encoder_tpdo.count - enc0,
                "valve_heartbeat": interval_stats(beats), "encoder_heartbeat": interval_stats(enc_beats),
                "tpdo2_event": interval_stats(event)}
-        # One TPDO per SYNC: the answer to the SYNC before the window may fall into it.
-        self.check("a TPDO1 per SYNC", 0.9 * syncs <= out["tpdo1"] <= syncs + 1)
-        self.check("an encoder TPDO1 per SYNC", 0.9 * syncs <= out["encoder_tpdo1"] <= syncs + 1)
+        # One TPDO per SYNC: the window starts and ends with every answer in.
+        self.check("a TPDO1 per SYNC", 0.9 * syncs <= out["tpdo1"] <= syncs)
+        self.check("an encoder TPDO1 per SYNC", 0.9 * syncs <= out["encoder_tpdo1"] <= syncs)
         timer = out["tpdo2_event"]["median_ms"]
         self.check("TPDO2 by its event timer", timer is not None
-                   and abs(timer - self.args.event_timer_ms) <= 0.2 * self.args.event_timer_ms)
+                   and abs(timer - self.args.event_timer_ms) <= self.args.period_band * self.args.event_timer_ms)
         return out
 
     def state_walk(self) -> dict:
@@ -387,18 +414,18 @@ class Master:
         out["disabled"]["spool"] = self.spool()
         self.check("spool closed in DISABLED", self.spool() is not None and abs(self.spool()) <= SPOOL_BAND)
         out["hold"] = self.walk(HOLD, "HOLD")
-        out["hold"]["spool"] = self.settle_spool(self.args.hold_setpoint, 1.0)
+        out["hold"]["spool"] = self.settle_spool(self.args.hold_setpoint, self.patience)
         self.check("spool at the hold setpoint in HOLD", self.spool() is not None
                    and abs(self.spool() - self.args.hold_setpoint) <= SPOOL_BAND)
         position0 = self.encoder.sdo.upload(POSITION_VALUE, 0)
         out["active"] = self.walk(ACTIVE, "ACTIVE")
-        out["active"]["spool"] = self.settle_spool(self.args.setpoint, 1.0)
+        out["active"]["spool"] = self.settle_spool(self.args.setpoint, self.patience)
         self.check("spool follows 0x6300 in ACTIVE", self.spool() is not None
                    and abs(self.spool() - self.args.setpoint) <= SPOOL_BAND)
         self.cycles(self.args.move_s)
         out["active"]["spool_sdo"] = self.valve.sdo[SPOOL_ACTUAL].raw
         self.setpoint = 0
-        self.settle_spool(0, 1.0)
+        self.settle_spool(0, self.patience)
         position1 = self.encoder.sdo.upload(POSITION_VALUE, 0)
         out["encoder"] = {"position_before": int.from_bytes(position0, "little"),
                           "position_after": int.from_bytes(position1, "little"),
@@ -427,7 +454,13 @@ class Master:
                     and state_name(self.status()) != "FAULT_REACTION")
         out["fault_state"] = state_name(self.status())
         self.check("fault state after the EMCY", self.status() is not None and not self.status() & READY)
-        out["fault_spool"] = self.settle_spool(0, 1.0, rpdo=False)
+        out["error_register"] = self.valve.sdo[ERROR_REGISTER].raw
+        out["error_history"] = [self.valve.sdo[ERROR_HISTORY][k].raw
+                                for k in range(1, self.valve.sdo[ERROR_HISTORY][0].raw + 1)]
+        self.check("error register set", out["error_register"] & 0x01 == 1)
+        self.check("error history holds the EMCY", bool(out["error_history"])
+                   and out["error_history"][0] & 0xFFFF == out.get("code"))
+        out["fault_spool"] = self.settle_spool(0, self.patience, rpdo=False)
         self.check("spool closed in the fault state", self.spool() is not None and abs(self.spool()) <= SPOOL_BAND)
         # A forbidden transition: ACTIVE commanded from a fault state without a fault reset.
         before = self.status()
@@ -446,9 +479,44 @@ class Master:
         self.cycles(0.1, until=lambda: any(c & 0xFF00 == 0 for _, c, _ in watch.emcys[emcys1:]))
         out["reset"]["error_reset_emcy"] = any(c & 0xFF00 == 0 for _, c, _ in watch.emcys[emcys1:])
         self.check("EMCY error reset after the fault reset", out["reset"]["error_reset_emcy"])
+        out["reset"]["error_register"] = self.valve.sdo[ERROR_REGISTER].raw
+        self.check("error register clear after the reset", out["reset"]["error_register"] == 0)
         self.control_word = DISABLED
         self.cycles(0.1)
         return out
+
+    def supervision(self) -> dict:
+        """The valve's heartbeat consumer (this master's heartbeat stops in ACTIVE) and its
+        check of an RPDO shorter than its mapping."""
+        watch = self.watch[self.valve.id]
+        self.setpoint = 0
+        self.walk(ACTIVE, "ACTIVE")
+        emcys0, consumer_s = len(watch.emcys), self.args.consumer_ms * 1e-3
+        self.heartbeat.stop()
+        t_stop = time.monotonic()
+        took = self.cycles(consumer_s + self.patience,
+                           until=lambda: any(c == HEARTBEAT_LOST for _, c, _ in watch.emcys[emcys0:]))
+        lost = {"emcy_after_s": None if took is None else round(time.monotonic() - t_stop, 3)}
+        self.check("EMCY on the lost master heartbeat", took is not None)
+        self.cycles(self.patience, until=lambda: self.status() is not None and not self.status() & READY
+                    and state_name(self.status()) != "FAULT_REACTION")
+        lost["state"] = state_name(self.status())
+        self.check("fault state on the lost master heartbeat", self.status() is not None and not self.status() & READY)
+        self.heartbeat = self.start_heartbeat()
+        self.control_word = DISABLED
+        self.cycles(0.1)
+        lost["reset"] = self.walk(DISABLED | RESET_FAULT, "DISABLED")["state"]
+        self.control_word = DISABLED
+        self.cycles(0.1)
+        # An RPDO shorter than its mapping: not applied, EMCY 0x8210.
+        emcys1 = len(watch.emcys)
+        before = self.status()
+        self.network.send_message(self.valve.rpdo[1].cob_id, bytes([ACTIVE, 0]))
+        took = self.cycles(self.patience, until=lambda: any(c == PDO_LENGTH for _, c, _ in watch.emcys[emcys1:]))
+        short = {"emcy": took is not None, "state_before": state_name(before), "state_after": state_name(self.status())}
+        self.check("EMCY on a short RPDO", took is not None)
+        self.check("a short RPDO is not applied", short["state_after"] == short["state_before"])
+        return {"heartbeat_lost": lost, "short_rpdo": short}
 
     def nmt_states(self) -> dict:
         """STOPPED: no PDO, no SDO; PRE-OPERATIONAL: no PDO, SDO answered."""
@@ -482,8 +550,33 @@ class Master:
             "no_subindex": self.abort_code(lambda: sdo.upload(IDENTITY, 0x55)),
             "read_only": self.abort_code(lambda: sdo.download(DEVICE_TYPE, 0, u32)),
             "wrong_length": self.abort_code(lambda: sdo.download(PRODUCER_HEARTBEAT, 0, u32)),
-            "unknown_command": self.abort_code(lambda: sdo.request_response(bytes([0xE0, 0x00, 0x10, 0x00, 0, 0, 0, 0]))),
+            "unknown_command": self.abort_code(lambda: sdo.request_response(bytes([0xE0, 0, 0x10, 0, 0, 0, 0, 0]))),
         }
+        # A segment request with the wrong toggle bit in a segmented upload (0x1008).
+        sdo.request_response(bytes([0x40, *struct.pack("<HB", DEVICE_NAME, 0), 0, 0, 0, 0]))
+        codes["toggle_bit"] = self.abort_code(lambda: sdo.request_response(bytes([0x70, 0, 0, 0, 0, 0, 0, 0])))
+        codes["value_too_high"] = self.abort_code(lambda: sdo.download(CONTROL_MODE, 0, bytes([5])))
+        codes["value_too_low"] = self.abort_code(lambda: sdo.download(DEVICE_MODE, 0, bytes([0])))
+        # The error history: cleared by writing 0 to its sub-index 0, any other value refused.
+        codes["history_nonzero"] = self.abort_code(lambda: sdo.download(ERROR_HISTORY, 0, bytes([1])))
+        sdo.download(ERROR_HISTORY, 0, bytes([0]))
+        history_after_clear = sdo[ERROR_HISTORY][0].raw
+        # PDO rules (TPDO3, disabled as shipped): a COB-ID change of a valid PDO, a mapping of
+        # an object that cannot be mapped, a mapping beyond 64 bits.
+        com, mapping = 0x1802, 0x1A02
+        cob = sdo[com][1].raw
+        sdo[com][1].raw = cob & ~PDO_INVALID                       # valid as it is
+        codes["valid_cob_id_change"] = self.abort_code(lambda: sdo.download(com, 1, struct.pack("<L", cob + 1 & 0x7FF)))
+        sdo[com][1].raw = cob | PDO_INVALID
+        sdo[mapping][0].raw = 0
+        codes["not_mappable"] = self.abort_code(lambda: sdo.download(mapping, 1, struct.pack("<L", 0x10000020)))
+        for sub in range(1, 6):
+            sdo[mapping][sub].raw = 0x63010010                     # 5 x 16 bits
+        codes["pdo_too_long"] = self.abort_code(lambda: sdo.download(mapping, 0, bytes([5])))
+        # A segmented download of a 2-byte object.
+        sdo.download(SPOOL_HOLD_SETPOINT, 0, struct.pack("<h", -500), force_segment=True)
+        segmented = sdo[SPOOL_HOLD_SETPOINT].raw
+        sdo[SPOOL_HOLD_SETPOINT].raw = self.args.hold_setpoint
         truncated = {}
         for label, frame in (("empty", b""), ("two_bytes", bytes([0x40, 0x00]))):
             try:
@@ -500,8 +593,18 @@ class Master:
         self.check("abort: wrong length", codes["wrong_length"] in WRONG_LENGTH)
         self.check("abort: unknown command specifier", codes["unknown_command"] == 0x05040001)
         self.check("answers after bad requests", still & 0xFFFF == 408)
+        self.check("abort: toggle bit", codes["toggle_bit"] == 0x05030000)
+        self.check("abort: value too high", codes["value_too_high"] == 0x06090031)
+        self.check("abort: value too low", codes["value_too_low"] == 0x06090032)
+        self.check("abort: error history written non-zero", codes["history_nonzero"] == 0x06090030)
+        self.check("error history cleared", history_after_clear == 0)
+        self.check("segmented download", segmented == -500)
+        self.check("abort: COB-ID of a valid PDO", codes["valid_cob_id_change"] == 0x06090030)
+        self.check("abort: object not mappable", codes["not_mappable"] == 0x06040041)
+        self.check("abort: PDO length exceeded", codes["pdo_too_long"] == 0x06040042)
         return {"codes": {k: None if v is None else f"0x{v:08X}" for k, v in codes.items()},
-                "truncated": truncated, "device_type_after": still}
+                "truncated": truncated, "device_type_after": still, "history_after_clear": history_after_clear,
+                "segmented_download": segmented}
 
     def resets(self) -> dict:
         """Reset communication keeps application objects; reset node restores every default."""
@@ -510,13 +613,23 @@ class Master:
         hold_default = od[SPOOL_HOLD_SETPOINT].default or 0
         out = {"defaults": {"heartbeat_ms": hb_default, "hold_setpoint": hold_default}}
         watch = self.watch[self.valve.id]
+        # 0x1017 = 0: no heartbeat at all.
+        self.valve.sdo[PRODUCER_HEARTBEAT].raw = 0
+        t0 = time.monotonic()
+        time.sleep(4 * self.args.heartbeat_ms * 1e-3 + 2 * self.args.sdo_timeout)
+        out["heartbeats_with_0x1017_0"] = sum(1 for t, _ in watch.heartbeats if t > t0 + self.args.heartbeat_ms * 1e-3)
+        self.check("no heartbeat with 0x1017 = 0", out["heartbeats_with_0x1017_0"] == 0)
         for label, command in (("reset_communication", 0x82), ("reset_node", 0x81)):
             booted = len(watch.bootups)
             self.valve.nmt.send_command(command)
             seen = watch.wait(lambda: len(watch.bootups) > booted, self.patience)
             out[label] = {"boot_up": seen, "heartbeat_ms": self.valve.sdo[PRODUCER_HEARTBEAT].raw,
                           "hold_setpoint": self.valve.sdo[SPOOL_HOLD_SETPOINT].raw,
-                          "status_word": self.valve.sdo[STATUS_WORD].raw}
+                          "status_word": self.valve.sdo[STATUS_WORD].raw,
+                          "tpdo2": [self.valve.sdo[0x1801][1].raw, self.valve.sdo[0x1801][5].raw,
+                                    self.valve.sdo[0x1A01][0].raw]}
+            self.check(f"TPDO2 as shipped after {label}", out[label]["tpdo2"] == [
+                od[0x1801][1].default, od[0x1801][5].default, od[0x1A01][0].default])
             self.check(f"boot-up after {label}", seen)
             self.check(f"heartbeat default after {label}", out[label]["heartbeat_ms"] == hb_default)
         self.check("reset communication keeps the hold setpoint",
@@ -525,8 +638,12 @@ class Master:
         self.check("reset node: the device state is INIT", state_name(out["reset_node"]["status_word"]) == "INIT")
         return out
 
+    def start_heartbeat(self):
+        """This master's heartbeat (OPERATIONAL) every ``--heartbeat-ms``; the periodic task."""
+        return self.network.send_periodic(0x700 + self.args.master_id, [0x05], self.args.heartbeat_ms * 1e-3)
+
     def run(self, on_ready=None) -> dict:
-        heartbeat = self.network.send_periodic(0x700 + self.args.master_id, [0x05], self.args.heartbeat_ms * 1e-3)
+        self.heartbeat = self.start_heartbeat()
         try:
             if on_ready is not None:
                 on_ready()
@@ -539,14 +656,16 @@ class Master:
                 self.phase("sync", self.sync_and_heartbeat)
                 self.phase("states", self.state_walk)
                 self.phase("command_timeout", self.command_timeout)
+                self.phase("supervision", self.supervision)
                 self.phase("nmt", self.nmt_states)
             self.phase("bad_sdo", self.bad_sdo)
             self.phase("resets", self.resets)
         finally:
-            heartbeat.stop()
+            self.heartbeat.stop()
         hb = self.summary.get("sync", {}).get("valve_heartbeat", {})
         if hb.get("median_ms") is not None:
-            self.check("heartbeat period", abs(hb["median_ms"] - self.args.heartbeat_ms) <= 0.2 * self.args.heartbeat_ms)
+            self.check("heartbeat period",
+                       abs(hb["median_ms"] - self.args.heartbeat_ms) <= self.args.period_band * self.args.heartbeat_ms)
         self.summary["emcys"] = [{"t": round(t, 3), "code": f"0x{c:04X}", "register": r}
                                  for t, c, r in self.watch[self.valve.id].emcys]
         self.summary["syncs_sent"], self.summary["rpdos_sent"] = self.syncs, self.rpdos
@@ -575,10 +694,14 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--master-id", type=int, default=1, help="node ID of this master's heartbeat (default: 1)")
     p.add_argument("--sync-ms", type=float, default=10.0, help="SYNC period [ms] (default: 10)")
     p.add_argument("--heartbeat-ms", type=int, default=50, help="heartbeat producer time [ms] (default: 50)")
-    p.add_argument("--consumer-ms", type=int, default=2000, help="valve's heartbeat consumer time [ms] (default: 2000)")
+    p.add_argument("--consumer-ms", type=int, default=1000, help="valve's heartbeat consumer time [ms] (default: 1000)")
     p.add_argument("--event-timer-ms", type=int, default=50, help="valve TPDO2 event timer [ms] (default: 50)")
-    p.add_argument("--setpoint", type=int, default=1638, help="spool setpoint in ACTIVE [16384 = 100 %%] (default: 10 %%)")
-    p.add_argument("--hold-setpoint", type=int, default=328, help="spool hold setpoint [16384 = 100 %%] (default: 2 %%)")
+    p.add_argument("--period-band", type=float, default=0.2,
+                   help="relative band of the heartbeat and event-timer periods' medians (default: 0.2)")
+    p.add_argument("--setpoint", type=int, default=1638,
+                   help="spool setpoint in ACTIVE [16384 = 100 %%] (default: 10 %%)")
+    p.add_argument("--hold-setpoint", type=int, default=328,
+                   help="spool hold setpoint [16384 = 100 %%] (default: 2 %%)")
     p.add_argument("--move-s", type=float, default=0.3, help="time the spool stays open in ACTIVE [s]")
     p.add_argument("--observe-s", type=float, default=1.0, help="time the SYNC and heartbeat are watched [s]")
     p.add_argument("--set", action="append", default=[], type=object_write, metavar="INDEX[:SUB]=VALUE",

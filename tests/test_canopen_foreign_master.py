@@ -38,9 +38,10 @@ INCREMENTS_PER_M = 1e6
 _channels = itertools.count()
 
 
-def master_args(interface: str, channel: str, *extra: str, command_timeout_ms: int = COMMAND_TIMEOUT_MS) -> list[str]:
-    """The foreign master's command line for the valve at ``NODE_ID`` on ``interface``/``channel``."""
-    return ["-i", interface, "-c", channel, "--node-id", str(NODE_ID), "--encoder-node-id", str(ENCODER_NODE_ID),
+def master_args(interface: str, channel: str, *extra: str, command_timeout_ms: int = COMMAND_TIMEOUT_MS,
+                node_id: int = NODE_ID, encoder_node_id: int = ENCODER_NODE_ID) -> list[str]:
+    """The foreign master's command line for the valve at ``node_id`` on ``interface``/``channel``."""
+    return ["-i", interface, "-c", channel, "--node-id", str(node_id), "--encoder-node-id", str(encoder_node_id),
             "--eds", str(VALVE_EDS), "--encoder-eds", str(ENCODER_EDS),
             "--set", f"0x2103={command_timeout_ms}", *extra]
 
@@ -49,15 +50,18 @@ def mapping(entries) -> list[tuple[int, int, int]]:
     return [tuple(e) for e in entries]
 
 
-def assert_master_saw_a_cia408_valve(s: dict, heartbeat_tolerance: float = 0.2,
-                                     command_timeout_ms: int = COMMAND_TIMEOUT_MS, emcy_late_s: float = 1.0) -> None:
+def assert_master_saw_a_cia408_valve(s: dict, period_range: tuple[float, float] = (0.8, 1.2),
+                                     command_timeout_ms: int = COMMAND_TIMEOUT_MS, emcy_late_s: float = 1.0,
+                                     node_id: int = NODE_ID, encoder_node_id: int = ENCODER_NODE_ID) -> None:
     """Every item of the foreign master's summary ``s``, against CiA 301/408/406 and the EDS.
 
-    ``heartbeat_tolerance`` is the relative band of the heartbeat and event-timer periods;
+    ``period_range`` bounds the medians of the heartbeat and event-timer periods (factors of
+    the configured ones);
     ``emcy_late_s`` [s] how much later than 0x2103 after the last RPDO the EMCY may come.
     """
-    valve_od = canopen.import_od(str(VALVE_EDS), NODE_ID)
-    encoder_od = canopen.import_od(str(ENCODER_EDS), ENCODER_NODE_ID)
+    valve_od = canopen.import_od(str(VALVE_EDS), node_id)
+    encoder_od = canopen.import_od(str(ENCODER_EDS), encoder_node_id)
+    assert (s["node_id"], s["encoder_node_id"]) == (node_id, encoder_node_id), s
     assert s["errors"] == [], s["errors"]     # no phase ended in an exception
 
     # Boot-up of both nodes, heard before anything was asked of them.
@@ -80,13 +84,13 @@ def assert_master_saw_a_cia408_valve(s: dict, heartbeat_tolerance: float = 0.2,
     # PDOs as found: the EDS's defaults (RPDO1 control word + setpoint, TPDO1 on every SYNC).
     found = s["pdo"]["as_found"]
     assert mapping(found["valve_rpdo1"]["map"]) == [(0x6040, 0, 16), (0x6300, 0, 16)], found
-    assert found["valve_rpdo1"]["cob_id"] == 0x200 + NODE_ID
+    assert found["valve_rpdo1"]["cob_id"] == 0x200 + node_id
     assert mapping(found["valve_tpdo1"]["map"]) == [(0x6041, 0, 16), (0x6301, 0, 16), (0x2101, 0, 16),
                                                     (0x2102, 0, 16)], found
-    assert found["valve_tpdo1"]["cob_id"] == 0x180 + NODE_ID and found["valve_tpdo1"]["trans_type"] == 1
+    assert found["valve_tpdo1"]["cob_id"] == 0x180 + node_id and found["valve_tpdo1"]["trans_type"] == 1
     assert {k for k in found if k.startswith("valve_")} == {"valve_rpdo1", "valve_tpdo1"}, found  # the rest disabled
     enc = found["encoder_tpdo1"]
-    assert enc["cob_id"] == 0x180 + ENCODER_NODE_ID and (0x6004, 0, 32) in mapping(enc["map"]), enc
+    assert enc["cob_id"] == 0x180 + encoder_node_id and (0x6004, 0, 32) in mapping(enc["map"]), enc
     assert enc["trans_type"] >= 254 and enc["event_timer"] == 1, enc   # asynchronous, every 1 ms
     assert s["pdo"]["device_mode"] == 1 and s["pdo"]["control_mode"] == 1, s["pdo"]
     assert s["pdo"]["written"] == {"0x2103:0": command_timeout_ms}, s["pdo"]
@@ -98,13 +102,13 @@ def assert_master_saw_a_cia408_valve(s: dict, heartbeat_tolerance: float = 0.2,
 
     # SYNC: one TPDO1 from each node per SYNC; heartbeat and event timer at their periods.
     sync = s["sync"]
-    assert sync["syncs"] >= 20 and 0.9 * sync["syncs"] <= sync["tpdo1"] <= sync["syncs"] + 1, sync
-    assert 0.9 * sync["syncs"] <= sync["encoder_tpdo1"] <= sync["syncs"] + 1, sync
-    for key in ("valve_heartbeat", "encoder_heartbeat"):
+    assert sync["syncs"] >= 20 and 0.9 * sync["syncs"] <= sync["tpdo1"] <= sync["syncs"], sync
+    assert 0.9 * sync["syncs"] <= sync["encoder_tpdo1"] <= sync["syncs"], sync
+    low, high = period_range
+    for key, period_ms in (("valve_heartbeat", hb["producer_ms"]), ("encoder_heartbeat", hb["producer_ms"]),
+                           ("tpdo2_event", s["pdo"]["mapped"]["valve_tpdo2"]["event_timer_ms"])):
         assert sync[key]["n"] >= 3, sync
-        assert sync[key]["median_ms"] == pytest.approx(hb["producer_ms"], rel=heartbeat_tolerance), sync
-    assert sync["tpdo2_event"]["median_ms"] == pytest.approx(
-        s["pdo"]["mapped"]["valve_tpdo2"]["event_timer_ms"], rel=heartbeat_tolerance), sync
+        assert low * period_ms <= sync[key]["median_ms"] <= high * period_ms, (key, sync)
 
     # The CiA 408 state machine by control word, each state in the status word's RMHD bits;
     # the spool closed in DISABLED, at the hold setpoint in HOLD, at 0x6300 in ACTIVE.
@@ -128,8 +132,22 @@ def assert_master_saw_a_cia408_valve(s: dict, heartbeat_tolerance: float = 0.2,
     assert ct["fault_state"] in ("FAULT_HOLD", "FAULT_DISABLED") and ct["fault_spool"] == pytest.approx(0, abs=164), ct
     assert ct["forbidden"]["from"] == ct["fault_state"] and ct["forbidden"]["to"] == ct["fault_state"], ct
     assert ct["reset"]["state"] == "DISABLED" and ct["reset"]["error_reset_emcy"], ct
+    # Error register 0x1001 (generic + communication) and history 0x1003 while the fault lasts.
+    assert ct["error_register"] == ct["register"] and ct["error_history"][0] & 0xFFFF == COMMAND_TIMEOUT_EMCY, ct
+    assert ct["reset"]["error_register"] == 0, ct
+
+    # The valve's heartbeat consumer: this master's heartbeat stops in ACTIVE -> EMCY 0x8130
+    # after the consumer time, a fault state; an RPDO shorter than its mapping -> EMCY 0x8210,
+    # not applied.
+    sup = s["supervision"]
+    # Counted from the last heartbeat, up to one heartbeat period before the master stopped.
+    consumer_s, period_s = (hb["consumer"] & 0xFFFF) * 1e-3, hb["producer_ms"] * 1e-3
+    assert consumer_s - 2 * period_s <= sup["heartbeat_lost"]["emcy_after_s"] <= consumer_s + emcy_late_s, sup
+    assert sup["heartbeat_lost"]["state"] in ("FAULT_HOLD", "FAULT_DISABLED"), sup
+    assert sup["heartbeat_lost"]["reset"] == "DISABLED", sup
+    assert sup["short_rpdo"] == {"emcy": True, "state_before": "DISABLED", "state_after": "DISABLED"}, sup
     codes = [e["code"] for e in s["emcys"]]
-    assert codes.count(f"0x{COMMAND_TIMEOUT_EMCY:04X}") == 1 and "0x0000" in codes, s["emcys"]
+    assert codes == ["0x8250", "0x0000", "0x8130", "0x0000", "0x8210"], s["emcys"]
 
     # NMT STOPPED: heartbeat only; PRE-OPERATIONAL: SDO but no PDO.
     assert s["nmt"]["STOPPED"] == {"heartbeat": "STOPPED", "tpdo1_during_syncs": 0, "sdo": "no answer"}, s["nmt"]
@@ -139,8 +157,12 @@ def assert_master_saw_a_cia408_valve(s: dict, heartbeat_tolerance: float = 0.2,
     # Bad SDO requests: CiA 301 abort codes; truncated frames do not stop the server.
     assert s["bad_sdo"]["codes"] == {"no_object": "0x06020000", "no_subindex": "0x06090011",
                                      "read_only": "0x06010002", "wrong_length": "0x06070010",
-                                     "unknown_command": "0x05040001"}, s["bad_sdo"]
+                                     "unknown_command": "0x05040001", "toggle_bit": "0x05030000",
+                                     "value_too_high": "0x06090031", "value_too_low": "0x06090032",
+                                     "history_nonzero": "0x06090030", "valid_cob_id_change": "0x06090030",
+                                     "not_mappable": "0x06040041", "pdo_too_long": "0x06040042"}, s["bad_sdo"]
     assert s["bad_sdo"]["device_type_after"] == valve_od[0x1000].default, s["bad_sdo"]
+    assert s["bad_sdo"]["segmented_download"] == -500 and s["bad_sdo"]["history_after_clear"] == 0, s["bad_sdo"]
 
     # Reset communication: 0x1017 back to its default, 0x6314 kept; reset node: both defaults.
     r = s["resets"]
@@ -150,18 +172,23 @@ def assert_master_saw_a_cia408_valve(s: dict, heartbeat_tolerance: float = 0.2,
     assert r["reset_communication"]["hold_setpoint"] == hold != valve_od[0x6314].default, r
     assert r["reset_node"]["hold_setpoint"] == valve_od[0x6314].default, r
     assert r["reset_node"]["status_word"] & 0xF == 0b1000, r
+    shipped_tpdo2 = [valve_od[0x1801][1].default, valve_od[0x1801][5].default, valve_od[0x1A01][0].default]
+    assert r["reset_communication"]["tpdo2"] == r["reset_node"]["tpdo2"] == shipped_tpdo2, r
+    assert r["heartbeats_with_0x1017_0"] == 0, r
     # And every check the master made itself.
     assert s["failed"] == [], s["failed"]
 
 
-def assert_devices_counted(devices: dict) -> None:
-    """The devices' own summaries (name -> summary) after the foreign master's run: the five
-    bad SDO requests aborted, the two truncated ones counted as malformed, the command
-    timeout's EMCY and its error reset, the forbidden control word refused."""
+def assert_devices_counted(devices: dict, node_id: int = NODE_ID, encoder_node_id: int = ENCODER_NODE_ID) -> None:
+    """The devices' own summaries (name -> summary) after the foreign master's run: the twelve
+    bad SDO requests aborted, the two truncated ones and the short RPDO counted as malformed,
+    the five EMCYs (command timeout, heartbeat lost, short RPDO, two error resets), the
+    forbidden control word refused."""
     valve, encoder = devices["valve"], devices["encoder"]
-    assert (valve["node_id"], encoder["node_id"]) == (NODE_ID, ENCODER_NODE_ID), devices
-    assert valve["sdo_aborts"] == 5 and valve["malformed"] == 2, valve
-    assert valve["emcy"] == 2 and valve["emcy_by_fault"] == {"command_timeout": 1}, valve
+    assert (valve["node_id"], encoder["node_id"]) == (node_id, encoder_node_id), devices
+    assert valve["sdo_aborts"] == 12 and valve["malformed"] == 3, valve
+    assert valve["emcy"] == 5 and valve["emcy_by_fault"] == {"command_timeout": 1}, valve
+    assert valve["heartbeats_lost"] == 1, valve
     assert valve["control_words_refused"] >= 1 and valve["fault"] is None, valve
     assert valve["boot_ups"] == 3 and encoder["boot_ups"] == 1, devices   # power-on, reset communication, reset node
     assert encoder["sdo_aborts"] == 0 and encoder["malformed"] == 0 and encoder["emcy"] == 0, encoder
