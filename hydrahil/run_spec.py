@@ -325,8 +325,8 @@ class RunSpec:
                               f"{period_s * 1e3:g} ms cycle")
 
     def ready_kernels(self) -> None:
-        """On the wall clock, load the compiled plant kernels now, before any bus is open (a lockstep
-        run lets them load once it is long enough to gain)."""
+        """On the wall clock, load the compiled kernels of the models built so far now, before any bus
+        is open (a lockstep run lets them load once it is long enough to gain)."""
         if self.clock == "realtime":
             from hydrahil.plants.jit import resolve_kernels
             resolve_kernels()
@@ -335,10 +335,10 @@ class RunSpec:
         """A fresh plant node (its trace checked by :meth:`check_trace`); on J1939 it claims its address."""
         from hydrahil.bus.j1939 import claiming
         from hydrahil.nodes.factory import build_plant_node
-        self.ready_kernels()
         node = build_plant_node(self.drive, self.dbc, self.timeout_cycles, dict(self.params), self.x0,
                                 record=self.record, codec=self.codec)
         self.check_trace(node.period_s)
+        self.ready_kernels()
         return claiming(node)
 
     def controller_node(self):
@@ -346,7 +346,6 @@ class RunSpec:
         on J1939 it claims its address."""
         from hydrahil.bus.j1939 import claiming
         from hydrahil.nodes.factory import build_controller_node
-        self.ready_kernels()
         if self.cycle_s is not None:
             self.check_trace(self.cycle_s)  # before a law design for the cycle
         node = build_controller_node(self.drive, self.law, self.reference, self.dbc, self.cycle_s, self.trigger,
@@ -354,6 +353,7 @@ class RunSpec:
                                      pairing_window_s=self.pairing_window_s(),
                                      pairing="window" if self.topology is None else self.topology.pairing)
         self.check_trace(node.period_s)
+        self.ready_kernels()
         return claiming(node)
 
     @property
