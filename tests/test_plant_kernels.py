@@ -207,24 +207,22 @@ REALTIME_PROBE = textwrap.dedent("""
 
 
 NODE_PROBE = textwrap.dedent("""
-    import json
-    from hydrahil.plants.valve_cylinder import ADVANCE_HELD
+    import json, sys
     from hydrahil.run_spec import RunSpec
-    compiled = {}
-    for clock in ("virtual", "realtime"):
-        RunSpec(model="valve-cylinder", duration_s=1.0, clock=clock).plant_node()
-        compiled[clock] = ADVANCE_HELD._impl not in (None, ADVANCE_HELD.pure)
-    print(json.dumps(compiled))
+    RunSpec(model="valve-cylinder", duration_s=1.0, clock=sys.argv[1]).plant_node()
+    from hydrahil.plants.valve_cylinder import ADVANCE_HELD
+    print(json.dumps(ADVANCE_HELD._impl not in (None, ADVANCE_HELD.pure)))
 """)
 
 
-def test_a_wall_clock_node_is_built_with_its_kernel_loaded(tmp_path):
+@pytest.mark.parametrize("clock, loaded", [("realtime", True), ("virtual", False)])
+def test_a_wall_clock_node_is_built_with_its_kernel_loaded(tmp_path, clock, loaded):
     env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", jit.ENV, jit.AFTER_ENV)}
     env.update(PYTHONPATH=str(ROOT), XDG_CACHE_HOME=str(tmp_path / "cache"))
-    done = subprocess.run([sys.executable, "-c", NODE_PROBE], capture_output=True, text=True, env=env,
+    done = subprocess.run([sys.executable, "-c", NODE_PROBE, clock], capture_output=True, text=True, env=env,
                           timeout=300, cwd=tmp_path)
     assert done.returncode == 0, done.stderr
-    assert json.loads(done.stdout) == {"virtual": False, "realtime": True}  # before any bus is opened
+    assert json.loads(done.stdout) is loaded  # a wall-clock node: before any bus is opened
 
 
 def test_a_real_time_run_loads_its_kernels_before_the_clock_starts(tmp_path):
