@@ -36,7 +36,8 @@ def _voltage(k, x):
 
 
 def _speed(k, x):
-    return {"MotorSpeedCommand": 2e4 * (0.05 - x) + 600.0 * math.sin(k / 40.0) + (1500.0 if (k // 900) % 2 else -1500.0)}
+    square = 1500.0 if (k // 900) % 2 else -1500.0
+    return {"MotorSpeedCommand": 2e4 * (0.05 - x) + 600.0 * math.sin(k / 40.0) + square}
 
 
 def _trajectory(make_plant=lambda: ValveCylinderPlant(x0=0.1), command=_valve, steps=1500):

@@ -41,4 +41,5 @@ class Overridable:
     @cached_property
     def kernel_values(self) -> tuple[float, ...]:
         """Every parameter as a float, in field order: the argument of the compiled kernels."""
-        return tuple(float(getattr(self, f.name)) for f in fields(self))
+        # the mixin is used on dataclasses only
+        return tuple(float(getattr(self, f.name)) for f in fields(self))  # type: ignore[arg-type]
