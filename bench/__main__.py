@@ -111,10 +111,10 @@ def run_cost(plan: Plan, templates) -> dict:
     from bench.cost import codec_costs, plant_costs
     from bench.stages import stage_costs
     from hydrahil.drives import get_drive
+    from bench.lockstep_speed import warm_kernels
     from hydrahil.nodes.factory import load_matrix
-    from hydrahil.plants.jit import resolve_kernels
 
-    resolve_kernels()  # the plant's cost as long runs see it: compiled where numba is
+    warm_kernels()  # the plant's cost as long runs see it: compiled where numba is
     note("cost: codec per frame, plant per cycle, controller per stage")
     return {"codec": codec_costs(load_matrix(get_drive("valve-cylinder")), plan.cost_repeat, plan.cost_number),
             "plant": plant_costs(plan.cost_repeat, max(1, plan.cost_number // 2)),

@@ -35,10 +35,11 @@ GOAL_FACTOR = 200.0
 
 
 def warm_kernels() -> dict:
-    """Resolve the plant's compiled kernels before anything is timed; their state and load time [s]."""
+    """Resolve the valve cylinder's compiled kernel before anything is timed (not after the Python
+    calls a kernel makes first); whether it is compiled and its load time [s]."""
     from hydrahil.plants.valve_cylinder import ADVANCE_HELD
 
-    compiled = ADVANCE_HELD.compiled  # resolves now, without the Python calls before it
+    compiled = ADVANCE_HELD.compiled
     return {"compiled": compiled, "load_s": ADVANCE_HELD.compile_s}
 
 
