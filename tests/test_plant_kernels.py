@@ -36,7 +36,8 @@ def _voltage(k, x):
 
 
 def _speed(k, x):
-    return {"MotorSpeedCommand": 2e4 * (0.05 - x) + 600.0 * math.sin(k / 40.0) + (1500.0 if (k // 900) % 2 else -1500.0)}
+    square = 1500.0 if (k // 900) % 2 else -1500.0
+    return {"MotorSpeedCommand": 2e4 * (0.05 - x) + 600.0 * math.sin(k / 40.0) + square}
 
 
 def _trajectory(make_plant=lambda: ValveCylinderPlant(x0=0.1), command=_valve, steps=1500):
@@ -204,6 +205,25 @@ REALTIME_PROBE = textwrap.dedent("""
         stats = run_realtime(node, bus, 0.05)
     print(json.dumps({"ticks": node.ticks, "compiled": ADVANCE_HELD._impl not in (None, ADVANCE_HELD.pure)}))
 """)
+
+
+NODE_PROBE = textwrap.dedent("""
+    import json, sys
+    from hydrahil.run_spec import RunSpec
+    RunSpec(model="valve-cylinder", duration_s=1.0, clock=sys.argv[1]).plant_node()
+    from hydrahil.plants.valve_cylinder import ADVANCE_HELD
+    print(json.dumps(ADVANCE_HELD._impl not in (None, ADVANCE_HELD.pure)))
+""")
+
+
+@pytest.mark.parametrize("clock, loaded", [("realtime", True), ("virtual", False)])
+def test_a_wall_clock_node_is_built_with_its_kernel_loaded(tmp_path, clock, loaded):
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", jit.ENV, jit.AFTER_ENV)}
+    env.update(PYTHONPATH=str(ROOT), XDG_CACHE_HOME=str(tmp_path / "cache"))
+    done = subprocess.run([sys.executable, "-c", NODE_PROBE, clock], capture_output=True, text=True, env=env,
+                          timeout=300, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout) is loaded  # a wall-clock node: before any bus is opened
 
 
 def test_a_real_time_run_loads_its_kernels_before_the_clock_starts(tmp_path):
