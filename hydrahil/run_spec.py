@@ -442,6 +442,7 @@ class RunSpec:
         plant = drive.make_plant(params=dict(self.params), x0=self.x0)
         nodes = build_device_nodes(drive, self.codec, topology, plant, self.timeout_cycles, record=self.record)
         self.check_trace(min(node.period_s for node in nodes.values()))
+        self.ready_kernels()
         return nodes
 
     # -- CANopen devices ---------------------------------------------------------------
@@ -465,6 +466,7 @@ class RunSpec:
                               else "build_drive_devices")
         nodes = build(self.drive, plant, node_id=ids["device"], encoder_node_id=ids["encoder"], record=self.record)
         self.check_trace(min(node.period_s for node in nodes.values()))
+        self.ready_kernels()
         return nodes
 
     def canopen_master(self, transport=None):

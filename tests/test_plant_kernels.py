@@ -236,6 +236,31 @@ def test_a_real_time_run_loads_its_kernels_before_the_clock_starts(tmp_path):
     assert 0 < result["ticks"] < jit.PYTHON_CALLS and result["compiled"]
 
 
+THREADS_PROBE = textwrap.dedent("""
+    import json
+    from hydrahil.bus.transport import open_bus
+    from hydrahil.nodes.factory import build_plant_node
+    from hydrahil.plants.valve_cylinder import ADVANCE_HELD
+    from hydrahil.runtime.inprocess import run_nodes
+    loaded_at_open = []
+    def open_one():
+        loaded_at_open.append(ADVANCE_HELD._impl not in (None, ADVANCE_HELD.pure))
+        return open_bus("virtual", "kernel-threads-probe")
+    run_nodes({"a": build_plant_node(), "b": build_plant_node()}, 0.05, open_one=open_one)
+    print(json.dumps(loaded_at_open))
+""")
+
+
+def test_nodes_side_by_side_load_their_kernels_before_any_thread_starts(tmp_path):
+    """One thread loading numba would hold up the others' deadlines (a topology's devices)."""
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", jit.ENV, jit.AFTER_ENV)}
+    env.update(PYTHONPATH=str(ROOT), XDG_CACHE_HOME=str(tmp_path / "cache"))
+    done = subprocess.run([sys.executable, "-c", THREADS_PROBE], capture_output=True, text=True, env=env,
+                          timeout=300, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout) == [True, True]
+
+
 def test_a_second_process_loads_the_kernel_from_the_disk_cache(tmp_path):
     cache_home = tmp_path / "cache"
     first, _ = _probe({"XDG_CACHE_HOME": str(cache_home)}, tmp_path)

@@ -7,6 +7,7 @@ import sys
 import threading
 
 from hydrahil.bus.transport import open_bus
+from hydrahil.plants.jit import resolve_kernels
 from hydrahil.runtime.realtime import SHARED_SPIN_S, run_realtime
 
 _channels = itertools.count()
@@ -44,6 +45,7 @@ def run_nodes(nodes: dict, duration: float | None, interface: str = "virtual", c
     logged = logged or list(nodes)[-1]
     results, errors = {}, []
     open_one = open_one or (lambda: open_bus(interface, channel))
+    resolve_kernels()  # before any thread's clock starts: a load in one thread would stall the others
     buses = {name: open_one() for name in nodes}
     previous_interval = sys.getswitchinterval()
     sys.setswitchinterval(SWITCH_INTERVAL_S)
