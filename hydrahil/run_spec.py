@@ -67,9 +67,16 @@ class Range:
     def check(self, name: str, value, scale: float = 1.0, unit: str | None = None):
         """``value`` (SI) if allowed, else a :class:`ConfigError` naming ``name`` and the range."""
         if not self.contains(value):
-            shown = value / scale if isinstance(value, (int, float)) and not isinstance(value, bool) else value
+            number = isinstance(value, (int, float)) and not isinstance(value, bool)
+            shown = value / scale if number and scale != 1.0 else value   # as given: 128, not 128.0
             raise ConfigError(f"{name} must be {self.text(scale, unit)}, got {shown!r}")
         return value
+
+
+def implied_model(device: str) -> str:
+    """The drive a run of ``device`` emulates when no model is named: the first of
+    :data:`CANOPEN_MODELS` (pump-cylinder for cia402), else valve-cylinder."""
+    return CANOPEN_MODELS.get(device, ("valve-cylinder",))[0]
 
 
 def _shown(value: float) -> str:
@@ -186,8 +193,9 @@ class RunSpec:
 
     Attributes
     ----------
-    model : str
-        Drive name (:data:`hydrahil.drives.DRIVES`).
+    model : str or None
+        Drive name (:data:`hydrahil.drives.DRIVES`); None: the one :attr:`device` implies
+        (:data:`CANOPEN_MODELS`: pump-cylinder for cia402), else valve-cylinder.
     dbc : str or None
         CAN matrix instead of the drive's own.
     duration_s : float or None
@@ -248,7 +256,7 @@ class RunSpec:
         side misses a heartbeat after 2.5 times that.
     """
 
-    model: str = "valve-cylinder"
+    model: str | None = None
     dbc: str | None = None
     duration_s: float | None = 10.0
     params: dict = field(default_factory=dict)
@@ -278,6 +286,8 @@ class RunSpec:
     heartbeat_s: float = 0.05
 
     def __post_init__(self):
+        if self.model is None:
+            object.__setattr__(self, "model", implied_model(self.device))
         drive = get_drive(self.model)
         for name in ("timeout_cycles", "stale_cycles", "spin_s", "echo_count"):
             RANGES[name].check(name, getattr(self, name))

@@ -31,7 +31,8 @@ def assert_one_line_error(result, fragment, code=2):
 @pytest.mark.parametrize("argv, fragment", [
     (["demo", "--device", "cia408", "--model", "arm2"], "emulates model valve-cylinder or eha, not arm2"),
     (["controller", "--device", "cia408", "--model", "pump-cylinder"], "not pump-cylinder"),
-    (["plant", "--device", "cia402"], "emulates model pump-cylinder, not valve-cylinder"),
+    (["plant", "--device", "cia402", "--model", "valve-cylinder"], "emulates model pump-cylinder, not valve-cylinder"),
+    (["demo", "--device", "cia402", "--model", "eha"], "emulates model pump-cylinder, not eha"),
     (["demo", "--device", "cia408", "--node-id", "0"], "--node-id: must be 1..127, got 0"),
     (["plant", "--device", "cia408", "--node-id", "128"], "--node-id: must be 1..127, got 128"),
     (["controller", "--device", "cia408", "--node-id", "127"], "encoder node ID must be 1..127, got 128"),
@@ -57,6 +58,16 @@ def test_the_same_checks_guard_the_api():
     spec = run_spec(build_parser().parse_args(["controller", "--device", "cia408", "--node-id", "40"]))
     assert spec == RunSpec(device="cia408", node_id=40, duration_s=None)
     assert spec.canopen_node_ids() == {"device": 40, "encoder": 41, "master": 1}
+
+
+@pytest.mark.parametrize("command", ["plant", "controller", "demo"])
+def test_the_device_implies_its_model(command):
+    def model(*argv):
+        return run_spec(build_parser().parse_args([command, *argv])).model
+    assert model("--device", "cia402") == "pump-cylinder"
+    assert model("--device", "cia408") == model() == "valve-cylinder"
+    assert model("--device", "cia408", "--model", "eha") == "eha"
+    assert RunSpec(device="cia402") == RunSpec(device="cia402", model="pump-cylinder")
 
 
 @pytest.mark.parametrize("command, says", [
@@ -111,7 +122,7 @@ def test_the_wall_clock_demo_configures_and_enables_the_valve():
 
 def test_the_pump_cylinder_runs_over_cia402():
     summary = demo_json("--clock", "virtual", "--duration", "0.5")  # the valve for comparison of the keys
-    pump = json.loads(hydrahil("demo", "--device", "cia402", "--model", "pump-cylinder", "--clock", "virtual",
+    pump = json.loads(hydrahil("demo", "--device", "cia402", "--clock", "virtual",   # the device implies the model
                                "--duration", "0.5", "--json", "--plot", "none").stdout)
     assert pump["state"] == "running" and pump["nodes"] == {"drive": 32, "encoder": 33}
     assert pump["itse_ideal"] is None and 0.9 < pump["itse_canopen_to_native"] < 1.1  # no ideal loop of the pump

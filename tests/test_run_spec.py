@@ -9,7 +9,7 @@ from hydrahil.cli import build_parser
 from hydrahil.commands.common import run_spec
 from hydrahil.errors import ConfigError
 from hydrahil.faults import parse_fault
-from hydrahil.run_spec import LinkSpec, RunSpec
+from hydrahil.run_spec import RANGES, HostSpec, LinkSpec, RunSpec
 from hydrahil.runtime.realtime import SPIN_S
 from hydrahil.testing import PlantUnderTest
 
@@ -61,3 +61,15 @@ def test_nothing_below_the_commands_sees_the_parsed_command_line():
                                                 if isinstance(node, ast.ImportFrom)}
         assert "argparse" not in imported and "hydrahil.commands" not in imported, path
         assert not any(name and name.startswith("hydrahil.commands") for name in imported), path
+
+
+@pytest.mark.parametrize("make, shown", [
+    (lambda: HostSpec(rt_priority=128), "got 128"),
+    (lambda: RunSpec(timeout_cycles=0), "got 0"),
+    (lambda: RunSpec(duration_s=-1.5), "got -1.5"),
+    (lambda: RANGES["heartbeat_s"].check("heartbeat", 0.0005, 1e-3, "ms"), "got 0.5"),
+])
+def test_a_value_out_of_range_is_shown_as_given(make, shown):
+    with pytest.raises(ConfigError) as caught:
+        make()
+    assert str(caught.value).endswith(shown)

@@ -75,10 +75,12 @@ def number_list(name: str, scale: float = 1.0, unit: str | None = None):
     return parse
 
 
-def add_model_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--model``, ``--dbc`` and ``--binding``."""
-    parser.add_argument("--model", default="valve-cylinder", choices=sorted(DRIVES),
-                        help="emulated drive (default: %(default)s)")
+def add_model_arguments(parser: argparse.ArgumentParser, device: bool = False) -> None:
+    """``--model``, ``--dbc`` and ``--binding``; with ``device`` (a command that has
+    ``--device``) the default model is the one the device implies."""
+    parser.add_argument("--model", default=None if device else "valve-cylinder", choices=sorted(DRIVES),
+                        help="emulated drive (default: valve-cylinder%s)" % (
+                            "; with --device cia402: pump-cylinder" if device else ""))
     parser.add_argument("--dbc", default=None, metavar="FILE",
                         help="CAN matrix to use instead of the model's own DBC in dbc/")
     parser.add_argument("--binding", default=None, metavar="FILE.toml",

@@ -23,7 +23,7 @@ heartbeat or an EMCY disables the device and is reported under 'reactions'."""
 def add_subparser(subparsers) -> None:
     parser = subparsers.add_parser("controller", help="run a controller node", description=DESCRIPTION)
     common.add_bus_arguments(parser)
-    common.add_model_arguments(parser)
+    common.add_model_arguments(parser, device=True)
     common.add_run_arguments(parser, None)
     common.add_law_arguments(parser)
     common.add_device_arguments(parser, "master")

@@ -33,7 +33,7 @@ BITRATE_FOR_LOAD = 1_000_000
 def add_subparser(subparsers) -> None:
     parser = subparsers.add_parser("demo", help="closed loop on an in-process bus (no vcan, no root)",
                                    description=DESCRIPTION)
-    common.add_model_arguments(parser)
+    common.add_model_arguments(parser, device=True)
     common.add_run_arguments(parser, 10.0)
     common.add_law_arguments(parser)
     parser.add_argument("--plot", default="hydrahil-demo.png", metavar="FILE",

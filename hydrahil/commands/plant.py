@@ -22,7 +22,7 @@ any CANopen master (object dictionaries: the EDS files shipped in hydrahil/devic
 def add_subparser(subparsers) -> None:
     parser = subparsers.add_parser("plant", help="run the plant emulator node", description=DESCRIPTION)
     common.add_bus_arguments(parser)
-    common.add_model_arguments(parser)
+    common.add_model_arguments(parser, device=True)
     common.add_run_arguments(parser, None)
     parser.add_argument("--timeout-cycles", type=common.in_range("timeout_cycles"), default=3, metavar="N",
                         help=f"command cycles without a valid command before fail-safe, "
