@@ -13,5 +13,9 @@ class DbcError(HydrahilError, ValueError):
     """A DBC file is missing, does not parse, or breaks the CAN-matrix contract."""
 
 
+class EdsError(HydrahilError, ValueError):
+    """An EDS file is missing, does not import, or lacks what its device must have."""
+
+
 class BusError(HydrahilError, OSError):
     """A python-can bus could not be opened or failed while in use."""

@@ -254,6 +254,9 @@ class RunSpec:
     heartbeat_s : float
         Heartbeat producer time of the CANopen devices and the master [s] (whole ms); each
         side misses a heartbeat after 2.5 times that.
+    eds, encoder_eds : str or None
+        The valve's and its encoder's own EDS files for hydrahil's master (``device`` cia408;
+        None: the shipped ones), checked by the master before any frame.
     """
 
     model: str | None = None
@@ -284,6 +287,8 @@ class RunSpec:
     encoder_node_id: int | None = None
     master_node_id: int = 1
     heartbeat_s: float = 0.05
+    eds: str | None = None
+    encoder_eds: str | None = None
 
     def __post_init__(self):
         if self.model is None:
@@ -311,6 +316,10 @@ class RunSpec:
     def _check_device(self) -> None:
         if self.device not in DEVICES:
             raise ConfigError(f"device must be one of {', '.join(DEVICES)}, got {self.device!r}")
+        for name in ("eds", "encoder_eds"):
+            if getattr(self, name) is not None and self.device != "cia408":
+                raise ConfigError(f"--{name.replace('_', '-')} describes a CiA 408 valve or its encoder "
+                                  f"for hydrahil's master: give --device cia408, not {self.device}")
         if self.device == "native":
             for name in ("node_id", "encoder_node_id"):
                 if getattr(self, name) is not None:
@@ -487,14 +496,15 @@ class RunSpec:
         ids = self.canopen_node_ids()
         drive, cycle_s = self.drive, self.law_cycle_s()
         self.check_trace(cycle_s)
+        law = make_law(self.law_name, drive, cycle_s, **self.law_options())
         if self.device == "cia408":
             from hydrahil.devices.cia408_master import Valve408Master
             profile = Valve408Master(ids["device"], ids["encoder"], drive=drive,
-                                     params=drive.make_params(dict(self.params)))
+                                     params=drive.make_params(dict(self.params)), eds=self.eds,
+                                     encoder_eds=self.encoder_eds, law=law)
         else:
             profile = _canopen_part("cia402_master", "Drive402Master")(ids["device"], ids["encoder"],
                                                                        params=drive.make_params(dict(self.params)))
-        law = make_law(self.law_name, drive, cycle_s, **self.law_options())
         reference = parse_reference(self.reference or drive.default_reference)
         return CanopenMaster(drive, profile, law, reference, transport, master_node_id=ids["master"],
                              heartbeat_ms=round(self.heartbeat_s * 1e3), record=self.record)

@@ -64,14 +64,7 @@ def run_master(spec: RunSpec, args) -> int:
     from hydrahil.devices.config_exchange import NotifierExchange
 
     master = spec.canopen_master()
-    bus = spec.bus.open()
-    try:
-        with spec.frame_logger() as logger, common.stop_on_signals() as stop:
-            master.configure(NotifierExchange(bus))
-            host = spec.host.prepare()
-            stats = spec.run_realtime(master, bus, stop, logger=logger, progress=common.progress_callback())
-    finally:
-        bus.shutdown()
+    stats, host = common.run_on_bus(spec, master, before=lambda bus: master.configure(NotifierExchange(bus)))
     common.emit_summary({**master_summary(master, stats), "host": host}, args.json, "controller")
     return 0
 

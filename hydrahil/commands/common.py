@@ -113,6 +113,13 @@ def add_device_arguments(parser: argparse.ArgumentParser, role: str) -> None:
                        help=f"heartbeat producer time of the devices and the master, "
                             f"{RANGES['heartbeat_s'].text(1e-3, 'ms')}; either side reacts to a heartbeat "
                             "missing for 2.5 times that (default: %(default)s)")
+    if role == "master":
+        group.add_argument("--eds", default=None, metavar="FILE",
+                           help="with --device cia408: the valve's own EDS file (a real valve's, from its "
+                                "maker), checked for the objects the master and the law use before any frame "
+                                "(default: hydrahil's shipped one)")
+        group.add_argument("--encoder-eds", default=None, metavar="FILE",
+                           help="with --device cia408: the position encoder's own EDS file (default: shipped)")
 
 
 def add_run_arguments(parser: argparse.ArgumentParser, default_duration: float | None) -> None:
@@ -218,6 +225,22 @@ def emit_summary(summary: dict, as_json: bool, title: str) -> None:
         print(format_summary(summary, title))
 
 
+def run_on_bus(spec: RunSpec, node, before=None) -> tuple:
+    """Run ``node`` on the wall clock on the bus of ``spec`` until its duration or SIGINT/SIGTERM,
+    recording to its log; ``before(bus)`` runs first (a CANopen master's configuration), then
+    the host tuning. Returns the loop's stats and the host tunings in effect; the bus is shut."""
+    bus = spec.bus.open()
+    try:
+        with spec.frame_logger() as logger, stop_on_signals() as stop:
+            if before is not None:
+                before(bus)
+            host = spec.host.prepare()
+            stats = spec.run_realtime(node, bus, stop, logger=logger, progress=progress_callback())
+    finally:
+        bus.shutdown()
+    return stats, host
+
+
 def add_host_arguments(parser) -> None:
     """``--rt-priority``, ``--cpu``, ``--timer-slack-ns``, ``--no-gc-freeze`` (host tuning of the loop)."""
     group = parser.add_argument_group("host tuning (applied where permitted, reported under 'host')")
@@ -287,7 +310,8 @@ def run_spec(args, **fixed) -> RunSpec:
         ("law", "law"), ("gains", "gains"), ("reference", "reference"), ("trigger", "trigger"),
         ("stale_cycles", "stale_cycles"), ("clock", "clock"), ("log", "log"), ("echo_count", "echo_count"),
         ("latency_from", "latency_from"), ("binding", "binding"), ("device", "device"), ("node_id", "node_id"),
-        ("encoder_node_id", "encoder_node_id"), ("master_node_id", "master_node_id")) if hasattr(args, option)}
+        ("encoder_node_id", "encoder_node_id"), ("master_node_id", "master_node_id"), ("eds", "eds"),
+        ("encoder_eds", "encoder_eds")) if hasattr(args, option)}
     if hasattr(args, "duration"):
         fields["duration_s"] = args.duration
     if getattr(args, "cycle_ms", None) is not None:

@@ -37,12 +37,6 @@ def run(args) -> int:
         from hydrahil.commands import canopen_run
         return canopen_run.run_master(spec, args)
     node = spec.controller_node()
-    bus = spec.bus.open()
-    try:
-        with spec.frame_logger() as logger, common.stop_on_signals() as stop:
-            host = spec.host.prepare()
-            stats = spec.run_realtime(node, bus, stop, logger=logger, progress=common.progress_callback())
-    finally:
-        bus.shutdown()
+    stats, host = common.run_on_bus(spec, node)
     common.emit_summary({**controller_summary(node, stats), "host": host}, args.json, "controller")
     return 0

@@ -57,13 +57,7 @@ def run(args) -> int:
         return run_devices(spec, args)
     node = spec.plant_node()
     faults = spec.fault_session(node)
-    bus = spec.bus.open()
-    try:
-        with spec.frame_logger() as logger, common.stop_on_signals() as stop:
-            host = spec.host.prepare()
-            stats = spec.run_realtime(node, bus, stop, logger=logger, progress=common.progress_callback())
-    finally:
-        bus.shutdown()
+    stats, host = common.run_on_bus(spec, node)
     summary = {**plant_summary(node, stats), "host": host}
     if faults is not None:
         faults.finish(node.clock())

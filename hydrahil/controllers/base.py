@@ -57,6 +57,9 @@ class ControlLaw:
         names = tuple(cls.gain_box)
         low, high = zip(*cls.gain_box.values())
         return GainSpace(names, low, high, {cls.gain_defaults: tuple(parameters[n].default for n in names)})
+    #: Sensor signals ``step`` reads (None: every one of the drive's); ``LoadPressure`` [bar] in a
+    #: valve-cylinder law is ``PressureA - PressureB`` where the signals carry no load pressure.
+    signals_used: tuple[str, ...] | None = None
     #: names of the printed gain sets the law takes as ``gains="..."`` (``--gains``)
     printed_gain_sets: tuple[str, ...] = ()
 

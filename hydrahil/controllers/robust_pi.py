@@ -46,7 +46,10 @@ def multipliers_of(k1, k2) -> np.ndarray:
 
 
 def _load_pressure(signals: dict[str, float]) -> float:
-    """P_L [Pa] from the chamber pressures [bar]."""
+    """P_L [Pa] from the load pressure [bar] where the signals carry one (a CiA 408 valve's
+    0x6381), else from the chamber pressures [bar]."""
+    if "LoadPressure" in signals:
+        return signals["LoadPressure"] * PA_PER_BAR
     return (signals["PressureA"] - signals["PressureB"]) * PA_PER_BAR
 
 
@@ -73,6 +76,7 @@ class RobustPIPrinted(ControlLaw):
     """
 
     name = "robust-pi-printed"
+    signals_used = ("PistonPosition", "PistonVelocity", "LoadPressure")
     printed_gain_sets = tuple(PRINTED_GAINS)
 
     @classmethod
@@ -138,6 +142,7 @@ class RobustPI(ControlLaw):
     """
 
     name = "robust-pi"
+    signals_used = ("PistonPosition", "PistonVelocity")
 
     def __init__(self, params: ValveCylinderParams | None = None, cycle_s: float = 1e-3,
                  anti_windup: bool = True, gains: SampledPIGains | None = None):

@@ -40,6 +40,7 @@ from hydrahil.controllers.references import check_reference_axes
 from hydrahil.devices.eds import load_eds
 from hydrahil.errors import BusError, ConfigError
 from hydrahil.metrics.streaming import TrackingAccumulator
+from hydrahil.nodes.law_steps import LawStepRecorder
 from hydrahil.trace import controller_trace, values_of
 
 HEARTBEAT_COB = 0x700
@@ -146,7 +147,7 @@ def sdo_failure(exc: Exception, request: can.Message | None) -> BusError:
     return BusError(f"{where}: {kind}: {exc}")
 
 
-class CanopenMaster:
+class CanopenMaster(LawStepRecorder):
     """A control law driving CANopen devices: a Node for :func:`~hydrahil.runtime.lockstep.run_lockstep`
     and :func:`~hydrahil.runtime.realtime.run_realtime`.
 
@@ -355,11 +356,7 @@ class CanopenMaster:
             commands = self.zero_command
         self.profile.write_commands(commands)
         self.steps += 1
-        references = r if isinstance(r, tuple) else (r,)
-        measured = self._tracked_values(signals)
-        self.tracking.add(t, references, measured)
-        if self.record:
-            self.trace.append((t, *references, *measured, *self._command_values(commands)))
+        self.record_step(t, r, signals, commands)
 
     def trace_signals(self) -> tuple[str, ...]:
         """Signals recorded with every law step, one per axis."""

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import threading
 from enum import Enum
 
 import canopen
@@ -32,6 +31,7 @@ from hydrahil.devices.canopen_slave import INITIALISING, CanopenSlave
 from hydrahil.devices.cia406 import EncoderNode
 from hydrahil.devices.eds import load_eds
 from hydrahil.drives import Drive
+from hydrahil.nodes.shared_plant import SharedPlant
 from hydrahil.plants.base import PlantDiverged
 from hydrahil.trace import LabelledTrace, plant_trace, values_of
 
@@ -353,7 +353,7 @@ def device_trace(drive: Drive, plant) -> LabelledTrace:
                        {name: units.get(name, "") for name in plant.sensors()})
 
 
-class DriveDevice(CanopenSlave):
+class DriveDevice(SharedPlant, CanopenSlave):
     """The pump-controlled cylinder's servo drive: a CiA 402 slave in profile velocity mode.
 
     Every tick integrates the plant with the motor speed held since the last tick, then
@@ -543,16 +543,9 @@ class DriveDevice(CanopenSlave):
             self._at_end_stop = at_end
         self._last_advance = now
 
-    def share_plant(self) -> None:
-        """Let the encoder sample the plant from its own thread (:meth:`sample`): lock it."""
-        self.plant_lock = threading.Lock()
-
-    def sample(self, now: float) -> dict[str, float] | None:
-        """The plant's sensor signals at ``now`` [s, DBC units], integrated up to it; None once diverged."""
-        with self.plant_lock:
-            if self._started:
-                self.advance_to(now)
-            return None if self.diverged else self._signals
+    def sensed_signals(self, now: float) -> dict[str, float] | None:
+        """The plant's signals [DBC units] of the last integration; None once diverged."""
+        return None if self.diverged else self._signals
 
     # --- faults -------------------------------------------------------------------------
     def _check_deadline(self, now: float) -> None:

@@ -24,8 +24,12 @@ from functools import partial
 import canopen
 from canopen.pdo import PdoMap, PdoVariable
 
+from canopen.objectdictionary.datatypes import INTEGER8, INTEGER16, INTEGER32, UNSIGNED16, UNSIGNED32
+
+from hydrahil.devices.eds import load_eds
+from hydrahil.devices.eds_check import Need, device_profile, eds_problems, fits, object_of, pdo_capacity, read_eds
 from hydrahil.drives import VALVE_CYLINDER, Drive
-from hydrahil.errors import ConfigError
+from hydrahil.errors import BusError, ConfigError, EdsError
 
 VALVE_NODE_ID = 16
 CONTROL_WORD, STATUS_WORD = 0x6040, 0x6041
@@ -48,6 +52,30 @@ PRESSURE_BAR_PER_INCREMENT = 0.01
 SPEED_M_S_PER_INCREMENT = 1e-4       # 0x6030: 0.1 mm/s
 DEFAULT_STEP_NM = 1000
 SYNCHRONOUS, ASYNCHRONOUS = 1, 255
+IDENTITY = 0x1018
+_MODE_TYPES = (INTEGER8, INTEGER16)
+#: What the master uses of every valve: (the RPDO), (the TPDO), and the objects it writes by SDO.
+VALVE_COMMANDS = (Need(CONTROL_WORD, 0, "control word", (UNSIGNED16,), write=True, pdo=True),
+                  Need(SPOOL_SETPOINT, 0, "spool position setpoint", (INTEGER16,), write=True, pdo=True))
+VALVE_ACTUALS = (Need(STATUS_WORD, 0, "status word", (UNSIGNED16,), pdo=True),
+                 Need(SPOOL_ACTUAL, 0, "spool position actual value", (INTEGER16,), pdo=True))
+VALVE_SETTINGS = (Need(DEVICE_MODE, 0, "device mode", _MODE_TYPES, write=True),
+                  Need(CONTROL_MODE, 0, "control mode", _MODE_TYPES, write=True),
+                  Need(0x1017, 0, "producer heartbeat time", (UNSIGNED16,), write=True))
+#: Optional objects and what they give.
+SPOOL_REFERENCE_NEED = Need(SPOOL_REFERENCE, 0, "spool position reference", (INTEGER16, UNSIGNED16))
+PORT_PRESSURES = (Need(PRESSURE_A, 0, "port A pressure", (INTEGER16,), pdo=True),
+                  Need(PRESSURE_B, 0, "port B pressure", (INTEGER16,), pdo=True))
+LOAD_PRESSURE_NEED = Need(LOAD_PRESSURE, 0, "pressure actual value", (INTEGER16,), pdo=True)
+ENCODER_POSITION = (Need(POSITION_VALUE, 0, "position value", (UNSIGNED32, INTEGER32), pdo=True),
+                    Need(0x1017, 0, "producer heartbeat time", (UNSIGNED16,), write=True))
+ENCODER_SPEED = Need(SPEED_VALUE, 1, "speed value", (INTEGER16,), pdo=True)
+MEASURING_STEP_NEED = Need(MEASURING_STEP, 1, "position step setting", (UNSIGNED32,))
+#: Where each drive signal comes from, for the text of a refusal.
+SIGNAL_SOURCES = {"PistonVelocity": "the encoder's 0x6030 sub 1 (speed value)",
+                  "PressureA": "the valve's 0x2101 / 0x2102 (port pressures)",
+                  "PressureB": "the valve's 0x2101 / 0x2102 (port pressures)",
+                  "LoadPressure": "the valve's 0x6381 (pressure actual value) or 0x2101 / 0x2102 (port pressures)"}
 
 
 class Valve408Master:
@@ -67,6 +95,26 @@ class Valve408Master:
     params : optional
         The drive's plant parameters; their supply pressure ``Ps`` [Pa] scales 0x6381 for
         a drive without port pressures (default: the drive's nominal ones).
+    eds, encoder_eds : str or None
+        The valve's and the encoder's own EDS files (None: the shipped ``cia408_valve`` and
+        ``cia406_encoder``); checked here, before any frame, for what the master uses.
+    law : ControlLaw, optional
+        The law the master runs: its ``signals_used`` (None: all of the drive's sensor
+        signals) must come from objects the EDS files have.
+
+    Pressures: the port pressures 0x2101 / 0x2102 (INTEGER16, 0.01 bar; manufacturer objects,
+    so taken only when both are mappable INTEGER16 named as pressures), else the load
+    pressure 0x6381 (16384 = 100 % of the supply pressure), else none; a drive whose
+    signals are the load pressure (the EHA) takes 0x6381 first.
+
+    Raises
+    ------
+    EdsError
+        An EDS file does not import, describes another device profile (0x1000) or lacks an
+        object the master uses in every run (0x6040, 0x6041, 0x6300, 0x6301, 0x6042, 0x6043,
+        0x1017, the first RPDO and TPDO; the encoder's 0x6004).
+    ConfigError
+        The law reads a signal none of the EDS's objects gives (a pressure, the speed).
     """
 
     name = "cia408"
@@ -82,40 +130,82 @@ class Valve408Master:
     _speed: PdoVariable
 
     def __init__(self, node_id: int = VALVE_NODE_ID, encoder_node_id: int | None = None,
-                 control_mode: int = SPOOL_CLOSED_LOOP, drive: Drive = VALVE_CYLINDER, params=None):
+                 control_mode: int = SPOOL_CLOSED_LOOP, drive: Drive = VALVE_CYLINDER, params=None,
+                 eds: str | None = None, encoder_eds: str | None = None, law=None):
         encoder_node_id = node_id + 1 if encoder_node_id is None else encoder_node_id
         commands = [c for c in drive.contract if c.sender == "controller"]
         if len(commands) != 1 or commands[0].maximum is None or commands[0].minimum != -commands[0].maximum:
             raise ConfigError(f"a CiA 408 valve takes one spool command; model {drive.name} has none")
         self.command, self.units_per_percent = commands[0].name, commands[0].maximum / 100.0
-        self.port_pressures = any(c.name == "PressureA" for c in drive.contract)
-        self.supply_bar = None if self.port_pressures else (params or drive.make_params()).Ps * 1e-5
-        self.devices = {"valve": (node_id, "cia408_valve"), "encoder": (encoder_node_id, "cia406_encoder")}
+        valve_od = read_eds(eds, node_id) if eds else load_eds("cia408_valve", node_id)
+        encoder_od = read_eds(encoder_eds, encoder_node_id) if encoder_eds else load_eds("cia406_encoder",
+                                                                                           encoder_node_id)
+        self.sources = {"valve": eds or "cia408_valve.eds (shipped)",
+                        "encoder": encoder_eds or "cia406_encoder.eds (shipped)"}
+        check_device(valve_od, self.sources["valve"], 408, "valve", (*VALVE_COMMANDS, *VALVE_ACTUALS,
+                                                                     *VALVE_SETTINGS))
+        check_device(encoder_od, self.sources["encoder"], 406, "encoder", ENCODER_POSITION)
+        self.pressure = pressure_source(valve_od, any(c.name == "PressureA" for c in drive.contract))
+        self.speed = fits(encoder_od, [ENCODER_SPEED])
+        self.supply_bar = (params or drive.make_params()).Ps * 1e-5
+        self._check_signals(drive, law)
+        check_pdo_room(valve_od, self.sources["valve"], 0x1600, VALVE_COMMANDS)
+        check_pdo_room(valve_od, self.sources["valve"], 0x1A00, self._status_objects())
+        check_pdo_room(encoder_od, self.sources["encoder"], 0x1A00, self._encoder_objects())
+        self.devices = {"valve": (node_id, valve_od), "encoder": (encoder_node_id, encoder_od)}
         self.control_mode = control_mode
         self.full_scale = FULL_SCALE
         self.metres_per_increment = DEFAULT_STEP_NM * 1e-9
         self.control_word = DISABLE_WORD
         self._fresh: set[str] = set()
 
+    def provided_signals(self) -> set[str]:
+        """The drive signals the master reads from the mapped objects."""
+        signals = {"PistonPosition", "SpoolPosition"} | ({"PistonVelocity"} if self.speed else set())
+        if self.pressure == "ports":
+            signals |= {"PressureA", "PressureB", "LoadPressure"}
+        elif self.pressure == "load":
+            signals.add("LoadPressure")
+        return signals
+
+    def _check_signals(self, drive: Drive, law) -> None:
+        used = getattr(law, "signals_used", None)
+        needed = used if used is not None else tuple(c.name for c in drive.contract if c.sender == "plant")
+        missing = [name for name in needed if name not in self.provided_signals()]
+        if missing:
+            name = getattr(law, "name", "of the drive")
+            source = self.sources["encoder" if missing[0] == "PistonVelocity" else "valve"]
+            raise ConfigError(f"law {name} reads {missing[0]}, and {source} has no {SIGNAL_SOURCES[missing[0]]}"
+                              " for it: choose a law that does without (--law)")
+
+    def _status_objects(self) -> list[Need]:
+        pressures = {"ports": list(PORT_PRESSURES), "load": [LOAD_PRESSURE_NEED], None: []}[self.pressure]
+        return [*VALVE_ACTUALS, *pressures]
+
+    def _encoder_objects(self) -> list[Need]:
+        return [ENCODER_POSITION[0], *([ENCODER_SPEED] if self.speed else [])]
+
     # -- configuration ------------------------------------------------------------------
 
     def configure(self, nodes: dict[str, canopen.RemoteNode]) -> None:
         valve, encoder = nodes["valve"], nodes["encoder"]
+        for name, node in nodes.items():
+            check_identity(node, self.sources[name])
         valve.sdo[DEVICE_MODE].raw = SETPOINT_VIA_BUS
         valve.sdo[CONTROL_MODE].raw = self.control_mode
-        if SPOOL_REFERENCE in valve.object_dictionary:
+        if fits(valve.object_dictionary, [SPOOL_REFERENCE_NEED]):
             self.full_scale = valve.sdo[SPOOL_REFERENCE].raw
-        if MEASURING_STEP in encoder.object_dictionary:
+        if fits(encoder.object_dictionary, [MEASURING_STEP_NEED]):
             self.metres_per_increment = encoder.sdo[MEASURING_STEP][1].raw * 1e-9
-        self._command = map_only(valve.rpdo, [(CONTROL_WORD, 0), (SPOOL_SETPOINT, 0)], ASYNCHRONOUS)
-        pressures = [(PRESSURE_A, 0), (PRESSURE_B, 0)] if self.port_pressures else [(LOAD_PRESSURE, 0)]
-        self._status = map_only(valve.tpdo, [(STATUS_WORD, 0), (SPOOL_ACTUAL, 0), *pressures], SYNCHRONOUS)
-        self._inputs = map_only(encoder.tpdo, [(POSITION_VALUE, 0), (SPEED_VALUE, 1)], SYNCHRONOUS)
+        self._command = map_only(valve.rpdo, [(n.index, n.subindex) for n in VALVE_COMMANDS], ASYNCHRONOUS)
+        self._status = map_only(valve.tpdo, [(n.index, n.subindex) for n in self._status_objects()], SYNCHRONOUS)
+        self._inputs = map_only(encoder.tpdo, [(n.index, n.subindex) for n in self._encoder_objects()], SYNCHRONOUS)
         for name, pdo in (("valve", self._status), ("encoder", self._inputs)):
             pdo.add_callback(partial(self._received, name))
         self._control_word, self._setpoint = self._command.map
         self._status_word, self._spool, *self._pressures = self._status.map
-        self._position, self._speed = self._inputs.map
+        self._position, *speed = self._inputs.map
+        self._speed = speed[0] if speed else None
 
     def _received(self, name: str, pdo: PdoMap) -> None:
         self._fresh.add(name)
@@ -155,22 +245,75 @@ class Valve408Master:
             return None
         self._fresh.clear()
         signals = {"PistonPosition": int(self._position.raw) * self.metres_per_increment,
-                   "PistonVelocity": int(self._speed.raw) * SPEED_M_S_PER_INCREMENT,
                    "SpoolPosition": int(self._spool.raw) * 100.0 / self.full_scale}
-        if self.supply_bar is None:
+        if self._speed is not None:
+            signals["PistonVelocity"] = int(self._speed.raw) * SPEED_M_S_PER_INCREMENT
+        if self.pressure == "ports":
             signals["PressureA"], signals["PressureB"] = (int(v.raw) * PRESSURE_BAR_PER_INCREMENT
                                                           for v in self._pressures)
-        else:
+            signals["LoadPressure"] = signals["PressureA"] - signals["PressureB"]
+        elif self.pressure == "load":
             signals["LoadPressure"] = int(self._pressures[0].raw) / self.full_scale * self.supply_bar
         return signals
 
 
+def check_device(od: canopen.ObjectDictionary, source: str, profile: int, role: str, needs) -> None:
+    """Refuse (:class:`EdsError`) an EDS of another profile than ``profile`` or without ``needs``."""
+    given = device_profile(od)
+    if given is not None and given != profile:
+        raise EdsError(f"{source} describes a CiA {given} device (0x1000), not the CiA {profile} {role}")
+    problems = eds_problems(od, needs)
+    if problems:
+        raise EdsError(f"{source} is no {role} the master can drive: it has {'; '.join(problems)}")
+
+
+def pressure_source(od: canopen.ObjectDictionary, ports_first: bool) -> str | None:
+    """``"ports"`` (0x2101 / 0x2102, named as pressures), ``"load"`` (0x6381) or None: what ``od``
+    gives; both: ports if ``ports_first``, else load."""
+    ports = fits(od, PORT_PRESSURES) and all("pressure" in od[n.index].name.lower() for n in PORT_PRESSURES)
+    load = fits(od, [LOAD_PRESSURE_NEED])
+    order = [("ports", ports), ("load", load)]
+    for name, present in order if ports_first else order[::-1]:
+        if present:
+            return name
+    return None
+
+
+def check_pdo_room(od: canopen.ObjectDictionary, source: str, mapping_base: int, needs) -> None:
+    """Refuse (:class:`EdsError`) an EDS whose first PDO of ``mapping_base`` (0x1600 RPDOs, 0x1A00
+    TPDOs) cannot hold ``needs`` (entries and 64 bits)."""
+    kind = "RPDO" if mapping_base == 0x1600 else "TPDO"
+    first = next((i for i in range(mapping_base, mapping_base + 0x200) if i in od), None)
+    if first is None or first - 0x200 not in od:
+        raise EdsError(f"{source} has no {kind} (communication 0x{mapping_base - 0x200:04X}, "
+                       f"mapping 0x{mapping_base:04X})")
+    bits = sum(len(object_of(od, n.index, n.subindex)) for n in needs)   # every one checked before
+    if pdo_capacity(od, first) < len(needs) or bits > 64:
+        raise EdsError(f"{source}: {kind} mapping 0x{first:04X} cannot hold "
+                       + ", ".join(n.where for n in needs) + f" ({len(needs)} objects, {bits} bits)")
+
+
+def check_identity(node: canopen.RemoteNode, source: str) -> None:
+    """Refuse (:class:`BusError`) a device whose identity 0x1018 (vendor ID, product code) is not
+    the one its EDS ``source`` gives in [DeviceInfo]."""
+    info, od = node.object_dictionary.device_information, node.object_dictionary
+    expected = {1: ("vendor ID", info.vendor_number), 2: ("product code", info.product_number)}
+    for subindex, (what, value) in expected.items():
+        if value is None or object_of(od, IDENTITY, subindex) is None:
+            continue
+        actual = node.sdo[IDENTITY][subindex].raw
+        if actual != value:
+            raise BusError(f"CANopen node {node.id} has {what} 0x{actual:08X}, and {source} describes "
+                           f"0x{value:08X}: the EDS is not that device's")
+
+
 def map_only(pdos, objects: list[tuple[int, int]], trans_type: int) -> PdoMap:
-    """Map ``objects`` (index, subindex) into PDO 1 of ``pdos`` with ``trans_type``, disable the
-    others, and save them to the node by SDO; PDO 1."""
+    """Map ``objects`` (index, subindex) into the first PDO of ``pdos`` with ``trans_type``,
+    disable the others, and save them to the node by SDO; that PDO."""
     pdos.read()
+    first = min(pdos.map)
     for number, pdo in pdos.map.items():
-        if number == 1:
+        if number == first:
             pdo.clear()
             for index, subindex in objects:
                 pdo.add_variable(index, subindex)
@@ -181,4 +324,4 @@ def map_only(pdos, objects: list[tuple[int, int]], trans_type: int) -> PdoMap:
         else:
             pdo.enabled = False
         pdo.save()
-    return pdos.map[1]
+    return pdos.map[first]

@@ -27,6 +27,7 @@ from hydrahil.drives import Drive
 from hydrahil.metrics.streaming import DurationHistogram
 from hydrahil.metrics.streaming import TrackingAccumulator
 from hydrahil.nodes.base import Node
+from hydrahil.nodes.law_steps import LawStepRecorder
 from hydrahil.trace import controller_trace, values_of
 
 TRIGGERS = ("event", "cycle")
@@ -43,7 +44,7 @@ class ControllerState(IntEnum):
 _RUNNING, _STALE = ControllerState.RUNNING, ControllerState.STALE  # no Enum lookup per frame
 
 
-class ControllerNode(Node):
+class ControllerNode(LawStepRecorder, Node):
     """A control law on a CAN bus.
 
     Parameters
@@ -250,14 +251,6 @@ class ControllerNode(Node):
             self._send_commands(self.zero_command, now)
             return
         self.record_step(t, r, self.signals, commands)
-
-    def record_step(self, t: float, r, signals: dict[str, float], commands: dict[str, float]) -> None:
-        """Add one law step at ``t`` [s] since the reference started to :attr:`tracking` (and the trace)."""
-        references = r if isinstance(r, tuple) else (r,)
-        measured = self._tracked_values(signals)
-        self.tracking.add(t, references, measured)
-        if self.record:
-            self.trace.append((t, *references, *measured, *self._command_values(commands)))
 
     def trace_signals(self) -> tuple[str, ...]:
         """Decoded signals recorded with every law step, one per axis (measured positions)."""

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import threading
 from array import array
 from enum import IntEnum
 
@@ -20,6 +19,7 @@ from hydrahil.bus.codec import MatrixCodec, NonFiniteSignal
 from hydrahil.drives import Drive
 from hydrahil.metrics.streaming import DurationHistogram
 from hydrahil.nodes.base import Node
+from hydrahil.nodes.shared_plant import SharedPlant
 from hydrahil.plants.base import PlantDiverged
 from hydrahil.trace import LabelledTrace, plant_trace, values_of
 
@@ -33,7 +33,7 @@ class PlantState(IntEnum):
     FAULT = 3
 
 
-class PlantNode(Node):
+class PlantNode(SharedPlant, Node):
     """Emulated drive on a CAN bus.
 
     Parameters
@@ -133,18 +133,11 @@ class PlantNode(Node):
                 self._fault(str(exc))
         self.last_tick = now
 
-    def share_plant(self) -> None:
-        """Let other nodes sample the plant from their threads (:meth:`sample`): lock it."""
-        self.plant_lock = threading.Lock()
-
-    def sample(self, now: float) -> dict[str, float] | None:
-        """The plant's sensor signals at ``now`` [s, DBC units], integrated up to it; None in FAULT."""
-        with self.plant_lock:
-            if self._started:
-                self.advance_to(now)
-            if self.state is PlantState.FAULT:
-                return None
-            signals = self.plant.sensors()
+    def sensed_signals(self, now: float) -> dict[str, float] | None:
+        """The plant's sensor signals [DBC units] through the fault stages; None in FAULT."""
+        if self.state is PlantState.FAULT:
+            return None
+        signals = self.plant.sensors()
         for stage in self.stages:
             signals = stage.filter_sensors(signals, now)
         return signals
