@@ -231,3 +231,15 @@ def test_eds_options_fit_the_device_and_the_law(foreign_eds):
     assert_one_line_error(controller("--eds", foreign_eds, "--law", "robust-pi-printed"),
                           "law robust-pi-printed reads LoadPressure", 2)
     assert "--eds FILE" in hydrahil("controller", "--help").stdout
+
+
+def test_manufacturer_objects_count_as_port_pressures_only_when_named_so(tmp_path):
+    from hydrahil.devices.cia408_master import pressure_source
+
+    def od_with(name_a, name_b):
+        path = tmp_path / "ports.eds"
+        path.write_text(foreign_valve_eds(drop=(0x2101,)).replace(
+            "[6040]", variable("2101", name_a, I16, "ro", 0, 1) + variable("2102", name_b, I16, "ro", 0, 1) + "[6040]"))
+        return read_eds(str(path), VALVE)
+    assert pressure_source(od_with("Port A pressure", "Port B pressure"), ports_first=True) == "ports"
+    assert pressure_source(od_with("Rampenzeit auf", "Rampenzeit ab"), ports_first=True) is None
