@@ -243,3 +243,15 @@ def test_manufacturer_objects_count_as_port_pressures_only_when_named_so(tmp_pat
         return read_eds(str(path), VALVE)
     assert pressure_source(od_with("Port A pressure", "Port B pressure"), ports_first=True) == "ports"
     assert pressure_source(od_with("Rampenzeit auf", "Rampenzeit ab"), ports_first=True) is None
+
+
+def test_the_readme_names_every_object_the_master_checks():
+    from pathlib import Path
+
+    from hydrahil.devices import cia408_master as m
+    readme = " ".join((Path(__file__).resolve().parent.parent / "README.md").read_text().split())
+    start = readme.index("Before any frame is sent the master checks")
+    checks = readme[start:readme.index("tests/test_canopen_real_valve.py", start)]
+    for need in (*m.VALVE_COMMANDS, *m.VALVE_ACTUALS, *m.VALVE_SETTINGS, *m.ENCODER_POSITION, m.ENCODER_SPEED,
+                 *m.PORT_PRESSURES, m.LOAD_PRESSURE_NEED, m.SPOOL_REFERENCE_NEED, m.MEASURING_STEP_NEED):
+        assert f"0x{need.index:04X}" in checks, need

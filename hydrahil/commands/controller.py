@@ -17,7 +17,9 @@ instead: it resets and configures the devices at --node-id and --encoder-node-id
 SDO (PDO mapping, heartbeat producer and consumer, modes), starts them (NMT), sends SYNC
 at the law's cycle, walks the device state machine to its enabled state through the
 control word, sends the commands by RPDO and reads the signals from the TPDOs; a missed
-heartbeat or an EMCY disables the device and is reported under 'reactions'."""
+heartbeat or an EMCY disables the device and is reported under 'reactions'. A real valve's
+own EDS (--eds, --encoder-eds) is checked before any frame for the objects the master and
+the law use."""
 
 
 def add_subparser(subparsers) -> None:
