@@ -367,13 +367,18 @@ class RunSpec:
     @cached_property
     def drive(self) -> Drive:
         """The emulated drive; with a :attr:`binding`, its messages are the bound DBC's."""
-        drive = get_drive(self.model)
+        drive = get_drive(self.model_name)
         if self.binding is None:
             return drive
         codec = self.codec
         return replace(drive, dbc=codec.path, sensor_messages=codec.sensor_messages,
                        command_messages=codec.command_messages, plant_status=codec.plant_status,
                        controller_status=codec.controller_status)
+
+    @property
+    def model_name(self) -> str:
+        """:attr:`model`, resolved when made (the one :attr:`device` implies when none was named)."""
+        return self.model or implied_model(self.device)
 
     @property
     def law_name(self) -> str:
@@ -387,7 +392,7 @@ class RunSpec:
         With a :attr:`binding`: the :class:`~hydrahil.bus.binding.BoundMatrix` of the DBC.
         """
         if self.binding is not None:
-            return bound_matrix(get_drive(self.model), self.binding, self.dbc)
+            return bound_matrix(get_drive(self.model_name), self.binding, self.dbc)
         from hydrahil.nodes.factory import load_matrix
         return load_matrix(self.drive, self.dbc)
 

@@ -127,7 +127,7 @@ class Valve408Master:
     _spool: PdoVariable
     _pressures: list[PdoVariable]
     _position: PdoVariable
-    _speed: PdoVariable
+    _speed: PdoVariable | None
 
     def __init__(self, node_id: int = VALVE_NODE_ID, encoder_node_id: int | None = None,
                  control_mode: int = SPOOL_CLOSED_LOOP, drive: Drive = VALVE_CYLINDER, params=None,

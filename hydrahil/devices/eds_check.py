@@ -93,9 +93,10 @@ def device_profile(od: canopen.ObjectDictionary) -> int | None:
 
 def pdo_capacity(od: canopen.ObjectDictionary, mapping_index: int) -> int:
     """Entries the PDO mapping record ``mapping_index`` (0x1600, 0x1A00, ...) can hold (0: none)."""
-    if mapping_index not in od or isinstance(od[mapping_index], canopen.objectdictionary.ODVariable):
+    entry = od.get(mapping_index)
+    if entry is None or isinstance(entry, canopen.objectdictionary.ODVariable):
         return 0
-    return len([sub for sub in od[mapping_index].subindices if sub > 0])
+    return len([sub for sub in entry.subindices if sub > 0])
 
 
 @contextmanager

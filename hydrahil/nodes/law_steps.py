@@ -1,6 +1,8 @@
 """What a node running a control law records of each law step."""
 from __future__ import annotations
 
+from typing import Any, Callable
+
 
 class LawStepRecorder:
     """Mixin of a node running a law (the native controller node, the CANopen master).
@@ -9,6 +11,12 @@ class LawStepRecorder:
     ``record`` and ``trace`` (:func:`hydrahil.trace.controller_trace`), and the getters
     ``_tracked_values`` and ``_command_values`` (:func:`hydrahil.trace.values_of`).
     """
+
+    tracking: Any
+    record: bool
+    trace: Any
+    _tracked_values: Callable[[dict[str, float]], tuple]
+    _command_values: Callable[[dict[str, float]], tuple]
 
     def record_step(self, t: float, r, signals: dict[str, float], commands: dict[str, float]) -> None:
         """Add one law step at ``t`` [s] since the reference started to :attr:`tracking` (and the trace)."""

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import threading
+from contextlib import AbstractContextManager
 
 
 class SharedPlant:
@@ -12,6 +13,9 @@ class SharedPlant:
     and defines ``advance_to(now)`` (integrate up to ``now`` [s]) and ``sensed_signals(now)``
     (the signals [DBC units] at ``now``, None when it has none); both run under the lock.
     """
+
+    plant_lock: AbstractContextManager
+    _started: bool
 
     def share_plant(self) -> None:
         """Let other nodes sample the plant from their threads (:meth:`sample`): lock it."""
