@@ -5,6 +5,7 @@ before any frame, in one ``error:`` line."""
 import os
 import subprocess
 import sys
+from dataclasses import replace
 
 import pytest
 
@@ -167,18 +168,13 @@ def test_an_eds_of_another_device_is_found_out_by_its_identity(foreign_eds):
     """The foreign EDS against hydrahil's own emulated valve: vendor ID and product code differ."""
     run_spec = spec(foreign_eds)
     exchange = DirectExchange()
-    taps = exchange.attach(replace_eds(run_spec).canopen_devices())
+    taps = exchange.attach(replace(run_spec, eds=None).canopen_devices())   # hydrahil's own valve
     master = run_spec.canopen_master(exchange)
     for tap in taps.values():
         tap.start(0.0, lambda msg: None)
     with pytest.raises(BusError, match=f"node 16 has vendor ID 0x00000000, and {foreign_eds} describes "
                                        f"0x{VENDOR:08X}: the EDS is not that device's"):
         master.start(0.0, lambda msg: None)
-
-
-def replace_eds(run_spec):
-    from dataclasses import replace
-    return replace(run_spec, eds=None)
 
 
 def hydrahil(*args):
