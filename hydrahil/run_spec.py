@@ -67,9 +67,16 @@ class Range:
     def check(self, name: str, value, scale: float = 1.0, unit: str | None = None):
         """``value`` (SI) if allowed, else a :class:`ConfigError` naming ``name`` and the range."""
         if not self.contains(value):
-            shown = value / scale if isinstance(value, (int, float)) and not isinstance(value, bool) else value
+            number = isinstance(value, (int, float)) and not isinstance(value, bool)
+            shown = value / scale if number and scale != 1.0 else value   # as given: 128, not 128.0
             raise ConfigError(f"{name} must be {self.text(scale, unit)}, got {shown!r}")
         return value
+
+
+def implied_model(device: str) -> str:
+    """The drive a run of ``device`` emulates when no model is named: the first of
+    :data:`CANOPEN_MODELS` (pump-cylinder for cia402), else valve-cylinder."""
+    return CANOPEN_MODELS.get(device, ("valve-cylinder",))[0]
 
 
 def _shown(value: float) -> str:
@@ -186,8 +193,9 @@ class RunSpec:
 
     Attributes
     ----------
-    model : str
-        Drive name (:data:`hydrahil.drives.DRIVES`).
+    model : str or None
+        Drive name (:data:`hydrahil.drives.DRIVES`); None: the one :attr:`device` implies
+        (:data:`CANOPEN_MODELS`: pump-cylinder for cia402), else valve-cylinder.
     dbc : str or None
         CAN matrix instead of the drive's own.
     duration_s : float or None
@@ -246,9 +254,12 @@ class RunSpec:
     heartbeat_s : float
         Heartbeat producer time of the CANopen devices and the master [s] (whole ms); each
         side misses a heartbeat after 2.5 times that.
+    eds, encoder_eds : str or None
+        The valve's and its encoder's own EDS files for hydrahil's master (``device`` cia408;
+        None: the shipped ones), checked by the master before any frame.
     """
 
-    model: str = "valve-cylinder"
+    model: str | None = None
     dbc: str | None = None
     duration_s: float | None = 10.0
     params: dict = field(default_factory=dict)
@@ -276,8 +287,12 @@ class RunSpec:
     encoder_node_id: int | None = None
     master_node_id: int = 1
     heartbeat_s: float = 0.05
+    eds: str | None = None
+    encoder_eds: str | None = None
 
     def __post_init__(self):
+        if self.model is None:
+            object.__setattr__(self, "model", implied_model(self.device))
         drive = get_drive(self.model)
         for name in ("timeout_cycles", "stale_cycles", "spin_s", "echo_count"):
             RANGES[name].check(name, getattr(self, name))
@@ -301,6 +316,10 @@ class RunSpec:
     def _check_device(self) -> None:
         if self.device not in DEVICES:
             raise ConfigError(f"device must be one of {', '.join(DEVICES)}, got {self.device!r}")
+        for name in ("eds", "encoder_eds"):
+            if getattr(self, name) is not None and self.device != "cia408":
+                raise ConfigError(f"--{name.replace('_', '-')} describes a CiA 408 valve or its encoder "
+                                  f"for hydrahil's master: give --device cia408, not {self.device}")
         if self.device == "native":
             for name in ("node_id", "encoder_node_id"):
                 if getattr(self, name) is not None:
@@ -348,13 +367,18 @@ class RunSpec:
     @cached_property
     def drive(self) -> Drive:
         """The emulated drive; with a :attr:`binding`, its messages are the bound DBC's."""
-        drive = get_drive(self.model)
+        drive = get_drive(self.model_name)
         if self.binding is None:
             return drive
         codec = self.codec
         return replace(drive, dbc=codec.path, sensor_messages=codec.sensor_messages,
                        command_messages=codec.command_messages, plant_status=codec.plant_status,
                        controller_status=codec.controller_status)
+
+    @property
+    def model_name(self) -> str:
+        """:attr:`model`, resolved when made (the one :attr:`device` implies when none was named)."""
+        return self.model or implied_model(self.device)
 
     @property
     def law_name(self) -> str:
@@ -368,7 +392,7 @@ class RunSpec:
         With a :attr:`binding`: the :class:`~hydrahil.bus.binding.BoundMatrix` of the DBC.
         """
         if self.binding is not None:
-            return bound_matrix(get_drive(self.model), self.binding, self.dbc)
+            return bound_matrix(get_drive(self.model_name), self.binding, self.dbc)
         from hydrahil.nodes.factory import load_matrix
         return load_matrix(self.drive, self.dbc)
 
@@ -479,14 +503,15 @@ class RunSpec:
         ids = self.canopen_node_ids()
         drive, cycle_s = self.drive, self.law_cycle_s()
         self.check_trace(cycle_s)
+        law = make_law(self.law_name, drive, cycle_s, **self.law_options())
         if self.device == "cia408":
             from hydrahil.devices.cia408_master import Valve408Master
             profile = Valve408Master(ids["device"], ids["encoder"], drive=drive,
-                                     params=drive.make_params(dict(self.params)))
+                                     params=drive.make_params(dict(self.params)), eds=self.eds,
+                                     encoder_eds=self.encoder_eds, law=law)
         else:
             profile = _canopen_part("cia402_master", "Drive402Master")(ids["device"], ids["encoder"],
                                                                        params=drive.make_params(dict(self.params)))
-        law = make_law(self.law_name, drive, cycle_s, **self.law_options())
         reference = parse_reference(self.reference or drive.default_reference)
         return CanopenMaster(drive, profile, law, reference, transport, master_node_id=ids["master"],
                              heartbeat_ms=round(self.heartbeat_s * 1e3), record=self.record)

@@ -17,13 +17,15 @@ instead: it resets and configures the devices at --node-id and --encoder-node-id
 SDO (PDO mapping, heartbeat producer and consumer, modes), starts them (NMT), sends SYNC
 at the law's cycle, walks the device state machine to its enabled state through the
 control word, sends the commands by RPDO and reads the signals from the TPDOs; a missed
-heartbeat or an EMCY disables the device and is reported under 'reactions'."""
+heartbeat or an EMCY disables the device and is reported under 'reactions'. A real valve's
+own EDS (--eds, --encoder-eds) is checked before any frame for the objects the master and
+the law use."""
 
 
 def add_subparser(subparsers) -> None:
     parser = subparsers.add_parser("controller", help="run a controller node", description=DESCRIPTION)
     common.add_bus_arguments(parser)
-    common.add_model_arguments(parser)
+    common.add_model_arguments(parser, device=True)
     common.add_run_arguments(parser, None)
     common.add_law_arguments(parser)
     common.add_device_arguments(parser, "master")
@@ -37,12 +39,6 @@ def run(args) -> int:
         from hydrahil.commands import canopen_run
         return canopen_run.run_master(spec, args)
     node = spec.controller_node()
-    bus = spec.bus.open()
-    try:
-        with spec.frame_logger() as logger, common.stop_on_signals() as stop:
-            host = spec.host.prepare()
-            stats = spec.run_realtime(node, bus, stop, logger=logger, progress=common.progress_callback())
-    finally:
-        bus.shutdown()
+    stats, host = common.run_on_bus(spec, node)
     common.emit_summary({**controller_summary(node, stats), "host": host}, args.json, "controller")
     return 0

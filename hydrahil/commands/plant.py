@@ -22,7 +22,7 @@ any CANopen master (object dictionaries: the EDS files shipped in hydrahil/devic
 def add_subparser(subparsers) -> None:
     parser = subparsers.add_parser("plant", help="run the plant emulator node", description=DESCRIPTION)
     common.add_bus_arguments(parser)
-    common.add_model_arguments(parser)
+    common.add_model_arguments(parser, device=True)
     common.add_run_arguments(parser, None)
     parser.add_argument("--timeout-cycles", type=common.in_range("timeout_cycles"), default=3, metavar="N",
                         help=f"command cycles without a valid command before fail-safe, "
@@ -57,13 +57,7 @@ def run(args) -> int:
         return run_devices(spec, args)
     node = spec.plant_node()
     faults = spec.fault_session(node)
-    bus = spec.bus.open()
-    try:
-        with spec.frame_logger() as logger, common.stop_on_signals() as stop:
-            host = spec.host.prepare()
-            stats = spec.run_realtime(node, bus, stop, logger=logger, progress=common.progress_callback())
-    finally:
-        bus.shutdown()
+    stats, host = common.run_on_bus(spec, node)
     summary = {**plant_summary(node, stats), "host": host}
     if faults is not None:
         faults.finish(node.clock())
