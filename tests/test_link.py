@@ -428,3 +428,55 @@ def test_load_timeline_adds_up_to_busy_time():
     assert np.sum(load) * 0.25e-3 == pytest.approx(link.busy_time_s)
     assert load[:4] == pytest.approx([1.0, 1.0, 1.0, (0.912e-3 - 0.75e-3) / 0.25e-3])
     assert link.busy_intervals().shape == (10, 2)
+
+
+@pytest.mark.parametrize("bitrate", [None, 250_000], ids=["ideal", "250k"])
+def test_delivering_through_equals_advancing_event_by_event(bitrate):
+    """Handing arrivals over inside the link (as lockstep does) changes no time, order or frame,
+    also when a handler answers at once (its frame arbitrates from the next event on)."""
+    rng = np.random.default_rng(11)
+    frames = [(float(t), str(node), int(i), rng.bytes(int(n))) for t, node, i, n in zip(
+        np.sort(rng.uniform(0, 0.03, 150)).round(4), rng.choice(["p", "c"], 150),
+        rng.integers(0x100, 0x7FF, 150), rng.integers(0, 9, 150))]
+
+    class Clock:
+        now = 0.0
+
+    def run(inside: bool):
+        link = CanLink(bitrate, seed=4, latency_s=20e-6, jitter_s=40e-6, drop=0.1, corrupt=0.1, tx_queue_depth=4)
+        link.add_node("p")
+        link.add_node("c", by_id=True)
+        link.add_node("e")
+        clock, out = Clock(), []
+
+        def handler(name):
+            def on_frame(msg, now):
+                assert now == clock.now == msg.timestamp
+                out.append((name, msg.arbitration_id, bytes(msg.data), now))
+                if name == "e" and msg.arbitration_id & 1:  # the echo node answers at once
+                    link.submit("e", std(msg.arbitration_id >> 4, msg.data[:2]), now)
+            return on_frame
+
+        handlers = {name: handler(name) for name in "pce"}
+        k = 0
+        for step in range(1, 80):
+            horizon = step * 5e-4
+            while k < len(frames) and frames[k][0] <= horizon:
+                t_sub, node, can_id, data = frames[k]
+                link.submit(node, std(can_id, data), t_sub)
+                k += 1
+            if inside:
+                link.deliver_through(horizon, handlers, clock)
+                continue
+            t_event = link.next_event_time()
+            while t_event <= horizon:
+                for d in link.advance(t_event):
+                    clock.now = d.time
+                    handlers[d.receiver](d.msg, clock.now)
+                t_event = link.next_event_time()
+        return out, link.busy_intervals().tolist(), link.sent, link.dropped, link.corrupted, link.tx_overflow
+
+    inside, stepped = run(True), run(False)
+    assert len(inside[0]) > 150 and inside[3] and inside[4]
+    assert inside[5] or bitrate is None  # a slow bus fills the transmit queues
+    assert inside == stepped

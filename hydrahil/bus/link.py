@@ -345,7 +345,7 @@ class CanLink:
         self._node_list: list[_Node] = []
         self._submitted: list = []     # heap of (t, seq, queue entry)
         self._queued = 0               # entries in node queues, ready to arbitrate
-        self._arrivals: list = []      # heap of (time, seq, Delivery)
+        self._arrivals: list = []      # heap of (time, seq, *Delivery fields)
         self._seq = 0
         self._now = -math.inf
         self._bus_free = -math.inf
@@ -440,8 +440,38 @@ class CanLink:
         arrivals = self._arrivals
         due = []
         while arrivals and arrivals[0][0] <= t_until:
-            due.append(heapq.heappop(arrivals)[2])
+            due.append(Delivery(*heapq.heappop(arrivals)[2:]))
         return due
+
+    def deliver_through(self, t_until: float, handlers: dict, clock) -> None:
+        """Run the bus event by event through ``t_until`` [s], handing each arrival over at once.
+
+        Equal to advancing to each :meth:`next_event_time` up to ``t_until`` in turn and
+        passing the arrivals of each step on in their order, but without a
+        :class:`Delivery` per frame: ``clock.now`` is set to the arrival time [s], then
+        ``handlers[receiver](msg, clock.now)`` runs. A handler may :meth:`submit`
+        frames; they take part from the next event on.
+        """
+        arrivals, submitted, pop = self._arrivals, self._submitted, heapq.heappop
+        while True:
+            arrival = arrivals[0][0] if arrivals else math.inf
+            if self._queued:
+                start = self._bus_free
+            elif submitted:
+                start = submitted[0][0] if submitted[0][0] > self._bus_free else self._bus_free  # max()
+            else:
+                start = math.inf
+            t_event = start if start < arrival else arrival
+            if t_event > t_until:
+                return
+            if t_event < self._now:
+                t_event = self._now  # as advance() takes it
+            self._now = t_event
+            self._run_bus(t_event)
+            while arrivals and arrivals[0][0] <= t_event:
+                entry = pop(arrivals)
+                clock.now = entry[0]
+                handlers[entry[2]](entry[3], entry[0])
 
     def next_event_time(self) -> float:
         """Earliest time at which a transmission starts or a frame arrives [s] (inf: none)."""
@@ -517,7 +547,7 @@ class CanLink:
                               is_fd=is_fd, is_rx=True, bitrate_switch=brs,
                               error_state_indicator=esi)
             seq += 1
-            heapq.heappush(arrivals, (t, seq, Delivery(node.name, msg, sender_name, start, end, corrupted)))
+            heapq.heappush(arrivals, (t, seq, node.name, msg, sender_name, start, end, corrupted))
         self._seq = seq
 
     # -- bus load -------------------------------------------------------------------

@@ -99,29 +99,23 @@ def run_lockstep(nodes: dict, link, duration: float, timing: dict | None = None,
                 link.submit(_name, msg, clock.now + _delay)
 
         node.start(0.0, send, clock)
-    order = list(nodes)
+    handlers = {name: node.on_frame for name, node in nodes.items()}
+    if logger is not None:
+        handlers[LOG_NODE] = lambda msg, now: logger.on_message_received(msg)
+    order = [(name, nodes[name], stats[name]) for name in nodes]
     next_progress = 1.0
     end = duration + 1e-12
+    inf = math.inf
     while True:
         t_tick = min(next_tick.values())
-        horizon = min(t_tick, end)
-        t_event = link.next_event_time()
-        while t_event <= horizon:
-            for delivery in link.advance(t_event):
-                msg = delivery.msg
-                clock.now = msg.timestamp
-                if delivery.receiver == LOG_NODE:
-                    logger.on_message_received(msg)
-                else:
-                    nodes[delivery.receiver].on_frame(msg, clock.now)
-            t_event = link.next_event_time()
+        link.deliver_through(t_tick if t_tick < end else end, handlers, clock)
         if t_tick > end:
             break
         clock.now = t_tick
-        for name in order:
+        for name, node, node_stats in order:
             if next_tick[name] == t_tick:
-                stats[name].record(0.0, math.inf)
-                nodes[name].on_tick(t_tick)
+                node_stats.record(0.0, inf)
+                node.on_tick(t_tick)
                 ticks[name] += 1
                 next_tick[name] = phases[name] + ticks[name] * periods[name]
         if progress is not None and t_tick >= next_progress:
