@@ -170,3 +170,12 @@ def test_protect_writes_cantools_crc_for_every_counter(length):
         protect(payload, counter, 200)
         assert payload[1] & 0x0F == counter and payload[1] >> 4 == 0
         assert payload[0] == compute_profile2_crc(bytes(payload), 200)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(min_size=2, max_size=64), st.integers(0, 255))
+def test_crc_of_one_length_equals_cantools(payload, data_id):
+    """The per-length unrolled CRC (encode and check use it) is the profile-2 CRC of cantools."""
+    from hydrahil.bus.crc import profile2_crc_of_length
+
+    assert profile2_crc_of_length(len(payload))(payload, data_id) == compute_profile2_crc(payload, data_id)

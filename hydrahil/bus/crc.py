@@ -5,6 +5,8 @@ tens of microseconds per frame; the table gives the same values several times fa
 """
 from __future__ import annotations
 
+from functools import lru_cache
+
 CRC8_AUTOSAR_POLY = 0x2F
 
 
@@ -37,3 +39,18 @@ def profile2_crc(payload, data_id: int, _table=CRC8_AUTOSAR_TABLE) -> int | None
     for byte in payload[1:]:
         crc = _table[crc ^ byte]
     return _table[crc ^ data_id] ^ 0xFF
+
+
+@lru_cache(maxsize=None)
+def profile2_crc_of_length(length: int):
+    """:func:`profile2_crc` for payloads of exactly ``length`` bytes and data IDs 0..255, the
+    byte loop unrolled (built once per length); :func:`profile2_crc` itself below 2 bytes."""
+    if length < 2:
+        return profile2_crc
+    steps = "0xFF"
+    for index in range(1, length):
+        steps = f"t[{steps} ^ p[{index}]]"
+    namespace = {"_table": CRC8_AUTOSAR_TABLE}
+    source = f"def crc(p, data_id, t=_table):\n    return t[{steps} ^ data_id] ^ 0xFF\n"
+    exec(compile(source, f"<profile-2 CRC of {length} bytes>", "exec"), namespace)
+    return namespace["crc"]

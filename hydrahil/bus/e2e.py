@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from enum import Enum
 
-from hydrahil.bus.crc import profile2_crc
+from hydrahil.bus.crc import profile2_crc, profile2_crc_of_length
 
 COUNTER_MODULO = 16
 #: Where AUTOSAR saturates MaxDeltaCounter and NoNewOrRepeatedDataCounter.
@@ -86,7 +86,7 @@ class E2EReceiver:
 
     __slots__ = ("data_id", "length", "cycle_s", "max_delta_counter_init", "sync_counter_init",
                  "max_no_new_or_repeated_data", "last_counter", "max_delta_counter",
-                 "sync_counter", "no_new_or_repeated", "lost", "silent_cycles", "after_gap", "last_heard")
+                 "sync_counter", "no_new_or_repeated", "lost", "silent_cycles", "after_gap", "last_heard", "_crc")
 
     def __init__(self, data_id: int, length: int, cycle_s: float = 0.0,
                  max_delta_counter_init: int = MAX_DELTA_COUNTER_INIT,
@@ -106,6 +106,9 @@ class E2EReceiver:
         self.silent_cycles = 0
         self.after_gap = False
         self.last_heard: float | None = None
+        # checked payloads have ``length`` bytes: the unrolled CRC (the generic one for a data ID
+        # that is no byte, so that it raises as it always did)
+        self._crc = profile2_crc_of_length(length) if 0 <= data_id <= 255 else profile2_crc
 
     def check(self, data: bytes, now: float | None = None) -> Verdict:
         """Judge one payload received at ``now`` [s] and update the counter state.
@@ -114,7 +117,7 @@ class E2EReceiver:
         """
         if len(data) != self.length:
             return _LENGTH
-        if profile2_crc(data, self.data_id) != data[0]:
+        if self._crc(data, self.data_id) != data[0]:
             return _CRC
         if now is not None and self.cycle_s > 0.0:
             last_heard, self.last_heard = self.last_heard, now

@@ -158,6 +158,18 @@ def _classic_bits(can_id: int, extended: bool, remote: bool, dlc: int, data: byt
     return nbits + 15 + stuffed + _CLASSIC_TAIL_BITS
 
 
+@lru_cache(maxsize=4096)
+def _classic_frame(can_id: int, extended: bool, remote: bool, dlc: int, data: bytes) -> tuple[int, int]:
+    """(bits on the wire, arbitration key) of a classic frame; ValueError as :func:`_check_frame`."""
+    if not 0 <= can_id < (1 << (29 if extended else 11)):
+        raise ValueError(f"{'extended' if extended else 'standard'} CAN ID out of range: {can_id:#x}")
+    if remote and not 0 <= dlc <= 15:
+        raise ValueError(f"DLC out of range 0..15: {dlc}")
+    if len(data) > 8:
+        raise ValueError(f"classic CAN carries 0..8 data bytes, got {len(data)}")
+    return _classic_bits(can_id, extended, remote, dlc, data), _arbitration_key(can_id, extended, remote)
+
+
 def frame_bits(msg: can.Message) -> int:
     """Bits a classic CAN data or remote frame occupies on the wire, stuff bits included.
 
@@ -402,14 +414,16 @@ class CanLink:
         if sender is None:
             self.add_node(node)
             sender = self._nodes[node]
-        _check_frame(msg)
         data = bytes(msg.data)
-        if self.bitrate is None:
-            duration = 0.0
-        elif msg.is_fd:
-            duration = frame_time(msg, self.bitrate, self.data_bitrate)
-        else:
-            duration = _cached_classic_bits(msg, data) / self.bitrate
+        can_id, extended, remote = msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame
+        if self.bitrate is None or msg.is_fd or msg.is_error_frame:
+            _check_frame(msg)
+            duration = 0.0 if self.bitrate is None else frame_time(msg, self.bitrate, self.data_bitrate)
+            key = _arbitration_key(can_id, extended, remote)
+        else:  # a classic frame: checked, timed and ranked by one cached call
+            bits, key = (_classic_frame(can_id, extended, True, msg.dlc, b"") if remote
+                         else _classic_frame(can_id, extended, False, len(data), data))
+            duration = bits / self.bitrate
         if self._draw_index == len(self._draws):
             self._draws = self._rng.random((_DRAW_BLOCK, _DRAWS_PER_FRAME)).tolist()
             self._draw_index = 0
@@ -419,8 +433,7 @@ class CanLink:
                   data, msg.is_fd, msg.bitrate_switch, msg.error_state_indicator,
                   msg.channel)
         self._seq += 1
-        rank = (_arbitration_key(msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame), t, self._seq)
-        heapq.heappush(self._submitted, (t, self._seq, (rank, sender, fields, duration, draws)))
+        heapq.heappush(self._submitted, (t, self._seq, ((key, t, self._seq), sender, fields, duration, draws)))
 
     # -- running the bus ------------------------------------------------------------
 
@@ -542,10 +555,8 @@ class CanLink:
                 continue
             t = arrival if arrival > node.last_arrival else node.last_arrival
             node.last_arrival = t
-            msg = can.Message(timestamp=t, arbitration_id=can_id, is_extended_id=extended,
-                              is_remote_frame=remote, channel=channel, dlc=dlc, data=data,
-                              is_fd=is_fd, is_rx=True, bitrate_switch=brs,
-                              error_state_indicator=esi)
+            # positional: timestamp, ID, extended, remote, error, channel, dlc, data, fd, rx, BRS, ESI
+            msg = can.Message(t, can_id, extended, remote, False, channel, dlc, data, is_fd, True, brs, esi)
             seq += 1
             heapq.heappush(arrivals, (t, seq, node.name, msg, sender_name, start, end, corrupted))
         self._seq = seq

@@ -34,7 +34,7 @@ from typing import Callable
 from cantools.database.conversion import (IdentityConversion, LinearConversion,
                                           LinearIntegerConversion, NamedSignalConversion)
 
-from hydrahil.bus.crc import profile2_crc
+from hydrahil.bus.crc import profile2_crc_of_length
 
 
 class Unsupported(Exception):
@@ -182,7 +182,7 @@ def compile_message(message, e2e_names: tuple[str, str], non_finite: type[Except
     fields = _fields(message)
     length = message.length
     namespace = {"_round": round, "_divmod": divmod, "_isfinite": math.isfinite,
-                 "_from_bytes": int.from_bytes, "_crc": profile2_crc,
+                 "_from_bytes": int.from_bytes, "_crc": profile2_crc_of_length(message.length),
                  "_NonFinite": non_finite, "_overflow": overflow,
                  "_pack_f": struct.Struct("<f").pack, "_pack_d": struct.Struct("<d").pack,
                  "_unpack_f": struct.Struct("<f").unpack, "_unpack_d": struct.Struct("<d").unpack}

@@ -90,8 +90,9 @@ class Node:
 
     def emit(self, codec: MessageCodec, values: dict[str, float], now: float) -> None:
         """Encode, protect and send one message stamped ``now``."""
-        msg = can.Message(arbitration_id=codec.frame_id, is_extended_id=codec.is_extended_id,
-                          is_fd=codec.is_fd, data=codec.encode(values), timestamp=now)
+        # positional: timestamp, ID, extended, remote, error, channel, dlc (from data), data, FD
+        msg = can.Message(now, codec.frame_id, codec.is_extended_id, False, False, None, None,
+                          codec.encode(values), codec.is_fd)
         self.frames_sent += 1
         self.bits_sent += self._bits[codec.frame_id]
         try:
