@@ -8,8 +8,9 @@ and node dispatch (medians over the repeats); and the aggregate factor of a swee
 part of the 162-point grid on 2 worker processes.
 
 The split comes from a second run of each repeat with the parts' entry points wrapped
-in timers (the timer's own cost per call, calibrated on a no-op, is taken off); node
-dispatch is what the unwrapped run costs beyond the other parts: the nodes' tick and
+in timers (the timer's own cost per call, calibrated on a no-op, is taken off); the
+link is its ``submit`` and ``deliver_through`` without the nodes' frame handlers that
+``deliver_through`` calls; node dispatch is what the unwrapped run costs beyond the other parts: the nodes' tick and
 frame handlers, ``can.Message`` objects, trace and tracking records and the lockstep
 loop itself.
 """
@@ -106,8 +107,12 @@ def _instrument(plant_node, controller_node, link, timers: _Timers) -> None:
         for codec in node.tx:
             codec.encode = timers.wrap("codec", codec.encode)
         node.inbox.accept = timers.wrap("codec", node.inbox.accept)
-    for name in ("submit", "advance", "next_event_time"):
-        setattr(link, name, timers.wrap("link", getattr(link, name)))
+    # the link hands each arrival to its node inside ``deliver_through``: the frame handlers'
+    # time (``frames``, their own codec, law and submits included) is taken off the link's
+    link.submit = timers.wrap("link", link.submit)
+    link.deliver_through = timers.wrap("link", link.deliver_through)
+    for node in (plant_node, controller_node):
+        node.on_frame = timers.wrap("frames", node.on_frame)
 
 
 def _message_cost_s(number: int = 20000) -> float:
@@ -138,7 +143,9 @@ def lockstep_split(templates, duration: float, repeat: int = 3) -> dict:
         link, timers = CanLink(BITRATE), _Timers()
         _instrument(plant, controller, link, timers)
         run_lockstep({"plant": plant, "controller": controller}, link, duration)
-        parts = {part: max(0.0, timers.seconds[part] - bias * timers.calls[part]) for part in PARTS[:-1]}
+        net = {part: timers.seconds[part] - bias * timers.calls[part] for part in (*PARTS[:-1], "frames")}
+        net["link"] -= net.pop("frames")
+        parts = {part: max(0.0, seconds) for part, seconds in net.items()}
         parts["dispatch"] = total - sum(parts.values())
         frames = plant.frames_sent + controller.frames_sent
         runs.append({"total": total * per_ms, **{k: v * per_ms for k, v in parts.items()},

@@ -498,7 +498,9 @@ class CanLink:
         return start if start < arrival else arrival
 
     def _run_bus(self, t_until: float) -> None:
-        submitted = self._submitted
+        """Put on the wire, one after another, every frame whose transmission starts by ``t_until`` [s]."""
+        submitted, nodes, depth = self._submitted, self._node_list, self.tx_queue_depth
+        pop, push = heapq.heappop, heapq.heappush
         while True:
             start = self._bus_free
             if not self._queued and submitted and submitted[0][0] > start:
@@ -506,29 +508,29 @@ class CanLink:
             if start > t_until:
                 return
             while submitted and submitted[0][0] <= start:
-                entry = heapq.heappop(submitted)[2]
+                entry = pop(submitted)[2]
                 node = entry[1]
-                if self.tx_queue_depth is not None and len(node.queue) >= self.tx_queue_depth:
+                if depth is not None and len(node.queue) >= depth:
                     self.tx_overflow += 1
                     continue
                 if node.by_id:
-                    heapq.heappush(node.queue, entry)
+                    push(node.queue, entry)
                 else:
                     node.queue.append(entry)
                 self._queued += 1
             if not self._queued:
                 return
-            self._transmit(start)
+            # arbitration among the nodes' head frames: the lowest rank wins
+            winner = best = None
+            for node in nodes:
+                if node.queue:
+                    rank = node.queue[0][0]
+                    if best is None or rank < best:
+                        winner, best = node, rank
+            self._transmit(start, pop(winner.queue) if winner.by_id else winner.queue.popleft())
 
-    def _transmit(self, start: float) -> None:
-        """Arbitrate among the nodes' head frames and put the winner on the wire."""
-        winner = best = None
-        for node in self._node_list:
-            if node.queue:
-                rank = node.queue[0][0]
-                if best is None or rank < best:
-                    winner, best = node, rank
-        entry = heapq.heappop(winner.queue) if winner.by_id else winner.queue.popleft()
+    def _transmit(self, start: float, entry: tuple) -> None:
+        """Put the frame of queue ``entry`` on the wire at ``start`` [s] and schedule its arrivals."""
         self._queued -= 1
         _, sender, fields, duration, (u_drop, u_corrupt, u_jitter, u_bit) = entry
         end = start + duration
@@ -549,16 +551,16 @@ class CanLink:
             flipped[bit >> 3] ^= 0x80 >> (bit & 7)
             data = bytes(flipped)
         arrival = end + self.latency_s + u_jitter * self.jitter_s
-        arrivals, seq, sender_name = self._arrivals, self._seq, sender.name
+        arrivals, seq, sender_name, push, message = self._arrivals, self._seq, sender.name, heapq.heappush, can.Message
         for node in self._node_list:
             if node is sender:
                 continue
             t = arrival if arrival > node.last_arrival else node.last_arrival
             node.last_arrival = t
-            # positional: timestamp, ID, extended, remote, error, channel, dlc, data, fd, rx, BRS, ESI
-            msg = can.Message(t, can_id, extended, remote, False, channel, dlc, data, is_fd, True, brs, esi)
             seq += 1
-            heapq.heappush(arrivals, (t, seq, node.name, msg, sender_name, start, end, corrupted))
+            # positional: timestamp, ID, extended, remote, error, channel, dlc, data, fd, rx, BRS, ESI
+            push(arrivals, (t, seq, node.name, message(t, can_id, extended, remote, False, channel, dlc, data,
+                                                       is_fd, True, brs, esi), sender_name, start, end, corrupted))
         self._seq = seq
 
     # -- bus load -------------------------------------------------------------------
