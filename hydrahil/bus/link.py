@@ -96,6 +96,7 @@ def _stuff_tables() -> list[list[int]]:
 
 _STUFF = _stuff_tables()
 _STUFF8 = _STUFF[8]
+_STUFF7 = _STUFF[7]
 
 
 def _stuff_bits(value: int, nbits: int, state: int = 0) -> tuple[int, int]:
@@ -139,7 +140,8 @@ def _check_frame(msg: can.Message) -> None:
 
 
 @lru_cache(maxsize=4096)
-def _classic_bits(can_id: int, extended: bool, remote: bool, dlc: int, data: bytes) -> int:
+def _classic_header(can_id: int, extended: bool, remote: bool, dlc: int) -> tuple[int, int, int, int]:
+    """SOF..DLC of a classic frame: (bits, CRC-15 register, stuff bits, stuff state) after them."""
     if extended:
         # SOF, base ID(11), SRR=1, IDE=1, ID extension(18), RTR, r1, r0, DLC(4)
         header = ((can_id >> 18) << 27) | (0b11 << 25) | ((can_id & 0x3FFFF) << 7)
@@ -149,13 +151,27 @@ def _classic_bits(can_id: int, extended: bool, remote: bool, dlc: int, data: byt
         header = can_id << 7
         header_bits = 19
     header |= (bool(remote) << 6) | dlc
-    nbits = header_bits + 8 * len(data)
-    sequence = (header << 8 * len(data)) | int.from_bytes(data, "big")
-    stuffable = (sequence << 15) | crc15(sequence, nbits)
-    stuffed, state = _stuff_bits(stuffable, nbits + 15)
-    if _run_pending(state):  # the CRC sequence ends a run of 5: stuffed before its delimiter
+    return (header_bits, crc15(header, header_bits), *_stuff_bits(header, header_bits))
+
+
+@lru_cache(maxsize=4096)
+def _classic_bits(can_id: int, extended: bool, remote: bool, dlc: int, data: bytes) -> int:
+    # the header's CRC register and stuffing state are cached per ID and DLC; the data bytes
+    # continue both (the CRC sequence is padded to whole bytes in front, so data bytes align)
+    header_bits, crc, stuffed, state = _classic_header(can_id, extended, remote, dlc)
+    table, crc_table = _STUFF8, _CRC15
+    for byte in data:
+        crc = ((crc << 8) & 0x7FFF) ^ crc_table[((crc >> 7) ^ byte) & 0xFF]
+        entry = table[(state << 8) | byte]
+        stuffed += entry >> 4
+        state = entry & 15
+    entry = _STUFF7[(state << 7) | (crc >> 8)]  # the CRC sequence: its 7 high bits, then 8
+    stuffed += entry >> 4
+    entry = table[((entry & 15) << 8) | (crc & 0xFF)]
+    stuffed += entry >> 4
+    if _run_pending(entry & 15):  # the CRC sequence ends a run of 5: stuffed before its delimiter
         stuffed += 1
-    return nbits + 15 + stuffed + _CLASSIC_TAIL_BITS
+    return header_bits + 8 * len(data) + 15 + stuffed + _CLASSIC_TAIL_BITS
 
 
 @lru_cache(maxsize=4096)
