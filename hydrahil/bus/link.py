@@ -96,6 +96,7 @@ def _stuff_tables() -> list[list[int]]:
 
 _STUFF = _stuff_tables()
 _STUFF8 = _STUFF[8]
+_STUFF7 = _STUFF[7]
 
 
 def _stuff_bits(value: int, nbits: int, state: int = 0) -> tuple[int, int]:
@@ -139,7 +140,8 @@ def _check_frame(msg: can.Message) -> None:
 
 
 @lru_cache(maxsize=4096)
-def _classic_bits(can_id: int, extended: bool, remote: bool, dlc: int, data: bytes) -> int:
+def _classic_header(can_id: int, extended: bool, remote: bool, dlc: int) -> tuple[int, int, int, int]:
+    """SOF..DLC of a classic frame: (bits, CRC-15 register, stuff bits, stuff state) after them."""
     if extended:
         # SOF, base ID(11), SRR=1, IDE=1, ID extension(18), RTR, r1, r0, DLC(4)
         header = ((can_id >> 18) << 27) | (0b11 << 25) | ((can_id & 0x3FFFF) << 7)
@@ -149,13 +151,39 @@ def _classic_bits(can_id: int, extended: bool, remote: bool, dlc: int, data: byt
         header = can_id << 7
         header_bits = 19
     header |= (bool(remote) << 6) | dlc
-    nbits = header_bits + 8 * len(data)
-    sequence = (header << 8 * len(data)) | int.from_bytes(data, "big")
-    stuffable = (sequence << 15) | crc15(sequence, nbits)
-    stuffed, state = _stuff_bits(stuffable, nbits + 15)
-    if _run_pending(state):  # the CRC sequence ends a run of 5: stuffed before its delimiter
+    return (header_bits, crc15(header, header_bits), *_stuff_bits(header, header_bits))
+
+
+@lru_cache(maxsize=4096)
+def _classic_bits(can_id: int, extended: bool, remote: bool, dlc: int, data: bytes) -> int:
+    # the header's CRC register and stuffing state are cached per ID and DLC; the data bytes
+    # continue both (the CRC sequence is padded to whole bytes in front, so data bytes align)
+    header_bits, crc, stuffed, state = _classic_header(can_id, extended, remote, dlc)
+    table, crc_table = _STUFF8, _CRC15
+    for byte in data:
+        crc = ((crc << 8) & 0x7FFF) ^ crc_table[((crc >> 7) ^ byte) & 0xFF]
+        entry = table[(state << 8) | byte]
+        stuffed += entry >> 4
+        state = entry & 15
+    entry = _STUFF7[(state << 7) | (crc >> 8)]  # the CRC sequence: its 7 high bits, then 8
+    stuffed += entry >> 4
+    entry = table[((entry & 15) << 8) | (crc & 0xFF)]
+    stuffed += entry >> 4
+    if _run_pending(entry & 15):  # the CRC sequence ends a run of 5: stuffed before its delimiter
         stuffed += 1
-    return nbits + 15 + stuffed + _CLASSIC_TAIL_BITS
+    return header_bits + 8 * len(data) + 15 + stuffed + _CLASSIC_TAIL_BITS
+
+
+@lru_cache(maxsize=4096)
+def _classic_frame(can_id: int, extended: bool, remote: bool, dlc: int, data: bytes) -> tuple[int, int]:
+    """(bits on the wire, arbitration key) of a classic frame; ValueError as :func:`_check_frame`."""
+    if not 0 <= can_id < (1 << (29 if extended else 11)):
+        raise ValueError(f"{'extended' if extended else 'standard'} CAN ID out of range: {can_id:#x}")
+    if remote and not 0 <= dlc <= 15:
+        raise ValueError(f"DLC out of range 0..15: {dlc}")
+    if len(data) > 8:
+        raise ValueError(f"classic CAN carries 0..8 data bytes, got {len(data)}")
+    return _classic_bits(can_id, extended, remote, dlc, data), _arbitration_key(can_id, extended, remote)
 
 
 def frame_bits(msg: can.Message) -> int:
@@ -345,7 +373,7 @@ class CanLink:
         self._node_list: list[_Node] = []
         self._submitted: list = []     # heap of (t, seq, queue entry)
         self._queued = 0               # entries in node queues, ready to arbitrate
-        self._arrivals: list = []      # heap of (time, seq, Delivery)
+        self._arrivals: list = []      # heap of (time, seq, *Delivery fields)
         self._seq = 0
         self._now = -math.inf
         self._bus_free = -math.inf
@@ -402,14 +430,16 @@ class CanLink:
         if sender is None:
             self.add_node(node)
             sender = self._nodes[node]
-        _check_frame(msg)
         data = bytes(msg.data)
-        if self.bitrate is None:
-            duration = 0.0
-        elif msg.is_fd:
-            duration = frame_time(msg, self.bitrate, self.data_bitrate)
-        else:
-            duration = _cached_classic_bits(msg, data) / self.bitrate
+        can_id, extended, remote = msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame
+        if self.bitrate is None or msg.is_fd or msg.is_error_frame:
+            _check_frame(msg)
+            duration = 0.0 if self.bitrate is None else frame_time(msg, self.bitrate, self.data_bitrate)
+            key = _arbitration_key(can_id, extended, remote)
+        else:  # a classic frame: checked, timed and ranked by one cached call
+            bits, key = (_classic_frame(can_id, extended, True, msg.dlc, b"") if remote
+                         else _classic_frame(can_id, extended, False, len(data), data))
+            duration = bits / self.bitrate
         if self._draw_index == len(self._draws):
             self._draws = self._rng.random((_DRAW_BLOCK, _DRAWS_PER_FRAME)).tolist()
             self._draw_index = 0
@@ -419,8 +449,7 @@ class CanLink:
                   data, msg.is_fd, msg.bitrate_switch, msg.error_state_indicator,
                   msg.channel)
         self._seq += 1
-        rank = (_arbitration_key(msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame), t, self._seq)
-        heapq.heappush(self._submitted, (t, self._seq, (rank, sender, fields, duration, draws)))
+        heapq.heappush(self._submitted, (t, self._seq, ((key, t, self._seq), sender, fields, duration, draws)))
 
     # -- running the bus ------------------------------------------------------------
 
@@ -440,8 +469,38 @@ class CanLink:
         arrivals = self._arrivals
         due = []
         while arrivals and arrivals[0][0] <= t_until:
-            due.append(heapq.heappop(arrivals)[2])
+            due.append(Delivery(*heapq.heappop(arrivals)[2:]))
         return due
+
+    def deliver_through(self, t_until: float, handlers: dict, clock) -> None:
+        """Run the bus event by event through ``t_until`` [s], handing each arrival over at once.
+
+        Equal to advancing to each :meth:`next_event_time` up to ``t_until`` in turn and
+        passing the arrivals of each step on in their order, but without a
+        :class:`Delivery` per frame: ``clock.now`` is set to the arrival time [s], then
+        ``handlers[receiver](msg, clock.now)`` runs. A handler may :meth:`submit`
+        frames; they take part from the next event on.
+        """
+        arrivals, submitted, pop = self._arrivals, self._submitted, heapq.heappop
+        while True:
+            arrival = arrivals[0][0] if arrivals else math.inf
+            if self._queued:
+                start = self._bus_free
+            elif submitted:
+                start = submitted[0][0] if submitted[0][0] > self._bus_free else self._bus_free  # max()
+            else:
+                start = math.inf
+            t_event = start if start < arrival else arrival
+            if t_event > t_until:
+                return
+            if t_event < self._now:
+                t_event = self._now  # as advance() takes it
+            self._now = t_event
+            self._run_bus(t_event)
+            while arrivals and arrivals[0][0] <= t_event:
+                entry = pop(arrivals)
+                clock.now = entry[0]
+                handlers[entry[2]](entry[3], entry[0])
 
     def next_event_time(self) -> float:
         """Earliest time at which a transmission starts or a frame arrives [s] (inf: none)."""
@@ -455,7 +514,9 @@ class CanLink:
         return start if start < arrival else arrival
 
     def _run_bus(self, t_until: float) -> None:
-        submitted = self._submitted
+        """Put on the wire, one after another, every frame whose transmission starts by ``t_until`` [s]."""
+        submitted, nodes, depth = self._submitted, self._node_list, self.tx_queue_depth
+        pop, push = heapq.heappop, heapq.heappush
         while True:
             start = self._bus_free
             if not self._queued and submitted and submitted[0][0] > start:
@@ -463,29 +524,29 @@ class CanLink:
             if start > t_until:
                 return
             while submitted and submitted[0][0] <= start:
-                entry = heapq.heappop(submitted)[2]
+                entry = pop(submitted)[2]
                 node = entry[1]
-                if self.tx_queue_depth is not None and len(node.queue) >= self.tx_queue_depth:
+                if depth is not None and len(node.queue) >= depth:
                     self.tx_overflow += 1
                     continue
                 if node.by_id:
-                    heapq.heappush(node.queue, entry)
+                    push(node.queue, entry)
                 else:
                     node.queue.append(entry)
                 self._queued += 1
             if not self._queued:
                 return
-            self._transmit(start)
+            # arbitration among the nodes' head frames: the lowest rank wins
+            winner = best = None
+            for node in nodes:
+                if node.queue:
+                    rank = node.queue[0][0]
+                    if best is None or rank < best:
+                        winner, best = node, rank
+            self._transmit(start, pop(winner.queue) if winner.by_id else winner.queue.popleft())
 
-    def _transmit(self, start: float) -> None:
-        """Arbitrate among the nodes' head frames and put the winner on the wire."""
-        winner = best = None
-        for node in self._node_list:
-            if node.queue:
-                rank = node.queue[0][0]
-                if best is None or rank < best:
-                    winner, best = node, rank
-        entry = heapq.heappop(winner.queue) if winner.by_id else winner.queue.popleft()
+    def _transmit(self, start: float, entry: tuple) -> None:
+        """Put the frame of queue ``entry`` on the wire at ``start`` [s] and schedule its arrivals."""
         self._queued -= 1
         _, sender, fields, duration, (u_drop, u_corrupt, u_jitter, u_bit) = entry
         end = start + duration
@@ -506,18 +567,16 @@ class CanLink:
             flipped[bit >> 3] ^= 0x80 >> (bit & 7)
             data = bytes(flipped)
         arrival = end + self.latency_s + u_jitter * self.jitter_s
-        arrivals, seq, sender_name = self._arrivals, self._seq, sender.name
+        arrivals, seq, sender_name, push, message = self._arrivals, self._seq, sender.name, heapq.heappush, can.Message
         for node in self._node_list:
             if node is sender:
                 continue
             t = arrival if arrival > node.last_arrival else node.last_arrival
             node.last_arrival = t
-            msg = can.Message(timestamp=t, arbitration_id=can_id, is_extended_id=extended,
-                              is_remote_frame=remote, channel=channel, dlc=dlc, data=data,
-                              is_fd=is_fd, is_rx=True, bitrate_switch=brs,
-                              error_state_indicator=esi)
             seq += 1
-            heapq.heappush(arrivals, (t, seq, Delivery(node.name, msg, sender_name, start, end, corrupted)))
+            # positional: timestamp, ID, extended, remote, error, channel, dlc, data, fd, rx, BRS, ESI
+            push(arrivals, (t, seq, node.name, message(t, can_id, extended, remote, False, channel, dlc, data,
+                                                       is_fd, True, brs, esi), sender_name, start, end, corrupted))
         self._seq = seq
 
     # -- bus load -------------------------------------------------------------------
