@@ -250,9 +250,6 @@ def test_foreign_master_drives_the_cia408_valve_and_reads_its_encoder(capsys):
 
     devices = RunSpec(device="cia408", node_id=NODE_ID, encoder_node_id=ENCODER_NODE_ID).canopen_devices()
     code, seen, stats = run_master_beside_the_devices(capsys, devices)
-    with capsys.disabled():
-        print("\nmaster:", json.dumps(seen))
-        print("devices:", json.dumps({name: node.summary() for name, node in devices.items()}, default=str))
     assert_master_saw_a_cia408_valve(seen)
     assert code == 0
     assert list(devices) == ["valve", "encoder"]
@@ -283,9 +280,6 @@ def test_the_command_timeout_is_a_time_when_the_valve_loses_ticks(capsys):
     slow = {"valve": SlowTicks(devices["valve"], 4e-3), "encoder": devices["encoder"]}
     code, seen, stats = run_master_beside_the_devices(capsys, slow)
     kept = stats["valve"].ticks / (stats["valve"].ticks + stats["valve"].skipped)
-    with capsys.disabled():
-        print(f"\nvalve kept {kept:.0%} of its ticks; command timeout:", json.dumps(seen.get("command_timeout")),
-              "\nchecks failed:", seen["failed"])
     assert kept < 0.5, kept
     assert_master_saw_a_cia408_valve(seen)
     assert code == 0
