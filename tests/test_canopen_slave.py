@@ -537,3 +537,22 @@ def test_error_history_keeps_the_newest_first_up_to_its_depth():
     assert [slave.value(0x1003, k) for k in range(5)] == [4, 0x5000, 0x4210, 0x3210, 0x2310]
     slave.clear_emcy()
     assert slave.value(0x1001) == 0 and slave.value(0x1003, 0) == 4   # an error reset keeps the history
+
+
+def test_sync_cob_id_and_heartbeat_consumer_follow_writes_after_first_use():
+    """Both settings are read once and kept: a later write of 0x1005 or 0x1016 must take effect."""
+    slave, sent = Device(), []
+    slave.start(0.0, sent.append)
+    slave.on_frame(message(0x000, bytes([0x01, NODE])), 0.001)
+    slave.on_frame(message(0x080, b""), 0.002)            # SYNC at the default COB-ID: counted
+    slave.on_frame(_expedited_write(0x1005, 0, 0x81, 4), 0.003)
+    slave.on_frame(message(0x080, b""), 0.004)            # the old COB-ID: not a SYNC any more
+    assert slave.summary()["sync"] == 1
+    slave.on_frame(message(0x081, b""), 0.005)
+    assert slave.summary()["sync"] == 2
+    slave.on_frame(message(0x701, b"\x05"), 0.005)        # a heartbeat nobody consumes yet
+    slave.on_frame(_expedited_write(0x1016, 1, 1 << 16 | 5, 4), 0.006)   # consume node 1, 5 ms
+    slave.on_frame(message(0x701, b"\x05"), 0.006)
+    for k in range(1, 12):
+        slave.on_tick(0.006 + k * PERIOD_S)
+    assert slave.summary()["heartbeats_lost"] == 1

@@ -156,6 +156,9 @@ class CanopenSlave:
         self._send = None
         self._now = 0.0
         self._tpdos: list[PdoConfig] | None = None
+        #: SYNC COB-ID (0x1005) and consumed heartbeats (0x1016), read once per change
+        self._sync_cob: tuple[int, bool] | None = None
+        self._consumers: dict[int, float] | None = None
         self._rpdos: dict[tuple[int, bool], PdoConfig] | None = None
         self._sync_count: dict[int, int] = {}
         self._next_event: dict[int, float] = {}
@@ -262,8 +265,7 @@ class CanopenSlave:
         else:
             raw = obj.encode_raw(value)
         self.local.data_store.setdefault(index, {})[subindex] = raw
-        if TPDO_COMM <= index < TPDO_MAP + PDO_RANGE or RPDO_COMM <= index < RPDO_MAP + PDO_RANGE:
-            self._invalidate_pdos()
+        self._forget_settings(index)
 
     def mark_changed(self, index: int, subindex: int = 0) -> None:
         """An application event: event-driven (254/255) TPDOs mapping ``index``:``subindex`` go
@@ -368,7 +370,7 @@ class CanopenSlave:
         for index in list(store):
             if application or index in COMMUNICATION_OBJECTS:
                 del store[index]
-        self._invalidate_pdos()
+        self._invalidate_settings()
         self._consumed.clear()
         self._lost.clear()
         self._sdo_segment = None
@@ -395,6 +397,11 @@ class CanopenSlave:
 
     def _consumer_times(self) -> dict[int, float]:
         """Monitored producers (0x1016): node ID -> heartbeat time [s]."""
+        if self._consumers is None:
+            self._consumers = self._read_consumer_times()
+        return self._consumers
+
+    def _read_consumer_times(self) -> dict[int, float]:
         times = {}
         for subindex in self._subindices(0x1016)[1:]:
             entry = self._u(0x1016, subindex)
@@ -422,6 +429,11 @@ class CanopenSlave:
 
     # --- SYNC and PDOs -------------------------------------------------------------------------
     def _sync_id(self) -> tuple[int, bool]:
+        if self._sync_cob is None:
+            self._sync_cob = self._read_sync_id()
+        return self._sync_cob
+
+    def _read_sync_id(self) -> tuple[int, bool]:
         if 0x1005 not in self.local.object_dictionary:
             return DEFAULT_SYNC_COB_ID, False
         cob = self._u(0x1005, 0)
@@ -503,8 +515,15 @@ class CanopenSlave:
             offset += bits
         self.on_rpdo(pdo.number, now)
 
-    def _invalidate_pdos(self) -> None:
+    def _forget_settings(self, index: int) -> None:
+        """Object ``index`` was written: drop what was read from it (PDOs, SYNC, heartbeat consumer)."""
+        if RPDO_COMM <= index < RPDO_MAP + PDO_RANGE or TPDO_COMM <= index < TPDO_MAP + PDO_RANGE \
+                or index in (0x1005, 0x1016):
+            self._invalidate_settings()
+
+    def _invalidate_settings(self) -> None:
         self._tpdos = self._rpdos = None
+        self._sync_cob = self._consumers = None
 
     def _tpdo_list(self) -> list[PdoConfig]:
         if self._tpdos is None:
@@ -613,8 +632,7 @@ class CanopenSlave:
         if index == 0x1016:
             self._consumed.clear()
             self._lost.clear()
-        if RPDO_COMM <= index < RPDO_MAP + PDO_RANGE or TPDO_COMM <= index < TPDO_MAP + PDO_RANGE:
-            self._invalidate_pdos()
+        self._forget_settings(index)
 
     def _check_pdo_write(self, index: int, subindex: int, data: bytes) -> None:
         """Refuse a PDO parameter the device cannot honour, with the CiA 301 abort code.
