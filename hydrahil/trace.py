@@ -80,6 +80,14 @@ class LabelledTrace:
     def __len__(self) -> int:
         return len(self._rows)
 
+    def extend(self, rows: np.ndarray) -> None:
+        """Append the rows of a ``(n, columns)`` float array at once."""
+        rows = np.asarray(rows, dtype=float).reshape(-1, len(self.columns))
+        array = np.concatenate([self.to_numpy(), rows])
+        self._rows.extend(map(tuple, rows.tolist()))
+        array.flags.writeable = False
+        self._array = array
+
     def __contains__(self, name) -> bool:
         return name in self._index
 
