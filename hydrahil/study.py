@@ -133,6 +133,23 @@ def watchdog_cycles(spec: RunSpec) -> int:
     return 3 * max(1, math.ceil(spec.cycle_s / command_cycle_s - 1e-9))
 
 
+def run_fast(spec: RunSpec, codec=None):
+    """:func:`run_in_lockstep`'s run, by the compiled loop where it models the spec
+    (:mod:`hydrahil.sim.compiled_lockstep`, the same numbers), else by the nodes.
+
+    Returns a :class:`LockstepRun` or a :class:`~hydrahil.sim.compiled_lockstep.CompiledRun`:
+    both have the spec, the plant's state and fail-safe entries, the controller's trace,
+    the link's counters and bus time, the faults and the wall time.
+    """
+    if codec is None and spec.duration_s is not None:
+        from hydrahil.sim.compiled_lockstep import run_compiled
+
+        run = run_compiled(spec)
+        if run is not None:
+            return run
+    return run_in_lockstep(spec, codec)
+
+
 def run_in_lockstep(spec: RunSpec, codec=None) -> LockstepRun:
     """Build ``spec``'s nodes (on ``codec``, a matrix variant, when given) and run them in lockstep.
 
@@ -211,7 +228,7 @@ def run_point(point: StudyPoint, itse_ideal_value: float) -> StudyResult:
 
     spec = point_spec(point)
     codec = matrix_variant(spec.codec, point.resolution) if point.resolution != 1.0 else None
-    run = run_in_lockstep(spec, codec)
+    run = run_fast(spec, codec)
     stable, note = judge_run(run)
     _, offered = bus_load(run.plant.codec, point.bitrate)
     if offered > 1.0:
@@ -222,7 +239,7 @@ def run_point(point: StudyPoint, itse_ideal_value: float) -> StudyResult:
                        tracking["settling_time_s"], run.link.busy_time_s / point.duration_s, stable, note)
 
 
-def judge_run(run: LockstepRun) -> tuple[bool, str]:
+def judge_run(run) -> tuple[bool, str]:
     """:func:`judge_stability` of a run's first tracked axis."""
     trace, position = run.controller.trace, run.spec.drive.tracked_signals()[0]
     t, r, x = trace.time, trace[reference_name(position)], trace[position]

@@ -5,8 +5,9 @@ order by :func:`sweep_runs`. Run ``i`` takes its link seed from child ``i`` of n
 ``SeedSequence(root_seed)``, so its result depends on the run alone, never on how the
 sweep is split over workers or chunks. Chunks of runs go to any ``concurrent.futures``
 executor (a process pool, or dask's ``Client.get_executor()``); each run is
-:func:`hydrahil.study.run_in_lockstep` of its :class:`~hydrahil.run_spec.RunSpec`, the
-run ``hydrahil demo --clock virtual`` makes of the same settings.
+:func:`hydrahil.study.run_fast` of its :class:`~hydrahil.run_spec.RunSpec`: the
+run ``hydrahil demo --clock virtual`` makes of the same settings, by the compiled loop
+where it models the run (same numbers), else by the nodes.
 """
 from __future__ import annotations
 
@@ -22,7 +23,7 @@ import numpy as np
 from hydrahil.bus.busload import bus_load
 from hydrahil.errors import ConfigError
 from hydrahil.run_spec import LinkSpec, RunSpec
-from hydrahil.study import judge_run, run_in_lockstep, watchdog_cycles
+from hydrahil.study import judge_run, run_fast, watchdog_cycles
 
 #: Plant parameters the uncertainty grid varies.
 GRID_PARAMETERS = ("Ps", "m", "d", "beta", "k")
@@ -126,7 +127,7 @@ def run_one(run: SweepRun) -> SweepResult:
     """Run one sweep point; its table row."""
     from hydrahil.metrics.report import tracking_summary
 
-    done = run_in_lockstep(run.spec())
+    done = run_fast(run.spec())
     tracking = tracking_summary(done.controller, horizon_s=run.duration_s)
     stable, note = judge_run(done)
     _, offered = bus_load(done.plant.codec, run.bitrate)

@@ -27,6 +27,7 @@ import math
 import threading
 import time
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -91,7 +92,7 @@ def _frame_bits(payload: int, length: int, header_bits: int, header_crc: int, he
 
 @jitable
 def _encode(m: int, values, counter: int, fields, field_scale, field_offset, field_low, field_high,
-            msg_fields, msg_length, msg_data_id, crc8) -> int:
+            msg_fields, msg_length, msg_data_id, crc8) -> tuple[int, bool]:
     """``(payload, ok)`` of message ``m`` from the sender's ``values`` (:meth:`MessageCodec.encode`);
     not ok for a value the compiled path does not encode (non-finite, raw overflow)."""
     x = counter << 8
@@ -317,7 +318,7 @@ def _run_bus(t_until: float, lf, li, sub_f, sub_i, q_f, q_i, q_len, depth: int, 
                     if a < b or (a == b and (q_f[node, 0, 0] < q_f[winner, 0, 0] or (
                             q_f[node, 0, 0] == q_f[winner, 0, 0] and q_i[node, 0, 0] < q_i[winner, 0, 0]))):
                         winner = node
-        t_frame, duration = q_f[winner, 0, 0], q_f[winner, 0, 1]
+        duration = q_f[winner, 0, 1]
         m, payload, draw = q_i[winner, 0, 1], q_i[winner, 0, 2], q_i[winner, 0, 3]
         for j in range(1, q_len[winner]):  # FIFO: shift the queue up
             q_f[winner, j - 1, 0] = q_f[winner, j, 0]
@@ -382,6 +383,42 @@ OUT_OUTCOME, OUT_PLANT_STATE, OUT_FAIL_SAFE, OUT_DROPPED, OUT_CORRUPTED, OUT_OVE
     OUT_CONTROLLER_STATE, OUT_STALE, OUT_PLANT_TICKS, OUT_CONTROLLER_TICKS = range(12)
 
 
+@jitable
+def _emit(node: int, m: int, values, now: float, counters, lf, li, sub_f, sub_i, codec, wire) -> bool:
+    """:meth:`Node.emit` of message ``m`` from ``values`` at ``now`` [s]: count, encode, protect,
+    submit; False for a payload the loop does not encode."""
+    fields, field_scale, field_offset, field_low, field_high, msg_fields, msg_length, msg_data_id, crc8 = codec
+    msg_header, bitrate, crc15, stuff8, stuff7, draws_needed, n_draws = wire
+    counter = (counters[m] + 1) % 16
+    payload, ok = _encode(m, values, counter, fields, field_scale, field_offset, field_low, field_high,
+                          msg_fields, msg_length, msg_data_id, crc8)
+    if not ok:
+        return False
+    counters[m] = counter
+    _submit(node, m, payload, now, lf, li, sub_f, sub_i, msg_header, bitrate, crc15, stuff8, stuff7, msg_length,
+            draws_needed, n_draws)
+    return True
+
+
+@jitable
+def _robust_pi(r: float, signals, law, gains, anti_windup: bool, law_cycle: float, xv_max: float) -> float:
+    """:meth:`RobustPI.step` on the decoded ``signals`` (slots of :data:`PLANT_SIGNALS`) for reference
+    ``r`` [m]; ``law`` holds its integral and previous command, updated. The command [%]."""
+    kr, kx, kv, kp, ki, ku = gains[0], gains[1], gains[2], gains[3], gains[4], gains[5]
+    x = signals[_X]
+    error = r - x
+    u = kr * r - kx * x + ki * law[0] - kv * signals[_V] - ku * law[1]
+    if kp:
+        u -= kp * ((signals[_PA] - signals[_PB]) * 1e5)
+    clipped = u if u >= -xv_max else -xv_max
+    clipped = clipped if clipped <= xv_max else xv_max
+    drives_out = (u > xv_max and ki * error > 0.0) or (u < -xv_max and ki * error < 0.0)
+    if not (anti_windup and drives_out):
+        law[0] += law_cycle * error
+    law[1] = clipped
+    return 100.0 * clipped / xv_max
+
+
 def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, field_low, field_high,
                msg_length, msg_data_id, msg_cycle, msg_e2e, msg_every, msg_header, msg_key, msg_receives,
                n_sensors: int, n_commands: int, crc8, crc15, stuff8, stuff7,
@@ -416,6 +453,8 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
     arr_i = np.empty((CAPACITY, 4), dtype=np.int64)
     last_arrival = np.full(2, -math.inf)
     n_draws = len(draws)
+    codec = (fields, field_scale, field_offset, field_low, field_high, msg_fields, msg_length, msg_data_id, crc8)
+    wire = (msg_header, bitrate, crc15, stuff8, stuff7, draws_needed, n_draws)
     counters = np.zeros(n_messages, dtype=np.int64)  # alive counters of the sent messages
     rx_state = np.zeros((n_messages, 7), dtype=np.int64)
     rx_state[:, _LAST] = -1
@@ -449,9 +488,7 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
     steps = 0
     stale_entries = 0
     c_rejected = np.zeros(3, dtype=np.int64)
-    kr, kx, kv, kp, ki, ku = gains[0], gains[1], gains[2], gains[3], gains[4], gains[5]
-    integral = 0.0
-    previous = 0.0
+    law = np.zeros(2)  # RobustPI's integral [m s] and previous command [m]
     n_trace = 0
     # the lockstep loop
     p_next = plant_period
@@ -525,29 +562,13 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
                 t = now - t_ref0
                 r = _step_reference(t, reference_kind, reference)
                 xm = crx[_X]
-                error = r - xm
-                u = kr * r - kx * xm + ki * integral - kv * crx[_V] - ku * previous
-                if kp:
-                    u -= kp * ((crx[_PA] - crx[_PB]) * 1e5)
-                clipped = u if u >= -xv_max else -xv_max
-                clipped = clipped if clipped <= xv_max else xv_max
-                drives_out = (u > xv_max and ki * error > 0.0) or (u < -xv_max and ki * error < 0.0)
-                if not (anti_windup and drives_out):
-                    integral += law_cycle * error
-                previous = clipped
-                command = 100.0 * clipped / xv_max
+                command = _robust_pi(r, crx, law, gains, anti_windup, law_cycle, xv_max)
                 steps += 1
                 cv[_COMMAND] = command
                 for mc in range(n_sensors + 1, n_sensors + 1 + n_commands):
-                    counter = (counters[mc] + 1) % 16
-                    payload, ok = _encode(mc, cv, counter, fields, field_scale, field_offset, field_low, field_high,
-                                          msg_fields, msg_length, msg_data_id, crc8)
-                    if not ok:
+                    if not _emit(1, mc, cv, now, counters, lf, li, sub_f, sub_i, codec, wire):
                         out[OUT_OUTCOME] = BAILED
                         return
-                    counters[mc] = counter
-                    _submit(1, mc, payload, now, lf, li, sub_f, sub_i, msg_header, bitrate, crc15, stuff8, stuff7,
-                            msg_length, draws_needed, n_draws)
                 if n_trace >= len(trace):
                     out[OUT_OUTCOME] = BAILED
                     return
@@ -586,15 +607,9 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
             pv[_SPOOL] = 100.0 * spool / xv_max
             for m in range(n_sensors):
                 if p_ticks % msg_every[m] == 0:
-                    counter = (counters[m] + 1) % 16
-                    payload, ok = _encode(m, pv, counter, fields, field_scale, field_offset, field_low, field_high,
-                                      msg_fields, msg_length, msg_data_id, crc8)
-                    if not ok:
+                    if not _emit(0, m, pv, now, counters, lf, li, sub_f, sub_i, codec, wire):
                         out[OUT_OUTCOME] = BAILED
                         return
-                    counters[m] = counter
-                    _submit(0, m, payload, now, lf, li, sub_f, sub_i, msg_header, bitrate, crc15, stuff8, stuff7,
-                            msg_length, draws_needed, n_draws)
             # PlantNode._take_command
             if pending:
                 command = pending_command
@@ -626,15 +641,9 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
                 pv[_P_REJ_COUNTER] = min(p_rejected[1], 4095)
                 pv[_P_REJ_LENGTH] = min(p_rejected[2], 255)
                 pv[_P_OVERRUNS] = 0
-                counter = (counters[plant_status] + 1) % 16
-                payload, ok = _encode(plant_status, pv, counter, fields, field_scale, field_offset, field_low,
-                                  field_high, msg_fields, msg_length, msg_data_id, crc8)
-                if not ok:
+                if not _emit(0, plant_status, pv, now, counters, lf, li, sub_f, sub_i, codec, wire):
                     out[OUT_OUTCOME] = BAILED
                     return
-                counters[plant_status] = counter
-                _submit(0, plant_status, payload, now, lf, li, sub_f, sub_i, msg_header, bitrate, crc15, stuff8,
-                        stuff7, msg_length, draws_needed, n_draws)
             p_ticks += 1
             p_next = plant_period + p_ticks * plant_period
         if c_next == t_tick:  # -- ControllerNode.on_tick
@@ -648,17 +657,7 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
                 t = now - t_ref0
                 r = _step_reference(t, reference_kind, reference)
                 xm = crx[_X]
-                error = r - xm
-                u = kr * r - kx * xm + ki * integral - kv * crx[_V] - ku * previous
-                if kp:
-                    u -= kp * ((crx[_PA] - crx[_PB]) * 1e5)
-                clipped = u if u >= -xv_max else -xv_max
-                clipped = clipped if clipped <= xv_max else xv_max
-                drives_out = (u > xv_max and ki * error > 0.0) or (u < -xv_max and ki * error < 0.0)
-                if not (anti_windup and drives_out):
-                    integral += law_cycle * error
-                previous = clipped
-                command = 100.0 * clipped / xv_max
+                command = _robust_pi(r, crx, law, gains, anti_windup, law_cycle, xv_max)
                 steps += 1
                 if n_trace >= len(trace):
                     out[OUT_OUTCOME] = BAILED
@@ -673,15 +672,9 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
                 cv[_COMMAND] = 0.0
             if send_zero or not event_trigger and c_state == _C_RUNNING:
                 for mc in range(n_sensors + 1, n_sensors + 1 + n_commands):
-                    counter = (counters[mc] + 1) % 16
-                    payload, ok = _encode(mc, cv, counter, fields, field_scale, field_offset, field_low, field_high,
-                                      msg_fields, msg_length, msg_data_id, crc8)
-                    if not ok:
+                    if not _emit(1, mc, cv, now, counters, lf, li, sub_f, sub_i, codec, wire):
                         out[OUT_OUTCOME] = BAILED
                         return
-                    counters[mc] = counter
-                    _submit(1, mc, payload, now, lf, li, sub_f, sub_i, msg_header, bitrate, crc15, stuff8, stuff7,
-                            msg_length, draws_needed, n_draws)
             if c_ticks % msg_every[controller_status] == 0:
                 cv[_CONTROLLER_STATE] = c_state
                 cv[_STALE_SENSORS] = 1 if c_state == _C_STALE else 0
@@ -689,15 +682,9 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
                 cv[_C_REJ_COUNTER] = min(c_rejected[1], 4095)
                 cv[_C_REJ_LENGTH] = min(c_rejected[2], 255)
                 cv[_C_OVERRUNS] = 0
-                counter = (counters[controller_status] + 1) % 16
-                payload, ok = _encode(controller_status, cv, counter, fields, field_scale, field_offset, field_low,
-                                  field_high, msg_fields, msg_length, msg_data_id, crc8)
-                if not ok:
+                if not _emit(1, controller_status, cv, now, counters, lf, li, sub_f, sub_i, codec, wire):
                     out[OUT_OUTCOME] = BAILED
                     return
-                counters[controller_status] = counter
-                _submit(1, controller_status, payload, now, lf, li, sub_f, sub_i, msg_header, bitrate, crc15,
-                        stuff8, stuff7, msg_length, draws_needed, n_draws)
             c_ticks += 1
             c_next = controller_period + c_ticks * controller_period
         if li[_BAIL]:
@@ -784,8 +771,8 @@ class CompiledPlan:
     matrix, the law, the reference, the nodes' timing), built once per process."""
 
     arrays: dict
-    plant_node: object
-    controller_node: object
+    plant_node: Any
+    controller_node: Any
 
 
 def _engine_impl():
@@ -816,7 +803,7 @@ def _field_rows(codec, slots: tuple[str, ...]) -> list[tuple] | str:
     for signal in codec.message.signals:
         if signal.name in (codec.crc_name, codec.counter_name):
             continue
-        conversion = signal.conversion
+        conversion: Any = signal.conversion
         if type(conversion) is NamedSignalConversion:
             conversion = getattr(conversion, "_conversion", None)
         if type(conversion) is IdentityConversion and not conversion.is_float:
@@ -835,9 +822,8 @@ def _field_rows(codec, slots: tuple[str, ...]) -> list[tuple] | str:
 
 
 def _plan_key(spec) -> str:
-    from hydrahil.run_spec import LinkSpec
-
-    return repr(replace(spec, params={}, x0=0.0, link=LinkSpec()))
+    """The spec without what changes from run to run (plant parameters and start, the link)."""
+    return repr(replace(spec, params={}, x0=0.0, link=type(spec.link)()))
 
 
 def compiled_plan(spec) -> CompiledPlan | str:
@@ -884,14 +870,15 @@ def _build_plan(spec) -> CompiledPlan | str:
         return f"reference {reference} is not a step or multistep"
     if plant.status_codec is None or controller.status_codec is None:
         return "a matrix without status messages"
-    messages = [(c, PLANT_SIGNALS, plant.every[c.name]) for c in plant.sensor_codecs]
+    messages: list[tuple[Any, tuple[str, ...], int]] = [(c, PLANT_SIGNALS, plant.every[c.name]) for c in plant.sensor_codecs]
     messages.append((plant.status_codec, PLANT_SIGNALS, plant.every[plant.status_codec.name]))
     messages += [(c, CONTROLLER_SIGNALS, 1) for c in controller.command_codecs]
     messages.append((controller.status_codec, CONTROLLER_SIGNALS, controller.every[controller.status_codec.name]))
     if [c.name for c in controller.rx] != [c.name for c in plant.sensor_codecs] or \
             [c.name for c in plant.rx] != [c.name for c in controller.command_codecs]:
         return "nodes that listen to other messages"
-    field_rows, bounds, headers, keys, receives = [], [], [], [], []
+    field_rows: list[tuple] = []
+    bounds, headers, keys, receives = [], [], [], []
     for index, (codec, slots, _) in enumerate(messages):
         rows = _field_rows(codec, slots)
         if isinstance(rows, str):
@@ -943,6 +930,8 @@ def run_compiled(spec) -> CompiledRun | None:
     from hydrahil.trace import controller_trace
 
     engine = _engine_impl()
+    if engine is None:
+        return None
     wall = time.perf_counter()
     plant = spec.drive.make_plant(params=dict(spec.params), x0=spec.x0)
     link = spec.link

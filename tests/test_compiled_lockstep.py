@@ -1,0 +1,111 @@
+"""The compiled lockstep loop against the node engine: the same trace, table row and counters, bit for bit."""
+import math
+
+import numpy as np
+import pytest
+
+from hydrahil import study, sweep
+from hydrahil.run_spec import LinkSpec, RunSpec
+from hydrahil.sim import compiled_lockstep
+from hydrahil.study import LockstepRun
+
+pytest.importorskip("numba")
+
+GRID = sweep.grid_parameter_sets()
+#: Links of the cases: clean, delayed and jittered, lossy and corrupting, unbounded queues.
+LINKS = {"clean": {}, "latency-jitter": {"latency_s": 30e-6, "jitter_s": 150e-6},
+         "drop-corrupt": {"drop": 0.03, "corrupt": 0.05}}
+CASES = [  # (grid point, bit rate, controller cycle [ms] or None (event), link, reference, x0)
+    (0, 1_000_000, None, "clean", None, 0.0),
+    (81, 1_000_000, 2.0, "clean", None, 0.0),
+    (161, 500_000, None, "latency-jitter", None, 0.0),
+    (40, 250_000, None, "clean", None, 0.0),           # overloaded: refused frames, counter jumps
+    (7, 125_000, 3.0, "drop-corrupt", None, 0.0),
+    (120, 1_000_000, None, "drop-corrupt", "multistep:0.05,0.12,0.02@0.1", 0.0),
+    (3, 1_000_000, 1.0, "latency-jitter", "step:0.2@0.05", 0.1),
+]
+DURATION_S = 0.4
+
+
+def _spec(point, bitrate, cycle_ms, link, reference, x0, seed=11) -> RunSpec:
+    run = sweep.SweepRun(0, seed, tuple(GRID[point].items()), (), bitrate, cycle_ms, reference=reference,
+                         duration_s=DURATION_S, link=LINKS[link])
+    from dataclasses import replace
+    return replace(run.spec(), x0=x0)
+
+
+def _same(a, b) -> bool:
+    return a == b or (isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b))
+
+
+@pytest.mark.parametrize("case", CASES, ids=[f"p{c[0]}-{c[1] // 1000}k-{c[2]}-{c[3]}" for c in CASES])
+def test_the_compiled_run_is_the_node_run_to_the_bit(case):
+    spec = _spec(*case)
+    compiled = compiled_lockstep.run_compiled(spec)
+    assert compiled is not None, compiled_lockstep.compiled_plan(spec)
+    nodes = study.run_in_lockstep(spec)
+    assert np.array_equal(compiled.controller.trace.to_numpy(), nodes.controller.trace.to_numpy())
+    assert compiled.controller.trace.names() == nodes.controller.trace.names()
+    assert compiled.plant.state == nodes.plant.state
+    assert compiled.plant.fail_safe_entries == nodes.plant.fail_safe_entries
+    assert compiled.plant.ticks == nodes.plant.ticks and compiled.controller.ticks == nodes.controller.ticks
+    assert compiled.controller.state == nodes.controller.state
+    assert compiled.controller.stale_entries == nodes.controller.stale_entries
+    assert (compiled.link.dropped, compiled.link.corrupted, compiled.link.tx_overflow) == \
+        (nodes.link.dropped, nodes.link.corrupted, nodes.link.tx_overflow)
+    assert np.array_equal(compiled.link.busy_intervals(), nodes.link.busy_intervals())
+    assert compiled.link.busy_time_s == nodes.link.busy_time_s
+
+
+def test_the_cases_reach_what_they_are_there_for():
+    """The cases exercise what the loop must get right: refused frames, drops, corruption, fail-safe."""
+    runs = {case: compiled_lockstep.run_compiled(_spec(*case)) for case in CASES}
+    assert runs[CASES[3]].link.tx_overflow > 0 and runs[CASES[3]].plant.fail_safe_entries > 0
+    lossy = runs[CASES[4]].link
+    assert lossy.dropped > 0 and lossy.corrupted > 0
+    assert all(run.controller.steps > 0 for run in runs.values())
+
+
+def test_a_sweep_row_is_the_same_by_either_engine(monkeypatch):
+    runs = sweep.sweep_runs([GRID[5], GRID[150]], [()], [1_000_000, 250_000], [None], 1, root_seed=3,
+                            duration_s=0.3, link={"jitter_s": 50e-6, "drop": 0.01})
+    fast = [sweep.run_one(run).row for run in runs]
+    monkeypatch.setattr(compiled_lockstep, "run_compiled", lambda spec: None)
+    slow = [sweep.run_one(run).row for run in runs]
+    for a, b in zip(fast, slow):
+        assert a.keys() == b.keys()
+        assert all(_same(a[key], b[key]) for key in a), {k: (a[k], b[k]) for k in a if not _same(a[k], b[k])}
+
+
+def test_what_the_loop_does_not_model_runs_on_the_nodes():
+    base = RunSpec(duration_s=0.2, clock="virtual")
+    from dataclasses import replace
+    from hydrahil.faults import parse_fault
+    reasons = {
+        "faults": replace(base, faults=(parse_fault("drop:0.05:0.02:sender=controller"),)),
+        "law": replace(base, law="robust-pi-printed"),
+        "model": replace(base, model="eha"),
+        "reference": replace(base, reference="sine:0.05"),
+        "ideal link": replace(base, link=LinkSpec(None)),
+    }
+    for what, spec in reasons.items():
+        assert isinstance(compiled_lockstep.compiled_plan(spec), str), what
+        assert compiled_lockstep.run_compiled(spec) is None, what
+        assert isinstance(study.run_fast(spec), LockstepRun), what
+
+
+def test_a_run_that_outgrows_the_loop_is_left_to_the_nodes():
+    """Unbounded transmit queues on an overloaded link grow past what the loop keeps: the nodes run it."""
+    spec = RunSpec(duration_s=0.3, clock="virtual", link=LinkSpec(125_000, tx_queue_depth=None))
+    assert not isinstance(compiled_lockstep.compiled_plan(spec), str)
+    assert compiled_lockstep.run_compiled(spec) is None
+    run = study.run_fast(spec)
+    assert isinstance(run, LockstepRun) and len(run.controller.trace) > 0
+
+
+def test_without_numba_the_nodes_run_everything(monkeypatch):
+    monkeypatch.setattr(compiled_lockstep, "_engine", None)
+    monkeypatch.setenv("HYDRAHIL_JIT", "0")
+    spec = RunSpec(duration_s=0.2, clock="virtual", link=LinkSpec(500_000, seed=4))
+    assert compiled_lockstep.run_compiled(spec) is None
+    assert isinstance(study.run_fast(spec), LockstepRun)
