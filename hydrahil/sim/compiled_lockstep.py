@@ -152,58 +152,57 @@ def _check(m: int, payload: int, now: float, rx_state, rx_heard, msg_length, msg
     """The profile-2 check of one frame of message ``m`` (:meth:`E2EReceiver.check`); its verdict."""
     if _crc8_profile2(payload, msg_length[m], msg_data_id[m], crc8) != payload & 0xFF:
         return _V_CRC
-    state = rx_state[m]
     if msg_cycle[m] > 0.0:
         last_heard = rx_heard[m]
         rx_heard[m] = now
         if not math.isnan(last_heard):
             silent = int((now - last_heard) / msg_cycle[m] + 0.5) - 1
             if silent > 0:
-                state[_SILENT] += silent
-                state[_MAX_DELTA] = min(state[_MAX_DELTA] + silent, 15)
-                state[_NO_NEW] = min(state[_NO_NEW] + silent, 15)
+                rx_state[m, _SILENT] += silent
+                rx_state[m, _MAX_DELTA] = min(rx_state[m, _MAX_DELTA] + silent, 15)
+                rx_state[m, _NO_NEW] = min(rx_state[m, _NO_NEW] + silent, 15)
     delta_init, sync_init, max_no_new = msg_e2e[m, 0], msg_e2e[m, 1], msg_e2e[m, 2]
     counter = (payload >> 8) & 0x0F
-    window = state[_MAX_DELTA]
+    window = rx_state[m, _MAX_DELTA]
     if window < 15:
         window += 1
-    last = state[_LAST]
-    if last < 0 or (state[_AFTER_GAP] and counter != last):
-        state[_AFTER_GAP] = 0
-        state[_LAST] = counter
-        state[_MAX_DELTA] = delta_init
-        state[_NO_NEW] = 0
-        state[_SYNC] = 0
+    last = rx_state[m, _LAST]
+    if last < 0 or (rx_state[m, _AFTER_GAP] and counter != last):
+        rx_state[m, _AFTER_GAP] = 0
+        rx_state[m, _LAST] = counter
+        rx_state[m, _MAX_DELTA] = delta_init
+        rx_state[m, _NO_NEW] = 0
+        rx_state[m, _SYNC] = 0
         return _V_INITIAL
     delta = (counter - last) % 16
-    if delta == 1 and not (state[_NO_NEW] or state[_SYNC]):
-        state[_MAX_DELTA] = delta_init
-        state[_LAST] = counter
+    if delta == 1 and not (rx_state[m, _NO_NEW] or rx_state[m, _SYNC]):
+        rx_state[m, _MAX_DELTA] = delta_init
+        rx_state[m, _LAST] = counter
         return _V_OK
     if delta == 0:
-        state[_MAX_DELTA] = window
-        if state[_NO_NEW] < 15:
-            state[_NO_NEW] += 1
+        rx_state[m, _MAX_DELTA] = window
+        if rx_state[m, _NO_NEW] < 15:
+            rx_state[m, _NO_NEW] += 1
         return _V_REPEATED
     if delta > window:
-        state[_NO_NEW] = 0
-        state[_SYNC] = sync_init
-        if state[_SYNC] > 0:
-            state[_MAX_DELTA] = delta_init
-            state[_LAST] = counter
+        rx_state[m, _NO_NEW] = 0
+        rx_state[m, _SYNC] = sync_init
+        if rx_state[m, _SYNC] > 0:
+            rx_state[m, _MAX_DELTA] = delta_init
+            rx_state[m, _LAST] = counter
         else:
-            state[_MAX_DELTA] = window
+            rx_state[m, _MAX_DELTA] = window
         return _V_WRONG_SEQUENCE
-    state[_MAX_DELTA] = delta_init
-    state[_LAST] = counter
-    state[_LOST] += delta - 1
-    if state[_NO_NEW] > max_no_new:
-        state[_NO_NEW] = 0
-        state[_SYNC] = sync_init
+    rx_state[m, _MAX_DELTA] = delta_init
+    rx_state[m, _LAST] = counter
+    rx_state[m, _LOST] += delta - 1
+    if rx_state[m, _NO_NEW] > max_no_new:
+        rx_state[m, _NO_NEW] = 0
+        rx_state[m, _SYNC] = sync_init
         return _V_SYNC
-    state[_NO_NEW] = 0
-    if state[_SYNC] > 0:
-        state[_SYNC] -= 1
+    rx_state[m, _NO_NEW] = 0
+    if rx_state[m, _SYNC] > 0:
+        rx_state[m, _SYNC] -= 1
         return _V_SYNC
     return _V_OK if delta == 1 else _V_SOME_LOST
 
@@ -259,10 +258,11 @@ def _submit(node: int, m: int, payload: int, t: float, lf, li, sub_f, sub_i, msg
 
 @jitable
 def _first(n: int, times, seqs) -> int:
-    """Index of the earliest of ``n`` pending entries by (time, sequence number)."""
+    """Index of the earliest of ``n`` pending entries by (time ``times[k, 0]``, sequence number
+    ``seqs[k, 0]``); whole arrays, no column views (each view costs reference counting)."""
     best = 0
     for k in range(1, n):
-        if times[k] < times[best] or (times[k] == times[best] and seqs[k] < seqs[best]):
+        if times[k, 0] < times[best, 0] or (times[k, 0] == times[best, 0] and seqs[k, 0] < seqs[best, 0]):
             best = k
     return best
 
@@ -276,13 +276,13 @@ def _run_bus(t_until: float, lf, li, sub_f, sub_i, q_f, q_i, q_len, depth: int, 
         start = lf[_BUS_FREE]
         n_sub = li[_N_SUB]
         if n_sub:
-            k = _first(n_sub, sub_f[:, 0], sub_i[:, 0])
+            k = _first(n_sub, sub_f, sub_i)
             if not li[_QUEUED] and sub_f[k, 0] > start:
                 start = sub_f[k, 0]
         if start > t_until:
             return
         while li[_N_SUB]:
-            k = _first(li[_N_SUB], sub_f[:, 0], sub_i[:, 0])
+            k = _first(li[_N_SUB], sub_f, sub_i)
             if sub_f[k, 0] > start:
                 break
             node = sub_i[k, 4]
@@ -361,7 +361,7 @@ def _run_bus(t_until: float, lf, li, sub_f, sub_i, q_f, q_i, q_len, depth: int, 
         if n >= CAPACITY:
             li[_BAIL] = 1
             return
-        arr_f[n] = t_arrive
+        arr_f[n, 0] = t_arrive
         arr_i[n, 0] = li[_SEQ]
         arr_i[n, 1] = receiver
         arr_i[n, 2] = m
@@ -449,7 +449,7 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
     q_f = np.empty((2, CAPACITY, 2))
     q_i = np.empty((2, CAPACITY, 5), dtype=np.int64)
     q_len = np.zeros(2, dtype=np.int64)
-    arr_f = np.empty(CAPACITY)
+    arr_f = np.empty((CAPACITY, 1))
     arr_i = np.empty((CAPACITY, 4), dtype=np.int64)
     last_arrival = np.full(2, -math.inf)
     n_draws = len(draws)
@@ -500,12 +500,12 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
         # -- CanLink.deliver_through(t_until): events in time order, arrivals handed over at once
         while True:
             n_arr = li[_N_ARR]
-            head = _first(n_arr, arr_f, arr_i[:, 0]) if n_arr else -1
-            arrival = arr_f[head] if n_arr else math.inf
+            head = _first(n_arr, arr_f, arr_i) if n_arr else -1
+            arrival = arr_f[head, 0] if n_arr else math.inf
             if li[_QUEUED]:
                 start = lf[_BUS_FREE]
             elif li[_N_SUB]:
-                k = _first(li[_N_SUB], sub_f[:, 0], sub_i[:, 0])
+                k = _first(li[_N_SUB], sub_f, sub_i)
                 start = sub_f[k, 0] if sub_f[k, 0] > lf[_BUS_FREE] else lf[_BUS_FREE]
             else:
                 start = math.inf
@@ -522,13 +522,13 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
                 out[OUT_OUTCOME] = BAILED
                 return
             while li[_N_ARR]:
-                head = _first(li[_N_ARR], arr_f, arr_i[:, 0])
-                now = arr_f[head]
+                head = _first(li[_N_ARR], arr_f, arr_i)
+                now = arr_f[head, 0]
                 if now > t_event:
                     break
                 receiver, m, payload = arr_i[head, 1], arr_i[head, 2], arr_i[head, 3]
                 last = li[_N_ARR] - 1
-                arr_f[head] = arr_f[last]
+                arr_f[head, 0] = arr_f[last, 0]
                 for c in range(4):
                     arr_i[head, c] = arr_i[last, c]
                 li[_N_ARR] = last
