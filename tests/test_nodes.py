@@ -1,5 +1,6 @@
 """Plant and controller nodes: watchdogs, fail-safe, E2E rejection, recovery, back to back."""
 import can
+import numpy as np
 import pytest
 
 from hydrahil.controllers.base import ControlLaw
@@ -172,3 +173,39 @@ def test_back_to_back_real_time_on_virtual_bus():
     assert sum(plant.inbox.rejected.values()) == 0 and sum(controller.inbox.rejected.values()) == 0
     assert plant.plant.state[0] == pytest.approx(0.1, abs=2e-3)
     assert len(plant.latencies) > plant_stats.ticks / 2
+
+
+def test_commands_answered_while_the_plant_sends_are_held_from_the_next_tick():
+    """Snapshot semantics: a controller that answers the sensor frames before the plant's tick
+    returns (in-process nodes) changes nothing: the command taken at t_k is the newest received
+    before t_k, and the frames and the trace are those of a controller answering after the tick."""
+    after = make_pair()
+    pw, cw = connect_tapped(*after)
+    run_ticks(*after, pw, cw, 30)
+
+    plant, controller = make_pair()
+    plant_sent, controller_sent = [], []
+    t = 0.0
+
+    def controller_send(msg):
+        controller_sent.append(msg)
+        plant.on_frame(msg, t + 3e-4)
+
+    def plant_send(msg):
+        plant_sent.append(msg)
+        controller.on_frame(msg, t + 1e-4)  # answered at once, the command reaching the plant mid-tick
+
+    plant.start(0.0, plant_send)
+    controller.start(0.0, controller_send)
+    for _ in range(30):
+        t += 1e-3  # as run_ticks steps it
+        plant.on_tick(t)
+        controller.on_tick(t + 2e-4)
+
+    def frames(sent):
+        return [(m.arbitration_id, bytes(m.data)) for m in sent]
+
+    assert frames(plant_sent) == frames(pw.sent) and frames(controller_sent) == frames(cw.sent)
+    np.testing.assert_array_equal(plant.trace.to_numpy(), after[0].trace.to_numpy())
+    held = plant.trace[plant.trace.names("input")[0]]
+    assert len(set(held)) > 5  # the command moves every tick: the comparison bites

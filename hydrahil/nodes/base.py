@@ -90,11 +90,19 @@ class Node:
 
     def emit(self, codec: MessageCodec, values: dict[str, float], now: float) -> None:
         """Encode, protect and send one message stamped ``now``."""
+        self.transmit(self.frame(codec, values, now))
+
+    def frame(self, codec: MessageCodec, values: dict[str, float], now: float) -> can.Message:
+        """One message encoded and protected, stamped ``now`` and counted as sent; :meth:`transmit` sends it."""
         # positional: timestamp, ID, extended, remote, error, channel, dlc (from data), data, FD
         msg = can.Message(now, codec.frame_id, codec.is_extended_id, False, False, None, None,
                           codec.encode(values), codec.is_fd)
         self.frames_sent += 1
         self.bits_sent += self._bits[codec.frame_id]
+        return msg
+
+    def transmit(self, msg: can.Message) -> None:
+        """Send a message made by :meth:`frame`."""
         try:
             self._send(msg)
         except can.CanError as exc:

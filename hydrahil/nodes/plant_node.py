@@ -111,15 +111,23 @@ class PlantNode(SharedPlant, Node):
         with self.plant_lock:
             self.advance_to(now)
         self.faults["FaultEndStop"] = int(getattr(self.plant, "end_stop", False))
-        if self.state is not PlantState.FAULT:
-            self._publish_sensors(now)
+        sensors, complete = self._sensor_frames(now) if self.state is not PlantState.FAULT else ((), False)
         self._take_command()
+        status = None
         if self.status_codec is not None and self.due(self.status_codec.name):
-            self.emit(self.status_codec, self._status_values(), now)
+            status = self.frame(self.status_codec, self._status_values(), now)
         if self.record:
             self.trace.append((now - self.t0, *self.plant.state, *self.held_commands(), *self._outputs))
             self._outputs = self._no_outputs
         self.ticks += 1
+        # the tick's work is done before its frames go: a receiver in the same process
+        # (sharing the interpreter lock) answers them while this node waits for the next
+        for msg in sensors:
+            self.transmit(msg)
+        if complete:
+            self.last_sensor_tx = self.clock()
+        if status is not None:
+            self.transmit(status)
 
     def advance_to(self, now: float) -> None:
         """Integrate the plant from the last time it was advanced to ``now`` [s] with the
@@ -161,20 +169,23 @@ class PlantNode(SharedPlant, Node):
         held = getattr(self.plant, "held_commands", None)
         return (self.plant_command(),) if held is None else tuple(held)
 
-    def _publish_sensors(self, now):
+    def _sensor_frames(self, now) -> tuple[list, bool]:
+        """The due sensor messages of the tick at ``now`` [s], encoded; and whether all of
+        them encoded (a non-finite signal faults the plant: the frames before it still go)."""
         signals = self.plant.sensors()
         if self.record:
             self._outputs = self._output_values(signals)
         for stage in self.stages:
             signals = stage.filter_sensors(signals, now)
+        frames: list = []
         try:
             for codec in self.sensor_codecs:
                 if self.due(codec.name):
-                    self.emit(codec, signals, now)
+                    frames.append(self.frame(codec, signals, now))
         except NonFiniteSignal as exc:
             self._fault(str(exc))
-            return
-        self.last_sensor_tx = self.clock()
+            return frames, False
+        return frames, True
 
     def _take_command(self):
         if self.pending is not None:
