@@ -3,7 +3,9 @@
 ``python -m bench.lockstep_speed [--duration S] [--repeat N] [--sweep-points N]`` prints,
 from one run of this process: the real-time factor of one lockstep run, of the bus-free
 sampled loop of the same plant and law, and of the plant alone on the same commands;
-the split of a lockstep run's wall time per simulated ms into plant, law, codec, link
+the factor of the same run through the compiled lockstep loop
+(:mod:`hydrahil.sim.compiled_lockstep`, the engine of sweeps and studies) beside the node
+engine's on the same spec, with whether their traces and link counters are equal; the split of a lockstep run's wall time per simulated ms into plant, law, codec, link
 and node dispatch (medians over the repeats); and the aggregate factor of a sweep over
 part of the 162-point grid on 2 worker processes.
 
@@ -156,6 +158,45 @@ def lockstep_split(templates, duration: float, repeat: int = 3) -> dict:
     return split
 
 
+def compiled_factor(duration: float, repeat: int = 3) -> dict:
+    """Real-time factors of one lockstep run of the CLI-default spec on the 1 Mbit/s link through the
+    compiled loop and through the nodes, medians over ``repeat``, and whether the two agree.
+
+    ``compiled`` is None with ``reason`` when the compiled loop does not run the spec
+    (numba missing, ``HYDRAHIL_JIT=0``); ``load_s`` is its first run (compiling or
+    loading the cached machine code) [s].
+    """
+    from hydrahil.run_spec import LinkSpec, RunSpec
+    from hydrahil.sim.compiled_lockstep import compiled_plan, run_compiled
+    from hydrahil.study import run_in_lockstep
+
+    from bench.nodes import MODEL, REFERENCE
+
+    spec = RunSpec(model=MODEL, reference=REFERENCE, duration_s=duration, clock="virtual", link=LinkSpec(BITRATE))
+    warm_kernels()
+    t0 = time.perf_counter()
+    plan = compiled_plan(spec)
+    first = None if isinstance(plan, str) else run_compiled(spec)
+    load = time.perf_counter() - t0
+    node_walls, compiled_walls = [], []
+    for _ in range(repeat):
+        nodes = run_in_lockstep(spec)
+        node_walls.append(nodes.wall_s)
+        if first is not None:
+            compiled_walls.append(run_compiled(spec).wall_s)
+    result = {"node_factor": duration / statistics.median(node_walls), "simulated_s": duration}
+    if first is None:
+        reason = plan if isinstance(plan, str) else "the compiled loop is not available (numba missing or HYDRAHIL_JIT=0)"
+        return {**result, "compiled": None, "reason": reason}
+    import numpy as np
+
+    equal = (np.array_equal(nodes.controller.trace.to_numpy(), first.controller.trace.to_numpy())
+             and (nodes.link.dropped, nodes.link.corrupted, nodes.link.tx_overflow, nodes.link.busy_time_s)
+             == (first.link.dropped, first.link.corrupted, first.link.tx_overflow, first.link.busy_time_s))
+    return {**result, "compiled": duration / statistics.median(compiled_walls), "load_s": load, "equal": equal,
+            "compiled_wall_s": compiled_walls}
+
+
 def sampled_and_plant_factors(templates, duration: float, repeat: int = 3) -> dict:
     """Real-time factors of the bus-free sampled loop (the nodes' timing, exact signals) and of
     the plant alone on the commands that loop computed, medians over ``repeat``."""
@@ -206,6 +247,7 @@ def speed_report(templates, duration: float = 2.0, repeat: int = 3, sweep_points
     result = {"lockstep": lockstep_factor(templates, duration, repeat)}
     result.update(sampled_and_plant_factors(templates, duration, repeat))
     result["split_us_per_ms"] = lockstep_split(templates, duration, repeat)
+    result["compiled"] = compiled_factor(duration, repeat)
     result["sweep"] = sweep_factor(sweep_points, sweep_duration) if sweep_points else None
     return result
 
@@ -216,7 +258,7 @@ def goal_note(split: dict, goal: float = GOAL_FACTOR) -> str:
     shares = ", ".join(f"{part} {split[part]:.1f} us ({split[part] / budget:.1f}x the whole budget)"
                        for part in PARTS)
     return (f"{goal:g}x real time leaves {budget:.1f} us per simulated ms for everything; "
-            f"today {split['total']:.1f} us: {shares}")
+            f"the node engine takes {split['total']:.1f} us: {shares}")
 
 
 def format_speed(result: dict) -> str:
@@ -233,12 +275,24 @@ def format_speed(result: dict) -> str:
              + "  ".join(f"{part} {split[part]:.1f}" for part in PARTS),
              f"  can.Message objects: {split['messages_per_ms']:.1f} per ms at {split['message_us_each']:.2f} us "
              "each (in dispatch and link)"]
+    c = result.get("compiled")
+    if c is not None and c["compiled"] is None:
+        lines.append(f"compiled lockstep loop: not run ({c['reason']}); node engine {c['node_factor']:.1f}x")
+    elif c is not None:
+        lines.append(f"compiled lockstep loop (sweeps, studies): {c['compiled']:.1f}x real time against the node "
+                     f"engine's {c['node_factor']:.1f}x on the same spec ({c['compiled'] / c['node_factor']:.0f}x "
+                     f"faster; first run {c['load_s']:.2f} s); trace and link counters equal: "
+                     f"{'yes' if c['equal'] else 'NO'}")
     if result.get("sweep"):
         s = result["sweep"]
         lines.append(f"sweep: {s['runs']} grid points x {s['simulated_s'] / s['runs']:g} s on {s['workers']} "
                      f"processes: aggregate {s['aggregate_realtime_factor']:.1f}x, per run "
                      f"{s['per_run_realtime_factor']:.1f}x ({s['wall_s']:.1f} s wall)")
     lines.append(goal_note(split))
+    if c is not None and c["compiled"] is not None:
+        verdict = "meets" if c["compiled"] >= GOAL_FACTOR else "misses"
+        lines.append(f"the compiled loop {verdict} it: {1e3 / c['compiled']:.1f} us per simulated ms, "
+                     f"{c['compiled'] / GOAL_FACTOR:.2f}x the goal")
     return "\n".join(lines)
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -93,3 +94,13 @@ def test_lockstep_speed_prints_factors_split_and_sweep_side_by_side():
         assert f" {part} " in split
     assert "sweep: 2 grid points x 0.2 s on 2 processes: aggregate" in text
     assert "200x real time leaves 5.0 us per simulated ms" in text
+    compiled = next(line for line in text.splitlines() if line.startswith("compiled lockstep loop"))
+    assert "against the node engine's" in compiled and compiled.endswith("equal: yes"), compiled
+
+
+def test_lockstep_speed_says_why_the_compiled_loop_did_not_run():
+    proc = subprocess.run([sys.executable, "-m", "bench.lockstep_speed", "--duration", "0.1", "--repeat", "1",
+                           "--sweep-points", "0"], cwd=REPO, capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "HYDRAHIL_JIT": "0"})
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "compiled lockstep loop: not run (" in proc.stdout and "node engine" in proc.stdout
