@@ -54,8 +54,8 @@ class LabelledTrace:
     """Rows of floats under named, unit-carrying columns; the first column is the time.
 
     ``append(row)`` takes one tuple in column order and is a bare list append (the nodes
-    call it every tick); reading converts the rows to one float array once, again only
-    after new rows arrived.
+    call it every tick); reading converts the rows appended since the last read into the
+    float array once; ``extend`` adds a whole array of rows.
 
     Parameters
     ----------
@@ -73,18 +73,18 @@ class LabelledTrace:
         for c in self.columns:
             if c.role not in ROLES:
                 raise ValueError(f"column {c.name}: role {c.role!r} is not one of {ROLES}")
-        self._rows: list[tuple] = []
+        self._rows: list[tuple] = []  # appended since the last conversion into _array
         self.append = self._rows.append
         self._array = np.empty((0, len(self.columns)))
+        self._array.flags.writeable = False
 
     def __len__(self) -> int:
-        return len(self._rows)
+        return len(self._array) + len(self._rows)
 
     def extend(self, rows: np.ndarray) -> None:
         """Append the rows of a ``(n, columns)`` float array at once."""
         rows = np.asarray(rows, dtype=float).reshape(-1, len(self.columns))
-        array = np.concatenate([self.to_numpy(), rows])
-        self._rows.extend(map(tuple, rows.tolist()))
+        array = np.concatenate([self.to_numpy(), rows]) if len(self._array) else rows.copy()
         array.flags.writeable = False
         self._array = array
 
@@ -118,9 +118,11 @@ class LabelledTrace:
 
     def to_numpy(self) -> np.ndarray:
         """All rows as a read-only ``(len, columns)`` float array (cached until the next append)."""
-        if len(self._array) != len(self._rows):
-            self._array = np.array(self._rows, dtype=float).reshape(len(self._rows), len(self.columns))
+        if self._rows:
+            new = np.array(self._rows, dtype=float).reshape(len(self._rows), len(self.columns))
+            self._array = np.concatenate([self._array, new]) if len(self._array) else new
             self._array.flags.writeable = False  # columns are views of it
+            del self._rows[:]  # in place: ``append`` is this list's
         return self._array
 
     def __getitem__(self, name: str) -> np.ndarray:
