@@ -1,23 +1,40 @@
 """Long run of the closed loop at 1 kHz, sampling resident memory and cumulative misses.
 
+    python -m bench.soak [--minutes M] [--rt-priority N] [--interval S] [--json FILE]
+
 ``virtual``: both nodes in this process (:func:`~hydrahil.runtime.inprocess.run_pair`).
 ``udp_multicast``: ``hydrahil controller`` as a process and the plant in a child
-process (``python -m bench.soak``) built and run as ``hydrahil plant`` does, which
+process (``python -m bench.soak --plant``) built and run as ``hydrahil plant`` does, which
 prints one JSON line per sample, then its summary. Nodes keep their CLI defaults
 (trace recorded, collector frozen), so memory growth is what a deployment would see.
+
+Run as a command (root, for the network namespace), it is the deadline soak: plant,
+controller and a raw python-can echo pair (``bench/echo_peer.py`` answering
+``bench.echo_client`` every 1 ms) as four processes together on one ``udp_multicast``
+channel, for ``--minutes`` (default 10) under ``SCHED_FIFO`` at ``--rt-priority``
+(default 10; all four processes, the nodes through their ``--rt-priority``) and then
+again in default scheduling (``--rt-priority 0``: default scheduling only). Printed per
+variant: the plant's tick lateness p50/p99/max [us], overruns (ticks started more than
+half a period late), skipped ticks (whole periods lost), the controller's misses and the
+echo's round trip p50/p99 [us] and lost frames (the echo shows whether the spin before
+each deadline starves the other processes on a small host).
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import signal
 import sys
 import threading
 import time
+from pathlib import Path
 
 from hydrahil.metrics.report import controller_summary, plant_summary
+from hydrahil.metrics.streaming import duration_percentiles_us
 
 PAGE_KEY = "VmRSS:"
+DEFAULT_PRIORITY = 10  # SCHED_FIFO priority of the deadline soak
 
 
 def rss_mb(pid: int | str = "self") -> float:
@@ -97,16 +114,31 @@ def soak_virtual(templates, duration: float, interval: float, progress=None) -> 
             "plant_round_trip_us": p["plant_round_trip_us"], "lost_at_plant": p["lost"], "lost_at_controller": c["lost"]}
 
 
-def soak_udp(netns: str, channel: str, duration: float, interval: float, progress=None) -> dict:
-    """Controller and plant processes in ``netns`` for ``duration`` [s], sampled every ``interval`` [s]."""
-    from bench.processes import Processes, last_json
+def soak_udp(netns: str, channel: str, duration: float, interval: float, progress=None,
+             priority: int | None = None, echo: bool = False) -> dict:
+    """Controller and plant processes in ``netns`` for ``duration`` [s], sampled every ``interval`` [s].
+
+    ``priority``: ``SCHED_FIFO`` priority of every process (None: default scheduling);
+    ``echo``: a raw echo pair on the same channel all the while (one frame every 1 ms).
+    """
+    from bench.namespace import REPO
+    from bench.processes import Processes, fifo_prefix, host_flags, last_json
+    from bench.reaction import ECHO_ID
 
     bus = ["-i", "udp_multicast", "-c", channel]
     samples = []
     with Processes(netns) as procs:
-        controller = procs.start_controller(channel)
-        plant = procs.start([sys.executable, "-m", "bench.soak", *bus, "--duration", str(duration),
-                             "--interval", str(interval)])
+        if echo:
+            peer = procs.start([*fifo_prefix(priority), sys.executable, str(REPO / "bench" / "echo_peer.py"), *bus,
+                                "--id", hex(ECHO_ID), "--duration", str(duration + 120)])
+            if peer.stdout.readline().strip() != "ready":
+                raise RuntimeError(f"echo peer did not start: {peer.communicate(timeout=5)[1][-2000:]}")
+        controller = procs.start_controller(channel, priority)
+        if echo:
+            client = procs.start([*fifo_prefix(priority), sys.executable, "-m", "bench.echo_client", *bus,
+                                  "--id", hex(ECHO_ID), "--count", str(int(duration * 1000)), "--period-ms", "1"])
+        plant = procs.start([sys.executable, "-m", "bench.soak", "--plant", *bus, "--duration", str(duration),
+                             "--interval", str(interval), *host_flags(priority)])
         summary = None
         for line in plant.stdout:
             record = json.loads(line)
@@ -122,29 +154,49 @@ def soak_udp(netns: str, channel: str, duration: float, interval: float, progres
             raise RuntimeError(f"soak plant exited with {plant.returncode}: {plant.stderr.read()[-2000:]}")
         controller.send_signal(signal.SIGTERM)
         c = last_json(controller, "hydrahil controller", timeout=30)
+        echo_figures = None
+        if echo:
+            e = last_json(client, "echo client", timeout=60)
+            echo_figures = {**percentiles_us_of(e["round_trips_s"]), "lost": e["lost"]}
+            peer.send_signal(signal.SIGTERM)
+            peer.communicate(timeout=10)
     series = _series(samples)
     return {"bus": "udp_multicast", "duration_s": duration, "interval_s": interval, "series": series,
+            "fifo_priority": priority, "plant_host": summary.get("host"),
             "rss_growth_mb_per_min": _growth_mb_per_min(series, "rss_mb"),
             "controller_rss_growth_mb_per_min": _growth_mb_per_min(series, "controller_rss_mb"),
             "plant_misses": summary["overruns"] + summary["skipped"], "plant_cycles": summary["cycles"],
             "plant_deadlines": summary["cycles"] + summary["skipped"],
+            "plant_overruns": summary["overruns"], "plant_skipped": summary["skipped"],
+            "plant_tick_late_us": summary["tick_late_us"],
             "controller_misses": c["overruns"] + c["skipped"], "controller_cycles": c["cycles"],
-            "plant_round_trip_us": summary["plant_round_trip_us"], "lost_at_plant": summary["lost"], "lost_at_controller": c["lost"]}
+            "controller_tick_late_p99_us": c["tick_late_p99_us"], "echo_round_trip_us": echo_figures,
+            "plant_round_trip_us": summary["plant_round_trip_us"], "lost_at_plant": summary["lost"],
+            "lost_at_controller": c["lost"]}
 
 
-def main() -> int:
+def percentiles_us_of(samples_s) -> dict:
+    """p50, p99 and max [us] of durations [s]."""
+    figures = duration_percentiles_us(samples_s, points=(50, 99))
+    return {"p50": figures["p50"], "p99": figures["p99"], "max": figures["max"]}
+
+
+def deadline_line(label: str, f: dict) -> str:
+    """One line of figures of a :func:`soak_udp` run with the echo."""
+    late, e = f["plant_tick_late_us"], f["echo_round_trip_us"] or {}
+    return (f"{label:<8} plant {f['plant_deadlines']} deadlines: tick late p50 {late['p50']:.1f} p99 {late['p99']:.1f} "
+            f"max {late['max']:.0f} us, overruns {f['plant_overruns']}, skipped {f['plant_skipped']} | controller "
+            f"misses {f['controller_misses']} of {f['controller_cycles']} | echo p50 {e.get('p50', math.nan):.1f} "
+            f"p99 {e.get('p99', math.nan):.1f} us, lost {e.get('lost')}")
+
+
+def run_plant(args) -> int:
     """The plant side of :func:`soak_udp`: ``hydrahil plant`` defaults plus a sampler thread."""
     from hydrahil.commands.common import stop_on_signals
-    from hydrahil.run_spec import BusSpec, RunSpec
+    from hydrahil.run_spec import BusSpec, HostSpec, RunSpec
 
-    parser = argparse.ArgumentParser(description="plant node of the soak, sampled")
-    parser.add_argument("-i", "--interface", default="udp_multicast")
-    parser.add_argument("-c", "--channel", default="239.74.163.2")
-    parser.add_argument("--duration", type=float, required=True)
-    parser.add_argument("--interval", type=float, default=10.0)
-    args = parser.parse_args()
     spec = RunSpec(timeout_cycles=200, record=False, duration_s=args.duration,  # as the plant CLI
-                   bus=BusSpec(args.interface, args.channel))
+                   bus=BusSpec(args.interface, args.channel), host=HostSpec(rt_priority=args.rt_priority))
     node = spec.plant_node()
     bus = spec.bus.open()
 
@@ -162,7 +214,48 @@ def main() -> int:
     finally:
         bus.shutdown()
     host.pop("previous")
-    emit({"summary": {**plant_summary(node, stats), "host": host}})
+    emit({"summary": {**plant_summary(node, stats), "tick_late_us": percentiles_us_of(stats.lateness),
+                      "host": host}})
+    return 0
+
+
+def main(argv=None) -> int:
+    from bench.__main__ import fifo_permitted
+    from bench.namespace import helpers, unavailable
+    from bench.progress import note
+    from bench.reaction import CHANNEL
+
+    parser = argparse.ArgumentParser(prog="python -m bench.soak", description=__doc__.splitlines()[0])
+    parser.add_argument("-i", "--interface", default="udp_multicast")
+    parser.add_argument("-c", "--channel", default=CHANNEL)
+    parser.add_argument("--minutes", type=float, default=10.0, help="length of each variant [min] (default: 10)")
+    parser.add_argument("--rt-priority", type=int, default=None,
+                        help="SCHED_FIFO priority of every process, 0: default scheduling only (default: 10)")
+    parser.add_argument("--interval", type=float, default=10.0, help="sampling interval [s] (default: 10)")
+    parser.add_argument("--json", type=Path, default=None, help="also write the figures to this file")
+    parser.add_argument("--plant", action="store_true", help=argparse.SUPPRESS)  # the child of soak_udp
+    parser.add_argument("--duration", type=float, default=None, help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.plant:
+        return run_plant(args)  # FIFO only when given, as the plant CLI
+    reason = unavailable()
+    if reason is not None:
+        print(f"error: no network namespace: {reason}", file=sys.stderr)
+        return 1
+    priority = DEFAULT_PRIORITY if args.rt_priority is None else args.rt_priority
+    fifo_ok, verdict = fifo_permitted(priority)
+    variants = {**({"fifo": priority} if fifo_ok else {}), "default": None}
+    if not fifo_ok:
+        print(f"warning: SCHED_FIFO variant not run: {verdict}", file=sys.stderr)
+    duration = args.minutes * 60.0
+    results = {}
+    with helpers().network_namespace("soak") as netns:
+        for label, priority in variants.items():
+            note(f"soak {label}: plant, controller and echo for {args.minutes:g} min")
+            results[label] = f = soak_udp(netns, args.channel, duration, args.interval, priority=priority, echo=True)
+            print(deadline_line(label, f), flush=True)
+    if args.json is not None:
+        args.json.write_text(json.dumps(results, indent=1, default=str))
     return 0
 
 

@@ -107,8 +107,9 @@ def _warn(reason: str) -> None:
         _warned = True
 
 
-def _compile(fn, signature):
-    """``fn`` compiled by numba for ``signature`` (loaded from the cache when there).
+def _compile(fn, signature, **options):
+    """``fn`` compiled by numba for ``signature`` with ``options`` of ``numba.njit`` (loaded
+    from the cache when there).
 
     The cache lives in :func:`cache_dir` under :func:`sources_fingerprint`, unless
     ``NUMBA_CACHE_DIR`` names another; with no writable directory nothing is cached.
@@ -122,14 +123,14 @@ def _compile(fn, signature):
             register_jitable(helper)
             _registered.add(helper)
     if os.environ.get(CACHE_ENV):
-        return numba.njit(signature, cache=True)(fn)
+        return numba.njit(signature, cache=True, **options)(fn)
     directory = cache_dir()
     if directory is None:
-        return numba.njit(signature)(fn)
+        return numba.njit(signature, **options)(fn)
     saved = config.CACHE_DIR
     config.CACHE_DIR = str(directory / sources_fingerprint())  # read when the cache is set up
     try:
-        return numba.njit(signature, cache=True)(fn)
+        return numba.njit(signature, cache=True, **options)(fn)
     finally:
         config.CACHE_DIR = saved
 

@@ -426,7 +426,7 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
                controller_period: float, event_trigger: bool, stale_after_s: float, gains, anti_windup: bool,
                law_cycle: float, reference_kind: int, reference,
                bitrate: float, latency: float, jitter: float, drop: float, corrupt: float, depth: int,
-               draws, draws_needed: bool, trace, tx_times, out) -> None:
+               draws, draws_needed: bool, trace, tx_times, out, link_scratch, node_scratch) -> None:
     """The lockstep run of :func:`hydrahil.runtime.lockstep.run_lockstep` for a plant node and a
     controller node of the valve cylinder on a :class:`~hydrahil.bus.link.CanLink`, in one loop.
 
@@ -434,33 +434,20 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
     ``n_commands`` command messages, its status. Writes the controller's law steps
     ``(t, r, x, command)`` into ``trace``, the wire time of every frame into ``tx_times``
     and the counters into ``out`` (``OUT_*``); ``out[OUT_OUTCOME]`` is ``BAILED`` where the run
-    left what this loop models (then the node engine runs it).
+    left what this loop models (then the node engine runs it). ``link_scratch`` and
+    ``node_scratch`` are the working arrays of :func:`scratch`: the loop allocates nothing,
+    so it compiles without numba's reference counting (an atomic operation per array per call).
     """
     n_messages = len(msg_length)
     plant_status = n_sensors
     controller_status = n_messages - 1
     # link
-    lf = np.empty(2)
-    lf[_NOW] = -math.inf
-    lf[_BUS_FREE] = -math.inf
-    li = np.zeros(10, dtype=np.int64)
-    sub_f = np.empty((CAPACITY, 2))
-    sub_i = np.empty((CAPACITY, 5), dtype=np.int64)
-    q_f = np.empty((2, CAPACITY, 2))
-    q_i = np.empty((2, CAPACITY, 5), dtype=np.int64)
-    q_len = np.zeros(2, dtype=np.int64)
-    arr_f = np.empty((CAPACITY, 1))
-    arr_i = np.empty((CAPACITY, 4), dtype=np.int64)
-    last_arrival = np.full(2, -math.inf)
+    lf, li, sub_f, sub_i, q_f, q_i, q_len, arr_f, arr_i, last_arrival = link_scratch
+    counters, rx_state, rx_heard, pv, p_rejected, prx, cv, crx, c_rejected, law = node_scratch
     n_draws = len(draws)
     codec = (fields, field_scale, field_offset, field_low, field_high, msg_fields, msg_length, msg_data_id, crc8)
     wire = (msg_header, bitrate, crc15, stuff8, stuff7, draws_needed, n_draws)
-    counters = np.zeros(n_messages, dtype=np.int64)  # alive counters of the sent messages
-    rx_state = np.zeros((n_messages, 7), dtype=np.int64)
-    rx_state[:, _LAST] = -1
-    rx_heard = np.full(n_messages, math.nan)
     # plant node
-    pv = np.zeros(len(PLANT_SIGNALS))
     x, v, p1, p2, xv = plant_state0[0], plant_state0[1], plant_state0[2], plant_state0[3], plant_state0[4]
     xv_max, tau_v = plant_values[13], plant_values[14]
     xv_cmd = 0.0
@@ -474,11 +461,7 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
     fail_safe_entries = 0
     fail_safe_reported = 0
     timeout_flag = 0
-    p_rejected = np.zeros(3, dtype=np.int64)  # CRC, counter, length
-    prx = np.zeros(len(CONTROLLER_SIGNALS))  # decoded command signals
     # controller node
-    cv = np.zeros(len(CONTROLLER_SIGNALS))
-    crx = np.zeros(len(PLANT_SIGNALS))  # decoded sensor signals
     c_state = _C_INIT
     c_ticks = 0
     fresh = 0
@@ -487,8 +470,6 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
     t_ref0 = math.nan
     steps = 0
     stale_entries = 0
-    c_rejected = np.zeros(3, dtype=np.int64)
-    law = np.zeros(2)  # RobustPI's integral [m s] and previous command [m]
     n_trace = 0
     # the lockstep loop
     p_next = plant_period
@@ -704,6 +685,23 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
     out[OUT_CONTROLLER_TICKS] = c_ticks
 
 
+def scratch(n_messages: int) -> tuple[tuple, tuple]:
+    """Fresh working arrays of :func:`run_engine` for ``n_messages`` messages: the link's
+    (clock, counters, submitted, queued and arriving frames, last arrivals) and the nodes'
+    (alive counters, receive checks, value vectors, rejection counters, law state)."""
+    link = (np.full(2, -math.inf), np.zeros(10, dtype=np.int64), np.empty((CAPACITY, 2)),
+            np.empty((CAPACITY, 5), dtype=np.int64), np.empty((2, CAPACITY, 2)),
+            np.empty((2, CAPACITY, 5), dtype=np.int64), np.zeros(2, dtype=np.int64), np.empty((CAPACITY, 1)),
+            np.empty((CAPACITY, 4), dtype=np.int64), np.full(2, -math.inf))
+    rx_state = np.zeros((n_messages, 7), dtype=np.int64)
+    rx_state[:, _LAST] = -1
+    nodes = (np.zeros(n_messages, dtype=np.int64), rx_state, np.full(n_messages, math.nan),
+             np.zeros(len(PLANT_SIGNALS)), np.zeros(3, dtype=np.int64), np.zeros(len(CONTROLLER_SIGNALS)),
+             np.zeros(len(CONTROLLER_SIGNALS)), np.zeros(len(PLANT_SIGNALS)), np.zeros(3, dtype=np.int64),
+             np.zeros(2))
+    return link, nodes
+
+
 # -- building, compiling and running -----------------------------------------------------------
 
 
@@ -784,7 +782,7 @@ def _engine_impl():
             if jit_enabled():
                 from hydrahil.plants import jit
                 try:
-                    _engine = jit._compile(run_engine, None)
+                    _engine = jit._compile(run_engine, None, _nrt=False)
                 except Exception as exc:  # ImportError, numba's typing and lowering errors
                     jit._warn(f"{type(exc).__name__} in the compiled lockstep loop")
         return _engine or None
@@ -954,7 +952,7 @@ def run_compiled(spec) -> CompiledRun | None:
                a["plant_period"], a["timeout_ticks"], a["controller_period"], a["event_trigger"], a["stale_after_s"],
                a["gains"], a["anti_windup"], a["law_cycle"], a["reference_kind"], a["reference"],
                float(link.bitrate), float(link.latency_s), float(link.jitter_s), float(link.drop),
-               float(link.corrupt), depth, draws, draws_needed, trace, tx_times, out)
+               float(link.corrupt), depth, draws, draws_needed, trace, tx_times, out, *scratch(len(a["msg_length"])))
     except (ArithmeticError, ValueError):  # the plant's integration failed: the node engine says how
         return None
     if out[OUT_OUTCOME] != DONE:
