@@ -153,11 +153,13 @@ def run_latency(plan: Plan, bus: str, netns: str | None, templates, runs: dict, 
 
 
 def run_lockstep(plan: Plan, templates) -> dict:
-    from bench.lockstep_speed import lockstep_factor, lockstep_split
+    from bench.lockstep_speed import compiled_factor, lockstep_factor, lockstep_split
 
-    note(f"lockstep: {plan.lockstep_repeat} x {plan.lockstep_s:g} s simulated, then the split per simulated ms")
+    note(f"lockstep: {plan.lockstep_repeat} x {plan.lockstep_s:g} s simulated, then the split per simulated ms, "
+         "then the compiled loop")
     return {**lockstep_factor(templates, plan.lockstep_s, plan.lockstep_repeat),
-            "split_us_per_ms": lockstep_split(templates, plan.lockstep_s, plan.lockstep_repeat)}
+            "split_us_per_ms": lockstep_split(templates, plan.lockstep_s, plan.lockstep_repeat),
+            "compiled": compiled_factor(plan.lockstep_s, plan.lockstep_repeat)}
 
 
 def run_soak(plan: Plan, bus: str, netns: str | None, templates) -> dict:
@@ -192,6 +194,7 @@ def headline(results: dict) -> dict:
     figures = flat("default")
     figures["fifo"] = flat("fifo")
     figures.update(lockstep_realtime_factor=results["lockstep"]["realtime_factor"],
+                   compiled_lockstep_realtime_factor=results["lockstep"]["compiled"]["compiled"],
                    codec_encode_us=results["cost"]["codec"]["encode_us"],
                    codec_decode_us=results["cost"]["codec"]["decode_us"],
                    plant_step_us=results["cost"]["plant"]["plant_step_us"])

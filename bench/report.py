@@ -87,6 +87,9 @@ def format_table(results: dict) -> str:
         "  cantools baseline encode / decode [us]": _pair(codec["cantools_encode_us"], codec["cantools_decode_us"], 2),
         "plant tick / advance per 1 ms cycle [us]": _pair(plant["plant_step_us"], plant["plant_advance_us"]),
         "lockstep factor (1 kHz, 1 Mbit/s link)": f"{_num(results['lockstep_realtime_factor'], 2)}x",
+        "compiled lockstep factor (sweeps, studies)": (
+            f"{_num(results['compiled_lockstep_realtime_factor'], 1)}x"
+            if results.get("compiled_lockstep_realtime_factor") is not None else "not run"),
     }
     split = results.get("lockstep", {}).get("split_us_per_ms")
     if split:

@@ -17,7 +17,7 @@ import pytest
 REPO = Path(__file__).resolve().parent.parent
 
 POSITIVE = ("plant_round_trip_p50_us", "plant_round_trip_p99_us", "echo_p50_us", "echo_p99_us",
-            "plant_round_trip_to_echo_p50", "plant_round_trip_to_echo_p99", "cycles", "lockstep_realtime_factor", "codec_encode_us",
+            "plant_round_trip_to_echo_p50", "plant_round_trip_to_echo_p99", "cycles", "lockstep_realtime_factor", "compiled_lockstep_realtime_factor", "codec_encode_us",
             "codec_decode_us", "plant_step_us")
 NON_NEGATIVE = ("jitter_p99_us", "misses")
 MACHINE = ("cpu_model", "nproc", "kernel", "python", "packages")
