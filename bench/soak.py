@@ -6,7 +6,7 @@
 ``udp_multicast``: ``hydrahil controller`` as a process and the plant in a child
 process (``python -m bench.soak --plant``) built and run as ``hydrahil plant`` does, which
 prints one JSON line per sample, then its summary. Nodes keep their CLI defaults
-(trace recorded, collector frozen), so memory growth is what a deployment would see.
+(no trace, collector frozen), so memory growth is what a deployment would see.
 
 Run as a command (root, for the network namespace), it is the deadline soak: plant,
 controller and a raw python-can echo pair (``bench/echo_peer.py`` answering
@@ -25,6 +25,7 @@ import argparse
 import json
 import math
 import signal
+import subprocess
 import sys
 import threading
 import time
@@ -156,7 +157,7 @@ def soak_udp(netns: str, channel: str, duration: float, interval: float, progres
         c = last_json(controller, "hydrahil controller", timeout=30)
         echo_figures = None
         if echo:
-            e = last_json(client, "echo client", timeout=60)
+            e = last_json(client, "echo client", timeout=60 + duration / 4)  # a lost frame costs 0.1 s
             echo_figures = {**percentiles_us_of(e["round_trips_s"]), "lost": e["lost"]}
             peer.send_signal(signal.SIGTERM)
             peer.communicate(timeout=10)
@@ -187,7 +188,8 @@ def deadline_line(label: str, f: dict) -> str:
     return (f"{label:<8} plant {f['plant_deadlines']} deadlines: tick late p50 {late['p50']:.1f} p99 {late['p99']:.1f} "
             f"max {late['max']:.0f} us, overruns {f['plant_overruns']}, skipped {f['plant_skipped']} | controller "
             f"misses {f['controller_misses']} of {f['controller_cycles']} | echo p50 {e.get('p50', math.nan):.1f} "
-            f"p99 {e.get('p99', math.nan):.1f} us, lost {e.get('lost')}")
+            f"p99 {e.get('p99', math.nan):.1f} us, lost {e.get('lost')} | RSS growth plant "
+            f"{f['rss_growth_mb_per_min']:.3f} controller {f['controller_rss_growth_mb_per_min']:.3f} MiB/min")
 
 
 def run_plant(args) -> int:
@@ -219,43 +221,148 @@ def run_plant(args) -> int:
     return 0
 
 
+MAX_MINUTES = 7 * 24 * 60.0  # the nodes' longest run (RunSpec's duration_s)
+
+
+class Stopped(Exception):
+    """SIGTERM reached the deadline soak: its processes are stopped and its namespace deleted."""
+
+
+def _stopped(signum, frame):
+    raise Stopped(f"stopped by signal {signal.Signals(signum).name}")
+
+
+def _positive(text: str, limit: float = math.inf):
+    """An argparse type: a finite float > 0 (and <= ``limit``)."""
+    def parse(value: str) -> float:
+        try:
+            number = float(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number: {value!r}") from None
+        if not (math.isfinite(number) and 0 < number <= limit):
+            raise argparse.ArgumentTypeError(f"must be > 0{'' if math.isinf(limit) else f' and <= {limit:g}'}"
+                                             f" {text}, got {value!r}")
+        return number
+    return parse
+
+
+def _priority(value: str) -> int:
+    try:
+        number = int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {value!r}") from None
+    if not 0 <= number <= 99:
+        raise argparse.ArgumentTypeError(f"must be 0 (default scheduling only) or 1..99, got {value!r}")
+    return number
+
+
+def _multicast(value: str) -> str:
+    import ipaddress
+
+    try:
+        address = ipaddress.ip_address(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an IP address: {value!r} (e.g. 239.74.163.2)") from None
+    if not address.is_multicast:
+        raise argparse.ArgumentTypeError(f"not a multicast group: {value!r} (e.g. 239.74.163.2)")
+    return value
+
+
+def _json_target(path: Path) -> str | None:
+    """Why ``path`` cannot be written, or None."""
+    import os
+
+    if path.is_dir():
+        return f"{path} is a folder"
+    folder = path.parent
+    if not folder.is_dir():
+        return f"folder {folder} does not exist"
+    if not os.access(folder, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        return f"{path} is not writable"
+    return None
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    from bench.reaction import CHANNEL
+
+    parser = argparse.ArgumentParser(prog="python -m bench.soak", description=(
+        "Deadline soak (as root: runs in a private network namespace): hydrahil plant, hydrahil "
+        "controller and a raw python-can echo pair (one frame every 1 ms) as four processes on one "
+        "udp_multicast channel, first under SCHED_FIFO, then in default scheduling. Prints one line "
+        "per variant: plant tick lateness p50/p99/max, overruns (ticks more than half a period late), "
+        "skipped ticks, controller misses, echo round trip p50/p99 and lost frames, and the resident "
+        "memory growth of plant and controller."))
+    parser.add_argument("--minutes", type=_positive("min", MAX_MINUTES), default=10.0, metavar="M",
+                        help="length of each variant [min] (default: 10)")
+    parser.add_argument("--rt-priority", type=_priority, default=None, metavar="N",
+                        help=f"SCHED_FIFO priority of every process, 0: default scheduling only "
+                             f"(default: {DEFAULT_PRIORITY})")
+    parser.add_argument("--interval", type=_positive("s"), default=10.0, metavar="S",
+                        help="memory sampling interval [s] (default: 10)")
+    parser.add_argument("--json", type=Path, default=None, metavar="FILE",
+                        help="also write the figures to FILE (after each variant)")
+    parser.add_argument("-c", "--channel", type=_multicast, default=CHANNEL, metavar="GROUP",
+                        help=f"udp_multicast group, inside the namespace (default: {CHANNEL})")
+    # the plant child of soak_udp: python -m bench.soak --plant [-i IF] [-c GROUP] --duration S ...
+    parser.add_argument("--plant", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("-i", "--interface", default="udp_multicast", help=argparse.SUPPRESS)
+    parser.add_argument("--duration", type=_positive("s", MAX_MINUTES * 60.0), default=None, help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.plant:
+        if args.duration is None:
+            parser.error("--plant needs --duration")
+        if args.rt_priority == 0:
+            args.rt_priority = None
+        return args
+    if args.rt_priority is None:
+        args.rt_priority = DEFAULT_PRIORITY
+    if args.duration is not None or args.interface != "udp_multicast":
+        parser.error("--duration and --interface belong to the plant child (--plant) only")
+    if args.json is not None and (reason := _json_target(args.json)) is not None:
+        parser.error(f"argument --json: {reason}")
+    return args
+
+
 def main(argv=None) -> int:
+    args = parse_args(argv)
+    if args.plant:
+        return run_plant(args)  # FIFO only when given, as the plant CLI
     from bench.__main__ import fifo_permitted
     from bench.namespace import helpers, unavailable
     from bench.progress import note
-    from bench.reaction import CHANNEL
 
-    parser = argparse.ArgumentParser(prog="python -m bench.soak", description=__doc__.splitlines()[0])
-    parser.add_argument("-i", "--interface", default="udp_multicast")
-    parser.add_argument("-c", "--channel", default=CHANNEL)
-    parser.add_argument("--minutes", type=float, default=10.0, help="length of each variant [min] (default: 10)")
-    parser.add_argument("--rt-priority", type=int, default=None,
-                        help="SCHED_FIFO priority of every process, 0: default scheduling only (default: 10)")
-    parser.add_argument("--interval", type=float, default=10.0, help="sampling interval [s] (default: 10)")
-    parser.add_argument("--json", type=Path, default=None, help="also write the figures to this file")
-    parser.add_argument("--plant", action="store_true", help=argparse.SUPPRESS)  # the child of soak_udp
-    parser.add_argument("--duration", type=float, default=None, help=argparse.SUPPRESS)
-    args = parser.parse_args(argv)
-    if args.plant:
-        return run_plant(args)  # FIFO only when given, as the plant CLI
     reason = unavailable()
     if reason is not None:
         print(f"error: no network namespace: {reason}", file=sys.stderr)
         return 1
-    priority = DEFAULT_PRIORITY if args.rt_priority is None else args.rt_priority
-    fifo_ok, verdict = fifo_permitted(priority)
-    variants = {**({"fifo": priority} if fifo_ok else {}), "default": None}
-    if not fifo_ok:
-        print(f"warning: SCHED_FIFO variant not run: {verdict}", file=sys.stderr)
+    variants: dict[str, int | None] = {}
+    if args.rt_priority > 0:
+        fifo_ok, verdict = fifo_permitted(args.rt_priority)
+        if fifo_ok:
+            variants["fifo"] = args.rt_priority
+        else:
+            print(f"warning: SCHED_FIFO variant not run: {verdict}", file=sys.stderr)
+    variants["default"] = None
     duration = args.minutes * 60.0
-    results = {}
-    with helpers().network_namespace("soak") as netns:
-        for label, priority in variants.items():
-            note(f"soak {label}: plant, controller and echo for {args.minutes:g} min")
-            results[label] = f = soak_udp(netns, args.channel, duration, args.interval, priority=priority, echo=True)
-            print(deadline_line(label, f), flush=True)
-    if args.json is not None:
-        args.json.write_text(json.dumps(results, indent=1, default=str))
+    results: dict = {}
+    previous = signal.signal(signal.SIGTERM, _stopped)  # so that the with blocks clean up
+    try:
+        with helpers().network_namespace("soak") as netns:
+            for label, priority in variants.items():
+                note(f"soak {label}: plant, controller and echo for {args.minutes:g} min")
+                results[label] = f = soak_udp(netns, args.channel, duration, args.interval, priority=priority,
+                                              echo=True)
+                print(deadline_line(label, f), flush=True)
+                if args.json is not None:
+                    args.json.write_text(json.dumps(results, indent=1, default=str))
+    except (Stopped, KeyboardInterrupt) as exc:
+        print(f"error: {str(exc) or 'interrupted'}; soak processes stopped, namespace deleted", file=sys.stderr)
+        return 130
+    except (RuntimeError, OSError, subprocess.SubprocessError) as exc:
+        print(f"error: soak failed: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     return 0
 
 
