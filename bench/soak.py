@@ -297,6 +297,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--rt-priority", type=_priority, default=None, metavar="N",
                         help=f"SCHED_FIFO priority of every process, 0: default scheduling only "
                              f"(default: {DEFAULT_PRIORITY})")
+    parser.add_argument("--fifo-only", action="store_true", help="run the SCHED_FIFO variant only")
     parser.add_argument("--interval", type=_positive("s"), default=10.0, metavar="S",
                         help="memory sampling interval [s] (default: 10)")
     parser.add_argument("--json", type=Path, default=None, metavar="FILE",
@@ -316,6 +317,8 @@ def parse_args(argv=None) -> argparse.Namespace:
         return args
     if args.rt_priority is None:
         args.rt_priority = DEFAULT_PRIORITY
+    if args.fifo_only and args.rt_priority == 0:
+        parser.error("--fifo-only needs a SCHED_FIFO priority (--rt-priority 1..99)")
     if args.duration is not None or args.interface != "udp_multicast":
         parser.error("--duration and --interface belong to the plant child (--plant) only")
     if args.json is not None and (reason := _json_target(args.json)) is not None:
@@ -340,9 +343,13 @@ def main(argv=None) -> int:
         fifo_ok, verdict = fifo_permitted(args.rt_priority)
         if fifo_ok:
             variants["fifo"] = args.rt_priority
+        elif args.fifo_only:
+            print(f"error: SCHED_FIFO not permitted: {verdict}", file=sys.stderr)
+            return 1
         else:
             print(f"warning: SCHED_FIFO variant not run: {verdict}", file=sys.stderr)
-    variants["default"] = None
+    if not args.fifo_only:
+        variants["default"] = None
     duration = args.minutes * 60.0
     results: dict = {}
     previous = signal.signal(signal.SIGTERM, _stopped)  # so that the with blocks clean up

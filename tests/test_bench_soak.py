@@ -24,6 +24,7 @@ REPO = Path(__file__).resolve().parent.parent
     (["--json", "/nonexistent-folder/x.json"], "does not exist"),
     (["--duration", "5"], "plant child"),
     (["--plant"], "--plant needs --duration"),
+    (["--fifo-only", "--rt-priority", "0"], "--fifo-only needs a SCHED_FIFO priority"),
 ])
 def test_bad_input_is_an_error_line(argv, message, capsys):
     with pytest.raises(SystemExit) as exit_:
@@ -37,6 +38,7 @@ def test_defaults():
     args = soak.parse_args([])
     assert (args.minutes, args.rt_priority, args.interval, args.json, args.plant) == (10.0, 10, 10.0, None, False)
     assert soak.parse_args(["--rt-priority", "0"]).rt_priority == 0
+    assert not args.fifo_only and soak.parse_args(["--fifo-only"]).fifo_only
     plant = soak.parse_args(["--plant", "--duration", "3"])
     assert plant.rt_priority is None and plant.duration == 3.0  # the plant child: FIFO only when given
 

@@ -69,3 +69,19 @@ def test_without_a_due_frame_the_driver_blocks_until_its_spin():
     assert _polls_before_the_last_spin(bus, node) == []
     first_t, first_timeout = bus.calls[0]
     assert first_t + first_timeout == pytest.approx(node.t0 + PERIOD_S - SPIN_S, abs=1e-3)
+
+
+@pytest.mark.parametrize("real_time", [True, False])
+def test_a_real_time_thread_yields_the_cpu_after_every_poll_of_its_spin(monkeypatch, real_time):
+    from hydrahil.runtime import realtime
+
+    yields = []
+    monkeypatch.setattr(realtime, "real_time_policy", lambda: real_time)
+    monkeypatch.setattr(realtime.os, "sched_yield", lambda: yields.append(time.perf_counter()))
+    bus, node = RecordingBus(), Node(expects_frame=True)
+    run_realtime(node, bus, PERIOD_S, spin_s=SPIN_S)
+    polls = sum(1 for _, timeout in bus.calls if timeout == 0.0)
+    assert polls > 10
+    # every poll of the spin and of the due frame is followed by a yield, but the drain
+    # right after the deadline (one poll, no frame) is not; and nothing else yields
+    assert len(yields) == (polls - 1 if real_time else 0)

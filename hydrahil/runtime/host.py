@@ -29,6 +29,11 @@ def _scheduler() -> tuple[str, int]:
     return _POLICY_NAMES.get(policy, str(policy)), os.sched_getparam(0).sched_priority
 
 
+def real_time_policy() -> bool:
+    """Whether the calling thread runs under SCHED_FIFO or SCHED_RR."""
+    return _scheduler()[0] in ("SCHED_FIFO", "SCHED_RR")
+
+
 _PR_SET_TIMERSLACK, _PR_GET_TIMERSLACK = 29, 30
 
 

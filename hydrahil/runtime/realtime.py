@@ -11,9 +11,15 @@ A node that knows when its next frame is due (``frame_due``: a time on the drive
 clock [s], or None) is polled, not woken, from ``spin_s`` before that time until the
 frame came or ``spin_s`` after it: a thread woken from an idle wait by a datagram
 starts its work tens of microseconds late, and on a cold core.
+
+A thread under a real-time policy (SCHED_FIFO, SCHED_RR) yields the CPU after every
+poll of its spin: other real-time threads of its priority (the other node, an echo, a
+logger) run in between instead of waiting for the spin to end, which on a host with
+few cores would delay them by up to the whole spin.
 """
 from __future__ import annotations
 
+import os
 import threading
 import time
 from array import array
@@ -24,6 +30,7 @@ import can
 
 from hydrahil.errors import BusError
 from hydrahil.plants.jit import resolve_kernels
+from hydrahil.runtime.host import real_time_policy
 
 
 #: Frames taken without waiting before each tick (bounds the time a flood can steal).
@@ -103,6 +110,13 @@ def run_realtime(node, bus: can.BusABC, duration: float | None, stop: threading.
             node.on_frame(msg, clock())
         return True
 
+    yield_cpu = spin_s > 0 and real_time_policy()
+
+    def poll() -> None:
+        receive(0.0)
+        if yield_cpu:
+            os.sched_yield()  # a spinning real-time thread lets the others of its priority run
+
     resolve_kernels()  # numba's load (~0.4 s) before the clock starts, never during the run
     start = clock()
     node.start(start, send, clock)
@@ -123,14 +137,14 @@ def run_realtime(node, bus: can.BusABC, duration: float | None, stop: threading.
                 break
             due = getattr(node, "frame_due", None)
             if spin_s > 0 and due is not None and due - spin_s <= now < due + spin_s:
-                receive(0.0)  # the frame is due: poll for it
+                poll()  # the frame is due: poll for it
             elif spin_s > 0 and due is not None and now < due - spin_s < wake:
                 receive(due - spin_s - now)
             else:
                 receive(wake - now)
         while clock() < deadline:  # spin, still taking frames so none waits a whole period
             if spin_s > 0:
-                receive(0.0)
+                poll()
         for _ in range(MAX_DRAIN):  # a tick that overran left no time to wait: drain now
             if not receive(0.0):
                 break
