@@ -1,5 +1,8 @@
 """The compiled lockstep loop against the node engine: the same trace, table row and counters, bit for bit."""
+import json
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -109,3 +112,26 @@ def test_without_numba_the_nodes_run_everything(monkeypatch):
     spec = RunSpec(duration_s=0.2, clock="virtual", link=LinkSpec(500_000, seed=4))
     assert compiled_lockstep.run_compiled(spec) is None
     assert isinstance(study.run_fast(spec), LockstepRun)
+
+
+def test_prepare_counts_the_runs_the_compiled_loop_takes(monkeypatch):
+    from dataclasses import replace
+    from hydrahil.faults import parse_fault
+    base = RunSpec(duration_s=0.2, clock="virtual")
+    specs = [base, replace(base, params={"m": 20.0}), replace(base, faults=(parse_fault("drop:0.05:0.02"),))]
+    assert compiled_lockstep.prepare(specs) == 2
+    assert compiled_lockstep._engine  # loaded in this process, for the workers forked after
+    monkeypatch.setattr(compiled_lockstep, "_engine", None)
+    monkeypatch.setenv("HYDRAHIL_JIT", "0")
+    assert compiled_lockstep.prepare(specs) == 0
+
+
+def test_a_sweep_says_how_many_runs_the_compiled_loop_took(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "hydrahil", "sweep", "--param", "m=10,20", "--fault", "none",
+                           "--fault", "drop:0.05:0.02", "--duration", "0.2", "--workers", "2", "--json",
+                           "--csv", "none", "--plot", "none"], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    summary = json.loads(proc.stdout)
+    summary = summary.get("summary", summary)
+    assert summary["runs"] == 4 and summary["compiled_loop_runs"] == 2

@@ -115,6 +115,8 @@ def check_runs(runs: list[sweep.SweepRun]) -> None:
 
 
 def run(args) -> int:
+    from hydrahil.sim.compiled_lockstep import prepare
+
     if args.grid and args.model != "valve-cylinder":
         raise ConfigError("--grid is the valve cylinder's uncertainty grid; use it with --model valve-cylinder")
     link = {"latency_s": args.latency_us * 1e-6, "jitter_s": args.jitter_us * 1e-6, "drop": args.drop,
@@ -123,6 +125,7 @@ def run(args) -> int:
                             args.bitrates, args.cycles_ms, args.seeds, args.seed, model=args.model, law=args.law,
                             reference=args.reference, duration_s=args.duration, link=link)
     check_runs(runs)
+    compiled = prepare([run.spec() for run in runs])  # before the pool forks its workers
     with executor(args) as pool:
         chunk = args.chunk or max(1, len(runs) // (4 * (args.workers or _cpus())))
         started = time.perf_counter()
@@ -138,7 +141,7 @@ def run(args) -> int:
         sweep.plot_sweep(rows, args.plot)
         written["plot"] = args.plot
     summary = {**speed.summary(), "workers": args.workers or (_cpus() if args.executor != "dask" else None),
-               "executor": args.executor, "chunk": chunk,
+               "executor": args.executor, "chunk": chunk, "compiled_loop_runs": compiled,
                "unstable": sum(not row["stable"] for row in rows), **written,
                "goal_note": goal_note(speed)}
     if args.json:

@@ -833,6 +833,18 @@ def compiled_plan(spec) -> CompiledPlan | str:
     return plan
 
 
+def prepare(specs) -> int:
+    """Build the plans of ``specs`` and load the compiled loop and the plant kernels in this
+    process before any run, so worker processes forked afterwards start with them; how many
+    of ``specs`` the compiled loop takes (one that outgrows its queues still goes back)."""
+    from hydrahil.plants import jit
+
+    plans = [compiled_plan(spec) for spec in specs]
+    jit.resolve_kernels()
+    qualifying = sum(not isinstance(plan, str) for plan in plans)
+    return qualifying if qualifying and _engine_impl() is not None else 0
+
+
 def _build_plan(spec) -> CompiledPlan | str:
     from hydrahil.bus import link as link_model
     from hydrahil.bus.crc import CRC8_AUTOSAR_TABLE
