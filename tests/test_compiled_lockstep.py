@@ -119,6 +119,8 @@ def test_prepare_counts_the_runs_the_compiled_loop_takes(monkeypatch):
     from hydrahil.faults import parse_fault
     base = RunSpec(duration_s=0.2, clock="virtual")
     specs = [base, replace(base, params={"m": 20.0}), replace(base, faults=(parse_fault("drop:0.05:0.02"),))]
+    monkeypatch.delenv("HYDRAHIL_JIT", raising=False)
+    monkeypatch.setattr(compiled_lockstep, "_engine", None)  # as a fresh process has it
     assert compiled_lockstep.prepare(specs) == 2
     assert compiled_lockstep._engine  # loaded in this process, for the workers forked after
     monkeypatch.setattr(compiled_lockstep, "_engine", None)
@@ -135,3 +137,14 @@ def test_a_sweep_says_how_many_runs_the_compiled_loop_took(tmp_path):
     summary = json.loads(proc.stdout)
     summary = summary.get("summary", summary)
     assert summary["runs"] == 4 and summary["compiled_loop_runs"] == 2
+
+
+def test_an_ideal_link_runs_on_the_nodes_whatever_was_planned_before():
+    """The plan cache leaves the link out of its key: a planned spec must not hand its plan to an ideal link."""
+    from dataclasses import replace
+    planned = RunSpec(duration_s=0.2, clock="virtual", link=LinkSpec(500_000))
+    assert not isinstance(compiled_lockstep.compiled_plan(planned), str)
+    ideal = replace(planned, link=LinkSpec(None))
+    assert "ideal link" in compiled_lockstep.compiled_plan(ideal)
+    assert isinstance(study.run_fast(ideal), LockstepRun)
+    assert not isinstance(compiled_lockstep.compiled_plan(planned), str)  # and the other way round

@@ -777,14 +777,15 @@ def _engine_impl():
     """The compiled :func:`run_engine`, or None (numba missing, ``HYDRAHIL_JIT=0``, or it failed)."""
     global _engine
     with _engine_lock:
+        if not jit_enabled():
+            return None
         if _engine is None:
-            _engine = False
-            if jit_enabled():
-                from hydrahil.plants import jit
-                try:
-                    _engine = jit._compile(run_engine, None, _nrt=False)
-                except Exception as exc:  # ImportError, numba's typing and lowering errors
-                    jit._warn(f"{type(exc).__name__} in the compiled lockstep loop")
+            from hydrahil.plants import jit
+            try:
+                _engine = jit._compile(run_engine, None, _nrt=False)
+            except Exception as exc:  # ImportError, numba's typing and lowering errors
+                _engine = False
+                jit._warn(f"{type(exc).__name__} in the compiled lockstep loop")
         return _engine or None
 
 
@@ -826,10 +827,14 @@ def _plan_key(spec) -> str:
 
 def compiled_plan(spec) -> CompiledPlan | str:
     """The compiled loop's tables for ``spec`` (cached per configuration), or why it does not qualify."""
+    if spec.link.bitrate is None:  # the link is not part of the cache key
+        return "an ideal link (no bit rate)"
     key = _plan_key(spec)
     plan = _plans.get(key)
     if plan is None:
         plan = _plans[key] = _build_plan(spec)
+    if not isinstance(plan, str) and _engine_impl() is None:  # asked each time: HYDRAHIL_JIT may change
+        return "numba missing or HYDRAHIL_JIT=0"
     return plan
 
 
@@ -858,8 +863,6 @@ def _build_plan(spec) -> CompiledPlan | str:
         return "faults are injected (node engine)"
     if spec.binding is not None or spec.device != "native":
         return "not the drive's own matrix with one plant node"
-    if spec.link.bitrate is None:
-        return "an ideal link (no bit rate)"
     if not spec.record or spec.duration_s is None:
         return "a run without a trace or a duration"
     plant, controller = spec.nodes()
@@ -924,8 +927,6 @@ def _build_plan(spec) -> CompiledPlan | str:
         "anti_windup": bool(law.anti_windup), "law_cycle": law.cycle_s,
         "reference_kind": reference_kind, "reference": np.array(reference_values, dtype=float),
     }
-    if _engine_impl() is None:
-        return "numba missing or HYDRAHIL_JIT=0"
     return CompiledPlan(arrays, plant, controller)
 
 
