@@ -84,7 +84,8 @@ class LabelledTrace:
     def extend(self, rows: np.ndarray) -> None:
         """Append the rows of a ``(n, columns)`` float array at once."""
         rows = np.asarray(rows, dtype=float).reshape(-1, len(self.columns))
-        array = np.concatenate([self.to_numpy(), rows]) if len(self._array) else rows.copy()
+        current = self.to_numpy()  # takes in the rows appended since the last read
+        array = np.concatenate([current, rows]) if len(current) else rows.copy()
         array.flags.writeable = False
         self._array = array
 

@@ -30,6 +30,17 @@ def test_columns_are_read_by_name_and_follow_new_rows():
         LabelledTrace([Column("x", "m", "state")])
 
 
+def test_appended_and_extended_rows_are_kept_in_order_whatever_was_read():
+    trace = LabelledTrace([Column("t", "s", "time"), Column("x", "m", "state")])
+    trace.append((0.0, 1.0))  # never read before the extend
+    trace.extend(np.array([[1.0, 2.0], [2.0, 3.0]]))
+    trace.append((3.0, 4.0))
+    assert len(trace) == 4
+    assert trace["t"].tolist() == [0.0, 1.0, 2.0, 3.0] and trace["x"].tolist() == [1.0, 2.0, 3.0, 4.0]
+    trace.extend(np.array([[4.0, 5.0]]))
+    assert trace.to_numpy().tolist()[-2:] == [[3.0, 4.0], [4.0, 5.0]]
+
+
 @pytest.mark.parametrize("model", sorted(DRIVES))
 def test_every_drive_labels_its_traces(model):
     drive = DRIVES[model]
