@@ -419,6 +419,20 @@ def _robust_pi(r: float, signals, law, gains, anti_windup: bool, law_cycle: floa
     return 100.0 * clipped / xv_max
 
 
+@jitable
+def _control(t: float, signals, law, gains, anti_windup: bool, law_cycle: float, xv_max: float,
+             reference_kind: int, reference, trace, row: int) -> float:
+    """:meth:`ControllerNode._control` at ``t`` [s] after the first sensor set: the law's command
+    [%], its row ``(t, r, x, command)`` written into ``trace[row]``."""
+    r = _step_reference(t, reference_kind, reference)
+    command = _robust_pi(r, signals, law, gains, anti_windup, law_cycle, xv_max)
+    trace[row, 0] = t
+    trace[row, 1] = r
+    trace[row, 2] = signals[_X]
+    trace[row, 3] = command
+    return command
+
+
 def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, field_low, field_high,
                msg_length, msg_data_id, msg_cycle, msg_e2e, msg_every, msg_header, msg_key, msg_receives,
                n_sensors: int, n_commands: int, crc8, crc15, stuff8, stuff7,
@@ -468,7 +482,6 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
     all_sensors = (1 << n_sensors) - 1
     last_valid_set = 0.0
     t_ref0 = math.nan
-    steps = 0
     stale_entries = 0
     n_trace = 0
     # the lockstep loop
@@ -539,25 +552,16 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
                 c_state = _C_RUNNING
                 if not event_trigger:
                     continue
-                # ControllerNode._control(now)
-                t = now - t_ref0
-                r = _step_reference(t, reference_kind, reference)
-                xm = crx[_X]
-                command = _robust_pi(r, crx, law, gains, anti_windup, law_cycle, xv_max)
-                steps += 1
-                cv[_COMMAND] = command
+                if n_trace >= len(trace):
+                    out[OUT_OUTCOME] = BAILED
+                    return
+                cv[_COMMAND] = _control(now - t_ref0, crx, law, gains, anti_windup, law_cycle, xv_max,
+                                        reference_kind, reference, trace, n_trace)
+                n_trace += 1
                 for mc in range(n_sensors + 1, n_sensors + 1 + n_commands):
                     if not _emit(1, mc, cv, now, counters, lf, li, sub_f, sub_i, codec, wire):
                         out[OUT_OUTCOME] = BAILED
                         return
-                if n_trace >= len(trace):
-                    out[OUT_OUTCOME] = BAILED
-                    return
-                trace[n_trace, 0] = t
-                trace[n_trace, 1] = r
-                trace[n_trace, 2] = xm
-                trace[n_trace, 3] = command
-                n_trace += 1
             if li[_BAIL]:
                 out[OUT_OUTCOME] = BAILED
                 return
@@ -635,20 +639,12 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
                     rx_state[mr, _AFTER_GAP] = 1
             send_zero = c_state != _C_RUNNING
             if c_state == _C_RUNNING and not event_trigger:
-                t = now - t_ref0
-                r = _step_reference(t, reference_kind, reference)
-                xm = crx[_X]
-                command = _robust_pi(r, crx, law, gains, anti_windup, law_cycle, xv_max)
-                steps += 1
                 if n_trace >= len(trace):
                     out[OUT_OUTCOME] = BAILED
                     return
-                trace[n_trace, 0] = t
-                trace[n_trace, 1] = r
-                trace[n_trace, 2] = xm
-                trace[n_trace, 3] = command
+                cv[_COMMAND] = _control(now - t_ref0, crx, law, gains, anti_windup, law_cycle, xv_max,
+                                        reference_kind, reference, trace, n_trace)
                 n_trace += 1
-                cv[_COMMAND] = command
             elif send_zero:
                 cv[_COMMAND] = 0.0
             if send_zero or not event_trigger and c_state == _C_RUNNING:
