@@ -141,7 +141,7 @@ def run_fast(spec: RunSpec, codec=None):
     both have the spec, the plant's state and fail-safe entries, the controller's trace,
     the link's counters and bus time, the faults and the wall time.
     """
-    if codec is None and spec.duration_s is not None:
+    if codec is None:  # a matrix variant runs on the nodes; so does what compiled_plan refuses
         from hydrahil.sim.compiled_lockstep import run_compiled
 
         run = run_compiled(spec)
