@@ -122,7 +122,8 @@ def test_prepare_counts_the_runs_the_compiled_loop_takes(monkeypatch):
     monkeypatch.delenv("HYDRAHIL_JIT", raising=False)
     monkeypatch.setattr(compiled_lockstep, "_engine", None)  # as a fresh process has it
     assert compiled_lockstep.prepare(specs) == 2
-    assert compiled_lockstep._engine  # loaded in this process, for the workers forked after
+    # compiled in this process for the arguments' types (numba does it at the first call), for the workers forked after
+    assert compiled_lockstep._engine.signatures
     monkeypatch.setattr(compiled_lockstep, "_engine", None)
     monkeypatch.setenv("HYDRAHIL_JIT", "0")
     assert compiled_lockstep.prepare(specs) == 0

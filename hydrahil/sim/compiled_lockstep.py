@@ -834,6 +834,10 @@ def compiled_plan(spec) -> CompiledPlan | str:
     return plan
 
 
+#: Simulated time of the run :func:`prepare` makes to have the loop compiled [s].
+PREPARE_S = 0.01
+
+
 def prepare(specs) -> int:
     """Build the plans of ``specs`` and load the compiled loop and the plant kernels in this
     process before any run, so worker processes forked afterwards start with them; how many
@@ -842,8 +846,12 @@ def prepare(specs) -> int:
 
     plans = [compiled_plan(spec) for spec in specs]
     jit.resolve_kernels()
-    qualifying = sum(not isinstance(plan, str) for plan in plans)
-    return qualifying if qualifying and _engine_impl() is not None else 0
+    first = next((spec for spec, plan in zip(specs, plans) if not isinstance(plan, str)), None)
+    if first is None:
+        return 0
+    # numba compiles (or loads) the loop at its first call, for the types of its arguments
+    run_compiled(replace(first, duration_s=PREPARE_S))
+    return sum(not isinstance(plan, str) for plan in plans)
 
 
 def _build_plan(spec) -> CompiledPlan | str:
