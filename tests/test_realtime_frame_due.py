@@ -48,15 +48,20 @@ class Node:
         pass
 
 
+def _running(bus, node):
+    """The ``recv`` calls from the start on (before it, the queued frames are flushed)."""
+    return [(t, timeout) for t, timeout in bus.calls if t >= node.t0]
+
+
 def _polls_before_the_last_spin(bus, node):
     last_spin = node.t0 + PERIOD_S - SPIN_S
-    return [t - node.t0 for t, timeout in bus.calls if timeout == 0.0 and t < last_spin]
+    return [t - node.t0 for t, timeout in _running(bus, node) if timeout == 0.0 and t < last_spin]
 
 
 def test_frame_due_is_polled_for_from_spin_before_it():
     bus, node = RecordingBus(), Node(expects_frame=True)
     run_realtime(node, bus, PERIOD_S, spin_s=SPIN_S)
-    first_t, first_timeout = bus.calls[0]
+    first_t, first_timeout = _running(bus, node)[0]
     assert first_t + first_timeout == pytest.approx(node.t0 + DUE_AFTER_S - SPIN_S, abs=1e-3)  # woken for it
     polls = _polls_before_the_last_spin(bus, node)
     assert polls, "no poll while the frame was due"
@@ -67,7 +72,7 @@ def test_without_a_due_frame_the_driver_blocks_until_its_spin():
     bus, node = RecordingBus(), Node(expects_frame=False)
     run_realtime(node, bus, PERIOD_S, spin_s=SPIN_S)
     assert _polls_before_the_last_spin(bus, node) == []
-    first_t, first_timeout = bus.calls[0]
+    first_t, first_timeout = _running(bus, node)[0]
     assert first_t + first_timeout == pytest.approx(node.t0 + PERIOD_S - SPIN_S, abs=1e-3)
 
 
@@ -80,7 +85,7 @@ def test_a_real_time_thread_yields_the_cpu_after_every_poll_of_its_spin(monkeypa
     monkeypatch.setattr(realtime.os, "sched_yield", lambda: yields.append(time.perf_counter()))
     bus, node = RecordingBus(), Node(expects_frame=True)
     run_realtime(node, bus, PERIOD_S, spin_s=SPIN_S)
-    polls = sum(1 for _, timeout in bus.calls if timeout == 0.0)
+    polls = sum(1 for _, timeout in _running(bus, node) if timeout == 0.0)
     assert polls > 10
     # every poll of the spin and of the due frame is followed by a yield, but the drain
     # right after the deadline (one poll, no frame) is not; and nothing else yields

@@ -10,9 +10,14 @@ from hydrahil.trace import reference_name
 
 
 def timing_summary(stats, node) -> dict:
-    """Cycles, overruns and tick lateness of one node's run."""
+    """Cycles, overruns and tick lateness of one node's run.
+
+    ``queued_at_start``: frames that were waiting on the bus when the node started
+    (recorded, never judged; :func:`hydrahil.runtime.realtime.run_realtime`).
+    """
     late = duration_percentiles_us(stats.lateness, points=(50, 99))
     return {"cycles": stats.ticks, "overruns": stats.overruns, "skipped": stats.skipped,
+            "queued_at_start": stats.queued_at_start,
             "tick_late_p50_us": late["p50"], "tick_late_p99_us": late["p99"],
             "frames_sent": node.frames_sent, "send_errors": node.send_errors}
 

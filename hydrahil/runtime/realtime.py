@@ -7,6 +7,13 @@ k-th tick is due at ``start + k * period``. A tick that starts later than its de
 plus ``overrun_tolerance_s`` is an overrun; ticks missed entirely are skipped and
 counted, never run late in a burst.
 
+Frames that queued in the receive buffer while the node was being set up (its bus
+opened, its law designed, its kernels loaded) are taken off the bus just before the
+first deadline: recorded when a logger is given, counted (``queued_at_start``), never
+handed to the node. A node judges only what it heard while running, as a device does
+that flushes its receive FIFO when it starts; judged in a burst at the first tick,
+the backlog (cut short where the buffer overflowed) read as an alive-counter jump.
+
 A node that knows when its next frame is due (``frame_due``: a time on the driver's
 clock [s], or None) is polled, not woken, from ``spin_s`` before that time until the
 frame came or ``spin_s`` after it: a thread woken from an idle wait by a datagram
@@ -35,6 +42,9 @@ from hydrahil.runtime.host import real_time_policy
 
 #: Frames taken without waiting before each tick (bounds the time a flood can steal).
 MAX_DRAIN = 1000
+#: Longest time spent taking the frames queued before the start off the bus [s] (a
+#: babbling node must not hold the start back).
+START_FLUSH_S = 0.05
 #: Busy-wait before each deadline of a node alone in its process [s].
 SPIN_S = 200e-6
 #: Busy-wait of a node whose process runs other threads too [s]: none, since a spinning
@@ -57,6 +67,7 @@ class TickStats:
     ticks: int = 0
     overruns: int = 0
     skipped: int = 0
+    queued_at_start: int = 0
     lateness: DurationStore = field(default_factory=lambda: array("d"))  # array: 8 bytes a tick
 
     def record(self, late: float, tolerance: float) -> None:
@@ -118,6 +129,7 @@ def run_realtime(node, bus: can.BusABC, duration: float | None, stop: threading.
             os.sched_yield()  # a spinning real-time thread lets the others of its priority run
 
     resolve_kernels()  # numba's load (~0.4 s) before the clock starts, never during the run
+    stats.queued_at_start = flush_queued(bus, logger, START_FLUSH_S)
     start = clock()
     node.start(start, send, clock)
     k = 1
@@ -168,3 +180,23 @@ def run_realtime(node, bus: can.BusABC, duration: float | None, stop: threading.
             next_progress += 1.0
     node.stop(clock())
     return stats
+
+
+def flush_queued(bus: can.BusABC, logger=None, budget_s: float = START_FLUSH_S) -> int:
+    """Take the frames already queued on ``bus`` off it, for at most ``budget_s`` [s].
+
+    Each goes to ``logger`` (a python-can listener), if any; returns how many there were.
+    """
+    taken = 0
+    give_up = time.perf_counter() + budget_s
+    while time.perf_counter() < give_up:
+        try:
+            msg = bus.recv(timeout=0.0)
+        except can.CanError as exc:
+            raise BusError(f"receive failed: {exc}") from None
+        if msg is None:
+            break
+        taken += 1
+        if logger is not None:
+            logger.on_message_received(msg)
+    return taken
