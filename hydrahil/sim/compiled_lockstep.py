@@ -147,10 +147,13 @@ _V_OK, _V_INITIAL, _V_SOME_LOST, _V_CRC, _V_REPEATED, _V_WRONG_SEQUENCE, _V_SYNC
 
 
 @jitable
-def _check(m: int, payload: int, now: float, rx_state, rx_heard, msg_length, msg_data_id, msg_cycle,
-           msg_e2e, crc8) -> int:
-    """The profile-2 check of one frame of message ``m`` (:meth:`E2EReceiver.check`); its verdict."""
-    if _crc8_profile2(payload, msg_length[m], msg_data_id[m], crc8) != payload & 0xFF:
+def _check(m: int, payload: int, intact: bool, now: float, rx_state, rx_heard, msg_length, msg_data_id,
+           msg_cycle, msg_e2e, crc8) -> int:
+    """The profile-2 check of one frame of message ``m`` (:meth:`E2EReceiver.check`); its verdict.
+
+    An ``intact`` frame (one the link did not corrupt) carries the CRC its sender computed
+    over the same bytes and data ID, so its CRC check passes without being computed."""
+    if not intact and _crc8_profile2(payload, msg_length[m], msg_data_id[m], crc8) != payload & 0xFF:
         return _V_CRC
     if msg_cycle[m] > 0.0:
         last_heard = rx_heard[m]
@@ -223,6 +226,7 @@ _NOW, _BUS_FREE = 0, 1
 _SEQ, _QUEUED, _N_SUB, _N_ARR, _DRAW, _OVERFLOW, _DROPPED, _CORRUPTED, _N_TX, _BAIL = range(10)
 # columns of a pending frame (``sub`` submitted, ``queue`` per node): t, seq, message, payload, draw, sender
 # (floats in ``*_f``: t, duration; ints in ``*_i``: seq, message, payload, draw, sender)
+# columns of an arriving frame: ``arr_f`` t; ``arr_i`` seq, receiver, message, payload, intact (1: not corrupted)
 
 
 @jitable
@@ -346,7 +350,9 @@ def _run_bus(t_until: float, lf, li, sub_f, sub_i, q_f, q_i, q_len, depth: int, 
             li[_DROPPED] += 1
             continue
         length = msg_length[m]
+        intact = 1
         if length and u_corrupt < corrupt:
+            intact = 0
             li[_CORRUPTED] += 1
             bit = int(u_bit * 8 * length)
             payload ^= (0x80 >> (bit & 7)) << (8 * (bit >> 3))
@@ -366,6 +372,7 @@ def _run_bus(t_until: float, lf, li, sub_f, sub_i, q_f, q_i, q_len, depth: int, 
         arr_i[n, 1] = receiver
         arr_i[n, 2] = m
         arr_i[n, 3] = payload
+        arr_i[n, 4] = intact
         li[_N_ARR] = n + 1
 
 
@@ -520,13 +527,13 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
                 now = arr_f[head, 0]
                 if now > t_event:
                     break
-                receiver, m, payload = arr_i[head, 1], arr_i[head, 2], arr_i[head, 3]
+                receiver, m, payload, intact = arr_i[head, 1], arr_i[head, 2], arr_i[head, 3], arr_i[head, 4]
                 last = li[_N_ARR] - 1
                 arr_f[head, 0] = arr_f[last, 0]
-                for c in range(4):
+                for c in range(5):
                     arr_i[head, c] = arr_i[last, c]
                 li[_N_ARR] = last
-                verdict = _check(m, payload, now, rx_state, rx_heard, msg_length, msg_data_id, msg_cycle,
+                verdict = _check(m, payload, intact != 0, now, rx_state, rx_heard, msg_length, msg_data_id, msg_cycle,
                                  msg_e2e, crc8)
                 rejected = p_rejected if receiver == 0 else c_rejected
                 if verdict == _V_CRC:
@@ -688,7 +695,7 @@ def scratch(n_messages: int) -> tuple[tuple, tuple]:
     link = (np.full(2, -math.inf), np.zeros(10, dtype=np.int64), np.empty((CAPACITY, 2)),
             np.empty((CAPACITY, 5), dtype=np.int64), np.empty((2, CAPACITY, 2)),
             np.empty((2, CAPACITY, 5), dtype=np.int64), np.zeros(2, dtype=np.int64), np.empty((CAPACITY, 1)),
-            np.empty((CAPACITY, 4), dtype=np.int64), np.full(2, -math.inf))
+            np.empty((CAPACITY, 5), dtype=np.int64), np.full(2, -math.inf))
     rx_state = np.zeros((n_messages, 7), dtype=np.int64)
     rx_state[:, _LAST] = -1
     nodes = (np.zeros(n_messages, dtype=np.int64), rx_state, np.full(n_messages, math.nan),
