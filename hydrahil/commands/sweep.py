@@ -125,7 +125,15 @@ def run(args) -> int:
                             args.bitrates, args.cycles_ms, args.seeds, args.seed, model=args.model, law=args.law,
                             reference=args.reference, duration_s=args.duration, link=link)
     check_runs(runs)
+    if sys.stderr.isatty():
+        print("sweep: loading the compiled lockstep loop (compiled at its first use, ~30 s, then cached)",
+              file=sys.stderr, flush=True)
+    loading = time.perf_counter()
     compiled = prepare([run.spec() for run in runs])  # before the pool forks its workers
+    loading = time.perf_counter() - loading
+    if loading > 2.0:
+        print(f"sweep: compiled the lockstep loop in {loading:.1f} s (cached: later sweeps start at once)",
+              file=sys.stderr, flush=True)
     with executor(args) as pool:
         chunk = args.chunk or max(1, len(runs) // (4 * (args.workers or _cpus())))
         started = time.perf_counter()

@@ -54,10 +54,17 @@ def python_calls() -> int:
         return PYTHON_CALLS
 
 
-def jitable(fn):
-    """Mark ``fn`` as callable from a kernel; it is returned unchanged."""
-    _helpers.append(fn)
-    return fn
+def jitable(fn=None, *, inline: bool = False):
+    """Mark ``fn`` as callable from a kernel; it is returned unchanged.
+
+    ``inline``: numba inlines its body into each caller (``inline="always"``), so that the
+    caller's loop sees through the call and its arguments are not passed at every call;
+    for small per-frame helpers called in a hot loop (compiles slower).
+    """
+    def mark(f):
+        _helpers.append((f, "always" if inline else "never"))
+        return f
+    return mark if fn is None else mark(fn)
 
 
 def cache_dir() -> Path | None:
@@ -118,9 +125,9 @@ def _compile(fn, signature, **options):
     from numba.core import config
     from numba.extending import register_jitable
 
-    for helper in _helpers:
+    for helper, inline in _helpers:
         if helper not in _registered:
-            register_jitable(helper)
+            register_jitable(inline=inline)(helper)
             _registered.add(helper)
     if os.environ.get(CACHE_ENV):
         return numba.njit(signature, cache=True, **options)(fn)

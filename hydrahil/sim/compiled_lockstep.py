@@ -60,7 +60,7 @@ _plans: dict = {}
 # -- per-frame pieces (plain Python in the subset numba compiles) ------------------------------
 
 
-@jitable
+@jitable(inline=True)
 def _crc8_profile2(payload: int, length: int, data_id: int, table) -> int:
     """E2E profile-2 CRC of the ``length``-byte little-endian ``payload`` (byte 0 ignored)."""
     crc = 0xFF
@@ -69,7 +69,7 @@ def _crc8_profile2(payload: int, length: int, data_id: int, table) -> int:
     return table[crc ^ data_id] ^ 0xFF
 
 
-@jitable
+@jitable(inline=True)
 def _frame_bits(payload: int, length: int, header_bits: int, header_crc: int, header_stuffed: int,
                 header_state: int, crc15, stuff8, stuff7) -> int:
     """Bits of a classic data frame on the wire (:func:`hydrahil.bus.link._classic_bits`), from
@@ -90,7 +90,7 @@ def _frame_bits(payload: int, length: int, header_bits: int, header_crc: int, he
     return header_bits + 8 * length + 15 + stuffed + 13
 
 
-@jitable
+@jitable(inline=True)
 def _encode(m: int, values, counter: int, fields, field_scale, field_offset, field_low, field_high,
             msg_fields, msg_length, msg_data_id, crc8) -> tuple[int, bool]:
     """``(payload, ok)`` of message ``m`` from the sender's ``values`` (:meth:`MessageCodec.encode`);
@@ -123,7 +123,7 @@ def _encode(m: int, values, counter: int, fields, field_scale, field_offset, fie
     return x | _crc8_profile2(x, msg_length[m], msg_data_id[m], crc8), True
 
 
-@jitable
+@jitable(inline=True)
 def _decode(m: int, payload: int, out, fields, field_scale, field_offset, msg_fields) -> None:
     """Physical values of message ``m``'s fields into ``out`` by slot (:meth:`MessageCodec.decode`)."""
     for f in range(msg_fields[m, 0], msg_fields[m, 1]):
@@ -146,7 +146,7 @@ _LAST, _MAX_DELTA, _SYNC, _NO_NEW, _LOST, _SILENT, _AFTER_GAP = 0, 1, 2, 3, 4, 5
 _V_OK, _V_INITIAL, _V_SOME_LOST, _V_CRC, _V_REPEATED, _V_WRONG_SEQUENCE, _V_SYNC = 0, 1, 2, 3, 4, 5, 6
 
 
-@jitable
+@jitable(inline=True)
 def _check(m: int, payload: int, intact: bool, now: float, rx_state, rx_heard, msg_length, msg_data_id,
            msg_cycle, msg_e2e, crc8) -> int:
     """The profile-2 check of one frame of message ``m`` (:meth:`E2EReceiver.check`); its verdict.
@@ -210,7 +210,7 @@ def _check(m: int, payload: int, intact: bool, now: float, rx_state, rx_heard, m
     return _V_OK if delta == 1 else _V_SOME_LOST
 
 
-@jitable
+@jitable(inline=True)
 def _step_reference(t: float, kind: int, reference) -> float:
     """r(t) [m] of a step (kind 0: ``reference = [position, at]``) or a multistep (kind 1:
     ``[period, level0, level1, ...]``), as :mod:`hydrahil.controllers.references` gives it."""
@@ -229,7 +229,7 @@ _SEQ, _QUEUED, _N_SUB, _N_ARR, _DRAW, _OVERFLOW, _DROPPED, _CORRUPTED, _N_TX, _B
 # columns of an arriving frame: ``arr_f`` t; ``arr_i`` seq, receiver, message, payload, intact (1: not corrupted)
 
 
-@jitable
+@jitable(inline=True)
 def _submit(node: int, m: int, payload: int, t: float, lf, li, sub_f, sub_i, msg_header, bitrate: float,
             crc15, stuff8, stuff7, msg_length, draws_needed: bool, n_draws: int) -> None:
     """:meth:`CanLink.submit` of a frame of message ``m`` by ``node`` from time ``t`` [s]."""
@@ -260,7 +260,7 @@ def _submit(node: int, m: int, payload: int, t: float, lf, li, sub_f, sub_i, msg
     li[_N_SUB] = k + 1
 
 
-@jitable
+@jitable(inline=True)
 def _first(n: int, times, seqs) -> int:
     """Index of the earliest of ``n`` pending entries by (time ``times[k, 0]``, sequence number
     ``seqs[k, 0]``); whole arrays, no column views (each view costs reference counting)."""
@@ -271,7 +271,7 @@ def _first(n: int, times, seqs) -> int:
     return best
 
 
-@jitable
+@jitable(inline=True)
 def _run_bus(t_until: float, lf, li, sub_f, sub_i, q_f, q_i, q_len, depth: int, msg_key, msg_length,
              draws, draws_needed: bool, drop: float, corrupt: float, latency: float, jitter: float,
              last_arrival, arr_f, arr_i, tx_times, msg_receives) -> None:
@@ -390,7 +390,7 @@ OUT_OUTCOME, OUT_PLANT_STATE, OUT_FAIL_SAFE, OUT_DROPPED, OUT_CORRUPTED, OUT_OVE
     OUT_CONTROLLER_STATE, OUT_STALE, OUT_PLANT_TICKS, OUT_CONTROLLER_TICKS = range(12)
 
 
-@jitable
+@jitable(inline=True)
 def _emit(node: int, m: int, values, now: float, counters, lf, li, sub_f, sub_i, codec, wire) -> bool:
     """:meth:`Node.emit` of message ``m`` from ``values`` at ``now`` [s]: count, encode, protect,
     submit; False for a payload the loop does not encode."""
@@ -407,7 +407,7 @@ def _emit(node: int, m: int, values, now: float, counters, lf, li, sub_f, sub_i,
     return True
 
 
-@jitable
+@jitable(inline=True)
 def _robust_pi(r: float, signals, law, gains, anti_windup: bool, law_cycle: float, xv_max: float) -> float:
     """:meth:`RobustPI.step` on the decoded ``signals`` (slots of :data:`PLANT_SIGNALS`) for reference
     ``r`` [m]; ``law`` holds its integral and previous command, updated. The command [%]."""
@@ -426,7 +426,7 @@ def _robust_pi(r: float, signals, law, gains, anti_windup: bool, law_cycle: floa
     return 100.0 * clipped / xv_max
 
 
-@jitable
+@jitable(inline=True)
 def _control(t: float, signals, law, gains, anti_windup: bool, law_cycle: float, xv_max: float,
              reference_kind: int, reference, trace, row: int) -> float:
     """:meth:`ControllerNode._control` at ``t`` [s] after the first sensor set: the law's command
