@@ -128,9 +128,18 @@ def watchdog_cycles(spec: RunSpec) -> int:
     Three of the controller's cycles, as a matrix with the command's GenMsgCycleTime set
     to that cycle would allow.
     """
-    drive = spec.drive
-    command_cycle_s = max(spec.codec.by_name[n].cycle_s for n in drive.command_messages)
+    if spec.cycle_s is None:
+        raise ValueError("watchdog_cycles: the spec has no controller cycle (cycle_s)")
+    key = (spec.model_name, spec.dbc, spec.binding)
+    command_cycle_s = _command_cycles.get(key)
+    if command_cycle_s is None:  # a sweep asks for every run; loading the matrix took longer than the run
+        command_cycle_s = _command_cycles[key] = max(spec.codec.by_name[n].cycle_s
+                                                     for n in spec.drive.command_messages)
     return 3 * max(1, math.ceil(spec.cycle_s / command_cycle_s - 1e-9))
+
+
+#: The command messages' longest cycle [s] by (model, DBC path, binding path).
+_command_cycles: dict[tuple, float] = {}
 
 
 def run_fast(spec: RunSpec, codec=None):
