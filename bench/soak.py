@@ -17,7 +17,9 @@ again in default scheduling (``--rt-priority 0``: default scheduling only). Prin
 variant: the plant's tick lateness p50/p99/max [us], overruns (ticks started more than
 half a period late), skipped ticks (whole periods lost), the controller's misses and the
 echo's round trip p50/p99 [us] and lost frames (the echo shows whether the spin before
-each deadline starves the other processes on a small host).
+each deadline starves the other processes on a small host), and the floor the host sets:
+the misses of a bare cyclic sleeper (:mod:`bench.cyclic_probe`, no bus, no work) at the
+same policy in the same run.
 """
 from __future__ import annotations
 
@@ -120,7 +122,8 @@ def soak_udp(netns: str, channel: str, duration: float, interval: float, progres
     """Controller and plant processes in ``netns`` for ``duration`` [s], sampled every ``interval`` [s].
 
     ``priority``: ``SCHED_FIFO`` priority of every process (None: default scheduling);
-    ``echo``: a raw echo pair on the same channel all the while (one frame every 1 ms).
+    ``echo``: a raw echo pair on the same channel all the while (one frame every 1 ms), and a
+    bare cyclic sleeper at the same policy (:mod:`bench.cyclic_probe`), the host's floor.
     """
     from bench.namespace import REPO
     from bench.processes import Processes, fifo_prefix, host_flags, last_json
@@ -138,6 +141,9 @@ def soak_udp(netns: str, channel: str, duration: float, interval: float, progres
         if echo:
             client = procs.start([*fifo_prefix(priority), sys.executable, "-m", "bench.echo_client", *bus,
                                   "--id", hex(ECHO_ID), "--count", str(int(duration * 1000)), "--period-ms", "1"])
+        if echo:
+            floor = procs.start([*fifo_prefix(priority), sys.executable, "-m", "bench.cyclic_probe",
+                                 "--seconds", str(duration)])
         plant = procs.start([sys.executable, "-m", "bench.soak", "--plant", *bus, "--duration", str(duration),
                              "--interval", str(interval), *host_flags(priority)])
         summary = None
@@ -155,8 +161,9 @@ def soak_udp(netns: str, channel: str, duration: float, interval: float, progres
             raise RuntimeError(f"soak plant exited with {plant.returncode}: {plant.stderr.read()[-2000:]}")
         controller.send_signal(signal.SIGTERM)
         c = last_json(controller, "hydrahil controller", timeout=30)
-        echo_figures = None
+        echo_figures = probe = None
         if echo:
+            probe = last_json(floor, "cyclic probe", timeout=60)
             e = last_json(client, "echo client", timeout=60 + duration / 4)  # a lost frame costs 0.1 s
             echo_figures = {**percentiles_us_of(e["round_trips_s"]), "lost": e["lost"]}
             peer.send_signal(signal.SIGTERM)
@@ -172,6 +179,7 @@ def soak_udp(netns: str, channel: str, duration: float, interval: float, progres
             "plant_tick_late_us": summary["tick_late_us"],
             "controller_misses": c["overruns"] + c["skipped"], "controller_cycles": c["cycles"],
             "controller_tick_late_p99_us": c["tick_late_p99_us"], "echo_round_trip_us": echo_figures,
+            "host_floor": probe,
             "plant_round_trip_us": summary["plant_round_trip_us"], "lost_at_plant": summary["lost"],
             "lost_at_controller": c["lost"]}
 
@@ -184,12 +192,14 @@ def percentiles_us_of(samples_s) -> dict:
 
 def deadline_line(label: str, f: dict) -> str:
     """One line of figures of a :func:`soak_udp` run with the echo."""
-    late, e = f["plant_tick_late_us"], f["echo_round_trip_us"] or {}
+    late, e, floor = f["plant_tick_late_us"], f["echo_round_trip_us"] or {}, f.get("host_floor") or {}
     return (f"{label:<8} plant {f['plant_deadlines']} deadlines: tick late p50 {late['p50']:.1f} p99 {late['p99']:.1f} "
             f"max {late['max']:.0f} us, overruns {f['plant_overruns']}, skipped {f['plant_skipped']} | controller "
             f"misses {f['controller_misses']} of {f['controller_cycles']} | echo p50 {e.get('p50', math.nan):.1f} "
-            f"p99 {e.get('p99', math.nan):.1f} us, lost {e.get('lost')} | RSS growth plant "
-            f"{f['rss_growth_mb_per_min']:.3f} controller {f['controller_rss_growth_mb_per_min']:.3f} MiB/min")
+            f"p99 {e.get('p99', math.nan):.1f} us, lost {e.get('lost')} | bare sleeper misses "
+            f"{floor.get('misses')} of {floor.get('deadlines')} (p99 {floor.get('late_p99_us', math.nan):.1f} us) | "
+            f"RSS growth plant {f['rss_growth_mb_per_min']:.3f} controller "
+            f"{f['controller_rss_growth_mb_per_min']:.3f} MiB/min")
 
 
 def run_plant(args) -> int:
