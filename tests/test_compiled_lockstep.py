@@ -1,6 +1,7 @@
 """The compiled lockstep loop against the node engine: the same trace, table row and counters, bit for bit."""
 import json
 import math
+import os
 import subprocess
 import sys
 
@@ -130,14 +131,20 @@ def test_prepare_counts_the_runs_the_compiled_loop_takes(monkeypatch):
 
 
 def test_a_sweep_says_how_many_runs_the_compiled_loop_took(tmp_path):
+    """With an empty numba cache (a fresh install): the loop compiles once, the sweep says so
+    in one line, and numba's notes on the inlined helpers stay out of the user's way."""
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "HYDRAHIL_JIT")}
+    env["XDG_CACHE_HOME"] = str(tmp_path / "cache")
     proc = subprocess.run([sys.executable, "-m", "hydrahil", "sweep", "--param", "m=10,20", "--fault", "none",
                            "--fault", "drop:0.05:0.02", "--duration", "0.2", "--workers", "2", "--json",
                            "--csv", "none", "--plot", "none"], cwd=tmp_path, capture_output=True, text=True,
-                          timeout=300)
+                          timeout=600, env=env)
     assert proc.returncode == 0, proc.stderr[-2000:]
     summary = json.loads(proc.stdout)
     summary = summary.get("summary", summary)
     assert summary["runs"] == 4 and summary["compiled_loop_runs"] == 2
+    assert "sweep: compiled the lockstep loop in" in proc.stderr
+    assert "Warning" not in proc.stderr and "Traceback" not in proc.stderr, proc.stderr[-2000:]
 
 
 def test_an_ideal_link_runs_on_the_nodes_whatever_was_planned_before():

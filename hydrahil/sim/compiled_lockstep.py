@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+import warnings
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -784,7 +785,12 @@ def _engine_impl():
             return None
         if _engine is None:
             from hydrahil.plants import jit
+            # numba's inliner notes scopes it renamed while inlining the helpers (the results are
+            # the node engine's to the bit, tests/test_compiled_lockstep.py); not the user's concern
             try:
+                from numba.core.errors import NumbaIRAssumptionWarning
+                warnings.filterwarnings("ignore", message=r"variable '.*' is not in scope",
+                                        category=NumbaIRAssumptionWarning)
                 _engine = jit._compile(run_engine, None, _nrt=False)
             except Exception as exc:  # ImportError, numba's typing and lowering errors
                 _engine = False
@@ -993,5 +999,5 @@ def run_compiled(spec) -> CompiledRun | None:
         CompiledController(layout, spec.drive, ControllerState(int(out[OUT_CONTROLLER_STATE])), int(out[OUT_STEPS]),
                            int(out[OUT_STALE]), int(out[OUT_CONTROLLER_TICKS])),
         CompiledLink(float(link.bitrate), int(out[OUT_DROPPED]), int(out[OUT_CORRUPTED]), int(out[OUT_OVERFLOW]),
-                     tx_times[:out[OUT_TX]].copy()),
+                     tx_times[:out[OUT_TX]]),  # a view: the buffer is this run's own
         wall)
