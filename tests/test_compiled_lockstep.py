@@ -156,3 +156,24 @@ def test_an_ideal_link_runs_on_the_nodes_whatever_was_planned_before():
     assert "ideal link" in compiled_lockstep.compiled_plan(ideal)
     assert isinstance(study.run_fast(ideal), LockstepRun)
     assert not isinstance(compiled_lockstep.compiled_plan(planned), str)  # and the other way round
+
+
+def test_a_loop_that_fails_to_compile_at_its_first_call_warns_once_and_the_nodes_run(monkeypatch, capsys):
+    """numba compiles the loop at its first call: an error there is one warning line, never a traceback."""
+    import numba
+
+    from hydrahil.plants import jit
+
+    def fails_to_compile(*args):
+        raise numba.core.errors.TypingError("no typing for this")
+
+    monkeypatch.delenv("HYDRAHIL_JIT", raising=False)
+    monkeypatch.setattr(compiled_lockstep, "_engine", fails_to_compile)
+    monkeypatch.setattr(jit, "_warned", False)
+    spec = RunSpec(duration_s=0.2, clock="virtual")
+    assert compiled_lockstep.run_compiled(spec) is None
+    assert compiled_lockstep.run_compiled(spec) is None   # given up: not tried again
+    assert compiled_lockstep._engine is False
+    assert isinstance(study.run_fast(spec), LockstepRun)  # the node engine runs it
+    err = capsys.readouterr().err
+    assert err.count("warning:") == 1 and "TypingError" in err and "Traceback" not in err

@@ -798,6 +798,15 @@ def _engine_impl():
         return _engine or None
 
 
+def _give_up(exc: Exception) -> None:
+    """The compiled loop failed to compile: one warning, and every later run on the nodes."""
+    global _engine
+    from hydrahil.plants import jit
+    with _engine_lock:
+        _engine = False
+    jit._warn(f"{type(exc).__name__} in the compiled lockstep loop")
+
+
 def _field_rows(codec, slots: tuple[str, ...]) -> list[tuple] | str:
     """Rows ``(slot, shift, bits, signed, kind, scale, offset, low, high)`` of a message's fields
     (E2E fields left out), or why the compiled loop cannot encode it."""
@@ -984,6 +993,9 @@ def run_compiled(spec) -> CompiledRun | None:
                float(link.bitrate), float(link.latency_s), float(link.jitter_s), float(link.drop),
                float(link.corrupt), depth, draws, draws_needed, trace, tx_times, out, *scratch(len(a["msg_length"])))
     except (ArithmeticError, ValueError):  # the plant's integration failed: the node engine says how
+        return None
+    except Exception as exc:  # numba compiles at the first call: a typing or lowering error shows here
+        _give_up(exc)
         return None
     if out[OUT_OUTCOME] != DONE:
         return None
