@@ -298,10 +298,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="python -m bench.soak", description=(
         "Deadline soak (as root: runs in a private network namespace): hydrahil plant, hydrahil "
         "controller and a raw python-can echo pair (one frame every 1 ms) as four processes on one "
-        "udp_multicast channel, first under SCHED_FIFO, then in default scheduling. Prints one line "
-        "per variant: plant tick lateness p50/p99/max, overruns (ticks more than half a period late), "
-        "skipped ticks, controller misses, echo round trip p50/p99 and lost frames, and the resident "
-        "memory growth of plant and controller."))
+        "udp_multicast channel, beside a bare cyclic sleeper (bench.cyclic_probe, the host's floor), "
+        "first under SCHED_FIFO, then in default scheduling. Prints one line per variant: plant tick "
+        "lateness p50/p99/max, overruns (ticks more than half a period late), skipped ticks, "
+        "controller misses, echo round trip p50/p99 and lost frames, the sleeper's misses, and the "
+        "resident memory growth of plant and controller."))
     parser.add_argument("--minutes", type=_positive("min", MAX_MINUTES), default=10.0, metavar="M",
                         help="length of each variant [min] (default: 10)")
     parser.add_argument("--rt-priority", type=_priority, default=None, metavar="N",

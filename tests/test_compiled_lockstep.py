@@ -177,3 +177,24 @@ def test_a_loop_that_fails_to_compile_at_its_first_call_warns_once_and_the_nodes
     assert isinstance(study.run_fast(spec), LockstepRun)  # the node engine runs it
     err = capsys.readouterr().err
     assert err.count("warning:") == 1 and "TypingError" in err and "Traceback" not in err
+
+
+def test_a_loop_that_fails_to_build_warns_once_and_the_nodes_run(monkeypatch, capsys):
+    """The same when numba refuses the loop when it is built (before any call)."""
+    import numba
+
+    from hydrahil.plants import jit
+
+    def broken(fn, signature, **options):
+        raise numba.core.errors.TypingError("no typing for this")
+
+    monkeypatch.delenv("HYDRAHIL_JIT", raising=False)
+    monkeypatch.setattr(compiled_lockstep, "_engine", None)
+    monkeypatch.setattr(jit, "_compile", broken)
+    monkeypatch.setattr(jit, "_warned", False)
+    spec = RunSpec(duration_s=0.2, clock="virtual")
+    assert "numba missing" in compiled_lockstep.compiled_plan(spec)
+    assert compiled_lockstep.run_compiled(spec) is None
+    assert compiled_lockstep._engine is False
+    err = capsys.readouterr().err
+    assert err.count("warning:") == 1 and "TypingError" in err and "Traceback" not in err

@@ -109,10 +109,7 @@ def run_realtime(node, bus: can.BusABC, duration: float | None, stop: threading.
             logger.on_message_received(msg)
 
     def receive(timeout: float) -> bool:
-        try:
-            msg = bus.recv(timeout=timeout)
-        except can.CanError as exc:
-            raise BusError(f"receive failed: {exc}") from None
+        msg = _recv(bus, timeout)
         if msg is None:
             return False
         if not msg.is_error_frame and not msg.is_remote_frame:
@@ -190,13 +187,18 @@ def flush_queued(bus: can.BusABC, logger=None, budget_s: float = START_FLUSH_S) 
     taken = 0
     give_up = time.perf_counter() + budget_s
     while time.perf_counter() < give_up:
-        try:
-            msg = bus.recv(timeout=0.0)
-        except can.CanError as exc:
-            raise BusError(f"receive failed: {exc}") from None
+        msg = _recv(bus, 0.0)
         if msg is None:
             break
         taken += 1
         if logger is not None:
             logger.on_message_received(msg)
     return taken
+
+
+def _recv(bus: can.BusABC, timeout: float) -> can.Message | None:
+    """``bus.recv(timeout)``; a python-can error as :class:`BusError`."""
+    try:
+        return bus.recv(timeout=timeout)
+    except can.CanError as exc:
+        raise BusError(f"receive failed: {exc}") from None

@@ -793,8 +793,7 @@ def _engine_impl():
                                         category=NumbaIRAssumptionWarning)
                 _engine = jit._compile(run_engine, None, _nrt=False)
             except Exception as exc:  # ImportError, numba's typing and lowering errors
-                _engine = False
-                jit._warn(f"{type(exc).__name__} in the compiled lockstep loop")
+                _give_up(exc)
         return _engine or None
 
 
@@ -802,8 +801,7 @@ def _give_up(exc: Exception) -> None:
     """The compiled loop failed to compile: one warning, and every later run on the nodes."""
     global _engine
     from hydrahil.plants import jit
-    with _engine_lock:
-        _engine = False
+    _engine = False
     jit._warn(f"{type(exc).__name__} in the compiled lockstep loop")
 
 
