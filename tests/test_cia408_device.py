@@ -21,6 +21,8 @@ from hydrahil.drives import EHA, VALVE_CYLINDER
 from hydrahil.runtime.realtime import run_realtime
 
 NODE_ID, ENCODER_ID = 16, 17
+#: Limit for the devices' boot-up [s]: an empty numba cache compiles their physics first.
+BOOT_S = 120.0
 _channels = itertools.count()
 
 
@@ -52,6 +54,10 @@ class Rig:
                         for n, b in zip(self.nodes.values(), self.buses)]
         for thread in self.threads:
             thread.start()
+        # as a master does: no request before the boot-up (a node loads its compiled physics
+        # first, which takes seconds on an empty numba cache)
+        booted = wait_until(lambda: all(self.seen(0x700 + i, b"\x00") for i in (NODE_ID, ENCODER_ID)), BOOT_S)
+        assert booted, f"no boot-up of nodes {NODE_ID} and {ENCODER_ID} within {BOOT_S} s"
 
     def close(self):
         self.stop.set()

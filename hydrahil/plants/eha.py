@@ -95,7 +95,8 @@ def edge_drop(p_l: float, xv: float, Ps: float) -> float:
 @jitable
 def orifice_slope(dp: float, dp_lam: float) -> float:
     """Derivative of :func:`~hydrahil.plants.valve_cylinder.orifice_root` with respect to ``dp`` [1/sqrt(Pa)]."""
-    return (dp * dp / 2.0 + dp_lam * dp_lam) / (dp * dp + dp_lam * dp_lam) ** 1.25
+    squares = dp * dp + dp_lam * dp_lam
+    return (dp * dp / 2.0 + dp_lam * dp_lam) / (squares * math.sqrt(math.sqrt(squares)))  # ^1.25, no pow call
 
 
 @jitable

@@ -108,9 +108,10 @@ def orifice_root(dp: float, dp_lam: float) -> float:
 
     ``dp / (dp**2 + dp_lam**2) ** 0.25`` equals ``sign(dp) sqrt(|dp|)`` within 0.5 % for
     ``|dp| > 10 dp_lam``, has a finite slope at zero (no infinite stiffness when a
-    chamber reaches supply pressure) and lets flow reverse when the drop does.
+    chamber reaches supply pressure) and lets flow reverse when the drop does. The fourth
+    root is taken as two square roots (a pow call costs twice as much compiled).
     """
-    return dp / (dp * dp + dp_lam * dp_lam) ** 0.25
+    return dp / math.sqrt(math.sqrt(dp * dp + dp_lam * dp_lam))
 
 
 @jitable
@@ -188,10 +189,9 @@ def spectral_radius(x: float, p1: float, p2: float, xv: float, xv_cmd: float, va
     opening = larger(abs(xv), abs(symmetric_clip(xv_cmd, xv_max)))
     gain = Cd * w * opening * math.sqrt(2.0 / rho)
     lam = dp_lam * dp_lam
-    drops = (Ps - p1, p2 - Pt, p1 - Pt, Ps - p2)
-    slope = (drops[0] * drops[0] + lam) ** -0.25
-    for dp in drops[1:]:
-        slope = larger(slope, (dp * dp + lam) ** -0.25)
+    # the steepest orifice slope (dp^2 + lam)^-1/4 is that of the smallest |dp|
+    drop = smaller(smaller(abs(Ps - p1), abs(p2 - Pt)), smaller(abs(p1 - Pt), abs(Ps - p2)))
+    slope = 1.0 / math.sqrt(math.sqrt(drop * drop + lam))
     orifice = beta / smaller(v1, v2) * gain * slope
     lag = 1.0 / tau_v if tau_v > 0.0 else 0.0
     leakage = beta * Cl * (1.0 / v1 + 1.0 / v2)
