@@ -70,20 +70,16 @@ def run_virtual(templates, duration: float, echo_count: int, fifo_priority: int 
             "samples": {"plant_round_trip_s": list(plant.latencies), "echo_s": echo}}
 
 
-def _fifo_prefix(fifo_priority: int | None) -> list[str]:
-    return [] if fifo_priority is None else ["chrt", "-f", str(fifo_priority)]
-
-
 def udp_echo(netns: str, channel: str, count: int, fifo_priority: int | None = None) -> list[float]:
     """Round trips [s] between two python-can processes on ``udp_multicast`` in ``netns``."""
     bus = ["-i", "udp_multicast", "-c", channel]
     with Processes(netns) as procs:
-        peer = procs.start([*_fifo_prefix(fifo_priority), sys.executable, str(REPO / "bench" / "echo_peer.py"),
-                            *bus, "--id", hex(ECHO_ID)])
+        peer = procs.start([sys.executable, str(REPO / "bench" / "echo_peer.py"), *bus, "--id", hex(ECHO_ID),
+                            *host_flags(fifo_priority)])
         if peer.stdout.readline().strip() != "ready":
             raise RuntimeError(f"echo peer did not start: {peer.communicate(timeout=5)[1][-2000:]}")
-        client = procs.start([*_fifo_prefix(fifo_priority), sys.executable, "-m", "bench.echo_client", *bus,
-                              "--id", hex(ECHO_ID), "--count", str(count)])
+        client = procs.start([sys.executable, "-m", "bench.echo_client", *bus, "--id", hex(ECHO_ID),
+                              "--count", str(count), *host_flags(fifo_priority)])
         result = last_json(client, "echo client", timeout=60 + count * 0.01)
         peer.send_signal(signal.SIGTERM)
         peer.communicate(timeout=10)

@@ -54,11 +54,6 @@ class Processes:
                 pass
 
 
-def fifo_prefix(priority: int | None) -> list[str]:
-    """``chrt`` in front of a command that runs it under ``SCHED_FIFO`` at ``priority`` (None: nothing)."""
-    return [] if priority is None else ["chrt", "-f", str(priority)]
-
-
 def host_flags(fifo_priority: int | None) -> list[str]:
     """Host-tuning flags of ``hydrahil plant``/``controller`` for ``fifo_priority``."""
     return [] if fifo_priority is None else ["--rt-priority", str(fifo_priority)]

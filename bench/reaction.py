@@ -29,7 +29,7 @@ from hydrahil.metrics.latency import echo_round_trips, echoing, percentiles_us
 from hydrahil.nodes.factory import load_matrix
 
 from bench.namespace import REPO, helpers
-from bench.processes import HYDRAHIL, PATIENT_CYCLES, STARTUP_S, Processes, fifo_prefix, host_flags, last_json
+from bench.processes import HYDRAHIL, PATIENT_CYCLES, STARTUP_S, Processes, host_flags, last_json
 from bench.progress import note
 
 ECHO_ID = 0x7F0        # the echo paced at 1 ms
@@ -118,12 +118,12 @@ class Sniffer:
 def _udp_echo(procs: Processes, channel: str, count: int, priority: int | None, frame_id: int,
               paced: bool) -> None:
     bus = ["-i", "udp_multicast", "-c", channel]
-    peer = procs.start([*fifo_prefix(priority), sys.executable, str(REPO / "bench" / "echo_peer.py"), *bus,
-                        "--id", hex(frame_id)])
+    peer = procs.start([sys.executable, str(REPO / "bench" / "echo_peer.py"), *bus, "--id", hex(frame_id),
+                        *host_flags(priority)])
     if peer.stdout.readline().strip() != "ready":
         raise RuntimeError(f"echo peer did not start: {peer.communicate(timeout=5)[1][-2000:]}")
-    client = procs.start([*fifo_prefix(priority), sys.executable, "-m", "bench.echo_client", *bus, "--id", hex(frame_id),
-                          "--count", str(count), *(["--period-ms", "1"] if paced else [])])
+    client = procs.start([sys.executable, "-m", "bench.echo_client", *bus, "--id", hex(frame_id),
+                          "--count", str(count), *(["--period-ms", "1"] if paced else []), *host_flags(priority)])
     last_json(client, "echo client", timeout=60 + count * 0.01)
     peer.send_signal(signal.SIGTERM)
     peer.communicate(timeout=10)
@@ -160,9 +160,8 @@ def run_rate(netns: str, rate_hz: int, duration: float, priority: int | None = N
     bus = ["-i", "udp_multicast", "-c", channel]
     with Processes(netns) as procs:
         sniffer = Sniffer(procs, channel)
-        controller = procs.start([*fifo_prefix(priority), sys.executable, "-m", "bench.controller_at", *bus,
-                                  "--cycle-us", f"{1e6 / rate_hz:g}",
-                                  *([] if priority is None else ["--rt-priority", str(priority)])])
+        controller = procs.start([sys.executable, "-m", "bench.controller_at", *bus, "--cycle-us", f"{1e6 / rate_hz:g}",
+                                  *host_flags(priority)])
         status_id = load_matrix(get_drive(MODEL)).by_name[get_drive(MODEL).controller_status].frame_id
         if not helpers().wait_for_frame(netns, status_id, timeout=STARTUP_S, channel=channel):
             raise RuntimeError(f"no frame of the {rate_hz} Hz controller after {STARTUP_S} s")

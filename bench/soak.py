@@ -126,24 +126,24 @@ def soak_udp(netns: str, channel: str, duration: float, interval: float, progres
     bare cyclic sleeper at the same policy (:mod:`bench.cyclic_probe`), the host's floor.
     """
     from bench.namespace import REPO
-    from bench.processes import Processes, fifo_prefix, host_flags, last_json
+    from bench.processes import Processes, host_flags, last_json
     from bench.reaction import ECHO_ID
 
     bus = ["-i", "udp_multicast", "-c", channel]
     samples = []
     with Processes(netns) as procs:
         if echo:
-            peer = procs.start([*fifo_prefix(priority), sys.executable, str(REPO / "bench" / "echo_peer.py"), *bus,
-                                "--id", hex(ECHO_ID), "--duration", str(duration + 120)])
+            peer = procs.start([sys.executable, str(REPO / "bench" / "echo_peer.py"), *bus, "--id", hex(ECHO_ID),
+                                "--duration", str(duration + 120), *host_flags(priority)])
             if peer.stdout.readline().strip() != "ready":
                 raise RuntimeError(f"echo peer did not start: {peer.communicate(timeout=5)[1][-2000:]}")
         controller = procs.start_controller(channel, priority)
         if echo:
-            client = procs.start([*fifo_prefix(priority), sys.executable, "-m", "bench.echo_client", *bus,
-                                  "--id", hex(ECHO_ID), "--count", str(int(duration * 1000)), "--period-ms", "1"])
+            client = procs.start([sys.executable, "-m", "bench.echo_client", *bus, "--id", hex(ECHO_ID),
+                                  "--count", str(int(duration * 1000)), "--period-ms", "1", *host_flags(priority)])
         if echo:
-            floor = procs.start([*fifo_prefix(priority), sys.executable, "-m", "bench.cyclic_probe",
-                                 "--seconds", str(duration)])
+            floor = procs.start([sys.executable, "-m", "bench.cyclic_probe", "--seconds", str(duration),
+                                 *host_flags(priority)])
         plant = procs.start([sys.executable, "-m", "bench.soak", "--plant", *bus, "--duration", str(duration),
                              "--interval", str(interval), *host_flags(priority)])
         summary = None

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -55,3 +56,28 @@ def test_command_prints_one_json_object():
     assert proc.returncode == 0, proc.stderr
     figures = json.loads(proc.stdout)
     assert figures["deadlines"] == 20 and figures["period_s"] == 0.005
+
+
+def _probe(*argv):
+    return subprocess.run([sys.executable, "-m", "bench.cyclic_probe", "--seconds", "0.1", "--period-ms", "5", *argv],
+                          cwd=REPO, capture_output=True, text=True, timeout=60)
+
+
+def test_default_scheduling_unless_a_priority_is_given():
+    proc = _probe()
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["real_time"] is False
+
+
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0, reason="SCHED_FIFO needs root")
+def test_rt_priority_switches_the_probe_to_sched_fifo():
+    proc = _probe("--rt-priority", "1")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["real_time"] is True
+
+
+def test_a_refused_priority_is_one_error_line_and_no_figures():
+    proc = _probe("--rt-priority", "1000")
+    assert proc.returncode == 2
+    assert proc.stderr.startswith("error: SCHED_FIFO at 1000:") and "Traceback" not in proc.stderr
+    assert proc.stdout == ""
