@@ -12,14 +12,16 @@ Run as a command (root, for the network namespace), it is the deadline soak: pla
 controller and a raw python-can echo pair (``bench/echo_peer.py`` answering
 ``bench.echo_client`` every 1 ms) as four processes together on one ``udp_multicast``
 channel, for ``--minutes`` (default 10) under ``SCHED_FIFO`` at ``--rt-priority``
-(default 10; all four processes, the nodes through their ``--rt-priority``) and then
+(default 10; every process through its own ``--rt-priority``, taken once it is set up, so
+that no process's start-up runs at the priority of nodes already running) and then
 again in default scheduling (``--rt-priority 0``: default scheduling only). Printed per
 variant: the plant's tick lateness p50/p99/max [us], overruns (ticks started more than
 half a period late), skipped ticks (whole periods lost), the controller's misses and the
 echo's round trip p50/p99 [us] and lost frames (the echo shows whether the spin before
 each deadline starves the other processes on a small host), and the floor the host sets:
 the misses of a bare cyclic sleeper (:mod:`bench.cyclic_probe`, no bus, no work) at the
-same policy in the same run.
+same policy in the same run, and the steal time the kernel accounted meanwhile [ms] (CPU
+time the hypervisor gave to others: no priority inside a guest wins it back).
 """
 from __future__ import annotations
 
@@ -197,7 +199,8 @@ def deadline_line(label: str, f: dict) -> str:
             f"max {late['max']:.0f} us, overruns {f['plant_overruns']}, skipped {f['plant_skipped']} | controller "
             f"misses {f['controller_misses']} of {f['controller_cycles']} | echo p50 {e.get('p50', math.nan):.1f} "
             f"p99 {e.get('p99', math.nan):.1f} us, lost {e.get('lost')} | bare sleeper misses "
-            f"{floor.get('misses')} of {floor.get('deadlines')} (p99 {floor.get('late_p99_us', math.nan):.1f} us) | "
+            f"{floor.get('misses')} of {floor.get('deadlines')} (p99 {floor.get('late_p99_us', math.nan):.1f} us), "
+            f"steal {floor.get('steal_ms', math.nan):.0f} ms | "
             f"RSS growth plant {f['rss_growth_mb_per_min']:.3f} controller "
             f"{f['controller_rss_growth_mb_per_min']:.3f} MiB/min")
 
@@ -301,8 +304,8 @@ def parse_args(argv=None) -> argparse.Namespace:
         "udp_multicast channel, beside a bare cyclic sleeper (bench.cyclic_probe, the host's floor), "
         "first under SCHED_FIFO, then in default scheduling. Prints one line per variant: plant tick "
         "lateness p50/p99/max, overruns (ticks more than half a period late), skipped ticks, "
-        "controller misses, echo round trip p50/p99 and lost frames, the sleeper's misses, and the "
-        "resident memory growth of plant and controller."))
+        "controller misses, echo round trip p50/p99 and lost frames, the sleeper's misses and the host's "
+        "steal time, and the resident memory growth of plant and controller."))
     parser.add_argument("--minutes", type=_positive("min", MAX_MINUTES), default=10.0, metavar="M",
                         help="length of each variant [min] (default: 10)")
     parser.add_argument("--rt-priority", type=_priority, default=None, metavar="N",

@@ -57,11 +57,11 @@ def test_line_holds_every_figure():
                "plant_overruns": 7, "plant_skipped": 6, "controller_misses": 77, "controller_cycles": 61000,
                "echo_round_trip_us": {"p50": 244.1, "p99": 601.2, "max": 1532.0, "lost": 0},
                "rss_growth_mb_per_min": 0.026, "controller_rss_growth_mb_per_min": 0.0,
-               "host_floor": {"deadlines": 60000, "misses": 3, "late_p99_us": 85.8}}
+               "host_floor": {"deadlines": 60000, "misses": 3, "late_p99_us": 85.8, "steal_ms": 40.0}}
     line = soak.deadline_line("fifo", figures)
     for part in ("60000 deadlines", "p50 4.5 p99 88.1 max 881 us", "overruns 7", "skipped 6",
                  "misses 77 of 61000", "echo p50 244.1 p99 601.2 us, lost 0",
-                 "bare sleeper misses 3 of 60000 (p99 85.8 us)",
+                 "bare sleeper misses 3 of 60000 (p99 85.8 us), steal 40 ms",
                  "RSS growth plant 0.026 controller 0.000 MiB/min"):
         assert part in line, (part, line)
     no_echo = soak.deadline_line("default", {**figures, "echo_round_trip_us": None,
