@@ -43,7 +43,8 @@ def main() -> int:
     parser.add_argument("--id", type=lambda s: int(s, 0), default=0x7F0)
     parser.add_argument("--count", type=int, default=2000)
     parser.add_argument("--period-ms", type=float, default=None)
-    parser.add_argument("--rt-priority", type=int, default=None, metavar="N")
+    parser.add_argument("--rt-priority", type=int, default=None, metavar="N",
+                        help="SCHED_FIFO priority once the bus is open (default: default scheduling)")
     args = parser.parse_args()
     with can.Bus(interface=args.interface, channel=args.channel) as bus:
         if args.rt_priority is not None:

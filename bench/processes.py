@@ -55,7 +55,9 @@ class Processes:
 
 
 def host_flags(fifo_priority: int | None) -> list[str]:
-    """Host-tuning flags of ``hydrahil plant``/``controller`` for ``fifo_priority``."""
+    """``--rt-priority`` flags for ``fifo_priority`` (None: none) of every process of the benches: the
+    nodes (``hydrahil plant``/``controller``), the echo pair and the bare sleeper, each of which
+    takes the priority itself once it is set up."""
     return [] if fifo_priority is None else ["--rt-priority", str(fifo_priority)]
 
 
