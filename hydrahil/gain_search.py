@@ -178,12 +178,22 @@ class PrintedGainObjective:
 
 
 def _printed_over_can(p, k1, k2, reference, duration_s):
-    from hydrahil.sim.over_can import measured_errors, run_over_can
+    """``(t, r - x)`` of the printed law with gains ``(k1, k2)`` in lockstep over CAN against the
+    plant ``p``: by the compiled loop (the same numbers), else by the nodes."""
+    from hydrahil.run_spec import LinkSpec, RunSpec
+    from hydrahil.sim.compiled_lockstep import printed_gains_row, run_compiled
+    from hydrahil.sim.over_can import BITRATE, measured_errors, run_over_can
+
+    overrides = {name: getattr(p, name) for name in ("Ps", "m", "d", "beta", "k")}
+    spec = RunSpec(model="valve-cylinder", law="robust-pi-printed", reference=reference.text, params=overrides,
+                   duration_s=duration_s, clock="virtual", link=LinkSpec(BITRATE, seed=0))
+    run = run_compiled(spec, law_gains=printed_gains_row(k1, k2))
+    if run is not None:
+        return measured_errors(run.controller)
 
     def configure(law):
         law.K1, law.K2 = np.asarray(k1, dtype=float), float(k2)
 
-    overrides = {name: getattr(p, name) for name in ("Ps", "m", "d", "beta", "k")}
     _, controller = run_over_can("valve-cylinder", "robust-pi-printed", reference, duration_s,
                                  params=overrides, configure=configure)
     return measured_errors(controller)

@@ -47,7 +47,10 @@ def test_the_compiled_run_is_the_node_run_to_the_bit(case):
     spec = _spec(*case)
     compiled = compiled_lockstep.run_compiled(spec)
     assert compiled is not None, compiled_lockstep.compiled_plan(spec)
-    nodes = study.run_in_lockstep(spec)
+    _assert_same(compiled, study.run_in_lockstep(spec))
+
+
+def _assert_same(compiled, nodes) -> None:
     assert np.array_equal(compiled.controller.trace.to_numpy(), nodes.controller.trace.to_numpy())
     assert compiled.controller.trace.names() == nodes.controller.trace.names()
     assert compiled.plant.state == nodes.plant.state
@@ -59,6 +62,44 @@ def test_the_compiled_run_is_the_node_run_to_the_bit(case):
         (nodes.link.dropped, nodes.link.corrupted, nodes.link.tx_overflow)
     assert np.array_equal(compiled.link.busy_intervals(), nodes.link.busy_intervals())
     assert compiled.link.busy_time_s == nodes.link.busy_time_s
+
+
+PRINTED_CASES = [CASES[0], CASES[3], CASES[4], CASES[6]]
+#: Multipliers of Eq. (35)'s gains, as a gain search's candidate (None: the printed Eq. (39) set).
+CANDIDATES = [None, (1.7, 0.6, 1.2, 1.9)]
+
+
+@pytest.mark.parametrize("multipliers", CANDIDATES, ids=["eq39", "candidate"])
+@pytest.mark.parametrize("case", PRINTED_CASES, ids=[f"p{c[0]}-{c[1] // 1000}k-{c[2]}-{c[3]}" for c in PRINTED_CASES])
+def test_the_printed_law_runs_compiled_to_the_bit(case, multipliers):
+    from dataclasses import replace
+
+    from hydrahil.controllers.robust_pi import gains_from_multipliers
+    from hydrahil.runtime.lockstep import run_lockstep
+
+    spec = replace(_spec(*case), law="robust-pi-printed")
+    plant, controller = spec.nodes()
+    row = None
+    if multipliers is not None:
+        k1, k2 = gains_from_multipliers(np.array(multipliers, dtype=float))
+        controller.law.K1, controller.law.K2 = np.asarray(k1, dtype=float), float(k2)
+        row = compiled_lockstep.printed_gains_row(k1, k2)
+    compiled = compiled_lockstep.run_compiled(spec, law_gains=row)
+    assert compiled is not None, compiled_lockstep.compiled_plan(spec)
+    link = spec.link.build()
+    stats = run_lockstep({"plant": plant, "controller": controller}, link, spec.duration_s)
+    _assert_same(compiled, LockstepRun(spec, plant, controller, link, stats, None, 0.0))
+
+
+def test_a_gain_search_over_can_costs_the_same_by_either_engine(monkeypatch):
+    from hydrahil.gain_search import PrintedGainObjective
+
+    objective = PrintedGainObjective(cost="itse", evaluation="lockstep", points="nominal", horizon_s=0.5)
+    candidates = [np.ones(4), np.array([1.7, 0.6, 1.2, 1.9])]
+    fast = [objective(x) for x in candidates]
+    monkeypatch.setattr(compiled_lockstep, "run_compiled", lambda spec, law_gains=None: None)
+    assert [objective(x) for x in candidates] == fast
+    assert fast[0] != fast[1]
 
 
 def test_the_cases_reach_what_they_are_there_for():
@@ -87,7 +128,7 @@ def test_what_the_loop_does_not_model_runs_on_the_nodes():
     from hydrahil.faults import parse_fault
     reasons = {
         "faults": replace(base, faults=(parse_fault("drop:0.05:0.02:sender=controller"),)),
-        "law": replace(base, law="robust-pi-printed"),
+        "rated opening": replace(base, params={"xv_max": 1.5 * base.drive.make_plant().params.xv_max}),
         "model": replace(base, model="eha"),
         "reference": replace(base, reference="sine:0.05"),
         "ideal link": replace(base, link=LinkSpec(None)),

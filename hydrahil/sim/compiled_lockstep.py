@@ -2,8 +2,9 @@
 
 :func:`hydrahil.study.run_in_lockstep` runs nodes, codec, E2E and the modelled link as
 Python objects, one ``can.Message`` per frame: about 50 us per simulated ms. For the
-runs sweeps and studies make most - the valve cylinder and its default law
-(:class:`~hydrahil.controllers.robust_pi.RobustPI`) on its native matrix, a step or
+runs sweeps, studies and gain searches make most - the valve cylinder and its default law
+(:class:`~hydrahil.controllers.robust_pi.RobustPI`) or the book's printed one
+(:class:`~hydrahil.controllers.robust_pi.RobustPIPrinted`) on its native matrix, a step or
 multistep reference, no injected faults - :func:`run_compiled` does the same run in
 one numba call: the plant node's tick (integrate, sample, quantise, protect, send,
 take the newest valid command, watchdog, status frame), the controller node's (E2E
@@ -32,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from hydrahil.plants.jit import jit_enabled, jitable
+from hydrahil.plants.jit import jit_enabled, jitable, larger, smaller
 from hydrahil.plants.valve_cylinder import advance_held
 
 jitable(advance_held)  # the valve cylinder's held interval, called from the loop
@@ -59,6 +60,10 @@ _plans: dict = {}
 
 
 # -- per-frame pieces (plain Python in the subset numba compiles) ------------------------------
+
+
+#: Laws of the loop (``law_kind``).
+LAW_ROBUST_PI, LAW_PRINTED = 0, 1
 
 
 @jitable(inline=True)
@@ -428,12 +433,25 @@ def _robust_pi(r: float, signals, law, gains, anti_windup: bool, law_cycle: floa
 
 
 @jitable(inline=True)
-def _control(t: float, signals, law, gains, anti_windup: bool, law_cycle: float, xv_max: float,
+def _printed_pi(r: float, signals, law, gains, law_cycle: float, xv_max: float) -> float:
+    """:meth:`RobustPIPrinted.step` on the decoded ``signals`` for reference ``r`` [m]; ``gains`` are
+    ``(K1[0], K1[1], K1[2], K2, -, -)``, ``law[0]`` its integral, updated. The command [%]."""
+    x = signals[_X]
+    xv = -gains[3] * law[0] - (gains[0] * x + gains[1] * signals[_V] + gains[2] * ((signals[_PA] - signals[_PB]) * 1e5))
+    law[0] += law_cycle * (r - x)
+    return smaller(larger(100.0 * xv / xv_max, -100.0), 100.0)
+
+
+@jitable(inline=True)
+def _control(t: float, signals, law, law_kind: int, gains, anti_windup: bool, law_cycle: float, xv_max: float,
              reference_kind: int, reference, trace, row: int) -> float:
     """:meth:`ControllerNode._control` at ``t`` [s] after the first sensor set: the law's command
     [%], its row ``(t, r, x, command)`` written into ``trace[row]``."""
     r = _step_reference(t, reference_kind, reference)
-    command = _robust_pi(r, signals, law, gains, anti_windup, law_cycle, xv_max)
+    if law_kind == LAW_PRINTED:
+        command = _printed_pi(r, signals, law, gains, law_cycle, xv_max)
+    else:
+        command = _robust_pi(r, signals, law, gains, anti_windup, law_cycle, xv_max)
     trace[row, 0] = t
     trace[row, 1] = r
     trace[row, 2] = signals[_X]
@@ -445,7 +463,7 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
                msg_length, msg_data_id, msg_cycle, msg_e2e, msg_every, msg_header, msg_key, msg_receives,
                n_sensors: int, n_commands: int, crc8, crc15, stuff8, stuff7,
                plant_values, plant_state0, plant_period: float, timeout_ticks: int,
-               controller_period: float, event_trigger: bool, stale_after_s: float, gains, anti_windup: bool,
+               controller_period: float, event_trigger: bool, stale_after_s: float, law_kind: int, gains, anti_windup: bool,
                law_cycle: float, reference_kind: int, reference,
                bitrate: float, latency: float, jitter: float, drop: float, corrupt: float, depth: int,
                draws, draws_needed: bool, trace, tx_times, out, link_scratch, node_scratch) -> None:
@@ -563,7 +581,7 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
                 if n_trace >= len(trace):
                     out[OUT_OUTCOME] = BAILED
                     return
-                cv[_COMMAND] = _control(now - t_ref0, crx, law, gains, anti_windup, law_cycle, xv_max,
+                cv[_COMMAND] = _control(now - t_ref0, crx, law, law_kind, gains, anti_windup, law_cycle, xv_max,
                                         reference_kind, reference, trace, n_trace)
                 n_trace += 1
                 for mc in range(n_sensors + 1, n_sensors + 1 + n_commands):
@@ -650,7 +668,7 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
                 if n_trace >= len(trace):
                     out[OUT_OUTCOME] = BAILED
                     return
-                cv[_COMMAND] = _control(now - t_ref0, crx, law, gains, anti_windup, law_cycle, xv_max,
+                cv[_COMMAND] = _control(now - t_ref0, crx, law, law_kind, gains, anti_windup, law_cycle, xv_max,
                                         reference_kind, reference, trace, n_trace)
                 n_trace += 1
             elif send_zero:
@@ -849,7 +867,11 @@ def compiled_plan(spec) -> CompiledPlan | str:
     plan = _plans.get(key)
     if plan is None:
         plan = _plans[key] = _build_plan(spec)
-    if not isinstance(plan, str) and _engine_impl() is None:  # asked each time: HYDRAHIL_JIT may change
+    if isinstance(plan, str):
+        return plan
+    if dict(spec.params).get("xv_max", plan.arrays["law_xv_max"]) != plan.arrays["law_xv_max"]:
+        return "a law scaled to another rated spool opening than the plant's"  # the loop has one for both
+    if _engine_impl() is None:  # asked each time: HYDRAHIL_JIT may change
         return "numba missing or HYDRAHIL_JIT=0"
     return plan
 
@@ -878,7 +900,7 @@ def _build_plan(spec) -> CompiledPlan | str:
     from hydrahil.bus import link as link_model
     from hydrahil.bus.crc import CRC8_AUTOSAR_TABLE
     from hydrahil.controllers.references import MultiStepReference, StepReference
-    from hydrahil.controllers.robust_pi import RobustPI
+    from hydrahil.controllers.robust_pi import RobustPI, RobustPIPrinted
     from hydrahil.nodes.controller_node import ControllerNode
     from hydrahil.nodes.plant_node import PlantNode
     from hydrahil.plants.valve_cylinder import ValveCylinderPlant
@@ -892,8 +914,9 @@ def _build_plan(spec) -> CompiledPlan | str:
     plant, controller = spec.nodes()
     if type(plant) is not PlantNode or type(controller) is not ControllerNode:
         return "nodes other than the native plant and controller"
-    if type(plant.plant) is not ValveCylinderPlant or type(controller.law) is not RobustPI:
-        return "a drive or law other than the valve cylinder's robust-pi"
+    law = controller.law
+    if type(plant.plant) is not ValveCylinderPlant or type(law) not in (RobustPI, RobustPIPrinted):
+        return "a drive or law other than the valve cylinder's robust-pi or robust-pi-printed"
     if plant.stages or controller.stages or plant.phase_s is not None:
         return "nodes with stages or a phase"
     if controller.pairing_window_s is not None:
@@ -926,7 +949,11 @@ def _build_plan(spec) -> CompiledPlan | str:
         keys.append(link_model._arbitration_key(codec.frame_id, codec.is_extended_id, False))
         receives.append(codec.name in [c.name for c in controller.rx + plant.rx])
     table = np.array(field_rows, dtype=float).reshape(-1, 9)
-    law = controller.law
+    if type(law) is RobustPIPrinted:
+        law_kind, gains, anti_windup = LAW_PRINTED, printed_gains_row(law.K1, law.K2), False
+    else:
+        law_kind, anti_windup = LAW_ROBUST_PI, bool(law.anti_windup)
+        gains = np.array([law.kr, law.kx, law.kv, law.kp, law.ki, law.ku], dtype=float)
     arrays = {
         "msg_fields": np.array(bounds, dtype=np.int64),
         "fields": table[:, :5].astype(np.int64),
@@ -947,16 +974,24 @@ def _build_plan(spec) -> CompiledPlan | str:
         "plant_period": plant.period_s * 1.0, "timeout_ticks": plant.timeout_ticks,
         "controller_period": controller.period_s * 1.0, "event_trigger": controller.trigger == "event",
         "stale_after_s": controller.stale_after_s,
-        "gains": np.array([law.kr, law.kx, law.kv, law.kp, law.ki, law.ku], dtype=float),
-        "anti_windup": bool(law.anti_windup), "law_cycle": law.cycle_s,
+        "law_kind": law_kind, "law_xv_max": law.params.xv_max, "gains": gains, "anti_windup": anti_windup, "law_cycle": law.cycle_s,
         "reference_kind": reference_kind, "reference": np.array(reference_values, dtype=float),
     }
     return CompiledPlan(arrays, plant, controller)
 
 
-def run_compiled(spec) -> CompiledRun | None:
+def printed_gains_row(k1, k2: float) -> np.ndarray:
+    """The loop's gain row of :class:`~hydrahil.controllers.robust_pi.RobustPIPrinted` with state
+    gains ``k1`` [m/m, m s/m, m/Pa] and integral gain ``k2`` [1/s]."""
+    return np.array([*np.asarray(k1, dtype=float), float(k2), 0.0, 0.0])
+
+
+def run_compiled(spec, law_gains=None) -> CompiledRun | None:
     """``spec``'s lockstep run through the compiled loop, or None when the node engine must run it
-    (see :func:`compiled_plan`; also a run that leaves what the loop models, e.g. a diverging plant)."""
+    (see :func:`compiled_plan`; also a run that leaves what the loop models, e.g. a diverging plant).
+
+    ``law_gains``: the law's gain row for this run instead of the spec's (a gain search's
+    candidate; :func:`printed_gains_row` for robust-pi-printed)."""
     plan = compiled_plan(spec)
     if isinstance(plan, str):
         return None
@@ -987,7 +1022,8 @@ def run_compiled(spec) -> CompiledRun | None:
                a["msg_header"], a["msg_key"], a["msg_receives"], a["n_sensors"], a["n_commands"], a["crc8"],
                a["crc15"], a["stuff8"], a["stuff7"], tuple(plant.params.kernel_values), np.array(plant.state, dtype=float),
                a["plant_period"], a["timeout_ticks"], a["controller_period"], a["event_trigger"], a["stale_after_s"],
-               a["gains"], a["anti_windup"], a["law_cycle"], a["reference_kind"], a["reference"],
+               a["law_kind"], a["gains"] if law_gains is None else np.asarray(law_gains, dtype=float),
+               a["anti_windup"], a["law_cycle"], a["reference_kind"], a["reference"],
                float(link.bitrate), float(link.latency_s), float(link.jitter_s), float(link.drop),
                float(link.corrupt), depth, draws, draws_needed, trace, tx_times, out, *scratch(len(a["msg_length"])))
     except (ArithmeticError, ValueError):  # the plant's integration failed: the node engine says how
