@@ -91,6 +91,18 @@ def test_the_printed_law_runs_compiled_to_the_bit(case, multipliers):
     _assert_same(compiled, LockstepRun(spec, plant, controller, link, stats, None, 0.0))
 
 
+@pytest.mark.parametrize("law", ["robust-pi", "robust-pi-printed"])
+def test_a_plant_with_another_rated_opening_than_the_law_runs_compiled_to_the_bit(law):
+    from dataclasses import replace
+
+    spec = _spec(*CASES[0])
+    nominal = spec.drive.make_plant().params.xv_max
+    spec = replace(spec, law=law, params={**spec.params, "xv_max": 1.5 * nominal})  # the law keeps the nominal one
+    compiled = compiled_lockstep.run_compiled(spec)
+    assert compiled is not None, compiled_lockstep.compiled_plan(spec)
+    _assert_same(compiled, study.run_in_lockstep(spec))
+
+
 def test_a_gain_search_over_can_costs_the_same_by_either_engine(monkeypatch):
     from hydrahil.gain_search import PrintedGainObjective
 
@@ -128,7 +140,6 @@ def test_what_the_loop_does_not_model_runs_on_the_nodes():
     from hydrahil.faults import parse_fault
     reasons = {
         "faults": replace(base, faults=(parse_fault("drop:0.05:0.02:sender=controller"),)),
-        "rated opening": replace(base, params={"xv_max": 1.5 * base.drive.make_plant().params.xv_max}),
         "model": replace(base, model="eha"),
         "reference": replace(base, reference="sine:0.05"),
         "ideal link": replace(base, link=LinkSpec(None)),

@@ -414,6 +414,12 @@ def _emit(node: int, m: int, values, now: float, counters, lf, li, sub_f, sub_i,
 
 
 @jitable(inline=True)
+def _load_pressure(signals) -> float:
+    """P_L [Pa] from the decoded chamber pressures [bar] (``robust_pi._load_pressure``)."""
+    return (signals[_PA] - signals[_PB]) * 1e5
+
+
+@jitable(inline=True)
 def _robust_pi(r: float, signals, law, gains, anti_windup: bool, law_cycle: float, xv_max: float) -> float:
     """:meth:`RobustPI.step` on the decoded ``signals`` (slots of :data:`PLANT_SIGNALS`) for reference
     ``r`` [m]; ``law`` holds its integral and previous command, updated. The command [%]."""
@@ -422,7 +428,7 @@ def _robust_pi(r: float, signals, law, gains, anti_windup: bool, law_cycle: floa
     error = r - x
     u = kr * r - kx * x + ki * law[0] - kv * signals[_V] - ku * law[1]
     if kp:
-        u -= kp * ((signals[_PA] - signals[_PB]) * 1e5)
+        u -= kp * _load_pressure(signals)
     clipped = u if u >= -xv_max else -xv_max
     clipped = clipped if clipped <= xv_max else xv_max
     drives_out = (u > xv_max and ki * error > 0.0) or (u < -xv_max and ki * error < 0.0)
@@ -437,7 +443,7 @@ def _printed_pi(r: float, signals, law, gains, law_cycle: float, xv_max: float) 
     """:meth:`RobustPIPrinted.step` on the decoded ``signals`` for reference ``r`` [m]; ``gains`` are
     ``(K1[0], K1[1], K1[2], K2, -, -)``, ``law[0]`` its integral, updated. The command [%]."""
     x = signals[_X]
-    xv = -gains[3] * law[0] - (gains[0] * x + gains[1] * signals[_V] + gains[2] * ((signals[_PA] - signals[_PB]) * 1e5))
+    xv = -gains[3] * law[0] - (gains[0] * x + gains[1] * signals[_V] + gains[2] * _load_pressure(signals))
     law[0] += law_cycle * (r - x)
     return smaller(larger(100.0 * xv / xv_max, -100.0), 100.0)
 
@@ -464,7 +470,7 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
                n_sensors: int, n_commands: int, crc8, crc15, stuff8, stuff7,
                plant_values, plant_state0, plant_period: float, timeout_ticks: int,
                controller_period: float, event_trigger: bool, stale_after_s: float, law_kind: int, gains, anti_windup: bool,
-               law_cycle: float, reference_kind: int, reference,
+               law_cycle: float, law_xv_max: float, reference_kind: int, reference,
                bitrate: float, latency: float, jitter: float, drop: float, corrupt: float, depth: int,
                draws, draws_needed: bool, trace, tx_times, out, link_scratch, node_scratch) -> None:
     """The lockstep run of :func:`hydrahil.runtime.lockstep.run_lockstep` for a plant node and a
@@ -581,7 +587,7 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
                 if n_trace >= len(trace):
                     out[OUT_OUTCOME] = BAILED
                     return
-                cv[_COMMAND] = _control(now - t_ref0, crx, law, law_kind, gains, anti_windup, law_cycle, xv_max,
+                cv[_COMMAND] = _control(now - t_ref0, crx, law, law_kind, gains, anti_windup, law_cycle, law_xv_max,
                                         reference_kind, reference, trace, n_trace)
                 n_trace += 1
                 for mc in range(n_sensors + 1, n_sensors + 1 + n_commands):
@@ -668,7 +674,7 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
                 if n_trace >= len(trace):
                     out[OUT_OUTCOME] = BAILED
                     return
-                cv[_COMMAND] = _control(now - t_ref0, crx, law, law_kind, gains, anti_windup, law_cycle, xv_max,
+                cv[_COMMAND] = _control(now - t_ref0, crx, law, law_kind, gains, anti_windup, law_cycle, law_xv_max,
                                         reference_kind, reference, trace, n_trace)
                 n_trace += 1
             elif send_zero:
@@ -869,8 +875,6 @@ def compiled_plan(spec) -> CompiledPlan | str:
         plan = _plans[key] = _build_plan(spec)
     if isinstance(plan, str):
         return plan
-    if dict(spec.params).get("xv_max", plan.arrays["law_xv_max"]) != plan.arrays["law_xv_max"]:
-        return "a law scaled to another rated spool opening than the plant's"  # the loop has one for both
     if _engine_impl() is None:  # asked each time: HYDRAHIL_JIT may change
         return "numba missing or HYDRAHIL_JIT=0"
     return plan
@@ -974,7 +978,8 @@ def _build_plan(spec) -> CompiledPlan | str:
         "plant_period": plant.period_s * 1.0, "timeout_ticks": plant.timeout_ticks,
         "controller_period": controller.period_s * 1.0, "event_trigger": controller.trigger == "event",
         "stale_after_s": controller.stale_after_s,
-        "law_kind": law_kind, "law_xv_max": law.params.xv_max, "gains": gains, "anti_windup": anti_windup, "law_cycle": law.cycle_s,
+        "law_kind": law_kind, "gains": gains, "anti_windup": anti_windup, "law_cycle": law.cycle_s,
+        "law_xv_max": law.params.xv_max,  # the law's own rated opening (nominal), not the plant's
         "reference_kind": reference_kind, "reference": np.array(reference_values, dtype=float),
     }
     return CompiledPlan(arrays, plant, controller)
@@ -1023,7 +1028,7 @@ def run_compiled(spec, law_gains=None) -> CompiledRun | None:
                a["crc15"], a["stuff8"], a["stuff7"], tuple(plant.params.kernel_values), np.array(plant.state, dtype=float),
                a["plant_period"], a["timeout_ticks"], a["controller_period"], a["event_trigger"], a["stale_after_s"],
                a["law_kind"], a["gains"] if law_gains is None else np.asarray(law_gains, dtype=float),
-               a["anti_windup"], a["law_cycle"], a["reference_kind"], a["reference"],
+               a["anti_windup"], a["law_cycle"], a["law_xv_max"], a["reference_kind"], a["reference"],
                float(link.bitrate), float(link.latency_s), float(link.jitter_s), float(link.drop),
                float(link.corrupt), depth, draws, draws_needed, trace, tx_times, out, *scratch(len(a["msg_length"])))
     except (ArithmeticError, ValueError):  # the plant's integration failed: the node engine says how
