@@ -414,7 +414,7 @@ class RunSpec:
         """On the wall clock, load the compiled kernels of the models built so far now, before any bus
         is open (a lockstep run lets them load once it is long enough to gain)."""
         if self.clock == "realtime":
-            from hydrahil.plants.jit import resolve_kernels
+            from hydrahil.jit import resolve_kernels
             resolve_kernels()
 
     def plant_node(self):

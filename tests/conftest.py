@@ -4,7 +4,7 @@ from __future__ import annotations
 import netns as _netns
 import pytest
 
-from hydrahil.plants import jit
+from hydrahil import jit
 import hydrahil.plants.arm2  # noqa: F401  (their kernels among those switched)
 import hydrahil.plants.eha  # noqa: F401
 import hydrahil.plants.pump_cylinder  # noqa: F401

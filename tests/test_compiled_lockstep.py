@@ -214,7 +214,7 @@ def test_a_loop_that_fails_to_compile_at_its_first_call_warns_once_and_the_nodes
     """numba compiles the loop at its first call: an error there is one warning line, never a traceback."""
     import numba
 
-    from hydrahil.plants import jit
+    from hydrahil import jit
 
     def fails_to_compile(*args):
         raise numba.core.errors.TypingError("no typing for this")
@@ -235,7 +235,7 @@ def test_a_loop_that_fails_to_build_warns_once_and_the_nodes_run(monkeypatch, ca
     """The same when numba refuses the loop when it is built (before any call)."""
     import numba
 
-    from hydrahil.plants import jit
+    from hydrahil import jit
 
     def broken(fn, signature, **options):
         raise numba.core.errors.TypingError("no typing for this")

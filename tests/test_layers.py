@@ -22,7 +22,7 @@ PACKAGE = Path(hydrahil.__file__).resolve().parent
 
 #: Units from the lowest layer up; a unit may import only units of lower layers.
 LAYERS = (
-    ("errors",),
+    ("errors", "jit"),   # jit: numba where available, else the same functions as Python
     ("executors",),       # process and thread pools, dask.distributed clusters
     ("trace",),           # labelled traces: what nodes write and every report reads
     ("bus", "plants"),

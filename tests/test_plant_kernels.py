@@ -13,7 +13,7 @@ import pytest
 from hydrahil.bus.link import CanLink
 from hydrahil.commands.common import frame_logger
 from hydrahil.nodes.factory import build_controller_node, build_plant_node
-from hydrahil.plants import jit
+from hydrahil import jit
 from hydrahil.plants.arm2 import Arm2Plant
 from hydrahil.plants.base import PlantDiverged
 from hydrahil.plants.eha import EHAParams, EHAPlant

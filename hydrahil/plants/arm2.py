@@ -30,7 +30,7 @@ from hydrahil.plants.base import Plant
 from hydrahil.plants.command_guard import CommandGuard
 from hydrahil.plants.eha import edge_drop, orifice_slope
 from hydrahil.plants.integrators import substeps_for
-from hydrahil.plants.jit import Kernel, jitable, larger, smaller
+from hydrahil.jit import Kernel, jitable, larger, smaller
 from hydrahil.plants.parameters import Overridable, check_parameters
 from hydrahil.plants.valve_cylinder import ValveCylinderParams, orifice_root, symmetric_clip
 
@@ -252,7 +252,7 @@ def advance_held(th1, w1, th2, w2, pl1, xv1, pl2, xv2, u1: float, u2: float, val
     return th1, w1, th2, w2, pl1, xv1, pl2, xv2, n, touched
 
 
-#: :func:`advance_held`, compiled where numba is available (see :mod:`hydrahil.plants.jit`).
+#: :func:`advance_held`, compiled where numba is available (see :mod:`hydrahil.jit`).
 ADVANCE_HELD = Kernel(advance_held, "(" + ", ".join(["float64"] * 10) + ", UniTuple(float64, 21), float64)")
 
 

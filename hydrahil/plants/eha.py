@@ -21,7 +21,7 @@ from dataclasses import dataclass, fields
 from hydrahil.errors import ConfigError
 from hydrahil.plants.end_stops import stop_at_ends
 from hydrahil.plants.integrators import substeps_for
-from hydrahil.plants.jit import Kernel, jitable, larger, smaller
+from hydrahil.jit import Kernel, jitable, larger, smaller
 from hydrahil.plants.parameters import Overridable, check_parameters
 from hydrahil.plants.valve_cylinder import ValveCylinderParams, orifice_root, symmetric_clip
 from hydrahil.plants.voltage_input import VoltageDrivenPlant
@@ -189,7 +189,7 @@ def advance_held(x: float, v: float, p_l: float, xv: float, u: float, values, dt
     return x, v, p_l, xv, n, touched
 
 
-#: :func:`advance_held`, compiled where numba is available (see :mod:`hydrahil.plants.jit`).
+#: :func:`advance_held`, compiled where numba is available (see :mod:`hydrahil.jit`).
 ADVANCE_HELD = Kernel(advance_held, "(float64, float64, float64, float64, float64, UniTuple(float64, 17), float64)")
 
 

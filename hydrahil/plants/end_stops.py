@@ -1,7 +1,7 @@
 """End stops of a position state: clipped to its travel, its rate zeroed there."""
 from __future__ import annotations
 
-from hydrahil.plants.jit import jitable, larger, smaller
+from hydrahil.jit import jitable, larger, smaller
 
 
 @jitable

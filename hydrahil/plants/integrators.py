@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 
-from hydrahil.plants.jit import jitable
+from hydrahil.jit import jitable
 
 #: |lambda * h| kept at or below this: classical RK4 is stable up to 2.83 on the
 #: imaginary axis; 0.25 keeps its per-step amplitude error near 2e-6 and phase error

@@ -1,7 +1,7 @@
 """First-order actuator lag that degenerates to the ideal actuator at zero time constant."""
 from __future__ import annotations
 
-from hydrahil.plants.jit import jitable
+from hydrahil.jit import jitable
 
 
 @jitable

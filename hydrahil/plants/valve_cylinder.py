@@ -24,7 +24,7 @@ from hydrahil.plants.base import Plant
 from hydrahil.plants.command_guard import CommandGuard
 from hydrahil.plants.end_stops import stop_at_ends
 from hydrahil.plants.integrators import substeps_for
-from hydrahil.plants.jit import Kernel, jitable, larger, smaller
+from hydrahil.jit import Kernel, jitable, larger, smaller
 from hydrahil.plants.lag import lagged
 from hydrahil.plants.parameters import Overridable, check_parameters
 
@@ -241,7 +241,7 @@ def advance_held(x: float, v: float, p1: float, p2: float, xv: float, xv_cmd: fl
     return x, v, p1, p2, xv, n, touched
 
 
-#: :func:`advance_held`, compiled where numba is available (see :mod:`hydrahil.plants.jit`).
+#: :func:`advance_held`, compiled where numba is available (see :mod:`hydrahil.jit`).
 ADVANCE_HELD = Kernel(advance_held, "(float64, float64, float64, float64, float64, float64, UniTuple(float64, 17), "
                                     "float64)")
 

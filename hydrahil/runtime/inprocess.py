@@ -7,7 +7,7 @@ import sys
 import threading
 
 from hydrahil.bus.transport import open_bus
-from hydrahil.plants.jit import resolve_kernels
+from hydrahil.jit import resolve_kernels
 from hydrahil.runtime.realtime import SHARED_SPIN_S, run_realtime
 
 _channels = itertools.count()

@@ -36,7 +36,7 @@ from typing import Protocol
 import can
 
 from hydrahil.errors import BusError
-from hydrahil.plants.jit import resolve_kernels
+from hydrahil.jit import resolve_kernels
 from hydrahil.runtime.host import real_time_policy
 
 

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from hydrahil.plants.jit import jit_enabled, jitable, larger, smaller
+from hydrahil.jit import jit_enabled, jitable, larger, smaller
 from hydrahil.plants.valve_cylinder import advance_held
 
 jitable(advance_held)  # the valve cylinder's held interval, called from the loop
@@ -808,7 +808,7 @@ def _engine_impl():
         if not jit_enabled():
             return None
         if _engine is None:
-            from hydrahil.plants import jit
+            from hydrahil import jit
             # numba's inliner notes scopes it renamed while inlining the helpers (the results are
             # the node engine's to the bit, tests/test_compiled_lockstep.py); not the user's concern
             try:
@@ -824,7 +824,7 @@ def _engine_impl():
 def _give_up(exc: Exception) -> None:
     """The compiled loop failed to compile: one warning, and every later run on the nodes."""
     global _engine
-    from hydrahil.plants import jit
+    from hydrahil import jit
     _engine = False
     jit._warn(f"{type(exc).__name__} in the compiled lockstep loop")
 
@@ -888,7 +888,7 @@ def prepare(specs) -> int:
     """Build the plans of ``specs`` and load the compiled loop and the plant kernels in this
     process before any run, so worker processes forked afterwards start with them; how many
     of ``specs`` the compiled loop takes (one that outgrows its queues still goes back)."""
-    from hydrahil.plants import jit
+    from hydrahil import jit
 
     plans = [compiled_plan(spec) for spec in specs]
     jit.resolve_kernels()

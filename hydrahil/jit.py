@@ -1,4 +1,4 @@
-"""The compiled path of the plant models: numba where it is installed and enabled.
+"""Compiled arithmetic (plant physics, lockstep loop): numba where it is installed and enabled.
 
 A plant's physics over one held-input interval is written once, as plain Python on
 floats and tuples (the subset numba compiles). :class:`Kernel` runs it compiled with
@@ -88,16 +88,21 @@ def cache_dir() -> Path | None:
 
 
 def sources_fingerprint() -> str:
-    """Hash of the plant sources (this package) and numba's version: the cache subdirectory.
+    """Hash of the sources that compiled code is built from, and numba's version: the cache
+    subdirectory.
 
-    numba checks only the time stamp of the file that defines a kernel, not of the
-    helpers it calls from other files nor its own options; a changed plant source
+    The sources are this module and every module defining a :func:`jitable` helper or a
+    :class:`Kernel`. numba checks only the time stamp of the file that defines a kernel,
+    not of the helpers it calls from other files nor its own options; a changed source
     starts a fresh cache.
     """
+    import inspect
     from importlib.metadata import PackageNotFoundError, version
 
+    functions = [helper for helper, _ in _helpers] + [kernel.pure for kernel in _kernels]
+    sources = {Path(__file__).resolve()} | {Path(inspect.getfile(fn)).resolve() for fn in functions}
     digest = hashlib.sha1()
-    for source in sorted(Path(__file__).parent.glob("*.py")):
+    for source in sorted(sources):
         digest.update(source.name.encode() + b"\0" + source.read_bytes())
     try:
         digest.update(version("numba").encode())
