@@ -84,17 +84,6 @@ def choose_bus(requested: str | None, notes: list[str]) -> str:
     return "virtual"
 
 
-def fifo_permitted(priority: int) -> tuple[bool, str]:
-    """Whether SCHED_FIFO at ``priority`` is granted here (probed and undone); the verdict."""
-    from hydrahil.runtime.host import APPLIED, prepare_realtime, release_realtime
-
-    if priority <= 0:
-        return False, "not requested (--rt-priority 0)"
-    tuning = prepare_realtime(gc_freeze=False, fifo_priority=priority)
-    release_realtime(tuning)
-    return tuning["fifo"] == APPLIED, tuning["fifo"]
-
-
 def variants(priority: int, fifo_ok: bool) -> dict:
     """Variant label -> host tuning beyond the CLI defaults (``prepare_realtime`` keywords).
 
@@ -224,7 +213,7 @@ def write_plots(results: dict, out: Path) -> list[str]:
 
 def main(argv=None) -> int:
     args = parse_args(argv)
-    from bench.machine import load_average, machine_info
+    from bench.machine import fifo_permitted, load_average, machine_info
     from bench.nodes import NodeTemplates
     from bench.report import format_table, write_results
 

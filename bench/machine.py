@@ -53,3 +53,14 @@ def machine_info() -> dict:
             "load_average_start": load_average(),
             "git_commit": (_git("rev-parse", "--short", "HEAD") or "").strip() or None,
             "git_modified": [line[3:] for line in status.splitlines()] if status else []}
+
+
+def fifo_permitted(priority: int) -> tuple[bool, str]:
+    """Whether SCHED_FIFO at ``priority`` is granted here (probed and undone); the verdict."""
+    from hydrahil.runtime.host import APPLIED, prepare_realtime, release_realtime
+
+    if priority <= 0:
+        return False, "not requested (--rt-priority 0)"
+    tuning = prepare_realtime(gc_freeze=False, fifo_priority=priority)
+    release_realtime(tuning)
+    return tuning["fifo"] == APPLIED, tuning["fifo"]

@@ -230,7 +230,7 @@ def _line(label: str, f: dict) -> str:
 
 
 def main(argv=None) -> int:
-    from bench.__main__ import fifo_permitted
+    from bench.machine import fifo_permitted
     from bench.namespace import unavailable
     from bench.nodes import NodeTemplates
     from bench.stages import format_stages, stage_costs

@@ -344,7 +344,7 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     if args.plant:
         return run_plant(args)  # FIFO only when given, as the plant CLI
-    from bench.__main__ import fifo_permitted
+    from bench.machine import fifo_permitted
     from bench.namespace import helpers, unavailable
     from bench.progress import note
 

@@ -19,6 +19,7 @@ from pathlib import Path
 import hydrahil
 
 PACKAGE = Path(hydrahil.__file__).resolve().parent
+BENCH = PACKAGE.parent / "bench"
 
 #: Units from the lowest layer up; a unit may import only units of lower layers.
 LAYERS = (
@@ -46,17 +47,17 @@ LAYERS = (
 _LOADED_BY_NAME = re.compile(r"^(hydrahil(?:\.\w+)+):\w+$")
 
 
-def _module_name(path: Path) -> str:
-    parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+def _module_name(path: Path, package: Path = PACKAGE) -> str:
+    parts = list(path.relative_to(package.parent).with_suffix("").parts)
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
-def _modules() -> dict[str, Path]:
-    return {_module_name(p): p for p in sorted(PACKAGE.rglob("*.py"))}
+def _modules(package: Path = PACKAGE) -> dict[str, Path]:
+    return {_module_name(p, package): p for p in sorted(package.rglob("*.py"))}
 
 
-def _imported(tree: ast.AST, module: str, is_package: bool, modules) -> set[str]:
-    """Modules of hydrahil that ``module`` imports, by full name."""
+def _imported(tree: ast.AST, module: str, is_package: bool, modules, top: str = "hydrahil") -> set[str]:
+    """Modules of package ``top`` that ``module`` imports, by full name."""
     package = module if is_package else module.rpartition(".")[0]
     found = set()
 
@@ -69,7 +70,7 @@ def _imported(tree: ast.AST, module: str, is_package: bool, modules) -> set[str]
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             for alias in node.names:
-                if alias.name.startswith("hydrahil"):
+                if alias.name.split(".")[0] == top:
                     add(alias.name)
         elif isinstance(node, ast.ImportFrom):
             if node.level:
@@ -77,7 +78,7 @@ def _imported(tree: ast.AST, module: str, is_package: bool, modules) -> set[str]
                 target = ".".join(base + ([node.module] if node.module else []))
             else:
                 target = node.module or ""
-            if target.split(".")[0] == "hydrahil":
+            if target.split(".")[0] == top:
                 for alias in node.names:
                     add(f"{target}.{alias.name}")
         elif isinstance(node, ast.Constant) and isinstance(node.value, str):
@@ -92,10 +93,11 @@ def _imported(tree: ast.AST, module: str, is_package: bool, modules) -> set[str]
     return found
 
 
-def import_graph() -> dict[str, set[str]]:
-    """Module -> the hydrahil modules it imports."""
-    modules = _modules()
-    return {name: _imported(ast.parse(path.read_text(), str(path)), name, path.name == "__init__.py", modules)
+def import_graph(package: Path = PACKAGE) -> dict[str, set[str]]:
+    """Module -> the modules of ``package`` (default: hydrahil) it imports."""
+    modules = _modules(package)
+    return {name: _imported(ast.parse(path.read_text(), str(path)), name, path.name == "__init__.py", modules,
+                            package.name)
             for name, path in modules.items()}
 
 
@@ -176,6 +178,15 @@ def test_imports_go_down_the_declared_layers():
               for a, targets in sorted(units.items()) for b, why in sorted(targets.items())
               if layer[b] >= layer[a]]
     assert not upward, "imports against the layer order of tests/test_layers.py:\n" + "\n".join(upward)
+
+
+def test_no_import_cycle_between_bench_modules():
+    """The benchmarks (``bench/``) import one way too: shared helpers below the phases and the
+    entry point that runs them."""
+    graph = import_graph(BENCH)
+    assert "bench.progress" in graph["bench.__main__"]
+    cycle = find_cycle(graph)
+    assert cycle is None, "import cycle between modules of bench: " + " -> ".join(cycle)
 
 
 def test_graph_sees_every_kind_of_import():
