@@ -35,7 +35,6 @@ from hydrahil.plants.parameters import Overridable, check_parameters
 from hydrahil.plants.valve_cylinder import ValveCylinderParams, orifice_root, symmetric_clip
 
 STATE_NAMES = ("th1", "w1", "th2", "w2", "pl1", "xv1", "pl2", "xv2")
-INPUT_NAMES = ("u1", "u2")
 COMMAND_SIGNALS = ("ValveCommand1", "ValveCommand2")
 
 _TABLE1 = ValveCylinderParams()

@@ -27,7 +27,6 @@ from hydrahil.plants.valve_cylinder import ValveCylinderParams, orifice_root, sy
 from hydrahil.plants.voltage_input import VoltageDrivenPlant
 
 STATE_NAMES = ("x", "v", "p_l", "xv")
-INPUT_NAMES = ("u",)
 
 _TABLE1 = ValveCylinderParams()
 

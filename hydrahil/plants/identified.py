@@ -30,7 +30,6 @@ from hydrahil.plants.parameters import Overridable, check_parameters
 from hydrahil.plants.voltage_input import VoltageDrivenPlant, saturate_voltage
 
 STATE_NAMES = ("x", "v", "a")
-INPUT_NAMES = ("u",)
 #: Position unit of the book's transfer function [m].
 BOOK_POSITION_UNIT_M = 1e-3
 

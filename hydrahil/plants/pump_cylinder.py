@@ -36,7 +36,6 @@ from hydrahil.plants.valve_cylinder import symmetric_clip
 from hydrahil.plants.parameters import Overridable, check_parameters
 
 STATE_NAMES = ("x", "v", "p1", "p2", "w")
-INPUT_NAMES = ("w_cmd",)
 RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 
 #: Position bounds [m] of the book's tests (references within +-0.1 m): the output

@@ -29,7 +29,6 @@ from hydrahil.plants.lag import lagged
 from hydrahil.plants.parameters import Overridable, check_parameters
 
 STATE_NAMES = ("x", "v", "p1", "p2", "xv")
-INPUT_NAMES = ("xv_cmd",)
 
 
 @dataclass(frozen=True)
