@@ -78,7 +78,7 @@ class Arm2Flatness(ControlLaw):
         """Forget the sampled histories."""
         for history in (*self.setpoints, *self.pressure_targets, *self.spool_targets):
             history.reset()
-        self.last = {}
+        self.last: dict[str, np.ndarray] = {}
 
     def step(self, signals: dict[str, float], reference) -> dict[str, float]:
         p = self.params

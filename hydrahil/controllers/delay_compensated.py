@@ -20,16 +20,37 @@ command across its full range.
 from __future__ import annotations
 
 from collections import deque
+from typing import Any, Protocol
 
 import numpy as np
 
 from hydrahil.controllers.base import ControlLaw
-from hydrahil.controllers.reference_derivatives import PolynomialDerivatives, PrefilterDerivatives
+from hydrahil.controllers.reference_derivatives import (
+    PolynomialDerivatives,
+    PrefilterDerivatives,
+    ReferenceDerivatives,
+)
 
 #: Length of the least-squares fit for the derivatives of a smooth reference [s].
 REFERENCE_WINDOW_S = 0.04
 #: Degree of that fit (at least the highest derivative needed).
 REFERENCE_DEGREE = 3
+
+
+class PlantModel(Protocol):
+    """What a law predicts with: a plant module's (``plants.eha``, ``plants.identified``) state functions.
+
+    ``p`` is that module's own parameter class, hence ``Any`` here.
+    """
+
+    def advance_state(self, state: list[float], u: float, p: Any, dt: float,
+                      t: float = 0.0) -> tuple[Any, ...]:
+        """Integrate ``dt`` [s] with the voltage ``u`` [V] held; the new state [SI] first."""
+        ...
+
+    def state_from_signals(self, signals: dict[str, float], p: Any) -> list[float]:
+        """State [SI] from the sensor signals [DBC units]."""
+        ...
 
 
 class DelayCompensatedLaw(ControlLaw):
@@ -53,8 +74,8 @@ class DelayCompensatedLaw(ControlLaw):
 
     #: Highest reference derivative :meth:`control` needs.
     reference_order = 0
-    #: The plant module the law predicts with.
-    plant_model = None
+    #: The plant module the law predicts with (set by every subclass).
+    plant_model: PlantModel
 
     def __init__(self, params, cycle_s: float = 1e-3, delay_cycles: int = 1,
                  reference_bandwidth: float | None = None):
@@ -63,6 +84,7 @@ class DelayCompensatedLaw(ControlLaw):
             raise ValueError(f"delay_cycles must be >= 0, got {delay_cycles}")
         self.params = params
         self.delay_cycles = int(delay_cycles)
+        self.reference: ReferenceDerivatives
         if reference_bandwidth is None:
             degree = max(REFERENCE_DEGREE, self.reference_order)
             window = max(round(REFERENCE_WINDOW_S / self.cycle_s), degree + 2)

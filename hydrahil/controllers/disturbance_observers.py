@@ -89,7 +89,7 @@ class NeuralPressureObserver:
 
     def reset(self) -> None:
         """Zero the weights and estimates."""
-        self.x3 = None
+        self.x3: float | None = None
         self.d3 = 0.0
         self.weights = np.zeros(len(self.centres) + 1)
         self.regressors = np.zeros(len(self.centres) + 1)

@@ -72,15 +72,21 @@ class LorenzReference(Reference):
         return np.array([self._at(v) for v in np.ravel(t)]).reshape(np.shape(t))
 
 
+class _UpwardCrossing:
+    """``solve_ivp`` event: the Lorenz ``x`` crossing zero upwards ends the integration."""
+
+    direction = 1.0
+    terminal = True
+
+    def __call__(self, t: float, s: np.ndarray) -> float:
+        return s[0]
+
+
 @functools.lru_cache(maxsize=8)
 def _lorenz_grid(step: float, points: int):
     """Lorenz ``x`` and ``dx/dtau`` at ``points`` times ``step`` apart, from an upward zero crossing."""
-    def crossing(t, s):
-        return s[0]
-    crossing.direction = 1.0
-    crossing.terminal = True
     settle = solve_ivp(_lorenz, (0.0, 30.0), [1.0, 1.0, 1.0], rtol=1e-10, atol=1e-10)
-    found = solve_ivp(_lorenz, (0.0, 50.0), settle.y[:, -1], rtol=1e-10, atol=1e-10, events=crossing)
+    found = solve_ivp(_lorenz, (0.0, 50.0), settle.y[:, -1], rtol=1e-10, atol=1e-10, events=_UpwardCrossing())
     start = found.y_events[0][0]
     tau = np.arange(points) * step
     sol = solve_ivp(_lorenz, (0.0, tau[-1]), start, rtol=1e-10, atol=1e-10, t_eval=tau)

@@ -108,7 +108,7 @@ class NeuralDisturbanceObserverControl(ControlLaw):
         self.reference_rates.reset()
         self.virtual_force_rate.reset()
         self.held = deque([0.0], maxlen=1)
-        self.last = {}
+        self.last: dict[str, float] = {}
 
     def step(self, signals: dict[str, float], reference: float) -> dict[str, float]:
         p, g = self.params, self.gains

@@ -80,7 +80,7 @@ class PolynomialDerivatives(ReferenceDerivatives):
         self.reset()
 
     def reset(self, start: float | None = None) -> None:
-        self._samples = None
+        self._samples: np.ndarray | None = None
 
     def update(self, r: float) -> np.ndarray:
         if self._samples is None:
@@ -97,6 +97,9 @@ class PrefilterDerivatives(ReferenceDerivatives):
     The filter starts at rest at ``start`` (the first sample when None); each update advances it one cycle
     with the previous sample held (one cycle of lag on top of the filter's own).
     """
+
+    #: The sample of the last update, held over the next cycle [SI]; set by the first update.
+    _previous: float
 
     def __init__(self, order: int, cycle_s: float, bandwidth: float):
         super().__init__(order, cycle_s)
@@ -116,7 +119,7 @@ class PrefilterDerivatives(ReferenceDerivatives):
         self.reset()
 
     def reset(self, start: float | None = None) -> None:
-        self._state = None
+        self._state: np.ndarray | None = None
         self._start = start
 
     def update(self, r: float) -> np.ndarray:
