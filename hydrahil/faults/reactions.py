@@ -42,7 +42,7 @@ class Watch:
 
     ``holds()`` is the reaction (or, for a ``never`` watch, its violation); it is
     judged from absolute time ``t_from`` [s], within ``within`` cycles, or until
-    ``until`` [s] for a ``never`` watch. ``verdict`` ends as ``ok``, ``late``,
+    ``until`` [s] (the run's end by default) for a ``never`` watch. ``verdict`` ends as ``ok``, ``late``,
     ``missed``, ``violated`` or ``void`` (another fault overlapped it, the run ended
     first, or ``relevant()`` says the fault never had anything to act on).
     """
@@ -53,7 +53,7 @@ class Watch:
     holds: Callable[[], bool]
     t_from: float
     within: float | None = None
-    until: float | None = None
+    until: float = math.inf
     measured: float | None = None
     verdict: str = "pending"
     relevant: Callable[[], bool] | None = None
@@ -166,7 +166,7 @@ class ReactionMonitor:
         """End of the run at ``now`` [s]: judge what is still pending."""
         self._judge(now)
         for watch in self._pending:
-            if watch.never:
+            if watch.within is None:
                 watch.verdict = "ok"
             else:
                 overdue = now - watch.t_from > (watch.within + self.slack + 1) * self.period
@@ -212,11 +212,11 @@ class ReactionMonitor:
             cycles = round((seen - watch.t_from) / self.period, 3)
             if watch.holds():
                 watch.measured = cycles
-                watch.verdict = "violated" if watch.never else (
+                watch.verdict = "violated" if watch.within is None else (
                     "ok" if cycles <= watch.within + self.slack else "late")
             elif watch.never and seen >= watch.until - _EPS:
                 watch.verdict = "ok"
-            elif not watch.never and cycles > watch.within + self.slack:
+            elif watch.within is not None and cycles > watch.within + self.slack:
                 watch.verdict = "missed" if self._relevant(watch) else "void"
             else:
                 still.append(watch)
@@ -338,7 +338,7 @@ def expected_watches(effect, node, now: float, monitor: ReactionMonitor) -> list
     plant, controller = monitor.plant, monitor.controller
     watches = []
 
-    def watch(reaction, holds, within=None, until=None, t_from=now, relevant=None, kept_by_overlap=False):
+    def watch(reaction, holds, within=None, until=math.inf, t_from=now, relevant=None, kept_by_overlap=False):
         if within is None and monitor.slack > 0 and not kept_by_overlap:
             return  # "never" is judged in lockstep only: in real time a late tick may time out by itself
         watches.append(Watch(spec.text, spec.kind, reaction, holds, t_from, within, until, relevant=relevant,
