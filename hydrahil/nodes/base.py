@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import math
 from array import array
+from collections.abc import Callable
+from typing import NoReturn
 
 import can
 
@@ -15,6 +17,11 @@ from hydrahil.metrics.streaming import DurationHistogram
 COUNT_LIMITS = {12: 4095, 8: 255}
 _CRC, _LENGTH, _REPEATED = Verdict.CRC, Verdict.LENGTH, Verdict.REPEATED
 _WRONG_SEQUENCE, _SYNC = Verdict.WRONG_SEQUENCE, Verdict.SYNC
+
+
+def _not_started(*args: object) -> NoReturn:
+    """Stands for ``send`` and ``clock`` until :meth:`Node.start` sets them."""
+    raise RuntimeError("a node sent a frame or read its clock before it was started")
 
 
 def base_period(codecs: list[MessageCodec]) -> float:
@@ -52,8 +59,9 @@ class Node:
         self._bits = {c.frame_id: frame_bits_worst_case(c.length, c.is_extended_id, c.is_fd)
                       for c in self.tx}
         self.ticks = 0
-        self._send = None
-        self.clock = None
+        self._send: Callable[[can.Message], object] = _not_started
+        #: The present time [s] on the run's time base, once started.
+        self.clock: Callable[[], float] = _not_started
         self.t0 = 0.0
         self.overruns = 0
         #: Stages in this node's path, attached before ``start`` (see :mod:`hydrahil.faults`):
