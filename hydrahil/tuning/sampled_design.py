@@ -278,7 +278,7 @@ def _discrete_plants(points, cycle_s: float):
     return ad, bd
 
 
-def discrete_plant(point: OperatingPoint, cycle_s: float):
+def discrete_plant(point: OperatingPoint, cycle_s: float) -> tuple[np.ndarray, np.ndarray]:
     """ZOH discretisation ``(Ad, Bd)`` of the linearised plant (states ``x, v, P_L``)."""
     ad, bd = _discrete_plants([point], cycle_s)
     return ad[0], bd[0]
