@@ -38,7 +38,7 @@ from hydrahil.metrics import performance
 from hydrahil.metrics.latency import percentiles_us
 from hydrahil.nodes.plant_node import PlantState
 from hydrahil.run_spec import BusSpec, RunSpec
-from hydrahil.runtime.realtime import SHARED_SPIN_S, run_realtime
+from hydrahil.runtime.realtime import SHARED_SPIN_S, TickStats, run_realtime
 from hydrahil.trace import LabelledTrace
 
 
@@ -190,7 +190,8 @@ class PlantUnderTest:
         self.scenario = _Scenario(self.node)
         self.bus = self.spec.bus.open()
         self.spin_s = spin_s
-        self.stats = None
+        #: Tick counts of the last run (None before one).
+        self.stats: TickStats | None = None
         self.faults: list = []
 
     def at(self, t: float, **overrides) -> "PlantUnderTest":
@@ -216,7 +217,8 @@ class PlantUnderTest:
 
     def run(self, duration: float) -> Trace:
         """Run the plant for ``duration`` seconds of wall time and return its trace."""
-        result, errors = {}, []
+        result: dict[str, TickStats] = {}
+        errors: list[BaseException] = []
         session = None
         if self.faults:
             session = FaultSession(self.node, None, self.faults, bitrate=None, lockstep=False,
@@ -233,8 +235,9 @@ class PlantUnderTest:
         thread.join()
         if errors:
             raise errors[0]
-        self.stats = result["stats"]
-        reactions, failures = (), ()
+        stats = self.stats = result["stats"]
+        reactions: tuple[dict, ...] = ()
+        failures: tuple[str, ...] = ()
         if session is not None:
             session.finish(self.node.clock())
             reactions = tuple(session.monitor.rows())
@@ -242,7 +245,7 @@ class PlantUnderTest:
             failures += tuple(f"{name} ({count}x)" for name, count in session.monitor.violations.items())
         return Trace(self.node.trace, self.node.drive.tracked_signals()[0],
                      np.asarray(self.scenario.node_states), np.asarray(self.node.latencies),
-                     self.stats.ticks, self.stats.overruns, reactions, failures)
+                     stats.ticks, stats.overruns, reactions, failures)
 
     def close(self) -> None:
         """Release the bus."""
