@@ -361,7 +361,7 @@ class FrameInbox:
         self.passed = Counter({v: 0 for v in PASSING})
         self.foreign = 0
 
-    def accept(self, frame_id: int, is_extended_id: bool, data: bytes,
+    def accept(self, frame_id: int, is_extended_id: bool, data: bytes | bytearray,
                now: float | None = None) -> tuple[MessageCodec, dict[str, float]] | None:
         """Check and decode one frame received at ``now`` [s]; None when foreign or rejected.
 
