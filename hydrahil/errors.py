@@ -19,3 +19,20 @@ class EdsError(HydrahilError, ValueError):
 
 class BusError(HydrahilError, OSError):
     """A python-can bus could not be opened or failed while in use."""
+
+
+class UnitError(HydrahilError, ValueError):
+    """A DBC unit not in :data:`hydrahil.bus.units.UNITS`, or two units of different quantities."""
+
+
+class NonFiniteSignal(HydrahilError, ValueError):
+    """A physical value to be sent is NaN or infinite."""
+
+
+class PlantDiverged(HydrahilError, ArithmeticError):
+    """The plant state became NaN or infinite."""
+
+
+class Unsupported(HydrahilError):
+    """A message the precompiled codec (:mod:`hydrahil.bus.packing`) does not handle; the
+    codec then takes the cantools path, so it never reaches a user."""

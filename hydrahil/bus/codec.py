@@ -17,15 +17,15 @@ import math
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import ClassVar
+from typing import ClassVar, cast
 
 import cantools
 from cantools.database.can import Message
 
 from hydrahil.bus.e2e import (COUNT_SATURATION, MAX_DELTA_COUNTER_INIT, MAX_NO_NEW_OR_REPEATED_DATA, PASSING, REJECTING,
                                SYNC_COUNTER_INIT, E2EReceiver, Verdict, protect)
-from hydrahil.bus.packing import Unsupported, compile_message
-from hydrahil.errors import DbcError, HydrahilError
+from hydrahil.bus.packing import compile_message
+from hydrahil.errors import DbcError, NonFiniteSignal, Unsupported
 
 DATA_ID_ATTRIBUTE = "E2E_DataID"
 #: Profile-2 check configuration: DBC attribute -> (:class:`E2EReceiver` argument, default
@@ -35,10 +35,6 @@ CHECK_ATTRIBUTES = {"E2E_MaxDeltaCounterInit": ("max_delta_counter_init", MAX_DE
                     "E2E_MaxNoNewOrRepeatedData": ("max_no_new_or_repeated_data", MAX_NO_NEW_OR_REPEATED_DATA)}
 #: Largest DBC file loaded [bytes]; the largest real matrices are a few MiB.
 DBC_SIZE_LIMIT = 8 * 1024 * 1024
-
-
-class NonFiniteSignal(HydrahilError, ValueError):
-    """A physical value to be sent is NaN or infinite."""
 
 
 def load_database(path: str | Path) -> cantools.database.can.Database:
@@ -57,6 +53,7 @@ def load_database(path: str | Path) -> cantools.database.can.Database:
         raise DbcError(f"cannot load DBC {path}: {detail}") from None
     if warnings.messages:  # duplicate names or frame IDs: the matrix is ambiguous
         raise DbcError(f"cannot load DBC {path}: {warnings.messages[0]}")
+    assert isinstance(database, cantools.database.can.Database), "database_format='dbc' loads a CAN database"
     return database
 
 
@@ -201,11 +198,12 @@ class MessageCodec:
         """A fresh receive-side E2E state for this message."""
         return E2EReceiver(self.data_id, self.length, self.cycle_s, **self.check_config)
 
-    def decode(self, data: bytes) -> dict[str, float]:
+    def decode(self, data: bytes | bytearray) -> dict[str, float]:
         """Decode an already checked payload into physical values [DBC units]."""
         if self._fast_decode is not None and len(data) == self.length:
             return self._fast_decode(data)
-        return self.message.decode(bytes(data), decode_choices=False, scaling=True)
+        # decode_choices=False, scaling=True: every value is a number (cantools types it wider)
+        return cast("dict[str, float]", self.message.decode(bytes(data), decode_choices=False, scaling=True))
 
 
 class PlainMessageCodec(MessageCodec):

@@ -31,14 +31,11 @@ import struct
 from dataclasses import dataclass
 from typing import Callable
 
-from cantools.database.conversion import (IdentityConversion, LinearConversion,
+from cantools.database.conversion import (BaseConversion, IdentityConversion, LinearConversion,
                                           LinearIntegerConversion, NamedSignalConversion)
 
 from hydrahil.bus.crc import profile2_crc_of_length
-
-
-class Unsupported(Exception):
-    """A message the precompiled path does not handle; use the cantools path."""
+from hydrahil.errors import Unsupported
 
 
 @dataclass(frozen=True)
@@ -49,7 +46,7 @@ class _Field:
     length: int
     big_endian: bool
     shift: int         # of its LSB in the payload int of its own byte order (int.from_bytes)
-    conversion: object  # the numeric conversion (choices stripped)
+    conversion: BaseConversion  # the numeric conversion (choices stripped)
 
     @property
     def mask(self) -> int:
@@ -213,7 +210,8 @@ def compile_message(message, e2e_names: tuple[str, str], non_finite: type[Except
                         f"{v} > _hi{i}: {v} = _hi{i}; saturations[{f.name!r}] += 1")
         enc += ["    " + line for line in clip]
     clipped = "{" + ", ".join(f"{f.name!r}: v{f.index}" for f in payload_fields) + "}"
-    little_terms, big_terms = ["counter << 8"], []
+    little_terms: list[str] = ["counter << 8"]
+    big_terms: list[str] = []
     for f in payload_fields:  # 2) quantise, check the field range, place the bits
         i, r = f.index, f"r{f.index}"
         enc += ["    " + line for line in _quantise_lines(f, f"v{i}", r, f"_c{i}")]

@@ -8,11 +8,7 @@ from __future__ import annotations
 
 import math
 
-from hydrahil.errors import HydrahilError
-
-
-class UnitError(HydrahilError, ValueError):
-    """A unit not in :data:`UNITS`, or two units of different quantities."""
+from hydrahil.errors import UnitError
 
 
 #: Unit string -> (factor to the SI unit, SI unit). Dimensionless ratios share "1".

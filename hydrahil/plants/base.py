@@ -3,11 +3,7 @@ from __future__ import annotations
 
 import math
 
-from hydrahil.errors import HydrahilError
-
-
-class PlantDiverged(HydrahilError, ArithmeticError):
-    """The plant state became NaN or infinite."""
+from hydrahil.errors import PlantDiverged
 
 
 class Plant:
