@@ -25,7 +25,7 @@ from typing import Any
 
 import can
 
-from hydrahil.errors import DbcError
+from hydrahil.errors import ConfigError, DbcError
 
 PGN_ADDRESS_CLAIMED = 0xEE00
 PGN_REQUEST = 0xEA00
@@ -97,7 +97,7 @@ class Name:
         for field, shift, bits in self._LAYOUT:
             part = int(getattr(self, field))
             if not 0 <= part < 1 << bits:
-                raise ValueError(f"NAME field {field} = {part} does not fit {bits} bits")
+                raise ConfigError(f"NAME field {field} = {part} does not fit {bits} bits")
             value |= part << shift
         return value
 
@@ -134,7 +134,7 @@ class AddressClaim:
 
     def __init__(self, name: Name, address: int):
         if not 0 <= address < NULL_ADDRESS:
-            raise ValueError(f"a J1939 source address is 0..253, got {address}")
+            raise ConfigError(f"a J1939 source address is 0..253, got {address}")
         self.name = name
         self.address = address
         self.state = ClaimState.CLAIMING

@@ -16,6 +16,7 @@ import math
 from cantools.database.conversion import LinearConversion
 
 from hydrahil.bus.codec import MatrixCodec
+from hydrahil.errors import ConfigError
 
 FD_LENGTHS = (8, 12, 16, 20, 24, 32, 48, 64)
 E2E_BITS = 16
@@ -29,7 +30,7 @@ def _bits_for(signal, scale: float) -> int:
 def matrix_variant(codec: MatrixCodec, resolution_factor: float | None) -> MatrixCodec:
     """A copy of ``codec``'s matrix with signal resolutions scaled (or doubles for None)."""
     if resolution_factor is not None and not resolution_factor > 0:
-        raise ValueError(f"resolution factor must be > 0, got {resolution_factor}")
+        raise ConfigError(f"resolution factor must be > 0, got {resolution_factor}")
     database = copy.deepcopy(codec.database)
     for message in database.messages:
         mc = codec.by_name[message.name]

@@ -32,6 +32,7 @@ import numpy as np
 from hydrahil.controllers.base import ControlLaw
 from hydrahil.controllers.reference_derivatives import PolynomialDerivatives
 from hydrahil.controllers.smooth_references import smooth_reference_derivatives
+from hydrahil.errors import ConfigError
 from hydrahil.plants.arm2 import COMMAND_SIGNALS, Arm2Params, bias_torques, mass_matrix
 from hydrahil.plants.valve_cylinder import orifice_root
 
@@ -67,7 +68,7 @@ class Arm2Flatness(ControlLaw):
         super().__init__(cycle_s)
         self.params = params or Arm2Params()
         if len(gains) != 4 or min(gains) <= 0:
-            raise ValueError(f"gains must be four numbers > 0, got {gains}")
+            raise ConfigError(f"gains must be four numbers > 0, got {gains}")
         self.K1, self.K2, self.K3, self.K4 = (float(k) for k in gains)
         self.setpoints = [smooth_reference_derivatives(2, cycle_s) for _ in range(2)]
         self.pressure_targets = [PolynomialDerivatives(1, cycle_s) for _ in range(2)]

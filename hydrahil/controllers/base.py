@@ -4,6 +4,8 @@ from __future__ import annotations
 import inspect
 from dataclasses import dataclass
 
+from hydrahil.errors import ConfigError
+
 
 @dataclass(frozen=True)
 class GainSpace:
@@ -65,7 +67,7 @@ class ControlLaw:
 
     def __init__(self, cycle_s: float):
         if not cycle_s > 0:
-            raise ValueError(f"controller cycle must be > 0 s, got {cycle_s}")
+            raise ConfigError(f"controller cycle must be > 0 s, got {cycle_s}")
         self.cycle_s = float(cycle_s)
 
     def reset(self) -> None:

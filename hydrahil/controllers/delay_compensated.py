@@ -30,6 +30,7 @@ from hydrahil.controllers.reference_derivatives import (
     PrefilterDerivatives,
     ReferenceDerivatives,
 )
+from hydrahil.errors import ConfigError
 
 #: Length of the least-squares fit for the derivatives of a smooth reference [s].
 REFERENCE_WINDOW_S = 0.04
@@ -81,7 +82,7 @@ class DelayCompensatedLaw(ControlLaw):
                  reference_bandwidth: float | None = None):
         super().__init__(cycle_s)
         if delay_cycles < 0:
-            raise ValueError(f"delay_cycles must be >= 0, got {delay_cycles}")
+            raise ConfigError(f"delay_cycles must be >= 0, got {delay_cycles}")
         self.params = params
         self.delay_cycles = int(delay_cycles)
         self.reference: ReferenceDerivatives

@@ -46,6 +46,7 @@ from __future__ import annotations
 import math
 
 from hydrahil.controllers.delay_compensated import DelayCompensatedLaw
+from hydrahil.errors import ConfigError
 from hydrahil.plants import eha
 from hydrahil.plants.eha import EHAParams, metering_drop, orifice_slope
 from hydrahil.plants.valve_cylinder import orifice_root
@@ -82,7 +83,7 @@ class FlatnessLaw(DelayCompensatedLaw):
                  reference_bandwidth: float | None = None):
         gains = (K1, K2, K3, K4)
         if not all(k > 0 for k in gains):
-            raise ValueError(f"loop gains must be > 0, got {gains}")
+            raise ConfigError(f"loop gains must be > 0, got {gains}")
         self.K1, self.K2, self.K3, self.K4 = (float(k) for k in gains)
         self.root_floor = math.sqrt(dp_guard)
         super().__init__(params or EHAParams(), cycle_s, delay_cycles, reference_bandwidth)

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from hydrahil.errors import ConfigError
+
 #: Output universe [-2, 2]: each output set lies inside it whole.
 _Y = np.linspace(-2.0, 2.0, 401)
 _OUTPUT_SETS = np.maximum(0.0, 1.0 - np.abs(_Y[None, :] - np.array([-1.0, 0.0, 1.0])[:, None]))
@@ -39,7 +41,7 @@ class FuzzySign:
 
     def __init__(self, scale: float):
         if not scale > 0:
-            raise ValueError(f"fuzzy input scale must be > 0, got {scale}")
+            raise ConfigError(f"fuzzy input scale must be > 0, got {scale}")
         self.scale = float(scale)
 
     def __call__(self, s: float) -> float:

@@ -45,6 +45,7 @@ from hydrahil.controllers.disturbance_observers import HighOrderForceObserver, N
 from hydrahil.controllers.output_constraint import constrained_error
 from hydrahil.controllers.reference_derivatives import PolynomialDerivatives
 from hydrahil.controllers.smooth_references import smooth_reference_derivatives
+from hydrahil.errors import ConfigError
 from hydrahil.plants.pump_cylinder import OUTPUT_BOUNDS, PumpCylinderParams, driver_rpm, net_force_rate
 
 PA_PER_BAR = 1e5
@@ -89,7 +90,7 @@ class NeuralDisturbanceObserverControl(ControlLaw):
         self.params = params or PumpCylinderParams()
         self.bounds = (float(bounds[0]), float(bounds[1]))
         if not self.bounds[0] < self.bounds[1]:
-            raise ValueError(f"bounds must be (low, high) with low < high, got {bounds}")
+            raise ConfigError(f"bounds must be (low, high) with low < high, got {bounds}")
         self.gains = {**GAINS, **gains}
         g = self.gains
         self.force_observer = HighOrderForceObserver(cycle_s, g["l21"], g["l22"], g["l23"], g["l24"],

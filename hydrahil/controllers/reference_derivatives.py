@@ -23,13 +23,15 @@ import math
 import numpy as np
 import scipy.linalg
 
+from hydrahil.errors import ConfigError
+
 
 class ReferenceDerivatives:
     """``update(r)`` once per cycle -> ``[r, r', ..., r^(order)]`` [unit, unit/s, ...]."""
 
     def __init__(self, order: int, cycle_s: float):
         if order < 0:
-            raise ValueError(f"order must be >= 0, got {order}")
+            raise ConfigError(f"order must be >= 0, got {order}")
         self.order = order
         self.cycle_s = float(cycle_s)
 
@@ -65,7 +67,7 @@ class PolynomialDerivatives(ReferenceDerivatives):
         window = order + 1 if window is None else int(window)
         degree = order if degree is None else int(degree)
         if not order <= degree < window:
-            raise ValueError(f"need order <= degree < window, got {order}, {degree}, {window}")
+            raise ConfigError(f"need order <= degree < window, got {order}, {degree}, {window}")
         self.window = window
         # sample times in cycles, oldest first; polynomial p(tau) = sum c_i tau**i
         tau = np.arange(-(window - 1), 1, dtype=float)
@@ -104,7 +106,7 @@ class PrefilterDerivatives(ReferenceDerivatives):
     def __init__(self, order: int, cycle_s: float, bandwidth: float):
         super().__init__(order, cycle_s)
         if not bandwidth > 0:
-            raise ValueError(f"prefilter bandwidth must be > 0 rad/s, got {bandwidth}")
+            raise ConfigError(f"prefilter bandwidth must be > 0 rad/s, got {bandwidth}")
         self.bandwidth = float(bandwidth)
         n = order + 1
         # (s + w)**n = sum_j binom(n, j) w**(n - j) s**j; companion states r_f .. r_f^(n-1)

@@ -79,6 +79,7 @@ import numpy as np
 import scipy.linalg
 from scipy.optimize import minimize
 
+from hydrahil.errors import ConfigError
 from hydrahil.plants.valve_cylinder import (UNCERTAINTY_BOX, ValveCylinderParams,
                                             linearised_matrices, uncertainty_grid)
 
@@ -286,7 +287,7 @@ def discrete_plant(point: OperatingPoint, cycle_s: float) -> tuple[np.ndarray, n
 
 def _augment(ad, bd, cycle_s: float, delay_cycles: int):
     if delay_cycles < 0:
-        raise ValueError("delay_cycles must be >= 0")
+        raise ConfigError("delay_cycles must be >= 0")
     n_u = max(delay_cycles, 1)
     n = 4 + n_u
     f = np.zeros((n, n))
@@ -461,7 +462,7 @@ def design_robust_pi(cycle_s: float = 1e-3, params: ValveCylinderParams | None =
         The best gains found leave some design point unstable.
     """
     if not cycle_s > 0:
-        raise ValueError(f"cycle must be > 0 s, got {cycle_s}")
+        raise ConfigError(f"cycle must be > 0 s, got {cycle_s}")
     params = params or ValveCylinderParams()
     ds = _DesignSet(params, cycle_s, step)
     n_peak = max(int(round(PEAK_HORIZON_S / cycle_s)), 10)
