@@ -205,7 +205,11 @@ def node_address(codecs) -> int | None:
     if len(addresses) != 1:
         raise DbcError(f"messages {', '.join(c.name for c in codecs)} of one node carry source addresses "
                        f"{', '.join(f'{a:#04x}' for a in sorted(addresses))}; one node claims one address")
-    return addresses.pop()
+    address = addresses.pop()
+    if address >= NULL_ADDRESS:
+        raise DbcError(f"messages {', '.join(c.name for c in codecs)} of one node carry source address "
+                       f"{address:#04x}, which no node may claim (0x00..0xfd)")
+    return address
 
 
 class ClaimingNode:
