@@ -56,7 +56,9 @@ _WRONG_SEQUENCE, _SYNC, _NO_NEW_DATA = Verdict.WRONG_SEQUENCE, Verdict.SYNC, Ver
 def protect(payload: bytearray, counter: int, data_id: int) -> None:
     """Write ``counter`` into byte 1 (low nibble) and the CRC into byte 0, in place."""
     payload[1] = (payload[1] & 0xF0) | (counter & 0x0F)
-    payload[0] = profile2_crc(payload, data_id)
+    crc = profile2_crc(payload, data_id)
+    assert crc is not None, "an E2E-protected payload holds at least CRC and counter bytes"
+    payload[0] = crc
 
 
 class E2EReceiver:
@@ -110,7 +112,7 @@ class E2EReceiver:
         # that is no byte, so that it raises as it always did)
         self._crc = profile2_crc_of_length(length) if 0 <= data_id <= 255 else profile2_crc
 
-    def check(self, data: bytes, now: float | None = None) -> Verdict:
+    def check(self, data: bytes | bytearray, now: float | None = None) -> Verdict:
         """Judge one payload received at ``now`` [s] and update the counter state.
 
         Without ``now`` (or without a cycle time) no silent cycles are counted.

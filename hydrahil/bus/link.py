@@ -13,7 +13,7 @@ import math
 from array import array
 from collections import deque
 from functools import lru_cache
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import can
 import numpy as np
@@ -252,9 +252,11 @@ def frame_time(msg: can.Message, bitrate: float, data_bitrate: float | None = No
     if not msg.is_fd:
         return frame_bits(msg) / bitrate
     nominal, data = frame_bits_fd(msg)
-    if data and data_bitrate is None:
+    if not data:
+        return nominal / bitrate
+    if data_bitrate is None:
         raise ValueError("CAN FD frame with bit-rate switch needs a data bit rate")
-    return nominal / bitrate + (data / data_bitrate if data else 0.0)
+    return nominal / bitrate + data / data_bitrate
 
 
 class Delivery(NamedTuple):
@@ -294,8 +296,9 @@ class _Node:
     def __init__(self, name: str, by_id: bool):
         self.name = name
         self.by_id = by_id
-        # entries (rank, node, fields, duration, draws); rank = (arbitration key, t, seq)
-        self.queue: deque | list = [] if by_id else deque()
+        # entries (rank, node, fields, duration, draws); rank = (arbitration key, t, seq); a heap
+        # (list, lowest rank first) when by_id, else a FIFO deque: Any, as the two pop differently
+        self.queue: Any = [] if by_id else deque()
         self.last_arrival = -math.inf
         self.sent = 0
 
@@ -537,12 +540,14 @@ class CanLink:
             if not self._queued:
                 return
             # arbitration among the nodes' head frames: the lowest rank wins
-            winner = best = None
+            winner: _Node | None = None
+            best = None
             for node in nodes:
                 if node.queue:
                     rank = node.queue[0][0]
                     if best is None or rank < best:
                         winner, best = node, rank
+            assert winner is not None, "a frame is queued, so some node's queue has a head"
             self._transmit(start, pop(winner.queue) if winner.by_id else winner.queue.popleft())
 
     def _transmit(self, start: float, entry: tuple) -> None:

@@ -107,6 +107,8 @@ def run_virtual(spec: RunSpec, plant, controller, devices: dict | None = None) -
     """
     from hydrahil.runtime.lockstep import run_lockstep
 
+    duration_s = spec.duration_s
+    assert duration_s is not None, "RunSpec refuses a virtual clock without a duration"
     link, timing, recorded = spec.link.build(), {}, None
     if spec.latency_from:
         link, timing, recorded = recorded_timing(spec)
@@ -115,21 +117,21 @@ def run_virtual(spec: RunSpec, plant, controller, devices: dict | None = None) -
     with spec.frame_logger() as logger:
         wall = time.perf_counter()
         if faults is None:
-            stats = run_lockstep({**devices, "controller": controller}, link, spec.duration_s, timing=timing,
+            stats = run_lockstep({**devices, "controller": controller}, link, duration_s, timing=timing,
                                  logger=logger, progress=common.progress_callback())
         else:  # records the frames still in flight at the end too
-            stats = faults.run_lockstep(link, spec.duration_s, logger=logger, timing=timing,
+            stats = faults.run_lockstep(link, duration_s, logger=logger, timing=timing,
                                         progress=common.progress_callback())
         wall = time.perf_counter() - wall
-    summary = demo_summary(plant, stats[next(iter(devices))], controller, stats["controller"], [], spec.duration_s)
+    summary = demo_summary(plant, stats[next(iter(devices))], controller, stats["controller"], [], duration_s)
     if len(devices) > 1:
         summary["devices"] = device_summary(devices, stats)
     if recorded is not None:
         summary.update(recorded)
         summary["itse_lockstep_to_recorded"] = summary["itse"] / recorded["itse_recorded"]
     summary.update(bus=f"modelled {spec.link.bitrate} bit/s, seed {spec.link.seed}",
-                   lockstep_realtime_factor=spec.duration_s / wall,
-                   bus_load_measured=link.busy_time_s / spec.duration_s,
+                   lockstep_realtime_factor=duration_s / wall,
+                   bus_load_measured=link.busy_time_s / duration_s,
                    frames_dropped=link.dropped, frames_corrupted=link.corrupted, frames_refused=link.tx_overflow)
     if faults is not None:
         summary.update(faults.summary(link))
@@ -144,7 +146,7 @@ def run_wall_clock(spec: RunSpec, plant, controller, devices: dict | None = None
     echo_channel = f"hydrahil-echo-{time.monotonic_ns()}"
     echo_buses = [open_bus("virtual", echo_channel) for _ in range(2)]
     try:
-        echo = echo_round_trips(*echo_buses, count=spec.echo_count)
+        echo = echo_round_trips(echo_buses[0], echo_buses[1], count=spec.echo_count)
     finally:
         for bus in echo_buses:
             bus.shutdown()
@@ -171,6 +173,7 @@ def recorded_timing(spec: RunSpec):
     from hydrahil.metrics.recording import controller_reactions, read_recording
     from hydrahil.runtime.lockstep import NodeTiming
 
+    assert spec.latency_from is not None, "called for a run with --latency-from only"
     drive, codec = spec.drive, spec.codec
     recorded = analyze(spec.latency_from, drive, codec, spec.reference or drive.default_reference)
     samples = controller_reactions(read_recording(spec.latency_from, codec), drive.sensor_messages,

@@ -87,10 +87,10 @@ def check_verdict(gains: str, dt: float | None) -> dict:
                        worst_real_part=check.worst_real_part, points=len(check.points),
                        unstable_points=int(np.sum(check.real_parts >= 0.0)))
     else:
-        check = sampled_robustness(printed_sampled_gains(k1, k2, dt), delay_cycles=1)
-        verdict.update(mode="sampled", dt_s=dt, delay_cycles=1, stable=check.stable,
-                       worst_point=check.worst_point, worst_radius=check.worst_radius,
-                       points=len(check.points), unstable_points=int(np.sum(check.radii >= 1.0)))
+        sampled = sampled_robustness(printed_sampled_gains(k1, k2, dt), delay_cycles=1)
+        verdict.update(mode="sampled", dt_s=dt, delay_cycles=1, stable=sampled.stable,
+                       worst_point=sampled.worst_point, worst_radius=sampled.worst_radius,
+                       points=len(sampled.points), unstable_points=int(np.sum(sampled.radii >= 1.0)))
     return verdict
 
 

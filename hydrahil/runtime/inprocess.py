@@ -15,9 +15,9 @@ _channels = itertools.count()
 SWITCH_INTERVAL_S = 20e-6
 
 
-def run_pair(plant_node, controller_node, duration: float, interface: str = "virtual",
+def run_pair(plant_node, controller_node, duration: float | None, interface: str = "virtual",
              channel: str | None = None, logger=None, stop: threading.Event | None = None):
-    """Run plant and controller nodes side by side for ``duration`` [s].
+    """Run plant and controller nodes side by side for ``duration`` [s] (None: until ``stop``).
 
     Returns ``(plant_stats, controller_stats)``; see :func:`run_nodes`.
     """
