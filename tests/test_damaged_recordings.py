@@ -166,12 +166,14 @@ def _check_all(logs, count: int, folder: Path) -> tuple[int, list[str]]:
     return checked, problems
 
 
+@pytest.mark.slow
 def test_python_can_logs_cut_short_read_up_to_the_cut(python_can_logs, tmp_path):
     checked, problems = _check_all(python_can_logs, 16, tmp_path)
     assert checked > 300
     assert not problems, f"{len(problems)} of {checked} cuts:\n" + "\n".join(problems[:20])
 
 
+@pytest.mark.slow
 def test_own_recordings_cut_short_read_up_to_the_cut(own_recordings, tmp_path):
     checked, problems = _check_all(own_recordings.values(), 40, tmp_path)
     assert checked == 40 * len(SUFFIXES)

@@ -63,6 +63,7 @@ def _step_figures(p):
     return res.itse, res.overshoot(), abs(res.position[-1] - 0.1), float(abs(res.command).max())
 
 
+@pytest.mark.slow
 def test_worst_itse_over_the_grid_on_the_nonlinear_plant(law):
     grid = uncertainty_grid(NOMINAL)
     # the design is cached in this process before the workers fork

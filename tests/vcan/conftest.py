@@ -26,10 +26,6 @@ def vcan_missing_reason(channel: str = CHANNEL) -> str | None:
     return None
 
 
-def pytest_configure(config):
-    config.addinivalue_line("markers", "vcan: needs a SocketCAN vcan0 (run them with 'bash tests/vcan/run')")
-
-
 def pytest_collection_modifyitems(config, items):
     reason = None
     checked = False
