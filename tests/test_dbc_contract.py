@@ -146,3 +146,20 @@ def test_a_counter_window_that_is_no_counter_step_is_refused(tmp_path):
     path.write_text(path.read_text().replace('BA_DEF_DEF_ "E2E_MaxDeltaCounterInit" 1;', 'BA_DEF_DEF_ "E2E_MaxDeltaCounterInit" 16;'))
     with pytest.raises(DbcError, match="E2E_MaxDeltaCounterInit 16"):
         MatrixCodec(path)
+
+
+def test_status_counts_saturate_where_every_dbc_signal_ends():
+    from hydrahil.bus.e2e import REJECTED_COUNT_LIMIT, SHORT_COUNT_LIMIT
+    from hydrahil.drives import DBC_DIR
+
+    limits = {"RejectedCrc": REJECTED_COUNT_LIMIT, "RejectedCounter": REJECTED_COUNT_LIMIT,
+              "RejectedLength": SHORT_COUNT_LIMIT, "Overruns": SHORT_COUNT_LIMIT}
+    found = []
+    for path in sorted(DBC_DIR.glob("*.dbc")):
+        for message in cantools.database.load_file(str(path), strict=True).messages:
+            for signal in message.signals:
+                if signal.name in limits:
+                    assert not signal.is_signed and signal.scale == 1 and signal.offset == 0, signal
+                    assert (1 << signal.length) - 1 == limits[signal.name], (path.name, message.name, signal.name)
+                    found.append(signal.name)
+    assert sorted(set(found)) == sorted(limits) and len(found) >= 4 * 6

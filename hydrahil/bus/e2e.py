@@ -26,6 +26,11 @@ COUNT_SATURATION = 15
 MAX_DELTA_COUNTER_INIT = 1
 SYNC_COUNTER_INIT = 0
 MAX_NO_NEW_OR_REPEATED_DATA = COUNT_SATURATION  # never exceeded: the node's receive timeout resynchronises
+#: Where the frame counts a status frame reports saturate [frames], the largest values of
+#: their DBC signals: ``RejectedCrc`` and ``RejectedCounter`` are 12 bits wide,
+#: ``RejectedLength`` and ``Overruns`` 8 bits (every DBC in ``dbc/``, tests/test_dbc_contract.py).
+REJECTED_COUNT_LIMIT = (1 << 12) - 1
+SHORT_COUNT_LIMIT = (1 << 8) - 1
 
 
 class Verdict(str, Enum):

@@ -10,11 +10,10 @@ import can
 
 from hydrahil.bus.busload import frame_bits_worst_case
 from hydrahil.bus.codec import FrameInbox, MatrixCodec, MessageCodec
-from hydrahil.bus.e2e import Verdict
+from hydrahil.bus.e2e import REJECTED_COUNT_LIMIT, SHORT_COUNT_LIMIT, Verdict
 from hydrahil.errors import ConfigError
 from hydrahil.metrics.streaming import DurationHistogram
 
-COUNT_LIMITS = {12: 4095, 8: 255}
 _CRC, _LENGTH, _REPEATED = Verdict.CRC, Verdict.LENGTH, Verdict.REPEATED
 _WRONG_SEQUENCE, _SYNC = Verdict.WRONG_SEQUENCE, Verdict.SYNC
 
@@ -128,5 +127,5 @@ class Node:
         """
         r = self.inbox.rejected
         counter = r[_REPEATED] + r[_WRONG_SEQUENCE] + r[_SYNC]
-        return {"RejectedCrc": min(r[_CRC], 4095), "RejectedCounter": min(counter, 4095),
-                "RejectedLength": min(r[_LENGTH], 255)}
+        return {"RejectedCrc": min(r[_CRC], REJECTED_COUNT_LIMIT), "RejectedCounter": min(counter, REJECTED_COUNT_LIMIT),
+                "RejectedLength": min(r[_LENGTH], SHORT_COUNT_LIMIT)}

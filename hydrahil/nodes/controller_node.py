@@ -22,6 +22,7 @@ from array import array
 from enum import IntEnum
 
 from hydrahil.bus.codec import MatrixCodec, NonFiniteSignal
+from hydrahil.bus.e2e import SHORT_COUNT_LIMIT
 from hydrahil.controllers.references import check_reference_axes
 from hydrahil.drives import Drive
 from hydrahil.metrics.streaming import DurationHistogram
@@ -263,4 +264,4 @@ class ControllerNode(LawStepRecorder, Node):
     def _status_values(self):
         return {"ControllerState": int(self.state),
                 "StaleSensors": int(self.state is ControllerState.STALE),
-                **self.rejection_signals(), "Overruns": min(self.overruns, 255)}
+                **self.rejection_signals(), "Overruns": min(self.overruns, SHORT_COUNT_LIMIT)}

@@ -16,6 +16,7 @@ from array import array
 from enum import IntEnum
 
 from hydrahil.bus.codec import MatrixCodec, NonFiniteSignal
+from hydrahil.bus.e2e import SHORT_COUNT_LIMIT
 from hydrahil.drives import Drive
 from hydrahil.metrics.streaming import DurationHistogram
 from hydrahil.nodes.base import Node
@@ -217,4 +218,4 @@ class PlantNode(SharedPlant, Node):
         timeout = self.faults["FaultCommandTimeout"] or self.fail_safe_entries > self._fail_safe_entries_reported
         self._fail_safe_entries_reported = self.fail_safe_entries
         return {"PlantState": int(self.state), **self.faults, "FaultCommandTimeout": int(timeout),
-                **self.rejection_signals(), "Overruns": min(self.overruns, 255)}
+                **self.rejection_signals(), "Overruns": min(self.overruns, SHORT_COUNT_LIMIT)}

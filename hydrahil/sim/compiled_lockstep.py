@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from hydrahil.bus.e2e import REJECTED_COUNT_LIMIT, SHORT_COUNT_LIMIT
 from hydrahil.jit import jit_enabled, jitable, larger, smaller
 from hydrahil.plants.valve_cylinder import advance_held
 
@@ -654,9 +655,9 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
                 pv[_F_NONFINITE] = 0
                 pv[_F_OVERRUN] = 0
                 pv[_F_ENDSTOP] = 1 if end_stop else 0
-                pv[_P_REJ_CRC] = min(p_rejected[0], 4095)
-                pv[_P_REJ_COUNTER] = min(p_rejected[1], 4095)
-                pv[_P_REJ_LENGTH] = min(p_rejected[2], 255)
+                pv[_P_REJ_CRC] = min(p_rejected[0], REJECTED_COUNT_LIMIT)
+                pv[_P_REJ_COUNTER] = min(p_rejected[1], REJECTED_COUNT_LIMIT)
+                pv[_P_REJ_LENGTH] = min(p_rejected[2], SHORT_COUNT_LIMIT)
                 pv[_P_OVERRUNS] = 0
                 if not _emit(0, plant_status, pv, now, counters, lf, li, sub_f, sub_i, codec, wire):
                     out[OUT_OUTCOME] = BAILED
@@ -687,9 +688,9 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
             if c_ticks % msg_every[controller_status] == 0:
                 cv[_CONTROLLER_STATE] = c_state
                 cv[_STALE_SENSORS] = 1 if c_state == _C_STALE else 0
-                cv[_C_REJ_CRC] = min(c_rejected[0], 4095)
-                cv[_C_REJ_COUNTER] = min(c_rejected[1], 4095)
-                cv[_C_REJ_LENGTH] = min(c_rejected[2], 255)
+                cv[_C_REJ_CRC] = min(c_rejected[0], REJECTED_COUNT_LIMIT)
+                cv[_C_REJ_COUNTER] = min(c_rejected[1], REJECTED_COUNT_LIMIT)
+                cv[_C_REJ_LENGTH] = min(c_rejected[2], SHORT_COUNT_LIMIT)
                 cv[_C_OVERRUNS] = 0
                 if not _emit(1, controller_status, cv, now, counters, lf, li, sub_f, sub_i, codec, wire):
                     out[OUT_OUTCOME] = BAILED
