@@ -1,6 +1,7 @@
 """``hydrahil analyze``: controller reaction, cycle times, E2E errors and tracking from a recording."""
 from __future__ import annotations
 
+import argparse
 import sys
 from typing import Any
 
@@ -17,7 +18,7 @@ from hydrahil.run_spec import RunSpec
 CONTROLLER_REACTION = "controller reaction (last sensor frame of a set -> next command frame, recording timestamps)"
 
 
-def add_subparser(subparsers) -> None:
+def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "analyze", help="analyse a recorded bus (.log, .asc, .blf, .csv, .trc, candump output)",
         description="Decode a recording with the model's DBC (or --dbc), check E2E on every frame, "
@@ -60,7 +61,7 @@ def analyze(path, drive, codec, reference=None) -> dict:
     return summary
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     spec = RunSpec(model=args.model, dbc=args.dbc, binding=args.binding)
     summary = analyze(args.log, spec.drive, spec.codec, args.reference)
     if args.json:

@@ -1,13 +1,14 @@
 """``hydrahil busload``: worst-case bus load of a CAN matrix."""
 from __future__ import annotations
 
+import argparse
 
 from hydrahil.bus.busload import bus_load
 from hydrahil.commands import common
 from hydrahil.run_spec import RANGES, RunSpec
 
 
-def add_subparser(subparsers) -> None:
+def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "busload", help="print the bus load of a CAN matrix",
         description="Bus load of every cyclic message at its GenMsgCycleTime, with worst-case "
@@ -20,7 +21,7 @@ def add_subparser(subparsers) -> None:
     parser.set_defaults(run=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     codec = RunSpec(model=args.model, dbc=args.dbc, binding=args.binding).codec
     rates = args.bitrate or [500_000, 1_000_000]
     lines, _ = bus_load(codec, rates[0])

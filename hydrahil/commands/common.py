@@ -134,7 +134,7 @@ def add_run_arguments(parser: argparse.ArgumentParser, default_duration: float |
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
 
 
-def add_law_arguments(parser) -> None:
+def add_law_arguments(parser: argparse.ArgumentParser) -> None:
     """``--law``, ``--gains``, ``--reference``, ``--trigger``, ``--cycle-ms``, ``--stale-cycles``."""
     parser.add_argument("--law", default=None, help="control law (default: the model's, robust-pi)")
     parser.add_argument("--gains", default=None, metavar="SET",
@@ -241,7 +241,7 @@ def run_on_bus(spec: RunSpec, node, before=None) -> tuple:
     return stats, host
 
 
-def add_host_arguments(parser) -> None:
+def add_host_arguments(parser: argparse.ArgumentParser) -> None:
     """``--rt-priority``, ``--cpu``, ``--timer-slack-ns``, ``--no-gc-freeze`` (host tuning of the loop)."""
     group = parser.add_argument_group("host tuning (applied where permitted, reported under 'host')")
     group.add_argument("--rt-priority", type=in_range("rt_priority"), default=None, metavar="N",
@@ -262,7 +262,7 @@ def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
                                                   "fall back to python-can's config file and CAN_* env vars)")
 
 
-def bus_spec(args) -> BusSpec:
+def bus_spec(args: argparse.Namespace) -> BusSpec:
     """The bus described by :func:`add_bus_arguments` flags."""
     options = dict(getattr(args, "bus_kwargs", None) or {})
     for key in ("fd", "data_bitrate", "timing", "can_filters"):
@@ -273,14 +273,14 @@ def bus_spec(args) -> BusSpec:
                    getattr(args, "bitrate", None), options)
 
 
-def host_spec(args) -> HostSpec:
+def host_spec(args: argparse.Namespace) -> HostSpec:
     """The host tuning of :func:`add_host_arguments` flags (the defaults where the command has none)."""
     if not hasattr(args, "gc_freeze"):
         return HostSpec()
     return HostSpec(args.gc_freeze, args.rt_priority, args.cpu, args.timer_slack_ns)
 
 
-def link_spec(args) -> LinkSpec:
+def link_spec(args: argparse.Namespace) -> LinkSpec:
     """The modelled link of ``--link-bitrate``, ``--seed``, ``--latency-us`` ... (defaults where absent)."""
     given = {name: getattr(args, option) for name, option in (
         ("bitrate", "link_bitrate"), ("seed", "seed"), ("drop", "drop"), ("corrupt", "corrupt"))
@@ -291,7 +291,7 @@ def link_spec(args) -> LinkSpec:
     return LinkSpec(**given)
 
 
-def fault_specs(args) -> tuple:
+def fault_specs(args: argparse.Namespace) -> tuple:
     """The faults of ``--scenario`` then ``--fault``, checked."""
     from hydrahil.faults import load_scenario, parse_fault
 

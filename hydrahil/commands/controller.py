@@ -1,6 +1,8 @@
 """``hydrahil controller``: a control law as a CAN node."""
 from __future__ import annotations
 
+import argparse
+
 from hydrahil.commands import common
 from hydrahil.metrics.report import controller_summary
 
@@ -22,7 +24,7 @@ own EDS (--eds, --encoder-eds) is checked before any frame for the objects the m
 the law use."""
 
 
-def add_subparser(subparsers) -> None:
+def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("controller", help="run a controller node", description=DESCRIPTION)
     common.add_bus_arguments(parser)
     common.add_model_arguments(parser, device=True)
@@ -33,7 +35,7 @@ def add_subparser(subparsers) -> None:
     parser.set_defaults(run=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     spec = common.run_spec(args, record=False)  # tracking figures are kept running, no trace
     if spec.canopen:
         from hydrahil.commands import canopen_run

@@ -1,6 +1,7 @@
 """``hydrahil demo``: the whole loop in one process, no vcan and no root."""
 from __future__ import annotations
 
+import argparse
 import time
 from pathlib import Path
 
@@ -30,7 +31,7 @@ native matrix and of the ideal sampled-data loop."""
 BITRATE_FOR_LOAD = 1_000_000
 
 
-def add_subparser(subparsers) -> None:
+def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("demo", help="closed loop on an in-process bus (no vcan, no root)",
                                    description=DESCRIPTION)
     common.add_model_arguments(parser, device=True)
@@ -50,7 +51,7 @@ def add_subparser(subparsers) -> None:
     parser.set_defaults(run=run)
 
 
-def add_link_arguments(parser) -> None:
+def add_link_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of the modelled CAN link (lockstep runs)."""
     group = parser.add_argument_group("modelled link (--clock virtual)")
     group.add_argument("--seed", type=common.in_range("seed"), default=0,
@@ -73,7 +74,7 @@ def add_link_arguments(parser) -> None:
                             "runs' ITSE are compared")
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     spec = common.run_spec(args)
     if spec.canopen:
         from hydrahil.commands import canopen_run

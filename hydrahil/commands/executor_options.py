@@ -1,12 +1,16 @@
 """``--executor``, ``--workers``, ``--scheduler``: where ``study``, ``sweep`` and ``tune`` run their work."""
 from __future__ import annotations
 
+import argparse
+from concurrent.futures import Executor
+from contextlib import AbstractContextManager
+
 from hydrahil.commands import common
 from hydrahil.executors import DASK_INSTALL, EXECUTORS, open_executor
 from hydrahil.run_spec import RANGES
 
 
-def add_executor_arguments(parser, default: str = "process") -> None:
+def add_executor_arguments(parser: argparse.ArgumentParser, default: str = "process") -> None:
     """The three options; :func:`executor` reads them."""
     group = parser.add_argument_group("parallel runs")
     group.add_argument("--executor", default=default, choices=EXECUTORS,
@@ -18,6 +22,6 @@ def add_executor_arguments(parser, default: str = "process") -> None:
                        help="dask scheduler of --executor dask, e.g. tcp://host:8786")
 
 
-def executor(args):
+def executor(args: argparse.Namespace) -> AbstractContextManager[Executor]:
     """Context manager: the executor the options ask for."""
     return open_executor(args.executor, args.workers, args.scheduler)

@@ -1,10 +1,12 @@
 """``--fault`` and ``--scenario``: faults for ``hydrahil demo`` and ``hydrahil plant``."""
 from __future__ import annotations
 
+import argparse
+
 from hydrahil.faults import KINDS
 
 
-def add_fault_arguments(parser) -> None:
+def add_fault_arguments(parser: argparse.ArgumentParser) -> None:
     """``--fault`` (repeatable) and ``--scenario``; :func:`hydrahil.commands.common.run_spec` reads them."""
     group = parser.add_argument_group("faults (reactions expected of each: docs/safety.md)")
     group.add_argument("--fault", action="append", default=[], metavar="KIND:START:DURATION[:NAME=VALUE,...]",

@@ -10,6 +10,7 @@ above :data:`SUSTAINED_LOAD_LIMIT`, cycle times that fit are suggested.
 """
 from __future__ import annotations
 
+import argparse
 import math
 import sys
 from pathlib import Path
@@ -28,7 +29,7 @@ SUSTAINED_LOAD_LIMIT = 0.7
 DEFAULT_BITRATE = 1_000_000
 
 
-def add_subparser(subparsers) -> None:
+def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("matrix", help="check a CAN matrix (and a binding onto it) before a run",
                                    description=__doc__.splitlines()[0].split(": ", 1)[1])
     actions = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
@@ -49,7 +50,7 @@ def add_subparser(subparsers) -> None:
     check.set_defaults(run=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     drive = get_drive(args.model)
     binding = load_binding(args.binding) if args.binding else None
     dbc = args.dbc or (binding.dbc if binding else None) or drive.dbc

@@ -1,6 +1,8 @@
 """``hydrahil plant``: the plant emulator node on a python-can bus."""
 from __future__ import annotations
 
+import argparse
+
 from hydrahil.commands import common
 from hydrahil.commands.fault_options import add_fault_arguments
 from hydrahil.errors import ConfigError
@@ -19,7 +21,7 @@ any CANopen master (object dictionaries: the EDS files shipped in hydrahil/devic
 --device cia402 does the same for the pump-cylinder's servo drive (CiA 402)."""
 
 
-def add_subparser(subparsers) -> None:
+def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("plant", help="run the plant emulator node", description=DESCRIPTION)
     common.add_bus_arguments(parser)
     common.add_model_arguments(parser, device=True)
@@ -44,7 +46,7 @@ def add_subparser(subparsers) -> None:
     parser.set_defaults(run=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     spec = common.run_spec(args, record=False)
     if args.write_eds is not None and not spec.canopen:
         raise ConfigError("--write-eds writes the EDS files of a CANopen device: give --device cia408 or cia402")

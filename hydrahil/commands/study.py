@@ -1,6 +1,7 @@
 """``hydrahil study``: what bit rate, controller cycle and resolution cost the loop."""
 from __future__ import annotations
 
+import argparse
 import time
 
 from hydrahil import study
@@ -10,7 +11,7 @@ from hydrahil.commands.sweep import progress_reporter
 from hydrahil.run_spec import RANGES, RunSpec
 
 
-def add_subparser(subparsers) -> None:
+def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "study", help="sweep bit rate, controller cycle and sensor resolution in lockstep",
         description="Lockstep runs of the valve-cylinder loop over a modelled CAN link for every "
@@ -44,7 +45,7 @@ def add_subparser(subparsers) -> None:
     parser.set_defaults(run=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from hydrahil.controllers.references import parse_reference
     from hydrahil.drives import VALVE_CYLINDER
     from hydrahil.nodes.factory import load_matrix

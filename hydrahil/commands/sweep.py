@@ -1,8 +1,10 @@
 """``hydrahil sweep``: many lockstep runs in parallel, one table."""
 from __future__ import annotations
 
+import argparse
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from hydrahil import sweep
@@ -24,7 +26,7 @@ AGGREGATE_GOAL = 2000.0
 GOAL_SIMULATED_S = 162 * 10.0
 
 
-def add_subparser(subparsers) -> None:
+def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     from hydrahil.drives import DRIVES
 
     parser = subparsers.add_parser("sweep", help="many lockstep runs in parallel: parameters x faults x "
@@ -114,7 +116,7 @@ def check_runs(runs: list[sweep.SweepRun]) -> None:
         spec.drive.make_plant(params=dict(spec.params))
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from hydrahil.sim.compiled_lockstep import prepare
 
     if args.grid and args.model != "valve-cylinder":
@@ -174,7 +176,7 @@ def _cpus() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
-def progress_reporter(started: float, unit: str = "runs"):
+def progress_reporter(started: float, unit: str = "runs") -> Callable[[int, int], None]:
     """``progress(done, total)`` printing :func:`hydrahil.sweep.progress_line` on stderr: updated in
     place on a terminal, else a line per tenth of the work. ``started`` is a ``perf_counter`` time [s]."""
     tty = sys.stderr.isatty()

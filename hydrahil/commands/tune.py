@@ -1,6 +1,7 @@
 """``hydrahil tune``: robust-stability check and gain searches (SCA, PSO)."""
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 
@@ -18,7 +19,7 @@ candidates evaluated in parallel on the ideal loop (default) or in lockstep over
 Each search prints the tuned gains next to the printed ones, with both costs."""
 
 
-def add_subparser(subparsers) -> None:
+def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("tune", help="robust-stability check and SCA / PSO gain searches",
                                    description=DESCRIPTION)
     actions = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
@@ -42,7 +43,7 @@ def add_subparser(subparsers) -> None:
     pso.set_defaults(run=run_search, algorithm="pso")
 
 
-def _search_arguments(parser, law: str, model: str, cost: str, agents: int, iterations: int) -> None:
+def _search_arguments(parser: argparse.ArgumentParser, law: str, model: str, cost: str, agents: int, iterations: int) -> None:
     from hydrahil.drives import DRIVES
     from hydrahil.gain_search import EVALUATIONS, TRAJECTORIES
     from hydrahil.tuning.costs import AGGREGATES, COSTS
@@ -94,7 +95,7 @@ def check_verdict(gains: str, dt: float | None) -> dict:
     return verdict
 
 
-def run_check(args) -> int:
+def run_check(args: argparse.Namespace) -> int:
     from hydrahil.controllers.robust_pi import RobustPIPrinted
 
     if args.gains not in RobustPIPrinted.printed_gain_sets:
@@ -104,7 +105,7 @@ def run_check(args) -> int:
     return 0
 
 
-def search_problem(args):
+def search_problem(args: argparse.Namespace):
     """``(objective, space)`` for the flags."""
     from hydrahil.gain_search import LawGainObjective, PrintedGainObjective, gain_space, searchable_laws
 
@@ -118,9 +119,8 @@ def search_problem(args):
         return objective, space
     if args.evaluate == "linear":
         raise ConfigError("--evaluate linear is for robust-pi-printed only")
-    objective = LawGainObjective(args.model, args.law, space.names, args.trajectory, args.duration,
-                                 args.cost, args.evaluate or "ideal")
-    return objective, space
+    return LawGainObjective(args.model, args.law, space.names, args.trajectory, args.duration,
+                            args.cost, args.evaluate or "ideal"), space
 
 
 def _progress(name: str):
@@ -132,7 +132,7 @@ def _progress(name: str):
     return report
 
 
-def run_search(args) -> int:
+def run_search(args: argparse.Namespace) -> int:
     from hydrahil.tuning.pso import particle_swarm
     from hydrahil.tuning.sca import sine_cosine
 
