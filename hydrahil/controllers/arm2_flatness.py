@@ -64,7 +64,8 @@ class Arm2Flatness(ControlLaw):
 
     name = "flatness"
 
-    def __init__(self, params: Arm2Params | None = None, cycle_s: float = 1e-3, gains=GAINS):
+    def __init__(self, params: Arm2Params | None = None, cycle_s: float = 1e-3,
+                 gains: tuple[float, ...] = GAINS):
         super().__init__(cycle_s)
         self.params = params or Arm2Params()
         if len(gains) != 4 or min(gains) <= 0:
@@ -81,7 +82,7 @@ class Arm2Flatness(ControlLaw):
             history.reset()
         self.last: dict[str, np.ndarray] = {}
 
-    def step(self, signals: dict[str, float], reference) -> dict[str, float]:
+    def step(self, signals: dict[str, float], reference: float | tuple[float, float]) -> dict[str, float]:
         p = self.params
         th = np.array([signals["Joint1Angle"], signals["Joint2Angle"]])
         w = np.array([signals["Joint1Velocity"], signals["Joint2Velocity"]])

@@ -78,7 +78,7 @@ class DelayCompensatedLaw(ControlLaw):
     #: The plant module the law predicts with (set by every subclass).
     plant_model: PlantModel
 
-    def __init__(self, params, cycle_s: float = 1e-3, delay_cycles: int = 1,
+    def __init__(self, params: Any, cycle_s: float = 1e-3, delay_cycles: int = 1,
                  reference_bandwidth: float | None = None):
         super().__init__(cycle_s)
         if delay_cycles < 0:

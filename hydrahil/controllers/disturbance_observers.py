@@ -19,6 +19,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -78,7 +79,7 @@ class NeuralPressureObserver:
         gamma3 and eta3 [1/s].
     """
 
-    def __init__(self, cycle_s: float, centres, width: float, l30: float, l31: float, l32: float,
+    def __init__(self, cycle_s: float, centres: Sequence[float], width: float, l30: float, l31: float, l32: float,
                  l33: float, l34: float, l35: float, gamma3: float, eta3: float):
         self.cycle_s = cycle_s
         self.centres = np.asarray(centres, dtype=float)

@@ -45,6 +45,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from hydrahil.controllers.delay_compensated import DelayCompensatedLaw
 from hydrahil.errors import ConfigError
 from hydrahil.plants import eha
@@ -88,7 +90,7 @@ class FlatnessLaw(DelayCompensatedLaw):
         self.root_floor = math.sqrt(dp_guard)
         super().__init__(params or EHAParams(), cycle_s, delay_cycles, reference_bandwidth)
 
-    def control(self, state, refs) -> float:
+    def control(self, state: list[float], refs: np.ndarray) -> float:
         p = self.params
         K1, K2, K3, K4 = self.K1, self.K2, self.K3, self.K4
         x1, x2, x3, x4 = state

@@ -18,6 +18,8 @@ fuzzy sign does not chatter on quantisation.
 """
 from __future__ import annotations
 
+import numpy as np
+
 from hydrahil.controllers.delay_compensated import DelayCompensatedLaw
 from hydrahil.controllers.fuzzy_sign import FuzzySign
 from hydrahil.plants import identified
@@ -56,13 +58,13 @@ class FSMC(DelayCompensatedLaw):
         self.fuzz = FuzzySign(s_scale)
         super().__init__(params or IdentifiedParams(), cycle_s, delay_cycles, reference_bandwidth)
 
-    def surface(self, state, refs) -> float:
+    def surface(self, state: list[float], refs: np.ndarray) -> float:
         """Sliding variable ``s`` [mm/s^2]."""
         scale = 1.0 / BOOK_POSITION_UNIT_M
         e, de, d2e = ((refs[i] - state[i]) * scale for i in range(3))
         return self.lam ** 2 * e + 2.0 * self.lam * de + d2e
 
-    def control(self, state, refs) -> float:
+    def control(self, state: list[float], refs: np.ndarray) -> float:
         p = self.params
         scale = 1.0 / BOOK_POSITION_UNIT_M
         _, v, a = (value * scale for value in state)

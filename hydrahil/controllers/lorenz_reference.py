@@ -83,7 +83,7 @@ class _UpwardCrossing:
 
 
 @functools.lru_cache(maxsize=8)
-def _lorenz_grid(step: float, points: int):
+def _lorenz_grid(step: float, points: int) -> tuple[np.ndarray, np.ndarray]:
     """Lorenz ``x`` and ``dx/dtau`` at ``points`` times ``step`` apart, from an upward zero crossing."""
     settle = solve_ivp(_lorenz, (0.0, 30.0), [1.0, 1.0, 1.0], rtol=1e-10, atol=1e-10)
     found = solve_ivp(_lorenz, (0.0, 50.0), settle.y[:, -1], rtol=1e-10, atol=1e-10, events=_UpwardCrossing())

@@ -82,7 +82,7 @@ class NeuralDisturbanceObserverControl(ControlLaw):
     name = "ndc"
 
     def __init__(self, params: PumpCylinderParams | None = None, cycle_s: float = 1e-3,
-                 bounds: tuple[float, float] = OUTPUT_BOUNDS, **gains):
+                 bounds: tuple[float, float] = OUTPUT_BOUNDS, **gains: float):
         super().__init__(cycle_s)
         unknown = set(gains) - set(GAINS)
         if unknown:

@@ -15,6 +15,8 @@ Two additions for the deployment path, both inactive in the book's setting:
 """
 from __future__ import annotations
 
+import numpy as np
+
 from hydrahil.controllers.delay_compensated import DelayCompensatedLaw
 from hydrahil.plants import identified
 from hydrahil.plants.identified import BOOK_POSITION_UNIT_M, IdentifiedParams
@@ -52,7 +54,7 @@ class PID(DelayCompensatedLaw):
         super().reset()
         self.integral = 0.0
 
-    def control(self, state, refs) -> float:
+    def control(self, state: list[float], refs: np.ndarray) -> float:
         scale = 1.0 / BOOK_POSITION_UNIT_M
         error = (refs[0] - state[0]) * scale
         rate = (refs[1] - state[1]) * scale

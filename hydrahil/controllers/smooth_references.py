@@ -12,6 +12,8 @@ velocity and acceleration at both ends of a blend.
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+
 import numpy as np
 
 from hydrahil.controllers.reference_base import Reference
@@ -41,7 +43,7 @@ def quintic_blend(s):
 class SmoothStepReference(Reference):
     """Levels [m], each held ``period_s`` [s], changes blended over ``rise_s`` [s], cycling."""
 
-    def __init__(self, text: str, levels, period_s: float = 2.0, rise_s: float | None = None):
+    def __init__(self, text: str, levels: Sequence[float], period_s: float = 2.0, rise_s: float | None = None):
         super().__init__(text)
         self.levels = np.asarray(levels, dtype=float)
         self.period_s = period_s
@@ -83,7 +85,9 @@ class AxesReference(Reference):
         return sorted({b for axis in self.axes for b in axis.breaks(t_end)})
 
 
-def parse_smooth_reference(whole: str, kind: str, body: str, number, bad, parse) -> Reference | None:
+def parse_smooth_reference(whole: str, kind: str, body: str, number: Callable[[str, str], float],
+                           bad: Callable[[str, str], Exception],
+                           parse: Callable[[str], Reference]) -> Reference | None:
     """The ``smoothstep`` and per-axis forms, or None for another kind.
 
     ``number(field, whole)``, ``bad(whole, why)`` and ``parse(text)`` (one axis's

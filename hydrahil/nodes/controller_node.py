@@ -25,6 +25,7 @@ from hydrahil.bus.codec import MatrixCodec, NonFiniteSignal
 from hydrahil.bus.e2e import SHORT_COUNT_LIMIT
 from hydrahil.controllers.references import check_reference_axes
 from hydrahil.drives import Drive
+from hydrahil.errors import ConfigError
 from hydrahil.metrics.streaming import DurationHistogram
 from hydrahil.metrics.streaming import TrackingAccumulator
 from hydrahil.nodes.base import Node
@@ -89,7 +90,7 @@ class ControllerNode(LawStepRecorder, Node):
                  stale_cycles: int = 3, record: bool = True, pairing_window_s: float | None = None,
                  pairing: str = "window"):
         if trigger not in TRIGGERS:
-            raise ValueError(f"trigger must be one of {TRIGGERS}, got {trigger!r}")
+            raise ConfigError(f"trigger must be one of {TRIGGERS}, got {trigger!r}")
         status = [drive.controller_status] if drive.controller_status else []
         super().__init__(codec, list(drive.command_messages) + status, list(drive.sensor_messages),
                          period_s=law.cycle_s)

@@ -18,6 +18,7 @@ from enum import IntEnum
 from hydrahil.bus.codec import MatrixCodec, NonFiniteSignal
 from hydrahil.bus.e2e import SHORT_COUNT_LIMIT
 from hydrahil.drives import Drive
+from hydrahil.errors import ConfigError
 from hydrahil.metrics.streaming import DurationHistogram
 from hydrahil.nodes.base import Node
 from hydrahil.nodes.shared_plant import SharedPlant
@@ -60,7 +61,7 @@ class PlantNode(SharedPlant, Node):
         status = [drive.plant_status] if drive.plant_status else []
         super().__init__(codec, list(drive.sensor_messages) + status, list(drive.command_messages), period_s)
         if timeout_cycles < 1:
-            raise ValueError("timeout_cycles must be >= 1")
+            raise ConfigError(f"timeout_cycles must be >= 1, got {timeout_cycles}")
         self.drive = drive
         self.plant = plant
         self.sensor_codecs = [codec.by_name[n] for n in drive.sensor_messages]

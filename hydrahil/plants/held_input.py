@@ -1,11 +1,15 @@
 """One interval between CAN frames with the input held: fixed RK4 substeps."""
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 from hydrahil.plants.integrators import rk4_step
 
 
-def integrate_held(derivatives, state, u, p, dt: float, substeps: int, t: float = 0.0,
-                   constrain=None):
+def integrate_held(derivatives: Callable[..., list[float]], state: list[float], u: Any, p: Any, dt: float,
+                   substeps: int, t: float = 0.0,
+                   constrain: Callable[[list[float]], bool] | None = None) -> tuple[list[float], bool]:
     """Integrate ``dx/dt = derivatives(t, x, u, p)`` over ``dt`` [s] in ``substeps`` RK4 steps.
 
     ``constrain(state)``, when given, runs after every substep (end stops) and returns

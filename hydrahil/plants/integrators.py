@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -13,7 +15,7 @@ from hydrahil.jit import jitable
 RK4_LAMBDA_H = 0.25
 
 
-def rk4_step(f, t: float, state: list[float], u, p, h: float) -> list[float]:
+def rk4_step(f: Callable[..., Sequence[float]], t: float, state: list[float], u: Any, p: Any, h: float) -> list[float]:
     """One classical Runge-Kutta step of ``dx/dt = f(t, x, u, p)`` with held ``u``."""
     k1 = f(t, state, u, p)
     k2 = f(t + h / 2, [s + h / 2 * k for s, k in zip(state, k1)], u, p)
@@ -22,7 +24,8 @@ def rk4_step(f, t: float, state: list[float], u, p, h: float) -> list[float]:
     return [s + h / 6 * (a + 2 * b + 2 * c + d) for s, a, b, c, d in zip(state, k1, k2, k3, k4)]
 
 
-def jacobian(f, state, u, p, scale) -> np.ndarray:
+def jacobian(f: Callable[..., Sequence[float]], state: Sequence[float], u: Any, p: Any,
+             scale: Sequence[float] | np.ndarray) -> np.ndarray:
     """Finite-difference Jacobian of ``f`` at ``state``; ``scale`` sets the step per state."""
     n = len(state)
     jac = np.empty((n, n))

@@ -2,13 +2,15 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import fields, replace
 from functools import cached_property
+from typing import Any
 
 from hydrahil.errors import ConfigError
 
 
-def check_parameters(params, positive=(), nonnegative=()) -> None:
+def check_parameters(params: Any, positive: Iterable[str] = (), nonnegative: Iterable[str] = ()) -> None:
     """Refuse non-finite values, and non-positive / negative ones among the names given.
 
     Raises

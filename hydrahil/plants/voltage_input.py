@@ -1,10 +1,12 @@
 """Drives commanded by a valve voltage: the held input and its fail-safe value."""
 from __future__ import annotations
 
+from typing import Any
+
 from hydrahil.plants.base import Plant
 
 
-def saturate_voltage(u: float, p) -> float:
+def saturate_voltage(u: float, p: Any) -> float:
     """Valve voltage clipped to the input range ``+-p.u_max`` [V]."""
     return min(max(u, -p.u_max), p.u_max)
 
