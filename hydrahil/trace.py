@@ -89,7 +89,7 @@ class LabelledTrace:
         array.flags.writeable = False
         self._array = array
 
-    def __contains__(self, name) -> bool:
+    def __contains__(self, name: object) -> bool:
         return name in self._index
 
     def column(self, name: str) -> Column:

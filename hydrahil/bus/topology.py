@@ -28,6 +28,7 @@ valve. A device's cycle [s] is the GCD of its messages' cycle times unless given
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from hydrahil.errors import ConfigError
 
@@ -88,13 +89,13 @@ class Topology:
             raise ConfigError(f"{where}: sensor message {missing[0]} is sent by no device")
 
 
-def _number(where: str, key: str, value, low: float, high: float) -> float:
+def _number(where: str, key: str, value: object, low: float, high: float) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not low <= value <= high:
         raise ConfigError(f"{where}: {key} must be a number in [{low:g}, {high:g}], got {value!r}")
     return float(value)
 
 
-def parse_topology(where: str, table, devices) -> Topology | None:
+def parse_topology(where: str, table: Any, devices: Any) -> Topology | None:
     """The :class:`Topology` of a binding file's ``[topology]`` and ``[[device]]`` (None without devices)."""
     if devices is None:
         if table is not None:

@@ -1,6 +1,8 @@
 """Opening python-can buses from arguments or python-can's config files."""
 from __future__ import annotations
 
+from typing import Any
+
 import can
 
 from hydrahil.errors import BusError
@@ -13,9 +15,10 @@ def _one_line(exc: BaseException) -> str:
     return text[0] if text else type(exc).__name__
 
 
-def open_bus(interface: str | None = None, channel=None, bitrate: int | None = None, **kwargs) -> can.BusABC:
+def open_bus(interface: str | None = None, channel: str | int | None = None, bitrate: int | None = None,
+             **kwargs: Any) -> can.BusABC:
     """``can.Bus`` with unset values left to python-can's configuration; errors as :class:`BusError`."""
-    config = {k: v for k, v in dict(interface=interface, channel=channel, bitrate=bitrate).items()
+    config: dict[str, Any] = {k: v for k, v in dict(interface=interface, channel=channel, bitrate=bitrate).items()
               if v is not None}
     if interface is not None and interface not in can.VALID_INTERFACES:
         raise BusError(f"unknown interface {interface!r}; python-can knows: "

@@ -68,7 +68,7 @@ def next_control_word(state: str, previous: int) -> int:
     return State402.TRANSITIONTABLE.get((state, State402.next_state_indirect(state)), State402.CW_DISABLE_VOLTAGE)
 
 
-def map_pdos(pdos, layout: dict[int, tuple[list[tuple[int, int]], int]]) -> None:
+def map_pdos(pdos: Any, layout: dict[int, tuple[list[tuple[int, int]], int]]) -> None:
     """Map each PDO of ``layout`` (number -> objects, transmission type), disable the others,
     and save them to the node by SDO."""
     pdos.read()

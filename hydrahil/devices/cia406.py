@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Any
 
 import canopen
 
@@ -74,7 +75,8 @@ class EncoderNode(CanopenSlave):
         """Application reset: no preset offset."""
         self._offset = 0
 
-    def _on_preset(self, index: int, subindex: int, od, data: bytes, **_) -> None:
+    def _on_preset(self, index: int, subindex: int, od: Any, data: bytes,
+                   **_: object) -> None:
         if index == PRESET:
             self._offset = od.decode_raw(data) - self._counts
             self.set_value(POSITION, 0, _clamp(self._counts + self._offset, _U32))

@@ -4,6 +4,7 @@ from __future__ import annotations
 import io
 import re
 from importlib import resources
+from importlib.resources.abc import Traversable
 from pathlib import Path
 
 import canopen
@@ -22,7 +23,7 @@ def shipped_eds() -> list[str]:
     return sorted(entry.name[:-4] for entry in _eds_dir().iterdir() if entry.name.endswith(".eds"))
 
 
-def _eds_file(name: str):
+def _eds_file(name: str) -> Traversable:
     """The shipped EDS ``name`` as an importlib.resources Traversable; ConfigError if unknown."""
     entry = _eds_dir().joinpath(f"{name}.eds") if _NAME.match(name) else None
     if entry is None or not entry.is_file():

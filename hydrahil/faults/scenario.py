@@ -48,7 +48,7 @@ def load_scenario(path: str | Path) -> list[FaultSpec]:
     return faults_from_document(document, where)
 
 
-def faults_from_document(document, where: str) -> list[FaultSpec]:
+def faults_from_document(document: object, where: str) -> list[FaultSpec]:
     """The faults of an already parsed scenario (``{"fault": [entry, ...]}``)."""
     if not isinstance(document, dict):
         raise ConfigError(f"{where}: expected a table with a 'fault' list at the top")

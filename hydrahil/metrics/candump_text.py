@@ -29,7 +29,7 @@ CANDUMP_PATTERNS = (CandumpDefaultPattern.pattern, CandumpTimestampedPattern.pat
 _LENGTH = re.compile(r"\[(\d+)\]")
 
 
-def _seconds(timestamp) -> float:
+def _seconds(timestamp: datetime.datetime | datetime.timedelta | None) -> float:
     if isinstance(timestamp, datetime.datetime):
         return timestamp.timestamp()
     if isinstance(timestamp, datetime.timedelta):
@@ -44,7 +44,7 @@ class CandumpTextReader(TextIOMessageReader):
     than its ``[length]`` announces (a line cut short).
     """
 
-    def __init__(self, file, **kwargs: Any) -> None:
+    def __init__(self, file: Any, **kwargs: Any) -> None:
         super().__init__(file, mode="r")
 
     def __iter__(self) -> Iterator[can.Message]:

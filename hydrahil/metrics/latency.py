@@ -3,13 +3,15 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 
 import can
 import numpy as np
 
 
-def percentiles_us(samples_s, points=(50, 90, 99, 99.9)) -> dict[str, float]:
+def percentiles_us(samples_s: Sequence[float] | np.ndarray,
+                   points: Sequence[float] = (50, 90, 99, 99.9)) -> dict[str, float]:
     """Percentiles of durations given in seconds, in microseconds (``p50``, ``p99``, ...)."""
     values = np.asarray(samples_s, dtype=float) * 1e6
     if values.size == 0:
@@ -21,7 +23,7 @@ def percentiles_us(samples_s, points=(50, 90, 99, 99.9)) -> dict[str, float]:
 
 
 @contextmanager
-def echoing(bus: can.BusABC, frame_id: int = 0x7F0):
+def echoing(bus: can.BusABC, frame_id: int = 0x7F0) -> Iterator[None]:
     """While in the block, a thread on ``bus`` answers each frame ``frame_id`` with ``frame_id + 1``.
 
     The echo side does nothing but ``recv`` and ``send``: the floor of any Python node's

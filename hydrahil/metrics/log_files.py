@@ -15,6 +15,7 @@ import sqlite3
 import struct
 import zlib
 from collections.abc import Iterator
+from typing import Any
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -316,7 +317,7 @@ class LogFile:
         self._last_line_kept = True
         return True
 
-    def _frames(self, source: _Source, file) -> Iterator[can.Message]:
+    def _frames(self, source: _Source, file: Any) -> Iterator[can.Message]:
         try:
             for msg in self._reader(file):
                 if not self._trusted(msg, source):

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter, deque
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -138,7 +139,8 @@ def read_recording(path: str | Path, codec: MatrixCodec) -> Recording:
                      log.format, log.damage())
 
 
-def controller_reactions(recording: Recording, sensor_messages, command_messages) -> np.ndarray:
+def controller_reactions(recording: Recording, sensor_messages: Sequence[str],
+                         command_messages: Sequence[str]) -> np.ndarray:
     """Controller reaction times [s]: last sensor frame of a complete set to the next command frame.
 
     Measured on the recording's timestamps. A set is complete at the last arrival of a

@@ -18,7 +18,7 @@ class LawStepRecorder:
     _tracked_values: Callable[[dict[str, float]], tuple]
     _command_values: Callable[[dict[str, float]], tuple]
 
-    def record_step(self, t: float, r, signals: dict[str, float], commands: dict[str, float]) -> None:
+    def record_step(self, t: float, r: float | tuple[float, ...], signals: dict[str, float], commands: dict[str, float]) -> None:
         """Add one law step at ``t`` [s] since the reference started to :attr:`tracking` (and the trace)."""
         references = r if isinstance(r, tuple) else (r,)
         measured = self._tracked_values(signals)

@@ -18,9 +18,13 @@ against Radau in the tests) or, in :mod:`hydrahil.sim.ideal`, scipy's ``solve_iv
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+
+from hydrahil.controllers.base import ControlLaw
+from hydrahil.plants.base import Plant
 
 
 @dataclass(frozen=True)
@@ -59,7 +63,8 @@ class SampledRun:
         return self.reference - self.position
 
 
-def run_sampled_loop(plant, law, reference, t_end: float, delay_cycles: int = 0,
+def run_sampled_loop(plant: Plant, law: ControlLaw, reference: Callable[[float], float], t_end: float,
+                     delay_cycles: int = 0,
                      advance_first: bool = False, tracked: str = "PistonPosition") -> SampledRun:
     """Run ``law`` on ``plant`` for ``t_end`` seconds (whole cycles).
 

@@ -16,7 +16,9 @@ import hashlib
 import json
 import os
 from pathlib import Path
+from typing import Any
 
+from hydrahil.plants.valve_cylinder import ValveCylinderParams
 from hydrahil.tuning.sampled_design import SampledPIGains, design_robust_pi
 
 #: Directory of the ``hydrahil`` package whose sources are hashed.
@@ -75,7 +77,7 @@ def design_sources() -> dict[str, str]:
     return digests
 
 
-def design_key(params, cycle_s: float, options: dict | None = None) -> str:
+def design_key(params: ValveCylinderParams, cycle_s: float, options: dict | None = None) -> str:
     """Cache key of the design for ``params``, ``cycle_s`` [s] and the design ``options``."""
     inputs = {"params": [type(params).__qualname__, dataclasses.asdict(params)], "cycle_s": cycle_s,
               "options": options or {}, "sources": design_sources()}
@@ -83,7 +85,7 @@ def design_key(params, cycle_s: float, options: dict | None = None) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
-def cached_gains(params, cycle_s: float, **options) -> SampledPIGains:
+def cached_gains(params: ValveCylinderParams, cycle_s: float, **options: Any) -> SampledPIGains:
     """Gains of :func:`design_robust_pi` for ``params``, ``cycle_s`` [s] and ``options``, from disk when known."""
     if os.environ.get("HYDRAHIL_NO_CACHE") == "1":
         return design_robust_pi(cycle_s, params, **options).gains

@@ -11,7 +11,11 @@ refers to), and a velocity limit of 20 % of the box per iteration.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from hydrahil.tuning.population import PopulationSearch, SearchResult
 
@@ -26,7 +30,7 @@ class ParticleSwarmSearch(PopulationSearch):
     """PSO with ``size`` particles, weights ``c1``, ``c2`` and inertia from ``inertia[0]`` to ``[1]``."""
 
     def __init__(self, size: int = SWARM, iterations: int = ITERATIONS, seed: int = 0,
-                 c1: float = C1, c2: float = C2, inertia=INERTIA):
+                 c1: float = C1, c2: float = C2, inertia: tuple[float, float] = INERTIA):
         super().__init__(size, iterations, seed)
         self.c1, self.c2, self.inertia = float(c1), float(c2), tuple(inertia)
 
@@ -53,9 +57,9 @@ class ParticleSwarmSearch(PopulationSearch):
         self.personal[improved], self.personal_cost[improved] = positions[improved], costs[improved]
 
 
-def particle_swarm(objective, low, high, swarm: int = SWARM, iterations: int = ITERATIONS,
-                   c1: float = C1, c2: float = C2, inertia=INERTIA, seed: int = 0,
-                   **options) -> SearchResult:
+def particle_swarm(objective: Callable[[np.ndarray], float], low: ArrayLike, high: ArrayLike, swarm: int = SWARM,
+                   iterations: int = ITERATIONS, c1: float = C1, c2: float = C2,
+                   inertia: tuple[float, float] = INERTIA, seed: int = 0, **options: Any) -> SearchResult:
     """PSO with ``swarm`` particles for ``iterations`` iterations (chapter 3: 20, 50).
 
     ``options`` (``start``, ``executor``, ``progress``) as :meth:`PopulationSearch.run`.

@@ -12,8 +12,11 @@ with ``r1 = a (1 - t / T)`` falling linearly from ``a`` to 0 over the ``T`` iter
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from hydrahil.tuning.population import PopulationSearch, SearchResult
 
@@ -37,8 +40,8 @@ class SineCosineSearch(PopulationSearch):
         return np.clip(positions + r1 * wave * np.abs(r3 * self.best - positions), self.low, self.high)
 
 
-def sine_cosine(objective, low, high, agents: int = 10, iterations: int = 29, seed: int = 0,
-                a: float = R1_START, **options) -> SearchResult:
+def sine_cosine(objective: Callable[[np.ndarray], float], low: ArrayLike, high: ArrayLike, agents: int = 10,
+                iterations: int = 29, seed: int = 0, a: float = R1_START, **options: Any) -> SearchResult:
     """SCA with ``agents`` agents for ``iterations`` iterations (29 shown in chapter 1).
 
     ``options`` (``start``, ``executor``, ``progress``) as :meth:`PopulationSearch.run`.
