@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hydrahil.controllers.base import ControlLaw
+from hydrahil.errors import ConfigError
 from hydrahil.plants.base import Plant
 
 
@@ -86,7 +87,7 @@ def run_sampled_loop(plant: Plant, law: ControlLaw, reference: Callable[[float],
         Sensor signal compared with the reference.
     """
     if delay_cycles < 0:
-        raise ValueError("delay_cycles must be >= 0")
+        raise ConfigError(f"delay_cycles must be >= 0, got {delay_cycles}")
     law.reset()
     plant.fail_safe()
     cycle = law.cycle_s
