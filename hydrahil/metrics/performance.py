@@ -4,9 +4,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
-def itse(t, e) -> float:
+def itse(t: ArrayLike, e: ArrayLike) -> float:
     """Integral of time-weighted squared error, trapezoid rule.
 
     Parameters
@@ -28,7 +29,7 @@ def itse(t, e) -> float:
     return float(np.trapezoid(t * e * e, t))
 
 
-def overshoot(t, x, r_final: float, x0: float) -> float:
+def overshoot(t: ArrayLike, x: ArrayLike, r_final: float, x0: float) -> float:
     """Largest excursion past the final reference, as a fraction of the step.
 
     Parameters
@@ -58,7 +59,7 @@ def overshoot(t, x, r_final: float, x0: float) -> float:
     return float(max(0.0, past.max()) / abs(step))
 
 
-def settling_time(t, x, r_final: float, band: float = 0.02, x0: float | None = None) -> float:
+def settling_time(t: ArrayLike, x: ArrayLike, r_final: float, band: float = 0.02, x0: float | None = None) -> float:
     """Time after which the response stays within ``band`` of the step around ``r_final``.
 
     Parameters

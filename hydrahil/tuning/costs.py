@@ -6,19 +6,21 @@ float; a non-finite error anywhere makes the cost infinite (a diverged candidate
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from hydrahil.errors import ConfigError
 from hydrahil.metrics.performance import itse
 
 
-def sum_abs_error(t, e) -> float:
+def sum_abs_error(t: ArrayLike, e: ArrayLike) -> float:
     """``sum |e|`` over the samples [m] (chapter 3's PSO fitness J)."""
     return float(np.sum(np.abs(e)))
 
 
-def mean_square_error(t, e) -> float:
+def mean_square_error(t: ArrayLike, e: ArrayLike) -> float:
     """``mean(e**2)`` over the samples [m^2]."""
     return float(np.mean(np.square(e)))
 
@@ -29,7 +31,7 @@ COSTS = {"itse": itse, "sum-abs": sum_abs_error, "mse": mean_square_error}
 AGGREGATES = {"mean": lambda values: float(np.mean(values)), "max": lambda values: float(np.max(values))}
 
 
-def cost_function(name: str):
+def cost_function(name: str) -> Callable[[ArrayLike, ArrayLike], float]:
     """The cost called ``name``; unknown names give a :class:`ConfigError`."""
     try:
         return COSTS[name]
@@ -37,7 +39,7 @@ def cost_function(name: str):
         raise ConfigError(f"unknown cost {name!r}; choose from: {', '.join(COSTS)}") from None
 
 
-def evaluate_cost(name: str, t, e) -> float:
+def evaluate_cost(name: str, t: ArrayLike, e: ArrayLike) -> float:
     """Cost ``name`` of the errors ``e`` at times ``t``; ``inf`` when any error is not finite."""
     e = np.asarray(e, dtype=float)
     if e.size == 0 or not np.all(np.isfinite(e)):
@@ -45,7 +47,7 @@ def evaluate_cost(name: str, t, e) -> float:
     return cost_function(name)(np.asarray(t, dtype=float), e)
 
 
-def aggregate(name: str, values) -> float:
+def aggregate(name: str, values: ArrayLike) -> float:
     """Costs over several plants combined by ``name`` (``mean`` or ``max``)."""
     try:
         return AGGREGATES[name](np.asarray(values, dtype=float))

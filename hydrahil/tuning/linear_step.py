@@ -13,9 +13,10 @@ finite). Stacks of loops (one per grid point) are handled at once.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
-def _modes(a, b, c, step: float):
+def _modes(a: np.ndarray, b: np.ndarray, c: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues ``lam`` (n, m) and error amplitudes ``a_i`` (n, m) of each loop."""
     a = np.asarray(a, dtype=float)
     lam, vec = np.linalg.eig(a)
@@ -25,7 +26,7 @@ def _modes(a, b, c, step: float):
     return lam, -(np.asarray(c) @ vec) * coef                               # e = step - c z
 
 
-def step_errors(a, b, c, step: float, t) -> np.ndarray:
+def step_errors(a: np.ndarray, b: np.ndarray, c: np.ndarray, step: float, t: ArrayLike) -> np.ndarray:
     """Error ``e(t)`` of each loop at the times ``t`` [s], shape ``(n, len(t))`` [unit].
 
     Parameters as :func:`step_itse`.
@@ -36,7 +37,7 @@ def step_errors(a, b, c, step: float, t) -> np.ndarray:
         return np.einsum("ni,nik->nk", amp, np.exp(lam[:, :, None] * t[None, None, :])).real
 
 
-def step_itse(a, b, c, step: float, horizon: float) -> np.ndarray:
+def step_itse(a: np.ndarray, b: np.ndarray, c: np.ndarray, step: float, horizon: float) -> np.ndarray:
     """``int_0^horizon t e^2 dt`` for each loop of a stack [unit^2 s^2].
 
     Parameters

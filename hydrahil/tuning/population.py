@@ -8,11 +8,13 @@ is made for the run. Objectives must therefore be picklable callables
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterator
 from concurrent.futures import Executor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from hydrahil.errors import ConfigError
 from hydrahil.executors import open_executor
@@ -40,7 +42,7 @@ class SearchResult:
     evaluations: int = 0
 
 
-def check_bounds(low, high) -> tuple[np.ndarray, np.ndarray]:
+def check_bounds(low: ArrayLike, high: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Bounds as float arrays; refuses ``low >= high`` and mismatched lengths."""
     low, high = np.asarray(low, dtype=float), np.asarray(high, dtype=float)
     if low.shape != high.shape or low.ndim != 1 or not np.all(low < high):
@@ -48,7 +50,8 @@ def check_bounds(low, high) -> tuple[np.ndarray, np.ndarray]:
     return low, high
 
 
-def initial_population(rng: np.random.Generator, size: int, low, high, start=None) -> np.ndarray:
+def initial_population(rng: np.random.Generator, size: int, low: np.ndarray, high: np.ndarray,
+                       start: ArrayLike | None = None) -> np.ndarray:
     """``size`` positions uniform in the box; the first is ``start`` when given (clipped)."""
     if size < 1:
         raise ConfigError(f"population size must be >= 1, got {size}")
@@ -58,14 +61,14 @@ def initial_population(rng: np.random.Generator, size: int, low, high, start=Non
     return positions
 
 
-def evaluate(executor: Executor, objective, positions: np.ndarray) -> np.ndarray:
+def evaluate(executor: Executor, objective: Callable[[np.ndarray], float], positions: np.ndarray) -> np.ndarray:
     """Costs of every position, NaN counted as infinite."""
     costs = np.array(list(executor.map(objective, [np.array(p) for p in positions])), dtype=float)
     return np.where(np.isnan(costs), math.inf, costs)
 
 
 @contextmanager
-def executor_for(executor: Executor | None):
+def executor_for(executor: Executor | None) -> Iterator[Executor]:
     """``executor`` as given, or a process pool for the duration of the block."""
     if executor is not None:
         yield executor
@@ -104,8 +107,9 @@ class PopulationSearch:
     def remember(self, positions: np.ndarray, costs: np.ndarray) -> None:
         """An evaluated population."""
 
-    def run(self, objective, low, high, start=None, executor: Executor | None = None,
-            progress=None) -> SearchResult:
+    def run(self, objective: Callable[[np.ndarray], float], low: ArrayLike, high: ArrayLike,
+            start: ArrayLike | None = None, executor: Executor | None = None,
+            progress: Callable[[int, int, float], None] | None = None) -> SearchResult:
         """Minimise ``objective`` over the box ``[low, high]``.
 
         Parameters

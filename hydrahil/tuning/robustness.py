@@ -34,9 +34,11 @@ Sampled with delay: spectral radius per point of the closed loop of
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from hydrahil.plants.valve_cylinder import ValveCylinderParams, linearised_matrices
 from hydrahil.tuning.sampled_design import (OperatingPoint, SampledPIGains, operating_points,
@@ -93,19 +95,19 @@ class SampledRobustness:
     radii: np.ndarray = field(repr=False)
 
 
-def printed_closed_loop_matrix(point: OperatingPoint, k1, k2: float) -> np.ndarray:
+def printed_closed_loop_matrix(point: OperatingPoint, k1: Sequence[float], k2: float) -> np.ndarray:
     """State matrix of the printed law's closed loop, states ``[x, v, P_L, int(r - x)]``."""
     a, b = linearised_matrices(point.params, point.x0)
     b = b * point.flow_scale
-    k1 = np.asarray(k1, dtype=float)
+    state_gains = np.asarray(k1, dtype=float)
     acl = np.zeros((4, 4))
-    acl[:3, :3] = a - b @ k1[None, :]
+    acl[:3, :3] = a - b @ state_gains[None, :]
     acl[:3, 3] = -b[:, 0] * k2
     acl[3, 0] = -1.0
     return acl
 
 
-def printed_characteristic_polynomial(point: OperatingPoint, k1, k2: float) -> np.ndarray:
+def printed_characteristic_polynomial(point: OperatingPoint, k1: Sequence[float], k2: float) -> np.ndarray:
     """Coefficients ``[1, a1, a2, a3, a4]`` of the printed law's closed loop.
 
     Parameters
@@ -132,7 +134,7 @@ def printed_characteristic_polynomial(point: OperatingPoint, k1, k2: float) -> n
     ])
 
 
-def hurwitz(coefficients) -> bool:
+def hurwitz(coefficients: ArrayLike) -> bool:
     """Routh-Hurwitz test: all roots of the polynomial in the open left half-plane."""
     c = np.asarray(coefficients, dtype=float)
     c = c / c[0]
@@ -150,14 +152,14 @@ def hurwitz(coefficients) -> bool:
     return bool(lower[0] > 0.0)
 
 
-def printed_sampled_gains(k1, k2: float, cycle_s: float) -> SampledPIGains:
+def printed_sampled_gains(k1: Sequence[float], k2: float, cycle_s: float) -> SampledPIGains:
     """The printed law in the sampled-design form (reference through the integral only)."""
     f1, f2, f3 = (float(v) for v in k1)
     return SampledPIGains(kr=0.0, kx=f1, kv=f2, kp=f3, ki=-float(k2), ku=0.0, cycle_s=cycle_s)
 
 
-def continuous_robustness(k1, k2: float, params: ValveCylinderParams | None = None,
-                          positions=None) -> ContinuousRobustness:
+def continuous_robustness(k1: Sequence[float], k2: float, params: ValveCylinderParams | None = None,
+                          positions: Sequence[float] | None = None) -> ContinuousRobustness:
     """Hurwitz check of the printed law at every operating point.
 
     Parameters
@@ -179,7 +181,7 @@ def continuous_robustness(k1, k2: float, params: ValveCylinderParams | None = No
 
 
 def sampled_robustness(gains: SampledPIGains, params: ValveCylinderParams | None = None,
-                       positions=None, delay_cycles: int = 1) -> SampledRobustness:
+                       positions: Sequence[float] | None = None, delay_cycles: int = 1) -> SampledRobustness:
     """Spectral radius of the sampled loop at every operating point.
 
     Parameters
