@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from array import array
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -36,7 +37,7 @@ class TrackingAccumulator:
                  "t_last", "w_last", "r_last", "x_last", "x_max", "x_min", "segment_t", "before_x",
                  "outside_t", "outside_last")
 
-    def __init__(self, axes: int = 1, bounds=()):
+    def __init__(self, axes: int = 1, bounds: Sequence[tuple[float, float]] = ()) -> None:
         self.axes = axes
         self.bounds = tuple(bounds)[:axes]
         self.n = 0
@@ -51,7 +52,7 @@ class TrackingAccumulator:
         self.outside_t = NAN        # time of the step after the last one outside the band
         self.outside_last = False   # the last step was outside the band
 
-    def add(self, t: float, references, measured) -> None:
+    def add(self, t: float, references: Sequence[float], measured: Sequence[float]) -> None:
         """One law step at ``t`` [s]: reference and measured value of each axis (sequences)."""
         r, x = references[0], measured[0]
         e = r - x
@@ -153,7 +154,7 @@ class DurationHistogram:
             return (index + 0.5) * self.FINE_S
         return (index - self.FINE_BINS + 0.5) * self.COARSE_S
 
-    def percentiles_us(self, points=(50, 90, 99, 99.9)) -> dict[str, float]:
+    def percentiles_us(self, points: Sequence[float] = (50, 90, 99, 99.9)) -> dict[str, float]:
         """Like :func:`hydrahil.metrics.latency.percentiles_us`, from the bins [us]."""
         if not self.n:
             return {f"p{p:g}": NAN for p in points} | {"max": NAN, "n": 0}
@@ -170,7 +171,8 @@ class DurationHistogram:
         return stats
 
 
-def duration_percentiles_us(samples, points=(50, 90, 99, 99.9)) -> dict[str, float]:
+def duration_percentiles_us(samples: DurationHistogram | Sequence[float] | np.ndarray,
+                            points: Sequence[float] = (50, 90, 99, 99.9)) -> dict[str, float]:
     """Percentiles [us] of durations kept as samples [s] or counted in a :class:`DurationHistogram`."""
     if isinstance(samples, DurationHistogram):
         return samples.percentiles_us(points)

@@ -1,17 +1,19 @@
 """Tracking errors and bound violations of a controller trace, axis by axis and by name."""
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
-from hydrahil.trace import reference_name
+from hydrahil.trace import LabelledTrace, reference_name
 
 
-def within(trace, horizon_s: float | None):
+def within(trace: LabelledTrace, horizon_s: float | None) -> slice | np.ndarray:
     """Row selector of ``trace``: rows with ``t <= horizon_s`` [s], all when None."""
     return slice(None) if horizon_s is None else trace.time <= horizon_s + 1e-9
 
 
-def axis_errors(trace, horizon_s: float | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+def axis_errors(trace: LabelledTrace, horizon_s: float | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Time and ``reference - measured`` of every tracked axis of a controller trace.
 
     Parameters
@@ -32,7 +34,8 @@ def axis_errors(trace, horizon_s: float | None = None) -> tuple[np.ndarray, dict
     return trace.time[keep], {name: (trace[reference_name(name)] - trace[name])[keep] for name in trace.tracked()}
 
 
-def tracking_errors(trace, bounds=(), horizon_s: float | None = None) -> dict:
+def tracking_errors(trace: LabelledTrace, bounds: Sequence[tuple[float, float]] = (),
+                    horizon_s: float | None = None) -> dict:
     """Largest and RMS error over all axes, and samples outside the bounds.
 
     Parameters
