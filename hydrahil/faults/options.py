@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from hydrahil.errors import ConfigError
 
@@ -33,7 +34,7 @@ class Option:
         high = "inf" if self.high is None else f"{self.high:g}"
         return f"{'(' if self.above or self.low is None else '['}{low}, {high}{']' if self.high is not None else ')'}"
 
-    def check(self, value, where: str):
+    def check(self, value: Any, where: str) -> Any:
         """``value`` converted to the option's type, or a :class:`ConfigError`."""
         if isinstance(value, str) and self.type is not str:
             value = parse_number(value, self.type, f"{where}: {self.name}")
@@ -56,7 +57,7 @@ class Option:
         return value
 
 
-def parse_number(text: str, kind: type, where: str):
+def parse_number(text: str, kind: type, where: str) -> int | float:
     """``text`` as an int (any base prefix) or a float, or a :class:`ConfigError` naming ``where``."""
     try:
         return int(text, 0) if kind is int else float(text)

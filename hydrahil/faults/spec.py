@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 from hydrahil.errors import ConfigError
 from hydrahil.faults.kinds import KINDS
@@ -56,11 +57,12 @@ class FaultSpec:
                          for k, v in self.options.items() if v is not None and v != defaults[k])
         return f"{self.kind}:{self.start_s:g}:{self.duration_s:g}" + (f":{given}" if given else "")
 
-    def __getitem__(self, name: str):
+    def __getitem__(self, name: str) -> Any:
         return self.options[name]
 
 
-def make_fault(kind: str, start_s, duration_s=math.inf, where: str | None = None, **options) -> FaultSpec:
+def make_fault(kind: str, start_s: float | str, duration_s: float | str = math.inf, where: str | None = None,
+               **options: Any) -> FaultSpec:
     """A checked :class:`FaultSpec`; ``where`` names the source in error messages."""
     where = where or f"fault {kind}"
     if kind not in KINDS:
@@ -107,7 +109,7 @@ def parse_fault(text: str) -> FaultSpec:
     return make_fault(kind, start, duration, where=where, **options)
 
 
-def _seconds(value, where: str) -> float:
+def _seconds(value: object, where: str) -> float:
     if isinstance(value, str):
         value = parse_number(value, float, where)
     if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
