@@ -123,3 +123,30 @@ def format_stages(result: dict) -> str:
             f"part of encode; node = on_frame of one set, send a no-op): {line}\n"
             f"plant per 1 ms tick [us]: whole tick {result['plant_tick_us']:.1f}  advance (physics) "
             f"{result['plant_advance_us']:.1f}  tick body {result['plant_tick_body_us']:.1f}")
+
+
+def median_stage_costs(repeat: int = 5, cycles: int = 2000) -> dict:
+    """:func:`stage_costs` ``repeat`` times; the median of each figure [us]."""
+    import statistics
+
+    runs = [stage_costs(cycles) for _ in range(repeat)]
+    result = dict(runs[0])
+    result["controller_us"] = {k: statistics.median(r["controller_us"][k] for r in runs) for k in runs[0]["controller_us"]}
+    for key in ("plant_tick_us", "plant_advance_us", "plant_tick_body_us"):
+        result[key] = statistics.median(r[key] for r in runs)
+    return result
+
+
+def main(argv=None) -> None:
+    """``python -m bench.stages [--repeat N] [--cycles N]``: the stage costs, medians of the repeats."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m bench.stages", description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=5, help="repeats; medians are printed (default 5)")
+    parser.add_argument("--cycles", type=int, default=2000, help="cycles fed to each stage (default 2000)")
+    args = parser.parse_args(argv)
+    print(format_stages(median_stage_costs(max(1, args.repeat), max(10, args.cycles))))
+
+
+if __name__ == "__main__":
+    main()

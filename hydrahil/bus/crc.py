@@ -2,6 +2,10 @@
 
 ``crccheck`` (which ``cantools.autosar.compute_profile2_crc`` uses) computes bit by bit,
 tens of microseconds per frame; the table gives the same values several times faster.
+
+Twin: the compiled lockstep loop computes the profile-2 CRC over a payload held as an
+``int`` (``_crc8_profile2`` of :mod:`hydrahil.sim.compiled_lockstep`); the node engine
+keeps the unrolled byte version below, which a shared loop over an ``int`` would slow.
 """
 from __future__ import annotations
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 from enum import Enum
 
 from hydrahil.bus.crc import profile2_crc, profile2_crc_of_length
+from hydrahil.jit import jitable
 
 COUNTER_MODULO = 16
 #: Where AUTOSAR saturates MaxDeltaCounter and NoNewOrRepeatedDataCounter.
@@ -53,6 +54,54 @@ _LENGTH, _CRC, _REPEATED = Verdict.LENGTH, Verdict.CRC, Verdict.REPEATED
 _WRONG_SEQUENCE, _SYNC, _NO_NEW_DATA = Verdict.WRONG_SEQUENCE, Verdict.SYNC, Verdict.NO_NEW_DATA
 
 
+# Verdict codes of :func:`counter_check` (the compiled loop's too), and their verdicts.
+V_OK, V_INITIAL, V_SOME_LOST, V_CRC, V_REPEATED, V_WRONG_SEQUENCE, V_SYNC = range(7)
+_VERDICTS = (_OK, _INITIAL, _SOME_LOST, _CRC, _REPEATED, _WRONG_SEQUENCE, _SYNC)
+
+
+@jitable(inline=True)
+def silent_cycles(now: float, last_heard: float, cycle_s: float) -> int:
+    """Message cycles that passed without a frame between a frame heard at ``last_heard`` and
+    one at ``now`` [s], for the cycle time ``cycle_s`` [s]."""
+    return int((now - last_heard) / cycle_s + 0.5) - 1
+
+
+@jitable(inline=True)
+def counter_check(counter: int, last: int, max_delta: int, no_new: int, sync: int, after_gap: bool,
+                  delta_init: int, sync_init: int, max_no_new: int) -> tuple[int, int, int, int, int, bool, int]:
+    """The profile-2 counter check of one frame whose length and CRC passed.
+
+    ``counter`` is the frame's alive counter, ``last`` the last accepted one (-1: none yet),
+    ``max_delta``, ``no_new`` and ``sync`` AUTOSAR's MaxDeltaCounter,
+    NoNewOrRepeatedDataCounter and SyncCounter, ``after_gap`` whether the receiver was
+    reset; the last three arguments its configuration (:class:`E2EReceiver`). Returns
+    ``(verdict, last, max_delta, no_new, sync, after_gap, lost)``: a ``V_*`` code, the new
+    state and the counter values the frame skipped. Used by :meth:`E2EReceiver.check` and
+    by the compiled loop (:mod:`hydrahil.sim.compiled`).
+    """
+    window = max_delta
+    if window < COUNT_SATURATION:
+        window += 1
+    if last < 0 or (after_gap and counter != last):
+        return V_INITIAL, counter, delta_init, 0, 0, False, 0
+    delta = (counter - last) % COUNTER_MODULO
+    if delta == 1 and not (no_new or sync):  # the usual frame
+        return V_OK, counter, delta_init, no_new, sync, after_gap, 0
+    if delta == 0:
+        if no_new < COUNT_SATURATION:
+            no_new += 1
+        return V_REPEATED, last, window, no_new, sync, after_gap, 0
+    if delta > window:
+        if sync_init > 0:
+            return V_WRONG_SEQUENCE, counter, delta_init, 0, sync_init, after_gap, 0
+        return V_WRONG_SEQUENCE, last, window, 0, sync_init, after_gap, 0
+    if no_new > max_no_new:
+        return V_SYNC, counter, delta_init, 0, sync_init, after_gap, delta - 1
+    if sync > 0:
+        return V_SYNC, counter, delta_init, 0, sync - 1, after_gap, delta - 1
+    return (V_OK if delta == 1 else V_SOME_LOST), counter, delta_init, 0, sync, after_gap, delta - 1
+
+
 def protect(payload: bytearray, counter: int, data_id: int) -> None:
     """Write ``counter`` into byte 1 (low nibble) and the CRC into byte 0, in place."""
     payload[1] = (payload[1] & 0xF0) | (counter & 0x0F)
@@ -85,7 +134,7 @@ class E2EReceiver:
     """
 
     __slots__ = ("data_id", "length", "cycle_s", "max_delta_counter_init", "sync_counter_init",
-                 "max_no_new_or_repeated_data", "last_counter", "max_delta_counter",
+                 "max_no_new_or_repeated_data", "_last", "max_delta_counter",
                  "sync_counter", "no_new_or_repeated", "lost", "silent_cycles", "after_gap", "last_heard", "_crc")
 
     def __init__(self, data_id: int, length: int, cycle_s: float = 0.0,
@@ -98,7 +147,7 @@ class E2EReceiver:
         self.max_delta_counter_init = max_delta_counter_init
         self.sync_counter_init = sync_counter_init
         self.max_no_new_or_repeated_data = max_no_new_or_repeated_data
-        self.last_counter: int | None = None  # None: waiting for the first frame
+        self._last = -1  # -1: waiting for the first frame
         self.max_delta_counter = 0
         self.sync_counter = 0
         self.no_new_or_repeated = 0
@@ -109,6 +158,11 @@ class E2EReceiver:
         # checked payloads have ``length`` bytes: the unrolled CRC (the generic one for a data ID
         # that is no byte, so that it raises as it always did)
         self._crc = profile2_crc_of_length(length) if 0 <= data_id <= 255 else profile2_crc
+
+    @property
+    def last_counter(self) -> int | None:
+        """The last accepted alive counter; None while waiting for the first frame."""
+        return self._last if self._last >= 0 else None
 
     def check(self, data: bytes, now: float | None = None) -> Verdict:
         """Judge one payload received at ``now`` [s] and update the counter state.
@@ -122,51 +176,17 @@ class E2EReceiver:
         if now is not None and self.cycle_s > 0.0:
             last_heard, self.last_heard = self.last_heard, now
             if last_heard is not None:
-                silent = int((now - last_heard) / self.cycle_s + 0.5) - 1
+                silent = silent_cycles(now, last_heard, self.cycle_s)
                 if silent > 0:
                     self.no_new_data(silent)
-        counter = data[1] & 0x0F
-        window = self.max_delta_counter
-        if window < COUNT_SATURATION:
-            window += 1
-        last = self.last_counter
-        if last is None or (self.after_gap and counter != last):
-            self.after_gap = False
-            self.last_counter = counter
-            self.max_delta_counter = self.max_delta_counter_init
-            self.no_new_or_repeated = self.sync_counter = 0
-            return _INITIAL
-        delta = (counter - last) % COUNTER_MODULO
-        if delta == 1 and not (self.no_new_or_repeated or self.sync_counter):  # the usual frame
-            self.max_delta_counter = self.max_delta_counter_init
-            self.last_counter = counter
-            return _OK
-        if delta == 0:
-            self.max_delta_counter = window
-            if self.no_new_or_repeated < COUNT_SATURATION:
-                self.no_new_or_repeated += 1
-            return _REPEATED
-        if delta > window:
-            self.no_new_or_repeated = 0
-            self.sync_counter = self.sync_counter_init
-            if self.sync_counter > 0:
-                self.max_delta_counter = self.max_delta_counter_init
-                self.last_counter = counter
-            else:
-                self.max_delta_counter = window
-            return _WRONG_SEQUENCE
-        self.max_delta_counter = self.max_delta_counter_init
-        self.last_counter = counter
-        self.lost += delta - 1
-        if self.no_new_or_repeated > self.max_no_new_or_repeated_data:
-            self.no_new_or_repeated = 0
-            self.sync_counter = self.sync_counter_init
-            return _SYNC
-        self.no_new_or_repeated = 0
-        if self.sync_counter > 0:
-            self.sync_counter -= 1
-            return _SYNC
-        return _OK if delta == 1 else _SOME_LOST
+        verdict, self._last, self.max_delta_counter, self.no_new_or_repeated, self.sync_counter, \
+            self.after_gap, lost = counter_check(data[1] & 0x0F, self._last, self.max_delta_counter,
+                                                 self.no_new_or_repeated, self.sync_counter, self.after_gap,
+                                                 self.max_delta_counter_init, self.sync_counter_init,
+                                                 self.max_no_new_or_repeated_data)
+        if lost:
+            self.lost += lost
+        return _VERDICTS[verdict]
 
     def no_new_data(self, cycles: int = 1) -> Verdict:
         """``cycles`` receive cycles without a frame: each widens the counter window by one."""

@@ -21,6 +21,7 @@ from can.util import dlc2len, len2dlc
 
 from hydrahil.bus.busload import INTERFRAME_SPACE_BITS
 from hydrahil.errors import ConfigError
+from hydrahil.jit import jitable
 
 CRC15_POLYNOMIAL = 0x4599
 #: Classic CAN bit rates the link accepts [bit/s].
@@ -154,24 +155,37 @@ def _classic_header(can_id: int, extended: bool, remote: bool, dlc: int) -> tupl
     return (header_bits, crc15(header, header_bits), *_stuff_bits(header, header_bits))
 
 
-@lru_cache(maxsize=4096)
-def _classic_bits(can_id: int, extended: bool, remote: bool, dlc: int, data: bytes) -> int:
-    # the header's CRC register and stuffing state are cached per ID and DLC; the data bytes
-    # continue both (the CRC sequence is padded to whole bytes in front, so data bytes align)
-    header_bits, crc, stuffed, state = _classic_header(can_id, extended, remote, dlc)
-    table, crc_table = _STUFF8, _CRC15
-    for byte in data:
+@jitable(inline=True)
+def data_frame_bits(payload: int, length: int, header_bits: int, header_crc: int, header_stuffed: int,
+                    header_state: int, crc_table, stuff8, stuff7) -> int:
+    """Bits on the wire of a classic frame with ``length`` data bytes, the little-endian ``payload``.
+
+    ``header_*`` are :func:`_classic_header`'s (its bits, CRC-15 register, stuff bits and
+    stuffing state after SOF..DLC); the data bytes continue both (the CRC sequence is
+    padded to whole bytes in front, so data bytes align). ``crc_table``, ``stuff8`` and
+    ``stuff7`` are ``_CRC15``, ``_STUFF8`` and ``_STUFF7`` (lists or arrays). Used by
+    :func:`frame_bits` and by the compiled loop (:mod:`hydrahil.sim.compiled`).
+    """
+    crc, stuffed, state = header_crc, header_stuffed, header_state
+    for index in range(length):
+        byte = (payload >> (8 * index)) & 0xFF
         crc = ((crc << 8) & 0x7FFF) ^ crc_table[((crc >> 7) ^ byte) & 0xFF]
-        entry = table[(state << 8) | byte]
+        entry = stuff8[(state << 8) | byte]
         stuffed += entry >> 4
         state = entry & 15
-    entry = _STUFF7[(state << 7) | (crc >> 8)]  # the CRC sequence: its 7 high bits, then 8
+    entry = stuff7[(state << 7) | (crc >> 8)]  # the CRC sequence: its 7 high bits, then 8
     stuffed += entry >> 4
-    entry = table[((entry & 15) << 8) | (crc & 0xFF)]
+    entry = stuff8[((entry & 15) << 8) | (crc & 0xFF)]
     stuffed += entry >> 4
-    if _run_pending(entry & 15):  # the CRC sequence ends a run of 5: stuffed before its delimiter
+    if (entry & 15) >> 1 == _STUFF_RUN:  # the CRC sequence ends a run of 5: stuffed before its delimiter
         stuffed += 1
-    return header_bits + 8 * len(data) + 15 + stuffed + _CLASSIC_TAIL_BITS
+    return header_bits + 8 * length + 15 + stuffed + _CLASSIC_TAIL_BITS
+
+
+@lru_cache(maxsize=4096)
+def _classic_bits(can_id: int, extended: bool, remote: bool, dlc: int, data: bytes) -> int:
+    return data_frame_bits(int.from_bytes(data, "little"), len(data), *_classic_header(can_id, extended, remote, dlc),
+                           _CRC15, _STUFF8, _STUFF7)
 
 
 @lru_cache(maxsize=4096)
@@ -536,7 +550,8 @@ class CanLink:
                 self._queued += 1
             if not self._queued:
                 return
-            # arbitration among the nodes' head frames: the lowest rank wins
+            # arbitration among the nodes' head frames: the lowest rank wins (the compiled loop's
+            # _run_bus compares the same (key, t, seq) field by field, keys from _arbitration_key)
             winner = best = None
             for node in nodes:
                 if node.queue:

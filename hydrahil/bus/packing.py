@@ -23,6 +23,13 @@ path, which fails (or packs) exactly as cantools does. :func:`compile_message` r
 conversion types, overlapping or out-of-frame fields, other float widths); the caller
 then keeps the cantools path for that message. ``tests/test_fast_codec.py`` checks
 every message of every DBC in ``dbc/`` and of its variants bit-exact against cantools.
+
+Twin: the compiled lockstep loop packs and unpacks with its own table-driven functions
+(``_encode`` and ``_decode`` of :mod:`hydrahil.sim.compiled_lockstep`, little-endian
+integer fields only). Run per frame from Python, as the node engine would call a shared
+kernel, they cost 8.6 us to encode and 2.4 us to decode a command frame against 0.8 and
+0.3 us here, so this arithmetic is written twice; ``tests/test_compiled_lockstep.py``
+keeps the two equal to the bit.
 """
 from __future__ import annotations
 

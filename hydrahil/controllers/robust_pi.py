@@ -17,6 +17,7 @@ import numpy as np
 
 from hydrahil.controllers.base import ControlLaw, GainSpace
 from hydrahil.errors import ConfigError
+from hydrahil.jit import jitable, larger, smaller
 from hydrahil.plants.valve_cylinder import ValveCylinderParams
 from hydrahil.tuning.design_cache import cached_gains
 from hydrahil.tuning.sampled_design import SampledPIGains
@@ -51,6 +52,42 @@ def _load_pressure(signals: dict[str, float]) -> float:
     if "LoadPressure" in signals:
         return signals["LoadPressure"] * PA_PER_BAR
     return (signals["PressureA"] - signals["PressureB"]) * PA_PER_BAR
+
+
+@jitable(inline=True)
+def printed_pi_step(r: float, x: float, v: float, p_load: float, integral: float, k1_x: float, k1_v: float,
+                    k1_p: float, k2: float, cycle_s: float, xv_max: float) -> tuple[float, float]:
+    """One step of :class:`RobustPIPrinted` (and of the compiled loop, :mod:`hydrahil.sim.compiled`).
+
+    ``r``, ``x`` [m], ``v`` [m/s], ``p_load`` [Pa]; ``integral`` of ``r - x`` [m s]; gains
+    ``K1 = (k1_x, k1_v, k1_p)`` [m/m, m s/m, m/Pa] and ``k2`` [1/s]; cycle [s]; rated
+    opening ``xv_max`` [m]. Returns the command [%] clipped at +-100 and the next integral.
+    """
+    xv = -k2 * integral - (k1_x * x + k1_v * v + k1_p * p_load)
+    integral += cycle_s * (r - x)
+    return smaller(larger(100.0 * xv / xv_max, -100.0), 100.0), integral
+
+
+@jitable(inline=True)
+def robust_pi_step(r: float, x: float, v: float, p_load: float, integral: float, previous: float,
+                   kr: float, kx: float, kv: float, kp: float, ki: float, ku: float, anti_windup: bool,
+                   cycle_s: float, xv_max: float) -> tuple[float, float, float]:
+    """One step of :class:`RobustPI` (and of the compiled loop, :mod:`hydrahil.sim.compiled`).
+
+    ``r``, ``x`` [m], ``v`` [m/s], ``p_load`` [Pa] (read only when ``kp``); ``integral`` [m s];
+    ``previous`` command after saturation [m]; gains as :class:`RobustPI`'s; cycle [s]; rated
+    opening ``xv_max`` [m]. Returns the command [%], the next integral and the saturated
+    command [m].
+    """
+    error = r - x
+    u = kr * r - kx * x + ki * integral - kv * v - ku * previous
+    if kp:
+        u -= kp * p_load
+    clipped = smaller(larger(u, -xv_max), xv_max)
+    drives_out = (u > xv_max and ki * error > 0.0) or (u < -xv_max and ki * error < 0.0)
+    if not (anti_windup and drives_out):
+        integral += cycle_s * error
+    return 100.0 * clipped / xv_max, integral, clipped
 
 
 class RobustPIPrinted(ControlLaw):
@@ -102,13 +139,11 @@ class RobustPIPrinted(ControlLaw):
         self.integral = 0.0
 
     def step(self, signals: dict[str, float], reference: float) -> dict[str, float]:
-        x = signals["PistonPosition"]
-        v = signals["PistonVelocity"]
         k1 = self.K1
-        xv = -self.K2 * self.integral - (k1[0] * x + k1[1] * v + k1[2] * _load_pressure(signals))
-        self.integral += self.cycle_s * (reference - x)
-        percent = 100.0 * xv / self.params.xv_max
-        return {"ValveCommand": min(max(percent, -100.0), 100.0)}
+        percent, self.integral = printed_pi_step(reference, signals["PistonPosition"], signals["PistonVelocity"],
+                                                 _load_pressure(signals), self.integral, k1[0], k1[1], k1[2],
+                                                 self.K2, self.cycle_s, self.params.xv_max)
+        return {"ValveCommand": percent}
 
 
 class RobustPI(ControlLaw):
@@ -165,16 +200,8 @@ class RobustPI(ControlLaw):
         self.previous = 0.0
 
     def step(self, signals: dict[str, float], reference: float) -> dict[str, float]:
-        x = signals["PistonPosition"]
-        error = reference - x
-        u = (self.kr * reference - self.kx * x + self.ki * self.integral
-             - self.kv * signals["PistonVelocity"] - self.ku * self.previous)
-        if self.kp:
-            u -= self.kp * _load_pressure(signals)
-        limit = self.params.xv_max
-        clipped = min(max(u, -limit), limit)
-        drives_out = (u > limit and self.ki * error > 0.0) or (u < -limit and self.ki * error < 0.0)
-        if not (self.anti_windup and drives_out):
-            self.integral += self.cycle_s * error
-        self.previous = clipped
-        return {"ValveCommand": 100.0 * clipped / limit}
+        percent, self.integral, self.previous = robust_pi_step(
+            reference, signals["PistonPosition"], signals["PistonVelocity"],
+            _load_pressure(signals) if self.kp else 0.0, self.integral, self.previous,
+            self.kr, self.kx, self.kv, self.kp, self.ki, self.ku, self.anti_windup, self.cycle_s, self.params.xv_max)
+        return {"ValveCommand": percent}

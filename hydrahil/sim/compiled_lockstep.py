@@ -33,7 +33,10 @@ from typing import Any
 
 import numpy as np
 
-from hydrahil.jit import jit_enabled, jitable, larger, smaller
+from hydrahil.bus.link import data_frame_bits
+from hydrahil.bus.e2e import V_CRC, V_REPEATED, counter_check, silent_cycles
+from hydrahil.controllers.robust_pi import printed_pi_step, robust_pi_step
+from hydrahil.jit import jit_enabled, jitable
 from hydrahil.plants.valve_cylinder import advance_held
 
 jitable(advance_held)  # the valve cylinder's held interval, called from the loop
@@ -68,7 +71,10 @@ LAW_ROBUST_PI, LAW_PRINTED = 0, 1
 
 @jitable(inline=True)
 def _crc8_profile2(payload: int, length: int, data_id: int, table) -> int:
-    """E2E profile-2 CRC of the ``length``-byte little-endian ``payload`` (byte 0 ignored)."""
+    """E2E profile-2 CRC of the ``length``-byte little-endian ``payload`` (byte 0 ignored).
+
+    Twin of :func:`hydrahil.bus.crc.profile2_crc_of_length` (unrolled over bytes there, which
+    the node engine needs per frame)."""
     crc = 0xFF
     for index in range(1, length):
         crc = table[crc ^ ((payload >> (8 * index)) & 0xFF)]
@@ -76,31 +82,13 @@ def _crc8_profile2(payload: int, length: int, data_id: int, table) -> int:
 
 
 @jitable(inline=True)
-def _frame_bits(payload: int, length: int, header_bits: int, header_crc: int, header_stuffed: int,
-                header_state: int, crc15, stuff8, stuff7) -> int:
-    """Bits of a classic data frame on the wire (:func:`hydrahil.bus.link._classic_bits`), from
-    the header's cached CRC register and stuffing state."""
-    crc, stuffed, state = header_crc, header_stuffed, header_state
-    for index in range(length):
-        byte = (payload >> (8 * index)) & 0xFF
-        crc = ((crc << 8) & 0x7FFF) ^ crc15[((crc >> 7) ^ byte) & 0xFF]
-        entry = stuff8[(state << 8) | byte]
-        stuffed += entry >> 4
-        state = entry & 15
-    entry = stuff7[(state << 7) | (crc >> 8)]
-    stuffed += entry >> 4
-    entry = stuff8[((entry & 15) << 8) | (crc & 0xFF)]
-    stuffed += entry >> 4
-    if (entry & 15) >> 1 == 5:
-        stuffed += 1
-    return header_bits + 8 * length + 15 + stuffed + 13
-
-
-@jitable(inline=True)
 def _encode(m: int, values, counter: int, fields, field_scale, field_offset, field_low, field_high,
             msg_fields, msg_length, msg_data_id, crc8) -> tuple[int, bool]:
     """``(payload, ok)`` of message ``m`` from the sender's ``values`` (:meth:`MessageCodec.encode`);
-    not ok for a value the compiled path does not encode (non-finite, raw overflow)."""
+    not ok for a value the compiled path does not encode (non-finite, raw overflow).
+
+    Twin of the encoder :mod:`hydrahil.bus.packing` generates per message: run from Python
+    this costs 8.6 us per command frame against its 0.8 us, so the node engine keeps its own."""
     x = counter << 8
     for f in range(msg_fields[m, 0], msg_fields[m, 1]):
         slot, shift, bits, signed, kind = fields[f, 0], fields[f, 1], fields[f, 2], fields[f, 3], fields[f, 4]
@@ -131,7 +119,9 @@ def _encode(m: int, values, counter: int, fields, field_scale, field_offset, fie
 
 @jitable(inline=True)
 def _decode(m: int, payload: int, out, fields, field_scale, field_offset, msg_fields) -> None:
-    """Physical values of message ``m``'s fields into ``out`` by slot (:meth:`MessageCodec.decode`)."""
+    """Physical values of message ``m``'s fields into ``out`` by slot (:meth:`MessageCodec.decode`).
+
+    Twin of the decoder :mod:`hydrahil.bus.packing` generates (2.4 us from Python against its 0.3 us)."""
     for f in range(msg_fields[m, 0], msg_fields[m, 1]):
         slot, shift, bits, signed, kind = fields[f, 0], fields[f, 1], fields[f, 2], fields[f, 3], fields[f, 4]
         raw = (payload >> shift) & ((1 << bits) - 1)
@@ -148,72 +138,37 @@ def _decode(m: int, payload: int, out, fields, field_scale, field_offset, msg_fi
 
 # E2E receiver state per message: columns of ``rx_state`` (ints) and ``rx_heard`` (last receive time)
 _LAST, _MAX_DELTA, _SYNC, _NO_NEW, _LOST, _SILENT, _AFTER_GAP = 0, 1, 2, 3, 4, 5, 6
-# verdicts
-_V_OK, _V_INITIAL, _V_SOME_LOST, _V_CRC, _V_REPEATED, _V_WRONG_SEQUENCE, _V_SYNC = 0, 1, 2, 3, 4, 5, 6
 
 
 @jitable(inline=True)
 def _check(m: int, payload: int, intact: bool, now: float, rx_state, rx_heard, msg_length, msg_data_id,
            msg_cycle, msg_e2e, crc8) -> int:
-    """The profile-2 check of one frame of message ``m`` (:meth:`E2EReceiver.check`); its verdict.
+    """The profile-2 check of one frame of message ``m`` (:meth:`E2EReceiver.check`, the same
+    :func:`~hydrahil.bus.e2e.counter_check`); its verdict (``V_*`` of :mod:`hydrahil.bus.e2e`).
 
     An ``intact`` frame (one the link did not corrupt) carries the CRC its sender computed
     over the same bytes and data ID, so its CRC check passes without being computed."""
     if not intact and _crc8_profile2(payload, msg_length[m], msg_data_id[m], crc8) != payload & 0xFF:
-        return _V_CRC
+        return V_CRC
     if msg_cycle[m] > 0.0:
         last_heard = rx_heard[m]
         rx_heard[m] = now
         if not math.isnan(last_heard):
-            silent = int((now - last_heard) / msg_cycle[m] + 0.5) - 1
+            silent = silent_cycles(now, last_heard, msg_cycle[m])
             if silent > 0:
                 rx_state[m, _SILENT] += silent
                 rx_state[m, _MAX_DELTA] = min(rx_state[m, _MAX_DELTA] + silent, 15)
                 rx_state[m, _NO_NEW] = min(rx_state[m, _NO_NEW] + silent, 15)
-    delta_init, sync_init, max_no_new = msg_e2e[m, 0], msg_e2e[m, 1], msg_e2e[m, 2]
-    counter = (payload >> 8) & 0x0F
-    window = rx_state[m, _MAX_DELTA]
-    if window < 15:
-        window += 1
-    last = rx_state[m, _LAST]
-    if last < 0 or (rx_state[m, _AFTER_GAP] and counter != last):
-        rx_state[m, _AFTER_GAP] = 0
-        rx_state[m, _LAST] = counter
-        rx_state[m, _MAX_DELTA] = delta_init
-        rx_state[m, _NO_NEW] = 0
-        rx_state[m, _SYNC] = 0
-        return _V_INITIAL
-    delta = (counter - last) % 16
-    if delta == 1 and not (rx_state[m, _NO_NEW] or rx_state[m, _SYNC]):
-        rx_state[m, _MAX_DELTA] = delta_init
-        rx_state[m, _LAST] = counter
-        return _V_OK
-    if delta == 0:
-        rx_state[m, _MAX_DELTA] = window
-        if rx_state[m, _NO_NEW] < 15:
-            rx_state[m, _NO_NEW] += 1
-        return _V_REPEATED
-    if delta > window:
-        rx_state[m, _NO_NEW] = 0
-        rx_state[m, _SYNC] = sync_init
-        if rx_state[m, _SYNC] > 0:
-            rx_state[m, _MAX_DELTA] = delta_init
-            rx_state[m, _LAST] = counter
-        else:
-            rx_state[m, _MAX_DELTA] = window
-        return _V_WRONG_SEQUENCE
-    rx_state[m, _MAX_DELTA] = delta_init
-    rx_state[m, _LAST] = counter
-    rx_state[m, _LOST] += delta - 1
-    if rx_state[m, _NO_NEW] > max_no_new:
-        rx_state[m, _NO_NEW] = 0
-        rx_state[m, _SYNC] = sync_init
-        return _V_SYNC
-    rx_state[m, _NO_NEW] = 0
-    if rx_state[m, _SYNC] > 0:
-        rx_state[m, _SYNC] -= 1
-        return _V_SYNC
-    return _V_OK if delta == 1 else _V_SOME_LOST
+    verdict, last, max_delta, no_new, sync, after_gap, lost = counter_check(
+        (payload >> 8) & 0x0F, rx_state[m, _LAST], rx_state[m, _MAX_DELTA], rx_state[m, _NO_NEW],
+        rx_state[m, _SYNC], rx_state[m, _AFTER_GAP] != 0, msg_e2e[m, 0], msg_e2e[m, 1], msg_e2e[m, 2])
+    rx_state[m, _LAST] = last
+    rx_state[m, _MAX_DELTA] = max_delta
+    rx_state[m, _NO_NEW] = no_new
+    rx_state[m, _SYNC] = sync
+    rx_state[m, _AFTER_GAP] = 1 if after_gap else 0
+    rx_state[m, _LOST] += lost
+    return verdict
 
 
 @jitable(inline=True)
@@ -247,8 +202,8 @@ def _submit(node: int, m: int, payload: int, t: float, lf, li, sub_f, sub_i, msg
     if li[_N_SUB] >= CAPACITY:
         li[_BAIL] = 1
         return
-    bits = _frame_bits(payload, msg_length[m], msg_header[m, 0], msg_header[m, 1], msg_header[m, 2],
-                       msg_header[m, 3], crc15, stuff8, stuff7)
+    bits = data_frame_bits(payload, msg_length[m], msg_header[m, 0], msg_header[m, 1], msg_header[m, 2],
+                           msg_header[m, 3], crc15, stuff8, stuff7)
     draw = li[_DRAW]
     if draws_needed and draw >= n_draws:
         li[_BAIL] = 1
@@ -317,7 +272,8 @@ def _run_bus(t_until: float, lf, li, sub_f, sub_i, q_f, q_i, q_len, depth: int, 
             li[_N_SUB] = last
         if not li[_QUEUED]:
             return
-        # arbitration among the nodes' head frames: (key, t, seq), lowest wins, nodes in order
+        # arbitration among the nodes' head frames: (key, t, seq), lowest wins, nodes in order; the key
+        # is link._arbitration_key's (from the plan), the comparison CanLink._run_bus's tuple order
         winner = -1
         for node in range(2):
             if q_len[node]:
@@ -420,44 +376,18 @@ def _load_pressure(signals) -> float:
 
 
 @jitable(inline=True)
-def _robust_pi(r: float, signals, law, gains, anti_windup: bool, law_cycle: float, xv_max: float) -> float:
-    """:meth:`RobustPI.step` on the decoded ``signals`` (slots of :data:`PLANT_SIGNALS`) for reference
-    ``r`` [m]; ``law`` holds its integral and previous command, updated. The command [%]."""
-    kr, kx, kv, kp, ki, ku = gains[0], gains[1], gains[2], gains[3], gains[4], gains[5]
-    x = signals[_X]
-    error = r - x
-    u = kr * r - kx * x + ki * law[0] - kv * signals[_V] - ku * law[1]
-    if kp:
-        u -= kp * _load_pressure(signals)
-    clipped = u if u >= -xv_max else -xv_max
-    clipped = clipped if clipped <= xv_max else xv_max
-    drives_out = (u > xv_max and ki * error > 0.0) or (u < -xv_max and ki * error < 0.0)
-    if not (anti_windup and drives_out):
-        law[0] += law_cycle * error
-    law[1] = clipped
-    return 100.0 * clipped / xv_max
-
-
-@jitable(inline=True)
-def _printed_pi(r: float, signals, law, gains, law_cycle: float, xv_max: float) -> float:
-    """:meth:`RobustPIPrinted.step` on the decoded ``signals`` for reference ``r`` [m]; ``gains`` are
-    ``(K1[0], K1[1], K1[2], K2, -, -)``, ``law[0]`` its integral, updated. The command [%]."""
-    x = signals[_X]
-    xv = -gains[3] * law[0] - (gains[0] * x + gains[1] * signals[_V] + gains[2] * _load_pressure(signals))
-    law[0] += law_cycle * (r - x)
-    return smaller(larger(100.0 * xv / xv_max, -100.0), 100.0)
-
-
-@jitable(inline=True)
 def _control(t: float, signals, law, law_kind: int, gains, anti_windup: bool, law_cycle: float, xv_max: float,
              reference_kind: int, reference, trace, row: int) -> float:
     """:meth:`ControllerNode._control` at ``t`` [s] after the first sensor set: the law's command
     [%], its row ``(t, r, x, command)`` written into ``trace[row]``."""
     r = _step_reference(t, reference_kind, reference)
-    if law_kind == LAW_PRINTED:
-        command = _printed_pi(r, signals, law, gains, law_cycle, xv_max)
-    else:
-        command = _robust_pi(r, signals, law, gains, anti_windup, law_cycle, xv_max)
+    if law_kind == LAW_PRINTED:  # gains (K1[0], K1[1], K1[2], K2, -, -), law[0] the integral
+        command, law[0] = printed_pi_step(r, signals[_X], signals[_V], _load_pressure(signals), law[0],
+                                          gains[0], gains[1], gains[2], gains[3], law_cycle, xv_max)
+    else:  # gains (kr, kx, kv, kp, ki, ku), law (integral, previous command)
+        command, law[0], law[1] = robust_pi_step(r, signals[_X], signals[_V], _load_pressure(signals), law[0],
+                                                 law[1], gains[0], gains[1], gains[2], gains[3], gains[4],
+                                                 gains[5], anti_windup, law_cycle, xv_max)
     trace[row, 0] = t
     trace[row, 1] = r
     trace[row, 2] = signals[_X]
@@ -561,10 +491,10 @@ def run_engine(duration: float, msg_fields, fields, field_scale, field_offset, f
                 verdict = _check(m, payload, intact != 0, now, rx_state, rx_heard, msg_length, msg_data_id, msg_cycle,
                                  msg_e2e, crc8)
                 rejected = p_rejected if receiver == 0 else c_rejected
-                if verdict == _V_CRC:
+                if verdict == V_CRC:
                     rejected[0] += 1
                     continue
-                if verdict >= _V_REPEATED:
+                if verdict >= V_REPEATED:
                     rejected[1] += 1
                     continue
                 if receiver == 0:  # PlantNode.on_frame: the newest valid command, held from the next tick
