@@ -4,7 +4,7 @@
 from one run of this process: the real-time factor of one lockstep run, of the bus-free
 sampled loop of the same plant and law, and of the plant alone on the same commands;
 the factor of the same run through the compiled lockstep loop
-(:mod:`hydrahil.sim.compiled_lockstep`, the engine of sweeps and studies) beside the node
+(:mod:`hydrahil.sim.compiled`, the engine of sweeps and studies) beside the node
 engine's on the same spec, with whether their traces and link counters are equal; the split of a lockstep run's wall time per simulated ms into plant, law, codec, link
 and node dispatch (medians over the repeats); and the aggregate factor of a sweep over
 part of the 162-point grid on 2 worker processes.
@@ -167,7 +167,8 @@ def compiled_factor(duration: float, repeat: int = 3) -> dict:
     loading the cached machine code) [s].
     """
     from hydrahil.run_spec import LinkSpec, RunSpec
-    from hydrahil.sim.compiled_lockstep import compiled_plan, run_compiled
+    from hydrahil.sim.compiled.plan import compiled_plan
+    from hydrahil.sim.compiled.run import run_compiled
     from hydrahil.study import run_in_lockstep
 
     from bench.nodes import MODEL, REFERENCE

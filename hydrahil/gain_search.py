@@ -181,7 +181,8 @@ def _printed_over_can(p, k1, k2, reference, duration_s):
     """``(t, r - x)`` of the printed law with gains ``(k1, k2)`` in lockstep over CAN against the
     plant ``p``: by the compiled loop (the same numbers), else by the nodes."""
     from hydrahil.run_spec import LinkSpec, RunSpec
-    from hydrahil.sim.compiled_lockstep import printed_gains_row, run_compiled
+    from hydrahil.sim.compiled.laws import printed_gains_row
+    from hydrahil.sim.compiled.run import run_compiled
     from hydrahil.sim.over_can import BITRATE, measured_errors, run_over_can
 
     overrides = {name: getattr(p, name) for name in ("Ps", "m", "d", "beta", "k")}

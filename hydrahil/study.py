@@ -144,14 +144,14 @@ _command_cycles: dict[tuple, float] = {}
 
 def run_fast(spec: RunSpec, codec=None):
     """:func:`run_in_lockstep`'s run, by the compiled loop where it models the spec
-    (:mod:`hydrahil.sim.compiled_lockstep`, the same numbers), else by the nodes.
+    (:mod:`hydrahil.sim.compiled`, the same numbers), else by the nodes.
 
-    Returns a :class:`LockstepRun` or a :class:`~hydrahil.sim.compiled_lockstep.CompiledRun`:
+    Returns a :class:`LockstepRun` or a :class:`~hydrahil.sim.compiled.run.CompiledRun`:
     both have the spec, the plant's state and fail-safe entries, the controller's trace,
     the link's counters and bus time, the faults and the wall time.
     """
     if codec is None:  # a matrix variant runs on the nodes; so does what compiled_plan refuses
-        from hydrahil.sim.compiled_lockstep import run_compiled
+        from hydrahil.sim.compiled.run import run_compiled
 
         run = run_compiled(spec)
         if run is not None:

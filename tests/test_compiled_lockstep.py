@@ -10,7 +10,10 @@ import pytest
 
 from hydrahil import study, sweep
 from hydrahil.run_spec import LinkSpec, RunSpec
-from hydrahil.sim import compiled_lockstep
+from hydrahil.sim.compiled import laws as compiled_laws
+from hydrahil.sim.compiled import loop as compiled_loop
+from hydrahil.sim.compiled import plan as compiled_plans
+from hydrahil.sim.compiled import run as compiled_run
 from hydrahil.study import LockstepRun
 
 pytest.importorskip("numba")
@@ -45,8 +48,8 @@ def _same(a, b) -> bool:
 @pytest.mark.parametrize("case", CASES, ids=[f"p{c[0]}-{c[1] // 1000}k-{c[2]}-{c[3]}" for c in CASES])
 def test_the_compiled_run_is_the_node_run_to_the_bit(case):
     spec = _spec(*case)
-    compiled = compiled_lockstep.run_compiled(spec)
-    assert compiled is not None, compiled_lockstep.compiled_plan(spec)
+    compiled = compiled_run.run_compiled(spec)
+    assert compiled is not None, compiled_plans.compiled_plan(spec)
     _assert_same(compiled, study.run_in_lockstep(spec))
 
 
@@ -83,9 +86,9 @@ def test_the_printed_law_runs_compiled_to_the_bit(case, multipliers):
     if multipliers is not None:
         k1, k2 = gains_from_multipliers(np.array(multipliers, dtype=float))
         controller.law.K1, controller.law.K2 = np.asarray(k1, dtype=float), float(k2)
-        row = compiled_lockstep.printed_gains_row(k1, k2)
-    compiled = compiled_lockstep.run_compiled(spec, law_gains=row)
-    assert compiled is not None, compiled_lockstep.compiled_plan(spec)
+        row = compiled_laws.printed_gains_row(k1, k2)
+    compiled = compiled_run.run_compiled(spec, law_gains=row)
+    assert compiled is not None, compiled_plans.compiled_plan(spec)
     link = spec.link.build()
     stats = run_lockstep({"plant": plant, "controller": controller}, link, spec.duration_s)
     _assert_same(compiled, LockstepRun(spec, plant, controller, link, stats, None, 0.0))
@@ -98,8 +101,8 @@ def test_a_plant_with_another_rated_opening_than_the_law_runs_compiled_to_the_bi
     spec = _spec(*CASES[0])
     nominal = spec.drive.make_plant().params.xv_max
     spec = replace(spec, law=law, params={**spec.params, "xv_max": 1.5 * nominal})  # the law keeps the nominal one
-    compiled = compiled_lockstep.run_compiled(spec)
-    assert compiled is not None, compiled_lockstep.compiled_plan(spec)
+    compiled = compiled_run.run_compiled(spec)
+    assert compiled is not None, compiled_plans.compiled_plan(spec)
     _assert_same(compiled, study.run_in_lockstep(spec))
 
 
@@ -109,14 +112,14 @@ def test_a_gain_search_over_can_costs_the_same_by_either_engine(monkeypatch):
     objective = PrintedGainObjective(cost="itse", evaluation="lockstep", points="nominal", horizon_s=0.5)
     candidates = [np.ones(4), np.array([1.7, 0.6, 1.2, 1.9])]
     fast = [objective(x) for x in candidates]
-    monkeypatch.setattr(compiled_lockstep, "run_compiled", lambda spec, law_gains=None: None)
+    monkeypatch.setattr(compiled_run, "run_compiled", lambda spec, law_gains=None: None)
     assert [objective(x) for x in candidates] == fast
     assert fast[0] != fast[1]
 
 
 def test_the_cases_reach_what_they_are_there_for():
     """The cases exercise what the loop must get right: refused frames, drops, corruption, fail-safe."""
-    runs = {case: compiled_lockstep.run_compiled(_spec(*case)) for case in CASES}
+    runs = {case: compiled_run.run_compiled(_spec(*case)) for case in CASES}
     assert runs[CASES[3]].link.tx_overflow > 0 and runs[CASES[3]].plant.fail_safe_entries > 0
     lossy = runs[CASES[4]].link
     assert lossy.dropped > 0 and lossy.corrupted > 0
@@ -127,7 +130,7 @@ def test_a_sweep_row_is_the_same_by_either_engine(monkeypatch):
     runs = sweep.sweep_runs([GRID[5], GRID[150]], [()], [1_000_000, 250_000], [None], 1, root_seed=3,
                             duration_s=0.3, link={"jitter_s": 50e-6, "drop": 0.01})
     fast = [sweep.run_one(run).row for run in runs]
-    monkeypatch.setattr(compiled_lockstep, "run_compiled", lambda spec: None)
+    monkeypatch.setattr(compiled_run, "run_compiled", lambda spec: None)
     slow = [sweep.run_one(run).row for run in runs]
     for a, b in zip(fast, slow):
         assert a.keys() == b.keys()
@@ -145,25 +148,25 @@ def test_what_the_loop_does_not_model_runs_on_the_nodes():
         "ideal link": replace(base, link=LinkSpec(None)),
     }
     for what, spec in reasons.items():
-        assert isinstance(compiled_lockstep.compiled_plan(spec), str), what
-        assert compiled_lockstep.run_compiled(spec) is None, what
+        assert isinstance(compiled_plans.compiled_plan(spec), str), what
+        assert compiled_run.run_compiled(spec) is None, what
         assert isinstance(study.run_fast(spec), LockstepRun), what
 
 
 def test_a_run_that_outgrows_the_loop_is_left_to_the_nodes():
     """Unbounded transmit queues on an overloaded link grow past what the loop keeps: the nodes run it."""
     spec = RunSpec(duration_s=0.3, clock="virtual", link=LinkSpec(125_000, tx_queue_depth=None))
-    assert not isinstance(compiled_lockstep.compiled_plan(spec), str)
-    assert compiled_lockstep.run_compiled(spec) is None
+    assert not isinstance(compiled_plans.compiled_plan(spec), str)
+    assert compiled_run.run_compiled(spec) is None
     run = study.run_fast(spec)
     assert isinstance(run, LockstepRun) and len(run.controller.trace) > 0
 
 
 def test_without_numba_the_nodes_run_everything(monkeypatch):
-    monkeypatch.setattr(compiled_lockstep, "_engine", None)
+    monkeypatch.setattr(compiled_loop, "_engine", None)
     monkeypatch.setenv("HYDRAHIL_JIT", "0")
     spec = RunSpec(duration_s=0.2, clock="virtual", link=LinkSpec(500_000, seed=4))
-    assert compiled_lockstep.run_compiled(spec) is None
+    assert compiled_run.run_compiled(spec) is None
     assert isinstance(study.run_fast(spec), LockstepRun)
 
 
@@ -173,13 +176,13 @@ def test_prepare_counts_the_runs_the_compiled_loop_takes(monkeypatch):
     base = RunSpec(duration_s=0.2, clock="virtual")
     specs = [base, replace(base, params={"m": 20.0}), replace(base, faults=(parse_fault("drop:0.05:0.02"),))]
     monkeypatch.delenv("HYDRAHIL_JIT", raising=False)
-    monkeypatch.setattr(compiled_lockstep, "_engine", None)  # as a fresh process has it
-    assert compiled_lockstep.prepare(specs) == 2
+    monkeypatch.setattr(compiled_loop, "_engine", None)  # as a fresh process has it
+    assert compiled_run.prepare(specs) == 2
     # compiled in this process for the arguments' types (numba does it at the first call), for the workers forked after
-    assert compiled_lockstep._engine.signatures
-    monkeypatch.setattr(compiled_lockstep, "_engine", None)
+    assert compiled_loop._engine.signatures
+    monkeypatch.setattr(compiled_loop, "_engine", None)
     monkeypatch.setenv("HYDRAHIL_JIT", "0")
-    assert compiled_lockstep.prepare(specs) == 0
+    assert compiled_run.prepare(specs) == 0
 
 
 def test_a_sweep_says_how_many_runs_the_compiled_loop_took(tmp_path):
@@ -203,11 +206,11 @@ def test_an_ideal_link_runs_on_the_nodes_whatever_was_planned_before():
     """The plan cache leaves the link out of its key: a planned spec must not hand its plan to an ideal link."""
     from dataclasses import replace
     planned = RunSpec(duration_s=0.2, clock="virtual", link=LinkSpec(500_000))
-    assert not isinstance(compiled_lockstep.compiled_plan(planned), str)
+    assert not isinstance(compiled_plans.compiled_plan(planned), str)
     ideal = replace(planned, link=LinkSpec(None))
-    assert "ideal link" in compiled_lockstep.compiled_plan(ideal)
+    assert "ideal link" in compiled_plans.compiled_plan(ideal)
     assert isinstance(study.run_fast(ideal), LockstepRun)
-    assert not isinstance(compiled_lockstep.compiled_plan(planned), str)  # and the other way round
+    assert not isinstance(compiled_plans.compiled_plan(planned), str)  # and the other way round
 
 
 def test_a_loop_that_fails_to_compile_at_its_first_call_warns_once_and_the_nodes_run(monkeypatch, capsys):
@@ -220,12 +223,12 @@ def test_a_loop_that_fails_to_compile_at_its_first_call_warns_once_and_the_nodes
         raise numba.core.errors.TypingError("no typing for this")
 
     monkeypatch.delenv("HYDRAHIL_JIT", raising=False)
-    monkeypatch.setattr(compiled_lockstep, "_engine", fails_to_compile)
+    monkeypatch.setattr(compiled_loop, "_engine", fails_to_compile)
     monkeypatch.setattr(jit, "_warned", False)
     spec = RunSpec(duration_s=0.2, clock="virtual")
-    assert compiled_lockstep.run_compiled(spec) is None
-    assert compiled_lockstep.run_compiled(spec) is None   # given up: not tried again
-    assert compiled_lockstep._engine is False
+    assert compiled_run.run_compiled(spec) is None
+    assert compiled_run.run_compiled(spec) is None   # given up: not tried again
+    assert compiled_loop._engine is False
     assert isinstance(study.run_fast(spec), LockstepRun)  # the node engine runs it
     err = capsys.readouterr().err
     assert err.count("warning:") == 1 and "TypingError" in err and "Traceback" not in err
@@ -241,12 +244,12 @@ def test_a_loop_that_fails_to_build_warns_once_and_the_nodes_run(monkeypatch, ca
         raise numba.core.errors.TypingError("no typing for this")
 
     monkeypatch.delenv("HYDRAHIL_JIT", raising=False)
-    monkeypatch.setattr(compiled_lockstep, "_engine", None)
+    monkeypatch.setattr(compiled_loop, "_engine", None)
     monkeypatch.setattr(jit, "_compile", broken)
     monkeypatch.setattr(jit, "_warned", False)
     spec = RunSpec(duration_s=0.2, clock="virtual")
-    assert "numba missing" in compiled_lockstep.compiled_plan(spec)
-    assert compiled_lockstep.run_compiled(spec) is None
-    assert compiled_lockstep._engine is False
+    assert "numba missing" in compiled_plans.compiled_plan(spec)
+    assert compiled_run.run_compiled(spec) is None
+    assert compiled_loop._engine is False
     err = capsys.readouterr().err
     assert err.count("warning:") == 1 and "TypingError" in err and "Traceback" not in err

@@ -4,7 +4,7 @@
 tens of microseconds per frame; the table gives the same values several times faster.
 
 Twin: the compiled lockstep loop computes the profile-2 CRC over a payload held as an
-``int`` (``_crc8_profile2`` of :mod:`hydrahil.sim.compiled_lockstep`); the node engine
+``int`` (``crc8_profile2`` of :mod:`hydrahil.sim.compiled.e2e`); the node engine
 keeps the unrolled byte version below, which a shared loop over an ``int`` would slow.
 """
 from __future__ import annotations

@@ -25,7 +25,7 @@ then keeps the cantools path for that message. ``tests/test_fast_codec.py`` chec
 every message of every DBC in ``dbc/`` and of its variants bit-exact against cantools.
 
 Twin: the compiled lockstep loop packs and unpacks with its own table-driven functions
-(``_encode`` and ``_decode`` of :mod:`hydrahil.sim.compiled_lockstep`, little-endian
+(``encode`` and ``decode`` of :mod:`hydrahil.sim.compiled.codec`, little-endian
 integer fields only). Run per frame from Python, as the node engine would call a shared
 kernel, they cost 8.6 us to encode and 2.4 us to decode a command frame against 0.8 and
 0.3 us here, so this arithmetic is written twice; ``tests/test_compiled_lockstep.py``

@@ -115,7 +115,7 @@ def check_runs(runs: list[sweep.SweepRun]) -> None:
 
 
 def run(args) -> int:
-    from hydrahil.sim.compiled_lockstep import prepare
+    from hydrahil.sim.compiled.run import prepare
 
     if args.grid and args.model != "valve-cylinder":
         raise ConfigError("--grid is the valve cylinder's uncertainty grid; use it with --model valve-cylinder")

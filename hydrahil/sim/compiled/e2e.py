@@ -1,0 +1,71 @@
+"""The E2E profile-2 check of a frame in the compiled loop (:meth:`hydrahil.bus.e2e.E2EReceiver.check`).
+
+The counter state machine is :func:`hydrahil.bus.e2e.counter_check` itself; the CRC over
+a payload held as an ``int`` is a twin of :func:`hydrahil.bus.crc.profile2_crc_of_length`
+(unrolled over bytes there, which the node engine needs per frame).
+"""
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from hydrahil.bus.e2e import V_CRC, counter_check, silent_cycles
+from hydrahil.jit import jitable
+
+# E2E receiver state per message: columns of ``rx_state`` (ints); ``rx_heard`` is the last receive time [s]
+LAST, MAX_DELTA, SYNC, NO_NEW, LOST, SILENT, AFTER_GAP = 0, 1, 2, 3, 4, 5, 6
+
+
+class E2ETables(NamedTuple):
+    """What the receivers check per message ``m`` (rows in the loop's message order)."""
+
+    msg_cycle: np.ndarray  # (n,) its cycle [s], 0 for an event message
+    msg_e2e: np.ndarray    # (n, 3) max_delta_counter_init, sync_counter_init, max_no_new_or_repeated_data
+
+
+@jitable(inline=True)
+def crc8_profile2(payload: int, length: int, data_id: int, table) -> int:
+    """E2E profile-2 CRC of the ``length``-byte little-endian ``payload`` (byte 0 ignored).
+
+    Twin of :func:`hydrahil.bus.crc.profile2_crc_of_length` (unrolled over bytes there, which
+    the node engine needs per frame)."""
+    crc = 0xFF
+    for index in range(1, length):
+        crc = table[crc ^ ((payload >> (8 * index)) & 0xFF)]
+    return table[crc ^ data_id] ^ 0xFF
+
+
+@jitable(inline=True)
+def check(m: int, payload: int, intact: bool, now: float, rx_state, rx_heard, msg_length, msg_data_id,
+          crc8, e2e: E2ETables) -> int:
+    """The profile-2 check of one frame of message ``m`` received at ``now`` [s]
+    (:meth:`E2EReceiver.check`, the same :func:`~hydrahil.bus.e2e.counter_check`); its
+    verdict (``V_*`` of :mod:`hydrahil.bus.e2e`).
+
+    An ``intact`` frame (one the link did not corrupt) carries the CRC its sender computed
+    over the same bytes and data ID, so its CRC check passes without being computed."""
+    if not intact and crc8_profile2(payload, msg_length[m], msg_data_id[m], crc8) != payload & 0xFF:
+        return V_CRC
+    cycle = e2e.msg_cycle[m]
+    if cycle > 0.0:
+        last_heard = rx_heard[m]
+        rx_heard[m] = now
+        if not math.isnan(last_heard):
+            silent = silent_cycles(now, last_heard, cycle)
+            if silent > 0:
+                rx_state[m, SILENT] += silent
+                rx_state[m, MAX_DELTA] = min(rx_state[m, MAX_DELTA] + silent, 15)
+                rx_state[m, NO_NEW] = min(rx_state[m, NO_NEW] + silent, 15)
+    config = e2e.msg_e2e
+    verdict, last, max_delta, no_new, sync, after_gap, lost = counter_check(
+        (payload >> 8) & 0x0F, rx_state[m, LAST], rx_state[m, MAX_DELTA], rx_state[m, NO_NEW],
+        rx_state[m, SYNC], rx_state[m, AFTER_GAP] != 0, config[m, 0], config[m, 1], config[m, 2])
+    rx_state[m, LAST] = last
+    rx_state[m, MAX_DELTA] = max_delta
+    rx_state[m, NO_NEW] = no_new
+    rx_state[m, SYNC] = sync
+    rx_state[m, AFTER_GAP] = 1 if after_gap else 0
+    rx_state[m, LOST] += lost
+    return verdict

@@ -1,0 +1,369 @@
+"""The lockstep loop of :func:`hydrahil.runtime.lockstep.run_lockstep` for the valve cylinder's
+plant node and controller node on the modelled link, as one compiled function.
+
+The plant's held interval is :func:`hydrahil.plants.valve_cylinder.advance_held` itself;
+the nodes' ticks (:meth:`PlantNode.on_tick`, :meth:`ControllerNode.on_tick`, their
+``on_frame``) are written here in the same order with the same arithmetic.
+"""
+from __future__ import annotations
+
+import math
+import threading
+import warnings
+from typing import NamedTuple
+
+import numpy as np
+
+from hydrahil.bus.e2e import V_CRC, V_REPEATED
+from hydrahil.jit import jit_enabled, jitable
+from hydrahil.plants.valve_cylinder import advance_held
+from hydrahil.sim.compiled.codec import (
+    C_OVERRUNS, C_REJ_COUNTER, C_REJ_CRC, C_REJ_LENGTH, COMMAND, CONTROLLER_SIGNALS, CONTROLLER_STATE, F_ENDSTOP,
+    F_NONFINITE, F_OVERRUN, F_TIMEOUT, P_OVERRUNS, P_REJ_COUNTER, P_REJ_CRC, P_REJ_LENGTH, PA, PB, PLANT_SIGNALS,
+    PLANT_STATE, SPOOL, STALE_SENSORS, V, X, CodecTables, decode, encode)
+from hydrahil.sim.compiled.e2e import AFTER_GAP, LAST, E2ETables, check
+from hydrahil.sim.compiled.laws import LawTables, control
+from hydrahil.sim.compiled.link import BAIL, CORRUPTED, DROPPED, N_ARR, N_TX, NOW, OVERFLOW, \
+    LinkScratch, LinkSettings, WireTables, first, next_event, run_bus, submit
+
+jitable(advance_held)  # the valve cylinder's held interval, called from the loop
+
+# plant states (PlantState), controller states (ControllerState)
+_P_INIT, _P_RUNNING, _P_FAIL_SAFE = 0, 1, 2
+_C_INIT, _C_RUNNING, _C_STALE = 0, 1, 2
+# outcome codes of the compiled loop
+DONE, BAILED = 0, 1
+# entries of the ``out`` counters
+OUT_OUTCOME, OUT_PLANT_STATE, OUT_FAIL_SAFE, OUT_DROPPED, OUT_CORRUPTED, OUT_OVERFLOW, OUT_TX, OUT_STEPS, \
+    OUT_CONTROLLER_STATE, OUT_STALE, OUT_PLANT_TICKS, OUT_CONTROLLER_TICKS = range(12)
+
+_engine_lock = threading.Lock()
+_engine = None
+
+
+class NodeTables(NamedTuple):
+    """The two nodes' timing and messages. Message order: the plant's ``n_sensors`` sensor
+    messages, its status, the controller's ``n_commands`` command messages, its status."""
+
+    msg_every: np.ndarray     # (n,) send every so many ticks of the sender
+    n_sensors: int
+    n_commands: int
+    plant_period: float       # [s]
+    timeout_ticks: int        # plant ticks without a command before fail-safe
+    controller_period: float  # [s]
+    event_trigger: bool       # the law runs on each complete sensor set (else on the controller's tick)
+    stale_after_s: float      # [s] without a complete sensor set before the controller goes stale
+
+
+class PlantStart(NamedTuple):
+    """The plant of one run."""
+
+    values: tuple   # its parameters' kernel values (``params.kernel_values``)
+    state: np.ndarray  # (5,) x [m], v [m/s], p1 [Pa], p2 [Pa], xv [m] at t = 0
+
+
+class Outputs(NamedTuple):
+    """What a run writes."""
+
+    trace: np.ndarray     # (rows, 4) the controller's law steps (t, r, x, command)
+    tx_times: np.ndarray  # (frames, 2) start and end of every frame on the wire [s]
+    out: np.ndarray       # (12,) counters, OUT_*
+
+
+class NodeScratch(NamedTuple):
+    """The nodes' working arrays (:func:`node_scratch`)."""
+
+    counters: np.ndarray    # (n,) alive counter per message
+    rx_state: np.ndarray    # (n, 7) E2E receiver state per message (columns of .e2e)
+    rx_heard: np.ndarray    # (n,) last receive time per message [s] (nan: never)
+    pv: np.ndarray          # the plant's value vector (PLANT_SIGNALS)
+    p_rejected: np.ndarray  # (3,) the plant's rejections: CRC, counter, length
+    prx: np.ndarray         # the plant's decoded command (CONTROLLER_SIGNALS)
+    cv: np.ndarray          # the controller's value vector (CONTROLLER_SIGNALS)
+    crx: np.ndarray         # the controller's decoded sensors (PLANT_SIGNALS)
+    c_rejected: np.ndarray  # (3,) the controller's rejections
+    law: np.ndarray         # (2,) the law's state
+
+
+def node_scratch(n_messages: int) -> NodeScratch:
+    """Fresh working arrays of the nodes for ``n_messages`` messages."""
+    rx_state = np.zeros((n_messages, 7), dtype=np.int64)
+    rx_state[:, LAST] = -1
+    return NodeScratch(np.zeros(n_messages, dtype=np.int64), rx_state, np.full(n_messages, math.nan),
+                       np.zeros(len(PLANT_SIGNALS)), np.zeros(3, dtype=np.int64), np.zeros(len(CONTROLLER_SIGNALS)),
+                       np.zeros(len(CONTROLLER_SIGNALS)), np.zeros(len(PLANT_SIGNALS)), np.zeros(3, dtype=np.int64),
+                       np.zeros(2))
+
+
+@jitable(inline=True)
+def _emit(node: int, m: int, values, now: float, counters, s: LinkScratch, codec: CodecTables,
+          wire: WireTables, link: LinkSettings) -> bool:
+    """:meth:`Node.emit` of message ``m`` from ``values`` at ``now`` [s]: count, encode, protect,
+    submit; False for a payload the loop does not encode."""
+    counter = (counters[m] + 1) % 16
+    payload, ok = encode(m, values, counter, codec)
+    if not ok:
+        return False
+    counters[m] = counter
+    submit(node, m, payload, now, s, wire, link, codec.msg_length)
+    return True
+
+
+def run_engine(duration: float, codec: CodecTables, e2e: E2ETables, wire: WireTables, nodes: NodeTables,
+               law: LawTables, plant: PlantStart, link: LinkSettings, outputs: Outputs, s: LinkScratch,
+               w: NodeScratch) -> None:
+    """The lockstep run of :func:`hydrahil.runtime.lockstep.run_lockstep` for a plant node and a
+    controller node of the valve cylinder on a :class:`~hydrahil.bus.link.CanLink`, in one loop,
+    for ``duration`` [s].
+
+    Writes the controller's law steps ``(t, r, x, command)`` into ``outputs.trace``, the wire
+    time of every frame into ``outputs.tx_times`` and the counters into ``outputs.out``
+    (``OUT_*``); ``out[OUT_OUTCOME]`` is ``BAILED`` where the run left what this loop models
+    (then the node engine runs it). ``s`` and ``w`` are the working arrays of
+    :func:`~hydrahil.sim.compiled.link.link_scratch` and :func:`node_scratch`: the loop
+    allocates nothing, so it compiles without numba's reference counting (an atomic
+    operation per array per call).
+    """
+    trace, tx_times, out = outputs.trace, outputs.tx_times, outputs.out
+    li, lf, arr_f, arr_i = s.li, s.lf, s.arr_f, s.arr_i
+    counters, rx_state, rx_heard, pv, p_rejected = w.counters, w.rx_state, w.rx_heard, w.pv, w.p_rejected
+    prx, cv, crx, c_rejected, law_state = w.prx, w.cv, w.crx, w.c_rejected, w.law
+    msg_length, msg_data_id, crc8 = codec.msg_length, codec.msg_data_id, codec.crc8
+    msg_every, n_sensors, n_commands = nodes.msg_every, nodes.n_sensors, nodes.n_commands
+    plant_period, controller_period = nodes.plant_period, nodes.controller_period
+    event_trigger, timeout_ticks, stale_after_s = nodes.event_trigger, nodes.timeout_ticks, nodes.stale_after_s
+    n_messages = len(msg_length)
+    plant_status = n_sensors
+    controller_status = n_messages - 1
+    # plant node
+    plant_values = plant.values
+    x, v, p1, p2, xv = plant.state[0], plant.state[1], plant.state[2], plant.state[3], plant.state[4]
+    xv_max, tau_v = plant_values[13], plant_values[14]
+    xv_cmd = 0.0
+    end_stop = False
+    p_state = _P_INIT
+    p_last_tick = 0.0
+    p_ticks = 0
+    pending = False
+    pending_command = 0.0
+    ticks_since_command = 0
+    fail_safe_entries = 0
+    fail_safe_reported = 0
+    timeout_flag = 0
+    # controller node
+    c_state = _C_INIT
+    c_ticks = 0
+    fresh = 0
+    all_sensors = (1 << n_sensors) - 1
+    last_valid_set = 0.0
+    t_ref0 = math.nan
+    stale_entries = 0
+    n_trace = 0
+    # the lockstep loop
+    p_next = plant_period
+    c_next = controller_period
+    end = duration + 1e-12
+    while True:
+        t_tick = c_next if c_next < p_next else p_next
+        t_until = t_tick if t_tick < end else end
+        # -- CanLink.deliver_through(t_until): events in time order, arrivals handed over at once
+        while True:
+            t_event = next_event(s)
+            if t_event > t_until:
+                break
+            if t_event < lf[NOW]:
+                t_event = lf[NOW]
+            lf[NOW] = t_event
+            run_bus(t_event, s, wire, link, msg_length, tx_times)
+            if li[BAIL]:
+                out[OUT_OUTCOME] = BAILED
+                return
+            while li[N_ARR]:
+                head = first(li[N_ARR], arr_f, arr_i)
+                now = arr_f[head, 0]
+                if now > t_event:
+                    break
+                receiver, m, payload, intact = arr_i[head, 1], arr_i[head, 2], arr_i[head, 3], arr_i[head, 4]
+                last = li[N_ARR] - 1
+                arr_f[head, 0] = arr_f[last, 0]
+                for c in range(5):
+                    arr_i[head, c] = arr_i[last, c]
+                li[N_ARR] = last
+                verdict = check(m, payload, intact != 0, now, rx_state, rx_heard, msg_length, msg_data_id, crc8, e2e)
+                rejected = p_rejected if receiver == 0 else c_rejected
+                if verdict == V_CRC:
+                    rejected[0] += 1
+                    continue
+                if verdict >= V_REPEATED:
+                    rejected[1] += 1
+                    continue
+                if receiver == 0:  # PlantNode.on_frame: the newest valid command, held from the next tick
+                    decode(m, payload, prx, codec)
+                    pending = True
+                    pending_command = prx[COMMAND]
+                    continue
+                # ControllerNode.on_frame
+                decode(m, payload, crx, codec)
+                fresh |= 1 << m
+                if fresh != all_sensors:
+                    continue
+                fresh = 0
+                last_valid_set = now
+                if math.isnan(t_ref0):
+                    t_ref0 = now
+                c_state = _C_RUNNING
+                if not event_trigger:
+                    continue
+                if n_trace >= len(trace):
+                    out[OUT_OUTCOME] = BAILED
+                    return
+                cv[COMMAND] = control(now - t_ref0, crx, law_state, law, trace, n_trace)
+                n_trace += 1
+                for mc in range(n_sensors + 1, n_sensors + 1 + n_commands):
+                    if not _emit(1, mc, cv, now, counters, s, codec, wire, link):
+                        out[OUT_OUTCOME] = BAILED
+                        return
+            if li[BAIL]:
+                out[OUT_OUTCOME] = BAILED
+                return
+        if t_tick > end:
+            break
+        now = t_tick
+        if p_next == t_tick:  # -- PlantNode.on_tick
+            if now >= p_last_tick:
+                for value in (x, v, p1, p2, xv):
+                    if not math.isfinite(value):
+                        out[OUT_OUTCOME] = BAILED
+                        return
+                x, v, p1, p2, xv, _, end_stop = advance_held(x, v, p1, p2, xv, xv_cmd, plant_values,
+                                                             now - p_last_tick)
+                for value in (x, v, p1, p2, xv):
+                    if not math.isfinite(value):
+                        out[OUT_OUTCOME] = BAILED
+                        return
+                p_last_tick = now
+            pv[X] = x
+            pv[V] = v
+            pv[PA] = p1 * 1e-5
+            pv[PB] = p2 * 1e-5
+            spool = xv
+            if tau_v == 0.0:
+                spool = xv_cmd if xv_cmd >= -xv_max else -xv_max
+                spool = spool if spool <= xv_max else xv_max
+            pv[SPOOL] = 100.0 * spool / xv_max
+            for m in range(n_sensors):
+                if p_ticks % msg_every[m] == 0:
+                    if not _emit(0, m, pv, now, counters, s, codec, wire, link):
+                        out[OUT_OUTCOME] = BAILED
+                        return
+            # PlantNode._take_command
+            if pending:
+                command = pending_command
+                if command < -100.0 or command > 100.0:
+                    command = command if command >= -100.0 else -100.0
+                    command = command if command <= 100.0 else 100.0
+                xv_cmd = command / 100.0 * xv_max
+                p_state = _P_RUNNING
+                timeout_flag = 0
+                pending = False
+                ticks_since_command = 0
+            else:
+                ticks_since_command += 1
+                if ticks_since_command >= timeout_ticks and p_state == _P_RUNNING:
+                    xv_cmd = 0.0
+                    p_state = _P_FAIL_SAFE
+                    timeout_flag = 1
+                    fail_safe_entries += 1
+                    for mr in range(n_sensors + 1, n_sensors + 1 + n_commands):  # inbox.reset_counters()
+                        rx_state[mr, AFTER_GAP] = 1
+            if p_ticks % msg_every[plant_status] == 0:
+                pv[PLANT_STATE] = p_state
+                pv[F_TIMEOUT] = 1 if (timeout_flag or fail_safe_entries > fail_safe_reported) else 0
+                fail_safe_reported = fail_safe_entries
+                pv[F_NONFINITE] = 0
+                pv[F_OVERRUN] = 0
+                pv[F_ENDSTOP] = 1 if end_stop else 0
+                pv[P_REJ_CRC] = min(p_rejected[0], 4095)
+                pv[P_REJ_COUNTER] = min(p_rejected[1], 4095)
+                pv[P_REJ_LENGTH] = min(p_rejected[2], 255)
+                pv[P_OVERRUNS] = 0
+                if not _emit(0, plant_status, pv, now, counters, s, codec, wire, link):
+                    out[OUT_OUTCOME] = BAILED
+                    return
+            p_ticks += 1
+            p_next = plant_period + p_ticks * plant_period
+        if c_next == t_tick:  # -- ControllerNode.on_tick
+            if c_state == _C_RUNNING and now - last_valid_set > stale_after_s:
+                c_state = _C_STALE
+                stale_entries += 1
+                for mr in range(n_sensors):
+                    rx_state[mr, AFTER_GAP] = 1
+            send_zero = c_state != _C_RUNNING
+            if c_state == _C_RUNNING and not event_trigger:
+                if n_trace >= len(trace):
+                    out[OUT_OUTCOME] = BAILED
+                    return
+                cv[COMMAND] = control(now - t_ref0, crx, law_state, law, trace, n_trace)
+                n_trace += 1
+            elif send_zero:
+                cv[COMMAND] = 0.0
+            if send_zero or not event_trigger and c_state == _C_RUNNING:
+                for mc in range(n_sensors + 1, n_sensors + 1 + n_commands):
+                    if not _emit(1, mc, cv, now, counters, s, codec, wire, link):
+                        out[OUT_OUTCOME] = BAILED
+                        return
+            if c_ticks % msg_every[controller_status] == 0:
+                cv[CONTROLLER_STATE] = c_state
+                cv[STALE_SENSORS] = 1 if c_state == _C_STALE else 0
+                cv[C_REJ_CRC] = min(c_rejected[0], 4095)
+                cv[C_REJ_COUNTER] = min(c_rejected[1], 4095)
+                cv[C_REJ_LENGTH] = min(c_rejected[2], 255)
+                cv[C_OVERRUNS] = 0
+                if not _emit(1, controller_status, cv, now, counters, s, codec, wire, link):
+                    out[OUT_OUTCOME] = BAILED
+                    return
+            c_ticks += 1
+            c_next = controller_period + c_ticks * controller_period
+        if li[BAIL]:
+            out[OUT_OUTCOME] = BAILED
+            return
+    out[OUT_OUTCOME] = DONE
+    out[OUT_PLANT_STATE] = p_state
+    out[OUT_FAIL_SAFE] = fail_safe_entries
+    out[OUT_DROPPED] = li[DROPPED]
+    out[OUT_CORRUPTED] = li[CORRUPTED]
+    out[OUT_OVERFLOW] = li[OVERFLOW]
+    out[OUT_TX] = li[N_TX]
+    out[OUT_STEPS] = n_trace
+    out[OUT_CONTROLLER_STATE] = c_state
+    out[OUT_STALE] = stale_entries
+    out[OUT_PLANT_TICKS] = p_ticks
+    out[OUT_CONTROLLER_TICKS] = c_ticks
+
+
+def engine():
+    """The compiled :func:`run_engine`, or None (numba missing, ``HYDRAHIL_JIT=0``, or it failed)."""
+    global _engine
+    with _engine_lock:
+        if not jit_enabled():
+            return None
+        if _engine is None:
+            from hydrahil import jit
+            # numba's inliner notes scopes it renamed while inlining the helpers (the results are
+            # the node engine's to the bit, tests/test_compiled_lockstep.py); not the user's concern
+            try:
+                from numba.core.errors import NumbaIRAssumptionWarning
+                warnings.filterwarnings("ignore", message=r"variable '.*' is not in scope",
+                                        category=NumbaIRAssumptionWarning)
+                _engine = jit._compile(run_engine, None, _nrt=False)
+            except Exception as exc:  # ImportError, numba's typing and lowering errors
+                give_up(exc)
+        return _engine or None
+
+
+def give_up(exc: Exception) -> None:
+    """The compiled loop failed to compile: one warning, and every later run on the nodes."""
+    global _engine
+    from hydrahil import jit
+    _engine = False
+    jit._warn(f"{type(exc).__name__} in the compiled lockstep loop")

@@ -1,0 +1,109 @@
+"""The compiled loop's tables of a spec (:meth:`hydrahil.run_spec.RunSpec.nodes` read once),
+built once per configuration, or why the spec does not qualify."""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from hydrahil.sim.compiled.codec import CONTROLLER_SIGNALS, PLANT_SIGNALS, CodecTables, codec_tables
+from hydrahil.sim.compiled.e2e import E2ETables
+from hydrahil.sim.compiled.laws import LawTables, law_tables
+from hydrahil.sim.compiled.link import WireTables
+from hydrahil.sim.compiled.loop import NodeTables, engine
+
+_plans: dict = {}
+
+
+@dataclass
+class CompiledPlan:
+    """Everything of a configuration that does not change from run to run (tables of the
+    matrix, the link's bits, the nodes' timing, the law, the reference), and the nodes it
+    was read from."""
+
+    codec: CodecTables
+    e2e: E2ETables
+    wire: WireTables
+    nodes: NodeTables
+    law: LawTables
+    plant_node: Any
+    controller_node: Any
+
+
+def _plan_key(spec) -> str:
+    """The spec without what changes from run to run (plant parameters and start, the link)."""
+    return repr(replace(spec, params={}, x0=0.0, link=type(spec.link)()))
+
+
+def compiled_plan(spec) -> CompiledPlan | str:
+    """The compiled loop's tables for ``spec`` (cached per configuration), or why it does not qualify."""
+    if spec.link.bitrate is None:  # the link is not part of the cache key
+        return "an ideal link (no bit rate)"
+    key = _plan_key(spec)
+    plan = _plans.get(key)
+    if plan is None:
+        plan = _plans[key] = _build_plan(spec)
+    if isinstance(plan, str):
+        return plan
+    if engine() is None:  # asked each time: HYDRAHIL_JIT may change
+        return "numba missing or HYDRAHIL_JIT=0"
+    return plan
+
+
+def _build_plan(spec) -> CompiledPlan | str:
+    from hydrahil.bus import link as link_model
+    from hydrahil.bus.crc import CRC8_AUTOSAR_TABLE
+    from hydrahil.controllers.robust_pi import RobustPI, RobustPIPrinted
+    from hydrahil.nodes.controller_node import ControllerNode
+    from hydrahil.nodes.plant_node import PlantNode
+    from hydrahil.plants.valve_cylinder import ValveCylinderPlant
+
+    if spec.faults:
+        return "faults are injected (node engine)"
+    if spec.binding is not None or spec.device != "native":
+        return "not the drive's own matrix with one plant node"
+    if not spec.record or spec.duration_s is None:
+        return "a run without a trace or a duration"
+    plant, controller = spec.nodes()
+    if type(plant) is not PlantNode or type(controller) is not ControllerNode:
+        return "nodes other than the native plant and controller"
+    law = controller.law
+    if type(plant.plant) is not ValveCylinderPlant or type(law) not in (RobustPI, RobustPIPrinted):
+        return "a drive or law other than the valve cylinder's robust-pi or robust-pi-printed"
+    if plant.stages or controller.stages or plant.phase_s is not None:
+        return "nodes with stages or a phase"
+    if controller.pairing_window_s is not None:
+        return "a pairing window"
+    laws = law_tables(law, controller.reference)
+    if isinstance(laws, str):
+        return laws
+    if plant.status_codec is None or controller.status_codec is None:
+        return "a matrix without status messages"
+    messages: list[tuple[Any, tuple[str, ...], int]] = [(c, PLANT_SIGNALS, plant.every[c.name]) for c in plant.sensor_codecs]
+    messages.append((plant.status_codec, PLANT_SIGNALS, plant.every[plant.status_codec.name]))
+    messages += [(c, CONTROLLER_SIGNALS, 1) for c in controller.command_codecs]
+    messages.append((controller.status_codec, CONTROLLER_SIGNALS, controller.every[controller.status_codec.name]))
+    if [c.name for c in controller.rx] != [c.name for c in plant.sensor_codecs] or \
+            [c.name for c in plant.rx] != [c.name for c in controller.command_codecs]:
+        return "nodes that listen to other messages"
+    codec = codec_tables([(c, slots) for c, slots, _ in messages], CRC8_AUTOSAR_TABLE)
+    if isinstance(codec, str):
+        return codec
+    listened = [c.name for c in controller.rx + plant.rx]
+    wire = WireTables(
+        np.array([link_model._classic_header(c.frame_id, c.is_extended_id, False, c.length) for c, _, _ in messages],
+                 dtype=np.int64),
+        np.array([link_model._arbitration_key(c.frame_id, c.is_extended_id, False) for c, _, _ in messages],
+                 dtype=np.int64),
+        np.array([c.name in listened for c, _, _ in messages], dtype=np.bool_),
+        np.array(link_model._CRC15, dtype=np.int64), np.array(link_model._STUFF8, dtype=np.int64),
+        np.array(link_model._STUFF7, dtype=np.int64))
+    e2e = E2ETables(
+        np.array([c.cycle_s for c, _, _ in messages], dtype=float),
+        np.array([[c.check_config["max_delta_counter_init"], c.check_config["sync_counter_init"],
+                   c.check_config["max_no_new_or_repeated_data"]] for c, _, _ in messages], dtype=np.int64))
+    nodes = NodeTables(np.array([every for _, _, every in messages], dtype=np.int64), len(plant.sensor_codecs),
+                       len(controller.command_codecs), plant.period_s * 1.0, plant.timeout_ticks,
+                       controller.period_s * 1.0, controller.trigger == "event", controller.stale_after_s)
+    return CompiledPlan(codec, e2e, wire, nodes, laws, plant, controller)
