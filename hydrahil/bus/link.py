@@ -550,8 +550,9 @@ class CanLink:
                 self._queued += 1
             if not self._queued:
                 return
-            # arbitration among the nodes' head frames: the lowest rank wins (the compiled loop's
-            # _run_bus compares the same (key, t, seq) field by field, keys from _arbitration_key)
+            # arbitration among the nodes' head frames: the lowest rank wins (twin: run_bus of
+            # hydrahil.sim.compiled.link compares the same (key, t, seq) field by field, keys from
+            # _arbitration_key; a call per frame here would slow the node engine)
             winner = best = None
             for node in nodes:
                 if node.queue:
