@@ -17,6 +17,7 @@ import cantools
 import pytest
 
 from hydrahil.bus.link import CanLink
+from hydrahil.bus.node import TickedNode
 from hydrahil.drives import VALVE_CYLINDER
 from hydrahil.metrics.recording import read_recording
 from hydrahil.nodes.factory import build_controller_node, build_plant_node
@@ -24,13 +25,18 @@ from hydrahil.nodes.plant_node import PlantState
 from hydrahil.runtime.lockstep import run_lockstep
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "dbc_only"))
-from babbler import Babbler  # noqa: E402  (DBC-only node beside the tests)
+from babbler import Babbler as DbcOnlyBabbler  # noqa: E402  (DBC-only node beside the tests)
+
+
+class Babbler(DbcOnlyBabbler, TickedNode):
+    """The DBC-only babbler declared as a node of hydrahil's drivers (their defaults: no phase)."""
+
 
 SETPOINT = 0.05  # [m]
 SETTLED_S = 0.5
 
 
-class PositionProbe:
+class PositionProbe(TickedNode):
     """A lockstep node that samples the emulated piston position every 1 ms."""
 
     period_s = 1e-3

@@ -8,6 +8,7 @@ import canopen
 import numpy as np
 import pytest
 
+from hydrahil.bus.node import TickedNode
 from hydrahil.devices.canopen_master import MasterState, RoutedNetwork
 from hydrahil.devices.config_exchange import DirectExchange
 from hydrahil.devices.eds import load_eds
@@ -21,7 +22,7 @@ SPEC = RunSpec(clock="virtual", duration_s=1.5, reference="step:0.1", link=LinkS
 VALVE, ENCODER, MASTER = 16, 17, 1
 
 
-class LocalSlave:
+class LocalSlave(TickedNode):
     """A plain ``canopen.LocalNode`` as a Node: its SDO server and data store, a boot-up at start
     and on NMT reset; nothing else (no PDOs, no heartbeat)."""
 

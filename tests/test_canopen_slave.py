@@ -21,6 +21,7 @@ from canopen import objectdictionary as odt
 from canopen.sdo import SdoAbortedError, SdoCommunicationError
 
 from hydrahil.bus.link import CanLink
+from hydrahil.bus.node import TickedNode
 from hydrahil.devices.canopen_slave import CanopenSlave
 from hydrahil.devices.eds import load_eds
 from hydrahil.runtime.lockstep import run_lockstep
@@ -371,7 +372,7 @@ def test_malformed_frames_are_counted_and_dropped():
     assert bytes(emcy.data[:3]) == b"\x10\x82\x11"  # PDO length error, communication error
 
 
-class ScriptedMaster:
+class ScriptedMaster(TickedNode):
     """A node that sends scripted frames at given times [s] and keeps nothing it receives."""
 
     period_s = 0.0005

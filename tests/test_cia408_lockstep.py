@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from hydrahil.bus.link import CanLink
+from hydrahil.bus.node import TickedNode
 from hydrahil.devices.cia408 import build_valve_devices, spool_input
 from hydrahil.drives import EHA, VALVE_CYLINDER
 from hydrahil.nodes.base import Node
@@ -34,7 +35,7 @@ def step_at(t):
     return next((row for row in SCRIPT if t < row[0] - 1e-9), SCRIPT[-1])
 
 
-class ScriptedCanopenMaster:
+class ScriptedCanopenMaster(TickedNode):
     """NMT start (all nodes) at start, then RPDO1 (control word, spool setpoint) and SYNC every tick;
     keeps the valve's TPDO1 spool actual values and the encoder's positions."""
 

@@ -3,6 +3,7 @@ import time
 
 import pytest
 
+from hydrahil.bus.node import TickedNode
 from hydrahil.runtime.realtime import run_realtime
 
 PERIOD_S, SPIN_S, DUE_AFTER_S = 0.2, 0.02, 0.1
@@ -21,7 +22,7 @@ class RecordingBus:
         return None
 
 
-class Node:
+class Node(TickedNode):
     period_s = PERIOD_S
     overruns = 0
 

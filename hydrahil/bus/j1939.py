@@ -25,6 +25,7 @@ from typing import Any
 
 import can
 
+from hydrahil.bus.node import Clock, DurationStore, Send, TickedNode
 from hydrahil.errors import DbcError
 
 PGN_ADDRESS_CLAIMED = 0xEE00
@@ -208,11 +209,12 @@ def node_address(codecs) -> int | None:
     return addresses.pop()
 
 
-class ClaimingNode:
+class ClaimingNode(TickedNode):
     """A hydrahil node that claims its J1939 address before it talks.
 
-    Every attribute not its own is the wrapped node's, so reports and fault stages see
-    the node itself. Frames the node sends before its address is claimed, or after it
+    Every attribute not its own is the wrapped node's (the :class:`~hydrahil.bus.node.TickedNode`
+    ones declared here), so drivers, reports and fault stages see the node itself.
+    Frames the node sends before its address is claimed, or after it
     lost the address, are held back (counted in :attr:`held_back`).
 
     Parameters
@@ -245,7 +247,45 @@ class ClaimingNode:
         else:
             setattr(self.node, name, value)
 
-    def start(self, now: float, send, clock=None) -> None:
+    @property
+    def period_s(self) -> float:
+        return self.node.period_s
+
+    @period_s.setter
+    def period_s(self, value: float) -> None:
+        self.node.period_s = value
+
+    @property
+    def phase_s(self) -> float | None:
+        return self.node.phase_s
+
+    @phase_s.setter
+    def phase_s(self, value: float | None) -> None:
+        self.node.phase_s = value
+
+    @property
+    def frame_due(self) -> float | None:
+        return self.node.frame_due
+
+    @frame_due.setter
+    def frame_due(self, value: float | None) -> None:
+        self.node.frame_due = value
+
+    @property
+    def overruns(self) -> int:
+        return self.node.overruns
+
+    @overruns.setter
+    def overruns(self, value: int) -> None:
+        self.node.overruns = value
+
+    def duration_store(self) -> DurationStore:
+        return self.node.duration_store()
+
+    def on_send_error(self, exc: Exception) -> None:
+        self.node.on_send_error(exc)
+
+    def start(self, now: float, send: Send, clock: Clock | None = None) -> None:
         """Send the claim at ``now`` [s], then start the node behind the claim's gate."""
         self._send = send
         self._clock = clock or (lambda: now)

@@ -36,6 +36,7 @@ from canopen.nmt import NMT_STATES
 from canopen.sdo.exceptions import SdoAbortedError, SdoCommunicationError
 
 from hydrahil.bus.busload import frame_bits_worst_case
+from hydrahil.bus.node import Clock, Send, TickedNode
 from hydrahil.controllers.references import check_reference_axes
 from hydrahil.devices.eds import load_eds
 from hydrahil.errors import BusError, ConfigError
@@ -147,7 +148,7 @@ def sdo_failure(exc: Exception, request: can.Message | None) -> BusError:
     return BusError(f"{where}: {kind}: {exc}")
 
 
-class CanopenMaster(LawStepRecorder):
+class CanopenMaster(LawStepRecorder, TickedNode):
     """A control law driving CANopen devices: a Node for :func:`~hydrahil.runtime.lockstep.run_lockstep`
     and :func:`~hydrahil.runtime.realtime.run_realtime`.
 
@@ -288,7 +289,7 @@ class CanopenMaster(LawStepRecorder):
     def _now(self) -> float:
         return self.clock() if self.clock is not None else self._frame_now
 
-    def start(self, now: float, send, clock=None) -> None:
+    def start(self, now: float, send: Send, clock: Clock | None = None) -> None:
         """Begin operation at ``now`` [s] sending through ``send``; configures first if not yet done."""
         self.t0 = now
         self.clock = clock or (lambda: now)

@@ -23,6 +23,7 @@ from canopen import objectdictionary
 from canopen.sdo import SdoAbortedError
 from canopen.sdo import constants as sdo
 
+from hydrahil.bus.node import Clock, Send, TickedNode
 from hydrahil.errors import ConfigError
 from hydrahil.metrics.streaming import DurationHistogram
 
@@ -103,8 +104,8 @@ class _SlaveNetwork(canopen.Network):
         raise RuntimeError("a tick-driven slave sends nothing periodically by itself")
 
 
-class CanopenSlave:
-    """A CANopen slave node on the Node protocol (``start``, ``on_frame``, ``on_tick``, ``stop``).
+class CanopenSlave(TickedNode):
+    """A CANopen slave node, run by the drivers as a :class:`~hydrahil.bus.node.TickedNode`.
 
     Parameters
     ----------
@@ -124,8 +125,6 @@ class CanopenSlave:
     ``self.local.add_write_callback`` (called with ``index, subindex, od, data`` before
     the value is stored). :attr:`sdo_writing` tells a callback an SDO write is under way.
     """
-
-    phase_s: float | None = None
 
     def __init__(self, od: canopen.ObjectDictionary, node_id: int, period_s: float, name: str = ""):
         if not 1 <= node_id <= 127:
@@ -153,7 +152,7 @@ class CanopenSlave:
              "sdo_aborts", "rpdo", "rpdo_refused", "tpdo", "emcy", "emcy_suppressed", "heartbeats_lost",
              "malformed"), 0)
         self.last_abort_code = 0
-        self._send = None
+        self._send: Send | None = None
         self._now = 0.0
         self._tpdos: list[PdoConfig] | None = None
         #: SYNC COB-ID (0x1005) and consumed heartbeats (0x1016), read once per change
@@ -176,7 +175,7 @@ class CanopenSlave:
         """Tick lateness [s], counted in bins (constant memory)."""
         return DurationHistogram()
 
-    def start(self, now: float, send, clock=None) -> None:
+    def start(self, now: float, send: Send, clock: Clock | None = None) -> None:
         """Boot at ``now`` [s]: boot-up frame, then PRE-OPERATIONAL; frames go to ``send``."""
         for stage in self.stages:
             send = stage.wrap_send(send)

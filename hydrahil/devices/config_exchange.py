@@ -23,29 +23,62 @@ import can
 import canopen
 from canopen.network import MessageListener
 
+from hydrahil.bus.node import Clock, DurationStore, Send, TickedNode, not_started
 from hydrahil.errors import BusError
 
 #: Poll interval while waiting for frames on the wall clock [s].
 POLL_S = 0.005
 
 
-def _not_started(msg: can.Message) -> None:
-    raise RuntimeError("a device sent a frame before it was started")
+class DeviceTap(TickedNode):
+    """A device node behind a :class:`DirectExchange`: a :class:`~hydrahil.bus.node.TickedNode`
+    whose attributes are the device's."""
 
-
-class DeviceTap:
-    """A device node behind a :class:`DirectExchange`: Node protocol, every other attribute the device's."""
-
-    def __init__(self, device, exchange: DirectExchange):
+    def __init__(self, device: TickedNode, exchange: DirectExchange):
         self.device = device
         self.exchange = exchange
-        self._send: Callable[[can.Message], None] = _not_started
+        self._send: Send = not_started
         self.clock: Callable[[], float] = lambda: 0.0
 
     def __getattr__(self, name):
         return getattr(self.device, name)
 
-    def start(self, now: float, send, clock=None) -> None:
+    @property
+    def period_s(self) -> float:
+        return self.device.period_s
+
+    @period_s.setter
+    def period_s(self, value: float) -> None:
+        self.device.period_s = value
+
+    @property
+    def phase_s(self) -> float | None:
+        return self.device.phase_s
+
+    @phase_s.setter
+    def phase_s(self, value: float | None) -> None:
+        self.device.phase_s = value
+
+    @property
+    def frame_due(self) -> float | None:
+        return self.device.frame_due
+
+    @frame_due.setter
+    def frame_due(self, value: float | None) -> None:
+        self.device.frame_due = value
+
+    @property
+    def overruns(self) -> int:
+        return self.device.overruns
+
+    @overruns.setter
+    def overruns(self, value: int) -> None:
+        self.device.overruns = value
+
+    def duration_store(self) -> DurationStore:
+        return self.device.duration_store()
+
+    def start(self, now: float, send: Send, clock: Clock | None = None) -> None:
         self._send = send
         self.clock = clock or (lambda: now)
         self.device.start(now, self._route, clock)

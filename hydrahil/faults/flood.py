@@ -12,6 +12,7 @@ import math
 import can
 
 from hydrahil.bus.link import frame_time
+from hydrahil.bus.node import Clock, Send, TickedNode
 from hydrahil.faults.base import Effect
 from hydrahil.faults.injector import FaultInjector
 
@@ -59,7 +60,7 @@ class Flood(Effect):
                             data=FLOOD_PAYLOAD) for _ in range(self.per_tick)]
 
 
-class FloodingNode:
+class FloodingNode(TickedNode):
     """A node that only floods, for :func:`~hydrahil.runtime.lockstep.run_lockstep`.
 
     Parameters
@@ -85,16 +86,16 @@ class FloodingNode:
     def frames_sent(self) -> int:
         return self.injector.added()
 
-    def start(self, now, send, clock=None):
+    def start(self, now: float, send: Send, clock: Clock | None = None) -> None:
         self.t0 = now
         self.injector.wrap_send(send)
 
-    def on_frame(self, msg, now):
+    def on_frame(self, msg: can.Message, now: float) -> None:
         """Heard frames are ignored."""
 
-    def on_tick(self, now):
+    def on_tick(self, now: float) -> None:
         self.injector.before_tick(self, now)  # floods while a window is open
         self.ticks += 1
 
-    def stop(self, now):
+    def stop(self, now: float) -> None:
         """End of the run."""

@@ -9,6 +9,7 @@ import can
 from hydrahil.bus.busload import frame_bits_worst_case
 from hydrahil.bus.codec import FrameInbox, MatrixCodec, MessageCodec
 from hydrahil.bus.e2e import Verdict
+from hydrahil.bus.node import Clock, Send, TickedNode, not_started
 from hydrahil.errors import ConfigError
 from hydrahil.metrics.streaming import DurationHistogram
 
@@ -25,8 +26,8 @@ def base_period(codecs: list[MessageCodec]) -> float:
     return math.gcd(*cycles_us) / 1e6
 
 
-class Node:
-    """A CAN node clocked by ticks: ``start``, ``on_frame``, ``on_tick``, ``stop``.
+class Node(TickedNode):
+    """A CAN node clocked by ticks (:class:`~hydrahil.bus.node.TickedNode`) that speaks a DBC matrix.
 
     Parameters
     ----------
@@ -38,6 +39,9 @@ class Node:
     period_s : float, optional
         Tick period [s]; by default the GCD of the sent messages' cycle times.
     """
+
+    #: Keep every duration (tick lateness, round trips); else count them in bins.
+    record: bool = True
 
     def __init__(self, codec: MatrixCodec, tx: list[str], rx: list[str], period_s: float | None = None):
         self.codec = codec
@@ -52,8 +56,8 @@ class Node:
         self._bits = {c.frame_id: frame_bits_worst_case(c.length, c.is_extended_id, c.is_fd)
                       for c in self.tx}
         self.ticks = 0
-        self._send = None
-        self.clock = None
+        self._send: Send = not_started
+        self.clock: Clock = not_started
         self.t0 = 0.0
         self.overruns = 0
         #: Stages in this node's path, attached before ``start`` (see :mod:`hydrahil.faults`):
@@ -63,9 +67,9 @@ class Node:
     def duration_store(self) -> array | DurationHistogram:
         """A store of durations [s] (tick lateness, round trips): every one kept while the
         node records its trace, else counted in bins (constant memory)."""
-        return array("d") if getattr(self, "record", True) else DurationHistogram()
+        return array("d") if self.record else DurationHistogram()
 
-    def start(self, now: float, send, clock=None) -> None:
+    def start(self, now: float, send: Send, clock: Clock | None = None) -> None:
         """Begin at time ``now`` [s], sending through ``send(can.Message)``.
 
         ``clock()`` returns the present time [s] on the same time base (default: ``now``).

@@ -5,7 +5,9 @@ import itertools
 import os
 import sys
 import threading
+from collections.abc import Mapping
 
+from hydrahil.bus.node import TickedNode
 from hydrahil.bus.transport import open_bus
 from hydrahil.jit import resolve_kernels
 from hydrahil.runtime.realtime import SHARED_SPIN_S, run_realtime
@@ -15,7 +17,7 @@ _channels = itertools.count()
 SWITCH_INTERVAL_S = 20e-6
 
 
-def run_pair(plant_node, controller_node, duration: float, interface: str = "virtual",
+def run_pair(plant_node: TickedNode, controller_node: TickedNode, duration: float, interface: str = "virtual",
              channel: str | None = None, logger=None, stop: threading.Event | None = None):
     """Run plant and controller nodes side by side for ``duration`` [s].
 
@@ -26,7 +28,7 @@ def run_pair(plant_node, controller_node, duration: float, interface: str = "vir
     return stats["plant"], stats["controller"]
 
 
-def run_nodes(nodes: dict, duration: float | None, interface: str = "virtual", channel: str | None = None,
+def run_nodes(nodes: Mapping[str, TickedNode], duration: float | None, interface: str = "virtual", channel: str | None = None,
               logger=None, stop: threading.Event | None = None, logged: str | None = None,
               open_one=None) -> dict:
     """Run ``nodes`` (name -> node) side by side, one thread and bus each, for ``duration`` [s].

@@ -9,10 +9,12 @@ in the order given, so a run is a pure function of its inputs and seed.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
+from hydrahil.bus.node import TickedNode
 from hydrahil.runtime.realtime import TickStats
 
 LOG_NODE = "bus-log"
@@ -30,7 +32,7 @@ class NodeTiming:
         Time from a node's decision to its frame entering the transmit queue [s].
     phase_s : float
         Time of the node's first tick after start [s] (default: the node's ``phase_s``
-        if it has one, else one period).
+        or, when that is None, one period).
     delay_samples_s : sequence of float, optional
         Measured delays [s]; when given, each frame the node sends waits one of them
         (drawn with ``seed``) instead of ``compute_delay_s``: how a recorded run's
@@ -66,7 +68,7 @@ class _VirtualClock:
         return self.now
 
 
-def run_lockstep(nodes: dict, link, duration: float, timing: dict | None = None, logger=None,
+def run_lockstep(nodes: Mapping[str, TickedNode], link, duration: float, timing: dict | None = None, logger=None,
                  progress=None) -> dict[str, TickStats]:
     """Run ``nodes`` (name -> node) on ``link`` for ``duration`` simulated seconds.
 
@@ -85,7 +87,7 @@ def run_lockstep(nodes: dict, link, duration: float, timing: dict | None = None,
     for name, node in nodes.items():
         node_timing = timing.get(name, NodeTiming())
         periods[name] = node.period_s * (1.0 + node_timing.drift_ppm * 1e-6)
-        phase = node_timing.phase_s if node_timing.phase_s is not None else getattr(node, "phase_s", None)
+        phase = node_timing.phase_s if node_timing.phase_s is not None else node.phase_s
         phases[name] = periods[name] if phase is None else phase
         next_tick[name] = phases[name]
         ticks[name] = 0

@@ -31,10 +31,9 @@ import threading
 import time
 from array import array
 from dataclasses import dataclass, field
-from typing import Protocol
-
 import can
 
+from hydrahil.bus.node import DurationStore, TickedNode
 from hydrahil.errors import BusError
 from hydrahil.jit import resolve_kernels
 from hydrahil.runtime.host import real_time_policy
@@ -50,14 +49,6 @@ SPIN_S = 200e-6
 #: Busy-wait of a node whose process runs other threads too [s]: none, since a spinning
 #: thread holds the interpreter lock for the whole switch interval.
 SHARED_SPIN_S = 0.0
-
-
-class DurationStore(Protocol):
-    """Where durations [s] go: an ``array`` keeps each, a histogram counts them."""
-
-    def append(self, duration_s: float, /) -> None: ...
-
-    def __len__(self) -> int: ...
 
 
 @dataclass
@@ -77,15 +68,15 @@ class TickStats:
             self.overruns += 1
 
 
-def run_realtime(node, bus: can.BusABC, duration: float | None, stop: threading.Event | None = None,
+def run_realtime(node: TickedNode, bus: can.BusABC, duration: float | None, stop: threading.Event | None = None,
                  spin_s: float = SPIN_S, overrun_tolerance_s: float | None = None,
                  logger=None, progress=None) -> TickStats:
     """Run ``node`` on ``bus`` for ``duration`` seconds (None: until ``stop`` is set).
 
-    ``node`` provides ``period_s``, ``start(now)``, ``on_frame(msg, now)`` and
-    ``on_tick(now)``, and sends through the ``send`` callable given to ``start``; its
-    ``duration_store()``, if any, makes the store of the ticks' lateness, and its
-    ``phase_s`` (None: one period), the time of its first tick after start [s].
+    ``node`` (a :class:`~hydrahil.bus.node.TickedNode`) sends through the ``send``
+    callable given to ``start``; its ``duration_store()`` makes the store of the ticks'
+    lateness, and its ``phase_s`` (None: one period), the time of its first tick after
+    start [s].
     ``logger`` (a python-can listener such as ``can.Logger``) records every frame
     received and sent; sent frames are stamped with ``time.time()``, the time base
     python-can gives received frames, so recordings have one time axis.
@@ -94,8 +85,7 @@ def run_realtime(node, bus: can.BusABC, duration: float | None, stop: threading.
     period = node.period_s
     tolerance = period / 2 if overrun_tolerance_s is None else overrun_tolerance_s
     clock = time.perf_counter
-    new_store = getattr(node, "duration_store", None)  # a node may count lateness instead of keeping it
-    stats = TickStats() if new_store is None else TickStats(lateness=new_store())
+    stats = TickStats(lateness=node.duration_store())  # a node may count lateness instead of keeping it
 
     def send(msg: can.Message) -> None:
         msg.timestamp = time.time()  # recordings share python-can's receive time base
@@ -131,7 +121,7 @@ def run_realtime(node, bus: can.BusABC, duration: float | None, stop: threading.
     node.start(start, send, clock)
     k = 1
     end = None if duration is None else start + duration
-    phase = getattr(node, "phase_s", None)
+    phase = node.phase_s
     if phase is not None:
         start += phase - period  # the k-th tick at start + phase + (k - 1) * period
     next_progress = start + 1.0
@@ -144,7 +134,7 @@ def run_realtime(node, bus: can.BusABC, duration: float | None, stop: threading.
             now = clock()
             if now >= wake:
                 break
-            due = getattr(node, "frame_due", None)
+            due = node.frame_due
             if spin_s > 0 and due is not None and due - spin_s <= now < due + spin_s:
                 poll()  # the frame is due: poll for it
             elif spin_s > 0 and due is not None and now < due - spin_s < wake:
