@@ -19,8 +19,6 @@ function is disabled: demand zero. Velocities [rpm], accelerations [rpm/s], time
 """
 from __future__ import annotations
 
-import contextlib
-import math
 from enum import Enum
 
 import canopen
@@ -31,9 +29,8 @@ from hydrahil.devices.canopen_slave import INITIALISING, CanopenSlave
 from hydrahil.devices.cia406 import EncoderNode
 from hydrahil.devices.eds import load_eds
 from hydrahil.drives import Drive
-from hydrahil.nodes.shared_plant import SharedPlant
-from hydrahil.plants.base import PlantDiverged
-from hydrahil.trace import LabelledTrace, plant_trace, values_of
+from hydrahil.nodes.plant_engine import PlantEngine
+from hydrahil.trace import LabelledTrace, values_of
 
 
 class DriveState(str, Enum):
@@ -345,15 +342,7 @@ def checked(value: int, allowed) -> int:
     return value
 
 
-def device_trace(drive: Drive, plant) -> LabelledTrace:
-    """The plant trace layout of :mod:`hydrahil.trace` with the output units of ``drive``'s contract."""
-    units = {c.name: c.unit for c in drive.contract}
-    return plant_trace(dict(zip(plant.state_names, plant.state_units, strict=True)),
-                       dict(zip(plant.held_command_names, plant.held_command_units, strict=True)),
-                       {name: units.get(name, "") for name in plant.sensors()})
-
-
-class DriveDevice(SharedPlant, CanopenSlave):
+class DriveDevice(CanopenSlave):
     """The pump-controlled cylinder's servo drive: a CiA 402 slave in profile velocity mode.
 
     Every tick integrates the plant with the motor speed held since the last tick, then
@@ -397,30 +386,25 @@ class DriveDevice(SharedPlant, CanopenSlave):
         self.drive, self.plant, self.record = drive, plant, record
         self.profile = DriveProfile()
         self.faults = dict.fromkeys(("command_timeout", "heartbeat_lost", "non_finite", "end_stop"), 0)
-        self.fault_message = ""
-        self.diverged = False
-        #: Held while the plant is integrated or sampled: a lock once the encoder samples it
-        #: from its own thread (:meth:`share_plant`).
-        self.plant_lock: contextlib.AbstractContextManager = contextlib.nullcontext()
-        self.trace = device_trace(drive, plant)
+        #: Integrates the plant, skipping empty intervals (a SYNC at a tick's instant), and
+        #: keeps its signals, a non-finite one counting as a divergence.
+        self.engine = PlantEngine(plant, {c.name: c.unit for c in drive.contract}, skip_empty=True,
+                                  watch_sensors=True)
+        self.trace: LabelledTrace = self.engine.trace
         self._outputs = values_of(self.trace.names("output"))
-        self._signals = plant.sensors()
-        self._end_stops_reached = 0           # since the last tick
-        self._at_end_stop = False
-        self._started = False
-        self.t0 = self._last_advance = self._last_step = 0.0
+        self.t0 = self._last_step = 0.0
         self.rated_current_ma = 1.0
         self.rpdo_deadline_s = 0.0
         self._last_rpdo: float | None = None  # deadline monitoring armed since this RPDO1 [s]
         self._live = {
-            STATUSWORD: lambda: self.profile.statusword(self._signals["MotorSpeed"]),
+            STATUSWORD: lambda: self.profile.statusword(self._signals()["MotorSpeed"]),
             ERROR_CODE: lambda: self.profile.error_code,
             MODE_DISPLAY: lambda: self.profile.mode,
-            VELOCITY_ACTUAL: lambda: _clamp(self._signals["MotorSpeed"] / VELOCITY_STEP_RPM, _I32),
+            VELOCITY_ACTUAL: lambda: _clamp(self._signals()["MotorSpeed"] / VELOCITY_STEP_RPM, _I32),
             VELOCITY_DEMAND: lambda: _clamp(self.profile.demand / VELOCITY_STEP_RPM, _I32),
-            PRESSURE_A: lambda: _clamp(self._signals["PressureA"] * 1e5 / PRESSURE_STEP_PA, _I16),
-            PRESSURE_B: lambda: _clamp(self._signals["PressureB"] * 1e5 / PRESSURE_STEP_PA, _I16),
-            CURRENT_ACTUAL: lambda: _clamp(self._signals["MotorCurrent"] * 1e6 / self.rated_current_ma, _I16),
+            PRESSURE_A: lambda: _clamp(self._signals()["PressureA"] * 1e5 / PRESSURE_STEP_PA, _I16),
+            PRESSURE_B: lambda: _clamp(self._signals()["PressureB"] * 1e5 / PRESSURE_STEP_PA, _I16),
+            CURRENT_ACTUAL: lambda: _clamp(self._signals()["MotorCurrent"] * 1e6 / self.rated_current_ma, _I16),
             STROKE: lambda: round(plant.params.L * 1e6),
         }
         self.local.add_read_callback(self._read_live)
@@ -461,17 +445,16 @@ class DriveDevice(SharedPlant, CanopenSlave):
     # --- Node protocol and slave hooks ------------------------------------------------------
     def start(self, now: float, send, clock=None) -> None:
         """Boot at ``now`` [s] with the motor stopped."""
-        with self.plant_lock:
-            self.t0 = self._last_advance = self._last_step = now
-            self.plant.fail_safe()
-            self._started = True
+        self.engine.start(now)
+        self.t0 = self._last_step = now
         super().start(now, send, clock)
 
     def device_tick(self, now: float) -> None:
         """Integrate to ``now``, raise the faults seen, step the profile, hold its demand."""
-        with self.plant_lock:
-            self.advance_to(now)
-            end_stops, self._end_stops_reached = self._end_stops_reached, 0
+        engine = self.engine
+        with engine.plant_lock:
+            engine.advance_to(now)
+            end_stops = engine.take_end_stops()
         for _ in range(end_stops):
             self.faults["end_stop"] += 1
             self._fault(EMCY_END_STOP)
@@ -483,19 +466,18 @@ class DriveDevice(SharedPlant, CanopenSlave):
         demand = self.profile.step(now - self._last_step)
         self._last_step = now
         self._state_changed(before, self.profile.state)
-        with self.plant_lock:
+        with engine.plant_lock:
             if self.diverged:
                 self.plant.fail_safe()
             else:
                 self.plant.apply_command({self.plant.command_signal: demand})
         if self.record:
-            self.trace.append((now - self.t0, *self.plant.state, *self.plant.held_commands,
-                               *self._outputs(self._signals)))
+            engine.record(now, self._outputs(self._signals()))
 
     def on_sync(self, now: float) -> None:
         """Integrate the plant up to the SYNC: the synchronous TPDOs carry its values."""
-        with self.plant_lock:
-            self.advance_to(now)
+        with self.engine.plant_lock:
+            self.engine.advance_to(now)
 
     def on_rpdo(self, number: int, now: float) -> None:
         """RPDO1 (control word, target velocity) arms or restarts its deadline."""
@@ -517,35 +499,33 @@ class DriveDevice(SharedPlant, CanopenSlave):
         """Application reset: the state machine back to NOT READY TO SWITCH ON, motor stopped."""
         self.profile.reset()
         self._load_parameters()
-        with self.plant_lock:
+        with self.engine.plant_lock:
             self.plant.fail_safe()
 
     # --- plant --------------------------------------------------------------------------
-    def advance_to(self, now: float) -> None:
-        """Integrate the plant with the held motor speed up to ``now`` [s] (never backwards);
-        the caller holds :attr:`plant_lock`. Faults are noted for the next tick."""
-        if now <= self._last_advance:
-            return
-        if not self.diverged:
-            try:
-                self.plant.advance(now - self._last_advance)
-                signals = self.plant.sensors()
-                if not all(math.isfinite(v) for v in signals.values()):
-                    raise PlantDiverged(f"{self.plant.name} sensors not finite at t={self.plant.t:.6f} s")
-                self._signals = signals
-            except PlantDiverged as exc:
-                self.diverged = True
-                self.fault_message = str(exc)
-                self.plant.fail_safe()
-            at_end = bool(getattr(self.plant, "end_stop", False))
-            if at_end and not self._at_end_stop:
-                self._end_stops_reached += 1
-            self._at_end_stop = at_end
-        self._last_advance = now
+    def _signals(self) -> dict[str, float]:
+        """The plant's signals [DBC units] after its last interval (the last finite ones once diverged)."""
+        signals = self.engine.signals
+        assert signals is not None  # watched: kept after every interval
+        return signals
 
-    def sensed_signals(self, now: float) -> dict[str, float] | None:
-        """The plant's signals [DBC units] of the last integration; None once diverged."""
-        return None if self.diverged else self._signals
+    @property
+    def diverged(self) -> bool:
+        """The plant diverged: it stays stopped for the rest of the run."""
+        return self.engine.diverged
+
+    @property
+    def fault_message(self) -> str:
+        """Why the plant diverged; empty before."""
+        return self.engine.fault_message
+
+    def share_plant(self) -> None:
+        """Let the encoder sample the plant from its own thread (:meth:`sample`): lock it."""
+        self.engine.share_plant()
+
+    def sample(self, now: float) -> dict[str, float] | None:
+        """The plant's signals at ``now`` [s, DBC units], integrated up to it; None once diverged."""
+        return self.engine.sample(now)
 
     # --- faults -------------------------------------------------------------------------
     def _check_deadline(self, now: float) -> None:

@@ -53,7 +53,7 @@ from hydrahil.devices.eds import load_eds
 from hydrahil.drives import VALVE_CYLINDER, Drive
 from hydrahil.errors import ConfigError
 from hydrahil.nodes.factory import load_matrix
-from hydrahil.nodes.plant_node import PlantNode, PlantState
+from hydrahil.nodes.plant_engine import PlantEngine
 from hydrahil.trace import values_of
 
 __all__ = ["ValveDevice", "ValveProfile", "ValveState", "build_valve_devices", "spool_input"]
@@ -123,9 +123,9 @@ class ValveDevice(CanopenSlave):
     Attributes
     ----------
     profile : ValveProfile
-    engine : PlantNode
+    engine : PlantEngine
         Integrates the plant (with the held spool command), samples it and records its
-        trace; it sends nothing.
+        trace.
     trace : LabelledTrace
         The plant's trace (layout of :mod:`hydrahil.trace`, as a PlantNode's).
     """
@@ -134,7 +134,8 @@ class ValveDevice(CanopenSlave):
                  record: bool = True, od=None, name: str = "valve", reactions: dict | None = None):
         self.command_signal, self.units_per_percent = spool_input(drive)
         super().__init__(od if od is not None else load_eds(EDS_NAME, node_id), node_id, period_s, name)
-        self.engine = PlantNode(drive, load_matrix(drive), plant, record=record, period_s=period_s)
+        matrix = load_matrix(drive)
+        self.engine = PlantEngine(plant, {n: matrix.signal(n).unit or "" for n in plant.sensors()})
         self.plant = plant
         self.drive = drive
         self.record = record
@@ -145,7 +146,6 @@ class ValveDevice(CanopenSlave):
         self._spool_actual = 0
         self._command_taken = False      # a command arrived since the last tick
         self._last_command_s = 0.0       # time of the tick that took the last command [s]
-        self._at_end_stop = False
         self._outputs = values_of(self.trace.names("output"))
         self.state_ticks: Counter = Counter()
         self.emcy_sent: Counter = Counter()
@@ -159,7 +159,7 @@ class ValveDevice(CanopenSlave):
 
     # --- Node protocol ---------------------------------------------------------------------
     def start(self, now, send, clock=None):
-        self.engine.start(now, lambda msg: None, clock)
+        self.engine.start(now)
         self._last_command_s = now
         super().start(now, send, clock)
         self.profile.initialised()
@@ -172,15 +172,14 @@ class ValveDevice(CanopenSlave):
             profile.reaction_done()   # the reaction (spool closed) took its tick
         with engine.plant_lock:
             engine.advance_to(now)
-            diverged = engine.state is PlantState.FAULT
+            diverged = engine.diverged
             signals = None if diverged else self.plant.sensors()
-            end_stop = bool(getattr(self.plant, "end_stop", False))
+            end_stop_reached = engine.take_end_stops() > 0
         if diverged:
             self._raise("non_finite")
-        if end_stop and not self._at_end_stop:
+        if end_stop_reached:
             self._raise("end_stop")
             profile.clear("end_stop")   # an event: the fault state keeps it, a reset may follow
-        self._at_end_stop = end_stop
         if self._command_taken:
             self._last_command_s, self._command_taken = now, False
         timeout_ms = self.value(COMMAND_TIMEOUT)
@@ -195,7 +194,7 @@ class ValveDevice(CanopenSlave):
         self.state_ticks[profile.state.name] += 1
         if self.record:
             outputs = self._outputs(signals) if signals is not None else (math.nan,) * len(self.trace.names("output"))
-            self.trace.append((now - self.engine.t0, *self.plant.state, *engine.held_commands(), *outputs))
+            engine.record(now, outputs)
 
     def on_reset_node(self) -> None:
         """Application reset: the state machine restarts (TR0, TR1); the plant runs on."""

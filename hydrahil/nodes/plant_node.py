@@ -10,7 +10,6 @@ the status frame raises ``FaultCommandTimeout``; the next valid command recovers
 """
 from __future__ import annotations
 
-import contextlib
 import math
 from array import array
 from enum import IntEnum
@@ -19,9 +18,8 @@ from hydrahil.bus.codec import MatrixCodec, NonFiniteSignal
 from hydrahil.drives import Drive
 from hydrahil.metrics.streaming import DurationHistogram
 from hydrahil.nodes.base import Node
-from hydrahil.nodes.shared_plant import SharedPlant
-from hydrahil.plants.base import PlantDiverged
-from hydrahil.trace import LabelledTrace, plant_trace, values_of
+from hydrahil.nodes.plant_engine import PlantEngine
+from hydrahil.trace import LabelledTrace, values_of
 
 
 class PlantState(IntEnum):
@@ -33,7 +31,7 @@ class PlantState(IntEnum):
     FAULT = 3
 
 
-class PlantNode(SharedPlant, Node):
+class PlantNode(Node):
     """Emulated drive on a CAN bus.
 
     Parameters
@@ -49,6 +47,8 @@ class PlantNode(SharedPlant, Node):
 
     Attributes
     ----------
+    engine : PlantEngine
+        Integrates the plant on the ticks (and when a sensor device samples it).
     trace : LabelledTrace
         Time [s] since start, the plant's states [SI], the inputs it holds [SI] and its
         true sensor signals [DBC units] (layout in :mod:`hydrahil.trace`).
@@ -68,22 +68,19 @@ class PlantNode(SharedPlant, Node):
         self.timeout_ticks = max(1, round(timeout_cycles * command_cycle / self.period_s))
         self.state = PlantState.INIT
         self.faults = {"FaultCommandTimeout": 0, "FaultNonFinite": 0, "FaultOverrun": 0, "FaultEndStop": 0}
-        self.fault_message = ""
         self.pending: dict[str, float] | None = None
         self.ticks_since_command = 0
         self.fail_safe_entries = 0
-        self.last_tick = 0.0
-        self.last_sensor_tx = None
+        self.last_sensor_tx: float | None = None
         self.record = record
         #: Sensor-to-command round trips [s]: every one when recording, else counted in bins.
         self.latencies: array | DurationHistogram = self.duration_store()
         self._overruns_reported = 0
         self._fail_safe_entries_reported = 0
-        self.trace = self._empty_trace()
-        #: Held while the plant is integrated or sampled: a lock once sensor devices sample it
-        #: from their threads (:meth:`share_plant`), else no lock at all.
-        self.plant_lock: contextlib.AbstractContextManager = contextlib.nullcontext()
-        self._started = False
+        self.engine = PlantEngine(plant, {n: codec.signal(n).unit or "" for n in plant.sensors()},
+                                  on_fault=self._enter_fault)
+        self.engine.sensor_filter = self._filter_sensors
+        self.trace: LabelledTrace = self.engine.trace
         #: Time of the first tick after start [s] (None: one period; a device of a topology sets it).
         self.phase_s: float | None = None
         self._output_values = values_of(self.trace.names("output"))
@@ -91,10 +88,7 @@ class PlantNode(SharedPlant, Node):
 
     def start(self, now, send, clock=None):
         super().start(now, send, clock)
-        with self.plant_lock:
-            self.last_tick = now
-            self.plant.fail_safe()
-            self._started = True
+        self.engine.start(now)
 
     def on_frame(self, msg, now):
         accepted = self.inbox.accept(msg.arbitration_id, msg.is_extended_id, msg.data, now)
@@ -108,16 +102,17 @@ class PlantNode(SharedPlant, Node):
 
     def on_tick(self, now):
         self.run_stages(now)
-        with self.plant_lock:
-            self.advance_to(now)
-        self.faults["FaultEndStop"] = int(getattr(self.plant, "end_stop", False))
+        engine = self.engine
+        with engine.plant_lock:
+            engine.advance_to(now)
+        self.faults["FaultEndStop"] = int(engine.end_stop)
         sensors, complete = self._sensor_frames(now) if self.state is not PlantState.FAULT else ((), False)
         self._take_command()
         status = None
         if self.status_codec is not None and self.due(self.status_codec.name):
             status = self.frame(self.status_codec, self._status_values(), now)
         if self.record:
-            self.trace.append((now - self.t0, *self.plant.state, *self.held_commands(), *self._outputs))
+            engine.record(now, self._outputs)
             self._outputs = self._no_outputs
         self.ticks += 1
         # the tick's work is done before its frames go: a receiver in the same process
@@ -129,45 +124,32 @@ class PlantNode(SharedPlant, Node):
         if status is not None:
             self.transmit(status)
 
-    def advance_to(self, now: float) -> None:
-        """Integrate the plant from the last time it was advanced to ``now`` [s] with the
-        held command (never backwards); the caller holds :attr:`plant_lock`."""
-        if now < self.last_tick:
-            return
-        if self.state is not PlantState.FAULT:
-            try:
-                self.plant.advance(now - self.last_tick)
-            except PlantDiverged as exc:
-                self._fault(str(exc))
-        self.last_tick = now
+    @property
+    def fault_message(self) -> str:
+        """Why the plant is in FAULT (a divergence, a non-finite signal); empty before."""
+        return self.engine.fault_message
 
-    def sensed_signals(self, now: float) -> dict[str, float] | None:
-        """The plant's sensor signals [DBC units] through the fault stages; None in FAULT."""
-        if self.state is PlantState.FAULT:
-            return None
-        signals = self.plant.sensors()
+    def share_plant(self) -> None:
+        """Let sensor devices sample the plant from their threads (:meth:`sample`): lock it."""
+        self.engine.share_plant()
+
+    def sample(self, now: float) -> dict[str, float] | None:
+        """The plant's sensor signals at ``now`` [s, DBC units] through the fault stages,
+        integrated up to it; None in FAULT."""
+        return self.engine.sample(now)
+
+    def _filter_sensors(self, signals: dict[str, float], now: float) -> dict[str, float]:
         for stage in self.stages:
             signals = stage.filter_sensors(signals, now)
         return signals
 
-    def _empty_trace(self) -> LabelledTrace:
-        """The plant's trace layout, labelled from its declarations and the matrix's units."""
-        plant = self.plant
-        if len(plant.held_command_names) != len(self.held_commands()):
-            raise ValueError(f"{plant.name}: held_command_names do not label its {len(self.held_commands())} "
-                             "held commands")
-        outputs = {n: self.codec.signal(n).unit or "" for n in plant.sensors()}
-        return plant_trace(dict(zip(plant.state_names, plant.state_units, strict=True)),
-                           dict(zip(plant.held_command_names, plant.held_command_units, strict=True)), outputs)
-
     def plant_command(self) -> float:
         """The spool (or motor) command the plant holds now [SI]."""
-        return getattr(self.plant, "xv_cmd", float("nan"))
+        return self.engine.plant_command()
 
     def held_commands(self) -> tuple[float, ...]:
-        """Every command the plant holds now [SI]: its ``held_commands``, else :meth:`plant_command`."""
-        held = getattr(self.plant, "held_commands", None)
-        return (self.plant_command(),) if held is None else tuple(held)
+        """Every command the plant holds now [SI]."""
+        return self.engine.held_commands()
 
     def _sensor_frames(self, now) -> tuple[list, bool]:
         """The due sensor messages of the tick at ``now`` [s], encoded; and whether all of
@@ -175,15 +157,14 @@ class PlantNode(SharedPlant, Node):
         signals = self.plant.sensors()
         if self.record:
             self._outputs = self._output_values(signals)
-        for stage in self.stages:
-            signals = stage.filter_sensors(signals, now)
+        signals = self._filter_sensors(signals, now)
         frames: list = []
         try:
             for codec in self.sensor_codecs:
                 if self.due(codec.name):
                     frames.append(self.frame(codec, signals, now))
         except NonFiniteSignal as exc:
-            self._fault(str(exc))
+            self.engine.fault(str(exc))
             return frames, False
         return frames, True
 
@@ -204,11 +185,10 @@ class PlantNode(SharedPlant, Node):
             self.fail_safe_entries += 1
             self.inbox.reset_counters()  # a restarted controller's counter jump is no loss
 
-    def _fault(self, message: str):
+    def _enter_fault(self, message: str) -> None:
+        """The engine froze the plant (diverged, or a signal not finite): FAULT for the rest of the run."""
         self.state = PlantState.FAULT
         self.faults["FaultNonFinite"] = 1
-        self.fault_message = message
-        self.plant.fail_safe()
 
     def _status_values(self):
         self.faults["FaultOverrun"] = int(self.overruns > self._overruns_reported)
