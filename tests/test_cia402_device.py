@@ -14,7 +14,8 @@ import pytest
 from canopen.profiles.p402 import BaseNode402
 from canopen.sdo import SdoAbortedError
 
-from hydrahil.devices.cia402 import DriveDevice, DriveState, build_drive_devices, encoder_position
+from hydrahil.devices.cia402 import DriveDevice, build_drive_devices, encoder_position
+from hydrahil.devices.cia402_profile import DriveState
 from hydrahil.devices.eds import eds_path
 from hydrahil.drives import get_drive
 from hydrahil.plants.pump_cylinder import RPM_PER_RAD_S

@@ -7,7 +7,7 @@ import itertools
 import pytest
 from canopen.profiles.p402 import State402
 
-from hydrahil.devices.cia402 import Command, DriveProfile, DriveState, decode_command
+from hydrahil.devices.cia402_profile import Command, DriveProfile, DriveState, decode_command
 
 S = DriveState
 #: Device control commands by bits 7, 3, 2, 1, 0 of the control word ("x": either).
