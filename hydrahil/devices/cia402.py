@@ -14,7 +14,8 @@ import canopen
 from canopen.sdo import SdoAbortedError
 from canopen.sdo import constants as sdo
 
-from hydrahil.devices.canopen_slave import INITIALISING, CanopenSlave
+from hydrahil.devices.canopen_slave import CanopenSlave
+from hydrahil.devices.slave.nmt import INITIALISING
 from hydrahil.devices.cia402_profile import (
     FAULT_REACTION_OPTIONS,
     MODES,

@@ -12,7 +12,8 @@ from collections.abc import Callable
 
 import canopen
 
-from hydrahil.devices.canopen_slave import TPDO_COMM, CanopenSlave
+from hydrahil.devices.canopen_slave import CanopenSlave
+from hydrahil.devices.slave.pdo import TPDO_COMM
 from hydrahil.devices.eds import load_eds
 
 EDS_NAME = "cia406_encoder"
