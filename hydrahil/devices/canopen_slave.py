@@ -73,6 +73,19 @@ class CanopenSlave(TickedNode):
     name : str, optional
         Name in reports.
 
+    Attributes
+    ----------
+    nmt_state : str
+        INITIALISING, PRE-OPERATIONAL, OPERATIONAL or STOPPED.
+    counts : dict of str to int
+        Frames sent, send errors, boot-ups, heartbeats, NMT commands, SYNCs, SDO requests
+        and aborts, RPDOs (and refused writes), TPDOs, EMCYs (and suppressed ones), lost
+        heartbeats, malformed frames.
+    local : canopen.LocalNode
+        The data store and SDO server (``store`` reaches into it for the services).
+    heartbeat, sync, pdos, sdo, emergency
+        The services of :mod:`hydrahil.devices.slave`.
+
     Profiles override the hooks :meth:`device_tick`, :meth:`on_sync`, :meth:`on_rpdo`,
     :meth:`on_nmt_state`, :meth:`on_reset_node`, :meth:`on_heartbeat_lost`, and refuse an
     SDO or RPDO write by raising ``SdoAbortedError(code)`` from a callback registered with
