@@ -53,7 +53,10 @@ def make_trajectory(spec: str, duration_s: float = 100.0):
         try:
             values = [float(v) for v in body.split(":")] if body else []
         except ValueError:
-            raise ConfigError(f"bad chaotic trajectory {text!r}; use lorenz:AMP:SCALE:OFFSET") from None
+            values = [math.nan] * 4  # refused below
+        if len(values) > 3 or not all(math.isfinite(v) for v in values):
+            raise ConfigError(f"bad chaotic trajectory {text!r}; use lorenz:AMP:SCALE:OFFSET "
+                              "(at most three finite numbers)")
         return LorenzReference(*values, duration_s=duration_s)
     return parse_reference(text)
 
@@ -234,6 +237,7 @@ class LawGainObjective:
         cost_function(self.cost)
         if self.evaluation not in ("ideal", "lockstep"):
             raise ConfigError(f"evaluation of a law's gains is ideal or lockstep, not {self.evaluation!r}")
+        make_trajectory(self.trajectory, self.duration_s)  # a bad trajectory is refused before any search
 
     def errors(self, x):
         """``(t, r - x)`` of one run with gains ``x`` [s, m]."""

@@ -181,3 +181,19 @@ def test_tune_pso_small_run(capsys):
 def test_tune_refuses_unknown_pairs(capsys):
     assert main(["tune", "pso", "--model", "eha", "--law", "pid"]) == 2  # a bad value on the command line
     assert "no gain search" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("trajectory", ["lorenz:0.02:0.5:0:7", "lorenz:0.02:x", "lorenz:nan"])
+def test_tune_refuses_a_bad_chaotic_trajectory_in_one_line(trajectory):
+    """The trajectory is checked before any candidate runs: one ``error:`` line, exit 2, no traceback."""
+    import subprocess
+    import sys
+
+    result = subprocess.run([sys.executable, "-m", "hydrahil", "tune", "pso", "--agents", "1", "--iterations", "1",
+                             "--trajectory", trajectory], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert lines == [f"error: bad chaotic trajectory {trajectory!r}; use lorenz:AMP:SCALE:OFFSET "
+                     "(at most three finite numbers)"]
+    assert result.stdout == ""
