@@ -74,10 +74,13 @@ def ch1_linear(equation: str) -> dict:
 def over_can(model: str, law: str, reference: str, duration_s: float, options: dict | None = None) -> dict:
     """ITSE, MSE, RMS / max error and saturations of one lockstep run at 1 kHz, 1 Mbit/s."""
     from hydrahil.gain_search import make_trajectory
-    from hydrahil.sim.over_can import measured_errors, run_over_can
+    from hydrahil.lockstep_run import run_lockstep
+    from hydrahil.metrics.tracking import measured_errors
+    from hydrahil.run_spec import RunSpec
 
-    plant, controller = run_over_can(model, law, make_trajectory(reference, duration_s), duration_s,
-                                     law_options=options)
+    run = run_lockstep(RunSpec(model=model, law=law, reference=make_trajectory(reference, duration_s),
+                               law_settings=options or {}, duration_s=duration_s, clock="virtual"))
+    plant, controller = run.plant, run.controller
     t, e = measured_errors(controller)
     command = controller.command_codecs[0].signal_names[0]
     limit = controller.codec.signal(command).maximum

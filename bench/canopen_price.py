@@ -20,9 +20,10 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
+from hydrahil.lockstep_run import run_canopen, run_lockstep
 from hydrahil.metrics.report import tracking_summary
 from hydrahil.run_spec import LinkSpec, RunSpec
-from hydrahil.study import ideal_itse, run_canopen_in_lockstep, run_in_lockstep
+from hydrahil.study import ideal_itse
 
 REFERENCE = "step:0.1"
 BITRATE = 1_000_000
@@ -33,8 +34,8 @@ def price(duration_s: float, bitrate: int = BITRATE) -> dict:
     """One run each of the ideal loop, the native matrix and CANopen at ``bitrate`` [bit/s]; their figures."""
     spec = RunSpec(clock="virtual", duration_s=duration_s, reference=REFERENCE, link=LinkSpec(bitrate),
                    device="cia408")
-    canopen = run_canopen_in_lockstep(spec)
-    native = run_in_lockstep(replace(spec, device="native"))
+    canopen = run_canopen(spec)
+    native = run_lockstep(replace(spec, device="native"))
     master = canopen.master
     cycle_ms = master.period_s * 1e3
     itse_ideal = ideal_itse(spec.law_name, cycle_ms, REFERENCE, duration_s)

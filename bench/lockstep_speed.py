@@ -28,7 +28,7 @@ from concurrent.futures import ProcessPoolExecutor
 import can
 
 from hydrahil.bus.link import CanLink
-from hydrahil.runtime.lockstep import run_lockstep
+from hydrahil.runtime.lockstep import drive_nodes
 
 BITRATE = 1_000_000
 #: Parts of a lockstep run's cost, in the order printed.
@@ -59,7 +59,7 @@ def lockstep_factor(templates, duration: float, repeat: int = 3) -> dict:
         plant, controller = templates.pair()
         link = CanLink(BITRATE)
         t0, c0 = time.perf_counter(), time.process_time()
-        stats = run_lockstep({"plant": plant, "controller": controller}, link, duration)
+        stats = drive_nodes({"plant": plant, "controller": controller}, link, duration)
         walls.append(time.perf_counter() - t0)
         cpus.append(time.process_time() - c0)
         cycles = stats["plant"].ticks
@@ -139,12 +139,12 @@ def lockstep_split(templates, duration: float, repeat: int = 3) -> dict:
     for _ in range(repeat):
         plant, controller = templates.pair()
         t0 = time.perf_counter()
-        run_lockstep({"plant": plant, "controller": controller}, CanLink(BITRATE), duration)
+        drive_nodes({"plant": plant, "controller": controller}, CanLink(BITRATE), duration)
         total = time.perf_counter() - t0
         plant, controller = templates.pair()
         link, timers = CanLink(BITRATE), _Timers()
         _instrument(plant, controller, link, timers)
-        run_lockstep({"plant": plant, "controller": controller}, link, duration)
+        drive_nodes({"plant": plant, "controller": controller}, link, duration)
         net = {part: timers.seconds[part] - bias * timers.calls[part] for part in (*PARTS[:-1], "frames")}
         net["link"] -= net.pop("frames")
         parts = {part: max(0.0, seconds) for part, seconds in net.items()}
@@ -166,11 +166,10 @@ def compiled_factor(duration: float, repeat: int = 3) -> dict:
     (numba missing, ``HYDRAHIL_JIT=0``); ``load_s`` is its first run (compiling or
     loading the cached machine code) [s].
     """
+    from bench.nodes import MODEL, REFERENCE
+    from hydrahil.lockstep_run import run_lockstep
     from hydrahil.run_spec import LinkSpec, RunSpec
     from hydrahil.sim.compiled_lockstep import compiled_plan, run_compiled
-    from hydrahil.study import run_in_lockstep
-
-    from bench.nodes import MODEL, REFERENCE
 
     spec = RunSpec(model=MODEL, reference=REFERENCE, duration_s=duration, clock="virtual", link=LinkSpec(BITRATE))
     warm_kernels()
@@ -180,7 +179,7 @@ def compiled_factor(duration: float, repeat: int = 3) -> dict:
     load = time.perf_counter() - t0
     node_walls, compiled_walls = [], []
     for _ in range(repeat):
-        nodes = run_in_lockstep(spec)
+        nodes = run_lockstep(spec, compiled=False)
         node_walls.append(nodes.wall_s)
         if first is not None:
             compiled_walls.append(run_compiled(spec).wall_s)

@@ -24,8 +24,8 @@ import math
 import random
 import sys
 import time
-import tracemalloc
 import traceback
+import tracemalloc
 from collections import defaultdict
 from pathlib import Path
 
@@ -111,14 +111,15 @@ def heap_growth_outside_records(before, after) -> dict:
 
 def soak(minutes: float, seed: int, sample_s: float, trace_memory: bool = False) -> dict:
     """Run the soak; a summary dict (``exception`` holds a traceback if the run broke)."""
+    from hydrahil.lockstep_run import build_lockstep
     from hydrahil.run_spec import LinkSpec, RunSpec
 
     duration = minutes * 60.0
     spec = RunSpec(reference="sine:0.02:0.5:0.1", record=False, clock="virtual", duration_s=duration,
                    faults=tuple(random_faults(minutes, seed)), link=LinkSpec(1_000_000, seed=seed))
-    plant, controller = spec.nodes()
-    session = spec.fault_session(plant, controller, bitrate=spec.link.bitrate)
-    link = spec.link.build()
+    run = build_lockstep(spec)
+    plant, session, link = run.plant, run.faults, run.link
+    assert session is not None  # the soak has faults
     nodes = session.nodes()
     samples, round_trip_p99_us, snapshots = [], [], []
     next_sample = [0.0]
@@ -149,7 +150,7 @@ def soak(minutes: float, seed: int, sample_s: float, trace_memory: bool = False)
     sample(0.0)
     exception = None
     try:
-        session.run_lockstep(link, duration, progress=sample)
+        run.run(progress=sample)
     except BaseException:  # reported, not raised: the soak's verdict includes it
         exception = traceback.format_exc()
     wall = time.perf_counter() - wall

@@ -14,11 +14,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from hydrahil.lockstep_run import build_lockstep
 from hydrahil.metrics.report import plant_itse
 from hydrahil.metrics.streaming import duration_percentiles_us
 from hydrahil.nodes.device_node import LoseFrames
 from hydrahil.run_spec import LinkSpec, RunSpec
-from hydrahil.runtime.lockstep import run_lockstep
 from hydrahil.study import ideal_itse
 
 SPLIT = Path(__file__).resolve().parents[1] / "tests" / "data" / "foreign_cylinder_split.toml"
@@ -28,12 +28,13 @@ LOSS = 0.05
 
 def price(label: str, spec: RunSpec, lose: str | None = None, window: str = "file") -> dict:
     """One lockstep run of ``spec`` and its figures against the ideal loop."""
-    nodes, controller = spec.device_nodes(), spec.controller_node()
+    run = build_lockstep(spec)
+    nodes, controller = run.devices, run.controller
     if window != "file":
         controller.pairing_window_s = None  # pairing by the newest reading
     if lose is not None:
         nodes[lose].stages.append(LoseFrames(LOSS, seed=1))
-    run_lockstep({**nodes, "controller": controller}, spec.link.build(), spec.duration_s)
+    run.run()
     cycle_s = controller.period_s
     ideal = ideal_itse(spec.law_name, cycle_s * 1e3, REFERENCE, spec.duration_s)
     itse = controller.tracking.figures()["itse"]

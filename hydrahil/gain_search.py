@@ -149,8 +149,7 @@ class PrintedGainObjective:
 
     def _linear(self, params, k1, k2):
         from hydrahil.tuning.linear_step import step_errors, step_itse
-        from hydrahil.tuning.robustness import (hurwitz, printed_characteristic_polynomial,
-                                                printed_closed_loop_matrix)
+        from hydrahil.tuning.robustness import hurwitz, printed_characteristic_polynomial, printed_closed_loop_matrix
         from hydrahil.tuning.sampled_design import OperatingPoint
 
         points = [OperatingPoint(p) for p in params]
@@ -181,25 +180,17 @@ class PrintedGainObjective:
 
 
 def _printed_over_can(p, k1, k2, reference, duration_s):
-    """``(t, r - x)`` of the printed law with gains ``(k1, k2)`` in lockstep over CAN against the
-    plant ``p``: by the compiled loop (the same numbers), else by the nodes."""
-    from hydrahil.run_spec import LinkSpec, RunSpec
-    from hydrahil.sim.compiled_lockstep import printed_gains_row, run_compiled
-    from hydrahil.sim.over_can import BITRATE, measured_errors, run_over_can
+    """``(t, r - x)`` of the printed law with gains ``(k1, k2)`` in lockstep over CAN (1 Mbit/s)
+    against the plant ``p`` (by the compiled loop where it models the run: the same numbers)."""
+    from hydrahil.lockstep_run import run_lockstep
+    from hydrahil.metrics.tracking import measured_errors
+    from hydrahil.run_spec import RunSpec
 
     overrides = {name: getattr(p, name) for name in ("Ps", "m", "d", "beta", "k")}
     spec = RunSpec(model="valve-cylinder", law="robust-pi-printed", reference=reference.text, params=overrides,
-                   duration_s=duration_s, clock="virtual", link=LinkSpec(BITRATE, seed=0))
-    run = run_compiled(spec, law_gains=printed_gains_row(k1, k2))
-    if run is not None:
-        return measured_errors(run.controller)
-
-    def configure(law):
-        law.K1, law.K2 = np.asarray(k1, dtype=float), float(k2)
-
-    _, controller = run_over_can("valve-cylinder", "robust-pi-printed", reference, duration_s,
-                                 params=overrides, configure=configure)
-    return measured_errors(controller)
+                   law_settings={"K1": tuple(float(v) for v in k1), "K2": float(k2)}, duration_s=duration_s,
+                   clock="virtual")
+    return measured_errors(run_lockstep(spec).controller)
 
 
 @dataclass(frozen=True)
@@ -246,11 +237,13 @@ class LawGainObjective:
         gains = dict(zip(self.gain_names, (float(v) for v in x)))
         reference = make_trajectory(self.trajectory, self.duration_s)
         if self.evaluation == "lockstep":
-            from hydrahil.sim.over_can import measured_errors, run_over_can
+            from hydrahil.lockstep_run import run_lockstep
+            from hydrahil.metrics.tracking import measured_errors
+            from hydrahil.run_spec import RunSpec
 
-            _, controller = run_over_can(self.model, self.law, reference, self.duration_s,
-                                         law_options={**self.options, **gains})
-            return measured_errors(controller)
+            spec = RunSpec(model=self.model, law=self.law, reference=reference, law_settings={**self.options, **gains},
+                           duration_s=self.duration_s, clock="virtual")
+            return measured_errors(run_lockstep(spec).controller)
         from hydrahil.sim.drive_loop import run_sampled_loop
 
         drive = get_drive(self.model)

@@ -14,6 +14,7 @@ import math
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import can
 
@@ -22,6 +23,9 @@ from hydrahil.drives import Drive, get_drive
 from hydrahil.errors import ConfigError, HydrahilError
 from hydrahil.nodes.controller_node import TRIGGERS
 from hydrahil.runtime.realtime import SPIN_S
+
+if TYPE_CHECKING:
+    from hydrahil.controllers.reference_base import Reference
 
 CLOCKS = ("realtime", "virtual")
 #: How the drive speaks on the bus: hydrahil's own CAN matrix, or as CANopen devices.
@@ -198,6 +202,9 @@ class RunSpec:
         (:data:`CANOPEN_MODELS`: pump-cylinder for cia402), else valve-cylinder.
     dbc : str or None
         CAN matrix instead of the drive's own.
+    resolution : float
+        Factor on every physical signal's resolution of the matrix (1: as in the DBC; a
+        :func:`~hydrahil.bus.variants.matrix_variant` otherwise, for what-if studies).
     duration_s : float or None
         Run time [s]; None: until stopped (real time only).
     params : dict
@@ -210,8 +217,14 @@ class RunSpec:
         Control law (None: the drive's default).
     gains : str or None
         Printed gain set of the law (one of its class's ``printed_gain_sets``).
-    reference : str or None
-        Reference of the controller (``step:0.1``, ``A|B`` per axis, ...); None: the drive's default.
+    law_settings : dict
+        Gains and options of the law by name, applied when the law is made: keyword options
+        of its class (fsmc's ``lam``, ``eps``, ``k``; ``delay_cycles``) or gains it holds, e.g.
+        robust-pi-printed's ``K1`` [m/m, m s/m, m/Pa] and ``K2`` [1/s] in place of a printed
+        set (a gain search's candidate).
+    reference : str, Reference or None
+        Reference of the controller (``step:0.1``, ``A|B`` per axis, ..., or a made
+        :class:`~hydrahil.controllers.reference_base.Reference`); None: the drive's default.
     trigger : {"event", "cycle"}
     cycle_s : float or None
         Controller cycle [s] (None: the command message's ``GenMsgCycleTime``).
@@ -261,13 +274,15 @@ class RunSpec:
 
     model: str | None = None
     dbc: str | None = None
+    resolution: float = 1.0
     duration_s: float | None = 10.0
     params: dict = field(default_factory=dict)
     x0: float = 0.0
     timeout_cycles: int = 3
     law: str | None = None
     gains: str | None = None
-    reference: str | None = None
+    law_settings: dict = field(default_factory=dict)
+    reference: str | Reference | None = None
     trigger: str = "event"
     cycle_s: float | None = None
     stale_cycles: int = 3
@@ -294,7 +309,7 @@ class RunSpec:
         if self.model is None:
             object.__setattr__(self, "model", implied_model(self.device))
         drive = get_drive(self.model)
-        for name in ("timeout_cycles", "stale_cycles", "spin_s", "echo_count"):
+        for name in ("timeout_cycles", "stale_cycles", "spin_s", "echo_count", "resolution"):
             RANGES[name].check(name, getattr(self, name))
         for name in ("duration_s", "cycle_s"):
             if getattr(self, name) is not None:
@@ -389,16 +404,41 @@ class RunSpec:
     def codec(self):
         """The drive's CAN matrix (or :attr:`dbc`), loaded and contract-checked once.
 
-        With a :attr:`binding`: the :class:`~hydrahil.bus.binding.BoundMatrix` of the DBC.
+        With a :attr:`binding`: the :class:`~hydrahil.bus.binding.BoundMatrix` of the DBC; with a
+        :attr:`resolution` other than 1: the matrix's variant at that resolution.
         """
         if self.binding is not None:
             return bound_matrix(get_drive(self.model_name), self.binding, self.dbc)
         from hydrahil.nodes.factory import load_matrix
-        return load_matrix(self.drive, self.dbc)
+        codec = load_matrix(self.drive, self.dbc)
+        if self.resolution == 1.0:
+            return codec
+        from hydrahil.bus.variants import matrix_variant
+        return matrix_variant(codec, self.resolution)
 
     def law_options(self) -> dict:
-        """Keyword options of the law."""
-        return {"gains": self.gains} if self.gains is not None else {}
+        """Keyword options of the law: the printed gain set, and those of :attr:`law_settings` its class takes."""
+        options = {"gains": self.gains} if self.gains is not None else {}
+        gains = self.law_gains()
+        return {**options, **{name: value for name, value in self.law_settings.items() if name not in gains}}
+
+    def law_gains(self) -> dict:
+        """The entries of :attr:`law_settings` the law's class does not take as options: gains set on
+        the made law (:meth:`set_law_gains`)."""
+        if not self.law_settings:
+            return {}
+        import inspect
+        taken = set(inspect.signature(self.drive.law_class(self.law_name)).parameters)
+        return {name: value for name, value in self.law_settings.items() if name not in taken}
+
+    def set_law_gains(self, law) -> None:
+        """Set the gains of :meth:`law_gains` on ``law`` (arrays as float arrays); a
+        :class:`ConfigError` for a gain the law does not have."""
+        import numpy as np
+        for name, value in self.law_gains().items():
+            if not hasattr(law, name):
+                raise ConfigError(f"law {self.law_name} has no gain {name!r}")
+            setattr(law, name, np.asarray(value, dtype=float) if np.ndim(value) else float(value))
 
     def check_trace(self, period_s: float) -> None:
         """Refuse a traced run of a node ticking every ``period_s`` [s] that would record too much."""
@@ -438,6 +478,7 @@ class RunSpec:
                                      self.stale_cycles, self.law_options(), record=self.record, codec=self.codec,
                                      pairing_window_s=self.pairing_window_s(),
                                      pairing="window" if self.topology is None else self.topology.pairing)
+        self.set_law_gains(node.law)
         self.check_trace(node.period_s)
         self.ready_kernels()
         return claiming(node)
@@ -504,6 +545,7 @@ class RunSpec:
         drive, cycle_s = self.drive, self.law_cycle_s()
         self.check_trace(cycle_s)
         law = make_law(self.law_name, drive, cycle_s, **self.law_options())
+        self.set_law_gains(law)
         if self.device == "cia408":
             from hydrahil.devices.cia408_master import Valve408Master
             profile = Valve408Master(ids["device"], ids["encoder"], drive=drive,
@@ -512,7 +554,9 @@ class RunSpec:
         else:
             profile = _canopen_part("cia402_master", "Drive402Master")(ids["device"], ids["encoder"],
                                                                        params=drive.make_params(dict(self.params)))
-        reference = parse_reference(self.reference or drive.default_reference)
+        reference = self.reference or drive.default_reference
+        if isinstance(reference, str):
+            reference = parse_reference(reference)
         return CanopenMaster(drive, profile, law, reference, transport, master_node_id=ids["master"],
                              heartbeat_ms=round(self.heartbeat_s * 1e3), record=self.record)
 
@@ -563,6 +607,38 @@ class RunSpec:
         """Run ``node`` on ``bus`` on the wall clock with this run's duration and spin."""
         from hydrahil.runtime.realtime import run_realtime
         return run_realtime(node, bus, self.duration_s, stop, spin_s=self.spin_s, logger=logger, progress=progress)
+
+
+def spec_default(name: str, of: type | None = None):
+    """The default of field ``name`` of :class:`RunSpec` (or of ``of``, one of its parts such as
+    :class:`LinkSpec`), in the field's own unit: the one place a command line's default is written."""
+    from dataclasses import MISSING, fields
+
+    found = {f.name: f for f in fields(of or RunSpec)}[name]
+    if found.default is not MISSING:
+        return found.default
+    assert found.default_factory is not MISSING, name  # every field of a spec has a default
+    return found.default_factory()
+
+
+def watchdog_cycles(spec: RunSpec) -> int:
+    """Command cycles of the plant's watchdog for a controller on its own cycle ``spec.cycle_s``.
+
+    Three of the controller's cycles, as a matrix with the command's GenMsgCycleTime set
+    to that cycle would allow.
+    """
+    if spec.cycle_s is None:
+        raise ConfigError("watchdog_cycles: the spec has no controller cycle (cycle_s)")
+    key = (spec.model_name, spec.dbc, spec.binding)
+    command_cycle_s = _command_cycles.get(key)
+    if command_cycle_s is None:  # a sweep asks for every run; loading the matrix took longer than the run
+        command_cycle_s = _command_cycles[key] = max(spec.codec.by_name[n].cycle_s
+                                                     for n in spec.drive.command_messages)
+    return 3 * max(1, math.ceil(spec.cycle_s / command_cycle_s - 1e-9))
+
+
+#: The command messages' longest cycle [s] by (model, DBC path, binding path).
+_command_cycles: dict[tuple, float] = {}
 
 
 def _canopen_part(module: str, name: str):

@@ -11,53 +11,66 @@ quantisation, one cycle of delay). Points run in parallel through any
 from __future__ import annotations
 
 import math
-import time
 from concurrent.futures import Executor, ProcessPoolExecutor
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from hydrahil.bus.busload import bus_load
-from hydrahil.errors import ConfigError
-from hydrahil.run_spec import LinkSpec, RunSpec
-from hydrahil.runtime.lockstep import run_lockstep
+from hydrahil.lockstep_run import run_lockstep
+from hydrahil.run_spec import LinkSpec, RunSpec, watchdog_cycles
 from hydrahil.trace import reference_name
-
-if TYPE_CHECKING:
-    from hydrahil.bus.link import CanLink
-    from hydrahil.devices.canopen_master import CanopenMaster
-    from hydrahil.faults import FaultSession
-    from hydrahil.nodes.controller_node import ControllerNode
-    from hydrahil.nodes.plant_node import PlantNode
 
 BITRATES = (125_000, 250_000, 500_000, 1_000_000)
 CYCLES_MS = (0.5, 1.0, 2.0, 5.0, 10.0)
 RESOLUTIONS = (1.0, 10.0, 100.0)
 
 
+#: The study's law, reference and run time [s] unless told.
+LAW, REFERENCE, DURATION_S = "robust-pi", "step:0.1", 2.0
+
+
+def study_spec(law: str = LAW, reference: str = REFERENCE, duration_s: float = DURATION_S, seed: int = 0) -> RunSpec:
+    """What every point of a study shares: the valve-cylinder drive, the law on its own cycle, the
+    reference, the run time [s] and the links' seed, on the virtual clock."""
+    from hydrahil.drives import VALVE_CYLINDER
+
+    return RunSpec(model=VALVE_CYLINDER.name, law=law, reference=reference, duration_s=duration_s, trigger="cycle",
+                   clock="virtual", link=LinkSpec(seed=seed))
+
+
 @dataclass(frozen=True)
 class StudyPoint:
     """One configuration: bit rate [bit/s], controller cycle [ms], resolution factor [-].
 
-    ``dbc`` is the CAN matrix (None: the valve-cylinder drive's own).
+    ``dbc`` is the CAN matrix (None: the valve-cylinder drive's own), ``base`` what every
+    point of the study shares (:func:`study_spec`).
     """
 
     bitrate: int
     cycle_ms: float
     resolution: float
-    law: str = "robust-pi"
-    reference: str = "step:0.1"
-    duration_s: float = 2.0
-    seed: int = 0
     dbc: str | None = None
+    base: RunSpec = field(default_factory=study_spec)
 
     @property
     def matrix(self) -> str:
         """File name of the point's CAN matrix."""
         from hydrahil.drives import VALVE_CYLINDER
         return Path(self.dbc).name if self.dbc else VALVE_CYLINDER.dbc.name
+
+    @property
+    def duration_s(self) -> float:
+        """Run time [s] (the base's)."""
+        assert self.base.duration_s is not None  # a study's points have one (study_spec)
+        return self.base.duration_s
+
+    def ideal_key(self) -> tuple:
+        """The arguments of :func:`ideal_itse` for this point: law, cycle [ms], reference, run time [s]."""
+        reference = self.base.reference
+        assert isinstance(reference, str)  # study_spec's
+        return self.base.law_name, self.cycle_ms, reference, self.duration_s
 
 
 @dataclass(frozen=True)
@@ -76,7 +89,10 @@ class StudyResult:
 
     def row(self) -> dict:
         """Flat dict for tables and JSON."""
-        return {**asdict(self.point), "matrix": self.point.matrix,
+        point, base = self.point, self.point.base
+        return {"bitrate": point.bitrate, "cycle_ms": point.cycle_ms, "resolution": point.resolution,
+                "law": base.law_name, "reference": base.reference, "duration_s": point.duration_s,
+                "seed": base.link.seed, "dbc": point.dbc, "matrix": point.matrix,
                 **{k: v for k, v in asdict(self).items() if k != "point"}}
 
 
@@ -105,139 +121,19 @@ def judge_stability(t, e, step: float, plant_state: str) -> tuple[bool, str]:
     return True, ""
 
 
-@dataclass
-class LockstepRun:
-    """One lockstep run of a :class:`RunSpec`: its nodes and link after the run.
-
-    ``stats`` are the tick statistics per node, ``faults`` the fault session (None
-    without faults), ``wall_s`` the wall time of the run [s].
-    """
-
-    spec: RunSpec
-    plant: PlantNode
-    controller: ControllerNode
-    link: CanLink
-    stats: dict
-    faults: FaultSession | None
-    wall_s: float
-
-
-def watchdog_cycles(spec: RunSpec) -> int:
-    """Command cycles of the plant's watchdog for a controller on its own cycle ``spec.cycle_s``.
-
-    Three of the controller's cycles, as a matrix with the command's GenMsgCycleTime set
-    to that cycle would allow.
-    """
-    if spec.cycle_s is None:
-        raise ValueError("watchdog_cycles: the spec has no controller cycle (cycle_s)")
-    key = (spec.model_name, spec.dbc, spec.binding)
-    command_cycle_s = _command_cycles.get(key)
-    if command_cycle_s is None:  # a sweep asks for every run; loading the matrix took longer than the run
-        command_cycle_s = _command_cycles[key] = max(spec.codec.by_name[n].cycle_s
-                                                     for n in spec.drive.command_messages)
-    return 3 * max(1, math.ceil(spec.cycle_s / command_cycle_s - 1e-9))
-
-
-#: The command messages' longest cycle [s] by (model, DBC path, binding path).
-_command_cycles: dict[tuple, float] = {}
-
-
-def run_fast(spec: RunSpec, codec=None):
-    """:func:`run_in_lockstep`'s run, by the compiled loop where it models the spec
-    (:mod:`hydrahil.sim.compiled_lockstep`, the same numbers), else by the nodes.
-
-    Returns a :class:`LockstepRun` or a :class:`~hydrahil.sim.compiled_lockstep.CompiledRun`:
-    both have the spec, the plant's state and fail-safe entries, the controller's trace,
-    the link's counters and bus time, the faults and the wall time.
-    """
-    if codec is None:  # a matrix variant runs on the nodes; so does what compiled_plan refuses
-        from hydrahil.sim.compiled_lockstep import run_compiled
-
-        run = run_compiled(spec)
-        if run is not None:
-            return run
-    return run_in_lockstep(spec, codec)
-
-
-def run_in_lockstep(spec: RunSpec, codec=None) -> LockstepRun:
-    """Build ``spec``'s nodes (on ``codec``, a matrix variant, when given) and run them in lockstep.
-
-    The run ``hydrahil demo --clock virtual`` makes of the same spec: its link, its faults
-    (floods from a node of their own), nothing recorded to a log.
-    """
-    duration = spec.duration_s
-    if duration is None:
-        raise ConfigError("a lockstep run needs a duration")
-    if codec is not None:
-        spec = replace(spec)
-        spec.__dict__["codec"] = codec  # the cached matrix of the spec's nodes
-    plant, controller = spec.nodes()
-    link = spec.link.build()
-    faults = spec.fault_session(plant, controller, bitrate=link.bitrate)
-    wall = time.perf_counter()
-    if faults is None:
-        stats = run_lockstep({"plant": plant, "controller": controller}, link, duration)
-    else:
-        stats = faults.run_lockstep(link, duration)
-    return LockstepRun(spec, plant, controller, link, stats, faults, time.perf_counter() - wall)
-
-
-@dataclass
-class CanopenRun:
-    """One lockstep run of a :class:`RunSpec` with a CANopen :attr:`~RunSpec.device`: the device
-    nodes (behind the configuration exchange), the master and the link after the run.
-
-    ``stats`` are the tick statistics per node (the master's under ``controller``),
-    ``wall_s`` the wall time of the run [s].
-    """
-
-    spec: RunSpec
-    devices: dict
-    master: CanopenMaster
-    link: CanLink
-    stats: dict
-    wall_s: float
-
-
-def run_canopen_in_lockstep(spec: RunSpec, logger=None, progress=None) -> CanopenRun:
-    """The CANopen devices of ``spec`` and hydrahil's master in lockstep on ``spec.link``.
-
-    The master configures the devices at t = 0 through a
-    :class:`~hydrahil.devices.config_exchange.DirectExchange` (SDO answers within the
-    request's instant), then SYNC, PDOs and heartbeats travel over the modelled link.
-    ``logger`` records the frames of the link (not those of the configuration).
-    """
-    from hydrahil.devices.config_exchange import DirectExchange
-
-    if spec.duration_s is None:
-        raise ConfigError("a lockstep run needs a duration")
-    exchange = DirectExchange()
-    devices = exchange.attach(spec.canopen_devices())
-    master = spec.canopen_master(exchange)
-    link = spec.link.build()
-    wall = time.perf_counter()
-    stats = run_lockstep({**devices, "controller": master}, link, spec.duration_s, logger=logger, progress=progress)
-    return CanopenRun(spec, devices, master, link, stats, time.perf_counter() - wall)
-
-
 def point_spec(point: StudyPoint) -> RunSpec:
-    """The lockstep run of ``point``: controller on its own cycle, watchdog scaled to it."""
-    from hydrahil.drives import VALVE_CYLINDER
-
-    spec = RunSpec(model=VALVE_CYLINDER.name, dbc=point.dbc, duration_s=point.duration_s, law=point.law,
-                   reference=point.reference, trigger="cycle", cycle_s=point.cycle_ms * 1e-3, clock="virtual",
-                   link=LinkSpec(point.bitrate, seed=point.seed))
+    """The lockstep run of ``point``: controller on its own cycle, watchdog scaled to it, the
+    matrix at the point's resolution."""
+    spec = replace(point.base, dbc=point.dbc, resolution=point.resolution, cycle_s=point.cycle_ms * 1e-3,
+                   link=replace(point.base.link, bitrate=point.bitrate))
     return replace(spec, timeout_cycles=watchdog_cycles(spec))
 
 
 def run_point(point: StudyPoint, itse_ideal_value: float) -> StudyResult:
     """Lockstep run of one point."""
-    from hydrahil.bus.variants import matrix_variant
     from hydrahil.metrics.report import tracking_summary
 
-    spec = point_spec(point)
-    codec = matrix_variant(spec.codec, point.resolution) if point.resolution != 1.0 else None
-    run = run_fast(spec, codec)
+    run = run_lockstep(point_spec(point))
     stable, note = judge_run(run)
     _, offered = bus_load(run.plant.codec, point.bitrate)
     if offered > 1.0:
@@ -252,7 +148,12 @@ def judge_run(run) -> tuple[bool, str]:
     """:func:`judge_stability` of a run's first tracked axis."""
     trace, position = run.controller.trace, run.spec.drive.tracked_signals()[0]
     t, r, x = trace.time, trace[reference_name(position)], trace[position]
-    return judge_stability(t, r - x, r[-1] - x[0], run.plant.state.name.lower())
+    return judge_stability(t, r - x, r[-1] - x[0], plant_state(run))
+
+
+def plant_state(run) -> str:
+    """The state of a lockstep run's plant at its end, in lower case (``running``, ``fault``, ...)."""
+    return run.plant.state.name.lower()
 
 
 def run_study(points: list[StudyPoint], executor: Executor | None = None, progress=None) -> list[StudyResult]:
@@ -260,10 +161,9 @@ def run_study(points: list[StudyPoint], executor: Executor | None = None, progre
     own = executor is None
     executor = executor or ProcessPoolExecutor()
     try:
-        keys = sorted({(p.law, p.cycle_ms, p.reference, p.duration_s) for p in points})
+        keys = sorted({p.ideal_key() for p in points})
         ideal = dict(zip(keys, executor.map(ideal_itse, *zip(*keys))))
-        futures = [executor.submit(run_point, p, ideal[(p.law, p.cycle_ms, p.reference, p.duration_s)])
-                   for p in points]
+        futures = [executor.submit(run_point, p, ideal[p.ideal_key()]) for p in points]
         results = []
         for i, future in enumerate(futures, 1):
             results.append(future.result())

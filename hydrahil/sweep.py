@@ -5,7 +5,7 @@ order by :func:`sweep_runs`. Run ``i`` takes its link seed from child ``i`` of n
 ``SeedSequence(root_seed)``, so its result depends on the run alone, never on how the
 sweep is split over workers or chunks. Chunks of runs go to any ``concurrent.futures``
 executor (a process pool, or dask's ``Client.get_executor()``); each run is
-:func:`hydrahil.study.run_fast` of its :class:`~hydrahil.run_spec.RunSpec`: the
+:func:`hydrahil.lockstep_run.run_lockstep` of its :class:`~hydrahil.run_spec.RunSpec`: the
 run ``hydrahil demo --clock virtual`` makes of the same settings, by the compiled loop
 where it models the run (same numbers), else by the nodes.
 """
@@ -22,8 +22,9 @@ import numpy as np
 
 from hydrahil.bus.busload import bus_load
 from hydrahil.errors import ConfigError
-from hydrahil.run_spec import LinkSpec, RunSpec
-from hydrahil.study import judge_run, run_fast, watchdog_cycles
+from hydrahil.lockstep_run import run_lockstep
+from hydrahil.run_spec import LinkSpec, RunSpec, spec_default, watchdog_cycles
+from hydrahil.study import judge_run, plant_state
 
 #: Plant parameters the uncertainty grid varies.
 GRID_PARAMETERS = ("Ps", "m", "d", "beta", "k")
@@ -33,9 +34,22 @@ COLUMNS = ("run", "seed", "fault", "bitrate", "cycle_ms", "itse", "mse_mm2", "ov
            "frames_refused", "reactions_failed", "note")
 
 
+#: Run time of a sweep's runs unless told [s].
+DURATION_S = 1.0
+
+
+def sweep_spec(model: str = "valve-cylinder", law: str | None = None, reference: str | None = None,
+               duration_s: float = DURATION_S, link: dict | None = None) -> RunSpec:
+    """What every run of a sweep shares: drive, law, reference, run time [s] and the link's
+    options other than its bit rate and seed (:class:`LinkSpec`'s fields: latency, jitter, drop,
+    corruption), on the virtual clock."""
+    return RunSpec(model=model, law=law, reference=reference, duration_s=duration_s, clock="virtual",
+                   link=LinkSpec(**(link or {})))
+
+
 @dataclass(frozen=True)
 class SweepRun:
-    """One run of a sweep.
+    """One run of a sweep: what it varies, on the sweep's shared :attr:`base`.
 
     Attributes
     ----------
@@ -52,30 +66,34 @@ class SweepRun:
     cycle_ms : float or None
         Controller cycle [ms] with the law on its own cycle; None: on each sensor set
         (the demo's default trigger) at the command message's cycle.
+    base : RunSpec
+        What every run of the sweep shares (:func:`sweep_spec`).
     """
 
     index: int
     seed: int
     params: tuple = ()
     faults: tuple = ()
-    bitrate: int = 1_000_000
+    bitrate: int = spec_default("bitrate", LinkSpec)
     cycle_ms: float | None = None
-    model: str = "valve-cylinder"
-    law: str | None = None
-    reference: str | None = None
-    duration_s: float = 1.0
-    link: dict = field(default_factory=dict)
+    base: RunSpec = field(default_factory=sweep_spec)
+
+    @property
+    def duration_s(self) -> float:
+        """Run time [s] (the base's)."""
+        assert self.base.duration_s is not None  # a sweep's runs have one (sweep_spec)
+        return self.base.duration_s
 
     def spec(self) -> RunSpec:
-        """The run's :class:`RunSpec` (clock virtual)."""
+        """The run's :class:`RunSpec`: the base with this run's parameters, faults, link and cycle."""
         from hydrahil.faults import parse_fault
 
-        spec = RunSpec(model=self.model, duration_s=self.duration_s, params=dict(self.params), law=self.law,
-                       reference=self.reference, faults=tuple(parse_fault(text) for text in self.faults),
-                       clock="virtual", link=LinkSpec(self.bitrate, seed=self.seed, **self.link),
-                       trigger="event" if self.cycle_ms is None else "cycle",
-                       cycle_s=None if self.cycle_ms is None else self.cycle_ms * 1e-3)
-        return spec if self.cycle_ms is None else replace(spec, timeout_cycles=watchdog_cycles(spec))
+        spec = replace(self.base, params=dict(self.params), faults=tuple(parse_fault(text) for text in self.faults),
+                       link=replace(self.base.link, bitrate=self.bitrate, seed=self.seed))
+        if self.cycle_ms is None:
+            return spec
+        spec = replace(spec, trigger="cycle", cycle_s=self.cycle_ms * 1e-3)
+        return replace(spec, timeout_cycles=watchdog_cycles(spec))
 
 
 @dataclass(frozen=True)
@@ -114,12 +132,13 @@ def sweep_runs(parameter_sets: list[dict], fault_sets: list[tuple], bitrates, cy
                root_seed: int, **common) -> list[SweepRun]:
     """Every combination, in order: parameter set, fault set, bit rate, cycle, replicate.
 
-    ``common`` are :class:`SweepRun` fields every run shares (model, law, reference,
-    duration_s, link).
+    ``common`` is what every run shares: :func:`sweep_spec`'s model, law, reference,
+    duration_s and link.
     """
     combos = list(itertools.product(parameter_sets, fault_sets, bitrates, cycles_ms, range(seeds)))
     link_seeds = run_seeds(root_seed, len(combos))
-    return [SweepRun(i, link_seeds[i], tuple(params.items()), tuple(faults), int(bitrate), cycle, **common)
+    base = sweep_spec(**common)
+    return [SweepRun(i, link_seeds[i], tuple(params.items()), tuple(faults), int(bitrate), cycle, base)
             for i, (params, faults, bitrate, cycle, _) in enumerate(combos)]
 
 
@@ -127,7 +146,7 @@ def run_one(run: SweepRun) -> SweepResult:
     """Run one sweep point; its table row."""
     from hydrahil.metrics.report import tracking_summary
 
-    done = run_fast(run.spec())
+    done = run_lockstep(run.spec())
     tracking = tracking_summary(done.controller, horizon_s=run.duration_s)
     stable, note = judge_run(done)
     _, offered = bus_load(done.plant.codec, run.bitrate)
@@ -138,7 +157,7 @@ def run_one(run: SweepRun) -> SweepResult:
            "fault": ";".join(run.faults) or "none", "bitrate": run.bitrate, "cycle_ms": run.cycle_ms,
            "itse": tracking["itse"], "mse_mm2": tracking["mse_mm2"], "overshoot_pct": tracking["overshoot_pct"],
            "settling_time_s": tracking["settling_time_s"], "final_error_m": tracking["final_error"],
-           "stable": stable, "plant_state": done.plant.state.name.lower(),
+           "stable": stable, "plant_state": plant_state(done),
            "fail_safe_entries": done.plant.fail_safe_entries, "bus_load": done.link.busy_time_s / run.duration_s,
            "frames_dropped": done.link.dropped, "frames_refused": done.link.tx_overflow,
            "reactions_failed": faults.get("reactions_failed", 0), "note": note}

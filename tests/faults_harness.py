@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from hydrahil.bus.link import TX_QUEUE_DEPTH
 from hydrahil.faults import parse_fault
+from hydrahil.lockstep_run import run_lockstep
 from hydrahil.run_spec import LinkSpec, RunSpec
 
 
@@ -25,12 +26,9 @@ def run_faulted(*faults, duration=0.3, timeout_cycles=3, stale_cycles=3, trigger
     spec = RunSpec(reference="step:0.05", trigger=trigger, stale_cycles=stale_cycles, timeout_cycles=timeout_cycles,
                    record=record, clock="virtual", duration_s=duration, faults=tuple(parse_fault(f) for f in faults),
                    link=LinkSpec(bitrate, seed=1, tx_queue_depth=tx_queue_depth, **link_options))
-    plant, controller = spec.nodes()
-    session = spec.fault_session(plant, controller, bitrate=bitrate)
-    link = spec.link.build()
     frames = logger or FrameList()
-    session.run_lockstep(link, duration, logger=frames)
-    return session, link, frames
+    run = run_lockstep(spec, logger=frames)
+    return run.faults, run.link, frames
 
 
 def reactions(session) -> dict:

@@ -14,7 +14,7 @@ from hydrahil.metrics.report import controller_summary
 from hydrahil.nodes.factory import build_controller_node, build_plant_node, load_matrix
 from hydrahil.plants.arm2 import Arm2Params, Arm2Plant, derivatives, rest_state, spectral_bound
 from hydrahil.plants.integrators import jacobian
-from hydrahil.runtime.lockstep import run_lockstep
+from hydrahil.runtime.lockstep import drive_nodes
 
 DT = 1e-3
 SETPOINTS = "smoothstep:0,0.5,-0.3@2:1.5|smoothstep:0,-0.6,0.4@2:1.5"  # [rad], joint 1 | joint 2
@@ -90,7 +90,7 @@ def test_matrix_fits_a_1khz_loop_on_1mbit(capsys):
 def test_flatness_tracks_smooth_joint_setpoints_over_can():
     plant = build_plant_node("arm2")
     controller = build_controller_node("arm2", "flatness", SETPOINTS)
-    stats = run_lockstep({"plant": plant, "controller": controller}, CanLink(1_000_000, seed=0), 6.0)
+    stats = drive_nodes({"plant": plant, "controller": controller}, CanLink(1_000_000, seed=0), 6.0)
     summary = controller_summary(controller, stats["controller"], horizon_s=6.0)
     print("arm over CAN: max error [mrad]", np.round(np.array(summary["max_error"]) * 1e3, 3),
           "rms [mrad]", np.round(np.array(summary["rms_error"]) * 1e3, 3))

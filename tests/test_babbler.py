@@ -21,7 +21,7 @@ from hydrahil.drives import VALVE_CYLINDER
 from hydrahil.metrics.recording import read_recording
 from hydrahil.nodes.factory import build_controller_node, build_plant_node
 from hydrahil.nodes.plant_node import PlantState
-from hydrahil.runtime.lockstep import run_lockstep
+from hydrahil.runtime.lockstep import drive_nodes
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "dbc_only"))
 from babbler import Babbler  # noqa: E402  (DBC-only node beside the tests)
@@ -59,7 +59,7 @@ def run_with(third=None, duration=2.0, logger=None):
     nodes = {"plant": plant, "controller": controller, "probe": probe}
     if third is not None:
         nodes["third"] = third
-    run_lockstep(nodes, CanLink(1_000_000, seed=1), duration, logger=logger)
+    drive_nodes(nodes, CanLink(1_000_000, seed=1), duration, logger=logger)
     deviation = max(abs(x - SETPOINT) for t, x in probe.samples if t > SETTLED_S)
     return deviation, plant, controller
 

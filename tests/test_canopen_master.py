@@ -12,10 +12,10 @@ from hydrahil.devices.canopen_master import MasterState, RoutedNetwork
 from hydrahil.devices.config_exchange import DirectExchange
 from hydrahil.devices.eds import load_eds
 from hydrahil.errors import BusError
+from hydrahil.lockstep_run import run_canopen, run_lockstep
 from hydrahil.metrics.report import plant_itse, tracking_summary
 from hydrahil.run_spec import LinkSpec, RunSpec
-from hydrahil.runtime.lockstep import run_lockstep
-from hydrahil.study import run_canopen_in_lockstep, run_in_lockstep
+from hydrahil.runtime.lockstep import drive_nodes
 
 SPEC = RunSpec(clock="virtual", duration_s=1.5, reference="step:0.1", link=LinkSpec(1_000_000), device="cia408")
 VALVE, ENCODER, MASTER = 16, 17, 1
@@ -101,12 +101,12 @@ def test_a_device_that_never_boots_is_one_error():
 
 @pytest.fixture(scope="module")
 def canopen_run():
-    return run_canopen_in_lockstep(SPEC)
+    return run_canopen(SPEC)
 
 
 @pytest.fixture(scope="module")
 def native_run():
-    return run_in_lockstep(replace(SPEC, device="native"))
+    return run_lockstep(replace(SPEC, device="native"), compiled=False)
 
 
 def test_the_closed_loop_over_canopen_settles_like_the_native_one(canopen_run, native_run):
@@ -128,8 +128,8 @@ def test_the_closed_loop_over_canopen_settles_like_the_native_one(canopen_run, n
 
 def test_the_eha_runs_over_the_valve_with_its_load_pressure():
     spec = replace(SPEC, model="eha")
-    run = run_canopen_in_lockstep(spec)
-    native = run_in_lockstep(replace(spec, device="native"))
+    run = run_canopen(spec)
+    native = run_lockstep(replace(spec, device="native"), compiled=False)
     master = run.master
     assert "valve TPDO1 0x190 type 1: 0x6041:00, 0x6301:00, 0x6381:00" in master.pdo_layout()
     assert master.state is MasterState.RUNNING and master.fault_reactions == 0
@@ -138,7 +138,7 @@ def test_the_eha_runs_over_the_valve_with_its_load_pressure():
 
 
 def test_lockstep_runs_over_canopen_are_deterministic(canopen_run):
-    again = run_canopen_in_lockstep(SPEC)
+    again = run_canopen(SPEC)
     assert np.array_equal(again.master.trace.to_numpy(), canopen_run.master.trace.to_numpy())
     assert again.link.busy_time_s == canopen_run.link.busy_time_s
     assert again.master.summary() == canopen_run.master.summary()
@@ -199,7 +199,7 @@ def run_with_stage(device: str, stage) -> tuple:
     taps = exchange.attach(devices)
     master = SPEC.canopen_master(exchange)
     frames = can.BufferedReader()
-    run_lockstep({**taps, "controller": master}, SPEC.link.build(), 1.0, logger=frames)
+    drive_nodes({**taps, "controller": master}, SPEC.link.build(), 1.0, logger=frames)
     frames = list(iter(lambda: frames.get_message(0.0), None))
     return master, frames
 

@@ -18,7 +18,7 @@ from hydrahil.drives import VALVE_CYLINDER
 from hydrahil.errors import BusError, ConfigError, EdsError
 from hydrahil.metrics.report import tracking_summary
 from hydrahil.run_spec import LinkSpec, RunSpec
-from hydrahil.runtime.lockstep import run_lockstep
+from hydrahil.runtime.lockstep import drive_nodes
 
 U8, I8, I16, U16, U32, TEXT = 0x5, 0x2, 0x3, 0x6, 0x7, 0x9
 VALVE, ENCODER = 16, 17
@@ -123,7 +123,7 @@ def test_the_master_configures_and_drives_a_foreign_valve_from_its_own_eds(forei
     exchange = DirectExchange()
     devices = exchange.attach(foreign_devices(foreign_eds))
     master = spec(foreign_eds).canopen_master(exchange)
-    run_lockstep({**devices, "controller": master}, spec(foreign_eds).link.build(), 1.0)
+    drive_nodes({**devices, "controller": master}, spec(foreign_eds).link.build(), 1.0)
     valve = devices["valve"]
     assert master.state is MasterState.RUNNING and master.fault_reactions == 0, master.reactions
     assert master.pdo_layout() == ["valve RPDO1 0x210 type 255: 0x6040:00, 0x6300:00",

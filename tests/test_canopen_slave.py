@@ -23,7 +23,7 @@ from canopen.sdo import SdoAbortedError, SdoCommunicationError
 from hydrahil.bus.link import CanLink
 from hydrahil.devices.canopen_slave import CanopenSlave
 from hydrahil.devices.eds import load_eds
-from hydrahil.runtime.lockstep import run_lockstep
+from hydrahil.runtime.lockstep import drive_nodes
 from hydrahil.runtime.realtime import run_realtime
 
 NODE = 5
@@ -418,7 +418,7 @@ def run_scripted(script, duration=0.2, slave=None):
     frames, sent = Frames(), SentFrames()
     slave = slave or Device()
     slave.stages.append(sent)
-    run_lockstep({"master": ScriptedMaster(script), "device": slave}, CanLink(1_000_000, seed=1), duration,
+    drive_nodes({"master": ScriptedMaster(script), "device": slave}, CanLink(1_000_000, seed=1), duration,
                  logger=frames)
     return slave, [(round(m.timestamp, 9), m.arbitration_id, bytes(m.data)) for m in frames.frames], sent.frames
 

@@ -17,10 +17,10 @@ from hydrahil.devices.cia402_master import LAYOUT, Drive402Master, next_control_
 from hydrahil.devices.config_exchange import DirectExchange
 from hydrahil.devices.eds import load_eds
 from hydrahil.errors import ConfigError
+from hydrahil.lockstep_run import run_canopen, run_lockstep
 from hydrahil.metrics.report import tracking_summary
 from hydrahil.run_spec import LinkSpec, RunSpec
-from hydrahil.runtime.lockstep import run_lockstep
-from hydrahil.study import run_canopen_in_lockstep, run_in_lockstep
+from hydrahil.runtime.lockstep import drive_nodes
 
 SPEC = RunSpec(model="pump-cylinder", clock="virtual", duration_s=1.0, reference="step:0.05", law="pid",
                link=LinkSpec(1_000_000), device="cia402")
@@ -61,12 +61,12 @@ def test_next_control_word_walks_the_drive_to_operation_enabled(state):
 
 @pytest.fixture(scope="module")
 def canopen_run():
-    return run_canopen_in_lockstep(SPEC)
+    return run_canopen(SPEC)
 
 
 def test_the_closed_loop_over_canopen_tracks_like_the_native_one(canopen_run):
     master, drive = canopen_run.master, canopen_run.devices["drive"]
-    native = tracking_summary(run_in_lockstep(replace(SPEC, device="native")).controller, horizon_s=SPEC.duration_s)
+    native = tracking_summary(run_lockstep(replace(SPEC, device="native"), compiled=False).controller, horizon_s=SPEC.duration_s)
     figures = tracking_summary(master, horizon_s=SPEC.duration_s)
     assert master.state is MasterState.RUNNING and master.fault_reactions == 0
     assert abs(figures["final_error"]) < 1e-4
@@ -87,7 +87,7 @@ def test_the_closed_loop_over_canopen_tracks_like_the_native_one(canopen_run):
 
 
 def test_lockstep_runs_over_the_402_drive_are_deterministic(canopen_run):
-    again = run_canopen_in_lockstep(SPEC)
+    again = run_canopen(SPEC)
     assert np.array_equal(again.master.trace.to_numpy(), canopen_run.master.trace.to_numpy())
     assert np.array_equal(again.devices["drive"].trace.to_numpy(), canopen_run.devices["drive"].trace.to_numpy())
     assert again.master.summary() == canopen_run.master.summary()
@@ -101,7 +101,7 @@ def test_the_fail_safe_is_a_quick_stop_on_the_quick_stop_ramp():
     taps = exchange.attach(devices)
     master = spec.canopen_master(exchange)
     frames = can.BufferedReader()
-    run_lockstep({**taps, "controller": master}, spec.link.build(), 0.6, logger=frames)
+    drive_nodes({**taps, "controller": master}, spec.link.build(), 0.6, logger=frames)
     frames = list(iter(lambda: frames.get_message(0.0), None))
     drive = devices["drive"]
     assert master.state is MasterState.FAULT and master.emcy_received == 1

@@ -19,7 +19,7 @@ from hydrahil.devices.cia408 import build_valve_devices, spool_input
 from hydrahil.drives import EHA, VALVE_CYLINDER
 from hydrahil.nodes.base import Node
 from hydrahil.nodes.factory import build_plant_node, load_matrix
-from hydrahil.runtime.lockstep import run_lockstep
+from hydrahil.runtime.lockstep import drive_nodes
 
 NODE_ID, PERIOD = 16, 1e-3
 FULL = 16384
@@ -96,14 +96,14 @@ def canopen_run(drive, record=True):
         def on_message_received(self, msg):
             frames.append((msg.timestamp, msg.arbitration_id, bytes(msg.data)))
 
-    run_lockstep({"master": master, **devices}, CanLink(1_000_000, seed=0), DURATION, logger=Log())
+    drive_nodes({"master": master, **devices}, CanLink(1_000_000, seed=0), DURATION, logger=Log())
     return devices["valve"], master, frames
 
 
 def native_run(drive):
     codec = load_matrix(drive)
     plant = build_plant_node(drive, codec=codec)
-    run_lockstep({"controller": ScriptedNativeController(drive, codec), "plant": plant},
+    drive_nodes({"controller": ScriptedNativeController(drive, codec), "plant": plant},
                  CanLink(1_000_000, seed=0), DURATION)
     return plant
 

@@ -6,8 +6,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from hydrahil.cli import main
-from hydrahil.run_spec import RANGES, TRACE_TICKS_LIMIT, x0_range
 from hydrahil.drives import VALVE_CYLINDER
+from hydrahil.run_spec import RANGES, TRACE_TICKS_LIMIT, x0_range
 
 #: (command line before the option, option, RANGES entry, SI units per option unit)
 OPTIONS = [
@@ -63,7 +63,7 @@ def no_runs(monkeypatch):
     """Fail the test if anything starts a loop."""
     def refuse(*args, **kwargs):
         raise AssertionError("a run started")
-    for target in ("hydrahil.runtime.lockstep.run_lockstep", "hydrahil.runtime.realtime.run_realtime",
+    for target in ("hydrahil.lockstep_run.drive_nodes", "hydrahil.runtime.realtime.run_realtime",
                    "hydrahil.commands.demo.run_pair", "hydrahil.study.run_study"):
         monkeypatch.setattr(target, refuse)
 

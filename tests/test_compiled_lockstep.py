@@ -8,10 +8,10 @@ import sys
 import numpy as np
 import pytest
 
-from hydrahil import study, sweep
+from hydrahil import sweep
+from hydrahil.lockstep_run import LockstepRun, run_lockstep
 from hydrahil.run_spec import LinkSpec, RunSpec
 from hydrahil.sim import compiled_lockstep
-from hydrahil.study import LockstepRun
 
 pytest.importorskip("numba")
 
@@ -32,8 +32,8 @@ DURATION_S = 0.4
 
 
 def _spec(point, bitrate, cycle_ms, link, reference, x0, seed=11) -> RunSpec:
-    run = sweep.SweepRun(0, seed, tuple(GRID[point].items()), (), bitrate, cycle_ms, reference=reference,
-                         duration_s=DURATION_S, link=LINKS[link])
+    run = sweep.SweepRun(0, seed, tuple(GRID[point].items()), (), bitrate, cycle_ms,
+                         sweep.sweep_spec(reference=reference, duration_s=DURATION_S, link=LINKS[link]))
     from dataclasses import replace
     return replace(run.spec(), x0=x0)
 
@@ -47,7 +47,7 @@ def test_the_compiled_run_is_the_node_run_to_the_bit(case):
     spec = _spec(*case)
     compiled = compiled_lockstep.run_compiled(spec)
     assert compiled is not None, compiled_lockstep.compiled_plan(spec)
-    _assert_same(compiled, study.run_in_lockstep(spec))
+    _assert_same(compiled, run_lockstep(spec, compiled=False))
 
 
 def _assert_same(compiled, nodes) -> None:
@@ -75,7 +75,7 @@ def test_the_printed_law_runs_compiled_to_the_bit(case, multipliers):
     from dataclasses import replace
 
     from hydrahil.controllers.robust_pi import gains_from_multipliers
-    from hydrahil.runtime.lockstep import run_lockstep
+    from hydrahil.runtime.lockstep import drive_nodes
 
     spec = replace(_spec(*case), law="robust-pi-printed")
     plant, controller = spec.nodes()
@@ -87,7 +87,7 @@ def test_the_printed_law_runs_compiled_to_the_bit(case, multipliers):
     compiled = compiled_lockstep.run_compiled(spec, law_gains=row)
     assert compiled is not None, compiled_lockstep.compiled_plan(spec)
     link = spec.link.build()
-    stats = run_lockstep({"plant": plant, "controller": controller}, link, spec.duration_s)
+    stats = drive_nodes({"plant": plant, "controller": controller}, link, spec.duration_s)
     _assert_same(compiled, LockstepRun(spec, plant, controller, link, stats, None, 0.0))
 
 
@@ -100,7 +100,7 @@ def test_a_plant_with_another_rated_opening_than_the_law_runs_compiled_to_the_bi
     spec = replace(spec, law=law, params={**spec.params, "xv_max": 1.5 * nominal})  # the law keeps the nominal one
     compiled = compiled_lockstep.run_compiled(spec)
     assert compiled is not None, compiled_lockstep.compiled_plan(spec)
-    _assert_same(compiled, study.run_in_lockstep(spec))
+    _assert_same(compiled, run_lockstep(spec, compiled=False))
 
 
 def test_a_gain_search_over_can_costs_the_same_by_either_engine(monkeypatch):
@@ -112,6 +112,23 @@ def test_a_gain_search_over_can_costs_the_same_by_either_engine(monkeypatch):
     monkeypatch.setattr(compiled_lockstep, "run_compiled", lambda spec, law_gains=None: None)
     assert [objective(x) for x in candidates] == fast
     assert fast[0] != fast[1]
+
+
+def test_a_gain_search_s_candidates_share_one_compiled_plan():
+    """Gains set on the made law are not part of the plan: candidates differ only in the gain row."""
+    from dataclasses import replace
+
+    from hydrahil.controllers.robust_pi import gains_from_multipliers
+
+    spec = replace(_spec(*PRINTED_CASES[0]), law="robust-pi-printed")
+    runs, before = [], len(compiled_lockstep._plans)
+    for multipliers in (np.ones(4), np.array([1.7, 0.6, 1.2, 1.9])):
+        k1, k2 = gains_from_multipliers(multipliers)
+        candidate = replace(spec, law_settings={"K1": k1, "K2": k2})
+        runs.append(compiled_lockstep.run_compiled(candidate))
+        _assert_same(runs[-1], run_lockstep(candidate, compiled=False))
+    assert len(compiled_lockstep._plans) - before <= 1
+    assert not np.array_equal(runs[0].controller.trace.to_numpy(), runs[1].controller.trace.to_numpy())
 
 
 def test_the_cases_reach_what_they_are_there_for():
@@ -137,6 +154,7 @@ def test_a_sweep_row_is_the_same_by_either_engine(monkeypatch):
 def test_what_the_loop_does_not_model_runs_on_the_nodes():
     base = RunSpec(duration_s=0.2, clock="virtual")
     from dataclasses import replace
+
     from hydrahil.faults import parse_fault
     reasons = {
         "faults": replace(base, faults=(parse_fault("drop:0.05:0.02:sender=controller"),)),
@@ -147,7 +165,7 @@ def test_what_the_loop_does_not_model_runs_on_the_nodes():
     for what, spec in reasons.items():
         assert isinstance(compiled_lockstep.compiled_plan(spec), str), what
         assert compiled_lockstep.run_compiled(spec) is None, what
-        assert isinstance(study.run_fast(spec), LockstepRun), what
+        assert isinstance(run_lockstep(spec), LockstepRun), what
 
 
 def test_a_run_that_outgrows_the_loop_is_left_to_the_nodes():
@@ -155,7 +173,7 @@ def test_a_run_that_outgrows_the_loop_is_left_to_the_nodes():
     spec = RunSpec(duration_s=0.3, clock="virtual", link=LinkSpec(125_000, tx_queue_depth=None))
     assert not isinstance(compiled_lockstep.compiled_plan(spec), str)
     assert compiled_lockstep.run_compiled(spec) is None
-    run = study.run_fast(spec)
+    run = run_lockstep(spec)
     assert isinstance(run, LockstepRun) and len(run.controller.trace) > 0
 
 
@@ -164,11 +182,12 @@ def test_without_numba_the_nodes_run_everything(monkeypatch):
     monkeypatch.setenv("HYDRAHIL_JIT", "0")
     spec = RunSpec(duration_s=0.2, clock="virtual", link=LinkSpec(500_000, seed=4))
     assert compiled_lockstep.run_compiled(spec) is None
-    assert isinstance(study.run_fast(spec), LockstepRun)
+    assert isinstance(run_lockstep(spec), LockstepRun)
 
 
 def test_prepare_counts_the_runs_the_compiled_loop_takes(monkeypatch):
     from dataclasses import replace
+
     from hydrahil.faults import parse_fault
     base = RunSpec(duration_s=0.2, clock="virtual")
     specs = [base, replace(base, params={"m": 20.0}), replace(base, faults=(parse_fault("drop:0.05:0.02"),))]
@@ -206,7 +225,7 @@ def test_an_ideal_link_runs_on_the_nodes_whatever_was_planned_before():
     assert not isinstance(compiled_lockstep.compiled_plan(planned), str)
     ideal = replace(planned, link=LinkSpec(None))
     assert "ideal link" in compiled_lockstep.compiled_plan(ideal)
-    assert isinstance(study.run_fast(ideal), LockstepRun)
+    assert isinstance(run_lockstep(ideal), LockstepRun)
     assert not isinstance(compiled_lockstep.compiled_plan(planned), str)  # and the other way round
 
 
@@ -226,7 +245,7 @@ def test_a_loop_that_fails_to_compile_at_its_first_call_warns_once_and_the_nodes
     assert compiled_lockstep.run_compiled(spec) is None
     assert compiled_lockstep.run_compiled(spec) is None   # given up: not tried again
     assert compiled_lockstep._engine is False
-    assert isinstance(study.run_fast(spec), LockstepRun)  # the node engine runs it
+    assert isinstance(run_lockstep(spec), LockstepRun)  # the node engine runs it
     err = capsys.readouterr().err
     assert err.count("warning:") == 1 and "TypingError" in err and "Traceback" not in err
 

@@ -114,15 +114,16 @@ def test_a_cycle_time_given_only_as_the_dbc_default_is_the_cycle_time(tmp_path):
 
 def test_status_frames_follow_a_default_cycle_time_in_a_run(tmp_path):
     from faults_harness import FrameList
+
     from hydrahil.bus.link import CanLink
     from hydrahil.nodes.factory import build_controller_node, build_plant_node
-    from hydrahil.runtime.lockstep import run_lockstep
+    from hydrahil.runtime.lockstep import drive_nodes
 
     dbc = _without_status_cycle_times(tmp_path)
     nodes = {"plant": build_plant_node(dbc=dbc, record=False),
              "controller": build_controller_node(dbc=dbc, record=False)}
     frames = FrameList()
-    run_lockstep(nodes, CanLink(1_000_000, seed=1), 0.5, logger=frames)
+    drive_nodes(nodes, CanLink(1_000_000, seed=1), 0.5, logger=frames)
     sent = [m.arbitration_id for m in frames.frames]
     assert sent.count(0x180) == sent.count(0x181) == 50 and sent.count(0x100) >= 499  # not 499 each
 

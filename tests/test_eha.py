@@ -5,20 +5,28 @@ import math
 
 import numpy as np
 import pytest
+from radau_reference import radau_held
 
 from hydrahil.cli import main
 from hydrahil.controllers.flatness import FlatnessLaw
 from hydrahil.controllers.references import parse_reference
 from hydrahil.drives import EHA
 from hydrahil.errors import ConfigError
+from hydrahil.lockstep_run import run_lockstep
+from hydrahil.metrics.tracking import measured_errors
 from hydrahil.nodes.factory import load_matrix
-from hydrahil.plants.eha import (EHAParams, EHAPlant, derivatives, equilibrium_state, hydraulic_frequency,
-                                 spectral_bound, state_from_signals)
+from hydrahil.plants.eha import (
+    EHAParams,
+    EHAPlant,
+    derivatives,
+    equilibrium_state,
+    hydraulic_frequency,
+    spectral_bound,
+    state_from_signals,
+)
 from hydrahil.plants.integrators import jacobian
+from hydrahil.run_spec import RunSpec
 from hydrahil.sim.drive_loop import run_sampled_loop
-from hydrahil.sim.over_can import measured_errors, run_over_can
-
-from radau_reference import radau_held
 
 P = EHAParams()
 DT = 1e-3
@@ -109,7 +117,8 @@ def test_g3_guard_keeps_the_command_finite_at_zero_drop():
 
 @pytest.fixture(scope="module")
 def over_can():
-    plant, controller = run_over_can("eha", "flatness", SETPOINTS, 4.0)
+    run = run_lockstep(RunSpec(model="eha", law="flatness", reference=SETPOINTS, duration_s=4.0, clock="virtual"))
+    plant, controller = run.plant, run.controller
     return plant, controller, *measured_errors(controller)
 
 
@@ -126,7 +135,8 @@ def test_flatness_is_stable_over_can_at_1khz(over_can):
 
 
 def test_step_setpoint_saturates_then_settles():
-    plant, controller = run_over_can("eha", "flatness", "step:0.1", 1.5)
+    run = run_lockstep(RunSpec(model="eha", law="flatness", reference="step:0.1", duration_s=1.5, clock="virtual"))
+    plant, controller = run.plant, run.controller
     t, e = measured_errors(controller)
     assert abs(e[-1]) < 1e-5 and plant.state.name == "RUNNING"
 

@@ -14,10 +14,12 @@ from hydrahil.controllers.fuzzy_sign import FuzzySign, centroid
 from hydrahil.controllers.pid import PID
 from hydrahil.drives import IDENTIFIED
 from hydrahil.errors import ConfigError
+from hydrahil.lockstep_run import run_lockstep
+from hydrahil.metrics.tracking import measured_errors
 from hydrahil.nodes.factory import load_matrix
 from hydrahil.plants.identified import BOOK_POSITION_UNIT_M, IdentifiedParams, IdentifiedPlant, state_matrices
+from hydrahil.run_spec import RunSpec
 from hydrahil.sim.drive_loop import run_sampled_loop
-from hydrahil.sim.over_can import measured_errors, run_over_can
 
 P = IdentifiedParams()
 DT = 1e-3
@@ -150,7 +152,8 @@ def test_prediction_over_the_delay_restores_the_book_loop(law):
 def over_can():
     runs = {}
     for law in ("pid", "fsmc"):
-        plant, controller = run_over_can("identified", law, SINE, 2.0)
+        run = run_lockstep(RunSpec(model="identified", law=law, reference=SINE, duration_s=2.0, clock="virtual"))
+        plant, controller = run.plant, run.controller
         runs[law] = (plant, controller, *measured_errors(controller))
     return runs
 

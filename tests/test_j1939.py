@@ -21,7 +21,7 @@ from hydrahil.bus.transport import open_bus
 from hydrahil.drives import DBC_DIR, VALVE_CYLINDER, get_drive
 from hydrahil.metrics import performance
 from hydrahil.nodes.factory import build_controller_node, build_plant_node
-from hydrahil.runtime.lockstep import run_lockstep
+from hydrahil.runtime.lockstep import drive_nodes
 from hydrahil.runtime.realtime import run_realtime
 
 DBC = DBC_DIR / "valve_cylinder_j1939.dbc"
@@ -72,7 +72,7 @@ def test_lockstep_at_250_kbit_claims_addresses_then_tracks_the_step():
     assert controller.law.cycle_s == pytest.approx(0.004)   # robust-pi designed for the 4 ms cycle
     frames, recorder = _recorded_frames()
     link = CanLink(250_000)
-    run_lockstep({"plant": j1939.claiming(plant), "controller": j1939.claiming(controller)}, link, 1.5,
+    drive_nodes({"plant": j1939.claiming(plant), "controller": j1939.claiming(controller)}, link, 1.5,
                  logger=recorder)
     t, x = controller.trace.time, controller.trace["PistonPosition"]
     assert performance.settling_time(t, x, 0.1) < 0.4
@@ -176,9 +176,9 @@ def test_study_prices_the_j1939_matrix_against_ideal_and_native_loops():
     from concurrent.futures import ThreadPoolExecutor
 
     from hydrahil import study
-    points = [study.StudyPoint(250_000, 4.0, 1.0, duration_s=1.0, dbc=str(DBC)),
-              study.StudyPoint(250_000, 4.0, 1.0, duration_s=1.0),
-              study.StudyPoint(1_000_000, 1.0, 1.0, duration_s=1.0)]
+    points = [study.StudyPoint(250_000, 4.0, 1.0, str(DBC), study.study_spec(duration_s=1.0)),
+              study.StudyPoint(250_000, 4.0, 1.0, base=study.study_spec(duration_s=1.0)),
+              study.StudyPoint(1_000_000, 1.0, 1.0, base=study.study_spec(duration_s=1.0))]
     with ThreadPoolExecutor(max_workers=1) as pool:
         j1939_250k, native_250k, native_1m = study.run_study(points, executor=pool)
     assert j1939_250k.stable and 1.0 < j1939_250k.itse_ratio < 1.4 and j1939_250k.bus_load < 0.5

@@ -35,6 +35,7 @@ LAYERS = (
     ("devices",),         # CANopen devices (CiA 408 valve, 406 encoder, 402 drive) and their master
     ("sim",),
     ("run_spec",),        # one run described once: builds nodes, link, bus, faults
+    ("lockstep_run",),    # one lockstep run of a spec: the compiled loop or the nodes, faults attached
     ("gain_search", "study", "testing"),
     ("sweep",),           # many lockstep runs; each as a study point runs
     ("pytest_plugin",),
@@ -182,7 +183,7 @@ def test_graph_sees_every_kind_of_import():
     """The checks above are only as good as the graph: lazy, relative and by-name imports count."""
     graph = import_graph()
     assert "hydrahil.plants.valve_cylinder" in graph["hydrahil.controllers.robust_pi"]      # top-level
-    assert "hydrahil.sim.over_can" in graph["hydrahil.gain_search"]                        # in a function
+    assert "hydrahil.lockstep_run" in graph["hydrahil.gain_search"]                        # in a function
     assert "hydrahil.controllers.pid" in graph["hydrahil.drives"]                          # "module:Class"
     assert "hydrahil.commands" in graph["hydrahil.cli"]                                    # import_module(f"...")
     assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == ["a", "b", "c", "a"]

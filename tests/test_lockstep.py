@@ -10,7 +10,7 @@ from hydrahil.drives import VALVE_CYLINDER
 from hydrahil.nodes.controller_node import ControllerNode
 from hydrahil.nodes.factory import load_matrix
 from hydrahil.nodes.plant_node import PlantNode
-from hydrahil.runtime.lockstep import run_lockstep
+from hydrahil.runtime.lockstep import drive_nodes
 from hydrahil.sim.drive_loop import run_sampled_loop
 
 
@@ -26,7 +26,7 @@ def test_ideal_link_and_infinite_resolution_equal_the_sampled_loop(kernel_path, 
     kernel_path(compiled)
     codec = matrix_variant(load_matrix(VALVE_CYLINDER), None)
     plant, controller = _nodes(codec)
-    run_lockstep({"plant": plant, "controller": controller}, CanLink(None), duration=0.5)
+    drive_nodes({"plant": plant, "controller": controller}, CanLink(None), duration=0.5)
     lockstep = controller.trace["PistonPosition"]  # received position per law step
     direct = run_sampled_loop(VALVE_CYLINDER.make_plant(), make_law("robust-pi", VALVE_CYLINDER, 1e-3),
                               parse_reference("step:0.1"), 0.5, delay_cycles=1, advance_first=True).position
@@ -38,7 +38,7 @@ def test_ideal_link_and_infinite_resolution_equal_the_sampled_loop(kernel_path, 
 
 def test_quantised_matrix_differs_from_ideal_but_tracks():
     plant, controller = _nodes(load_matrix(VALVE_CYLINDER))
-    run_lockstep({"plant": plant, "controller": controller}, CanLink(1_000_000, seed=0), duration=0.5)
+    drive_nodes({"plant": plant, "controller": controller}, CanLink(1_000_000, seed=0), duration=0.5)
     x = controller.trace["PistonPosition"]
     # quantised to the DBC's 1 um resolution
     assert np.allclose(np.round(x / 1e-6) * 1e-6, x, atol=1e-12)

@@ -10,16 +10,16 @@ from pathlib import Path
 
 import pytest
 
+from hydrahil import jit
 from hydrahil.bus.link import CanLink
 from hydrahil.commands.common import frame_logger
 from hydrahil.nodes.factory import build_controller_node, build_plant_node
-from hydrahil import jit
 from hydrahil.plants.arm2 import Arm2Plant
 from hydrahil.plants.base import PlantDiverged
 from hydrahil.plants.eha import EHAParams, EHAPlant
 from hydrahil.plants.pump_cylinder import PumpCylinderParams, PumpCylinderPlant
 from hydrahil.plants.valve_cylinder import ADVANCE_HELD, ValveCylinderParams, ValveCylinderPlant
-from hydrahil.runtime.lockstep import run_lockstep
+from hydrahil.runtime.lockstep import drive_nodes
 
 ROOT = Path(__file__).resolve().parents[1]
 numba = pytest.importorskip("numba")
@@ -91,7 +91,7 @@ def _recorded_run(path, compiled, kernel_path):
     plant = build_plant_node()
     controller = build_controller_node(reference="step:0.1")
     with frame_logger(str(path)) as logger:
-        run_lockstep({"plant": plant, "controller": controller},
+        drive_nodes({"plant": plant, "controller": controller},
                      CanLink(1_000_000, seed=3, jitter_s=2e-5, drop=0.01), 0.4, logger=logger)
     return plant.trace.to_numpy().copy(), path.read_bytes()
 

@@ -11,9 +11,16 @@ from hydrahil.errors import ConfigError
 from hydrahil.metrics.report import controller_summary
 from hydrahil.nodes.factory import build_controller_node, build_plant_node, load_matrix
 from hydrahil.plants.integrators import jacobian
-from hydrahil.plants.pump_cylinder import (OUTPUT_BOUNDS, RPM_PER_RAD_S, PumpCylinderParams,
-                                           PumpCylinderPlant, derivatives, rest_state, spectral_bound)
-from hydrahil.runtime.lockstep import run_lockstep
+from hydrahil.plants.pump_cylinder import (
+    OUTPUT_BOUNDS,
+    RPM_PER_RAD_S,
+    PumpCylinderParams,
+    PumpCylinderPlant,
+    derivatives,
+    rest_state,
+    spectral_bound,
+)
+from hydrahil.runtime.lockstep import drive_nodes
 
 DT = 1e-3
 SINE = "sine:0.1:0.1:0"                                      # xd = 0.1 sin(0.2 pi t) [m]
@@ -98,7 +105,7 @@ def test_bad_parameters_are_refused():
 def _over_can(law, reference, duration, params=None):
     plant = build_plant_node("pump-cylinder", params=params)
     controller = build_controller_node("pump-cylinder", law, reference)
-    stats = run_lockstep({"plant": plant, "controller": controller}, CanLink(1_000_000, seed=0), duration)
+    stats = drive_nodes({"plant": plant, "controller": controller}, CanLink(1_000_000, seed=0), duration)
     summary = controller_summary(controller, stats["controller"], horizon_s=duration)
     peak_bar = float(max(plant.trace["p1"].max(), plant.trace["p2"].max()) * 1e-5)
     print(f"{law:4s} {reference[:10]:10s} max {summary['max_error'] * 1e3:.3f} mm  rms "

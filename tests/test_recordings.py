@@ -12,7 +12,7 @@ from hydrahil.commands.analyze import analyze
 from hydrahil.commands.common import frame_logger
 from hydrahil.drives import VALVE_CYLINDER
 from hydrahil.nodes.factory import build_controller_node, build_plant_node, load_matrix
-from hydrahil.runtime.lockstep import run_lockstep
+from hydrahil.runtime.lockstep import drive_nodes
 
 
 def _record(path, duration=0.5, **link_options):
@@ -20,7 +20,7 @@ def _record(path, duration=0.5, **link_options):
     controller = build_controller_node(reference="step:0.1")
     link = CanLink(1_000_000, seed=1, **link_options)
     with frame_logger(str(path)) as logger:
-        run_lockstep({"plant": plant, "controller": controller}, link, duration, logger=logger)
+        drive_nodes({"plant": plant, "controller": controller}, link, duration, logger=logger)
     return plant, controller, link
 
 

@@ -9,7 +9,7 @@ from hydrahil.drives import EHA
 from hydrahil.nodes.controller_node import ControllerNode
 from hydrahil.nodes.factory import load_matrix
 from hydrahil.nodes.plant_node import PlantNode
-from hydrahil.runtime.lockstep import run_lockstep
+from hydrahil.runtime.lockstep import drive_nodes
 from hydrahil.sim.drive_loop import run_sampled_loop
 
 REFERENCE = "step:0.12"
@@ -20,7 +20,7 @@ def _lockstep_positions(duration_s):
     codec = matrix_variant(load_matrix(EHA), None)       # infinite resolution: exact signals
     plant = PlantNode(EHA, codec, EHA.make_plant(x0=X0))
     controller = ControllerNode(EHA, codec, EHA.make_law("flatness", 1e-3), parse_reference(REFERENCE))
-    run_lockstep({"plant": plant, "controller": controller}, CanLink(None), duration=duration_s)
+    drive_nodes({"plant": plant, "controller": controller}, CanLink(None), duration=duration_s)
     return controller.trace["PistonPosition"]  # received position per law step
 
 

@@ -15,7 +15,7 @@ from hydrahil.metrics.streaming import DurationHistogram, TrackingAccumulator
 from hydrahil.nodes.controller_node import ControllerNode
 from hydrahil.nodes.factory import load_matrix
 from hydrahil.nodes.plant_node import PlantNode
-from hydrahil.runtime.lockstep import run_lockstep
+from hydrahil.runtime.lockstep import drive_nodes
 
 KEYS = ("itse", "mse_mm2", "overshoot_pct", "settling_time_s", "final_error", "max_error", "rms_error",
         "bound_violations")
@@ -26,7 +26,7 @@ def _run(drive, reference: str, duration: float = 0.6, record: bool = True):
     plant = PlantNode(drive, codec, drive.make_plant(), record=False)
     controller = ControllerNode(drive, codec, make_law(drive.default_law, drive, 1e-3), parse_reference(reference),
                                 record=record)
-    run_lockstep({"plant": plant, "controller": controller}, CanLink(1_000_000, seed=3), duration=duration)
+    drive_nodes({"plant": plant, "controller": controller}, CanLink(1_000_000, seed=3), duration=duration)
     return controller
 
 

@@ -10,8 +10,8 @@ from hydrahil.cli import main
 
 
 def test_fast_bus_is_close_to_ideal_and_slow_bus_is_flagged():
-    points = [study.StudyPoint(1_000_000, 1.0, 1.0, duration_s=0.6),
-              study.StudyPoint(125_000, 1.0, 1.0, duration_s=0.6)]
+    points = [study.StudyPoint(1_000_000, 1.0, 1.0, base=study.study_spec(duration_s=0.6)),
+              study.StudyPoint(125_000, 1.0, 1.0, base=study.study_spec(duration_s=0.6))]
     with ThreadPoolExecutor(max_workers=1) as pool:  # any concurrent.futures executor
         fast, slow = study.run_study(points, executor=pool)
     assert fast.stable and 1.0 <= fast.itse_ratio < 1.5
@@ -22,8 +22,8 @@ def test_fast_bus_is_close_to_ideal_and_slow_bus_is_flagged():
 
 
 def test_coarse_resolution_costs_more_than_the_dbc_resolution():
-    points = [study.StudyPoint(1_000_000, 1.0, 1.0, duration_s=0.6),
-              study.StudyPoint(1_000_000, 1.0, 1000.0, duration_s=0.6)]
+    points = [study.StudyPoint(1_000_000, 1.0, 1.0, base=study.study_spec(duration_s=0.6)),
+              study.StudyPoint(1_000_000, 1.0, 1000.0, base=study.study_spec(duration_s=0.6))]
     with ThreadPoolExecutor(max_workers=1) as pool:
         fine, coarse = study.run_study(points, executor=pool)
     assert coarse.itse_ratio > fine.itse_ratio

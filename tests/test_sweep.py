@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 from pngcheck import assert_drawn_png
 
-from hydrahil import study, sweep
+from hydrahil import sweep
 from hydrahil.cli import main
+from hydrahil.lockstep_run import run_lockstep
 from hydrahil.run_spec import LinkSpec, RunSpec
 
 FAULT = "drop:0.05:0.02:sender=controller"
@@ -45,7 +46,7 @@ def test_a_sweep_run_on_its_own_cycle_equals_the_run_spec_run():
     spec = RunSpec(params={"m": 30.0}, duration_s=0.15, trigger="cycle", cycle_s=2e-3, timeout_cycles=6,
                    clock="virtual", link=LinkSpec(500_000, seed=run.seed, jitter_s=200e-6))
     from hydrahil.metrics.report import tracking_summary
-    alone = tracking_summary(study.run_in_lockstep(spec).controller, horizon_s=0.15)
+    alone = tracking_summary(run_lockstep(spec, compiled=False).controller, horizon_s=0.15)
     assert row["itse"] == alone["itse"] and row["mse_mm2"] == alone["mse_mm2"]
 
 

@@ -8,10 +8,9 @@ from hydrahil.bus.link import CanLink
 from hydrahil.bus.transport import open_bus
 from hydrahil.nodes.factory import build_controller_node, build_plant_node
 from hydrahil.nodes.plant_node import PlantState
-from hydrahil.runtime.lockstep import run_lockstep
+from hydrahil.runtime.lockstep import drive_nodes
 from hydrahil.runtime.realtime import run_realtime
 from hydrahil.testing import PlantUnderTest, Trace
-
 
 
 def _controller_in_thread(channel, duration, stop):
@@ -70,7 +69,7 @@ def test_user_ecu_settles_and_rides_a_load_step():
 
 def test_overshoot_check_judges_the_tracked_signal():
     plant, controller = build_plant_node(), build_controller_node(reference="step:0.1")
-    run_lockstep({"plant": plant, "controller": controller}, CanLink(1_000_000, seed=0), 0.5)
+    drive_nodes({"plant": plant, "controller": controller}, CanLink(1_000_000, seed=0), 0.5)
     running = np.full(len(plant.trace), int(PlantState.RUNNING))
     trace = Trace(plant.trace, "PistonPosition", running, np.asarray(plant.latencies), plant.ticks, 0)
     x = plant.trace["PistonPosition"]

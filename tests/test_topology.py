@@ -1,7 +1,6 @@
 """Devices as their own nodes: a split topology with drifting clocks, in lockstep and real time."""
 from __future__ import annotations
 
-
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +13,7 @@ from hydrahil.nodes.device_node import LoseFrames, SensorDeviceNode
 from hydrahil.nodes.plant_node import PlantNode
 from hydrahil.run_spec import RunSpec
 from hydrahil.runtime.inprocess import run_nodes
-from hydrahil.runtime.lockstep import run_lockstep
+from hydrahil.runtime.lockstep import drive_nodes
 
 DATA = Path(__file__).parent / "data"
 SPLIT = str(DATA / "foreign_cylinder_split.toml")
@@ -39,7 +38,7 @@ def split_run(duration=3.0, lose=None, window="file", seed=1):
     if lose is not None:
         nodes[lose].stages.append(LoseFrames(0.05, seed))
     recorder = Recorder()
-    run_lockstep({**nodes, "controller": controller}, CanLink(1_000_000), duration, logger=recorder)
+    drive_nodes({**nodes, "controller": controller}, CanLink(1_000_000), duration, logger=recorder)
     return spec, nodes, controller, recorder
 
 
@@ -153,7 +152,7 @@ def test_the_valve_fails_safe_on_its_timeout_and_the_sensors_keep_sending():
     nodes, controller = spec.device_nodes(), spec.controller_node()
     controller.stages.append(SilentAfter(0.5))
     recorder = Recorder()
-    run_lockstep({**nodes, "controller": controller}, CanLink(1_000_000), 1.0, logger=recorder)
+    drive_nodes({**nodes, "controller": controller}, CanLink(1_000_000), 1.0, logger=recorder)
     valve = nodes["valve"]
     assert valve.fail_safe_entries == 1 and valve.state.name == "FAIL_SAFE"
     frames = np.array(recorder.frames)

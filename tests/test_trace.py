@@ -10,7 +10,7 @@ from hydrahil.errors import ConfigError
 from hydrahil.metrics.plots import run_figure
 from hydrahil.metrics.trace_plot import tracking_figure
 from hydrahil.nodes.factory import build_controller_node, build_plant_node
-from hydrahil.runtime.lockstep import run_lockstep
+from hydrahil.runtime.lockstep import drive_nodes
 from hydrahil.trace import Column, LabelledTrace
 
 ARM_SETPOINTS = "smoothstep:0,0.3@0.3:0.2|smoothstep:0,-0.3@0.3:0.2"  # [rad], at the new level from 0.5 s
@@ -61,7 +61,7 @@ def test_every_drive_labels_its_traces(model):
 def test_arm_trace_and_plot_keep_each_joint_in_its_column():
     plant = build_plant_node("arm2")
     controller = build_controller_node("arm2", reference=ARM_SETPOINTS)
-    run_lockstep({"plant": plant, "controller": controller}, CanLink(1_000_000, seed=0), 0.58)
+    drive_nodes({"plant": plant, "controller": controller}, CanLink(1_000_000, seed=0), 0.58)
     c = controller.trace
     assert c["Joint1Angle"][-1] == pytest.approx(0.3, abs=0.02)
     assert c["Joint2Angle"][-1] == pytest.approx(-0.3, abs=0.02)
@@ -78,7 +78,7 @@ def test_arm_trace_and_plot_keep_each_joint_in_its_column():
 
 def test_valve_plot_draws_named_columns():
     plant, controller = build_plant_node(), build_controller_node()
-    run_lockstep({"plant": plant, "controller": controller}, CanLink(1_000_000, seed=0), 0.3)
+    drive_nodes({"plant": plant, "controller": controller}, CanLink(1_000_000, seed=0), 0.3)
     fig = run_figure(plant, controller)
     try:
         position = fig.axes[0].get_lines()[0].get_ydata()

@@ -79,17 +79,19 @@ def run_demo(spec: RunSpec) -> tuple[dict, object, object]:
 
 def lockstep_demo(spec: RunSpec) -> tuple[dict, object, object]:
     """Lockstep run over CANopen, and ITSE beside the native matrix's and the ideal loop's."""
-    from hydrahil.study import ideal_itse, run_canopen_in_lockstep, run_in_lockstep
+    from hydrahil.lockstep_run import run_canopen, run_lockstep
+    from hydrahil.study import ideal_itse
 
-    with spec.frame_logger() as logger:
-        run = run_canopen_in_lockstep(spec, logger=logger, progress=common.progress_callback())
+    run = run_canopen(spec, progress=common.progress_callback())
     duration, master = spec.duration_s, run.master
     assert duration is not None  # a virtual-clock RunSpec has one
-    native = run_in_lockstep(replace(spec, device="native", node_id=None, encoder_node_id=None, log=None))
+    native = run_lockstep(replace(spec, device="native", node_id=None, encoder_node_id=None, log=None),
+                          compiled=False)
     itse_native = tracking_summary(native.controller, horizon_s=duration)["itse"]
     itse_ideal = None
     if spec.drive.name == "valve-cylinder":
         reference = spec.reference or spec.drive.default_reference
+        reference = reference if isinstance(reference, str) else reference.text
         itse_ideal = ideal_itse(spec.law_name, master.period_s * 1e3, reference, duration)
     figures = master_summary(master, run.stats["controller"], horizon_s=duration)
     itse = figures["itse"]

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from hydrahil.bus.busload import bus_load
@@ -9,6 +10,7 @@ from hydrahil.bus.transport import open_bus
 from hydrahil.commands import common
 from hydrahil.commands.fault_options import add_fault_arguments
 from hydrahil.errors import ConfigError
+from hydrahil.lockstep_run import LockstepRun, run_lockstep
 from hydrahil.metrics.latency import echo_round_trips, percentiles_us
 from hydrahil.metrics.report import controller_summary, device_summary, plant_summary, unprotected_messages
 from hydrahil.run_spec import CLOCKS, RANGES, LinkSpec, RunSpec
@@ -79,14 +81,14 @@ def run(args) -> int:
         from hydrahil.commands import canopen_run
         summary, plant, controller = canopen_run.run_demo(spec)
         return finish(summary, plant, controller, args)
+    if spec.clock == "virtual":
+        summary, lockstep = run_virtual(spec)
+        return finish(summary, lockstep.plant, lockstep.controller, args)
     if spec.topology is not None and spec.faults:
         raise ConfigError("faults act on a one-node plant; give a binding without [[device]]")
     devices = spec.device_nodes()
     plant, controller = next(iter(devices.values())), spec.controller_node()
-    if spec.clock == "virtual":
-        summary = run_virtual(spec, plant, controller, devices)
-    else:
-        summary = run_wall_clock(spec, plant, controller, devices)
+    summary = run_wall_clock(spec, plant, controller, devices)
     return finish(summary, plant, controller, args)
 
 
@@ -100,40 +102,29 @@ def finish(summary: dict, plant, controller, args) -> int:
     return 0
 
 
-def run_virtual(spec: RunSpec, plant, controller, devices: dict | None = None) -> dict:
-    """Lockstep run of the nodes on the modelled link; the demo's summary.
-
-    ``devices``: the drive's nodes by name (default: ``plant`` alone), ``plant`` the first.
-    """
-    from hydrahil.runtime.lockstep import run_lockstep
-
-    link, timing, recorded = spec.link.build(), {}, None
+def run_virtual(spec: RunSpec) -> tuple[dict, LockstepRun]:
+    """Lockstep run of ``spec``'s nodes on the modelled link (:func:`~hydrahil.lockstep_run.run_lockstep`,
+    on the nodes: the summary reads their timing); the demo's summary and the run."""
+    run_spec, timing, recorded = spec, None, None
     if spec.latency_from:
-        link, timing, recorded = recorded_timing(spec)
-    devices = devices or {"plant": plant}
-    faults = spec.fault_session(plant, controller, bitrate=link.bitrate)
-    with spec.frame_logger() as logger:
-        wall = time.perf_counter()
-        if faults is None:
-            stats = run_lockstep({**devices, "controller": controller}, link, spec.duration_s, timing=timing,
-                                 logger=logger, progress=common.progress_callback())
-        else:  # records the frames still in flight at the end too
-            stats = faults.run_lockstep(link, spec.duration_s, logger=logger, timing=timing,
-                                        progress=common.progress_callback())
-        wall = time.perf_counter() - wall
-    summary = demo_summary(plant, stats[next(iter(devices))], controller, stats["controller"], [], spec.duration_s)
+        run_spec, timing, recorded = recorded_timing(spec)
+    run = run_lockstep(run_spec, compiled=False, timing=timing, progress=common.progress_callback())
+    assert isinstance(run, LockstepRun)  # a native spec on the nodes
+    devices, link, duration = run.devices, run.link, spec.duration_s
+    summary = demo_summary(run.plant, run.stats[next(iter(devices))], run.controller, run.stats["controller"], [],
+                           duration)
     if len(devices) > 1:
-        summary["devices"] = device_summary(devices, stats)
+        summary["devices"] = device_summary(devices, run.stats)
     if recorded is not None:
         summary.update(recorded)
         summary["itse_lockstep_to_recorded"] = summary["itse"] / recorded["itse_recorded"]
     summary.update(bus=f"modelled {spec.link.bitrate} bit/s, seed {spec.link.seed}",
-                   lockstep_realtime_factor=spec.duration_s / wall,
-                   bus_load_measured=link.busy_time_s / spec.duration_s,
+                   lockstep_realtime_factor=duration / run.wall_s,
+                   bus_load_measured=link.busy_time_s / duration,
                    frames_dropped=link.dropped, frames_corrupted=link.corrupted, frames_refused=link.tx_overflow)
-    if faults is not None:
-        summary.update(faults.summary(link))
-    return summary
+    if run.faults is not None:
+        summary.update(run.faults.summary(link))
+    return summary, run
 
 
 def run_wall_clock(spec: RunSpec, plant, controller, devices: dict | None = None) -> dict:
@@ -165,8 +156,9 @@ def run_wall_clock(spec: RunSpec, plant, controller, devices: dict | None = None
     return summary
 
 
-def recorded_timing(spec: RunSpec):
-    """Ideal link, controller delays drawn from a recording's reaction times, and its figures."""
+def recorded_timing(spec: RunSpec) -> tuple[RunSpec, dict, dict]:
+    """``spec`` on an ideal link, the controller's delays drawn from a recording's reaction times,
+    and the recording's figures."""
     from hydrahil.commands.analyze import analyze
     from hydrahil.metrics.recording import controller_reactions, read_recording
     from hydrahil.runtime.lockstep import NodeTiming
@@ -182,7 +174,7 @@ def recorded_timing(spec: RunSpec):
     figures = {"recorded_log": spec.latency_from, "itse_recorded": recorded["itse"],
                "recorded_controller_reaction_p50_us": reaction["p50"],
                "recorded_controller_reaction_p99_us": reaction["p99"]}
-    return LinkSpec(bitrate=None, seed=spec.link.seed).build(), timing, figures
+    return replace(spec, link=LinkSpec(bitrate=None, seed=spec.link.seed)), timing, figures
 
 
 def demo_summary(plant, plant_stats, controller, controller_stats, echo, duration) -> dict:

@@ -2,12 +2,13 @@
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 from hydrahil import study
 from hydrahil.commands import common
 from hydrahil.commands.executor_options import add_executor_arguments, executor
 from hydrahil.commands.sweep import progress_reporter
-from hydrahil.run_spec import RANGES, RunSpec
+from hydrahil.run_spec import RANGES
 
 
 def add_subparser(subparsers) -> None:
@@ -50,14 +51,14 @@ def run(args) -> int:
     from hydrahil.nodes.factory import load_matrix
 
     parse_reference(args.reference)
+    base = study.study_spec(args.law, args.reference, args.duration, args.seed)
     for cycle_ms in args.cycles_ms:  # refuse what a point would refuse before starting workers
-        RunSpec(model=VALVE_CYLINDER.name, law=args.law, reference=args.reference, duration_s=args.duration,
-                cycle_s=cycle_ms * 1e-3, trigger="cycle", clock="virtual").check_trace(cycle_ms * 1e-3)
+        replace(base, cycle_s=cycle_ms * 1e-3).check_trace(cycle_ms * 1e-3)
     matrices = args.dbc or [None]
     for dbc in matrices:  # a matrix that breaks the contract is refused before starting workers
         if dbc is not None:
             load_matrix(VALVE_CYLINDER, dbc)
-    points = [study.StudyPoint(int(b), c, r, args.law, args.reference, args.duration, args.seed, dbc)
+    points = [study.StudyPoint(int(b), c, r, dbc, base)
               for dbc in matrices for r in args.resolutions for c in args.cycles_ms for b in args.bitrates]
     with executor(args) as pool:
         results = study.run_study(points, executor=pool, progress=progress_reporter(time.perf_counter(), "points"))

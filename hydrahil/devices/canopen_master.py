@@ -148,7 +148,7 @@ def sdo_failure(exc: Exception, request: can.Message | None) -> BusError:
 
 
 class CanopenMaster(LawStepRecorder):
-    """A control law driving CANopen devices: a Node for :func:`~hydrahil.runtime.lockstep.run_lockstep`
+    """A control law driving CANopen devices: a Node for :func:`~hydrahil.runtime.lockstep.drive_nodes`
     and :func:`~hydrahil.runtime.realtime.run_realtime`.
 
     Parameters

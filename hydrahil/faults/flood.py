@@ -60,7 +60,7 @@ class Flood(Effect):
 
 
 class FloodingNode:
-    """A node that only floods, for :func:`~hydrahil.runtime.lockstep.run_lockstep`.
+    """A node that only floods, for :func:`~hydrahil.runtime.lockstep.drive_nodes`.
 
     Parameters
     ----------

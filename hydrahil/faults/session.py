@@ -14,7 +14,7 @@ from hydrahil.faults.effects import make_effect
 from hydrahil.faults.flood import FloodingNode
 from hydrahil.faults.injector import FaultInjector
 from hydrahil.faults.reactions import ReactionMonitor
-from hydrahil.runtime.lockstep import LOG_NODE, run_lockstep
+from hydrahil.runtime.lockstep import LOG_NODE
 
 
 class CountingListener:
@@ -70,7 +70,7 @@ class FaultSession:
             controller.stages.append(self.injectors["controller"])
 
     def nodes(self) -> dict:
-        """Every node of the run by name, for :func:`~hydrahil.runtime.lockstep.run_lockstep`."""
+        """Every node of the run by name, for :func:`~hydrahil.runtime.lockstep.drive_nodes`."""
         nodes = {"plant": self.plant}
         if self.controller is not None:
             nodes["controller"] = self.controller
@@ -78,25 +78,27 @@ class FaultSession:
             nodes["flood"] = self.flooder
         return nodes
 
-    def run_lockstep(self, link, duration: float, logger=None, timing=None, progress=None):
-        """Run in lockstep on ``link`` for ``duration`` [s]; frames still in flight are recorded too.
-
-        Returns the tick statistics per node.
-        """
+    def recording(self, logger=None) -> CountingListener:
+        """The listener a lockstep run records through (forwarding to ``logger``): its count is the
+        ``recorded`` of :meth:`frame_accounting`."""
         self.recorded = CountingListener(logger)
-        stats = run_lockstep(self.nodes(), link, duration, timing=timing, logger=self.recorded, progress=progress)
+        return self.recorded
+
+    def finish_lockstep(self, link, duration: float) -> None:
+        """After a lockstep run of :meth:`nodes` on ``link`` recorded through :meth:`recording`:
+        record the frames still in flight and judge the reactions still pending at ``duration`` [s]."""
         for delivery in link.advance(math.inf):
             if delivery.receiver == LOG_NODE:
                 self.recorded.on_message_received(delivery.msg)
         self.finish(duration)
-        return stats
 
     def finish(self, now: float) -> None:
         """Judge the reactions still pending at the end of the run (``now`` on the plant's clock [s])."""
         self.monitor.finish(now)
 
     def frame_accounting(self, link=None) -> dict:
-        """Frames from the nodes' sends to the bus (and, after :meth:`run_lockstep`, the recording).
+        """Frames from the nodes' sends to the bus (and, after a run recorded through :meth:`recording`,
+        the recording).
 
         ``sent`` is what the nodes tried to send; ``withheld`` what faults kept back
         (dropped, refused by the interface, still delayed); ``added`` what faults put

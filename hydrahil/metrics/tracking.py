@@ -32,6 +32,12 @@ def axis_errors(trace, horizon_s: float | None = None) -> tuple[np.ndarray, dict
     return trace.time[keep], {name: (trace[reference_name(name)] - trace[name])[keep] for name in trace.tracked()}
 
 
+def measured_errors(controller) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, r - x)`` of the first tracked axis from ``controller``'s trace [s, unit of the signal]."""
+    t, errors = axis_errors(controller.trace)
+    return t, errors[controller.trace.tracked()[0]]
+
+
 def tracking_errors(trace, bounds=(), horizon_s: float | None = None) -> dict:
     """Largest and RMS error over all axes, and samples outside the bounds.
 

@@ -66,8 +66,8 @@ class _VirtualClock:
         return self.now
 
 
-def run_lockstep(nodes: dict, link, duration: float, timing: dict | None = None, logger=None,
-                 progress=None) -> dict[str, TickStats]:
+def drive_nodes(nodes: dict, link, duration: float, timing: dict | None = None, logger=None,
+                progress=None) -> dict[str, TickStats]:
     """Run ``nodes`` (name -> node) on ``link`` for ``duration`` simulated seconds.
 
     ``logger`` (a python-can listener) records every frame as it arrives on the bus.

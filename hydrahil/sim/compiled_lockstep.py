@@ -24,6 +24,7 @@ qualify.
 """
 from __future__ import annotations
 
+import copy
 import math
 import threading
 import time
@@ -861,14 +862,19 @@ def _field_rows(codec, slots: tuple[str, ...]) -> list[tuple] | str:
 
 
 def _plan_key(spec) -> str:
-    """The spec without what changes from run to run (plant parameters and start, the link)."""
-    return repr(replace(spec, params={}, x0=0.0, link=type(spec.link)()))
+    """The spec without what changes from run to run (plant parameters and start, the link, the
+    law's gains: a gain search's candidates share one plan)."""
+    gains = spec.law_gains()
+    settings = {name: None if name in gains else value for name, value in spec.law_settings.items()}
+    return repr(replace(spec, params={}, x0=0.0, link=type(spec.link)(), law_settings=settings))
 
 
 def compiled_plan(spec) -> CompiledPlan | str:
     """The compiled loop's tables for ``spec`` (cached per configuration), or why it does not qualify."""
     if spec.link.bitrate is None:  # the link is not part of the cache key
         return "an ideal link (no bit rate)"
+    if spec.reference is not None and not isinstance(spec.reference, str):  # its repr is no key
+        return "a made reference (not a step or multistep text)"
     key = _plan_key(spec)
     plan = _plans.get(key)
     if plan is None:
@@ -953,11 +959,8 @@ def _build_plan(spec) -> CompiledPlan | str:
         keys.append(link_model._arbitration_key(codec.frame_id, codec.is_extended_id, False))
         receives.append(codec.name in [c.name for c in controller.rx + plant.rx])
     table = np.array(field_rows, dtype=float).reshape(-1, 9)
-    if type(law) is RobustPIPrinted:
-        law_kind, gains, anti_windup = LAW_PRINTED, printed_gains_row(law.K1, law.K2), False
-    else:
-        law_kind, anti_windup = LAW_ROBUST_PI, bool(law.anti_windup)
-        gains = np.array([law.kr, law.kx, law.kv, law.kp, law.ki, law.ku], dtype=float)
+    law_kind = LAW_PRINTED if type(law) is RobustPIPrinted else LAW_ROBUST_PI
+    gains, anti_windup = _gains_row(law), law_kind == LAW_ROBUST_PI and bool(law.anti_windup)
     arrays = {
         "msg_fields": np.array(bounds, dtype=np.int64),
         "fields": table[:, :5].astype(np.int64),
@@ -985,6 +988,15 @@ def _build_plan(spec) -> CompiledPlan | str:
     return CompiledPlan(arrays, plant, controller)
 
 
+def _gains_row(law) -> np.ndarray:
+    """The loop's gain row of ``law`` (robust-pi or robust-pi-printed) as it is now."""
+    from hydrahil.controllers.robust_pi import RobustPIPrinted
+
+    if type(law) is RobustPIPrinted:
+        return printed_gains_row(law.K1, law.K2)
+    return np.array([law.kr, law.kx, law.kv, law.kp, law.ki, law.ku], dtype=float)
+
+
 def printed_gains_row(k1, k2: float) -> np.ndarray:
     """The loop's gain row of :class:`~hydrahil.controllers.robust_pi.RobustPIPrinted` with state
     gains ``k1`` [m/m, m s/m, m/Pa] and integral gain ``k2`` [1/s]."""
@@ -996,10 +1008,15 @@ def run_compiled(spec, law_gains=None) -> CompiledRun | None:
     (see :func:`compiled_plan`; also a run that leaves what the loop models, e.g. a diverging plant).
 
     ``law_gains``: the law's gain row for this run instead of the spec's (a gain search's
-    candidate; :func:`printed_gains_row` for robust-pi-printed)."""
+    candidate; :func:`printed_gains_row` for robust-pi-printed); by default the plan's law with
+    the spec's :meth:`~hydrahil.run_spec.RunSpec.law_gains` set on it."""
     plan = compiled_plan(spec)
     if isinstance(plan, str):
         return None
+    if law_gains is None and spec.law_gains():  # the plan is shared by every candidate's gains
+        law = copy.copy(plan.controller_node.law)
+        spec.set_law_gains(law)
+        law_gains = _gains_row(law)
     from hydrahil.nodes.controller_node import ControllerState
     from hydrahil.nodes.plant_node import PlantState
     from hydrahil.trace import controller_trace
