@@ -73,3 +73,26 @@ def test_a_value_out_of_range_is_shown_as_given(make, shown):
     with pytest.raises(ConfigError) as caught:
         make()
     assert str(caught.value).endswith(shown)
+
+
+def test_the_command_line_defaults_are_read_from_the_spec(monkeypatch):
+    """Every default is written once, in RunSpec or LinkSpec: change one there and the flag follows."""
+    import dataclasses
+
+    changed = {(RunSpec, "stale_cycles"): 5, (RunSpec, "heartbeat_s"): 0.08, (RunSpec, "echo_count"): 77,
+               (RunSpec, "timeout_cycles"): 6, (RunSpec, "master_node_id"): 9, (RunSpec, "trigger"): "cycle",
+               (RunSpec, "duration_s"): 4.0, (RunSpec, "clock"): "virtual",
+               (LinkSpec, "bitrate"): 250_000, (LinkSpec, "seed"): 4, (LinkSpec, "latency_s"): 2e-5,
+               (LinkSpec, "jitter_s"): 3e-5, (LinkSpec, "drop"): 0.25, (LinkSpec, "corrupt"): 0.125}
+    for (cls, name), value in changed.items():
+        monkeypatch.setattr({f.name: f for f in dataclasses.fields(cls)}[name], "default", value)
+    demo = build_parser().parse_args(["demo"])
+    assert (demo.duration, demo.clock) == (4.0, "virtual")
+    assert (demo.stale_cycles, demo.heartbeat_ms, demo.echo_count, demo.master_node_id, demo.trigger) == \
+        (5, 80, 77, 9, "cycle")
+    assert (demo.link_bitrate, demo.seed, demo.latency_us, demo.jitter_us, demo.drop, demo.corrupt) == \
+        (250_000, 4, pytest.approx(20.0), pytest.approx(30.0), 0.25, 0.125)
+    sweep = build_parser().parse_args(["sweep"])
+    assert (sweep.bitrates, sweep.drop, sweep.corrupt) == ((250_000,), 0.25, 0.125)
+    assert build_parser().parse_args(["plant", "-i", "virtual"]).timeout_cycles == 6
+    assert build_parser().parse_args(["matrix", "check"]).bitrate == 250_000

@@ -17,7 +17,17 @@ from hydrahil.drives import DRIVES
 from hydrahil.errors import ConfigError
 from hydrahil.nodes.controller_node import TRIGGERS
 from hydrahil.run_spec import (  # noqa: F401 (re-exported)
-    CANOPEN_MODELS, CANOPEN_NODE_IDS, DEVICES, RANGES, BusSpec, HostSpec, LinkSpec, RunSpec, frame_logger)
+    CANOPEN_MODELS,
+    CANOPEN_NODE_IDS,
+    DEVICES,
+    RANGES,
+    BusSpec,
+    HostSpec,
+    LinkSpec,
+    RunSpec,
+    frame_logger,
+    spec_default,
+)
 
 
 def positive_float(text: str) -> float:
@@ -98,7 +108,7 @@ def add_device_arguments(parser: argparse.ArgumentParser, role: str) -> None:
             "both": "runs the devices and hydrahil's CANopen master"}[role]
     group = parser.add_argument_group("CANopen device (--device cia408 or cia402)")
     models = ", ".join(f"{kind} = {' or '.join(models)}" for kind, models in CANOPEN_MODELS.items())
-    group.add_argument("--device", choices=DEVICES, default="native",
+    group.add_argument("--device", choices=DEVICES, default=spec_default("device"),
                        help=f"how the drive speaks: native (hydrahil's CAN matrix, default) or as a CANopen "
                             f"device ({models}, CiA 406 encoder beside it); this command {runs}")
     ids = ", ".join(f"{kind} {node_id}" for kind, node_id in CANOPEN_NODE_IDS.items())
@@ -106,10 +116,12 @@ def add_device_arguments(parser: argparse.ArgumentParser, role: str) -> None:
                        help=f"CANopen node ID of the device, {RANGES['node_id'].text()} (default: {ids})")
     group.add_argument("--encoder-node-id", type=in_range("node_id"), default=None, metavar="N",
                        help="CANopen node ID of the position encoder (default: --node-id + 1)")
-    group.add_argument("--master-node-id", type=in_range("node_id"), default=1, metavar="N",
+    group.add_argument("--master-node-id", type=in_range("node_id"), default=spec_default("master_node_id"),
+                       metavar="N",
                        help="CANopen node ID of the master's heartbeat, watched by the devices "
                             "(default: %(default)s)")
-    group.add_argument("--heartbeat-ms", type=in_range("heartbeat_s", 1e-3, "ms"), default=50, metavar="MS",
+    group.add_argument("--heartbeat-ms", type=in_range("heartbeat_s", 1e-3, "ms"),
+                       default=round(spec_default("heartbeat_s") * 1e3), metavar="MS",
                        help=f"heartbeat producer time of the devices and the master, "
                             f"{RANGES['heartbeat_s'].text(1e-3, 'ms')}; either side reacts to a heartbeat "
                             "missing for 2.5 times that (default: %(default)s)")
@@ -134,6 +146,24 @@ def add_run_arguments(parser: argparse.ArgumentParser, default_duration: float |
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
 
 
+def add_link_model_arguments(group) -> None:
+    """``--latency-us``, ``--jitter-us``, ``--drop``, ``--corrupt`` of the modelled link, their defaults
+    :class:`LinkSpec`'s."""
+    group.add_argument("--latency-us", type=in_range("latency_s", 1e-6, "us"),
+                       default=spec_default("latency_s", LinkSpec) * 1e6, metavar="US",
+                       help=f"fixed delay from end of frame to arrival, {RANGES['latency_s'].text(1e-6, 'us')} "
+                            "(default: %(default)g)")
+    group.add_argument("--jitter-us", type=in_range("jitter_s", 1e-6, "us"),
+                       default=spec_default("jitter_s", LinkSpec) * 1e6, metavar="US",
+                       help=f"extra delay per frame, uniform in [0, US], {RANGES['jitter_s'].text(1e-6, 'us')} "
+                            "(default: %(default)g)")
+    group.add_argument("--drop", type=in_range("drop"), default=spec_default("drop", LinkSpec), metavar="P",
+                       help="frame drop probability, 0..1")
+    group.add_argument("--corrupt", type=in_range("corrupt"), default=spec_default("corrupt", LinkSpec),
+                       metavar="P",
+                       help="frame corruption probability, 0..1")
+
+
 def add_law_arguments(parser) -> None:
     """``--law``, ``--gains``, ``--reference``, ``--trigger``, ``--cycle-ms``, ``--stale-cycles``."""
     parser.add_argument("--law", default=None, help="control law (default: the model's, robust-pi)")
@@ -142,14 +172,14 @@ def add_law_arguments(parser) -> None:
                              "a law without printed gains refuses it)")
     parser.add_argument("--reference", default=None,
                         help="reference, REF1|REF2 for one per axis (default: the model's, step:0.1)")
-    parser.add_argument("--trigger", default="event", choices=TRIGGERS,
-                        help="run the law on each new sensor set or on its own cycle (default: event)")
+    parser.add_argument("--trigger", default=spec_default("trigger"), choices=TRIGGERS,
+                        help="run the law on each new sensor set or on its own cycle (default: %(default)s)")
     parser.add_argument("--cycle-ms", type=in_range("cycle_s", 1e-3, "ms"), default=None, metavar="MS",
                         help=f"controller cycle, {RANGES['cycle_s'].text(1e-3, 'ms')} "
                              "(default: GenMsgCycleTime of the command message)")
-    parser.add_argument("--stale-cycles", type=in_range("stale_cycles"), default=3, metavar="N",
-                        help=f"sensor cycles without valid data before the zero command, "
-                             f"{RANGES['stale_cycles'].text()} (default: 3)")
+    parser.add_argument("--stale-cycles", type=in_range("stale_cycles"), default=spec_default("stale_cycles"),
+                        metavar="N", help=f"sensor cycles without valid data before the zero command, "
+                                          f"{RANGES['stale_cycles'].text()} (default: %(default)s)")
 
 
 def parse_params(items: list[str] | None) -> dict[str, float]:
@@ -282,13 +312,19 @@ def host_spec(args) -> HostSpec:
 
 def link_spec(args) -> LinkSpec:
     """The modelled link of ``--link-bitrate``, ``--seed``, ``--latency-us`` ... (defaults where absent)."""
-    given = {name: getattr(args, option) for name, option in (
-        ("bitrate", "link_bitrate"), ("seed", "seed"), ("drop", "drop"), ("corrupt", "corrupt"))
-        if getattr(args, option, None) is not None}
+    given = {name: getattr(args, option) for name, option in (("bitrate", "link_bitrate"), ("seed", "seed"))
+             if getattr(args, option, None) is not None}
+    return LinkSpec(**given, **link_model_options(args))
+
+
+def link_model_options(args) -> dict:
+    """:class:`LinkSpec`'s ``latency_s`` [s], ``jitter_s`` [s], ``drop`` and ``corrupt`` of
+    :func:`add_link_model_arguments`' flags (those given)."""
+    given = {name: getattr(args, name) for name in ("drop", "corrupt") if getattr(args, name, None) is not None}
     for name, option in (("latency_s", "latency_us"), ("jitter_s", "jitter_us")):
         if getattr(args, option, None) is not None:
             given[name] = getattr(args, option) * 1e-6
-    return LinkSpec(**given)
+    return given
 
 
 def fault_specs(args) -> tuple:

@@ -13,7 +13,7 @@ from hydrahil.errors import ConfigError
 from hydrahil.lockstep_run import LockstepRun, run_lockstep
 from hydrahil.metrics.latency import echo_round_trips, percentiles_us
 from hydrahil.metrics.report import controller_summary, device_summary, plant_summary, unprotected_messages
-from hydrahil.run_spec import CLOCKS, RANGES, LinkSpec, RunSpec
+from hydrahil.run_spec import CLOCKS, RANGES, LinkSpec, RunSpec, spec_default
 from hydrahil.runtime.inprocess import run_nodes, run_pair
 
 DESCRIPTION = """Run plant emulator and controller as two nodes in one process and report
@@ -36,15 +36,15 @@ def add_subparser(subparsers) -> None:
     parser = subparsers.add_parser("demo", help="closed loop on an in-process bus (no vcan, no root)",
                                    description=DESCRIPTION)
     common.add_model_arguments(parser, device=True)
-    common.add_run_arguments(parser, 10.0)
+    common.add_run_arguments(parser, spec_default("duration_s"))
     common.add_law_arguments(parser)
     parser.add_argument("--plot", default="hydrahil-demo.png", metavar="FILE",
                         help="PNG of the run (default: %(default)s; 'none' to skip)")
     parser.add_argument("--param", action="append", metavar="NAME=VALUE", help="plant parameter override (SI)")
-    parser.add_argument("--echo-count", type=common.in_range("echo_count"), default=1000, metavar="N",
-                        help=f"round trips of the raw python-can echo baseline, {RANGES['echo_count'].text()} "
-                             "(default: 1000)")
-    parser.add_argument("--clock", choices=CLOCKS, default="realtime",
+    parser.add_argument("--echo-count", type=common.in_range("echo_count"), default=spec_default("echo_count"),
+                        metavar="N", help=f"round trips of the raw python-can echo baseline, "
+                                          f"{RANGES['echo_count'].text()} (default: %(default)s)")
+    parser.add_argument("--clock", choices=CLOCKS, default=spec_default("clock"),
                         help="wall clock on the virtual bus, or lockstep on a modelled link")
     add_link_arguments(parser)
     add_fault_arguments(parser)
@@ -55,20 +55,12 @@ def add_subparser(subparsers) -> None:
 def add_link_arguments(parser) -> None:
     """Options of the modelled CAN link (lockstep runs)."""
     group = parser.add_argument_group("modelled link (--clock virtual)")
-    group.add_argument("--seed", type=common.in_range("seed"), default=0,
-                       help=f"seed of jitter, drops and corruption, {RANGES['seed'].text()} (default: 0)")
-    group.add_argument("--link-bitrate", type=common.in_range("bitrate"), default=1_000_000, metavar="BIT/S",
+    group.add_argument("--seed", type=common.in_range("seed"), default=spec_default("seed", LinkSpec),
+                       help=f"seed of jitter, drops and corruption, {RANGES['seed'].text()} (default: %(default)s)")
+    group.add_argument("--link-bitrate", type=common.in_range("bitrate"), default=spec_default("bitrate", LinkSpec),
+                       metavar="BIT/S",
                        help=f"bit rate of the modelled bus, {RANGES['bitrate'].text()} (default: %(default)s)")
-    group.add_argument("--latency-us", type=common.in_range("latency_s", 1e-6, "us"), default=0.0, metavar="US",
-                       help=f"fixed delay from end of frame to arrival, {RANGES['latency_s'].text(1e-6, 'us')} "
-                            "(default: 0)")
-    group.add_argument("--jitter-us", type=common.in_range("jitter_s", 1e-6, "us"), default=0.0, metavar="US",
-                       help=f"extra delay per frame, uniform in [0, US], {RANGES['jitter_s'].text(1e-6, 'us')} "
-                            "(default: 0)")
-    group.add_argument("--drop", type=common.in_range("drop"), default=0.0, metavar="P",
-                       help="frame drop probability, 0..1")
-    group.add_argument("--corrupt", type=common.in_range("corrupt"), default=0.0, metavar="P",
-                       help="frame corruption probability, 0..1")
+    common.add_link_model_arguments(group)
     group.add_argument("--latency-from", default=None, metavar="LOG",
                        help="recording of a real-time run: its measured sensor-to-command latencies "
                             "delay the controller's frames on an otherwise ideal link, and the two "

@@ -21,11 +21,10 @@ from hydrahil.bus.units import to_si
 from hydrahil.commands import common
 from hydrahil.drives import DRIVES, Drive, get_drive
 from hydrahil.errors import DbcError, HydrahilError
-from hydrahil.run_spec import RANGES
+from hydrahil.run_spec import RANGES, LinkSpec, spec_default
 
 #: Sustained bus load treated as safe in practice [fraction of the bit rate].
 SUSTAINED_LOAD_LIMIT = 0.7
-DEFAULT_BITRATE = 1_000_000
 
 
 def add_subparser(subparsers) -> None:
@@ -43,8 +42,8 @@ def add_subparser(subparsers) -> None:
     check.add_argument("--binding", default=None, metavar="FILE.toml", help="binding of the model's signals")
     check.add_argument("--model", default="valve-cylinder", choices=sorted(DRIVES),
                        help="emulated drive the binding is for (default: %(default)s)")
-    check.add_argument("-b", "--bitrate", type=common.in_range("bitrate"), default=DEFAULT_BITRATE,
-                       metavar="BIT/S", help=f"bit rate, {RANGES['bitrate'].text()} (default: {DEFAULT_BITRATE})")
+    check.add_argument("-b", "--bitrate", type=common.in_range("bitrate"), default=spec_default("bitrate", LinkSpec),
+                       metavar="BIT/S", help=f"bit rate, {RANGES['bitrate'].text()} (default: %(default)s)")
     check.add_argument("--json", action="store_true", help="print one JSON object")
     check.set_defaults(run=run)
 

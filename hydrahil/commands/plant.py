@@ -5,7 +5,7 @@ from hydrahil.commands import common
 from hydrahil.commands.fault_options import add_fault_arguments
 from hydrahil.errors import ConfigError
 from hydrahil.metrics.report import device_summary, plant_summary, unprotected_messages
-from hydrahil.run_spec import RANGES, SPIN_S
+from hydrahil.run_spec import RANGES, spec_default
 
 DESCRIPTION = """Emulate a hydraulic drive on a CAN bus. Publishes the sensor messages of
 the model's DBC at their GenMsgCycleTime on absolute deadlines, integrates the plant
@@ -24,17 +24,18 @@ def add_subparser(subparsers) -> None:
     common.add_bus_arguments(parser)
     common.add_model_arguments(parser, device=True)
     common.add_run_arguments(parser, None)
-    parser.add_argument("--timeout-cycles", type=common.in_range("timeout_cycles"), default=3, metavar="N",
+    parser.add_argument("--timeout-cycles", type=common.in_range("timeout_cycles"),
+                        default=spec_default("timeout_cycles"), metavar="N",
                         help=f"command cycles without a valid command before fail-safe, "
-                             f"{RANGES['timeout_cycles'].text()} (default: 3)")
-    parser.add_argument("--x0", type=float, default=0.0, metavar="X",
+                             f"{RANGES['timeout_cycles'].text()} (default: %(default)s)")
+    parser.add_argument("--x0", type=float, default=spec_default("x0"), metavar="X",
                         help="initial position in the unit of the model's first tracked signal (m or rad), "
-                             "within that signal's DBC range (default: 0)")
+                             "within that signal's DBC range (default: %(default)g)")
     parser.add_argument("--param", action="append", metavar="NAME=VALUE",
                         help="override a plant parameter in SI units, e.g. --param m=13.4 --param tau_v=0.002")
     parser.add_argument("--spin-us", type=common.in_range("spin_s", 1e-6, "us"), default=None,
                         metavar="US", help=f"busy-wait this long before each deadline, "
-                                           f"{RANGES['spin_s'].text(1e-6, 'us')} (default: {SPIN_S * 1e6:g})")
+                                           f"{RANGES['spin_s'].text(1e-6, 'us')} (default: {spec_default('spin_s') * 1e6:g})")
     common.add_device_arguments(parser, "devices")
     parser.add_argument("--write-eds", default=None, metavar="DIR",
                         help="with --device: write the device's and its encoder's EDS files (as shipped) "

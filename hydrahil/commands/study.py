@@ -8,7 +8,7 @@ from hydrahil import study
 from hydrahil.commands import common
 from hydrahil.commands.executor_options import add_executor_arguments, executor
 from hydrahil.commands.sweep import progress_reporter
-from hydrahil.run_spec import RANGES
+from hydrahil.run_spec import RANGES, LinkSpec, spec_default
 
 
 def add_subparser(subparsers) -> None:
@@ -31,13 +31,13 @@ def add_subparser(subparsers) -> None:
                         help="CAN matrix meeting the valve-cylinder contract, e.g. "
                              "dbc/valve_cylinder_j1939.dbc; repeat to compare matrices "
                              "(default: the drive's own)")
-    parser.add_argument("--law", default="robust-pi", help="control law (default: %(default)s)")
-    parser.add_argument("--reference", default="step:0.1", help="reference (default: %(default)s)")
-    parser.add_argument("--duration", type=common.in_range("study_duration_s"), default=2.0, metavar="S",
+    parser.add_argument("--law", default=study.LAW, help="control law (default: %(default)s)")
+    parser.add_argument("--reference", default=study.REFERENCE, help="reference (default: %(default)s)")
+    parser.add_argument("--duration", type=common.in_range("study_duration_s"), default=study.DURATION_S, metavar="S",
                         help=f"simulated seconds per point, {RANGES['study_duration_s'].text()} "
                              "(default: %(default)s)")
-    parser.add_argument("--seed", type=common.in_range("seed"), default=0,
-                        help=f"seed of the links, {RANGES['seed'].text()} (default: 0)")
+    parser.add_argument("--seed", type=common.in_range("seed"), default=spec_default("seed", LinkSpec),
+                        help=f"seed of the links, {RANGES['seed'].text()} (default: %(default)s)")
     parser.add_argument("--plot", default="hydrahil-study.png", metavar="FILE",
                         help="PNG heat maps (default: %(default)s; 'none' to skip)")
     parser.add_argument("--json", action="store_true", help="print the results as one JSON object")

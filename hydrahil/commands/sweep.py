@@ -9,7 +9,7 @@ from hydrahil import sweep
 from hydrahil.commands import common
 from hydrahil.commands.executor_options import add_executor_arguments, executor
 from hydrahil.errors import ConfigError
-from hydrahil.run_spec import RANGES
+from hydrahil.run_spec import RANGES, LinkSpec, spec_default
 
 DESCRIPTION = """Lockstep runs of a drive over a modelled CAN link for every combination of
 plant parameter set (the valve cylinder's 162-point uncertainty grid and --param levels),
@@ -33,8 +33,9 @@ def add_subparser(subparsers) -> None:
                         help="emulated drive (default: %(default)s)")
     parser.add_argument("--law", default=None, help="control law (default: the model's)")
     parser.add_argument("--reference", default=None, help="reference (default: the model's)")
-    parser.add_argument("--duration", type=common.in_range("study_duration_s"), default=1.0, metavar="S",
-                        help=f"simulated seconds per run, {RANGES['study_duration_s'].text()} (default: 1)")
+    parser.add_argument("--duration", type=common.in_range("study_duration_s"), default=sweep.DURATION_S,
+                        metavar="S", help=f"simulated seconds per run, {RANGES['study_duration_s'].text()} "
+                                          "(default: %(default)g)")
     parser.add_argument("--grid", action="store_true",
                         help=f"the valve cylinder's 162-point uncertainty grid over {', '.join(sweep.GRID_PARAMETERS)}")
     parser.add_argument("--param", action="append", default=[], metavar="NAME=V1,V2,...",
@@ -43,8 +44,9 @@ def add_subparser(subparsers) -> None:
                         help="one fault set of the sweep (faults as demo --fault, ';' between faults of "
                              "one set, 'none' for a run without faults); repeat for more sets "
                              "(default: no faults)")
-    parser.add_argument("--bitrates", type=common.number_list("bitrate"), default=(1_000_000,), metavar="LIST",
-                        help=f"bit rates, each {RANGES['bitrate'].text()} (default: 1000000)")
+    parser.add_argument("--bitrates", type=common.number_list("bitrate"), default=(spec_default("bitrate", LinkSpec),),
+                        metavar="LIST", help=f"bit rates, each {RANGES['bitrate'].text()} (default: "
+                                             f"{spec_default('bitrate', LinkSpec)})")
     parser.add_argument("--cycles-ms", type=common.number_list("cycle_s", 1e-3, "ms"), default=(None,),
                         metavar="LIST", help=f"controller cycles with the law on its own cycle, each "
                                              f"{RANGES['cycle_s'].text(1e-3, 'ms')} (default: on each "
@@ -54,14 +56,7 @@ def add_subparser(subparsers) -> None:
     parser.add_argument("--seed", type=common.in_range("seed"), default=0,
                         help=f"root of the SeedSequence of the runs' seeds, {RANGES['seed'].text()} (default: 0)")
     group = parser.add_argument_group("modelled link")
-    group.add_argument("--latency-us", type=common.in_range("latency_s", 1e-6, "us"), default=0.0, metavar="US",
-                       help="fixed delay from end of frame to arrival (default: 0)")
-    group.add_argument("--jitter-us", type=common.in_range("jitter_s", 1e-6, "us"), default=0.0, metavar="US",
-                       help="extra delay per frame, uniform in [0, US] (default: 0)")
-    group.add_argument("--drop", type=common.in_range("drop"), default=0.0, metavar="P",
-                       help="frame drop probability, 0..1")
-    group.add_argument("--corrupt", type=common.in_range("corrupt"), default=0.0, metavar="P",
-                       help="frame corruption probability, 0..1")
+    common.add_link_model_arguments(group)
     add_executor_arguments(parser)
     parser.add_argument("--chunk", type=common.in_range("count"), default=None, metavar="N",
                         help="runs per task of the executor (default: about 4 tasks per worker)")
@@ -119,11 +114,10 @@ def run(args) -> int:
 
     if args.grid and args.model != "valve-cylinder":
         raise ConfigError("--grid is the valve cylinder's uncertainty grid; use it with --model valve-cylinder")
-    link = {"latency_s": args.latency_us * 1e-6, "jitter_s": args.jitter_us * 1e-6, "drop": args.drop,
-            "corrupt": args.corrupt}
     runs = sweep.sweep_runs(sweep.parameter_sets(args.grid, parameter_levels(args.param)), fault_sets(args.fault),
                             args.bitrates, args.cycles_ms, args.seeds, args.seed, model=args.model, law=args.law,
-                            reference=args.reference, duration_s=args.duration, link=link)
+                            reference=args.reference, duration_s=args.duration,
+                            link=common.link_model_options(args))
     check_runs(runs)
     if sys.stderr.isatty():
         print("sweep: loading the compiled lockstep loop (compiled at its first use, ~30 s, then cached)",
