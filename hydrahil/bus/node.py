@@ -1,6 +1,6 @@
 """What the drivers run: a CAN node clocked by ticks, declared once.
 
-The lockstep driver (:func:`~hydrahil.runtime.lockstep.run_lockstep`), the wall-clock
+The lockstep driver (:func:`~hydrahil.runtime.lockstep.drive_nodes`), the wall-clock
 driver (:func:`~hydrahil.runtime.realtime.run_realtime`) and the in-process pair
 (:func:`~hydrahil.runtime.inprocess.run_nodes`) call only what :class:`TickedNode`
 declares. Every node class of hydrahil subclasses it, so mypy checks its signatures,

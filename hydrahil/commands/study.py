@@ -3,12 +3,13 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
 
 from hydrahil import study
 from hydrahil.commands import common
 from hydrahil.commands.executor_options import add_executor_arguments, executor
 from hydrahil.commands.sweep import progress_reporter
-from hydrahil.run_spec import RANGES, RunSpec
+from hydrahil.run_spec import RANGES, LinkSpec, spec_default
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
@@ -31,13 +32,13 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
                         help="CAN matrix meeting the valve-cylinder contract, e.g. "
                              "dbc/valve_cylinder_j1939.dbc; repeat to compare matrices "
                              "(default: the drive's own)")
-    parser.add_argument("--law", default="robust-pi", help="control law (default: %(default)s)")
-    parser.add_argument("--reference", default="step:0.1", help="reference (default: %(default)s)")
-    parser.add_argument("--duration", type=common.in_range("study_duration_s"), default=2.0, metavar="S",
+    parser.add_argument("--law", default=study.LAW, help="control law (default: %(default)s)")
+    parser.add_argument("--reference", default=study.REFERENCE, help="reference (default: %(default)s)")
+    parser.add_argument("--duration", type=common.in_range("study_duration_s"), default=study.DURATION_S, metavar="S",
                         help=f"simulated seconds per point, {RANGES['study_duration_s'].text()} "
                              "(default: %(default)s)")
-    parser.add_argument("--seed", type=common.in_range("seed"), default=0,
-                        help=f"seed of the links, {RANGES['seed'].text()} (default: 0)")
+    parser.add_argument("--seed", type=common.in_range("seed"), default=spec_default("seed", LinkSpec),
+                        help=f"seed of the links, {RANGES['seed'].text()} (default: %(default)s)")
     parser.add_argument("--plot", default="hydrahil-study.png", metavar="FILE",
                         help="PNG heat maps (default: %(default)s; 'none' to skip)")
     parser.add_argument("--json", action="store_true", help="print the results as one JSON object")
@@ -51,14 +52,14 @@ def run(args: argparse.Namespace) -> int:
     from hydrahil.nodes.factory import load_matrix
 
     parse_reference(args.reference)
+    base = study.study_spec(args.law, args.reference, args.duration, args.seed)
     for cycle_ms in args.cycles_ms:  # refuse what a point would refuse before starting workers
-        RunSpec(model=VALVE_CYLINDER.name, law=args.law, reference=args.reference, duration_s=args.duration,
-                cycle_s=cycle_ms * 1e-3, trigger="cycle", clock="virtual").check_trace(cycle_ms * 1e-3)
+        replace(base, cycle_s=cycle_ms * 1e-3).check_trace(cycle_ms * 1e-3)
     matrices = args.dbc or [None]
     for dbc in matrices:  # a matrix that breaks the contract is refused before starting workers
         if dbc is not None:
             load_matrix(VALVE_CYLINDER, dbc)
-    points = [study.StudyPoint(int(b), c, r, args.law, args.reference, args.duration, args.seed, dbc)
+    points = [study.StudyPoint(int(b), c, r, dbc, base)
               for dbc in matrices for r in args.resolutions for c in args.cycles_ms for b in args.bitrates]
     with executor(args) as pool:
         results = study.run_study(points, executor=pool, progress=progress_reporter(time.perf_counter(), "points"))

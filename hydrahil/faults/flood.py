@@ -61,7 +61,7 @@ class Flood(Effect):
 
 
 class FloodingNode(TickedNode):
-    """A node that only floods, for :func:`~hydrahil.runtime.lockstep.run_lockstep`.
+    """A node that only floods, for :func:`~hydrahil.runtime.lockstep.drive_nodes`.
 
     Parameters
     ----------

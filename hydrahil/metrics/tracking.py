@@ -34,6 +34,12 @@ def axis_errors(trace: LabelledTrace, horizon_s: float | None = None) -> tuple[n
     return trace.time[keep], {name: (trace[reference_name(name)] - trace[name])[keep] for name in trace.tracked()}
 
 
+def measured_errors(trace: LabelledTrace) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, r - x)`` of the first tracked axis of a controller's ``trace`` [s, unit of the signal]."""
+    t, errors = axis_errors(trace)
+    return t, errors[trace.tracked()[0]]
+
+
 def tracking_errors(trace: LabelledTrace, bounds: Sequence[tuple[float, float]] = (),
                     horizon_s: float | None = None) -> dict:
     """Largest and RMS error over all axes, and samples outside the bounds.

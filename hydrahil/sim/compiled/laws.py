@@ -83,15 +83,24 @@ def law_tables(law, reference) -> LawTables | str:
     else:
         return f"reference {reference} is not a step or multistep"
     if type(law) is RobustPIPrinted:
-        kind, gains, anti_windup = LAW_PRINTED, printed_gains_row(law.K1, law.K2), False
+        kind, anti_windup = LAW_PRINTED, False
     elif type(law) is RobustPI:
         kind, anti_windup = LAW_ROBUST_PI, bool(law.anti_windup)
-        gains = np.array([law.kr, law.kx, law.kv, law.kp, law.ki, law.ku], dtype=float)
     else:
         return "a drive or law other than the valve cylinder's robust-pi or robust-pi-printed"
+    gains = gains_row(law)
     # the law's own rated opening (nominal), not the plant's
     return LawTables(kind, gains, anti_windup, law.cycle_s, law.params.xv_max, reference_kind,
                      np.array(values, dtype=float))
+
+
+def gains_row(law) -> np.ndarray:
+    """The loop's gain row of ``law`` (robust-pi or robust-pi-printed) as it is now."""
+    from hydrahil.controllers.robust_pi import RobustPIPrinted
+
+    if type(law) is RobustPIPrinted:
+        return printed_gains_row(law.K1, law.K2)
+    return np.array([law.kr, law.kx, law.kv, law.kp, law.ki, law.ku], dtype=float)
 
 
 def printed_gains_row(k1, k2: float) -> np.ndarray:

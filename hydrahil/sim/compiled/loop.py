@@ -1,4 +1,4 @@
-"""The lockstep loop of :func:`hydrahil.runtime.lockstep.run_lockstep` for the valve cylinder's
+"""The lockstep loop of :func:`hydrahil.lockstep_run.run_lockstep` for the valve cylinder's
 plant node and controller node on the modelled link, as one compiled function.
 
 The plant's held interval is :func:`hydrahil.plants.valve_cylinder.advance_held` itself;
@@ -112,7 +112,7 @@ def _emit(node: int, m: int, values, now: float, counters, s: LinkScratch, codec
 def run_engine(duration: float, codec: CodecTables, e2e: E2ETables, wire: WireTables, nodes: NodeTables,
                law: LawTables, plant: PlantStart, link: LinkSettings, outputs: Outputs, s: LinkScratch,
                w: NodeScratch) -> None:
-    """The lockstep run of :func:`hydrahil.runtime.lockstep.run_lockstep` for a plant node and a
+    """The lockstep run of :func:`hydrahil.lockstep_run.run_lockstep` for a plant node and a
     controller node of the valve cylinder on a :class:`~hydrahil.bus.link.CanLink`, in one loop,
     for ``duration`` [s].
 

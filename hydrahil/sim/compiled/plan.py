@@ -32,14 +32,19 @@ class CompiledPlan:
 
 
 def _plan_key(spec) -> str:
-    """The spec without what changes from run to run (plant parameters and start, the link)."""
-    return repr(replace(spec, params={}, x0=0.0, link=type(spec.link)()))
+    """The spec without what changes from run to run (plant parameters and start, the link, the
+    law's gains: a gain search's candidates share one plan)."""
+    gains = spec.law_gains()
+    settings = {name: None if name in gains else value for name, value in spec.law_settings.items()}
+    return repr(replace(spec, params={}, x0=0.0, link=type(spec.link)(), law_settings=settings))
 
 
 def compiled_plan(spec) -> CompiledPlan | str:
     """The compiled loop's tables for ``spec`` (cached per configuration), or why it does not qualify."""
     if spec.link.bitrate is None:  # the link is not part of the cache key
         return "an ideal link (no bit rate)"
+    if spec.reference is not None and not isinstance(spec.reference, str):  # its repr is no key
+        return "a made reference (not a step or multistep text)"
     key = _plan_key(spec)
     plan = _plans.get(key)
     if plan is None:

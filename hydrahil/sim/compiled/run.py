@@ -2,12 +2,14 @@
 :class:`~hydrahil.study.LockstepRun` that tables and judgements read."""
 from __future__ import annotations
 
+import copy
 import time
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from hydrahil.sim.compiled import loop
+from hydrahil.sim.compiled.laws import gains_row
 from hydrahil.sim.compiled.link import LinkSettings, link_scratch
 from hydrahil.sim.compiled.loop import (
     DONE, OUT_CONTROLLER_STATE, OUT_CONTROLLER_TICKS, OUT_CORRUPTED, OUT_DROPPED, OUT_FAIL_SAFE, OUT_OUTCOME,
@@ -98,10 +100,15 @@ def run_compiled(spec, law_gains=None) -> CompiledRun | None:
     loop models, e.g. a diverging plant).
 
     ``law_gains``: the law's gain row for this run instead of the spec's (a gain search's
-    candidate; :func:`~hydrahil.sim.compiled.laws.printed_gains_row` for robust-pi-printed)."""
+    candidate; :func:`~hydrahil.sim.compiled.laws.printed_gains_row` for robust-pi-printed); by
+    default the plan's law with the spec's :meth:`~hydrahil.run_spec.RunSpec.law_gains` set on it."""
     plan = compiled_plan(spec)
     if isinstance(plan, str):
         return None
+    if law_gains is None and spec.law_gains():  # the plan is shared by every candidate's gains
+        law = copy.copy(plan.controller_node.law)
+        spec.set_law_gains(law)
+        law_gains = gains_row(law)
     from hydrahil.nodes.controller_node import ControllerState
     from hydrahil.nodes.plant_node import PlantState
     from hydrahil.trace import controller_trace
