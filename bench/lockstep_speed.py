@@ -5,16 +5,22 @@ from one run of this process: the real-time factor of one lockstep run, of the b
 sampled loop of the same plant and law, and of the plant alone on the same commands;
 the factor of the same run through the compiled lockstep loop
 (:mod:`hydrahil.sim.compiled_lockstep`, the engine of sweeps and studies) beside the node
-engine's on the same spec, with whether their traces and link counters are equal; the split of a lockstep run's wall time per simulated ms into plant, law, codec, link
-and node dispatch (medians over the repeats); and the aggregate factor of a sweep over
-part of the 162-point grid on 2 worker processes.
+engine's on the same spec, with whether their traces and link counters are equal; the
+split of a lockstep run's wall time per simulated ms (medians over the repeats) into
+driver, link, nodes, codec, law, plant and trace; and the aggregate factor of a sweep
+over part of the 162-point grid on 2 worker processes.
 
 The split comes from a second run of each repeat with the parts' entry points wrapped
-in timers (the timer's own cost per call, calibrated on a no-op, is taken off); the
-link is its ``submit`` and ``deliver_through`` without the nodes' frame handlers that
-``deliver_through`` calls; node dispatch is what the unwrapped run costs beyond the other parts: the nodes' tick and
-frame handlers, ``can.Message`` objects, trace and tracking records and the lockstep
-loop itself.
+in timers, each part's time exclusive of the wrapped calls it makes (the timers' own
+cost, what the timed run took beyond the plain one, is taken off per wrapped call, split
+between callee and caller as on a no-op): plant is the plant's ``advance``,
+``sensors`` and ``apply_command``; law its ``step`` and the reference; codec every
+``encode`` and the inboxes' ``accept`` (E2E check and decode); trace the rows and
+tracking records; link its ``submit`` and ``deliver_through`` (received ``can.Message``
+objects included, the nodes' frame handlers it calls excluded); nodes the nodes'
+``on_tick`` and ``on_frame`` beyond those (sent ``can.Message`` objects, bookkeeping);
+driver what the unwrapped run costs beyond every part (the lockstep loop and the send
+closures). ``dispatch`` is driver, nodes and trace together.
 """
 from __future__ import annotations
 
@@ -31,10 +37,14 @@ from hydrahil.bus.link import CanLink
 from hydrahil.runtime.lockstep import run_lockstep
 
 BITRATE = 1_000_000
-#: Parts of a lockstep run's cost, in the order printed.
+#: Parts of a lockstep run's cost, in the order printed; ``dispatch`` is driver, nodes and trace.
 PARTS = ("plant", "law", "codec", "link", "dispatch")
+#: The finer split of the node engine's cost per simulated ms, in the order printed.
+SPLIT_PARTS = ("driver", "link", "nodes", "codec", "law", "plant", "trace")
 #: The goal of issue-level speed: simulated seconds per wall second of one lockstep run.
 GOAL_FACTOR = 200.0
+#: The node engine's goal: simulated seconds per wall second of one lockstep run on the nodes.
+NODE_GOAL_FACTOR = 50.0
 
 
 def warm_kernels() -> dict:
@@ -70,36 +80,68 @@ def lockstep_factor(templates, duration: float, repeat: int = 3) -> dict:
 
 
 class _Timers:
-    """Wall time and call count per part of callables wrapped by :meth:`wrap`."""
+    """Exclusive wall time and call count per part of callables wrapped by :meth:`wrap`.
+
+    A wrapped call's time less the time of the wrapped calls it makes is its part's: a
+    node's ``on_tick`` is ``nodes`` without the codec, law, plant, trace and link calls
+    inside it. ``children[part]`` counts the wrapped calls made from inside ``part``.
+    """
 
     def __init__(self):
         self.seconds: dict[str, float] = defaultdict(float)
         self.calls: dict[str, int] = defaultdict(int)
+        self.children: dict[str, int] = defaultdict(int)
+        self._stack: list[list] = []  # per open call: [time of wrapped calls inside it, their number]
 
     def wrap(self, part: str, fn):
-        clock, seconds, calls = time.perf_counter, self.seconds, self.calls
+        clock, seconds, calls, children, stack = (time.perf_counter, self.seconds, self.calls, self.children,
+                                                  self._stack)
 
         def timed(*args):
+            inner = [0.0, 0]
+            stack.append(inner)
             start = clock()
             try:
                 return fn(*args)
             finally:
-                seconds[part] += clock() - start
+                elapsed = clock() - start
+                stack.pop()
+                seconds[part] += elapsed - inner[0]
                 calls[part] += 1
+                children[part] += inner[1]
+                if stack:
+                    stack[-1][0] += elapsed
+                    stack[-1][1] += 1
         return timed
 
 
-def _timer_bias_s(number: int = 20000) -> float:
-    """Time a wrapped no-op adds inside its own timer [s per call]."""
+def _timer_bias_s(number: int = 20000) -> tuple[float, float]:
+    """What a wrapped no-op adds [s per call]: inside its own timer, and to the part that calls it."""
     timers = _Timers()
     noop = timers.wrap("noop", lambda *args: None)
-    for _ in range(number):
-        noop(1, 2)
-    return timers.seconds["noop"] / number
+
+    def calls_noop(n):
+        for _ in range(n):
+            noop(1, 2)
+
+    def calls_nothing(n):
+        for _ in range(n):
+            pass
+
+    outer = timers.wrap("outer", calls_noop)
+    bare = timers.wrap("bare", calls_nothing)
+    outer(number)
+    bare(number)
+    inside = timers.seconds["noop"] / number
+    return inside, max(0.0, (timers.seconds["outer"] - timers.seconds["bare"]) / number)
 
 
 def _instrument(plant_node, controller_node, link, timers: _Timers) -> None:
-    """Wrap the entry points of each part on these instances (the classes stay untouched)."""
+    """Wrap the entry points of each part on these instances (the classes stay untouched).
+
+    The lockstep driver (``run_lockstep``'s loop and the send closures) is not wrapped:
+    it is what the plain run costs beyond every wrapped part.
+    """
     plant = plant_node.plant
     for name in ("advance", "sensors", "apply_command"):
         setattr(plant, name, timers.wrap("plant", getattr(plant, name)))
@@ -109,12 +151,14 @@ def _instrument(plant_node, controller_node, link, timers: _Timers) -> None:
         for codec in node.tx:
             codec.encode = timers.wrap("codec", codec.encode)
         node.inbox.accept = timers.wrap("codec", node.inbox.accept)
-    # the link hands each arrival to its node inside ``deliver_through``: the frame handlers'
-    # time (``frames``, their own codec, law and submits included) is taken off the link's
+        node.on_tick = timers.wrap("nodes", node.on_tick)
+        node.on_frame = timers.wrap("nodes", node.on_frame)
+    plant_node.trace.append = timers.wrap("trace", plant_node.trace.append)
+    plant_node.held_commands = timers.wrap("trace", plant_node.held_commands)
+    plant_node._output_values = timers.wrap("trace", plant_node._output_values)
+    controller_node.record_step = timers.wrap("trace", controller_node.record_step)
     link.submit = timers.wrap("link", link.submit)
     link.deliver_through = timers.wrap("link", link.deliver_through)
-    for node in (plant_node, controller_node):
-        node.on_frame = timers.wrap("frames", node.on_frame)
 
 
 def _message_cost_s(number: int = 20000) -> float:
@@ -130,10 +174,13 @@ def _message_cost_s(number: int = 20000) -> float:
 def lockstep_split(templates, duration: float, repeat: int = 3) -> dict:
     """Wall time of one lockstep run per simulated ms by part [us], medians over ``repeat``.
 
-    Each repeat runs the loop plainly (``total``) and once more with the parts timed.
+    Each repeat runs the loop plainly (``total``) and once more with the parts timed
+    (:data:`PARTS`; ``dispatch`` is driver, nodes and trace together, what the run
+    costs beyond plant, law, codec and link).
     """
     warm_kernels()
-    bias = _timer_bias_s()
+    inside, outside = _timer_bias_s()
+    inside_share = inside / (inside + outside) if inside + outside > 0 else 0.5
     per_ms = 1e6 / (duration * 1e3)
     runs = []
     for _ in range(repeat):
@@ -144,11 +191,18 @@ def lockstep_split(templates, duration: float, repeat: int = 3) -> dict:
         plant, controller = templates.pair()
         link, timers = CanLink(BITRATE), _Timers()
         _instrument(plant, controller, link, timers)
+        t0 = time.perf_counter()
         run_lockstep({"plant": plant, "controller": controller}, link, duration)
-        net = {part: timers.seconds[part] - bias * timers.calls[part] for part in (*PARTS[:-1], "frames")}
-        net["link"] -= net.pop("frames")
-        parts = {part: max(0.0, seconds) for part, seconds in net.items()}
-        parts["dispatch"] = total - sum(parts.values())
+        timed = time.perf_counter() - t0
+        # the timers' cost per wrapped call, from this run: part of it inside the call's own
+        # timer, the rest in its caller's (split as on a no-op)
+        calls = sum(timers.calls.values())
+        per_call = max(0.0, timed - total) / calls if calls else 0.0
+        parts = {part: max(0.0, timers.seconds[part] - per_call * (inside_share * timers.calls[part]
+                                                                   + (1 - inside_share) * timers.children[part]))
+                 for part in SPLIT_PARTS if part != "driver"}
+        parts["driver"] = max(0.0, total - sum(parts.values()))
+        parts["dispatch"] = parts["driver"] + parts["nodes"] + parts["trace"]
         frames = plant.frames_sent + controller.frames_sent
         runs.append({"total": total * per_ms, **{k: v * per_ms for k, v in parts.items()},
                      "messages_per_ms": 2 * frames / (duration * 1e3)})
@@ -252,11 +306,11 @@ def speed_report(templates, duration: float = 2.0, repeat: int = 3, sweep_points
     return result
 
 
-def goal_note(split: dict, goal: float = GOAL_FACTOR) -> str:
+def goal_note(split: dict, goal: float = GOAL_FACTOR, parts=PARTS) -> str:
     """What each part would need for ``goal`` x real time (its share of the budget per simulated ms)."""
     budget = 1e3 / goal
     shares = ", ".join(f"{part} {split[part]:.1f} us ({split[part] / budget:.1f}x the whole budget)"
-                       for part in PARTS)
+                       for part in parts)
     return (f"{goal:g}x real time leaves {budget:.1f} us per simulated ms for everything; "
             f"the node engine takes {split['total']:.1f} us: {shares}")
 
@@ -273,8 +327,11 @@ def format_speed(result: dict) -> str:
              f"plant alone {result['plant_alone_factor']:.1f}x",
              f"lockstep per simulated ms [us] (median of {split['repeat']}): total {split['total']:.1f}  "
              + "  ".join(f"{part} {split[part]:.1f}" for part in PARTS),
+             "node engine per simulated ms [us]: "
+             + "  ".join(f"{part} {split[part]:.1f}" for part in SPLIT_PARTS)
+             + " (dispatch = driver + nodes + trace)",
              f"  can.Message objects: {split['messages_per_ms']:.1f} per ms at {split['message_us_each']:.2f} us "
-             "each (in dispatch and link)"]
+             "each (in nodes and link)"]
     c = result.get("compiled")
     if c is not None and c["compiled"] is None:
         lines.append(f"compiled lockstep loop: not run ({c['reason']}); node engine {c['node_factor']:.1f}x")
@@ -288,6 +345,10 @@ def format_speed(result: dict) -> str:
         lines.append(f"sweep: {s['runs']} grid points x {s['simulated_s'] / s['runs']:g} s on {s['workers']} "
                      f"processes: aggregate {s['aggregate_realtime_factor']:.1f}x, per run "
                      f"{s['per_run_realtime_factor']:.1f}x ({s['wall_s']:.1f} s wall)")
+    lines.append(goal_note(split, NODE_GOAL_FACTOR, SPLIT_PARTS))
+    node_factor = 1e3 / split["total"]
+    lines.append(f"the node engine {'meets' if node_factor >= NODE_GOAL_FACTOR else 'misses'} it: "
+                 f"{split['total']:.1f} us per simulated ms, {node_factor / NODE_GOAL_FACTOR:.2f}x the goal")
     lines.append(goal_note(split))
     if c is not None and c["compiled"] is not None:
         verdict = "meets" if c["compiled"] >= GOAL_FACTOR else "misses"
