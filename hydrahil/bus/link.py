@@ -13,6 +13,7 @@ import math
 from array import array
 from collections import deque
 from functools import lru_cache
+from collections.abc import Iterator
 from typing import NamedTuple
 
 import can
@@ -289,7 +290,7 @@ def _arbitration_key(can_id: int, extended: bool, remote: bool) -> int:
 
 
 class _Node:
-    __slots__ = ("name", "by_id", "queue", "last_arrival", "sent")
+    __slots__ = ("name", "by_id", "queue", "last_arrival", "sent", "receivers")
 
     def __init__(self, name: str, by_id: bool):
         self.name = name
@@ -298,6 +299,8 @@ class _Node:
         self.queue: deque | list = [] if by_id else deque()
         self.last_arrival = -math.inf
         self.sent = 0
+        #: The other nodes, in attachment order: the receivers of this node's frames.
+        self.receivers: tuple[_Node, ...] = ()
 
 
 _DRAWS_PER_FRAME = 4  # drop, corruption, jitter, flipped bit
@@ -367,8 +370,7 @@ class CanLink:
         self.drop = float(drop)
         self.corrupt = float(corrupt)
         self._rng = np.random.default_rng(seed)
-        self._draws: list[list[float]] = []
-        self._draw_index = 0
+        self._draws: Iterator[list[float]] = iter(())  # the next block's rows, one per frame
         self._nodes: dict[str, _Node] = {}
         self._node_list: list[_Node] = []
         self._submitted: list = []     # heap of (t, seq, queue entry)
@@ -398,6 +400,8 @@ class CanLink:
         node = _Node(name, by_id)
         self._nodes[name] = node
         self._node_list.append(node)
+        for each in self._node_list:
+            each.receivers = tuple(other for other in self._node_list if other is not each)
 
     @property
     def nodes(self) -> list[str]:
@@ -430,26 +434,25 @@ class CanLink:
         if sender is None:
             self.add_node(node)
             sender = self._nodes[node]
+        can_id, extended, remote, is_fd = msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame, msg.is_fd
         data = bytes(msg.data)
-        can_id, extended, remote = msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame
-        if self.bitrate is None or msg.is_fd or msg.is_error_frame:
+        bitrate = self.bitrate
+        if bitrate is None or is_fd or msg.is_error_frame:
             _check_frame(msg)
-            duration = 0.0 if self.bitrate is None else frame_time(msg, self.bitrate, self.data_bitrate)
+            duration = 0.0 if bitrate is None else frame_time(msg, bitrate, self.data_bitrate)
             key = _arbitration_key(can_id, extended, remote)
         else:  # a classic frame: checked, timed and ranked by one cached call
             bits, key = (_classic_frame(can_id, extended, True, msg.dlc, b"") if remote
                          else _classic_frame(can_id, extended, False, len(data), data))
-            duration = bits / self.bitrate
-        if self._draw_index == len(self._draws):
-            self._draws = self._rng.random((_DRAW_BLOCK, _DRAWS_PER_FRAME)).tolist()
-            self._draw_index = 0
-        draws = self._draws[self._draw_index]
-        self._draw_index += 1
-        fields = (msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame, msg.dlc,
-                  data, msg.is_fd, msg.bitrate_switch, msg.error_state_indicator,
+            duration = bits / bitrate
+        draws = next(self._draws, None)
+        if draws is None:
+            self._draws = iter(self._rng.random((_DRAW_BLOCK, _DRAWS_PER_FRAME)).tolist())
+            draws = next(self._draws)
+        fields = (can_id, extended, remote, msg.dlc, data, is_fd, msg.bitrate_switch, msg.error_state_indicator,
                   msg.channel)
-        self._seq += 1
-        heapq.heappush(self._submitted, (t, self._seq, ((key, t, self._seq), sender, fields, duration, draws)))
+        seq = self._seq = self._seq + 1
+        heapq.heappush(self._submitted, (t, seq, ((key, t, seq), sender, fields, duration, draws)))
 
     # -- running the bus ------------------------------------------------------------
 
@@ -481,22 +484,23 @@ class CanLink:
         ``handlers[receiver](msg, clock.now)`` runs. A handler may :meth:`submit`
         frames; they take part from the next event on.
         """
-        arrivals, submitted, pop = self._arrivals, self._submitted, heapq.heappop
+        arrivals, submitted, pop, run_bus, inf = self._arrivals, self._submitted, heapq.heappop, self._run_bus, math.inf
         while True:
-            arrival = arrivals[0][0] if arrivals else math.inf
+            arrival = arrivals[0][0] if arrivals else inf
             if self._queued:
                 start = self._bus_free
             elif submitted:
                 start = submitted[0][0] if submitted[0][0] > self._bus_free else self._bus_free  # max()
             else:
-                start = math.inf
+                start = inf
             t_event = start if start < arrival else arrival
             if t_event > t_until:
                 return
             if t_event < self._now:
                 t_event = self._now  # as advance() takes it
             self._now = t_event
-            self._run_bus(t_event)
+            if start <= t_event:  # else no transmission starts by t_event: the bus has nothing to do
+                run_bus(t_event)
             while arrivals and arrivals[0][0] <= t_event:
                 entry = pop(arrivals)
                 clock.now = entry[0]
@@ -567,10 +571,9 @@ class CanLink:
             flipped[bit >> 3] ^= 0x80 >> (bit & 7)
             data = bytes(flipped)
         arrival = end + self.latency_s + u_jitter * self.jitter_s
-        arrivals, seq, sender_name, push, message = self._arrivals, self._seq, sender.name, heapq.heappush, can.Message
-        for node in self._node_list:
-            if node is sender:
-                continue
+        seq, sender_name, push, message = self._seq, sender.name, heapq.heappush, can.Message
+        arrivals = self._arrivals
+        for node in sender.receivers:
             t = arrival if arrival > node.last_arrival else node.last_arrival
             node.last_arrival = t
             seq += 1

@@ -8,7 +8,7 @@ in the order given, so a run is a pure function of its inputs and seed.
 """
 from __future__ import annotations
 
-import math
+from array import array
 from dataclasses import dataclass
 
 import numpy as np
@@ -76,52 +76,74 @@ def run_lockstep(nodes: dict, link, duration: float, timing: dict | None = None,
     """
     timing = timing or {}
     clock = _VirtualClock()
-    periods, phases, next_tick, ticks = {}, {}, {}, {}
-    stats = {name: TickStats() for name in nodes}
-    for name in nodes:
+    names = list(nodes)
+    periods, phases = [], []
+    for name in names:
         link.add_node(name)
     if logger is not None:
         link.add_node(LOG_NODE)
-    for name, node in nodes.items():
+    for name in names:
+        node = nodes[name]
         node_timing = timing.get(name, NodeTiming())
-        periods[name] = node.period_s * (1.0 + node_timing.drift_ppm * 1e-6)
+        period = node.period_s * (1.0 + node_timing.drift_ppm * 1e-6)
         phase = node_timing.phase_s if node_timing.phase_s is not None else getattr(node, "phase_s", None)
-        phases[name] = periods[name] if phase is None else phase
-        next_tick[name] = phases[name]
-        ticks[name] = 0
-        if node_timing.delay_samples_s:
-            delay = node_timing.delay_source()
-
-            def send(msg, _name=name, _delay=delay):
-                link.submit(_name, msg, clock.now + _delay())
-        else:
-            def send(msg, _name=name, _delay=node_timing.compute_delay_s):
-                link.submit(_name, msg, clock.now + _delay)
-
-        node.start(0.0, send, clock)
+        periods.append(period)
+        phases.append(period if phase is None else phase)
+        node.start(0.0, _sender(link, name, node_timing, clock), clock)
     handlers = {name: node.on_frame for name, node in nodes.items()}
     if logger is not None:
         handlers[LOG_NODE] = lambda msg, now: logger.on_message_received(msg)
-    order = [(name, nodes[name], stats[name]) for name in nodes]
-    next_progress = 1.0
-    end = duration + 1e-12
-    inf = math.inf
-    while True:
-        t_tick = min(next_tick.values())
-        link.deliver_through(t_tick if t_tick < end else end, handlers, clock)
-        if t_tick > end:
-            break
-        clock.now = t_tick
-        for name, node, node_stats in order:
-            if next_tick[name] == t_tick:
-                node_stats.record(0.0, inf)
-                node.on_tick(t_tick)
-                ticks[name] += 1
-                next_tick[name] = phases[name] + ticks[name] * periods[name]
-        if progress is not None and t_tick >= next_progress:
-            progress(t_tick)
-            next_progress += 1.0
+    ticks = _tick_loop([nodes[name].on_tick for name in names], periods, phases, link, handlers, clock,
+                       duration + 1e-12, progress)
     clock.now = duration
     for node in nodes.values():
         node.stop(duration)
+    stats = {}
+    for name, count in zip(names, ticks, strict=True):
+        # every tick in virtual time is on time: lateness 0, no overrun
+        stats[name] = TickStats(ticks=count, lateness=array("d", bytes(8 * count)))
     return stats
+
+
+def _sender(link, name: str, node_timing: NodeTiming, clock: _VirtualClock):
+    """The ``send(msg)`` of node ``name``: submit to ``link`` after the node's compute delay."""
+    submit = link.submit
+    if node_timing.delay_samples_s:
+        delay = node_timing.delay_source()
+
+        def send(msg):
+            submit(name, msg, clock.now + delay())
+    else:
+        compute_delay = node_timing.compute_delay_s
+
+        def send(msg):
+            submit(name, msg, clock.now + compute_delay)
+    return send
+
+
+def _tick_loop(on_tick: list, periods: list[float], phases: list[float], link, handlers: dict,
+               clock: _VirtualClock, end: float, progress) -> list[int]:
+    """Deliver the link's arrivals and tick the nodes due, in time order, through ``end`` [s].
+
+    Node k ticks at ``phases[k] + n * periods[k]`` [s], n = 0, 1, ...; nodes due together
+    tick in list order, after every arrival up to that instant. Returns the ticks per node.
+    """
+    next_tick = list(phases)
+    ticks = [0] * len(on_tick)
+    order = range(len(on_tick))
+    deliver_through = link.deliver_through
+    next_progress = 1.0
+    while True:
+        t_tick = min(next_tick)
+        deliver_through(t_tick if t_tick < end else end, handlers, clock)
+        if t_tick > end:
+            return ticks
+        clock.now = t_tick
+        for k in order:
+            if next_tick[k] == t_tick:
+                on_tick[k](t_tick)
+                count = ticks[k] = ticks[k] + 1
+                next_tick[k] = phases[k] + count * periods[k]
+        if progress is not None and t_tick >= next_progress:
+            progress(t_tick)
+            next_progress += 1.0
