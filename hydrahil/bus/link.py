@@ -12,8 +12,8 @@ import heapq
 import math
 from array import array
 from collections import deque
-from functools import lru_cache
 from collections.abc import Iterator
+from functools import lru_cache
 from typing import NamedTuple
 
 import can
@@ -21,6 +21,7 @@ import numpy as np
 from can.util import dlc2len, len2dlc
 
 from hydrahil.bus.busload import INTERFRAME_SPACE_BITS
+from hydrahil.bus.frame import Frame
 from hydrahil.errors import ConfigError
 
 CRC15_POLYNOMIAL = 0x4599
@@ -571,15 +572,14 @@ class CanLink:
             flipped[bit >> 3] ^= 0x80 >> (bit & 7)
             data = bytes(flipped)
         arrival = end + self.latency_s + u_jitter * self.jitter_s
-        seq, sender_name, push, message = self._seq, sender.name, heapq.heappush, can.Message
-        arrivals = self._arrivals
+        seq, sender_name, push, arrivals = self._seq, sender.name, heapq.heappush, self._arrivals
         for node in sender.receivers:
             t = arrival if arrival > node.last_arrival else node.last_arrival
             node.last_arrival = t
             seq += 1
             # positional: timestamp, ID, extended, remote, error, channel, dlc, data, fd, rx, BRS, ESI
-            push(arrivals, (t, seq, node.name, message(t, can_id, extended, remote, False, channel, dlc, data,
-                                                       is_fd, True, brs, esi), sender_name, start, end, corrupted))
+            push(arrivals, (t, seq, node.name, Frame(t, can_id, extended, remote, False, channel, dlc, data,
+                                                     is_fd, True, brs, esi), sender_name, start, end, corrupted))
         self._seq = seq
 
     # -- bus load -------------------------------------------------------------------

@@ -9,6 +9,7 @@ import can
 from hydrahil.bus.busload import frame_bits_worst_case
 from hydrahil.bus.codec import FrameInbox, MatrixCodec, MessageCodec
 from hydrahil.bus.e2e import Verdict
+from hydrahil.bus.frame import Frame
 from hydrahil.errors import ConfigError
 from hydrahil.metrics.streaming import DurationHistogram
 
@@ -94,9 +95,11 @@ class Node:
 
     def frame(self, codec: MessageCodec, values: dict[str, float], now: float) -> can.Message:
         """One message encoded and protected, stamped ``now`` and counted as sent; :meth:`transmit` sends it."""
-        # positional: timestamp, ID, extended, remote, error, channel, dlc (from data), data, FD
-        msg = can.Message(now, codec.frame_id, codec.is_extended_id, False, False, None, None,
-                          codec.encode(values), codec.is_fd)
+        data = codec.encode(values)
+        # positional: timestamp, ID, extended, remote, error, channel, dlc, data, FD, rx, BRS, ESI
+        # (can.Message's defaults for the last three)
+        msg = Frame(now, codec.frame_id, codec.is_extended_id, False, False, None, len(data), data, codec.is_fd,
+                    True, False, False)
         self.frames_sent += 1
         self.bits_sent += self._bits[codec.frame_id]
         return msg
