@@ -30,6 +30,7 @@ import statistics
 import time
 from collections import defaultdict
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
 
 import can
 
@@ -234,7 +235,8 @@ def compiled_factor(duration: float, repeat: int = 3) -> dict:
     load = time.perf_counter() - t0
     node_walls, compiled_walls = [], []
     for _ in range(repeat):
-        nodes = run_in_lockstep(spec)
+        # a fresh spec per run: the cached matrix of one spec keeps its E2E counters from run to run
+        nodes = run_in_lockstep(replace(spec))
         node_walls.append(nodes.wall_s)
         if first is not None:
             compiled_walls.append(run_compiled(spec).wall_s)
