@@ -78,6 +78,17 @@ class LabelledTrace:
         self._array = np.empty((0, len(self.columns)))
         self._array.flags.writeable = False
 
+    def __getstate__(self) -> dict:
+        # ``append`` is bound to this trace's row list: a copy (``copy.deepcopy`` takes bound
+        # built-in methods as they are) or an unpickled trace binds its own
+        state = self.__dict__.copy()
+        del state["append"]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.append = self._rows.append
+
     def __len__(self) -> int:
         return len(self._array) + len(self._rows)
 

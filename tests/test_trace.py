@@ -1,4 +1,7 @@
 """Labelled traces: what the nodes record is read by name, with units, never by position."""
+import copy
+import pickle
+
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
@@ -39,6 +42,15 @@ def test_appended_and_extended_rows_are_kept_in_order_whatever_was_read():
     assert trace["t"].tolist() == [0.0, 1.0, 2.0, 3.0] and trace["x"].tolist() == [1.0, 2.0, 3.0, 4.0]
     trace.extend(np.array([[4.0, 5.0]]))
     assert trace.to_numpy().tolist()[-2:] == [[3.0, 4.0], [4.0, 5.0]]
+
+
+def test_a_copied_or_unpickled_trace_appends_to_its_own_rows():
+    trace = LabelledTrace([Column("t", "s", "time"), Column("x", "m", "state")])
+    trace.append((0.0, 1.0))
+    for twin in (copy.deepcopy(trace), pickle.loads(pickle.dumps(trace))):
+        twin.append((1.0, 2.0))
+        assert twin.to_numpy().tolist() == [[0.0, 1.0], [1.0, 2.0]]
+    assert trace.to_numpy().tolist() == [[0.0, 1.0]]
 
 
 @pytest.mark.parametrize("model", sorted(DRIVES))
