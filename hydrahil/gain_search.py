@@ -57,7 +57,7 @@ def make_trajectory(spec: str, duration_s: float = 100.0):
         if len(values) > 3 or not all(math.isfinite(v) for v in values):
             raise ConfigError(f"bad chaotic trajectory {text!r}; use lorenz:AMP:SCALE:OFFSET "
                               "(at most three finite numbers)")
-        return LorenzReference(*values, duration_s=duration_s)
+        return LorenzReference(**dict(zip(("amplitude", "time_scale", "offset"), values)), duration_s=duration_s)
     return parse_reference(text)
 
 
