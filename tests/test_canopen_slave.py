@@ -22,8 +22,9 @@ from canopen.sdo import SdoAbortedError, SdoCommunicationError
 
 from hydrahil.bus.link import CanLink
 from hydrahil.bus.node import TickedNode
-from hydrahil.devices.canopen_slave import CanopenSlave
+from hydrahil.devices.canopen_slave import CanopenSlave, decoded_integer
 from hydrahil.devices.eds import load_eds
+from hydrahil.errors import EdsError
 from hydrahil.runtime.lockstep import drive_nodes
 from hydrahil.runtime.realtime import run_realtime
 
@@ -557,3 +558,13 @@ def test_sync_cob_id_and_heartbeat_consumer_follow_writes_after_first_use():
     for k in range(1, 12):
         slave.on_tick(0.006 + k * PERIOD_S)
     assert slave.summary()["heartbeats_lost"] == 1
+
+
+def test_an_integer_object_decodes_to_its_number_and_another_type_is_refused():
+    counts = odt.ODVariable("Event timer", 0x1400, 5)
+    counts.data_type = odt.UNSIGNED16
+    assert decoded_integer(counts, struct.pack("<H", 250)) == 250
+    real = odt.ODVariable("Gain", 0x2000)
+    real.data_type = odt.REAL32
+    with pytest.raises(EdsError, match=r"0x2000 sub 0 \(Gain\) holds 1.5, not an integer"):
+        decoded_integer(real, struct.pack("<f", 1.5))

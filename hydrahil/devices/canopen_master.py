@@ -26,19 +26,23 @@ Reaction
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from enum import IntEnum
 from functools import partial
 from typing import Callable, Protocol
 
 import can
 import canopen
+from canopen.emcy import EmcyError
 from canopen.nmt import NMT_STATES
 from canopen.sdo.exceptions import SdoAbortedError, SdoCommunicationError
 
 from hydrahil.bus.busload import frame_bits_worst_case
 from hydrahil.bus.node import Clock, Send, TickedNode
+from hydrahil.controllers.base import ControlLaw
 from hydrahil.controllers.references import check_reference_axes
 from hydrahil.devices.eds import load_eds
+from hydrahil.drives import Drive
 from hydrahil.errors import BusError, ConfigError
 from hydrahil.metrics.streaming import TrackingAccumulator
 from hydrahil.nodes.law_steps import LawStepRecorder
@@ -128,7 +132,7 @@ class RoutedNetwork(canopen.Network):
         self.clock = clock
         self.last_sent: can.Message | None = None
 
-    def send_message(self, can_id: int, data, remote: bool = False) -> None:
+    def send_message(self, can_id: int, data: Sequence[int], remote: bool = False) -> None:
         if self.route is None:
             raise BusError("the CANopen master sent a frame before it was started")
         msg = can.Message(arbitration_id=can_id, is_extended_id=can_id > 0x7FF, data=bytes(data),
@@ -183,9 +187,9 @@ class CanopenMaster(LawStepRecorder, TickedNode):
         :data:`REACTIONS_KEPT`).
     """
 
-    def __init__(self, drive, profile: MasterProfile, law, reference, transport: ConfigTransport | None = None,
-                 master_node_id: int = 1, heartbeat_ms: int = HEARTBEAT_MS, record: bool = True,
-                 boot_timeout_s: float = BOOT_TIMEOUT_S):
+    def __init__(self, drive: Drive, profile: MasterProfile, law: ControlLaw, reference: Callable[[float], float],
+                 transport: ConfigTransport | None = None, master_node_id: int = 1, heartbeat_ms: int = HEARTBEAT_MS,
+                 record: bool = True, boot_timeout_s: float = BOOT_TIMEOUT_S) -> None:
         self.drive = drive
         self.profile = profile
         self.law = law
@@ -301,7 +305,7 @@ class CanopenMaster(LawStepRecorder, TickedNode):
         self.network.route = self._counted(send)
         self.last_heartbeat = {node_id: now for node_id in self.node_ids.values()}  # supervision from now on
 
-    def _counted(self, send):
+    def _counted(self, send: Send) -> Send:
         def counted(msg: can.Message) -> None:
             self.frames_sent += 1
             self.bits_sent += frame_bits_worst_case(len(msg.data), msg.is_extended_id, False)
@@ -365,7 +369,7 @@ class CanopenMaster(LawStepRecorder, TickedNode):
 
     # -- supervision ----------------------------------------------------------------------
 
-    def _on_heartbeat(self, can_id: int, data, timestamp: float) -> None:
+    def _on_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
         node_id = can_id - HEARTBEAT_COB
         state = data[0] & 0x7F if data else None
         if state == 0:
@@ -384,7 +388,7 @@ class CanopenMaster(LawStepRecorder, TickedNode):
             self.react(f"node {node_id} is not OPERATIONAL: NMT state "
                        f"{NMT_STATES.get(state, state) if state is not None else 'missing'}")
 
-    def _on_emcy(self, name: str, entry) -> None:
+    def _on_emcy(self, name: str, entry: EmcyError) -> None:
         if entry.code & 0xFF00 == 0:
             self.emcy_resets += 1
             return

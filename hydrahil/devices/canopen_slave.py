@@ -49,13 +49,30 @@ from hydrahil.devices.slave.nmt import (
     STOPPED,
     nmt_command,
 )
-from hydrahil.devices.slave.pdo import Pdos, is_pdo_parameter
+from hydrahil.devices.slave.pdo import PdoConfig, Pdos, is_pdo_parameter
 from hydrahil.devices.slave.sdo import SDO_RX_BASE, SdoTracker, check_value_range
 from hydrahil.devices.slave.sync import SYNC_COB_ID, SyncConsumer
-from hydrahil.errors import ConfigError
+from hydrahil.errors import ConfigError, EdsError
 from hydrahil.metrics.streaming import DurationHistogram
 
-__all__ = ["OPERATIONAL", "PRE_OPERATIONAL", "STOPPED", "INITIALISING", "CanopenSlave"]
+#: A value of the object dictionary as canopen decodes it (numbers, strings, domains).
+ODValue = int | float | str | bytes | bytearray
+
+__all__ = ["OPERATIONAL", "PRE_OPERATIONAL", "STOPPED", "INITIALISING", "CanopenSlave", "decoded_integer"]
+
+
+def decoded_integer(od: objectdictionary.ODVariable, data: bytes) -> int:
+    """``data`` of the object ``od`` as the integer it encodes.
+
+    Raises
+    ------
+    EdsError
+        The object dictionary gives ``od`` a data type that is no integer (REAL32, a string).
+    """
+    value = od.decode_raw(data)
+    if not isinstance(value, int):
+        raise EdsError(f"0x{od.index:04X} sub {od.subindex} ({od.name}) holds {value!r}, not an integer")
+    return value
 
 
 class CanopenSlave(TickedNode):
@@ -214,11 +231,15 @@ class CanopenSlave(TickedNode):
         """The heartbeat of node ``producer_id`` (monitored through 0x1016) stopped at ``now`` [s]."""
 
     # --- services ----------------------------------------------------------------------------
-    def value(self, index: int, subindex: int = 0):
+    def value(self, index: int, subindex: int = 0) -> ODValue:
         """The decoded value of ``index``:``subindex`` (read callbacks, store, EDS default)."""
         return self.store.find(index, subindex).decode_raw(self.store.raw(index, subindex))
 
-    def set_value(self, index: int, subindex: int, value) -> None:
+    def integer(self, index: int, subindex: int = 0) -> int:
+        """:meth:`value` of an object of an integer data type (:func:`decoded_integer`)."""
+        return decoded_integer(self.store.find(index, subindex), self.store.raw(index, subindex))
+
+    def set_value(self, index: int, subindex: int, value: ODValue) -> None:
         """Store the device's own ``value`` in ``index``:``subindex``.
 
         A local write: access rights and the write callbacks do not apply (a read-only
@@ -339,7 +360,7 @@ class CanopenSlave(TickedNode):
         self.on_sync(now)
         self.pdos.send_synchronous()
 
-    def _on_rpdo(self, pdo, data: bytes, now: float) -> None:
+    def _on_rpdo(self, pdo: PdoConfig, data: bytes, now: float) -> None:
         if not self.pdos.receive(pdo, data, now):
             self.counts["malformed"] += 1
             self.emcy(EMCY_PDO_LENGTH, ERROR_COMMUNICATION)
@@ -355,7 +376,8 @@ class CanopenSlave(TickedNode):
         self.sync.forget()
         self.heartbeat.forget_consumers()
 
-    def _check_write(self, index: int, subindex: int, od, data: bytes, **_) -> None:
+    def _check_write(self, index: int, subindex: int, od: objectdictionary.ODVariable, data: bytes,
+                     **_: object) -> None:
         """Write callback: value range and PDO rules for SDO writes, bookkeeping for every write."""
         if self.sdo_writing:
             check_value_range(od, data)
@@ -365,7 +387,7 @@ class CanopenSlave(TickedNode):
         if index == ERROR_HISTORY and subindex == 0:
             self.store.drop_stored_entries(ERROR_HISTORY)
         if index == PRODUCER_TIME:
-            self.heartbeat.restart(self._now, od.decode_raw(data))
+            self.heartbeat.restart(self._now, decoded_integer(od, data))
         if index == CONSUMER_TIMES:
             self.heartbeat.reset_monitoring()
         self._forget_settings(index)

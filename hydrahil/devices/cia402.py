@@ -10,11 +10,15 @@ motor speed (the profile's demand velocity) held since the last one
 """
 from __future__ import annotations
 
+from typing import Literal
+
 import canopen
+from canopen import objectdictionary
 from canopen.sdo import SdoAbortedError
 from canopen.sdo import constants as sdo
 
-from hydrahil.devices.canopen_slave import CanopenSlave
+from hydrahil.bus.node import Clock, Send
+from hydrahil.devices.canopen_slave import CanopenSlave, decoded_integer
 from hydrahil.devices.slave.nmt import INITIALISING
 from hydrahil.devices.cia402_profile import (
     FAULT_REACTION_OPTIONS,
@@ -27,6 +31,7 @@ from hydrahil.devices.cia406 import EncoderNode
 from hydrahil.devices.eds import load_eds
 from hydrahil.drives import Drive
 from hydrahil.nodes.plant_engine import PlantEngine
+from hydrahil.plants.pump_cylinder import PumpCylinderPlant
 from hydrahil.trace import LabelledTrace, values_of
 
 __all__ = ["DriveDevice", "DriveProfile", "DriveState", "build_drive_devices", "encoder_position"]
@@ -58,7 +63,8 @@ def _clamp(value: float, limits: tuple[int, int]) -> int:
 
 #: Parameters a master may set: object -> (profile attribute, value step, allowed codes;
 #: None: any value, "positive": above zero).
-PROFILE_PARAMETERS = {
+Allowed = tuple[int, ...] | Literal["positive"] | None
+PROFILE_PARAMETERS: dict[int, tuple[str, float | None, Allowed]] = {
     QUICK_STOP_OPTION: ("quick_stop_option", None, tuple(QUICK_STOP_OPTIONS)),
     FAULT_REACTION_OPTION: ("fault_reaction_option", None, tuple(FAULT_REACTION_OPTIONS)),
     MODE: ("mode", None, MODES),
@@ -72,7 +78,7 @@ PROFILE_PARAMETERS = {
 }
 
 
-def checked(value: int, allowed) -> int:
+def checked(value: int, allowed: Allowed) -> int:
     """``value`` if the parameter allows it, else the SDO abort code of CiA 301."""
     if allowed == "positive" and value <= 0:
         raise SdoAbortedError(sdo.ABORT_VALUE_TOO_LOW)
@@ -118,8 +124,8 @@ class DriveDevice(CanopenSlave):
     trace : LabelledTrace
     """
 
-    def __init__(self, drive: Drive, plant, node_id: int = DEFAULT_NODE_ID, period_s: float = 1e-3,
-                 od: canopen.ObjectDictionary | None = None, record: bool = True, name: str = ""):
+    def __init__(self, drive: Drive, plant: PumpCylinderPlant, node_id: int = DEFAULT_NODE_ID, period_s: float = 1e-3,
+                 od: canopen.ObjectDictionary | None = None, record: bool = True, name: str = "") -> None:
         super().__init__(od if od is not None else load_eds(EDS_NAME, node_id), node_id, period_s,
                          name or f"drive-{node_id}")
         self.drive, self.plant, self.record = drive, plant, record
@@ -151,21 +157,22 @@ class DriveDevice(CanopenSlave):
         self._load_parameters()
 
     # --- object dictionary ----------------------------------------------------------------
-    def _read_live(self, index: int, subindex: int, od, **_):
+    def _read_live(self, index: int, subindex: int, od: objectdictionary.ODVariable, **_: object) -> int | None:
         getter = self._live.get(index)
         return getter() if getter is not None else None
 
-    def _on_write(self, index: int, subindex: int, od, data: bytes, **_) -> None:
+    def _on_write(self, index: int, subindex: int, od: objectdictionary.ODVariable, data: bytes,
+                  **_: object) -> None:
         """Write callback: control word, parameters and the RPDO1 deadline; refusals abort."""
         if index == CONTROLWORD:
             before = self.profile.state
-            self._state_changed(before, self.profile.command(od.decode_raw(data)))
+            self._state_changed(before, self.profile.command(decoded_integer(od, data)))
         elif index in PROFILE_PARAMETERS:
-            self._set_parameter(index, od.decode_raw(data))
+            self._set_parameter(index, decoded_integer(od, data))
         elif index == RATED_CURRENT:
-            self.rated_current_ma = float(checked(od.decode_raw(data), "positive"))
+            self.rated_current_ma = float(checked(decoded_integer(od, data), "positive"))
         elif index == RPDO1_COMM and subindex == 5:
-            self.rpdo_deadline_s = od.decode_raw(data) * 1e-3
+            self.rpdo_deadline_s = decoded_integer(od, data) * 1e-3
             self._last_rpdo = None
 
     def _set_parameter(self, index: int, value: int) -> None:
@@ -176,13 +183,13 @@ class DriveDevice(CanopenSlave):
     def _load_parameters(self) -> None:
         """Take every parameter from the store (after a reset: the EDS defaults)."""
         for index in PROFILE_PARAMETERS:
-            self._set_parameter(index, self.value(index))
-        self.rated_current_ma = float(self.value(RATED_CURRENT))
-        self.rpdo_deadline_s = self.value(RPDO1_COMM, 5) * 1e-3
+            self._set_parameter(index, self.integer(index))
+        self.rated_current_ma = float(self.integer(RATED_CURRENT))
+        self.rpdo_deadline_s = self.integer(RPDO1_COMM, 5) * 1e-3
         self._last_rpdo = None
 
     # --- Node protocol and slave hooks ------------------------------------------------------
-    def start(self, now: float, send, clock=None) -> None:
+    def start(self, now: float, send: Send, clock: Clock | None = None) -> None:
         """Boot at ``now`` [s] with the motor stopped."""
         self.engine.start(now)
         self.t0 = self._last_step = now
@@ -294,9 +301,9 @@ class DriveDevice(CanopenSlave):
                 "fault_message": self.fault_message}
 
 
-def build_drive_devices(drive: Drive, plant, node_id: int = DEFAULT_NODE_ID, encoder_node_id: int | None = None,
-                        period_s: float = 1e-3, encoder_period_s: float | None = None,
-                        record: bool = True) -> dict[str, CanopenSlave]:
+def build_drive_devices(drive: Drive, plant: PumpCylinderPlant, node_id: int = DEFAULT_NODE_ID,
+                        encoder_node_id: int | None = None, period_s: float = 1e-3,
+                        encoder_period_s: float | None = None, record: bool = True) -> dict[str, CanopenSlave]:
     """The CiA 402 drive and its CiA 406 encoder by name, the drive first.
 
     The encoder (node ``encoder_node_id``, default ``node_id + 1``, cycle

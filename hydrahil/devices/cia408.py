@@ -44,9 +44,11 @@ from __future__ import annotations
 import math
 from collections import Counter
 
+import canopen
+from canopen import objectdictionary
 from canopen.sdo import SdoAbortedError
 
-from hydrahil.devices.canopen_slave import CanopenSlave
+from hydrahil.devices.canopen_slave import CanopenSlave, decoded_integer
 from hydrahil.devices.cia406 import EncoderNode
 from hydrahil.devices.cia408_profile import FAULT_REACTIONS, FaultReaction, ValveProfile, ValveState
 from hydrahil.devices.eds import load_eds
@@ -54,6 +56,8 @@ from hydrahil.drives import VALVE_CYLINDER, Drive
 from hydrahil.errors import ConfigError
 from hydrahil.nodes.factory import load_matrix
 from hydrahil.nodes.plant_engine import PlantEngine
+from hydrahil.plants.eha import EHAPlant
+from hydrahil.plants.valve_cylinder import ValveCylinderPlant
 from hydrahil.trace import values_of
 
 __all__ = ["ValveDevice", "ValveProfile", "ValveState", "build_valve_devices", "spool_input"]
@@ -103,8 +107,8 @@ class ValveDevice(CanopenSlave):
 
     Parameters
     ----------
-    plant : Plant
-        The drive's plant (valve-cylinder or EHA), shared with the encoder.
+    plant : ValveCylinderPlant or EHAPlant
+        The drive's plant, shared with the encoder.
     node_id : int
         CANopen node ID (default 16).
     period_s : float
@@ -130,8 +134,9 @@ class ValveDevice(CanopenSlave):
         The plant's trace (layout of :mod:`hydrahil.trace`, as a PlantNode's).
     """
 
-    def __init__(self, plant, node_id: int = DEFAULT_NODE_ID, period_s: float = 1e-3, drive: Drive = VALVE_CYLINDER,
-                 record: bool = True, od=None, name: str = "valve", reactions: dict | None = None):
+    def __init__(self, plant: ValveCylinderPlant | EHAPlant, node_id: int = DEFAULT_NODE_ID, period_s: float = 1e-3,
+                 drive: Drive = VALVE_CYLINDER, record: bool = True, od: canopen.ObjectDictionary | None = None,
+                 name: str = "valve", reactions: dict[str, FaultReaction] | None = None) -> None:
         self.command_signal, self.units_per_percent = spool_input(drive)
         super().__init__(od if od is not None else load_eds(EDS_NAME, node_id), node_id, period_s, name)
         matrix = load_matrix(drive)
@@ -142,7 +147,7 @@ class ValveDevice(CanopenSlave):
         self.profile = ValveProfile(REACTIONS if reactions is None else reactions)
         self.local.add_write_callback(self._on_write)
         #: 100 % of the rated opening [increments] (0x6311, a constant).
-        self.full_scale = self.value(SPOOL_REFERENCE)
+        self.full_scale = self.integer(SPOOL_REFERENCE)
         self._spool_actual = 0
         self._command_taken = False      # a command arrived since the last tick
         self._last_command_s = 0.0       # time of the tick that took the last command [s]
@@ -182,7 +187,7 @@ class ValveDevice(CanopenSlave):
             profile.clear("end_stop")   # an event: the fault state keeps it, a reset may follow
         if self._command_taken:
             self._last_command_s, self._command_taken = now, False
-        timeout_ms = self.value(COMMAND_TIMEOUT)
+        timeout_ms = self.integer(COMMAND_TIMEOUT)
         # a time, not a count of ticks: a busy host may skip some (half a tick of rounding)
         if profile.state is ValveState.ACTIVE and timeout_ms and \
                 now - self._last_command_s >= timeout_ms * 1e-3 - self.period_s / 2:
@@ -234,13 +239,13 @@ class ValveDevice(CanopenSlave):
 
     def _take_spool_command(self) -> None:
         profile, reference = self.profile, self.full_scale
-        demand = profile.spool_setpoint(self.value(SPOOL_SETPOINT), self.value(SPOOL_HOLD))
+        demand = profile.spool_setpoint(self.integer(SPOOL_SETPOINT), self.integer(SPOOL_HOLD))
         profile.limit_touched = abs(demand) > reference
         self.figures["setpoint_clipped_ticks"] += profile.limit_touched
         demand = min(max(demand, -reference), reference)
         with self.engine.plant_lock:
             self.plant.apply_command({self.command_signal: 100.0 * demand / reference * self.units_per_percent})
-        profile.control_deviation = (self.value(CONTROL_MODE) == CLOSED_LOOP
+        profile.control_deviation = (self.integer(CONTROL_MODE) == CLOSED_LOOP
                                      and profile.state in (ValveState.HOLD, ValveState.ACTIVE)
                                      and abs(demand - self._spool_actual) > DEVIATION_LIMIT)
 
@@ -253,7 +258,8 @@ class ValveDevice(CanopenSlave):
             self.emcy(reaction.emcy_code, reaction.error_register)
 
     # --- the object dictionary -----------------------------------------------------------------
-    def _on_write(self, index: int, subindex: int, od, data: bytes, **_) -> None:
+    def _on_write(self, index: int, subindex: int, od: objectdictionary.ODVariable, data: bytes,
+                  **_: object) -> None:
         """Write callback (SDO and RPDO): control word, setpoints, modes."""
         if index in (DEVICE_MODE, CONTROL_MODE) and self.profile.state in (ValveState.HOLD, ValveState.ACTIVE):
             raise SdoAbortedError(ABORT_DEVICE_STATE)
@@ -263,14 +269,14 @@ class ValveDevice(CanopenSlave):
                 self.profile.clear(fault)
         if index == CONTROL_WORD:
             faulted = self.profile.state.is_fault
-            self.profile.command(od.decode_raw(data))
+            self.profile.command(decoded_integer(od, data))
             if faulted and not self.profile.state.is_fault:
                 self.clear_emcy()   # the reset took: error register 0, EMCY 0x0000
             self._publish_status()
 
     def _publish_status(self) -> None:
         word = self.profile.status_word
-        if self.value(STATUS_WORD) != word:
+        if self.integer(STATUS_WORD) != word:
             self.set_value(STATUS_WORD, 0, word)
             self.mark_changed(STATUS_WORD)
 
@@ -283,8 +289,8 @@ class ValveDevice(CanopenSlave):
                 "commands_guarded": getattr(getattr(self.plant, "guard", None), "total", 0), **self.figures}
 
 
-def build_valve_devices(drive: Drive, plant, node_id: int = DEFAULT_NODE_ID, encoder_node_id: int | None = None,
-                        period_s: float = 1e-3, encoder_period_s: float | None = None,
+def build_valve_devices(drive: Drive, plant: ValveCylinderPlant | EHAPlant, node_id: int = DEFAULT_NODE_ID,
+                        encoder_node_id: int | None = None, period_s: float = 1e-3, encoder_period_s: float | None = None,
                         record: bool = True) -> dict[str, CanopenSlave]:
     """The CiA 408 valve on ``node_id`` and its CiA 406 position encoder on ``encoder_node_id``
     (default ``node_id + 1``), sharing ``plant``; the valve first.

@@ -19,17 +19,21 @@ Device state machine (status word bits 0-3 R M H D; control word bits 0-3 R M H 
 """
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from functools import partial
 
 import canopen
-from canopen.pdo import PdoMap, PdoVariable
+from canopen.pdo import PdoBase, PdoMap, PdoVariable
 
 from canopen.objectdictionary.datatypes import INTEGER8, INTEGER16, INTEGER32, UNSIGNED16, UNSIGNED32
 
+from hydrahil.controllers.base import ControlLaw
 from hydrahil.devices.eds import load_eds
 from hydrahil.devices.eds_check import Need, device_profile, eds_problems, fits, object_of, pdo_capacity, read_eds
 from hydrahil.drives import VALVE_CYLINDER, Drive
 from hydrahil.errors import BusError, ConfigError, EdsError
+from hydrahil.plants.eha import EHAParams
+from hydrahil.plants.valve_cylinder import ValveCylinderParams
 
 VALVE_NODE_ID = 16
 CONTROL_WORD, STATUS_WORD = 0x6040, 0x6041
@@ -130,8 +134,9 @@ class Valve408Master:
     _speed: PdoVariable | None
 
     def __init__(self, node_id: int = VALVE_NODE_ID, encoder_node_id: int | None = None,
-                 control_mode: int = SPOOL_CLOSED_LOOP, drive: Drive = VALVE_CYLINDER, params=None,
-                 eds: str | None = None, encoder_eds: str | None = None, law=None):
+                 control_mode: int = SPOOL_CLOSED_LOOP, drive: Drive = VALVE_CYLINDER,
+                 params: ValveCylinderParams | EHAParams | None = None, eds: str | None = None,
+                 encoder_eds: str | None = None, law: ControlLaw | None = None) -> None:
         encoder_node_id = node_id + 1 if encoder_node_id is None else encoder_node_id
         commands = [c for c in drive.contract if c.sender == "controller"]
         if len(commands) != 1 or commands[0].maximum is None or commands[0].minimum != -commands[0].maximum:
@@ -168,7 +173,7 @@ class Valve408Master:
             signals.add("LoadPressure")
         return signals
 
-    def _check_signals(self, drive: Drive, law) -> None:
+    def _check_signals(self, drive: Drive, law: ControlLaw | None) -> None:
         used = getattr(law, "signals_used", None)
         needed = used if used is not None else tuple(c.name for c in drive.contract if c.sender == "plant")
         missing = [name for name in needed if name not in self.provided_signals()]
@@ -257,7 +262,7 @@ class Valve408Master:
         return signals
 
 
-def check_device(od: canopen.ObjectDictionary, source: str, profile: int, role: str, needs) -> None:
+def check_device(od: canopen.ObjectDictionary, source: str, profile: int, role: str, needs: Sequence[Need]) -> None:
     """Refuse (:class:`EdsError`) an EDS of another profile than ``profile`` or without ``needs``."""
     given = device_profile(od)
     if given is not None and given != profile:
@@ -279,7 +284,7 @@ def pressure_source(od: canopen.ObjectDictionary, ports_first: bool) -> str | No
     return None
 
 
-def check_pdo_room(od: canopen.ObjectDictionary, source: str, mapping_base: int, needs) -> None:
+def check_pdo_room(od: canopen.ObjectDictionary, source: str, mapping_base: int, needs: Sequence[Need]) -> None:
     """Refuse (:class:`EdsError`) an EDS whose first PDO of ``mapping_base`` (0x1600 RPDOs, 0x1A00
     TPDOs) cannot hold ``needs`` (entries and 64 bits)."""
     kind = "RPDO" if mapping_base == 0x1600 else "TPDO"
@@ -287,7 +292,8 @@ def check_pdo_room(od: canopen.ObjectDictionary, source: str, mapping_base: int,
     if first is None or first - 0x200 not in od:
         raise EdsError(f"{source} has no {kind} (communication 0x{mapping_base - 0x200:04X}, "
                        f"mapping 0x{mapping_base:04X})")
-    bits = sum(len(object_of(od, n.index, n.subindex)) for n in needs)   # every one checked before
+    variables = [object_of(od, n.index, n.subindex) for n in needs]
+    bits = sum(len(var) for var in variables if var is not None)   # every one is there, checked before
     if pdo_capacity(od, first) < len(needs) or bits > 64:
         raise EdsError(f"{source}: {kind} mapping 0x{first:04X} cannot hold "
                        + ", ".join(n.where for n in needs) + f" ({len(needs)} objects, {bits} bits)")
@@ -307,12 +313,13 @@ def check_identity(node: canopen.RemoteNode, source: str) -> None:
                            f"0x{value:08X}: the EDS is not that device's")
 
 
-def map_only(pdos, objects: list[tuple[int, int]], trans_type: int) -> PdoMap:
+def map_only(pdos: PdoBase, objects: list[tuple[int, int]], trans_type: int) -> PdoMap:
     """Map ``objects`` (index, subindex) into the first PDO of ``pdos`` with ``trans_type``,
     disable the others, and save them to the node by SDO; that PDO."""
     pdos.read()
-    first = min(pdos.map)
-    for number, pdo in pdos.map.items():
+    maps: Mapping[int, PdoMap] = pdos.map or {}   # a node's RPDOs and TPDOs always have their maps
+    first = min(maps)
+    for number, pdo in maps.items():
         if number == first:
             pdo.clear()
             for index, subindex in objects:
@@ -324,4 +331,4 @@ def map_only(pdos, objects: list[tuple[int, int]], trans_type: int) -> PdoMap:
         else:
             pdo.enabled = False
         pdo.save()
-    return pdos.map[first]
+    return maps[first]

@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import io
 import logging
+from collections.abc import Iterable
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 import canopen
-from canopen.objectdictionary import datatypes
+from canopen.objectdictionary import ODVariable, datatypes
 
 from hydrahil.errors import EdsError
 
@@ -47,7 +48,7 @@ class Need:
         return f"0x{self.index:04X}" + (f" sub {self.subindex}" if self.subindex else "")
 
 
-def object_of(od: canopen.ObjectDictionary, index: int, subindex: int = 0):
+def object_of(od: canopen.ObjectDictionary, index: int, subindex: int = 0) -> ODVariable | None:
     """The variable ``index``:``subindex`` of ``od``, None when the EDS has none."""
     if index not in od:
         return None
@@ -63,7 +64,8 @@ def problem(od: canopen.ObjectDictionary, need: Need) -> str | None:
     if var is None:
         return f"no {need.where} ({need.what})"
     if var.data_type not in need.types:
-        given = TYPE_NAMES.get(var.data_type, f"data type 0x{var.data_type:04X}")
+        given = "no data type" if var.data_type is None else \
+            TYPE_NAMES.get(var.data_type, f"data type 0x{var.data_type:04X}")
         return f"{need.where} ({need.what}) as {given}, not {' or '.join(TYPE_NAMES[t] for t in need.types)}"
     if need.write and var.access_type not in WRITABLE:
         return f"{need.where} ({need.what}) not writable (access {var.access_type})"
@@ -74,12 +76,12 @@ def problem(od: canopen.ObjectDictionary, need: Need) -> str | None:
     return None
 
 
-def eds_problems(od: canopen.ObjectDictionary, needs) -> list[str]:
+def eds_problems(od: canopen.ObjectDictionary, needs: Iterable[Need]) -> list[str]:
     """What ``od`` lacks of ``needs``, one text each, in their order."""
     return [text for text in (problem(od, need) for need in needs) if text is not None]
 
 
-def fits(od: canopen.ObjectDictionary, needs) -> bool:
+def fits(od: canopen.ObjectDictionary, needs: Iterable[Need]) -> bool:
     """Whether ``od`` has every one of ``needs``."""
     return not eds_problems(od, needs)
 
