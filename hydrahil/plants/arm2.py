@@ -21,6 +21,7 @@ viscous joint friction ``B`` is added. The joints stop at +-``th_max``.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -99,7 +100,7 @@ def mass_matrix(th2: float, p: Arm2Params) -> tuple[float, float, float]:
 
 
 @jitable
-def joint_bias(th1: float, w1: float, th2: float, w2: float, values) -> tuple[float, float]:
+def joint_bias(th1: float, w1: float, th2: float, w2: float, values: tuple[float, ...]) -> tuple[float, float]:
     """:func:`bias_torques` of :attr:`Arm2Params.kernel_values` [N m]."""
     l1, l2, m1, m2, g, B1, B2, Dr1, Dr2, Vt1, Vt2, Ps, be, rho, Cd, w, Ctl, Tsv, xv_max, th_max, dp_lam = values
     h = m2 * l1 * l2 * math.sin(th2)
@@ -115,7 +116,8 @@ def bias_torques(th1: float, w1: float, th2: float, w2: float, p: Arm2Params) ->
 
 
 @jitable
-def accelerations(th1: float, w1: float, th2: float, w2: float, pl1: float, pl2: float, values) -> tuple:
+def accelerations(th1: float, w1: float, th2: float, w2: float, pl1: float, pl2: float,
+                  values: tuple[float, ...]) -> tuple[float, float]:
     """:func:`joint_accelerations` on floats [rad/s^2]."""
     l1, l2, m1, m2, g, B1, B2, Dr1, Dr2, Vt1, Vt2, Ps, be, rho, Cd, w, Ctl, Tsv, xv_max, th_max, dp_lam = values
     m11, m12, m22 = inertia(th2, l1, l2, m1, m2)
@@ -125,14 +127,14 @@ def accelerations(th1: float, w1: float, th2: float, w2: float, pl1: float, pl2:
     return (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
 
 
-def joint_accelerations(state, p: Arm2Params) -> tuple[float, float]:
+def joint_accelerations(state: Sequence[float], p: Arm2Params) -> tuple[float, float]:
     """``M^-1 (tau - C - G - B w)`` [rad/s^2]."""
     th1, w1, th2, w2, pl1, _, pl2, _ = state
     return accelerations(th1, w1, th2, w2, pl1, pl2, p.kernel_values)
 
 
 @jitable
-def load_flow(pl: float, xv: float, values) -> float:
+def load_flow(pl: float, xv: float, values: tuple[float, ...]) -> float:
     """:func:`valve_flow` of :attr:`Arm2Params.kernel_values` [m^3/s]."""
     l1, l2, m1, m2, g, B1, B2, Dr1, Dr2, Vt1, Vt2, Ps, be, rho, Cd, w, Ctl, Tsv, xv_max, th_max, dp_lam = values
     return Cd * w * xv * orifice_root(edge_drop(pl, xv, Ps), dp_lam) / math.sqrt(rho)
@@ -145,7 +147,7 @@ def valve_flow(pl: float, xv: float, p: Arm2Params) -> float:
 
 @jitable
 def state_rates(th1: float, w1: float, th2: float, w2: float, pl1: float, xv1: float, pl2: float, xv2: float,
-                u1: float, u2: float, values) -> tuple:
+                u1: float, u2: float, values: tuple[float, ...]) -> tuple[float, ...]:
     """Rates of the eight states [SI per s] with the valve commands ``u1``, ``u2`` [%]."""
     l1, l2, m1, m2, g, B1, B2, Dr1, Dr2, Vt1, Vt2, Ps, be, rho, Cd, w, Ctl, Tsv, xv_max, th_max, dp_lam = values
     a1, a2 = accelerations(th1, w1, th2, w2, pl1, pl2, values)
@@ -157,7 +159,7 @@ def state_rates(th1: float, w1: float, th2: float, w2: float, pl1: float, xv1: f
     return w1, a1, w2, a2, dpl1, (Ksv * u1 - xv1) / Tsv, dpl2, (Ksv * u2 - xv2) / Tsv
 
 
-def derivatives(t: float, state, u, p: Arm2Params) -> list[float]:
+def derivatives(t: float, state: Sequence[float], u: Sequence[float], p: Arm2Params) -> list[float]:
     """Right-hand side ``f(t, x, u, params)``; ``u`` are the two valve commands [%]."""
     return list(state_rates(*state, u[0], u[1], p.kernel_values))
 
@@ -169,7 +171,7 @@ def rest_state(p: Arm2Params, th1: float = 0.0, th2: float = 0.0) -> list[float]
 
 
 @jitable
-def valve_rate(pl: float, xv: float, ui: float, vt: float, values) -> float:
+def valve_rate(pl: float, xv: float, ui: float, vt: float, values: tuple[float, ...]) -> float:
     """Orifice decay plus leakage rate of one actuator of volume ``vt`` [m^3] at command ``ui`` [%] [1/s]."""
     l1, l2, m1, m2, g, B1, B2, Dr1, Dr2, Vt1, Vt2, Ps, be, rho, Cd, w, Ctl, Tsv, xv_max, th_max, dp_lam = values
     opening = larger(abs(xv), xv_max / 100.0 * smaller(abs(ui), 100.0))
@@ -179,7 +181,7 @@ def valve_rate(pl: float, xv: float, ui: float, vt: float, values) -> float:
 
 @jitable
 def spectral_radius(w1: float, th2: float, w2: float, pl1: float, xv1: float, pl2: float, xv2: float,
-                    u1: float, u2: float, values) -> float:
+                    u1: float, u2: float, values: tuple[float, ...]) -> float:
     """:func:`spectral_bound` on floats."""
     l1, l2, m1, m2, g, B1, B2, Dr1, Dr2, Vt1, Vt2, Ps, be, rho, Cd, w, Ctl, Tsv, xv_max, th_max, dp_lam = values
     m11, m12, m22 = inertia(th2, l1, l2, m1, m2)
@@ -194,7 +196,7 @@ def spectral_radius(w1: float, th2: float, w2: float, pl1: float, xv1: float, pl
     return omega + coupling + friction + orifice + 1.0 / Tsv
 
 
-def spectral_bound(state, u, p: Arm2Params) -> float:
+def spectral_bound(state: Sequence[float], u: Sequence[float], p: Arm2Params) -> float:
     """Upper bound of the Jacobian's spectral radius near ``state`` [rad/s].
 
     Oil-column frequency of the stiffer joint against the largest eigenvalue of
@@ -220,7 +222,9 @@ def hold_in_travel(state: list[float], th_max: float) -> bool:
     return first or second
 
 
-def advance_held(th1, w1, th2, w2, pl1, xv1, pl2, xv2, u1: float, u2: float, values, dt: float):
+def advance_held(th1: float, w1: float, th2: float, w2: float, pl1: float, xv1: float, pl2: float, xv2: float,
+                 u1: float, u2: float, values: tuple[float, ...], dt: float
+                 ) -> tuple[float, float, float, float, float, float, float, float, int, bool]:
     """One held-command interval of ``dt`` [s]: RK4 substeps from the spectral bound, joint
     stops after each. Returns the eight states, the substep count and whether a joint touched."""
     n = substeps_for(spectral_radius(w1, th2, w2, pl1, xv1, pl2, xv2, u1, u2, values), dt)
@@ -278,7 +282,7 @@ class Arm2Plant(Plant):
     held_command_names = ("xv_cmd1", "xv_cmd2")
     held_command_units = ("m", "m")
 
-    def __init__(self, params: Arm2Params | None = None, x0=0.0):
+    def __init__(self, params: Arm2Params | None = None, x0: float | Sequence[float] = 0.0) -> None:
         super().__init__()
         self.params = params or Arm2Params()
         p = self.params

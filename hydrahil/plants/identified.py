@@ -20,6 +20,7 @@ stroke or end stops are given (the CAN matrix reports +-0.5 m).
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -50,13 +51,13 @@ class IdentifiedParams(Overridable):
         check_parameters(self, positive=[f.name for f in fields(self)])
 
 
-def derivatives(t: float, state, u, p: IdentifiedParams) -> list[float]:
+def derivatives(t: float, state: Sequence[float], u: Sequence[float], p: IdentifiedParams) -> list[float]:
     """Right-hand side ``f(t, x, u, params)``; ``u[0]`` is the valve voltage [V]."""
     _, v, a = state
     return [v, a, p.a1 * saturate_voltage(u[0], p) - p.a2 * a - p.a3 * v]
 
 
-def state_matrices(p: IdentifiedParams):
+def state_matrices(p: IdentifiedParams) -> tuple[np.ndarray, np.ndarray]:
     """``(A, B)`` of the companion form, states ``[x, v, a]``, input voltage [V]."""
     a = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, -p.a3, -p.a2]])
     b = np.array([0.0, 0.0, p.a1])
@@ -69,7 +70,8 @@ def spectral_radius(p: IdentifiedParams) -> float:
     return float(np.abs(np.roots([1.0, p.a2, p.a3])).max())
 
 
-def advance_state(state, u: float, p: IdentifiedParams, dt: float, t: float = 0.0):
+def advance_state(state: list[float], u: float, p: IdentifiedParams, dt: float,
+                  t: float = 0.0) -> tuple[list[float], int]:
     """Integrate ``dt`` [s] with the voltage ``u`` [V] held; returns ``(state, substeps)``."""
     n = substeps_for(spectral_radius(p), dt)
     return integrate_held(derivatives, state, (u,), p, dt, n, t)[0], n

@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from hydrahil.errors import ConfigError
 from hydrahil.plants.base import Plant
@@ -27,6 +29,9 @@ from hydrahil.plants.integrators import substeps_for
 from hydrahil.jit import Kernel, jitable, larger, smaller
 from hydrahil.plants.lag import lagged
 from hydrahil.plants.parameters import Overridable, check_parameters
+
+if TYPE_CHECKING:
+    import numpy as np
 
 STATE_NAMES = ("x", "v", "p1", "p2", "xv")
 
@@ -114,7 +119,8 @@ def orifice_root(dp: float, dp_lam: float) -> float:
 
 
 @jitable
-def state_rates(x: float, v: float, p1: float, p2: float, xv: float, xv_cmd: float, values) -> tuple:
+def state_rates(x: float, v: float, p1: float, p2: float, xv: float, xv_cmd: float,
+                values: tuple[float, ...]) -> tuple[float, float, float, float, float]:
     """``(dx, dv, dp1, dp2, dxv)`` [SI per s] at the state with spool command ``xv_cmd`` [m];
     ``values`` is :attr:`ValveCylinderParams.kernel_values`."""
     Ps, m, d, beta, k, A, V0, rho, Cd, w, L, F0, Pt, xv_max, tau_v, dp_lam, Cl = values
@@ -139,7 +145,8 @@ def state_rates(x: float, v: float, p1: float, p2: float, xv: float, xv_cmd: flo
     return v, dv, dp1, dp2, dxv
 
 
-def derivatives(t: float, state, u, p: ValveCylinderParams) -> list[float]:
+def derivatives(t: float, state: Sequence[float] | np.ndarray, u: Sequence[float],
+                p: ValveCylinderParams) -> list[float]:
     """Right-hand side ``f(t, x, u, params)``; ``u[0]`` is the spool command [m].
 
     With ``tau_v == 0`` the spool state is ignored and the saturated command is used.
@@ -154,12 +161,12 @@ def equilibrium_state(p: ValveCylinderParams, x0: float = 0.0) -> list[float]:
     return [x0, 0.0, (p.Ps + load_pressure) / 2.0, (p.Ps - load_pressure) / 2.0, 0.0]
 
 
-def load_pressure(state) -> float:
+def load_pressure(state: Sequence[float] | np.ndarray) -> float:
     """Load pressure P_L = P1 - P2 [Pa]."""
     return state[2] - state[3]
 
 
-def linearised_matrices(p: ValveCylinderParams, x0: float = 0.0):
+def linearised_matrices(p: ValveCylinderParams, x0: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Linearisation of the load-flow form at xv = 0, v = 0, P_L = 0 and position ``x0``.
 
     Returns ``(A, B)`` for states ``[x, v, P_L]`` and input ``xv`` [m], as used by the
@@ -179,7 +186,7 @@ def linearised_matrices(p: ValveCylinderParams, x0: float = 0.0):
 
 
 @jitable
-def spectral_radius(x: float, p1: float, p2: float, xv: float, xv_cmd: float, values) -> float:
+def spectral_radius(x: float, p1: float, p2: float, xv: float, xv_cmd: float, values: tuple[float, ...]) -> float:
     """:func:`spectral_bound` on floats; ``values`` is :attr:`ValveCylinderParams.kernel_values`."""
     Ps, m, d, beta, k, A, V0, rho, Cd, w, L, F0, Pt, xv_max, tau_v, dp_lam, Cl = values
     v1 = larger(V0 + A * x, V0)
@@ -197,7 +204,7 @@ def spectral_radius(x: float, p1: float, p2: float, xv: float, xv_cmd: float, va
     return omega_h + d / m + orifice + lag + leakage
 
 
-def spectral_bound(state, xv_cmd: float, p: ValveCylinderParams) -> float:
+def spectral_bound(state: Sequence[float], xv_cmd: float, p: ValveCylinderParams) -> float:
     """Upper bound of the Jacobian's spectral radius near ``state`` [rad/s].
 
     Sum of the hydraulic natural frequency (oil stiffness of both chambers plus load
@@ -209,7 +216,8 @@ def spectral_bound(state, xv_cmd: float, p: ValveCylinderParams) -> float:
     return spectral_radius(x, p1, p2, xv, xv_cmd, p.kernel_values)
 
 
-def advance_held(x: float, v: float, p1: float, p2: float, xv: float, xv_cmd: float, values, dt: float):
+def advance_held(x: float, v: float, p1: float, p2: float, xv: float, xv_cmd: float, values: tuple[float, ...],
+                 dt: float) -> tuple[float, float, float, float, float, int, bool]:
     """One held-command interval of ``dt`` [s]: the RK4 substep count from the spectral
     bound, the substeps with end stops after each, the ideal spool set at the end.
 
