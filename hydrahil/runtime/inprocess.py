@@ -5,12 +5,14 @@ import itertools
 import os
 import sys
 import threading
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+
+import can
 
 from hydrahil.bus.node import TickedNode
 from hydrahil.bus.transport import open_bus
 from hydrahil.jit import resolve_kernels
-from hydrahil.runtime.realtime import SHARED_SPIN_S, run_realtime
+from hydrahil.runtime.realtime import SHARED_SPIN_S, TickStats, run_realtime
 
 _channels = itertools.count()
 #: Interpreter switch interval while both nodes run [s] (Python's default: 5 ms).
@@ -18,7 +20,8 @@ SWITCH_INTERVAL_S = 20e-6
 
 
 def run_pair(plant_node: TickedNode, controller_node: TickedNode, duration: float | None, interface: str = "virtual",
-             channel: str | None = None, logger=None, stop: threading.Event | None = None):
+             channel: str | None = None, logger: can.Listener | None = None,
+             stop: threading.Event | None = None) -> tuple[TickStats, TickStats]:
     """Run plant and controller nodes side by side for ``duration`` [s] (None: until ``stop``).
 
     Returns ``(plant_stats, controller_stats)``; see :func:`run_nodes`.
@@ -29,8 +32,8 @@ def run_pair(plant_node: TickedNode, controller_node: TickedNode, duration: floa
 
 
 def run_nodes(nodes: Mapping[str, TickedNode], duration: float | None, interface: str = "virtual", channel: str | None = None,
-              logger=None, stop: threading.Event | None = None, logged: str | None = None,
-              open_one=None) -> dict:
+              logger: can.Listener | None = None, stop: threading.Event | None = None, logged: str | None = None,
+              open_one: Callable[[], can.BusABC] | None = None) -> dict[str, TickStats]:
     """Run ``nodes`` (name -> node) side by side, one thread and bus each, for ``duration`` [s].
 
     Threads share the interpreter lock, so none spins before its deadlines (a

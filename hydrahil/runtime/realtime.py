@@ -30,6 +30,7 @@ import os
 import threading
 import time
 from array import array
+from collections.abc import Callable
 from dataclasses import dataclass, field
 import can
 
@@ -70,7 +71,7 @@ class TickStats:
 
 def run_realtime(node: TickedNode, bus: can.BusABC, duration: float | None, stop: threading.Event | None = None,
                  spin_s: float = SPIN_S, overrun_tolerance_s: float | None = None,
-                 logger=None, progress=None) -> TickStats:
+                 logger: can.Listener | None = None, progress: Callable[[float], None] | None = None) -> TickStats:
     """Run ``node`` on ``bus`` for ``duration`` seconds (None: until ``stop`` is set).
 
     ``node`` (a :class:`~hydrahil.bus.node.TickedNode`) sends through the ``send``
@@ -169,7 +170,7 @@ def run_realtime(node: TickedNode, bus: can.BusABC, duration: float | None, stop
     return stats
 
 
-def flush_queued(bus: can.BusABC, logger=None, budget_s: float = START_FLUSH_S) -> int:
+def flush_queued(bus: can.BusABC, logger: can.Listener | None = None, budget_s: float = START_FLUSH_S) -> int:
     """Take the frames already queued on ``bus`` off it, for at most ``budget_s`` [s].
 
     Each goes to ``logger`` (a python-can listener), if any; returns how many there were.
