@@ -16,11 +16,14 @@ Both start from rest (:func:`equilibrium_state`) and report on a fine time grid.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from hydrahil.controllers.base import ControlLaw
+from hydrahil.controllers.reference_base import Reference
 from hydrahil.metrics import performance
 from hydrahil.plants.valve_cylinder import (ValveCylinderParams, ValveCylinderPlant, derivatives,
                                             equilibrium_state, saturate_spool)
@@ -75,12 +78,13 @@ def _atol(p: ValveCylinderParams) -> np.ndarray:
     return ATOL_SCALED * scale
 
 
-def _result(t, states, reference, command) -> LoopResult:
+def _result(t: np.ndarray, states: np.ndarray, reference: Reference, command: np.ndarray) -> LoopResult:
     r = np.asarray(reference(t), dtype=float)
     return LoopResult(t, states, r, command, performance.itse(t, r - states[:, 0]))
 
 
-def simulate_continuous_printed(params: ValveCylinderParams, gains, reference, t_end: float = 10.0,
+def simulate_continuous_printed(params: ValveCylinderParams, gains: tuple[Sequence[float] | np.ndarray, float],
+                                reference: Reference, t_end: float = 10.0,
                                 saturate: bool = True, x0: float = 0.0,
                                 dt_out: float = 1e-4) -> LoopResult:
     """Book law ``x_v = -K2 int(r - x_p) - K1 [x_p, v_p, P_L]`` in continuous time.
@@ -148,7 +152,7 @@ class IntegratedValveCylinder(ValveCylinderPlant):
     """
 
     def __init__(self, params: ValveCylinderParams, x0: float = 0.0, substeps: int = 10,
-                 method: str = "DOP853"):
+                 method: str = "DOP853") -> None:
         super().__init__(params, x0)
         self.substeps, self.method = substeps, method
         self.intervals = 0
@@ -176,7 +180,7 @@ class IntegratedValveCylinder(ValveCylinderPlant):
         self.state = list(sol.y[:, -1])
         self.intervals += 1
 
-    def trajectory(self):
+    def trajectory(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(t, states, spool)`` on the output grid, the end of the last interval included."""
         t = np.concatenate([*self.t_out, [self.intervals * self.cycle_s]])
         y = np.vstack([*self.y_out, np.array([self.state])])
@@ -184,7 +188,7 @@ class IntegratedValveCylinder(ValveCylinderPlant):
         return t, y, u
 
 
-def simulate_sampled(params: ValveCylinderParams, law, reference, t_end: float = 10.0,
+def simulate_sampled(params: ValveCylinderParams, law: ControlLaw, reference: Reference, t_end: float = 10.0,
                      delay_cycles: int = 1, x0: float = 0.0, substeps: int = 10,
                      method: str = "DOP853") -> LoopResult:
     """The sampled loop (:func:`~hydrahil.sim.drive_loop.run_sampled_loop`) on the
