@@ -12,6 +12,7 @@ from hydrahil.errors import ConfigError
 from hydrahil.faults import KINDS, load_scenario, make_fault, parse_fault
 from hydrahil.faults.base import Effect
 from hydrahil.faults.effects import make_effect
+from hydrahil.faults.flood import FloodingNode
 from hydrahil.faults.injector import FaultInjector
 from hydrahil.faults.kinds import markdown_table
 from hydrahil.faults.options import REQUIRED
@@ -94,6 +95,17 @@ def test_bad_fault_text_is_one_clear_config_error(text, fragment):
 def test_faults_that_cannot_act_on_the_plant_are_refused_before_the_run(text, fragment):
     with pytest.raises(ConfigError, match=fragment):
         make_effect(parse_fault(text)).bind(build_plant_node(record=False))
+
+
+@pytest.mark.parametrize("text, node, fragment", [
+    ("stuck:0:1:signal=PistonPosition", "controller", "acts on a plant node's sensor messages, not on a ControllerNode"),
+    ("dropout:0:1:signal=PistonPosition", "flood", "acts on a plant node's sensor messages, not on a FloodingNode"),
+    ("drop:0:1", "flood", "acts on the frames of a plant or controller node, not of a FloodingNode"),
+])
+def test_faults_given_to_a_node_they_cannot_act_on_are_refused(text, node, fragment):
+    nodes = {"controller": lambda: build_controller_node(record=False), "flood": lambda: FloodingNode([], None)}
+    with pytest.raises(ConfigError, match=fragment):
+        make_effect(parse_fault(text)).bind(nodes[node]())
 
 
 TOML_OK = '''

@@ -9,7 +9,9 @@ import pytest
 
 from faults_harness import reactions, run_faulted
 from hydrahil.drives import VALVE_CYLINDER
-from hydrahil.nodes.factory import load_matrix
+from hydrahil.errors import ConfigError
+from hydrahil.faults.reactions import ReactionMonitor
+from hydrahil.nodes.factory import build_plant_node, load_matrix
 from hydrahil.nodes.plant_node import PlantState
 
 N = S = 3
@@ -161,3 +163,10 @@ def test_a_bus_refusing_frames_in_real_time_is_counted_and_survived():
     assert controller.stale_entries >= 1  # it noticed
     assert controller.trace.time.max() > 0.6  # and ran the law again afterwards
     assert plant.plant.state[0] == pytest.approx(0.05, abs=2e-3)
+
+
+def test_a_plant_without_a_status_message_is_refused_before_the_run():
+    plant = build_plant_node(record=False)
+    plant.status_codec = None   # a matrix whose plant sends no status
+    with pytest.raises(ConfigError, match="judged from the plant's status message, and valve-cylinder sends none"):
+        ReactionMonitor(plant)

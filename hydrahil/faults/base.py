@@ -1,7 +1,46 @@
 """What every fault effect shares: its window state and the first time it acted."""
 from __future__ import annotations
 
+from typing import Any, Protocol
+
 from hydrahil.errors import ConfigError
+
+
+class FaultedNode(Protocol):
+    """What every effect, its injector and the reaction monitor read of the node they act
+    on (a plant, a controller or a flooding node): its start on the driver's clock and its
+    tick [s]."""
+
+    t0: float
+    period_s: float
+
+
+class EffectSpec(Protocol):
+    """What an effect reads of its :class:`~hydrahil.faults.spec.FaultSpec` (declared here:
+    the spec module reaches every effect class through the kinds)."""
+
+    @property
+    def kind(self) -> str: ...
+
+    @property
+    def family(self) -> str: ...
+
+    @property
+    def start_s(self) -> float: ...
+
+    @property
+    def duration_s(self) -> float: ...
+
+    @property
+    def end_s(self) -> float: ...
+
+    @property
+    def text(self) -> str: ...
+
+    @property
+    def options(self) -> dict[str, Any]: ...
+
+    def __getitem__(self, name: str) -> Any: ...
 
 
 class Effect:
@@ -25,14 +64,14 @@ class Effect:
     #: "sensor", "frame", "plant" or "flood": which hook of the node it uses.
     stage = ""
 
-    def __init__(self, spec):
+    def __init__(self, spec: EffectSpec) -> None:
         self.spec = spec
         self.active = False
         self.activated_at: float | None = None
         self.applied_at: float | None = None
 
     @classmethod
-    def build(cls, spec, bitrate: float | None = None, period_s: float = 1e-3) -> "Effect":
+    def build(cls, spec: EffectSpec, bitrate: float | None = None, period_s: float = 1e-3) -> Effect:
         """The effect of ``spec``; ``bitrate`` [bit/s] and ``period_s`` [s] matter to a flood only."""
         return cls(spec)
 
@@ -40,15 +79,15 @@ class Effect:
     def check_options(values: dict, where: str) -> None:
         """Refuse option values that are in range one by one but not together (:class:`ConfigError`)."""
 
-    def bind(self, node) -> None:
+    def bind(self, node: FaultedNode) -> None:
         """Check the fault against ``node`` before the run; :class:`ConfigError` when it cannot act."""
 
-    def activate(self, node, t: float) -> None:
+    def activate(self, node: FaultedNode, t: float) -> None:
         """Open the window at node time ``t`` [s]."""
         self.active = True
         self.activated_at = t
 
-    def deactivate(self, node, t: float) -> None:
+    def deactivate(self, node: FaultedNode, t: float) -> None:
         """Close the window at node time ``t`` [s]."""
         self.active = False
 

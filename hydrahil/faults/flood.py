@@ -8,13 +8,14 @@ a python-can ``virtual`` bus has no arbitration to lose.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 
 import can
 
 from hydrahil.bus.link import frame_time
 from hydrahil.bus.node import Clock, Send, TickedNode
-from hydrahil.faults.base import Effect
-from hydrahil.faults.injector import FaultInjector
+from hydrahil.faults.base import Effect, EffectSpec
+from hydrahil.faults.injector import FaultInjector, WindowWatcher
 
 #: Bit rate the flood is sized for when the bus has none [bit/s].
 NOMINAL_BITRATE = 1_000_000
@@ -35,7 +36,7 @@ class Flood(Effect):
 
     stage = "flood"
 
-    def __init__(self, spec, bitrate: float | None = None, period_s: float = 1e-3):
+    def __init__(self, spec: EffectSpec, bitrate: float | None = None, period_s: float = 1e-3) -> None:
         super().__init__(spec)
         self.frame = can.Message(arbitration_id=spec["id"], is_extended_id=False, data=FLOOD_PAYLOAD)
         per_frame = frame_time(self.frame, bitrate or NOMINAL_BITRATE)
@@ -71,11 +72,12 @@ class FloodingNode(TickedNode):
         Bit rate of the link [bit/s].
     period_s : float
         Its tick [s].
-    monitor : ReactionMonitor, optional
+    monitor : WindowWatcher, optional
         Told when each window opens and closes.
     """
 
-    def __init__(self, specs, bitrate: float | None, period_s: float = 1e-3, monitor=None):
+    def __init__(self, specs: Iterable[EffectSpec], bitrate: float | None, period_s: float = 1e-3,
+                 monitor: WindowWatcher | None = None) -> None:
         self.period_s = period_s
         self.injector = FaultInjector(self, [Flood(spec, bitrate, period_s) for spec in specs], monitor)
         self.t0 = 0.0

@@ -14,9 +14,12 @@ from collections import deque
 
 import can
 
+from hydrahil.bus.codec import MessageCodec
 from hydrahil.bus.e2e import COUNTER_MODULO, protect
-from hydrahil.faults.base import Effect
+from hydrahil.faults.base import Effect, FaultedNode
 from hydrahil.faults.sensor import require_sensor_signal
+from hydrahil.nodes.controller_node import ControllerNode
+from hydrahil.nodes.plant_node import PlantNode
 
 #: Frames count as due this little before their release time [s].
 RELEASE_TOLERANCE_S = 1e-9
@@ -35,8 +38,12 @@ class FrameFault(Effect):
     """
 
     stage = "frame"
+    #: The messages it hits by frame ID, set by :meth:`bind`.
+    codecs: dict[int, MessageCodec]
 
-    def bind(self, node) -> None:
+    def bind(self, node: FaultedNode) -> None:
+        if not isinstance(node, (PlantNode, ControllerNode)):
+            raise self.refuse(f"acts on the frames of a plant or controller node, not of a {type(node).__name__}")
         sent = {codec.name: codec for codec in node.tx}
         name = self.spec.options.get("message")
         if name is not None and name not in sent:

@@ -9,9 +9,24 @@ and opens and closes plant faults.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Iterable
+from typing import Protocol
+
+import can
+
+from hydrahil.bus.node import Send, not_started
+from hydrahil.faults.base import Effect, FaultedNode
 
 #: Times this little before a window edge count as the edge [s].
 EDGE_TOLERANCE_S = 1e-9
+
+
+class WindowWatcher(Protocol):
+    """Told when each window opens and closes (:class:`~hydrahil.faults.reactions.ReactionMonitor`)."""
+
+    def on_open(self, effect: Effect, node: FaultedNode, now: float) -> None: ...
+
+    def on_close(self, effect: Effect, node: FaultedNode, now: float) -> None: ...
 
 
 class FaultInjector:
@@ -19,10 +34,10 @@ class FaultInjector:
 
     Parameters
     ----------
-    node : Node
+    node : PlantNode, ControllerNode or FloodingNode
     effects : list of Effect
         Checked against ``node`` here (:class:`ConfigError` before any run).
-    monitor : ReactionMonitor, optional
+    monitor : WindowWatcher, optional
         Told when each window opens and closes.
 
     Attributes
@@ -31,16 +46,16 @@ class FaultInjector:
         Frames handed on to the bus (after the frame faults).
     """
 
-    def __init__(self, node, effects=(), monitor=None):
+    def __init__(self, node: FaultedNode, effects: Iterable[Effect] = (), monitor: WindowWatcher | None = None) -> None:
         self.node = node
         self.monitor = monitor
-        self.effects = []
+        self.effects: list[Effect] = []
         self._pending: deque = deque()
         self._open: list = []
         self._sending: list = []     # frame faults open or still holding frames back
         self._sensing: list = []     # open sensor faults
         self._flooding: list = []    # open floods
-        self._inner = None
+        self._inner: Send = not_started   # the bus's send, from wrap_send
         self.forwarded = 0
         for effect in effects:
             effect.bind(node)
@@ -49,12 +64,12 @@ class FaultInjector:
 
     # -- node stage --------------------------------------------------------------
 
-    def wrap_send(self, send):
+    def wrap_send(self, send: Send) -> Send:
         """The node's ``send`` with the frame faults in front of ``send``."""
         self._inner = send
         return self._send
 
-    def before_tick(self, node, now: float) -> None:
+    def before_tick(self, node: FaultedNode, now: float) -> None:
         """Close ended windows, open due ones, release held frames, flood."""
         t = now - node.t0
         for effect in [e for e in self._open if t >= e.spec.end_s - EDGE_TOLERANCE_S]:
@@ -89,7 +104,7 @@ class FaultInjector:
 
     # -- internals ---------------------------------------------------------------
 
-    def _send(self, msg) -> None:
+    def _send(self, msg: can.Message) -> None:
         if not self._sending:
             self._forward(msg)
             return
@@ -107,17 +122,17 @@ class FaultInjector:
                 for msg in effect.release(t):
                     self._forward(msg)
 
-    def _forward(self, msg) -> None:
+    def _forward(self, msg: can.Message) -> None:
         self._inner(msg)
         self.forwarded += 1
 
-    def _enlist(self, effect) -> None:
+    def _enlist(self, effect: Effect) -> None:
         lists = {"frame": self._sending, "sensor": self._sensing, "flood": self._flooding}
         group = lists.get(effect.stage)
         if group is not None and effect not in group:
             group.append(effect)
 
-    def _unlist(self, effect) -> None:
+    def _unlist(self, effect: Effect) -> None:
         for group in (self._sensing, self._flooding):
             if effect in group:
                 group.remove(effect)

@@ -15,11 +15,15 @@ from __future__ import annotations
 import math
 from collections import Counter
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, TypeGuard
 
+from hydrahil.bus.e2e import Verdict
+from hydrahil.errors import ConfigError
+from hydrahil.faults.base import Effect, FaultedNode
+from hydrahil.faults.frames import Drop, FrameFault
 from hydrahil.faults.kinds import KINDS
-from hydrahil.nodes.controller_node import ControllerState
-from hydrahil.nodes.plant_node import PlantState
+from hydrahil.nodes.controller_node import ControllerNode, ControllerState
+from hydrahil.nodes.plant_node import PlantNode, PlantState
 
 #: Cycles of scheduling noise allowed beyond each bound in real time (0 in lockstep).
 REALTIME_SLACK_CYCLES = 5
@@ -84,8 +88,13 @@ class ReactionMonitor:
         The bus arbitrates by ID (a modelled link with a bit rate): a flood can starve it.
     """
 
-    def __init__(self, plant, controller=None, slack_cycles: float = 0.0, arbitrated: bool = True):
+    def __init__(self, plant: PlantNode, controller: ControllerNode | None = None, slack_cycles: float = 0.0,
+                 arbitrated: bool = True) -> None:
+        if plant.status_codec is None:
+            raise ConfigError("reactions are judged from the plant's status message, and "
+                              f"{plant.drive.name} sends none")
         self.plant = plant
+        self.status_codec = plant.status_codec
         self.controller = controller
         self.period = plant.period_s
         self.slack = slack_cycles
@@ -115,12 +124,12 @@ class ReactionMonitor:
     @property
     def status_cycles(self) -> int:
         """Plant cycles between two status frames."""
-        return self.plant.every[self.plant.status_codec.name]
+        return self.plant.every[self.status_codec.name]
 
     # -- plant-node stage --------------------------------------------------------
 
     def wrap_send(self, send):
-        status = self.plant.status_codec
+        status = self.status_codec
 
         def peek(msg):
             if msg.arbitration_id == status.frame_id:
@@ -141,7 +150,7 @@ class ReactionMonitor:
 
     # -- injector callbacks ------------------------------------------------------
 
-    def on_open(self, effect, node, now: float) -> None:
+    def on_open(self, effect: Effect, node: FaultedNode, now: float) -> None:
         """A fault's window opened at ``now`` [s] on ``node``."""
         self.faults_opened += 1
         for watch in self._pending:
@@ -153,7 +162,7 @@ class ReactionMonitor:
             self.non_finite_opened = True
         self._add(expected_watches(effect, node, now, self))
 
-    def on_close(self, effect, node, now: float) -> None:
+    def on_close(self, effect: Effect, node: FaultedNode, now: float) -> None:
         """A fault's window closed at ``now`` [s]."""
         self._open.discard(effect)
         if self._open or self.non_finite_opened:
@@ -223,7 +232,7 @@ class ReactionMonitor:
         self._pending = still
 
     @staticmethod
-    def _relevant(watch) -> bool:
+    def _relevant(watch: Watch) -> bool:
         return watch.relevant is None or watch.relevant()
 
     def _check_invariants(self, seen: float) -> None:
@@ -234,11 +243,12 @@ class ReactionMonitor:
             self.violations[f"unexpected FAULT: {plant.fault_message}"] += 1
         controller = self.controller
         if (controller is not None and controller.state is ControllerState.RUNNING
+                and controller.last_valid_set is not None
                 and seen - controller.last_valid_set > controller.stale_after_s + (1 + self.slack) * self.period):
             self.violations["controller ran on stale sensors"] += 1
 
 
-def _outage(effect, node, now: float, monitor) -> tuple[str, float, float] | None:
+def _outage(effect: Effect, node: FaultedNode, now: float, monitor: ReactionMonitor) -> tuple[str, float, float] | None:
     """(side that stops hearing, shortest and longest outage [plant cycles]) of a fault, or None.
 
     A window open from the tick at ``now`` [s] keeps the frames of its ticks away; a
@@ -248,8 +258,8 @@ def _outage(effect, node, now: float, monitor) -> tuple[str, float, float] | Non
     spec = effect.spec
     if spec.kind == "non-finite":
         return "controller", math.inf, math.inf
-    if not KINDS[spec.kind].outage or (spec.kind == "drop" and effect.rate < 1.0):
-        return None
+    if not isinstance(effect, FrameFault) or not KINDS[spec.kind].outage or _partial_drop(effect):
+        return None   # every fault with an outage but non-finite acts on frames
     side = "controller" if spec.family == "sensor" or spec.options.get("sender") == "plant" else "plant"
     heard = {c.frame_id for c in (monitor.plant.rx if side == "plant" else monitor.plant.sensor_codecs)}
     hit = heard & set(effect.codecs)
@@ -270,7 +280,7 @@ def _whole_cycles(seconds: float, period: float) -> float:
     return math.inf if math.isinf(seconds) else math.ceil(seconds / period - _EPS)
 
 
-def _outages(effect, node, now, monitor) -> list[tuple[str, float, float]]:
+def _outages(effect: Effect, node: FaultedNode, now: float, monitor: ReactionMonitor) -> list[tuple[str, float, float]]:
     """Every side's outage, with what it causes: an event-triggered controller that hears no
     sensors sends no commands until it goes stale (then zero commands)."""
     outage = _outage(effect, node, now, monitor)
@@ -290,15 +300,15 @@ def _outages(effect, node, now, monitor) -> list[tuple[str, float, float]]:
     return sides
 
 
-def _starves(effect, monitor) -> bool:
+def _starves(effect: Effect, monitor: ReactionMonitor) -> bool:
     """A flood that takes the whole arbitrated bus."""
     return effect.spec.kind == "flood" and monitor.arbitrated and effect.spec["load"] >= 1.0
 
 
-def _harmless(effect, sides, monitor) -> bool:
+def _harmless(effect: Effect, sides: list[tuple[str, float, float]], monitor: ReactionMonitor) -> bool:
     """The fault must leave the loop running: no fail-safe, no stale controller."""
     kind = effect.spec.kind
-    if kind in ("dropout", "non-finite") or (kind == "drop" and effect.rate < 1.0):
+    if kind in ("dropout", "non-finite") or _partial_drop(effect):
         return False
     if kind == "flood":  # in real time a flood loads the receivers' CPU: only the invariants hold
         return monitor.arbitrated and effect.spec["load"] <= HARMLESS_FLOOD_LOAD
@@ -307,7 +317,12 @@ def _harmless(effect, sides, monitor) -> bool:
     return True  # other sensor, plant and frame faults (duplicates)
 
 
-def _first_hit_cycles(effect, node) -> int:
+def _partial_drop(effect: Effect) -> TypeGuard[Drop]:
+    """A drop at a rate below 1: some frames get through."""
+    return effect.spec.kind == "drop" and isinstance(effect, Drop) and effect.rate < 1.0
+
+
+def _first_hit_cycles(effect: FrameFault, node: PlantNode | ControllerNode) -> int:
     """Cycles of ``node`` by which a frame fault meets its first frame.
 
     One cycle of the most frequent message it hits: an event-triggered controller sends
@@ -332,10 +347,11 @@ def _status_bit(monitor: ReactionMonitor, name: str, since: float) -> Callable[[
     return lambda: monitor.status.get(name) == 1 and monitor.status_time >= since - _EPS
 
 
-def expected_watches(effect, node, now: float, monitor: ReactionMonitor) -> list[Watch]:
+def expected_watches(effect: Effect, node: FaultedNode, now: float, monitor: ReactionMonitor) -> list[Watch]:
     """The reactions ``effect`` (just opened at ``now`` [s] on ``node``) must be followed by."""
     spec = effect.spec
     plant, controller = monitor.plant, monitor.controller
+    sender = node if isinstance(node, (PlantNode, ControllerNode)) else None   # None: a flooding node
     watches = []
 
     def watch(reaction, holds, within=None, until=math.inf, t_from=now, relevant=None, kept_by_overlap=False):
@@ -351,16 +367,18 @@ def expected_watches(effect, node, now: float, monitor: ReactionMonitor) -> list
         watch("stays FAULT", lambda: plant.state is not PlantState.FAULT, until=math.inf,
               t_from=now + monitor.period, kept_by_overlap=True)
     else:
-        first = _first_hit_cycles(effect, node) if effect.stage == "frame" else 0
+        first = _first_hit_cycles(effect, sender) if isinstance(effect, FrameFault) and sender is not None else 0
         watch("applied", lambda: effect.applied_at is not None, within=first)
     receiver = controller if spec.options.get("sender") == "plant" else plant
     reason = KINDS[spec.kind].rejected_as
-    if reason and receiver is not None and {c.frame_id for c in receiver.rx} & set(effect.codecs):
+    if (reason and receiver is not None and isinstance(effect, FrameFault) and sender is not None
+            and {c.frame_id for c in receiver.rx} & set(effect.codecs)):
+        rejected = Verdict(reason)
         watch(f"rejected ({reason}) at the {'controller' if receiver is controller else 'plant'}",
-              _grew(lambda: receiver.inbox.rejected[reason]), within=_first_hit_cycles(effect, node) + 1)
-    if spec.kind == "bus-off":
-        watch("send errors counted", _grew(lambda: node.send_errors), within=1)
-    if spec.kind == "drop" and effect.rate < 1.0 and receiver is not None:
+              _grew(lambda: receiver.inbox.rejected[rejected]), within=_first_hit_cycles(effect, sender) + 1)
+    if spec.kind == "bus-off" and sender is not None:
+        watch("send errors counted", _grew(lambda: sender.send_errors), within=1)
+    if _partial_drop(effect) and receiver is not None:
         watch("loss counted (or fail-safe)", _any_of(_grew(lambda: receiver.inbox.lost), _grew(lambda: _gaps(receiver))),
               within=spec.duration_s / monitor.period + monitor.timeout_cycles,
               relevant=lambda: effect.withheld > 0)
@@ -393,18 +411,18 @@ def expected_watches(effect, node, now: float, monitor: ReactionMonitor) -> list
     return watches
 
 
-def recovery_watch(effect, node, now: float, monitor: ReactionMonitor) -> Watch | None:
+def recovery_watch(effect: Effect, node: FaultedNode, now: float, monitor: ReactionMonitor) -> Watch | None:
     """After an outage ends (a window closed at ``now`` [s]): the loop runs again."""
-    spec = effect.spec
-    if not _outages(effect, node, effect.activated_at + node.t0, monitor):
+    spec, opened = effect.spec, effect.activated_at
+    if opened is None or not _outages(effect, node, opened + node.t0, monitor):
         return None
     end = now
     if spec.kind == "delay":
-        end = max(now, effect.activated_at + node.t0 + spec["ms"] * 1e-3 + node.period_s)
+        end = max(now, opened + node.t0 + spec["ms"] * 1e-3 + node.period_s)
     return Watch(spec.text, spec.kind, "recovers", monitor.running, end,
                  within=RECOVERY_CYCLES + (FLOOD_DRAIN_CYCLES if spec.kind == "flood" else 0))
 
 
-def _gaps(node) -> int:
+def _gaps(node: PlantNode | ControllerNode) -> int:
     """Timeouts a node has gone through (fail-safe entries of a plant, stale entries of a controller)."""
-    return node.fail_safe_entries if hasattr(node, "fail_safe_entries") else node.stale_entries
+    return node.fail_safe_entries if isinstance(node, PlantNode) else node.stale_entries

@@ -3,17 +3,22 @@ from __future__ import annotations
 
 import random
 
+from hydrahil.bus.codec import MessageCodec
 from hydrahil.errors import ConfigError
-from hydrahil.faults.base import Effect
+from hydrahil.faults.base import Effect, EffectSpec, FaultedNode
+from hydrahil.nodes.plant_node import PlantNode
 
 
-def sensor_signals(node) -> tuple[str, ...]:
+def sensor_signals(node: PlantNode) -> tuple[str, ...]:
     """Signals of the sensor messages a plant node publishes."""
     return tuple(name for codec in node.sensor_codecs for name in codec.signal_names)
 
 
-def require_sensor_signal(effect: Effect, node, signal: str):
-    """The sensor message codec of ``node`` that carries ``signal``, else the effect's refusal."""
+def require_sensor_signal(effect: Effect, node: FaultedNode, signal: str) -> MessageCodec:
+    """The sensor message codec of ``node`` that carries ``signal``, else the effect's refusal
+    (a node other than a plant node has no sensors to fault)."""
+    if not isinstance(node, PlantNode):
+        raise effect.refuse(f"acts on a plant node's sensor messages, not on a {type(node).__name__}")
     for codec in node.sensor_codecs:
         if signal in codec.signal_names:
             return codec
@@ -26,11 +31,11 @@ class SensorFault(Effect):
 
     stage = "sensor"
 
-    def __init__(self, spec):
+    def __init__(self, spec: EffectSpec) -> None:
         super().__init__(spec)
-        self.signal = spec["signal"]
+        self.signal: str = spec["signal"]
 
-    def bind(self, node) -> None:
+    def bind(self, node: FaultedNode) -> None:
         require_sensor_signal(self, node, self.signal)
 
     def filter(self, signals: dict, t: float) -> dict:

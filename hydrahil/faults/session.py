@@ -8,23 +8,31 @@ frames from each node's send to the bus and to the recording.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 
+import can
+
+from hydrahil.bus.link import CanLink
+from hydrahil.bus.node import TickedNode
 from hydrahil.errors import ConfigError
 from hydrahil.faults.effects import make_effect
 from hydrahil.faults.flood import FloodingNode
 from hydrahil.faults.injector import FaultInjector
 from hydrahil.faults.reactions import ReactionMonitor
+from hydrahil.faults.spec import FaultSpec
+from hydrahil.nodes.controller_node import ControllerNode
+from hydrahil.nodes.plant_node import PlantNode
 from hydrahil.runtime.lockstep import LOG_NODE
 
 
 class CountingListener:
     """Forwards frames to a python-can listener (or none) and counts them."""
 
-    def __init__(self, listener=None):
+    def __init__(self, listener: can.Listener | None = None) -> None:
         self.listener = listener
         self.count = 0
 
-    def on_message_received(self, msg) -> None:
+    def on_message_received(self, msg: can.Message) -> None:
         self.count += 1
         if self.listener is not None:
             self.listener.on_message_received(msg)
@@ -46,8 +54,8 @@ class FaultSession:
         Cycles allowed beyond each reaction bound (see :class:`ReactionMonitor`).
     """
 
-    def __init__(self, plant, controller, specs, bitrate: float | None = 1_000_000, lockstep: bool = True,
-                 slack_cycles: float = 0.0):
+    def __init__(self, plant: PlantNode, controller: ControllerNode | None, specs: Iterable[FaultSpec],
+                 bitrate: float | None = 1_000_000, lockstep: bool = True, slack_cycles: float = 0.0) -> None:
         self.plant, self.controller = plant, controller
         self.specs = list(specs)
         self.monitor = ReactionMonitor(plant, controller, slack_cycles, arbitrated=lockstep and bitrate is not None)
@@ -69,22 +77,22 @@ class FaultSession:
             self.injectors["controller"] = FaultInjector(controller, controller_effects, self.monitor)
             controller.stages.append(self.injectors["controller"])
 
-    def nodes(self) -> dict:
+    def nodes(self) -> dict[str, TickedNode]:
         """Every node of the run by name, for :func:`~hydrahil.runtime.lockstep.drive_nodes`."""
-        nodes = {"plant": self.plant}
+        nodes: dict[str, TickedNode] = {"plant": self.plant}
         if self.controller is not None:
             nodes["controller"] = self.controller
         if self.flooder is not None:
             nodes["flood"] = self.flooder
         return nodes
 
-    def recording(self, logger=None) -> CountingListener:
+    def recording(self, logger: can.Listener | None = None) -> CountingListener:
         """The listener a lockstep run records through (forwarding to ``logger``): its count is the
         ``recorded`` of :meth:`frame_accounting`."""
         self.recorded = CountingListener(logger)
         return self.recorded
 
-    def finish_lockstep(self, link, duration: float) -> None:
+    def finish_lockstep(self, link: CanLink, duration: float) -> None:
         """After a lockstep run of :meth:`nodes` on ``link`` recorded through :meth:`recording`:
         record the frames still in flight and judge the reactions still pending at ``duration`` [s]."""
         for delivery in link.advance(math.inf):
@@ -96,7 +104,7 @@ class FaultSession:
         """Judge the reactions still pending at the end of the run (``now`` on the plant's clock [s])."""
         self.monitor.finish(now)
 
-    def frame_accounting(self, link=None) -> dict:
+    def frame_accounting(self, link: CanLink | None = None) -> dict:
         """Frames from the nodes' sends to the bus (and, after a run recorded through :meth:`recording`,
         the recording).
 
@@ -124,7 +132,7 @@ class FaultSession:
                 counts["balanced"] = counts["balanced"] and self.recorded.count == carried - link.dropped
         return counts
 
-    def summary(self, link=None) -> dict:
+    def summary(self, link: CanLink | None = None) -> dict:
         """Faults, reactions and frame accounting for a run summary."""
         return {"faults": [spec.text for spec in self.specs], **self.monitor.summary(),
                 "frames": self.frame_accounting(link)}
