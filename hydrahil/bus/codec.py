@@ -17,10 +17,11 @@ import math
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import ClassVar, cast
+from collections.abc import Iterable
+from typing import Any, ClassVar, cast
 
 import cantools
-from cantools.database.can import Message
+from cantools.database.can import Database, Message, Signal
 
 from hydrahil.bus.e2e import (COUNT_SATURATION, MAX_DELTA_COUNTER_INIT, MAX_NO_NEW_OR_REPEATED_DATA, PASSING, REJECTING,
                                SYNC_COUNTER_INIT, E2EReceiver, Verdict, protect)
@@ -77,7 +78,7 @@ class _WarningsOf(logging.Handler):
         self.logger.propagate = self._propagate
 
 
-def _attribute(database, message: Message, name: str):
+def _attribute(database: Database, message: Message, name: str) -> Any:
     """The message's value of attribute ``name``, else the DBC's default (``BA_DEF_DEF_``), else None."""
     attributes = message.dbc.attributes if message.dbc is not None else {}
     if name in attributes:
@@ -86,12 +87,12 @@ def _attribute(database, message: Message, name: str):
     return definitions[name].default_value if name in definitions else None
 
 
-def e2e_data_id(database, message: Message):
+def e2e_data_id(database: Database, message: Message) -> Any:
     """The message's ``E2E_DataID`` (its own or the DBC's default), None when the DBC gives none."""
     return _attribute(database, message, DATA_ID_ATTRIBUTE)
 
 
-def saturated(message_name: str, limits, values: dict[str, float], saturations: Counter) -> dict[str, float]:
+def saturated(message_name: str, limits: Iterable[tuple[str, float | None, float | None]], values: dict[str, float], saturations: Counter) -> dict[str, float]:
     """``values`` of the signals in ``limits`` ((name, low, high), DBC units) saturated at their range.
 
     Each saturation is counted in ``saturations``; a NaN or infinite value is a
@@ -112,7 +113,7 @@ def saturated(message_name: str, limits, values: dict[str, float], saturations: 
     return data
 
 
-def _find_signal(message: Message, start: int, length: int):
+def _find_signal(message: Message, start: int, length: int) -> Signal | None:
     for signal in message.signals:
         if signal.start == start and signal.length == length and signal.byte_order == "little_endian":
             return signal
@@ -264,7 +265,7 @@ class LengthCheck:
         """Nothing to resynchronise."""
 
 
-def build_protected(database, message: Message, dbc_name: str) -> MessageCodec:
+def build_protected(database: Database, message: Message, dbc_name: str) -> MessageCodec:
     """The E2E profile-2 codec of ``message``; a :class:`DbcError` when its attributes or layout are incomplete."""
     cycle_ms = message.cycle_time or 0
     data_id = _attribute(database, message, DATA_ID_ATTRIBUTE)
@@ -309,7 +310,8 @@ class MatrixCodec:
         the attribute must still have the whole profile-2 layout.
     """
 
-    def __init__(self, path: str | Path, database=None, messages=None, allow_unprotected: bool = False):
+    def __init__(self, path: str | Path, database: Database | None = None, messages: Iterable[str] | None = None,
+                 allow_unprotected: bool = False):
         self.path = Path(path)
         self.database = load_database(self.path) if database is None else database
         self.by_name: dict[str, MessageCodec] = {}
@@ -338,7 +340,7 @@ class MatrixCodec:
                 return codec
         raise DbcError(f"{self.path.name}: no message carries signal {signal}")
 
-    def signal(self, name: str):
+    def signal(self, name: str) -> Signal:
         """The cantools Signal called ``name``."""
         codec = self.message_for_signal(name)
         return codec.message.get_signal_by_name(name)

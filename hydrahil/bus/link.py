@@ -12,9 +12,9 @@ import heapq
 import math
 from array import array
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from functools import lru_cache
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, Protocol
 
 import can
 import numpy as np
@@ -159,7 +159,8 @@ def _classic_header(can_id: int, extended: bool, remote: bool, dlc: int) -> tupl
 
 @jitable(inline=True)
 def data_frame_bits(payload: int, length: int, header_bits: int, header_crc: int, header_stuffed: int,
-                    header_state: int, crc_table, stuff8, stuff7) -> int:
+                    header_state: int, crc_table: Sequence[int] | np.ndarray, stuff8: Sequence[int] | np.ndarray,
+                    stuff7: Sequence[int] | np.ndarray) -> int:
     """Bits on the wire of a classic frame with ``length`` data bytes, the little-endian ``payload``.
 
     ``header_*`` are :func:`_classic_header`'s (its bits, CRC-15 register, stuff bits and
@@ -319,6 +320,12 @@ class _Node:
         self.sent = 0
         #: The other nodes, in attachment order: the receivers of this node's frames.
         self.receivers: tuple[_Node, ...] = ()
+
+
+class _SettableClock(Protocol):
+    """A clock whose ``now`` [s] :meth:`CanLink.deliver_through` sets to each arrival time."""
+
+    now: float
 
 
 _DRAWS_PER_FRAME = 4  # drop, corruption, jitter, flipped bit
@@ -493,7 +500,8 @@ class CanLink:
             due.append(Delivery(*heapq.heappop(arrivals)[2:]))
         return due
 
-    def deliver_through(self, t_until: float, handlers: dict, clock) -> None:
+    def deliver_through(self, t_until: float, handlers: Mapping[str, Callable[[can.Message, float], object]],
+                        clock: _SettableClock) -> None:
         """Run the bus event by event through ``t_until`` [s], handing each arrival over at once.
 
         Equal to advancing to each :meth:`next_event_time` up to ``t_until`` in turn and

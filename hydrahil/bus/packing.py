@@ -36,8 +36,9 @@ from __future__ import annotations
 import math
 import struct
 from dataclasses import dataclass
-from typing import Callable
+from typing import Any, Callable
 
+from cantools.database.can import Message, Signal
 from cantools.database.conversion import (BaseConversion, IdentityConversion, LinearConversion,
                                           LinearIntegerConversion, NamedSignalConversion)
 
@@ -60,17 +61,17 @@ class _Field:
         return (1 << self.length) - 1
 
 
-def _numeric_conversion(signal):
-    conversion = signal.conversion
+def _numeric_conversion(signal: Signal) -> BaseConversion:
+    conversion: BaseConversion | None = signal.conversion
     if type(conversion) is NamedSignalConversion:
         # the conversion its numeric_scaled_to_raw and raw_to_scaled(decode_choices=False) use
         conversion = getattr(conversion, "_conversion", None)
-    if type(conversion) not in (IdentityConversion, LinearIntegerConversion, LinearConversion):
+    if conversion is None or type(conversion) not in (IdentityConversion, LinearIntegerConversion, LinearConversion):
         raise Unsupported(f"signal {signal.name}: conversion {type(signal.conversion).__name__}")
     return conversion
 
 
-def _fields(message) -> list[_Field]:
+def _fields(message: Message) -> list[_Field]:
     if getattr(message, "is_container", False):
         raise Unsupported("container message")
     length = message.length
@@ -115,7 +116,7 @@ def _raw_range(field: _Field) -> tuple[int, int]:
     return 0, field.mask
 
 
-def _fits(field: _Field, raw) -> bool:
+def _fits(field: _Field, raw: Any) -> bool:
     if field.kind == "f":
         if field.length == 32:
             try:
@@ -127,7 +128,7 @@ def _fits(field: _Field, raw) -> bool:
     return isinstance(raw, int) and low <= raw <= high
 
 
-def _is_zero(number) -> bool:
+def _is_zero(number: Any) -> bool:
     return type(number) in (int, float) and number == 0
 
 
@@ -173,7 +174,7 @@ class CompiledMessage:
     source: str
 
 
-def compile_message(message, e2e_names: tuple[str, str], non_finite: type[Exception],
+def compile_message(message: Message, e2e_names: tuple[str, str], non_finite: type[Exception],
                     overflow: Callable) -> CompiledMessage:
     """Compile the encoder and decoder of ``message`` (a cantools Message).
 

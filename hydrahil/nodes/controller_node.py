@@ -19,10 +19,12 @@ from __future__ import annotations
 
 import math
 from array import array
+from collections.abc import Callable
 from enum import IntEnum
 
 from hydrahil.bus.codec import MatrixCodec, NonFiniteSignal
 from hydrahil.bus.e2e import SHORT_COUNT_LIMIT
+from hydrahil.controllers.base import ControlLaw
 from hydrahil.controllers.references import check_reference_axes
 from hydrahil.drives import Drive
 from hydrahil.errors import ConfigError
@@ -33,6 +35,8 @@ from hydrahil.nodes.law_steps import LawStepRecorder
 from hydrahil.trace import controller_trace, values_of
 
 TRIGGERS = ("event", "cycle")
+#: A reference r(t) [SI], t from the first valid sensor set [s]: one value per tracked signal.
+ReferenceFunction = Callable[[float], "float | tuple[float, ...]"]
 
 
 class ControllerState(IntEnum):
@@ -86,7 +90,7 @@ class ControllerNode(LawStepRecorder, Node):
         The reference has not one value per tracked signal.
     """
 
-    def __init__(self, drive: Drive, codec: MatrixCodec, law, reference, trigger: str = "event",
+    def __init__(self, drive: Drive, codec: MatrixCodec, law: ControlLaw, reference: ReferenceFunction, trigger: str = "event",
                  stale_cycles: int = 3, record: bool = True, pairing_window_s: float | None = None,
                  pairing: str = "window"):
         if trigger not in TRIGGERS:

@@ -17,6 +17,7 @@ from hydrahil.bus.topology import DeviceSpec, Topology
 from hydrahil.drives import Drive
 from hydrahil.nodes.base import Node, base_period
 from hydrahil.nodes.plant_node import PlantNode
+from hydrahil.plants.base import Plant
 
 
 def device_period(spec: DeviceSpec, codec: MatrixCodec, fallback_s: float) -> float:
@@ -62,7 +63,7 @@ class SensorDeviceNode(Node):
         self.ticks += 1
 
 
-def build_device_nodes(drive: Drive, codec: MatrixCodec, topology: Topology, plant, timeout_cycles: int = 3,
+def build_device_nodes(drive: Drive, codec: MatrixCodec, topology: Topology, plant: Plant, timeout_cycles: int = 3,
                        record: bool = True) -> dict[str, Node]:
     """Every device node of ``topology`` by name, the valve first, sharing ``plant``."""
     command_cycle = max(codec.by_name[n].cycle_s for n in drive.command_messages)

@@ -7,7 +7,7 @@ from hydrahil.bus.codec import MatrixCodec
 from hydrahil.bus.contract import check_contract
 from hydrahil.drives import Drive, get_drive
 from hydrahil.errors import DbcError
-from hydrahil.nodes.controller_node import ControllerNode
+from hydrahil.nodes.controller_node import ControllerNode, ReferenceFunction
 from hydrahil.nodes.plant_node import PlantNode
 
 
@@ -21,7 +21,7 @@ def load_matrix(drive: Drive, dbc: str | Path | None = None) -> MatrixCodec:
     return codec
 
 
-def build_plant_node(model: str | Drive = "valve-cylinder", dbc=None, timeout_cycles: int = 3,
+def build_plant_node(model: str | Drive = "valve-cylinder", dbc: str | Path | None = None, timeout_cycles: int = 3,
                      params: dict | None = None, x0: float = 0.0, record: bool = True,
                      codec: MatrixCodec | None = None) -> PlantNode:
     """A plant emulator node for ``model`` (a name or a :class:`Drive`) with optional parameter overrides.
@@ -34,8 +34,8 @@ def build_plant_node(model: str | Drive = "valve-cylinder", dbc=None, timeout_cy
     return PlantNode(drive, codec, plant, timeout_cycles=timeout_cycles, record=record)
 
 
-def build_controller_node(model: str | Drive = "valve-cylinder", law: str | None = None, reference=None,
-                          dbc=None, cycle_s: float | None = None, trigger: str = "event",
+def build_controller_node(model: str | Drive = "valve-cylinder", law: str | None = None,
+                          reference: str | ReferenceFunction | None = None, dbc: str | Path | None = None, cycle_s: float | None = None, trigger: str = "event",
                           stale_cycles: int = 3, law_options: dict | None = None,
                           record: bool = True, codec: MatrixCodec | None = None,
                           pairing_window_s: float | None = None, pairing: str = "window") -> ControllerNode:

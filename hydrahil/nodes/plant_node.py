@@ -14,6 +14,8 @@ import math
 from array import array
 from enum import IntEnum
 
+import can
+
 from hydrahil.bus.codec import MatrixCodec, NonFiniteSignal
 from hydrahil.bus.e2e import SHORT_COUNT_LIMIT
 from hydrahil.drives import Drive
@@ -21,6 +23,7 @@ from hydrahil.errors import ConfigError
 from hydrahil.metrics.streaming import DurationHistogram
 from hydrahil.nodes.base import Node
 from hydrahil.nodes.plant_engine import PlantEngine
+from hydrahil.plants.base import Plant
 from hydrahil.trace import LabelledTrace, values_of
 
 
@@ -56,7 +59,7 @@ class PlantNode(Node):
         true sensor signals [DBC units] (layout in :mod:`hydrahil.trace`).
     """
 
-    def __init__(self, drive: Drive, codec: MatrixCodec, plant, timeout_cycles: int = 3,
+    def __init__(self, drive: Drive, codec: MatrixCodec, plant: Plant, timeout_cycles: int = 3,
                  record: bool = True, period_s: float | None = None):
         status = [drive.plant_status] if drive.plant_status else []
         super().__init__(codec, list(drive.sensor_messages) + status, list(drive.command_messages), period_s)
@@ -153,7 +156,7 @@ class PlantNode(Node):
         """Every command the plant holds now [SI]."""
         return self.engine.held_commands()
 
-    def _sensor_frames(self, now) -> tuple[list, bool]:
+    def _sensor_frames(self, now: float) -> tuple[list[can.Message], bool]:
         """The due sensor messages of the tick at ``now`` [s], encoded; and whether all of
         them encoded (a non-finite signal faults the plant: the frames before it still go)."""
         signals = self.plant.sensors()

@@ -9,12 +9,15 @@ in the order given, so a run is a pure function of its inputs and seed.
 from __future__ import annotations
 
 from array import array
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
-from hydrahil.bus.node import TickedNode
+import can
+
+from hydrahil.bus.link import CanLink
+from hydrahil.bus.node import Send, TickedNode
 from hydrahil.runtime.realtime import TickStats
 
 LOG_NODE = "bus-log"
@@ -47,7 +50,7 @@ class NodeTiming:
     delay_samples_s: tuple | None = None
     seed: int = 0
 
-    def delay_source(self):
+    def delay_source(self) -> Callable[[], float]:
         """A callable returning the delay of the next sent frame [s]."""
         if not self.delay_samples_s:
             return lambda: self.compute_delay_s
@@ -61,15 +64,16 @@ class _VirtualClock:
 
     __slots__ = ("now",)
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.now = 0.0
 
     def __call__(self) -> float:
         return self.now
 
 
-def drive_nodes(nodes: Mapping[str, TickedNode], link, duration: float, timing: dict | None = None, logger=None,
-                progress=None) -> dict[str, TickStats]:
+def drive_nodes(nodes: Mapping[str, TickedNode], link: CanLink, duration: float,
+                timing: Mapping[str, NodeTiming] | None = None, logger: can.Listener | None = None,
+                progress: Callable[[float], None] | None = None) -> dict[str, TickStats]:
     """Run ``nodes`` (name -> node) on ``link`` for ``duration`` simulated seconds.
 
     ``logger`` (a python-can listener) records every frame as it arrives on the bus.
@@ -107,24 +111,25 @@ def drive_nodes(nodes: Mapping[str, TickedNode], link, duration: float, timing: 
     return stats
 
 
-def _sender(link, name: str, node_timing: NodeTiming, clock: _VirtualClock):
+def _sender(link: CanLink, name: str, node_timing: NodeTiming, clock: _VirtualClock) -> Send:
     """The ``send(msg)`` of node ``name``: submit to ``link`` after the node's compute delay."""
     submit = link.submit
     if node_timing.delay_samples_s:
         delay = node_timing.delay_source()
 
-        def send(msg):
+        def send(msg: can.Message) -> None:
             submit(name, msg, clock.now + delay())
     else:
         compute_delay = node_timing.compute_delay_s
 
-        def send(msg):
+        def send(msg: can.Message) -> None:
             submit(name, msg, clock.now + compute_delay)
     return send
 
 
-def _tick_loop(on_tick: list, periods: list[float], phases: list[float], link, handlers: dict,
-               clock: _VirtualClock, end: float, progress) -> list[int]:
+def _tick_loop(on_tick: list[Callable[[float], None]], periods: list[float], phases: list[float], link: CanLink,
+               handlers: Mapping[str, Callable[[can.Message, float], object]], clock: _VirtualClock, end: float,
+               progress: Callable[[float], None] | None) -> list[int]:
     """Deliver the link's arrivals and tick the nodes due, in time order, through ``end`` [s].
 
     Node k ticks at ``phases[k] + n * periods[k]`` [s], n = 0, 1, ...; nodes due together
