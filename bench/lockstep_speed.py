@@ -7,7 +7,9 @@ the factor of the same run through the compiled lockstep loop
 (:mod:`hydrahil.sim.compiled`, the engine of sweeps and studies) beside the node
 engine's on the same spec, with whether their traces and link counters are equal; the
 split of a lockstep run's wall time per simulated ms (medians over the repeats) into
-driver, link, nodes, codec, law, plant and trace; and the aggregate factor of a sweep
+driver, link, nodes, codec, law, plant and trace; the node engine's factor on every drive of
+the book (:data:`hydrahil.drives.DRIVES`, each with its default law and matrix on the
+1 Mbit/s link) against :data:`DRIVE_GOAL_FACTOR`; and the aggregate factor of a sweep
 over part of the 162-point grid on 2 worker processes.
 
 The split comes from a second run of each repeat with the parts' entry points wrapped
@@ -46,6 +48,8 @@ SPLIT_PARTS = ("driver", "link", "nodes", "codec", "law", "plant", "trace")
 GOAL_FACTOR = 200.0
 #: The node engine's goal: simulated seconds per wall second of one lockstep run on the nodes.
 NODE_GOAL_FACTOR = 50.0
+#: The node engine's goal on every drive of the book (default law and matrix, 1 Mbit/s link).
+DRIVE_GOAL_FACTOR = 30.0
 
 
 def warm_kernels() -> dict:
@@ -253,6 +257,43 @@ def compiled_factor(duration: float, repeat: int = 3) -> dict:
             "compiled_wall_s": compiled_walls}
 
 
+def drive_factors(duration: float, repeat: int = 3) -> dict[str, dict]:
+    """The node engine's real-time factor on every drive of the book, medians over ``repeat``.
+
+    Each drive runs its default law and matrix on the 1 Mbit/s link
+    (``run_lockstep(spec, compiled=False)``) for ``duration`` simulated seconds, its
+    plant's kernels resolved before the first run (as a long run has them). Per drive
+    name: ``factor``, ``us_per_ms`` (wall time per simulated ms [us]) and ``wall_s``.
+    """
+    from hydrahil.drives import DRIVES
+    from hydrahil.jit import resolve_kernels
+    from hydrahil.lockstep_run import run_lockstep
+    from hydrahil.run_spec import LinkSpec, RunSpec
+
+    result = {}
+    for name in DRIVES:
+        spec = RunSpec(model=name, duration_s=duration, clock="virtual", link=LinkSpec(BITRATE))
+        spec.drive.make_plant(params={}, x0=0.0)  # defines the plant's kernels
+        resolve_kernels()
+        # a fresh spec per run: the cached matrix of one spec keeps its E2E counters from run to run
+        walls = [run_lockstep(replace(spec), compiled=False).wall_s for _ in range(repeat)]
+        wall = statistics.median(walls)
+        result[name] = {"factor": duration / wall, "us_per_ms": wall / duration * 1e3, "wall_s": walls}
+    return result
+
+
+def format_drive_table(drives: dict[str, dict], goal: float = DRIVE_GOAL_FACTOR) -> list[str]:
+    """:func:`drive_factors` as a table: one line per drive, its factor against ``goal``."""
+    width = max(len(name) for name in drives)
+    lines = [f"node engine per drive (default law and matrix, {BITRATE // 1000} kbit/s link), goal {goal:g}x:",
+             f"  {'drive':<{width}}  {'factor':>7}  {'us/ms':>7}  {'of goal':>7}"]
+    for name, figures in drives.items():
+        factor = figures["factor"]
+        lines.append(f"  {name:<{width}}  {factor:6.1f}x  {figures['us_per_ms']:7.1f}  {factor / goal:6.2f}x  "
+                     + ("meets" if factor >= goal else "misses"))
+    return lines
+
+
 def sampled_and_plant_factors(templates, duration: float, repeat: int = 3) -> dict:
     """Real-time factors of the bus-free sampled loop (the nodes' timing, exact signals) and of
     the plant alone on the commands that loop computed, medians over ``repeat``."""
@@ -304,6 +345,7 @@ def speed_report(templates, duration: float = 2.0, repeat: int = 3, sweep_points
     result.update(sampled_and_plant_factors(templates, duration, repeat))
     result["split_us_per_ms"] = lockstep_split(templates, duration, repeat)
     result["compiled"] = compiled_factor(duration, repeat)
+    result["drives"] = drive_factors(duration, repeat)
     result["sweep"] = sweep_factor(sweep_points, sweep_duration) if sweep_points else None
     return result
 
@@ -342,6 +384,8 @@ def format_speed(result: dict) -> str:
                      f"engine's {c['node_factor']:.1f}x on the same spec ({c['compiled'] / c['node_factor']:.0f}x "
                      f"faster; first run {c['load_s']:.2f} s); trace and link counters equal: "
                      f"{'yes' if c['equal'] else 'NO'}")
+    if result.get("drives"):
+        lines += format_drive_table(result["drives"])
     if result.get("sweep"):
         s = result["sweep"]
         lines.append(f"sweep: {s['runs']} grid points x {s['simulated_s'] / s['runs']:g} s on {s['workers']} "

@@ -96,6 +96,14 @@ def test_lockstep_speed_prints_factors_split_and_sweep_side_by_side():
     assert "200x real time leaves 5.0 us per simulated ms" in text
     compiled = next(line for line in text.splitlines() if line.startswith("compiled lockstep loop"))
     assert "against the node engine's" in compiled and compiled.endswith("equal: yes"), compiled
+    lines = text.splitlines()
+    table = lines.index(next(line for line in lines if line.startswith("node engine per drive")))
+    assert "goal 30x" in lines[table]
+    from hydrahil.drives import DRIVES
+
+    rows = {line.split()[0]: line for line in lines[table + 2:table + 2 + len(DRIVES)]}
+    assert set(rows) == set(DRIVES), rows
+    assert all(row.rstrip().endswith(("meets", "misses")) for row in rows.values()), rows
 
 
 def test_lockstep_speed_says_why_the_compiled_loop_did_not_run():
