@@ -14,6 +14,8 @@ import math
 from array import array
 from enum import IntEnum
 
+import can
+
 from hydrahil.bus.codec import MatrixCodec, NonFiniteSignal
 from hydrahil.bus.e2e import SHORT_COUNT_LIMIT
 from hydrahil.drives import Drive
@@ -21,6 +23,7 @@ from hydrahil.errors import ConfigError
 from hydrahil.metrics.streaming import DurationHistogram
 from hydrahil.nodes.base import Node
 from hydrahil.nodes.plant_engine import PlantEngine
+from hydrahil.plants.base import Plant
 from hydrahil.trace import LabelledTrace, values_of
 
 
@@ -31,6 +34,10 @@ class PlantState(IntEnum):
     RUNNING = 1
     FAIL_SAFE = 2
     FAULT = 3
+
+
+# module globals: an Enum member looked up on its class costs 0.35 us, three times a tick
+_RUNNING, _FAULT = PlantState.RUNNING, PlantState.FAULT
 
 
 class PlantNode(Node):
@@ -56,7 +63,7 @@ class PlantNode(Node):
         true sensor signals [DBC units] (layout in :mod:`hydrahil.trace`).
     """
 
-    def __init__(self, drive: Drive, codec: MatrixCodec, plant, timeout_cycles: int = 3,
+    def __init__(self, drive: Drive, codec: MatrixCodec, plant: Plant, timeout_cycles: int = 3,
                  record: bool = True, period_s: float | None = None):
         status = [drive.plant_status] if drive.plant_status else []
         super().__init__(codec, list(drive.sensor_messages) + status, list(drive.command_messages), period_s)
@@ -108,7 +115,7 @@ class PlantNode(Node):
         with engine.plant_lock:
             engine.advance_to(now)
         self.faults["FaultEndStop"] = int(engine.end_stop)
-        sensors, complete = self._sensor_frames(now) if self.state is not PlantState.FAULT else ((), False)
+        sensors, complete = self._sensor_frames(now) if self.state is not _FAULT else ((), False)
         self._take_command()
         status = None
         if self.status_codec is not None and self.due(self.status_codec.name):
@@ -153,7 +160,7 @@ class PlantNode(Node):
         """Every command the plant holds now [SI]."""
         return self.engine.held_commands()
 
-    def _sensor_frames(self, now) -> tuple[list, bool]:
+    def _sensor_frames(self, now: float) -> tuple[list[can.Message], bool]:
         """The due sensor messages of the tick at ``now`` [s], encoded; and whether all of
         them encoded (a non-finite signal faults the plant: the frames before it still go)."""
         signals = self.plant.sensors()
@@ -172,15 +179,15 @@ class PlantNode(Node):
 
     def _take_command(self):
         if self.pending is not None:
-            if self.state is not PlantState.FAULT:
+            if self.state is not _FAULT:
                 self.plant.apply_command(self.pending)
-                self.state = PlantState.RUNNING
+                self.state = _RUNNING
                 self.faults["FaultCommandTimeout"] = 0
             self.pending = None
             self.ticks_since_command = 0
             return
         self.ticks_since_command += 1
-        if self.ticks_since_command >= self.timeout_ticks and self.state is PlantState.RUNNING:
+        if self.ticks_since_command >= self.timeout_ticks and self.state is _RUNNING:
             self.plant.fail_safe()
             self.state = PlantState.FAIL_SAFE
             self.faults["FaultCommandTimeout"] = 1
