@@ -84,6 +84,7 @@ INTERNAL_VALUE_ERRORS = {
     "t and x must be 1-D arrays of the same length": "metrics of arrays the runs build",
     "watchdog_cycles: the spec has no controller cycle (cycle_s)": "called for node runs, which set cycle_s",
     # caught where raised: apply_host reports the refusal in its summary
+    "NMT frame of ": "caught by CanopenSlave.on_frame, counted as malformed",
     "priority ": "caught by runtime.host.apply_host",
     "timer slack must be >= 1 ns, got ": "caught by runtime.host.apply_host",
 }
