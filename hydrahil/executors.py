@@ -9,8 +9,12 @@ from __future__ import annotations
 from collections.abc import Iterator
 from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
 from contextlib import contextmanager
+from typing import TYPE_CHECKING
 
 from hydrahil.errors import ConfigError
+
+if TYPE_CHECKING:
+    from dask.distributed import Client
 
 EXECUTORS = ("process", "thread", "dask")
 #: How to install the dask extra.
@@ -59,7 +63,7 @@ def open_executor(kind: str = "process", workers: int | None = None,
         client.close()
 
 
-def dask_client(scheduler: str):
+def dask_client(scheduler: str) -> Client:
     """A ``dask.distributed.Client`` of the scheduler at ``scheduler`` (a :class:`ConfigError` when
     dask is missing or the scheduler does not answer within :data:`CONNECT_TIMEOUT_S`)."""
     try:

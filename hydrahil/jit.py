@@ -19,7 +19,9 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Generic, TypeVar, overload
 
 #: Environment variable: ``0`` (or ``false``, ``no``, ``off``) runs every kernel as Python.
 ENV = "HYDRAHIL_JIT"
@@ -34,9 +36,12 @@ PYTHON_CALLS = 10_000
 #: numba's own variable for its cache directory; when set, kernels are cached there.
 CACHE_ENV = "NUMBA_CACHE_DIR"
 
-_helpers: list = []
-_registered: set = set()
-_kernels: list[Kernel] = []
+_R = TypeVar("_R")
+_R_co = TypeVar("_R_co", covariant=True)
+
+_helpers: list[tuple[Callable[..., object], str]] = []
+_registered: set[Callable[..., object]] = set()
+_kernels: list[Kernel[object]] = []
 _resolving = threading.RLock()
 _warned = False
 
@@ -54,14 +59,24 @@ def python_calls() -> int:
         return PYTHON_CALLS
 
 
-def jitable(fn=None, *, inline: bool = False):
+# A helper keeps its return type, not its parameters: kernels call helpers with unpacked
+# state tuples followed by more arguments (``f(*state, u)``), which mypy cannot map to
+# parameters.
+@overload
+def jitable(fn: Callable[..., _R], *, inline: bool = False) -> Callable[..., _R]: ...
+@overload
+def jitable(fn: None = None, *, inline: bool = False) -> Callable[[Callable[..., _R]], Callable[..., _R]]: ...
+
+
+def jitable(fn: Callable[..., _R] | None = None, *,
+            inline: bool = False) -> Callable[..., _R] | Callable[[Callable[..., _R]], Callable[..., _R]]:
     """Mark ``fn`` as callable from a kernel; it is returned unchanged.
 
     ``inline``: numba inlines its body into each caller (``inline="always"``), so that the
     caller's loop sees through the call and its arguments are not passed at every call;
     for small per-frame helpers called in a hot loop (compiles slower).
     """
-    def mark(f):
+    def mark(f: Callable[..., _R]) -> Callable[..., _R]:
         _helpers.append((f, "always" if inline else "never"))
         return f
     return mark if fn is None else mark(fn)
@@ -119,7 +134,7 @@ def _warn(reason: str) -> None:
         _warned = True
 
 
-def _compile(fn, signature, **options):
+def _compile(fn: Callable[..., _R], signature: str | None, **options: bool) -> Callable[..., _R]:
     """``fn`` compiled by numba for ``signature`` with ``options`` of ``numba.njit`` (loaded
     from the cache when there).
 
@@ -134,20 +149,26 @@ def _compile(fn, signature, **options):
         if helper not in _registered:
             register_jitable(inline=inline)(helper)
             _registered.add(helper)
+
+    def njit(cache: bool) -> Callable[..., _R]:
+        return numba.njit(signature, cache=cache, **options)(fn)  # type: ignore[call-overload]  # numba's stubs lack its private options (_nrt)
+
     if os.environ.get(CACHE_ENV):
-        return numba.njit(signature, cache=True, **options)(fn)
+        return njit(cache=True)
     directory = cache_dir()
     if directory is None:
-        return numba.njit(signature, **options)(fn)
-    saved = config.CACHE_DIR
-    config.CACHE_DIR = str(directory / sources_fingerprint())  # read when the cache is set up
+        return njit(cache=False)
+    # numba.core.config sets its options from the environment in a function (by globals()),
+    # so they are not module attributes to a type checker
+    saved = getattr(config, "CACHE_DIR")
+    setattr(config, "CACHE_DIR", str(directory / sources_fingerprint()))  # read when the cache is set up
     try:
-        return numba.njit(signature, cache=True, **options)(fn)
+        return njit(cache=True)
     finally:
-        config.CACHE_DIR = saved
+        setattr(config, "CACHE_DIR", saved)
 
 
-class Kernel:
+class Kernel(Generic[_R_co]):
     """One plant function run compiled where possible, else as the Python function.
 
     Parameters
@@ -165,11 +186,11 @@ class Kernel:
         Wall time the first call spent importing numba and compiling or loading ``fn`` [s].
     """
 
-    def __init__(self, fn, signature: str):
+    def __init__(self, fn: Callable[..., _R_co], signature: str):
         self.pure = fn
         self.signature = signature
         self.compile_s: float | None = None
-        self._impl = None
+        self._impl: Callable[..., _R_co] | None = None
         self._python_calls_left: int | None = None
         self.__doc__ = fn.__doc__
         _kernels.append(self)
@@ -179,7 +200,7 @@ class Kernel:
         """Whether calls run machine code (resolving the kernel if not done yet)."""
         return self.resolve() is not self.pure
 
-    def resolve(self):
+    def resolve(self) -> Callable[..., _R_co]:
         """The callable this kernel runs: compiled once per process, or the Python function.
 
         Threads resolving at once wait for the first (blocked, not holding the GIL).
@@ -202,7 +223,7 @@ class Kernel:
         self._impl = None
         self._python_calls_left = None
 
-    def __call__(self, *args):
+    def __call__(self, *args: float | tuple[float, ...]) -> _R_co:
         impl = self._impl
         if impl is None:
             if self._python_calls_left is None:
@@ -223,7 +244,7 @@ class Kernel:
             return self.pure(*args)
 
 
-def kernels() -> list[Kernel]:
+def kernels() -> list[Kernel[object]]:
     """Every kernel defined so far (one per imported plant model)."""
     return list(_kernels)
 
