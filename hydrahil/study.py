@@ -133,9 +133,10 @@ def run_point(point: StudyPoint, itse_ideal_value: float) -> StudyResult:
     """Lockstep run of one point."""
     from hydrahil.metrics.report import tracking_summary
 
-    run = run_lockstep(point_spec(point))
+    spec = point_spec(point)
+    run = run_lockstep(spec)
     stable, note = judge_run(run)
-    _, offered = bus_load(run.plant.codec, point.bitrate)
+    _, offered = bus_load(spec.codec, point.bitrate)
     if offered > 1.0:
         note = f"{note}; offered load {offered:.0%} exceeds the bus ({run.link.tx_overflow} frames refused)"
     tracking = tracking_summary(run.controller, horizon_s=point.duration_s)

@@ -146,10 +146,11 @@ def run_one(run: SweepRun) -> SweepResult:
     """Run one sweep point; its table row."""
     from hydrahil.metrics.report import tracking_summary
 
-    done = run_lockstep(run.spec())
+    spec = run.spec()
+    done = run_lockstep(spec)
     tracking = tracking_summary(done.controller, horizon_s=run.duration_s)
     stable, note = judge_run(done)
-    _, offered = bus_load(done.plant.codec, run.bitrate)
+    _, offered = bus_load(spec.codec, run.bitrate)
     if offered > 1.0:
         note = f"{note}; offered load {offered:.0%} exceeds the bus".lstrip("; ")
     faults = done.faults.summary(done.link) if done.faults is not None else {}

@@ -33,6 +33,8 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from cantools.database.can import Database, Signal
+
 from hydrahil.bus.codec import MatrixCodec, MessageCodec, load_database
 from hydrahil.bus.contract import SignalContract
 from hydrahil.bus.topology import Topology, parse_topology
@@ -207,7 +209,8 @@ class BoundMatrix(MatrixCodec):
         Model name -> :class:`BoundSignal` of every bound signal.
     """
 
-    def __init__(self, path: str | Path, binding: Binding, contract: tuple[SignalContract, ...], database=None):
+    def __init__(self, path: str | Path, binding: Binding, contract: tuple[SignalContract, ...],
+                 database: Database | None = None):
         path = Path(path)
         database = load_database(path) if database is None else database
         where = f"{path.name} through {binding.path.name if binding.path else 'the binding'}"
@@ -216,7 +219,7 @@ class BoundMatrix(MatrixCodec):
         if missing:
             raise DbcError(f"{where}: model signal {missing[0]} has no binding"
                            + (f" (nor {', '.join(missing[1:])})" if missing[1:] else ""))
-        self.signals = {}
+        self.signals: dict[str, BoundSignal] = {}
         for name, (message_name, signal_name) in binding.signals.items():
             self.signals[name] = bind_signal(database, where, name, message_name, signal_name, units.get(name))
         by_sender: dict[str, list[str]] = {"plant": [], "controller": []}
@@ -262,14 +265,14 @@ class BoundMatrix(MatrixCodec):
             self.by_name[name] = wrapped  # type: ignore[assignment]
             self.by_id[codec.frame_id, codec.is_extended_id] = wrapped  # type: ignore[assignment]
 
-    def signal(self, name: str):
+    def signal(self, name: str) -> BoundSignal | Signal:
         """The :class:`BoundSignal` of model signal ``name`` (a passthrough signal: the DBC's)."""
         if name in self.signals:
             return self.signals[name]
         return super().signal(name)
 
 
-def bind_signal(database, where: str, name: str, message_name: str, signal_name: str,
+def bind_signal(database: Database, where: str, name: str, message_name: str, signal_name: str,
                 model_unit: str | None) -> BoundSignal:
     """``name`` bound to ``message_name.signal_name`` of ``database``, converted to ``model_unit``.
 
@@ -303,7 +306,7 @@ def bind_signal(database, where: str, name: str, message_name: str, signal_name:
                        abs(signal.scale * to_model), low, high)
 
 
-def _check_message(database, where: str, name: str) -> None:
+def _check_message(database: Database, where: str, name: str) -> None:
     try:
         message = database.get_message_by_name(name)
     except KeyError:
@@ -317,7 +320,7 @@ def _check_message(database, where: str, name: str) -> None:
         raise DbcError(f"{where}: message {name} is multiplexed; bound messages are plain cyclic ones")
 
 
-def _nearest_zero(signal) -> float:
+def _nearest_zero(signal: Signal) -> float:
     """The value nearest 0 in the signal's DBC range [DBC units]."""
     low = -float("inf") if signal.minimum is None else signal.minimum
     high = float("inf") if signal.maximum is None else signal.maximum

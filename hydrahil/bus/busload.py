@@ -2,6 +2,10 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from hydrahil.bus.codec import MatrixCodec
 
 INTERFRAME_SPACE_BITS = 3
 
@@ -56,7 +60,7 @@ class LoadLine:
         return self.bits / self.cycle_s
 
 
-def bus_load(codec, bitrate: float) -> tuple[list[LoadLine], float]:
+def bus_load(codec: MatrixCodec, bitrate: float) -> tuple[list[LoadLine], float]:
     """Worst-case load of every cyclic message of a :class:`MatrixCodec` at ``bitrate``.
 
     Returns the per-message lines and the total load as a fraction of the bit rate.

@@ -24,11 +24,14 @@ def _crc8_table(poly: int) -> tuple[int, ...]:
     return tuple(table)
 
 
+#: What a CRC is computed over: bytes of a frame's payload.
+Payload = bytes | bytearray | memoryview
+
 #: CRC-8 AUTOSAR (poly 0x2F, MSB first), one step per byte: ``crc = TABLE[crc ^ byte]``.
 CRC8_AUTOSAR_TABLE = _crc8_table(CRC8_AUTOSAR_POLY)
 
 
-def profile2_crc(payload, data_id: int, _table=CRC8_AUTOSAR_TABLE) -> int | None:
+def profile2_crc(payload: Payload, data_id: int, _table: tuple[int, ...] = CRC8_AUTOSAR_TABLE) -> int | None:
     """E2E profile-2 CRC of ``payload`` (any bytes-like) and ``data_id``.
 
     CRC-8 AUTOSAR (init 0xFF, final XOR 0xFF) over ``payload[1:]`` followed by the data

@@ -20,11 +20,13 @@ follow a lockstep run, so it serves as the independent peer in the tests.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol, TypeVar
 
 import can
 
+from hydrahil.bus.codec import MatrixCodec, MessageCodec
 from hydrahil.bus.node import Clock, DurationStore, Send, TickedNode
 from hydrahil.errors import ConfigError, DbcError
 
@@ -192,7 +194,17 @@ def is_claim_traffic(msg: can.Message) -> bool:
     return msg.is_extended_id and ((msg.arbitration_id >> 16) & 0xFF) in (0xEE, 0xEA)
 
 
-def node_address(codecs) -> int | None:
+class MatrixNode(TickedNode, Protocol):
+    """A node that sends messages of a CAN matrix (every node of :mod:`hydrahil.nodes`)."""
+
+    codec: MatrixCodec
+    tx: list[MessageCodec]
+
+
+_Node = TypeVar("_Node", bound=MatrixNode)
+
+
+def node_address(codecs: Sequence[MessageCodec]) -> int | None:
     """The one source address of a node's J1939 messages; None for a matrix that is not J1939.
 
     ``codecs`` are the node's sent :class:`~hydrahil.bus.codec.MessageCodec`.
@@ -232,7 +244,7 @@ class ClaimingNode(TickedNode):
 
     _OWN = ("node", "claim", "held_back", "_send", "_clock")
 
-    def __init__(self, node, name: Name | None = None):
+    def __init__(self, node: MatrixNode, name: Name | None = None):
         address = node_address(node.tx)
         if address is None:
             raise DbcError(f"{node.codec.path.name} is not a J1939 matrix (no J1939 frames sent by the node)")
@@ -324,6 +336,6 @@ class ClaimingNode(TickedNode):
         self.node.stop(now)
 
 
-def claiming(node):
+def claiming(node: _Node) -> _Node | ClaimingNode:
     """``node`` wrapped in a :class:`ClaimingNode` when its matrix is J1939, else ``node``."""
     return node if node_address(node.tx) is None else ClaimingNode(node)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import copy
 import math
 
+from cantools.database.can import Signal
 from cantools.database.conversion import LinearConversion
 
 from hydrahil.bus.codec import MatrixCodec
@@ -22,8 +23,14 @@ FD_LENGTHS = (8, 12, 16, 20, 24, 32, 48, 64)
 E2E_BITS = 16
 
 
-def _bits_for(signal, scale: float) -> int:
-    span = (signal.maximum - signal.minimum) / scale
+def _bits_for(signal: Signal, scale: float) -> int:
+    """Bits that code ``signal``'s physical range at resolution ``scale`` [physical unit per bit]:
+    its DBC range, or without one the range its present field codes."""
+    if signal.minimum is None or signal.maximum is None:
+        physical_span = ((1 << signal.length) - 1) * abs(signal.scale)
+    else:
+        physical_span = signal.maximum - signal.minimum
+    span = physical_span / scale
     return max(1, math.ceil(math.log2(span + 1))) + (1 if signal.is_signed else 0)
 
 
@@ -46,8 +53,9 @@ def matrix_variant(codec: MatrixCodec, resolution_factor: float | None) -> Matri
                 start = (start + 7) // 8 * 8
             else:
                 scale = signal.scale * resolution_factor
+                length = _bits_for(signal, scale)  # of the present coding, before it changes
                 signal.conversion = LinearConversion(scale, signal.offset, is_float=False)
-                signal.length = _bits_for(signal, scale)
+                signal.length = length
             signal.start = start
             start += signal.length
         length = (start + 7) // 8
