@@ -73,6 +73,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -217,7 +218,7 @@ class OperatingPoint:
 
 
 def operating_points(params: ValveCylinderParams | None = None,
-                     positions=None) -> list[OperatingPoint]:
+                     positions: Sequence[float] | None = None) -> list[OperatingPoint]:
     """Grid x positions x (extending, retracting) flow gain, in that nesting order.
 
     Positions where the supply pressure cannot hold the load (stiff spring far out
@@ -257,7 +258,7 @@ def _expm(m: np.ndarray) -> np.ndarray:
     return result
 
 
-def _discrete_plants(points, cycle_s: float):
+def _discrete_plants(points: Sequence[OperatingPoint], cycle_s: float) -> tuple[np.ndarray, np.ndarray]:
     """ZOH ``(Ad, Bd)`` stacked for a sequence of :class:`OperatingPoint`.
 
     The exponential is taken with ``P_L`` in units of ``Ps`` and the spool in units of
@@ -285,7 +286,8 @@ def discrete_plant(point: OperatingPoint, cycle_s: float) -> tuple[np.ndarray, n
     return ad[0], bd[0]
 
 
-def _augment(ad, bd, cycle_s: float, delay_cycles: int):
+def _augment(ad: np.ndarray, bd: np.ndarray, cycle_s: float,
+             delay_cycles: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if delay_cycles < 0:
         raise ConfigError("delay_cycles must be >= 0")
     n_u = max(delay_cycles, 1)
@@ -307,7 +309,8 @@ def _augment(ad, bd, cycle_s: float, delay_cycles: int):
     return f, g, h
 
 
-def augmented_loop(point: OperatingPoint, cycle_s: float, delay_cycles: int = 1):
+def augmented_loop(point: OperatingPoint, cycle_s: float,
+                   delay_cycles: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Open loop ``z+ = F z + G u + H r`` with integral and delayed-command states.
 
     Returns
@@ -318,7 +321,8 @@ def augmented_loop(point: OperatingPoint, cycle_s: float, delay_cycles: int = 1)
     return _augment(*discrete_plant(point, cycle_s), cycle_s, delay_cycles)
 
 
-def closed_loop(point: OperatingPoint, gains: SampledPIGains, delay_cycles: int = 1):
+def closed_loop(point: OperatingPoint, gains: SampledPIGains,
+                delay_cycles: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """Closed loop ``z+ = Phi z + g r`` at the cycle the gains were designed for."""
     f, g, h = augmented_loop(point, gains.cycle_s, delay_cycles)
     k = np.zeros(len(f))
@@ -337,7 +341,7 @@ def spectral_radius(point: OperatingPoint, gains: SampledPIGains, delay_cycles: 
     return float(np.abs(np.linalg.eigvals(closed_loop_matrix(point, gains, delay_cycles))).max())
 
 
-def spectral_radii(points, gains: SampledPIGains, delay_cycles: int = 1) -> np.ndarray:
+def spectral_radii(points: Sequence[OperatingPoint], gains: SampledPIGains, delay_cycles: int = 1) -> np.ndarray:
     """:func:`spectral_radius` of many operating points at once [-]."""
     f, g = _open_loops(points, gains.cycle_s, delay_cycles)
     k = np.zeros(f.shape[-1])
@@ -345,7 +349,8 @@ def spectral_radii(points, gains: SampledPIGains, delay_cycles: int = 1) -> np.n
     return np.abs(np.linalg.eigvals(f - g[:, :, None] * k[None, None, :])).max(axis=1)
 
 
-def _open_loops(points, cycle_s: float, delay_cycles: int):
+def _open_loops(points: Sequence[OperatingPoint], cycle_s: float,
+                delay_cycles: int) -> tuple[np.ndarray, np.ndarray]:
     """``F`` and ``G`` of :func:`augmented_loop`, stacked over the points."""
     loops = [_augment(ad, bd, cycle_s, delay_cycles)
              for ad, bd in zip(*_discrete_plants(points, cycle_s))]
@@ -521,7 +526,12 @@ class _Targets:
         return log_itse, np.maximum(margins, -1e3)
 
 
-def _optimise(evaluate, targets: _Targets, theta, n_points: int):
+#: Figures of :meth:`_DesignSet.figures`: radius (1 and 2 cycles of delay), ITSE, peak command, overshoot.
+_Figures = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def _optimise(evaluate: Callable[[np.ndarray, np.ndarray], _Figures], targets: _Targets, theta: np.ndarray,
+              n_points: int) -> tuple[np.ndarray, bool]:
     """Active-set minimisation of the worst log-ITSE under the targets' constraints."""
 
     def slack(th, idx):
