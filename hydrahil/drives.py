@@ -4,10 +4,17 @@ from __future__ import annotations
 import importlib
 from dataclasses import dataclass, field, replace
 from importlib import resources
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any, TypeVar
 
 from hydrahil.bus.contract import SignalContract
+from hydrahil.controllers.base import ControlLaw
 from hydrahil.errors import ConfigError
+from hydrahil.plants.base import Plant
+from hydrahil.plants.parameters import Overridable
+
+_T = TypeVar("_T")
 
 
 def _matrix_directory() -> Path:
@@ -79,32 +86,38 @@ class Drive:
         """Signals compared with the reference, one per axis."""
         return self.tracked or tuple(c.name for c in self.contract if c.sender == "plant")[:1]
 
-    def make_params(self, overrides: dict | None = None):
-        """Nominal parameters with ``overrides`` applied (SI units)."""
-        return _load(self.params)().with_overrides(**(overrides or {}))
+    def make_params(self, overrides: dict | None = None) -> Any:
+        """Nominal parameters with ``overrides`` applied (SI units): an instance of the drive's
+        :attr:`params` class, named by a string, so its fields are not known to a type checker."""
+        return _load(self.params, Overridable)().with_overrides(**(overrides or {}))
 
-    def make_plant(self, params: dict | None = None, **options):
+    def make_plant(self, params: dict | None = None, **options: object) -> Plant:
         """A fresh plant of this drive; ``params`` overrides, ``options`` go to its constructor."""
-        return _load(self.plant)(self.make_params(params), **options)
+        plant_class: Callable[..., Plant] = _load(self.plant, Plant)   # each model's own constructor
+        return plant_class(self.make_params(params), **options)
 
-    def law_class(self, name: str):
+    def law_class(self, name: str) -> type[ControlLaw]:
         """The class of law ``name`` of this drive; unknown names refused."""
         if name not in self.laws:
             raise ConfigError(f"unknown law {name!r} for model {self.name}; choose from: {', '.join(self.laws)}")
-        return _load(self.laws[name])
+        return _load(self.laws[name], ControlLaw)
 
-    def make_law(self, name: str, cycle_s: float, params: dict | None = None, **options):
+    def make_law(self, name: str, cycle_s: float, params: dict | None = None, **options: object) -> ControlLaw:
         """The law ``name`` for this drive, run every ``cycle_s`` [s]; unknown names refused."""
-        law_class = self.law_class(name)
+        law_class: Callable[..., ControlLaw] = self.law_class(name)   # each law's own constructor
         try:
             return law_class(params=self.make_params(params), cycle_s=cycle_s, **options)
         except TypeError as exc:
             raise ConfigError(f"law {name}: {exc}") from None
 
 
-def _load(path: str):
+def _load(path: str, kind: type[_T]) -> type[_T]:
+    """The class at ``path`` (``"module:Name"``), a subclass of ``kind``."""
     module, _, name = path.partition(":")
-    return getattr(importlib.import_module(module), name)
+    loaded = getattr(importlib.import_module(module), name)
+    if not (isinstance(loaded, type) and issubclass(loaded, kind)):
+        raise ConfigError(f"{path} is no {kind.__name__} class")
+    return loaded
 
 
 VALVE_CYLINDER = Drive(
