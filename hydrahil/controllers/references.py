@@ -12,6 +12,7 @@ The sine's default offset equals its amplitude, so that it stays inside the stro
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable, Sequence
 
 import numpy as np
 
@@ -59,7 +60,7 @@ class SineReference(Reference):
 class MultiStepReference(Reference):
     """Levels [m], each held ``period_s`` [s], repeated."""
 
-    def __init__(self, text: str, levels, period_s: float = 1.0):
+    def __init__(self, text: str, levels: Sequence[float], period_s: float = 1.0):
         super().__init__(text)
         self.levels = np.asarray(levels, dtype=float)
         self.period_s = period_s
@@ -89,13 +90,13 @@ def _number(field: str, whole: str) -> float:
     return value
 
 
-def reference_axes(reference) -> int:
+def reference_axes(reference: Callable[[float], object]) -> int:
     """Number of axes of ``reference``: the length of the tuple it gives, else 1."""
     value = reference(0.0)
     return len(value) if isinstance(value, tuple) else 1
 
 
-def check_reference_axes(reference, tracked) -> None:
+def check_reference_axes(reference: Callable[[float], object], tracked: Iterable[str]) -> None:
     """Refuse a reference without exactly one value per tracked signal.
 
     Raises

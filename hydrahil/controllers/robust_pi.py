@@ -13,6 +13,8 @@ with ``percent = 100 x_v / xv_max`` clipped at +-100 %:
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from hydrahil.controllers.base import ControlLaw, GainSpace
@@ -33,14 +35,14 @@ PA_PER_BAR = 1e5
 SEARCHED_FROM = "eq35"
 
 
-def gains_from_multipliers(multipliers) -> tuple[tuple[float, ...], float]:
+def gains_from_multipliers(multipliers: Sequence[float] | np.ndarray) -> tuple[tuple[float, ...], float]:
     """``(K1, K2)`` for the multipliers of Eq. (35)'s ``[k1, k2, k3, K2]``."""
     k1, k2 = PRINTED_GAINS[SEARCHED_FROM]
     m = np.asarray(multipliers, dtype=float)
     return tuple(float(v) for v in np.asarray(k1) * m[:3]), float(k2 * m[3])
 
 
-def multipliers_of(k1, k2) -> np.ndarray:
+def multipliers_of(k1: Sequence[float] | np.ndarray, k2: float) -> np.ndarray:
     """Inverse of :func:`gains_from_multipliers`."""
     b1, b2 = PRINTED_GAINS[SEARCHED_FROM]
     return np.append(np.asarray(k1, dtype=float) / np.asarray(b1), k2 / b2)
