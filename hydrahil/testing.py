@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 import threading
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -181,8 +182,8 @@ class PlantUnderTest:
     """
 
     def __init__(self, interface: str = "virtual", channel: str = "hydrahil-hil", model: str = "valve-cylinder",
-                 dbc=None, params: dict | None = None, timeout_cycles: int = 3, x0: float = 0.0,
-                 spin_s: float = SHARED_SPIN_S, binding=None):
+                 dbc: str | Path | None = None, params: dict | None = None, timeout_cycles: int = 3, x0: float = 0.0,
+                 spin_s: float = SHARED_SPIN_S, binding: str | Path | None = None):
         self.spec = RunSpec(model=model, dbc=None if dbc is None else str(dbc), params=dict(params or {}),
                             timeout_cycles=timeout_cycles, x0=x0, spin_s=spin_s, duration_s=None,
                             bus=BusSpec(interface, channel), binding=None if binding is None else str(binding))
@@ -194,20 +195,21 @@ class PlantUnderTest:
         self.stats: TickStats | None = None
         self.faults: list = []
 
-    def at(self, t: float, **overrides) -> "PlantUnderTest":
+    def at(self, t: float, **overrides: float) -> "PlantUnderTest":
         """Change plant parameters (SI, e.g. ``F0=100.0``, ``Ps=14e6``) at run time ``t`` [s]."""
         self.node.plant.params.with_overrides(**overrides)  # refuse bad names now
         self.scenario.events.append((t, overrides))
         self.scenario.events.sort(key=lambda e: e[0])
         return self
 
-    def fault(self, kind: str, start_s: float, duration_s: float = math.inf, **options) -> "PlantUnderTest":
+    def fault(self, kind: str, start_s: float, duration_s: float = math.inf,
+              **options: str | float) -> "PlantUnderTest":
         """Inject a fault of ``kind`` from run time ``start_s`` for ``duration_s`` [s].
 
         Any fault of :mod:`hydrahil.faults` acting on the plant: its sensors, the frames
         it sends (``sender="plant"``), its physics, or a flood from its interface.
         """
-        spec = make_fault(kind, start_s, duration_s, **options)
+        spec = make_fault(kind, start_s, duration_s, None, **options)   # where: None, not in a file
         if spec.family == "frame" and spec["sender"] != "plant":
             raise ConfigError(f"fault {spec.text}: the controller under test is not ours to fault")
         self.spec.check_faults((spec,))
