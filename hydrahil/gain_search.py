@@ -26,13 +26,23 @@ Both return the cost (:mod:`hydrahil.tuning.costs`) combined over the plants by
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from hydrahil.errors import ConfigError, HydrahilError
 from hydrahil.tuning.costs import aggregate as combine
 from hydrahil.tuning.costs import cost_function, evaluate_cost
+
+if TYPE_CHECKING:
+    from hydrahil.controllers.base import GainSpace
+    from hydrahil.controllers.reference_base import Reference
+    from hydrahil.plants.valve_cylinder import ValveCylinderParams
+
+#: Gains or gain multipliers as given: a sequence or an array of floats.
+Gains = Sequence[float] | np.ndarray
 
 EVALUATIONS = ("linear", "ideal", "lockstep")
 #: Chapter-3 trajectories (amplitudes not given in the book): a 20 mm, 0.5 Hz sine and
@@ -41,7 +51,7 @@ EVALUATIONS = ("linear", "ideal", "lockstep")
 TRAJECTORIES = {"sine": "sine:0.02:0.5:0", "chaotic": "lorenz:0.02:0.5:0"}
 
 
-def make_trajectory(spec: str, duration_s: float = 100.0):
+def make_trajectory(spec: str, duration_s: float = 100.0) -> Reference:
     """A reference from a name of :data:`TRAJECTORIES`, a ``lorenz:AMP:SCALE:OFFSET``
     text or any :func:`~hydrahil.controllers.references.parse_reference` form."""
     from hydrahil.controllers.lorenz_reference import LorenzReference
@@ -61,7 +71,7 @@ def make_trajectory(spec: str, duration_s: float = 100.0):
     return parse_reference(text)
 
 
-def gain_space(model: str, law: str):
+def gain_space(model: str, law: str) -> GainSpace | None:
     """The :class:`~hydrahil.controllers.base.GainSpace` the law ``law`` of ``model`` declares, or None."""
     from hydrahil.drives import get_drive
 
@@ -79,7 +89,7 @@ def searchable_laws() -> list[tuple[str, str]]:
             if gain_space(model, law) is not None]
 
 
-def grid_points(points: str):
+def grid_points(points: str) -> list[ValveCylinderParams]:
     """Valve-cylinder parameter sets: the 162-point ``grid`` or the ``nominal`` point."""
     from hydrahil.plants.valve_cylinder import ValveCylinderParams, uncertainty_grid
 
@@ -125,20 +135,20 @@ class PrintedGainObjective:
         grid_points(self.points)
 
     @staticmethod
-    def gains(multipliers):
+    def gains(multipliers: Gains) -> tuple[tuple[float, ...], float]:
         """``(K1, K2)`` for the multipliers of Eq. (35)'s ``[k1, k2, k3, K2]``."""
         from hydrahil.controllers.robust_pi import gains_from_multipliers
 
         return gains_from_multipliers(multipliers)
 
     @staticmethod
-    def multipliers(k1, k2) -> np.ndarray:
+    def multipliers(k1: Gains, k2: float) -> np.ndarray:
         """Inverse of :meth:`gains`."""
         from hydrahil.controllers.robust_pi import multipliers_of
 
         return multipliers_of(k1, k2)
 
-    def __call__(self, multipliers) -> float:
+    def __call__(self, multipliers: Gains) -> float:
         k1, k2 = self.gains(multipliers)
         params = grid_points(self.points)
         if self.evaluation == "linear":
@@ -162,7 +172,7 @@ class PrintedGainObjective:
         t = np.arange(0.0, self.horizon_s + 5e-4, 1e-3)
         return [evaluate_cost(self.cost, t, e) for e in step_errors(a, b, c, self.step, t)]
 
-    def _run(self, p, k1, k2) -> float:
+    def _run(self, p: ValveCylinderParams, k1: Gains, k2: float) -> float:
         from hydrahil.controllers.references import StepReference
 
         reference = StepReference(f"step:{self.step:g}", self.step)
@@ -251,7 +261,7 @@ class LawGainObjective:
         run = run_sampled_loop(drive.make_plant(), law, reference, self.duration_s)
         return run.t, run.error
 
-    def __call__(self, x) -> float:
+    def __call__(self, x: Gains) -> float:
         try:
             t, e = self.errors(x)
         except (HydrahilError, ValueError, ArithmeticError):
