@@ -11,12 +11,14 @@ per run; :class:`hydrahil.testing.PlantUnderTest` makes one too.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from functools import cached_property
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import can
+from can.io.generic import MessageWriter
 
 from hydrahil.bus.link import BITRATE_RANGE, TX_QUEUE_DEPTH, CanLink
 from hydrahil.drives import Drive, get_drive
@@ -25,7 +27,14 @@ from hydrahil.nodes.controller_node import TRIGGERS
 from hydrahil.runtime.realtime import SPIN_S
 
 if TYPE_CHECKING:
+    from hydrahil.bus.binding import BoundMatrix
+    from hydrahil.bus.node import TickedNode
+    from hydrahil.controllers.base import ControlLaw
     from hydrahil.controllers.reference_base import Reference
+    from hydrahil.faults import FaultSession
+    from hydrahil.faults.spec import FaultSpec
+
+_Value = TypeVar("_Value")
 
 CLOCKS = ("realtime", "virtual")
 #: How the drive speaks on the bus: hydrahil's own CAN matrix, or as CANopen devices.
@@ -59,7 +68,7 @@ class Range:
         span = f"> {low} and <= {high}" if self.open_low else f"{low}..{high}"
         return f"{span} {unit}".strip()
 
-    def contains(self, value) -> bool:
+    def contains(self, value: object) -> bool:
         """Whether ``value`` (SI) is allowed."""
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             return False
@@ -68,11 +77,12 @@ class Range:
         above = value > self.low if self.open_low else value >= self.low
         return above and value <= self.high
 
-    def check(self, name: str, value, scale: float = 1.0, unit: str | None = None):
+    def check(self, name: str, value: _Value, scale: float = 1.0, unit: str | None = None) -> _Value:
         """``value`` (SI) if allowed, else a :class:`ConfigError` naming ``name`` and the range."""
         if not self.contains(value):
-            number = isinstance(value, (int, float)) and not isinstance(value, bool)
-            shown = value / scale if number and scale != 1.0 else value   # as given: 128, not 128.0
+            shown: object = value   # as given: 128, not 128.0
+            if isinstance(value, (int, float)) and not isinstance(value, bool) and scale != 1.0:
+                shown = value / scale
             raise ConfigError(f"{name} must be {self.text(scale, unit)}, got {shown!r}")
         return value
 
@@ -431,7 +441,7 @@ class RunSpec:
         taken = set(inspect.signature(self.drive.law_class(self.law_name)).parameters)
         return {name: value for name, value in self.law_settings.items() if name not in taken}
 
-    def set_law_gains(self, law) -> None:
+    def set_law_gains(self, law: ControlLaw) -> None:
         """Set the gains of :meth:`law_gains` on ``law`` (arrays as float arrays); a
         :class:`ConfigError` for a gain the law does not have."""
         import numpy as np
@@ -564,7 +574,8 @@ class RunSpec:
         """``(plant, controller)``, fresh."""
         return self.plant_node(), self.controller_node()
 
-    def fault_session(self, plant, controller=None, bitrate: float | None = None):
+    def fault_session(self, plant: TickedNode, controller: TickedNode | None = None,
+                      bitrate: float | None = None) -> FaultSession | None:
         """The :class:`~hydrahil.faults.FaultSession` of :attr:`faults` on the nodes, None without faults.
 
         ``bitrate`` sizes floods on a modelled link [bit/s] (lockstep runs only).
@@ -578,7 +589,7 @@ class RunSpec:
         return FaultSession(plant, controller, self.faults, bitrate=bitrate if lockstep else None,
                             lockstep=lockstep, slack_cycles=0.0 if lockstep else REALTIME_SLACK_CYCLES)
 
-    def check_faults(self, faults) -> None:
+    def check_faults(self, faults: Sequence[FaultSpec]) -> None:
         """Refuse faults the matrix cannot show: their reactions are judged from the plant's
         status message, and CRC and alive-counter faults need E2E-protected messages."""
         if not faults or self.binding is None:
@@ -609,9 +620,11 @@ class RunSpec:
         return run_realtime(node, bus, self.duration_s, stop, spin_s=self.spin_s, logger=logger, progress=progress)
 
 
-def spec_default(name: str, of: type | None = None):
+def spec_default(name: str, of: type | None = None) -> Any:
     """The default of field ``name`` of :class:`RunSpec` (or of ``of``, one of its parts such as
-    :class:`LinkSpec`), in the field's own unit: the one place a command line's default is written."""
+    :class:`LinkSpec`), in the field's own unit: the one place a command line's default is written.
+
+    Its type is the named field's (a number, a string, None), known only from ``name``."""
     from dataclasses import MISSING, fields
 
     found = {f.name: f for f in fields(of or RunSpec)}[name]
@@ -641,9 +654,10 @@ def watchdog_cycles(spec: RunSpec) -> int:
 _command_cycles: dict[tuple, float] = {}
 
 
-def _canopen_part(module: str, name: str):
+def _canopen_part(module: str, name: str) -> Any:
     """``name`` of ``hydrahil.devices.<module>`` (``cia408`` -> its device module); a
-    :class:`HydrahilError` when this build does not have it."""
+    :class:`HydrahilError` when this build does not have it. Its type is the named part's (a
+    builder function or a master class), known only from ``name``."""
     import importlib
     full = f"hydrahil.devices.{module}"
     try:
@@ -652,7 +666,7 @@ def _canopen_part(module: str, name: str):
         raise HydrahilError(f"{full}.{name} is not part of this build of hydrahil") from None
 
 
-def bound_matrix(drive: Drive, binding: str, dbc: str | None = None):
+def bound_matrix(drive: Drive, binding: str, dbc: str | None = None) -> BoundMatrix:
     """The :class:`~hydrahil.bus.binding.BoundMatrix` of ``binding`` for ``drive`` on ``dbc`` (or the file's DBC)."""
     from hydrahil.bus.binding import BoundMatrix, load_binding
     bound = load_binding(binding)
@@ -663,7 +677,7 @@ def bound_matrix(drive: Drive, binding: str, dbc: str | None = None):
 
 
 @contextmanager
-def frame_logger(path: str | None):
+def frame_logger(path: str | None) -> Iterator[MessageWriter | None]:
     """A python-can ``Logger`` for ``path`` (None: no recording), stopped on exit."""
     if path is None:
         yield None
