@@ -11,16 +11,18 @@ quantisation, one cycle of delay). Points run in parallel through any
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
+from enum import Enum
 from pathlib import Path
 
 import numpy as np
 
 from hydrahil.bus.busload import bus_load
-from hydrahil.lockstep_run import run_lockstep
+from hydrahil.lockstep_run import AnyRun, run_lockstep
 from hydrahil.run_spec import LinkSpec, RunSpec, watchdog_cycles
-from hydrahil.trace import reference_name
+from hydrahil.trace import LabelledTrace, reference_name
 
 BITRATES = (125_000, 250_000, 500_000, 1_000_000)
 CYCLES_MS = (0.5, 1.0, 2.0, 5.0, 10.0)
@@ -108,7 +110,7 @@ def ideal_itse(law_name: str, cycle_ms: float, reference: str, duration_s: float
     return simulate_sampled(ValveCylinderParams(), law, parse_reference(reference), duration_s).itse
 
 
-def judge_stability(t, e, step: float, plant_state: str) -> tuple[bool, str]:
+def judge_stability(t: np.ndarray, e: np.ndarray, step: float, plant_state: str) -> tuple[bool, str]:
     """Stable when the plant is finite and the last fifth of the run stays near the reference."""
     if plant_state == "fault":
         return False, "plant state diverged (non-finite)"
@@ -145,19 +147,24 @@ def run_point(point: StudyPoint, itse_ideal_value: float) -> StudyResult:
                        tracking["settling_time_s"], run.link.busy_time_s / point.duration_s, stable, note)
 
 
-def judge_run(run) -> tuple[bool, str]:
+def judge_run(run: AnyRun) -> tuple[bool, str]:
     """:func:`judge_stability` of a run's first tracked axis."""
-    trace, position = run.controller.trace, run.spec.drive.tracked_signals()[0]
+    trace, spec = run.controller.trace, run.spec
+    assert isinstance(trace, LabelledTrace) and isinstance(spec, RunSpec)   # a compiled run types them as object
+    position = spec.drive.tracked_signals()[0]
     t, r, x = trace.time, trace[reference_name(position)], trace[position]
     return judge_stability(t, r - x, r[-1] - x[0], plant_state(run))
 
 
-def plant_state(run) -> str:
+def plant_state(run: AnyRun) -> str:
     """The state of a lockstep run's plant at its end, in lower case (``running``, ``fault``, ...)."""
-    return run.plant.state.name.lower()
+    state = run.plant.state
+    assert isinstance(state, Enum)   # a compiled run types it as object
+    return state.name.lower()
 
 
-def run_study(points: list[StudyPoint], executor: Executor | None = None, progress=None) -> list[StudyResult]:
+def run_study(points: list[StudyPoint], executor: Executor | None = None,
+              progress: Callable[[int, int], None] | None = None) -> list[StudyResult]:
     """Run every point (ideal baselines first, one per law and cycle), in parallel."""
     own = executor is None
     executor = executor or ProcessPoolExecutor()
@@ -191,7 +198,7 @@ def format_table(results: list[StudyResult]) -> str:
     return "\n".join(lines)
 
 
-def plot_study(results: list[StudyResult], path) -> None:
+def plot_study(results: list[StudyResult], path: str | Path) -> None:
     """Heat maps of the ITSE ratio over bit rate and cycle, one per matrix and resolution."""
     import matplotlib
     matplotlib.use("Agg")
