@@ -15,8 +15,11 @@ import csv
 import io
 import itertools
 import math
+from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import TypedDict, Unpack
 
 import numpy as np
 
@@ -128,8 +131,19 @@ def parameter_sets(grid: bool, values: dict[str, tuple]) -> list[dict]:
     return [{**b, **dict(zip(names, combo))} for b in base for combo in itertools.product(*values.values())]
 
 
-def sweep_runs(parameter_sets: list[dict], fault_sets: list[tuple], bitrates, cycles_ms, seeds: int,
-               root_seed: int, **common) -> list[SweepRun]:
+class SweepCommon(TypedDict, total=False):
+    """What every run of a sweep shares: the keywords of :func:`sweep_spec`."""
+
+    model: str
+    law: str | None
+    reference: str | None
+    duration_s: float
+    link: dict | None
+
+
+def sweep_runs(parameter_sets: list[dict], fault_sets: list[tuple], bitrates: Sequence[int],
+               cycles_ms: Sequence[float | None], seeds: int, root_seed: int,
+               **common: Unpack[SweepCommon]) -> list[SweepRun]:
     """Every combination, in order: parameter set, fault set, bit rate, cycle, replicate.
 
     ``common`` is what every run shares: :func:`sweep_spec`'s model, law, reference,
@@ -175,7 +189,8 @@ def chunked(runs: list, size: int) -> list[list]:
     return [runs[i:i + size] for i in range(0, len(runs), size)]
 
 
-def run_sweep(runs: list[SweepRun], executor: Executor, chunk: int = 1, progress=None) -> list[SweepResult]:
+def run_sweep(runs: list[SweepRun], executor: Executor, chunk: int = 1,
+              progress: Callable[[int, int], None] | None = None) -> list[SweepResult]:
     """Every run through ``executor`` in chunks of ``chunk`` runs, results in run order.
 
     ``progress(done, total)`` after each chunk, in order.
@@ -235,7 +250,7 @@ def table(rows: list[dict]) -> list[dict]:
     return [{c: row.get(c) for c in columns} for row in rows]
 
 
-def plot_sweep(rows: list[dict], path) -> None:
+def plot_sweep(rows: list[dict], path: str | Path) -> None:
     """ITSE of every run (log scale) by run index, one colour per bit rate; unstable runs marked."""
     import matplotlib
     matplotlib.use("Agg")
