@@ -3,11 +3,14 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from hydrahil.bus.codec import MatrixCodec
 from hydrahil.commands import common
+from hydrahil.drives import Drive
 from hydrahil.metrics import performance
 from hydrahil.metrics.latency import percentiles_us
 from hydrahil.metrics.log_files import FORMAT_NAMES
@@ -36,7 +39,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(run=run)
 
 
-def analyze(path, drive, codec, reference=None) -> dict:
+def analyze(path: str | Path, drive: Drive, codec: MatrixCodec, reference: str | None = None) -> dict:
     """The analysis of one recording as a flat dict; a damaged file's ``warning:`` goes to stderr."""
     recording = read_recording(path, codec)
     if recording.damage is not None:

@@ -1,17 +1,23 @@
 """The commands' CANopen paths (``--device cia408`` / ``cia402``): devices, master, and both in one demo."""
 from __future__ import annotations
 
+import argparse
 import threading
 import time
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 from hydrahil.commands import common
 from hydrahil.errors import ConfigError
 from hydrahil.metrics.report import timing_summary, tracking_summary
 from hydrahil.run_spec import RunSpec
 
+if TYPE_CHECKING:   # the CANopen parts load with their commands (optional in a build)
+    from hydrahil.devices.canopen_master import CanopenMaster
+    from hydrahil.runtime.realtime import TickStats
 
-def master_summary(master, stats, horizon_s: float | None = None) -> dict:
+
+def master_summary(master: CanopenMaster, stats: TickStats, horizon_s: float | None = None) -> dict:
     """The CANopen master's summary: its counts and reactions, tick timing and tracking figures."""
     return {**master.summary(), **timing_summary(stats, master), **tracking_summary(master, horizon_s)}
 
@@ -21,7 +27,7 @@ def device_summaries(devices: dict, stats: dict) -> dict:
     return {name: {**node.summary(), "cycles": stats[name].ticks} for name, node in devices.items()}
 
 
-def run_devices(spec: RunSpec, args) -> int:
+def run_devices(spec: RunSpec, args: argparse.Namespace) -> int:
     """``hydrahil plant --device ...``: the device and its encoder, one thread and bus each."""
     from hydrahil.runtime.inprocess import run_nodes
 
@@ -59,7 +65,7 @@ def write_eds(spec: RunSpec, directory: str) -> int:
     return 0
 
 
-def run_master(spec: RunSpec, args) -> int:
+def run_master(spec: RunSpec, args: argparse.Namespace) -> int:
     """``hydrahil controller --device ...``: configure the devices on the bus, then run the master."""
     from hydrahil.devices.config_exchange import NotifierExchange
 

@@ -8,11 +8,14 @@ import numbers
 import signal
 import sys
 import threading
+from collections.abc import Callable
 from contextlib import contextmanager
+from typing import TypeVar
 
 import can
 import can.cli
 
+from hydrahil.bus.node import TickedNode
 from hydrahil.drives import DRIVES
 from hydrahil.errors import ConfigError
 from hydrahil.nodes.controller_node import TRIGGERS
@@ -28,6 +31,8 @@ from hydrahil.run_spec import (  # noqa: F401 (re-exported)
     frame_logger,
     spec_default,
 )
+
+_Number = TypeVar("_Number", int, float)
 
 
 def positive_float(text: str) -> float:
@@ -46,7 +51,7 @@ def positive_int(text: str) -> int:
     return value
 
 
-def _number(text: str, kind):
+def _number(text: str, kind: Callable[[str], _Number]) -> _Number:
     try:
         return kind(text)
     except ValueError:
@@ -54,14 +59,14 @@ def _number(text: str, kind):
             f"not {'an integer' if kind is int else 'a number'}: {text!r}") from None
 
 
-def in_range(name: str, scale: float = 1.0, unit: str | None = None):
+def in_range(name: str, scale: float = 1.0, unit: str | None = None) -> Callable[[str], float]:
     """argparse type: a number whose SI value (``scale`` x the given one) lies in ``RANGES[name]``.
 
     ``unit`` names the unit the option is given in (default: the range's SI unit).
     """
     bound = RANGES[name]
 
-    def parse(text: str):
+    def parse(text: str) -> float:
         value = _number(text, int if bound.integer and scale == 1.0 else float)
         if not bound.contains(value * scale):
             raise argparse.ArgumentTypeError(f"must be {bound.text(scale, unit)}, got {text}")
@@ -71,11 +76,11 @@ def in_range(name: str, scale: float = 1.0, unit: str | None = None):
     return parse
 
 
-def number_list(name: str, scale: float = 1.0, unit: str | None = None):
+def number_list(name: str, scale: float = 1.0, unit: str | None = None) -> Callable[[str], tuple[float, ...]]:
     """argparse type: a comma-separated list of numbers, each as :func:`in_range`."""
     one = in_range(name, scale, unit)
 
-    def parse(text: str) -> tuple:
+    def parse(text: str) -> tuple[float, ...]:
         items = [item for item in text.split(",") if item.strip()]
         if not items:
             raise argparse.ArgumentTypeError(f"not a comma-separated list of numbers: {text!r}")
@@ -255,7 +260,7 @@ def emit_summary(summary: dict, as_json: bool, title: str) -> None:
         print(format_summary(summary, title))
 
 
-def run_on_bus(spec: RunSpec, node, before=None) -> tuple:
+def run_on_bus(spec: RunSpec, node: TickedNode, before: Callable[[can.BusABC], object] | None = None) -> tuple:
     """Run ``node`` on the wall clock on the bus of ``spec`` until its duration or SIGINT/SIGTERM,
     recording to its log; ``before(bus)`` runs first (a CANopen master's configuration), then
     the host tuning. Returns the loop's stats and the host tunings in effect; the bus is shut."""
@@ -317,7 +322,7 @@ def link_spec(args: argparse.Namespace) -> LinkSpec:
     return LinkSpec(**given, **link_model_options(args))
 
 
-def link_model_options(args) -> dict:
+def link_model_options(args: argparse.Namespace) -> dict:
     """:class:`LinkSpec`'s ``latency_s`` [s], ``jitter_s`` [s], ``drop`` and ``corrupt`` of
     :func:`add_link_model_arguments`' flags (those given)."""
     given = {name: getattr(args, name) for name in ("drop", "corrupt") if getattr(args, name, None) is not None}
@@ -336,7 +341,7 @@ def fault_specs(args: argparse.Namespace) -> tuple:
     return tuple(specs + [parse_fault(text) for text in getattr(args, "fault", None) or []])
 
 
-def run_spec(args, **fixed) -> RunSpec:
+def run_spec(args: argparse.Namespace, **fixed: object) -> RunSpec:
     """The one :class:`RunSpec` of a subcommand's parsed flags; ``fixed`` sets what the command decides.
 
     Flags a subcommand does not have keep the :class:`RunSpec` defaults.

@@ -7,6 +7,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from hydrahil.bus.busload import bus_load
+from hydrahil.bus.j1939 import ClaimingNode
 from hydrahil.bus.transport import open_bus
 from hydrahil.commands import common
 from hydrahil.commands.fault_options import add_fault_arguments
@@ -14,8 +15,11 @@ from hydrahil.errors import ConfigError
 from hydrahil.lockstep_run import LockstepRun, run_lockstep
 from hydrahil.metrics.latency import echo_round_trips, percentiles_us
 from hydrahil.metrics.report import controller_summary, device_summary, plant_summary, unprotected_messages
+from hydrahil.nodes.controller_node import ControllerNode
+from hydrahil.nodes.plant_node import PlantNode
 from hydrahil.run_spec import CLOCKS, RANGES, LinkSpec, RunSpec, spec_default
 from hydrahil.runtime.inprocess import run_nodes, run_pair
+from hydrahil.runtime.realtime import TickStats
 
 DESCRIPTION = """Run plant emulator and controller as two nodes in one process and report
 ITSE, overshoot, settling time, bus load and the plant's round trip (sensor frame sent
@@ -85,8 +89,9 @@ def run(args: argparse.Namespace) -> int:
     return finish(summary, plant, controller, args)
 
 
-def finish(summary: dict, plant, controller, args) -> int:
-    """Plot the run (unless ``--plot none``) and print the summary."""
+def finish(summary: dict, plant: object, controller: object, args: argparse.Namespace) -> int:
+    """Plot the run (unless ``--plot none``) and print the summary; ``plant`` and ``controller`` are
+    the nodes the plot reads (a plant node or a CANopen device's engine, a controller node or a master)."""
     if args.plot.lower() != "none":
         from hydrahil.metrics.plots import plot_any_run
         plot_any_run(plant, controller, Path(args.plot))
@@ -121,7 +126,8 @@ def run_virtual(spec: RunSpec) -> tuple[dict, LockstepRun]:
     return summary, run
 
 
-def run_wall_clock(spec: RunSpec, plant, controller, devices: dict | None = None) -> dict:
+def run_wall_clock(spec: RunSpec, plant: PlantNode | ClaimingNode, controller: ControllerNode | ClaimingNode,
+                   devices: dict | None = None) -> dict:
     """Real-time run of the nodes next to a raw python-can echo; the demo's summary.
 
     ``devices``: the drive's nodes by name (default: ``plant`` alone), ``plant`` the first.
@@ -141,6 +147,7 @@ def run_wall_clock(spec: RunSpec, plant, controller, devices: dict | None = None
             stats = run_nodes({"controller": controller, **devices}, spec.duration_s, logger=logger, stop=stop,
                               logged=next(iter(devices)))
             plant_stats, controller_stats = stats[next(iter(devices))], stats["controller"]
+    assert spec.duration_s is not None, "the demo's --duration always gives one"
     summary = demo_summary(plant, plant_stats, controller, controller_stats, echo, spec.duration_s)
     if devices is not None and len(devices) > 1:
         summary["devices"] = device_summary(devices, stats)
@@ -159,7 +166,8 @@ def recorded_timing(spec: RunSpec) -> tuple[RunSpec, dict, dict]:
 
     assert spec.latency_from is not None, "called for a run with --latency-from only"
     drive, codec = spec.drive, spec.codec
-    recorded = analyze(spec.latency_from, drive, codec, spec.reference or drive.default_reference)
+    reference = spec.reference or drive.default_reference
+    recorded = analyze(spec.latency_from, drive, codec, reference if isinstance(reference, str) else reference.text)
     samples = controller_reactions(read_recording(spec.latency_from, codec), drive.sensor_messages,
                                    drive.command_messages)
     if samples.size == 0:
@@ -172,7 +180,8 @@ def recorded_timing(spec: RunSpec) -> tuple[RunSpec, dict, dict]:
     return replace(spec, link=LinkSpec(bitrate=None, seed=spec.link.seed)), timing, figures
 
 
-def demo_summary(plant, plant_stats, controller, controller_stats, echo, duration) -> dict:
+def demo_summary(plant: PlantNode | ClaimingNode, plant_stats: TickStats, controller: ControllerNode | ClaimingNode,
+                 controller_stats: TickStats, echo: list[float], duration: float) -> dict:
     """The demo's flat summary: tracking, timing, bus load, latency against the echo floor."""
     c = controller_summary(controller, controller_stats, horizon_s=duration)
     p = plant_summary(plant, plant_stats)

@@ -15,9 +15,12 @@ import math
 import sys
 from pathlib import Path
 
-from hydrahil.bus.binding import Binding, BoundMatrix, bind_signal, load_binding
+from cantools.database.can import Database, Message
+
+from hydrahil.bus.binding import Binding, BoundMatrix, BoundSignal, bind_signal, load_binding
 from hydrahil.bus.busload import frame_bits_mean, frame_bits_worst_case
 from hydrahil.bus.codec import build_protected, e2e_data_id, load_database
+from hydrahil.bus.contract import SignalContract
 from hydrahil.bus.units import to_si
 from hydrahil.commands import common
 from hydrahil.drives import DRIVES, Drive, get_drive
@@ -127,7 +130,7 @@ def check_matrix(dbc: Path, bitrate: int, drive: Drive, binding: Binding | None 
     return report
 
 
-def _message_line(database, message, dbc_name: str) -> dict:
+def _message_line(database: Database, message: Message, dbc_name: str) -> dict:
     """One message of the report: ID, bytes, cycle, bits on the wire, protection."""
     problem = None
     bits: int | None
@@ -178,7 +181,7 @@ def _suggestion(lines: list[dict], bitrate: int) -> str:
     return f"cycles that fit: {shown}{more} ({load:.1%})"
 
 
-def _signal_line(item, bound, warnings: list[str]) -> dict:
+def _signal_line(item: SignalContract, bound: BoundSignal, warnings: list[str]) -> dict:
     """One bound model signal: resolution and range in SI against the model's needs."""
     si_factor, si_unit = to_si(item.unit)
     resolution_si, need_si = bound.scale * si_factor, item.resolution * si_factor

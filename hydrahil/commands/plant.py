@@ -7,7 +7,7 @@ from hydrahil.commands import common
 from hydrahil.commands.fault_options import add_fault_arguments
 from hydrahil.errors import ConfigError
 from hydrahil.metrics.report import device_summary, plant_summary, unprotected_messages
-from hydrahil.run_spec import RANGES, spec_default
+from hydrahil.run_spec import RANGES, RunSpec, spec_default
 
 DESCRIPTION = """Emulate a hydraulic drive on a CAN bus. Publishes the sensor messages of
 the model's DBC at their GenMsgCycleTime on absolute deadlines, integrates the plant
@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def run_devices(spec, args) -> int:
+def run_devices(spec: RunSpec, args: argparse.Namespace) -> int:
     """Every device node of the binding's topology, each on its own bus, one thread each."""
     from hydrahil.runtime.inprocess import run_nodes
     if spec.faults:

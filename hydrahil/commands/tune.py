@@ -4,6 +4,8 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -11,6 +13,11 @@ from hydrahil.commands import common
 from hydrahil.commands.executor_options import add_executor_arguments, executor
 from hydrahil.errors import ConfigError
 from hydrahil.run_spec import RANGES
+
+if TYPE_CHECKING:   # the searches load with their subcommand
+    from hydrahil.controllers.base import GainSpace
+    from hydrahil.gain_search import LawGainObjective, PrintedGainObjective
+    from hydrahil.tuning.population import SearchResult
 
 DESCRIPTION = """Robust-stability check of the chapter-1 printed law over the uncertainty
 grid (tune check), and the gain searches of the book: the sine-cosine algorithm of
@@ -105,7 +112,7 @@ def run_check(args: argparse.Namespace) -> int:
     return 0
 
 
-def search_problem(args: argparse.Namespace):
+def search_problem(args: argparse.Namespace) -> tuple[PrintedGainObjective | LawGainObjective, GainSpace]:
     """``(objective, space)`` for the flags."""
     from hydrahil.gain_search import LawGainObjective, PrintedGainObjective, gain_space, searchable_laws
 
@@ -123,10 +130,10 @@ def search_problem(args: argparse.Namespace):
                             args.cost, args.evaluate or "ideal"), space
 
 
-def _progress(name: str):
+def _progress(name: str) -> Callable[[int, int, float], None]:
     start = time.perf_counter()
 
-    def report(iteration, iterations, best):
+    def report(iteration: int, iterations: int, best: float) -> None:
         print(f"{name} {iteration}/{iterations}  best {best:.6g}  {time.perf_counter() - start:.1f} s",
               file=sys.stderr, flush=True)
     return report
@@ -150,7 +157,8 @@ def run_search(args: argparse.Namespace) -> int:
     return 0
 
 
-def search_summary(args, objective, space, result, printed_costs, wall_s) -> dict:
+def search_summary(args: argparse.Namespace, objective: PrintedGainObjective | LawGainObjective, space: GainSpace,
+                   result: SearchResult, printed_costs: dict[str, float], wall_s: float) -> dict:
     """Tuned gains next to the printed ones, with their costs."""
     def named(values):
         if args.law == "robust-pi-printed":
