@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import Callable, TypeGuard
 
 from hydrahil.bus.e2e import Verdict
+from hydrahil.bus.j1939 import ClaimingNode
 from hydrahil.errors import ConfigError
 from hydrahil.faults.base import Effect, FaultedNode
 from hydrahil.faults.frames import Drop, FrameFault
@@ -88,8 +89,8 @@ class ReactionMonitor:
         The bus arbitrates by ID (a modelled link with a bit rate): a flood can starve it.
     """
 
-    def __init__(self, plant: PlantNode, controller: ControllerNode | None = None, slack_cycles: float = 0.0,
-                 arbitrated: bool = True) -> None:
+    def __init__(self, plant: PlantNode | ClaimingNode, controller: ControllerNode | ClaimingNode | None = None,
+                 slack_cycles: float = 0.0, arbitrated: bool = True) -> None:
         if plant.status_codec is None:
             raise ConfigError("reactions are judged from the plant's status message, and "
                               f"{plant.drive.name} sends none")
@@ -423,6 +424,6 @@ def recovery_watch(effect: Effect, node: FaultedNode, now: float, monitor: React
                  within=RECOVERY_CYCLES + (FLOOD_DRAIN_CYCLES if spec.kind == "flood" else 0))
 
 
-def _gaps(node: PlantNode | ControllerNode) -> int:
+def _gaps(node: PlantNode | ControllerNode | ClaimingNode) -> int:
     """Timeouts a node has gone through (fail-safe entries of a plant, stale entries of a controller)."""
     return node.fail_safe_entries if isinstance(node, PlantNode) else node.stale_entries

@@ -12,6 +12,7 @@ from collections.abc import Iterable
 
 import can
 
+from hydrahil.bus.j1939 import ClaimingNode
 from hydrahil.bus.link import CanLink
 from hydrahil.bus.node import TickedNode
 from hydrahil.errors import ConfigError
@@ -54,7 +55,8 @@ class FaultSession:
         Cycles allowed beyond each reaction bound (see :class:`ReactionMonitor`).
     """
 
-    def __init__(self, plant: PlantNode, controller: ControllerNode | None, specs: Iterable[FaultSpec],
+    def __init__(self, plant: PlantNode | ClaimingNode, controller: ControllerNode | ClaimingNode | None,
+                 specs: Iterable[FaultSpec],
                  bitrate: float | None = 1_000_000, lockstep: bool = True, slack_cycles: float = 0.0) -> None:
         self.plant, self.controller = plant, controller
         self.specs = list(specs)
