@@ -31,7 +31,7 @@ class Plan:
     soak_interval_s: float
 
     @classmethod
-    def for_mode(cls, mode: str, phase_s: float | None = None) -> "Plan":
+    def for_mode(cls, mode: str, phase_s: float | None = None) -> Plan:
         """The plan of ``quick`` or ``full`` mode; ``phase_s`` shortens every phase to about that."""
         if mode == "full":
             plan = cls(30.0, 20000, 20.0, 10.0, 3, 15, 2000, 600.0, 10.0)
@@ -98,9 +98,9 @@ def variants(priority: int, fifo_ok: bool) -> dict:
 
 def run_cost(plan: Plan, templates) -> dict:
     from bench.cost import codec_costs, plant_costs
+    from bench.lockstep_speed import warm_kernels
     from bench.stages import stage_costs
     from hydrahil.drives import get_drive
-    from bench.lockstep_speed import warm_kernels
     from hydrahil.nodes.factory import load_matrix
 
     warm_kernels()  # the plant's cost as long runs see it: compiled where numba is

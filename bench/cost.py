@@ -17,9 +17,8 @@ import timeit
 
 from cantools.autosar import compute_profile2_crc
 
-from hydrahil.bus.codec import FrameInbox
-
 from bench.nodes import plant_at
+from hydrahil.bus.codec import FrameInbox
 
 #: Messages sent every cycle of the loop (two sensor frames, one command frame).
 CYCLIC = ("PlantMotion", "PlantPressure", "ValveCommandFrame")
@@ -48,34 +47,40 @@ def _frames(codec, n: int = 16) -> list[bytes]:
     return [codec.encode(SAMPLE_VALUES) for _ in range(n)]
 
 
+def _codec_calls(codec) -> tuple[dict, FrameInbox]:
+    """The four timed calls on ``codec``'s message (hydrahil's encode and decode, cantools' with
+    the CRC), and the inbox the decode goes through."""
+    values = {k: SAMPLE_VALUES[k] for k in codec.signal_names}
+    frames = _frames(codec)
+    cycle = itertools.cycle(frames)
+    inbox = FrameInbox([codec])
+    frame_id = codec.frame_id
+    message, data_id = codec.message, codec.data_id
+    raw = {codec.crc_name: 0, codec.counter_name: 1, **values}
+    frame = frames[0]
+
+    def cantools_encode():
+        payload = bytearray(message.encode(raw, scaling=True, strict=True))
+        payload[0] = compute_profile2_crc(bytes(payload), data_id)
+        return payload
+
+    def cantools_decode():
+        compute_profile2_crc(frame, data_id)
+        return message.decode(frame, decode_choices=False, scaling=True)
+
+    return {"encode": lambda: codec.encode(values),
+            "decode": lambda: inbox.accept(frame_id, codec.is_extended_id, next(cycle)),
+            "cantools_encode": cantools_encode, "cantools_decode": cantools_decode}, inbox
+
+
 def codec_costs(matrix, repeat: int = 7, number: int = 2000) -> dict:
     """Per-frame encode and decode cost [us] of the cyclic messages of ``matrix``, and the cantools baseline."""
     per_message = {}
     for name in CYCLIC:
         codec = matrix.by_name[name]
-        values = {k: SAMPLE_VALUES[k] for k in codec.signal_names}
-        frames = _frames(codec)
-        cycle = itertools.cycle(frames)
-        inbox = FrameInbox([codec])
-        frame_id = codec.frame_id
+        calls, inbox = _codec_calls(codec)
         accepted = inbox.accepted
-        message, data_id = codec.message, codec.data_id
-        raw = {codec.crc_name: 0, codec.counter_name: 1, **values}
-        frame = frames[0]
-
-        def cantools_encode():
-            payload = bytearray(message.encode(raw, scaling=True, strict=True))
-            payload[0] = compute_profile2_crc(bytes(payload), data_id)
-            return payload
-
-        def cantools_decode():
-            compute_profile2_crc(frame, data_id)
-            return message.decode(frame, decode_choices=False, scaling=True)
-
-        t = median_call_s({"encode": lambda: codec.encode(values),
-                           "decode": lambda: inbox.accept(frame_id, codec.is_extended_id, next(cycle)),
-                           "cantools_encode": cantools_encode, "cantools_decode": cantools_decode},
-                          number, repeat)
+        t = median_call_s(calls, number, repeat)
         if inbox.accepted == accepted or sum(inbox.rejected.values()):
             raise RuntimeError(f"{name}: frames rejected by the inbox during the decode benchmark")
         per_message[name] = {f"{k}_us": v * 1e6 for k, v in t.items()}

@@ -10,12 +10,11 @@ from __future__ import annotations
 
 import time
 
+from bench.nodes import plant_at
 from hydrahil.bus.transport import open_bus
 from hydrahil.metrics.latency import percentiles_us
 from hydrahil.runtime.host import prepare_realtime, release_realtime
 from hydrahil.runtime.realtime import SPIN_S, run_realtime
-
-from bench.nodes import plant_at
 
 RATES_HZ = (1000, 2000, 5000)
 

@@ -16,15 +16,14 @@ import signal
 import sys
 import time
 
+from bench.namespace import REPO
+from bench.processes import HYDRAHIL, PATIENT_CYCLES, STARTUP_S, Processes, host_flags, last_json
+from bench.progress import note
 from hydrahil.bus.transport import open_bus
 from hydrahil.metrics.latency import echo_round_trips, percentiles_us
 from hydrahil.metrics.report import controller_summary, plant_summary
 from hydrahil.runtime.host import prepare_realtime, release_realtime
 from hydrahil.runtime.inprocess import run_pair
-
-from bench.namespace import REPO
-from bench.processes import HYDRAHIL, PATIENT_CYCLES, STARTUP_S, Processes, host_flags, last_json
-from bench.progress import note
 
 ECHO_ID = 0x7F0
 NODE_KEYS = ("cycles", "overruns", "skipped", "tick_late_p50_us", "tick_late_p99_us", "frames_sent",

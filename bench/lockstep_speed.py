@@ -307,7 +307,7 @@ def sampled_and_plant_factors(templates, duration: float, repeat: int = 3) -> di
         run = run_sampled_loop(spec.drive.make_plant(params={}, x0=0.0), copy.deepcopy(law), reference, duration,
                                delay_cycles=1, advance_first=True)
         loop_walls.append(time.perf_counter() - t0)
-        commands = [dict(zip(run.command, values)) for values in zip(*run.command.values())]
+        commands = [dict(zip(run.command, values, strict=False)) for values in zip(*run.command.values(), strict=False)]
         plant = spec.drive.make_plant(params={}, x0=0.0)
         cycle = law.cycle_s
         t0 = time.perf_counter()

@@ -21,7 +21,7 @@ def plot_latency(variants: dict, path: Path) -> Path:
     """
     plt = _pyplot()
     fig, axes = plt.subplots(len(variants), 1, figsize=(9, 3.2 * len(variants)), squeeze=False)
-    for ax, (label, result) in zip(axes[:, 0], variants.items()):
+    for ax, (label, result) in zip(axes[:, 0], variants.items(), strict=False):
         echo = np.asarray(result["samples"]["echo_s"]) * 1e6
         latency = result["samples"]["plant_round_trip_s"]
         latency = np.asarray(latency) * 1e6 if latency else np.empty(0)

@@ -6,11 +6,10 @@ import subprocess
 import sys
 import time
 
-from hydrahil.drives import get_drive
-from hydrahil.nodes.factory import load_matrix
-
 from bench.namespace import REPO, child_env, helpers
 from bench.progress import note
+from hydrahil.drives import get_drive
+from hydrahil.nodes.factory import load_matrix
 
 STARTUP_S = 60.0      # longest wait for the controller's first frame (it designs its law first) [s]
 PATIENT_CYCLES = 200  # node watchdogs: a starved process must not flip them into fail-safe

@@ -23,14 +23,13 @@ import tempfile
 import time
 from pathlib import Path
 
+from bench.namespace import REPO, helpers
+from bench.processes import HYDRAHIL, PATIENT_CYCLES, STARTUP_S, Processes, host_flags, last_json
+from bench.progress import note
 from hydrahil.bus.transport import open_bus
 from hydrahil.drives import get_drive
 from hydrahil.metrics.latency import echo_round_trips, echoing, percentiles_us
 from hydrahil.nodes.factory import load_matrix
-
-from bench.namespace import REPO, helpers
-from bench.processes import HYDRAHIL, PATIENT_CYCLES, STARTUP_S, Processes, host_flags, last_json
-from bench.progress import note
 
 ECHO_ID = 0x7F0        # the echo paced at 1 ms
 HOT_ECHO_ID = 0x7E0    # the echo sent back to back
@@ -58,7 +57,7 @@ def controller_reactions(times, ids, sensor_ids: frozenset, command_ids: frozens
     out: list[float] = []
     seen: set[int] = set()
     complete_at = None
-    for t, frame_id in zip(times, ids):
+    for t, frame_id in zip(times, ids, strict=False):
         if frame_id in sensor_ids:
             seen.add(frame_id)
             if len(seen) == len(sensor_ids):
@@ -74,7 +73,7 @@ def echo_reactions(times, ids, echo_id: int = ECHO_ID) -> list[float]:
     """Times [s] from each frame ``echo_id`` to the next answer ``echo_id + 1``."""
     out: list[float] = []
     asked = None
-    for t, frame_id in zip(times, ids):
+    for t, frame_id in zip(times, ids, strict=False):
         if frame_id == echo_id:
             asked = t
         elif frame_id == echo_id + 1 and asked is not None:
@@ -186,9 +185,8 @@ def run_virtual(templates, duration: float, echo_count: int) -> dict:
     """
     from array import array
 
-    from hydrahil.runtime.inprocess import run_pair
-
     from bench.sniffer import drain
+    from hydrahil.runtime.inprocess import run_pair
 
     sensor_ids, command_ids = message_ids()
     channel = f"bench-reaction-{time.monotonic_ns()}"

@@ -17,11 +17,10 @@ import time
 
 import can
 
-from hydrahil.bus.crc import profile2_crc
-from hydrahil.bus.transport import open_bus
-
 from bench.cost import plant_costs
 from bench.nodes import NodeTemplates
+from hydrahil.bus.crc import profile2_crc
+from hydrahil.bus.transport import open_bus
 
 WARM_CYCLES = 300
 

@@ -2,9 +2,9 @@
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from importlib import resources
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
 

@@ -67,7 +67,7 @@ def make_trajectory(spec: str, duration_s: float = 100.0) -> Reference:
         if len(values) > 3 or not all(math.isfinite(v) for v in values):
             raise ConfigError(f"bad chaotic trajectory {text!r}; use lorenz:AMP:SCALE:OFFSET "
                               "(at most three finite numbers)")
-        return LorenzReference(**dict(zip(("amplitude", "time_scale", "offset"), values)), duration_s=duration_s)
+        return LorenzReference(**dict(zip(("amplitude", "time_scale", "offset"), values, strict=False)), duration_s=duration_s)
     return parse_reference(text)
 
 
@@ -244,7 +244,7 @@ class LawGainObjective:
         """``(t, r - x)`` of one run with gains ``x`` [s, m]."""
         from hydrahil.drives import get_drive
 
-        gains = dict(zip(self.gain_names, (float(v) for v in x)))
+        gains = dict(zip(self.gain_names, (float(v) for v in x), strict=False))
         reference = make_trajectory(self.trajectory, self.duration_s)
         if self.evaluation == "lockstep":
             from hydrahil.lockstep_run import run_lockstep

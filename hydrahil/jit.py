@@ -160,12 +160,12 @@ def _compile(fn: Callable[..., _R], signature: str | None, **options: bool) -> C
         return njit(cache=False)
     # numba.core.config sets its options from the environment in a function (by globals()),
     # so they are not module attributes to a type checker
-    saved = getattr(config, "CACHE_DIR")
-    setattr(config, "CACHE_DIR", str(directory / sources_fingerprint()))  # read when the cache is set up
+    saved = getattr(config, "CACHE_DIR")  # noqa: B009 - not an attribute to mypy
+    setattr(config, "CACHE_DIR", str(directory / sources_fingerprint()))  # noqa: B010 - read at cache set-up
     try:
         return njit(cache=True)
     finally:
-        setattr(config, "CACHE_DIR", saved)
+        setattr(config, "CACHE_DIR", saved)  # noqa: B010 - not an attribute to mypy
 
 
 class Kernel(Generic[_R_co]):

@@ -170,7 +170,7 @@ def run_study(points: list[StudyPoint], executor: Executor | None = None,
     executor = executor or ProcessPoolExecutor()
     try:
         keys = sorted({p.ideal_key() for p in points})
-        ideal = dict(zip(keys, executor.map(ideal_itse, *zip(*keys))))
+        ideal = dict(zip(keys, executor.map(ideal_itse, *zip(*keys, strict=False)), strict=False))
         futures = [executor.submit(run_point, p, ideal[p.ideal_key()]) for p in points]
         results = []
         for i, future in enumerate(futures, 1):
@@ -208,7 +208,7 @@ def plot_study(results: list[StudyResult], path: str | Path) -> None:
     bitrates = sorted({r.point.bitrate for r in results})
     cycles = sorted({r.point.cycle_ms for r in results})
     fig, axes = plt.subplots(1, len(panels), figsize=(4.5 * len(panels), 4), squeeze=False)
-    for ax, (matrix, res) in zip(axes[0], panels):
+    for ax, (matrix, res) in zip(axes[0], panels, strict=False):
         grid = np.full((len(cycles), len(bitrates)), np.nan)
         for r in results:
             if (r.point.matrix, r.point.resolution) == (matrix, res):

@@ -128,7 +128,7 @@ def parameter_sets(grid: bool, values: dict[str, tuple]) -> list[dict]:
     if clash:
         raise ConfigError(f"--param {', '.join(clash)}: the grid varies it already")
     names = list(values)
-    return [{**b, **dict(zip(names, combo))} for b in base for combo in itertools.product(*values.values())]
+    return [{**b, **dict(zip(names, combo, strict=False))} for b in base for combo in itertools.product(*values.values())]
 
 
 class SweepCommon(TypedDict, total=False):

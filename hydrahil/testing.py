@@ -195,7 +195,7 @@ class PlantUnderTest:
         self.stats: TickStats | None = None
         self.faults: list = []
 
-    def at(self, t: float, **overrides: float) -> "PlantUnderTest":
+    def at(self, t: float, **overrides: float) -> PlantUnderTest:
         """Change plant parameters (SI, e.g. ``F0=100.0``, ``Ps=14e6``) at run time ``t`` [s]."""
         self.node.plant.params.with_overrides(**overrides)  # refuse bad names now
         self.scenario.events.append((t, overrides))
@@ -203,7 +203,7 @@ class PlantUnderTest:
         return self
 
     def fault(self, kind: str, start_s: float, duration_s: float = math.inf,
-              **options: str | float) -> "PlantUnderTest":
+              **options: str | float) -> PlantUnderTest:
         """Inject a fault of ``kind`` from run time ``start_s`` for ``duration_s`` [s].
 
         Any fault of :mod:`hydrahil.faults` acting on the plant: its sensors, the frames

@@ -39,6 +39,7 @@ line and exit code 2.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import logging
 import os
@@ -85,7 +86,7 @@ def state_name(status_word: int | None) -> str | None:
 
 def interval_stats(stamps: list[float]) -> dict:
     """Count, median, minimum and maximum [ms] of the spacings of ``stamps`` [s]."""
-    gaps = [1e3 * (b - a) for a, b in zip(stamps, stamps[1:])]
+    gaps = [1e3 * (b - a) for a, b in itertools.pairwise(stamps)]
     if not gaps:
         return {"n": 0, "median_ms": None, "min_ms": None, "max_ms": None}
     return {"n": len(gaps), "median_ms": round(statistics.median(gaps), 3),
@@ -525,12 +526,12 @@ class Master:
             t = time.monotonic()
             self.valve.nmt.state = name
             watch = self.watch[self.valve.id]
-            self.cycles(self.patience, until=lambda: watch.heartbeat_state(t) == name)
+            self.cycles(self.patience, until=lambda watch=watch, t=t, name=name: watch.heartbeat_state(t) == name)
             time.sleep(2 * self.period)
             count = self.tpdo1.count
             self.cycles(0.3)
             try:
-                self.valve.sdo[DEVICE_TYPE].raw
+                _ = self.valve.sdo[DEVICE_TYPE].raw   # an SDO upload: answered or not
                 sdo = "answered"
             except SdoCommunicationError:
                 sdo = "no answer"
@@ -622,7 +623,7 @@ class Master:
         for label, command in (("reset_communication", 0x82), ("reset_node", 0x81)):
             booted = len(watch.bootups)
             self.valve.nmt.send_command(command)
-            seen = watch.wait(lambda: len(watch.bootups) > booted, self.patience)
+            seen = watch.wait(lambda booted=booted: len(watch.bootups) > booted, self.patience)
             out[label] = {"boot_up": seen, "heartbeat_ms": self.valve.sdo[PRODUCER_HEARTBEAT].raw,
                           "hold_setpoint": self.valve.sdo[SPOOL_HOLD_SETPOINT].raw,
                           "status_word": self.valve.sdo[STATUS_WORD].raw,

@@ -4,10 +4,10 @@ from __future__ import annotations
 import netns as _netns
 import pytest
 
-from hydrahil import jit
-import hydrahil.plants.arm2  # noqa: F401  (their kernels among those switched)
-import hydrahil.plants.eha  # noqa: F401
+import hydrahil.plants.arm2
+import hydrahil.plants.eha
 import hydrahil.plants.pump_cylinder  # noqa: F401
+from hydrahil import jit
 
 #: Session-scoped: the name of a fresh network namespace holding only ``lo`` (multicast
 #: routed to it); tests using it are skipped, with the reason, where none can be made.

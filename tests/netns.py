@@ -19,10 +19,10 @@ from __future__ import annotations
 
 import functools
 import itertools
+import json
 import os
 import shutil
 import subprocess
-import json
 from contextlib import contextmanager
 from pathlib import Path
 

@@ -25,7 +25,7 @@ from hydrahil.nodes.plant_node import PlantState
 from hydrahil.runtime.lockstep import drive_nodes
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "dbc_only"))
-from babbler import Babbler as DbcOnlyBabbler  # noqa: E402  (DBC-only node beside the tests)
+from babbler import Babbler as DbcOnlyBabbler
 
 
 class Babbler(DbcOnlyBabbler, TickedNode):

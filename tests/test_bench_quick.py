@@ -75,7 +75,7 @@ def test_files_are_written(results):
 
 
 def test_lockstep_split_has_every_part(results):
-    out, data = results
+    _out, data = results
     split = data["lockstep"]["split_us_per_ms"]
     for part in ("plant", "law", "codec", "link"):
         assert math.isfinite(split[part]) and split[part] > 0, (part, split)

@@ -222,6 +222,7 @@ def run_master_beside_the_devices(capsys, devices: dict, *extra: str) -> tuple[i
     master's exit code, its summary and the devices' tick statistics.
     """
     import canopen_only_master
+
     from hydrahil.runtime.inprocess import run_nodes
 
     channel = f"foreign-master-{os.getpid()}-{next(_channels)}"

@@ -16,7 +16,6 @@ import subprocess
 import sys
 
 import pytest
-
 from netns import CHANNEL, REPO, last_json, node_env, popen_in, wait_for_frame
 from test_canopen_foreign_master import MASTER, assert_devices_counted, assert_master_saw_a_cia408_valve, master_args
 

@@ -181,13 +181,13 @@ def test_nmt_start_stop_pre_operational_and_the_heartbeat_state():
         for command, state in (("OPERATIONAL", "OPERATIONAL"), ("STOPPED", "STOPPED"),
                                ("PRE-OPERATIONAL", "PRE-OPERATIONAL"), ("OPERATIONAL", "OPERATIONAL")):
             node.nmt.state = command
-            wait_for(lambda: slave.nmt_state == state)
+            wait_for(lambda state=state: slave.nmt_state == state)
             node.nmt.wait_for_heartbeat(1.0)
             assert node.nmt.state == state   # the heartbeat's state byte
         node.nmt.state = "STOPPED"
         wait_for(lambda: slave.nmt_state == "STOPPED")
         with pytest.raises(SdoCommunicationError):   # no SDO in STOPPED
-            node.sdo[0x1000].raw
+            _ = node.sdo[0x1000].raw
         node.nmt.state = "PRE-OPERATIONAL"
         wait_for(lambda: slave.nmt_state == "PRE-OPERATIONAL")
         assert node.sdo[0x1000].raw & 0xFFFF == 406
@@ -254,13 +254,13 @@ def test_tpdo_on_every_sync_and_every_second_sync_with_the_masters_mapping():
     assert len(first) == 6 and len(second) == 3
     counts = [struct.unpack("<HB", bytes(m.data)) for m in first]
     assert all(len(m.data) == 3 for m in first) and all(register == 0 for _, register in counts)
-    assert all(b > a for (a, _), (b, _) in zip(counts, counts[1:]))   # the tick counter, live
+    assert all(b > a for (a, _), (b, _) in itertools.pairwise(counts))   # the tick counter, live
     assert all(len(m.data) == 4 for m in second) and slave.summary()["sync"] == 6
 
 
 def test_master_remaps_a_tpdo_by_sdo_and_sees_the_new_layout():
     slave = Device()
-    with master_and_slave(slave) as (network, node, frames):
+    with master_and_slave(slave) as (_network, node, frames):
         node.sdo[0x1800][5].raw = 5
         node.tpdo.read()
         tpdo = node.tpdo[1]
@@ -446,9 +446,9 @@ def test_lockstep_runs_are_identical_and_keep_the_configured_timing():
     assert min(t for t, i, _ in own if i in (0x185, 0x285)) > 0.02   # PDOs only once OPERATIONAL
     assert max(t for t, i, _ in own if i in (0x185, 0x285)) < 0.15   # and not after reset communication
     beats = [t for t, i, d in own if i == 0x700 + NODE and d != b"\x00"]
-    assert beats[0] == 0.02 and beats[-1] == 0.15 and {round(b - a, 6) for a, b in zip(beats, beats[1:])} == {0.01}
+    assert beats[0] == 0.02 and beats[-1] == 0.15 and {round(b - a, 6) for a, b in itertools.pairwise(beats)} == {0.01}
     event = [t for t, i, _ in own if i == 0x185 and t < 0.15]
-    assert {round(b - a, 6) for a, b in zip(event, event[1:])} == {0.005}
+    assert {round(b - a, 6) for a, b in itertools.pairwise(event)} == {0.005}
     assert len([1 for _, i, _ in own if i == 0x285]) == 10   # one per SYNC
     assert [i for _, i, d in own if d == b"\x00"] == [0x700 + NODE] * 2   # boot-up, and after reset comm
     rpdo_at = next(k for k, c in enumerate(slave.calls) if c[0] == "rpdo")

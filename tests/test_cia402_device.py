@@ -2,6 +2,7 @@
 over a python-can virtual bus, the drive and its encoder in threads of the real-time loop."""
 from __future__ import annotations
 
+import itertools
 import threading
 import time
 import uuid
@@ -100,7 +101,7 @@ def test_canopen_402_master_enables_commands_and_quick_stops(rig):
     assert wait_until(lambda: node.state == "SWITCH ON DISABLED")  # quick stop option code 2
     stopping = [v for v, state in speeds if state == "QUICK STOP ACTIVE"]
     assert len([v for v in stopping if 0.0 < v < 590.0]) >= 5  # 600 rpm at 2000 rpm/s: 0.3 s of SYNCs
-    assert all(b <= a for a, b in zip(stopping, stopping[1:]))
+    assert all(b <= a for a, b in itertools.pairwise(stopping))
     assert velocity_actual(node) == 0.0
     rig.halt()
     t, rpm = device.trace["t"], device.trace["w_cmd"] * RPM_PER_RAD_S
@@ -115,7 +116,8 @@ def test_forbidden_transitions_and_values_are_refused(rig):
     for word in (0x0F, 0x07):  # enable operation, switch on: both need READY TO SWITCH ON first
         before = device.profile.refused
         node.controlword = word
-        assert wait_until(lambda: device.profile.controlword == word and device.profile.refused > before)
+        assert wait_until(lambda word=word, before=before: device.profile.controlword == word
+                          and device.profile.refused > before)
         node.check_statusword()
         assert node.state == "SWITCH ON DISABLED"
     for index, value in ((0x6060, 1), (0x605A, 3), (0x6083, 0)):  # profile position, current limit, no ramp

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import logging
 import warnings
+
 import canopen
 import pytest
 

@@ -12,8 +12,8 @@ import pytest
 from test_canopen_master import RaiseEmcy
 
 from hydrahil.devices.canopen_master import MasterState
-from hydrahil.devices.cia402_profile import DriveProfile, DriveState
 from hydrahil.devices.cia402_master import LAYOUT, Drive402Master, next_control_word
+from hydrahil.devices.cia402_profile import DriveProfile, DriveState
 from hydrahil.devices.config_exchange import DirectExchange
 from hydrahil.devices.eds import load_eds
 from hydrahil.errors import ConfigError

@@ -45,7 +45,7 @@ HOLDS = {S.SWITCH_ON_DISABLED: {Command.DISABLE_VOLTAGE, Command.QUICK_STOP},
 
 
 def matches(pattern: str, word: int) -> bool:
-    return all(c == "x" or bit is None or ((word >> bit) & 1) == int(c) for c, bit in zip(pattern, BIT_ORDER))
+    return all(c == "x" or bit is None or ((word >> bit) & 1) == int(c) for c, bit in zip(pattern, BIT_ORDER, strict=False))
 
 
 def profile_in(state: DriveState, quick_stop_option: int = 2) -> DriveProfile:

@@ -1,6 +1,7 @@
 """The CiA 406 encoder: its shipped EDS, its values, and its TPDO by event timer or SYNC."""
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 import os
@@ -12,11 +13,10 @@ from pathlib import Path
 
 import canopen
 import pytest
-
-import hydrahil
 from canopen import objectdictionary as odt
 from test_canopen_slave import SCRIPT, master_and_slave, run_scripted, wait_for
 
+import hydrahil
 from hydrahil.devices.canopen_slave import CanopenSlave
 from hydrahil.devices.cia406 import EncoderNode
 from hydrahil.devices.eds import eds_path, load_eds
@@ -53,7 +53,7 @@ def test_shipped_eds_imports_cleanly_with_the_profile_objects(caplog):
 
 
 def test_unknown_eds_and_node_ids_are_config_errors():
-    with pytest.raises(ConfigError, match="unknown EDS 'cia999'.*cia406_encoder"):
+    with pytest.raises(ConfigError, match=r"unknown EDS 'cia999'.*cia406_encoder"):
         load_eds("cia999")
     with pytest.raises(ConfigError, match="unknown EDS"):
         eds_path("../eds/cia406_encoder")
@@ -71,7 +71,7 @@ def test_shipped_eds_loads_from_a_zipped_package(tmp_path):
             if path.is_file() and "__pycache__" not in path.parts:
                 zipped.write(path, path.relative_to(package.parent))
     code = ("import hydrahil.devices.eds as e; od = e.load_eds('cia406_encoder', 9); "
-            "print(e.__file__.startswith(%r), hex(od[0x1800][1].default))" % str(archive))
+            f"print(e.__file__.startswith({str(archive)!r}), hex(od[0x1800][1].default))")
     out = subprocess.run([sys.executable, "-c", code], env={**os.environ, "PYTHONPATH": str(archive)},
                          cwd=tmp_path, capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["True", "0x189"]
@@ -126,13 +126,13 @@ def test_lockstep_event_timer_is_the_cycle_and_a_master_can_map_it_to_sync():
     script = [(0.010, 0x000, bytes([0x01, NODE]))]
     _, _, sent = run_scripted(script, 0.05, EncoderNode(Plant(), NODE, 0.002))
     times = [t for t, i, _ in sent if i == tpdo]
-    assert len(times) == 20 and {round(b - a, 6) for a, b in zip(times, times[1:])} == {0.002}
+    assert len(times) == 20 and {round(b - a, 6) for a, b in itertools.pairwise(times)} == {0.002}
     assert {d for t, i, d in sent if i == tpdo} == {struct.pack("<Lh", 123457, -500)}
     sync_script = [(0.005, 0x600 + NODE, _sdo_write(0x1800, 2, b"\x01")), *script,
                    *((0.021 + 0.005 * k, 0x080, b"") for k in range(4))]
     _, _, sent = run_scripted(sync_script, 0.05, EncoderNode(Plant(), NODE, 0.002))
     times = [t for t, i, _ in sent if i == tpdo]
-    assert len(times) == 4 and {round(b - a, 6) for a, b in zip(times, times[1:])} == {0.005}
+    assert len(times) == 4 and {round(b - a, 6) for a, b in itertools.pairwise(times)} == {0.005}
 
 
 def test_lockstep_runs_of_a_moving_encoder_are_identical():

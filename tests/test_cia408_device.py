@@ -51,7 +51,7 @@ class Rig:
         self.stop = threading.Event()
         self.buses = [can.Bus(interface="virtual", channel=self.channel) for _ in self.nodes]
         self.threads = [threading.Thread(target=run_realtime, args=(n, b, None, self.stop), daemon=True)
-                        for n, b in zip(self.nodes.values(), self.buses)]
+                        for n, b in zip(self.nodes.values(), self.buses, strict=False)]
         for thread in self.threads:
             thread.start()
         # as a master does: no request before the boot-up (a node loads its compiled physics

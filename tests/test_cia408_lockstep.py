@@ -157,7 +157,7 @@ def test_tpdo_and_encoder_values_follow_the_plant(runs):
     trace = valve.trace
     assert len(master.spool_actual) >= round(DURATION / PERIOD) - 2
     ticks = np.round(trace.time, 9)
-    spool, position = dict(zip(ticks, trace["SpoolPosition"])), dict(zip(ticks, trace["x"]))
+    spool, position = dict(zip(ticks, trace["SpoolPosition"], strict=False)), dict(zip(ticks, trace["x"], strict=False))
 
     def tick_of(arrival):   # a TPDO carries the values of the tick it went out at
         return np.round(np.floor(arrival / PERIOD + 1e-6) * PERIOD, 9)

@@ -19,10 +19,10 @@ from pathlib import Path
 
 import can
 import pytest
+from sdist_files import sdist_files
 
 from hydrahil.cli import main
 from hydrahil.metrics.log_files import LogFile
-from sdist_files import sdist_files
 
 NEWLINE = b"\n"
 SUFFIXES = (".log", ".asc", ".blf", ".csv", ".trc")
@@ -66,7 +66,7 @@ def analyze_cli(path: Path) -> tuple[dict | None, list[str], str | None]:
     try:
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
             code = main(["analyze", str(path), "--json"])
-    except BaseException as exc:  # noqa: BLE001  (what a user would see as a traceback)
+    except BaseException as exc:
         return None, err.getvalue().splitlines(), f"{type(exc).__name__}: {exc}"
     if code != 0:
         return None, err.getvalue().splitlines(), f"exit {code}"

@@ -32,8 +32,8 @@ def _output(capsys, argv) -> dict:
 def test_sweep_on_dask_equals_the_process_pool(scheduler, capsys):
     argv = ["sweep", "--param", "Ps=8e6,10e6", "--jitter-us", "100", "--seeds", "2", "--duration", "0.15",
             "--csv", "none", "--plot", "none", "--chunk", "1", "--json"]
-    on_pool = _output(capsys, argv + ["--workers", "2"])
-    on_dask = _output(capsys, argv + ["--executor", "dask", "--scheduler", scheduler])
+    on_pool = _output(capsys, [*argv, "--workers", "2"])
+    on_dask = _output(capsys, [*argv, "--executor", "dask", "--scheduler", scheduler])
     assert on_dask["executor"] == "dask" and len(on_dask["table"]) == 4
     assert on_dask["table"] == on_pool["table"]
 
@@ -41,13 +41,13 @@ def test_sweep_on_dask_equals_the_process_pool(scheduler, capsys):
 def test_study_on_dask_equals_the_process_pool(scheduler, capsys):
     argv = ["study", "--bitrates", "1000000,250000", "--cycles-ms", "1", "--resolutions", "1",
             "--duration", "0.15", "--plot", "none", "--json"]
-    assert _output(capsys, argv + ["--executor", "dask", "--scheduler", scheduler]) == _output(capsys, argv)
+    assert _output(capsys, [*argv, "--executor", "dask", "--scheduler", scheduler]) == _output(capsys, argv)
 
 
 def test_tune_on_dask_equals_the_process_pool(scheduler, capsys):
     argv = ["tune", "sca", "--agents", "3", "--iterations", "2", "--seed", "4", "--points", "nominal", "--json"]
-    on_pool = _output(capsys, argv + ["--workers", "2"])
-    on_dask = _output(capsys, argv + ["--executor", "dask", "--scheduler", scheduler])
+    on_pool = _output(capsys, [*argv, "--workers", "2"])
+    on_dask = _output(capsys, [*argv, "--executor", "dask", "--scheduler", scheduler])
     for summary in (on_pool, on_dask):
         summary.pop("wall_s")
     assert on_dask == on_pool and on_dask["evaluations"] == 9

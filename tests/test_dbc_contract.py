@@ -27,7 +27,7 @@ def test_dbc_loads_strict_without_warnings_and_round_trips(tmp_path):
     again.write_text(db.as_dbc_string())
     db2 = cantools.database.load_file(str(again), strict=True)
     assert [m.name for m in db.messages] == [m.name for m in db2.messages]
-    for m1, m2 in zip(db.messages, db2.messages):
+    for m1, m2 in zip(db.messages, db2.messages, strict=False):
         assert m1.cycle_time == m2.cycle_time
         assert m1.dbc.attributes["E2E_DataID"].value == m2.dbc.attributes["E2E_DataID"].value
         assert [(s.name, s.start, s.length, s.scale, s.unit) for s in m1.signals] == \

@@ -103,7 +103,7 @@ def test_csv_and_trc_recordings_hold_the_frames_of_the_candump_log(tmp_path, suf
     assert [(f.arbitration_id, f.is_extended_id, bytes(f.data)) for f in frames] == \
            [(f.arbitration_id, f.is_extended_id, bytes(f.data)) for f in reference]
     t0, r0 = frames[0].timestamp, reference[0].timestamp
-    assert max(abs((f.timestamp - t0) - (r.timestamp - r0)) for f, r in zip(frames, reference)) < 2e-6
+    assert max(abs((f.timestamp - t0) - (r.timestamp - r0)) for f, r in zip(frames, reference, strict=False)) < 2e-6
     capsys.readouterr()
     assert main(["analyze", str(tmp_path / f"run{suffix}"), "--json"]) == 0
     analysis = json.loads(capsys.readouterr().out.strip().splitlines()[-1])

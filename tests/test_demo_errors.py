@@ -66,5 +66,5 @@ def test_demo_errors_equal_the_errors_of_the_true_states(model, monkeypatch, cap
         assert np.abs(e).max() > 10 * tolerance  # the run tracked something
         assert max_error == pytest.approx(np.abs(e).max(), abs=tolerance)
         assert rms_error == pytest.approx(np.sqrt(np.mean(e ** 2)), abs=tolerance)
-    first, (e, resolution) = next(iter(errors.items()))
+    _first, (e, resolution) = next(iter(errors.items()))
     assert summary["final_error_m"] == pytest.approx(e[-1], abs=resolution / 2 + 1e-12)

@@ -100,7 +100,7 @@ def test_receiver_follows_the_autosar_profile2_state_machine(init, sync_init, ma
     reference = ReferenceP02Check(init, sync_init, max_no_new)
     counter = first
     lost = 0
-    for k, step in enumerate([0] + steps):
+    for k, step in enumerate([0, *steps]):
         if step is None:  # a receive cycle without a frame
             verdict, expected = receiver.no_new_data(), reference.check(False)
         else:

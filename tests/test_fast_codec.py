@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import struct
 from collections import Counter
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 import cantools
@@ -26,8 +26,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from hydrahil.bus.codec import FrameInbox, MatrixCodec, NonFiniteSignal
-from hydrahil.bus.e2e import E2EReceiver, Verdict, protect
 from hydrahil.bus.crc import profile2_crc
+from hydrahil.bus.e2e import E2EReceiver, Verdict, protect
 from hydrahil.bus.variants import matrix_variant
 
 DBC_DIR = Path(__file__).resolve().parents[1] / "dbc"
@@ -114,7 +114,7 @@ def _matrix(source: str, variant: str) -> MatrixCodec:
     return base if VARIANTS[variant] is False else matrix_variant(base, VARIANTS[variant])
 
 
-@lru_cache(maxsize=None)
+@cache
 def _shared(source: str, variant: str) -> MatrixCodec:
     return _matrix(source, variant)
 

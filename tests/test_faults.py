@@ -7,6 +7,8 @@ import threading
 from pathlib import Path
 
 import pytest
+from nodes_harness import Wire
+from test_cli_errors import assert_one_line_error
 
 from hydrahil.errors import ConfigError
 from hydrahil.faults import KINDS, load_scenario, make_fault, parse_fault
@@ -18,9 +20,6 @@ from hydrahil.faults.kinds import markdown_table
 from hydrahil.faults.options import REQUIRED
 from hydrahil.nodes.factory import build_controller_node, build_plant_node
 from hydrahil.testing import PlantUnderTest
-from nodes_harness import Wire
-from test_cli_errors import assert_one_line_error
-
 
 #: Hook of the node an effect of each family uses (a sensor dropout silences its frame).
 STAGES = {"sensor": {"sensor", "frame"}, "frame": {"frame"}, "plant": {"plant"}, "flood": {"flood"}}
@@ -195,10 +194,10 @@ def test_sensor_faults_change_the_published_readings_only_in_their_window():
                                 "drift:0.005:0.005:signal=PressureB,rate=1000",
                                 "saturation:0.005:0.005:signal=SpoolPosition,low=5")
     a, a_true = _published(plant, wire, 15, "PressureA")
-    assert [round(x - y, 2) for x, y in zip(a, a_true)] == [0.0] * 4 + [12.5] * 5 + [0.0] * 6
+    assert [round(x - y, 2) for x, y in zip(a, a_true, strict=False)] == [0.0] * 4 + [12.5] * 5 + [0.0] * 6
     plant, wire = _plant_behind("drift:0.005:0.005:signal=PressureB,rate=1000")
     b, b_true = _published(plant, wire, 12, "PressureB")
-    assert [round(x - y, 1) for x, y in zip(b, b_true)][3:10] == [0.0, 0.0, 1.0, 2.0, 3.0, 4.0, 0.0]
+    assert [round(x - y, 1) for x, y in zip(b, b_true, strict=False)][3:10] == [0.0, 0.0, 1.0, 2.0, 3.0, 4.0, 0.0]
     plant, wire = _plant_behind("saturation:0.005:0.005:signal=SpoolPosition,low=5")
     spool, _ = _published(plant, wire, 12, "SpoolPosition")
     assert spool[4:9] == [5.0] * 5 and spool[9] == 0.0
@@ -208,7 +207,7 @@ def test_noise_is_seeded_and_stuck_holds_the_reading_at_the_start():
     runs = [_published(*_plant_behind("noise:0:inf:signal=PressureA,sigma=1,seed=7"), 200, "PressureA")
             for _ in range(2)]
     assert runs[0] == runs[1]
-    errors = [x - y for x, y in zip(*runs[0])]
+    errors = [x - y for x, y in zip(*runs[0], strict=False)]
     assert 0.8 < (sum(e * e for e in errors) / len(errors)) ** 0.5 < 1.2
     plant, wire = _plant_behind("stuck:0.002:inf:signal=PistonPosition,value=0.25")
     stuck, _ = _published(plant, wire, 6, "PistonPosition")

@@ -3,10 +3,10 @@ import subprocess
 import sys
 
 import pytest
+from test_cli_errors import assert_one_line_error
 
 from hydrahil.bus.codec import DBC_SIZE_LIMIT
 from hydrahil.drives import VALVE_CYLINDER
-from test_cli_errors import assert_one_line_error
 
 BASE = VALVE_CYLINDER.dbc.read_text()
 

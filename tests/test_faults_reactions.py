@@ -6,8 +6,8 @@ checks the table of docs/safety.md: every expected reaction happened (or, for a
 """
 import can
 import pytest
-
 from faults_harness import reactions, run_faulted
+
 from hydrahil.drives import VALVE_CYLINDER
 from hydrahil.errors import ConfigError
 from hydrahil.faults.reactions import ReactionMonitor
@@ -75,7 +75,7 @@ def test_fault_is_followed_by_its_reaction(fault):
 
 
 def test_random_partial_loss_is_counted_and_never_held_past_n():
-    session, link, _ = run_faulted("drop:0.1:0.1:sender=controller,rate=0.3,seed=2")
+    session, _link, _ = run_faulted("drop:0.1:0.1:sender=controller,rate=0.3,seed=2")
     (watch,) = [w for w in session.monitor.watches if w.reaction.startswith("loss counted")]
     assert watch.verdict == "ok"
     assert session.plant.inbox.lost > 0 and not session.monitor.violations  # held at most N cycles

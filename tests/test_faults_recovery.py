@@ -1,12 +1,12 @@
 """Nothing lost, and back again: recordings of faulted runs, peers that restart, frozen senders."""
 import can
 import pytest
-
 from faults_harness import run_faulted
+from nodes_harness import Wire
+
 from hydrahil.nodes.controller_node import ControllerState
 from hydrahil.nodes.factory import build_controller_node, build_plant_node
 from hydrahil.nodes.plant_node import PlantState
-from nodes_harness import Wire
 
 MANY_FAULTS = ("drop:0.05:0.02:sender=controller", "duplicate:0.1:0.01", "bad-crc:0.12:0.01:sender=controller",
                "delay:0.15:0.02:ms=4", "flood:0.2:0.01", "bus-off:0.23:0.01:sender=controller",

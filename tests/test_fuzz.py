@@ -5,8 +5,8 @@ import can
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from hydrahil.bus.e2e import protect
 from hydrahil.bus.codec import NonFiniteSignal
+from hydrahil.bus.e2e import protect
 from hydrahil.drives import VALVE_CYLINDER
 from hydrahil.errors import ConfigError
 from hydrahil.faults import parse_fault
@@ -61,7 +61,7 @@ def test_inbox_accepts_or_counts_every_frame(batch):
 @FUZZ
 @given(st.lists(frames(), min_size=1, max_size=30))
 def test_plant_node_survives_any_frame_and_ticks_on(batch):
-    plant, sent = _started(build_plant_node(record=False))
+    plant, _sent = _started(build_plant_node(record=False))
     for k, msg in enumerate(batch, start=1):
         plant.on_frame(msg, k * 1e-3 - 5e-4)
         plant.on_tick(k * 1e-3)

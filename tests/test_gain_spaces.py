@@ -21,8 +21,8 @@ def test_the_searchable_laws_are_those_declaring_a_space():
 def test_a_space_names_keyword_gains_of_its_law_starting_at_their_defaults(model, law):
     space = gain_space(model, law)
     (start,) = space.printed.values()
-    assert all(lo <= x <= hi for lo, x, hi in zip(space.low, start, space.high))
-    get_drive(model).make_law(law, 1e-3, **dict(zip(space.names, space.high)))   # the law takes them
+    assert all(lo <= x <= hi for lo, x, hi in zip(space.low, start, space.high, strict=False))
+    get_drive(model).make_law(law, 1e-3, **dict(zip(space.names, space.high, strict=False)))   # the law takes them
 
 
 def test_printed_law_space_holds_both_printed_sets_as_multipliers():

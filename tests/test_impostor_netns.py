@@ -11,9 +11,18 @@ from __future__ import annotations
 import json
 
 import pytest
-
-from test_two_process_netns import (BUS, RUN_S, TARGET, VALVE_COMMAND, hydrahil_plant,  # noqa: F401
-                                    minimal_controller, on_bus, start, stop, summary)
+from test_two_process_netns import (  # noqa: F401
+    BUS,
+    RUN_S,
+    TARGET,
+    VALVE_COMMAND,
+    hydrahil_plant,
+    minimal_controller,
+    on_bus,
+    start,
+    stop,
+    summary,
+)
 
 pytestmark = pytest.mark.netns
 

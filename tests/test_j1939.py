@@ -84,7 +84,7 @@ def test_lockstep_at_250_kbit_claims_addresses_then_tracks_the_step():
     assert sent == {(pgn, source) for _, pgn, source, _ in DECLARED.values()} | {
         (j1939.PGN_ADDRESS_CLAIMED, PLANT_SA), (j1939.PGN_ADDRESS_CLAIMED, CONTROLLER_SA)}
     for source in (PLANT_SA, CONTROLLER_SA):   # each node's first frame is its claim, with its NAME
-        first = next(f for f, i in zip(frames, ids) if i.source == source)
+        first = next(f for f, i in zip(frames, ids, strict=False) if i.source == source)
         assert J1939Id.parse(first.arbitration_id).pgn == j1939.PGN_ADDRESS_CLAIMED
         assert Name.from_bytes(first.data) == Name(identity_number=source)
 

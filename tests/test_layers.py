@@ -13,6 +13,7 @@ either, and every import of another unit must go to a lower layer of :data:`LAYE
 from __future__ import annotations
 
 import ast
+import itertools
 import re
 from pathlib import Path
 
@@ -130,7 +131,7 @@ def find_cycle(edges: dict[str, set[str]]) -> list[str] | None:
         stack.append(node)
         for nxt in sorted(edges.get(node, ())):
             if state.get(nxt) == 1:
-                return stack[stack.index(nxt):] + [nxt]
+                return [*stack[stack.index(nxt):], nxt]
             if nxt not in state:
                 cycle = visit(nxt)
                 if cycle:
@@ -149,7 +150,7 @@ def find_cycle(edges: dict[str, set[str]]) -> list[str] | None:
 
 def _explain(cycle, units) -> str:
     steps = []
-    for a, b in zip(cycle, cycle[1:]):
+    for a, b in itertools.pairwise(cycle):
         why = ", ".join(f"{m} imports {t}" for m, t in sorted(units[a][b])[:3])
         steps.append(f"  {a} -> {b}   ({why})")
     return "\n".join(steps)

@@ -267,7 +267,7 @@ def test_interleaved_lockstep_equals_one_run():
     rng = np.random.default_rng(3)
     frames = [(float(t), node, int(i), rng.bytes(8)) for t, node, i in zip(
         np.sort(rng.uniform(0, 0.05, 200)).round(4), rng.choice(["p", "c", "x"], 200),
-        rng.integers(0, 0x7FF, 200))]
+        rng.integers(0, 0x7FF, 200), strict=False)]
 
     def run(step_s):
         link = CanLink(250_000, seed=5, latency_s=30e-6, jitter_s=50e-6)
@@ -345,7 +345,7 @@ def test_drop_and_corruption_rates_over_10k_frames():
         link.submit("tx", std(0x100, bytes(payload)), k * 1e-3)
         for d in link.advance((k + 1) * 1e-3):
             sent = bytes(payload)
-            diff = int.from_bytes(bytes(a ^ b for a, b in zip(sent, d.msg.data)), "big")
+            diff = int.from_bytes(bytes(a ^ b for a, b in zip(sent, d.msg.data, strict=False)), "big")
             assert bin(diff).count("1") == (1 if d.corrupted else 0)
             verdict = receiver.check(d.msg.data)
             assert (verdict is Verdict.CRC) == d.corrupted
@@ -437,7 +437,7 @@ def test_delivering_through_equals_advancing_event_by_event(bitrate):
     rng = np.random.default_rng(11)
     frames = [(float(t), str(node), int(i), rng.bytes(int(n))) for t, node, i, n in zip(
         np.sort(rng.uniform(0, 0.03, 150)).round(4), rng.choice(["p", "c"], 150),
-        rng.integers(0x100, 0x7FF, 150), rng.integers(0, 9, 150))]
+        rng.integers(0x100, 0x7FF, 150), rng.integers(0, 9, 150), strict=False)]
 
     class Clock:
         now = 0.0

@@ -1,9 +1,8 @@
 """The namespace helper's policy: skip where namespaces are optional, fail where required."""
 import subprocess
 
-import pytest
-
 import netns
+import pytest
 
 
 @pytest.fixture

@@ -2,6 +2,7 @@
 import can
 import numpy as np
 import pytest
+from nodes_harness import Wire, connect, run_ticks
 
 from hydrahil.controllers.base import ControlLaw
 from hydrahil.drives import VALVE_CYLINDER
@@ -9,8 +10,6 @@ from hydrahil.nodes.controller_node import ControllerNode, ControllerState
 from hydrahil.nodes.factory import build_plant_node, load_matrix
 from hydrahil.nodes.plant_node import PlantState
 from hydrahil.runtime.inprocess import run_pair
-
-from nodes_harness import Wire, connect, run_ticks
 
 
 class ProportionalLaw(ControlLaw):
@@ -166,7 +165,7 @@ def test_heartbeat_reports_stale_sensors():
 
 def test_back_to_back_real_time_on_virtual_bus():
     plant, controller = make_pair()
-    plant_stats, controller_stats = run_pair(plant, controller, duration=1.0)
+    plant_stats, _controller_stats = run_pair(plant, controller, duration=1.0)
     # every deadline of the second is either ticked or counted as skipped (noisy host)
     assert plant_stats.ticks + plant_stats.skipped == pytest.approx(1000, abs=2)
     assert controller.steps > plant_stats.ticks / 2

@@ -17,13 +17,13 @@ from pathlib import Path
 import can
 import cantools
 import pytest
+from sdist_files import sdist_files
 
 from hydrahil.bus.binding import BoundMatrix, load_binding
 from hydrahil.bus.units import UnitError, factor_to
 from hydrahil.cli import main
 from hydrahil.drives import VALVE_CYLINDER
 from hydrahil.testing import PlantUnderTest
-from sdist_files import sdist_files
 
 DATA = Path(__file__).resolve().parent / "data"
 FOREIGN_DBC = DATA / "foreign_cylinder.dbc"
@@ -49,7 +49,7 @@ def test_units_convert_to_si_through_one_table():
     assert factor_to("rpm", "rad/s") == pytest.approx(2 * math.pi / 60)
     assert factor_to("mA", "A") == pytest.approx(1e-3)
     assert factor_to("deg", "rad") == pytest.approx(math.pi / 180)
-    with pytest.raises(UnitError, match="PressureA.*furlong"):
+    with pytest.raises(UnitError, match=r"PressureA.*furlong"):
         factor_to("furlong", "bar", "signal PressureA")
     with pytest.raises(UnitError, match="cannot convert"):
         factor_to("mm", "bar")

@@ -12,7 +12,6 @@ import time
 from pathlib import Path
 
 import pytest
-
 from netns import CHANNEL, last_json, node_env, popen_in, wait_for_frame
 
 pytestmark = pytest.mark.netns

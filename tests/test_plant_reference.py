@@ -7,8 +7,14 @@ from scipy.integrate import solve_ivp
 from hydrahil.errors import ConfigError
 from hydrahil.plants.integrators import jacobian
 from hydrahil.plants.valve_cylinder import (
-    ValveCylinderParams, ValveCylinderPlant, derivatives, equilibrium_state, linearised_matrices,
-    spectral_bound, uncertainty_grid)
+    ValveCylinderParams,
+    ValveCylinderPlant,
+    derivatives,
+    equilibrium_state,
+    linearised_matrices,
+    spectral_bound,
+    uncertainty_grid,
+)
 
 DT = 1e-3
 
@@ -17,7 +23,7 @@ def _closed_loop_step(params, kp=0.01, target=0.1, t_end=0.4):
     """Sampled P loop on the emulator plant; returns commands and sampled positions."""
     plant = ValveCylinderPlant(params)
     commands, positions = [], [plant.state[0]]
-    for _ in range(int(round(t_end / DT))):
+    for _ in range(round(t_end / DT)):
         xv = kp * (target - plant.state[0])
         commands.append(xv)
         plant.apply_command({"ValveCommand": 100.0 * xv / params.xv_max})
@@ -108,7 +114,7 @@ def test_linearised_matrices_equal_central_difference_jacobian_at_the_operating_
 
 def test_linear_model_has_a_lightly_damped_hydraulic_mode_near_550_rad_s():
     params = ValveCylinderParams()
-    a, b = linearised_matrices(params, 0.0)
+    a, _b = linearised_matrices(params, 0.0)
     eig = np.linalg.eigvals(a)
     omega = np.max(np.abs(eig.imag))
     assert 450 < omega < 650

@@ -27,7 +27,7 @@ def _record(path, duration=0.5, **link_options):
 @pytest.mark.parametrize("suffix", [".log", ".asc", ".blf"])
 def test_every_sent_frame_is_recorded_and_analysed(tmp_path, suffix):
     path = tmp_path / f"run{suffix}"
-    plant, controller, link = _record(path)
+    plant, controller, _link = _record(path)
     summary = analyze(path, VALVE_CYLINDER, load_matrix(VALVE_CYLINDER), "step:0.1")
     sent = plant.frames_sent + controller.frames_sent
     # frames still on the wire or in flight at the end are not on the recording yet

@@ -10,13 +10,16 @@ import pytest
 from hydrahil.controllers.references import parse_reference
 from hydrahil.controllers.robust_pi import PRINTED_GAINS, RobustPI, RobustPIPrinted
 from hydrahil.errors import ConfigError
-from hydrahil.plants.valve_cylinder import (UNCERTAINTY_BOX, ValveCylinderParams, linearised_matrices,
-                                            uncertainty_grid)
+from hydrahil.plants.valve_cylinder import UNCERTAINTY_BOX, ValveCylinderParams, linearised_matrices, uncertainty_grid
 from hydrahil.sim.ideal import simulate_continuous_printed, simulate_sampled
-from hydrahil.tuning.robustness import (continuous_robustness, printed_characteristic_polynomial,
-                                        printed_closed_loop_matrix, printed_sampled_gains,
-                                        sampled_robustness)
 from hydrahil.tuning import sampled_design
+from hydrahil.tuning.robustness import (
+    continuous_robustness,
+    printed_characteristic_polynomial,
+    printed_closed_loop_matrix,
+    printed_sampled_gains,
+    sampled_robustness,
+)
 from hydrahil.tuning.sampled_design import OperatingPoint, design_robust_pi, operating_points
 
 NOMINAL = ValveCylinderParams()
@@ -68,7 +71,7 @@ def test_worst_itse_over_the_grid_on_the_nonlinear_plant(law):
     grid = uncertainty_grid(NOMINAL)
     # the design is cached in this process before the workers fork
     with ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("fork")) as pool:
-        itse, over, miss, spool = zip(*pool.map(_step_figures, grid, chunksize=9))
+        itse, over, miss, spool = zip(*pool.map(_step_figures, grid, chunksize=9), strict=False)
     worst = int(np.argmax(itse))
     printed = simulate_continuous_printed(NOMINAL, PRINTED_GAINS["eq39"], STEP, t_end=10.0).itse
     print(f"\nrobust-pi, 0.1 m step, {HORIZON} s, 162 points: worst ITSE {itse[worst]:.3e} at "
@@ -127,7 +130,7 @@ def test_printed_law_is_hurwitz_in_continuous_time_and_the_sign_reading():
     assert np.all(flipped.real_parts > 0.0)             # +K2: unstable at every point
     k1_35, k2_35 = PRINTED_GAINS["eq35"]
     check35 = continuous_robustness(k1_35, k2_35)
-    unstable = [pt.params for pt, real in zip(check35.points, check35.real_parts) if real >= 0]
+    unstable = [pt.params for pt, real in zip(check35.points, check35.real_parts, strict=False) if real >= 0]
     print(f"eq35 continuous: unstable at {len(unstable)} of {len(check35.points)} points, largest real "
           f"part {check35.worst_real_part:.4f} rad/s at {check35.worst_point}")
     assert not check35.stable

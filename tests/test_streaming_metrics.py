@@ -63,7 +63,7 @@ def test_settling_time_across_a_reference_change_matches_the_sampled_definition(
     r = np.where(t >= 0.3, 0.1, 0.0)
     x = np.where(t >= 0.3, 0.1 * (1 - np.exp(-(t - 0.3) / 0.05)), 0.0)
     acc = TrackingAccumulator(1, [(-0.01, 0.05)])
-    for ti, ri, xi in zip(t, r, x):
+    for ti, ri, xi in zip(t, r, x, strict=False):
         acc.add(float(ti), (float(ri),), (float(xi),))
     f = acc.figures()
     assert f["settling_time_s"] == pytest.approx(performance.settling_time(t, x, 0.1))

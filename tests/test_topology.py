@@ -54,7 +54,7 @@ def test_split_topology_closes_the_loop_with_drifting_clocks():
 
 
 def test_each_device_sends_at_its_own_cycle_and_phase():
-    spec, nodes, _, recorder = split_run(duration=2.0)
+    spec, _nodes, _, recorder = split_run(duration=2.0)
     frames = np.array(recorder.frames)
     for device in spec.topology.devices:
         t = frames[frames[:, 0] == IDS[device.name], 1]
@@ -71,7 +71,7 @@ def test_a_sensor_samples_the_plant_at_its_own_tick():
     frames = np.array(recorder.frames)
     chosen = frames[:, 0] == IDS["position"]
     decode = spec.codec.by_name["CYL_POS"].decode
-    sampled = np.array([decode(d)["PistonPosition"] for d, c in zip(recorder.data, chosen) if c])
+    sampled = np.array([decode(d)["PistonPosition"] for d, c in zip(recorder.data, chosen, strict=False) if c])
     ticks = position.phase_s + np.arange(len(sampled)) * 1e-3 * (1 + position.drift_ppm * 1e-6)
     valve = nodes["valve"].trace
     # the valve's trace holds the plant at the valve's ticks; the command is held between them

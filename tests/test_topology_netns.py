@@ -19,7 +19,6 @@ import can
 import cantools
 import numpy as np
 import pytest
-
 from netns import CHANNEL, last_json, node_env, popen_in, wait_for_frame
 
 pytestmark = pytest.mark.netns

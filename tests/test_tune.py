@@ -107,7 +107,7 @@ def test_search_finds_the_minimum_seeded_through_any_executor(search, tolerance)
     assert np.allclose(result.best, [1.0, -2.0], atol=tolerance)   # SCA is the coarser of the two
     assert np.array_equal(result.best, again.best)                 # seeded
     assert executor.calls == 41 and len(marks) == 40 and marks[-1][:2] == (40, 40)
-    assert all(b <= a for a, b in zip(result.history, result.history[1:]))
+    assert all(b <= a for a, b in zip(result.history, result.history[1:], strict=False))
 
 
 def evaluating_process(position) -> float:

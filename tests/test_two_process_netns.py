@@ -23,7 +23,6 @@ import time
 from pathlib import Path
 
 import pytest
-
 from netns import CHANNEL, node_env, popen_in, wait_for_frame
 
 pytestmark = pytest.mark.netns

@@ -15,16 +15,25 @@ from __future__ import annotations
 import logging
 import math
 from collections import Counter
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from collections.abc import Iterable
 from typing import Any, ClassVar, cast
 
 import cantools
 from cantools.database.can import Database, Message, Signal
 
-from hydrahil.bus.e2e import (COUNT_SATURATION, MAX_DELTA_COUNTER_INIT, MAX_NO_NEW_OR_REPEATED_DATA, PASSING, REJECTING,
-                               SYNC_COUNTER_INIT, E2EReceiver, Verdict, protect)
+from hydrahil.bus.e2e import (
+    COUNT_SATURATION,
+    MAX_DELTA_COUNTER_INIT,
+    MAX_NO_NEW_OR_REPEATED_DATA,
+    PASSING,
+    REJECTING,
+    SYNC_COUNTER_INIT,
+    E2EReceiver,
+    Verdict,
+    protect,
+)
 from hydrahil.bus.packing import compile_message
 from hydrahil.errors import DbcError, NonFiniteSignal, Unsupported
 
@@ -223,7 +232,7 @@ class PlainMessageCodec(MessageCodec):
 
     protected: ClassVar[bool] = False
 
-    def __init__(self, message: Message, cycle_s: float):  # noqa: D107 (no E2E fields to pass)
+    def __init__(self, message: Message, cycle_s: float):
         self.message = message
         self.cycle_s = cycle_s
         self.check_config = {}
@@ -243,7 +252,7 @@ class PlainMessageCodec(MessageCodec):
         return self.message.encode(saturated(self.name, self._limits, values, self.saturations),
                                    scaling=True, strict=True)
 
-    def receiver(self) -> "LengthCheck":  # type: ignore[override]
+    def receiver(self) -> LengthCheck:  # type: ignore[override]
         """A fresh receive-side check (length only)."""
         return LengthCheck(self.length)
 

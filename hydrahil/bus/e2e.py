@@ -34,7 +34,7 @@ REJECTED_COUNT_LIMIT = (1 << 12) - 1
 SHORT_COUNT_LIMIT = (1 << 8) - 1
 
 
-class Verdict(str, Enum):
+class Verdict(str, Enum):  # noqa: UP042 - str() and f-strings of a member stay "Verdict.OK"
     """Outcome of the E2E check of one received frame (value: its key in the counts)."""
 
     OK = "ok"                          # counter advanced by one
@@ -140,9 +140,23 @@ class E2EReceiver:
     message cycles that passed without a frame.
     """
 
-    __slots__ = ("data_id", "length", "cycle_s", "max_delta_counter_init", "sync_counter_init",
-                 "max_no_new_or_repeated_data", "_last", "max_delta_counter",
-                 "sync_counter", "no_new_or_repeated", "lost", "silent_cycles", "after_gap", "last_heard", "_crc")
+    __slots__ = (
+        "_crc",
+        "_last",
+        "after_gap",
+        "cycle_s",
+        "data_id",
+        "last_heard",
+        "length",
+        "lost",
+        "max_delta_counter",
+        "max_delta_counter_init",
+        "max_no_new_or_repeated_data",
+        "no_new_or_repeated",
+        "silent_cycles",
+        "sync_counter",
+        "sync_counter_init",
+    )
 
     def __init__(self, data_id: int, length: int, cycle_s: float = 0.0,
                  max_delta_counter_init: int = MAX_DELTA_COUNTER_INIT,

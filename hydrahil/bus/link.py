@@ -308,7 +308,7 @@ def _arbitration_key(can_id: int, extended: bool, remote: bool) -> int:
 
 
 class _Node:
-    __slots__ = ("name", "by_id", "queue", "last_arrival", "sent", "receivers")
+    __slots__ = ("by_id", "last_arrival", "name", "queue", "receivers", "sent")
 
     def __init__(self, name: str, by_id: bool):
         self.name = name

@@ -10,7 +10,6 @@ import math
 
 from hydrahil.errors import UnitError
 
-
 #: Unit string -> (factor to the SI unit, SI unit). Dimensionless ratios share "1".
 UNITS: dict[str, tuple[float, str]] = {
     # length

@@ -56,7 +56,7 @@ def write_eds(spec: RunSpec, directory: str) -> int:
     ids = spec.canopen_node_ids()
     try:
         target.mkdir(parents=True, exist_ok=True)
-        for role, name in zip(("device", "encoder"), CANOPEN_EDS[spec.device]):
+        for role, name in zip(("device", "encoder"), CANOPEN_EDS[spec.device], strict=False):
             written = target / f"{name}.eds"
             shutil.copyfile(eds_path(name), written)
             print(f"{written}  (node ID {ids[role]})")

@@ -142,7 +142,7 @@ def add_device_arguments(parser: argparse.ArgumentParser, role: str) -> None:
 def add_run_arguments(parser: argparse.ArgumentParser, default_duration: float | None) -> None:
     """``--duration``, ``--log``, ``--json``."""
     parser.add_argument("--duration", type=in_range("duration_s"), default=default_duration, metavar="S",
-                        help="run time in seconds, %s (default: %s)" % (
+                        help="run time in seconds, {} (default: {})".format(
                             RANGES["duration_s"].text(),
                             "until SIGINT/SIGTERM" if default_duration is None else f"{default_duration:g}"))
     parser.add_argument("--log", default=None, metavar="FILE",

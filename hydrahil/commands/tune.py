@@ -84,8 +84,7 @@ def _search_arguments(parser: argparse.ArgumentParser, law: str, model: str, cos
 def check_verdict(gains: str, dt: float | None) -> dict:
     """Robust-stability verdict of the printed law over the operating points."""
     from hydrahil.controllers.robust_pi import PRINTED_GAINS
-    from hydrahil.tuning.robustness import (continuous_robustness, printed_sampled_gains,
-                                            sampled_robustness)
+    from hydrahil.tuning.robustness import continuous_robustness, printed_sampled_gains, sampled_robustness
 
     k1, k2 = PRINTED_GAINS[gains]
     verdict = {"law": "robust-pi-printed", "gains": gains, "K1": list(k1), "K2": k2}
@@ -151,7 +150,7 @@ def run_search(args: argparse.Namespace) -> int:
         size = {"agents": args.agents} if args.algorithm == "sca" else {"swarm": args.agents}
         result = search(objective, space.low, space.high, iterations=args.iterations, seed=args.seed,
                         start=start, executor=pool, progress=_progress(args.algorithm), **size)
-        printed_costs = dict(zip(space.printed, pool.map(objective, [np.array(v) for v in space.printed.values()])))
+        printed_costs = dict(zip(space.printed, pool.map(objective, [np.array(v) for v in space.printed.values()]), strict=False))
     summary = search_summary(args, objective, space, result, printed_costs, time.perf_counter() - wall)
     common.emit_summary(summary, args.json, f"tune {args.algorithm}")
     return 0
@@ -163,8 +162,8 @@ def search_summary(args: argparse.Namespace, objective: PrintedGainObjective | L
     def named(values):
         if args.law == "robust-pi-printed":
             k1, k2 = objective.gains(values)
-            return dict(zip(space.names, (*k1, k2)))
-        return dict(zip(space.names, (float(v) for v in values)))
+            return dict(zip(space.names, (*k1, k2), strict=False))
+        return dict(zip(space.names, (float(v) for v in values), strict=False))
 
     return {"algorithm": args.algorithm, "model": args.model, "law": args.law, "seed": args.seed,
             "population": args.agents, "iterations": args.iterations, "cost": args.cost,

@@ -89,7 +89,7 @@ class Arm2Flatness(ControlLaw):
         pl = np.array([signals["Joint1LoadPressure"], signals["Joint2LoadPressure"]]) * PA_PER_BAR
         xv = np.array([signals["Joint1SpoolPosition"], signals["Joint2SpoolPosition"]]) * p.Ksv
         targets = np.broadcast_to(np.asarray(reference, dtype=float), (2,))
-        thd, dthd, ddthd = np.array([h.update(r) for h, r in zip(self.setpoints, targets)]).T
+        thd, dthd, ddthd = np.array([h.update(r) for h, r in zip(self.setpoints, targets, strict=False)]).T
         w_star = dthd - self.K1 * (th - thd)
         dw_star = ddthd - self.K1 * (w - dthd)
         m11, m12, m22 = mass_matrix(th[1], p)

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import inspect
 from dataclasses import dataclass
+from typing import ClassVar
 
 from hydrahil.errors import ConfigError
 
@@ -46,7 +47,7 @@ class ControlLaw:
     #: name used by ``--law``
     name = "base"
     #: Searchable gains: keyword option -> ``(low, high)`` of the search box (None: not searchable).
-    gain_box: dict[str, tuple[float, float]] | None = None
+    gain_box: ClassVar[dict[str, tuple[float, float]] | None] = None
     #: What the keyword defaults of those gains are: the book's ``printed`` ones or the project's ``default``.
     gain_defaults = "printed"
 
@@ -57,7 +58,7 @@ class ControlLaw:
             return None
         parameters = inspect.signature(cls).parameters
         names = tuple(cls.gain_box)
-        low, high = zip(*cls.gain_box.values())
+        low, high = zip(*cls.gain_box.values(), strict=False)
         return GainSpace(names, low, high, {cls.gain_defaults: tuple(parameters[n].default for n in names)})
     #: Sensor signals ``step`` reads (None: every one of the drive's); ``LoadPressure`` [bar] in a
     #: valve-cylinder law is ``PressureA - PressureB`` where the signals carry no load pressure.

@@ -18,6 +18,8 @@ fuzzy sign does not chatter on quantisation.
 """
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 
 from hydrahil.controllers.delay_compensated import DelayCompensatedLaw
@@ -46,7 +48,7 @@ class FSMC(DelayCompensatedLaw):
     """
 
     name = "fsmc"
-    gain_box = {"lam": (10.0, 500.0), "eps": (0.0, 10.0), "k": (0.0, 50.0)}
+    gain_box: ClassVar[dict[str, tuple[float, float]]] = {"lam": (10.0, 500.0), "eps": (0.0, 10.0), "k": (0.0, 50.0)}
     reference_order = 3
     plant_model = identified
 

@@ -52,7 +52,7 @@ class LorenzReference(Reference):
         super().__init__(f"lorenz:{amplitude:g}:{time_scale:g}:{offset:g}")
         self.amplitude, self.time_scale, self.offset = float(amplitude), float(time_scale), float(offset)
         self.duration_s = float(duration_s)
-        x, slope = _lorenz_grid(self.time_scale * self.GRID_S, int(math.ceil(duration_s / self.GRID_S)) + 1)
+        x, slope = _lorenz_grid(self.time_scale * self.GRID_S, math.ceil(duration_s / self.GRID_S) + 1)
         self._x = (self.offset + self.amplitude * x / LORENZ_X_SCALE).tolist()
         # slope per grid step, in metres
         self._slope = (self.amplitude * slope / LORENZ_X_SCALE * self.time_scale * self.GRID_S).tolist()

@@ -15,6 +15,8 @@ Two additions for the deployment path, both inactive in the book's setting:
 """
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 
 from hydrahil.controllers.delay_compensated import DelayCompensatedLaw
@@ -38,7 +40,7 @@ class PID(DelayCompensatedLaw):
     """
 
     name = "pid"
-    gain_box = {"kp": (0.0, 50.0), "ki": (0.0, 50.0), "kd": (0.0, 5.0)}
+    gain_box: ClassVar[dict[str, tuple[float, float]]] = {"kp": (0.0, 50.0), "ki": (0.0, 50.0), "kd": (0.0, 5.0)}
     reference_order = 1
     plant_model = identified
 

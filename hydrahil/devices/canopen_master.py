@@ -26,10 +26,10 @@ Reaction
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from enum import IntEnum
 from functools import partial
-from typing import Callable, Protocol
+from typing import ClassVar, Protocol
 
 import can
 import canopen
@@ -72,13 +72,14 @@ class MasterProfile(Protocol):
         The nodes it drives: name -> ``(node ID, object dictionary)``, the object
         dictionary a shipped EDS name (:func:`hydrahil.devices.eds.load_eds`) or a
         :class:`canopen.ObjectDictionary`. The first is the device that is enabled.
-    node_classes : dict, optional
+    node_classes : dict
         Name -> the ``canopen.RemoteNode`` subclass the master builds for that device
-        (e.g. ``canopen.profiles.p402.BaseNode402``); default ``RemoteNode``.
+        (e.g. ``canopen.profiles.p402.BaseNode402``); a device not named gets ``RemoteNode``.
     """
 
     name: str
-    devices: dict[str, tuple[int, object]]
+    devices: dict[str, tuple[int, str | canopen.ObjectDictionary]]
+    node_classes: ClassVar[dict[str, type[canopen.RemoteNode]]]
 
     def configure(self, nodes: dict[str, canopen.RemoteNode]) -> None:
         """Configure the devices by SDO (blocking canopen calls: PDO mapping, modes); pre-operational."""
@@ -208,7 +209,7 @@ class CanopenMaster(LawStepRecorder, TickedNode):
         for name, (node_id, od) in profile.devices.items():
             if isinstance(od, str):
                 od = load_eds(od, node_id)
-            node_class = getattr(profile, "node_classes", {}).get(name, canopen.RemoteNode)
+            node_class = profile.node_classes.get(name, canopen.RemoteNode)
             node = self.network.add_node(node_class(node_id, od))
             node.emcy.add_callback(partial(self._on_emcy, name))
             self.network.subscribe(HEARTBEAT_COB + node_id, self._on_heartbeat)

@@ -58,7 +58,7 @@ from hydrahil.metrics.streaming import DurationHistogram
 #: A value of the object dictionary as canopen decodes it (numbers, strings, domains).
 ODValue = int | float | str | bytes | bytearray
 
-__all__ = ["OPERATIONAL", "PRE_OPERATIONAL", "STOPPED", "INITIALISING", "CanopenSlave", "decoded_integer"]
+__all__ = ["INITIALISING", "OPERATIONAL", "PRE_OPERATIONAL", "STOPPED", "CanopenSlave", "decoded_integer"]
 
 
 def decoded_integer(od: objectdictionary.ODVariable, data: bytes) -> int:

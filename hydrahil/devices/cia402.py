@@ -19,7 +19,6 @@ from canopen.sdo import constants as sdo
 
 from hydrahil.bus.node import Clock, Send
 from hydrahil.devices.canopen_slave import CanopenSlave, decoded_integer
-from hydrahil.devices.slave.nmt import INITIALISING
 from hydrahil.devices.cia402_profile import (
     FAULT_REACTION_OPTIONS,
     MODES,
@@ -29,6 +28,7 @@ from hydrahil.devices.cia402_profile import (
 )
 from hydrahil.devices.cia406 import EncoderNode
 from hydrahil.devices.eds import load_eds
+from hydrahil.devices.slave.nmt import INITIALISING
 from hydrahil.drives import Drive
 from hydrahil.nodes.plant_engine import PlantEngine
 from hydrahil.plants.pump_cylinder import PumpCylinderPlant

@@ -21,7 +21,7 @@ The encoder counts from the retracted end of the stroke (see
 """
 from __future__ import annotations
 
-from typing import Any, cast
+from typing import Any, ClassVar, cast
 
 import canopen
 from canopen.profiles.p402 import BaseNode402, OperationMode, State402
@@ -101,7 +101,7 @@ class Drive402Master:
 
     name = "cia402"
     #: canopen node class of each device (the master builds them).
-    node_classes = {"drive": BaseNode402}
+    node_classes: ClassVar[dict[str, type[canopen.RemoteNode]]] = {"drive": BaseNode402}
 
     def __init__(self, node_id: int = DRIVE_NODE_ID, encoder_node_id: int | None = None,
                  params: PumpCylinderParams | None = None):
@@ -144,7 +144,8 @@ class Drive402Master:
         received = [drive.tpdo[1], drive.tpdo[2], self._inputs]
         self._expected = {id(pdo) for pdo in received}
         for pdo in received:
-            pdo.add_callback(lambda _pdo, key=id(pdo): self._fresh.add(key))
+            key = id(pdo)
+            pdo.add_callback(lambda _pdo, key=key: self._fresh.add(key))
 
     # -- operation ----------------------------------------------------------------------
     def state(self) -> str:

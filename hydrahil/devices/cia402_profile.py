@@ -24,7 +24,7 @@ from __future__ import annotations
 from enum import Enum
 
 
-class DriveState(str, Enum):
+class DriveState(str, Enum):  # noqa: UP042 - str() and f-strings of a member stay as they are
     """CiA 402 device states; the values are the names ``canopen.profiles.p402`` uses."""
 
     NOT_READY_TO_SWITCH_ON = "NOT READY TO SWITCH ON"

@@ -14,8 +14,8 @@ from typing import Any
 import canopen
 
 from hydrahil.devices.canopen_slave import CanopenSlave
-from hydrahil.devices.slave.pdo import TPDO_COMM
 from hydrahil.devices.eds import load_eds
+from hydrahil.devices.slave.pdo import TPDO_COMM
 
 EDS_NAME = "cia406_encoder"
 POSITION, PRESET, MEASURING_STEP, SPEED = 0x6004, 0x6003, 0x6005, 0x6030

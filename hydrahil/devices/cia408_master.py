@@ -21,11 +21,11 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from functools import partial
+from typing import ClassVar
 
 import canopen
-from canopen.pdo import PdoBase, PdoMap, PdoVariable
-
 from canopen.objectdictionary.datatypes import INTEGER8, INTEGER16, INTEGER32, UNSIGNED16, UNSIGNED32
+from canopen.pdo import PdoBase, PdoMap, PdoVariable
 
 from hydrahil.controllers.base import ControlLaw
 from hydrahil.devices.eds import load_eds
@@ -122,6 +122,8 @@ class Valve408Master:
     """
 
     name = "cia408"
+    #: canopen node class of each device: plain ``RemoteNode``s.
+    node_classes: ClassVar[dict[str, type[canopen.RemoteNode]]] = {}
     _command: PdoMap
     _status: PdoMap
     _inputs: PdoMap

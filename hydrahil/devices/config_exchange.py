@@ -17,7 +17,7 @@ configures its devices the answer must reach it during the call:
 from __future__ import annotations
 
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import can
 import canopen

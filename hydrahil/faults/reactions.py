@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, TypeGuard
+from typing import TypeGuard
 
 from hydrahil.bus.e2e import Verdict
 from hydrahil.bus.j1939 import ClaimingNode

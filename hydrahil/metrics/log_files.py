@@ -15,9 +15,9 @@ import sqlite3
 import struct
 import zlib
 from collections.abc import Iterator
-from typing import Any
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import can
 from can.io.asc import ASC_MESSAGE_REGEX

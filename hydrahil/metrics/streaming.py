@@ -33,9 +33,28 @@ class TrackingAccumulator:
         Bounds per axis [unit of the signal]; empty for none.
     """
 
-    __slots__ = ("axes", "bounds", "n", "itse", "sum_e2", "max_abs", "sum_sq", "violations", "t0", "x0",
-                 "t_last", "w_last", "r_last", "x_last", "x_max", "x_min", "segment_t", "before_x",
-                 "outside_t", "outside_last")
+    __slots__ = (
+        "axes",
+        "before_x",
+        "bounds",
+        "itse",
+        "max_abs",
+        "n",
+        "outside_last",
+        "outside_t",
+        "r_last",
+        "segment_t",
+        "sum_e2",
+        "sum_sq",
+        "t0",
+        "t_last",
+        "violations",
+        "w_last",
+        "x0",
+        "x_last",
+        "x_max",
+        "x_min",
+    )
 
     def __init__(self, axes: int = 1, bounds: Sequence[tuple[float, float]] = ()) -> None:
         self.axes = axes
@@ -81,7 +100,7 @@ class TrackingAccumulator:
             if a > self.max_abs[i]:
                 self.max_abs[i] = a
             self.sum_sq[i] += a * a
-        for (low, high), value in zip(self.bounds, measured):
+        for (low, high), value in zip(self.bounds, measured, strict=False):
             if value < low or value > high:
                 self.violations += 1
                 break
@@ -127,7 +146,7 @@ class DurationHistogram:
     FINE_S, FINE_BINS = 1e-7, 20_000
     COARSE_S, COARSE_BINS = 1e-4, 20_000
 
-    __slots__ = ("counts", "n", "max_s", "_fine_limit")
+    __slots__ = ("_fine_limit", "counts", "max_s", "n")
 
     def __init__(self):
         self.counts = array("q", bytes(8 * (self.FINE_BINS + self.COARSE_BINS)))

@@ -28,8 +28,7 @@ from hydrahil.controllers.base import ControlLaw
 from hydrahil.controllers.references import check_reference_axes
 from hydrahil.drives import Drive
 from hydrahil.errors import ConfigError
-from hydrahil.metrics.streaming import DurationHistogram
-from hydrahil.metrics.streaming import TrackingAccumulator
+from hydrahil.metrics.streaming import DurationHistogram, TrackingAccumulator
 from hydrahil.nodes.base import Node
 from hydrahil.nodes.law_steps import LawStepRecorder
 from hydrahil.trace import controller_trace, values_of

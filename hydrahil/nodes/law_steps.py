@@ -1,7 +1,8 @@
 """What a node running a control law records of each law step."""
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 
 class LawStepRecorder:

@@ -27,11 +27,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from hydrahil.errors import ConfigError
+from hydrahil.jit import Kernel, jitable, larger, smaller
 from hydrahil.plants.base import Plant
 from hydrahil.plants.command_guard import CommandGuard
 from hydrahil.plants.eha import edge_drop, orifice_slope
 from hydrahil.plants.integrators import substeps_for
-from hydrahil.jit import Kernel, jitable, larger, smaller
 from hydrahil.plants.parameters import Overridable, check_parameters
 from hydrahil.plants.valve_cylinder import ValveCylinderParams, orifice_root, symmetric_clip
 
@@ -102,7 +102,7 @@ def mass_matrix(th2: float, p: Arm2Params) -> tuple[float, float, float]:
 @jitable
 def joint_bias(th1: float, w1: float, th2: float, w2: float, values: tuple[float, ...]) -> tuple[float, float]:
     """:func:`bias_torques` of :attr:`Arm2Params.kernel_values` [N m]."""
-    l1, l2, m1, m2, g, B1, B2, Dr1, Dr2, Vt1, Vt2, Ps, be, rho, Cd, w, Ctl, Tsv, xv_max, th_max, dp_lam = values
+    l1, l2, m1, m2, g, B1, B2, _Dr1, _Dr2, _Vt1, _Vt2, _Ps, _be, _rho, _Cd, _w, _Ctl, _Tsv, _xv_max, _th_max, _dp_lam = values
     h = m2 * l1 * l2 * math.sin(th2)
     c12 = math.cos(th1 + th2)
     g1 = (m1 + m2) * g * l1 * math.cos(th1) + m2 * g * l2 * c12
@@ -119,7 +119,7 @@ def bias_torques(th1: float, w1: float, th2: float, w2: float, p: Arm2Params) ->
 def accelerations(th1: float, w1: float, th2: float, w2: float, pl1: float, pl2: float,
                   values: tuple[float, ...]) -> tuple[float, float]:
     """:func:`joint_accelerations` on floats [rad/s^2]."""
-    l1, l2, m1, m2, g, B1, B2, Dr1, Dr2, Vt1, Vt2, Ps, be, rho, Cd, w, Ctl, Tsv, xv_max, th_max, dp_lam = values
+    l1, l2, m1, m2, _g, _B1, _B2, Dr1, Dr2, _Vt1, _Vt2, _Ps, _be, _rho, _Cd, _w, _Ctl, _Tsv, _xv_max, _th_max, _dp_lam = values
     m11, m12, m22 = inertia(th2, l1, l2, m1, m2)
     b1, b2 = joint_bias(th1, w1, th2, w2, values)
     r1, r2 = Dr1 * pl1 - b1, Dr2 * pl2 - b2
@@ -136,7 +136,7 @@ def joint_accelerations(state: Sequence[float], p: Arm2Params) -> tuple[float, f
 @jitable
 def load_flow(pl: float, xv: float, values: tuple[float, ...]) -> float:
     """:func:`valve_flow` of :attr:`Arm2Params.kernel_values` [m^3/s]."""
-    l1, l2, m1, m2, g, B1, B2, Dr1, Dr2, Vt1, Vt2, Ps, be, rho, Cd, w, Ctl, Tsv, xv_max, th_max, dp_lam = values
+    _l1, _l2, _m1, _m2, _g, _B1, _B2, _Dr1, _Dr2, _Vt1, _Vt2, Ps, _be, rho, Cd, w, _Ctl, _Tsv, _xv_max, _th_max, dp_lam = values
     return Cd * w * xv * orifice_root(edge_drop(pl, xv, Ps), dp_lam) / math.sqrt(rho)
 
 
@@ -149,7 +149,7 @@ def valve_flow(pl: float, xv: float, p: Arm2Params) -> float:
 def state_rates(th1: float, w1: float, th2: float, w2: float, pl1: float, xv1: float, pl2: float, xv2: float,
                 u1: float, u2: float, values: tuple[float, ...]) -> tuple[float, ...]:
     """Rates of the eight states [SI per s] with the valve commands ``u1``, ``u2`` [%]."""
-    l1, l2, m1, m2, g, B1, B2, Dr1, Dr2, Vt1, Vt2, Ps, be, rho, Cd, w, Ctl, Tsv, xv_max, th_max, dp_lam = values
+    _l1, _l2, _m1, _m2, _g, _B1, _B2, Dr1, Dr2, Vt1, Vt2, _Ps, be, _rho, _Cd, _w, Ctl, Tsv, xv_max, _th_max, _dp_lam = values
     a1, a2 = accelerations(th1, w1, th2, w2, pl1, pl2, values)
     dpl1 = 4.0 * be / Vt1 * (load_flow(pl1, xv1, values) - Dr1 * w1 - Ctl * pl1)
     dpl2 = 4.0 * be / Vt2 * (load_flow(pl2, xv2, values) - Dr2 * w2 - Ctl * pl2)
@@ -173,7 +173,7 @@ def rest_state(p: Arm2Params, th1: float = 0.0, th2: float = 0.0) -> list[float]
 @jitable
 def valve_rate(pl: float, xv: float, ui: float, vt: float, values: tuple[float, ...]) -> float:
     """Orifice decay plus leakage rate of one actuator of volume ``vt`` [m^3] at command ``ui`` [%] [1/s]."""
-    l1, l2, m1, m2, g, B1, B2, Dr1, Dr2, Vt1, Vt2, Ps, be, rho, Cd, w, Ctl, Tsv, xv_max, th_max, dp_lam = values
+    _l1, _l2, _m1, _m2, _g, _B1, _B2, _Dr1, _Dr2, _Vt1, _Vt2, Ps, be, rho, Cd, w, Ctl, _Tsv, xv_max, _th_max, dp_lam = values
     opening = larger(abs(xv), xv_max / 100.0 * smaller(abs(ui), 100.0))
     slope = orifice_slope(smaller(abs(Ps - pl), abs(Ps + pl)), dp_lam)
     return 4.0 * be / vt * (Cd * w * opening * slope / math.sqrt(rho) + Ctl)
@@ -183,7 +183,7 @@ def valve_rate(pl: float, xv: float, ui: float, vt: float, values: tuple[float, 
 def spectral_radius(w1: float, th2: float, w2: float, pl1: float, xv1: float, pl2: float, xv2: float,
                     u1: float, u2: float, values: tuple[float, ...]) -> float:
     """:func:`spectral_bound` on floats."""
-    l1, l2, m1, m2, g, B1, B2, Dr1, Dr2, Vt1, Vt2, Ps, be, rho, Cd, w, Ctl, Tsv, xv_max, th_max, dp_lam = values
+    l1, l2, m1, m2, _g, B1, B2, Dr1, Dr2, Vt1, Vt2, _Ps, be, _rho, _Cd, _w, _Ctl, Tsv, _xv_max, _th_max, _dp_lam = values
     m11, m12, m22 = inertia(th2, l1, l2, m1, m2)
     trace, det = m11 + m22, m11 * m22 - m12 * m12
     inv_max = (trace + math.sqrt(larger(trace * trace - 4.0 * det, 0.0))) / (2.0 * det)

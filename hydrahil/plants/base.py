@@ -54,7 +54,7 @@ class Plant:
     def _check_finite(self) -> None:
         if not all(map(math.isfinite, self.state)):
             raise PlantDiverged(f"{self.name} state not finite at t={self.t:.6f} s: "
-                                + ", ".join(f"{n}={s}" for n, s in zip(self.state_names, self.state)))
+                                + ", ".join(f"{n}={s}" for n, s in zip(self.state_names, self.state, strict=False)))
 
     def _advance(self, dt: float) -> None:
         raise NotImplementedError

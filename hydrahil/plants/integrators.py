@@ -18,10 +18,10 @@ RK4_LAMBDA_H = 0.25
 def rk4_step(f: Callable[..., Sequence[float]], t: float, state: list[float], u: Any, p: Any, h: float) -> list[float]:
     """One classical Runge-Kutta step of ``dx/dt = f(t, x, u, p)`` with held ``u``."""
     k1 = f(t, state, u, p)
-    k2 = f(t + h / 2, [s + h / 2 * k for s, k in zip(state, k1)], u, p)
-    k3 = f(t + h / 2, [s + h / 2 * k for s, k in zip(state, k2)], u, p)
-    k4 = f(t + h, [s + h * k for s, k in zip(state, k3)], u, p)
-    return [s + h / 6 * (a + 2 * b + 2 * c + d) for s, a, b, c, d in zip(state, k1, k2, k3, k4)]
+    k2 = f(t + h / 2, [s + h / 2 * k for s, k in zip(state, k1, strict=False)], u, p)
+    k3 = f(t + h / 2, [s + h / 2 * k for s, k in zip(state, k2, strict=False)], u, p)
+    k4 = f(t + h, [s + h * k for s, k in zip(state, k3, strict=False)], u, p)
+    return [s + h / 6 * (a + 2 * b + 2 * c + d) for s, a, b, c, d in zip(state, k1, k2, k3, k4, strict=False)]
 
 
 def jacobian(f: Callable[..., Sequence[float]], state: Sequence[float], u: Any, p: Any,

@@ -22,11 +22,11 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from hydrahil.errors import ConfigError
+from hydrahil.jit import Kernel, jitable, larger, smaller
 from hydrahil.plants.base import Plant
 from hydrahil.plants.command_guard import CommandGuard
 from hydrahil.plants.end_stops import stop_at_ends
 from hydrahil.plants.integrators import substeps_for
-from hydrahil.jit import Kernel, jitable, larger, smaller
 from hydrahil.plants.lag import lagged
 from hydrahil.plants.parameters import Overridable, check_parameters
 
@@ -91,7 +91,7 @@ def uncertainty_grid(nominal: ValveCylinderParams | None = None) -> list[ValveCy
         low, high = UNCERTAINTY_BOX[name]
         levels[name] = (low, getattr(nominal, name), high)
     names = list(levels)
-    return [nominal.with_overrides(**dict(zip(names, combo)))
+    return [nominal.with_overrides(**dict(zip(names, combo, strict=False)))
             for combo in itertools.product(*(levels[n] for n in names))]
 
 
@@ -188,7 +188,7 @@ def linearised_matrices(p: ValveCylinderParams, x0: float = 0.0) -> tuple[np.nda
 @jitable
 def spectral_radius(x: float, p1: float, p2: float, xv: float, xv_cmd: float, values: tuple[float, ...]) -> float:
     """:func:`spectral_bound` on floats; ``values`` is :attr:`ValveCylinderParams.kernel_values`."""
-    Ps, m, d, beta, k, A, V0, rho, Cd, w, L, F0, Pt, xv_max, tau_v, dp_lam, Cl = values
+    Ps, m, d, beta, k, A, V0, rho, Cd, w, L, _F0, Pt, xv_max, tau_v, dp_lam, Cl = values
     v1 = larger(V0 + A * x, V0)
     v2 = larger(V0 + A * (L - x), V0)
     omega_h = math.sqrt((beta * A * A * (1.0 / v1 + 1.0 / v2) + k) / m)

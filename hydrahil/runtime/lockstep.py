@@ -12,9 +12,8 @@ from array import array
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
-import numpy as np
-
 import can
+import numpy as np
 
 from hydrahil.bus.link import CanLink
 from hydrahil.bus.node import Send, TickedNode

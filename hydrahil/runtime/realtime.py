@@ -32,13 +32,13 @@ import time
 from array import array
 from collections.abc import Callable
 from dataclasses import dataclass, field
+
 import can
 
 from hydrahil.bus.node import DurationStore, TickedNode
 from hydrahil.errors import BusError
 from hydrahil.jit import resolve_kernels
 from hydrahil.runtime.host import real_time_policy
-
 
 #: Frames taken without waiting before each tick (bounds the time a flood can steal).
 MAX_DRAIN = 1000

@@ -91,7 +91,7 @@ def run_sampled_loop(plant: Plant, law: ControlLaw, reference: Callable[[float],
     law.reset()
     plant.fail_safe()
     cycle = law.cycle_s
-    n = int(round(t_end / cycle))
+    n = round(t_end / cycle)
     clock = np.arange(n) * cycle
     r = np.array([float(reference(tk)) for tk in clock])
     samples: dict[str, list[float]] = {}

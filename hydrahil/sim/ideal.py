@@ -16,6 +16,7 @@ Both start from rest (:func:`equilibrium_state`) and report on a fine time grid.
 """
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -25,8 +26,13 @@ from scipy.integrate import solve_ivp
 from hydrahil.controllers.base import ControlLaw
 from hydrahil.controllers.reference_base import Reference
 from hydrahil.metrics import performance
-from hydrahil.plants.valve_cylinder import (ValveCylinderParams, ValveCylinderPlant, derivatives,
-                                            equilibrium_state, saturate_spool)
+from hydrahil.plants.valve_cylinder import (
+    ValveCylinderParams,
+    ValveCylinderPlant,
+    derivatives,
+    equilibrium_state,
+    saturate_spool,
+)
 from hydrahil.sim.drive_loop import run_sampled_loop
 
 RTOL = 1e-9
@@ -118,12 +124,12 @@ def simulate_continuous_printed(params: ValveCylinderParams, gains: tuple[Sequen
         dy.append(reference(t) - y[0])
         return dy
 
-    y0 = equilibrium_state(params, x0) + [0.0]
+    y0 = [*equilibrium_state(params, x0), 0.0]
     atol = np.append(_atol(params), ATOL_SCALED)
     edges = [0.0, *reference.breaks(t_end), t_end] if hasattr(reference, "breaks") else [0.0, t_end]
-    t_out = np.linspace(0.0, t_end, int(round(t_end / dt_out)) + 1)
+    t_out = np.linspace(0.0, t_end, round(t_end / dt_out) + 1)
     y_out = np.empty((len(t_out), 6))
-    for a, b in zip(edges[:-1], edges[1:]):
+    for a, b in itertools.pairwise(edges):
         sol = solve_ivp(rhs, (a, b), y0, method="Radau", rtol=RTOL, atol=atol, dense_output=True)
         if not sol.success:
             raise RuntimeError(f"continuous loop integration failed: {sol.message}")

@@ -41,8 +41,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from hydrahil.plants.valve_cylinder import ValveCylinderParams, linearised_matrices
-from hydrahil.tuning.sampled_design import (OperatingPoint, SampledPIGains, operating_points,
-                                            spectral_radii)
+from hydrahil.tuning.sampled_design import OperatingPoint, SampledPIGains, operating_points, spectral_radii
 
 
 @dataclass(frozen=True)

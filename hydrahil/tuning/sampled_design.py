@@ -81,8 +81,7 @@ import scipy.linalg
 from scipy.optimize import minimize
 
 from hydrahil.errors import ConfigError
-from hydrahil.plants.valve_cylinder import (UNCERTAINTY_BOX, ValveCylinderParams,
-                                            linearised_matrices, uncertainty_grid)
+from hydrahil.plants.valve_cylinder import UNCERTAINTY_BOX, ValveCylinderParams, linearised_matrices, uncertainty_grid
 
 #: Linear response horizon for the peak spool command and the overshoot [s].
 PEAK_HORIZON_S = 0.5
@@ -267,7 +266,7 @@ def _discrete_plants(points: Sequence[OperatingPoint], cycle_s: float) -> tuple[
     blocks = np.zeros((len(points), 4, 4))
     scales = np.empty((len(points), 3))
     xv_max = np.empty(len(points))
-    for block, scale, i, point in zip(blocks, scales, range(len(points)), points):
+    for block, scale, i, point in zip(blocks, scales, range(len(points)), points, strict=False):
         p = point.params
         a, b = linearised_matrices(p, point.x0)
         scale[:] = (1.0, 1.0, p.Ps)
@@ -353,7 +352,7 @@ def _open_loops(points: Sequence[OperatingPoint], cycle_s: float,
                 delay_cycles: int) -> tuple[np.ndarray, np.ndarray]:
     """``F`` and ``G`` of :func:`augmented_loop`, stacked over the points."""
     loops = [_augment(ad, bd, cycle_s, delay_cycles)
-             for ad, bd in zip(*_discrete_plants(points, cycle_s))]
+             for ad, bd in zip(*_discrete_plants(points, cycle_s), strict=False)]
     return np.array([f for f, _, _ in loops]), np.array([g for _, g, _ in loops])
 
 
@@ -470,7 +469,7 @@ def design_robust_pi(cycle_s: float = 1e-3, params: ValveCylinderParams | None =
         raise ConfigError(f"cycle must be > 0 s, got {cycle_s}")
     params = params or ValveCylinderParams()
     ds = _DesignSet(params, cycle_s, step)
-    n_peak = max(int(round(PEAK_HORIZON_S / cycle_s)), 10)
+    n_peak = max(round(PEAK_HORIZON_S / cycle_s), 10)
     kx_scale = params.xv_max / step
     # theta -> [kr, kx, kv, kp, -ki, ku] in these units
     scale = np.array([kx_scale, kx_scale, kx_scale * 1e-2, params.xv_max / params.Ps,

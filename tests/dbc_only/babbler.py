@@ -20,8 +20,7 @@ import time
 
 import can
 import cantools
-
-from e2e_profile2 import data_id, protect, spin_until  # noqa: E402  (beside this script)
+from e2e_profile2 import data_id, protect, spin_until
 
 
 class Babbler:

@@ -28,8 +28,7 @@ import time
 
 import can
 import cantools
-
-from e2e_profile2 import Checker, data_id, frames_until, protect, spin_until  # noqa: E402  (beside this script)
+from e2e_profile2 import Checker, data_id, frames_until, protect, spin_until
 
 COMMAND = "ValveCommandFrame"
 MOTION = "PlantMotion"

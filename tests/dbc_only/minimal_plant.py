@@ -35,8 +35,7 @@ import time
 
 import can
 import cantools
-
-from e2e_profile2 import Checker, data_id, frames_until, protect, spin_until  # noqa: E402  (beside this script)
+from e2e_profile2 import Checker, data_id, frames_until, protect, spin_until
 
 COMMAND = "ValveCommandFrame"
 SENSORS = ("PlantMotion", "PlantPressure")
@@ -116,10 +115,10 @@ class LoadFlowModel:
         s = self.state
         for _ in range(self.SUBSTEPS):
             k1 = self._f(s, xv)
-            k2 = self._f([a + h / 2 * b for a, b in zip(s, k1)], xv)
-            k3 = self._f([a + h / 2 * b for a, b in zip(s, k2)], xv)
-            k4 = self._f([a + h * b for a, b in zip(s, k3)], xv)
-            s = [a + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
+            k2 = self._f([a + h / 2 * b for a, b in zip(s, k1, strict=False)], xv)
+            k3 = self._f([a + h / 2 * b for a, b in zip(s, k2, strict=False)], xv)
+            k4 = self._f([a + h * b for a, b in zip(s, k3, strict=False)], xv)
+            s = [a + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4, strict=False)]
             if not 0.0 <= s[0] <= STROKE:
                 s[0], s[1] = min(max(s[0], 0.0), STROKE), 0.0
         self.state = s

@@ -18,8 +18,14 @@ import sys
 
 import pytest
 from slow_matrix import plant_param_args
-from test_canopen_foreign_master import (ENCODER_NODE_ID, MASTER, NODE_ID, assert_devices_counted,
-                                         assert_master_saw_a_cia408_valve, master_args)
+from test_canopen_foreign_master import (
+    ENCODER_NODE_ID,
+    MASTER,
+    NODE_ID,
+    assert_devices_counted,
+    assert_master_saw_a_cia408_valve,
+    master_args,
+)
 from test_canopen_netns import WITHOUT_HYDRAHIL
 from test_socketcan_vcan0 import EXIT_TIMEOUT_S, REPO, hydrahil, open_bus, summary_of, wait_for_frame
 

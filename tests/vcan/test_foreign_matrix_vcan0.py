@@ -54,7 +54,7 @@ def slow_binding(tmp_path) -> Path:
 
 def settling_time(stamps: list[float], values: list[float], target: float, band: float) -> float:
     """Time [s] from ``stamps[0]`` after which every value stays within ``band`` of ``target``."""
-    outside = [t for t, v in zip(stamps, values) if abs(v - target) > band]
+    outside = [t for t, v in zip(stamps, values, strict=False) if abs(v - target) > band]
     return (outside[-1] if outside else stamps[0]) - stamps[0]
 
 

@@ -12,8 +12,7 @@ import json
 import cantools
 import numpy as np
 import pytest
-from slow_matrix import (DBC, FINAL_ERROR_M, OVERSHOOT_PCT, PLANT_PARAMS, SETTLING_S, plant_param_args,
-                         write_slow_matrix)
+from slow_matrix import DBC, FINAL_ERROR_M, OVERSHOOT_PCT, PLANT_PARAMS, SETTLING_S, plant_param_args, write_slow_matrix
 
 from hydrahil.cli import main
 from hydrahil.drives import get_drive
@@ -31,7 +30,7 @@ def test_slow_matrix_is_the_matrix_with_20_times_the_cycles(slow_dbc):
     load_matrix(get_drive("valve-cylinder"), slow_dbc)  # meets the contract (raises otherwise)
     original, slow = (cantools.database.load_file(str(p)) for p in (DBC, slow_dbc))
     assert [m.frame_id for m in slow.messages] == [m.frame_id for m in original.messages]
-    for a, b in zip(original.messages, slow.messages):
+    for a, b in zip(original.messages, slow.messages, strict=False):
         assert (b.name, b.length, b.senders) == (a.name, a.length, a.senders)
         assert [(s.name, s.start, s.length, s.scale, s.offset, s.unit) for s in b.signals] == \
                [(s.name, s.start, s.length, s.scale, s.offset, s.unit) for s in a.signals]

@@ -9,6 +9,7 @@ integrates in real time (``slow_matrix.py``). Nothing here claims real-time perf
 """
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import signal
@@ -150,7 +151,7 @@ def test_send_periodic_uses_kernel_bcm(bus_pair):
     # us on hardware, about 0.2 ms seen under TCG. A guest descheduled by a busy host
     # misses cycles as well, so the count is bounded loosely.
     stamps = [f.timestamp for f in frames[:switch]]
-    spacing = sorted(t1 - t0 for t0, t1 in zip(stamps, stamps[1:]))
+    spacing = sorted(t1 - t0 for t0, t1 in itertools.pairwise(stamps))
     median = spacing[len(spacing) // 2]
     assert 0.9e-3 <= median <= 1.5e-3, f"median spacing {median * 1e3:.3f} ms"
     assert 250 <= len(stamps) <= 1100, f"{len(stamps)} frames in about 1 s"
@@ -222,7 +223,7 @@ def test_plant_publishes_on_vcan0(db):
     by_id = {i: [f for f in frames if f.arbitration_id == i] for i in ids}
     for frame_id, seen in by_id.items():
         counters = [f.data[1] & 0x0F for f in seen]
-        jumps = sum((b - a) % 16 != 1 for a, b in zip(counters, counters[1:]))
+        jumps = sum((b - a) % 16 != 1 for a, b in itertools.pairwise(counters))
         assert jumps == 0, f"0x{frame_id:X}: {jumps} alive-counter jumps (frames lost or reordered)"
     for f in by_id[motion.frame_id]:
         values = motion.decode(f.data)

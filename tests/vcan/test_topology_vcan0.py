@@ -19,8 +19,17 @@ import cantools
 import numpy as np
 import pytest
 from slow_matrix import write_slow_matrix
-from test_foreign_matrix_vcan0 import (BAND_MM, FINAL_ERROR_MM, FOREIGN_DBC, OVERSHOOT_MM, PLANT_S,
-                                       REFERENCE_MM, SETTLING_S, run_with_foreign_controller, settling_time)
+from test_foreign_matrix_vcan0 import (
+    BAND_MM,
+    FINAL_ERROR_MM,
+    FOREIGN_DBC,
+    OVERSHOOT_MM,
+    PLANT_S,
+    REFERENCE_MM,
+    SETTLING_S,
+    run_with_foreign_controller,
+    settling_time,
+)
 
 SPLIT_BINDING = Path(__file__).resolve().parents[1] / "data" / "foreign_cylinder_split.toml"
 #: Each cycle time of the foreign matrix (1 ms) times this. At 20 ms the three device threads

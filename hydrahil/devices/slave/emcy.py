@@ -54,7 +54,7 @@ class EmcyProducer:
         if not depth:
             return
         history = [store.unsigned(ERROR_HISTORY, k) for k in range(1, store.unsigned(ERROR_HISTORY, 0) + 1)]
-        history = ([code & 0xFFFF] + history)[:depth]
+        history = ([code & 65535, *history])[:depth]
         store.store(ERROR_HISTORY, 0, bytes([len(history)]))
         for k, entry in enumerate(history, start=1):
             store.store(ERROR_HISTORY, k, struct.pack("<L", entry))

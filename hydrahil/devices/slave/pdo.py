@@ -244,7 +244,7 @@ class Pdos:
         elif is_comm and subindex == 2 and 241 <= data[0] <= 251:
             raise SdoAbortedError(sdo.ABORT_INVALID_VALUE)       # reserved transmission types
         elif is_map and (not u(index - (RPDO_MAP - RPDO_COMM), 1) & COB_ID_INVALID
-                         or subindex and u(index, 0)):
+                         or (subindex and u(index, 0))):
             raise SdoAbortedError(sdo.ABORT_APPLICATION_DEVICE_STATE)   # CiA 301 order: invalid PDO, 0 entries
         elif is_map and subindex == 0:
             count = data[0]
