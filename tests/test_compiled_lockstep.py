@@ -5,6 +5,8 @@ import os
 import subprocess
 import sys
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -37,7 +39,6 @@ DURATION_S = 0.4
 def _spec(point, bitrate, cycle_ms, link, reference, x0, seed=11) -> RunSpec:
     run = sweep.SweepRun(0, seed, tuple(GRID[point].items()), (), bitrate, cycle_ms,
                          sweep.sweep_spec(reference=reference, duration_s=DURATION_S, link=LINKS[link]))
-    from dataclasses import replace
     return replace(run.spec(), x0=x0)
 
 
@@ -75,7 +76,6 @@ CANDIDATES = [None, (1.7, 0.6, 1.2, 1.9)]
 @pytest.mark.parametrize("multipliers", CANDIDATES, ids=["eq39", "candidate"])
 @pytest.mark.parametrize("case", PRINTED_CASES, ids=[f"p{c[0]}-{c[1] // 1000}k-{c[2]}-{c[3]}" for c in PRINTED_CASES])
 def test_the_printed_law_runs_compiled_to_the_bit(case, multipliers):
-    from dataclasses import replace
 
     from hydrahil.controllers.robust_pi import gains_from_multipliers
     from hydrahil.runtime.lockstep import drive_nodes
@@ -96,7 +96,6 @@ def test_the_printed_law_runs_compiled_to_the_bit(case, multipliers):
 
 @pytest.mark.parametrize("law", ["robust-pi", "robust-pi-printed"])
 def test_a_plant_with_another_rated_opening_than_the_law_runs_compiled_to_the_bit(law):
-    from dataclasses import replace
 
     spec = _spec(*CASES[0])
     nominal = spec.drive.make_plant().params.xv_max
@@ -104,6 +103,50 @@ def test_a_plant_with_another_rated_opening_than_the_law_runs_compiled_to_the_bi
     compiled = compiled_run.run_compiled(spec)
     assert compiled is not None, compiled_plans.compiled_plan(spec)
     _assert_same(compiled, run_lockstep(spec, compiled=False))
+
+
+EHA_DURATION_S = 0.3
+EHA_CASES = {  # name: RunSpec fields of the EHA with its flatness law
+    "clean": {"link": LinkSpec(1_000_000, seed=5)},
+    "drop-corrupt-jitter": {"link": LinkSpec(500_000, seed=7, latency_s=20e-6, jitter_s=120e-6, drop=0.03,
+                                             corrupt=0.05)},
+    "slow-link": {"link": LinkSpec(125_000, seed=2)},  # overloaded: refused frames, counter jumps, fail-safe
+    "cycle-multistep": {"link": LinkSpec(1_000_000, seed=1), "trigger": "cycle", "cycle_s": 2e-3,
+                        "reference": "multistep:0.05,0.12,0.02@0.1", "x0": 0.05},
+    "other-plant-gains": {"link": LinkSpec(500_000, seed=9), "params": {"k": 45e3, "Ps": 15e6},
+                          "law_settings": {"K1": 40.0, "K2": 120.0, "K3": 300.0, "K4": 500.0}},
+}
+
+
+def _eha_spec(name: str) -> RunSpec:
+    return RunSpec(model="eha", duration_s=EHA_DURATION_S, clock="virtual", **EHA_CASES[name])
+
+
+@pytest.mark.parametrize("name", list(EHA_CASES))
+def test_the_eha_s_flatness_law_runs_compiled_to_the_bit(name):
+    spec = _eha_spec(name)
+    compiled = run_lockstep(spec)  # the dispatch takes the compiled loop
+    assert not isinstance(compiled, LockstepRun), compiled_plans.compiled_plan(spec)
+    nodes = run_lockstep(spec, compiled=False)
+    _assert_same(compiled, nodes)
+    assert compiled.controller.steps > 0 and nodes.controller.trace.names("command") == ("ValveVoltage",)
+
+
+def test_the_eha_cases_reach_what_they_are_there_for():
+    lossy = compiled_run.run_compiled(_eha_spec("drop-corrupt-jitter"))
+    assert lossy.link.dropped > 0 and lossy.link.corrupted > 0
+    slow = compiled_run.run_compiled(_eha_spec("slow-link"))
+    assert slow.link.tx_overflow > 0
+    tracking = compiled_run.run_compiled(_eha_spec("clean")).controller.trace.to_numpy()
+    assert abs(tracking[-1, 2] - 0.1) < 0.02  # the law has driven the piston towards the step
+
+
+def test_what_the_loop_does_not_model_of_the_eha_says_why():
+    prefiltered = replace(_eha_spec("clean"), law_settings={"reference_bandwidth": 60.0})
+    reason = compiled_plans.compiled_plan(prefiltered)
+    assert isinstance(reason, str) and "prefilter" in reason
+    assert compiled_run.run_compiled(prefiltered) is None
+    assert isinstance(run_lockstep(prefiltered), LockstepRun)
 
 
 def test_a_gain_search_over_can_costs_the_same_by_either_engine(monkeypatch):
@@ -119,7 +162,6 @@ def test_a_gain_search_over_can_costs_the_same_by_either_engine(monkeypatch):
 
 def test_a_gain_search_s_candidates_share_one_compiled_plan():
     """Gains set on the made law are not part of the plan: candidates differ only in the gain row."""
-    from dataclasses import replace
 
     from hydrahil.controllers.robust_pi import gains_from_multipliers
 
@@ -156,12 +198,11 @@ def test_a_sweep_row_is_the_same_by_either_engine(monkeypatch):
 
 def test_what_the_loop_does_not_model_runs_on_the_nodes():
     base = RunSpec(duration_s=0.2, clock="virtual")
-    from dataclasses import replace
 
     from hydrahil.faults import parse_fault
     reasons = {
         "faults": replace(base, faults=(parse_fault("drop:0.05:0.02:sender=controller"),)),
-        "model": replace(base, model="eha"),
+        "model": replace(base, model="pump-cylinder"),
         "reference": replace(base, reference="sine:0.05"),
         "ideal link": replace(base, link=LinkSpec(None)),
     }
@@ -189,7 +230,6 @@ def test_without_numba_the_nodes_run_everything(monkeypatch):
 
 
 def test_prepare_counts_the_runs_the_compiled_loop_takes(monkeypatch):
-    from dataclasses import replace
 
     from hydrahil.faults import parse_fault
     base = RunSpec(duration_s=0.2, clock="virtual")
@@ -223,7 +263,6 @@ def test_a_sweep_says_how_many_runs_the_compiled_loop_took(tmp_path):
 
 def test_an_ideal_link_runs_on_the_nodes_whatever_was_planned_before():
     """The plan cache leaves the link out of its key: a planned spec must not hand its plan to an ideal link."""
-    from dataclasses import replace
     planned = RunSpec(duration_s=0.2, clock="virtual", link=LinkSpec(500_000))
     assert not isinstance(compiled_plans.compiled_plan(planned), str)
     ideal = replace(planned, link=LinkSpec(None))

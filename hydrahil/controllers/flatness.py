@@ -50,7 +50,8 @@ import numpy as np
 from hydrahil.controllers.delay_compensated import DelayCompensatedLaw
 from hydrahil.errors import ConfigError
 from hydrahil.plants import eha
-from hydrahil.plants.eha import EHAParams, metering_drop, orifice_slope
+from hydrahil.jit import jitable
+from hydrahil.plants.eha import EHAParams, edge_drop, orifice_slope, pressure_gain_of
 from hydrahil.plants.valve_cylinder import orifice_root
 
 #: Loop gains K1..K4 [1/s] (not given).
@@ -91,44 +92,56 @@ class FlatnessLaw(DelayCompensatedLaw):
         super().__init__(params or EHAParams(), cycle_s, delay_cycles, reference_bandwidth)
 
     def control(self, state: list[float], refs: np.ndarray) -> float:
-        p = self.params
-        K1, K2, K3, K4 = self.K1, self.K2, self.K3, self.K4
         x1, x2, x3, x4 = state
         r0, r1, r2, r3, r4 = refs
-        g2 = p.Ap / p.m
-        stiffness = 4.0 * p.be / p.Vt
-        # model derivatives along the measured state
-        f2 = (-p.k * x1 - p.b * x2 - p.FL) / p.m
-        dx2 = f2 + g2 * x3
-        f3 = -stiffness * (p.Ap * x2 + p.Ctl * x3)
-        dx3 = f3 + p.pressure_gain * orifice_root(metering_drop(x3, x4, p), p.dp_lam) * x4
-        stopped = (x1 <= 0.0 and dx2 <= 0.0) or (x1 >= p.L and dx2 >= 0.0)
-        if stopped:  # held at an end stop, as the plant is
-            dx2 = 0.0
-        df2 = (-p.k * x2 - p.b * dx2) / p.m
-        d2x2 = 0.0 if stopped else df2 + g2 * dx3
-        d2f2 = (-p.k * dx2 - p.b * d2x2) / p.m
-        df3 = -stiffness * (p.Ap * dx2 + p.Ctl * dx3)
-        # loop 1: velocity
-        x2s = r1 - K1 * (x1 - r0)
-        dx2s = r2 - K1 * (x2 - r1)
-        d2x2s = r3 - K1 * (dx2 - r2)
-        d3x2s = r4 - K1 * (d2x2 - r3)
-        # loop 2: load pressure
-        x3s = (dx2s - f2 - K2 * (x2 - x2s)) / g2
-        dx3s = (d2x2s - df2 - K2 * (dx2 - dx2s)) / g2
-        d2x3s = (d3x2s - d2f2 - K2 * (d2x2 - d2x2s)) / g2
-        # loop 3: spool, on the metering edge the demand opens
-        demand = dx3s - f3 - K3 * (x3 - x3s)
-        d_demand = d2x3s - df3 - K3 * (dx3 - dx3s)
-        drop = metering_drop(x3, demand, p)
-        root = orifice_root(drop, p.dp_lam)
-        if root > self.root_floor:
-            g3 = p.pressure_gain * root
-            dg3 = p.pressure_gain * orifice_slope(drop, p.dp_lam) * (-dx3 if demand >= 0.0 else dx3)
-        else:
-            g3, dg3 = p.pressure_gain * self.root_floor, 0.0
-        x4s = demand / g3
-        dx4s = (d_demand - x4s * dg3) / g3
-        # loop 4: valve voltage
-        return p.Tsv / p.Ksv * (dx4s + x4 / p.Tsv - K4 * (x4 - x4s))
+        return flatness_voltage(x1, x2, x3, x4, r0, r1, r2, r3, r4, self.K1, self.K2, self.K3, self.K4,
+                                self.root_floor, self.params.kernel_values)
+
+
+@jitable
+def flatness_voltage(x1: float, x2: float, x3: float, x4: float, r0: float, r1: float, r2: float, r3: float,
+                     r4: float, K1: float, K2: float, K3: float, K4: float, root_floor: float,
+                     values: tuple[float, ...]) -> float:
+    """:meth:`FlatnessLaw.control` (and the compiled loop's, :mod:`hydrahil.sim.compiled`): the
+    valve voltage [V], unclipped, at the state ``x1..x4`` [m, m/s, Pa, m] for the reference
+    and its derivatives ``r0..r4`` [m, m/s, ...], loop gains ``K1..K4`` [1/s], the floor of
+    g3's root ``root_floor`` [sqrt(Pa)] and the law's model (:attr:`EHAParams.kernel_values`)."""
+    Ps, m, b, k, Ap, be, Cd, w, rho, L, Vt, Ctl, Tsv, Ksv, u_max, FL, dp_lam = values
+    pressure_gain = pressure_gain_of(values)
+    g2 = Ap / m
+    stiffness = 4.0 * be / Vt
+    # model derivatives along the measured state
+    f2 = (-k * x1 - b * x2 - FL) / m
+    dx2 = f2 + g2 * x3
+    f3 = -stiffness * (Ap * x2 + Ctl * x3)
+    dx3 = f3 + pressure_gain * orifice_root(edge_drop(x3, x4, Ps), dp_lam) * x4
+    stopped = (x1 <= 0.0 and dx2 <= 0.0) or (x1 >= L and dx2 >= 0.0)
+    if stopped:  # held at an end stop, as the plant is
+        dx2 = 0.0
+    df2 = (-k * x2 - b * dx2) / m
+    d2x2 = 0.0 if stopped else df2 + g2 * dx3
+    d2f2 = (-k * dx2 - b * d2x2) / m
+    df3 = -stiffness * (Ap * dx2 + Ctl * dx3)
+    # loop 1: velocity
+    x2s = r1 - K1 * (x1 - r0)
+    dx2s = r2 - K1 * (x2 - r1)
+    d2x2s = r3 - K1 * (dx2 - r2)
+    d3x2s = r4 - K1 * (d2x2 - r3)
+    # loop 2: load pressure
+    x3s = (dx2s - f2 - K2 * (x2 - x2s)) / g2
+    dx3s = (d2x2s - df2 - K2 * (dx2 - dx2s)) / g2
+    d2x3s = (d3x2s - d2f2 - K2 * (d2x2 - d2x2s)) / g2
+    # loop 3: spool, on the metering edge the demand opens
+    demand = dx3s - f3 - K3 * (x3 - x3s)
+    d_demand = d2x3s - df3 - K3 * (dx3 - dx3s)
+    drop = edge_drop(x3, demand, Ps)
+    root = orifice_root(drop, dp_lam)
+    if root > root_floor:
+        g3 = pressure_gain * root
+        dg3 = pressure_gain * orifice_slope(drop, dp_lam) * (-dx3 if demand >= 0.0 else dx3)
+    else:
+        g3, dg3 = pressure_gain * root_floor, 0.0
+    x4s = demand / g3
+    dx4s = (d_demand - x4s * dg3) / g3
+    # loop 4: valve voltage
+    return Tsv / Ksv * (dx4s + x4 / Tsv - K4 * (x4 - x4s))

@@ -24,6 +24,23 @@ import numpy as np
 import scipy.linalg
 
 from hydrahil.errors import ConfigError
+from hydrahil.jit import Kernel, jitable
+
+
+@jitable
+def fitted_derivatives(weights: np.ndarray, samples: np.ndarray, out: np.ndarray) -> None:
+    """``out = weights @ samples``, each row summed oldest sample first: the derivatives
+    [unit, unit/s, ...] of :class:`PolynomialDerivatives` (and of the compiled loop,
+    :mod:`hydrahil.sim.compiled`), in one order of summation whichever runs it."""
+    for d in range(weights.shape[0]):
+        total = 0.0
+        for j in range(weights.shape[1]):
+            total += weights[d, j] * samples[j]
+        out[d] = total
+
+
+#: :func:`fitted_derivatives`, compiled where numba is available (see :mod:`hydrahil.jit`).
+FITTED_DERIVATIVES = Kernel(fitted_derivatives, "(float64[:, ::1], float64[::1], float64[::1])")
 
 
 class ReferenceDerivatives:
@@ -78,7 +95,8 @@ class PolynomialDerivatives(ReferenceDerivatives):
             for i in range(d, degree + 1):
                 weights[d, i] = math.factorial(i) / math.factorial(i - d) * at ** (i - d)
             weights[d] /= self.cycle_s ** d
-        self._map = weights @ np.linalg.pinv(vandermonde)
+        #: ``(order + 1, window)``: the derivatives from the samples, oldest first.
+        self.weights = np.ascontiguousarray(weights @ np.linalg.pinv(vandermonde))
         self.reset()
 
     def reset(self, start: float | None = None) -> None:
@@ -90,7 +108,9 @@ class PolynomialDerivatives(ReferenceDerivatives):
         else:
             self._samples[:-1] = self._samples[1:]
             self._samples[-1] = r
-        return self._map @ self._samples
+        refs = np.empty(self.order + 1)
+        FITTED_DERIVATIVES(self.weights, self._samples, refs)
+        return refs
 
 
 class PrefilterDerivatives(ReferenceDerivatives):

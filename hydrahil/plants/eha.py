@@ -16,6 +16,7 @@ The piston stops at the ends of the stroke [0, L].
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 
 from hydrahil.errors import ConfigError
@@ -72,12 +73,25 @@ class EHAParams(Overridable):
     @property
     def rated_opening(self) -> float:
         """Spool opening at full input voltage [m]."""
-        return self.Ksv * self.u_max
+        return rated_opening_of(self.kernel_values)
 
     @property
     def pressure_gain(self) -> float:
         """``4 be Cd w / (Vt sqrt(rho))``: load-pressure rate per spool metre and sqrt(Pa) [1/(s m sqrt(Pa))]."""
-        return 4.0 * self.be * self.Cd * self.w / (self.Vt * math.sqrt(self.rho))
+        return pressure_gain_of(self.kernel_values)
+
+
+@jitable
+def pressure_gain_of(values: tuple[float, ...]) -> float:
+    """:attr:`EHAParams.pressure_gain` of :attr:`EHAParams.kernel_values` [1/(s m sqrt(Pa))]."""
+    Ps, m, b, k, Ap, be, Cd, w, rho, L, Vt, Ctl, Tsv, Ksv, u_max, FL, dp_lam = values
+    return 4.0 * be * Cd * w / (Vt * math.sqrt(rho))
+
+
+@jitable
+def rated_opening_of(values: tuple[float, ...]) -> float:
+    """:attr:`EHAParams.rated_opening` of :attr:`EHAParams.kernel_values` [m]."""
+    return values[13] * values[14]  # Ksv u_max
 
 
 def metering_drop(p_l: float, xv: float, p: EHAParams) -> float:
@@ -99,7 +113,8 @@ def orifice_slope(dp: float, dp_lam: float) -> float:
 
 
 @jitable
-def state_rates(x: float, v: float, p_l: float, xv: float, u: float, values) -> tuple:
+def state_rates(x: float, v: float, p_l: float, xv: float, u: float,
+                values: tuple[float, ...]) -> tuple[float, float, float, float]:
     """``(dx, dv, dp_l, dxv)`` [SI per s] at the state with valve voltage ``u`` [V];
     ``values`` is :attr:`EHAParams.kernel_values`."""
     Ps, m, b, k, Ap, be, Cd, w, rho, L, Vt, Ctl, Tsv, Ksv, u_max, FL, dp_lam = values
@@ -111,7 +126,7 @@ def state_rates(x: float, v: float, p_l: float, xv: float, u: float, values) -> 
             (Ksv * symmetric_clip(u, u_max) - xv) / Tsv)
 
 
-def derivatives(t: float, state, u, p: EHAParams) -> list[float]:
+def derivatives(t: float, state: Sequence[float], u: Sequence[float], p: EHAParams) -> list[float]:
     """Right-hand side ``f(t, x, u, params)``; ``u[0]`` is the valve voltage [V]."""
     x, v, p_l, xv = state
     return list(state_rates(x, v, p_l, xv, u[0], p.kernel_values))
@@ -127,7 +142,7 @@ def equilibrium_state(p: EHAParams, x0: float = 0.0) -> list[float]:
 
 
 @jitable
-def natural_frequency(values) -> float:
+def natural_frequency(values: tuple[float, ...]) -> float:
     """:func:`hydraulic_frequency` of :attr:`EHAParams.kernel_values` [rad/s]."""
     Ps, m, b, k, Ap, be, Cd, w, rho, L, Vt, Ctl, Tsv, Ksv, u_max, FL, dp_lam = values
     return math.sqrt((4.0 * be * Ap * Ap / Vt + k) / m)
@@ -139,7 +154,7 @@ def hydraulic_frequency(p: EHAParams) -> float:
 
 
 @jitable
-def spectral_radius(p_l: float, xv: float, u: float, values) -> float:
+def spectral_radius(p_l: float, xv: float, u: float, values: tuple[float, ...]) -> float:
     """:func:`spectral_bound` on floats; ``values`` is :attr:`EHAParams.kernel_values`."""
     Ps, m, b, k, Ap, be, Cd, w, rho, L, Vt, Ctl, Tsv, Ksv, u_max, FL, dp_lam = values
     opening = larger(abs(xv), abs(Ksv * symmetric_clip(u, u_max)))
@@ -149,7 +164,7 @@ def spectral_radius(p_l: float, xv: float, u: float, values) -> float:
             + 4.0 * be * Cd * w / (Vt * math.sqrt(rho)) * opening * slope + 1.0 / Tsv)
 
 
-def spectral_bound(state, u: float, p: EHAParams) -> float:
+def spectral_bound(state: Sequence[float], u: float, p: EHAParams) -> float:
     """Upper bound of the Jacobian's spectral radius near ``state`` [rad/s].
 
     Hydraulic natural frequency, viscous and leakage rates, the pressure-decay rate of
@@ -161,11 +176,28 @@ def spectral_bound(state, u: float, p: EHAParams) -> float:
 
 def state_from_signals(signals: dict[str, float], p: EHAParams) -> list[float]:
     """State ``[x, v, p_l, xv]`` [SI] from the sensor signals [DBC units]."""
-    return [signals["PistonPosition"], signals["PistonVelocity"], signals["LoadPressure"] * 1e5,
-            signals["SpoolPosition"] / 100.0 * p.rated_opening]
+    return list(state_of_readings(signals["PistonPosition"], signals["PistonVelocity"], signals["LoadPressure"],
+                                  signals["SpoolPosition"], p.kernel_values))
 
 
-def advance_held(x: float, v: float, p_l: float, xv: float, u: float, values, dt: float):
+@jitable
+def state_of_readings(position: float, velocity: float, load_pressure: float, spool: float,
+                      values: tuple[float, ...]) -> tuple[float, float, float, float]:
+    """State ``(x, v, p_l, xv)`` [SI] from the readings [m, m/s, bar, % of the rated opening]
+    (:func:`state_from_signals`; also the compiled loop's)."""
+    return position, velocity, load_pressure * 1e5, spool / 100.0 * rated_opening_of(values)
+
+
+@jitable
+def readings(x: float, v: float, p_l: float, xv: float,
+             values: tuple[float, ...]) -> tuple[float, float, float, float]:
+    """The sensor readings [m, m/s, bar, % of the rated opening] of the state [SI]
+    (:meth:`EHAPlant.sensors`; also the compiled loop's)."""
+    return x, v, p_l * 1e-5, 100.0 * xv / rated_opening_of(values)
+
+
+def advance_held(x: float, v: float, p_l: float, xv: float, u: float, values: tuple[float, ...],
+                 dt: float) -> tuple[float, float, float, float, int, bool]:
     """One held-voltage interval of ``dt`` [s]: RK4 substeps from the spectral bound, end
     stops after each. Returns ``(x, v, p_l, xv, substeps, touched)``."""
     n = substeps_for(spectral_radius(p_l, xv, u, values), dt)
@@ -192,13 +224,14 @@ def advance_held(x: float, v: float, p_l: float, xv: float, u: float, values, dt
 ADVANCE_HELD = Kernel(advance_held, "(float64, float64, float64, float64, float64, UniTuple(float64, 17), float64)")
 
 
-def advance_state(state, u: float, p: EHAParams, dt: float, t: float = 0.0):
+def advance_state(state: Sequence[float], u: float, p: EHAParams, dt: float,
+                  t: float = 0.0) -> tuple[list[float], int, bool]:
     """Integrate ``dt`` [s] with the voltage ``u`` [V] held: RK4 substeps, end stops.
 
     Returns ``(state, substeps, touched)``; ``touched`` when an end stop was reached.
     """
-    *state, n, touched = ADVANCE_HELD(*state, u, p.kernel_values, dt)
-    return state, n, touched
+    *advanced, n, touched = ADVANCE_HELD(*state, u, p.kernel_values, dt)
+    return advanced, n, touched
 
 
 class EHAPlant(VoltageDrivenPlant):
@@ -230,9 +263,9 @@ class EHAPlant(VoltageDrivenPlant):
 
     def sensors(self) -> dict[str, float]:
         """Sensor signals in DBC units: m, m/s, bar, % of the rated opening."""
-        x, v, p_l, xv = self.state
-        return {"PistonPosition": x, "PistonVelocity": v, "LoadPressure": p_l * 1e-5,
-                "SpoolPosition": 100.0 * xv / self.params.rated_opening}
+        position, velocity, load_pressure, spool = readings(*self.state, self.params.kernel_values)
+        return {"PistonPosition": position, "PistonVelocity": velocity, "LoadPressure": load_pressure,
+                "SpoolPosition": spool}
 
     def _advance(self, dt: float) -> None:
         self.state, self.substeps_used, self.end_stop = advance_state(

@@ -22,6 +22,7 @@ valve-cylinder model.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -174,7 +175,8 @@ def resisting_force(v: float, p: PumpCylinderParams) -> float:
 
 
 @jitable
-def state_rates(x: float, v: float, p1: float, p2: float, w: float, w_cmd: float, values) -> tuple:
+def state_rates(x: float, v: float, p1: float, p2: float, w: float, w_cmd: float,
+                values: tuple[float, ...]) -> tuple[float, float, float, float, float]:
     """``(dx, dv, dp1, dp2, dw)`` [SI per s] at the state with speed command ``w_cmd`` [rad/s];
     ``values`` is :attr:`PumpCylinderParams.kernel_values`."""
     (m, A1, A2, L, V_line, beta, D, etaV, Kdr, u_max, CLi, b1, Fc, v_c, A_load, p_load, v_load, F0, sigma,
@@ -196,7 +198,7 @@ def state_rates(x: float, v: float, p1: float, p2: float, w: float, w_cmd: float
     return v, dv, dp1, dp2, dw
 
 
-def derivatives(t: float, state, u, p: PumpCylinderParams) -> list[float]:
+def derivatives(t: float, state: Sequence[float], u: Sequence[float], p: PumpCylinderParams) -> list[float]:
     """Right-hand side ``f(t, x, u, params)``; ``u[0]`` is the motor speed command [rad/s]."""
     x, v, p1, p2, w = state
     return list(state_rates(x, v, p1, p2, w, u[0], p.kernel_values))
@@ -208,13 +210,13 @@ def rest_state(p: PumpCylinderParams, x0: float = 0.0) -> list[float]:
     return [x0, 0.0, p1, p.p0, 0.0]
 
 
-def net_force(state, p: PumpCylinderParams) -> float:
+def net_force(state: Sequence[float], p: PumpCylinderParams) -> float:
     """Hydraulic force ``A1 p1 - A2 p2`` [N] (the book's state x3)."""
     return p.A1 * state[2] - p.A2 * state[3]
 
 
 @jitable
-def decay_rates(x: float, p1: float, p2: float, values) -> tuple[float, float]:
+def decay_rates(x: float, p1: float, p2: float, values: tuple[float, ...]) -> tuple[float, float]:
     """:func:`rates` on floats; ``values`` is :attr:`PumpCylinderParams.kernel_values`."""
     (m, A1, A2, L, V_line, beta, D, etaV, Kdr, u_max, CLi, b1, Fc, v_c, A_load, p_load, v_load, F0, sigma,
      p_relief, K_relief, p0, tau_m, J_m, Kt, eta_m) = values
@@ -230,7 +232,7 @@ def decay_rates(x: float, p1: float, p2: float, values) -> tuple[float, float]:
     return omega_h, decay + damping + lag
 
 
-def rates(state, w_cmd: float, p: PumpCylinderParams) -> tuple[float, float]:
+def rates(state: Sequence[float], w_cmd: float, p: PumpCylinderParams) -> tuple[float, float]:
     """``(oscillatory, real)`` bounds of the Jacobian's eigenvalues near ``state`` [rad/s].
 
     Oscillatory: hydraulic natural frequency with the check valves' velocity coupling
@@ -241,19 +243,19 @@ def rates(state, w_cmd: float, p: PumpCylinderParams) -> tuple[float, float]:
     return decay_rates(state[0], state[2], state[3], p.kernel_values)
 
 
-def spectral_bound(state, w_cmd: float, p: PumpCylinderParams) -> float:
+def spectral_bound(state: Sequence[float], w_cmd: float, p: PumpCylinderParams) -> float:
     """Upper bound of the Jacobian's spectral radius near ``state`` [rad/s]."""
     return sum(rates(state, w_cmd, p))
 
 
 @jitable
-def substep_count(x: float, p1: float, p2: float, values, dt: float) -> int:
+def substep_count(x: float, p1: float, p2: float, values: tuple[float, ...], dt: float) -> int:
     """:func:`substeps` on floats."""
     oscillatory, real = decay_rates(x, p1, p2, values)
     return max(substeps_for(oscillatory, dt), math.ceil(real * dt / RK4_REAL_LAMBDA_H), substeps_for(0.0, dt))
 
 
-def substeps(state, w_cmd: float, p: PumpCylinderParams, dt: float) -> int:
+def substeps(state: Sequence[float], w_cmd: float, p: PumpCylinderParams, dt: float) -> int:
     """RK4 substeps per ``dt`` [s]: ``|lambda h|`` at most 0.25 (oscillatory) and 1 (real)."""
     return substep_count(state[0], state[2], state[3], p.kernel_values, dt)
 
@@ -273,7 +275,8 @@ def hold_in_stroke(state: list[float], p: PumpCylinderParams) -> bool:
     return touched
 
 
-def advance_held(x: float, v: float, p1: float, p2: float, w: float, w_cmd: float, values, dt: float):
+def advance_held(x: float, v: float, p1: float, p2: float, w: float, w_cmd: float, values: tuple[float, ...],
+                 dt: float) -> tuple[float, float, float, float, float, int, bool]:
     """One held-command interval of ``dt`` [s]: the RK4 substep count, the substeps with
     end stops and the tank floor after each, the ideal motor set at the end.
 

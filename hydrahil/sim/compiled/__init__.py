@@ -1,11 +1,13 @@
-"""The chapter-1 lockstep run as one compiled loop: the same frames, bits and numbers, machine code.
+"""The lockstep run as one compiled loop: the same frames, bits and numbers, machine code.
 
-:func:`hydrahil.study.run_in_lockstep` runs nodes, codec, E2E and the modelled link as
-Python objects, one ``can.Message`` per frame: about 50 us per simulated ms. For the
-runs sweeps, studies and gain searches make most - the valve cylinder and its default law
-(:class:`~hydrahil.controllers.robust_pi.RobustPI`) or the book's printed one
-(:class:`~hydrahil.controllers.robust_pi.RobustPIPrinted`) on its native matrix, a step or
-multistep reference, no injected faults - :func:`~hydrahil.sim.compiled.run.run_compiled`
+:func:`hydrahil.lockstep_run.run_lockstep` with ``compiled=False`` runs nodes, codec, E2E
+and the modelled link as Python objects, one ``can.Message`` per frame: about 50 us per
+simulated ms. For the runs sweeps, studies and gain searches make most - the chapter-1
+valve cylinder with its default law (:class:`~hydrahil.controllers.robust_pi.RobustPI`)
+or the book's printed one (:class:`~hydrahil.controllers.robust_pi.RobustPIPrinted`), and
+the chapter-2 EHA with its :class:`~hydrahil.controllers.flatness.FlatnessLaw`, on the
+drive's native matrix, a step or multistep reference, no injected faults -
+:func:`~hydrahil.sim.compiled.run.run_compiled` (which :func:`run_lockstep` dispatches to)
 does the same run in one numba call: the plant node's tick (integrate, sample, quantise,
 protect, send, take the newest valid command, watchdog, status frame), the controller
 node's (E2E check, decode, law on each complete sensor set or on its cycle, staleness,
@@ -18,19 +20,22 @@ Its modules mirror the originals they run:
 * :mod:`.e2e` - the profile-2 check of :mod:`hydrahil.bus.e2e` (its ``counter_check``);
 * :mod:`.codec` - pack and unpack of :mod:`hydrahil.bus.codec` over field tables;
 * :mod:`.link` - :class:`~hydrahil.bus.link.CanLink`'s schedule (its ``data_frame_bits``);
-* :mod:`.laws` - the reference and the law steps of :mod:`hydrahil.controllers.robust_pi`;
-* :mod:`.loop` - the lockstep loop of :mod:`hydrahil.runtime.lockstep` with both nodes' ticks;
+* :mod:`.laws` - the reference and the law steps of :mod:`hydrahil.controllers.robust_pi`
+  and :mod:`hydrahil.controllers.flatness`, one law kind each;
+* :mod:`.loop` - the lockstep loop of :mod:`hydrahil.runtime.lockstep` with both nodes' ticks,
+  one plant kind per drive;
 * :mod:`.plan` - the tables of a spec, built once per configuration;
-* :mod:`.run` - a run and its result records (:class:`~hydrahil.study.LockstepRun`'s fields).
+* :mod:`.run` - a run and its result records (:class:`~hydrahil.lockstep_run.LockstepRun`'s fields).
 
-The frame-bit arithmetic, the E2E counter state machine, both law steps and the plant's
-held interval are the node engine's own ``jitable`` functions, called here as machine
-code; the codec, the unrolled CRC and the arbitration comparison are kept as twins (a
+The frame-bit arithmetic, the E2E counter state machine, the law steps (and the flatness
+law's reference fit and prediction), the plants' held intervals and the EHA's sensor
+readings are the node engine's own ``jitable`` functions, called here as machine code; the codec, the unrolled CRC and the arbitration comparison are kept as twins (a
 shared kernel would slow the node engine per frame; each twin's home module says so).
 ``tests/test_compiled_lockstep.py`` compares the two engines bit for bit on the grid, on
 overloaded slow links, with drops, corruption and jitter, and on the controller's own
 cycle. Whatever the compiled loop does not model (another drive, law, matrix or
-reference, faults, a topology, a diverging plant, numba missing or ``HYDRAHIL_JIT=0``)
+reference, a reference prefilter, faults, a topology, a diverging plant, numba missing or
+``HYDRAHIL_JIT=0``)
 runs on the node engine, which stays the reference:
 :func:`~hydrahil.sim.compiled.plan.compiled_plan` says why a spec does not qualify.
 """

@@ -10,25 +10,30 @@ integer fields only here); ``tests/test_compiled_lockstep.py`` keeps the two equ
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
 from hydrahil.jit import jitable
 from hydrahil.sim.compiled.e2e import crc8_profile2
 
+if TYPE_CHECKING:
+    from hydrahil.bus.codec import MessageCodec
+
 #: Signals of the plant's value vector, in slot order: sensors, then its status frame.
 PLANT_SIGNALS = ("PistonPosition", "PistonVelocity", "PressureA", "PressureB", "SpoolPosition",
                  "PlantState", "FaultCommandTimeout", "FaultNonFinite", "FaultOverrun", "FaultEndStop",
-                 "RejectedCrc", "RejectedCounter", "RejectedLength", "Overruns")
-#: Signals of the controller's value vector: its command, then its status frame.
+                 "RejectedCrc", "RejectedCounter", "RejectedLength", "Overruns", "LoadPressure")
+#: Signals of the controller's value vector: its command, then its status frame, then the
+#: EHA's command.
 CONTROLLER_SIGNALS = ("ValveCommand", "ControllerState", "StaleSensors", "RejectedCrc", "RejectedCounter",
-                      "RejectedLength", "Overruns")
+                      "RejectedLength", "Overruns", "ValveVoltage")
 # slots of the plant's value vector (PLANT_SIGNALS) and of the controller's (CONTROLLER_SIGNALS)
 X, V, PA, PB, SPOOL = 0, 1, 2, 3, 4
 PLANT_STATE, F_TIMEOUT, F_NONFINITE, F_OVERRUN, F_ENDSTOP, P_REJ_CRC, P_REJ_COUNTER, P_REJ_LENGTH, \
-    P_OVERRUNS = 5, 6, 7, 8, 9, 10, 11, 12, 13
-COMMAND, CONTROLLER_STATE, STALE_SENSORS, C_REJ_CRC, C_REJ_COUNTER, C_REJ_LENGTH, C_OVERRUNS = range(7)
+    P_OVERRUNS, PL = 5, 6, 7, 8, 9, 10, 11, 12, 13, 14
+COMMAND, CONTROLLER_STATE, STALE_SENSORS, C_REJ_CRC, C_REJ_COUNTER, C_REJ_LENGTH, C_OVERRUNS, VOLTAGE = range(8)
 # conversion kinds of a field
 IDENTITY, LINEAR = 0, 1
 
@@ -48,7 +53,7 @@ class CodecTables(NamedTuple):
 
 
 @jitable(inline=True)
-def encode(m: int, values, counter: int, codec: CodecTables) -> tuple[int, bool]:
+def encode(m: int, values: np.ndarray, counter: int, codec: CodecTables) -> tuple[int, bool]:
     """``(payload, ok)`` of message ``m`` from the sender's ``values`` (:meth:`MessageCodec.encode`)
     with alive ``counter``; not ok for a value the compiled path does not encode (non-finite,
     raw overflow)."""
@@ -83,7 +88,7 @@ def encode(m: int, values, counter: int, codec: CodecTables) -> tuple[int, bool]
 
 
 @jitable(inline=True)
-def decode(m: int, payload: int, out, codec: CodecTables) -> None:
+def decode(m: int, payload: int, out: np.ndarray, codec: CodecTables) -> None:
     """Physical values of message ``m``'s fields into ``out`` by slot (:meth:`MessageCodec.decode`)."""
     fields, field_scale, field_offset, msg_fields = codec.fields, codec.field_scale, codec.field_offset, \
         codec.msg_fields
@@ -101,7 +106,7 @@ def decode(m: int, payload: int, out, codec: CodecTables) -> None:
             out[slot] = raw * field_scale[f] + field_offset[f]
 
 
-def field_rows(codec, slots: tuple[str, ...]) -> list[tuple] | str:
+def field_rows(codec: MessageCodec, slots: tuple[str, ...]) -> list[tuple] | str:
     """Rows ``(slot, shift, bits, signed, kind, scale, offset, low, high)`` of a message's fields
     (E2E fields left out), or why the compiled loop cannot encode it."""
     from cantools.database.conversion import IdentityConversion, LinearConversion, NamedSignalConversion
@@ -124,7 +129,7 @@ def field_rows(codec, slots: tuple[str, ...]) -> list[tuple] | str:
         else:
             return f"signal {signal.name}: conversion {type(conversion).__name__}"
         if signal.byte_order != "little_endian" or signal.length > 32 or signal.name not in slots:
-            return f"signal {signal.name} is not a little-endian field of the valve cylinder's matrix"
+            return f"signal {signal.name} is not a little-endian field the compiled loop has a slot for"
         low = math.nan if signal.minimum is None else float(signal.minimum)
         high = math.nan if signal.maximum is None else float(signal.maximum)
         rows.append((slots.index(signal.name), signal.start, signal.length, int(signal.is_signed), kind,
@@ -132,7 +137,8 @@ def field_rows(codec, slots: tuple[str, ...]) -> list[tuple] | str:
     return rows
 
 
-def codec_tables(messages, crc8) -> CodecTables | str:
+def codec_tables(messages: Sequence[tuple[MessageCodec, tuple[str, ...]]],
+                 crc8: Sequence[int]) -> CodecTables | str:
     """The :class:`CodecTables` of ``messages`` (pairs of a :class:`~hydrahil.bus.codec.MessageCodec`
     and the slot names of its sender's value vector) with CRC table ``crc8``, or why not."""
     rows: list[tuple] = []

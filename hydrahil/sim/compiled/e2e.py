@@ -26,7 +26,7 @@ class E2ETables(NamedTuple):
 
 
 @jitable(inline=True)
-def crc8_profile2(payload: int, length: int, data_id: int, table) -> int:
+def crc8_profile2(payload: int, length: int, data_id: int, table: np.ndarray) -> int:
     """E2E profile-2 CRC of the ``length``-byte little-endian ``payload`` (byte 0 ignored).
 
     Twin of :func:`hydrahil.bus.crc.profile2_crc_of_length` (unrolled over bytes there, which
@@ -38,8 +38,8 @@ def crc8_profile2(payload: int, length: int, data_id: int, table) -> int:
 
 
 @jitable(inline=True)
-def check(m: int, payload: int, intact: bool, now: float, rx_state, rx_heard, msg_length, msg_data_id,
-          crc8, e2e: E2ETables) -> int:
+def check(m: int, payload: int, intact: bool, now: float, rx_state: np.ndarray, rx_heard: np.ndarray,
+          msg_length: np.ndarray, msg_data_id: np.ndarray, crc8: np.ndarray, e2e: E2ETables) -> int:
     """The profile-2 check of one frame of message ``m`` received at ``now`` [s]
     (:meth:`E2EReceiver.check`, the same :func:`~hydrahil.bus.e2e.counter_check`); its
     verdict (``V_*`` of :mod:`hydrahil.bus.e2e`).

@@ -1,23 +1,37 @@
 """The controller's reference and law in the compiled loop (:meth:`ControllerNode._control`).
 
-The law steps are :func:`hydrahil.controllers.robust_pi.robust_pi_step` and
-:func:`~hydrahil.controllers.robust_pi.printed_pi_step` themselves; a law of another
-drive runs compiled once its step is a ``jitable`` function of its home module and
-:class:`LawTables` carries its gains.
+The law steps are their home modules' own ``jitable`` functions:
+:func:`hydrahil.controllers.robust_pi.robust_pi_step` and
+:func:`~hydrahil.controllers.robust_pi.printed_pi_step` for the valve cylinder;
+for the EHA's :class:`~hydrahil.controllers.flatness.FlatnessLaw`,
+:func:`~hydrahil.controllers.flatness.flatness_voltage` on the state its
+:class:`~hydrahil.controllers.delay_compensated.DelayCompensatedLaw` predicts with
+:func:`hydrahil.plants.eha.advance_held` from the reference derivatives of
+:func:`~hydrahil.controllers.reference_derivatives.fitted_derivatives`. Another law runs
+compiled once its step is a ``jitable`` function of its home module, :class:`LawTables`
+carries its gains and :func:`control` has a branch of its kind.
 """
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
 
+from hydrahil.controllers.flatness import flatness_voltage
+from hydrahil.controllers.reference_derivatives import fitted_derivatives
 from hydrahil.controllers.robust_pi import printed_pi_step, robust_pi_step
-from hydrahil.jit import jitable
-from hydrahil.sim.compiled.codec import PA, PB, V, X
+from hydrahil.jit import jitable, larger, smaller
+from hydrahil.plants import eha
+from hydrahil.sim.compiled.codec import PA, PB, PL, SPOOL, V, X
+
+jitable(eha.advance_held)  # the flatness law predicts with the EHA's held interval
 
 #: Laws of the loop (:attr:`LawTables.kind`).
-LAW_ROBUST_PI, LAW_PRINTED = 0, 1
+LAW_ROBUST_PI, LAW_PRINTED, LAW_FLATNESS = 0, 1, 2
+#: Parameters of a law without a model of its plant (:attr:`LawTables.model`).
+NO_MODEL = (0.0,) * 17
 #: References of the loop (:attr:`LawTables.reference_kind`).
 REFERENCE_STEP, REFERENCE_MULTISTEP = 0, 1
 
@@ -25,17 +39,37 @@ REFERENCE_STEP, REFERENCE_MULTISTEP = 0, 1
 class LawTables(NamedTuple):
     """The controller's law and reference."""
 
-    kind: int                # LAW_ROBUST_PI or LAW_PRINTED
-    gains: np.ndarray        # (6,) robust-pi: kr, kx, kv, kp, ki, ku; printed: K1[0..2], K2, 0, 0
+    kind: int                # LAW_ROBUST_PI, LAW_PRINTED or LAW_FLATNESS
+    gains: np.ndarray        # (6,) robust-pi: kr, kx, kv, kp, ki, ku; printed: K1[0..2], K2, 0, 0;
+                             # flatness: K1..K4, the floor of g3's root [sqrt(Pa)], 0
     anti_windup: bool        # robust-pi's anti-windup
     cycle: float             # the law's sampling time [s]
     xv_max: float            # the law's rated spool opening [m] (its design's nominal one)
     reference_kind: int      # REFERENCE_STEP or REFERENCE_MULTISTEP
     reference: np.ndarray    # step: (position [m], at [s]); multistep: (period [s], level0 [m], ...)
+    model: tuple             # the law's model of its plant (kernel values; NO_MODEL for robust-pi)
+    delay_cycles: int        # cycles the law predicts its plant ahead (flatness)
+    weights: np.ndarray      # (order + 1, window) the reference derivatives from the samples (flatness)
+
+
+class LawScratch(NamedTuple):
+    """The law's state in a run (:func:`law_scratch`)."""
+
+    state: np.ndarray      # (2,) robust-pi: integral, previous command; printed: integral;
+                           # flatness: 1 once started
+    samples: np.ndarray    # (window,) the reference's newest samples, oldest first (flatness)
+    refs: np.ndarray       # (order + 1,) the reference and its derivatives (flatness)
+    in_flight: np.ndarray  # (delay_cycles,) the commands sent and not yet applied, oldest first [V]
+
+
+def law_scratch(law: LawTables) -> LawScratch:
+    """A fresh :class:`LawScratch` for ``law``."""
+    return LawScratch(np.zeros(2), np.zeros(law.weights.shape[1]), np.zeros(law.weights.shape[0]),
+                      np.zeros(law.delay_cycles))
 
 
 @jitable(inline=True)
-def step_reference(t: float, kind: int, reference) -> float:
+def step_reference(t: float, kind: int, reference: np.ndarray) -> float:
     """r(t) [m] at ``t`` [s] of a step (``reference = [position, at]``) or a multistep
     (``[period, level0, level1, ...]``), as :mod:`hydrahil.controllers.references` gives it."""
     if kind == REFERENCE_STEP:
@@ -45,19 +79,54 @@ def step_reference(t: float, kind: int, reference) -> float:
 
 
 @jitable(inline=True)
-def load_pressure(signals) -> float:
+def load_pressure(signals: np.ndarray) -> float:
     """P_L [Pa] from the decoded chamber pressures [bar] (``robust_pi._load_pressure``)."""
     return (signals[PA] - signals[PB]) * 1e5
 
 
+@jitable  # a call of its own: inlined, numba's renaming loses the predicted state
+def flatness_step(r: float, signals: np.ndarray, law: LawTables, scratch: LawScratch) -> float:
+    """:meth:`DelayCompensatedLaw.step` of :class:`~hydrahil.controllers.flatness.FlatnessLaw`
+    with a least-squares reference fit: the valve voltage [V] for the reference ``r`` [m] and
+    the decoded ``signals``."""
+    values = law.model
+    x1, x2, x3, x4 = eha.state_of_readings(signals[X], signals[V], signals[PL], signals[SPOOL], values)
+    samples, refs, in_flight = scratch.samples, scratch.refs, scratch.in_flight
+    if scratch.state[0] == 0.0:  # PolynomialDerivatives.update: the samples before the first are the first
+        scratch.state[0] = 1.0
+        for j in range(len(samples)):
+            samples[j] = r
+    else:
+        for j in range(len(samples) - 1):
+            samples[j] = samples[j + 1]
+        samples[len(samples) - 1] = r
+    fitted_derivatives(law.weights, samples, refs)
+    for i in range(len(in_flight)):  # DelayCompensatedLaw.predict
+        x1, x2, x3, x4, substeps, touched = eha.advance_held(x1, x2, x3, x4, in_flight[i], values, law.cycle)
+    gains = law.gains
+    u = flatness_voltage(x1, x2, x3, x4, refs[0], refs[1], refs[2], refs[3], refs[4], gains[0], gains[1],
+                         gains[2], gains[3], gains[4], values)
+    limit = values[14]  # u_max
+    u = smaller(larger(u, -limit), limit)
+    if len(in_flight):
+        for i in range(len(in_flight) - 1):
+            in_flight[i] = in_flight[i + 1]
+        in_flight[len(in_flight) - 1] = u
+    return u
+
+
 @jitable(inline=True)
-def control(t: float, signals, state, law: LawTables, trace, row: int) -> float:
+def control(t: float, signals: np.ndarray, scratch: LawScratch, law: LawTables, trace: np.ndarray,
+            row: int) -> float:
     """:meth:`ControllerNode._control` at ``t`` [s] after the first sensor set: the law's command
-    [%] from the decoded ``signals``, its ``state`` advanced, its row ``(t, r, x, command)``
-    written into ``trace[row]``."""
+    [% or V] from the decoded ``signals``, its state in ``scratch`` advanced, its row
+    ``(t, r, x, command)`` written into ``trace[row]``."""
     r = step_reference(t, law.reference_kind, law.reference)
     gains = law.gains
-    if law.kind == LAW_PRINTED:  # state[0] the integral
+    state = scratch.state
+    if law.kind == LAW_FLATNESS:
+        command = flatness_step(r, signals, law, scratch)
+    elif law.kind == LAW_PRINTED:  # state[0] the integral
         command, state[0] = printed_pi_step(r, signals[X], signals[V], load_pressure(signals), state[0],
                                             gains[0], gains[1], gains[2], gains[3], law.cycle, law.xv_max)
     else:  # state (integral, previous command)
@@ -71,8 +140,10 @@ def control(t: float, signals, state, law: LawTables, trace, row: int) -> float:
     return command
 
 
-def law_tables(law, reference) -> LawTables | str:
+def law_tables(law: object, reference: object) -> LawTables | str:
     """The :class:`LawTables` of ``law`` and ``reference``, or why the compiled loop does not run them."""
+    from hydrahil.controllers.flatness import FlatnessLaw
+    from hydrahil.controllers.reference_derivatives import PolynomialDerivatives
     from hydrahil.controllers.references import MultiStepReference, StepReference
     from hydrahil.controllers.robust_pi import RobustPI, RobustPIPrinted
 
@@ -82,28 +153,37 @@ def law_tables(law, reference) -> LawTables | str:
         reference_kind, values = REFERENCE_MULTISTEP, [reference.period_s, *map(float, reference.levels)]
     else:
         return f"reference {reference} is not a step or multistep"
+    model, delay_cycles, weights = NO_MODEL, 0, np.zeros((1, 1))
     if type(law) is RobustPIPrinted:
-        kind, anti_windup = LAW_PRINTED, False
+        kind, anti_windup, xv_max = LAW_PRINTED, False, law.params.xv_max
     elif type(law) is RobustPI:
-        kind, anti_windup = LAW_ROBUST_PI, bool(law.anti_windup)
+        kind, anti_windup, xv_max = LAW_ROBUST_PI, bool(law.anti_windup), law.params.xv_max
+    elif type(law) is FlatnessLaw:
+        if type(law.reference) is not PolynomialDerivatives:
+            return "a flatness law with a reference prefilter (reference_bandwidth)"
+        kind, anti_windup, xv_max = LAW_FLATNESS, False, law.params.rated_opening
+        model, delay_cycles, weights = law.params.kernel_values, law.delay_cycles, law.reference.weights
     else:
-        return "a drive or law other than the valve cylinder's robust-pi or robust-pi-printed"
-    gains = gains_row(law)
-    # the law's own rated opening (nominal), not the plant's
-    return LawTables(kind, gains, anti_windup, law.cycle_s, law.params.xv_max, reference_kind,
-                     np.array(values, dtype=float))
+        return "a law other than the valve cylinder's robust-pi, robust-pi-printed or the EHA's flatness"
+    # the law's own rated opening and model (nominal), not the plant's
+    return LawTables(kind, gains_row(law), anti_windup, law.cycle_s, xv_max, reference_kind,
+                     np.array(values, dtype=float), model, delay_cycles, weights)
 
 
-def gains_row(law) -> np.ndarray:
-    """The loop's gain row of ``law`` (robust-pi or robust-pi-printed) as it is now."""
-    from hydrahil.controllers.robust_pi import RobustPIPrinted
+def gains_row(law: object) -> np.ndarray:
+    """The loop's gain row of ``law`` (robust-pi, robust-pi-printed or flatness) as it is now."""
+    from hydrahil.controllers.flatness import FlatnessLaw
+    from hydrahil.controllers.robust_pi import RobustPI, RobustPIPrinted
 
-    if type(law) is RobustPIPrinted:
+    if isinstance(law, RobustPIPrinted):
         return printed_gains_row(law.K1, law.K2)
+    if isinstance(law, FlatnessLaw):
+        return np.array([law.K1, law.K2, law.K3, law.K4, law.root_floor, 0.0], dtype=float)
+    assert isinstance(law, RobustPI)
     return np.array([law.kr, law.kx, law.kv, law.kp, law.ki, law.ku], dtype=float)
 
 
-def printed_gains_row(k1, k2: float) -> np.ndarray:
+def printed_gains_row(k1: Sequence[float] | np.ndarray, k2: float) -> np.ndarray:
     """The loop's gain row of :class:`~hydrahil.controllers.robust_pi.RobustPIPrinted` with state
     gains ``k1`` [m/m, m s/m, m/Pa] and integral gain ``k2`` [1/s]."""
     return np.array([*np.asarray(k1, dtype=float), float(k2), 0.0, 0.0])

@@ -74,7 +74,7 @@ def link_scratch() -> LinkScratch:
 
 @jitable(inline=True)
 def submit(node: int, m: int, payload: int, t: float, s: LinkScratch, wire: WireTables, link: LinkSettings,
-           msg_length) -> None:
+           msg_length: np.ndarray) -> None:
     """:meth:`CanLink.submit` of a frame of message ``m`` by ``node`` from time ``t`` [s]."""
     lf, li, sub_f, sub_i = s.lf, s.li, s.sub_f, s.sub_i
     if t < lf[NOW]:
@@ -106,7 +106,7 @@ def submit(node: int, m: int, payload: int, t: float, s: LinkScratch, wire: Wire
 
 
 @jitable(inline=True)
-def first(n: int, times, seqs) -> int:
+def first(n: int, times: np.ndarray, seqs: np.ndarray) -> int:
     """Index of the earliest of ``n`` pending entries by (time ``times[k, 0]``, sequence number
     ``seqs[k, 0]``); whole arrays, no column views (each view costs reference counting)."""
     best = 0
@@ -133,7 +133,8 @@ def next_event(s: LinkScratch) -> float:
 
 
 @jitable(inline=True)
-def run_bus(t_until: float, s: LinkScratch, wire: WireTables, link: LinkSettings, msg_length, tx_times) -> None:
+def run_bus(t_until: float, s: LinkScratch, wire: WireTables, link: LinkSettings, msg_length: np.ndarray,
+            tx_times: np.ndarray) -> None:
     """:meth:`CanLink._run_bus`: every frame whose transmission starts by ``t_until`` [s] on the wire,
     its (start, end) [s] into ``tx_times``."""
     lf, li, sub_f, sub_i, q_f, q_i, q_len = s.lf, s.li, s.sub_f, s.sub_i, s.q_f, s.q_i, s.q_len

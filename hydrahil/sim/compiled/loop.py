@@ -1,9 +1,12 @@
-"""The lockstep loop of :func:`hydrahil.lockstep_run.run_lockstep` for the valve cylinder's
-plant node and controller node on the modelled link, as one compiled function.
+"""The lockstep loop of :func:`hydrahil.lockstep_run.run_lockstep` for a plant node and a
+controller node on the modelled link, as one compiled function.
 
-The plant's held interval is :func:`hydrahil.plants.valve_cylinder.advance_held` itself;
-the nodes' ticks (:meth:`PlantNode.on_tick`, :meth:`ControllerNode.on_tick`, their
-``on_frame``) are written here in the same order with the same arithmetic.
+The plant (:attr:`NodeTables.plant_kind`) is the valve cylinder or the EHA; its held
+interval is its module's own ``advance_held``
+(:func:`hydrahil.plants.valve_cylinder.advance_held`, :func:`hydrahil.plants.eha.advance_held`),
+the EHA's sensor readings its :func:`~hydrahil.plants.eha.readings`. The nodes' ticks
+(:meth:`PlantNode.on_tick`, :meth:`ControllerNode.on_tick`, their ``on_frame``) are written
+here in the same order with the same arithmetic.
 """
 from __future__ import annotations
 
@@ -16,17 +19,22 @@ import numpy as np
 
 from hydrahil.bus.e2e import REJECTED_COUNT_LIMIT, SHORT_COUNT_LIMIT, V_CRC, V_REPEATED
 from hydrahil.jit import jit_enabled, jitable
+from hydrahil.plants import eha
 from hydrahil.plants.valve_cylinder import advance_held
 from hydrahil.sim.compiled.codec import (
-    C_OVERRUNS, C_REJ_COUNTER, C_REJ_CRC, C_REJ_LENGTH, COMMAND, CONTROLLER_SIGNALS, CONTROLLER_STATE, F_ENDSTOP,
+    C_OVERRUNS, C_REJ_COUNTER, C_REJ_CRC, C_REJ_LENGTH, CONTROLLER_SIGNALS, CONTROLLER_STATE, F_ENDSTOP,
     F_NONFINITE, F_OVERRUN, F_TIMEOUT, P_OVERRUNS, P_REJ_COUNTER, P_REJ_CRC, P_REJ_LENGTH, PA, PB, PLANT_SIGNALS,
-    PLANT_STATE, SPOOL, STALE_SENSORS, V, X, CodecTables, decode, encode)
+    PL, PLANT_STATE, SPOOL, STALE_SENSORS, V, X, CodecTables, decode, encode)
 from hydrahil.sim.compiled.e2e import AFTER_GAP, LAST, E2ETables, check
-from hydrahil.sim.compiled.laws import LawTables, control
+from hydrahil.sim.compiled.laws import LawScratch, LawTables, control
 from hydrahil.sim.compiled.link import BAIL, CORRUPTED, DROPPED, N_ARR, N_TX, NOW, OVERFLOW, \
     LinkScratch, LinkSettings, WireTables, first, next_event, run_bus, submit
 
 jitable(advance_held)  # the valve cylinder's held interval, called from the loop
+jitable(eha.advance_held)  # the EHA's
+
+#: Plants of the loop (:attr:`NodeTables.plant_kind`).
+PLANT_VALVE_CYLINDER, PLANT_EHA = 0, 1
 
 # plant states (PlantState), controller states (ControllerState)
 _P_INIT, _P_RUNNING, _P_FAIL_SAFE = 0, 1, 2
@@ -42,9 +50,11 @@ _engine = None
 
 
 class NodeTables(NamedTuple):
-    """The two nodes' timing and messages. Message order: the plant's ``n_sensors`` sensor
-    messages, its status, the controller's ``n_commands`` command messages, its status."""
+    """The plant, the two nodes' timing and messages. Message order: the plant's ``n_sensors``
+    sensor messages, its status, the controller's ``n_commands`` command messages, its status."""
 
+    plant_kind: int           # PLANT_VALVE_CYLINDER or PLANT_EHA
+    command_slot: int         # the command's slot of the controller's value vector (COMMAND or VOLTAGE)
     msg_every: np.ndarray     # (n,) send every so many ticks of the sender
     n_sensors: int
     n_commands: int
@@ -59,7 +69,8 @@ class PlantStart(NamedTuple):
     """The plant of one run."""
 
     values: tuple   # its parameters' kernel values (``params.kernel_values``)
-    state: np.ndarray  # (5,) x [m], v [m/s], p1 [Pa], p2 [Pa], xv [m] at t = 0
+    state: np.ndarray  # at t = 0: valve cylinder (5,) x [m], v [m/s], p1 [Pa], p2 [Pa], xv [m];
+                       # EHA (4,) x [m], v [m/s], p_l [Pa], xv [m]
 
 
 class Outputs(NamedTuple):
@@ -82,21 +93,21 @@ class NodeScratch(NamedTuple):
     cv: np.ndarray          # the controller's value vector (CONTROLLER_SIGNALS)
     crx: np.ndarray         # the controller's decoded sensors (PLANT_SIGNALS)
     c_rejected: np.ndarray  # (3,) the controller's rejections
-    law: np.ndarray         # (2,) the law's state
+    law: LawScratch         # the law's state
 
 
-def node_scratch(n_messages: int) -> NodeScratch:
-    """Fresh working arrays of the nodes for ``n_messages`` messages."""
+def node_scratch(n_messages: int, law: LawScratch) -> NodeScratch:
+    """Fresh working arrays of the nodes for ``n_messages`` messages, with the law's ``law``."""
     rx_state = np.zeros((n_messages, 7), dtype=np.int64)
     rx_state[:, LAST] = -1
     return NodeScratch(np.zeros(n_messages, dtype=np.int64), rx_state, np.full(n_messages, math.nan),
                        np.zeros(len(PLANT_SIGNALS)), np.zeros(3, dtype=np.int64), np.zeros(len(CONTROLLER_SIGNALS)),
                        np.zeros(len(CONTROLLER_SIGNALS)), np.zeros(len(PLANT_SIGNALS)), np.zeros(3, dtype=np.int64),
-                       np.zeros(2))
+                       law)
 
 
 @jitable(inline=True)
-def _emit(node: int, m: int, values, now: float, counters, s: LinkScratch, codec: CodecTables,
+def _emit(node: int, m: int, values: np.ndarray, now: float, counters: np.ndarray, s: LinkScratch, codec: CodecTables,
           wire: WireTables, link: LinkSettings) -> bool:
     """:meth:`Node.emit` of message ``m`` from ``values`` at ``now`` [s]: count, encode, protect,
     submit; False for a payload the loop does not encode."""
@@ -113,7 +124,7 @@ def run_engine(duration: float, codec: CodecTables, e2e: E2ETables, wire: WireTa
                law: LawTables, plant: PlantStart, link: LinkSettings, outputs: Outputs, s: LinkScratch,
                w: NodeScratch) -> None:
     """The lockstep run of :func:`hydrahil.lockstep_run.run_lockstep` for a plant node and a
-    controller node of the valve cylinder on a :class:`~hydrahil.bus.link.CanLink`, in one loop,
+    controller node of the valve cylinder or the EHA on a :class:`~hydrahil.bus.link.CanLink`, in one loop,
     for ``duration`` [s].
 
     Writes the controller's law steps ``(t, r, x, command)`` into ``outputs.trace``, the wire
@@ -132,12 +143,15 @@ def run_engine(duration: float, codec: CodecTables, e2e: E2ETables, wire: WireTa
     msg_every, n_sensors, n_commands = nodes.msg_every, nodes.n_sensors, nodes.n_commands
     plant_period, controller_period = nodes.plant_period, nodes.controller_period
     event_trigger, timeout_ticks, stale_after_s = nodes.event_trigger, nodes.timeout_ticks, nodes.stale_after_s
+    is_eha, command_slot = nodes.plant_kind == PLANT_EHA, nodes.command_slot
     n_messages = len(msg_length)
     plant_status = n_sensors
     controller_status = n_messages - 1
     # plant node
     plant_values = plant.values
-    x, v, p1, p2, xv = plant.state[0], plant.state[1], plant.state[2], plant.state[3], plant.state[4]
+    # the EHA: p1 its load pressure, p2 unused, xv_cmd its valve voltage [V]
+    x, v, p1, xv = plant.state[0], plant.state[1], plant.state[2], plant.state[len(plant.state) - 1]
+    p2 = 0.0 if is_eha else plant.state[3]
     xv_max, tau_v = plant_values[13], plant_values[14]
     xv_cmd = 0.0
     end_stop = False
@@ -200,7 +214,7 @@ def run_engine(duration: float, codec: CodecTables, e2e: E2ETables, wire: WireTa
                 if receiver == 0:  # PlantNode.on_frame: the newest valid command, held from the next tick
                     decode(m, payload, prx, codec)
                     pending = True
-                    pending_command = prx[COMMAND]
+                    pending_command = prx[command_slot]
                     continue
                 # ControllerNode.on_frame
                 decode(m, payload, crx, codec)
@@ -217,7 +231,7 @@ def run_engine(duration: float, codec: CodecTables, e2e: E2ETables, wire: WireTa
                 if n_trace >= len(trace):
                     out[OUT_OUTCOME] = BAILED
                     return
-                cv[COMMAND] = control(now - t_ref0, crx, law_state, law, trace, n_trace)
+                cv[command_slot] = control(now - t_ref0, crx, law_state, law, trace, n_trace)
                 n_trace += 1
                 for mc in range(n_sensors + 1, n_sensors + 1 + n_commands):
                     if not _emit(1, mc, cv, now, counters, s, codec, wire, link):
@@ -235,22 +249,29 @@ def run_engine(duration: float, codec: CodecTables, e2e: E2ETables, wire: WireTa
                     if not math.isfinite(value):
                         out[OUT_OUTCOME] = BAILED
                         return
-                x, v, p1, p2, xv, _, end_stop = advance_held(x, v, p1, p2, xv, xv_cmd, plant_values,
-                                                             now - p_last_tick)
+                if is_eha:
+                    x, v, p1, xv, _, end_stop = eha.advance_held(x, v, p1, xv, xv_cmd, plant_values,
+                                                                 now - p_last_tick)
+                else:
+                    x, v, p1, p2, xv, _, end_stop = advance_held(x, v, p1, p2, xv, xv_cmd, plant_values,
+                                                                 now - p_last_tick)
                 for value in (x, v, p1, p2, xv):
                     if not math.isfinite(value):
                         out[OUT_OUTCOME] = BAILED
                         return
                 p_last_tick = now
-            pv[X] = x
-            pv[V] = v
-            pv[PA] = p1 * 1e-5
-            pv[PB] = p2 * 1e-5
-            spool = xv
-            if tau_v == 0.0:
-                spool = xv_cmd if xv_cmd >= -xv_max else -xv_max
-                spool = spool if spool <= xv_max else xv_max
-            pv[SPOOL] = 100.0 * spool / xv_max
+            if is_eha:
+                pv[X], pv[V], pv[PL], pv[SPOOL] = eha.readings(x, v, p1, xv, plant_values)
+            else:
+                pv[X] = x
+                pv[V] = v
+                pv[PA] = p1 * 1e-5
+                pv[PB] = p2 * 1e-5
+                spool = xv
+                if tau_v == 0.0:
+                    spool = xv_cmd if xv_cmd >= -xv_max else -xv_max
+                    spool = spool if spool <= xv_max else xv_max
+                pv[SPOOL] = 100.0 * spool / xv_max
             for m in range(n_sensors):
                 if p_ticks % msg_every[m] == 0:
                     if not _emit(0, m, pv, now, counters, s, codec, wire, link):
@@ -259,10 +280,13 @@ def run_engine(duration: float, codec: CodecTables, e2e: E2ETables, wire: WireTa
             # PlantNode._take_command
             if pending:
                 command = pending_command
-                if command < -100.0 or command > 100.0:
-                    command = command if command >= -100.0 else -100.0
-                    command = command if command <= 100.0 else 100.0
-                xv_cmd = command / 100.0 * xv_max
+                if is_eha:  # VoltageDrivenPlant.apply_command: the voltage held as sent
+                    xv_cmd = command
+                else:
+                    if command < -100.0 or command > 100.0:
+                        command = command if command >= -100.0 else -100.0
+                        command = command if command <= 100.0 else 100.0
+                    xv_cmd = command / 100.0 * xv_max
                 p_state = _P_RUNNING
                 timeout_flag = 0
                 pending = False
@@ -303,10 +327,10 @@ def run_engine(duration: float, codec: CodecTables, e2e: E2ETables, wire: WireTa
                 if n_trace >= len(trace):
                     out[OUT_OUTCOME] = BAILED
                     return
-                cv[COMMAND] = control(now - t_ref0, crx, law_state, law, trace, n_trace)
+                cv[command_slot] = control(now - t_ref0, crx, law_state, law, trace, n_trace)
                 n_trace += 1
             elif send_zero:
-                cv[COMMAND] = 0.0
+                cv[command_slot] = 0.0
             if send_zero or not event_trigger and c_state == _C_RUNNING:
                 for mc in range(n_sensors + 1, n_sensors + 1 + n_commands):
                     if not _emit(1, mc, cv, now, counters, s, codec, wire, link):

@@ -7,13 +7,16 @@ from typing import Any
 
 import numpy as np
 
-from hydrahil.sim.compiled.codec import CONTROLLER_SIGNALS, PLANT_SIGNALS, CodecTables, codec_tables
+from hydrahil.sim.compiled.codec import COMMAND, CONTROLLER_SIGNALS, PLANT_SIGNALS, VOLTAGE, CodecTables, codec_tables
 from hydrahil.sim.compiled.e2e import E2ETables
 from hydrahil.sim.compiled.laws import LawTables, law_tables
 from hydrahil.sim.compiled.link import WireTables
-from hydrahil.sim.compiled.loop import NodeTables, engine
+from hydrahil.sim.compiled.loop import PLANT_EHA, PLANT_VALVE_CYLINDER, NodeTables, engine
 
-_plans: dict = {}
+#: A :class:`hydrahil.run_spec.RunSpec` (run_spec/ sits above sim/: not imported here).
+RunSpec = Any
+
+_plans: dict[str, CompiledPlan | str] = {}
 
 
 @dataclass
@@ -31,7 +34,7 @@ class CompiledPlan:
     controller_node: Any
 
 
-def _plan_key(spec) -> str:
+def _plan_key(spec: RunSpec) -> str:
     """The spec without what changes from run to run (plant parameters and start, the link, the
     law's gains: a gain search's candidates share one plan)."""
     gains = spec.law_gains()
@@ -39,7 +42,7 @@ def _plan_key(spec) -> str:
     return repr(replace(spec, params={}, x0=0.0, link=type(spec.link)(), law_settings=settings))
 
 
-def compiled_plan(spec) -> CompiledPlan | str:
+def compiled_plan(spec: RunSpec) -> CompiledPlan | str:
     """The compiled loop's tables for ``spec`` (cached per configuration), or why it does not qualify."""
     if spec.link.bitrate is None:  # the link is not part of the cache key
         return "an ideal link (no bit rate)"
@@ -56,12 +59,14 @@ def compiled_plan(spec) -> CompiledPlan | str:
     return plan
 
 
-def _build_plan(spec) -> CompiledPlan | str:
+def _build_plan(spec: RunSpec) -> CompiledPlan | str:
     from hydrahil.bus import link as link_model
     from hydrahil.bus.crc import CRC8_AUTOSAR_TABLE
+    from hydrahil.controllers.flatness import FlatnessLaw
     from hydrahil.controllers.robust_pi import RobustPI, RobustPIPrinted
     from hydrahil.nodes.controller_node import ControllerNode
     from hydrahil.nodes.plant_node import PlantNode
+    from hydrahil.plants.eha import EHAPlant
     from hydrahil.plants.valve_cylinder import ValveCylinderPlant
 
     if spec.faults:
@@ -74,8 +79,13 @@ def _build_plan(spec) -> CompiledPlan | str:
     if type(plant) is not PlantNode or type(controller) is not ControllerNode:
         return "nodes other than the native plant and controller"
     law = controller.law
-    if type(plant.plant) is not ValveCylinderPlant or type(law) not in (RobustPI, RobustPIPrinted):
-        return "a drive or law other than the valve cylinder's robust-pi or robust-pi-printed"
+    if type(plant.plant) is ValveCylinderPlant and type(law) in (RobustPI, RobustPIPrinted):
+        plant_kind, command_slot = PLANT_VALVE_CYLINDER, COMMAND
+    elif type(plant.plant) is EHAPlant and type(law) is FlatnessLaw:
+        plant_kind, command_slot = PLANT_EHA, VOLTAGE
+    else:
+        return ("a drive or law other than the valve cylinder's robust-pi or robust-pi-printed "
+                "or the EHA's flatness")
     if plant.stages or controller.stages or plant.phase_s is not None:
         return "nodes with stages or a phase"
     if controller.pairing_window_s is not None:
@@ -108,7 +118,7 @@ def _build_plan(spec) -> CompiledPlan | str:
         np.array([c.cycle_s for c, _, _ in messages], dtype=float),
         np.array([[c.check_config["max_delta_counter_init"], c.check_config["sync_counter_init"],
                    c.check_config["max_no_new_or_repeated_data"]] for c, _, _ in messages], dtype=np.int64))
-    nodes = NodeTables(np.array([every for _, _, every in messages], dtype=np.int64), len(plant.sensor_codecs),
+    nodes = NodeTables(plant_kind, command_slot, np.array([every for _, _, every in messages], dtype=np.int64), len(plant.sensor_codecs),
                        len(controller.command_codecs), plant.period_s * 1.0, plant.timeout_ticks,
                        controller.period_s * 1.0, controller.trigger == "event", controller.stale_after_s)
     return CompiledPlan(codec, e2e, wire, nodes, laws, plant, controller)

@@ -1,20 +1,21 @@
 """One lockstep run by the compiled loop, and its result: the fields of
-:class:`~hydrahil.study.LockstepRun` that tables and judgements read."""
+:class:`~hydrahil.lockstep_run.LockstepRun` that tables and judgements read."""
 from __future__ import annotations
 
 import copy
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from hydrahil.sim.compiled import loop
-from hydrahil.sim.compiled.laws import gains_row
+from hydrahil.sim.compiled.laws import gains_row, law_scratch
 from hydrahil.sim.compiled.link import LinkSettings, link_scratch
 from hydrahil.sim.compiled.loop import (
     DONE, OUT_CONTROLLER_STATE, OUT_CONTROLLER_TICKS, OUT_CORRUPTED, OUT_DROPPED, OUT_FAIL_SAFE, OUT_OUTCOME,
     OUT_OVERFLOW, OUT_PLANT_STATE, OUT_PLANT_TICKS, OUT_STALE, OUT_STEPS, OUT_TX, Outputs, PlantStart, node_scratch)
-from hydrahil.sim.compiled.plan import compiled_plan
+from hydrahil.sim.compiled.plan import RunSpec, compiled_plan
 
 #: Simulated time of the run :func:`prepare` makes to have the loop compiled [s].
 PREPARE_S = 0.01
@@ -68,7 +69,7 @@ class CompiledLink:
 @dataclass(frozen=True)
 class CompiledRun:
     """One lockstep run done by the compiled loop: the fields of
-    :class:`~hydrahil.study.LockstepRun` that tables and judgements read."""
+    :class:`~hydrahil.lockstep_run.LockstepRun` that tables and judgements read."""
 
     spec: object
     plant: CompiledPlant
@@ -78,7 +79,7 @@ class CompiledRun:
     faults: None = None
 
 
-def prepare(specs) -> int:
+def prepare(specs: Sequence[RunSpec]) -> int:
     """Build the plans of ``specs`` and load the compiled loop and the plant kernels in this
     process before any run, so worker processes forked afterwards start with them; how many
     of ``specs`` the compiled loop takes (one that outgrows its queues still goes back)."""
@@ -94,7 +95,7 @@ def prepare(specs) -> int:
     return sum(not isinstance(plan, str) for plan in plans)
 
 
-def run_compiled(spec, law_gains=None) -> CompiledRun | None:
+def run_compiled(spec: RunSpec, law_gains: np.ndarray | Sequence[float] | None = None) -> CompiledRun | None:
     """``spec``'s lockstep run through the compiled loop, or None when the node engine must run it
     (see :func:`~hydrahil.sim.compiled.plan.compiled_plan`; also a run that leaves what the
     loop models, e.g. a diverging plant).
@@ -120,13 +121,14 @@ def run_compiled(spec, law_gains=None) -> CompiledRun | None:
     plant = spec.drive.make_plant(params=dict(spec.params), x0=spec.x0)
     link = spec.link
     nodes = plan.nodes
-    duration = spec.duration_s
+    duration, bitrate = spec.duration_s, link.bitrate
+    assert duration is not None and bitrate is not None  # compiled_plan refuses a spec without either
     plant_ticks = int(duration / nodes.plant_period) + 2
     controller_ticks = int(duration / nodes.controller_period) + 2
     frames = (nodes.n_sensors + 1) * plant_ticks + (2 * nodes.n_commands + 1) * (controller_ticks + plant_ticks) + 16
     draws_needed = bool(link.drop or link.corrupt or link.jitter_s)
     draws = np.random.default_rng(link.seed).random((frames, 4)) if draws_needed else np.empty((0, 4))
-    settings = LinkSettings(float(link.bitrate), float(link.latency_s), float(link.jitter_s), float(link.drop),
+    settings = LinkSettings(float(bitrate), float(link.latency_s), float(link.jitter_s), float(link.drop),
                             float(link.corrupt), -1 if link.tx_queue_depth is None else int(link.tx_queue_depth),
                             draws, draws_needed)
     outputs = Outputs(np.empty((plant_ticks + controller_ticks, 4)), np.empty((frames, 2)), np.zeros(12, dtype=np.int64))
@@ -134,7 +136,7 @@ def run_compiled(spec, law_gains=None) -> CompiledRun | None:
     start = PlantStart(tuple(plant.params.kernel_values), np.array(plant.state, dtype=float))
     try:
         engine(float(duration), plan.codec, plan.e2e, plan.wire, nodes, law, start, settings, outputs,
-               link_scratch(), node_scratch(len(plan.codec.msg_length)))
+               link_scratch(), node_scratch(len(plan.codec.msg_length), law_scratch(law)))
     except (ArithmeticError, ValueError):  # the plant's integration failed: the node engine says how
         return None
     except Exception as exc:  # numba compiles at the first call: a typing or lowering error shows here
@@ -154,6 +156,6 @@ def run_compiled(spec, law_gains=None) -> CompiledRun | None:
                       plan.plant_node.codec, spec.drive),
         CompiledController(layout, spec.drive, ControllerState(int(out[OUT_CONTROLLER_STATE])), int(out[OUT_STEPS]),
                            int(out[OUT_STALE]), int(out[OUT_CONTROLLER_TICKS])),
-        CompiledLink(float(link.bitrate), int(out[OUT_DROPPED]), int(out[OUT_CORRUPTED]), int(out[OUT_OVERFLOW]),
+        CompiledLink(float(bitrate), int(out[OUT_DROPPED]), int(out[OUT_CORRUPTED]), int(out[OUT_OVERFLOW]),
                      outputs.tx_times[:out[OUT_TX]]),  # a view: the buffer is this run's own
         wall)
