@@ -141,6 +141,19 @@ def test_the_eha_cases_reach_what_they_are_there_for():
     assert abs(tracking[-1, 2] - 0.1) < 0.02  # the law has driven the piston towards the step
 
 
+def test_the_reference_fit_sums_in_the_compiled_loop_s_order():
+    """The node engine's least-squares derivatives (numpy) are the compiled loop's (a loop) to the bit."""
+    from hydrahil.controllers.reference_derivatives import fitted_derivatives, summed_in_order
+
+    weights = _eha_spec("clean").nodes()[1].law.reference.weights
+    rng = np.random.default_rng(4)
+    for scale in (1e-6, 0.1, 3.0):
+        samples = scale * rng.standard_normal(weights.shape[1])
+        looped = np.empty(weights.shape[0])
+        fitted_derivatives(weights, samples, looped)
+        assert np.array_equal(summed_in_order(weights, samples), looped)
+
+
 def test_what_the_loop_does_not_model_of_the_eha_says_why():
     prefiltered = replace(_eha_spec("clean"), law_settings={"reference_bandwidth": 60.0})
     reason = compiled_plans.compiled_plan(prefiltered)

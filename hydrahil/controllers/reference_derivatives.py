@@ -24,23 +24,31 @@ import numpy as np
 import scipy.linalg
 
 from hydrahil.errors import ConfigError
-from hydrahil.jit import Kernel, jitable
+from hydrahil.jit import jitable
 
 
 @jitable
 def fitted_derivatives(weights: np.ndarray, samples: np.ndarray, out: np.ndarray) -> None:
-    """``out = weights @ samples``, each row summed oldest sample first: the derivatives
-    [unit, unit/s, ...] of :class:`PolynomialDerivatives` (and of the compiled loop,
-    :mod:`hydrahil.sim.compiled`), in one order of summation whichever runs it."""
+    """``out = weights @ samples`` [unit, unit/s, ...], each row summed left to right (oldest
+    sample first): the derivatives of :class:`PolynomialDerivatives` in the compiled loop
+    (:mod:`hydrahil.sim.compiled`).
+
+    :meth:`PolynomialDerivatives.update` sums the same products in the same order with
+    ``np.cumsum`` (an accumulation: no pairwise summation, unlike ``np.sum`` or a BLAS
+    product), 3 us a step against this loop's 130 us as Python;
+    ``tests/test_compiled_lockstep.py`` holds the two equal to the bit.
+    """
     for d in range(weights.shape[0]):
-        total = 0.0
-        for j in range(weights.shape[1]):
+        total = weights[d, 0] * samples[0]
+        for j in range(1, weights.shape[1]):
             total += weights[d, j] * samples[j]
         out[d] = total
 
 
-#: :func:`fitted_derivatives`, compiled where numba is available (see :mod:`hydrahil.jit`).
-FITTED_DERIVATIVES = Kernel(fitted_derivatives, "(float64[:, ::1], float64[::1], float64[::1])")
+def summed_in_order(weights: np.ndarray, samples: np.ndarray) -> np.ndarray:
+    """:func:`fitted_derivatives` with numpy: ``weights @ samples`` [unit, unit/s, ...], each
+    row summed left to right."""
+    return np.cumsum(weights * samples, axis=1)[:, -1]
 
 
 class ReferenceDerivatives:
@@ -108,9 +116,7 @@ class PolynomialDerivatives(ReferenceDerivatives):
         else:
             self._samples[:-1] = self._samples[1:]
             self._samples[-1] = r
-        refs = np.empty(self.order + 1)
-        FITTED_DERIVATIVES(self.weights, self._samples, refs)
-        return refs
+        return summed_in_order(self.weights, self._samples)
 
 
 class PrefilterDerivatives(ReferenceDerivatives):
