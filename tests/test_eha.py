@@ -123,7 +123,7 @@ def over_can():
 
 
 def test_flatness_is_stable_over_can_at_1khz(over_can):
-    plant, controller, t, e = over_can
+    plant, controller, _t, e = over_can
     assert plant.state.name == "RUNNING" and controller.steps >= 3990
     rms, peak = float(np.sqrt(np.mean(e ** 2))), float(np.abs(e).max())
     u = controller.trace["ValveVoltage"]
@@ -137,7 +137,7 @@ def test_flatness_is_stable_over_can_at_1khz(over_can):
 def test_step_setpoint_saturates_then_settles():
     run = run_lockstep(RunSpec(model="eha", law="flatness", reference="step:0.1", duration_s=1.5, clock="virtual"))
     plant, controller = run.plant, run.controller
-    t, e = measured_errors(controller.trace)
+    _t, e = measured_errors(controller.trace)
     assert abs(e[-1]) < 1e-5 and plant.state.name == "RUNNING"
 
 

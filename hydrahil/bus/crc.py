@@ -9,7 +9,7 @@ keeps the unrolled byte version below, which a shared loop over an ``int`` would
 """
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 CRC8_AUTOSAR_POLY = 0x2F
 
@@ -48,7 +48,7 @@ def profile2_crc(payload: Payload, data_id: int, _table: tuple[int, ...] = CRC8_
     return _table[crc ^ data_id] ^ 0xFF
 
 
-@lru_cache(maxsize=None)
+@cache
 def profile2_crc_of_length(length: int):
     """:func:`profile2_crc` for payloads of exactly ``length`` bytes and data IDs 0..255, the
     byte loop unrolled (built once per length); :func:`profile2_crc` itself below 2 bytes."""

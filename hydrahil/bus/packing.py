@@ -35,12 +35,18 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 from cantools.database.can import Message, Signal
-from cantools.database.conversion import (BaseConversion, IdentityConversion, LinearConversion,
-                                          LinearIntegerConversion, NamedSignalConversion)
+from cantools.database.conversion import (
+    BaseConversion,
+    IdentityConversion,
+    LinearConversion,
+    LinearIntegerConversion,
+    NamedSignalConversion,
+)
 
 from hydrahil.bus.crc import profile2_crc_of_length
 from hydrahil.errors import Unsupported

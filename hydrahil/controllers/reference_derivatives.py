@@ -24,6 +24,31 @@ import numpy as np
 import scipy.linalg
 
 from hydrahil.errors import ConfigError
+from hydrahil.jit import jitable
+
+
+@jitable
+def fitted_derivatives(weights: np.ndarray, samples: np.ndarray, out: np.ndarray) -> None:
+    """``out = weights @ samples`` [unit, unit/s, ...], each row summed left to right (oldest
+    sample first): the derivatives of :class:`PolynomialDerivatives` in the compiled loop
+    (:mod:`hydrahil.sim.compiled`).
+
+    :meth:`PolynomialDerivatives.update` sums the same products in the same order with
+    ``np.cumsum`` (an accumulation: no pairwise summation, unlike ``np.sum`` or a BLAS
+    product), 3 us a step against this loop's 130 us as Python;
+    ``tests/test_compiled_lockstep.py`` holds the two equal to the bit.
+    """
+    for d in range(weights.shape[0]):
+        total = weights[d, 0] * samples[0]
+        for j in range(1, weights.shape[1]):
+            total += weights[d, j] * samples[j]
+        out[d] = total
+
+
+def summed_in_order(weights: np.ndarray, samples: np.ndarray) -> np.ndarray:
+    """:func:`fitted_derivatives` with numpy: ``weights @ samples`` [unit, unit/s, ...], each
+    row summed left to right."""
+    return np.cumsum(weights * samples, axis=1)[:, -1]
 
 
 class ReferenceDerivatives:
@@ -78,7 +103,8 @@ class PolynomialDerivatives(ReferenceDerivatives):
             for i in range(d, degree + 1):
                 weights[d, i] = math.factorial(i) / math.factorial(i - d) * at ** (i - d)
             weights[d] /= self.cycle_s ** d
-        self._map = weights @ np.linalg.pinv(vandermonde)
+        #: ``(order + 1, window)``: the derivatives from the samples, oldest first.
+        self.weights = np.ascontiguousarray(weights @ np.linalg.pinv(vandermonde))
         self.reset()
 
     def reset(self, start: float | None = None) -> None:
@@ -90,7 +116,7 @@ class PolynomialDerivatives(ReferenceDerivatives):
         else:
             self._samples[:-1] = self._samples[1:]
             self._samples[-1] = r
-        return self._map @ self._samples
+        return summed_in_order(self.weights, self._samples)
 
 
 class PrefilterDerivatives(ReferenceDerivatives):
