@@ -9,7 +9,9 @@ keeps the unrolled byte version below, which a shared loop over an ``int`` would
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from functools import lru_cache
+from typing import Any
 
 CRC8_AUTOSAR_POLY = 0x2F
 
@@ -30,6 +32,9 @@ Payload = bytes | bytearray | memoryview
 #: CRC-8 AUTOSAR (poly 0x2F, MSB first), one step per byte: ``crc = TABLE[crc ^ byte]``.
 CRC8_AUTOSAR_TABLE = _crc8_table(CRC8_AUTOSAR_POLY)
 
+#: A profile-2 CRC function: ``crc(payload, data_id)``, None for payloads below 2 bytes.
+Profile2Crc = Callable[[Payload, int], int | None]
+
 
 def profile2_crc(payload: Payload, data_id: int, _table: tuple[int, ...] = CRC8_AUTOSAR_TABLE) -> int | None:
     """E2E profile-2 CRC of ``payload`` (any bytes-like) and ``data_id``.
@@ -49,7 +54,7 @@ def profile2_crc(payload: Payload, data_id: int, _table: tuple[int, ...] = CRC8_
 
 
 @lru_cache(maxsize=None)
-def profile2_crc_of_length(length: int):
+def profile2_crc_of_length(length: int) -> Profile2Crc:
     """:func:`profile2_crc` for payloads of exactly ``length`` bytes and data IDs 0..255, the
     byte loop unrolled (built once per length); :func:`profile2_crc` itself below 2 bytes."""
     if length < 2:
@@ -57,7 +62,7 @@ def profile2_crc_of_length(length: int):
     steps = "0xFF"
     for index in range(1, length):
         steps = f"t[{steps} ^ p[{index}]]"
-    namespace = {"_table": CRC8_AUTOSAR_TABLE}
+    namespace: dict[str, Any] = {"_table": CRC8_AUTOSAR_TABLE}
     source = f"def crc(p, data_id, t=_table):\n    return t[{steps} ^ data_id] ^ 0xFF\n"
     exec(compile(source, f"<profile-2 CRC of {length} bytes>", "exec"), namespace)
     return namespace["crc"]

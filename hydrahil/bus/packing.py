@@ -186,7 +186,7 @@ def compile_message(message: Message, e2e_names: tuple[str, str], non_finite: ty
     """
     fields = _fields(message)
     length = message.length
-    namespace = {"_round": round, "_divmod": divmod, "_isfinite": math.isfinite,
+    namespace: dict[str, Any] = {"_round": round, "_divmod": divmod, "_isfinite": math.isfinite,
                  "_from_bytes": int.from_bytes, "_crc": profile2_crc_of_length(message.length),
                  "_NonFinite": non_finite, "_overflow": overflow,
                  "_pack_f": struct.Struct("<f").pack, "_pack_d": struct.Struct("<d").pack,
