@@ -16,6 +16,7 @@ from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
 from enum import Enum
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -133,18 +134,27 @@ def point_spec(point: StudyPoint) -> RunSpec:
 
 def run_point(point: StudyPoint, itse_ideal_value: float) -> StudyResult:
     """Lockstep run of one point."""
-    from hydrahil.metrics.report import tracking_summary
-
     spec = point_spec(point)
     run = run_lockstep(spec)
     stable, note = judge_run(run)
     _, offered = bus_load(spec.codec, point.bitrate)
     if offered > 1.0:
         note = f"{note}; offered load {offered:.0%} exceeds the bus ({run.link.tx_overflow} frames refused)"
-    tracking = tracking_summary(run.controller, horizon_s=point.duration_s)
+    tracking = run_tracking(run, horizon_s=point.duration_s)
     itse_can = tracking["itse"]
     return StudyResult(point, itse_can, itse_ideal_value, itse_can / itse_ideal_value, tracking["overshoot_pct"],
                        tracking["settling_time_s"], run.link.busy_time_s / point.duration_s, stable, note)
+
+
+def run_tracking(run: AnyRun, horizon_s: float | None = None) -> dict[str, Any]:
+    """:func:`~hydrahil.metrics.report.tracking_summary` of a lockstep run's controller, rows
+    up to ``horizon_s`` [s] after its reference started."""
+    from hydrahil.metrics.report import TrackingNode, tracking_summary
+
+    controller = run.controller
+    # a compiled run types its controller's trace and drive as object
+    assert isinstance(controller, TrackingNode) and isinstance(controller.trace, LabelledTrace)
+    return tracking_summary(controller, horizon_s)
 
 
 def judge_run(run: AnyRun) -> tuple[bool, str]:

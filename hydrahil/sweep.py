@@ -27,7 +27,7 @@ from hydrahil.bus.busload import bus_load
 from hydrahil.errors import ConfigError
 from hydrahil.lockstep_run import run_lockstep
 from hydrahil.run_spec import LinkSpec, RunSpec, spec_default, watchdog_cycles
-from hydrahil.study import judge_run, plant_state
+from hydrahil.study import judge_run, plant_state, run_tracking
 
 #: Plant parameters the uncertainty grid varies.
 GRID_PARAMETERS = ("Ps", "m", "d", "beta", "k")
@@ -158,11 +158,9 @@ def sweep_runs(parameter_sets: list[dict], fault_sets: list[tuple], bitrates: Se
 
 def run_one(run: SweepRun) -> SweepResult:
     """Run one sweep point; its table row."""
-    from hydrahil.metrics.report import tracking_summary
-
     spec = run.spec()
     done = run_lockstep(spec)
-    tracking = tracking_summary(done.controller, horizon_s=run.duration_s)
+    tracking = run_tracking(done, horizon_s=run.duration_s)
     stable, note = judge_run(done)
     _, offered = bus_load(spec.codec, run.bitrate)
     if offered > 1.0:

@@ -86,14 +86,14 @@ def run_demo(spec: RunSpec) -> tuple[dict, object, object]:
 def lockstep_demo(spec: RunSpec) -> tuple[dict, object, object]:
     """Lockstep run over CANopen, and ITSE beside the native matrix's and the ideal loop's."""
     from hydrahil.lockstep_run import run_canopen, run_lockstep
-    from hydrahil.study import ideal_itse
+    from hydrahil.study import ideal_itse, run_tracking
 
     run = run_canopen(spec, progress=common.progress_callback())
     duration, master = spec.duration_s, run.master
     assert duration is not None  # a virtual-clock RunSpec has one
     native = run_lockstep(replace(spec, device="native", node_id=None, encoder_node_id=None, log=None),
                           compiled=False)
-    itse_native = tracking_summary(native.controller, horizon_s=duration)["itse"]
+    itse_native = run_tracking(native, horizon_s=duration)["itse"]
     itse_ideal = None
     if spec.drive.name == "valve-cylinder":
         reference = spec.reference or spec.drive.default_reference
