@@ -112,3 +112,12 @@ def test_reference_without_one_value_per_axis_is_one_error_line(model, reference
     assert code != 0 and err.count("\n") == 1 and err.startswith("error: ") and tracks in err
     with pytest.raises(ConfigError, match="REF1|REF2" if model == "arm2" else "one reference"):
         build_controller_node(model, reference=reference)
+
+
+@pytest.mark.parametrize("device", ["cia408", "cia402"])
+def test_the_canopen_demo_plots_the_device_plant_and_the_master(device, tmp_path, capsys):
+    # the plot reads the device's plant engine, which has no drive: the title is the master's
+    png = tmp_path / "run.png"
+    code = main(["demo", "--device", device, "--clock", "virtual", "--duration", "0.2", "--json", "--plot", str(png)])
+    assert code == 0, capsys.readouterr().err
+    assert png.read_bytes().startswith(b"\x89PNG")

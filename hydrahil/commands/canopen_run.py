@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 from hydrahil.commands import common
 from hydrahil.errors import ConfigError
 from hydrahil.metrics.report import timing_summary, tracking_summary
+from hydrahil.nodes.plant_engine import PlantEngine
 from hydrahil.run_spec import RunSpec
 
 if TYPE_CHECKING:   # the CANopen parts load with their commands (optional in a build)
@@ -75,15 +76,17 @@ def run_master(spec: RunSpec, args: argparse.Namespace) -> int:
     return 0
 
 
-def run_demo(spec: RunSpec) -> tuple[dict, object, object]:
+def run_demo(spec: RunSpec) -> tuple[dict, PlantEngine, CanopenMaster]:
     """``hydrahil demo --device ...``: the devices and the master on either clock; the summary,
     the plant node of the device (its ``engine``, which integrates and traces the plant) and
     the master, for the plot."""
     summary, device, master = lockstep_demo(spec) if spec.clock == "virtual" else wall_clock_demo(spec)
-    return summary, getattr(device, "engine", device), master
+    engine = getattr(device, "engine", None)
+    assert isinstance(engine, PlantEngine), "the CiA 408 valve and the CiA 402 drive hold a plant engine"
+    return summary, engine, master
 
 
-def lockstep_demo(spec: RunSpec) -> tuple[dict, object, object]:
+def lockstep_demo(spec: RunSpec) -> tuple[dict, object, CanopenMaster]:
     """Lockstep run over CANopen, and ITSE beside the native matrix's and the ideal loop's."""
     from hydrahil.lockstep_run import run_canopen, run_lockstep
     from hydrahil.study import ideal_itse, run_tracking
@@ -112,7 +115,7 @@ def lockstep_demo(spec: RunSpec) -> tuple[dict, object, object]:
     return summary, next(iter(run.devices.values())), master
 
 
-def wall_clock_demo(spec: RunSpec) -> tuple[dict, object, object]:
+def wall_clock_demo(spec: RunSpec) -> tuple[dict, object, CanopenMaster]:
     """Real-time run on python-can's in-process bus: the devices in their threads, the master
     configuring them over a notifier, then in its own real-time loop (``--log`` records the
     frames the master sends and receives in operation)."""

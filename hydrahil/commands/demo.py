@@ -5,6 +5,7 @@ import argparse
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from hydrahil.bus.busload import bus_load
 from hydrahil.bus.j1939 import ClaimingNode
@@ -20,6 +21,9 @@ from hydrahil.nodes.plant_node import PlantNode
 from hydrahil.run_spec import CLOCKS, RANGES, LinkSpec, RunSpec, spec_default
 from hydrahil.runtime.inprocess import run_nodes, run_pair
 from hydrahil.runtime.realtime import TickStats
+
+if TYPE_CHECKING:   # the plot's modules load when a plot is drawn
+    from hydrahil.metrics.plots import PlottedControllerNode, PlottedPlantNode
 
 DESCRIPTION = """Run plant emulator and controller as two nodes in one process and report
 ITSE, overshoot, settling time, bus load and the plant's round trip (sensor frame sent
@@ -89,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     return finish(summary, plant, controller, args)
 
 
-def finish(summary: dict, plant: object, controller: object, args: argparse.Namespace) -> int:
+def finish(summary: dict, plant: PlottedPlantNode, controller: PlottedControllerNode, args: argparse.Namespace) -> int:
     """Plot the run (unless ``--plot none``) and print the summary; ``plant`` and ``controller`` are
     the nodes the plot reads (a plant node or a CANopen device's engine, a controller node or a master)."""
     if args.plot.lower() != "none":
