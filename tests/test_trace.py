@@ -121,3 +121,9 @@ def test_the_canopen_demo_plots_the_device_plant_and_the_master(device, tmp_path
     code = main(["demo", "--device", device, "--clock", "virtual", "--duration", "0.2", "--json", "--plot", str(png)])
     assert code == 0, capsys.readouterr().err
     assert png.read_bytes().startswith(b"\x89PNG")
+
+
+def test_valve_plot_refuses_a_plant_without_a_rated_spool():
+    plant, controller = build_plant_node("arm2"), build_controller_node("arm2", reference=ARM_SETPOINTS)
+    with pytest.raises(TypeError, match="valve-cylinder plant, not Arm2"):
+        run_figure(plant, controller)
