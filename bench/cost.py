@@ -18,7 +18,7 @@ import timeit
 from cantools.autosar import compute_profile2_crc
 
 from bench.nodes import plant_at
-from hydrahil.bus.codec import FrameInbox
+from hydrahil.matrix.codec import FrameInbox
 
 #: Messages sent every cycle of the loop (two sensor frames, one command frame).
 CYCLIC = ("PlantMotion", "PlantPressure", "ValveCommandFrame")

@@ -19,8 +19,8 @@ import can
 
 from bench.cost import plant_costs
 from bench.nodes import NodeTemplates
-from hydrahil.bus.crc import profile2_crc
 from hydrahil.bus.transport import open_bus
+from hydrahil.matrix.crc import profile2_crc
 
 WARM_CYCLES = 300
 

@@ -8,9 +8,9 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, TypeVar
 
-from hydrahil.bus.contract import SignalContract
 from hydrahil.controllers.base import ControlLaw
 from hydrahil.errors import ConfigError
+from hydrahil.matrix.contract import SignalContract
 from hydrahil.plants.base import Plant
 from hydrahil.plants.parameters import Overridable
 

@@ -22,7 +22,7 @@ class BusError(HydrahilError, OSError):
 
 
 class UnitError(HydrahilError, ValueError):
-    """A DBC unit not in :data:`hydrahil.bus.units.UNITS`, or two units of different quantities."""
+    """A DBC unit not in :data:`hydrahil.matrix.units.UNITS`, or two units of different quantities."""
 
 
 class NonFiniteSignal(HydrahilError, ValueError):
@@ -34,5 +34,5 @@ class PlantDiverged(HydrahilError, ArithmeticError):
 
 
 class Unsupported(HydrahilError):
-    """A message the precompiled codec (:mod:`hydrahil.bus.packing`) does not handle; the
+    """A message the precompiled codec (:mod:`hydrahil.matrix.compiled_codec`) does not handle; the
     codec then takes the cantools path, so it never reaches a user."""

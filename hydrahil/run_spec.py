@@ -27,12 +27,12 @@ from hydrahil.nodes.controller_node import TRIGGERS
 from hydrahil.runtime.realtime import SPIN_S
 
 if TYPE_CHECKING:
-    from hydrahil.bus.binding import BoundMatrix
     from hydrahil.bus.j1939 import ClaimingNode
     from hydrahil.controllers.base import ControlLaw
     from hydrahil.controllers.reference_base import Reference
     from hydrahil.faults import FaultSession
     from hydrahil.faults.spec import FaultSpec
+    from hydrahil.matrix.binding import BoundMatrix
     from hydrahil.nodes.controller_node import ControllerNode
     from hydrahil.nodes.plant_node import PlantNode
 
@@ -216,7 +216,7 @@ class RunSpec:
         CAN matrix instead of the drive's own.
     resolution : float
         Factor on every physical signal's resolution of the matrix (1: as in the DBC; a
-        :func:`~hydrahil.bus.variants.matrix_variant` otherwise, for what-if studies).
+        :func:`~hydrahil.matrix.variants.matrix_variant` otherwise, for what-if studies).
     duration_s : float or None
         Run time [s]; None: until stopped (real time only).
     params : dict
@@ -264,7 +264,7 @@ class RunSpec:
     latency_from : str or None
         Recording whose sensor-to-command latencies delay the controller in lockstep.
     binding : str or None
-        Binding file mapping the model's signals onto any DBC (:mod:`hydrahil.bus.binding`);
+        Binding file mapping the model's signals onto any DBC (:mod:`hydrahil.matrix.binding`);
         its DBC is :attr:`dbc` or the one the file names.
     device : {"native", "cia408", "cia402"}
         ``native``: hydrahil's CAN matrix; ``cia408``: the valve-cylinder as a CiA 408 valve
@@ -416,7 +416,7 @@ class RunSpec:
     def codec(self):
         """The drive's CAN matrix (or :attr:`dbc`), loaded and contract-checked once.
 
-        With a :attr:`binding`: the :class:`~hydrahil.bus.binding.BoundMatrix` of the DBC; with a
+        With a :attr:`binding`: the :class:`~hydrahil.matrix.binding.BoundMatrix` of the DBC; with a
         :attr:`resolution` other than 1: the matrix's variant at that resolution.
         """
         if self.binding is not None:
@@ -425,7 +425,7 @@ class RunSpec:
         codec = load_matrix(self.drive, self.dbc)
         if self.resolution == 1.0:
             return codec
-        from hydrahil.bus.variants import matrix_variant
+        from hydrahil.matrix.variants import matrix_variant
         return matrix_variant(codec, self.resolution)
 
     def law_options(self) -> dict:
@@ -497,7 +497,7 @@ class RunSpec:
 
     @property
     def topology(self):
-        """The binding's :class:`~hydrahil.bus.topology.Topology` (None: the drive is one plant node)."""
+        """The binding's :class:`~hydrahil.matrix.topology.Topology` (None: the drive is one plant node)."""
         return None if self.binding is None else self.codec.topology
 
     def pairing_window_s(self) -> float | None:
@@ -669,8 +669,8 @@ def _canopen_part(module: str, name: str) -> Any:
 
 
 def bound_matrix(drive: Drive, binding: str, dbc: str | None = None) -> BoundMatrix:
-    """The :class:`~hydrahil.bus.binding.BoundMatrix` of ``binding`` for ``drive`` on ``dbc`` (or the file's DBC)."""
-    from hydrahil.bus.binding import BoundMatrix, load_binding
+    """The :class:`~hydrahil.matrix.binding.BoundMatrix` of ``binding`` for ``drive`` on ``dbc`` (or the file's DBC)."""
+    from hydrahil.matrix.binding import BoundMatrix, load_binding
     bound = load_binding(binding)
     path = dbc or bound.dbc
     if path is None:

@@ -178,7 +178,7 @@ class PlantUnderTest:
         with the test and, often, the controller under test).
     binding : str or Path, optional
         Binding file putting the model's signals onto the controller's own DBC
-        (``--binding``; :mod:`hydrahil.bus.binding`).
+        (``--binding``; :mod:`hydrahil.matrix.binding`).
     """
 
     def __init__(self, interface: str = "virtual", channel: str = "hydrahil-hil", model: str = "valve-cylinder",

@@ -37,9 +37,9 @@ def test_every_error_has_the_one_root():
 
 
 def test_moved_errors_still_import_from_where_users_found_them():
-    from hydrahil.bus.codec import NonFiniteSignal
-    from hydrahil.bus.packing import Unsupported
-    from hydrahil.bus.units import UnitError
+    from hydrahil.matrix.codec import NonFiniteSignal
+    from hydrahil.matrix.compiled_codec import Unsupported
+    from hydrahil.matrix.units import UnitError
     from hydrahil.plants.base import PlantDiverged
 
     assert NonFiniteSignal is errors.NonFiniteSignal and issubclass(NonFiniteSignal, ValueError)

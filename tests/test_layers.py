@@ -27,6 +27,7 @@ LAYERS = (
     ("errors", "jit"),   # jit: numba where available, else the same functions as Python
     ("executors",),       # process and thread pools, dask.distributed clusters
     ("trace",),           # labelled traces: what nodes write and every report reads
+    ("matrix",),          # the CAN matrix: codec, E2E, CRC, units, bindings, topologies (bus/ is the wire)
     ("bus", "plants"),
     ("metrics", "runtime"),
     ("tuning",),          # gain design and generic searches: plants and metrics only

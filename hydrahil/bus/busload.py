@@ -5,7 +5,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from hydrahil.bus.codec import MatrixCodec
+    from hydrahil.matrix.codec import MatrixCodec
 
 INTERFRAME_SPACE_BITS = 3
 

@@ -26,9 +26,9 @@ from typing import Any, Protocol, TypeVar
 
 import can
 
-from hydrahil.bus.codec import MatrixCodec, MessageCodec
 from hydrahil.bus.node import Clock, DurationStore, Send, TickedNode
 from hydrahil.errors import ConfigError, DbcError
+from hydrahil.matrix.codec import MatrixCodec, MessageCodec
 
 PGN_ADDRESS_CLAIMED = 0xEE00
 PGN_REQUEST = 0xEA00
@@ -207,7 +207,7 @@ _Node = TypeVar("_Node", bound=MatrixNode)
 def node_address(codecs: Sequence[MessageCodec]) -> int | None:
     """The one source address of a node's J1939 messages; None for a matrix that is not J1939.
 
-    ``codecs`` are the node's sent :class:`~hydrahil.bus.codec.MessageCodec`.
+    ``codecs`` are the node's sent :class:`~hydrahil.matrix.codec.MessageCodec`.
     """
     j1939 = [c for c in codecs if c.message.protocol == "j1939"]
     if not j1939:

@@ -8,9 +8,9 @@ from typing import Any
 
 import numpy as np
 
-from hydrahil.bus.codec import MatrixCodec
 from hydrahil.commands import common
 from hydrahil.drives import Drive
+from hydrahil.matrix.codec import MatrixCodec
 from hydrahil.metrics import performance
 from hydrahil.metrics.latency import percentiles_us
 from hydrahil.metrics.log_files import FORMAT_NAMES

@@ -17,14 +17,14 @@ from pathlib import Path
 
 from cantools.database.can import Database, Message
 
-from hydrahil.bus.binding import Binding, BoundMatrix, BoundSignal, bind_signal, load_binding
 from hydrahil.bus.busload import frame_bits_mean, frame_bits_worst_case
-from hydrahil.bus.codec import build_protected, e2e_data_id, load_database
-from hydrahil.bus.contract import SignalContract
-from hydrahil.bus.units import to_si
 from hydrahil.commands import common
 from hydrahil.drives import DRIVES, Drive, get_drive
 from hydrahil.errors import DbcError, HydrahilError
+from hydrahil.matrix.binding import Binding, BoundMatrix, BoundSignal, bind_signal, load_binding
+from hydrahil.matrix.codec import build_protected, e2e_data_id, load_database
+from hydrahil.matrix.contract import SignalContract
+from hydrahil.matrix.units import to_si
 from hydrahil.run_spec import RANGES, LinkSpec, spec_default
 
 #: Sustained bus load treated as safe in practice [fraction of the bit rate].

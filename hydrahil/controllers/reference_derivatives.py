@@ -36,7 +36,7 @@ def fitted_derivatives(weights: np.ndarray, samples: np.ndarray, out: np.ndarray
     :meth:`PolynomialDerivatives.update` sums the same products in the same order with
     ``np.cumsum`` (an accumulation: no pairwise summation, unlike ``np.sum`` or a BLAS
     product), 3 us a step against this loop's 130 us as Python;
-    ``tests/test_compiled_lockstep.py`` holds the two equal to the bit.
+    ``tests/sim/test_compiled_lockstep.py`` holds the two equal to the bit.
     """
     for d in range(weights.shape[0]):
         total = weights[d, 0] * samples[0]

@@ -14,10 +14,10 @@ from collections import deque
 
 import can
 
-from hydrahil.bus.codec import MessageCodec
-from hydrahil.bus.e2e import COUNTER_MODULO, protect
 from hydrahil.faults.base import Effect, FaultedNode
 from hydrahil.faults.sensor import require_sensor_signal
+from hydrahil.matrix.codec import MessageCodec
+from hydrahil.matrix.e2e import COUNTER_MODULO, protect
 from hydrahil.nodes.controller_node import ControllerNode
 from hydrahil.nodes.plant_node import PlantNode
 

@@ -18,12 +18,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TypeGuard
 
-from hydrahil.bus.e2e import Verdict
 from hydrahil.bus.j1939 import ClaimingNode
 from hydrahil.errors import ConfigError
 from hydrahil.faults.base import Effect, FaultedNode
 from hydrahil.faults.frames import Drop, FrameFault
 from hydrahil.faults.kinds import KINDS
+from hydrahil.matrix.e2e import Verdict
 from hydrahil.nodes.controller_node import ControllerNode, ControllerState
 from hydrahil.nodes.plant_node import PlantNode, PlantState
 

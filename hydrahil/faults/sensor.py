@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import random
 
-from hydrahil.bus.codec import MessageCodec
 from hydrahil.errors import ConfigError
 from hydrahil.faults.base import Effect, EffectSpec, FaultedNode
+from hydrahil.matrix.codec import MessageCodec
 from hydrahil.nodes.plant_node import PlantNode
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import can
 import numpy as np
 
-from hydrahil.bus.codec import FrameInbox, MatrixCodec
+from hydrahil.matrix.codec import FrameInbox, MatrixCodec
 from hydrahil.metrics.latency import percentiles_us
 from hydrahil.metrics.log_files import LogFile
 

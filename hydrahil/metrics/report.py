@@ -7,8 +7,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from hydrahil.bus.codec import FrameInbox, MessageCodec
 from hydrahil.bus.node import DurationStore
+from hydrahil.matrix.codec import FrameInbox, MessageCodec
 from hydrahil.metrics import performance
 from hydrahil.metrics.streaming import DurationHistogram, duration_percentiles_us
 from hydrahil.metrics.tracking import tracking_errors, within
@@ -183,7 +183,7 @@ def rejection_summary(node: MatrixNode) -> dict[str, Any]:
     """E2E verdicts of one node's inbox: accepted frames by verdict, rejected by reason, lost.
 
     ``passed``: ok, ok_some_lost, initial; ``rejected``: crc, length, counter (repeated),
-    wrong_sequence, sync (see :class:`hydrahil.bus.e2e.Verdict`); ``foreign``: frames of
+    wrong_sequence, sync (see :class:`hydrahil.matrix.e2e.Verdict`); ``foreign``: frames of
     IDs (or ID formats) the node does not listen to; ``no_new_data``: message cycles
     that passed without a frame.
     """

@@ -7,11 +7,11 @@ from array import array
 import can
 
 from hydrahil.bus.busload import frame_bits_worst_case
-from hydrahil.bus.codec import FrameInbox, MatrixCodec, MessageCodec
-from hydrahil.bus.e2e import REJECTED_COUNT_LIMIT, SHORT_COUNT_LIMIT, Verdict
 from hydrahil.bus.frame import Frame
 from hydrahil.bus.node import Clock, Send, TickedNode, not_started
 from hydrahil.errors import ConfigError
+from hydrahil.matrix.codec import FrameInbox, MatrixCodec, MessageCodec
+from hydrahil.matrix.e2e import REJECTED_COUNT_LIMIT, SHORT_COUNT_LIMIT, Verdict
 from hydrahil.metrics.streaming import DurationHistogram
 
 _CRC, _LENGTH, _REPEATED = Verdict.CRC, Verdict.LENGTH, Verdict.REPEATED

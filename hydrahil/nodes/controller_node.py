@@ -22,12 +22,12 @@ from array import array
 from collections.abc import Callable
 from enum import IntEnum
 
-from hydrahil.bus.codec import MatrixCodec, NonFiniteSignal
-from hydrahil.bus.e2e import SHORT_COUNT_LIMIT
 from hydrahil.controllers.base import ControlLaw
 from hydrahil.controllers.references import check_reference_axes
 from hydrahil.drives import Drive
 from hydrahil.errors import ConfigError
+from hydrahil.matrix.codec import MatrixCodec, NonFiniteSignal
+from hydrahil.matrix.e2e import SHORT_COUNT_LIMIT
 from hydrahil.metrics.streaming import DurationHistogram, TrackingAccumulator
 from hydrahil.nodes.base import Node
 from hydrahil.nodes.law_steps import LawStepRecorder

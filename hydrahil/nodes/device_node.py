@@ -1,4 +1,4 @@
-"""Devices as their own nodes: the drive of a :class:`~hydrahil.bus.topology.Topology`.
+"""Devices as their own nodes: the drive of a :class:`~hydrahil.matrix.topology.Topology`.
 
 The valve device is a :class:`~hydrahil.nodes.plant_node.PlantNode` that sends only its
 own messages: it takes the command (fail-safe on its timeout) and integrates the one
@@ -12,9 +12,9 @@ from dataclasses import replace
 
 import numpy as np
 
-from hydrahil.bus.codec import MatrixCodec, NonFiniteSignal
-from hydrahil.bus.topology import DeviceSpec, Topology
 from hydrahil.drives import Drive
+from hydrahil.matrix.codec import MatrixCodec, NonFiniteSignal
+from hydrahil.matrix.topology import DeviceSpec, Topology
 from hydrahil.nodes.base import Node, base_period
 from hydrahil.nodes.plant_node import PlantNode
 from hydrahil.plants.base import Plant

@@ -3,10 +3,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from hydrahil.bus.codec import MatrixCodec
-from hydrahil.bus.contract import check_contract
 from hydrahil.drives import Drive, get_drive
 from hydrahil.errors import DbcError
+from hydrahil.matrix.codec import MatrixCodec
+from hydrahil.matrix.contract import check_contract
 from hydrahil.nodes.controller_node import ControllerNode, ReferenceFunction
 from hydrahil.nodes.plant_node import PlantNode
 

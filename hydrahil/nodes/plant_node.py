@@ -16,10 +16,10 @@ from enum import IntEnum
 
 import can
 
-from hydrahil.bus.codec import MatrixCodec, NonFiniteSignal
-from hydrahil.bus.e2e import SHORT_COUNT_LIMIT
 from hydrahil.drives import Drive
 from hydrahil.errors import ConfigError
+from hydrahil.matrix.codec import MatrixCodec, NonFiniteSignal
+from hydrahil.matrix.e2e import SHORT_COUNT_LIMIT
 from hydrahil.metrics.streaming import DurationHistogram
 from hydrahil.nodes.base import Node
 from hydrahil.nodes.plant_engine import PlantEngine

@@ -10,7 +10,7 @@ fail-safe input.
   bus. The plant node ticks by advancing one cycle and then publishing, so the first
   sample is taken after one cycle; the command computed from it acts one cycle later.
   Lockstep runs over an ideal link with an infinite-resolution matrix reproduce it
-  exactly (``tests/test_lockstep.py``).
+  exactly (``tests/runtime/test_lockstep.py``).
 
 The plant integrates with its own method: the emulator's fixed-step RK4 (checked
 against Radau in the tests) or, in :mod:`hydrahil.sim.ideal`, scipy's ``solve_ivp``.

@@ -1,6 +1,6 @@
 """The foreign CANopen master and ``hydrahil plant --device cia408`` as two processes on a real vcan0.
 
-The same pair as ``tests/test_canopen_netns.py`` on SocketCAN in the QEMU guest (``bash
+The same pair as ``tests/devices/test_canopen_netns.py`` on SocketCAN in the QEMU guest (``bash
 tests/vcan/run``; elsewhere skipped): the master (``tests/canopen_only_master.py``,
 ``canopen`` and python-can only, ``hydrahil`` unimportable in its process) starts first,
 the plant once the master's heartbeat is on vcan0. The guest's Python is several times
@@ -38,7 +38,7 @@ COMMAND_TIMEOUT_MS = 2000
 #: configured 200 ms). Both run on the device's ticks, and the guest keeps a few dozen of the
 #: valve's 1 ms ticks a second: a quiet host gave 196 ms (heartbeat) and 227 ms (TPDO2), one
 #: with a load average of 6 on its 2 cores 780 ms and 1.35 s. The periods themselves are
-#: judged on the host (tests/test_canopen_foreign_master.py, tests/test_canopen_netns.py).
+#: judged on the host (tests/devices/test_canopen_foreign_master.py, tests/devices/test_canopen_netns.py).
 PERIOD_RANGE = (0.5, 5.0)
 GUEST_TIMING = ["--sync-ms", "50", "--heartbeat-ms", "200", "--consumer-ms", "5000", "--event-timer-ms", "200",
                 "--period-band", "4", "--observe-s", "8", "--move-s", "0.5", "--patience", "60",

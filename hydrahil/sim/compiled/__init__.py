@@ -17,8 +17,8 @@ latency, jitter, drops and single-bit corruptions from the same seeded draws).
 
 Its modules mirror the originals they run:
 
-* :mod:`.e2e` - the profile-2 check of :mod:`hydrahil.bus.e2e` (its ``counter_check``);
-* :mod:`.codec` - pack and unpack of :mod:`hydrahil.bus.codec` over field tables;
+* :mod:`.e2e` - the profile-2 check of :mod:`hydrahil.matrix.e2e` (its ``counter_check``);
+* :mod:`.codec` - pack and unpack of :mod:`hydrahil.matrix.codec` over field tables;
 * :mod:`.link` - :class:`~hydrahil.bus.link.CanLink`'s schedule (its ``data_frame_bits``);
 * :mod:`.laws` - the reference and the law steps of :mod:`hydrahil.controllers.robust_pi`
   and :mod:`hydrahil.controllers.flatness`, one law kind each;
@@ -31,7 +31,7 @@ The frame-bit arithmetic, the E2E counter state machine, the law steps (and the 
 law's reference fit and prediction), the plants' held intervals and the EHA's sensor
 readings are the node engine's own ``jitable`` functions, called here as machine code; the codec, the unrolled CRC and the arbitration comparison are kept as twins (a
 shared kernel would slow the node engine per frame; each twin's home module says so).
-``tests/test_compiled_lockstep.py`` compares the two engines bit for bit on the grid, on
+``tests/sim/test_compiled_lockstep.py`` compares the two engines bit for bit on the grid, on
 overloaded slow links, with drops, corruption and jitter, and on the controller's own
 cycle. Whatever the compiled loop does not model (another drive, law, matrix or
 reference, a reference prefilter, faults, a topology, a diverging plant, numba missing or

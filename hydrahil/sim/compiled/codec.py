@@ -1,11 +1,11 @@
-"""Pack and unpack of the compiled loop over field tables (:meth:`hydrahil.bus.codec.MessageCodec.encode`
+"""Pack and unpack of the compiled loop over field tables (:meth:`hydrahil.matrix.codec.MessageCodec.encode`
 and ``decode``), and the slots of the two nodes' value vectors.
 
-Twin of the encoder and decoder :mod:`hydrahil.bus.packing` generates per message: run
+Twin of the encoder and decoder :mod:`hydrahil.matrix.compiled_codec` generates per message: run
 per frame from Python, as the node engine would call a shared kernel, :func:`encode`
 costs 8.6 us per command frame against the generated encoder's 0.8 us and
 :func:`decode` 2.4 against 0.3 us, so this arithmetic is written twice (little-endian
-integer fields only here); ``tests/test_compiled_lockstep.py`` keeps the two equal to the bit.
+integer fields only here); ``tests/sim/test_compiled_lockstep.py`` keeps the two equal to the bit.
 """
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from hydrahil.jit import jitable
 from hydrahil.sim.compiled.e2e import crc8_profile2
 
 if TYPE_CHECKING:
-    from hydrahil.bus.codec import MessageCodec
+    from hydrahil.matrix.codec import MessageCodec
 
 #: Signals of the plant's value vector, in slot order: sensors, then its status frame.
 PLANT_SIGNALS = ("PistonPosition", "PistonVelocity", "PressureA", "PressureB", "SpoolPosition",
@@ -111,7 +111,7 @@ def field_rows(codec: MessageCodec, slots: tuple[str, ...]) -> list[tuple] | str
     (E2E fields left out), or why the compiled loop cannot encode it."""
     from cantools.database.conversion import IdentityConversion, LinearConversion, NamedSignalConversion
 
-    from hydrahil.bus.codec import MessageCodec
+    from hydrahil.matrix.codec import MessageCodec
 
     if type(codec) is not MessageCodec or codec.fallback_reason is not None or codec.is_fd or codec.length > 8:
         return f"message {codec.name} is not a classic E2E-protected message on the precompiled path"
@@ -139,7 +139,7 @@ def field_rows(codec: MessageCodec, slots: tuple[str, ...]) -> list[tuple] | str
 
 def codec_tables(messages: Sequence[tuple[MessageCodec, tuple[str, ...]]],
                  crc8: Sequence[int]) -> CodecTables | str:
-    """The :class:`CodecTables` of ``messages`` (pairs of a :class:`~hydrahil.bus.codec.MessageCodec`
+    """The :class:`CodecTables` of ``messages`` (pairs of a :class:`~hydrahil.matrix.codec.MessageCodec`
     and the slot names of its sender's value vector) with CRC table ``crc8``, or why not."""
     rows: list[tuple] = []
     bounds = []

@@ -1,7 +1,7 @@
-"""The E2E profile-2 check of a frame in the compiled loop (:meth:`hydrahil.bus.e2e.E2EReceiver.check`).
+"""The E2E profile-2 check of a frame in the compiled loop (:meth:`hydrahil.matrix.e2e.E2EReceiver.check`).
 
-The counter state machine is :func:`hydrahil.bus.e2e.counter_check` itself; the CRC over
-a payload held as an ``int`` is a twin of :func:`hydrahil.bus.crc.profile2_crc_of_length`
+The counter state machine is :func:`hydrahil.matrix.e2e.counter_check` itself; the CRC over
+a payload held as an ``int`` is a twin of :func:`hydrahil.matrix.crc.profile2_crc_of_length`
 (unrolled over bytes there, which the node engine needs per frame).
 """
 from __future__ import annotations
@@ -11,8 +11,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hydrahil.bus.e2e import V_CRC, counter_check, silent_cycles
 from hydrahil.jit import jitable
+from hydrahil.matrix.e2e import V_CRC, counter_check, silent_cycles
 
 # E2E receiver state per message: columns of ``rx_state`` (ints); ``rx_heard`` is the last receive time [s]
 LAST, MAX_DELTA, SYNC, NO_NEW, LOST, SILENT, AFTER_GAP = 0, 1, 2, 3, 4, 5, 6
@@ -29,7 +29,7 @@ class E2ETables(NamedTuple):
 def crc8_profile2(payload: int, length: int, data_id: int, table: np.ndarray) -> int:
     """E2E profile-2 CRC of the ``length``-byte little-endian ``payload`` (byte 0 ignored).
 
-    Twin of :func:`hydrahil.bus.crc.profile2_crc_of_length` (unrolled over bytes there, which
+    Twin of :func:`hydrahil.matrix.crc.profile2_crc_of_length` (unrolled over bytes there, which
     the node engine needs per frame)."""
     crc = 0xFF
     for index in range(1, length):
@@ -41,8 +41,8 @@ def crc8_profile2(payload: int, length: int, data_id: int, table: np.ndarray) ->
 def check(m: int, payload: int, intact: bool, now: float, rx_state: np.ndarray, rx_heard: np.ndarray,
           msg_length: np.ndarray, msg_data_id: np.ndarray, crc8: np.ndarray, e2e: E2ETables) -> int:
     """The profile-2 check of one frame of message ``m`` received at ``now`` [s]
-    (:meth:`E2EReceiver.check`, the same :func:`~hydrahil.bus.e2e.counter_check`); its
-    verdict (``V_*`` of :mod:`hydrahil.bus.e2e`).
+    (:meth:`E2EReceiver.check`, the same :func:`~hydrahil.matrix.e2e.counter_check`); its
+    verdict (``V_*`` of :mod:`hydrahil.matrix.e2e`).
 
     An ``intact`` frame (one the link did not corrupt) carries the CRC its sender computed
     over the same bytes and data ID, so its CRC check passes without being computed."""

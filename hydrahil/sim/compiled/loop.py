@@ -17,8 +17,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hydrahil.bus.e2e import REJECTED_COUNT_LIMIT, SHORT_COUNT_LIMIT, V_CRC, V_REPEATED
 from hydrahil.jit import jit_enabled, jitable
+from hydrahil.matrix.e2e import REJECTED_COUNT_LIMIT, SHORT_COUNT_LIMIT, V_CRC, V_REPEATED
 from hydrahil.plants import eha
 from hydrahil.plants.valve_cylinder import advance_held
 from hydrahil.sim.compiled.codec import (
@@ -412,7 +412,7 @@ def engine():
         if _engine is None:
             from hydrahil import jit
             # numba's inliner notes scopes it renamed while inlining the helpers (the results are
-            # the node engine's to the bit, tests/test_compiled_lockstep.py); not the user's concern
+            # the node engine's to the bit, tests/sim/test_compiled_lockstep.py); not the user's concern
             try:
                 from numba.core.errors import NumbaIRAssumptionWarning
                 warnings.filterwarnings("ignore", message=r"variable '.*' is not in scope",

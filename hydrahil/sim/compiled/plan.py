@@ -61,9 +61,9 @@ def compiled_plan(spec: RunSpec) -> CompiledPlan | str:
 
 def _build_plan(spec: RunSpec) -> CompiledPlan | str:
     from hydrahil.bus import link as link_model
-    from hydrahil.bus.crc import CRC8_AUTOSAR_TABLE
     from hydrahil.controllers.flatness import FlatnessLaw
     from hydrahil.controllers.robust_pi import RobustPI, RobustPIPrinted
+    from hydrahil.matrix.crc import CRC8_AUTOSAR_TABLE
     from hydrahil.nodes.controller_node import ControllerNode
     from hydrahil.nodes.plant_node import PlantNode
     from hydrahil.plants.eha import EHAPlant

@@ -1,0 +1,327 @@
+"""A binding file: the model's signals mapped onto messages and signals of any DBC.
+
+::
+
+    dbc = "foreign_cylinder.dbc"            # optional, relative to this file (--dbc overrides)
+
+    [signals]                               # model signal = "MESSAGE.SIGNAL" of the DBC
+    PistonPosition = "CYL_POS.Position"     # mm in the DBC, m in the model
+    ValveCommand   = "VALVE_CMD.SpoolSetpoint"
+
+    [constants]                             # optional: unbound DBC signals sent at a fixed value
+    "VALVE_CMD.Enable" = 1
+
+    [messages]                              # all optional
+    sensor = ["CYL_POS", "CYL_PRESS"]       # default: the messages of the plant's signals
+    command = ["VALVE_CMD"]                 # default: the messages of the controller's signals
+    plant_status = "DRIVE_STATUS"           # default: none (the plant sends no status)
+    controller_status = "ECU_STATUS"        # default: none
+
+A :class:`BoundMatrix` is the DBC seen through a binding: every message the binding
+uses, keyed by its DBC name, encoding and decoding the model's names in the model's
+units (the contract's, :class:`~hydrahil.matrix.contract.SignalContract`). Units convert
+through :mod:`hydrahil.matrix.units`; scale, offset, range and cycle time are the DBC's.
+A message with the E2E profile-2 attributes is protected, one without is not (its
+staleness shows by receive timeout only; :attr:`BoundMatrix.unprotected` lists them).
+DBC signals the binding does not name are sent at their ``[constants]`` value, else at a
+value of that name the node offers (e.g. a status count), else at the value nearest 0 in
+their range, and decoded under their DBC names.
+"""
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from cantools.database.can import Database, Signal
+
+from hydrahil.errors import ConfigError, DbcError
+from hydrahil.matrix.codec import MatrixCodec, MessageCodec, load_database
+from hydrahil.matrix.contract import SignalContract
+from hydrahil.matrix.topology import Topology, parse_topology
+from hydrahil.matrix.units import UnitError, factor_to
+
+#: Largest binding file read [bytes].
+BINDING_SIZE_LIMIT = 1024 * 1024
+_MESSAGE_KEYS = {"sensor", "command", "plant_status", "controller_status"}
+
+
+@dataclass(frozen=True)
+class Binding:
+    """The content of a binding file (see the module docstring).
+
+    Attributes
+    ----------
+    path : Path or None
+        The file (None for a binding made in code).
+    dbc : Path or None
+        The DBC the file names, resolved against the file's directory.
+    signals : dict
+        Model signal name -> (message name, signal name) in the DBC.
+    sensor_messages, command_messages : tuple of str, or None
+        Roles given in ``[messages]``; None: from the bound signals' senders.
+    plant_status, controller_status : str or None
+        Status messages; None: the node sends none.
+    """
+
+    path: Path | None = None
+    dbc: Path | None = None
+    signals: dict[str, tuple[str, str]] = field(default_factory=dict)
+    sensor_messages: tuple[str, ...] | None = None
+    command_messages: tuple[str, ...] | None = None
+    plant_status: str | None = None
+    controller_status: str | None = None
+    constants: dict[tuple[str, str], float] = field(default_factory=dict)
+    #: The drive split into devices (:mod:`hydrahil.matrix.topology`); None: one plant node.
+    topology: Topology | None = None
+
+
+def load_binding(path: str | Path) -> Binding:
+    """Read a binding file; any problem is one :class:`ConfigError` naming the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"binding file not found: {path}")
+    if path.stat().st_size > BINDING_SIZE_LIMIT:
+        raise ConfigError(f"binding {path}: larger than {BINDING_SIZE_LIMIT // 1024} KiB")
+    try:
+        content = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"binding {path}: not TOML: {str(exc).splitlines()[0]}") from None
+    unknown = set(content) - {"dbc", "signals", "messages", "constants", "topology", "device"}
+    if unknown:
+        raise ConfigError(f"binding {path}: unknown key(s) {', '.join(sorted(unknown))} "
+                          "(expected dbc, [signals], [constants], [messages], [topology], [[device]])")
+    dbc = content.get("dbc")
+    if dbc is not None and not isinstance(dbc, str):
+        raise ConfigError(f"binding {path}: dbc must be a file name, got {dbc!r}")
+    signals = {}
+    table = content.get("signals", {})
+    if not isinstance(table, dict) or not table:
+        raise ConfigError(f"binding {path}: [signals] must map model signals to \"MESSAGE.SIGNAL\"")
+    for name, target in table.items():
+        message, dot, signal = target.partition(".") if isinstance(target, str) else ("", "", "")
+        if not (dot and message and signal):
+            raise ConfigError(f"binding {path}: {name} = {target!r} is not \"MESSAGE.SIGNAL\"")
+        signals[name] = (message, signal)
+    constants = {}
+    table = content.get("constants", {})
+    for target, value in (table.items() if isinstance(table, dict) else [("", None)]):
+        message, dot, signal = target.partition(".")
+        if not (dot and message and signal) or isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"binding {path}: [constants] wants \"MESSAGE.SIGNAL\" = number, "
+                              f"got {target!r} = {value!r}")
+        constants[message, signal] = float(value)
+    messages = content.get("messages", {})
+    if not isinstance(messages, dict) or set(messages) - _MESSAGE_KEYS:
+        raise ConfigError(f"binding {path}: [messages] takes {', '.join(sorted(_MESSAGE_KEYS))}")
+    roles = {}
+    for key in ("sensor", "command"):
+        names = messages.get(key)
+        if names is not None and not (isinstance(names, list) and names and all(isinstance(n, str) for n in names)):
+            raise ConfigError(f"binding {path}: messages.{key} must be a list of message names")
+        roles[key] = None if names is None else tuple(names)
+    for key in ("plant_status", "controller_status"):
+        if key in messages and not isinstance(messages[key], str):
+            raise ConfigError(f"binding {path}: messages.{key} must be one message name")
+    topology = parse_topology(f"binding {path}", content.get("topology"), content.get("device"))
+    return Binding(path, None if dbc is None else (path.parent / dbc), signals, roles["sensor"], roles["command"],
+                   messages.get("plant_status"), messages.get("controller_status"), constants, topology)
+
+
+@dataclass(frozen=True)
+class BoundSignal:
+    """One signal as the model sees it: its name and unit, the DBC's field in the model's unit.
+
+    ``scale`` is the DBC resolution and ``minimum``/``maximum`` the DBC range, converted
+    to ``unit``; ``factor`` turns a model value into the DBC's unit.
+    """
+
+    name: str
+    message: str
+    dbc_signal: str
+    unit: str
+    dbc_unit: str
+    factor: float
+    scale: float
+    minimum: float | None
+    maximum: float | None
+
+
+class BoundMessageCodec:
+    """A message codec (protected or not) that speaks the model's names and units."""
+
+    def __init__(self, inner: MessageCodec, signals: list[BoundSignal], passthrough: dict[str, float]):
+        self.inner = inner
+        self.message = inner.message
+        self.name, self.frame_id, self.length = inner.name, inner.frame_id, inner.length
+        self.is_extended_id, self.is_fd, self.cycle_s = inner.is_extended_id, inner.is_fd, inner.cycle_s
+        self.protected = inner.protected
+        self.saturations = inner.saturations
+        self.fallback_reason = inner.fallback_reason
+        self.bound = signals
+        #: Unbound DBC signal -> value sent when the node offers none [DBC units].
+        self.passthrough = passthrough
+        self.signal_names = tuple(s.name for s in signals)
+        self._to_dbc = [(s.name, s.dbc_signal, s.factor) for s in signals]
+        self._to_model = [(s.dbc_signal, s.name, 1.0 / s.factor) for s in signals]
+
+    @property
+    def data_id(self) -> int:
+        """E2E data ID of a protected message."""
+        return self.inner.data_id
+
+    def encode(self, values: dict[str, float]) -> bytes:
+        """``values`` [model units, model names] into a payload (saturated at the DBC range)."""
+        data = {name: values.get(name, fill) for name, fill in self.passthrough.items()}
+        for name, dbc_name, factor in self._to_dbc:
+            data[dbc_name] = values[name] * factor
+        return self.inner.encode(data)
+
+    def decode(self, data: bytes) -> dict[str, float]:
+        """A checked payload as model names and units (unbound signals under their DBC names)."""
+        raw = self.inner.decode(data)
+        values = {name: raw[name] for name in self.passthrough}
+        for dbc_name, name, factor in self._to_model:
+            values[name] = raw[dbc_name] * factor
+        return values
+
+    def receiver(self):
+        """A fresh receive-side check (E2E profile 2, or length only when unprotected)."""
+        return self.inner.receiver()
+
+
+class BoundMatrix(MatrixCodec):
+    """The messages of a DBC a :class:`Binding` uses, speaking the model's names and units.
+
+    Parameters
+    ----------
+    path : str or Path
+        The DBC.
+    binding : Binding
+    contract : tuple of SignalContract
+        The model's signals (name, sender, unit); every one must be bound.
+
+    Attributes
+    ----------
+    sensor_messages, command_messages : tuple of str
+    plant_status, controller_status : str or None
+    signals : dict
+        Model name -> :class:`BoundSignal` of every bound signal.
+    """
+
+    def __init__(self, path: str | Path, binding: Binding, contract: tuple[SignalContract, ...],
+                 database: Database | None = None):
+        path = Path(path)
+        database = load_database(path) if database is None else database
+        where = f"{path.name} through {binding.path.name if binding.path else 'the binding'}"
+        units = {c.name: c.unit for c in contract}
+        missing = [c.name for c in contract if c.name not in binding.signals]
+        if missing:
+            raise DbcError(f"{where}: model signal {missing[0]} has no binding"
+                           + (f" (nor {', '.join(missing[1:])})" if missing[1:] else ""))
+        self.signals: dict[str, BoundSignal] = {}
+        for name, (message_name, signal_name) in binding.signals.items():
+            self.signals[name] = bind_signal(database, where, name, message_name, signal_name, units.get(name))
+        by_sender: dict[str, list[str]] = {"plant": [], "controller": []}
+        for item in contract:
+            message = self.signals[item.name].message
+            if message not in by_sender[item.sender]:
+                by_sender[item.sender].append(message)
+        self.sensor_messages = binding.sensor_messages or tuple(by_sender["plant"])
+        self.command_messages = binding.command_messages or tuple(by_sender["controller"])
+        self.plant_status, self.controller_status = binding.plant_status, binding.controller_status
+        self.topology = binding.topology
+        if self.topology is not None:
+            self.topology.check(where, self.sensor_messages)
+        for item in contract:
+            roles = self.sensor_messages if item.sender == "plant" else self.command_messages
+            if self.signals[item.name].message not in roles:
+                raise DbcError(f"{where}: {item.name} travels in {self.signals[item.name].message}, which is not "
+                               f"a {'sensor' if item.sender == 'plant' else 'command'} message of the binding")
+        targets = [(s.message, s.dbc_signal) for s in self.signals.values()]
+        twice = sorted({t for t in targets if targets.count(t) > 1})
+        if twice:
+            raise DbcError(f"{where}: {'.'.join(twice[0])} is bound to more than one model signal")
+        used = [*self.sensor_messages, *self.command_messages,
+                *(m for m in (self.plant_status, self.controller_status) if m)]
+        repeated = sorted({m for m in used if used.count(m) > 1})
+        if repeated:
+            raise DbcError(f"{where}: message {repeated[0]} has more than one role (sensor, command, status)")
+        for name in used:
+            _check_message(database, where, name)
+        for message_name, signal_name in binding.constants:
+            if message_name not in used or signal_name not in database.get_message_by_name(message_name).signal_tree:
+                raise DbcError(f"{where}: constant {message_name}.{signal_name} is no signal of a bound message")
+        super().__init__(path, database, messages=used, allow_unprotected=True)
+        inner = dict(self.by_name)
+        self.by_name, self.by_id = {}, {}
+        for name in used:
+            codec = inner[name]
+            bound = [s for s in self.signals.values() if s.message == name]
+            taken = {s.dbc_signal for s in bound}
+            payload = [s for s in codec.message.signals if s.name in codec.signal_names and s.name not in taken]
+            wrapped = BoundMessageCodec(codec, bound, {s.name: binding.constants.get((name, s.name), _nearest_zero(s))
+                                                       for s in payload})
+            self.by_name[name] = wrapped  # type: ignore[assignment]
+            self.by_id[codec.frame_id, codec.is_extended_id] = wrapped  # type: ignore[assignment]
+
+    def signal(self, name: str) -> BoundSignal | Signal:  # type: ignore[override]  # duck-types Signal: scale, range, unit
+        """The :class:`BoundSignal` of model signal ``name`` (a passthrough signal: the DBC's)."""
+        if name in self.signals:
+            return self.signals[name]
+        return super().signal(name)
+
+
+def bind_signal(database: Database, where: str, name: str, message_name: str, signal_name: str,
+                model_unit: str | None) -> BoundSignal:
+    """``name`` bound to ``message_name.signal_name`` of ``database``, converted to ``model_unit``.
+
+    A :class:`DbcError` (prefixed ``where``) when the DBC lacks it, it is multiplexed, or
+    its unit does not convert (None: not a model signal, taken in the DBC's unit).
+    """
+    try:
+        message = database.get_message_by_name(message_name)
+    except KeyError:
+        raise DbcError(f"{where}: {name} is bound to message {message_name}, which the DBC does not have") from None
+    try:
+        signal = message.get_signal_by_name(signal_name)
+    except KeyError:
+        raise DbcError(f"{where}: {name} is bound to {message_name}.{signal_name}, "
+                       f"which the DBC does not have") from None
+    if signal.multiplexer_ids or signal.is_multiplexer:
+        raise DbcError(f"{where}: {name} is bound to the multiplexed signal {message_name}.{signal_name}")
+    dbc_unit = signal.unit or ""
+    unit = dbc_unit if model_unit is None else model_unit  # not a model signal: taken as it is
+    try:
+        to_model = 1.0 if model_unit is None else factor_to(dbc_unit, unit, f"signal {name} ({message_name}.{signal_name})")
+    except UnitError as exc:
+        raise DbcError(f"{where}: {exc}") from None
+
+    def converted(value):
+        return None if value is None else value * to_model
+    low, high = converted(signal.minimum), converted(signal.maximum)
+    if low is not None and high is not None and to_model < 0:
+        low, high = high, low
+    return BoundSignal(name, message_name, signal_name, unit, dbc_unit, 1.0 / to_model,
+                       abs(signal.scale * to_model), low, high)
+
+
+def _check_message(database: Database, where: str, name: str) -> None:
+    try:
+        message = database.get_message_by_name(name)
+    except KeyError:
+        raise DbcError(f"{where}: message {name} is not in the DBC") from None
+    if not message.cycle_time:
+        raise DbcError(f"{where}: message {name} has no cycle time (GenMsgCycleTime)")
+    capacity = 64 if message.is_fd else 8
+    if message.length > capacity:
+        raise DbcError(f"{where}: message {name} has {message.length} bytes, more than its frame carries ({capacity})")
+    if message.is_multiplexed():
+        raise DbcError(f"{where}: message {name} is multiplexed; bound messages are plain cyclic ones")
+
+
+def _nearest_zero(signal: Signal) -> float:
+    """The value nearest 0 in the signal's DBC range [DBC units]."""
+    low = -float("inf") if signal.minimum is None else signal.minimum
+    high = float("inf") if signal.maximum is None else signal.maximum
+    return float(min(max(0.0, low), high))
