@@ -17,6 +17,7 @@ from hydrahil.bus.j1939 import ClaimingNode, ClaimState, J1939Id, Name
 from hydrahil.bus.link import CanLink
 from hydrahil.bus.transport import open_bus
 from hydrahil.drives import DBC_DIR, VALVE_CYLINDER, get_drive
+from hydrahil.jit import resolve_kernels
 from hydrahil.matrix.codec import MatrixCodec
 from hydrahil.matrix.contract import check_contract
 from hydrahil.metrics import performance
@@ -111,6 +112,7 @@ def _plant_next_to_peer(peer_name, peer_address: int, duration: float = 1.2):
     ecu.add_ca(controller_application=peer)
     watch, bus = open_bus("virtual", channel), open_bus("virtual", channel)
     node = ClaimingNode(build_plant_node("valve-cylinder-j1939", record=False))
+    resolve_kernels()   # numba's load (~0.4 s) here, not between the peer's start and ours
     try:
         peer.start()   # its claim comes 0.5 s later, after ours
         run_realtime(node, bus, duration)
