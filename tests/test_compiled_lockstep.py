@@ -161,6 +161,43 @@ def test_what_the_loop_does_not_model_of_the_eha_says_why():
     assert isinstance(run_lockstep(prefiltered), LockstepRun)
 
 
+PUMP_DURATION_S = 0.3
+PUMP_CASES = {  # name: RunSpec fields of the pump cylinder with its NDC law
+    "clean": {"link": LinkSpec(1_000_000, seed=5)},
+    "drop-corrupt-jitter": {"link": LinkSpec(500_000, seed=7, latency_s=20e-6, jitter_s=120e-6, drop=0.03,
+                                             corrupt=0.05)},
+    "slow-link": {"link": LinkSpec(125_000, seed=2)},  # overloaded: refused frames, counter jumps, fail-safe
+    "cycle-multistep": {"link": LinkSpec(1_000_000, seed=1), "trigger": "cycle", "cycle_s": 2e-3,
+                        "reference": "multistep:0.05,0.08,0.02@0.1", "x0": 0.02},
+    "other-plant-bounds": {"link": LinkSpec(500_000, seed=9), "params": {"m": 130.0, "b1": 2e4},
+                          "law_settings": {"bounds": (-0.09, 0.095)}},
+}
+
+
+def _pump_spec(name: str) -> RunSpec:
+    return RunSpec(model="pump-cylinder", duration_s=PUMP_DURATION_S, clock="virtual", **PUMP_CASES[name])
+
+
+@pytest.mark.parametrize("name", list(PUMP_CASES))
+def test_the_pump_cylinder_s_ndc_law_runs_compiled_to_the_bit(name):
+    spec = _pump_spec(name)
+    compiled = run_lockstep(spec)  # the dispatch takes the compiled loop
+    assert not isinstance(compiled, LockstepRun), compiled_plans.compiled_plan(spec)
+    nodes = run_lockstep(spec, compiled=False)
+    _assert_same(compiled, nodes)
+    assert compiled.controller.steps > 0 and nodes.controller.trace.names("command") == ("MotorSpeedCommand",)
+
+
+def test_the_pump_cylinder_cases_reach_what_they_are_there_for():
+    lossy = compiled_run.run_compiled(_pump_spec("drop-corrupt-jitter"))
+    assert lossy.link.dropped > 0 and lossy.link.corrupted > 0
+    slow = compiled_run.run_compiled(_pump_spec("slow-link"))
+    assert slow.link.tx_overflow > 0 and slow.plant.fail_safe_entries > 0
+    tracking = compiled_run.run_compiled(_pump_spec("clean")).controller.trace.to_numpy()
+    assert tracking[-1, 2] > 0.015  # the law drives the piston towards the step (0.1 m),
+    assert np.max(tracking[:, 3]) > 1400.0  # with the motor near its full speed (1500 rpm)
+
+
 def test_a_gain_search_over_can_costs_the_same_by_either_engine(monkeypatch):
     from hydrahil.gain_search import PrintedGainObjective
 
@@ -214,7 +251,7 @@ def test_what_the_loop_does_not_model_runs_on_the_nodes():
     from hydrahil.faults import parse_fault
     reasons = {
         "faults": replace(base, faults=(parse_fault("drop:0.05:0.02:sender=controller"),)),
-        "model": replace(base, model="pump-cylinder"),
+        "model": replace(base, model="arm2"),
         "reference": replace(base, reference="sine:0.05"),
         "ideal link": replace(base, link=LinkSpec(None)),
     }

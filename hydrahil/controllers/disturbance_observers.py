@@ -23,9 +23,60 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from hydrahil.jit import jitable
 
-def _sign(value: float) -> float:
+
+@jitable
+def sign(value: float) -> float:
+    """-1, 0 or 1 as ``value`` [-]."""
     return math.copysign(1.0, value) if value != 0.0 else 0.0
+
+
+@jitable
+def force_observer_step(momentum_hat: float, d2: float, eta2: float, momentum: float, x3: float, f2: float,
+                        T: float, l21: float, l22: float, l23: float, l24: float,
+                        gamma2: float) -> tuple[float, float, float, float]:
+    """One forward-Euler step of :class:`HighOrderForceObserver` over ``T`` [s]: the estimates
+    ``(momentum^ [N s], d2^ [N], eta2^ [N/s], dd2^/dt [N/s])`` after it, from the estimates
+    before, the measured momentum [N s], net force ``x3`` [N] and nominal ``f2`` [N]."""
+    error = momentum - momentum_hat
+    momentum_hat += T * (x3 - f2 + d2 + l21 * error)
+    rate = -gamma2 * d2 + l22 * error + eta2
+    d2 += T * rate
+    eta2 += T * (l23 * error + l24 * sign(error))
+    return momentum_hat, d2, eta2, rate
+
+
+@jitable
+def weighted_sum(weights: np.ndarray, regressors: np.ndarray) -> float:
+    """``W^T r3``, summed from the first regressor on [N/s]."""
+    total = 0.0
+    for i in range(len(weights)):
+        total += weights[i] * regressors[i]
+    return total
+
+
+@jitable
+def pressure_observer_step(x3_hat: float, d3: float, x3: float, f3: float, g3u: float, velocity: float,
+                           centres: np.ndarray, width: float, weights: np.ndarray, regressors: np.ndarray,
+                           T: float, l30: float, l31: float, l32: float, l33: float, l34: float, l35: float,
+                           gamma3: float, eta3: float) -> tuple[float, float]:
+    """One forward-Euler step of :class:`NeuralPressureObserver` over ``T`` [s]: the estimates
+    ``(x3^ [N], d3^ [N/s])`` after it, from those before, the measured net force ``x3`` [N], the
+    nominal ``f3`` [N/s], the held ``g3 u`` [N/s] and the velocity [m/s]. ``regressors`` (r3, with
+    its constant 1 last) and ``weights`` (W) are updated in place."""
+    error = x3 - x3_hat
+    s = sign(error)
+    for i in range(len(centres)):
+        q = (velocity - centres[i]) / width
+        regressors[i] = math.exp(-(q * q))
+    regressors[len(centres)] = 1.0
+    x3_hat += T * (f3 + g3u + weighted_sum(weights, regressors) + d3 + l30 * s + l31 * error)
+    d3 += T * (-gamma3 * d3 + l32 * error + l33 * s)
+    learning = l34 * error + l35 * s
+    for i in range(len(weights)):
+        weights[i] += T * (-eta3 * regressors[i] * weights[i] + learning * regressors[i])
+    return x3_hat, d3
 
 
 class HighOrderForceObserver:
@@ -55,12 +106,9 @@ class HighOrderForceObserver:
         """One step with the measured momentum [N s], net force [N] and nominal f2 [N]; d2^ [N]."""
         if self.momentum is None:
             self.momentum = momentum
-        error = momentum - self.momentum
-        T = self.cycle_s
-        self.momentum += T * (x3 - f2 + self.d2 + self.l21 * error)
-        self.rate = -self.gamma2 * self.d2 + self.l22 * error + self.eta2
-        self.d2 += T * self.rate
-        self.eta2 += T * (self.l23 * error + self.l24 * _sign(error))
+        self.momentum, self.d2, self.eta2, self.rate = force_observer_step(
+            self.momentum, self.d2, self.eta2, momentum, x3, f2, self.cycle_s, self.l21, self.l22, self.l23,
+            self.l24, self.gamma2)
         return self.d2
 
 
@@ -89,29 +137,21 @@ class NeuralPressureObserver:
         self.reset()
 
     def reset(self) -> None:
-        """Zero the weights and estimates."""
+        """Zero the weights and estimates; ``regressors`` holds r3 of the last update: Gaussian
+        bumps over velocity and a constant 1 (all positive) [-]."""
         self.x3: float | None = None
         self.d3 = 0.0
         self.weights = np.zeros(len(self.centres) + 1)
         self.regressors = np.zeros(len(self.centres) + 1)
 
-    def regressor(self, velocity: float) -> np.ndarray:
-        """``r3``: Gaussian bumps over velocity and a constant 1 (all positive) [-]."""
-        bumps = np.exp(-((velocity - self.centres) / self.width) ** 2)
-        return np.append(bumps, 1.0)
-
     def estimate(self) -> float:
         """What the nominal model misses after the last update: ``W^T r3 + d3^`` [N/s]."""
-        return float(self.weights @ self.regressors) + self.d3
+        return weighted_sum(self.weights, self.regressors) + self.d3
 
     def update(self, x3: float, f3: float, g3u: float, velocity: float) -> None:
         """One step with the measured net force [N], nominal ``f3`` [N/s] and held ``g3 u`` [N/s]."""
         if self.x3 is None:
             self.x3 = x3
-        error = x3 - self.x3
-        sign = _sign(error)
-        T = self.cycle_s
-        r3 = self.regressors = self.regressor(velocity)
-        self.x3 += T * (f3 + g3u + float(self.weights @ r3) + self.d3 + self.l30 * sign + self.l31 * error)
-        self.d3 += T * (-self.gamma3 * self.d3 + self.l32 * error + self.l33 * sign)
-        self.weights += T * (-self.eta3 * r3 * self.weights + (self.l34 * error + self.l35 * sign) * r3)
+        self.x3, self.d3 = pressure_observer_step(
+            self.x3, self.d3, x3, f3, g3u, velocity, self.centres, self.width, self.weights, self.regressors,
+            self.cycle_s, self.l30, self.l31, self.l32, self.l33, self.l34, self.l35, self.gamma3, self.eta3)

@@ -18,6 +18,10 @@ interpolating polynomial through the newest samples (smooth references only: a s
 gives impulses). The observers integrate with the command held over each interval,
 i.e. the one sent a cycle earlier (the nodes' one cycle of transport).
 
+The arithmetic of a step is in ``jitable`` functions (:func:`surface_terms`,
+:func:`virtual_force`, :func:`ndc_voltage`, the observers' steps), which the compiled
+lockstep loop (:func:`hydrahil.sim.compiled.laws.ndc_step`) calls too.
+
 Gains: the printed ones are the start (:data:`PRINTED_GAINS`); retuned where this
 plant's values (not given by the book) and a 1 ms sampled loop with one cycle of delay
 require it, chosen on the two book tests (sine, smooth multistep under the hard load):
@@ -46,7 +50,19 @@ from hydrahil.controllers.output_constraint import constrained_error
 from hydrahil.controllers.reference_derivatives import PolynomialDerivatives
 from hydrahil.controllers.smooth_references import smooth_reference_derivatives
 from hydrahil.errors import ConfigError
-from hydrahil.plants.pump_cylinder import OUTPUT_BOUNDS, PumpCylinderParams, driver_rpm, net_force_rate
+from hydrahil.jit import jitable, larger, smaller
+from hydrahil.plants.pump_cylinder import (
+    I_A1,
+    I_A2,
+    I_B1,
+    I_KDR,
+    I_M,
+    I_U_MAX,
+    OUTPUT_BOUNDS,
+    PumpCylinderParams,
+    driver_rpm,
+    net_force_rates,
+)
 
 PA_PER_BAR = 1e5
 
@@ -62,6 +78,47 @@ GAINS = {**PRINTED_GAINS, "k1": 1e4, "k2": 20.0, "k3": 2e-3, "l21": 600.0, "l22"
 #: Velocity centres [m/s] and width [m/s] of the neural regressors.
 REGRESSOR_CENTRES = (-0.08, -0.04, 0.0, 0.04, 0.08)
 REGRESSOR_WIDTH = 0.04
+#: Distance [m] the reference is held inside the position bounds.
+BOUND_MARGIN = 1e-6
+
+
+@jitable
+def surface_terms(x: float, v: float, p1: float, p2: float, xd: float, dxd: float, low: float, high: float,
+                  k1: float, values: tuple[float, ...]) -> tuple[float, float, float, float, float, float, float]:
+    """The law's terms before its observers, for position ``x`` [m], velocity ``v`` [m/s],
+    chamber pressures ``p1``, ``p2`` [Pa] and the reference ``xd`` [m], ``dxd`` [m/s] held inside
+    the bounds ``(low, high)`` [m]; ``values`` is the nominal :attr:`PumpCylinderParams.kernel_values`.
+
+    Returns ``(x3 [N], dz [m/s], s [N s], f2 [N], f3 [N/s], g3 [N/s per V])``, and the
+    constrained error ``z`` [m] first.
+    """
+    x3 = values[I_A1] * p1 - values[I_A2] * p2
+    xd = smaller(larger(xd, low + BOUND_MARGIN), high - BOUND_MARGIN)
+    z, dz = constrained_error(x, xd, dxd, v, low, high)
+    s = k1 * z + values[I_M] * (v - dxd)
+    f2 = values[I_B1] * v
+    f3, g3_speed = net_force_rates(x, v, p1, p2, values)
+    return z, x3, dz, s, f2, f3, g3_speed * values[I_KDR]
+
+
+@jitable
+def virtual_force(dz: float, ddxd: float, s: float, f2: float, d2: float, k1: float, k2: float,
+                  values: tuple[float, ...]) -> float:
+    """``x3d`` [N] from ``dz/dt`` [m/s], ``d2xd/dt2`` [m/s^2], the surface ``s`` [N s], ``f2`` [N]
+    and the force observer's ``d2^`` [N]."""
+    return -k1 * dz + values[I_M] * ddxd + f2 - k2 * s - d2
+
+
+@jitable
+def ndc_voltage(x3: float, x3d: float, dx3d: float, f3: float, residual: float, s: float, g3: float,
+                coupling: float, k3: float, values: tuple[float, ...]) -> tuple[float, float]:
+    """``(u [V], e3 [N])``: the driver input, clipped to its range, from the net force ``x3`` and
+    its virtual target ``x3d`` [N] with rate ``dx3d`` [N/s], ``f3`` [N/s], the pressure observer's
+    ``W^T r3 + d3^`` [N/s], the surface ``s`` [N s] and ``g3`` [N/s per V]."""
+    e3 = x3 - x3d
+    u = (dx3d - f3 - residual - coupling * s) / g3 - k3 * e3
+    u_max = values[I_U_MAX]
+    return smaller(larger(u, -u_max), u_max), e3
 
 
 class NeuralDisturbanceObserverControl(ControlLaw):
@@ -113,25 +170,18 @@ class NeuralDisturbanceObserverControl(ControlLaw):
 
     def step(self, signals: dict[str, float], reference: float) -> dict[str, float]:
         p, g = self.params, self.gains
+        values = p.kernel_values
         x, v = signals["PistonPosition"], signals["PistonVelocity"]
         p1, p2 = signals["PressureA"] * PA_PER_BAR, signals["PressureB"] * PA_PER_BAR
-        x3 = p.A1 * p1 - p.A2 * p2
         xd, dxd, ddxd = self.reference_rates.update(reference)
         low, high = self.bounds
-        xd = min(max(xd, low + 1e-6), high - 1e-6)
-        z, dz = constrained_error(x, xd, dxd, v, low, high)
-        s = g["k1"] * z + p.m * (v - dxd)
-        f2 = p.b1 * v
-        f3, g3_speed = net_force_rate(x, v, p1, p2, p)
-        g3 = g3_speed * p.Kdr
+        z, x3, dz, s, f2, f3, g3 = surface_terms(x, v, p1, p2, xd, dxd, low, high, g["k1"], values)
         d2 = self.force_observer.update(p.m * v, x3, f2)
         self.pressure_observer.update(x3, f3, g3 * self.held[-1], v)
         residual = self.pressure_observer.estimate()
-        x3d = -g["k1"] * dz + p.m * ddxd + f2 - g["k2"] * s - d2
+        x3d = virtual_force(dz, ddxd, s, f2, d2, g["k1"], g["k2"], values)
         _, dx3d = self.virtual_force_rate.update(x3d)
-        e3 = x3 - x3d
-        u = (dx3d - f3 - residual - g["coupling"] * s) / g3 - g["k3"] * e3
-        u = min(max(u, -p.u_max), p.u_max)
+        u, e3 = ndc_voltage(x3, x3d, dx3d, f3, residual, s, g3, g["coupling"], g["k3"], values)
         self.held.append(u)
         self.last = {"z": z, "s": s, "x3d": x3d, "e3": e3, "d2": d2, "residual": residual, "u": u}
         return {"MotorSpeedCommand": driver_rpm(u, p)}

@@ -8,10 +8,13 @@ bound; keeping ``z`` bounded keeps ``x`` inside.
 """
 from __future__ import annotations
 
+from hydrahil.jit import jitable
+
 #: Fraction of the distance to a bound past which the error is held for the transform.
 INSIDE = 1.0 - 1e-4
 
 
+@jitable
 def constrained_error(x: float, xd: float, dxd: float, v: float, low: float, high: float) -> tuple[float, float]:
     """``(z, dz/dt)`` of the transform for position ``x``, velocity ``v`` and reference ``xd``, ``dxd``.
 

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from functools import cached_property
 
 from hydrahil.errors import ConfigError
@@ -115,6 +115,14 @@ class PumpCylinderParams(Overridable):
         return self.A_load * self.p_load
 
 
+#: Index of each parameter in :attr:`PumpCylinderParams.kernel_values` (its field order).
+INDEX = {f.name: i for i, f in enumerate(fields(PumpCylinderParams))}
+# the indices the law, the sensors and the compiled loop read by name
+I_M, I_A1, I_A2, I_L, I_D, I_KDR = INDEX["m"], INDEX["A1"], INDEX["A2"], INDEX["L"], INDEX["D"], INDEX["Kdr"]
+I_U_MAX, I_B1, I_TAU_M, I_J_M, I_KT, I_ETA_M = (INDEX["u_max"], INDEX["b1"], INDEX["tau_m"], INDEX["J_m"],
+                                                INDEX["Kt"], INDEX["eta_m"])
+
+
 def saturate_speed(w_cmd: float, p: PumpCylinderParams) -> float:
     """Motor speed command clipped to the driver's range [rad/s]."""
     return symmetric_clip(w_cmd, p.w_max)
@@ -122,7 +130,28 @@ def saturate_speed(w_cmd: float, p: PumpCylinderParams) -> float:
 
 def driver_rpm(u: float, p: PumpCylinderParams) -> float:
     """Motor speed setpoint [rpm] for driver input ``u`` [V], clipped to +-u_max."""
-    return min(max(u, -p.u_max), p.u_max) * p.Kdr * RPM_PER_RAD_S
+    return setpoint_rpm(u, p.u_max, p.Kdr)
+
+
+@jitable
+def setpoint_rpm(u: float, u_max: float, Kdr: float) -> float:
+    """:func:`driver_rpm` for the driver range ``u_max`` [V] and gain ``Kdr`` [rad/s per V]."""
+    return smaller(larger(u, -u_max), u_max) * Kdr * RPM_PER_RAD_S
+
+
+@jitable
+def command_rpm_limit(values: tuple[float, ...]) -> float:
+    """The largest motor speed command [rpm] the plant holds unclipped; ``values`` is
+    :attr:`PumpCylinderParams.kernel_values` (full driver input; the rpm conversion may round up)."""
+    return values[I_KDR] * values[I_U_MAX] * RPM_PER_RAD_S * (1.0 + 1e-9)
+
+
+@jitable
+def held_speed(rpm: float, values: tuple[float, ...]) -> float:
+    """The motor speed command [rad/s] the plant holds for a finite setpoint ``rpm`` [rpm]
+    (:meth:`PumpCylinderPlant.apply_command`: clipped to :func:`command_rpm_limit`)."""
+    limit = command_rpm_limit(values)
+    return smaller(larger(rpm, -limit), limit) / RPM_PER_RAD_S
 
 
 @jitable
@@ -155,11 +184,19 @@ def net_force_rate(x: float, v: float, p1: float, p2: float, p: PumpCylinderPara
     ``f3`` [N/s] collects piston motion, leakage and check-valve flows; ``g3``
     [N/s per rad/s] is the pump's share per unit of shaft speed.
     """
-    v1, v2 = chamber_volumes(x, p)
-    q_leak = p.CLi * (p1 - p2)
-    q_cv1, q_cv2 = check_valve_flows(v, p)
-    f3 = p.beta * (p.A1 / v1 * (-p.A1 * v - q_leak + q_cv1) - p.A2 / v2 * (p.A2 * v + q_leak + q_cv2))
-    g3 = p.beta * p.etaV * p.D * (p.A1 / v1 + p.A2 / v2)
+    return net_force_rates(x, v, p1, p2, p.kernel_values)
+
+
+@jitable
+def net_force_rates(x: float, v: float, p1: float, p2: float, values: tuple[float, ...]) -> tuple[float, float]:
+    """:func:`net_force_rate` with ``values`` :attr:`PumpCylinderParams.kernel_values`."""
+    (_m, A1, A2, L, V_line, beta, D, etaV, _Kdr, _u_max, CLi, _b1, _Fc, _v_c, _A_load, _p_load, _v_load, _F0,
+     sigma, _p_relief, _K_relief, _p0, _tau_m, _J_m, _Kt, _eta_m) = values
+    v1, v2 = V_line + A1 * L / 2.0 + A1 * x, V_line + A2 * L / 2.0 - A2 * x
+    q_leak = CLi * (p1 - p2)
+    q_cv1, q_cv2 = switched_flows(v, sigma, A1, A2)
+    f3 = beta * (A1 / v1 * (-A1 * v - q_leak + q_cv1) - A2 / v2 * (A2 * v + q_leak + q_cv2))
+    g3 = beta * etaV * D * (A1 / v1 + A2 / v2)
     return f3, g3
 
 
@@ -283,7 +320,7 @@ def advance_held(x: float, v: float, p1: float, p2: float, w: float, w_cmd: floa
     Returns ``(x, v, p1, p2, w, substeps, touched)``.
     """
     n = substep_count(x, p1, p2, values, dt)
-    stroke, w_max, tau_m = values[3], values[8] * values[9], values[22]
+    stroke, w_max, tau_m = values[I_L], values[I_KDR] * values[I_U_MAX], values[I_TAU_M]
     h = dt / n
     half = h / 2
     sixth = h / 6
@@ -305,6 +342,17 @@ def advance_held(x: float, v: float, p1: float, p2: float, w: float, w_cmd: floa
     if tau_m == 0.0:
         w = symmetric_clip(w_cmd, w_max)
     return x, v, p1, p2, w, n, touched
+
+
+@jitable
+def readings(x: float, v: float, p1: float, p2: float, w: float, w_cmd: float,
+             values: tuple[float, ...]) -> tuple[float, float, float, float, float, float]:
+    """The sensor signals in DBC units of the state with speed command ``w_cmd`` [rad/s]:
+    position [m], velocity [m/s], pressures A and B [bar], motor speed [rpm] and motor current
+    [A] (pump torque over the mechanical efficiency plus inertia torque, over the torque constant)."""
+    _, accel = lagged(symmetric_clip(w_cmd, values[I_KDR] * values[I_U_MAX]), w, values[I_TAU_M])
+    current = (values[I_D] * (p1 - p2) / values[I_ETA_M] + values[I_J_M] * accel) / values[I_KT]
+    return x, v, p1 * 1e-5, p2 * 1e-5, w * RPM_PER_RAD_S, current
 
 
 #: :func:`advance_held`, compiled where numba is available (see :mod:`hydrahil.jit`).
@@ -345,7 +393,7 @@ class PumpCylinderPlant(Plant):
         self.state = rest_state(p, x0)
         if self.state[2] >= p.p_relief:
             raise ConfigError(f"the relief pressure cannot hold the load F0={p.F0} N at rest")
-        rpm_max = p.w_max * RPM_PER_RAD_S * (1.0 + 1e-9)  # the rpm conversion may round up
+        rpm_max = command_rpm_limit(p.kernel_values)
         self.guard = CommandGuard({self.command_signal: (-rpm_max, rpm_max)})
         self.w_cmd = 0.0
         self.end_stop = False
@@ -367,17 +415,13 @@ class PumpCylinderPlant(Plant):
 
     def motor_current(self) -> float:
         """Motor current [A]: pump torque over the mechanical efficiency plus inertia torque."""
-        p = self.params
-        _x, _v, p1, p2, w = self.state
-        _, accel = lagged(saturate_speed(self.w_cmd, p), w, p.tau_m)
-        return (p.D * (p1 - p2) / p.eta_m + p.J_m * accel) / p.Kt
+        return self.sensors()["MotorCurrent"]
 
     def sensors(self) -> dict[str, float]:
         """Sensor signals in DBC units: m, m/s, bar, bar, rpm, A."""
-        x, v, p1, p2, w = self.state
-        return {"PistonPosition": x, "PistonVelocity": v, "PressureA": p1 * 1e-5,
-                "PressureB": p2 * 1e-5, "MotorSpeed": w * RPM_PER_RAD_S,
-                "MotorCurrent": self.motor_current()}
+        x, v, pa, pb, speed, current = readings(*self.state, self.w_cmd, self.params.kernel_values)
+        return {"PistonPosition": x, "PistonVelocity": v, "PressureA": pa, "PressureB": pb, "MotorSpeed": speed,
+                "MotorCurrent": current}
 
     def _advance(self, dt: float) -> None:
         *state, self.substeps_used, self.end_stop = ADVANCE_HELD(*self.state, self.w_cmd,

@@ -4,9 +4,11 @@
 and the modelled link as Python objects, one ``can.Message`` per frame: about 50 us per
 simulated ms. For the runs sweeps, studies and gain searches make most - the chapter-1
 valve cylinder with its default law (:class:`~hydrahil.controllers.robust_pi.RobustPI`)
-or the book's printed one (:class:`~hydrahil.controllers.robust_pi.RobustPIPrinted`), and
-the chapter-2 EHA with its :class:`~hydrahil.controllers.flatness.FlatnessLaw`, on the
-drive's native matrix, a step or multistep reference, no injected faults -
+or the book's printed one (:class:`~hydrahil.controllers.robust_pi.RobustPIPrinted`),
+the chapter-2 EHA with its :class:`~hydrahil.controllers.flatness.FlatnessLaw` and the
+chapter-4 pump cylinder with its
+:class:`~hydrahil.controllers.ndc.NeuralDisturbanceObserverControl`, on the drive's native
+matrix, a step or multistep reference, no injected faults -
 :func:`~hydrahil.sim.compiled.run.run_compiled` (which :func:`run_lockstep` dispatches to)
 does the same run in one numba call: the plant node's tick (integrate, sample, quantise,
 protect, send, take the newest valid command, watchdog, status frame), the controller
@@ -20,22 +22,28 @@ Its modules mirror the originals they run:
 * :mod:`.e2e` - the profile-2 check of :mod:`hydrahil.bus.e2e` (its ``counter_check``);
 * :mod:`.codec` - pack and unpack of :mod:`hydrahil.bus.codec` over field tables;
 * :mod:`.link` - :class:`~hydrahil.bus.link.CanLink`'s schedule (its ``data_frame_bits``);
-* :mod:`.laws` - the reference and the law steps of :mod:`hydrahil.controllers.robust_pi`
-  and :mod:`hydrahil.controllers.flatness`, one law kind each;
+* :mod:`.laws` - the reference and the law steps of :mod:`hydrahil.controllers.robust_pi`,
+  :mod:`hydrahil.controllers.flatness` and :mod:`hydrahil.controllers.ndc`, one law kind each;
 * :mod:`.loop` - the lockstep loop of :mod:`hydrahil.runtime.lockstep` with both nodes' ticks,
-  one plant kind per drive;
+  one plant kind per drive, each with its parameters in a record of its own
+  (:class:`~hydrahil.sim.compiled.loop.PlantStart`: the pump cylinder's 26 values apart from
+  the 17 of the valve cylinder and the EHA, read by its module's index constants);
 * :mod:`.plan` - the tables of a spec, built once per configuration;
 * :mod:`.run` - a run and its result records (:class:`~hydrahil.lockstep_run.LockstepRun`'s fields).
 
-The frame-bit arithmetic, the E2E counter state machine, the law steps (and the flatness
-law's reference fit and prediction), the plants' held intervals and the EHA's sensor
-readings are the node engine's own ``jitable`` functions, called here as machine code; the codec, the unrolled CRC and the arbitration comparison are kept as twins (a
-shared kernel would slow the node engine per frame; each twin's home module says so).
+The frame-bit arithmetic, the E2E counter state machine, the law steps (the flatness
+law's reference fit and prediction; the NDC law's surface, virtual force and input, its
+two disturbance observers and its constrained error), the plants' held intervals, the
+EHA's and the pump cylinder's sensor readings and the pump's held speed command are the
+node engine's own ``jitable`` functions, called here as machine code; the codec, the
+unrolled CRC and the arbitration comparison are kept as twins (a shared kernel would slow
+the node engine per frame; each twin's home module says so). What strings the law's
+pieces together per step (:func:`~hydrahil.sim.compiled.laws.flatness_step`,
+:func:`~hydrahil.sim.compiled.laws.ndc_step`) follows its law's ``step`` line by line.
 ``tests/test_compiled_lockstep.py`` compares the two engines bit for bit on the grid, on
 overloaded slow links, with drops, corruption and jitter, and on the controller's own
 cycle. Whatever the compiled loop does not model (another drive, law, matrix or
-reference, a reference prefilter, faults, a topology, a diverging plant, numba missing or
-``HYDRAHIL_JIT=0``)
-runs on the node engine, which stays the reference:
+reference, a reference prefilter, an NDC law with other derivatives, faults, a topology,
+a diverging plant, numba missing or ``HYDRAHIL_JIT=0``) runs on the node engine, which stays the reference:
 :func:`~hydrahil.sim.compiled.plan.compiled_plan` says why a spec does not qualify.
 """

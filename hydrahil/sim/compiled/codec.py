@@ -24,16 +24,18 @@ if TYPE_CHECKING:
 #: Signals of the plant's value vector, in slot order: sensors, then its status frame.
 PLANT_SIGNALS = ("PistonPosition", "PistonVelocity", "PressureA", "PressureB", "SpoolPosition",
                  "PlantState", "FaultCommandTimeout", "FaultNonFinite", "FaultOverrun", "FaultEndStop",
-                 "RejectedCrc", "RejectedCounter", "RejectedLength", "Overruns", "LoadPressure")
+                 "RejectedCrc", "RejectedCounter", "RejectedLength", "Overruns", "LoadPressure", "MotorSpeed",
+                 "MotorCurrent")
 #: Signals of the controller's value vector: its command, then its status frame, then the
-#: EHA's command.
+#: EHA's and the pump cylinder's commands.
 CONTROLLER_SIGNALS = ("ValveCommand", "ControllerState", "StaleSensors", "RejectedCrc", "RejectedCounter",
-                      "RejectedLength", "Overruns", "ValveVoltage")
+                      "RejectedLength", "Overruns", "ValveVoltage", "MotorSpeedCommand")
 # slots of the plant's value vector (PLANT_SIGNALS) and of the controller's (CONTROLLER_SIGNALS)
 X, V, PA, PB, SPOOL = 0, 1, 2, 3, 4
 PLANT_STATE, F_TIMEOUT, F_NONFINITE, F_OVERRUN, F_ENDSTOP, P_REJ_CRC, P_REJ_COUNTER, P_REJ_LENGTH, \
-    P_OVERRUNS, PL = 5, 6, 7, 8, 9, 10, 11, 12, 13, 14
-COMMAND, CONTROLLER_STATE, STALE_SENSORS, C_REJ_CRC, C_REJ_COUNTER, C_REJ_LENGTH, C_OVERRUNS, VOLTAGE = range(8)
+    P_OVERRUNS, PL, MOTOR_SPEED, MOTOR_CURRENT = 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16
+COMMAND, CONTROLLER_STATE, STALE_SENSORS, C_REJ_CRC, C_REJ_COUNTER, C_REJ_LENGTH, C_OVERRUNS, VOLTAGE, \
+    SPEED_COMMAND = range(9)
 # conversion kinds of a field
 IDENTITY, LINEAR = 0, 1
 

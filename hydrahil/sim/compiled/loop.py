@@ -1,10 +1,12 @@
 """The lockstep loop of :func:`hydrahil.lockstep_run.run_lockstep` for a plant node and a
 controller node on the modelled link, as one compiled function.
 
-The plant (:attr:`NodeTables.plant_kind`) is the valve cylinder or the EHA; its held
-interval is its module's own ``advance_held``
-(:func:`hydrahil.plants.valve_cylinder.advance_held`, :func:`hydrahil.plants.eha.advance_held`),
-the EHA's sensor readings its :func:`~hydrahil.plants.eha.readings`. The nodes' ticks
+The plant (:attr:`NodeTables.plant_kind`) is the valve cylinder, the EHA or the pump
+cylinder; its held interval is its module's own ``advance_held``
+(:func:`hydrahil.plants.valve_cylinder.advance_held`, :func:`hydrahil.plants.eha.advance_held`,
+:func:`hydrahil.plants.pump_cylinder.advance_held`), the EHA's and the pump cylinder's sensor
+readings their ``readings``, the pump cylinder's held speed command its
+:func:`~hydrahil.plants.pump_cylinder.held_speed`. The nodes' ticks
 (:meth:`PlantNode.on_tick`, :meth:`ControllerNode.on_tick`, their ``on_frame``) are written
 here in the same order with the same arithmetic.
 """
@@ -19,7 +21,7 @@ import numpy as np
 
 from hydrahil.bus.e2e import REJECTED_COUNT_LIMIT, SHORT_COUNT_LIMIT, V_CRC, V_REPEATED
 from hydrahil.jit import jit_enabled, jitable
-from hydrahil.plants import eha
+from hydrahil.plants import eha, pump_cylinder
 from hydrahil.plants.valve_cylinder import advance_held
 from hydrahil.sim.compiled.codec import (
     C_OVERRUNS,
@@ -32,6 +34,8 @@ from hydrahil.sim.compiled.codec import (
     F_NONFINITE,
     F_OVERRUN,
     F_TIMEOUT,
+    MOTOR_CURRENT,
+    MOTOR_SPEED,
     P_OVERRUNS,
     P_REJ_COUNTER,
     P_REJ_CRC,
@@ -70,9 +74,10 @@ from hydrahil.sim.compiled.link import (
 
 jitable(advance_held)  # the valve cylinder's held interval, called from the loop
 jitable(eha.advance_held)  # the EHA's
+jitable(pump_cylinder.advance_held)  # the pump cylinder's
 
 #: Plants of the loop (:attr:`NodeTables.plant_kind`).
-PLANT_VALVE_CYLINDER, PLANT_EHA = 0, 1
+PLANT_VALVE_CYLINDER, PLANT_EHA, PLANT_PUMP_CYLINDER = 0, 1, 2
 
 # plant states (PlantState), controller states (ControllerState)
 _P_INIT, _P_RUNNING, _P_FAIL_SAFE = 0, 1, 2
@@ -91,8 +96,9 @@ class NodeTables(NamedTuple):
     """The plant, the two nodes' timing and messages. Message order: the plant's ``n_sensors``
     sensor messages, its status, the controller's ``n_commands`` command messages, its status."""
 
-    plant_kind: int           # PLANT_VALVE_CYLINDER or PLANT_EHA
-    command_slot: int         # the command's slot of the controller's value vector (COMMAND or VOLTAGE)
+    plant_kind: int           # PLANT_VALVE_CYLINDER, PLANT_EHA or PLANT_PUMP_CYLINDER
+    command_slot: int         # the command's slot of the controller's value vector (COMMAND, VOLTAGE or
+                              # SPEED_COMMAND)
     msg_every: np.ndarray     # (n,) send every so many ticks of the sender
     n_sensors: int
     n_commands: int
@@ -104,11 +110,14 @@ class NodeTables(NamedTuple):
 
 
 class PlantStart(NamedTuple):
-    """The plant of one run."""
+    """The plant of one run: its parameters' kernel values (``params.kernel_values``) in the
+    record of its kind, zeros in the other, and its state."""
 
-    values: tuple   # its parameters' kernel values (``params.kernel_values``)
-    state: np.ndarray  # at t = 0: valve cylinder (5,) x [m], v [m/s], p1 [Pa], p2 [Pa], xv [m];
-                       # EHA (4,) x [m], v [m/s], p_l [Pa], xv [m]
+    values: tuple       # (17,) the valve cylinder's or the EHA's
+    pump_values: tuple  # (26,) the pump cylinder's
+    state: np.ndarray   # at t = 0: valve cylinder (5,) x [m], v [m/s], p1 [Pa], p2 [Pa], xv [m];
+                        # EHA (4,) x [m], v [m/s], p_l [Pa], xv [m];
+                        # pump cylinder (5,) x [m], v [m/s], p1 [Pa], p2 [Pa], w [rad/s]
 
 
 class Outputs(NamedTuple):
@@ -162,8 +171,8 @@ def run_engine(duration: float, codec: CodecTables, e2e: E2ETables, wire: WireTa
                law: LawTables, plant: PlantStart, link: LinkSettings, outputs: Outputs, s: LinkScratch,
                w: NodeScratch) -> None:
     """The lockstep run of :func:`hydrahil.lockstep_run.run_lockstep` for a plant node and a
-    controller node of the valve cylinder or the EHA on a :class:`~hydrahil.bus.link.CanLink`, in one loop,
-    for ``duration`` [s].
+    controller node of the valve cylinder, the EHA or the pump cylinder on a
+    :class:`~hydrahil.bus.link.CanLink`, in one loop, for ``duration`` [s].
 
     Writes the controller's law steps ``(t, r, x, command)`` into ``outputs.trace``, the wire
     time of every frame into ``outputs.tx_times`` and the counters into ``outputs.out``
@@ -181,13 +190,15 @@ def run_engine(duration: float, codec: CodecTables, e2e: E2ETables, wire: WireTa
     msg_every, n_sensors, n_commands = nodes.msg_every, nodes.n_sensors, nodes.n_commands
     plant_period, controller_period = nodes.plant_period, nodes.controller_period
     event_trigger, timeout_ticks, stale_after_s = nodes.event_trigger, nodes.timeout_ticks, nodes.stale_after_s
-    is_eha, command_slot = nodes.plant_kind == PLANT_EHA, nodes.command_slot
+    is_eha, is_pump, command_slot = nodes.plant_kind == PLANT_EHA, nodes.plant_kind == PLANT_PUMP_CYLINDER, \
+        nodes.command_slot
     n_messages = len(msg_length)
     plant_status = n_sensors
     controller_status = n_messages - 1
     # plant node
-    plant_values = plant.values
-    # the EHA: p1 its load pressure, p2 unused, xv_cmd its valve voltage [V]
+    plant_values, pump_values = plant.values, plant.pump_values
+    # the EHA: p1 its load pressure, p2 unused, xv_cmd its valve voltage [V];
+    # the pump cylinder: xv its shaft speed, xv_cmd its speed command [rad/s]
     x, v, p1, xv = plant.state[0], plant.state[1], plant.state[2], plant.state[len(plant.state) - 1]
     p2 = 0.0 if is_eha else plant.state[3]
     xv_max, tau_v = plant_values[13], plant_values[14]
@@ -290,6 +301,9 @@ def run_engine(duration: float, codec: CodecTables, e2e: E2ETables, wire: WireTa
                 if is_eha:
                     x, v, p1, xv, _, end_stop = eha.advance_held(x, v, p1, xv, xv_cmd, plant_values,
                                                                  now - p_last_tick)
+                elif is_pump:
+                    x, v, p1, p2, xv, _, end_stop = pump_cylinder.advance_held(x, v, p1, p2, xv, xv_cmd, pump_values,
+                                                                               now - p_last_tick)
                 else:
                     x, v, p1, p2, xv, _, end_stop = advance_held(x, v, p1, p2, xv, xv_cmd, plant_values,
                                                                  now - p_last_tick)
@@ -300,6 +314,9 @@ def run_engine(duration: float, codec: CodecTables, e2e: E2ETables, wire: WireTa
                 p_last_tick = now
             if is_eha:
                 pv[X], pv[V], pv[PL], pv[SPOOL] = eha.readings(x, v, p1, xv, plant_values)
+            elif is_pump:
+                pv[X], pv[V], pv[PA], pv[PB], pv[MOTOR_SPEED], pv[MOTOR_CURRENT] = pump_cylinder.readings(
+                    x, v, p1, p2, xv, xv_cmd, pump_values)
             else:
                 pv[X] = x
                 pv[V] = v
@@ -320,6 +337,8 @@ def run_engine(duration: float, codec: CodecTables, e2e: E2ETables, wire: WireTa
                 command = pending_command
                 if is_eha:  # VoltageDrivenPlant.apply_command: the voltage held as sent
                     xv_cmd = command
+                elif is_pump:  # PumpCylinderPlant.apply_command
+                    xv_cmd = pump_cylinder.held_speed(command, pump_values)
                 else:
                     if command < -100.0 or command > 100.0:
                         command = command if command >= -100.0 else -100.0

@@ -7,11 +7,19 @@ from typing import Any
 
 import numpy as np
 
-from hydrahil.sim.compiled.codec import COMMAND, CONTROLLER_SIGNALS, PLANT_SIGNALS, VOLTAGE, CodecTables, codec_tables
+from hydrahil.sim.compiled.codec import (
+    COMMAND,
+    CONTROLLER_SIGNALS,
+    PLANT_SIGNALS,
+    SPEED_COMMAND,
+    VOLTAGE,
+    CodecTables,
+    codec_tables,
+)
 from hydrahil.sim.compiled.e2e import E2ETables
 from hydrahil.sim.compiled.laws import LawTables, law_tables
 from hydrahil.sim.compiled.link import WireTables
-from hydrahil.sim.compiled.loop import PLANT_EHA, PLANT_VALVE_CYLINDER, NodeTables, engine
+from hydrahil.sim.compiled.loop import PLANT_EHA, PLANT_PUMP_CYLINDER, PLANT_VALVE_CYLINDER, NodeTables, engine
 
 #: A :class:`hydrahil.run_spec.RunSpec` (run_spec/ sits above sim/: not imported here).
 RunSpec = Any
@@ -63,10 +71,12 @@ def _build_plan(spec: RunSpec) -> CompiledPlan | str:
     from hydrahil.bus import link as link_model
     from hydrahil.bus.crc import CRC8_AUTOSAR_TABLE
     from hydrahil.controllers.flatness import FlatnessLaw
+    from hydrahil.controllers.ndc import NeuralDisturbanceObserverControl
     from hydrahil.controllers.robust_pi import RobustPI, RobustPIPrinted
     from hydrahil.nodes.controller_node import ControllerNode
     from hydrahil.nodes.plant_node import PlantNode
     from hydrahil.plants.eha import EHAPlant
+    from hydrahil.plants.pump_cylinder import PumpCylinderPlant
     from hydrahil.plants.valve_cylinder import ValveCylinderPlant
 
     if spec.faults:
@@ -83,9 +93,11 @@ def _build_plan(spec: RunSpec) -> CompiledPlan | str:
         plant_kind, command_slot = PLANT_VALVE_CYLINDER, COMMAND
     elif type(plant.plant) is EHAPlant and type(law) is FlatnessLaw:
         plant_kind, command_slot = PLANT_EHA, VOLTAGE
+    elif type(plant.plant) is PumpCylinderPlant and type(law) is NeuralDisturbanceObserverControl:
+        plant_kind, command_slot = PLANT_PUMP_CYLINDER, SPEED_COMMAND
     else:
-        return ("a drive or law other than the valve cylinder's robust-pi or robust-pi-printed "
-                "or the EHA's flatness")
+        return ("a drive or law other than the valve cylinder's robust-pi or robust-pi-printed, "
+                "the EHA's flatness or the pump cylinder's ndc")
     if plant.stages or controller.stages or plant.phase_s is not None:
         return "nodes with stages or a phase"
     if controller.pairing_window_s is not None:

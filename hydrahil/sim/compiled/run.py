@@ -6,11 +6,12 @@ import copy
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
 from hydrahil.sim.compiled import loop
-from hydrahil.sim.compiled.laws import gains_row, law_scratch
+from hydrahil.sim.compiled.laws import NO_MODEL, NO_PUMP_MODEL, gains_row, law_scratch
 from hydrahil.sim.compiled.link import LinkSettings, link_scratch
 from hydrahil.sim.compiled.loop import (
     DONE,
@@ -26,6 +27,7 @@ from hydrahil.sim.compiled.loop import (
     OUT_STALE,
     OUT_STEPS,
     OUT_TX,
+    PLANT_PUMP_CYLINDER,
     Outputs,
     PlantStart,
     node_scratch,
@@ -110,6 +112,15 @@ def prepare(specs: Sequence[RunSpec]) -> int:
     return sum(not isinstance(plan, str) for plan in plans)
 
 
+def plant_start(plant_kind: int, plant: Any) -> PlantStart:
+    """The :class:`~hydrahil.sim.compiled.loop.PlantStart` of the made ``plant`` of ``plant_kind``."""
+    values = tuple(plant.params.kernel_values)
+    state = np.array(plant.state, dtype=float)
+    if plant_kind == PLANT_PUMP_CYLINDER:
+        return PlantStart(NO_MODEL, values, state)
+    return PlantStart(values, NO_PUMP_MODEL, state)
+
+
 def run_compiled(spec: RunSpec, law_gains: np.ndarray | Sequence[float] | None = None) -> CompiledRun | None:
     """``spec``'s lockstep run through the compiled loop, or None when the node engine must run it
     (see :func:`~hydrahil.sim.compiled.plan.compiled_plan`; also a run that leaves what the
@@ -148,7 +159,7 @@ def run_compiled(spec: RunSpec, law_gains: np.ndarray | Sequence[float] | None =
                             draws, draws_needed)
     outputs = Outputs(np.empty((plant_ticks + controller_ticks, 4)), np.empty((frames, 2)), np.zeros(12, dtype=np.int64))
     law = plan.law if law_gains is None else plan.law._replace(gains=np.asarray(law_gains, dtype=float))
-    start = PlantStart(tuple(plant.params.kernel_values), np.array(plant.state, dtype=float))
+    start = plant_start(nodes.plant_kind, plant)
     try:
         engine(float(duration), plan.codec, plan.e2e, plan.wire, nodes, law, start, settings, outputs,
                link_scratch(), node_scratch(len(plan.codec.msg_length), law_scratch(law)))
