@@ -252,6 +252,7 @@ def test_what_the_loop_does_not_model_runs_on_the_nodes():
     reasons = {
         "faults": replace(base, faults=(parse_fault("drop:0.05:0.02:sender=controller"),)),
         "model": replace(base, model="arm2"),
+        "law": replace(base, model="pump-cylinder", law="pid"),
         "reference": replace(base, reference="sine:0.05"),
         "ideal link": replace(base, link=LinkSpec(None)),
     }
