@@ -5,6 +5,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -156,6 +157,11 @@ def test_the_controller_command_masters_the_devices_on_a_bus(capsys):
     try:
         code = main(["controller", "--device", "cia408", "-i", "virtual", "-c", channel, "--duration", "0.5",
                      "--json"])
+        # the master's last control word (disable) is on the bus when it returns; the valve's
+        # thread takes it at its next tick, so give it that tick before the devices stop
+        deadline = time.monotonic() + 2.0
+        while devices["valve"].summary()["device_state"] == "ACTIVE" and time.monotonic() < deadline:
+            time.sleep(0.01)
     finally:
         stop.set()
         thread.join()
