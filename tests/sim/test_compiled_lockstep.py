@@ -104,7 +104,7 @@ def test_a_plant_with_another_rated_opening_than_the_law_runs_compiled_to_the_bi
     _assert_same(compiled, run_lockstep(spec, compiled=False))
 
 
-EHA_DURATION_S = 0.3
+CASE_DURATION_S = 0.3  # simulated seconds of each EHA and pump-cylinder case
 EHA_CASES = {  # name: RunSpec fields of the EHA with its flatness law
     "clean": {"link": LinkSpec(1_000_000, seed=5)},
     "drop-corrupt-jitter": {"link": LinkSpec(500_000, seed=7, latency_s=20e-6, jitter_s=120e-6, drop=0.03,
@@ -115,20 +115,6 @@ EHA_CASES = {  # name: RunSpec fields of the EHA with its flatness law
     "other-plant-gains": {"link": LinkSpec(500_000, seed=9), "params": {"k": 45e3, "Ps": 15e6},
                           "law_settings": {"K1": 40.0, "K2": 120.0, "K3": 300.0, "K4": 500.0}},
 }
-
-
-def _eha_spec(name: str) -> RunSpec:
-    return RunSpec(model="eha", duration_s=EHA_DURATION_S, clock="virtual", **EHA_CASES[name])
-
-
-@pytest.mark.parametrize("name", list(EHA_CASES))
-def test_the_eha_s_flatness_law_runs_compiled_to_the_bit(name):
-    spec = _eha_spec(name)
-    compiled = run_lockstep(spec)  # the dispatch takes the compiled loop
-    assert not isinstance(compiled, LockstepRun), compiled_plans.compiled_plan(spec)
-    nodes = run_lockstep(spec, compiled=False)
-    _assert_same(compiled, nodes)
-    assert compiled.controller.steps > 0 and nodes.controller.trace.names("command") == ("ValveVoltage",)
 
 
 def test_the_eha_cases_reach_what_they_are_there_for():
@@ -161,7 +147,6 @@ def test_what_the_loop_does_not_model_of_the_eha_says_why():
     assert isinstance(run_lockstep(prefiltered), LockstepRun)
 
 
-PUMP_DURATION_S = 0.3
 PUMP_CASES = {  # name: RunSpec fields of the pump cylinder with its NDC law
     "clean": {"link": LinkSpec(1_000_000, seed=5)},
     "drop-corrupt-jitter": {"link": LinkSpec(500_000, seed=7, latency_s=20e-6, jitter_s=120e-6, drop=0.03,
@@ -174,18 +159,32 @@ PUMP_CASES = {  # name: RunSpec fields of the pump cylinder with its NDC law
 }
 
 
+#: Each compiled drive besides the valve cylinder: its cases and the command its law sends.
+DRIVE_CASES = {"eha": (EHA_CASES, "ValveVoltage"), "pump-cylinder": (PUMP_CASES, "MotorSpeedCommand")}
+
+
+def _drive_spec(model: str, name: str) -> RunSpec:
+    return RunSpec(model=model, duration_s=CASE_DURATION_S, clock="virtual", **DRIVE_CASES[model][0][name])
+
+
+def _eha_spec(name: str) -> RunSpec:
+    return _drive_spec("eha", name)
+
+
 def _pump_spec(name: str) -> RunSpec:
-    return RunSpec(model="pump-cylinder", duration_s=PUMP_DURATION_S, clock="virtual", **PUMP_CASES[name])
+    return _drive_spec("pump-cylinder", name)
 
 
-@pytest.mark.parametrize("name", list(PUMP_CASES))
-def test_the_pump_cylinder_s_ndc_law_runs_compiled_to_the_bit(name):
-    spec = _pump_spec(name)
-    compiled = run_lockstep(spec)  # the dispatch takes the compiled loop
+@pytest.mark.parametrize(("model", "name"), [(model, name) for model, (cases, _) in DRIVE_CASES.items()
+                                             for name in cases])
+def test_the_drive_s_law_runs_compiled_to_the_bit(model, name):
+    """EHA (flatness) and pump cylinder (NDC): the dispatch takes the compiled loop, which equals the nodes."""
+    spec = _drive_spec(model, name)
+    compiled = run_lockstep(spec)
     assert not isinstance(compiled, LockstepRun), compiled_plans.compiled_plan(spec)
     nodes = run_lockstep(spec, compiled=False)
     _assert_same(compiled, nodes)
-    assert compiled.controller.steps > 0 and nodes.controller.trace.names("command") == ("MotorSpeedCommand",)
+    assert compiled.controller.steps > 0 and nodes.controller.trace.names("command") == (DRIVE_CASES[model][1],)
 
 
 def test_the_pump_cylinder_cases_reach_what_they_are_there_for():
