@@ -1,7 +1,8 @@
 """Real makers' files (EDS, DCF, J1939 DBCs) from the folder beside the repository.
 
-The files live in ``../shared/real-devices`` (or where ``HYDRAHIL_REAL_DEVICES`` points)
-and are never copied into the repository. Where the folder is missing a test skips with
+The files live in ``shared/real-devices`` beside the repository or beside one of its
+parent folders (or where ``HYDRAHIL_REAL_DEVICES`` points) and are never copied into the
+repository. Where the folder is missing a test skips with
 the reason; in CI (``CI`` set) it fails instead, so a CI run never passes without them.
 """
 from __future__ import annotations
@@ -19,7 +20,9 @@ def real_devices_folder() -> Path:
 
     Skips the calling test where the folder is missing, fails in CI.
     """
-    folder = Path(os.environ.get("HYDRAHIL_REAL_DEVICES", REPO.parent / "shared" / "real-devices"))
+    named = os.environ.get("HYDRAHIL_REAL_DEVICES")
+    beside = [parent / "shared" / "real-devices" for parent in REPO.parents]
+    folder = Path(named) if named else next((f for f in beside if (f / "SOURCES.md").is_file()), beside[0])
     if not (folder / "SOURCES.md").is_file():
         reason = f"real makers' files not found at {folder} (set HYDRAHIL_REAL_DEVICES)"
         if os.environ.get("CI"):
