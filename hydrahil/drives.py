@@ -86,6 +86,21 @@ class Drive:
         """Signals compared with the reference, one per axis."""
         return self.tracked or tuple(c.name for c in self.contract if c.sender == "plant")[:1]
 
+    def signals_needed(self, law: str) -> tuple[str, ...]:
+        """The model signals a run of law ``law`` cannot do without, in contract order.
+
+        Every command signal, the tracked signals and the sensor signals the law reads
+        (its :attr:`~hydrahil.controllers.base.ControlLaw.signals_used`; None: every one);
+        a ``LoadPressure`` the contract lacks is read as ``PressureA - PressureB``.
+        """
+        used = self.law_class(law).signals_used
+        names = {c.name for c in self.contract}
+        reads = set(names if used is None else used)
+        if "LoadPressure" in reads and "LoadPressure" not in names:
+            reads |= {"PressureA", "PressureB"}
+        needed = reads | set(self.tracked_signals()) | {c.name for c in self.contract if c.sender == "controller"}
+        return tuple(c.name for c in self.contract if c.name in needed)
+
     def make_params(self, overrides: dict | None = None) -> Any:
         """Nominal parameters with ``overrides`` applied (SI units): an instance of the drive's
         :attr:`params` class, named by a string, so its fields are not known to a type checker."""

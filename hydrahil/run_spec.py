@@ -11,6 +11,7 @@ per run; :class:`hydrahil.testing.PlantUnderTest` makes one too.
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
@@ -420,7 +421,7 @@ class RunSpec:
         :attr:`resolution` other than 1: the matrix's variant at that resolution.
         """
         if self.binding is not None:
-            return bound_matrix(get_drive(self.model_name), self.binding, self.dbc)
+            return bound_matrix(get_drive(self.model_name), self.binding, self.dbc, self.law)
         from hydrahil.nodes.factory import load_matrix
         codec = load_matrix(self.drive, self.dbc)
         if self.resolution == 1.0:
@@ -668,14 +669,20 @@ def _canopen_part(module: str, name: str) -> Any:
         raise HydrahilError(f"{full}.{name} is not part of this build of hydrahil") from None
 
 
-def bound_matrix(drive: Drive, binding: str, dbc: str | None = None) -> BoundMatrix:
-    """The :class:`~hydrahil.matrix.binding.BoundMatrix` of ``binding`` for ``drive`` on ``dbc`` (or the file's DBC)."""
+def bound_matrix(drive: Drive, binding: str, dbc: str | None = None, law: str | None = None) -> BoundMatrix:
+    """The :class:`~hydrahil.matrix.binding.BoundMatrix` of ``binding`` for ``drive`` on ``dbc`` (or the
+    file's DBC), binding what law ``law`` (default: the drive's) needs; a ``warning:`` line on stderr
+    for each DBC message that fails cantools' strict check."""
     from hydrahil.matrix.binding import BoundMatrix, load_binding
     bound = load_binding(binding)
     path = dbc or bound.dbc
     if path is None:
         raise ConfigError(f"binding {binding} names no DBC (dbc = \"FILE\"); give --dbc")
-    return BoundMatrix(path, bound, drive.contract)
+    law = law or drive.default_law
+    matrix = BoundMatrix(path, bound, drive.contract, needed=drive.signals_needed(law), law=law)
+    for line in matrix.warnings:
+        print(f"warning: {line}", file=sys.stderr)
+    return matrix
 
 
 @contextmanager

@@ -15,7 +15,13 @@ from hydrahil.commands.fault_options import add_fault_arguments
 from hydrahil.errors import ConfigError
 from hydrahil.lockstep_run import LockstepRun, run_lockstep
 from hydrahil.metrics.latency import echo_round_trips, percentiles_us
-from hydrahil.metrics.report import controller_summary, device_summary, plant_summary, unprotected_messages
+from hydrahil.metrics.report import (
+    controller_summary,
+    device_summary,
+    plant_summary,
+    unbound_signals,
+    unprotected_messages,
+)
 from hydrahil.nodes.controller_node import ControllerNode
 from hydrahil.nodes.plant_node import PlantNode
 from hydrahil.run_spec import CLOCKS, RANGES, LinkSpec, RunSpec, spec_default
@@ -218,5 +224,5 @@ def demo_summary(plant: PlantNode | ClaimingNode, plant_stats: TickStats, contro
         "plant_round_trip_to_echo_p99": round_trip["p99"] / echo_stats["p99"] if echo else None,
         "sensor_saturations": p["sensor_saturations"], "command_saturations": c["command_saturations"],
         "commands_guarded_at_plant": p["commands_guarded"],
-        "unprotected_messages": unprotected_messages(plant, controller),
+        "unprotected_messages": unprotected_messages(plant, controller), **unbound_signals(plant),
     }

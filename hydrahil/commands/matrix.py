@@ -2,11 +2,14 @@
 
 Per message: its ID, length, cycle, frame length on the wire and protection; the
 worst-case and mean bus load at the bit rate; with a binding, per model signal its
-resolution and range in SI against what the model needs and the plant reaches, and
-the sensor cycles against the law's. Only what cannot work is refused, one ``error:``
-line each: a model signal without a binding (or bound to a signal the DBC lacks), a
-unit that does not convert, bound messages that exceed the bus. When the load is
-above :data:`SUSTAINED_LOAD_LIMIT`, cycle times that fit are suggested.
+resolution and range in SI against what the model needs and the plant reaches, the
+model signals left unbound (the law does without them), and the sensor cycles against
+the law's. A range ``[0|0]`` is no range: the field's own span is judged instead. Only
+what cannot work is refused, one ``error:`` line each: a model signal the law needs
+without a binding (or bound to a signal the DBC lacks), a unit that does not convert,
+a bound message that fails cantools' strict check, bound messages that exceed the bus;
+each other message that fails the strict check is one ``warning:`` line. When the load
+is above :data:`SUSTAINED_LOAD_LIMIT`, cycle times that fit are suggested.
 """
 from __future__ import annotations
 
@@ -15,14 +18,14 @@ import math
 import sys
 from pathlib import Path
 
-from cantools.database.can import Database, Message
+from cantools.database.can import Database, Message, Signal
 
 from hydrahil.bus.busload import frame_bits_mean, frame_bits_worst_case
 from hydrahil.commands import common
 from hydrahil.drives import DRIVES, Drive, get_drive
 from hydrahil.errors import DbcError, HydrahilError
-from hydrahil.matrix.binding import Binding, BoundMatrix, BoundSignal, bind_signal, load_binding
-from hydrahil.matrix.codec import build_protected, e2e_data_id, load_database
+from hydrahil.matrix.binding import Binding, BoundMatrix, BoundSignal, bind_signal, check_needed, load_binding
+from hydrahil.matrix.codec import broken_messages, build_protected, e2e_data_id, load_database, non_strict_warning
 from hydrahil.matrix.contract import SignalContract
 from hydrahil.matrix.units import to_si
 from hydrahil.run_spec import RANGES, LinkSpec, spec_default
@@ -46,6 +49,8 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     check.add_argument("--binding", default=None, metavar="FILE.toml", help="binding of the model's signals")
     check.add_argument("--model", default="valve-cylinder", choices=sorted(DRIVES),
                        help="emulated drive the binding is for (default: %(default)s)")
+    check.add_argument("--law", default=None,
+                       help="law the binding is for: it must bind what the law needs (default: the model's)")
     check.add_argument("-b", "--bitrate", type=common.in_range("bitrate"), default=spec_default("bitrate", LinkSpec),
                        metavar="BIT/S", help=f"bit rate, {RANGES['bitrate'].text()} (default: %(default)s)")
     check.add_argument("--json", action="store_true", help="print one JSON object")
@@ -56,7 +61,9 @@ def run(args: argparse.Namespace) -> int:
     drive = get_drive(args.model)
     binding = load_binding(args.binding) if args.binding else None
     dbc = args.dbc or (binding.dbc if binding else None) or drive.dbc
-    report = check_matrix(Path(dbc), args.bitrate, drive, binding)
+    if args.law is not None:
+        drive.law_class(args.law)  # an unknown law is refused with the valid names
+    report = check_matrix(Path(dbc), args.bitrate, drive, binding, args.law)
     for line in report["warnings"]:
         print(f"warning: {line}", file=sys.stderr)
     if args.json:
@@ -68,15 +75,17 @@ def run(args: argparse.Namespace) -> int:
     return 1 if report["errors"] else 0
 
 
-def check_matrix(dbc: Path, bitrate: int, drive: Drive, binding: Binding | None = None) -> dict:
-    """The check of ``dbc`` at ``bitrate`` [bit/s] (with ``binding`` for ``drive``) as one dict.
+def check_matrix(dbc: Path, bitrate: int, drive: Drive, binding: Binding | None = None,
+                 law: str | None = None) -> dict:
+    """The check of ``dbc`` at ``bitrate`` [bit/s] (with ``binding`` for ``drive`` run by ``law``,
+    default the drive's) as one dict.
 
     ``errors`` lists what cannot work, ``warnings`` what works at a cost. A DBC that
     does not load is a :class:`DbcError`.
     """
     database = load_database(dbc)
     errors: list[str] = []
-    warnings: list[str] = []
+    warnings = [non_strict_warning(name, reason) for name, reason in broken_messages(database).items()]
     messages = [_message_line(database, m, dbc.name) for m in database.messages]
     for line in messages:
         if line["problem"]:
@@ -89,24 +98,33 @@ def check_matrix(dbc: Path, bitrate: int, drive: Drive, binding: Binding | None 
         _judge_load(report["load"], messages, bitrate, "the matrix", warnings)
         return report
     where = f"{dbc.name} through {binding.path.name if binding.path else 'the binding'}"
+    law = law or drive.default_law
+    needed = drive.signals_needed(law)
+    try:
+        check_needed(where, binding, drive.contract, needed, law)
+    except DbcError as exc:
+        errors.append(str(exc))
     signals = []
     for item in drive.contract:
         if item.name not in binding.signals:
-            errors.append(f"{where}: model signal {item.name} ({item.sender}, {item.unit}) has no binding")
             continue
+        target = binding.signals[item.name]
         try:
-            bound = bind_signal(database, where, item.name, *binding.signals[item.name], item.unit)
+            bound = bind_signal(database, where, item.name, *target, item.unit, binding.units.get(target))
         except DbcError as exc:
             errors.append(str(exc))
             continue
-        signals.append(_signal_line(item, bound, warnings))
+        field = database.get_message_by_name(bound.message).get_signal_by_name(bound.dbc_signal)
+        signals.append(_signal_line(item, bound, _field_span(field, bound), warnings))
     report["model"] = drive.name
+    report["law"] = law
     report["binding"] = str(binding.path) if binding.path else None
     report["signals"] = signals
+    report["unbound"] = [c.name for c in drive.contract if c.name not in binding.signals and c.name not in needed]
     if errors:
         return report
     try:
-        matrix = BoundMatrix(dbc, binding, drive.contract, database)
+        matrix = BoundMatrix(dbc, binding, drive.contract, database, needed, law)
     except HydrahilError as exc:
         errors.append(str(exc))
         return report
@@ -181,28 +199,51 @@ def _suggestion(lines: list[dict], bitrate: int) -> str:
     return f"cycles that fit: {shown}{more} ({load:.1%})"
 
 
-def _signal_line(item: SignalContract, bound: BoundSignal, warnings: list[str]) -> dict:
-    """One bound model signal: resolution and range in SI against the model's needs."""
+def _field_span(field: Signal, bound: BoundSignal) -> tuple[float, float] | None:
+    """Lowest and highest value the DBC field's raw bits carry [the model's unit]; None for a float."""
+    if field.is_float:
+        return None
+    low = -(2 ** (field.length - 1)) if field.is_signed else 0
+    high = 2 ** (field.length - 1) - 1 if field.is_signed else 2 ** field.length - 1
+    ends = sorted((raw * field.scale + field.offset) / bound.factor for raw in (low, high))
+    return ends[0], ends[1]
+
+
+def _signal_line(item: SignalContract, bound: BoundSignal, span: tuple[float, float] | None,
+                 warnings: list[str]) -> dict:
+    """One bound model signal: resolution and range in SI against the model's needs.
+
+    A signal with no range (``[0|0]``) is judged by its field's ``span`` [the model's unit].
+    """
     si_factor, si_unit = to_si(item.unit)
     resolution_si, need_si = bound.scale * si_factor, item.resolution * si_factor
     fine = resolution_si <= need_si * (1 + 1e-9)
     if not fine:
         warnings.append(f"{item.name}: resolution {resolution_si:.3g} {si_unit} of {bound.message}."
                         f"{bound.dbc_signal} is coarser than the {need_si:.3g} {si_unit} the model resolves")
+    ranged = bound.minimum is not None or bound.maximum is not None
+    low, high = (bound.minimum, bound.maximum) if ranged else (span or (None, None))
     reach = []
-    if item.minimum is not None and (bound.minimum is None or bound.minimum > item.minimum + _slack(item.minimum)):
+    if item.minimum is not None and low is not None and low > item.minimum + _slack(item.minimum):
         reach.append(f"down to {item.minimum:g}")
-    if item.maximum is not None and (bound.maximum is None or bound.maximum < item.maximum - _slack(item.maximum)):
+    if item.maximum is not None and high is not None and high < item.maximum - _slack(item.maximum):
         reach.append(f"up to {item.maximum:g}")
     if reach:
-        warnings.append(f"{item.name}: range {bound.minimum}..{bound.maximum} {item.unit} of {bound.message}."
-                        f"{bound.dbc_signal} does not reach {' and '.join(reach)} {item.unit} the plant reaches "
-                        "(values saturate there)")
+        what = "range" if ranged else "no range; its field spans"
+        consequence = "values saturate there" if ranged else "values beyond do not fit the field"
+        warnings.append(f"{item.name}: {what} {_number(low)}..{_number(high)} {item.unit} of {bound.message}."
+                        f"{bound.dbc_signal}, which does not reach {' and '.join(reach)} {item.unit} the plant "
+                        f"reaches ({consequence})")
     return {"name": item.name, "sender": item.sender, "bound_to": f"{bound.message}.{bound.dbc_signal}",
             "dbc_unit": bound.dbc_unit, "unit": item.unit, "si_unit": si_unit,
             "resolution_si": resolution_si, "needed_resolution_si": need_si, "resolution_ok": fine,
-            "minimum": bound.minimum, "maximum": bound.maximum,
+            "minimum": bound.minimum, "maximum": bound.maximum, "field_span": None if ranged else span,
             "plant_reaches": [item.minimum, item.maximum], "range_ok": not reach}
+
+
+def _number(value: float | None) -> str:
+    """A range end as text (``-`` for none)."""
+    return "-" if value is None else f"{value:g}"
 
 
 def _slack(value: float) -> float:
@@ -229,17 +270,25 @@ def print_report(report: dict) -> None:
               + (f" and {len(report['unprotected']) - 20} more" if len(report["unprotected"]) > 20 else ""))
     if "signals" not in report:
         return
-    print(f"binding {report['binding']} for model {report['model']}:")
+    print(f"binding {report['binding']} for model {report['model']}, law {report['law']}:")
     print(f"{'signal':<20} {'bound to':<28} {'unit':<12} {'resolution':>12} {'needed':>10}  range")
     for s in report["signals"]:
         print(f"{s['name']:<20} {s['bound_to']:<28} {s['dbc_unit'] + ' -> ' + s['unit']:<12} "
               f"{s['resolution_si']:>10.3g} {s['si_unit']:<1} {s['needed_resolution_si']:>8.3g} "
-              f"{'ok' if s['resolution_ok'] else 'COARSE':<6}  {s['minimum']:g}..{s['maximum']:g} {s['unit']} "
-              f"{'ok' if s['range_ok'] else 'SHORT'}" if s["minimum"] is not None and s["maximum"] is not None
-              else f"{s['name']:<20} {s['bound_to']:<28} unbounded range")
+              f"{'ok' if s['resolution_ok'] else 'COARSE':<6}  {_range_text(s)} {'ok' if s['range_ok'] else 'SHORT'}")
+    print(f"unbound (law {report['law']} does without; the plant does not send them): "
+          f"{', '.join(report['unbound']) or 'none'}")
     if "bound_load" in report:
         b = report["bound_load"]
         print(f"bound messages: worst case {b['worst_case']:.1%}, mean {b['mean']:.1%}; law cycle "
               f"{report['law_cycle_ms']:g} ms; sensor cycles "
               + ", ".join(f"{n} {c:g} ms" for n, c in report["sensor_cycles_ms"].items()))
         print(f"bound and unprotected: {', '.join(report['bound_unprotected']) or 'none'}")
+
+
+def _range_text(line: dict) -> str:
+    """A signal line's range: the DBC's, else "no range" and the field's span."""
+    if line["field_span"] is None and (line["minimum"] is not None or line["maximum"] is not None):
+        return f"{_number(line['minimum'])}..{_number(line['maximum'])} {line['unit']}"
+    span = line["field_span"]
+    return "no range" + ("" if span is None else f" (field {span[0]:g}..{span[1]:g} {line['unit']})")

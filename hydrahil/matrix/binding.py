@@ -11,11 +11,20 @@
     [constants]                             # optional: unbound DBC signals sent at a fixed value
     "VALVE_CMD.Enable" = 1
 
+    [units]                                 # optional: the unit of a DBC signal whose own is
+    "PUMP_CMD.Setpoint" = "rpm"             # ambiguous or missing ("rpm/psi", "")
+
     [messages]                              # all optional
     sensor = ["CYL_POS", "CYL_PRESS"]       # default: the messages of the plant's signals
     command = ["VALVE_CMD"]                 # default: the messages of the controller's signals
     plant_status = "DRIVE_STATUS"           # default: none (the plant sends no status)
     controller_status = "ECU_STATUS"        # default: none
+
+Bind only what the device has: a model signal the chosen law needs
+(:meth:`~hydrahil.drives.Drive.signals_needed`) and the binding leaves unbound is refused;
+one the law does not need may stay unbound (:attr:`BoundMatrix.unbound`: the plant does
+not send it). A DBC message that fails cantools' strict check is refused only when the
+binding uses it (:attr:`BoundMatrix.warnings` names each other one).
 
 A :class:`BoundMatrix` is the DBC seen through a binding: every message the binding
 uses, keyed by its DBC name, encoding and decoding the model's names in the model's
@@ -36,7 +45,7 @@ from pathlib import Path
 from cantools.database.can import Database, Signal
 
 from hydrahil.errors import ConfigError, DbcError
-from hydrahil.matrix.codec import MatrixCodec, MessageCodec, load_database
+from hydrahil.matrix.codec import MatrixCodec, MessageCodec, broken_messages, load_database, non_strict_warning
 from hydrahil.matrix.contract import SignalContract
 from hydrahil.matrix.topology import Topology, parse_topology
 from hydrahil.matrix.units import UnitError, factor_to
@@ -72,6 +81,8 @@ class Binding:
     plant_status: str | None = None
     controller_status: str | None = None
     constants: dict[tuple[str, str], float] = field(default_factory=dict)
+    #: (message, signal) -> unit of that DBC signal, in place of the DBC's own.
+    units: dict[tuple[str, str], str] = field(default_factory=dict)
     #: The drive split into devices (:mod:`hydrahil.matrix.topology`); None: one plant node.
     topology: Topology | None = None
 
@@ -87,10 +98,10 @@ def load_binding(path: str | Path) -> Binding:
         content = tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"binding {path}: not TOML: {str(exc).splitlines()[0]}") from None
-    unknown = set(content) - {"dbc", "signals", "messages", "constants", "topology", "device"}
+    unknown = set(content) - {"dbc", "signals", "messages", "constants", "units", "topology", "device"}
     if unknown:
         raise ConfigError(f"binding {path}: unknown key(s) {', '.join(sorted(unknown))} "
-                          "(expected dbc, [signals], [constants], [messages], [topology], [[device]])")
+                          "(expected dbc, [signals], [constants], [units], [messages], [topology], [[device]])")
     dbc = content.get("dbc")
     if dbc is not None and not isinstance(dbc, str):
         raise ConfigError(f"binding {path}: dbc must be a file name, got {dbc!r}")
@@ -111,6 +122,14 @@ def load_binding(path: str | Path) -> Binding:
             raise ConfigError(f"binding {path}: [constants] wants \"MESSAGE.SIGNAL\" = number, "
                               f"got {target!r} = {value!r}")
         constants[message, signal] = float(value)
+    units = {}
+    table = content.get("units", {})
+    for target, unit in (table.items() if isinstance(table, dict) else [("", None)]):
+        message, dot, signal = target.partition(".")
+        if not (dot and message and signal) or not isinstance(unit, str):
+            raise ConfigError(f"binding {path}: [units] wants \"MESSAGE.SIGNAL\" = \"unit\", "
+                              f"got {target!r} = {unit!r}")
+        units[message, signal] = unit
     messages = content.get("messages", {})
     if not isinstance(messages, dict) or set(messages) - _MESSAGE_KEYS:
         raise ConfigError(f"binding {path}: [messages] takes {', '.join(sorted(_MESSAGE_KEYS))}")
@@ -125,7 +144,7 @@ def load_binding(path: str | Path) -> Binding:
             raise ConfigError(f"binding {path}: messages.{key} must be one message name")
     topology = parse_topology(f"binding {path}", content.get("topology"), content.get("device"))
     return Binding(path, None if dbc is None else (path.parent / dbc), signals, roles["sensor"], roles["command"],
-                   messages.get("plant_status"), messages.get("controller_status"), constants, topology)
+                   messages.get("plant_status"), messages.get("controller_status"), constants, units, topology)
 
 
 @dataclass(frozen=True)
@@ -199,7 +218,14 @@ class BoundMatrix(MatrixCodec):
         The DBC.
     binding : Binding
     contract : tuple of SignalContract
-        The model's signals (name, sender, unit); every one must be bound.
+        The model's signals (name, sender, unit).
+    database : cantools Database, optional
+        Already loaded from ``path``.
+    needed : tuple of str, optional
+        The model signals the run cannot do without (:meth:`~hydrahil.drives.Drive.signals_needed`
+        of its law); None: every one of ``contract``.
+    law : str, optional
+        The law that needs them, named in the refusal.
 
     Attributes
     ----------
@@ -207,23 +233,29 @@ class BoundMatrix(MatrixCodec):
     plant_status, controller_status : str or None
     signals : dict
         Model name -> :class:`BoundSignal` of every bound signal.
+    unbound : tuple of str
+        Model signals of ``contract`` the binding leaves unbound (not needed; never sent).
+    warnings : tuple of str
+        One per DBC message that fails cantools' strict check (none of them is bound).
     """
 
     def __init__(self, path: str | Path, binding: Binding, contract: tuple[SignalContract, ...],
-                 database: Database | None = None):
+                 database: Database | None = None, needed: tuple[str, ...] | None = None,
+                 law: str | None = None):
         path = Path(path)
         database = load_database(path) if database is None else database
         where = f"{path.name} through {binding.path.name if binding.path else 'the binding'}"
         units = {c.name: c.unit for c in contract}
-        missing = [c.name for c in contract if c.name not in binding.signals]
-        if missing:
-            raise DbcError(f"{where}: model signal {missing[0]} has no binding"
-                           + (f" (nor {', '.join(missing[1:])})" if missing[1:] else ""))
+        check_needed(where, binding, contract, needed, law)
+        self.unbound = tuple(c.name for c in contract if c.name not in binding.signals)
+        self._unbound_units = {c.name: c.unit for c in contract if c.name in self.unbound}
         self.signals: dict[str, BoundSignal] = {}
         for name, (message_name, signal_name) in binding.signals.items():
-            self.signals[name] = bind_signal(database, where, name, message_name, signal_name, units.get(name))
+            self.signals[name] = bind_signal(database, where, name, message_name, signal_name, units.get(name),
+                                             binding.units.get((message_name, signal_name)))
+        bound_contract = [item for item in contract if item.name in self.signals]
         by_sender: dict[str, list[str]] = {"plant": [], "controller": []}
-        for item in contract:
+        for item in bound_contract:
             message = self.signals[item.name].message
             if message not in by_sender[item.sender]:
                 by_sender[item.sender].append(message)
@@ -233,7 +265,7 @@ class BoundMatrix(MatrixCodec):
         self.topology = binding.topology
         if self.topology is not None:
             self.topology.check(where, self.sensor_messages)
-        for item in contract:
+        for item in bound_contract:
             roles = self.sensor_messages if item.sender == "plant" else self.command_messages
             if self.signals[item.name].message not in roles:
                 raise DbcError(f"{where}: {item.name} travels in {self.signals[item.name].message}, which is not "
@@ -247,8 +279,15 @@ class BoundMatrix(MatrixCodec):
         repeated = sorted({m for m in used if used.count(m) > 1})
         if repeated:
             raise DbcError(f"{where}: message {repeated[0]} has more than one role (sensor, command, status)")
+        broken = broken_messages(database)
         for name in used:
+            if name in broken:
+                raise DbcError(f"{where}: bound {non_strict_warning(name, broken[name])}")
             _check_message(database, where, name)
+        self.warnings = tuple(f"{path.name}: {non_strict_warning(name, reason)}" for name, reason in broken.items())
+        for (message_name, signal_name) in binding.units:
+            if (message_name, signal_name) not in targets:
+                raise DbcError(f"{where}: [units] {message_name}.{signal_name} is no bound signal")
         for message_name, signal_name in binding.constants:
             if message_name not in used or signal_name not in database.get_message_by_name(message_name).signal_tree:
                 raise DbcError(f"{where}: constant {message_name}.{signal_name} is no signal of a bound message")
@@ -266,18 +305,39 @@ class BoundMatrix(MatrixCodec):
             self.by_id[codec.frame_id, codec.is_extended_id] = wrapped  # type: ignore[assignment]
 
     def signal(self, name: str) -> BoundSignal | Signal:  # type: ignore[override]  # duck-types Signal: scale, range, unit
-        """The :class:`BoundSignal` of model signal ``name`` (a passthrough signal: the DBC's)."""
+        """The :class:`BoundSignal` of model signal ``name`` (a passthrough signal: the DBC's; an
+        unbound model signal: its model unit, no message, no range)."""
         if name in self.signals:
             return self.signals[name]
+        if name in self._unbound_units:
+            unit = self._unbound_units[name]
+            return BoundSignal(name, "", "", unit, "", 1.0, 0.0, None, None)
         return super().signal(name)
 
 
+def check_needed(where: str, binding: Binding, contract: tuple[SignalContract, ...],
+                 needed: tuple[str, ...] | None, law: str | None) -> None:
+    """A :class:`DbcError` naming every model signal of ``needed`` (None: all of ``contract``)
+    that ``binding`` leaves unbound."""
+    wanted = [c.name for c in contract] if needed is None else needed
+    missing = [c for c in contract if c.name in wanted and c.name not in binding.signals]
+    if not missing:
+        return
+    names = ", ".join(f"{c.name} ({c.sender}, {c.unit})" for c in missing)
+    plural = len(missing) > 1
+    who = f"law {law} needs {'them' if plural else 'it'}" if law else "the model needs it all"
+    raise DbcError(f"{where}: model signal{'s' if plural else ''} {names} {'have' if plural else 'has'} no binding, "
+                   f"and {who}: bind {'each' if plural else 'it'} to the DBC signal that carries it"
+                   + (", or choose a law that does without (--law)" if law else ""))
+
+
 def bind_signal(database: Database, where: str, name: str, message_name: str, signal_name: str,
-                model_unit: str | None) -> BoundSignal:
+                model_unit: str | None, dbc_unit: str | None = None) -> BoundSignal:
     """``name`` bound to ``message_name.signal_name`` of ``database``, converted to ``model_unit``.
 
-    A :class:`DbcError` (prefixed ``where``) when the DBC lacks it, it is multiplexed, or
-    its unit does not convert (None: not a model signal, taken in the DBC's unit).
+    ``dbc_unit`` (the binding's ``[units]``) stands for the DBC signal's own unit. A
+    :class:`DbcError` (prefixed ``where``) when the DBC lacks it, it is multiplexed, or
+    its unit does not convert (``model_unit`` None: not a model signal, taken in the DBC's unit).
     """
     try:
         message = database.get_message_by_name(message_name)
@@ -290,7 +350,7 @@ def bind_signal(database: Database, where: str, name: str, message_name: str, si
                        f"which the DBC does not have") from None
     if signal.multiplexer_ids or signal.is_multiplexer:
         raise DbcError(f"{where}: {name} is bound to the multiplexed signal {message_name}.{signal_name}")
-    dbc_unit = signal.unit or ""
+    dbc_unit = (signal.unit or "") if dbc_unit is None else dbc_unit
     unit = dbc_unit if model_unit is None else model_unit  # not a model signal: taken as it is
     try:
         to_model = 1.0 if model_unit is None else factor_to(dbc_unit, unit, f"signal {name} ({message_name}.{signal_name})")

@@ -48,7 +48,13 @@ DBC_SIZE_LIMIT = 8 * 1024 * 1024
 
 
 def load_database(path: str | Path) -> cantools.database.can.Database:
-    """Load a DBC strictly; any problem becomes a one-line :class:`DbcError`."""
+    """Load a DBC; any problem with the file as a whole becomes a one-line :class:`DbcError`.
+
+    A DBC whose messages fail cantools' strict check (signals that overlap or do not fit
+    their message) loads non-strict: :func:`broken_messages` names each broken message
+    and a codec refuses to build one. A range ``[0|0]`` (min == max == 0) is no range
+    (None), as cantools reads the literal ``[0|0]``.
+    """
     path = Path(path)
     if not path.is_file():
         raise DbcError(f"DBC file not found: {path}")
@@ -57,14 +63,52 @@ def load_database(path: str | Path) -> cantools.database.can.Database:
     warnings = _WarningsOf("cantools")
     try:
         with warnings:
-            database = cantools.database.load_file(str(path), database_format="dbc", strict=True)
+            database = _load(path, strict=True)
     except Exception as exc:  # cantools raises several unrelated types
-        detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise DbcError(f"cannot load DBC {path}: {detail}") from None
+        try:
+            with warnings:
+                database = _load(path, strict=False)
+        except Exception:
+            raise DbcError(f"cannot load DBC {path}: {cantools_text(exc)}") from None
+        if not broken_messages(database):  # the strict load failed on more than a message's layout
+            raise DbcError(f"cannot load DBC {path}: {cantools_text(exc)}") from None
     if warnings.messages:  # duplicate names or frame IDs: the matrix is ambiguous
         raise DbcError(f"cannot load DBC {path}: {warnings.messages[0]}")
+    for message in database.messages:
+        for signal in message.signals:
+            if signal.minimum == signal.maximum == 0:
+                signal.minimum = signal.maximum = None
+    return database
+
+
+def _load(path: Path, strict: bool) -> cantools.database.can.Database:
+    database = cantools.database.load_file(str(path), database_format="dbc", strict=strict)
     assert isinstance(database, cantools.database.can.Database), "database_format='dbc' loads a CAN database"
     return database
+
+
+def cantools_text(exc: BaseException) -> str:
+    """cantools' error text whole on one line: its lines joined, an open quote closed."""
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    text = " ".join(lines) or type(exc).__name__
+    return text + '"' if text.count('"') % 2 else text
+
+
+def non_strict_warning(name: str, reason: str) -> str:
+    """The ``warning:`` text of a message that fails cantools' strict check (``reason``, cantools' text)."""
+    return f"message {name} fails cantools' strict check, loaded non-strict: {reason}"
+
+
+def broken_messages(database: Database) -> dict[str, str]:
+    """Message name -> cantools' strict-check error of each message that fails it (overlapping
+    signals, a signal beyond the message's length); empty for a strictly loaded DBC."""
+    broken = {}
+    for message in database.messages:
+        try:
+            message.refresh(strict=True)
+        except Exception as exc:  # cantools.database.errors.Error, raised per message
+            broken[message.name] = cantools_text(exc)
+    return broken
 
 
 class _WarningsOf(logging.Handler):
@@ -317,6 +361,8 @@ class MatrixCodec:
         Build a message without an ``E2E_DataID`` as a :class:`PlainMessageCodec`
         (staleness by timeout only) instead of refusing the DBC. A message that has
         the attribute must still have the whole profile-2 layout.
+
+    A message built that fails cantools' strict check (:func:`broken_messages`) is refused.
     """
 
     def __init__(self, path: str | Path, database: Database | None = None, messages: Iterable[str] | None = None,
@@ -327,9 +373,13 @@ class MatrixCodec:
         #: Keyed by (frame ID, extended): a 29-bit ID is another frame than the same 11-bit one.
         self.by_id: dict[tuple[int, bool], MessageCodec] = {}
         wanted = None if messages is None else set(messages)
+        broken = broken_messages(self.database)
         for message in self.database.messages:
             if wanted is not None and message.name not in wanted:
                 continue
+            if message.name in broken:
+                raise DbcError(f"{self.path.name}: message {message.name} fails cantools' strict check: "
+                               f"{broken[message.name]}")
             if allow_unprotected and e2e_data_id(self.database, message) is None:
                 codec: MessageCodec = PlainMessageCodec(message, (message.cycle_time or 0) / 1000.0)
             else:

@@ -241,6 +241,13 @@ def unprotected_messages(*nodes: MatrixNode) -> list[str]:
     return sorted({c.name for node in nodes for c in (*node.tx, *node.rx) if not c.protected})
 
 
+def unbound_signals(node: MatrixNode) -> dict[str, list[str]]:
+    """``unbound_signals``: the model signals a binding leaves unbound (the node never sends them);
+    empty when it binds them all or the node runs on the model's own matrix."""
+    unbound = getattr(getattr(node, "codec", None), "unbound", ())
+    return {"unbound_signals": list(unbound)} if unbound else {}
+
+
 def plant_summary(node: PlantSummarised, stats: TickStatistics) -> dict[str, Any]:
     """Summary of a plant node's run."""
     return {"role": "plant", "model": node.drive.name, "state": node.state.name.lower(),
@@ -249,7 +256,7 @@ def plant_summary(node: PlantSummarised, stats: TickStatistics) -> dict[str, Any
             "sensor_saturations": sum(sum(c.saturations.values()) for c in node.sensor_codecs),
             "commands_guarded": getattr(getattr(node.plant, "guard", None), "total", 0),
             "plant_round_trip_us": duration_percentiles_us(node.latencies),
-            "unprotected_messages": unprotected_messages(node)}
+            "unprotected_messages": unprotected_messages(node), **unbound_signals(node)}
 
 
 def controller_summary(node: ControllerSummarised, stats: TickStatistics,

@@ -2,8 +2,7 @@
 
 The foreign matrix ``tests/data/foreign_cylinder.dbc`` has other names, mm and kPa, no
 E2E and 29-bit IDs; ``tests/data/foreign_cylinder.toml`` binds the valve-cylinder model
-onto it. ``matrix check`` must give a clean report or one ``error:`` line for every
-DBC in the cantools sdist (real projects and edge cases), never a traceback.
+onto it. DBCs nobody here wrote are checked in ``test_real_dbc.py``.
 """
 from __future__ import annotations
 
@@ -17,11 +16,11 @@ from pathlib import Path
 import can
 import cantools
 import pytest
-from sdist_files import sdist_files
 
 from hydrahil.cli import main
 from hydrahil.drives import VALVE_CYLINDER
 from hydrahil.matrix.binding import BoundMatrix, load_binding
+from hydrahil.matrix.codec import load_database
 from hydrahil.matrix.units import UnitError, factor_to
 from hydrahil.testing import PlantUnderTest
 
@@ -49,6 +48,14 @@ def test_units_convert_to_si_through_one_table():
     assert factor_to("rpm", "rad/s") == pytest.approx(2 * math.pi / 60)
     assert factor_to("mA", "A") == pytest.approx(1e-3)
     assert factor_to("deg", "rad") == pytest.approx(math.pi / 180)
+    assert factor_to("revs", "rad") == factor_to("rev", "rad") == pytest.approx(2 * math.pi)
+    assert factor_to("degrees", "deg") == factor_to("degree", "\u00b0") == 1.0
+    assert factor_to("degrees/s", "rpm") == pytest.approx(1 / 6)
+    assert factor_to("\u00b0C", "degC") == factor_to("degree C", "degC") == 1.0
+    assert factor_to("L/min", "m^3/s") == factor_to("l/min", "m^3/s") == pytest.approx(1e-3 / 60)
+    assert factor_to("Bar", "kPa") == pytest.approx(100.0) and factor_to("kph", "m/s") == pytest.approx(1 / 3.6)
+    with pytest.raises(UnitError, match="cannot convert"):
+        factor_to("degC", "K")  # an offset, not a factor
     with pytest.raises(UnitError, match=r"PressureA.*furlong"):
         factor_to("furlong", "bar", "signal PressureA")
     with pytest.raises(UnitError, match="cannot convert"):
@@ -82,13 +89,40 @@ def _binding(tmp_path, dbc: Path, drop: str | None = None, extra: str = "") -> P
 
 @pytest.mark.parametrize("command", [("busload",), ("demo", "--clock", "virtual", "--duration", "0.1", "--plot", "none"),
                                      ("matrix", "check")])
-def test_a_model_signal_without_binding_is_one_error(tmp_path, command):
-    binding = _binding(tmp_path, FOREIGN_DBC, drop="PressureB")
+def test_a_signal_the_law_needs_without_binding_is_one_error(tmp_path, command):
+    binding = _binding(tmp_path, FOREIGN_DBC, drop="PistonVelocity")  # robust-pi feeds the velocity back
     code, _, err = run_cli(*command, "--binding", binding)
     assert code != 0
     (line,) = error_lines(err)
-    assert "PressureB" in line and "no binding" in line
+    assert "PistonVelocity" in line and "no binding" in line and "law robust-pi needs it" in line
     assert "Traceback" not in err
+
+
+def test_a_signal_the_law_does_without_may_stay_unbound(tmp_path):
+    binding = _binding(tmp_path, FOREIGN_DBC, drop="Pressure")  # robust-pi reads no pressure
+    code, out, err = run_cli("matrix", "check", "--binding", binding, "--json")
+    assert code == 0 and not error_lines(err), err
+    report = json.loads(out)
+    assert report["law"] == "robust-pi" and report["unbound"] == ["PressureA", "PressureB"]
+    assert "PressureA" not in {s["name"] for s in report["signals"]}
+    code, out, err = run_cli("matrix", "check", "--binding", binding)
+    assert code == 0 and "unbound (law robust-pi does without; the plant does not send them): PressureA, PressureB" in out
+    code, out, err = run_cli("demo", "--clock", "virtual", "--duration", "1.0", "--plot", "none", "--json",
+                             "--binding", binding)
+    assert code == 0, err
+    summary = json.loads(out)
+    assert abs(summary["final_error_m"]) < 1e-3 and summary["rejected_at_controller"] == 0
+    assert summary["unbound_signals"] == ["PressureA", "PressureB"]
+    matrix = BoundMatrix(FOREIGN_DBC, load_binding(binding), VALVE_CYLINDER.contract,
+                         needed=VALVE_CYLINDER.signals_needed("robust-pi"), law="robust-pi")
+    assert matrix.unbound == ("PressureA", "PressureB")
+    payload = matrix.by_name["CYL_PRESS"].encode({"PressureA": 50.0, "PressureB": 20.0})  # still sent, at 0 kPa
+    assert set(matrix.by_name["CYL_PRESS"].decode(payload)) == {"PressA", "PressB"}
+    for command in (("matrix", "check"), ("demo", "--clock", "virtual", "--duration", "0.1", "--plot", "none")):
+        code, _, err = run_cli(*command, "--binding", binding, "--law", "robust-pi-printed")
+        (line,) = error_lines(err)  # the printed law feeds the load pressure back
+        assert code != 0 and "PressureA (plant, bar), PressureB (plant, bar) have no binding" in line, line
+        assert "law robust-pi-printed needs them" in line
 
 
 def test_a_unit_that_cannot_convert_is_one_error_naming_the_signal(tmp_path):
@@ -127,6 +161,7 @@ def test_foreign_matrix_closes_the_loop_in_lockstep(tmp_path):
     assert abs(summary["final_error_m"]) < 1e-3 and summary["settling_time_s"] < 0.5
     assert summary["rejected_at_plant"] == summary["rejected_at_controller"] == 0
     assert summary["unprotected_messages"] == ["CYL_POS", "CYL_PRESS", "VALVE_CMD", "VALVE_FB"]
+    assert "unbound_signals" not in summary  # the binding binds every model signal
     db = cantools.database.load_file(str(FOREIGN_DBC))
     positions = [db.decode_message(m.arbitration_id, bytes(m.data))["Position"]
                  for m in can.LogReader(str(log)) if m.is_extended_id and m.arbitration_id == 0x18FF0111]
@@ -151,31 +186,6 @@ def test_a_dbc_only_controller_drives_the_plant_through_the_binding():
     assert controller.positions_heard > 500
     assert trace.tracked[-1] == pytest.approx(0.1, abs=3e-3)  # [m] in the model for 100 mm on the wire
     trace.assert_settles(0.1, within_s=1.5, band=0.05)
-
-
-@pytest.fixture(scope="session")
-def cantools_dbc_files(pytestconfig) -> list[Path]:
-    """The DBC files in the installed cantools version's sdist."""
-    data = sdist_files(pytestconfig, "cantools", cantools.__version__,
-                       keep=lambda name: name.lower().endswith(".dbc"),
-                       name_of=lambda name: name.split("/", 1)[1].replace("/", "__"))
-    files = sorted(data.glob("*.dbc"))
-    assert len(files) >= 80, files
-    return files
-
-
-def test_every_cantools_dbc_gives_a_report_or_one_error(cantools_dbc_files):
-    outcomes = {"clean": 0, "refused": 0}
-    for path in cantools_dbc_files:
-        for bitrate in (None, 250_000):
-            argv = ["matrix", "check", "--dbc", path] + ([] if bitrate is None else ["-b", bitrate])
-            code, out, err = run_cli(*argv)  # anything but a HydrahilError escapes as an exception
-            errors = error_lines(err)
-            assert len(errors) <= 1 and (code != 0) == bool(errors), (path.name, bitrate, err)
-            if code == 0:
-                assert "bus load: worst case" in out, (path.name, out)
-            outcomes["clean" if code == 0 else "refused"] += 1
-    assert outcomes["clean"] >= 100, outcomes
 
 
 def test_faults_need_the_status_message_and_e2e_faults_a_protected_message():
@@ -212,3 +222,77 @@ def test_a_binding_that_cannot_work_is_one_error(tmp_path, edit, refusal):
         code, _, err = run_cli(*command, "--binding", binding)
         (line,) = error_lines(err)
         assert code != 0 and refusal in line, line
+
+
+def _broken_dbc(tmp_path, broken_press: bool = False) -> Path:
+    """The foreign DBC with a diagnostic message whose signal does not fit it (and, with
+    ``broken_press``, overlapping pressures in the bound CYL_PRESS)."""
+    text = FOREIGN_DBC.read_text().replace(
+        'BO_ 2365522983 VALVE_CMD', 'BO_ 2566849555 AXIS_DIAG: 2 PosSensor\n SG_ Temperature : 8|16@1+ (1,0) '
+        '[0|0] "degC" AxisEcu\n\nBO_ 2365522983 VALVE_CMD')
+    if broken_press:
+        text = text.replace("PressB : 23|16@0+", "PressB : 15|16@0+")
+    dbc = tmp_path / "broken.dbc"
+    dbc.write_text(text)
+    return dbc
+
+
+def test_a_broken_message_the_binding_does_not_use_is_one_warning(tmp_path):
+    binding = _binding(tmp_path, _broken_dbc(tmp_path))
+    code, out, err = run_cli("demo", "--clock", "virtual", "--duration", "1.0", "--plot", "none", "--json",
+                             "--binding", binding)
+    assert code == 0, err
+    (line,) = [w for w in err.splitlines() if w.startswith("warning:")]
+    assert "message AXIS_DIAG fails cantools' strict check" in line
+    assert "The signal Temperature does not fit in message AXIS_DIAG." in line
+    assert abs(json.loads(out)["final_error_m"]) < 1e-3
+    code, out, err = run_cli("matrix", "check", "--binding", binding)
+    assert code == 0 and len([w for w in err.splitlines() if "AXIS_DIAG" in w]) == 1, err
+
+
+def test_a_broken_message_the_binding_uses_is_one_error(tmp_path):
+    binding = _binding(tmp_path, _broken_dbc(tmp_path, broken_press=True))
+    for command in (("matrix", "check"), ("busload",), ("demo", "--clock", "virtual", "--duration", "0.1",
+                                                         "--plot", "none")):
+        code, _, err = run_cli(*command, "--binding", binding)
+        (line,) = error_lines(err)
+        assert code != 0 and "bound message CYL_PRESS fails cantools' strict check" in line, line
+        assert "are overlapping in message CYL_PRESS." in line
+
+
+def test_a_range_of_zero_to_zero_is_no_range(tmp_path):
+    dbc = tmp_path / "zero.dbc"
+    dbc.write_text(FOREIGN_DBC.read_text().replace("[0|600]", "[0.0|0.0]").replace("[0|255]", "[0|0]"))
+    database = load_database(dbc)
+    position, _, quality = database.get_message_by_name("CYL_POS").signals
+    assert position.minimum is position.maximum is quality.minimum is quality.maximum is None
+    code, out, err = run_cli("matrix", "check", "--binding", _binding(tmp_path, dbc), "--json")
+    assert code == 0 and "saturate" not in err, err
+    (line,) = [s for s in json.loads(out)["signals"] if s["name"] == "PistonPosition"]
+    assert line["field_span"] == pytest.approx([-2**31 * 1e-6, (2**31 - 1) * 1e-6]) and line["range_ok"]
+    code, out, err = run_cli("matrix", "check", "--binding", _binding(tmp_path, dbc))
+    assert "no range (field -2147.48..2147.48 m) ok" in out and "unbounded" not in out
+
+
+def test_units_names_the_dbc_signals_own_unit(tmp_path):
+    dbc = tmp_path / "ambiguous.dbc"
+    dbc.write_text(FOREIGN_DBC.read_text().replace('"kPa"', '"kPa/mbar"'))
+    code, _, err = run_cli("matrix", "check", "--binding", _binding(tmp_path, dbc))
+    assert code == 1 and "'kPa/mbar' is not one hydrahil converts" in error_lines(err)[0]
+    units = '\n[units]\n"CYL_PRESS.PressA" = "kPa"\n"CYL_PRESS.PressB" = "kPa"\n'
+    code, out, err = run_cli("matrix", "check", "--binding", _binding(tmp_path, dbc, extra=units), "--json")
+    assert code == 0, err
+    (line,) = [s for s in json.loads(out)["signals"] if s["name"] == "PressureA"]
+    assert line["dbc_unit"] == "kPa" and line["resolution_si"] == pytest.approx(1e3)
+    code, _, err = run_cli("matrix", "check", "--binding", _binding(tmp_path, dbc, extra=units + '"CYL_POS.Quality" = "1"\n'))
+    (line,) = error_lines(err)
+    assert code == 1 and "[units] CYL_POS.Quality is no bound signal" in line
+
+
+def test_the_models_own_matrix_refuses_any_broken_message(tmp_path):
+    dbc = tmp_path / "own.dbc"
+    dbc.write_text(VALVE_CYLINDER.dbc.read_text().replace(
+        "\nBO_ ", '\nBO_ 2047 Diagnostic: 1 Plant\n SG_ Wide : 0|16@1+ (1,0) [0|0] "" Controller\n\nBO_ ', 1))
+    code, _, err = run_cli("demo", "--dbc", dbc, "--clock", "virtual", "--duration", "0.1", "--plot", "none")
+    (line,) = error_lines(err)  # its messages are all built and contract-checked
+    assert code != 0 and "message Diagnostic fails cantools' strict check" in line, line
