@@ -101,6 +101,10 @@ class Drive:
         needed = reads | set(self.tracked_signals()) | {c.name for c in self.contract if c.sender == "controller"}
         return tuple(c.name for c in self.contract if c.name in needed)
 
+    def laws_served(self, signals: set[str] | dict) -> tuple[str, ...]:
+        """The laws of this drive whose :meth:`signals_needed` are all among ``signals``."""
+        return tuple(law for law in self.laws if set(self.signals_needed(law)) <= set(signals))
+
     def make_params(self, overrides: dict | None = None) -> Any:
         """Nominal parameters with ``overrides`` applied (SI units): an instance of the drive's
         :attr:`params` class, named by a string, so its fields are not known to a type checker."""

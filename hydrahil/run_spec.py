@@ -679,7 +679,8 @@ def bound_matrix(drive: Drive, binding: str, dbc: str | None = None, law: str | 
     if path is None:
         raise ConfigError(f"binding {binding} names no DBC (dbc = \"FILE\"); give --dbc")
     law = law or drive.default_law
-    matrix = BoundMatrix(path, bound, drive.contract, needed=drive.signals_needed(law), law=law)
+    matrix = BoundMatrix(path, bound, drive.contract, needed=drive.signals_needed(law), law=law,
+                         alternatives=drive.laws_served(bound.signals))
     for line in matrix.warnings:
         print(f"warning: {line}", file=sys.stderr)
     return matrix

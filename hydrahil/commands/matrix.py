@@ -101,7 +101,7 @@ def check_matrix(dbc: Path, bitrate: int, drive: Drive, binding: Binding | None 
     law = law or drive.default_law
     needed = drive.signals_needed(law)
     try:
-        check_needed(where, binding, drive.contract, needed, law)
+        check_needed(where, binding, drive.contract, needed, law, drive.laws_served(binding.signals))
     except DbcError as exc:
         errors.append(str(exc))
     signals = []
@@ -271,9 +271,10 @@ def print_report(report: dict) -> None:
     if "signals" not in report:
         return
     print(f"binding {report['binding']} for model {report['model']}, law {report['law']}:")
-    print(f"{'signal':<20} {'bound to':<28} {'unit':<12} {'resolution':>12} {'needed':>10}  range")
+    width = max([28, *(len(s["bound_to"]) for s in report["signals"])])
+    print(f"{'signal':<20} {'bound to':<{width}} {'unit':<12} {'resolution':>12} {'needed':>10}  range")
     for s in report["signals"]:
-        print(f"{s['name']:<20} {s['bound_to']:<28} {s['dbc_unit'] + ' -> ' + s['unit']:<12} "
+        print(f"{s['name']:<20} {s['bound_to']:<{width}} {s['dbc_unit'] + ' -> ' + s['unit']:<12} "
               f"{s['resolution_si']:>10.3g} {s['si_unit']:<1} {s['needed_resolution_si']:>8.3g} "
               f"{'ok' if s['resolution_ok'] else 'COARSE':<6}  {_range_text(s)} {'ok' if s['range_ok'] else 'SHORT'}")
     print(f"unbound (law {report['law']} does without; the plant does not send them): "

@@ -226,6 +226,8 @@ class BoundMatrix(MatrixCodec):
         of its law); None: every one of ``contract``.
     law : str, optional
         The law that needs them, named in the refusal.
+    alternatives : tuple of str
+        The drive's laws whose needs the binding does bind, offered in the refusal.
 
     Attributes
     ----------
@@ -241,12 +243,12 @@ class BoundMatrix(MatrixCodec):
 
     def __init__(self, path: str | Path, binding: Binding, contract: tuple[SignalContract, ...],
                  database: Database | None = None, needed: tuple[str, ...] | None = None,
-                 law: str | None = None):
+                 law: str | None = None, alternatives: tuple[str, ...] = ()):
         path = Path(path)
         database = load_database(path) if database is None else database
         where = f"{path.name} through {binding.path.name if binding.path else 'the binding'}"
         units = {c.name: c.unit for c in contract}
-        check_needed(where, binding, contract, needed, law)
+        check_needed(where, binding, contract, needed, law, alternatives)
         self.unbound = tuple(c.name for c in contract if c.name not in binding.signals)
         self._unbound_units = {c.name: c.unit for c in contract if c.name in self.unbound}
         self.signals: dict[str, BoundSignal] = {}
@@ -316,19 +318,24 @@ class BoundMatrix(MatrixCodec):
 
 
 def check_needed(where: str, binding: Binding, contract: tuple[SignalContract, ...],
-                 needed: tuple[str, ...] | None, law: str | None) -> None:
+                 needed: tuple[str, ...] | None, law: str | None = None, alternatives: tuple[str, ...] = ()) -> None:
     """A :class:`DbcError` naming every model signal of ``needed`` (None: all of ``contract``)
-    that ``binding`` leaves unbound."""
+    that ``binding`` leaves unbound, the ``law`` that needs them and the ``alternatives``
+    (laws that do without them)."""
     wanted = [c.name for c in contract] if needed is None else needed
     missing = [c for c in contract if c.name in wanted and c.name not in binding.signals]
     if not missing:
         return
     names = ", ".join(f"{c.name} ({c.sender}, {c.unit})" for c in missing)
     plural = len(missing) > 1
-    who = f"law {law} needs {'them' if plural else 'it'}" if law else "the model needs it all"
-    raise DbcError(f"{where}: model signal{'s' if plural else ''} {names} {'have' if plural else 'has'} no binding, "
-                   f"and {who}: bind {'each' if plural else 'it'} to the DBC signal that carries it"
-                   + (", or choose a law that does without (--law)" if law else ""))
+    them = "them" if plural else "it"
+    text = f"{where}: model signal{'s' if plural else ''} {names} {'have' if plural else 'has'} no binding"
+    bind = f"bind {them} to the DBC signal{'s that carry' if plural else ' that carries'} {them}"
+    if law is None:
+        raise DbcError(f"{text}: {bind}")
+    offer = (f", or choose a law that does without {them}: --law {' or '.join(alternatives)}" if alternatives
+             else f" (no law of the model does without {them})")
+    raise DbcError(f"{text}, and law {law} needs {them}: {bind}{offer}")
 
 
 def bind_signal(database: Database, where: str, name: str, message_name: str, signal_name: str,

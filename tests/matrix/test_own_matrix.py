@@ -95,6 +95,7 @@ def test_a_signal_the_law_needs_without_binding_is_one_error(tmp_path, command):
     assert code != 0
     (line,) = error_lines(err)
     assert "PistonVelocity" in line and "no binding" in line and "law robust-pi needs it" in line
+    assert "bind it to the DBC signal that carries it (no law of the model does without it)" in line
     assert "Traceback" not in err
 
 
@@ -122,7 +123,7 @@ def test_a_signal_the_law_does_without_may_stay_unbound(tmp_path):
         code, _, err = run_cli(*command, "--binding", binding, "--law", "robust-pi-printed")
         (line,) = error_lines(err)  # the printed law feeds the load pressure back
         assert code != 0 and "PressureA (plant, bar), PressureB (plant, bar) have no binding" in line, line
-        assert "law robust-pi-printed needs them" in line
+        assert "law robust-pi-printed needs them" in line and line.endswith("does without them: --law robust-pi")
 
 
 def test_a_unit_that_cannot_convert_is_one_error_naming_the_signal(tmp_path):

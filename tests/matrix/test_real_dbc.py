@@ -130,7 +130,7 @@ def test_the_real_pump_unit_is_refused_naming_the_piston_signals_the_law_needs(l
     code, out, err = run_cli("matrix", "check", *base, "--json")
     (line,) = error_lines(err)
     assert code == 1 and "PistonPosition (plant, m), PistonVelocity (plant, m/s) have no binding" in line, line
-    assert f"law {law} needs them" in line
+    assert f"law {law} needs them" in line and line.endswith("(no law of the model does without them)")
     report = json.loads(out)
     assert report["unbound"] == ["MotorCurrent"]  # neither law reads the current
     by_name = {s["name"]: s for s in report["signals"]}
