@@ -50,9 +50,9 @@ DBC_SIZE_LIMIT = 8 * 1024 * 1024
 def load_database(path: str | Path) -> cantools.database.can.Database:
     """Load a DBC; any problem with the file as a whole becomes a one-line :class:`DbcError`.
 
-    A DBC whose messages fail cantools' strict check (signals that overlap or do not fit
-    their message) loads non-strict: :func:`broken_messages` names each broken message
-    and a codec refuses to build one. A range ``[0|0]`` (min == max == 0) is no range
+    It loads non-strict: cantools' strict check (signals that overlap or do not fit their
+    message) is made per message by :func:`broken_messages`, and a codec refuses to build
+    a message that fails it. A range ``[0|0]`` (min == max == 0) is no range
     (None), as cantools reads the literal ``[0|0]``.
     """
     path = Path(path)
@@ -62,28 +62,17 @@ def load_database(path: str | Path) -> cantools.database.can.Database:
         raise DbcError(f"cannot load DBC {path}: larger than {DBC_SIZE_LIMIT // 2**20} MiB")
     warnings = _WarningsOf("cantools")
     try:
-        with warnings:
-            database = _load(path, strict=True)
+        with warnings:  # non-strict: cantools' strict check is per message (broken_messages)
+            database = cantools.database.load_file(str(path), database_format="dbc", strict=False)
     except Exception as exc:  # cantools raises several unrelated types
-        try:
-            with warnings:
-                database = _load(path, strict=False)
-        except Exception:
-            raise DbcError(f"cannot load DBC {path}: {cantools_text(exc)}") from None
-        if not broken_messages(database):  # the strict load failed on more than a message's layout
-            raise DbcError(f"cannot load DBC {path}: {cantools_text(exc)}") from None
+        raise DbcError(f"cannot load DBC {path}: {cantools_text(exc)}") from None
+    assert isinstance(database, cantools.database.can.Database), "database_format='dbc' loads a CAN database"
     if warnings.messages:  # duplicate names or frame IDs: the matrix is ambiguous
         raise DbcError(f"cannot load DBC {path}: {warnings.messages[0]}")
     for message in database.messages:
         for signal in message.signals:
             if signal.minimum == signal.maximum == 0:
                 signal.minimum = signal.maximum = None
-    return database
-
-
-def _load(path: Path, strict: bool) -> cantools.database.can.Database:
-    database = cantools.database.load_file(str(path), database_format="dbc", strict=strict)
-    assert isinstance(database, cantools.database.can.Database), "database_format='dbc' loads a CAN database"
     return database
 
 
@@ -101,7 +90,7 @@ def non_strict_warning(name: str, reason: str) -> str:
 
 def broken_messages(database: Database) -> dict[str, str]:
     """Message name -> cantools' strict-check error of each message that fails it (overlapping
-    signals, a signal beyond the message's length); empty for a strictly loaded DBC."""
+    signals, a signal beyond the message's length); empty for a DBC that passes it whole."""
     broken = {}
     for message in database.messages:
         try:
