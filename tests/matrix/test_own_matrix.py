@@ -297,3 +297,10 @@ def test_the_models_own_matrix_refuses_any_broken_message(tmp_path):
     code, _, err = run_cli("demo", "--dbc", dbc, "--clock", "virtual", "--duration", "0.1", "--plot", "none")
     (line,) = error_lines(err)  # its messages are all built and contract-checked
     assert code != 0 and "message Diagnostic fails cantools' strict check" in line, line
+
+
+def test_matrix_check_refuses_an_unknown_law_with_the_valid_names():
+    for binding in (("--binding", BINDING), ("--dbc", FOREIGN_DBC)):  # with a binding or without
+        code, _, err = run_cli("matrix", "check", *binding, "--law", "nosuch")
+        (line,) = error_lines(err)
+        assert code == 2 and "unknown law 'nosuch'" in line and "robust-pi, robust-pi-printed" in line
