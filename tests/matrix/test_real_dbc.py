@@ -56,6 +56,7 @@ def strict_check_warnings(err: str) -> list[str]:
 
 def test_every_cantools_dbc_gives_a_report_or_one_error(cantools_dbc_files):
     outcomes = {"clean": 0, "refused": 0}
+    refused = set()
     for path in cantools_dbc_files:
         for bitrate in (None, 250_000):
             argv = ["matrix", "check", "--dbc", path] + ([] if bitrate is None else ["-b", bitrate])
@@ -66,7 +67,13 @@ def test_every_cantools_dbc_gives_a_report_or_one_error(cantools_dbc_files):
             if code == 0:
                 assert "bus load: worst case" in out, (path.name, out)
             outcomes["clean" if code == 0 else "refused"] += 1
+            if code:
+                refused.add(path.name.rsplit("__", 1)[1])
     assert outcomes["clean"] >= 100, outcomes
+    if cantools.__version__ == "45.1.0":  # the README's figures: 89 files, 85 reports, 4 refused
+        assert (len(cantools_dbc_files), outcomes["clean"]) == (89, 2 * 85), outcomes
+        assert refused == {"issue_199.dbc", "issue_199_extended.dbc", "incorrect-val.dbc",
+                           "incorrect-sig_valtype.dbc"}, refused
 
 
 @pytest.mark.parametrize("name, message", [("bad_message_length.dbc", "Message1"), ("issue_63.dbc", "AFT1PSI2")])
