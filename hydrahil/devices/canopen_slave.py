@@ -8,8 +8,10 @@ heartbeat producer (0x1017) and consumer (0x1016, :mod:`~.slave.heartbeat`), the
 consumer (0x1005, :mod:`~.slave.sync`), TPDOs by transmission type with their mapping
 read from 0x1A00.. (so a master's re-mapping over SDO takes effect) and RPDOs from
 0x1400../0x1600.. (:mod:`~.slave.pdo`), the tracking of SDO transfers
-(:mod:`~.slave.sdo`) and the EMCY producer (0x1014, 0x1001, 0x1003, :mod:`~.slave.emcy`).
-:class:`CanopenSlave` runs them in NMT order.
+(:mod:`~.slave.sdo`), the EMCY producer (0x1014, 0x1001, 0x1003, :mod:`~.slave.emcy`)
+and LSS (CiA 305, :mod:`~.slave.lss`: node ID and bit rate set over the bus; a slave
+built with node ID 0xFF answers nothing else until it has one). :class:`CanopenSlave`
+runs them in NMT order.
 
 All of it happens in ``start`` / ``on_frame`` / ``on_tick``: no thread, no
 ``send_periodic``, no wall clock, so a lockstep run is a pure function of its inputs.
@@ -36,6 +38,7 @@ from hydrahil.devices.slave.emcy import (
 )
 from hydrahil.devices.slave.heartbeat import CONSUMER_TIMES, HEARTBEAT_BASE, PRODUCER_TIME, Heartbeat
 from hydrahil.devices.slave.local_node import LocalStore
+from hydrahil.devices.slave.lss import LSS_MASTER_COB_ID, LSS_SLAVE_COB_ID, UNCONFIGURED, LssSlave
 from hydrahil.devices.slave.nmt import (
     COMMUNICATION_OBJECTS,
     INITIALISING,
@@ -55,6 +58,8 @@ from hydrahil.devices.slave.sync import SYNC_COB_ID, SyncConsumer
 from hydrahil.errors import ConfigError, EdsError
 from hydrahil.metrics.streaming import DurationHistogram
 
+#: The identity object: vendor ID, product code, revision and serial number in sub 1-4.
+IDENTITY = 0x1018
 #: A value of the object dictionary as canopen decodes it (numbers, strings, domains).
 ODValue = int | float | str | bytes | bytearray
 
@@ -84,7 +89,8 @@ class CanopenSlave(TickedNode):
         The device's object dictionary (a fresh one per node, e.g. from
         :func:`hydrahil.devices.eds.load_eds` with this ``node_id``).
     node_id : int
-        CANopen node ID, 1..127.
+        CANopen node ID, 1..127, or 0xFF: unconfigured, the node waits for one by LSS
+        (then ``od`` is loaded without a node ID, ``load_eds(name)``).
     period_s : float
         Tick period [s]: physics, heartbeat and event timers run on it.
     name : str, optional
@@ -100,7 +106,7 @@ class CanopenSlave(TickedNode):
         heartbeats, malformed frames.
     local : canopen.LocalNode
         The data store and SDO server (``store`` reaches into it for the services).
-    heartbeat, sync, pdos, sdo, emergency
+    heartbeat, sync, pdos, sdo, emergency, lss
         The services of :mod:`hydrahil.devices.slave`.
 
     Profiles override the hooks :meth:`device_tick`, :meth:`on_sync`, :meth:`on_rpdo`,
@@ -111,8 +117,8 @@ class CanopenSlave(TickedNode):
     """
 
     def __init__(self, od: canopen.ObjectDictionary, node_id: int, period_s: float, name: str = ""):
-        if not 1 <= node_id <= 127:
-            raise ConfigError(f"CANopen node ID {node_id} out of range 1..127")
+        if not 1 <= node_id <= 127 and node_id != UNCONFIGURED:
+            raise ConfigError(f"CANopen node ID {node_id} out of range 1..127 (or 0xFF: set by LSS)")
         if period_s <= 0:
             raise ConfigError(f"tick period {period_s} s must be positive")
         if od.node_id is not None and od.node_id != node_id:
@@ -139,6 +145,11 @@ class CanopenSlave(TickedNode):
         self.pdos = Pdos(self.store, self.transmit, self.counts, lambda number, now: self.on_rpdo(number, now))
         self.sdo = SdoTracker(self.store, node_id, self.transmit, self.counts)
         self.emergency = EmcyProducer(self.store, node_id, self.transmit, self.counts)
+        rates = {rate // 1000 for rate in od.device_information.allowed_baudrates}
+        bit_rate = od.bitrate // 1000 if od.bitrate else max(rates, default=1000)
+        self.lss = LssSlave(self._lss_address, node_id, rates, bit_rate, lambda data: self.transmit(LSS_SLAVE_COB_ID, data),
+                            lambda _: self._reset(application=False, now=self._now))
+        self._powered = False
 
     @property
     def sdo_writing(self) -> bool:
@@ -156,11 +167,17 @@ class CanopenSlave(TickedNode):
         return DurationHistogram()
 
     def start(self, now: float, send: Send, clock: Clock | None = None) -> None:
-        """Boot at ``now`` [s]: boot-up frame, then PRE-OPERATIONAL; frames go to ``send``."""
+        """Power on at ``now`` [s]: boot-up frame, then PRE-OPERATIONAL (an unconfigured node:
+        LSS only); frames go to ``send``. Started again, the node starts afresh: every
+        object at its default, the node ID and bit rate LSS stored."""
         for stage in self.stages:
             send = stage.wrap_send(send)
         self._send = send
         self._now = now
+        if self._powered:
+            self.lss.power_on()
+            self._clear(application=True)
+        self._powered = True
         self._boot(now)
 
     def on_frame(self, msg: can.Message, now: float) -> None:
@@ -170,7 +187,11 @@ class CanopenSlave(TickedNode):
             return
         can_id, data, basic = msg.arbitration_id, bytes(msg.data), not msg.is_extended_id
         try:
-            if can_id == NMT_COB_ID and basic:
+            if can_id == LSS_MASTER_COB_ID and basic:
+                self.lss.on_request(data)
+            elif not self.lss.configured:
+                return
+            elif can_id == NMT_COB_ID and basic:
                 self._on_nmt(data, now)
             elif basic and HEARTBEAT_BASE < can_id <= HEARTBEAT_BASE + 127:   # NMT error control: any state
                 self.heartbeat.heard(can_id - HEARTBEAT_BASE, data, now)
@@ -191,6 +212,8 @@ class CanopenSlave(TickedNode):
         for stage in self.stages:
             stage.before_tick(self, now)
         self.device_tick(now)
+        if not self.lss.configured:
+            return
         if self.heartbeat.due(now):
             self.counts["heartbeats"] += 1
             self.transmit(HEARTBEAT_BASE + self.node_id, bytes([STATE_BYTE[self.nmt_state]]))
@@ -310,7 +333,10 @@ class CanopenSlave(TickedNode):
 
     # --- NMT ---------------------------------------------------------------------------------
     def _boot(self, now: float) -> None:
+        """Boot-up and PRE-OPERATIONAL; an unconfigured node stays INITIALISING (LSS only)."""
         self._enter(INITIALISING)
+        if not self.lss.configured:
+            return
         self.counts["boot_ups"] += 1
         self.transmit(HEARTBEAT_BASE + self.node_id, b"\x00")
         self.heartbeat.restart(now)
@@ -337,8 +363,16 @@ class CanopenSlave(TickedNode):
             self.counts["malformed"] += 1
 
     def _reset(self, application: bool, now: float) -> None:
-        """Reset communication: objects 0x1000-0x1FFF back to their EDS defaults; reset node:
-        every object, and :meth:`on_reset_node`. Then boot again."""
+        """Reset communication: the node ID LSS configured becomes active, objects
+        0x1000-0x1FFF back to their EDS defaults; reset node: every object, and
+        :meth:`on_reset_node`. Then boot again."""
+        self._clear(application)
+        self._boot(now)
+
+    def _clear(self, application: bool) -> None:
+        self.lss.node_id_activated()
+        if self.lss.active_node_id != self.node_id:
+            self._renumber(self.lss.active_node_id)
         self.store.reset_to_defaults(keep=lambda index: not application and index not in COMMUNICATION_OBJECTS)
         self._invalidate_settings()
         self.heartbeat.reset_monitoring()
@@ -346,7 +380,11 @@ class CanopenSlave(TickedNode):
         self._enter(INITIALISING)
         if application:
             self.on_reset_node()
-        self._boot(now)
+
+    def _renumber(self, node_id: int) -> None:
+        """The node is node ``node_id`` from now on (its ``$NODEID`` COB-IDs follow)."""
+        self.node_id = self.sdo.node_id = self.emergency.node_id = node_id
+        self.store.renumber(node_id)
 
     # --- SYNC and RPDOs ------------------------------------------------------------------------
     def _on_sync(self, data: bytes, now: float) -> None:
@@ -375,6 +413,11 @@ class CanopenSlave(TickedNode):
         self.pdos.forget()
         self.sync.forget()
         self.heartbeat.forget_consumers()
+
+    def _lss_address(self) -> tuple[int, int, int, int]:
+        """The LSS address: vendor ID, product code, revision and serial number (0x1018 sub 1-4; 0 where absent)."""
+        vendor, product, revision, serial = (self.store.unsigned(IDENTITY, sub) for sub in range(1, 5))
+        return vendor, product, revision, serial
 
     def _check_write(self, index: int, subindex: int, od: objectdictionary.ODVariable, data: bytes,
                      **_: object) -> None:

@@ -19,11 +19,20 @@ In a binding file::
     drift_ppm = -100.0
     phase_s = 0.0006
 
+    [[device]]
+    name = "pressure-a"
+    kind = "cia404"                 # a CiA 404 pressure transducer, a CANopen node of its own
+    port = "A"                      # the cylinder port it measures: "A" or "B"
+    node_id = 0xFF                  # 1..127, or 0xFF (default): unconfigured, set by LSS
+    cycle_s = 0.001                 # its TPDO's event timer (default 1 ms)
+
 Every sensor message of the binding is sent by exactly one device; one device is the
 valve. A device's cycle [s] is the GCD of its messages' cycle times unless given
 (``cycle_s``); its clock runs ``drift_ppm`` fast (its period is
 ``cycle_s * (1 + drift_ppm * 1e-6)``) and ticks first ``phase_s`` after start
 (default: one period). The valve's command timeout is the run's ``timeout_cycles``.
+A device of kind ``cia404`` (role ``transducer``, no DBC messages) is built by
+:func:`hydrahil.devices.cia404.build_transducers`.
 """
 from __future__ import annotations
 
@@ -33,8 +42,14 @@ from typing import Any
 from hydrahil.errors import ConfigError
 
 ROLES = ("valve", "sensor")
+#: Device kinds: a device of the binding's DBC, or a CiA 404 pressure transducer (role ``transducer``).
+KINDS = ("dbc", "cia404")
+TRANSDUCER_PORTS = ("A", "B")
+#: Node ID of a transducer that gets its node ID by LSS.
+NODE_ID_BY_LSS = 0xFF
 PAIRINGS = ("window", "extrapolate", "newest")
-_DEVICE_KEYS = {"name", "role", "messages", "drift_ppm", "phase_s", "cycle_s"}
+_DEVICE_KEYS = {"name", "role", "messages", "drift_ppm", "phase_s", "cycle_s", "kind", "port", "node_id"}
+_TRANSDUCER_KEYS = {"name", "kind", "port", "node_id", "drift_ppm", "phase_s", "cycle_s"}
 _TOPOLOGY_KEYS = {"pairing", "pairing_window_s"}
 #: Largest clock error of a device [ppm].
 DRIFT_LIMIT_PPM = 10_000.0
@@ -42,7 +57,10 @@ DRIFT_LIMIT_PPM = 10_000.0
 
 @dataclass(frozen=True)
 class DeviceSpec:
-    """One CAN device of a topology (see the module docstring); times in s, drift in ppm."""
+    """One CAN device of a topology (see the module docstring); times in s, drift in ppm.
+
+    ``kind`` ``cia404``: ``port`` ("A" / "B") and ``node_id`` (1..127, 0xFF: by LSS) of the transducer.
+    """
 
     name: str
     role: str
@@ -50,6 +68,9 @@ class DeviceSpec:
     drift_ppm: float = 0.0
     phase_s: float | None = None
     cycle_s: float | None = None
+    kind: str = "dbc"
+    port: str | None = None
+    node_id: int | None = None
 
 
 @dataclass(frozen=True)
@@ -95,6 +116,23 @@ def _number(where: str, key: str, value: object, low: float, high: float) -> flo
     return float(value)
 
 
+def _transducer(at: str, name: str, item: dict) -> DeviceSpec:
+    """The :class:`DeviceSpec` of a ``cia404`` device table ``item``."""
+    if set(item) - _TRANSDUCER_KEYS:
+        raise ConfigError(f"{at}: a cia404 device takes {', '.join(sorted(_TRANSDUCER_KEYS))}")
+    port = item.get("port")
+    if port not in TRANSDUCER_PORTS:
+        raise ConfigError(f"{at}: port must be one of {', '.join(TRANSDUCER_PORTS)}, got {port!r}")
+    node_id = item.get("node_id", NODE_ID_BY_LSS)
+    if isinstance(node_id, bool) or not isinstance(node_id, int) or not (1 <= node_id <= 127 or node_id == NODE_ID_BY_LSS):
+        raise ConfigError(f"{at}: node_id must be 1..127 or 0xFF (set by LSS), got {node_id!r}")
+    phase, cycle = item.get("phase_s"), item.get("cycle_s", 1e-3)
+    return DeviceSpec(name, "transducer", (), _number(at, "drift_ppm", item.get("drift_ppm", 0.0), -DRIFT_LIMIT_PPM,
+                                                      DRIFT_LIMIT_PPM),
+                      None if phase is None else _number(at, "phase_s", phase, 0.0, 10.0),
+                      _number(at, "cycle_s", cycle, 1e-5, 10.0), "cia404", port, node_id)
+
+
 def parse_topology(where: str, table: Any, devices: Any) -> Topology | None:
     """The :class:`Topology` of a binding file's ``[topology]`` and ``[[device]]`` (None without devices)."""
     if devices is None:
@@ -119,6 +157,12 @@ def parse_topology(where: str, table: Any, devices: Any) -> Topology | None:
         name = item.get("name")
         if not isinstance(name, str) or not name:
             raise ConfigError(f"{where}: every [[device]] needs a name")
+        kind = item.get("kind", "dbc")
+        if kind not in KINDS:
+            raise ConfigError(f"{where}: device {name}: kind must be one of {', '.join(KINDS)}, got {kind!r}")
+        if kind == "cia404":
+            specs.append(_transducer(f"{where}: device {name}", name, item))
+            continue
         role = item.get("role", "sensor")
         if role not in ROLES:
             raise ConfigError(f"{where}: device {name}: role must be one of {', '.join(ROLES)}, got {role!r}")

@@ -3,8 +3,9 @@
 ``canopen``'s local node keeps the object dictionary's data store and answers SDO. The
 slave also resolves objects (``LocalNode._find_object``), writes its own values into the
 store without the write callbacks, takes NMT away from canopen's ``NmtSlave`` (which would
-start a threaded heartbeat on a 0x1017 write) and feeds SDO requests to the server by
-hand. Every such reach into canopen is here, so a canopen release that changes them
+start a threaded heartbeat on a 0x1017 write), feeds SDO requests to the server by hand
+and gives the node another node ID (LSS: its SDO server's COB-IDs and the ``$NODEID``
+defaults of the object dictionary, resolved by canopen's EDS reader). Every such reach into canopen is here, so a canopen release that changes them
 breaks this module only.
 """
 from __future__ import annotations
@@ -13,6 +14,7 @@ from collections.abc import Callable
 
 import canopen
 from canopen import objectdictionary
+from canopen.objectdictionary.eds import _convert_variable
 from canopen.sdo import SdoAbortedError
 
 
@@ -95,6 +97,20 @@ class LocalStore:
         for index in list(store):
             if not keep(index):
                 del store[index]
+
+    def renumber(self, node_id: int) -> None:
+        """The node is node ``node_id`` from now on: SDO server COB-IDs and every ``$NODEID``
+        default (and DCF ``ParameterValue``) of the object dictionary follow it."""
+        self.local.id = self.od.node_id = node_id
+        self.local.sdo.rx_cobid, self.local.sdo.tx_cobid = 0x600 + node_id, 0x580 + node_id
+        for obj in self.od.values():
+            members = obj.values() if isinstance(obj, (objectdictionary.ODRecord, objectdictionary.ODArray)) else [obj]
+            for var in members:
+                default_raw, value_raw = getattr(var, "default_raw", None), getattr(var, "value_raw", None)
+                if var.relative and default_raw is not None:
+                    var.default = _convert_variable(node_id, var.data_type, default_raw)
+                if value_raw is not None and "$NODEID" in value_raw.upper():
+                    var.value = _convert_variable(node_id, var.data_type, value_raw)
 
     def serve_sdo(self, cob_id: int, request: bytes, now: float) -> None:
         """Hand an SDO request to canopen's server; it answers through ``transmit``."""

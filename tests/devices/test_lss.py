@@ -1,0 +1,198 @@
+"""LSS (CiA 305) in every emulated device: two transducers of one type, unconfigured on one bus,
+get their node IDs from ``canopen``'s LSS master, by fast scan and by selective switch.
+
+The LSS master is canopen's ``network.lss`` on a network whose frames pass to the devices
+within the call (:class:`~hydrahil.devices.config_exchange.DirectExchange`), so its answer
+timeout can be short: every answer has arrived when the request returns.
+"""
+from __future__ import annotations
+
+import struct
+
+import pytest
+from canopen.lss import LssError
+
+from hydrahil.devices.canopen_master import RoutedNetwork
+from hydrahil.devices.canopen_slave import CanopenSlave
+from hydrahil.devices.cia404 import TransducerNode
+from hydrahil.devices.cia408 import ValveDevice
+from hydrahil.devices.config_exchange import DirectExchange
+from hydrahil.devices.eds import load_eds
+from hydrahil.devices.slave.lss import CONFIGURATION, UNCONFIGURED, WAITING
+from hydrahil.drives import VALVE_CYLINDER
+from hydrahil.errors import ConfigError
+
+VENDOR, PRODUCT, REVISION = 0, 0x404, 0x00010000
+#: Serial numbers: the first differs from the second in bit 0 and bit 9 only.
+SERIALS = {"pressure-a": 0x0000_0A01, "pressure-b": 0x0000_0800}
+WAITING_STATE, CONFIGURATION_STATE = 0, 1
+
+
+def pressures(now):
+    return {"PressureA": 120.0, "PressureB": 40.0}
+
+
+class RecordingNetwork(RoutedNetwork):
+    """The LSS master's network; keeps every frame it sends and hears."""
+
+    def __init__(self):
+        super().__init__()
+        self.frames: list[tuple[int, bytes]] = []
+
+    def send_message(self, can_id, data, remote=False):
+        self.frames.append((can_id, bytes(data)))
+        super().send_message(can_id, data, remote)
+
+    def notify(self, can_id, data, timestamp):
+        self.frames.append((can_id, bytes(data)))
+        super().notify(can_id, data, timestamp)
+
+
+class Bus:
+    """Devices (default: two unconfigured transducers of one type) and canopen's LSS master."""
+
+    def __init__(self, devices=None):
+        self.exchange = DirectExchange()
+        self.devices = devices or {name: TransducerNode(pressures, name[-1].upper(), UNCONFIGURED, serial)
+                                   for name, serial in SERIALS.items()}
+        for tap in self.exchange.attach(self.devices).values():
+            tap.start(0.0, lambda msg: None)
+        self.network = RecordingNetwork()
+        self.network.route = self.exchange.open(self.network)
+        self.lss = self.network.lss
+        self.lss.RESPONSE_TIMEOUT = 0.02
+        self.frames = self.network.frames
+
+    def boot_ups(self):
+        return [can_id - 0x700 for can_id, data in self.frames if 0x700 < can_id < 0x780 and data == b"\x00"]
+
+
+@pytest.fixture
+def bus():
+    return Bus()
+
+
+def test_unconfigured_devices_answer_only_lss(bus):
+    a = bus.devices["pressure-a"]
+    assert a.node_id == UNCONFIGURED and a.nmt_state == "INITIALISING" and bus.boot_ups() == []
+    bus.network.send_message(0x000, [0x01, 0])                       # NMT start all
+    bus.network.send_message(0x600 + 0x7F, [0x40, 0x00, 0x10, 0, 0, 0, 0, 0])   # an SDO to any node
+    for tick in range(1, 20):
+        a.on_tick(tick * 1e-3)
+    assert a.nmt_state == "INITIALISING" and a.counts["frames_sent"] == 0
+    bus.lss.send_switch_state_global(CONFIGURATION_STATE)
+    assert bus.lss.inquire_node_id() == UNCONFIGURED                 # both answer; the first is taken
+    assert bus.lss.inquire_lss_address(0x5B) == PRODUCT
+    assert {d.lss.state for d in bus.devices.values()} == {CONFIGURATION}
+
+
+def test_fast_scan_finds_each_transducer_and_gives_it_a_node_id(bus):
+    found = []
+    for node_id in (21, 22):
+        ok, address = bus.lss.fast_scan()
+        assert ok
+        found.append(address)
+        bus.lss.configure_node_id(node_id)
+        bus.lss.store_configuration()
+        bus.lss.send_switch_state_global(WAITING_STATE)             # it boots with its node ID
+    assert bus.lss.fast_scan() == (False, None)                     # no unconfigured device left
+    # the lowest LSS address first: serial 0x800, then 0xA01
+    assert found == [[VENDOR, PRODUCT, REVISION, 0x800], [VENDOR, PRODUCT, REVISION, 0xA01]]
+    a, b = bus.devices["pressure-a"], bus.devices["pressure-b"]
+    assert (b.node_id, a.node_id) == (21, 22) and bus.boot_ups() == [21, 22]
+    assert a.nmt_state == b.nmt_state == "PRE-OPERATIONAL"
+    assert a.integer(0x1800, 1) == 0x180 + 22 and a.integer(0x1014) == 0x80 + 22   # $NODEID COB-IDs follow
+    assert (a.lss.stored, b.lss.stored) == ((22, 1000), (21, 1000))
+
+
+def test_selective_switch_configures_the_one_serial_number(bus):
+    _no_answer_to_an_unknown_serial(bus)
+    for serial, node_id in ((0xA01, 30), (0x800, 31)):
+        assert bus.lss.send_switch_state_selective(VENDOR, PRODUCT, REVISION, serial)
+        assert bus.lss.inquire_lss_address(0x5D) == serial           # only that one is in configuration
+        assert bus.lss.inquire_node_id() == UNCONFIGURED
+        bus.lss.configure_node_id(node_id)
+        bus.lss.configure_bit_timing(3)                             # 250 kbit/s
+        bus.lss.store_configuration()
+        bus.lss.send_switch_state_global(WAITING_STATE)
+    a, b = bus.devices["pressure-a"], bus.devices["pressure-b"]
+    assert (a.node_id, b.node_id) == (30, 31) and bus.boot_ups() == [30, 31]
+    assert a.lss.stored == (30, 250) and a.lss.active_bit_rate_kbit == 1000   # not activated
+    bus.lss.send_switch_state_selective(VENDOR, PRODUCT, REVISION, 0xA01)
+    assert bus.lss.inquire_node_id() == 30
+
+
+def _no_answer_to_an_unknown_serial(bus):
+    """A selective switch to a serial number nobody has: no answer (LssError), both stay waiting."""
+    with pytest.raises(LssError, match="No LSS response"):
+        bus.lss.send_switch_state_selective(VENDOR, PRODUCT, REVISION, 0x999)
+    assert {d.lss.state for d in bus.devices.values()} == {WAITING}
+
+
+def test_configuration_answers_refuse_what_the_device_cannot_take(bus):
+    bus.lss.send_switch_state_selective(VENDOR, PRODUCT, REVISION, 0x800)
+    with pytest.raises(LssError, match="LSS Error: 1"):
+        bus.lss.configure_node_id(0)                                 # node IDs are 1..127 (or 0xFF)
+    with pytest.raises(LssError, match="LSS Error: 1"):
+        bus.lss.configure_bit_timing(5)                             # 100 kbit/s: not in its EDS
+    bus.lss.configure_bit_timing(2)
+    bus.lss.activate_bit_timing(10)
+    b = bus.devices["pressure-b"]
+    assert b.lss.active_bit_rate_kbit == 500 and b.lss.pending_node_id == UNCONFIGURED
+
+
+def test_identify_non_configured_and_remote_slave(bus):
+    answers = _lss_answers(bus, lambda: bus.lss.send_identify_non_configured_remote_slave())
+    assert answers == [0x50, 0x50]
+    bus.lss.send_switch_state_selective(VENDOR, PRODUCT, REVISION, 0x800)
+    bus.lss.configure_node_id(50)                                    # pending: no longer "non-configured"
+    answers = _lss_answers(bus, lambda: bus.lss.send_identify_non_configured_remote_slave())
+    assert answers == [0x50]
+    answers = _lss_answers(bus, lambda: bus.lss.send_identify_remote_slave(VENDOR, PRODUCT, REVISION, REVISION,
+                                                                            0x900, 0xFFFF))
+    assert answers == [0x4F]                                         # serial 0xA01 only
+
+
+def _lss_answers(bus, request):
+    before = len(bus.frames)
+    request()
+    return [data[0] for can_id, data in bus.frames[before:] if can_id == 0x7E4]
+
+
+def test_stored_configuration_is_what_the_next_power_on_starts_with(bus):
+    a, b = bus.devices["pressure-a"], bus.devices["pressure-b"]
+    bus.lss.send_switch_state_selective(VENDOR, PRODUCT, REVISION, 0xA01)
+    bus.lss.configure_node_id(40)
+    bus.lss.store_configuration()
+    bus.lss.send_switch_state_global(WAITING_STATE)
+    bus.lss.send_switch_state_selective(VENDOR, PRODUCT, REVISION, 0x800)
+    bus.lss.configure_node_id(41)                                    # not stored
+    bus.lss.send_switch_state_global(WAITING_STATE)
+    assert (a.node_id, b.node_id) == (40, 41)
+    sent = []
+    for device in (a, b):                                            # switched off and on again
+        device.start(1.0, sent.append)
+    assert (a.node_id, b.node_id) == (40, UNCONFIGURED)
+    assert [(m.arbitration_id, bytes(m.data)) for m in sent] == [(0x700 + 40, b"\x00")]
+
+
+def test_a_configured_device_takes_its_new_node_id_at_reset_communication():
+    valve = ValveDevice(VALVE_CYLINDER.make_plant(), 16)
+    bus = Bus({"valve": valve})
+    bus.lss.send_switch_state_global(CONFIGURATION_STATE)
+    assert bus.lss.inquire_node_id() == 16 and bus.lss.inquire_lss_address(0x5B) == 0x408
+    bus.lss.configure_node_id(12)
+    bus.lss.send_switch_state_global(WAITING_STATE)
+    assert valve.node_id == 16                                       # still: it was configured
+    bus.network.send_message(0x000, [0x82, 16])                      # NMT reset communication
+    assert valve.node_id == 12 and valve.nmt_state == "PRE-OPERATIONAL"
+    assert valve.integer(0x1400, 1) & 0x7FF == 0x200 + 12
+    bus.network.send_message(0x600 + 12, list(struct.pack("<BHB4x", 0x40, 0x1018, 2)))
+    assert (0x580 + 12, bytes([0x43, 0x18, 0x10, 2]) + struct.pack("<L", 0x408)) in bus.frames
+
+
+def test_node_ids_outside_the_range_are_refused():
+    with pytest.raises(ConfigError, match="0xFF"):
+        CanopenSlave(load_eds("cia404_pressure"), 0, 1e-3)
+    with pytest.raises(ConfigError, match="port A or B"):
+        TransducerNode(pressures, "C", 5, 1)
