@@ -8,6 +8,7 @@ import logging
 import math
 import struct
 import tomllib
+from pathlib import Path
 
 import canopen
 import pytest
@@ -216,6 +217,8 @@ def loops():
 
 
 def test_lss_gives_the_two_transducers_their_node_ids_and_the_loop_closes_with_their_pressures(loops):
+    """The law (robust-pi) is given the transducers' pressures; it steers by position and velocity,
+    so the loop tracks as with the shipped valve's own pressures (ITSE within 5 %)."""
     (found, transducers, valve, master), shipped = loops
     assert found == ["pressure-a", "pressure-b"]                              # lowest serial first
     assert {name: t.node_id for name, t in transducers.items()} == TRANSDUCER_IDS
@@ -242,3 +245,12 @@ def test_lss_gives_the_two_transducers_their_node_ids_and_the_loop_closes_with_t
 def test_without_the_transducers_tpdos_the_law_never_runs():
     _, _, _, master = transducer_loop(silent=True)
     assert master.steps == 0 and master.syncs > 1000
+
+
+def test_the_readme_declares_a_transducer_the_topology_takes():
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    section = readme.split("### Two transducers configured by LSS", 1)[1]
+    block = section.split("```toml\n", 1)[1].split("```", 1)[0]
+    devices = [{"name": "valve", "role": "valve"}, *tomllib.loads(block)["device"]]
+    (transducer,) = (d for d in parse_topology("README.md", None, devices).devices if d.kind == "cia404")
+    assert (transducer.port, transducer.node_id, transducer.cycle_s) == ("A", UNCONFIGURED, 0.001)
