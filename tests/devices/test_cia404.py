@@ -172,12 +172,14 @@ def commission_by_lss(exchange, transducers):
         network.lss.send_switch_state_global(0)
 
 
-def transducer_loop(silent=False):
-    """The loop of :data:`SPEC` with its port pressures from two transducers set up by LSS."""
+def transducer_loop(spec=SPEC, silent=False):
+    """The loop of ``spec`` with its port pressures from two transducers set up by LSS; the
+    LSS order, the transducers, the device the law drives, the master."""
     exchange = DirectExchange()
-    devices = SPEC.canopen_devices()
+    devices = spec.canopen_devices()
+    device = next(iter(devices.values()))       # the valve or the drive: it integrates the plant
     topology = parse_topology("t.toml", None, tomllib.loads(TOPOLOGY)["device"])
-    transducers = build_transducers(topology.devices, devices["valve"].sample, first_serial=0x1234_0002)
+    transducers = build_transducers(topology.devices, device.sample, first_serial=0x1234_0002)
     taps = exchange.attach({**devices, **transducers})
     for name in transducers:
         taps[name].start(0.0, lambda msg: None)
@@ -185,7 +187,7 @@ def transducer_loop(silent=False):
     if silent:
         for transducer in transducers.values():
             transducer.stages.append(Silent())
-    shipped = SPEC.canopen_master()
+    shipped = spec.canopen_master()
     profile = TransducerPressures(shipped.profile, {name: (TRANSDUCER_IDS[name], t.signal[-1])
                                                     for name, t in transducers.items()})
     master = CanopenMaster(shipped.drive, profile, shipped.law, shipped.reference, exchange,
@@ -197,8 +199,8 @@ def transducer_loop(silent=False):
         return law_step(signals, r)
 
     master.law.step = step
-    drive_nodes({**taps, "controller": master}, SPEC.link.build(), SPEC.duration_s)   # power on again: stored IDs
-    return found, transducers, devices["valve"], master
+    drive_nodes({**taps, "controller": master}, spec.link.build(), spec.duration_s)   # power on again: stored IDs
+    return found, transducers, device, master
 
 
 class Silent:
@@ -254,3 +256,17 @@ def test_the_readme_declares_a_transducer_the_topology_takes():
     devices = [{"name": "valve", "role": "valve"}, *tomllib.loads(block)["device"]]
     (transducer,) = (d for d in parse_topology("README.md", None, devices).devices if d.kind == "cia404")
     assert (transducer.port, transducer.node_id, transducer.cycle_s) == ("A", UNCONFIGURED, 0.001)
+
+
+def test_the_same_transducers_serve_the_402_drive_and_its_ndc_law():
+    spec = RunSpec(model="pump-cylinder", clock="virtual", duration_s=1.0, reference="step:0.05", law="ndc",
+                   link=LinkSpec(1_000_000), device="cia402")
+    found, _, drive, master = transducer_loop(spec)
+    shipped = run_canopen(spec)
+    assert found == ["pressure-a", "pressure-b"] and master.state is MasterState.RUNNING
+    assert master.fault_reactions == 0 and master.steps == shipped.master.steps
+    ratio = tracking_summary(master, spec.duration_s)["itse"] / tracking_summary(shipped.master, spec.duration_s)["itse"]
+    assert ratio == pytest.approx(1.0, rel=0.05)
+    last = master.law_signals[-1]                                 # NDC reads both port pressures
+    for port in "AB":
+        assert abs(last[f"Pressure{port}"] - drive.trace[f"Pressure{port}"][-1]) < 0.05
