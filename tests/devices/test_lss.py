@@ -7,6 +7,7 @@ timeout can be short: every answer has arrived when the request returns.
 """
 from __future__ import annotations
 
+import configparser
 import struct
 
 import pytest
@@ -17,7 +18,7 @@ from hydrahil.devices.canopen_slave import CanopenSlave
 from hydrahil.devices.cia404 import TransducerNode
 from hydrahil.devices.cia408 import ValveDevice
 from hydrahil.devices.config_exchange import DirectExchange
-from hydrahil.devices.eds import load_eds
+from hydrahil.devices.eds import eds_path, load_eds, shipped_eds
 from hydrahil.devices.slave.lss import CONFIGURATION, UNCONFIGURED, WAITING
 from hydrahil.drives import VALVE_CYLINDER
 from hydrahil.errors import ConfigError
@@ -196,3 +197,10 @@ def test_node_ids_outside_the_range_are_refused():
         CanopenSlave(load_eds("cia404_pressure"), 0, 1e-3)
     with pytest.raises(ConfigError, match="port A or B"):
         TransducerNode(pressures, "C", 5, 1)
+
+
+@pytest.mark.parametrize("name", shipped_eds())
+def test_every_shipped_eds_says_its_device_speaks_lss(name):
+    info = configparser.ConfigParser()
+    info.read_string(eds_path(name).read_text(encoding="ascii"))
+    assert info.getint("DeviceInfo", "LSS_Supported") == 1
