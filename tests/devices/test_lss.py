@@ -8,10 +8,15 @@ timeout can be short: every answer has arrived when the request returns.
 from __future__ import annotations
 
 import configparser
+import os
 import struct
+import threading
 
+import can
+import canopen
 import pytest
 from canopen.lss import LssError
+from test_canopen_slave import wait_for
 
 from hydrahil.devices.canopen_master import RoutedNetwork
 from hydrahil.devices.canopen_slave import CanopenSlave
@@ -22,6 +27,7 @@ from hydrahil.devices.eds import eds_path, load_eds, shipped_eds
 from hydrahil.devices.slave.lss import CONFIGURATION, UNCONFIGURED, WAITING
 from hydrahil.drives import VALVE_CYLINDER
 from hydrahil.errors import ConfigError
+from hydrahil.runtime.realtime import run_realtime
 
 VENDOR, PRODUCT, REVISION = 0, 0x404, 0x00010000
 #: Serial numbers: the first differs from the second in bit 0 and bit 9 only.
@@ -204,3 +210,40 @@ def test_every_shipped_eds_says_its_device_speaks_lss(name):
     info = configparser.ConfigParser()
     info.read_string(eds_path(name).read_text(encoding="ascii"))
     assert info.getint("DeviceInfo", "LSS_Supported") == 1
+
+
+def test_lss_in_real_time_over_a_python_can_bus():
+    """The same over python-can's virtual bus, each transducer on its own wall-clock thread."""
+    channel = f"hydrahil-lss-{os.getpid()}"
+    devices = {serial: TransducerNode(pressures, port, UNCONFIGURED, serial)
+               for port, serial in zip("AB", SERIALS.values(), strict=True)}
+    network = canopen.Network()
+    network.connect(interface="virtual", channel=channel, receive_own_messages=False)
+    buses = [can.Bus(interface="virtual", channel=channel) for _ in devices]
+    stop = threading.Event()
+    threads = [threading.Thread(target=run_realtime, args=(device, bus, None, stop), kwargs={"spin_s": 0.0})
+               for device, bus in zip(devices.values(), buses, strict=True)]
+    for thread in threads:
+        thread.start()
+    network.lss.RESPONSE_TIMEOUT = 0.25                              # answers come within a tick or two
+    try:
+        wait_for(lambda: all(d.integer(0x9130, 1) > 0 for d in devices.values()))       # ticking: powered on
+        ok, address = network.lss.fast_scan()
+        assert ok and address == [VENDOR, PRODUCT, REVISION, 0x800]
+        network.lss.configure_node_id(23)
+        network.lss.store_configuration()
+        network.lss.send_switch_state_global(WAITING_STATE)
+        assert network.lss.send_switch_state_selective(VENDOR, PRODUCT, REVISION, 0xA01)
+        network.lss.configure_node_id(24)
+        network.lss.send_switch_state_global(WAITING_STATE)
+        wait_for(lambda: all(d.nmt_state == "PRE-OPERATIONAL" for d in devices.values()))
+        assert {serial: d.node_id for serial, d in devices.items()} == {0xA01: 24, 0x800: 23}
+        node = network.add_node(24, load_eds("cia404_pressure", 24))
+        assert node.sdo[0x1018][4].raw == 0xA01 and node.sdo[0x6131][1].raw == 0x004E0000
+    finally:
+        stop.set()
+        for thread in threads:
+            thread.join(5)
+        network.disconnect()
+        for bus in buses:
+            bus.shutdown()
