@@ -370,6 +370,7 @@ class CanopenSlave(TickedNode):
         self._boot(now)
 
     def _clear(self, application: bool) -> None:
+        """What a reset clears (see :meth:`_reset`), up to INITIALISING; no boot yet."""
         self.lss.node_id_activated()
         if self.lss.active_node_id != self.node_id:
             self._renumber(self.lss.active_node_id)
