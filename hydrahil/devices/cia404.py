@@ -82,7 +82,7 @@ class TransducerNode(CanopenSlave):
         if port not in PORTS:
             raise ConfigError(f"a pressure transducer measures port {' or '.join(PORTS)}, not {port!r}")
         if od is None:
-            od = load_eds(EDS_NAME, None if node_id == UNCONFIGURED else node_id)
+            od = load_eds(EDS_NAME, node_id)
             event_timer = od.get_variable(TPDO_COMM, 5)
             if event_timer is not None:
                 event_timer.default = max(1, round(cycle_s * 1e3))

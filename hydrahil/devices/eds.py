@@ -9,6 +9,7 @@ from pathlib import Path
 
 import canopen
 
+from hydrahil.devices.slave.lss import UNCONFIGURED
 from hydrahil.errors import ConfigError
 
 _NAME = re.compile(r"^[a-z0-9_]+$")
@@ -47,9 +48,11 @@ def load_eds(name: str, node_id: int | None = None) -> canopen.ObjectDictionary:
     so also from a zipped package).
 
     ``node_id`` resolves the ``$NODEID`` defaults (COB-IDs) and is recorded as the
-    dictionary's ``node_id``.
+    dictionary's ``node_id``; 0xFF (a device waiting for its node ID by LSS) is none.
     """
     entry = _eds_file(name)
+    if node_id == UNCONFIGURED:
+        node_id = None
     if node_id is not None and not 1 <= node_id <= 127:
         raise ConfigError(f"CANopen node ID {node_id} out of range 1..127")
     stream = io.StringIO(entry.read_text(encoding="ascii"))

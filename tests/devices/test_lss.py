@@ -20,12 +20,14 @@ from test_canopen_slave import wait_for
 
 from hydrahil.devices.canopen_master import RoutedNetwork
 from hydrahil.devices.canopen_slave import CanopenSlave
+from hydrahil.devices.cia402 import DriveDevice
 from hydrahil.devices.cia404 import TransducerNode
+from hydrahil.devices.cia406 import EncoderNode
 from hydrahil.devices.cia408 import ValveDevice
 from hydrahil.devices.config_exchange import DirectExchange
 from hydrahil.devices.eds import eds_path, load_eds, shipped_eds
 from hydrahil.devices.slave.lss import CONFIGURATION, UNCONFIGURED, WAITING
-from hydrahil.drives import VALVE_CYLINDER
+from hydrahil.drives import PUMP_CYLINDER, VALVE_CYLINDER
 from hydrahil.errors import ConfigError
 from hydrahil.runtime.realtime import run_realtime
 
@@ -247,3 +249,19 @@ def test_lss_in_real_time_over_a_python_can_bus():
         network.disconnect()
         for bus in buses:
             bus.shutdown()
+
+
+def test_every_emulated_device_can_start_unconfigured_and_get_its_node_id():
+    plant, pump = VALVE_CYLINDER.make_plant(), PUMP_CYLINDER.make_plant()
+    devices = {"valve": ValveDevice(plant, UNCONFIGURED), "drive": DriveDevice(PUMP_CYLINDER, pump, UNCONFIGURED),
+               "encoder": EncoderNode(lambda now: None, UNCONFIGURED, 1e-3)}
+    bus = Bus(devices)
+    assert bus.boot_ups() == [] and {d.nmt_state for d in devices.values()} == {"INITIALISING"}
+    for product, node_id in ((0x408, 16), (0x402, 32), (0x406, 17)):   # each the only one of its product
+        assert bus.lss.send_switch_state_selective(0, product, 0x00010000, 1)
+        bus.lss.configure_node_id(node_id)
+        bus.lss.send_switch_state_global(WAITING_STATE)
+    assert bus.boot_ups() == [16, 32, 17]
+    for device in devices.values():
+        assert device.nmt_state == "PRE-OPERATIONAL"
+        assert device.integer(0x1800, 1) & 0x7FF == 0x180 + device.node_id
