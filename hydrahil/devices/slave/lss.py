@@ -9,9 +9,9 @@ it takes a pending node ID and bit timing, stores them, and tells its identity.
 
 A slave whose node ID is :data:`UNCONFIGURED` (0xFF) does not boot: it answers LSS only.
 Once it has a pending node ID, the switch back to the waiting state activates it (the
-slave boots, :meth:`LssSlave.on_activate`); a configured slave's new node ID becomes
-active at its next NMT reset communication. What store configuration saved is what the
-slave starts with at its next power-on.
+slave resets its communication and boots with it: the ``on_activate`` callback); a
+configured slave's new node ID becomes active at its next NMT reset communication.
+What store configuration saved is what the slave starts with at its next power-on.
 """
 from __future__ import annotations
 
