@@ -181,6 +181,9 @@ def parse_topology(where: str, table: Any, devices: Any) -> Topology | None:
     names = [d.name for d in specs]
     if len(set(names)) < len(names) or "controller" in names:
         raise ConfigError(f"{where}: device names must be unique and not 'controller'")
+    node_ids = [d.node_id for d in specs if d.node_id is not None and d.node_id != NODE_ID_BY_LSS]
+    if len(set(node_ids)) < len(node_ids):
+        raise ConfigError(f"{where}: cia404 devices need their own node IDs, got {sorted(node_ids)}")
     valves = [d for d in specs if d.role == "valve"]
     if len(valves) != 1:
         raise ConfigError(f"{where}: a topology has exactly one device of role valve, got {len(valves)}")

@@ -150,6 +150,15 @@ def test_a_bad_transducer_device_is_one_config_error(change, message):
         parse_topology("t.toml", None, devices)
 
 
+def test_two_transducers_on_one_node_id_are_refused():
+    devices = tomllib.loads(TOPOLOGY)["device"]
+    devices[1]["node_id"] = devices[2]["node_id"] = 9
+    with pytest.raises(ConfigError, match=r"cia404 devices need their own node IDs, got \[9, 9\]"):
+        parse_topology("t.toml", None, devices)
+    devices[1]["node_id"] = devices[2]["node_id"] = 0xFF       # both by LSS: fine
+    assert len(parse_topology("t.toml", None, devices).devices) == 3
+
+
 # --- the closed loop: 408 valve, 406 encoder, two 404 transducers, hydrahil's master ------------
 TRANSDUCER_IDS = {"pressure-a": 21, "pressure-b": 22}
 
