@@ -10,11 +10,12 @@ reports SIGPIPE. Errors are one ``error:`` line on stderr (a traceback with ``--
 from __future__ import annotations
 
 import argparse
+import difflib
 import os
 import sys
 from importlib import metadata
 
-from hydrahil.errors import ConfigError, HydrahilError
+from hydrahil.errors import BusError, ConfigError, HydrahilError
 
 SUBCOMMANDS = ("demo", "plant", "controller", "study", "sweep", "analyze", "busload", "tune", "matrix")
 #: Exit code of a bad value on the command line (argparse's own).
@@ -24,10 +25,58 @@ BROKEN_PIPE = 141
 
 
 class OneLineErrorParser(argparse.ArgumentParser):
-    """argparse with usage errors as one ``error:`` line pointing at ``--help``."""
+    """argparse with usage errors as one ``error:`` line pointing at this (sub)command's ``--help``."""
 
     def error(self, message):
         self.exit(USAGE_ERROR, f"error: {message} (see '{self.prog} --help')\n")
+
+
+def _command_parsers(parser: argparse.ArgumentParser) -> dict[tuple[str, ...], argparse.ArgumentParser]:
+    """Every parser under ``parser`` by its command words, ``()`` for ``parser`` itself."""
+    found: dict[tuple[str, ...], argparse.ArgumentParser] = {(): parser}
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                found.update({(name, *words): p for words, p in _command_parsers(sub).items()})
+    return found
+
+
+def refuse_unknown(parser: argparse.ArgumentParser, extras: list[str]) -> None:
+    """Refuse ``extras`` that ``parser`` did not take, naming the closest flag of its command for each."""
+    flags = [flag for action in parser._actions for flag in action.option_strings]
+    hints = []
+    for extra in extras:
+        close = difflib.get_close_matches(extra.split("=", 1)[0], flags, n=1) if extra.startswith("-") else []
+        if close:
+            hints.append(f"did you mean {close[0]}?")
+    parser.error(f"unrecognized arguments: {' '.join(extras)}" + (f"; {' '.join(hints)}" if hints else ""))
+
+
+def _chosen_parser(parser: argparse.ArgumentParser, args: argparse.Namespace) -> argparse.ArgumentParser:
+    """The deepest (sub)command parser that ``args`` went through."""
+    parsers = _command_parsers(parser)
+    words = tuple(w for w in (getattr(args, "command", None), getattr(args, "action", None)) if w)
+    while words not in parsers:
+        words = words[:-1]
+    return parsers[words]
+
+
+#: Buses that need no hardware and no root, as flags.
+NO_HARDWARE_BUSES = "-i udp_multicast -c 239.74.163.2 (nodes in separate processes) or -i virtual (one process)"
+#: The command that runs the whole loop without any bus setup.
+TRY_DEMO = "or try 'hydrahil demo' (the whole loop in one process)"
+
+
+def bus_hint(message: str) -> str | None:
+    """What to do about the bus error ``message``, or None when it says so itself."""
+    if 'interface type "None"' in message:
+        return f"no bus given and no python-can config: pass -i socketcan -c vcan0, {NO_HARDWARE_BUSES}, {TRY_DEMO}"
+    if "[Errno 97]" in message:
+        return f"this system has no SocketCAN: pass {NO_HARDWARE_BUSES}, {TRY_DEMO}"
+    if "[Errno 19]" in message:
+        return (f"no such CAN device: create one (sudo ip link add dev vcan0 type vcan; sudo ip link set up vcan0) "
+                f"or pass {NO_HARDWARE_BUSES}, {TRY_DEMO}")
+    return None
 
 
 def _installed_version() -> str:
@@ -49,9 +98,14 @@ def build_parser() -> argparse.ArgumentParser:
                     "Start with 'hydrahil demo' (no vcan, no root).")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     parser.add_argument("--version", action="version", version=f"%(prog)s {_installed_version()}")
-    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True,
+                                       parser_class=OneLineErrorParser)
     for name in SUBCOMMANDS:
         importlib.import_module(f"hydrahil.commands.{name}").add_subparser(subparsers)
+    for words, command in _command_parsers(parser).items():
+        if words:  # --debug after the subcommand too; unset there, it keeps the top level's value
+            command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                                 help="show tracebacks on errors")
     return parser
 
 
@@ -59,13 +113,16 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point; errors print as one ``error:`` line with a non-zero exit unless --debug."""
     argv = sys.argv[1:] if argv is None else argv
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extras = parser.parse_known_args(argv)
+    if extras:
+        refuse_unknown(_chosen_parser(parser, args), extras)
     try:
         return args.run(args)
     except HydrahilError as exc:
         if args.debug:
             raise
-        print(f"error: {exc}", file=sys.stderr)
+        hint = bus_hint(str(exc)) if isinstance(exc, BusError) else None
+        print(f"error: {exc}" + (f"; {hint}" if hint else ""), file=sys.stderr)
         return USAGE_ERROR if isinstance(exc, ConfigError) else 1
     except KeyboardInterrupt:
         return 130

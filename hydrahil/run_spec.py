@@ -48,6 +48,8 @@ CANOPEN_NODE_IDS = {"cia408": 16, "cia402": 32}
 CANOPEN_EDS = {"cia408": ("cia408_valve", "cia406_encoder"), "cia402": ("cia402_drive", "cia406_encoder")}
 #: Ticks a traced node may record in one run (a trace row costs a few hundred bytes).
 TRACE_TICKS_LIMIT = 1_000_000
+#: Shortest controller cycle [s]: a traced run of it lasts at most ``TRACE_TICKS_LIMIT`` of these.
+SHORTEST_CYCLE_S = 0.5e-3
 
 
 @dataclass(frozen=True)
@@ -102,12 +104,14 @@ def _shown(value: float) -> str:
 #: Range of every number of a run, in SI units (``RunSpec`` field or option name -> range).
 RANGES = {
     "duration_s": Range(0.0, 7 * 86400.0, "s", open_low=True),
-    "cycle_s": Range(0.5e-3, 0.1, "s"),
+    "cycle_s": Range(SHORTEST_CYCLE_S, 0.1, "s"),
     "timeout_cycles": Range(1, 1_000_000, integer=True),
     "stale_cycles": Range(1, 1_000_000, integer=True),
     "spin_s": Range(0.0, 1e-3, "s"),
     "echo_count": Range(1, 100_000, integer=True),
     "bitrate": Range(*BITRATE_RANGE, "bit/s", integer=True),
+    "bus_bitrate": Range(5_000, 1_000_000, "bit/s", integer=True),        # classic CAN, as controllers offer
+    "bus_data_bitrate": Range(5_000, 16_000_000, "bit/s", integer=True),  # CAN FD's data phase
     "seed": Range(0, 2**32 - 1, integer=True),
     "latency_s": Range(0.0, 1.0, "s"),
     "jitter_s": Range(0.0, 1.0, "s"),
@@ -119,7 +123,8 @@ RANGES = {
     "timer_slack_ns": Range(1, 1e9, "ns", integer=True),
     "resolution": Range(0.0, 1000.0, open_low=True),
     "count": Range(1, 100_000, integer=True),
-    "study_duration_s": Range(0.0, 600.0, "s", open_low=True),
+    # a lockstep run of a study, sweep or search: its trace fits at every cycle
+    "study_duration_s": Range(0.0, TRACE_TICKS_LIMIT * SHORTEST_CYCLE_S, "s", open_low=True),
     "workers": Range(1, 256, integer=True),
     "node_id": Range(1, 127, integer=True),
     "heartbeat_s": Range(1e-3, 65.535, "s"),
@@ -176,6 +181,12 @@ class BusSpec:
     channel: str | int | None = None
     bitrate: int | None = None
     options: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.bitrate is not None:
+            RANGES["bus_bitrate"].check("bus bit rate", self.bitrate)
+        if self.options.get("data_bitrate") is not None:
+            RANGES["bus_data_bitrate"].check("bus data bit rate", self.options["data_bitrate"])
 
     def open(self) -> can.BusABC:
         """Open the bus (a :class:`~hydrahil.errors.BusError` when it cannot be)."""

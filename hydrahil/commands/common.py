@@ -24,6 +24,7 @@ from hydrahil.run_spec import (  # noqa: F401 (re-exported)
     CANOPEN_NODE_IDS,
     DEVICES,
     RANGES,
+    TRACE_TICKS_LIMIT,
     BusSpec,
     HostSpec,
     LinkSpec,
@@ -59,35 +60,56 @@ def _number(text: str, kind: Callable[[str], _Number]) -> _Number:
             f"not {'an integer' if kind is int else 'a number'}: {text!r}") from None
 
 
-def in_range(name: str, scale: float = 1.0, unit: str | None = None) -> Callable[[str], float]:
+class RangeType:
     """argparse type: a number whose SI value (``scale`` x the given one) lies in ``RANGES[name]``.
 
-    ``unit`` names the unit the option is given in (default: the range's SI unit).
+    ``unit`` names the unit the option is given in (default: the range's SI unit);
+    :attr:`text` is the range as an option's ``--help`` shows it.
     """
-    bound = RANGES[name]
 
-    def parse(text: str) -> float:
-        value = _number(text, int if bound.integer and scale == 1.0 else float)
-        if not bound.contains(value * scale):
-            raise argparse.ArgumentTypeError(f"must be {bound.text(scale, unit)}, got {text}")
+    def __init__(self, name: str, scale: float = 1.0, unit: str | None = None) -> None:
+        self.__name__ = name  # argparse names the type in its messages
+        self.bound, self.scale, self.unit = RANGES[name], scale, unit
+
+    @property
+    def text(self) -> str:
+        """The range in the option's unit, e.g. ``"0.5..100 ms"``."""
+        return self.bound.text(self.scale, self.unit)
+
+    def __call__(self, text: str) -> float:
+        value = _number(text, int if self.bound.integer and self.scale == 1.0 else float)
+        if not self.bound.contains(value * self.scale):
+            raise argparse.ArgumentTypeError(f"must be {self.text}, got {text}")
         return value
 
-    parse.__name__ = name  # argparse names the type in its messages
-    return parse
+
+def in_range(name: str, scale: float = 1.0, unit: str | None = None) -> RangeType:
+    """argparse type of ``RANGES[name]`` (:class:`RangeType`)."""
+    return RangeType(name, scale, unit)
 
 
-def number_list(name: str, scale: float = 1.0, unit: str | None = None) -> Callable[[str], tuple[float, ...]]:
-    """argparse type: a comma-separated list of numbers, each as :func:`in_range`."""
-    one = in_range(name, scale, unit)
+class RangeListType:
+    """argparse type: a comma-separated list of numbers, each as :class:`RangeType`."""
 
-    def parse(text: str) -> tuple[float, ...]:
+    def __init__(self, name: str, scale: float = 1.0, unit: str | None = None) -> None:
+        self.__name__ = f"{name} list"
+        self.one = RangeType(name, scale, unit)
+
+    @property
+    def text(self) -> str:
+        """The range of each item in the option's unit."""
+        return self.one.text
+
+    def __call__(self, text: str) -> tuple[float, ...]:
         items = [item for item in text.split(",") if item.strip()]
         if not items:
             raise argparse.ArgumentTypeError(f"not a comma-separated list of numbers: {text!r}")
-        return tuple(one(item) for item in items)
+        return tuple(self.one(item) for item in items)
 
-    parse.__name__ = f"{name} list"
-    return parse
+
+def number_list(name: str, scale: float = 1.0, unit: str | None = None) -> RangeListType:
+    """argparse type of a list of ``RANGES[name]`` numbers (:class:`RangeListType`)."""
+    return RangeListType(name, scale, unit)
 
 
 def add_model_arguments(parser: argparse.ArgumentParser, device: bool = False) -> None:
@@ -120,11 +142,12 @@ def add_device_arguments(parser: argparse.ArgumentParser, role: str) -> None:
     group.add_argument("--node-id", type=in_range("node_id"), default=None, metavar="N",
                        help=f"CANopen node ID of the device, {RANGES['node_id'].text()} (default: {ids})")
     group.add_argument("--encoder-node-id", type=in_range("node_id"), default=None, metavar="N",
-                       help="CANopen node ID of the position encoder (default: --node-id + 1)")
+                       help=f"CANopen node ID of the position encoder, {RANGES['node_id'].text()} "
+                            "(default: --node-id + 1)")
     group.add_argument("--master-node-id", type=in_range("node_id"), default=spec_default("master_node_id"),
                        metavar="N",
-                       help="CANopen node ID of the master's heartbeat, watched by the devices "
-                            "(default: %(default)s)")
+                       help=f"CANopen node ID of the master's heartbeat, watched by the devices, "
+                            f"{RANGES['node_id'].text()} (default: %(default)s)")
     group.add_argument("--heartbeat-ms", type=in_range("heartbeat_s", 1e-3, "ms"),
                        default=round(spec_default("heartbeat_s") * 1e3), metavar="MS",
                        help=f"heartbeat producer time of the devices and the master, "
@@ -139,11 +162,15 @@ def add_device_arguments(parser: argparse.ArgumentParser, role: str) -> None:
                            help="with --device cia408: the position encoder's own EDS file (default: shipped)")
 
 
-def add_run_arguments(parser: argparse.ArgumentParser, default_duration: float | None) -> None:
-    """``--duration``, ``--log``, ``--json``."""
-    parser.add_argument("--duration", type=in_range("duration_s"), default=default_duration, metavar="S",
-                        help="run time in seconds, {} (default: {})".format(
-                            RANGES["duration_s"].text(),
+def add_run_arguments(parser: argparse.ArgumentParser, default_duration: float | None, traced: bool = False) -> None:
+    """``--duration``, ``--log``, ``--json``; ``traced``: the command records a trace of every tick,
+    whose limit the help of ``--duration`` names too."""
+    duration = in_range("duration_s")
+    trace = (f"; at most {TRACE_TICKS_LIMIT} ticks of trace, {TRACE_TICKS_LIMIT * 1e-3:g} s at a 1 ms cycle"
+             if traced else "")
+    parser.add_argument("--duration", type=duration, default=default_duration, metavar="S",
+                        help="run time in seconds, {}{} (default: {})".format(
+                            duration.text, trace,
                             "until SIGINT/SIGTERM" if default_duration is None else f"{default_duration:g}"))
     parser.add_argument("--log", default=None, metavar="FILE",
                         help="record every frame in a python-can log format chosen by the suffix "
@@ -295,6 +322,10 @@ def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
     """python-can's own bus flags: ``-i/--interface``, ``-c/--channel``, ``-b/--bitrate``, ..."""
     can.cli.add_bus_arguments(parser, group_title="bus (as python-can's tools; unset flags "
                                                   "fall back to python-can's config file and CAN_* env vars)")
+    for action in parser._actions:  # python-can's bit rates as plain int: give them their range
+        if action.dest in ("bitrate", "data_bitrate"):
+            action.type = in_range(f"bus_{action.dest}")
+            action.help = f"{(action.help or '').rstrip('.')}, {action.type.text}"
 
 
 def bus_spec(args: argparse.Namespace) -> BusSpec:

@@ -45,7 +45,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("demo", help="closed loop on an in-process bus (no vcan, no root)",
                                    description=DESCRIPTION)
     common.add_model_arguments(parser, device=True)
-    common.add_run_arguments(parser, spec_default("duration_s"))
+    common.add_run_arguments(parser, spec_default("duration_s"), traced=True)
     common.add_law_arguments(parser)
     parser.add_argument("--plot", default="hydrahil-demo.png", metavar="FILE",
                         help="PNG of the run (default: %(default)s; 'none' to skip)")

@@ -14,4 +14,6 @@ def add_fault_arguments(parser: argparse.ArgumentParser) -> None:
                             f"kinds: {', '.join(KINDS)}; e.g. drop:1.0:0.05:sender=controller "
                             "or noise:0:inf:signal=PressureA,sigma=2")
     group.add_argument("--scenario", default=None, metavar="FILE",
-                       help="faults from a TOML or JSON file ([[fault]] tables: kind, start_s, duration_s, options)")
+                       help="faults from a TOML or JSON file: [[fault]] tables of kind, start_s, duration_s "
+                            "(default: inf) and the kind's options as keys of the same table, e.g. "
+                            "kind = \"drop\", start_s = 1.0, duration_s = 0.05, sender = \"controller\"")

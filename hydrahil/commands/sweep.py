@@ -54,14 +54,16 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
                                              f"{RANGES['cycle_s'].text(1e-3, 'ms')} (default: on each "
                                              "sensor set, as the demo)")
     parser.add_argument("--seeds", type=common.in_range("count"), default=1, metavar="N",
-                        help="replicates of every combination, each with its own seed (default: 1)")
+                        help=f"replicates of every combination, each with its own seed, {RANGES['count'].text()} "
+                             "(default: 1)")
     parser.add_argument("--seed", type=common.in_range("seed"), default=0,
                         help=f"root of the SeedSequence of the runs' seeds, {RANGES['seed'].text()} (default: 0)")
     group = parser.add_argument_group("modelled link")
     common.add_link_model_arguments(group)
     add_executor_arguments(parser)
     parser.add_argument("--chunk", type=common.in_range("count"), default=None, metavar="N",
-                        help="runs per task of the executor (default: about 4 tasks per worker)")
+                        help=f"runs per task of the executor, {RANGES['count'].text()} "
+                             "(default: about 4 tasks per worker)")
     parser.add_argument("--csv", default="hydrahil-sweep.csv", metavar="FILE",
                         help="table of the runs (default: %(default)s; 'none' to skip)")
     parser.add_argument("--plot", default="hydrahil-sweep.png", metavar="FILE",

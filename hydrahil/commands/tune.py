@@ -31,8 +31,15 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
                                    description=DESCRIPTION)
     actions = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
 
-    check = actions.add_parser("check", help="printed law: Hurwitz (or sampled radius) over the grid")
-    check.add_argument("--law", default="robust-pi-printed", choices=("robust-pi-printed",))
+    check = actions.add_parser(
+        "check", help="printed law: Hurwitz (or sampled radius) over the grid",
+        description="Robust-stability check of the chapter-1 printed law (robust-pi-printed) with a printed "
+                    "gain set over the valve cylinder's 162-point uncertainty grid: the largest real part "
+                    "of the closed loop's eigenvalues in continuous time, or with --dt the largest "
+                    "spectral radius of the loop sampled at that period with one cycle of delay. Prints "
+                    "the verdict, the worst grid point and how many points are unstable.")
+    check.add_argument("--law", default="robust-pi-printed", choices=("robust-pi-printed",),
+                       help="law checked (default: %(default)s)")
     check.add_argument("--gains", default="eq39", metavar="SET",
                        help="printed gain set of the law (default: %(default)s)")
     check.add_argument("--dt", type=common.in_range("cycle_s"), default=None, metavar="SECONDS",
@@ -41,11 +48,22 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     check.add_argument("--json", action="store_true", help="print the verdict as one JSON object")
     check.set_defaults(run=run_check)
 
-    sca = actions.add_parser("sca", help="sine-cosine algorithm (chapter 1)")
+    sca = actions.add_parser(
+        "sca", help="sine-cosine algorithm (chapter 1)",
+        description="Search the gains of a law with the sine-cosine algorithm of chapter 1 (default: "
+                    "robust-pi-printed's K1, K2 on the valve cylinder's grid, ITSE), seeded, the "
+                    "candidates evaluated in parallel. Prints the tuned gains next to the printed ones "
+                    "with both costs, and a warning naming every gain that ended on a search bound.")
     _search_arguments(sca, "robust-pi-printed", "valve-cylinder", "itse", agents=10, iterations=29)
     sca.set_defaults(run=run_search, algorithm="sca")
 
-    pso = actions.add_parser("pso", help="particle swarm optimisation (chapter 3)")
+    pso = actions.add_parser(
+        "pso", help="particle swarm optimisation (chapter 3)",
+        description="Search the gains of a law with the particle swarm of chapter 3 (default: the fuzzy "
+                    "sliding-mode law on the identified plant, summed absolute error), seeded, the "
+                    "candidates evaluated in parallel on the ideal loop or in lockstep over CAN. Prints "
+                    "the tuned gains next to the printed ones with both costs, and a warning naming "
+                    "every gain that ended on a search bound.")
     _search_arguments(pso, "fsmc", "identified", "sum-abs", agents=20, iterations=50)
     pso.set_defaults(run=run_search, algorithm="pso")
 

@@ -76,10 +76,10 @@ ENCODER_POSITION = (Need(POSITION_VALUE, 0, "position value", (UNSIGNED32, INTEG
 ENCODER_SPEED = Need(SPEED_VALUE, 1, "speed value", (INTEGER16,), pdo=True)
 MEASURING_STEP_NEED = Need(MEASURING_STEP, 1, "position step setting", (UNSIGNED32,))
 #: Where each drive signal comes from, for the text of a refusal.
-SIGNAL_SOURCES = {"PistonVelocity": "the encoder's 0x6030 sub 1 (speed value)",
-                  "PressureA": "the valve's 0x2101 / 0x2102 (port pressures)",
-                  "PressureB": "the valve's 0x2101 / 0x2102 (port pressures)",
-                  "LoadPressure": "the valve's 0x6381 (pressure actual value) or 0x2101 / 0x2102 (port pressures)"}
+SIGNAL_SOURCES = {"PistonVelocity": "0x6030 sub 1 (speed value)",
+                  "PressureA": "0x2101 / 0x2102 (port pressures)",
+                  "PressureB": "0x2101 / 0x2102 (port pressures)",
+                  "LoadPressure": "0x6381 (pressure actual value) or 0x2101 / 0x2102 (port pressures)"}
 
 
 class Valve408Master:
@@ -181,9 +181,10 @@ class Valve408Master:
         missing = [name for name in needed if name not in self.provided_signals()]
         if missing:
             name = getattr(law, "name", "of the drive")
-            source = self.sources["encoder" if missing[0] == "PistonVelocity" else "valve"]
-            raise ConfigError(f"law {name} reads {missing[0]}, and {source} has no {SIGNAL_SOURCES[missing[0]]}"
-                              " for it: choose a law that does without (--law)")
+            device = "encoder" if missing[0] == "PistonVelocity" else "valve"
+            raise ConfigError(f"law {name} reads {missing[0]}, and {self.sources[device]} has no object "
+                              f"{SIGNAL_SOURCES[missing[0]]} the {device} needs to send it: choose a law that "
+                              "does without (--law)")
 
     def _status_objects(self) -> list[Need]:
         pressures = {"ports": list(PORT_PRESSURES), "load": [LOAD_PRESSURE_NEED], None: []}[self.pressure]

@@ -35,9 +35,11 @@ class Overridable:
 
     def with_overrides(self, **overrides):
         """Copy with some parameters replaced; unknown names are refused."""
-        unknown = set(overrides) - {f.name for f in fields(self)}
+        names = [f.name for f in fields(self)]
+        unknown = set(overrides) - set(names)
         if unknown:
-            raise ConfigError(f"unknown plant parameter(s): {', '.join(sorted(unknown))}")
+            raise ConfigError(f"unknown plant parameter(s): {', '.join(sorted(unknown))}; "
+                              f"{type(self).__name__} has {', '.join(names)}")
         return replace(self, **overrides)
 
     @cached_property

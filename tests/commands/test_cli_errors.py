@@ -1,4 +1,5 @@
 """Bad input on the command line: one ``error:`` line, no traceback; exit 2 for a bad value, 1 for the rest."""
+import os
 import subprocess
 import sys
 
@@ -107,3 +108,51 @@ def test_j1939_matrix_whose_node_sends_from_the_null_address(tmp_path):
     path.write_text(text)
     assert_one_line_error(hydrahil("demo", "--dbc", str(path), "--duration", "0.05", "--plot", "none"),
                           "source address 0xfe")
+
+
+def test_no_bus_given_names_the_flags_and_the_demo(tmp_path):
+    # no -i and no python-can config (an empty HOME and working directory, no CAN_* variables)
+    env = {key: value for key, value in os.environ.items() if not key.startswith("CAN_")}
+    env.update(HOME=str(tmp_path), XDG_CONFIG_HOME=str(tmp_path), PYTHONPATH=os.pathsep.join(sys.path))
+    for command in ("plant", "controller"):
+        result = subprocess.run([sys.executable, "-m", "hydrahil", command, "--duration", "0.1"], cwd=tmp_path,
+                                env=env, capture_output=True, text=True, timeout=60)
+        for flag in ("-i virtual", "-i udp_multicast", "-i socketcan -c vcan0", "hydrahil demo"):
+            assert_one_line_error(result, flag, 1)
+
+
+def test_a_missing_socketcan_names_the_udp_multicast_fallback():
+    from hydrahil.cli import bus_hint
+
+    hint = bus_hint("cannot open bus {'interface': 'socketcan', 'channel': 'vcan0'}: "
+                    "[Errno 97] Address family not supported by protocol")
+    assert hint is not None and "no SocketCAN" in hint
+    assert "-i udp_multicast" in hint and "-i virtual" in hint and "hydrahil demo" in hint
+
+
+@pytest.mark.parametrize("argv, help_of, suggestion", [
+    (["demo", "--durration", "5"], "hydrahil demo --help", "did you mean --duration?"),
+    (["sweep", "--seds", "2"], "hydrahil sweep --help", "did you mean --seeds?"),
+    (["tune", "pso", "--itrations", "3"], "hydrahil tune pso --help", "did you mean --iterations?"),
+    (["matrix", "check", "--bindng", "x.toml"], "hydrahil matrix check --help", "did you mean --binding?"),
+])
+def test_an_unknown_flag_names_the_subcommands_help_and_the_closest_flag(argv, help_of, suggestion):
+    result = hydrahil(*argv)
+    assert_one_line_error(result, f"(see '{help_of}')", 2)
+    assert suggestion in result.stderr
+
+
+def test_an_unknown_plant_parameter_lists_the_valid_names():
+    result = hydrahil("demo", "--param", "nosuch=1", "--duration", "0.1", "--plot", "none")
+    assert_one_line_error(result, "unknown plant parameter(s): nosuch", 2)
+    from dataclasses import fields
+
+    from hydrahil.plants.valve_cylinder import ValveCylinderParams
+    assert all(f.name in result.stderr for f in fields(ValveCylinderParams))
+
+
+@pytest.mark.parametrize("argv", [["--debug", "demo", "--param", "nosuch=1", "--plot", "none"],
+                                  ["demo", "--param", "nosuch=1", "--plot", "none", "--debug"]])
+def test_debug_shows_the_traceback_before_or_after_the_subcommand(argv):
+    result = hydrahil(*argv)
+    assert result.returncode != 0 and "Traceback" in result.stderr and "ConfigError" in result.stderr

@@ -27,6 +27,14 @@ OPTIONS = [
     (["plant", "-i", "virtual"], "--rt-priority", "rt_priority", 1.0),
     (["plant", "-i", "virtual"], "--cpu", "cpu", 1.0),
     (["plant", "-i", "virtual"], "--timer-slack-ns", "timer_slack_ns", 1.0),
+    (["plant", "-i", "virtual"], "--bitrate", "bus_bitrate", 1.0),
+    (["controller", "-i", "virtual"], "--data-bitrate", "bus_data_bitrate", 1.0),
+    (["sweep"], "--seeds", "count", 1.0),
+    (["sweep"], "--chunk", "count", 1.0),
+    (["sweep"], "--latency-us", "latency_s", 1e-6),
+    (["sweep"], "--jitter-us", "jitter_s", 1e-6),
+    (["sweep"], "--duration", "study_duration_s", 1.0),
+    (["matrix", "check"], "--bitrate", "bitrate", 1.0),
     (["controller", "-i", "virtual"], "--cycle-ms", "cycle_s", 1e-3),
     (["controller", "-i", "virtual"], "--stale-cycles", "stale_cycles", 1.0),
     (["study"], "--duration", "study_duration_s", 1.0),
@@ -138,3 +146,7 @@ def test_every_range_is_in_the_help(capsys):
     for text in (RANGES["cycle_s"].text(1e-3, "ms"), RANGES["seed"].text(), RANGES["bitrate"].text(),
                  RANGES["duration_s"].text()):
         assert text in help_text, text
+
+
+def test_a_bus_bit_rate_of_5_is_refused(capsys, no_runs):
+    assert_refused(["plant", "-i", "virtual", "-b", "5"], capsys, "-b/--bitrate: must be 5000..1000000 bit/s")

@@ -139,7 +139,7 @@ def test_the_master_configures_and_drives_a_foreign_valve_from_its_own_eds(forei
 
 def test_a_law_that_needs_pressure_is_refused_naming_the_object(foreign_eds, tmp_path):
     with pytest.raises(ConfigError, match=r"law robust-pi-printed reads LoadPressure, and .*ACME_PV408.EDS has no "
-                                          r"the valve's 0x6381 \(pressure actual value\) or 0x2101 / 0x2102"):
+                                          r"object 0x6381 \(pressure actual value\) or 0x2101 / 0x2102"):
         spec(foreign_eds, law="robust-pi-printed").canopen_master()
     with_load = tmp_path / "with_load.eds"   # with 0x6381 the same law runs on the load pressure
     with_load.write_text(foreign_valve_eds().replace(
