@@ -16,7 +16,7 @@ from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
 from enum import Enum
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -24,6 +24,9 @@ from hydrahil.bus.busload import bus_load
 from hydrahil.lockstep_run import AnyRun, run_lockstep
 from hydrahil.run_spec import LinkSpec, RunSpec, watchdog_cycles
 from hydrahil.trace import LabelledTrace, reference_name
+
+if TYPE_CHECKING:   # the figure's modules load when a figure is drawn
+    from matplotlib.figure import Figure
 
 BITRATES = (125_000, 250_000, 500_000, 1_000_000)
 CYCLES_MS = (0.5, 1.0, 2.0, 5.0, 10.0)
@@ -209,7 +212,16 @@ def format_table(results: list[StudyResult]) -> str:
 
 
 def plot_study(results: list[StudyResult], path: str | Path) -> None:
-    """Heat maps of the ITSE ratio over bit rate and cycle, one per matrix and resolution."""
+    """PNG of :func:`study_figure`."""
+    from hydrahil.metrics.trace_plot import save_figure
+    save_figure(study_figure(results), Path(path))
+
+
+def study_figure(results: list[StudyResult]) -> Figure:
+    """Heat maps of the ITSE ratio over bit rate and cycle, one per matrix and resolution; what every
+    panel shows is the figure's title, each panel's own title names only its matrix and resolution."""
+    import textwrap
+
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -217,7 +229,7 @@ def plot_study(results: list[StudyResult], path: str | Path) -> None:
     panels = sorted({(r.point.matrix, r.point.resolution) for r in results})
     bitrates = sorted({r.point.bitrate for r in results})
     cycles = sorted({r.point.cycle_ms for r in results})
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.5 * len(panels), 4), squeeze=False)
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.5 * len(panels), 4.4), squeeze=False, layout="constrained")
     for ax, (matrix, res) in zip(axes[0], panels, strict=False):
         grid = np.full((len(cycles), len(bitrates)), np.nan)
         for r in results:
@@ -229,11 +241,12 @@ def plot_study(results: list[StudyResult], path: str | Path) -> None:
         ax.set_yticks(range(len(cycles)), [f"{c:g}" for c in cycles])
         ax.set_xlabel("bit rate")
         ax.set_ylabel("controller cycle [ms]")
-        ax.set_title(f"{matrix}: log10 ITSE CAN/ideal, resolution x{res:g}\n(blank: unstable)")
+        ax.set_title(f"{textwrap.shorten(matrix, 32, placeholder='...')}\nresolution x{res:g}", fontsize=10)
         for (i, j), value in np.ndenumerate(grid):
-            ax.text(j, i, "unst." if np.isnan(value) else f"{value:.2f}", ha="center", va="center",
-                    color="w", fontsize=8)
-        fig.colorbar(image, ax=ax)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+            unstable = np.isnan(value)   # dark text on a blank or a light (high) cell
+            light = unstable or float(image.norm(np.log10(value))) > 0.6
+            ax.text(j, i, "unst." if unstable else f"{value:.2f}", ha="center", va="center",
+                    color="k" if light else "w", fontsize=8)
+        fig.colorbar(image, ax=ax, label="log10 ITSE CAN/ideal")
+    fig.suptitle("ITSE over CAN / ITSE of the ideal loop (cells: the ratio; unst.: unstable)", fontsize=11)
+    return fig

@@ -6,11 +6,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
 from hydrahil.metrics.trace_plot import (
+    Curve,
     PlottedController,
     PlottedPlant,
-    finish_figure,
+    controller_window,
     plot_tracking,
     reference_offset_s,
+    run_panels,
     run_title,
     save_figure,
 )
@@ -60,7 +62,8 @@ def plot_run(plant_node: PlottedPlantNode, controller_node: PlottedControllerNod
 
 
 def run_figure(plant_node: PlottedPlantNode, controller_node: PlottedControllerNode) -> Figure:
-    """Position and reference, chamber pressures, spool command and position over time.
+    """Position and reference, chamber pressures, spool command and position over time, whole run
+    and transient (:func:`~hydrahil.metrics.trace_plot.run_panels`).
 
     Raises
     ------
@@ -71,26 +74,18 @@ def run_figure(plant_node: PlottedPlantNode, controller_node: PlottedControllerN
     model = plant_node.plant
     if not isinstance(model, ValveCylinderPlant):
         raise TypeError(f"the valve plot needs a valve-cylinder plant, not {type(model).__name__}")
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     plant, ctrl = plant_node.trace, controller_node.trace
     t = plant.time
     position = controller_node.trace_signals()[0]
     rated_pct = 100.0 / model.params.xv_max
-    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(9, 8))
-    axes[0].plot(t, plant["x"] * MM_PER_M, label="x, piston position (plant, true)")
+    reference = []
     if len(ctrl):
         t_ctrl = ctrl.time + reference_offset_s(plant_node, controller_node)
-        axes[0].plot(t_ctrl, ctrl[reference_name(position)] * MM_PER_M, "--", label=f"reference of {position}")
-    axes[0].set_ylabel("piston position [mm]")
-    axes[1].plot(t, plant["p1"] * BAR_PER_PA, label="p1, chamber A")
-    axes[1].plot(t, plant["p2"] * BAR_PER_PA, label="p2, chamber B")
-    axes[1].set_ylabel("chamber pressure [bar]")
-    axes[2].plot(t, plant["xv_cmd"] * rated_pct, label="xv_cmd, spool command held by the plant")
-    axes[2].plot(t, plant["xv"] * rated_pct, ":", label="xv, spool position")
-    axes[2].set_ylabel("spool [% of rated opening]")
-    axes[2].set_xlabel("time since plant start [s]")
-    finish_figure(fig, run_title(controller_node))
-    return fig
+        reference = [Curve(t_ctrl, ctrl[reference_name(position)] * MM_PER_M, "--", f"reference of {position}")]
+    rows = [[Curve(t, plant["x"] * MM_PER_M, "-", "x, piston position (plant, true)"), *reference],
+            [Curve(t, plant["p1"] * BAR_PER_PA, "-", "p1, chamber A"),
+             Curve(t, plant["p2"] * BAR_PER_PA, "-", "p2, chamber B")],
+            [Curve(t, plant["xv_cmd"] * rated_pct, "-", "xv_cmd, spool command held by the plant"),
+             Curve(t, plant["xv"] * rated_pct, ":", "xv, spool position")]]
+    ylabels = ["piston position [mm]", "chamber pressure [bar]", "spool [% of rated opening]"]
+    return run_panels(rows, ylabels, controller_window(plant_node, controller_node), run_title(controller_node))

@@ -80,8 +80,8 @@ def test_arm_trace_and_plot_keep_each_joint_in_its_column():
     assert np.abs(c["ValveCommand2"]).max() > 1.0  # [%], a column of its own
     fig = tracking_figure(plant, controller)
     try:
-        labels = [ax.get_ylabel() for ax in fig.axes]
-        assert labels == ["Joint1Angle [rad]", "Joint2Angle [rad]", "held input [m]"]
+        labels = [ax.get_ylabel() for ax in fig.axes]   # the whole run's rows, then their zooms
+        assert labels == ["Joint1Angle [rad]", "Joint2Angle [rad]", "held input [m]", "", "", ""]
         joint2 = np.concatenate([line.get_ydata() for line in fig.axes[1].get_lines()])
         assert np.abs(joint2).max() < 0.35  # angles in rad, no valve command in %
     finally:
