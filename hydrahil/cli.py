@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import difflib
 import os
+import re
 import sys
 from importlib import metadata
 
@@ -24,10 +25,18 @@ USAGE_ERROR = 2
 BROKEN_PIPE = 141
 
 
+#: argparse's message for a value not among an option's choices.
+INVALID_CHOICE = re.compile(r"invalid choice: '(?P<given>[^']*)' \(choose from (?P<choices>.*)\)")
+
+
 class OneLineErrorParser(argparse.ArgumentParser):
     """argparse with usage errors as one ``error:`` line pointing at this (sub)command's ``--help``."""
 
     def error(self, message):
+        choice = INVALID_CHOICE.search(message)
+        if choice is not None:   # argparse's own: "invalid choice: 'demoo' (choose from 'demo', ...)"
+            close = difflib.get_close_matches(choice["given"], re.findall(r"'([^']*)'", choice["choices"]), n=1)
+            message += f"; did you mean {close[0]}?" if close else ""
         self.exit(USAGE_ERROR, f"error: {message} (see '{self.prog} --help')\n")
 
 

@@ -156,3 +156,9 @@ def test_an_unknown_plant_parameter_lists_the_valid_names():
 def test_debug_shows_the_traceback_before_or_after_the_subcommand(argv):
     result = hydrahil(*argv)
     assert result.returncode != 0 and "Traceback" in result.stderr and "ConfigError" in result.stderr
+
+
+@pytest.mark.parametrize("argv, suggestion", [(["demoo"], "did you mean demo?"),
+                                              (["demo", "--model", "valve-cylnder"], "did you mean valve-cylinder?")])
+def test_a_mistyped_choice_gets_the_closest_one(argv, suggestion):
+    assert_one_line_error(hydrahil(*argv), suggestion, 2)
