@@ -81,6 +81,35 @@ def gain_space(model: str, law: str) -> GainSpace | None:
     return drive.law_class(law).gain_space()
 
 
+#: A gain closer to a bound of its search box than this share of the box's width is on it [-].
+ON_BOUND_SHARE = 1e-6
+
+
+def gains_on_bounds(space: GainSpace, values: Gains) -> list[str]:
+    """``"NAME = VALUE (lower bound)"`` (or upper) for every gain of ``values`` on a bound of ``space``."""
+    found = []
+    for name, value, low, high in zip(space.names, np.asarray(values, dtype=float), space.low, space.high,
+                                      strict=True):
+        tolerance = ON_BOUND_SHARE * (high - low)
+        for bound, side in ((low, "lower"), (high, "upper")):
+            if abs(value - bound) <= tolerance:
+                found.append(f"{name} = {value:g} ({side} bound)")
+                break
+    return found
+
+
+def bound_warning(space: GainSpace, values: Gains) -> str | None:
+    """One line naming every gain of ``values`` that ended on a search bound (None: none did)."""
+    on_bounds = gains_on_bounds(space, values)
+    if not on_bounds:
+        return None
+    box = ", ".join(f"{name} {low:g}..{high:g}" for name, low, high in zip(space.names, space.low, space.high,
+                                                                          strict=True))
+    return (f"the search ended on its bounds: {', '.join(on_bounds)} (box {box}); the best gains may lie "
+            "outside the box, or the cost does not depend on those gains here: try another --cost or "
+            "--trajectory, more --iterations or another --seed")
+
+
 def searchable_laws() -> list[tuple[str, str]]:
     """Every ``(model, law)`` whose law declares a gain space."""
     from hydrahil.drives import DRIVES

@@ -169,8 +169,13 @@ def run_search(args: argparse.Namespace) -> int:
         result = search(objective, space.low, space.high, iterations=args.iterations, seed=args.seed,
                         start=start, executor=pool, progress=_progress(args.algorithm), **size)
         printed_costs = dict(zip(space.printed, pool.map(objective, [np.array(v) for v in space.printed.values()]), strict=False))
+    from hydrahil.gain_search import bound_warning
+
     summary = search_summary(args, objective, space, result, printed_costs, time.perf_counter() - wall)
     common.emit_summary(summary, args.json, f"tune {args.algorithm}")
+    warning = bound_warning(space, result.best)
+    if warning is not None:
+        print(f"warning: {warning}", file=sys.stderr)
     return 0
 
 
