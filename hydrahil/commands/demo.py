@@ -32,7 +32,7 @@ to command received, on the plant's clock). With
 'virtual' bus, next to a raw python-can echo on the same bus as the latency floor.
 With --clock virtual they run in lockstep on a modelled CAN link (bit rate, stuff bits,
 arbitration, latency, jitter, drops, corruption; seeded), as fast as the CPU allows.
-Writes a PNG of position, pressures and spool.
+Writes a PNG of position, pressures and spool: the whole run beside a zoom on the transient.
 With --device cia408 the valve-cylinder runs as a CiA 408 valve and a CiA 406 encoder
 driven by hydrahil's CANopen master (--device cia402: the pump-cylinder's CiA 402 drive);
 with --clock virtual the run is deterministic and its ITSE is printed beside that of the
