@@ -144,7 +144,9 @@ def controller_window(plant_node: PlottedPlant, controller_node: PlottedControll
         return transient_window(plant_node.trace.time, np.zeros(len(plant_node.trace)))
     t = ctrl.time + reference_offset_s(plant_node, controller_node)
     windows = [transient_window(t, ctrl[reference_name(name)] - ctrl[name]) for name in ctrl.tracked()]
-    return min(w[0] for w in windows), max(w[1] for w in windows)
+    begin, end = min(w[0] for w in windows), max(w[1] for w in windows)
+    plant_start = float(plant_node.trace.time[0]) if len(plant_node.trace) else begin
+    return (plant_start if begin <= t[0] else begin), end   # from the plant's start when the error was there at once
 
 
 def plot_tracking(plant_node: PlottedPlant, controller_node: PlottedController, path: Path) -> Path:

@@ -128,6 +128,9 @@ def test_a_missing_socketcan_names_the_udp_multicast_fallback():
                     "[Errno 97] Address family not supported by protocol")
     assert hint is not None and "no SocketCAN" in hint
     assert "-i udp_multicast" in hint and "-i virtual" in hint and "hydrahil demo" in hint
+    hint = bus_hint("cannot open bus {'interface': 'socketcan', 'channel': 'vcan0'}: [Errno 19] No such device")
+    assert hint is not None and "ip link add dev vcan0 type vcan" in hint and "-i udp_multicast" in hint
+    assert bus_hint("cannot open bus {'interface': 'pcan'}: driver not loaded") is None   # says it itself
 
 
 @pytest.mark.parametrize("argv, help_of, suggestion", [

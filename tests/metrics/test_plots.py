@@ -37,7 +37,7 @@ def test_the_valve_figure_zooms_on_the_step_beside_the_whole_run():
         t = controller.trace.time
         x = controller.trace["PistonPosition"]
         settled = t[np.flatnonzero(np.abs(x - 0.1) > 0.002)[-1]]  # last time outside 2 % of the step
-        assert low <= 0.01 and settled < high
+        assert low == plant.trace.time[0] and settled < high   # from the plant's start to past the settling
         y_low, y_high = zoomed[0].get_ylim()
         assert y_low <= 0.0 and 100.0 <= y_high < 110.0        # the step fills the zoomed panel [mm]
     finally:
