@@ -398,7 +398,9 @@ class RunSpec:
         sets = drive.law_class(law).printed_gain_sets
         if self.gains not in sets:
             offer = f"choose from: {', '.join(sets)}" if sets else "it takes no printed gain set"
-            raise ConfigError(f"gains {self.gains!r} are not a printed gain set of law {law} ({offer})")
+            owners = [other for other in drive.laws if self.gains in drive.law_class(other).printed_gain_sets]
+            elsewhere = f"; give --law {' or '.join(owners)} with it" if owners else ""
+            raise ConfigError(f"gains {self.gains!r} are not a printed gain set of law {law} ({offer}){elsewhere}")
 
     # -- what the run is made of ----------------------------------------------------
 

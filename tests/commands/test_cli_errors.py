@@ -165,3 +165,8 @@ def test_debug_shows_the_traceback_before_or_after_the_subcommand(argv):
                                               (["demo", "--model", "valve-cylnder"], "did you mean valve-cylinder?")])
 def test_a_mistyped_choice_gets_the_closest_one(argv, suggestion):
     assert_one_line_error(hydrahil(*argv), suggestion, 2)
+
+
+def test_printed_gains_given_to_a_law_without_them_name_the_law_that_has_them():
+    assert_one_line_error(hydrahil("demo", "--gains", "eq35", "--plot", "none"),
+                          "law robust-pi (it takes no printed gain set); give --law robust-pi-printed with it", 2)
