@@ -17,6 +17,10 @@ class EdsError(HydrahilError, ValueError):
     """An EDS file is missing, does not import, or lacks what its device must have."""
 
 
+class OutputError(HydrahilError, OSError):
+    """A file the command writes (a figure, a table) could not be written."""
+
+
 class BusError(HydrahilError, OSError):
     """A python-can bus could not be opened or failed while in use."""
 

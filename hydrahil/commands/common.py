@@ -5,11 +5,13 @@ import argparse
 import json
 import math
 import numbers
+import os
 import signal
 import sys
 import threading
 from collections.abc import Callable
 from contextlib import contextmanager
+from pathlib import Path
 from typing import TypeVar
 
 import can
@@ -110,6 +112,22 @@ class RangeListType:
 def number_list(name: str, scale: float = 1.0, unit: str | None = None) -> RangeListType:
     """argparse type of a list of ``RANGES[name]`` numbers (:class:`RangeListType`)."""
     return RangeListType(name, scale, unit)
+
+
+def output_file(text: str) -> str:
+    """argparse type: a file to write (or ``none``), refused before any run when its folder is missing,
+    not writable, or it is a folder itself."""
+    if text.lower() == "none":
+        return text
+    path = Path(text).expanduser()
+    folder = path.parent
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is a folder; give a file name in it")
+    if not folder.is_dir():
+        raise argparse.ArgumentTypeError(f"folder {folder} of {text} does not exist; create it or give another")
+    if not os.access(folder, os.W_OK):
+        raise argparse.ArgumentTypeError(f"folder {folder} of {text} is not writable; give another")
+    return text
 
 
 def add_model_arguments(parser: argparse.ArgumentParser, device: bool = False) -> None:

@@ -47,7 +47,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     common.add_model_arguments(parser, device=True)
     common.add_run_arguments(parser, spec_default("duration_s"), traced=True)
     common.add_law_arguments(parser)
-    parser.add_argument("--plot", default="hydrahil-demo.png", metavar="FILE",
+    parser.add_argument("--plot", type=common.output_file, default="hydrahil-demo.png", metavar="FILE",
                         help="PNG of the run (default: %(default)s; 'none' to skip)")
     parser.add_argument("--param", action="append", metavar="NAME=VALUE", help="plant parameter override (SI)")
     parser.add_argument("--echo-count", type=common.in_range("echo_count"), default=spec_default("echo_count"),

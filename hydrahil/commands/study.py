@@ -39,7 +39,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
                              "(default: %(default)s)")
     parser.add_argument("--seed", type=common.in_range("seed"), default=spec_default("seed", LinkSpec),
                         help=f"seed of the links, {RANGES['seed'].text()} (default: %(default)s)")
-    parser.add_argument("--plot", default="hydrahil-study.png", metavar="FILE",
+    parser.add_argument("--plot", type=common.output_file, default="hydrahil-study.png", metavar="FILE",
                         help="PNG heat maps (default: %(default)s; 'none' to skip)")
     parser.add_argument("--json", action="store_true", help="print the results as one JSON object")
     add_executor_arguments(parser)

@@ -64,9 +64,9 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--chunk", type=common.in_range("count"), default=None, metavar="N",
                         help=f"runs per task of the executor, {RANGES['count'].text()} "
                              "(default: about 4 tasks per worker)")
-    parser.add_argument("--csv", default="hydrahil-sweep.csv", metavar="FILE",
+    parser.add_argument("--csv", type=common.output_file, default="hydrahil-sweep.csv", metavar="FILE",
                         help="table of the runs (default: %(default)s; 'none' to skip)")
-    parser.add_argument("--plot", default="hydrahil-sweep.png", metavar="FILE",
+    parser.add_argument("--plot", type=common.output_file, default="hydrahil-sweep.png", metavar="FILE",
                         help="PNG of every run's ITSE (default: %(default)s; 'none' to skip)")
     parser.add_argument("--json", action="store_true", help="print the table and the speed as one JSON object")
     parser.set_defaults(run=run)

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, NamedTuple, Protocol
 
 import numpy as np
 
+from hydrahil.errors import OutputError
 from hydrahil.metrics.report import Named
 from hydrahil.trace import LabelledTrace, reference_name
 
@@ -178,11 +179,14 @@ def run_title(controller_node: PlottedController) -> str:
 
 
 def save_figure(fig: Figure, path: Path) -> Path:
-    """Write ``fig`` as a PNG to ``path`` and release it."""
+    """Write ``fig`` as a PNG to ``path`` and release it (an :class:`~hydrahil.errors.OutputError`
+    when the file cannot be written)."""
     import matplotlib.pyplot as plt
 
     try:
         fig.savefig(path, dpi=100)
+    except OSError as exc:
+        raise OutputError(f"cannot write the figure {path}: {exc.strerror or exc}") from None
     finally:
         plt.close(fig)
     return path

@@ -170,3 +170,24 @@ def test_a_mistyped_choice_gets_the_closest_one(argv, suggestion):
 def test_printed_gains_given_to_a_law_without_them_name_the_law_that_has_them():
     assert_one_line_error(hydrahil("demo", "--gains", "eq35", "--plot", "none"),
                           "law robust-pi (it takes no printed gain set); give --law robust-pi-printed with it", 2)
+
+
+@pytest.mark.parametrize("argv", [["demo", "--plot", "{missing}/run.png"], ["study", "--plot", "{missing}/s.png"],
+                                  ["sweep", "--csv", "{missing}/runs.csv"], ["sweep", "--plot", "{folder}"]])
+def test_an_output_file_that_cannot_be_written_is_refused_before_the_run(argv, tmp_path):
+    argv = [arg.format(missing=tmp_path / "no-such-folder", folder=tmp_path) for arg in argv]
+    result = hydrahil(*argv)
+    assert_one_line_error(result, f"(see 'hydrahil {argv[0]} --help')", 2)
+    assert "does not exist; create it" in result.stderr or "is a folder" in result.stderr
+
+
+def test_a_figure_that_cannot_be_written_is_an_output_error(tmp_path):
+    import matplotlib.pyplot as plt
+
+    from hydrahil.errors import OutputError
+    from hydrahil.metrics.trace_plot import save_figure
+
+    not_a_folder = tmp_path / "file.txt"
+    not_a_folder.write_text("")
+    with pytest.raises(OutputError, match=r"cannot write the figure .*file\.txt/run\.png"):
+        save_figure(plt.figure(), not_a_folder / "run.png")
