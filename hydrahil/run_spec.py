@@ -691,6 +691,10 @@ def bound_matrix(drive: Drive, binding: str, dbc: str | None = None) -> BoundMat
     return BoundMatrix(path, bound, drive.contract)
 
 
+#: The recording formats of ``--log``, told by the file's suffix (python-can's writers).
+LOG_SUFFIXES = ".log candump, .asc, .blf, .csv, .trc"
+
+
 @contextmanager
 def frame_logger(path: str | None) -> Iterator[MessageWriter | None]:
     """A python-can ``Logger`` for ``path`` (None: no recording), stopped on exit."""
@@ -699,7 +703,9 @@ def frame_logger(path: str | None) -> Iterator[MessageWriter | None]:
         return
     try:
         logger = can.Logger(path)
-    except (ValueError, OSError) as exc:
+    except ValueError as exc:   # a suffix python-can has no writer for
+        raise ConfigError(f"cannot record to {path}: {exc}; give a file ending in one of {LOG_SUFFIXES}") from None
+    except OSError as exc:
         raise ConfigError(f"cannot record to {path}: {exc}") from None
     try:
         yield logger

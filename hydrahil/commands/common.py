@@ -25,6 +25,7 @@ from hydrahil.run_spec import (  # noqa: F401 (re-exported)
     CANOPEN_MODELS,
     CANOPEN_NODE_IDS,
     DEVICES,
+    LOG_SUFFIXES,
     RANGES,
     TRACE_TICKS_LIMIT,
     BusSpec,
@@ -191,8 +192,8 @@ def add_run_arguments(parser: argparse.ArgumentParser, default_duration: float |
                             duration.text, trace,
                             "until SIGINT/SIGTERM" if default_duration is None else f"{default_duration:g}"))
     parser.add_argument("--log", default=None, metavar="FILE",
-                        help="record every frame in a python-can log format chosen by the suffix "
-                             "(.log candump, .asc, .blf, .csv, .trc)")
+                        help=f"record every frame in a python-can log format chosen by the suffix "
+                             f"({LOG_SUFFIXES})")
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
 
 

@@ -191,3 +191,10 @@ def test_a_figure_that_cannot_be_written_is_an_output_error(tmp_path):
     not_a_folder.write_text("")
     with pytest.raises(OutputError, match=r"cannot write the figure .*file\.txt/run\.png"):
         save_figure(plt.figure(), not_a_folder / "run.png")
+
+
+def test_a_log_suffix_without_a_writer_names_the_ones_there_are(tmp_path):
+    from hydrahil.run_spec import LOG_SUFFIXES
+
+    result = hydrahil("demo", "--log", str(tmp_path / "frames.xyz"), "--duration", "0.1", "--plot", "none")
+    assert_one_line_error(result, f"give a file ending in one of {LOG_SUFFIXES}", 2)
