@@ -6,7 +6,7 @@ import re
 import pytest
 
 from hydrahil.cli import _command_parsers, build_parser
-from hydrahil.commands.common import RangeListType, RangeType
+from hydrahil.commands.common import RangeListType, RangeType, output_file
 
 #: Numeric options whose range is not one number pair, and where their help says what bounds them.
 RANGE_ELSEWHERE = {"--x0": "within that signal's DBC range"}
@@ -39,8 +39,8 @@ def test_help_shows_the_range_the_type_enforces(command, action):
         shown = RANGE_TEXT.findall(help_text)   # the numbers of each range shown, without the unit
         assert all(action.type.text.startswith(numbers) for numbers in shown), (command, help_text)
         return
-    assert action.type not in (int, float) or action.option_strings[-1] in RANGE_ELSEWHERE, \
-        f"{command} {action.option_strings[-1]}: a number with no range"
+    assert action.type in (None, output_file) or action.option_strings[-1] in RANGE_ELSEWHERE, \
+        f"{command} {action.option_strings[-1]}: a typed value (a number?) with no range"
     if action.option_strings[-1] in RANGE_ELSEWHERE:
         assert RANGE_ELSEWHERE[action.option_strings[-1]] in help_text
     assert not RANGE_TEXT.findall(help_text), f"{command} {action.option_strings[-1]} shows a range it does not check"
