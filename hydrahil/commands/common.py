@@ -39,22 +39,6 @@ from hydrahil.run_spec import (  # noqa: F401 (re-exported)
 _Number = TypeVar("_Number", int, float)
 
 
-def positive_float(text: str) -> float:
-    """argparse type: a finite number > 0."""
-    value = _number(text, float)
-    if not value > 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return value
-
-
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
-    value = _number(text, int)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text}")
-    return value
-
-
 def _number(text: str, kind: Callable[[str], _Number]) -> _Number:
     try:
         return kind(text)
