@@ -5,7 +5,9 @@ range, unknown or does not fit the rest (argparse's own usage errors, and every
 :class:`~hydrahil.errors.ConfigError`), refused before any run; 1 anything else that
 stopped the command (a DBC that does not load, a bus that does not open, ...); 130
 interrupted; 141 the reader of stdout went away (``hydrahil ... | head``), as a shell
-reports SIGPIPE. Errors are one ``error:`` line on stderr (a traceback with ``--debug``).
+reports SIGPIPE. Errors are one ``error:`` line on stderr that says what to do next (the
+subcommand's ``--help``, the closest flag or choice of a mistyped one, the bus flags to pass);
+``--debug``, before or after the subcommand, shows the traceback instead.
 """
 from __future__ import annotations
 
@@ -23,7 +25,6 @@ SUBCOMMANDS = ("demo", "plant", "controller", "study", "sweep", "analyze", "busl
 USAGE_ERROR = 2
 #: Exit code when stdout's reader closed the pipe (128 + SIGPIPE, as shells report it).
 BROKEN_PIPE = 141
-
 
 #: argparse's message for a value not among an option's choices.
 INVALID_CHOICE = re.compile(r"invalid choice: '(?P<given>[^']*)' \(choose from (?P<choices>.*)\)")
