@@ -49,6 +49,8 @@ CANOPEN_NODE_IDS = {"cia408": 16, "cia402": 32}
 CANOPEN_EDS = {"cia408": ("cia408_valve", "cia406_encoder"), "cia402": ("cia402_drive", "cia406_encoder")}
 #: Ticks a traced node may record in one run (a trace row costs a few hundred bytes).
 TRACE_TICKS_LIMIT = 1_000_000
+#: Shortest controller cycle [s]: a traced run of it lasts at most ``TRACE_TICKS_LIMIT`` of these.
+SHORTEST_CYCLE_S = 0.5e-3
 
 
 @dataclass(frozen=True)
@@ -103,12 +105,14 @@ def _shown(value: float) -> str:
 #: Range of every number of a run, in SI units (``RunSpec`` field or option name -> range).
 RANGES = {
     "duration_s": Range(0.0, 7 * 86400.0, "s", open_low=True),
-    "cycle_s": Range(0.5e-3, 0.1, "s"),
+    "cycle_s": Range(SHORTEST_CYCLE_S, 0.1, "s"),
     "timeout_cycles": Range(1, 1_000_000, integer=True),
     "stale_cycles": Range(1, 1_000_000, integer=True),
     "spin_s": Range(0.0, 1e-3, "s"),
     "echo_count": Range(1, 100_000, integer=True),
     "bitrate": Range(*BITRATE_RANGE, "bit/s", integer=True),
+    "bus_bitrate": Range(5_000, 1_000_000, "bit/s", integer=True),        # classic CAN, as controllers offer
+    "bus_data_bitrate": Range(5_000, 16_000_000, "bit/s", integer=True),  # CAN FD's data phase
     "seed": Range(0, 2**32 - 1, integer=True),
     "latency_s": Range(0.0, 1.0, "s"),
     "jitter_s": Range(0.0, 1.0, "s"),
@@ -120,7 +124,8 @@ RANGES = {
     "timer_slack_ns": Range(1, 1e9, "ns", integer=True),
     "resolution": Range(0.0, 1000.0, open_low=True),
     "count": Range(1, 100_000, integer=True),
-    "study_duration_s": Range(0.0, 600.0, "s", open_low=True),
+    # a lockstep run of a study, sweep or search: its trace fits at every cycle
+    "study_duration_s": Range(0.0, TRACE_TICKS_LIMIT * SHORTEST_CYCLE_S, "s", open_low=True),
     "workers": Range(1, 256, integer=True),
     "node_id": Range(1, 127, integer=True),
     "heartbeat_s": Range(1e-3, 65.535, "s"),
@@ -177,6 +182,12 @@ class BusSpec:
     channel: str | int | None = None
     bitrate: int | None = None
     options: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.bitrate is not None:
+            RANGES["bus_bitrate"].check("bus bit rate", self.bitrate)
+        if self.options.get("data_bitrate") is not None:
+            RANGES["bus_data_bitrate"].check("bus data bit rate", self.options["data_bitrate"])
 
     def open(self) -> can.BusABC:
         """Open the bus (a :class:`~hydrahil.errors.BusError` when it cannot be)."""
@@ -388,7 +399,9 @@ class RunSpec:
         sets = drive.law_class(law).printed_gain_sets
         if self.gains not in sets:
             offer = f"choose from: {', '.join(sets)}" if sets else "it takes no printed gain set"
-            raise ConfigError(f"gains {self.gains!r} are not a printed gain set of law {law} ({offer})")
+            owners = [other for other in drive.laws if self.gains in drive.law_class(other).printed_gain_sets]
+            elsewhere = f"; give --law {' or '.join(owners)} with it" if owners else ""
+            raise ConfigError(f"gains {self.gains!r} are not a printed gain set of law {law} ({offer}){elsewhere}")
 
     # -- what the run is made of ----------------------------------------------------
 
@@ -686,6 +699,10 @@ def bound_matrix(drive: Drive, binding: str, dbc: str | None = None, law: str | 
     return matrix
 
 
+#: The recording formats of ``--log``, told by the file's suffix (python-can's writers).
+LOG_SUFFIXES = ".log candump, .asc, .blf, .csv, .trc"
+
+
 @contextmanager
 def frame_logger(path: str | None) -> Iterator[MessageWriter | None]:
     """A python-can ``Logger`` for ``path`` (None: no recording), stopped on exit."""
@@ -694,7 +711,9 @@ def frame_logger(path: str | None) -> Iterator[MessageWriter | None]:
         return
     try:
         logger = can.Logger(path)
-    except (ValueError, OSError) as exc:
+    except ValueError as exc:   # a suffix python-can has no writer for
+        raise ConfigError(f"cannot record to {path}: {exc}; give a file ending in one of {LOG_SUFFIXES}") from None
+    except OSError as exc:
         raise ConfigError(f"cannot record to {path}: {exc}") from None
     try:
         yield logger

@@ -38,7 +38,7 @@ to command received, on the plant's clock). With
 'virtual' bus, next to a raw python-can echo on the same bus as the latency floor.
 With --clock virtual they run in lockstep on a modelled CAN link (bit rate, stuff bits,
 arbitration, latency, jitter, drops, corruption; seeded), as fast as the CPU allows.
-Writes a PNG of position, pressures and spool.
+Writes a PNG of position, pressures and spool: the whole run beside a zoom on the transient.
 With --device cia408 the valve-cylinder runs as a CiA 408 valve and a CiA 406 encoder
 driven by hydrahil's CANopen master (--device cia402: the pump-cylinder's CiA 402 drive);
 with --clock virtual the run is deterministic and its ITSE is printed beside that of the
@@ -51,9 +51,9 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("demo", help="closed loop on an in-process bus (no vcan, no root)",
                                    description=DESCRIPTION)
     common.add_model_arguments(parser, device=True)
-    common.add_run_arguments(parser, spec_default("duration_s"))
+    common.add_run_arguments(parser, spec_default("duration_s"), traced=True)
     common.add_law_arguments(parser)
-    parser.add_argument("--plot", default="hydrahil-demo.png", metavar="FILE",
+    parser.add_argument("--plot", type=common.output_file, default="hydrahil-demo.png", metavar="FILE",
                         help="PNG of the run (default: %(default)s; 'none' to skip)")
     parser.add_argument("--param", action="append", metavar="NAME=VALUE", help="plant parameter override (SI)")
     parser.add_argument("--echo-count", type=common.in_range("echo_count"), default=spec_default("echo_count"),
