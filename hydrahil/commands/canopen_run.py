@@ -33,7 +33,11 @@ def run_devices(spec: RunSpec, args: argparse.Namespace) -> int:
     from hydrahil.runtime.inprocess import run_nodes
 
     devices = spec.canopen_devices()
-    with spec.frame_logger() as logger, common.stop_on_signals() as stop:
+    first = next(iter(devices.values()))
+    status = common.status_line(args, "plant", first, "the master")
+    status.say(f"started, CANopen {spec.device} devices at node IDs "
+               f"{', '.join(str(node.node_id) for node in devices.values())}, waiting for the master's NMT")
+    with spec.frame_logger() as logger, common.stop_on_signals() as stop, status:
         host = spec.host.prepare()
         stats = run_nodes(devices, spec.duration_s, logger=logger, stop=stop, logged=next(iter(devices)),
                           open_one=spec.bus.open)
@@ -71,7 +75,15 @@ def run_master(spec: RunSpec, args: argparse.Namespace) -> int:
     from hydrahil.devices.config_exchange import NotifierExchange
 
     master = spec.canopen_master()
-    stats, host = common.run_on_bus(spec, master, before=lambda bus: master.configure(NotifierExchange(bus)))
+    status = common.status_line(args, "controller", master, "the devices")
+    ids = ", ".join(str(node_id) for node_id in master.node_ids.values())
+
+    def configure(bus):
+        status.say(f"configuring the {spec.device} devices at node IDs {ids} over SDO: waiting for their "
+                   f"answers (they run in 'hydrahil plant --device {spec.device}' on the same bus)")
+        master.configure(NotifierExchange(bus))
+
+    stats, host = common.run_on_bus(spec, master, status, before=configure)
     common.emit_summary({**master_summary(master, stats), "host": host}, args.json, "controller")
     return 0
 

@@ -31,6 +31,7 @@ from hydrahil.run_spec import (  # noqa: F401 (re-exported)
     frame_logger,
     spec_default,
 )
+from hydrahil.runtime.status_line import StatusLine, said_if_slow
 
 _Number = TypeVar("_Number", int, float)
 
@@ -231,6 +232,17 @@ def progress_callback():
     return print_progress if sys.stderr.isatty() else None
 
 
+def load_compiled_loop(specs: list[RunSpec], command: str) -> int:
+    """Load the compiled lockstep loop and the plant kernels for ``specs`` before a pool forks its
+    workers (:func:`hydrahil.sim.compiled.run.prepare`), saying so on stderr when it takes more
+    than a moment (a first compile); how many of ``specs`` the compiled loop takes."""
+    from hydrahil.sim.compiled.run import prepare
+
+    with said_if_slow(f"{command}: compiling the lockstep loop", "about 30 s, once; later runs load it from "
+                      "numba's cache"):
+        return prepare(specs)
+
+
 def finite_or_none(value):
     """``value`` with every NaN or infinite float, at any depth, replaced by None (JSON ``null``)."""
     if isinstance(value, dict):
@@ -260,20 +272,37 @@ def emit_summary(summary: dict, as_json: bool, title: str) -> None:
         print(format_summary(summary, title))
 
 
-def run_on_bus(spec: RunSpec, node: TickedNode, before: Callable[[can.BusABC], object] | None = None) -> tuple:
+def run_on_bus(spec: RunSpec, node: TickedNode, status: StatusLine,
+               before: Callable[[can.BusABC], object] | None = None) -> tuple:
     """Run ``node`` on the wall clock on the bus of ``spec`` until its duration or SIGINT/SIGTERM,
-    recording to its log; ``before(bus)`` runs first (a CANopen master's configuration), then
-    the host tuning. Returns the loop's stats and the host tunings in effect; the bus is shut."""
+    recording to its log, its state on ``status`` meanwhile; ``before(bus)`` runs first (a
+    CANopen master's configuration), then the host tuning. Returns the loop's stats and the
+    host tunings in effect; the bus is shut."""
     bus = spec.bus.open()
     try:
         with spec.frame_logger() as logger, stop_on_signals() as stop:
+            where = bus.channel_info if bus.channel_info != "unknown" else type(bus).__name__
+            status.say(f"started on {where}, " + (
+                f"for {spec.duration_s:g} s" if spec.duration_s is not None else "until Ctrl-C or SIGTERM"))
             if before is not None:
                 before(bus)
             host = spec.host.prepare()
-            stats = spec.run_realtime(node, bus, stop, logger=logger, progress=progress_callback())
+            with status:
+                stats = spec.run_realtime(node, bus, stop, logger=logger)
     finally:
         bus.shutdown()
     return stats, host
+
+
+def status_line(args: argparse.Namespace, role: str, node: object, waiting_for: str) -> StatusLine:
+    """The status line of a node command's ``node`` on stderr; off with ``--quiet``."""
+    return StatusLine(role, node, waiting_for, enabled=not getattr(args, "quiet", False))
+
+
+def add_quiet_argument(parser: argparse.ArgumentParser) -> None:
+    """``--quiet``: no status line on stderr while the node runs."""
+    parser.add_argument("--quiet", action="store_true",
+                        help="no status line (start, wait, ticks, frames, state) on stderr while the node runs")
 
 
 def add_host_arguments(parser: argparse.ArgumentParser) -> None:

@@ -32,6 +32,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     common.add_law_arguments(parser)
     common.add_device_arguments(parser, "master")
     common.add_host_arguments(parser)
+    common.add_quiet_argument(parser)
     parser.set_defaults(run=run)
 
 
@@ -41,6 +42,6 @@ def run(args: argparse.Namespace) -> int:
         from hydrahil.commands import canopen_run
         return canopen_run.run_master(spec, args)
     node = spec.controller_node()
-    stats, host = common.run_on_bus(spec, node)
+    stats, host = common.run_on_bus(spec, node, common.status_line(args, "controller", node, "sensors"))
     common.emit_summary({**controller_summary(node, stats), "host": host}, args.json, "controller")
     return 0

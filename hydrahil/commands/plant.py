@@ -43,6 +43,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
                         help="with --device: write the device's and its encoder's EDS files (as shipped) "
                              "into DIR for a CANopen master's configuration tool, and exit")
     common.add_host_arguments(parser)
+    common.add_quiet_argument(parser)
     add_fault_arguments(parser)
     parser.set_defaults(run=run)
 
@@ -60,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
         return run_devices(spec, args)
     node = spec.plant_node()
     faults = spec.fault_session(node)
-    stats, host = common.run_on_bus(spec, node)
+    stats, host = common.run_on_bus(spec, node, common.status_line(args, "plant", node, "commands"))
     summary = {**plant_summary(node, stats), "host": host}
     if faults is not None:
         faults.finish(node.clock())
@@ -75,7 +76,9 @@ def run_devices(spec: RunSpec, args: argparse.Namespace) -> int:
     if spec.faults:
         raise ConfigError("faults act on a one-node plant; give a binding without [[device]]")
     nodes = spec.device_nodes()
-    with spec.frame_logger() as logger, common.stop_on_signals() as stop:
+    status = common.status_line(args, "plant", next(iter(nodes.values())), "commands")
+    status.say(f"started, {len(nodes)} devices: {', '.join(nodes)}")
+    with spec.frame_logger() as logger, common.stop_on_signals() as stop, status:
         host = spec.host.prepare()
         stats = run_nodes(nodes, spec.duration_s, logger=logger, stop=stop, logged=next(iter(nodes)),
                           open_one=spec.bus.open)
