@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field, replace
 from enum import Enum
 from pathlib import Path
@@ -175,19 +175,24 @@ def plant_state(run: AnyRun) -> str:
 
 def run_study(points: list[StudyPoint], executor: Executor | None = None,
               progress: Callable[[int, int], None] | None = None) -> list[StudyResult]:
-    """Run every point (ideal baselines first, one per law and cycle), in parallel."""
+    """Run every point (ideal baselines first, one per law and cycle), in parallel; the results
+    in the order of ``points``.
+
+    ``progress(done, total)`` after each point as it completes, whichever worker ends first,
+    so a slow first point does not hold back the count of the others.
+    """
     own = executor is None
     executor = executor or ProcessPoolExecutor()
     try:
         keys = sorted({p.ideal_key() for p in points})
         ideal = dict(zip(keys, executor.map(ideal_itse, *zip(*keys, strict=False)), strict=False))
-        futures = [executor.submit(run_point, p, ideal[p.ideal_key()]) for p in points]
-        results = []
-        for i, future in enumerate(futures, 1):
-            results.append(future.result())
+        futures = {executor.submit(run_point, p, ideal[p.ideal_key()]): i for i, p in enumerate(points)}
+        results: list[StudyResult | None] = [None] * len(points)
+        for done, future in enumerate(as_completed(futures), 1):
+            results[futures[future]] = future.result()
             if progress is not None:
-                progress(i, len(futures))
-        return results
+                progress(done, len(points))
+        return [r for r in results if r is not None]
     finally:
         if own:
             executor.shutdown()

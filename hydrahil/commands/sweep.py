@@ -112,8 +112,6 @@ def check_runs(runs: list[sweep.SweepRun]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hydrahil.sim.compiled.run import prepare
-
     if args.grid and args.model != "valve-cylinder":
         raise ConfigError("--grid is the valve cylinder's uncertainty grid; use it with --model valve-cylinder")
     runs = sweep.sweep_runs(sweep.parameter_sets(args.grid, parameter_levels(args.param)), fault_sets(args.fault),
@@ -121,15 +119,7 @@ def run(args: argparse.Namespace) -> int:
                             reference=args.reference, duration_s=args.duration,
                             link=common.link_model_options(args))
     check_runs(runs)
-    if sys.stderr.isatty():
-        print("sweep: loading the compiled lockstep loop (compiled at its first use, ~30 s, then cached)",
-              file=sys.stderr, flush=True)
-    loading = time.perf_counter()
-    compiled = prepare([run.spec() for run in runs])  # before the pool forks its workers
-    loading = time.perf_counter() - loading
-    if loading > 2.0:
-        print(f"sweep: compiled the lockstep loop in {loading:.1f} s (cached: later sweeps start at once)",
-              file=sys.stderr, flush=True)
+    compiled = common.load_compiled_loop([run.spec() for run in runs], "sweep")  # before the pool forks
     with executor(args) as pool:
         chunk = args.chunk or max(1, len(runs) // (4 * (args.workers or _cpus())))
         started = time.perf_counter()

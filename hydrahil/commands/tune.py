@@ -130,11 +130,14 @@ def search_problem(args: argparse.Namespace) -> tuple[PrintedGainObjective | Law
 
 
 def _progress(name: str) -> Callable[[int, int, float], None]:
+    """``progress(iteration, iterations, best_cost)``: one line per iteration on stderr, with the ETA."""
+    from hydrahil.sweep import progress_line
+
     start = time.perf_counter()
 
     def report(iteration: int, iterations: int, best: float) -> None:
-        print(f"{name} {iteration}/{iterations}  best {best:.6g}  {time.perf_counter() - start:.1f} s",
-              file=sys.stderr, flush=True)
+        line = progress_line(iteration, iterations, time.perf_counter() - start, "iterations")
+        print(f"{name} {line}  best {best:.6g}", file=sys.stderr, flush=True)
     return report
 
 
@@ -144,6 +147,12 @@ def run_search(args: argparse.Namespace) -> int:
 
     objective, space = search_problem(args)
     start = next(iter(space.printed.values()))
+    if getattr(objective, "evaluation", None) == "lockstep":  # the workers forked after it find it loaded
+        from hydrahil.run_spec import RunSpec
+        common.load_compiled_loop([RunSpec(model=args.model, law=args.law, duration_s=1.0, clock="virtual")],
+                                  f"tune {args.algorithm}")
+    print(f"{args.algorithm}: {args.agents} candidates x {args.iterations} iterations, evaluated "
+          f"{getattr(objective, 'evaluation', 'ideal')}; a line per iteration", file=sys.stderr, flush=True)
     wall = time.perf_counter()
     with executor(args) as pool:
         search = sine_cosine if args.algorithm == "sca" else particle_swarm

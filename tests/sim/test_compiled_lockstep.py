@@ -306,7 +306,8 @@ def test_a_sweep_says_how_many_runs_the_compiled_loop_took(tmp_path):
     summary = json.loads(proc.stdout)
     summary = summary.get("summary", summary)
     assert summary["runs"] == 4 and summary["compiled_loop_runs"] == 2
-    assert "sweep: compiled the lockstep loop in" in proc.stderr
+    assert "sweep: compiling the lockstep loop (about 30 s, once" in proc.stderr
+    assert "sweep: compiling the lockstep loop: done in" in proc.stderr
     assert "Warning" not in proc.stderr and "Traceback" not in proc.stderr, proc.stderr[-2000:]
 
 
