@@ -115,7 +115,7 @@ def run_virtual(spec: RunSpec) -> tuple[dict, LockstepRun]:
     devices, link, duration = run.devices, run.link, spec.duration_s
     assert duration is not None, "RunSpec refuses a virtual clock without a duration"
     summary = demo_summary(run.plant, run.stats[next(iter(devices))], run.controller, run.stats["controller"], [],
-                           duration)
+                           duration, spec.link.bitrate or BITRATE_FOR_LOAD)
     if len(devices) > 1:
         summary["devices"] = device_summary(devices, run.stats)
     if recorded is not None:
@@ -184,15 +184,31 @@ def recorded_timing(spec: RunSpec) -> tuple[RunSpec, dict, dict]:
     return replace(spec, link=LinkSpec(bitrate=None, seed=spec.link.seed)), timing, figures
 
 
+def bitrate_name(bitrate: float) -> str:
+    """A bit rate [bit/s] as a summary key names it: ``1mbit``, ``250kbit``, ``83.3kbit``."""
+    if bitrate >= 1e6 and bitrate % 1e6 == 0:
+        return f"{bitrate / 1e6:g}mbit"
+    return f"{bitrate / 1e3:.4g}kbit"
+
+
 def demo_summary(plant: PlantNode | ClaimingNode, plant_stats: TickStats, controller: ControllerNode | ClaimingNode,
-                 controller_stats: TickStats, echo: list[float], duration: float) -> dict:
-    """The demo's flat summary: tracking, timing, bus load, latency against the echo floor."""
+                 controller_stats: TickStats, echo: list[float], duration: float,
+                 bitrate: float = BITRATE_FOR_LOAD) -> dict:
+    """The demo's flat summary: tracking, timing, bus load at ``bitrate`` [bit/s] (the modelled
+    link's; 1 Mbit/s for the in-process bus, which has none), latency against the echo floor
+    (the echo keys only where an echo ran: a real-time run)."""
     c = controller_summary(controller, controller_stats, horizon_s=duration)
     p = plant_summary(plant, plant_stats)
     round_trip = p["plant_round_trip_us"]
-    echo_stats = percentiles_us(echo)
-    _, worst_load = bus_load(plant.codec, BITRATE_FOR_LOAD)
+    _, worst_load = bus_load(plant.codec, bitrate)
     measured_bits = plant.bits_sent + controller.bits_sent
+    rate = bitrate_name(bitrate)
+    echo_figures = {}
+    if echo:
+        echo_stats = percentiles_us(echo)
+        echo_figures = {"echo_p50_us": echo_stats["p50"], "echo_p99_us": echo_stats["p99"],
+                        "plant_round_trip_to_echo_p50": round_trip["p50"] / echo_stats["p50"],
+                        "plant_round_trip_to_echo_p99": round_trip["p99"] / echo_stats["p99"]}
     return {
         "model": p["model"], "law": c["law"], "reference": c["reference"], "trigger": c["trigger"],
         "bus": "virtual", "duration_s": duration,
@@ -209,13 +225,10 @@ def demo_summary(plant: PlantNode | ClaimingNode, plant_stats: TickStats, contro
         "pairings_held": c["pairings_held"], "pairings_forced": c["pairings_forced"],
         "steps_with_missed_frames": c["steps_with_missed_frames"],
         "plant_state": p["state"], "fault": p["fault"],
-        "bus_load_1mbit_worst_case": worst_load,
-        "bus_load_1mbit_measured": measured_bits / duration / BITRATE_FOR_LOAD,
+        f"bus_load_{rate}_worst_case": worst_load,
+        f"bus_load_{rate}_measured": measured_bits / duration / bitrate,
         "plant_round_trip_p50_us": round_trip["p50"], "plant_round_trip_p99_us": round_trip["p99"],
-        "plant_round_trip_max_us": round_trip["max"],
-        "echo_p50_us": echo_stats["p50"], "echo_p99_us": echo_stats["p99"],
-        "plant_round_trip_to_echo_p50": round_trip["p50"] / echo_stats["p50"] if echo else None,
-        "plant_round_trip_to_echo_p99": round_trip["p99"] / echo_stats["p99"] if echo else None,
+        "plant_round_trip_max_us": round_trip["max"], **echo_figures,
         "sensor_saturations": p["sensor_saturations"], "command_saturations": c["command_saturations"],
         "commands_guarded_at_plant": p["commands_guarded"],
         "unprotected_messages": unprotected_messages(plant, controller),

@@ -295,9 +295,41 @@ def _fmt(value: object) -> str:
     return str(value)
 
 
+def _is_table(value: object) -> bool:
+    """A block of one entry per device (name -> its own dict of figures)."""
+    return isinstance(value, dict) and bool(value) and all(isinstance(v, dict) for v in value.values())
+
+
+def _table(name: str, rows: Mapping[str, Mapping[str, object]], width: int) -> list[str]:
+    """``rows`` (device -> figures) as a table under ``name``: one line per figure (indented, its
+    name in ``width`` columns), one column per device."""
+    columns = list(rows)
+    keys = _table_keys(rows)
+    cells = {(key, c): _fmt(rows[c][key]) if key in rows[c] else "-" for key in keys for c in columns}
+    widths = {c: max([len(c)] + [len(cells[key, c]) for key in keys]) for c in columns}
+    lines = [f"{name:<{width}}  " + "  ".join(f"{c:<{widths[c]}}" for c in columns).rstrip()]
+    lines += [f"{'  ' + key:<{width}}  " + "  ".join(f"{cells[key, c]:<{widths[c]}}" for c in columns).rstrip()
+              for key in keys]
+    return lines
+
+
+def _table_keys(rows: Mapping[str, Mapping[str, object]]) -> list[str]:
+    return list(dict.fromkeys(key for figures in rows.values() for key in figures))
+
+
 def format_summary(summary: Mapping[str, object], title: str = "summary") -> str:
-    """One screen of ``key  value`` lines."""
+    """One screen of ``key  value`` lines; a block of one dict per device (``devices``) as a
+    table, one column per device."""
     width = max(len(k) for k in summary)
+    for value in summary.values():
+        if _is_table(value):
+            assert isinstance(value, dict)
+            width = max([width] + [2 + len(key) for key in _table_keys(value)])
     lines = [f"--- {title} ---"]
-    lines += [f"{k:<{width}}  {_fmt(v)}" for k, v in summary.items()]
+    for key, value in summary.items():
+        if _is_table(value):
+            assert isinstance(value, dict)
+            lines += _table(key, value, width)
+        else:
+            lines.append(f"{key:<{width}}  {_fmt(value)}")
     return "\n".join(lines)
