@@ -43,3 +43,77 @@ def test_readme_names_every_step_of_the_ci_script():
         words = [w for w in step.split() if "=" not in w]          # no environment assignments
         command = " ".join(words).replace(".venv/bin/python", "python")
         assert command in ci, (command, ci)
+
+
+def console_block(first_line_starts: str) -> list[str]:
+    """The README's fenced ``console`` block whose first line starts with ``first_line_starts``."""
+    for block in re.findall(r"^```console\n(.*?)^```", README, flags=re.M | re.S):
+        if block.startswith(first_line_starts):
+            return block.rstrip("\n").splitlines()
+    raise AssertionError(f"README has no console block starting {first_line_starts!r}")
+
+
+def indented_block_after(text: str) -> list[str]:
+    """The lines of the 4-space indented block that follows the README line holding ``text``."""
+    lines = README.splitlines()
+    start = next(i for i, line in enumerate(lines) if text in line) + 1
+    while not lines[start].startswith("    "):
+        start += 1
+    block = []
+    for line in lines[start:]:
+        if not line.startswith("    "):
+            break
+        block.append(line[4:])
+    return block
+
+
+def printed_with_digits(readme_number: str, value: float) -> str:
+    """``value`` printed with as many mantissa digits as ``readme_number`` (``5.5755e-06``)."""
+    digits = len(readme_number.split("e")[0].split(".")[1])
+    return f"{value:.{digits}e}"
+
+
+def test_topology_table_is_what_bench_topology_price_prints():
+    from bench.topology_price import format_rows, rows
+
+    assert console_block("loop ") == format_rows(rows(3.0)).splitlines()
+
+
+def test_itse_of_the_bound_and_the_native_matrix_are_the_demos(capsys):
+    sentence = paragraph_with("tracks the 0.1 m step with ITSE")
+    bound, native = re.search(r"ITSE (\S+) \(native matrix: (\S+)\)", sentence).groups()
+    figures = {}
+    for name, extra in (("bound", ["--binding", "tests/data/foreign_cylinder.toml"]), ("native", [])):
+        assert main(["demo", "--clock", "virtual", "--duration", "1.5", "--plot", "none", "--json", *extra]) == 0
+        figures[name] = json.loads(capsys.readouterr().out)
+    assert bound == printed_with_digits(bound, figures["bound"]["itse"])
+    assert native == printed_with_digits(native, figures["native"]["itse"])
+    settles = re.search(r"settles in (\S+) s", sentence).group(1)
+    assert settles == f"{figures['bound']['settling_time_s']:.3f}"
+
+
+def test_the_study_block_is_rows_the_study_prints(capsys):
+    command = " ".join(indented_block_after("`hydrahil study` sweeps bit rate")).replace("\\", " ").split()
+    assert command[:2] == ["hydrahil", "study"]
+    assert main([*command[1:], "--plot", "none"]) == 0
+    printed = [line.rstrip() for line in capsys.readouterr().out.splitlines()]
+    shown = indented_block_after("prints (abridged: 3 of its 8 rows")
+    assert shown[0] == printed[0] and shown[-1] == printed[-1] == f"{len(printed) - 2} points, 2 unstable"
+    assert f"abridged: {len(shown) - 2} of its {len(printed) - 2} rows" in README
+    for line in shown[1:-1]:   # each row whole, or cut where the README says (at the note's ';')
+        assert any(row == line or row.startswith(line + ";") for row in printed[1:-1]), line
+
+
+def test_the_canopen_heartbeat_is_the_eds_default_and_the_masters():
+    from configparser import ConfigParser
+
+    from hydrahil.devices.eds import eds_path
+    from hydrahil.run_spec import spec_default
+
+    eds = ConfigParser()
+    eds.read(eds_path("cia408_valve"))
+    in_eds = int(eds["1017"]["DefaultValue"])
+    master_ms = round(spec_default("heartbeat_s") * 1e3)
+    text = paragraph_with("the heartbeat producer 0x1017")
+    assert f"0x1017 ({in_eds} ms in the EDS" in text
+    assert f"`--heartbeat-ms`, {master_ms} ms by default, so a started device beats at {master_ms} ms" in text
