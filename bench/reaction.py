@@ -227,6 +227,13 @@ def _line(label: str, f: dict) -> str:
             f"ratio {f['ratio_hot_echo_p50']:.2f} {f['ratio_hot_echo_p99']:.2f}")
 
 
+def _rate_line(rate: int, label: str, f: dict) -> str:
+    """One line of the controller at ``rate`` [Hz] in variant ``label``."""
+    return (f"controller {rate} Hz {label:<8} misses {f['misses']} of {f['cycles']} "
+            f"(plant {f['plant_misses']})  tick late p99 {f['tick_late_p99_us']:.0f} us  "
+            f"reaction p50 {f['reaction_us']['p50']:.1f} p99 {f['reaction_us']['p99']:.1f} us")
+
+
 def main(argv=None) -> int:
     from bench.machine import fifo_permitted
     from bench.namespace import unavailable
@@ -273,10 +280,7 @@ def main(argv=None) -> int:
                             note(f"controller at {rate} Hz, {label}, {args.seconds:g} s")
                             f = run_rate(netns, rate, args.seconds, priority)
                             results.setdefault("rates", []).append({"variant": label, **f})
-                            print(f"controller {rate} Hz {label:<8} misses {f['misses']} of {f['cycles']} "
-                                  f"(plant {f['plant_misses']})  tick late p99 {f['tick_late_p99_us']:.0f} us  "
-                                  f"reaction p50 {f['reaction_us']['p50']:.1f} p99 {f['reaction_us']['p99']:.1f} us",
-                                  flush=True)
+                            print(_rate_line(rate, label, f), flush=True)
     if args.json is not None:
         args.json.write_text(json.dumps(results, indent=1, default=str))
     return 0

@@ -117,3 +117,31 @@ def test_the_canopen_heartbeat_is_the_eds_default_and_the_masters():
     text = paragraph_with("the heartbeat producer 0x1017")
     assert f"0x1017 ({in_eds} ms in the EDS" in text
     assert f"`--heartbeat-ms`, {master_ms} ms by default, so a started device beats at {master_ms} ms" in text
+
+
+def shape(line: str) -> str:
+    """A printed line with its numbers as ``N`` and runs of spaces as one: its labels and columns."""
+    return re.sub(r"-?\d+(\.\d+)?", "N", " ".join(line.split()))
+
+
+def test_the_bench_reaction_block_has_the_lines_bench_reaction_prints():
+    """The run itself needs root and minutes (``python -m bench.reaction``); its lines' labels and
+    columns are those of the bench's own formatters."""
+    from bench.reaction import _line, _rate_line
+    from bench.stages import format_stages
+
+    percentiles = {"p50": 1.0, "p99": 2.0, "n": 3}
+    stages = {"controller_us": dict.fromkeys(("receive", "check", "decode", "law", "encode", "protect", "send",
+                                              "record", "dispatch", "node"), 1.0),
+              "sensor_frames_per_cycle": 2, "plant_tick_us": 1.0, "plant_advance_us": 1.0, "plant_tick_body_us": 1.0}
+    figures = {"reaction_us": percentiles, "echo_us": percentiles, "hot_echo_us": percentiles,
+               "ratio_echo_p50": 1.0, "ratio_echo_p99": 1.0, "ratio_hot_echo_p50": 1.0, "ratio_hot_echo_p99": 1.0,
+               "misses": 1, "cycles": 2, "plant_misses": 0, "tick_late_p99_us": 4.0}
+    printed = {shape(line) for line in format_stages(stages).splitlines()}
+    printed |= {shape(_line(label, figures)) for label in ("virtual, run 1", "udp_multicast default, run 1",
+                                                           "udp_multicast fifo, run 1")}
+    printed |= {shape(_rate_line(rate, label, figures)) for rate in (2000, 5000) for label in ("default", "fifo")}
+    block = indented_block_after("bench.reaction --bus both --seconds 3 --runs 1` printed")
+    assert len(block) >= 5
+    for line in block:
+        assert shape(line) in printed, line
