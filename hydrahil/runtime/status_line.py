@@ -30,21 +30,32 @@ def _total(counts: object) -> int:
         return 0
 
 
+#: States in which a node has not yet heard its peer: a native node's INIT, a CANopen master
+#: configuring its devices, a CANopen device before the master's NMT start.
+WAITING_STATES = ("init", "configuring", "initialising", "pre-operational")
+
+
 def node_state(node: object, waiting_for: str) -> str:
-    """What the node does, in words: ``waiting for <waiting_for>`` until it has heard its
-    peer (its state INIT or CONFIGURING), else its state's name in lower case."""
+    """What the node does, in words: ``waiting for <waiting_for>`` until it has heard its peer
+    (:data:`WAITING_STATES`), else its state (or a CANopen device's NMT state) in lower case."""
     state = getattr(node, "state", None)
-    name = getattr(state, "name", "running").lower()
-    return f"waiting for {waiting_for}" if name in ("init", "configuring") else name.replace("_", "-")
+    if state is None:   # an IntEnum state may be 0: compared with None, never taken as false
+        state = getattr(node, "nmt_state", "running")
+    name = str(getattr(state, "name", state)).lower().replace("_", "-")
+    return f"waiting for {waiting_for}" if name in WAITING_STATES else name
 
 
 def status_text(role: str, node: object, waiting_for: str, elapsed_s: float) -> str:
-    """One status line: role, elapsed time [s], state, ticks, frames sent and accepted, rejects."""
+    """One status line: role, elapsed time [s], state, then what the node counts of ticks, frames
+    sent and accepted, and rejects."""
     inbox = getattr(node, "inbox", None)
-    accepted = _total(getattr(inbox, "passed", None))
-    rejected = _total(getattr(inbox, "rejected", None))
-    return (f"{role}: {elapsed_s:6.1f} s  {node_state(node, waiting_for)}  ticks {getattr(node, 'ticks', 0)}  "
-            f"frames sent {getattr(node, 'frames_sent', 0)} accepted {accepted}  rejected {rejected}")
+    counts = getattr(node, "counts", {})   # a CANopen device keeps its counts in one dict
+    figures = {"ticks": getattr(node, "ticks", None),
+               "frames sent": getattr(node, "frames_sent", counts.get("frames_sent")),
+               "accepted": _total(getattr(inbox, "passed", None)) if inbox is not None else None,
+               "rejected": _total(getattr(inbox, "rejected", None)) if inbox is not None else None}
+    shown = "  ".join(f"{name} {value}" for name, value in figures.items() if value is not None)
+    return f"{role}: {elapsed_s:6.1f} s  {node_state(node, waiting_for)}  {shown}"
 
 
 class StatusLine:

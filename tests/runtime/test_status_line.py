@@ -28,7 +28,14 @@ def test_the_line_says_what_the_node_waits_for_then_its_state_and_counts():
     assert "waiting for commands" in status_text("plant", node, "commands", 1.0)
     node.state = State.FAIL_SAFE
     line = status_text("plant", node, "commands", 2.5)
-    assert line == "plant:    2.5 s  fail-safe  ticks 120  frames sent 240 accepted 42  rejected 3"
+    assert line == "plant:    2.5 s  fail-safe  ticks 120  frames sent 240  accepted 42  rejected 3"
+
+
+def test_a_canopen_device_shows_its_nmt_state_and_its_frames():
+    device = SimpleNamespace(nmt_state="PRE-OPERATIONAL", counts={"frames_sent": 0})
+    assert status_text("plant", device, "the master", 1.0) == "plant:    1.0 s  waiting for the master  frames sent 0"
+    device.nmt_state = "OPERATIONAL"
+    assert "operational  frames sent 0" in status_text("plant", device, "the master", 1.0)
 
 
 def test_in_a_log_a_line_per_state_change_not_per_redraw(monkeypatch):
@@ -64,3 +71,12 @@ def test_plant_quiet_has_no_status_line(capsys):
     assert main(["plant", "-i", "virtual", "-c", "status-quiet", "--duration", "0.8", "--quiet", "--json"]) == 0
     out, err = capsys.readouterr()
     assert json.loads(out)["role"] == "plant" and err == ""
+
+
+def test_a_canopen_master_without_devices_says_what_it_waits_for(capsys):
+    assert main(["controller", "--device", "cia408", "-i", "virtual", "-c", "status-no-devices",
+                 "--duration", "1"]) == 1
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[1] == ("controller: configuring the cia408 devices at node IDs 16, 17 over SDO: waiting for their "
+                        "answers (they run in 'hydrahil plant --device cia408' on the same bus)"), lines
+    assert lines[-1].startswith("error: no boot-up from CANopen node 16, 17 within 10 s"), lines
