@@ -243,6 +243,16 @@ def load_compiled_loop(specs: list[RunSpec], command: str) -> int:
         return prepare(specs)
 
 
+def load_kernels(command: str) -> None:
+    """Compile (or load from numba's cache) the kernels of the nodes built so far, before any
+    clock starts, saying so on stderr when it takes more than a moment (a first run)."""
+    from hydrahil.jit import resolve_kernels
+
+    with said_if_slow(f"{command}: loading the compiled plant kernels", "compiled at a first run, about 5 s; "
+                      "later runs load them from numba's cache"):
+        resolve_kernels()
+
+
 def finite_or_none(value):
     """``value`` with every NaN or infinite float, at any depth, replaced by None (JSON ``null``)."""
     if isinstance(value, dict):
@@ -284,6 +294,7 @@ def run_on_bus(spec: RunSpec, node: TickedNode, status: StatusLine,
             where = bus.channel_info if bus.channel_info != "unknown" else type(bus).__name__
             status.say(f"started on {where}, " + (
                 f"for {spec.duration_s:g} s" if spec.duration_s is not None else "until Ctrl-C or SIGTERM"))
+            load_kernels(status.role)
             if before is not None:
                 before(bus)
             host = spec.host.prepare()

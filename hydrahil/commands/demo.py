@@ -13,7 +13,7 @@ from hydrahil.bus.transport import open_bus
 from hydrahil.commands import common
 from hydrahil.commands.fault_options import add_fault_arguments
 from hydrahil.errors import ConfigError
-from hydrahil.lockstep_run import LockstepRun, run_lockstep
+from hydrahil.lockstep_run import LockstepRun, build_lockstep
 from hydrahil.metrics.latency import echo_round_trips, percentiles_us
 from hydrahil.metrics.report import controller_summary, device_summary, plant_summary, unprotected_messages
 from hydrahil.nodes.controller_node import ControllerNode
@@ -110,8 +110,9 @@ def run_virtual(spec: RunSpec) -> tuple[dict, LockstepRun]:
     run_spec, timing, recorded = spec, None, None
     if spec.latency_from:
         run_spec, timing, recorded = recorded_timing(spec)
-    run = run_lockstep(run_spec, compiled=False, timing=timing, progress=common.progress_callback())
-    assert isinstance(run, LockstepRun)  # a native spec on the nodes
+    lockstep = build_lockstep(run_spec)   # on the nodes: the summary reads their timing
+    common.load_kernels("demo")
+    run = lockstep.run(timing=timing, progress=common.progress_callback())
     devices, link, duration = run.devices, run.link, spec.duration_s
     assert duration is not None, "RunSpec refuses a virtual clock without a duration"
     summary = demo_summary(run.plant, run.stats[next(iter(devices))], run.controller, run.stats["controller"], [],
@@ -144,6 +145,7 @@ def run_wall_clock(spec: RunSpec, plant: PlantNode | ClaimingNode, controller: C
         for bus in echo_buses:
             bus.shutdown()
     faults = spec.fault_session(plant, controller)
+    common.load_kernels("demo")
     with spec.frame_logger() as logger, common.stop_on_signals() as stop:
         if devices is None or len(devices) == 1:
             plant_stats, controller_stats = run_pair(plant, controller, spec.duration_s, logger=logger, stop=stop)
