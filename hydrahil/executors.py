@@ -6,15 +6,18 @@ the same way whichever runs it. dask is an optional extra: ``pip install "hydrah
 """
 from __future__ import annotations
 
-from collections.abc import Iterator
-from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor, as_completed
 from contextlib import contextmanager
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, TypeVar
 
 from hydrahil.errors import ConfigError
 
 if TYPE_CHECKING:
     from dask.distributed import Client
+
+_Item = TypeVar("_Item")
+_Result = TypeVar("_Result")
 
 EXECUTORS = ("process", "thread", "dask")
 #: How to install the dask extra.
@@ -74,3 +77,18 @@ def dask_client(scheduler: str) -> Client:
         return Client(scheduler, timeout=CONNECT_TIMEOUT_S)
     except (OSError, TimeoutError, ValueError) as exc:
         raise ConfigError(f"cannot reach the dask scheduler at {scheduler}: {exc}") from None
+
+
+def map_counted(executor: Executor, fn: Callable[[_Item], _Result], items: Sequence[_Item],
+                progress: Callable[[int], None] | None = None) -> list[_Result]:
+    """``fn`` of every item through ``executor``, the results in the order of ``items``;
+    ``progress(index)`` with the index of each item as it ends, whichever ends first, so a slow
+    first item does not hold back the count of the others (as ``executor.map``'s ordered
+    results would)."""
+    futures = {executor.submit(fn, item): i for i, item in enumerate(items)}
+    results: dict[int, _Result] = {}
+    for future in as_completed(futures):
+        results[futures[future]] = future.result()
+        if progress is not None:
+            progress(futures[future])
+    return [results[i] for i in range(len(items))]

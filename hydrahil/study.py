@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
 from enum import Enum
 from pathlib import Path
@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from hydrahil.bus.busload import bus_load
+from hydrahil.executors import map_counted
 from hydrahil.lockstep_run import AnyRun, run_lockstep
 from hydrahil.run_spec import LinkSpec, RunSpec, watchdog_cycles
 from hydrahil.trace import LabelledTrace, reference_name
@@ -146,6 +147,11 @@ def run_point(point: StudyPoint, itse_ideal_value: float) -> StudyResult:
                        tracking["settling_time_s"], run.link.busy_time_s / point.duration_s, stable, note)
 
 
+def _run_point_with_ideal(point_and_ideal: tuple[StudyPoint, float]) -> StudyResult:
+    """:func:`run_point` of one ``(point, ideal ITSE)`` pair (a worker's task)."""
+    return run_point(*point_and_ideal)
+
+
 def run_tracking(run: AnyRun, horizon_s: float | None = None) -> dict[str, Any]:
     """:func:`~hydrahil.metrics.report.tracking_summary` of a lockstep run's controller, rows
     up to ``horizon_s`` [s] after its reference started."""
@@ -186,13 +192,14 @@ def run_study(points: list[StudyPoint], executor: Executor | None = None,
     try:
         keys = sorted({p.ideal_key() for p in points})
         ideal = dict(zip(keys, executor.map(ideal_itse, *zip(*keys, strict=False)), strict=False))
-        futures = {executor.submit(run_point, p, ideal[p.ideal_key()]): i for i, p in enumerate(points)}
-        results: list[StudyResult | None] = [None] * len(points)
-        for done, future in enumerate(as_completed(futures), 1):
-            results[futures[future]] = future.result()
+        ended: list[int] = []
+
+        def point_done(index: int) -> None:
+            ended.append(index)
             if progress is not None:
-                progress(done, len(points))
-        return [r for r in results if r is not None]
+                progress(len(ended), len(points))
+
+        return map_counted(executor, _run_point_with_ideal, [(p, ideal[p.ideal_key()]) for p in points], point_done)
     finally:
         if own:
             executor.shutdown()

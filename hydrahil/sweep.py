@@ -25,6 +25,7 @@ import numpy as np
 
 from hydrahil.bus.busload import bus_load
 from hydrahil.errors import ConfigError
+from hydrahil.executors import map_counted
 from hydrahil.lockstep_run import run_lockstep
 from hydrahil.run_spec import LinkSpec, RunSpec, spec_default, watchdog_cycles
 from hydrahil.study import judge_run, plant_state, run_tracking
@@ -191,14 +192,17 @@ def run_sweep(runs: list[SweepRun], executor: Executor, chunk: int = 1,
               progress: Callable[[int, int], None] | None = None) -> list[SweepResult]:
     """Every run through ``executor`` in chunks of ``chunk`` runs, results in run order.
 
-    ``progress(done, total)`` after each chunk, in order.
+    ``progress(done, total)`` [runs] after each chunk as it ends, whichever ends first.
     """
-    results: list[SweepResult] = []
-    for part in executor.map(run_chunk, chunked(runs, max(1, int(chunk)))):
-        results += part
+    parts = chunked(runs, max(1, int(chunk)))
+    done = [0]   # runs of the chunks ended so far
+
+    def chunk_done(index: int) -> None:
+        done[0] += len(parts[index])
         if progress is not None:
-            progress(len(results), len(runs))
-    return results
+            progress(done[0], len(runs))
+
+    return [result for part in map_counted(executor, run_chunk, parts, chunk_done) for result in part]
 
 
 @dataclass(frozen=True)

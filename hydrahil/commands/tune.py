@@ -147,14 +147,14 @@ def run_search(args: argparse.Namespace) -> int:
 
     objective, space = search_problem(args)
     start = next(iter(space.printed.values()))
-    if getattr(objective, "evaluation", None) == "lockstep":  # the workers forked after it find it loaded
-        from hydrahil.run_spec import RunSpec
-        common.load_compiled_loop([RunSpec(model=args.model, law=args.law, duration_s=1.0, clock="virtual")],
-                                  f"tune {args.algorithm}")
-    print(f"{args.algorithm}: {args.agents} candidates x {args.iterations} iterations, evaluated "
-          f"{getattr(objective, 'evaluation', 'ideal')}; a line per iteration", file=sys.stderr, flush=True)
     wall = time.perf_counter()
-    with executor(args) as pool:
+    with executor(args) as pool:   # a process pool forks at its first task: the loop is loaded before
+        if getattr(objective, "evaluation", None) == "lockstep":
+            from hydrahil.run_spec import RunSpec
+            common.load_compiled_loop([RunSpec(model=args.model, law=args.law, duration_s=1.0, clock="virtual")],
+                                      f"tune {args.algorithm}")
+        print(f"{args.algorithm}: {args.agents} candidates x {args.iterations} iterations, evaluated "
+              f"{getattr(objective, 'evaluation', 'ideal')}; a line per iteration", file=sys.stderr, flush=True)
         search = sine_cosine if args.algorithm == "sca" else particle_swarm
         size = {"agents": args.agents} if args.algorithm == "sca" else {"swarm": args.agents}
         result = search(objective, space.low, space.high, iterations=args.iterations, seed=args.seed,

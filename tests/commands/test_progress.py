@@ -48,3 +48,26 @@ def test_a_quick_step_says_nothing():
     with said_if_slow("sweep: compiling the lockstep loop", stream=out, after_s=0.5):
         pass
     assert out.getvalue() == ""
+
+
+def test_a_sweep_counts_each_chunk_when_it_ends(monkeypatch):
+    from hydrahil import sweep
+
+    first_may_end = threading.Event()
+    counted: list[int] = []
+
+    def run_chunk(part):
+        if part[0] == 0:                   # the first chunk is the slowest
+            assert first_may_end.wait(10)
+        return [run * 10 for run in part]
+
+    def progress(done, total):
+        counted.append(done)
+        if done == total - 2:
+            first_may_end.set()
+
+    monkeypatch.setattr(sweep, "run_chunk", run_chunk)
+    with ThreadPoolExecutor(3) as pool:
+        results = sweep.run_sweep(list(range(5)), pool, chunk=2, progress=progress)
+    assert results == [0, 10, 20, 30, 40]
+    assert counted == [1, 3, 5] or counted == [2, 3, 5], counted   # runs of the ended chunks: 2+1 before 2
