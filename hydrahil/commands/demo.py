@@ -193,6 +193,15 @@ def bitrate_name(bitrate: float) -> str:
     return f"{bitrate / 1e3:.4g}kbit"
 
 
+def fail_safe_before_law(plant: PlantNode | ClaimingNode, controller: ControllerNode | ClaimingNode) -> int:
+    """Fail-safe entries of the plant before the controller's first law step (its reference's
+    start): the start-up, when the controller still sends its zero command; a gap there is the
+    host's start-up, not the loop's. Both nodes read one clock (one process)."""
+    start = getattr(controller, "t_ref0", None)
+    entered = getattr(plant, "fail_safe_at", [])
+    return len(entered) if start is None else sum(t < start for t in entered)
+
+
 def demo_summary(plant: PlantNode | ClaimingNode, plant_stats: TickStats, controller: ControllerNode | ClaimingNode,
                  controller_stats: TickStats, echo: list[float], duration: float,
                  bitrate: float = BITRATE_FOR_LOAD) -> dict:
@@ -222,7 +231,9 @@ def demo_summary(plant: PlantNode | ClaimingNode, plant_stats: TickStats, contro
         "controller_overruns": c["overruns"] + c["skipped"],
         "rejected_at_plant": p["rejected_total"], "rejected_at_controller": c["rejected_total"],
         "lost_at_plant": p["lost"], "lost_at_controller": c["lost"],
-        "fail_safe_entries": p["fail_safe_entries"], "stale_entries": c["stale_entries"],
+        "fail_safe_entries": p["fail_safe_entries"],
+        "fail_safe_entries_before_first_law_step": fail_safe_before_law(plant, controller),
+        "stale_entries": c["stale_entries"],
         "pairing_age_spread_us": c["pairing_age_spread_us"], "stale_pairings": c["stale_pairings"],
         "pairings_held": c["pairings_held"], "pairings_forced": c["pairings_forced"],
         "steps_with_missed_frames": c["steps_with_missed_frames"],

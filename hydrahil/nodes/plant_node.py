@@ -80,6 +80,8 @@ class PlantNode(Node):
         self.pending: dict[str, float] | None = None
         self.ticks_since_command = 0
         self.fail_safe_entries = 0
+        #: When each fail-safe was entered [s, node clock].
+        self.fail_safe_at: list[float] = []
         self.last_sensor_tx: float | None = None
         self.record = record
         #: Sensor-to-command round trips [s]: every one when recording, else counted in bins.
@@ -116,7 +118,7 @@ class PlantNode(Node):
             engine.advance_to(now)
         self.faults["FaultEndStop"] = int(engine.end_stop)
         sensors, complete = self._sensor_frames(now) if self.state is not _FAULT else ((), False)
-        self._take_command()
+        self._take_command(now)
         status = None
         if self.status_codec is not None and self.due(self.status_codec.name):
             status = self.frame(self.status_codec, self._status_values(), now)
@@ -177,7 +179,7 @@ class PlantNode(Node):
             return frames, False
         return frames, True
 
-    def _take_command(self):
+    def _take_command(self, now):
         if self.pending is not None:
             if self.state is not _FAULT:
                 self.plant.apply_command(self.pending)
@@ -192,6 +194,7 @@ class PlantNode(Node):
             self.state = PlantState.FAIL_SAFE
             self.faults["FaultCommandTimeout"] = 1
             self.fail_safe_entries += 1
+            self.fail_safe_at.append(now)
             self.inbox.reset_counters()  # a restarted controller's counter jump is no loss
 
     def _enter_fault(self, message: str) -> None:

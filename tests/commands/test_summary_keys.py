@@ -27,3 +27,25 @@ def test_a_block_of_one_dict_per_device_prints_as_a_table():
         "  nmt_state  OPERATIONAL  OPERATIONAL",
         "  fault      None         -",
     ]
+
+
+def test_fail_safe_entries_before_the_first_law_step_are_counted_apart():
+    from types import SimpleNamespace
+
+    from hydrahil.commands.demo import fail_safe_before_law
+
+    plant = SimpleNamespace(fail_safe_at=[0.010, 0.020, 1.5])
+    assert fail_safe_before_law(plant, SimpleNamespace(t_ref0=0.5)) == 2
+    assert fail_safe_before_law(plant, SimpleNamespace(t_ref0=None)) == 3   # the law never ran
+
+
+def test_the_plant_records_when_it_entered_fail_safe():
+    from hydrahil.faults import parse_fault
+    from hydrahil.lockstep_run import run_lockstep
+    from hydrahil.run_spec import RunSpec
+
+    run = run_lockstep(RunSpec(duration_s=1.0, clock="virtual", faults=(parse_fault("drop:0.5:0.05"),)),
+                       compiled=False)
+    assert run.plant.fail_safe_entries == 1
+    assert len(run.plant.fail_safe_at) == 1 and 0.5 < run.plant.fail_safe_at[0] < 0.55
+    assert run.controller.t_ref0 < run.plant.fail_safe_at[0]
