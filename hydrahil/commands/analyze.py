@@ -117,27 +117,29 @@ def law_step_samples(recording: Recording, position: str, sensor_messages: Seque
 
 
 def foreign_hint(summary: dict, codec_name: str) -> str | None:
-    """A ``warning:`` line when most frames are foreign to the matrix: a recording of another
-    matrix that needs its ``--binding`` (or ``--dbc``); None otherwise."""
+    """What to do when most frames are foreign to the matrix (a recording of another matrix
+    that needs its ``--binding`` or ``--dbc``); None otherwise."""
     frames, foreign = summary["frames"], summary["foreign_frames"]
     if not frames or foreign * 2 <= frames:
         return None
-    return (f"warning: {foreign} of {frames} frames are foreign to {codec_name}: a recording of another "
-            "CAN matrix? give its --binding FILE.toml (or --dbc FILE)")
+    return (f"{foreign} of {frames} frames are foreign to {codec_name}: a recording of another CAN matrix? "
+            "give its --binding FILE.toml (or --dbc FILE)")
 
 
 def run(args: argparse.Namespace) -> int:
     spec = RunSpec(model=args.model, dbc=args.dbc, binding=args.binding)
     summary = analyze(args.log, spec.drive, spec.codec, args.reference)
     hint = foreign_hint(summary, Path(args.binding or args.dbc or spec.drive.dbc).name)
-    if hint is not None:
-        print(hint, file=sys.stderr)
+    if hint is not None:   # in the report, not a second warning beside a damaged file's one
+        summary["foreign_hint"] = hint
     if args.json:
         print(common.summary_json(summary))
         return 0
     print(f"{summary['log']} ({FORMAT_NAMES.get(summary['format'], summary['format'])}): {summary['frames']} frames, "
           f"{summary['duplicate_frames']} duplicates skipped, {summary['foreign_frames']} foreign, "
           f"rejected {summary['rejected']}, lost {summary['lost']}")
+    if hint is not None:
+        print(f"note: {hint}")
     reaction = summary["controller_reaction_us"]
     print(f"{CONTROLLER_REACTION}: n={reaction['n']} p50={reaction['p50']:.1f} us "
           f"p99={reaction['p99']:.1f} us max={reaction['max']:.1f} us")

@@ -59,6 +59,8 @@ def test_analyze_says_when_most_frames_are_foreign_and_names_the_binding(tmp_pat
             logger.on_message_received(can.Message(timestamp=k * 1e-3, arbitration_id=0x18FF0111, data=bytes(8),
                                                    channel="vcan0"))
     assert main(["analyze", str(log)]) == 0
-    err = capsys.readouterr().err
-    assert err.startswith("warning: 20 of 20 frames are foreign to valve_cylinder.dbc"), err
-    assert "--binding FILE.toml" in err
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1].startswith("note: 20 of 20 frames are foreign to valve_cylinder.dbc"), lines
+    assert "--binding FILE.toml" in lines[1]
+    assert main(["analyze", str(log), "--json"]) == 0
+    assert "--binding FILE.toml" in json.loads(capsys.readouterr().out)["foreign_hint"]
