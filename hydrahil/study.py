@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from hydrahil.bus.busload import bus_load
+from hydrahil.executors import map_counted
 from hydrahil.lockstep_run import AnyRun, run_lockstep
 from hydrahil.run_spec import LinkSpec, RunSpec, watchdog_cycles
 from hydrahil.trace import LabelledTrace, reference_name
@@ -149,6 +150,11 @@ def run_point(point: StudyPoint, itse_ideal_value: float) -> StudyResult:
                        tracking["settling_time_s"], run.link.busy_time_s / point.duration_s, stable, note)
 
 
+def _run_point_with_ideal(point_and_ideal: tuple[StudyPoint, float]) -> StudyResult:
+    """:func:`run_point` of one ``(point, ideal ITSE)`` pair (a worker's task)."""
+    return run_point(*point_and_ideal)
+
+
 def run_tracking(run: AnyRun, horizon_s: float | None = None) -> dict[str, Any]:
     """:func:`~hydrahil.metrics.report.tracking_summary` of a lockstep run's controller, rows
     up to ``horizon_s`` [s] after its reference started."""
@@ -178,19 +184,25 @@ def plant_state(run: AnyRun) -> str:
 
 def run_study(points: list[StudyPoint], executor: Executor | None = None,
               progress: Callable[[int, int], None] | None = None) -> list[StudyResult]:
-    """Run every point (ideal baselines first, one per law and cycle), in parallel."""
+    """Run every point (ideal baselines first, one per law and cycle), in parallel; the results
+    in the order of ``points``.
+
+    ``progress(done, total)`` after each point as it completes, whichever worker ends first,
+    so a slow first point does not hold back the count of the others.
+    """
     own = executor is None
     executor = executor or ProcessPoolExecutor()
     try:
         keys = sorted({p.ideal_key() for p in points})
         ideal = dict(zip(keys, executor.map(ideal_itse, *zip(*keys, strict=False)), strict=False))
-        futures = [executor.submit(run_point, p, ideal[p.ideal_key()]) for p in points]
-        results = []
-        for i, future in enumerate(futures, 1):
-            results.append(future.result())
+        ended: list[int] = []
+
+        def point_done(index: int) -> None:
+            ended.append(index)
             if progress is not None:
-                progress(i, len(futures))
-        return results
+                progress(len(ended), len(points))
+
+        return map_counted(executor, _run_point_with_ideal, [(p, ideal[p.ideal_key()]) for p in points], point_done)
     finally:
         if own:
             executor.shutdown()

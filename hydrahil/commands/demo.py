@@ -13,7 +13,7 @@ from hydrahil.bus.transport import open_bus
 from hydrahil.commands import common
 from hydrahil.commands.fault_options import add_fault_arguments
 from hydrahil.errors import ConfigError
-from hydrahil.lockstep_run import LockstepRun, run_lockstep
+from hydrahil.lockstep_run import LockstepRun, build_lockstep
 from hydrahil.metrics.latency import echo_round_trips, percentiles_us
 from hydrahil.metrics.report import (
     controller_summary,
@@ -116,12 +116,13 @@ def run_virtual(spec: RunSpec) -> tuple[dict, LockstepRun]:
     run_spec, timing, recorded = spec, None, None
     if spec.latency_from:
         run_spec, timing, recorded = recorded_timing(spec)
-    run = run_lockstep(run_spec, compiled=False, timing=timing, progress=common.progress_callback())
-    assert isinstance(run, LockstepRun)  # a native spec on the nodes
+    lockstep = build_lockstep(run_spec)   # on the nodes: the summary reads their timing
+    common.load_kernels("demo")
+    run = lockstep.run(timing=timing, progress=common.progress_callback())
     devices, link, duration = run.devices, run.link, spec.duration_s
     assert duration is not None, "RunSpec refuses a virtual clock without a duration"
     summary = demo_summary(run.plant, run.stats[next(iter(devices))], run.controller, run.stats["controller"], [],
-                           duration)
+                           duration, spec.link.bitrate or BITRATE_FOR_LOAD)
     if len(devices) > 1:
         summary["devices"] = device_summary(devices, run.stats)
     if recorded is not None:
@@ -150,6 +151,7 @@ def run_wall_clock(spec: RunSpec, plant: PlantNode | ClaimingNode, controller: C
         for bus in echo_buses:
             bus.shutdown()
     faults = spec.fault_session(plant, controller)
+    common.load_kernels("demo")
     with spec.frame_logger() as logger, common.stop_on_signals() as stop:
         if devices is None or len(devices) == 1:
             plant_stats, controller_stats = run_pair(plant, controller, spec.duration_s, logger=logger, stop=stop)
@@ -190,15 +192,40 @@ def recorded_timing(spec: RunSpec) -> tuple[RunSpec, dict, dict]:
     return replace(spec, link=LinkSpec(bitrate=None, seed=spec.link.seed)), timing, figures
 
 
+def bitrate_name(bitrate: float) -> str:
+    """A bit rate [bit/s] as a summary key names it: ``1mbit``, ``250kbit``, ``83.3kbit``."""
+    if bitrate >= 1e6 and bitrate % 1e6 == 0:
+        return f"{bitrate / 1e6:g}mbit"
+    return f"{bitrate / 1e3:.4g}kbit"
+
+
+def fail_safe_before_law(plant: PlantNode | ClaimingNode, controller: ControllerNode | ClaimingNode) -> int:
+    """Fail-safe entries of the plant before the controller's first law step (its reference's
+    start): the start-up, when the controller still sends its zero command; a gap there is the
+    host's start-up, not the loop's. Both nodes read one clock (one process)."""
+    start = getattr(controller, "t_ref0", None)
+    entered = getattr(plant, "fail_safe_at", [])
+    return len(entered) if start is None else sum(t < start for t in entered)
+
+
 def demo_summary(plant: PlantNode | ClaimingNode, plant_stats: TickStats, controller: ControllerNode | ClaimingNode,
-                 controller_stats: TickStats, echo: list[float], duration: float) -> dict:
-    """The demo's flat summary: tracking, timing, bus load, latency against the echo floor."""
+                 controller_stats: TickStats, echo: list[float], duration: float,
+                 bitrate: float = BITRATE_FOR_LOAD) -> dict:
+    """The demo's flat summary: tracking, timing, bus load at ``bitrate`` [bit/s] (the modelled
+    link's; 1 Mbit/s for the in-process bus, which has none), latency against the echo floor
+    (the echo keys only where an echo ran: a real-time run)."""
     c = controller_summary(controller, controller_stats, horizon_s=duration)
     p = plant_summary(plant, plant_stats)
     round_trip = p["plant_round_trip_us"]
-    echo_stats = percentiles_us(echo)
-    _, worst_load = bus_load(plant.codec, BITRATE_FOR_LOAD)
+    _, worst_load = bus_load(plant.codec, bitrate)
     measured_bits = plant.bits_sent + controller.bits_sent
+    rate = bitrate_name(bitrate)
+    echo_figures = {}
+    if echo:
+        echo_stats = percentiles_us(echo)
+        echo_figures = {"echo_p50_us": echo_stats["p50"], "echo_p99_us": echo_stats["p99"],
+                        "plant_round_trip_to_echo_p50": round_trip["p50"] / echo_stats["p50"],
+                        "plant_round_trip_to_echo_p99": round_trip["p99"] / echo_stats["p99"]}
     return {
         "model": p["model"], "law": c["law"], "reference": c["reference"], "trigger": c["trigger"],
         "bus": "virtual", "duration_s": duration,
@@ -210,18 +237,17 @@ def demo_summary(plant: PlantNode | ClaimingNode, plant_stats: TickStats, contro
         "controller_overruns": c["overruns"] + c["skipped"],
         "rejected_at_plant": p["rejected_total"], "rejected_at_controller": c["rejected_total"],
         "lost_at_plant": p["lost"], "lost_at_controller": c["lost"],
-        "fail_safe_entries": p["fail_safe_entries"], "stale_entries": c["stale_entries"],
+        "fail_safe_entries": p["fail_safe_entries"],
+        "fail_safe_entries_before_first_law_step": fail_safe_before_law(plant, controller),
+        "stale_entries": c["stale_entries"],
         "pairing_age_spread_us": c["pairing_age_spread_us"], "stale_pairings": c["stale_pairings"],
         "pairings_held": c["pairings_held"], "pairings_forced": c["pairings_forced"],
         "steps_with_missed_frames": c["steps_with_missed_frames"],
         "plant_state": p["state"], "fault": p["fault"],
-        "bus_load_1mbit_worst_case": worst_load,
-        "bus_load_1mbit_measured": measured_bits / duration / BITRATE_FOR_LOAD,
+        f"bus_load_{rate}_worst_case": worst_load,
+        f"bus_load_{rate}_measured": measured_bits / duration / bitrate,
         "plant_round_trip_p50_us": round_trip["p50"], "plant_round_trip_p99_us": round_trip["p99"],
-        "plant_round_trip_max_us": round_trip["max"],
-        "echo_p50_us": echo_stats["p50"], "echo_p99_us": echo_stats["p99"],
-        "plant_round_trip_to_echo_p50": round_trip["p50"] / echo_stats["p50"] if echo else None,
-        "plant_round_trip_to_echo_p99": round_trip["p99"] / echo_stats["p99"] if echo else None,
+        "plant_round_trip_max_us": round_trip["max"], **echo_figures,
         "sensor_saturations": p["sensor_saturations"], "command_saturations": c["command_saturations"],
         "commands_guarded_at_plant": p["commands_guarded"],
         "unprotected_messages": unprotected_messages(plant, controller), **unbound_signals(plant),
