@@ -228,8 +228,12 @@ def _line(label: str, f: dict) -> str:
 
 
 def _rate_line(rate: int, label: str, f: dict) -> str:
-    """One line of the controller at ``rate`` [Hz] in variant ``label``."""
-    return (f"controller {rate} Hz {label:<8} misses {f['misses']} of {f['cycles']} "
+    """One line of the controller at ``rate`` [Hz] in variant ``label``.
+
+    ``misses`` are overrun deadlines plus skipped ones; a skipped deadline runs no cycle, so
+    the misses can outnumber the cycles run.
+    """
+    return (f"controller {rate} Hz {label:<8} cycles {f['cycles']} misses {f['misses']} "
             f"(plant {f['plant_misses']})  tick late p99 {f['tick_late_p99_us']:.0f} us  "
             f"reaction p50 {f['reaction_us']['p50']:.1f} p99 {f['reaction_us']['p99']:.1f} us")
 
