@@ -44,6 +44,8 @@ DEVICES = ("native", "cia408", "cia402")
 #: The drives each CANopen device kind emulates, and its default node ID.
 CANOPEN_MODELS = {"cia408": ("valve-cylinder", "eha"), "cia402": ("pump-cylinder",)}
 CANOPEN_NODE_IDS = {"cia408": 16, "cia402": 32}
+#: How hydrahil's CANopen master watches its devices (:class:`~hydrahil.devices.canopen_master.CanopenMaster`).
+ERROR_CONTROLS = ("auto", "heartbeat", "guarding")
 #: The shipped EDS files of each device kind (:mod:`hydrahil.devices.eds`): the device, then its encoder.
 CANOPEN_EDS = {"cia408": ("cia408_valve", "cia406_encoder"), "cia402": ("cia402_drive", "cia406_encoder")}
 #: Ticks a traced node may record in one run (a trace row costs a few hundred bytes).
@@ -281,7 +283,11 @@ class RunSpec:
         side misses a heartbeat after 2.5 times that.
     eds, encoder_eds : str or None
         The valve's and its encoder's own EDS files for hydrahil's master (``device`` cia408;
-        None: the shipped ones), checked by the master before any frame.
+        None: the shipped ones), checked by the master before any frame; with ``device``
+        cia402 the emulated drive's too (:func:`hydrahil.devices.cia402.drive_od`).
+    error_control : str
+        How the master watches the devices: ``heartbeat``, ``guarding`` (node guarding) or
+        ``auto`` (heartbeat where a device has 0x1017, else guarding).
     """
 
     model: str | None = None
@@ -316,6 +322,7 @@ class RunSpec:
     heartbeat_s: float = 0.05
     eds: str | None = None
     encoder_eds: str | None = None
+    error_control: str = "auto"
 
     def __post_init__(self):
         if self.model is None:
@@ -344,9 +351,11 @@ class RunSpec:
         if self.device not in DEVICES:
             raise ConfigError(f"device must be one of {', '.join(DEVICES)}, got {self.device!r}")
         for name in ("eds", "encoder_eds"):
-            if getattr(self, name) is not None and self.device != "cia408":
-                raise ConfigError(f"--{name.replace('_', '-')} describes a CiA 408 valve or its encoder "
-                                  f"for hydrahil's master: give --device cia408, not {self.device}")
+            if getattr(self, name) is not None and self.device == "native":
+                raise ConfigError(f"--{name.replace('_', '-')} describes a CANopen device or its encoder: "
+                                  f"give --device {' or '.join(CANOPEN_MODELS)}")
+        if self.error_control not in ERROR_CONTROLS:
+            raise ConfigError(f"error control must be one of {', '.join(ERROR_CONTROLS)}, got {self.error_control!r}")
         if self.device == "native":
             for name in ("node_id", "encoder_node_id"):
                 if getattr(self, name) is not None:
@@ -541,7 +550,17 @@ class RunSpec:
         plant = self.drive.make_plant(params=dict(self.params), x0=self.x0)
         build = _canopen_part(self.device, "build_valve_devices" if self.device == "cia408"
                               else "build_drive_devices")
-        nodes = build(self.drive, plant, node_id=ids["device"], encoder_node_id=ids["encoder"], record=self.record)
+        maker = None
+        if self.eds is not None:
+            if self.device != "cia402":
+                raise ConfigError(f"--eds emulates a maker's CiA 402 drive (--device cia402); the {self.device} "
+                                  "device runs hydrahil's own EDS (hydrahil's master takes a valve's --eds)")
+            maker = _canopen_part("cia402", "drive_od")(self.eds, ids["device"])
+        extra = {} if maker is None else {"od": maker.od}
+        nodes = build(self.drive, plant, node_id=ids["device"], encoder_node_id=ids["encoder"], record=self.record,
+                      **extra)
+        if maker is not None:
+            next(iter(nodes.values())).eds_warnings = maker.warnings
         self.check_trace(min(node.period_s for node in nodes.values()))
         self.ready_kernels()
         return nodes
@@ -564,13 +583,15 @@ class RunSpec:
                                      params=drive.make_params(dict(self.params)), eds=self.eds,
                                      encoder_eds=self.encoder_eds, law=law)
         else:
-            profile = _canopen_part("cia402_master", "Drive402Master")(ids["device"], ids["encoder"],
-                                                                       params=drive.make_params(dict(self.params)))
+            profile = _canopen_part("cia402_master", "Drive402Master")(
+                ids["device"], ids["encoder"], params=drive.make_params(dict(self.params)), eds=self.eds,
+                encoder_eds=self.encoder_eds, law=law)
         reference = self.reference or drive.default_reference
         if isinstance(reference, str):
             reference = parse_reference(reference)
         return CanopenMaster(drive, profile, law, reference, transport, master_node_id=ids["master"],
-                             heartbeat_ms=round(self.heartbeat_s * 1e3), record=self.record)
+                             heartbeat_ms=round(self.heartbeat_s * 1e3), record=self.record,
+                             error_control=self.error_control)
 
     def nodes(self) -> tuple:
         """``(plant, controller)``, fresh."""

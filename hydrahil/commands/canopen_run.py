@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import threading
 import time
 from dataclasses import replace
@@ -28,11 +29,29 @@ def device_summaries(devices: dict, stats: dict) -> dict:
     return {name: {**node.summary(), "cycles": stats[name].ticks} for name, node in devices.items()}
 
 
+def warn_eds(devices: dict) -> None:
+    """One ``warning:`` line on stderr for each value a maker's EDS left to the profile."""
+    for node in devices.values():
+        for line in getattr(node, "eds_warnings", ()):
+            print(f"warning: {line}", file=sys.stderr)
+
+
+def law_ran(master: CanopenMaster) -> None:
+    """A run whose law never stepped did not do its job: a :class:`BusError` saying how far it got."""
+    from hydrahil.errors import BusError
+
+    if master.steps == 0:
+        reached = ", ".join(master.phase_reached) or "no phase of operation"
+        raise BusError(f"the law never ran: {master.fault or 'the devices never gave a complete set of signals'}"
+                       f" (reached: {reached})")
+
+
 def run_devices(spec: RunSpec, args: argparse.Namespace) -> int:
     """``hydrahil plant --device ...``: the device and its encoder, one thread and bus each."""
     from hydrahil.runtime.inprocess import run_nodes
 
     devices = spec.canopen_devices()
+    warn_eds(devices)
     with spec.frame_logger() as logger, common.stop_on_signals() as stop:
         host = spec.host.prepare()
         stats = run_nodes(devices, spec.duration_s, logger=logger, stop=stop, logged=next(iter(devices)),
@@ -72,6 +91,7 @@ def run_master(spec: RunSpec, args: argparse.Namespace) -> int:
 
     master = spec.canopen_master()
     stats, host = common.run_on_bus(spec, master, before=lambda bus: master.configure(NotifierExchange(bus)))
+    law_ran(master)
     common.emit_summary({**master_summary(master, stats), "host": host}, args.json, "controller")
     return 0
 

@@ -130,13 +130,20 @@ def add_device_arguments(parser: argparse.ArgumentParser, role: str) -> None:
                        help=f"heartbeat producer time of the devices and the master, "
                             f"{RANGES['heartbeat_s'].text(1e-3, 'ms')}; either side reacts to a heartbeat "
                             "missing for 2.5 times that (default: %(default)s)")
-    if role == "master":
-        group.add_argument("--eds", default=None, metavar="FILE",
-                           help="with --device cia408: the valve's own EDS file (a real valve's, from its "
-                                "maker), checked for the objects the master and the law use before any frame "
-                                "(default: hydrahil's shipped one)")
+    eds_help = {"devices": "with --device cia402: emulate the drive its maker's EDS or DCF file describes (its "
+                           "objects, defaults, limits, PDOs, identity; manufacturer objects are stored values)",
+                "master": "the device's own EDS or DCF file (a real valve's or drive's, from its maker): the "
+                          "master uses its CiA objects only, checks them before any frame and compares 0x1000 "
+                          "and 0x1018 with the device's",
+                "both": "with --device cia402: the maker's EDS or DCF file, for the emulated drive and the master"}
+    group.add_argument("--eds", default=None, metavar="FILE", help=f"{eds_help[role]} (default: hydrahil's shipped one)")
+    if role != "devices":
         group.add_argument("--encoder-eds", default=None, metavar="FILE",
-                           help="with --device cia408: the position encoder's own EDS file (default: shipped)")
+                           help="the position encoder's own EDS file, for the master (default: shipped)")
+        group.add_argument("--error-control", choices=("auto", "heartbeat", "guarding"), default="auto",
+                           help="how the master watches the device (its encoder: auto): heartbeat (0x1017), node "
+                                "guarding (0x100C/0x100D, CiA 301 life guarding), or auto: heartbeat where the "
+                                "device has 0x1017, else guarding (default: %(default)s)")
 
 
 def add_run_arguments(parser: argparse.ArgumentParser, default_duration: float | None) -> None:
@@ -352,7 +359,7 @@ def run_spec(args: argparse.Namespace, **fixed: object) -> RunSpec:
         ("stale_cycles", "stale_cycles"), ("clock", "clock"), ("log", "log"), ("echo_count", "echo_count"),
         ("latency_from", "latency_from"), ("binding", "binding"), ("device", "device"), ("node_id", "node_id"),
         ("encoder_node_id", "encoder_node_id"), ("master_node_id", "master_node_id"), ("eds", "eds"),
-        ("encoder_eds", "encoder_eds")) if hasattr(args, option)}
+        ("encoder_eds", "encoder_eds"), ("error_control", "error_control")) if hasattr(args, option)}
     if hasattr(args, "duration"):
         fields["duration_s"] = args.duration
     if getattr(args, "cycle_ms", None) is not None:

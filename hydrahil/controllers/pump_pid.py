@@ -35,6 +35,7 @@ class PumpPID(ControlLaw):
     """
 
     name = "pid"
+    signals_used = ("PistonPosition", "PistonVelocity")
 
     def __init__(self, params: PumpCylinderParams | None = None, cycle_s: float = 1e-3,
                  KP: float = PRINTED_GAINS["KP"], KI: float = PRINTED_GAINS["KI"],

@@ -16,6 +16,15 @@ Operation (Node protocol: ``start``, ``on_frame``, ``on_tick``, ``stop``)
     sequence. The TPDOs answering a SYNC are the drive's signals [DBC units]; a complete
     fresh set runs the law, whose commands go out by RPDO. Without a fresh set there is
     no law step and no RPDO: the device's own command timeout then makes it safe.
+Phases
+    Configuration (boot-up within ``boot_timeout_s``, every SDO answered), then every
+    device OPERATIONAL, a first complete set of TPDOs, the device enabled (OPERATION
+    ENABLED, ACTIVE): each within :data:`PHASE_TIMEOUT_S` of the one before, else a
+    :class:`~hydrahil.errors.BusError` naming the phase and the last thing seen.
+Error control
+    Heartbeat (0x1017 on the device) or, for a device with only 0x100C/0x100D, node
+    guarding: a remote frame on 0x700 + node ID every heartbeat period, its answer
+    watched as a heartbeat is; the device's life time is :data:`LIFE_FACTOR` periods.
 Reaction
     A device heartbeat missing for longer than the consumer time, a heartbeat that reports
     a state other than OPERATIONAL (a reset device's boot-up too), or an EMCY (any code
@@ -42,8 +51,9 @@ from hydrahil.bus.node import Clock, Send, TickedNode
 from hydrahil.controllers.base import ControlLaw
 from hydrahil.controllers.references import check_reference_axes
 from hydrahil.devices.eds import load_eds
+from hydrahil.devices.eds_check import object_of
 from hydrahil.drives import Drive
-from hydrahil.errors import BusError, ConfigError
+from hydrahil.errors import BusError, ConfigError, EdsError
 from hydrahil.metrics.streaming import TrackingAccumulator
 from hydrahil.nodes.law_steps import LawStepRecorder
 from hydrahil.trace import controller_trace, values_of
@@ -59,6 +69,12 @@ CONSUMER_FACTOR = 2.5
 BOOT_TIMEOUT_S = 10.0
 #: Reactions kept in :attr:`CanopenMaster.reactions` (all are counted).
 REACTIONS_KEPT = 20
+#: Time each phase of operation has after the one before [s]: every device OPERATIONAL
+#: after NMT start, then a first complete set of TPDOs, then the device enabled.
+PHASE_TIMEOUT_S = 2.0
+PRODUCER_TIME, CONSUMER_TIMES, GUARD_TIME, LIFE_TIME_FACTOR = 0x1017, 0x1016, 0x100C, 0x100D
+#: Life time factor 0x100D the master sets on a guarded device: its life time is this many guard times.
+LIFE_FACTOR = 3
 
 
 class MasterProfile(Protocol):
@@ -190,7 +206,8 @@ class CanopenMaster(LawStepRecorder, TickedNode):
 
     def __init__(self, drive: Drive, profile: MasterProfile, law: ControlLaw, reference: Callable[[float], float],
                  transport: ConfigTransport | None = None, master_node_id: int = 1, heartbeat_ms: int = HEARTBEAT_MS,
-                 record: bool = True, boot_timeout_s: float = BOOT_TIMEOUT_S) -> None:
+                 record: bool = True, boot_timeout_s: float = BOOT_TIMEOUT_S, error_control: str = "auto",
+                 phase_timeout_s: float = PHASE_TIMEOUT_S) -> None:
         self.drive = drive
         self.profile = profile
         self.law = law
@@ -201,6 +218,7 @@ class CanopenMaster(LawStepRecorder, TickedNode):
         self.heartbeat_ms = heartbeat_ms
         self.consumer_s = CONSUMER_FACTOR * heartbeat_ms * 1e-3
         self.boot_timeout_s = boot_timeout_s
+        self.phase_timeout_s = phase_timeout_s
         self._heartbeat_every = max(1, round(heartbeat_ms * 1e-3 / self.period_s))
         self.network = RoutedNetwork(self._now)
         self.nodes: dict[str, canopen.RemoteNode] = {}
@@ -217,6 +235,15 @@ class CanopenMaster(LawStepRecorder, TickedNode):
         ids = list(self.node_ids.values())
         if master_node_id in ids or len(set(ids)) != len(ids):
             raise ConfigError(f"CANopen node IDs must differ: devices {ids}, master {master_node_id}")
+        #: How each device is watched: ``"heartbeat"`` or ``"guarding"``, by node ID.
+        #: (``error_control`` is for the enabled device, the first; the others take ``auto``).
+        self.error_control = {self.node_ids[name]: error_control_of(node.object_dictionary,
+                                                                    error_control if k == 0 else "auto", name,
+                                                                    self.node_ids[name])
+                              for k, (name, node) in enumerate(self.nodes.items())}
+        self.nmt_heard: dict[int, tuple[float, int]] = {}
+        self.first_set_at: float | None = None
+        self.phase_reached: dict[str, float] = {}
         self.state = MasterState.CONFIGURING
         self.configured = False
         self.booted: set[int] = set()
@@ -270,7 +297,7 @@ class CanopenMaster(LawStepRecorder, TickedNode):
                                "after reset communication")
             for node in self.nodes.values():
                 node.nmt.state = "PRE-OPERATIONAL"
-                self._configure_heartbeat(node)
+                self._configure_error_control(node)
             self.profile.configure(dict(self.nodes))
             for node in self.nodes.values():
                 node.nmt.state = "OPERATIONAL"
@@ -281,13 +308,18 @@ class CanopenMaster(LawStepRecorder, TickedNode):
         self.configured = True
         self.state = MasterState.ENABLING
 
-    def _configure_heartbeat(self, node: canopen.RemoteNode) -> None:
-        """Heartbeat producer time 0x1017 and, where the device has one, consumer 0x1016 sub 1
-        watching the master."""
-        node.sdo[0x1017].raw = self.heartbeat_ms
-        if 0x1016 in node.object_dictionary:
-            consumer_ms = math.ceil(self.consumer_s * 1e3)
-            node.sdo[0x1016][1].raw = self.master_node_id << 16 | consumer_ms
+    def _configure_error_control(self, node: canopen.RemoteNode) -> None:
+        """Heartbeat producer time 0x1017, or guard time 0x100C and life time factor 0x100D;
+        and where the device has one, heartbeat consumer 0x1016 sub 1 watching the master."""
+        if self.error_control.get(node.id or 0) == "heartbeat":
+            node.sdo[PRODUCER_TIME].raw = self.heartbeat_ms
+        else:
+            node.sdo[GUARD_TIME].raw = self.heartbeat_ms
+            node.sdo[LIFE_TIME_FACTOR].raw = LIFE_FACTOR
+        consumer = object_of(node.object_dictionary, CONSUMER_TIMES, 1)
+        entry = self.master_node_id << 16 | math.ceil(self.consumer_s * 1e3)
+        if consumer is not None and (consumer.max is None or entry <= consumer.max):   # else it cannot watch us
+            node.sdo[CONSUMER_TIMES][1].raw = entry
 
     # -- Node protocol ----------------------------------------------------------------
 
@@ -322,12 +354,15 @@ class CanopenMaster(LawStepRecorder, TickedNode):
         self._frame_now = now
         self.network.notify(msg.arbitration_id, msg.data, now)
         signals = self.profile.measurements()
+        if signals is not None and self.first_set_at is None:
+            self.first_set_at = now
         if signals is not None and self.state is MasterState.RUNNING:
             self._control(signals, now)
 
     def on_tick(self, now: float) -> None:
         self._frame_now = now
         self._supervise(now)
+        self._check_phases(now)
         if self.state is MasterState.ENABLING:
             if self.profile.enable_step(now):
                 self.state = MasterState.RUNNING
@@ -338,6 +373,9 @@ class CanopenMaster(LawStepRecorder, TickedNode):
         self.syncs += 1
         if self.ticks % self._heartbeat_every == 0:
             self.network.send_message(HEARTBEAT_COB + self.master_node_id, [NMT_OPERATIONAL_STATE])
+            for node_id, watch in self.error_control.items():
+                if watch == "guarding":
+                    self.network.send_message(HEARTBEAT_COB + node_id, [], remote=True)
         self.ticks += 1
 
     def stop(self, now: float) -> None:
@@ -372,7 +410,9 @@ class CanopenMaster(LawStepRecorder, TickedNode):
 
     def _on_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
         node_id = can_id - HEARTBEAT_COB
-        state = data[0] & 0x7F if data else None
+        state = data[0] & 0x7F if data else None   # bit 7: the toggle bit of a guard answer
+        if state is not None:
+            self.nmt_heard[node_id] = (self._frame_now, state)
         if state == 0:
             self.booted.add(node_id)
         if node_id not in self.last_heartbeat:  # not in operation yet
@@ -405,6 +445,46 @@ class CanopenMaster(LawStepRecorder, TickedNode):
                 self.react(f"heartbeat of node {node_id} missed ({(now - last) * 1e3:.0f} ms, "
                            f"consumer time {self.consumer_s * 1e3:g} ms)")
 
+    def _phases(self) -> list[tuple[str, bool]]:
+        """The phases of operation in order, and whether each has been reached."""
+        enabled = getattr(self.profile, "enabled_state", "enabled")
+        return [("OPERATIONAL", set(self.node_ids.values()) <= self.operational),
+                ("first complete set of TPDOs", self.first_set_at is not None),
+                (enabled, self.enabled_at is not None)]
+
+    def _check_phases(self, now: float) -> None:
+        """Each phase within :attr:`phase_timeout_s` of the one before; else a :class:`BusError`."""
+        since, previous = self.t0, "NMT start"
+        for phase, reached in self._phases():
+            if phase in self.phase_reached:
+                since, previous = self.phase_reached[phase], phase
+                continue
+            if reached:
+                self.phase_reached[phase] = now
+                since, previous = now, phase
+                continue
+            if now - since > self.phase_timeout_s:
+                if self.configured and self.network.route is not None:
+                    self.profile.disable()
+                raise BusError(f"CANopen phase {phase}: not reached within {self.phase_timeout_s:g} s of "
+                               f"{previous}; last seen: {self.last_seen(phase)}")
+            return
+
+    def last_seen(self, phase: str) -> str:
+        """The last thing heard that bears on ``phase``: NMT states, or the device's own account."""
+        if phase == "OPERATIONAL":
+            heard = []
+            for name, node_id in self.node_ids.items():
+                if node_id not in self.nmt_heard:
+                    heard.append(f"{name} (node {node_id}) nothing")
+                    continue
+                at, state = self.nmt_heard[node_id]
+                heard.append(f"{name} (node {node_id}) {NMT_STATES.get(state, f'state 0x{state:02X}')} "
+                             f"at {at - self.t0:.3f} s")
+            return ", ".join(heard)
+        seen = getattr(self.profile, "last_seen", None)
+        return seen() if seen is not None else "no complete set of TPDOs"
+
     def react(self, reason: str) -> None:
         """Fail-safe: count and write down ``reason``, disable the device, stop the law."""
         self.fault_reactions += 1
@@ -436,9 +516,33 @@ class CanopenMaster(LawStepRecorder, TickedNode):
                 "state": self.state.name.lower(), "nodes": dict(self.node_ids),
                 "master_node_id": self.master_node_id, "sync_period_ms": self.period_s * 1e3,
                 "heartbeat_ms": self.heartbeat_ms, "consumer_ms": self.consumer_s * 1e3,
+                "error_control": {str(node_id): watch for node_id, watch in self.error_control.items()},
                 "syncs_sent": self.syncs, "law_steps": self.steps, "law_errors": self.law_errors,
                 "enabled_at_s": self.enabled_at, "frames_sent": self.frames_sent, "send_errors": self.send_errors,
                 "heartbeat_misses": self.heartbeat_misses, "emcy_received": self.emcy_received,
                 "emcy_resets": self.emcy_resets, "fault_reactions": self.fault_reactions, "fault": self.fault,
                 "reactions": [f"{t:.4f} s: {text}" for t, text in self.reactions],
                 "pdo_layout": self.pdo_layout()}
+
+
+def error_control_of(od: canopen.ObjectDictionary, wanted: str, name: str, node_id: int) -> str:
+    """How the master watches a device of object dictionary ``od``: ``"heartbeat"`` or ``"guarding"``.
+
+    ``wanted``: ``"auto"`` (heartbeat where the device has 0x1017, else node guarding),
+    ``"heartbeat"`` or ``"guarding"``.
+
+    Raises
+    ------
+    EdsError
+        The device has not what ``wanted`` needs (0x1017; 0x100C and 0x100D).
+    """
+    heartbeat, guarding = PRODUCER_TIME in od, GUARD_TIME in od and LIFE_TIME_FACTOR in od
+    if wanted == "auto":
+        wanted = "heartbeat" if heartbeat or not guarding else "guarding"
+    if wanted == "heartbeat" and not heartbeat:
+        raise EdsError(f"{name} (node {node_id}) has no 0x1017 (producer heartbeat time)"
+                       + ("; give --error-control guarding" if guarding else " and no node guarding (0x100C, 0x100D)"))
+    if wanted == "guarding" and not guarding:
+        absent = " and ".join(f"0x{i:04X}" for i in (GUARD_TIME, LIFE_TIME_FACTOR) if i not in od)
+        raise EdsError(f"{name} (node {node_id}) has no {absent} for node guarding")
+    return wanted

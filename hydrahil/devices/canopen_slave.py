@@ -4,7 +4,8 @@
 (expedited and segmented); everything else a device does on the bus is here, one
 service per module of :mod:`hydrahil.devices.slave` as canopen splits them: boot-up and
 the NMT state machine with reset node and reset communication (:mod:`~.slave.nmt`), the
-heartbeat producer (0x1017) and consumer (0x1016, :mod:`~.slave.heartbeat`), the SYNC
+heartbeat producer (0x1017) and consumer (0x1016, :mod:`~.slave.heartbeat`), node and life
+guarding (0x100C, 0x100D, :mod:`~.slave.guarding`), the SYNC
 consumer (0x1005, :mod:`~.slave.sync`), TPDOs by transmission type with their mapping
 read from 0x1A00.. (so a master's re-mapping over SDO takes effect) and RPDOs from
 0x1400../0x1600.. (:mod:`~.slave.pdo`), the tracking of SDO transfers
@@ -34,6 +35,7 @@ from hydrahil.devices.slave.emcy import (
     ERROR_HISTORY,
     EmcyProducer,
 )
+from hydrahil.devices.slave.guarding import Guarding
 from hydrahil.devices.slave.heartbeat import CONSUMER_TIMES, HEARTBEAT_BASE, PRODUCER_TIME, Heartbeat
 from hydrahil.devices.slave.local_node import LocalStore
 from hydrahil.devices.slave.nmt import (
@@ -131,7 +133,7 @@ class CanopenSlave(TickedNode):
         self.counts = dict.fromkeys(
             ("frames_sent", "send_errors", "boot_ups", "heartbeats", "nmt_commands", "sync", "sdo_requests",
              "sdo_aborts", "rpdo", "rpdo_refused", "tpdo", "emcy", "emcy_suppressed", "heartbeats_lost",
-             "malformed"), 0)
+             "malformed", "guard_requests", "life_guarding_events"), 0)
         self._send: Send | None = None
         self._now = 0.0
         self.heartbeat = Heartbeat(self.store, period_s)
@@ -139,6 +141,7 @@ class CanopenSlave(TickedNode):
         self.pdos = Pdos(self.store, self.transmit, self.counts, lambda number, now: self.on_rpdo(number, now))
         self.sdo = SdoTracker(self.store, node_id, self.transmit, self.counts)
         self.emergency = EmcyProducer(self.store, node_id, self.transmit, self.counts)
+        self.guarding = Guarding(self.store)
 
     @property
     def sdo_writing(self) -> bool:
@@ -166,7 +169,12 @@ class CanopenSlave(TickedNode):
     def on_frame(self, msg: can.Message, now: float) -> None:
         """Handle NMT, SYNC, SDO, RPDO and consumed heartbeats; a malformed frame is counted."""
         self._now = now
-        if msg.is_error_frame or msg.is_remote_frame:
+        if msg.is_error_frame:
+            return
+        if msg.is_remote_frame:
+            if msg.arbitration_id == HEARTBEAT_BASE + self.node_id and not msg.is_extended_id:
+                self.counts["guard_requests"] += 1
+                self.transmit(msg.arbitration_id, self.guarding.answer(STATE_BYTE[self.nmt_state], now))
             return
         can_id, data, basic = msg.arbitration_id, bytes(msg.data), not msg.is_extended_id
         try:
@@ -200,6 +208,11 @@ class CanopenSlave(TickedNode):
             if self.nmt_state != STOPPED:
                 self.emcy(EMCY_HEARTBEAT_LOST, ERROR_COMMUNICATION, bytes([producer]))
             self.on_heartbeat_lost(producer, now)
+        if self.guarding.newly_lost(now):
+            self.counts["life_guarding_events"] += 1
+            if self.nmt_state != STOPPED:
+                self.emcy(EMCY_HEARTBEAT_LOST, ERROR_COMMUNICATION)   # 0x8130: life guard or heartbeat error
+            self.on_guarding_lost(now)
         if self.nmt_state == OPERATIONAL:
             self.pdos.event_tick(now, self.period_s)
 
@@ -229,6 +242,9 @@ class CanopenSlave(TickedNode):
 
     def on_heartbeat_lost(self, producer_id: int, now: float) -> None:
         """The heartbeat of node ``producer_id`` (monitored through 0x1016) stopped at ``now`` [s]."""
+
+    def on_guarding_lost(self, now: float) -> None:
+        """Life guarding event at ``now`` [s]: the master's guard requests stopped (0x100C x 0x100D)."""
 
     # --- services ----------------------------------------------------------------------------
     def value(self, index: int, subindex: int = 0) -> ODValue:
@@ -342,6 +358,7 @@ class CanopenSlave(TickedNode):
         self.store.reset_to_defaults(keep=lambda index: not application and index not in COMMUNICATION_OBJECTS)
         self._invalidate_settings()
         self.heartbeat.reset_monitoring()
+        self.guarding.reset()
         self.sdo.reset()
         self._enter(INITIALISING)
         if application:

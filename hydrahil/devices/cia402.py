@@ -22,19 +22,26 @@ from hydrahil.devices.canopen_slave import CanopenSlave, decoded_integer
 from hydrahil.devices.cia402_profile import (
     FAULT_REACTION_OPTIONS,
     MODES,
+    NO_MODE,
     QUICK_STOP_OPTIONS,
+    SUPPORTED_MODE_BITS,
     DriveProfile,
     DriveState,
+    supported_velocity_modes,
 )
+from hydrahil.devices.cia402_units import OWN_UNITS, DriveUnits, drive_units
 from hydrahil.devices.cia406 import EncoderNode
 from hydrahil.devices.eds import load_eds
+from hydrahil.devices.eds_check import Need, object_of
+from hydrahil.devices.maker_eds import ERROR_CONTROL, MakerOd, OneOf, maker_od
 from hydrahil.devices.slave.nmt import INITIALISING
 from hydrahil.drives import Drive
+from hydrahil.errors import EdsError
 from hydrahil.nodes.plant_engine import PlantEngine
 from hydrahil.plants.pump_cylinder import PumpCylinderPlant
 from hydrahil.trace import LabelledTrace, values_of
 
-__all__ = ["DriveDevice", "DriveProfile", "DriveState", "build_drive_devices", "encoder_position"]
+__all__ = ["DriveDevice", "DriveProfile", "DriveState", "build_drive_devices", "drive_od", "encoder_position"]
 
 S = DriveState
 
@@ -51,9 +58,23 @@ VELOCITY_DEMAND, VELOCITY_ACTUAL, VELOCITY_WINDOW, VELOCITY_THRESHOLD = 0x606B, 
 RATED_CURRENT, CURRENT_ACTUAL, MAX_PROFILE_VELOCITY = 0x6075, 0x6078, 0x607F
 ACCELERATION, DECELERATION, QUICK_STOP_DECELERATION, TARGET_VELOCITY = 0x6083, 0x6084, 0x6085, 0x60FF
 PRESSURE_A, PRESSURE_B, STROKE = 0x2101, 0x2102, 0x2103
+SUPPORTED_MODES = 0x6502
 RPDO1_COMM = 0x1400
-#: Velocity objects count 0.1 rpm; pressures 0.01 bar = 1000 Pa.
-VELOCITY_STEP_RPM, PRESSURE_STEP_PA = 0.1, 1e3
+#: The profile's device type 0x1000: CiA 402, servo drive (type 2).
+DEVICE_TYPE_402 = 0x00020192
+_U16, _I8, _I32T = (objectdictionary.UNSIGNED16,), (objectdictionary.INTEGER8,), (objectdictionary.INTEGER32,)
+#: What the emulated drive needs of a maker's EDS: state machine, a velocity mode, NMT error control.
+EMULATION_NEEDS: tuple[Need | OneOf, ...] = (
+    Need(CONTROLWORD, 0, "control word", _U16, write=True, pdo=True),
+    Need(STATUSWORD, 0, "status word", _U16, pdo=True),
+    Need(MODE, 0, "modes of operation", _I8, write=True),
+    Need(MODE_DISPLAY, 0, "modes of operation display", _I8),
+    Need(TARGET_VELOCITY, 0, "target velocity", _I32T, write=True, pdo=True),
+    Need(VELOCITY_ACTUAL, 0, "velocity actual value", _I32T, pdo=True),
+    ERROR_CONTROL,
+)
+#: Pressures count 0.01 bar = 1000 Pa (velocities: :mod:`~hydrahil.devices.cia402_units`).
+PRESSURE_STEP_PA = 1e3
 _I16, _I32 = (-2**15, 2**15 - 1), (-2**31, 2**31 - 1)
 
 
@@ -61,27 +82,32 @@ def _clamp(value: float, limits: tuple[int, int]) -> int:
     return min(max(round(value), limits[0]), limits[1])
 
 
-#: Parameters a master may set: object -> (profile attribute, value step, allowed codes;
-#: None: any value, "positive": above zero).
-Allowed = tuple[int, ...] | Literal["positive"] | None
-PROFILE_PARAMETERS: dict[int, tuple[str, float | None, Allowed]] = {
-    QUICK_STOP_OPTION: ("quick_stop_option", None, tuple(QUICK_STOP_OPTIONS)),
-    FAULT_REACTION_OPTION: ("fault_reaction_option", None, tuple(FAULT_REACTION_OPTIONS)),
-    MODE: ("mode", None, MODES),
-    TARGET_VELOCITY: ("target", VELOCITY_STEP_RPM, None),
-    MAX_PROFILE_VELOCITY: ("max_velocity", VELOCITY_STEP_RPM, None),
-    VELOCITY_WINDOW: ("velocity_window", VELOCITY_STEP_RPM, None),
-    VELOCITY_THRESHOLD: ("velocity_threshold", VELOCITY_STEP_RPM, None),
-    ACCELERATION: ("acceleration", 1.0, "positive"),
-    DECELERATION: ("deceleration", 1.0, "positive"),
-    QUICK_STOP_DECELERATION: ("quick_stop_deceleration", 1.0, "positive"),
+#: Parameters a master may set: object -> (profile attribute, unit of a value - a code,
+#: a velocity or an acceleration (:class:`~hydrahil.devices.cia402_units.DriveUnits`) -,
+#: allowed codes; None: any value, "positive": above zero, "modes": the drive's modes).
+Allowed = tuple[int, ...] | Literal["positive", "modes"] | None
+Unit = Literal["code", "velocity", "acceleration"]
+PROFILE_PARAMETERS: dict[int, tuple[str, Unit, Allowed]] = {
+    QUICK_STOP_OPTION: ("quick_stop_option", "code", tuple(QUICK_STOP_OPTIONS)),
+    FAULT_REACTION_OPTION: ("fault_reaction_option", "code", tuple(FAULT_REACTION_OPTIONS)),
+    MODE: ("mode", "code", "modes"),
+    TARGET_VELOCITY: ("target", "velocity", None),
+    MAX_PROFILE_VELOCITY: ("max_velocity", "velocity", None),
+    VELOCITY_WINDOW: ("velocity_window", "velocity", None),
+    VELOCITY_THRESHOLD: ("velocity_threshold", "velocity", None),
+    ACCELERATION: ("acceleration", "acceleration", "positive"),
+    DECELERATION: ("deceleration", "acceleration", "positive"),
+    QUICK_STOP_DECELERATION: ("quick_stop_deceleration", "acceleration", "positive"),
 }
 
 
-def checked(value: int, allowed: Allowed) -> int:
-    """``value`` if the parameter allows it, else the SDO abort code of CiA 301."""
+def checked(value: int, allowed: Allowed, modes: tuple[int, ...] = MODES) -> int:
+    """``value`` if the parameter allows it (``modes``: the drive's modes of operation), else
+    the SDO abort code of CiA 301."""
     if allowed == "positive" and value <= 0:
         raise SdoAbortedError(sdo.ABORT_VALUE_TOO_LOW)
+    if allowed == "modes":
+        allowed = modes
     if isinstance(allowed, tuple) and value not in allowed:
         raise SdoAbortedError(sdo.ABORT_INVALID_VALUE)
     return value
@@ -113,6 +139,11 @@ class DriveDevice(CanopenSlave):
         Tick period [s].
     od : canopen.ObjectDictionary, optional
         Default: the shipped ``cia402_drive`` EDS for ``node_id``.
+    maker : bool
+        ``od`` is a maker's (:func:`drive_od`): its manufacturer objects are stored values
+        (hydrahil's port pressures and stroke 0x2101-0x2103 are not assumed), its profile
+        objects serve where the file has them, its modes are the velocity modes 0x6502
+        lists, its units those of its factor group (:mod:`~hydrahil.devices.cia402_units`).
     record : bool
         Keep :attr:`trace`, one row every tick (layout of :mod:`hydrahil.trace`).
 
@@ -125,11 +156,16 @@ class DriveDevice(CanopenSlave):
     """
 
     def __init__(self, drive: Drive, plant: PumpCylinderPlant, node_id: int = DEFAULT_NODE_ID, period_s: float = 1e-3,
-                 od: canopen.ObjectDictionary | None = None, record: bool = True, name: str = "") -> None:
+                 od: canopen.ObjectDictionary | None = None, record: bool = True, name: str = "",
+                 maker: bool = False) -> None:
         super().__init__(od if od is not None else load_eds(EDS_NAME, node_id), node_id, period_s,
                          name or f"drive-{node_id}")
-        self.drive, self.plant, self.record = drive, plant, record
+        self.drive, self.plant, self.record, self.maker = drive, plant, record, maker
         self.profile = DriveProfile()
+        if maker:
+            self.profile.mode = NO_MODE   # until a master sets one
+        self.units: DriveUnits = OWN_UNITS
+        self.modes: tuple[int, ...] = MODES
         self.faults = dict.fromkeys(("command_timeout", "heartbeat_lost", "non_finite", "end_stop"), 0)
         #: Integrates the plant, skipping empty intervals (a SYNC at a tick's instant), and
         #: keeps its signals, a non-finite one counting as a divergence.
@@ -141,17 +177,21 @@ class DriveDevice(CanopenSlave):
         self.rated_current_ma = 1.0
         self.rpdo_deadline_s = 0.0
         self._last_rpdo: float | None = None  # deadline monitoring armed since this RPDO1 [s]
-        self._live = {
+        live = {
             STATUSWORD: lambda: self.profile.statusword(self._signals()["MotorSpeed"]),
             ERROR_CODE: lambda: self.profile.error_code,
             MODE_DISPLAY: lambda: self.profile.mode,
-            VELOCITY_ACTUAL: lambda: _clamp(self._signals()["MotorSpeed"] / VELOCITY_STEP_RPM, _I32),
-            VELOCITY_DEMAND: lambda: _clamp(self.profile.demand / VELOCITY_STEP_RPM, _I32),
-            PRESSURE_A: lambda: _clamp(self._signals()["PressureA"] * 1e5 / PRESSURE_STEP_PA, _I16),
-            PRESSURE_B: lambda: _clamp(self._signals()["PressureB"] * 1e5 / PRESSURE_STEP_PA, _I16),
+            VELOCITY_ACTUAL: lambda: _clamp(self._signals()["MotorSpeed"] / self.units.rpm, _I32),
+            VELOCITY_DEMAND: lambda: _clamp(self.profile.demand / self.units.rpm, _I32),
             CURRENT_ACTUAL: lambda: _clamp(self._signals()["MotorCurrent"] * 1e6 / self.rated_current_ma, _I16),
-            STROKE: lambda: round(plant.params.L * 1e6),
         }
+        if not maker:
+            live |= {
+                PRESSURE_A: lambda: _clamp(self._signals()["PressureA"] * 1e5 / PRESSURE_STEP_PA, _I16),
+                PRESSURE_B: lambda: _clamp(self._signals()["PressureB"] * 1e5 / PRESSURE_STEP_PA, _I16),
+                STROKE: lambda: round(plant.params.L * 1e6),
+            }
+        self._live = {index: getter for index, getter in live.items() if index in self.store}
         self.local.add_read_callback(self._read_live)
         self.local.add_write_callback(self._on_write)
         self._load_parameters()
@@ -176,17 +216,39 @@ class DriveDevice(CanopenSlave):
             self._last_rpdo = None
 
     def _set_parameter(self, index: int, value: int) -> None:
-        attribute, step, allowed = PROFILE_PARAMETERS[index]
-        value = checked(value, allowed)
-        setattr(self.profile, attribute, value if step is None else value * step)
+        attribute, unit, allowed = PROFILE_PARAMETERS[index]
+        value = checked(value, allowed, self.modes)
+        step = {"code": 1, "velocity": self.units.rpm, "acceleration": self.units.rpm_per_s}[unit]
+        setattr(self.profile, attribute, value * step)
 
     def _load_parameters(self) -> None:
-        """Take every parameter from the store (after a reset: the EDS defaults)."""
+        """Take every parameter the store has from it (after a reset: the EDS defaults); a
+        maker's default the drive cannot take (an acceleration of 0) leaves the profile's."""
+        if self.maker:
+            self.units = drive_units(self._integer_or_none)
+            supported = self._integer_or_none(SUPPORTED_MODES, 0)
+            self.modes = (NO_MODE, *supported_velocity_modes(supported))
         for index in PROFILE_PARAMETERS:
-            self._set_parameter(index, self.integer(index))
-        self.rated_current_ma = float(self.integer(RATED_CURRENT))
-        self.rpdo_deadline_s = self.integer(RPDO1_COMM, 5) * 1e-3
+            if index not in self.store:
+                continue
+            try:
+                self._set_parameter(index, self.integer(index))
+            except SdoAbortedError:
+                if not self.maker:
+                    raise
+        if RATED_CURRENT in self.store and self.integer(RATED_CURRENT) > 0:
+            self.rated_current_ma = float(self.integer(RATED_CURRENT))
+        self.rpdo_deadline_s = self.integer(RPDO1_COMM, 5) * 1e-3 if object_of(self.store.od, RPDO1_COMM, 5) else 0.0
         self._last_rpdo = None
+
+    def _integer_or_none(self, index: int, subindex: int) -> int | None:
+        """The integer object ``index``:``subindex``; None where the dictionary has none or it holds nothing."""
+        if object_of(self.store.od, index, subindex) is None:
+            return None
+        try:
+            return self.integer(index, subindex)
+        except (SdoAbortedError, EdsError):
+            return None
 
     # --- Node protocol and slave hooks ------------------------------------------------------
     def start(self, now: float, send: Send, clock: Clock | None = None) -> None:
@@ -235,6 +297,10 @@ class DriveDevice(CanopenSlave):
         self.faults["heartbeat_lost"] += 1
         if self.profile.state is S.OPERATION_ENABLED:
             self.profile.fault(EMCY_HEARTBEAT_LOST)
+
+    def on_guarding_lost(self, now: float) -> None:
+        """The master's guard requests stopped: the same fault reaction as a lost heartbeat."""
+        self.on_heartbeat_lost(0, now)
 
     def on_nmt_state(self, old: str, new: str) -> None:
         """A reset (node or communication) takes the parameters from the reset store."""
@@ -301,17 +367,45 @@ class DriveDevice(CanopenSlave):
                 "fault_message": self.fault_message}
 
 
+def drive_od(path: str, node_id: int) -> MakerOd:
+    """A maker's EDS/DCF file ``path`` as the emulated drive's object dictionary (:func:`maker_od`).
+
+    Raises
+    ------
+    EdsError
+        The file lacks what the emulation needs (:data:`EMULATION_NEEDS`, a velocity mode
+        in 0x6502 where it has one), every missing object named.
+    """
+    every_velocity_mode = sum(SUPPORTED_MODE_BITS.values())
+    made = maker_od(path, node_id, 402, DEVICE_TYPE_402, "CiA 402 drive", EMULATION_NEEDS,
+                    {SUPPORTED_MODES: every_velocity_mode})
+    modes = made.od.get(SUPPORTED_MODES)
+    if modes is None:
+        made.warnings.append(f"{path}: no 0x6502 (supported drive modes); the emulated drive takes "
+                             f"profile velocity (3) and cyclic synchronous velocity (9)")
+        return made
+    listed = modes.value if isinstance(modes.value, int) else modes.default
+    if isinstance(listed, int) and not supported_velocity_modes(listed):
+        names = " or ".join(f"{mode} (bit {bit.bit_length() - 1})" for mode, bit in SUPPORTED_MODE_BITS.items())
+        raise EdsError(f"{path} cannot be emulated as a CiA 402 drive: its 0x6502 (supported drive modes) "
+                       f"0x{listed:08X} lists no velocity mode {names}")
+    return made
+
+
 def build_drive_devices(drive: Drive, plant: PumpCylinderPlant, node_id: int = DEFAULT_NODE_ID,
                         encoder_node_id: int | None = None, period_s: float = 1e-3,
-                        encoder_period_s: float | None = None, record: bool = True) -> dict[str, CanopenSlave]:
+                        encoder_period_s: float | None = None, record: bool = True,
+                        od: canopen.ObjectDictionary | None = None) -> dict[str, CanopenSlave]:
     """The CiA 402 drive and its CiA 406 encoder by name, the drive first.
+
+    ``od``: a maker's object dictionary for the drive (:func:`drive_od`; None: the shipped one).
 
     The encoder (node ``encoder_node_id``, default ``node_id + 1``, cycle
     ``encoder_period_s``, default ``period_s``) counts the piston position from the
     retracted end of the stroke (:func:`encoder_position`), as a linear encoder on the
     cylinder does; the drive shares its plant with it.
     """
-    device = DriveDevice(drive, plant, node_id, period_s, record=record)
+    device = DriveDevice(drive, plant, node_id, period_s, od=od, record=record, maker=od is not None)
     device.share_plant()
     half_stroke = plant.params.L / 2.0
 

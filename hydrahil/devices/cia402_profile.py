@@ -12,7 +12,7 @@ every step, as a drive evaluates it continuously, so one word held through an au
 transition still takes effect.
 
 Profile velocity mode (0x6060 = 3): the demand velocity 0x606B ramps toward the target
-velocity 0x60FF (clipped to 0x607F) with the profile acceleration 0x6083 while the
+velocity 0x60FF (cyclic synchronous velocity mode, 9: takes it at once) (clipped to 0x607F) with the profile acceleration 0x6083 while the
 speed grows and the deceleration 0x6084 while it falls; halt (bit 8) ramps it to zero.
 QUICK STOP ACTIVE ramps it to zero as the quick stop option code 0x605A says and then
 goes to SWITCH ON DISABLED (codes 0-2) or stays (5, 6); FAULT REACTION ACTIVE ramps as
@@ -107,10 +107,22 @@ QUICK_STOP_OPTIONS = {0: (None, True), 1: ("deceleration", True), 2: ("quick_sto
                       5: ("deceleration", False), 6: ("quick_stop_deceleration", False)}
 #: Fault reaction option codes 0x605E this drive has: the ramp of the fault reaction.
 FAULT_REACTION_OPTIONS = {0: None, 1: "deceleration", 2: "quick_stop_deceleration"}
-PROFILE_VELOCITY_MODE = 3
+PROFILE_VELOCITY_MODE, CYCLIC_SYNC_VELOCITY_MODE = 3, 9
 NO_MODE = 0
-#: Modes of operation 0x6060 this drive accepts.
+#: Modes of operation 0x6060 that move the motor at the target velocity 0x60FF.
+VELOCITY_MODES = (PROFILE_VELOCITY_MODE, CYCLIC_SYNC_VELOCITY_MODE)
+#: Modes of operation 0x6060 the shipped drive accepts.
 MODES = (NO_MODE, PROFILE_VELOCITY_MODE)
+#: Bit of each velocity mode in the supported drive modes 0x6502.
+SUPPORTED_MODE_BITS = {PROFILE_VELOCITY_MODE: 1 << 2, CYCLIC_SYNC_VELOCITY_MODE: 1 << 8}
+
+
+def supported_velocity_modes(supported: int | None) -> tuple[int, ...]:
+    """The velocity modes the supported drive modes 0x6502 ``supported`` lists (None: no 0x6502,
+    every velocity mode)."""
+    if supported is None:
+        return VELOCITY_MODES
+    return tuple(mode for mode in VELOCITY_MODES if supported & SUPPORTED_MODE_BITS[mode])
 
 
 def decode_command(word: int, previous: int) -> Command | None:
@@ -234,7 +246,9 @@ class DriveProfile:
         if state is S.OPERATION_ENABLED:
             goal = self.limited_target()
             growing = abs(goal) > abs(self.demand) and goal * self.demand >= 0.0
-            self.demand = ramp(self.demand, goal, self.acceleration if growing else self.deceleration, dt)
+            rate = None if self.mode == CYCLIC_SYNC_VELOCITY_MODE else \
+                self.acceleration if growing else self.deceleration
+            self.demand = ramp(self.demand, goal, rate, dt)
         elif state is S.QUICK_STOP_ACTIVE:
             rate_name, leaves = QUICK_STOP_OPTIONS[self.quick_stop_option]
             self.demand = ramp(self.demand, 0.0, getattr(self, rate_name) if rate_name else None, dt)
@@ -251,8 +265,8 @@ class DriveProfile:
 
     def limited_target(self) -> float:
         """The velocity the ramp heads for in OPERATION ENABLED [rpm]: the target within
-        +-max profile velocity, zero on halt or without profile velocity mode."""
-        if self.controlword & CW_HALT or self.mode != PROFILE_VELOCITY_MODE:
+        +-max profile velocity, zero on halt or without a velocity mode."""
+        if self.controlword & CW_HALT or self.mode not in VELOCITY_MODES:
             return 0.0
         return min(max(self.target, -self.max_velocity), self.max_velocity)
 

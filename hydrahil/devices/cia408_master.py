@@ -29,9 +29,17 @@ from canopen.pdo import PdoBase, PdoMap, PdoVariable
 
 from hydrahil.controllers.base import ControlLaw
 from hydrahil.devices.eds import load_eds
-from hydrahil.devices.eds_check import Need, device_profile, eds_problems, fits, object_of, pdo_capacity, read_eds
+from hydrahil.devices.eds_check import (
+    Need,
+    check_device,
+    check_identity,
+    fits,
+    object_of,
+    pdo_capacity,
+    read_eds,
+)
 from hydrahil.drives import VALVE_CYLINDER, Drive
-from hydrahil.errors import BusError, ConfigError, EdsError
+from hydrahil.errors import ConfigError, EdsError
 from hydrahil.plants.eha import EHAParams
 from hydrahil.plants.valve_cylinder import ValveCylinderParams
 
@@ -56,7 +64,6 @@ PRESSURE_BAR_PER_INCREMENT = 0.01
 SPEED_M_S_PER_INCREMENT = 1e-4       # 0x6030: 0.1 mm/s
 DEFAULT_STEP_NM = 1000
 SYNCHRONOUS, ASYNCHRONOUS = 1, 255
-IDENTITY = 0x1018
 _MODE_TYPES = (INTEGER8, INTEGER16)
 #: What the master uses of every valve: (the RPDO), (the TPDO), and the objects it writes by SDO.
 VALVE_COMMANDS = (Need(CONTROL_WORD, 0, "control word", (UNSIGNED16,), write=True, pdo=True),
@@ -122,6 +129,8 @@ class Valve408Master:
     """
 
     name = "cia408"
+    #: The state the master enables the valve to (a phase of :class:`~hydrahil.devices.canopen_master.CanopenMaster`).
+    enabled_state = "ACTIVE"
     #: canopen node class of each device: plain ``RemoteNode``s.
     node_classes: ClassVar[dict[str, type[canopen.RemoteNode]]] = {}
     _command: PdoMap
@@ -197,7 +206,7 @@ class Valve408Master:
     def configure(self, nodes: dict[str, canopen.RemoteNode]) -> None:
         valve, encoder = nodes["valve"], nodes["encoder"]
         for name, node in nodes.items():
-            check_identity(node, self.sources[name])
+            check_identity(node, self.sources[name], 408 if name == "valve" else 406)
         valve.sdo[DEVICE_MODE].raw = SETPOINT_VIA_BUS
         valve.sdo[CONTROL_MODE].raw = self.control_mode
         if fits(valve.object_dictionary, [SPOOL_REFERENCE_NEED]):
@@ -247,6 +256,15 @@ class Valve408Master:
         self._setpoint.raw = max(-32768, min(32767, round(setpoint)))
         self._command.transmit()
 
+    def last_seen(self) -> str:
+        """The last status word and which TPDOs arrived, for a phase that timed out."""
+        state = self.status()
+        status = "no status word" if state is None else f"status word bits R M H D 0b{state:04b}"
+        arrived = sorted(self._fresh)
+        waiting = sorted({"valve", "encoder"} - self._fresh)
+        return (f"{status}; TPDOs since the last complete set: {', '.join(arrived) or 'none'}"
+                f"; waiting for {', '.join(waiting) or 'none'}")
+
     def measurements(self) -> dict[str, float] | None:
         if len(self._fresh) < 2:
             return None
@@ -262,16 +280,6 @@ class Valve408Master:
         elif self.pressure == "load":
             signals["LoadPressure"] = int(self._pressures[0].raw) / self.full_scale * self.supply_bar
         return signals
-
-
-def check_device(od: canopen.ObjectDictionary, source: str, profile: int, role: str, needs: Sequence[Need]) -> None:
-    """Refuse (:class:`EdsError`) an EDS of another profile than ``profile`` or without ``needs``."""
-    given = device_profile(od)
-    if given is not None and given != profile:
-        raise EdsError(f"{source} describes a CiA {given} device (0x1000), not the CiA {profile} {role}")
-    problems = eds_problems(od, needs)
-    if problems:
-        raise EdsError(f"{source} is no {role} the master can drive: it has {'; '.join(problems)}")
 
 
 def pressure_source(od: canopen.ObjectDictionary, ports_first: bool) -> str | None:
@@ -299,20 +307,6 @@ def check_pdo_room(od: canopen.ObjectDictionary, source: str, mapping_base: int,
     if pdo_capacity(od, first) < len(needs) or bits > 64:
         raise EdsError(f"{source}: {kind} mapping 0x{first:04X} cannot hold "
                        + ", ".join(n.where for n in needs) + f" ({len(needs)} objects, {bits} bits)")
-
-
-def check_identity(node: canopen.RemoteNode, source: str) -> None:
-    """Refuse (:class:`BusError`) a device whose identity 0x1018 (vendor ID, product code) is not
-    the one its EDS ``source`` gives in [DeviceInfo]."""
-    info, od = node.object_dictionary.device_information, node.object_dictionary
-    expected = {1: ("vendor ID", info.vendor_number), 2: ("product code", info.product_number)}
-    for subindex, (what, value) in expected.items():
-        if value is None or object_of(od, IDENTITY, subindex) is None:
-            continue
-        actual = node.sdo[IDENTITY][subindex].raw
-        if actual != value:
-            raise BusError(f"CANopen node {node.id} has {what} 0x{actual:08X}, and {source} describes "
-                           f"0x{value:08X}: the EDS is not that device's")
 
 
 def map_only(pdos: PdoBase, objects: list[tuple[int, int]], trans_type: int) -> PdoMap:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import io
 import logging
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,9 +20,9 @@ from pathlib import Path
 import canopen
 from canopen.objectdictionary import ODVariable, datatypes
 
-from hydrahil.errors import EdsError
+from hydrahil.errors import BusError, EdsError
 
-DEVICE_TYPE = 0x1000
+DEVICE_TYPE, IDENTITY = 0x1000, 0x1018
 TYPE_NAMES = {datatypes.INTEGER8: "INTEGER8", datatypes.INTEGER16: "INTEGER16", datatypes.INTEGER32: "INTEGER32",
               datatypes.UNSIGNED8: "UNSIGNED8", datatypes.UNSIGNED16: "UNSIGNED16",
               datatypes.UNSIGNED32: "UNSIGNED32", datatypes.BOOLEAN: "BOOLEAN", datatypes.REAL32: "REAL32",
@@ -101,8 +101,18 @@ def pdo_capacity(od: canopen.ObjectDictionary, mapping_index: int) -> int:
     return len([sub for sub in entry.subindices if sub > 0])
 
 
+def check_device(od: canopen.ObjectDictionary, source: str, profile: int, role: str, needs: Sequence[Need]) -> None:
+    """Refuse (:class:`EdsError`) an EDS of another profile than ``profile`` or without ``needs``."""
+    given = device_profile(od)
+    if given and given != profile:   # 0: a generic file, the device itself tells (check_identity)
+        raise EdsError(f"{source} describes a CiA {given} device (0x1000), not the CiA {profile} {role}")
+    problems = eds_problems(od, needs)
+    if problems:
+        raise EdsError(f"{source} is no {role} the master can drive: it has {'; '.join(problems)}")
+
+
 @contextmanager
-def _quiet_canopen():
+def quiet_canopen():
     """canopen logs a missing section as a warning on stderr: the checks report it instead."""
     log = logging.getLogger("canopen")
     level = log.level
@@ -111,6 +121,21 @@ def _quiet_canopen():
         yield
     finally:
         log.setLevel(level)
+
+
+#: Encodings tried in turn: EDS files are meant to be ASCII, makers' tools write UTF-8 or
+#: Windows code page 1252; latin-1 reads any byte.
+TEXT_ENCODINGS = ("utf-8-sig", "cp1252", "latin-1")
+
+
+def decoded_text(data: bytes) -> str:
+    """``data`` of an EDS/DCF file as text, in the first of :data:`TEXT_ENCODINGS` that fits."""
+    for encoding in TEXT_ENCODINGS[:-1]:
+        try:
+            return data.decode(encoding)
+        except UnicodeDecodeError:
+            continue
+    return data.decode(TEXT_ENCODINGS[-1])
 
 
 def read_eds(path: str, node_id: int) -> canopen.ObjectDictionary:
@@ -123,15 +148,50 @@ def read_eds(path: str, node_id: int) -> canopen.ObjectDictionary:
     """
     file = Path(path)
     try:
-        text = file.read_text(encoding="latin-1")   # EDS files are ASCII; any byte reads
+        text = decoded_text(file.read_bytes())
     except OSError as exc:
         raise EdsError(f"EDS {path}: {exc.strerror or exc}") from None
     stream = io.StringIO(text)
     stream.name = f"{file.stem}.eds"   # canopen tells the format by the suffix; .EDS and .dcf alike
     try:
-        with _quiet_canopen():
+        with quiet_canopen():
             od = canopen.import_od(stream, node_id)
     except Exception as exc:  # configparser and canopen raise many kinds on a damaged file
         raise EdsError(f"EDS {path}: does not import as an EDS: {exc}".splitlines()[0]) from None
     od.node_id = node_id
     return od
+
+
+def check_identity(node: canopen.RemoteNode, source: str, profile: int) -> None:
+    """Read 0x1000 and 0x1018 from the device by SDO and compare them with its EDS ``source``.
+
+    Vendor ID and product code (0x1018 sub 1, 2) must be those the EDS gives its 0x1018
+    entries, else those of its [DeviceInfo]; the device's 0x1000 must name CiA ``profile``
+    and, where the EDS gives a device type other than 0, be that one.
+
+    Raises
+    ------
+    BusError
+        The device is not the one ``source`` describes.
+    """
+    od = node.object_dictionary
+    info = od.device_information
+    expected_ids = {1: ("vendor ID", info.vendor_number), 2: ("product code", info.product_number)}
+    for subindex, (what, value) in expected_ids.items():
+        entry = object_of(od, IDENTITY, subindex)
+        if entry is None:
+            continue
+        value = next((v for v in (entry.value, entry.default) if isinstance(v, int)), value)   # the object first
+        if value is None:
+            continue
+        actual = node.sdo[IDENTITY][subindex].raw
+        if actual != value:
+            raise BusError(f"CANopen node {node.id} has {what} 0x{actual:08X}, and "
+                           f"{source} describes 0x{value:08X}: the EDS is not that device's")
+    device_type = int(node.sdo[DEVICE_TYPE].raw)
+    described = object_of(od, DEVICE_TYPE)
+    given = described.default if described is not None and isinstance(described.default, int) else 0
+    if device_type & 0xFFFF != profile or given not in (0, device_type):
+        expected = f"0x{given:08X}" if given else f"CiA {profile}"
+        raise BusError(f"CANopen node {node.id} has device type 0x{device_type:08X} (0x1000), and {source} "
+                       f"describes {expected}: the EDS is not that device's")

@@ -220,10 +220,9 @@ def test_bad_eds_files_on_the_command_line_are_one_error_line(tmp_path):
 
 def test_eds_options_fit_the_device_and_the_law(foreign_eds):
     assert_one_line_error(hydrahil("controller", "--eds", foreign_eds, "--duration", "0.1"),
-                          "--eds describes a CiA 408 valve or its encoder for hydrahil's master: give --device "
-                          "cia408, not native", 2)
+                          "--eds describes a CANopen device or its encoder: give --device cia408 or cia402", 2)
     assert_one_line_error(hydrahil("controller", "--device", "cia402", "--encoder-eds", foreign_eds),
-                          "give --device cia408, not cia402", 2)
+                          "describes a CiA 408 device (0x1000), not the CiA 406 encoder", 1)
     assert_one_line_error(controller("--eds", foreign_eds, "--law", "robust-pi-printed"),
                           "law robust-pi-printed reads LoadPressure", 2)
     assert "--eds FILE" in hydrahil("controller", "--help").stdout
