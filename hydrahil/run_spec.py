@@ -125,6 +125,7 @@ RANGES = {
     "workers": Range(1, 256, integer=True),
     "node_id": Range(1, 127, integer=True),
     "heartbeat_s": Range(1e-3, 65.535, "s"),
+    "phase_timeout_s": Range(0.1, 600.0, "s"),
 }
 
 
@@ -288,6 +289,8 @@ class RunSpec:
     error_control : str
         How the master watches the devices: ``heartbeat``, ``guarding`` (node guarding) or
         ``auto`` (heartbeat where a device has 0x1017, else guarding).
+    phase_timeout_s : float
+        Time the master gives each phase of operation after the one before [s].
     """
 
     model: str | None = None
@@ -323,6 +326,7 @@ class RunSpec:
     eds: str | None = None
     encoder_eds: str | None = None
     error_control: str = "auto"
+    phase_timeout_s: float = 2.0
 
     def __post_init__(self):
         if self.model is None:
@@ -373,6 +377,7 @@ class RunSpec:
                                   "(its master runs the law on each SYNC's TPDOs; the device has its own "
                                   "command timeout)")
         RANGES["heartbeat_s"].check("heartbeat", self.heartbeat_s, 1e-3, "ms")
+        RANGES["phase_timeout_s"].check("phase timeout", self.phase_timeout_s)
         ids = self.canopen_node_ids()
         for name, value in ids.items():
             if not RANGES["node_id"].contains(value):
@@ -591,7 +596,7 @@ class RunSpec:
             reference = parse_reference(reference)
         return CanopenMaster(drive, profile, law, reference, transport, master_node_id=ids["master"],
                              heartbeat_ms=round(self.heartbeat_s * 1e3), record=self.record,
-                             error_control=self.error_control)
+                             error_control=self.error_control, phase_timeout_s=self.phase_timeout_s)
 
     def nodes(self) -> tuple:
         """``(plant, controller)``, fresh."""

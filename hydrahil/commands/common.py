@@ -144,6 +144,11 @@ def add_device_arguments(parser: argparse.ArgumentParser, role: str) -> None:
                            help="how the master watches the device (its encoder: auto): heartbeat (0x1017), node "
                                 "guarding (0x100C/0x100D, CiA 301 life guarding), or auto: heartbeat where the "
                                 "device has 0x1017, else guarding (default: %(default)s)")
+        group.add_argument("--phase-timeout", type=in_range("phase_timeout_s"), default=spec_default("phase_timeout_s"),
+                           metavar="S", help=f"time the master gives each phase after NMT start (every device "
+                                             f"OPERATIONAL, a first complete set of TPDOs, the device enabled), "
+                                             f"{RANGES['phase_timeout_s'].text()}; missing one is an error "
+                                             "(default: %(default)s)")
 
 
 def add_run_arguments(parser: argparse.ArgumentParser, default_duration: float | None) -> None:
@@ -359,7 +364,8 @@ def run_spec(args: argparse.Namespace, **fixed: object) -> RunSpec:
         ("stale_cycles", "stale_cycles"), ("clock", "clock"), ("log", "log"), ("echo_count", "echo_count"),
         ("latency_from", "latency_from"), ("binding", "binding"), ("device", "device"), ("node_id", "node_id"),
         ("encoder_node_id", "encoder_node_id"), ("master_node_id", "master_node_id"), ("eds", "eds"),
-        ("encoder_eds", "encoder_eds"), ("error_control", "error_control")) if hasattr(args, option)}
+        ("encoder_eds", "encoder_eds"), ("error_control", "error_control"),
+        ("phase_timeout_s", "phase_timeout")) if hasattr(args, option)}
     if hasattr(args, "duration"):
         fields["duration_s"] = args.duration
     if getattr(args, "cycle_ms", None) is not None:

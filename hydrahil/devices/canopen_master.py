@@ -219,7 +219,8 @@ class CanopenMaster(LawStepRecorder, TickedNode):
         self.consumer_s = CONSUMER_FACTOR * heartbeat_ms * 1e-3
         self.boot_timeout_s = boot_timeout_s
         self.phase_timeout_s = phase_timeout_s
-        self._heartbeat_every = max(1, round(heartbeat_ms * 1e-3 / self.period_s))
+        #: When the next heartbeat (and guard request) is due [s]: on time, however late the ticks come.
+        self._heartbeat_due: float | None = None
         self.network = RoutedNetwork(self._now)
         self.nodes: dict[str, canopen.RemoteNode] = {}
         #: Node ID of each device by name.
@@ -371,7 +372,10 @@ class CanopenMaster(LawStepRecorder, TickedNode):
             self.profile.disable()
         self.network.sync.transmit()
         self.syncs += 1
-        if self.ticks % self._heartbeat_every == 0:
+        if self._heartbeat_due is None or now >= self._heartbeat_due - self.period_s / 2:
+            period = max(self.heartbeat_ms * 1e-3, self.period_s)
+            due = now if self._heartbeat_due is None else self._heartbeat_due
+            self._heartbeat_due = due + period if due + period > now else now + period   # a stalled loop skips
             self.network.send_message(HEARTBEAT_COB + self.master_node_id, [NMT_OPERATIONAL_STATE])
             for node_id, watch in self.error_control.items():
                 if watch == "guarding":
@@ -479,8 +483,8 @@ class CanopenMaster(LawStepRecorder, TickedNode):
                     heard.append(f"{name} (node {node_id}) nothing")
                     continue
                 at, state = self.nmt_heard[node_id]
-                heard.append(f"{name} (node {node_id}) {NMT_STATES.get(state, f'state 0x{state:02X}')} "
-                             f"at {at - self.t0:.3f} s")
+                when = f"at {at - self.t0:.3f} s" if at >= self.t0 else "before NMT start"
+                heard.append(f"{name} (node {node_id}) {NMT_STATES.get(state, f'state 0x{state:02X}')} {when}")
             return ", ".join(heard)
         seen = getattr(self.profile, "last_seen", None)
         return seen() if seen is not None else "no complete set of TPDOs"

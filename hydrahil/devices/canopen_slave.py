@@ -112,6 +112,9 @@ class CanopenSlave(TickedNode):
     the value is stored). :attr:`sdo_writing` tells a callback an SDO write is under way.
     """
 
+    #: Remote frames reach :meth:`on_frame` (node guarding requests), on any runtime.
+    takes_remote_frames = True
+
     def __init__(self, od: canopen.ObjectDictionary, node_id: int, period_s: float, name: str = ""):
         if not 1 <= node_id <= 127:
             raise ConfigError(f"CANopen node ID {node_id} out of range 1..127")

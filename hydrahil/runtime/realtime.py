@@ -99,11 +99,13 @@ def run_realtime(node: TickedNode, bus: can.BusABC, duration: float | None, stop
             msg.is_rx = False
             logger.on_message_received(msg)
 
+    remote = getattr(node, "takes_remote_frames", False)   # a CANopen slave answers node guarding
+
     def receive(timeout: float) -> bool:
         msg = _recv(bus, timeout)
         if msg is None:
             return False
-        if not msg.is_error_frame and not msg.is_remote_frame:
+        if not msg.is_error_frame and (remote or not msg.is_remote_frame):
             if logger is not None:
                 logger.on_message_received(msg)
             node.on_frame(msg, clock())

@@ -81,3 +81,38 @@ def test_foreign_master_drives_the_cia408_plant_on_vcan0():
     assert master.returncode == 0, err[-3000:]
     assert devices["nodes"] == {"valve": NODE_ID, "encoder": ENCODER_NODE_ID}, devices
     assert_devices_counted(devices["devices"])
+
+
+#: A maker's drive on vcan0: slow cycles for the guest (20 ms SYNC, 1 s heartbeats, 20 s per phase).
+MAKER_TIMING = ["--cycle-ms", "20", "--heartbeat-ms", "1000", "--phase-timeout", "20"]
+MAKER_DRIVE_ID = 32
+
+
+def test_hydrahils_master_drives_a_makers_emulated_drive_on_vcan0():
+    """``hydrahil plant --device cia402 --eds`` with a real Technosoft file, mastered by
+    ``hydrahil controller`` with the same file, by node guarding, over SocketCAN."""
+    from real_files import real_devices_folder
+
+    path = real_devices_folder() / "eds" / "technosoft_iPOS.eds"
+    reader = open_bus(can_filters=[{"can_id": 0x700 + MAKER_DRIVE_ID, "can_mask": 0x7FF, "extended": False}])
+    plant = controller = None
+    try:
+        plant = hydrahil("plant", "--device", "cia402", "--eds", str(path), *MAKER_TIMING[2:4],
+                         "--duration", "3600", "--json")
+        wait_for_frame(reader, 0x700 + MAKER_DRIVE_ID, plant, "plant")
+        controller = hydrahil("controller", "--device", "cia402", "--eds", str(path), "--law", "pid",
+                              "--reference", "step:0.05", "--error-control", "guarding", *MAKER_TIMING,
+                              "--duration", "20", "--json")
+        seen = summary_of(controller, "controller", timeout=MASTER_TIMEOUT_S)
+        plant.send_signal(signal.SIGTERM)
+        devices = summary_of(plant, "plant", timeout=EXIT_TIMEOUT_S)
+    finally:
+        reader.shutdown()
+        for proc in (controller, plant):
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    print("controller:", json.dumps(seen), "\nplant:", json.dumps(devices))
+    assert seen["law_steps"] > 0 and seen["error_control"][str(MAKER_DRIVE_ID)] == "guarding", seen
+    drive = devices["devices"]["drive"]
+    assert drive["guard_requests"] > 0 and drive["sdo_aborts"] == 0, drive
