@@ -137,6 +137,7 @@ class NeuralDisturbanceObserverControl(ControlLaw):
     """
 
     name = "ndc"
+    signals_used = ("PistonPosition", "PistonVelocity", "PressureA", "PressureB")
 
     def __init__(self, params: PumpCylinderParams | None = None, cycle_s: float = 1e-3,
                  bounds: tuple[float, float] = OUTPUT_BOUNDS, **gains: float):

@@ -29,6 +29,7 @@ A law that reads a signal none of the nodes gives is refused before any frame.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from functools import partial
 from typing import Any, ClassVar, cast
 
@@ -54,6 +55,7 @@ from hydrahil.devices.eds_check import (
     quiet_canopen,
     read_eds,
 )
+from hydrahil.devices.signal_sources import SignalSource
 from hydrahil.errors import ConfigError, EdsError
 from hydrahil.plants.pump_cylinder import PumpCylinderParams
 
@@ -198,6 +200,9 @@ class Drive402Master:
     law : ControlLaw, optional
         The law the master runs: the signals it reads (``signals_used``, None: every sensor
         signal of the pump-cylinder) must come from the nodes.
+    sources : sequence of SignalSource
+        Other nodes giving signals by TPDO (pressure transducers,
+        :mod:`~hydrahil.devices.signal_sources`); theirs take the place of the drive's.
 
     Raises
     ------
@@ -216,7 +221,8 @@ class Drive402Master:
 
     def __init__(self, node_id: int = DRIVE_NODE_ID, encoder_node_id: int | None = None,
                  params: PumpCylinderParams | None = None, eds: str | None = None,
-                 encoder_eds: str | None = None, law: ControlLaw | None = None):
+                 encoder_eds: str | None = None, law: ControlLaw | None = None,
+                 sources: Sequence[SignalSource] = ()):
         encoder_node_id = node_id + 1 if encoder_node_id is None else encoder_node_id
         self.own_objects = eds is None
         drive_od = read_eds(eds, node_id) if eds else load_eds("cia402_drive", node_id)
@@ -233,7 +239,11 @@ class Drive402Master:
         commands, actuals = ([(i, k) for i, k in objects if given.get(i, True)] for objects in (COMMANDS, ACTUALS))
         self.layout = {"drive": drive_layout(drive_od, self.sources["drive"], commands, actuals),
                        "encoder": encoder_layout(self.speed)}
-        self.devices = {"drive": (node_id, drive_od), "encoder": (encoder_node_id, encoder_od)}
+        self.sources_by_name = {source.name: source for source in sources}
+        self.devices = {"drive": (node_id, drive_od), "encoder": (encoder_node_id, encoder_od),
+                        **{source.name: (source.node_id, source.od) for source in sources}}
+        for source in sources:
+            self.sources[source.name] = f"node {source.node_id} ({source.name})"
         self._check_signals(law)
         self.half_stroke = (params or PumpCylinderParams()).L / 2.0
         self.metres_per_increment = 1e-6
@@ -250,7 +260,8 @@ class Drive402Master:
         """The pump-cylinder signals the master reads from the mapped objects."""
         optional = {"PistonVelocity": self.speed, "MotorCurrent": self.current,
                     "PressureA": self.own_objects, "PressureB": self.own_objects}
-        return {"PistonPosition", "MotorSpeed"} | {name for name, given in optional.items() if given}
+        from_sources = {signal for source in self.sources_by_name.values() for signal in source.signals}
+        return {"PistonPosition", "MotorSpeed"} | {name for name, given in optional.items() if given} | from_sources
 
     def _check_signals(self, law: ControlLaw | None) -> None:
         used = getattr(law, "signals_used", None)
@@ -287,8 +298,12 @@ class Drive402Master:
             self.half_stroke = drive.sdo[STROKE].raw * 1e-6 / 2.0
         if MEASURING_STEP in encoder.object_dictionary:
             self.metres_per_increment = encoder.sdo[MEASURING_STEP][1].raw * 1e-9
+        for name, source in self.sources_by_name.items():
+            check_identity(nodes[name], self.sources[name], source.profile)
+            source.configure(nodes[name])
+            map_pdos(nodes[name].tpdo, source.tpdos)
         for name, node in nodes.items():
-            for kind, layout in self.layout[name].items():
+            for kind, layout in self.layout.get(name, {}).items():
                 map_pdos(getattr(node, kind), layout)
         with quiet_canopen():   # canopen logs a mode object outside the PDOs; the SDO serves it
             drive.setup_402_state_machine(read_pdos=False)
@@ -300,6 +315,9 @@ class Drive402Master:
         self._speed = speed[0] if speed else None
         received = {f"drive TPDO{number}": drive.tpdo[number] for number in self.layout["drive"]["tpdo"]}
         received["encoder TPDO1"] = self._inputs
+        for name, source in self.sources_by_name.items():
+            received |= {f"{name} TPDO{number}": nodes[name].tpdo[number] for number in source.tpdos}
+        self._nodes = nodes
         self._expected = {id(pdo) for pdo in received.values()}
         self._received = {id(pdo): name for name, pdo in received.items()}
         for pdo in received.values():
@@ -383,6 +401,8 @@ class Drive402Master:
             signals["PressureB"] = values[PRESSURE_B] * BAR_PER_INCREMENT
         if self.current:
             signals["MotorCurrent"] = values[CURRENT_ACTUAL] * self.amperes_per_increment
+        for name, source in self.sources_by_name.items():
+            signals |= source.decode(self._nodes[name])
         return signals
 
 

@@ -327,3 +327,82 @@ def test_plant_command_warns_for_what_the_file_leaves_out_and_refuses_in_one_lin
     assert_one_line_error(hydrahil("plant", "--device", "cia402", "--eds", str(files["pilz_prbt.dcf"]),
                                    "-i", "virtual", "--duration", "0.2"),
                           "cannot be emulated as a CiA 402 drive: it has no 0x6040 (control word)", 1)
+
+
+class PressureNode:
+    """A :class:`~hydrahil.devices.signal_sources.SignalSource` for a test-written pressure
+    transducer: its process value 0x7130 sub 1 (INTEGER16, 0.01 bar) in TPDO1 on every SYNC."""
+
+    profile = 404
+
+    def __init__(self, name, node_id, od, signal):
+        self.name, self.node_id, self.od, self.signals = name, node_id, od, (signal,)
+        self.tpdos = {1: ([(0x7130, 1)], 1)}
+
+    def configure(self, node):
+        pass
+
+    def decode(self, node):
+        return {self.signals[0]: node.tpdo[1].map[0].raw * 0.01}
+
+
+def transducer_eds(serial):
+    from test_canopen_real_valve import I16, U8, U16, U32, pdo_records, record, variable
+
+    objects = (variable("1000", "Device type", U32, "ro", "0x00020194")
+               + variable("1017", "Producer heartbeat time", U16, "rw", 0)
+               + record(0x1018, "Identity", [(0, "Entries", U8, "const", 4), (1, "Vendor", U32, "ro", "0x0000ABCD"),
+                                             (2, "Product", U32, "ro", "0x00000404"), (3, "Revision", U32, "ro", 1),
+                                             (4, "Serial", U32, "ro", serial)])
+               + record(0x7130, "AI process value", [(0, "Entries", U8, "const", 1),
+                                                     (1, "AI 1", I16, "ro", 0, 1)]))
+    return ("[FileInfo]\nFileName=p404.eds\nEDSVersion=4.0\n\n[DeviceInfo]\nVendorNumber=0x0000ABCD\n"
+            "ProductNumber=0x00000404\nNrOfRXPDO=1\nNrOfTXPDO=1\n\n" + objects + pdo_records(0, True)
+            + pdo_records(0, False))
+
+
+def test_pressures_of_other_nodes_feed_a_law_the_makers_drive_alone_cannot(tmp_path):
+    """The NDC law needs port pressures a maker's drive does not have: two pressure nodes on the
+    bus give them by TPDO (sources of the master), and the loop closes."""
+    from hydrahil.controllers import make_law
+    from hydrahil.controllers.references import parse_reference
+    from hydrahil.devices.canopen_master import CanopenMaster
+    from hydrahil.devices.canopen_slave import CanopenSlave
+    from hydrahil.devices.cia402_master import Drive402Master
+    from hydrahil.devices.config_exchange import DirectExchange
+    from hydrahil.errors import ConfigError
+    from hydrahil.runtime.lockstep import drive_nodes
+
+    path = str(next(p for p in eds_files() if p.name == "technosoft_iPOS.eds"))
+    spec = replace(SPEC, eds=path, law="ndc")
+    with pytest.raises(ConfigError, match="law ndc reads PressureA, PressureB, and no node gives them"):
+        spec.canopen_master()
+    exchange = DirectExchange()
+    devices = spec.canopen_devices()
+    drive = devices["drive"]
+
+    class Transducer(CanopenSlave):
+        def __init__(self, od, node_id, signal):
+            super().__init__(od, node_id, 1e-3, f"p-{node_id}")
+            self.signal = signal
+
+        def device_tick(self, now):
+            signals = drive.sample(now)
+            if signals is not None:
+                self.set_value(0x7130, 1, round(signals[self.signal] * 100))
+
+    sources, nodes = [], {}
+    for name, node_id, signal, serial in (("pressure_a", 40, "PressureA", 1), ("pressure_b", 41, "PressureB", 2)):
+        eds = tmp_path / f"{name}.eds"
+        eds.write_text(transducer_eds(serial))
+        sources.append(PressureNode(name, node_id, read_eds(str(eds), node_id), signal))
+        nodes[name] = Transducer(read_eds(str(eds), node_id), node_id, signal)
+    taps = exchange.attach({**devices, **nodes})
+    law = make_law("ndc", spec.drive, spec.law_cycle_s(), **spec.law_options())
+    profile = Drive402Master(DRIVE_ID, ENCODER_ID, eds=path, law=law, sources=sources)
+    master = CanopenMaster(spec.drive, profile, law, parse_reference("step:0.05"), exchange)
+    drive_nodes({**taps, "controller": master}, spec.link.build(), 1.0)
+    assert master.fault is None and master.steps > 900, master.summary()
+    assert [name for name in master.nodes] == ["drive", "encoder", "pressure_a", "pressure_b"]
+    assert any(line.startswith("pressure_a TPDO1") and "0x7130:01" in line for line in master.pdo_layout())
+    assert abs(tracking_summary(master, 1.0)["final_error"]) < 2e-3
