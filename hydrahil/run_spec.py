@@ -557,10 +557,8 @@ class RunSpec:
                               else "build_drive_devices")
         maker = None
         if self.eds is not None:
-            if self.device != "cia402":
-                raise ConfigError(f"--eds emulates a maker's CiA 402 drive (--device cia402); the {self.device} "
-                                  "device runs hydrahil's own EDS (hydrahil's master takes a valve's --eds)")
-            maker = _canopen_part("cia402", "drive_od")(self.eds, ids["device"])
+            maker = _canopen_part(self.device, "valve_od" if self.device == "cia408" else "drive_od")(
+                self.eds, ids["device"])
         extra = {} if maker is None else {"od": maker.od}
         nodes = build(self.drive, plant, node_id=ids["device"], encoder_node_id=ids["encoder"], record=self.record,
                       **extra)

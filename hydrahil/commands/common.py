@@ -130,12 +130,12 @@ def add_device_arguments(parser: argparse.ArgumentParser, role: str) -> None:
                        help=f"heartbeat producer time of the devices and the master, "
                             f"{RANGES['heartbeat_s'].text(1e-3, 'ms')}; either side reacts to a heartbeat "
                             "missing for 2.5 times that (default: %(default)s)")
-    eds_help = {"devices": "with --device cia402: emulate the drive its maker's EDS or DCF file describes (its "
-                           "objects, defaults, limits, PDOs, identity; manufacturer objects are stored values)",
+    eds_help = {"devices": "emulate the drive or valve its maker's EDS or DCF file describes (its objects, "
+                           "defaults, limits, PDOs, identity; manufacturer objects are stored values)",
                 "master": "the device's own EDS or DCF file (a real valve's or drive's, from its maker): the "
                           "master uses its CiA objects only, checks them before any frame and compares 0x1000 "
                           "and 0x1018 with the device's",
-                "both": "with --device cia402: the maker's EDS or DCF file, for the emulated drive and the master"}
+                "both": "the maker's EDS or DCF file, for the emulated device and the master"}
     group.add_argument("--eds", default=None, metavar="FILE", help=f"{eds_help[role]} (default: hydrahil's shipped one)")
     if role != "devices":
         group.add_argument("--encoder-eds", default=None, metavar="FILE",

@@ -52,6 +52,8 @@ from hydrahil.devices.canopen_slave import CanopenSlave, decoded_integer
 from hydrahil.devices.cia406 import EncoderNode
 from hydrahil.devices.cia408_profile import FAULT_REACTIONS, FaultReaction, ValveProfile, ValveState
 from hydrahil.devices.eds import load_eds
+from hydrahil.devices.eds_check import Need
+from hydrahil.devices.maker_eds import ERROR_CONTROL, MakerOd, OneOf, maker_od
 from hydrahil.drives import VALVE_CYLINDER, Drive
 from hydrahil.errors import ConfigError
 from hydrahil.nodes.factory import load_matrix
@@ -68,6 +70,19 @@ CONTROL_WORD, STATUS_WORD, DEVICE_MODE, CONTROL_MODE = 0x6040, 0x6041, 0x6042, 0
 SPOOL_SETPOINT, SPOOL_ACTUAL, SPOOL_REFERENCE, SPOOL_HOLD = 0x6300, 0x6301, 0x6311, 0x6314
 PRESSURE_ACTUAL = 0x6381
 PORT_A_PRESSURE, PORT_B_PRESSURE, COMMAND_TIMEOUT = 0x2101, 0x2102, 0x2103
+#: The profile's device type 0x1000 (CiA 408) and 100 % spool opening (0x6311's default).
+DEVICE_TYPE_408, FULL_SCALE = 0x00000198, 16384
+_U16, _I8, _I16 = (objectdictionary.UNSIGNED16,), (objectdictionary.INTEGER8,), (objectdictionary.INTEGER16,)
+#: What the emulated valve needs of a maker's EDS.
+EMULATION_NEEDS: tuple[Need | OneOf, ...] = (
+    Need(CONTROL_WORD, 0, "control word", _U16, write=True, pdo=True),
+    Need(STATUS_WORD, 0, "status word", _U16, pdo=True),
+    Need(DEVICE_MODE, 0, "device mode", _I8 + _I16, write=True),
+    Need(CONTROL_MODE, 0, "control mode", _I8 + _I16, write=True),
+    Need(SPOOL_SETPOINT, 0, "spool position setpoint", _I16, write=True, pdo=True),
+    Need(SPOOL_ACTUAL, 0, "spool position actual value", _I16, pdo=True),
+    ERROR_CONTROL,
+)
 OPEN_LOOP, CLOSED_LOOP = 1, 2
 #: Closed-loop control deviation limit [increments]: 1 % of the rated opening.
 DEVIATION_LIMIT = 164
@@ -136,7 +151,7 @@ class ValveDevice(CanopenSlave):
 
     def __init__(self, plant: ValveCylinderPlant | EHAPlant, node_id: int = DEFAULT_NODE_ID, period_s: float = 1e-3,
                  drive: Drive = VALVE_CYLINDER, record: bool = True, od: canopen.ObjectDictionary | None = None,
-                 name: str = "valve", reactions: dict[str, FaultReaction] | None = None) -> None:
+                 name: str = "valve", reactions: dict[str, FaultReaction] | None = None, maker: bool = False) -> None:
         self.command_signal, self.units_per_percent = spool_input(drive)
         super().__init__(od if od is not None else load_eds(EDS_NAME, node_id), node_id, period_s, name)
         matrix = load_matrix(drive)
@@ -144,10 +159,11 @@ class ValveDevice(CanopenSlave):
         self.plant = plant
         self.drive = drive
         self.record = record
+        self.maker = maker
         self.profile = ValveProfile(REACTIONS if reactions is None else reactions)
         self.local.add_write_callback(self._on_write)
-        #: 100 % of the rated opening [increments] (0x6311, a constant).
-        self.full_scale = self.integer(SPOOL_REFERENCE)
+        #: 100 % of the rated opening [increments] (0x6311, a constant; 16384 where the file has none).
+        self.full_scale = self.integer(SPOOL_REFERENCE) if SPOOL_REFERENCE in self.store else FULL_SCALE
         self._spool_actual = 0
         self._command_taken = False      # a command arrived since the last tick
         self._last_command_s = 0.0       # time of the tick that took the last command [s]
@@ -187,7 +203,7 @@ class ValveDevice(CanopenSlave):
             profile.clear("end_stop")   # an event: the fault state keeps it, a reset may follow
         if self._command_taken:
             self._last_command_s, self._command_taken = now, False
-        timeout_ms = self.integer(COMMAND_TIMEOUT)
+        timeout_ms = 0 if self.maker else self.integer(COMMAND_TIMEOUT)   # hydrahil's own object
         # a time, not a count of ticks: a busy host may skip some (half a tick of rounding)
         if profile.state is ValveState.ACTIVE and timeout_ms and \
                 now - self._last_command_s >= timeout_ms * 1e-3 - self.period_s / 2:
@@ -227,11 +243,13 @@ class ValveDevice(CanopenSlave):
         self.set_value(SPOOL_ACTUAL, 0, self._spool_actual)
         if "PressureA" in signals:
             load_bar = signals["PressureA"] - signals["PressureB"]
-            self.set_value(PORT_A_PRESSURE, 0, to_int16(signals["PressureA"] * 100.0))
-            self.set_value(PORT_B_PRESSURE, 0, to_int16(signals["PressureB"] * 100.0))
+            if not self.maker:   # hydrahil's manufacturer objects: a maker's file's 0x2101 is its own
+                self.set_value(PORT_A_PRESSURE, 0, to_int16(signals["PressureA"] * 100.0))
+                self.set_value(PORT_B_PRESSURE, 0, to_int16(signals["PressureB"] * 100.0))
         else:
             load_bar = signals["LoadPressure"]
-        self.set_value(PRESSURE_ACTUAL, 0, to_int16(load_bar * 1e5 / self.plant.params.Ps * reference))
+        if PRESSURE_ACTUAL in self.store:
+            self.set_value(PRESSURE_ACTUAL, 0, to_int16(load_bar * 1e5 / self.plant.params.Ps * reference))
         figures, x = self.figures, signals["PistonPosition"]
         figures["piston_min_m"] = min(figures["piston_min_m"], x)
         figures["piston_max_m"] = max(figures["piston_max_m"], x)
@@ -239,7 +257,8 @@ class ValveDevice(CanopenSlave):
 
     def _take_spool_command(self) -> None:
         profile, reference = self.profile, self.full_scale
-        demand = profile.spool_setpoint(self.integer(SPOOL_SETPOINT), self.integer(SPOOL_HOLD))
+        hold = self.integer(SPOOL_HOLD) if SPOOL_HOLD in self.store else 0
+        demand = profile.spool_setpoint(self.integer(SPOOL_SETPOINT), hold)
         profile.limit_touched = abs(demand) > reference
         self.figures["setpoint_clipped_ticks"] += profile.limit_touched
         demand = min(max(demand, -reference), reference)
@@ -289,11 +308,26 @@ class ValveDevice(CanopenSlave):
                 "commands_guarded": getattr(getattr(self.plant, "guard", None), "total", 0), **self.figures}
 
 
+def valve_od(path: str, node_id: int) -> MakerOd:
+    """A maker's EDS/DCF file ``path`` as the emulated valve's object dictionary (:func:`maker_od`):
+    control and status word, device and control mode, spool setpoint and actual value, NMT
+    error control; hydrahil's manufacturer objects (port pressures, command timeout) are not
+    assumed, 0x6311 / 0x6314 / 0x6381 serve where the file has them.
+
+    Raises
+    ------
+    EdsError
+        The file lacks what the emulation needs, every missing object named.
+    """
+    return maker_od(path, node_id, 408, DEVICE_TYPE_408, "CiA 408 valve", EMULATION_NEEDS)
+
+
 def build_valve_devices(drive: Drive, plant: ValveCylinderPlant | EHAPlant, node_id: int = DEFAULT_NODE_ID,
                         encoder_node_id: int | None = None, period_s: float = 1e-3, encoder_period_s: float | None = None,
-                        record: bool = True) -> dict[str, CanopenSlave]:
+                        record: bool = True, od: canopen.ObjectDictionary | None = None) -> dict[str, CanopenSlave]:
     """The CiA 408 valve on ``node_id`` and its CiA 406 position encoder on ``encoder_node_id``
-    (default ``node_id + 1``), sharing ``plant``; the valve first.
+    (default ``node_id + 1``), sharing ``plant``; the valve first. ``od``: a maker's object
+    dictionary for the valve (:func:`valve_od`; None: the shipped one).
 
     ``period_s`` [s]: the valve's tick; ``encoder_period_s`` [s]: the encoder's cycle
     (default the valve's).
@@ -301,7 +335,7 @@ def build_valve_devices(drive: Drive, plant: ValveCylinderPlant | EHAPlant, node
     encoder_node_id = node_id + 1 if encoder_node_id is None else encoder_node_id
     if encoder_node_id == node_id:
         raise ConfigError(f"valve and encoder need their own node IDs (both {node_id})")
-    valve = ValveDevice(plant, node_id, period_s, drive, record=record)
+    valve = ValveDevice(plant, node_id, period_s, drive, record=record, od=od, maker=od is not None)
     valve.share_plant()
     encoder = EncoderNode(valve.sample, encoder_node_id, encoder_period_s or period_s, name="encoder")
     return {"valve": valve, "encoder": encoder}

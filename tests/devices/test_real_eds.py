@@ -406,3 +406,26 @@ def test_pressures_of_other_nodes_feed_a_law_the_makers_drive_alone_cannot(tmp_p
     assert [name for name in master.nodes] == ["drive", "encoder", "pressure_a", "pressure_b"]
     assert any(line.startswith("pressure_a TPDO1") and "0x7130:01" in line for line in master.pdo_layout())
     assert abs(tracking_summary(master, 1.0)["final_error"]) < 2e-3
+
+
+def test_a_makers_valve_is_emulated_and_driven_from_its_own_eds(tmp_path):
+    """No public CiA 408 valve EDS exists: a maker-style one written in the test (German names,
+    its own identity, a manufacturer 0x2101 that is no pressure) is emulated with ``--eds`` and
+    driven by hydrahil's master from the same file; without a spool setpoint it is refused."""
+    from test_canopen_real_valve import foreign_valve_eds
+
+    path = tmp_path / "ACME_PV408.EDS"
+    path.write_text(foreign_valve_eds(), encoding="cp1252")
+    spec = RunSpec(device="cia408", clock="virtual", duration_s=1.0, reference="step:0.1",
+                   link=LinkSpec(1_000_000), eds=str(path))
+    run = run_canopen(spec)
+    master, valve = run.master, run.devices["valve"]
+    assert master.fault is None and master.steps > 900, master.summary()
+    assert list(master.phase_reached) == ["OPERATIONAL", "first complete set of TPDOs", "ACTIVE"]
+    assert valve.value(0x2101) == 120 and valve.counts["sdo_aborts"] == 0   # the maker's dither frequency, stored
+    assert abs(tracking_summary(master, 1.0)["final_error"]) < 2e-3
+    broken = tmp_path / "no_setpoint.eds"
+    broken.write_text(foreign_valve_eds(drop=(0x6300, 0x1017)))
+    with pytest.raises(EdsError, match=r"cannot be emulated as a CiA 408 valve: it has no 0x6300 \(spool position "
+                                       r"setpoint\); no NMT error control \(0x1017 or 0x100C and 0x100D\)"):
+        run_canopen(replace(spec, eds=str(broken)))
