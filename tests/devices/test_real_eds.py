@@ -429,3 +429,32 @@ def test_a_makers_valve_is_emulated_and_driven_from_its_own_eds(tmp_path):
     with pytest.raises(EdsError, match=r"cannot be emulated as a CiA 408 valve: it has no 0x6300 \(spool position "
                                        r"setpoint\); no NMT error control \(0x1017 or 0x100C and 0x100D\)"):
         run_canopen(replace(spec, eds=str(broken)))
+
+
+@pytest.mark.parametrize("phase_timeout, fragment", [
+    ("0.3", "error: CANopen phase first complete set of TPDOs: not reached within 0.3 s of OPERATIONAL"),
+    ("600", "error: the law never ran: the devices never gave a complete set of signals (reached: OPERATIONAL)"),
+])
+def test_the_controller_command_never_exits_0_when_the_law_did_not_run(monkeypatch, capsys, phase_timeout,
+                                                                      fragment):
+    """Against a drive that takes its configuration but sends no TPDO: a phase error, or with
+    phases given all the time, the run ends without a law step and says so; exit 1 either way."""
+    from hydrahil.cli import main
+    from hydrahil.devices.slave.pdo import Pdos
+
+    path = str(next(p for p in eds_files() if p.name == "technosoft_iPOS.eds"))
+    send = Pdos.send
+    monkeypatch.setattr(Pdos, "send", lambda self, pdo: None if self.store.local.id == DRIVE_ID else send(self, pdo))
+    devices, stop = RunSpec(device="cia402", eds=path, record=False).canopen_devices(), threading.Event()
+    channel = f"never-ran-{uuid.uuid4().hex}"
+    thread = threading.Thread(target=run_nodes, args=(devices, None), kwargs={"channel": channel, "stop": stop})
+    thread.start()
+    try:
+        code = main(["controller", "--device", "cia402", "--eds", path, "--law", "pid", "-i", "virtual", "-c",
+                     channel, "--duration", "1.5", "--phase-timeout", phase_timeout, "--heartbeat-ms", "200"])
+    finally:
+        stop.set()
+        thread.join()
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert code == 1 and len(lines) == 1 and lines[0].startswith(fragment), err
