@@ -18,7 +18,9 @@ With --device cia408 the valve-cylinder runs as CANopen devices instead: a CiA 4
 proportional valve at --node-id and a CiA 406 position encoder at --encoder-node-id, each
 with boot-up, NMT, SDO server, heartbeat, SYNC and event-timer TPDOs, RPDOs and EMCY, for
 any CANopen master (object dictionaries: the EDS files shipped in hydrahil/devices/eds);
---device cia402 does the same for the pump-cylinder's servo drive (CiA 402)."""
+--device cia402 does the same for the pump-cylinder's servo drive (CiA 402). With --eds
+the device is the one a maker's EDS or DCF file describes (its objects, defaults, limits,
+PDOs and identity; what the profile needs and the file lacks is one error)."""
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:

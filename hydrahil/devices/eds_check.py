@@ -1,12 +1,14 @@
-"""A device's own EDS file for hydrahil's master: read it, and check it has what the master uses.
+"""A device's own EDS or DCF file: read it, and check it has what the master uses.
 
-A real valve comes with its manufacturer's EDS (its own names, identity, PDO counts and
+A real valve or drive comes with its manufacturer's EDS (its own names, identity, PDO counts and
 manufacturer objects). :func:`read_eds` imports it with ``canopen`` (one
 :class:`~hydrahil.errors.EdsError` naming the file for a file that is missing, unreadable
 or no EDS); :func:`eds_problems` lists what an object dictionary lacks of a list of
 :class:`Need` (an object missing, of another data type, not writable or readable as the
 master uses it, not PDO-mappable); :func:`device_profile` reads the CiA profile number of
-0x1000 (its low 16 bits).
+0x1000 (its low 16 bits); :func:`check_device` refuses a file of another profile or
+without what the master uses; :func:`check_identity` compares 0x1000 and 0x1018 read from
+the device by SDO with the file. Files are read as UTF-8, else cp1252, else latin-1.
 """
 from __future__ import annotations
 
