@@ -31,8 +31,9 @@ from hydrahil.devices.cia404 import (
     STATUS,
     UNIT_BAR,
 )
-from hydrahil.devices.cia408_master import check_identity, map_only
+from hydrahil.devices.cia408_master import map_only
 from hydrahil.devices.eds import load_eds
+from hydrahil.devices.eds_check import check_identity
 from hydrahil.errors import BusError, ConfigError
 
 #: Transmission type of the transducers' TPDO: event-driven (event timer).
@@ -84,7 +85,7 @@ class TransducerPressures:
         self.profile.configure({name: nodes[name] for name in self.profile.devices})
         for name in self.ports:
             node = nodes[name]
-            check_identity(node, f"{EDS_NAME}.eds (shipped)")
+            check_identity(node, f"{EDS_NAME}.eds (shipped)", 404)
             unit = node.sdo[PHYSICAL_UNIT][1].raw
             if unit != UNIT_BAR:
                 raise BusError(f"pressure transducer {name} (node {node.id}) measures in unit 0x{unit:08X} "

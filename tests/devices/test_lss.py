@@ -229,7 +229,7 @@ def test_lss_in_real_time_over_a_python_can_bus():
         thread.start()
     network.lss.RESPONSE_TIMEOUT = 0.25                              # answers come within a tick or two
     try:
-        wait_for(lambda: all(d.integer(0x9130, 1) > 0 for d in devices.values()))       # ticking: powered on
+        wait_for(lambda: all(d.integer(0x9130, 1) > 0 for d in devices.values()), timeout=10.0)       # ticking: powered on
         ok, address = network.lss.fast_scan()
         assert ok and address == [VENDOR, PRODUCT, REVISION, 0x800]
         network.lss.configure_node_id(23)
@@ -238,7 +238,7 @@ def test_lss_in_real_time_over_a_python_can_bus():
         assert network.lss.send_switch_state_selective(VENDOR, PRODUCT, REVISION, 0xA01)
         network.lss.configure_node_id(24)
         network.lss.send_switch_state_global(WAITING_STATE)
-        wait_for(lambda: all(d.nmt_state == "PRE-OPERATIONAL" for d in devices.values()))
+        wait_for(lambda: all(d.nmt_state == "PRE-OPERATIONAL" for d in devices.values()), timeout=10.0)
         assert {serial: d.node_id for serial, d in devices.items()} == {0xA01: 24, 0x800: 23}
         node = network.add_node(24, load_eds("cia404_pressure", 24))
         assert node.sdo[0x1018][4].raw == 0xA01 and node.sdo[0x6131][1].raw == 0x004E0000
