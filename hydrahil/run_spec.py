@@ -569,15 +569,20 @@ class RunSpec:
         plant = self.drive.make_plant(params=dict(self.params), x0=self.x0)
         build = _canopen_part(self.device, "build_valve_devices" if self.device == "cia408"
                               else "build_drive_devices")
-        maker = None
+        makers = {}
         if self.eds is not None:
-            maker = _canopen_part(self.device, "valve_od" if self.device == "cia408" else "drive_od")(
+            makers["od"] = _canopen_part(self.device, "valve_od" if self.device == "cia408" else "drive_od")(
                 self.eds, ids["device"])
-        extra = {} if maker is None else {"od": maker.od}
+        if self.encoder_eds is not None:
+            from hydrahil.devices.cia406 import encoder_od
+
+            makers["encoder_od"] = encoder_od(self.encoder_eds, ids["encoder"])
         nodes = build(self.drive, plant, node_id=ids["device"], encoder_node_id=ids["encoder"], record=self.record,
-                      **extra)
-        if maker is not None:
-            next(iter(nodes.values())).eds_warnings = maker.warnings
+                      **{name: made.od for name, made in makers.items()})
+        device, encoder = nodes.values()
+        for node, name in ((device, "od"), (encoder, "encoder_od")):
+            if name in makers:
+                node.eds_warnings = makers[name].warnings
         self.check_trace(min(node.period_s for node in nodes.values()))
         self.ready_kernels()
         return nodes

@@ -164,9 +164,13 @@ def add_device_arguments(parser: argparse.ArgumentParser, role: str) -> None:
                           "and 0x1018 with the device's",
                 "both": "the maker's EDS or DCF file, for the emulated device and the master"}
     group.add_argument("--eds", default=None, metavar="FILE", help=f"{eds_help[role]} (default: hydrahil's shipped one)")
+    encoder_help = {"devices": "emulate the position encoder its maker's EDS or DCF file describes (a CiA 406 "
+                               "linear encoder: 0x6004, 0x6005 sub 1, 0x6030 sub 1 PDO-mappable)",
+                    "master": "the position encoder's own EDS or DCF file, for the master",
+                    "both": "the position encoder's maker's EDS or DCF file, for the emulated encoder and the master"}
+    group.add_argument("--encoder-eds", default=None, metavar="FILE",
+                       help=f"{encoder_help[role]} (default: hydrahil's shipped one)")
     if role != "devices":
-        group.add_argument("--encoder-eds", default=None, metavar="FILE",
-                           help="the position encoder's own EDS file, for the master (default: shipped)")
         group.add_argument("--error-control", choices=("auto", "heartbeat", "guarding"), default="auto",
                            help="how the master watches the device (its encoder: auto): heartbeat (0x1017), node "
                                 "guarding (0x100C/0x100D, CiA 301 life guarding), or auto: heartbeat where the "

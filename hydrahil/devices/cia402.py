@@ -395,10 +395,12 @@ def drive_od(path: str, node_id: int) -> MakerOd:
 def build_drive_devices(drive: Drive, plant: PumpCylinderPlant, node_id: int = DEFAULT_NODE_ID,
                         encoder_node_id: int | None = None, period_s: float = 1e-3,
                         encoder_period_s: float | None = None, record: bool = True,
-                        od: canopen.ObjectDictionary | None = None) -> dict[str, CanopenSlave]:
+                        od: canopen.ObjectDictionary | None = None,
+                        encoder_od: canopen.ObjectDictionary | None = None) -> dict[str, CanopenSlave]:
     """The CiA 402 drive and its CiA 406 encoder by name, the drive first.
 
-    ``od``: a maker's object dictionary for the drive (:func:`drive_od`; None: the shipped one).
+    ``od``, ``encoder_od``: a maker's object dictionary for the drive (:func:`drive_od`) and
+    for the encoder (:func:`~hydrahil.devices.cia406.encoder_od`); None: the shipped one.
 
     The encoder (node ``encoder_node_id``, default ``node_id + 1``, cycle
     ``encoder_period_s``, default ``period_s``) counts the piston position from the
@@ -416,7 +418,7 @@ def build_drive_devices(drive: Drive, plant: PumpCylinderPlant, node_id: int = D
         return {**signals, "PistonPosition": encoder_position(signals["PistonPosition"], half_stroke)}
 
     encoder = EncoderNode(from_retracted_end, node_id + 1 if encoder_node_id is None else encoder_node_id,
-                          encoder_period_s or period_s)
+                          encoder_period_s or period_s, od=encoder_od)
     return {"drive": device, "encoder": encoder}
 
 

@@ -12,13 +12,25 @@ from collections.abc import Callable
 from typing import Any
 
 import canopen
+from canopen.objectdictionary.datatypes import INTEGER16, INTEGER32, UNSIGNED32
 
 from hydrahil.devices.canopen_slave import CanopenSlave
 from hydrahil.devices.eds import load_eds
+from hydrahil.devices.eds_check import Need
+from hydrahil.devices.maker_eds import ERROR_CONTROL, MakerOd, OneOf, maker_od
 from hydrahil.devices.slave.pdo import TPDO_COMM
 
 EDS_NAME = "cia406_encoder"
 POSITION, PRESET, MEASURING_STEP, SPEED = 0x6004, 0x6003, 0x6005, 0x6030
+#: 0x1000 of a CiA 406 linear encoder (the shipped file's), for a maker's file with 0 or none.
+DEVICE_TYPE_406 = 0x00080196
+#: What the emulated encoder needs of a maker's EDS.
+EMULATION_NEEDS: tuple[Need | OneOf, ...] = (
+    Need(POSITION, 0, "position value", (UNSIGNED32, INTEGER32), pdo=True),
+    Need(MEASURING_STEP, 1, "position measuring step", (UNSIGNED32,)),
+    Need(SPEED, 1, "speed value", (INTEGER16,), pdo=True),
+    ERROR_CONTROL,
+)
 #: Speed value resolution [m/s per increment]: 0.1 mm/s.
 SPEED_STEP_M_S = 1e-4
 _U32, _I16 = (0, 2**32 - 1), (-2**15, 2**15 - 1)
@@ -26,6 +38,18 @@ _U32, _I16 = (0, 2**32 - 1), (-2**15, 2**15 - 1)
 
 def _clamp(value: float, limits: tuple[int, int]) -> int:
     return min(max(round(value), limits[0]), limits[1])
+
+
+def encoder_od(path: str, node_id: int) -> MakerOd:
+    """A maker's EDS/DCF file ``path`` as the emulated encoder's object dictionary (:func:`maker_od`).
+
+    Raises
+    ------
+    EdsError
+        The file lacks what the emulation needs (:data:`EMULATION_NEEDS`), every missing
+        object named.
+    """
+    return maker_od(path, node_id, 406, DEVICE_TYPE_406, "CiA 406 encoder", EMULATION_NEEDS, pdo_kinds=("TPDO",))
 
 
 class EncoderNode(CanopenSlave):

@@ -324,10 +324,12 @@ def valve_od(path: str, node_id: int) -> MakerOd:
 
 def build_valve_devices(drive: Drive, plant: ValveCylinderPlant | EHAPlant, node_id: int = DEFAULT_NODE_ID,
                         encoder_node_id: int | None = None, period_s: float = 1e-3, encoder_period_s: float | None = None,
-                        record: bool = True, od: canopen.ObjectDictionary | None = None) -> dict[str, CanopenSlave]:
+                        record: bool = True, od: canopen.ObjectDictionary | None = None,
+                        encoder_od: canopen.ObjectDictionary | None = None) -> dict[str, CanopenSlave]:
     """The CiA 408 valve on ``node_id`` and its CiA 406 position encoder on ``encoder_node_id``
-    (default ``node_id + 1``), sharing ``plant``; the valve first. ``od``: a maker's object
-    dictionary for the valve (:func:`valve_od`; None: the shipped one).
+    (default ``node_id + 1``), sharing ``plant``; the valve first. ``od``, ``encoder_od``: a
+    maker's object dictionary for the valve (:func:`valve_od`) and for the encoder
+    (:func:`~hydrahil.devices.cia406.encoder_od`); None: the shipped one.
 
     ``period_s`` [s]: the valve's tick; ``encoder_period_s`` [s]: the encoder's cycle
     (default the valve's).
@@ -337,5 +339,5 @@ def build_valve_devices(drive: Drive, plant: ValveCylinderPlant | EHAPlant, node
         raise ConfigError(f"valve and encoder need their own node IDs (both {node_id})")
     valve = ValveDevice(plant, node_id, period_s, drive, record=record, od=od, maker=od is not None)
     valve.share_plant()
-    encoder = EncoderNode(valve.sample, encoder_node_id, encoder_period_s or period_s, name="encoder")
+    encoder = EncoderNode(valve.sample, encoder_node_id, encoder_period_s or period_s, od=encoder_od, name="encoder")
     return {"valve": valve, "encoder": encoder}

@@ -60,10 +60,15 @@ class MakerOd:
     warnings: list[str] = field(default_factory=list)
 
 
-def pdo_problems(od: canopen.ObjectDictionary) -> list[str]:
-    """The first RPDO and TPDO (communication and mapping records) ``od`` lacks, one text each."""
+#: Communication parameter index of the first RPDO and TPDO.
+PDO_COMMUNICATION = {"RPDO": 0x1400, "TPDO": 0x1800}
+
+
+def pdo_problems(od: canopen.ObjectDictionary, kinds: Sequence[str] = ("RPDO", "TPDO")) -> list[str]:
+    """The first PDO of each of ``kinds`` (communication and mapping records) ``od`` lacks, one text each."""
     problems = []
-    for kind, communication in (("RPDO", 0x1400), ("TPDO", 0x1800)):
+    for kind in kinds:
+        communication = PDO_COMMUNICATION[kind]
         if not any(index in od and index + 0x200 in od for index in range(communication, communication + 0x200)):
             problems.append(f"no {kind} (communication 0x{communication:04X}, mapping 0x{communication + 0x200:04X})")
     return problems
@@ -105,7 +110,8 @@ def fill_defaults(od: canopen.ObjectDictionary) -> None:
 
 
 def maker_od(path: str, node_id: int, profile: int, device_type: int, role: str,
-             needs: Sequence[Need | OneOf], profile_values: dict[int, int] | None = None) -> MakerOd:
+             needs: Sequence[Need | OneOf], profile_values: dict[int, int] | None = None,
+             pdo_kinds: Sequence[str] = ("RPDO", "TPDO")) -> MakerOd:
     """The object dictionary of the maker's file ``path`` for the emulated ``role`` at ``node_id``.
 
     Parameters
@@ -121,6 +127,8 @@ def maker_od(path: str, node_id: int, profile: int, device_type: int, role: str,
     profile_values : dict of int to int, optional
         The profile's value of objects (index, sub 0) for a file that has them without a
         default (e.g. the supported modes 0x6502), each with a warning.
+    pdo_kinds : sequence of str
+        The PDOs the device needs at least one of each: ``"RPDO"``, ``"TPDO"``.
 
     Raises
     ------
@@ -136,7 +144,7 @@ def maker_od(path: str, node_id: int, profile: int, device_type: int, role: str,
         given = entry.value & 0xFFFF
     if given is not None and given not in (0, profile):
         raise EdsError(f"{path} describes a CiA {given} device (0x1000), not a {role}")
-    problems = missing(od, needs) + pdo_problems(od)
+    problems = missing(od, needs) + pdo_problems(od, pdo_kinds)
     if entry is None:
         problems.insert(0, "no 0x1000 (device type)")
     if problems or entry is None:
