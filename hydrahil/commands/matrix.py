@@ -145,7 +145,7 @@ def _message_line(database: Database, message: Message, dbc_name: str) -> dict:
     if e2e_data_id(database, message) is not None:
         try:
             codec = build_protected(database, message, dbc_name)
-            protection = f"E2E profile 2, data ID {codec.data_id}"
+            protection = f"E2E profile {codec.profile}, data ID {codec.data_id}"
         except (DbcError, ValueError, TypeError) as exc:
             protection = "E2E incomplete"
             problem = problem or str(exc).split(": ", 1)[-1]

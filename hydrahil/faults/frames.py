@@ -17,7 +17,7 @@ import can
 from hydrahil.faults.base import Effect, FaultedNode
 from hydrahil.faults.sensor import require_sensor_signal
 from hydrahil.matrix.codec import MessageCodec
-from hydrahil.matrix.e2e import COUNTER_MODULO, protect
+from hydrahil.matrix.e2e_profiles import COUNTER_MODULO
 from hydrahil.nodes.controller_node import ControllerNode
 from hydrahil.nodes.plant_node import PlantNode
 
@@ -155,9 +155,10 @@ class FreezeCounter(FrameFault):
 
     def hit(self, msg, t):
         codec = self.codecs[msg.arbitration_id]
-        counter = self.frozen.setdefault(msg.arbitration_id, ((msg.data[1] & 0x0F) - 1) % COUNTER_MODULO)
+        counter = self.frozen.setdefault(msg.arbitration_id,
+                                         (codec.counter_of(msg.data) - 1) % COUNTER_MODULO[codec.profile])
         payload = bytearray(msg.data)
-        protect(payload, counter, codec.data_id)
+        codec.protect(payload, counter)
         return [with_data(msg, bytes(payload))]
 
 

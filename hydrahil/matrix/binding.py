@@ -170,6 +170,19 @@ class BoundMessageCodec:
         """E2E data ID of a protected message."""
         return self.inner.data_id
 
+    @property
+    def profile(self) -> int:
+        """E2E profile of a protected message."""
+        return self.inner.profile
+
+    def protect(self, payload: bytearray, counter: int) -> None:
+        """Counter and CRC of the message's E2E profile into ``payload``, in place."""
+        self.inner.protect(payload, counter)
+
+    def counter_of(self, payload: bytes | bytearray) -> int:
+        """The alive counter a payload of this message carries."""
+        return self.inner.counter_of(payload)
+
     def encode(self, values: dict[str, float]) -> bytes:
         """``values`` [model units, model names] into a payload (saturated at the DBC range)."""
         data = {name: values.get(name, fill) for name, fill in self.passthrough.items()}

@@ -2,8 +2,9 @@
 
 Physical values are saturated at the DBC range (never wrapped; each saturation is
 counted) and quantised by the DBC scaling (cantools rounds to the nearest raw value).
-Sent frames get the E2E profile-2 counter and CRC; received frames are checked for
-length, CRC and counter and are rejected (counted, never decoded) when one fails.
+Sent frames get the E2E counter and CRC of their message's profile (``E2E_Profile``:
+1, 2, 4 or 5; 2 where the DBC says nothing); received frames are checked for length,
+CRC and counter and are rejected (counted, never decoded) when one fails.
 
 Per frame the work is done by functions precompiled once per message from its cantools
 Message (:mod:`hydrahil.matrix.compiled_codec`), bit-exact with cantools; a message the
@@ -36,8 +37,25 @@ from hydrahil.matrix.e2e import (
     Verdict,
     protect,
 )
+from hydrahil.matrix.e2e_profiles import (
+    COUNTER_MODULO,
+    DATA_ID_LIMIT,
+    DATA_ID_MODES,
+    HEADER_BITS,
+    MIN_LENGTH,
+    PROFILES,
+    e2e_counter,
+    header_bits,
+)
 
 DATA_ID_ATTRIBUTE = "E2E_DataID"
+#: The message's AUTOSAR E2E profile (1, 2, 4 or 5); profile 2 where neither message nor DBC sets it.
+PROFILE_ATTRIBUTE = "E2E_Profile"
+DEFAULT_PROFILE = 2
+#: Profiles 4 and 5: AUTOSAR's MaxDeltaCounter; default ``E2E_MaxDeltaCounterInit`` + 1.
+MAX_DELTA_ATTRIBUTE = "E2E_MaxDeltaCounter"
+#: Profile 1's data ID mode: 0 both, 1 alt, 2 low, 3 nibble (or those names); default both.
+DATA_ID_MODE_ATTRIBUTE = "E2E_DataIDMode"
 #: Profile-2 check configuration: DBC attribute -> (:class:`E2EReceiver` argument, default
 #: when neither the message nor the DBC's ``BA_DEF_DEF_`` sets it).
 CHECK_ATTRIBUTES = {"E2E_MaxDeltaCounterInit": ("max_delta_counter_init", MAX_DELTA_COUNTER_INIT),
@@ -137,18 +155,22 @@ class MessageCodec:
     ----------
     message : cantools Message
     data_id : int
-        E2E profile-2 data ID.
+        E2E data ID.
     cycle_s : float
         Cycle time (cantools' ``Message.cycle_time``: ``GenMsgCycleTime`` or its DBC
         default) [s]; 0 when the message is not cyclic.
     check_config : dict
-        Profile-2 check configuration, keyword arguments of :class:`E2EReceiver`.
+        Check configuration, keyword arguments of :class:`E2EReceiver`.
+    profile : int
+        AUTOSAR E2E profile (1, 2, 4 or 5).
+    data_id_mode : int
+        Profile 1's data ID mode (``DATA_ID_*`` of :mod:`hydrahil.matrix.e2e_profiles`).
     fallback_reason : str or None
         None when encode/decode use the precompiled path, else why the message keeps
         cantools' generic path (same results, several times slower).
     """
 
-    #: Whether frames carry E2E profile 2 (a :class:`PlainMessageCodec` does not).
+    #: Whether frames carry E2E protection (a :class:`PlainMessageCodec` does not).
     protected: ClassVar[bool] = True
 
     message: Message
@@ -158,6 +180,8 @@ class MessageCodec:
     counter_name: str
     check_config: dict = field(default_factory=dict)
     saturations: Counter = field(default_factory=Counter)
+    profile: int = DEFAULT_PROFILE
+    data_id_mode: int = 0
 
     def __post_init__(self):
         self.frame_id = self.message.frame_id
@@ -166,14 +190,16 @@ class MessageCodec:
         self.is_extended_id = self.message.is_extended_frame
         self.is_fd = self.message.is_fd
         self._counter = 0
-        self._limits = [(s.name, s.minimum, s.maximum) for s in self.message.signals
-                        if s.name not in (self.crc_name, self.counter_name)]
+        self._modulo = COUNTER_MODULO[self.profile]
+        #: Signals of the E2E header (counter, CRC, ...): written by the protection, not from values.
+        self.e2e_names = tuple(s.name for s in self.message.signals if _in_header(s, header_bits(self.profile, self.data_id_mode)))
+        self._limits = [(s.name, s.minimum, s.maximum) for s in self.message.signals if s.name not in self.e2e_names]
         self.signal_names = tuple(name for name, _, _ in self._limits)
         self._fast_encode = self._fast_decode = None
         self.fallback_reason = None
         try:
-            compiled = compile_message(self.message, (self.crc_name, self.counter_name),
-                                       NonFiniteSignal, self._encode_clipped)
+            compiled = compile_message(self.message, self.e2e_names, NonFiniteSignal, self._encode_clipped,
+                                       self.profile, self.data_id_mode)
         except Unsupported as exc:
             self.fallback_reason = str(exc)
         else:
@@ -183,30 +209,38 @@ class MessageCodec:
         """Saturate, quantise, count and protect ``values`` [DBC units] into a payload."""
         if self._fast_encode is None:
             return self._encode_cantools(values)
-        counter = (self._counter + 1) % 16
+        counter = (self._counter + 1) % self._modulo
         payload = self._fast_encode(values, counter, self.data_id, self.saturations)
         self._counter = counter
         return payload
 
     def _encode_clipped(self, clipped: dict[str, float], counter: int) -> bytes:
         """cantools path for already saturated values (a raw value overflows its field)."""
-        data = {self.crc_name: 0, self.counter_name: 0, **clipped}
+        data = {**dict.fromkeys(self.e2e_names, 0), **clipped}
         payload = bytearray(self.message.encode(data, scaling=True, strict=True))
-        protect(payload, counter, self.data_id)
+        self.protect(payload, counter)
         return bytes(payload)
 
     def _encode_cantools(self, values: dict[str, float]) -> bytes:
         """The generic path: cantools encode and protect."""
-        data = {self.crc_name: 0, self.counter_name: 0,
-                **saturated(self.name, self._limits, values, self.saturations)}
+        data = {**dict.fromkeys(self.e2e_names, 0), **saturated(self.name, self._limits, values, self.saturations)}
         payload = bytearray(self.message.encode(data, scaling=True, strict=True))
-        self._counter = (self._counter + 1) % 16
-        protect(payload, self._counter, self.data_id)
+        self._counter = (self._counter + 1) % self._modulo
+        self.protect(payload, self._counter)
         return bytes(payload)
+
+    def protect(self, payload: bytearray, counter: int) -> None:
+        """Write ``counter`` and the CRC (the whole E2E header of the profile) into ``payload``, in place."""
+        protect(payload, counter, self.data_id, self.profile, self.data_id_mode)
+
+    def counter_of(self, payload: bytes | bytearray) -> int:
+        """The alive counter a payload of this message carries."""
+        return e2e_counter(self.profile, int.from_bytes(payload, "little"))
 
     def receiver(self) -> E2EReceiver:
         """A fresh receive-side E2E state for this message."""
-        return E2EReceiver(self.data_id, self.length, self.cycle_s, **self.check_config)
+        return E2EReceiver(self.data_id, self.length, self.cycle_s, **self.check_config, profile=self.profile,
+                           data_id_mode=self.data_id_mode)
 
     def decode(self, data: bytes | bytearray) -> dict[str, float]:
         """Decode an already checked payload into physical values [DBC units]."""
@@ -246,6 +280,7 @@ class PlainMessageCodec(MessageCodec):
         self.signal_names = tuple(name for name, _, _ in self._limits)
         self._fast_encode = self._fast_decode = None
         self.fallback_reason = "unprotected message: cantools path"
+        self.e2e_names = ()
 
     def encode(self, values: dict[str, float]) -> bytes:
         """Saturate and quantise ``values`` [DBC units] into a payload."""
@@ -274,24 +309,65 @@ class LengthCheck:
         """Nothing to resynchronise."""
 
 
+def _in_header(signal: Signal, header_bits: int) -> bool:
+    """Whether ``signal`` lies wholly in the first ``header_bits`` bits (bytes, for a big-endian one)."""
+    if signal.byte_order == "little_endian":
+        return signal.start + signal.length <= header_bits
+    msb = 8 * (signal.start // 8) + (7 - signal.start % 8)  # network bit number
+    return msb + signal.length <= header_bits
+
+
+def _profile_of(database: Database, message: Message, where: str) -> tuple[int, int]:
+    """The message's E2E profile and profile-1 data ID mode from the DBC (defaults: 2, both)."""
+    profile = _attribute(database, message, PROFILE_ATTRIBUTE)
+    profile = DEFAULT_PROFILE if profile is None else profile
+    try:
+        profile = int(profile)
+    except (TypeError, ValueError):
+        profile = -1
+    if profile not in PROFILES:
+        raise DbcError(f"{where}: {PROFILE_ATTRIBUTE} {_attribute(database, message, PROFILE_ATTRIBUTE)!r} "
+                       f"is no E2E profile hydrahil speaks ({', '.join(map(str, PROFILES))})")
+    mode = _attribute(database, message, DATA_ID_MODE_ATTRIBUTE)
+    if mode is None or profile != 1:
+        return profile, 0
+    names = {str(v): v for v in DATA_ID_MODES.values()} | DATA_ID_MODES
+    if str(mode).strip().lower() not in names:
+        raise DbcError(f"{where}: {DATA_ID_MODE_ATTRIBUTE} {mode!r} is none of {', '.join(DATA_ID_MODES)} (0..3)")
+    return profile, names[str(mode).strip().lower()]
+
+
+#: Per profile: (start bit, bits) of the CRC and the counter signal the DBC must hold (little-endian).
+_E2E_SIGNALS = {1: ((0, 8), (8, 4)), 2: ((0, 8), (8, 4)), 5: ((0, 16), (16, 8))}
+_LAYOUTS = {1: "CRC in byte 0, counter in the low nibble of byte 1",
+            2: "CRC in byte 0, counter in the low nibble of byte 1",
+            4: "length, counter, data ID and CRC in bytes 0-11", 5: "CRC in bytes 0-1, counter in byte 2"}
+
+
 def build_protected(database: Database, message: Message, dbc_name: str) -> MessageCodec:
-    """The E2E profile-2 codec of ``message``; a :class:`DbcError` when its attributes or layout are incomplete."""
+    """The E2E codec of ``message`` in its profile; a :class:`DbcError` when its attributes or layout are incomplete."""
     cycle_ms = message.cycle_time or 0
     data_id = _attribute(database, message, DATA_ID_ATTRIBUTE)
-    crc = _find_signal(message, 0, 8)
-    counter = _find_signal(message, 8, 4)
     where = f"{dbc_name}: message {message.name}"
+    profile, data_id_mode = _profile_of(database, message, where)
+    if profile == 4:
+        header = [s for s in message.signals if _in_header(s, HEADER_BITS[4])]
+        crc, counter = (header[0], header[-1]) if header else (None, None)
+    else:
+        (crc_start, crc_bits), (counter_start, counter_bits) = _E2E_SIGNALS[profile]
+        crc, counter = _find_signal(message, crc_start, crc_bits), _find_signal(message, counter_start, counter_bits)
     if data_id is None:
-        raise DbcError(f"{where} has no {DATA_ID_ATTRIBUTE} attribute (E2E profile 2 required)")
+        raise DbcError(f"{where} has no {DATA_ID_ATTRIBUTE} attribute (E2E profile {profile} required)")
     if crc is None or counter is None:
-        raise DbcError(f"{where} lacks the E2E layout (CRC in byte 0, counter in the low nibble of byte 1)")
-    if message.length < 2:
-        raise DbcError(f"{where} is shorter than the 2 bytes E2E profile 2 needs")
+        raise DbcError(f"{where} lacks the E2E profile-{profile} layout ({_LAYOUTS[profile]})")
+    if message.length < MIN_LENGTH[profile]:
+        raise DbcError(f"{where} is shorter than the {MIN_LENGTH[profile]} bytes E2E profile {profile} needs")
     capacity = 64 if message.is_fd else 8
     if message.length > capacity:
         raise DbcError(f"{where} has {message.length} bytes, more than its frame carries ({capacity})")
-    if not 0 <= int(data_id) <= 255:
-        raise DbcError(f"{where}: {DATA_ID_ATTRIBUTE} {data_id} is not a byte (0..255)")
+    if not 0 <= int(data_id) <= DATA_ID_LIMIT[profile]:
+        kind = "a byte" if DATA_ID_LIMIT[profile] == 0xFF else f"{DATA_ID_LIMIT[profile].bit_length()} bits"
+        raise DbcError(f"{where}: {DATA_ID_ATTRIBUTE} {data_id} is not {kind} (0..{DATA_ID_LIMIT[profile]})")
     check_config = {}
     for name, (argument, default) in CHECK_ATTRIBUTES.items():
         value = _attribute(database, message, name)
@@ -299,7 +375,16 @@ def build_protected(database: Database, message: Message, dbc_name: str) -> Mess
         if not 0 <= int(value) <= COUNT_SATURATION:
             raise DbcError(f"{where}: {name} {value} is not a counter step (0..{COUNT_SATURATION})")
         check_config[argument] = int(value)
-    return MessageCodec(message, int(data_id), cycle_ms / 1000.0, crc.name, counter.name, check_config)
+    if profile in (4, 5):
+        # the first check of profile 2 tolerates MaxDeltaCounterInit + 1: so does MaxDeltaCounter by default
+        value = _attribute(database, message, MAX_DELTA_ATTRIBUTE)
+        value = check_config["max_delta_counter_init"] + 1 if value is None else value
+        if not 1 <= int(value) <= COUNTER_MODULO[profile] - 1:
+            raise DbcError(f"{where}: {MAX_DELTA_ATTRIBUTE} {value} is not a counter step "
+                           f"(1..{COUNTER_MODULO[profile] - 1})")
+        check_config["max_delta_counter_init"] = int(value)
+    return MessageCodec(message, int(data_id), cycle_ms / 1000.0, crc.name, counter.name, check_config,
+                        profile=profile, data_id_mode=data_id_mode)
 
 
 class MatrixCodec:
@@ -316,7 +401,7 @@ class MatrixCodec:
     allow_unprotected : bool
         Build a message without an ``E2E_DataID`` as a :class:`PlainMessageCodec`
         (staleness by timeout only) instead of refusing the DBC. A message that has
-        the attribute must still have the whole profile-2 layout.
+        the attribute must still have the whole layout of its profile.
     """
 
     def __init__(self, path: str | Path, database: Database | None = None, messages: Iterable[str] | None = None,

@@ -1,4 +1,4 @@
-"""Precompiled per-message pack/unpack (the CRC is :mod:`hydrahil.matrix.crc`'s).
+"""Precompiled per-message pack/unpack (the E2E header is :func:`hydrahil.matrix.e2e_profiles.e2e_seal`'s).
 
 cantools' generic path (signal dicts through ``bitstruct``, a range check per signal)
 and ``crccheck``'s bit-by-bit CRC cost tens of microseconds per frame, which bounds the
@@ -9,7 +9,7 @@ functions built from its cantools ``Message``:
   order), quantises each value with exactly the arithmetic of its cantools conversion
   (``numeric_scaled_to_raw``: the divmod trick of ``LinearIntegerConversion``, then
   ``round()`` with Python's banker's rounding), ORs the raw fields into one ``int``,
-  inserts the alive counter and the CRC and returns the payload;
+  seals it (alive counter and CRC of the message's E2E profile) and returns the payload;
 * the decoder takes ``int.from_bytes`` of the payload, masks/shifts/sign-extends each
   field (IEEE float32/float64 through ``struct``) and scales it with cantools'
   ``raw_to_scaled`` arithmetic, so the values equal (same type, same bits) those of
@@ -49,7 +49,8 @@ from cantools.database.conversion import (
 )
 
 from hydrahil.errors import Unsupported
-from hydrahil.matrix.crc import profile2_crc_of_length
+from hydrahil.matrix.crc import CRC_TABLES
+from hydrahil.matrix.e2e_profiles import e2e_seal
 
 
 @dataclass(frozen=True)
@@ -180,11 +181,11 @@ class CompiledMessage:
     source: str
 
 
-def compile_message(message: Message, e2e_names: tuple[str, str], non_finite: type[Exception],
-                    overflow: Callable) -> CompiledMessage:
+def compile_message(message: Message, e2e_names: tuple[str, ...], non_finite: type[Exception],
+                    overflow: Callable, profile: int = 2, data_id_mode: int = 0) -> CompiledMessage:
     """Compile the encoder and decoder of ``message`` (a cantools Message).
 
-    ``e2e_names`` are the CRC (byte 0) and alive-counter (low nibble of byte 1) signals:
+    ``e2e_names`` are the signals of the E2E header of ``profile`` (CRC, alive counter, ...):
     not read from the values, encoded as 0 and then overwritten like
     :func:`hydrahil.matrix.e2e.protect` does. ``non_finite`` is raised for NaN/inf values;
     ``overflow(clipped_values, counter)`` is returned from when a raw value does not fit
@@ -193,7 +194,7 @@ def compile_message(message: Message, e2e_names: tuple[str, str], non_finite: ty
     fields = _fields(message)
     length = message.length
     namespace: dict[str, Any] = {"_round": round, "_divmod": divmod, "_isfinite": math.isfinite,
-                 "_from_bytes": int.from_bytes, "_crc": profile2_crc_of_length(message.length),
+                 "_from_bytes": int.from_bytes, "_seal": e2e_seal, "_tables": CRC_TABLES,
                  "_NonFinite": non_finite, "_overflow": overflow,
                  "_pack_f": struct.Struct("<f").pack, "_pack_d": struct.Struct("<d").pack,
                  "_unpack_f": struct.Struct("<f").unpack, "_unpack_d": struct.Struct("<d").unpack}
@@ -224,7 +225,7 @@ def compile_message(message: Message, e2e_names: tuple[str, str], non_finite: ty
                         f"{v} > _hi{i}: {v} = _hi{i}; saturations[{f.name!r}] += 1")
         enc += ["    " + line for line in clip]
     clipped = "{" + ", ".join(f"{f.name!r}: v{f.index}" for f in payload_fields) + "}"
-    little_terms: list[str] = ["counter << 8"]
+    little_terms: list[str] = []
     big_terms: list[str] = []
     for f in payload_fields:  # 2) quantise, check the field range, place the bits
         i, r = f.index, f"r{f.index}"
@@ -242,11 +243,11 @@ def compile_message(message: Message, e2e_names: tuple[str, str], non_finite: ty
             enc += [f"    if not {low} <= {r} <= {high}: return _overflow({clipped}, counter)"]
             term = f"({r} & {f.mask:#x}) << {f.shift}" if f.kind == "s" else f"{r} << {f.shift}"
         (big_terms if f.big_endian else little_terms).append(term)
-    enc.append(f"    x = {' | '.join(little_terms)}")
+    enc.append(f"    x = {' | '.join(little_terms) or '0'}")
     if big_terms:
         big = " | ".join(big_terms)
         enc.append(f"    x |= _from_bytes(({big}).to_bytes({length}, 'big'), 'little')")
-    enc.append(f"    return (x | _crc(x.to_bytes({length}, 'little'), data_id))"
+    enc.append(f"    return _seal({profile}, x, {length}, counter, data_id, {data_id_mode}, _tables)"
                f".to_bytes({length}, 'little')")
 
     dec = ["def decode(data):", "    x = _from_bytes(data, 'little')"]

@@ -1,15 +1,15 @@
-"""AUTOSAR E2E profile 2 as laid down by the CAN-matrix contract.
+"""AUTOSAR E2E protection of a message: profile 1, 2 (the default), 4 or 5, chosen per message by the DBC.
 
-CRC-8 (AUTOSAR polynomial, :mod:`hydrahil.matrix.crc`) in byte 0, a 4-bit alive counter in
-the low nibble of byte 1, one data ID per message (profile 2's DataIDList holding the
-same ID for every counter value).
+The layouts and CRCs are :mod:`hydrahil.matrix.e2e_profiles`; profile 2 is the one the
+CAN-matrix contract names (CRC-8 in byte 0, a 4-bit alive counter in the low nibble of
+byte 1, one data ID per message: its DataIDList holds the same ID for every counter).
 
-The receive side is the profile-2 check state machine (AUTOSAR E2E library,
-``E2E_P02Check``; legacy mapping of its status: INITIAL passes, SYNC does not). It is
+The receive side is the check state machine of the profile (AUTOSAR E2E library,
+``E2E_P0xCheck``; legacy mapping of its status: INITIAL passes, SYNC does not). It is
 run once per received frame, each a call with new data; the cycles of the message
 that passed without a frame since the last one (from the receive times and the DBC
 cycle time) are the calls without (:meth:`E2EReceiver.no_new_data`): each widens the
-counter window by one, as AUTOSAR's cyclic calls do. A frame of the wrong length or CRC
+counter window of profiles 1 and 2 by one, as AUTOSAR's cyclic calls do. A frame of the wrong length or CRC
 leaves the state untouched (it is no frame of the sender and must not widen the window
 for the next one).
 """
@@ -18,8 +18,10 @@ from __future__ import annotations
 from enum import Enum
 
 from hydrahil.jit import jitable
-from hydrahil.matrix.crc import profile2_crc, profile2_crc_of_length
+from hydrahil.matrix.crc import CRC_TABLES
+from hydrahil.matrix.e2e_profiles import MIN_LENGTH, counter_modulo, e2e_counter, e2e_intact, e2e_seal
 
+#: Profile 2's alive counter modulo (:data:`hydrahil.matrix.e2e_profiles.COUNTER_MODULO` per profile).
 COUNTER_MODULO = 16
 #: Where AUTOSAR saturates MaxDeltaCounter and NoNewOrRepeatedDataCounter.
 COUNT_SATURATION = 15
@@ -72,9 +74,9 @@ def silent_cycles(now: float, last_heard: float, cycle_s: float) -> int:
 
 
 @jitable(inline=True)
-def counter_check(counter: int, last: int, max_delta: int, no_new: int, sync: int, after_gap: bool,
+def counter_check(profile: int, counter: int, last: int, max_delta: int, no_new: int, sync: int, after_gap: bool,
                   delta_init: int, sync_init: int, max_no_new: int) -> tuple[int, int, int, int, int, bool, int]:
-    """The profile-2 counter check of one frame whose length and CRC passed.
+    """The counter check of ``profile`` for one frame whose length and CRC passed.
 
     ``counter`` is the frame's alive counter, ``last`` the last accepted one (-1: none yet),
     ``max_delta``, ``no_new`` and ``sync`` AUTOSAR's MaxDeltaCounter,
@@ -83,13 +85,30 @@ def counter_check(counter: int, last: int, max_delta: int, no_new: int, sync: in
     ``(verdict, last, max_delta, no_new, sync, after_gap, lost)``: a ``V_*`` code, the new
     state and the counter values the frame skipped. Used by :meth:`E2EReceiver.check` and
     by the compiled loop (:mod:`hydrahil.sim.compiled`).
+
+    Profiles 1 and 2 (``E2E_P01Check``, ``E2E_P02Check``): the window grows by one per
+    check without a pass, a jump beyond it needs ``sync_init`` frames in sequence.
+    Profiles 4 and 5 (``E2E_P04Check``, ``E2E_P05Check``): the window is
+    ``delta_init`` (MaxDeltaCounter), and every frame with a right CRC becomes the
+    reference of the next, a wrong sequence included; the message cycles that passed in
+    silence (:meth:`E2EReceiver.no_new_data`, from receive times) widen the window by as
+    many frames as they may have lost. In every profile the first frame,
+    and the first new counter after :meth:`E2EReceiver.reset`, pass as INITIAL.
     """
+    if last < 0 or (after_gap and counter != last):
+        return V_INITIAL, counter, delta_init, 0, 0, False, 0
+    delta = (counter - last) % counter_modulo(profile)
+    if profile == 4 or profile == 5:
+        if delta == 0:
+            return V_REPEATED, last, max_delta, no_new, sync, after_gap, 0
+        if delta == 1:
+            return V_OK, counter, delta_init, 0, sync, after_gap, 0
+        if delta > max_delta:
+            return V_WRONG_SEQUENCE, counter, delta_init, no_new, sync, after_gap, 0
+        return V_SOME_LOST, counter, delta_init, 0, sync, after_gap, delta - 1
     window = max_delta
     if window < COUNT_SATURATION:
         window += 1
-    if last < 0 or (after_gap and counter != last):
-        return V_INITIAL, counter, delta_init, 0, 0, False, 0
-    delta = (counter - last) % COUNTER_MODULO
     if delta == 1 and not (no_new or sync):  # the usual frame
         return V_OK, counter, delta_init, no_new, sync, after_gap, 0
     if delta == 0:
@@ -107,21 +126,21 @@ def counter_check(counter: int, last: int, max_delta: int, no_new: int, sync: in
     return (V_OK if delta == 1 else V_SOME_LOST), counter, delta_init, 0, sync, after_gap, delta - 1
 
 
-def protect(payload: bytearray, counter: int, data_id: int) -> None:
-    """Write ``counter`` into byte 1 (low nibble) and the CRC into byte 0, in place."""
-    payload[1] = (payload[1] & 0xF0) | (counter & 0x0F)
-    crc = profile2_crc(payload, data_id)
-    assert crc is not None, "an E2E-protected payload holds at least CRC and counter bytes"
-    payload[0] = crc
+def protect(payload: bytearray, counter: int, data_id: int, profile: int = 2, data_id_mode: int = 0) -> None:
+    """Write ``counter``, the CRC and the other E2E header fields of ``profile`` into ``payload``, in place."""
+    assert len(payload) >= MIN_LENGTH[profile], f"a profile-{profile} payload holds at least its E2E header"
+    sealed = e2e_seal(profile, int.from_bytes(payload, "little"), len(payload), counter, data_id, data_id_mode,
+                      CRC_TABLES)
+    payload[:] = sealed.to_bytes(len(payload), "little")
 
 
 class E2EReceiver:
-    """Receive-side state of one message: length, CRC and the profile-2 counter check.
+    """Receive-side state of one message: length, CRC and the counter check of its E2E profile.
 
     Parameters
     ----------
     data_id : int
-        E2E data ID (0..255).
+        E2E data ID (0..255 for profile 2, 16 bits for 1 and 5, 32 bits for 4).
     length : int
         Payload length the DBC gives [bytes].
     cycle_s : float
@@ -135,17 +154,22 @@ class E2EReceiver:
     max_no_new_or_repeated_data : int
         AUTOSAR ``MaxNoNewOrRepeatedData``: repeated (or missing) frames tolerated in a
         row before the next new one is taken for a resynchronisation.
+    profile : int
+        AUTOSAR E2E profile: 1, 2, 4 or 5 (:mod:`hydrahil.matrix.e2e_profiles`); for 4
+        and 5 ``max_delta_counter_init`` is MaxDeltaCounter.
+    data_id_mode : int
+        Profile 1's data ID mode (``DATA_ID_*`` of :mod:`hydrahil.matrix.e2e_profiles`).
 
     ``lost`` counts the counter values skipped by passing frames, ``silent_cycles`` the
     message cycles that passed without a frame.
     """
 
     __slots__ = (
-        "_crc",
         "_last",
         "after_gap",
         "cycle_s",
         "data_id",
+        "data_id_mode",
         "last_heard",
         "length",
         "lost",
@@ -153,6 +177,7 @@ class E2EReceiver:
         "max_delta_counter_init",
         "max_no_new_or_repeated_data",
         "no_new_or_repeated",
+        "profile",
         "silent_cycles",
         "sync_counter",
         "sync_counter_init",
@@ -161,7 +186,10 @@ class E2EReceiver:
     def __init__(self, data_id: int, length: int, cycle_s: float = 0.0,
                  max_delta_counter_init: int = MAX_DELTA_COUNTER_INIT,
                  sync_counter_init: int = SYNC_COUNTER_INIT,
-                 max_no_new_or_repeated_data: int = MAX_NO_NEW_OR_REPEATED_DATA):
+                 max_no_new_or_repeated_data: int = MAX_NO_NEW_OR_REPEATED_DATA, profile: int = 2,
+                 data_id_mode: int = 0):
+        self.profile = profile
+        self.data_id_mode = data_id_mode
         self.data_id = data_id
         self.length = length
         self.cycle_s = cycle_s
@@ -176,9 +204,6 @@ class E2EReceiver:
         self.silent_cycles = 0
         self.after_gap = False
         self.last_heard: float | None = None
-        # checked payloads have ``length`` bytes: the unrolled CRC (the generic one for a data ID
-        # that is no byte, so that it raises as it always did)
-        self._crc = profile2_crc_of_length(length) if 0 <= data_id <= 255 else profile2_crc
 
     @property
     def last_counter(self) -> int | None:
@@ -190,9 +215,10 @@ class E2EReceiver:
 
         Without ``now`` (or without a cycle time) no silent cycles are counted.
         """
-        if len(data) != self.length:
-            return _LENGTH
-        if self._crc(data, self.data_id) != data[0]:
+        if len(data) != self.length or self.length < MIN_LENGTH[self.profile]:
+            return _LENGTH if len(data) != self.length else _CRC
+        payload = int.from_bytes(data, "little")
+        if not e2e_intact(self.profile, payload, self.length, self.data_id, self.data_id_mode, CRC_TABLES):
             return _CRC
         if now is not None and self.cycle_s > 0.0:
             last_heard, self.last_heard = self.last_heard, now
@@ -201,7 +227,7 @@ class E2EReceiver:
                 if silent > 0:
                     self.no_new_data(silent)
         verdict, self._last, self.max_delta_counter, self.no_new_or_repeated, self.sync_counter, \
-            self.after_gap, lost = counter_check(data[1] & 0x0F, self._last, self.max_delta_counter,
+            self.after_gap, lost = counter_check(self.profile, e2e_counter(self.profile, payload), self._last, self.max_delta_counter,
                                                  self.no_new_or_repeated, self.sync_counter, self.after_gap,
                                                  self.max_delta_counter_init, self.sync_counter_init,
                                                  self.max_no_new_or_repeated_data)

@@ -1,7 +1,7 @@
 """Variants of a CAN matrix for what-if studies: other signal resolutions, or none.
 
 A variant keeps every message, ID, cycle time and E2E field of the original and lays
-the other signals out again from byte 2 on: ``resolution_factor`` scales each physical
+the other signals out again after the E2E header (from byte 2 on, byte 3 for profile 5): ``resolution_factor`` scales each physical
 signal's (one with a unit; flags and counts keep their coding)
 resolution (2.0 = twice as coarse) with just enough bits for its range; ``None`` makes
 each an IEEE double (infinite resolution for every practical purpose), which
@@ -18,9 +18,9 @@ from cantools.database.conversion import LinearConversion
 
 from hydrahil.errors import ConfigError
 from hydrahil.matrix.codec import MatrixCodec
+from hydrahil.matrix.e2e_profiles import header_bits
 
 FD_LENGTHS = (8, 12, 16, 20, 24, 32, 48, 64)
-E2E_BITS = 16
 
 
 def _bits_for(signal: Signal, scale: float) -> int:
@@ -41,9 +41,9 @@ def matrix_variant(codec: MatrixCodec, resolution_factor: float | None) -> Matri
     database = copy.deepcopy(codec.database)
     for message in database.messages:
         mc = codec.by_name[message.name]
-        start = E2E_BITS
+        start = (header_bits(mc.profile, mc.data_id_mode) + 7) // 8 * 8
         for signal in message.signals:
-            if signal.name in (mc.crc_name, mc.counter_name):
+            if signal.name in mc.e2e_names:
                 continue
             if not signal.unit:  # states, flags and counts keep their coding
                 pass

@@ -10,7 +10,7 @@ from hydrahil.errors import ConfigError
 from hydrahil.faults import parse_fault
 from hydrahil.faults.scenario import faults_from_document
 from hydrahil.matrix.codec import NonFiniteSignal
-from hydrahil.matrix.e2e import protect
+from hydrahil.matrix.e2e_profiles import COUNTER_MODULO
 from hydrahil.nodes.factory import build_controller_node, build_plant_node, load_matrix
 
 CODEC = load_matrix(VALVE_CYLINDER)
@@ -26,7 +26,7 @@ def frames(draw):
         codec = CODEC.by_id[draw(st.sampled_from(IDS)), False]
         data = bytearray(draw(st.binary(min_size=codec.length, max_size=codec.length)))
         if kind == "protected":  # passes the CRC: the decoder and the handlers see random content
-            protect(data, draw(st.integers(0, 15)), codec.data_id)
+            codec.protect(data, draw(st.integers(0, COUNTER_MODULO[codec.profile] - 1)))
         return can.Message(arbitration_id=codec.frame_id, is_extended_id=False, data=bytes(data))
     if kind == "fd":
         return can.Message(arbitration_id=draw(st.sampled_from(IDS)), is_fd=True, is_extended_id=False,

@@ -6,8 +6,9 @@ a synthetic matrix here (Motorola fields, float32/float64 of both byte orders, i
 scales, negative scale, choices, 64-bit fields, CAN FD, a multiplexed fallback):
 
 * encode == cantools ``Message.encode`` of the values saturated at the DBC range, then
-  the profile-2 counter and CRC (``cantools.autosar.compute_profile2_crc``), both
-  computed here independently; saturation counts and exceptions match too;
+  the counter and CRC of the message's E2E profile (``cantools.autosar``'s
+  ``compute_profile2_crc`` or ``compute_profile5_crc``), both computed here
+  independently; saturation counts and exceptions match too;
 * accept/decode of random payloads (valid CRC patched in) == cantools ``decode``,
   same types and same float bits.
 """
@@ -21,13 +22,14 @@ from pathlib import Path
 
 import cantools
 import pytest
-from cantools.autosar import compute_profile2_crc
+from cantools.autosar import compute_profile2_crc, compute_profile5_crc
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from hydrahil.matrix.codec import FrameInbox, MatrixCodec, NonFiniteSignal
 from hydrahil.matrix.crc import profile2_crc
 from hydrahil.matrix.e2e import E2EReceiver, Verdict, protect
+from hydrahil.matrix.e2e_profiles import COUNTER_MODULO
 from hydrahil.matrix.variants import matrix_variant
 
 DBC_DIR = Path(__file__).resolve().parents[2] / "dbc"
@@ -145,6 +147,20 @@ def _physical(signal) -> st.SearchStrategy:
     )
 
 
+def _with_crc(codec, payload: bytearray, counter: int | None = None) -> bytearray:
+    """``payload`` with ``counter`` (None: as it is) and cantools' CRC of the message's profile."""
+    if codec.profile == 5:
+        if counter is not None:
+            payload[2] = counter
+        crc = compute_profile5_crc(bytes(payload), codec.data_id)
+        payload[0], payload[1] = crc & 0xFF, crc >> 8
+    else:
+        if counter is not None:
+            payload[1] = (payload[1] & 0xF0) | counter
+        payload[0] = compute_profile2_crc(bytes(payload), codec.data_id)
+    return payload
+
+
 def _expected_encode(codec: MatrixCodec, values: dict, counter: int):
     """The cantools path, written out here: saturate, encode, counter, CRC."""
     message = codec.message
@@ -161,9 +177,7 @@ def _expected_encode(codec: MatrixCodec, values: dict, counter: int):
             value = signal.maximum
             saturations[signal.name] += 1
         data[signal.name] = value
-    payload = bytearray(message.encode(data, scaling=True, strict=True))
-    payload[1] = (payload[1] & 0xF0) | counter
-    payload[0] = compute_profile2_crc(bytes(payload), codec.data_id)
+    payload = _with_crc(codec, bytearray(message.encode(data, scaling=True, strict=True)), counter)
     return bytes(payload), saturations
 
 
@@ -202,7 +216,7 @@ def test_encode_is_bit_exact_with_cantools(source, variant, name, data):
     signals = [s for s in codec.message.signals if s.name in codec.signal_names]
     values = {s.name: data.draw(_physical(s), label=s.name) for s in signals}
     codec.saturations.clear()
-    counter = (state[1] + 1) % 16
+    counter = (state[1] + 1) % COUNTER_MODULO[codec.profile]
     try:
         expected, saturations = _expected_encode(codec, values, counter)
     except Exception as exc:  # cantools refuses: so must we, with the same error type
@@ -219,8 +233,7 @@ def test_encode_is_bit_exact_with_cantools(source, variant, name, data):
 @given(data=st.data())
 def test_decode_is_bit_exact_with_cantools(source, variant, name, data):
     codec = _shared(source, variant).by_name[name]
-    payload = bytearray(data.draw(st.binary(min_size=codec.length, max_size=codec.length)))
-    payload[0] = compute_profile2_crc(bytes(payload), codec.data_id)
+    payload = _with_crc(codec, bytearray(data.draw(st.binary(min_size=codec.length, max_size=codec.length))))
     try:
         expected = codec.message.decode(bytes(payload), decode_choices=False, scaling=True)
     except Exception as exc:  # e.g. an unknown multiplexer page: refused alike
@@ -248,8 +261,7 @@ def _special_payloads(codec):
 def test_decode_of_special_payloads_is_bit_exact(source, variant, name):
     codec = _shared(source, variant).by_name[name]
     for raw in _special_payloads(codec):
-        payload = bytearray(raw)
-        payload[0] = compute_profile2_crc(bytes(payload), codec.data_id)
+        payload = _with_crc(codec, bytearray(raw))
         try:
             expected = codec.message.decode(bytes(payload), decode_choices=False, scaling=True)
         except Exception as exc:
@@ -307,7 +319,7 @@ def test_non_finite_is_refused_before_counting_or_advancing(source, variant, nam
             codec.encode(values)
     assert codec.saturations[signals[0].name] == (3 if len(signals) > 1 else 0)
     if codec.fallback_reason is None:  # (strict cantools cannot encode the multiplexed one)
-        assert codec.encode(good)[1] & 0x0F == 1  # the refused frames did not advance the counter
+        assert codec.counter_of(codec.encode(good)) == 1  # the refused frames did not advance the counter
 
 
 def _first_codec():

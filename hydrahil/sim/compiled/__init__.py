@@ -19,7 +19,7 @@ latency, jitter, drops and single-bit corruptions from the same seeded draws).
 
 Its modules mirror the originals they run:
 
-* :mod:`.e2e` - the profile-2 check of :mod:`hydrahil.matrix.e2e` (its ``counter_check``);
+* :mod:`.e2e` - the E2E check of :mod:`hydrahil.matrix.e2e` (its ``counter_check``);
 * :mod:`.codec` - pack and unpack of :mod:`hydrahil.matrix.codec` over field tables;
 * :mod:`.link` - :class:`~hydrahil.bus.link.CanLink`'s schedule (its ``data_frame_bits``);
 * :mod:`.laws` - the reference and the law steps of :mod:`hydrahil.controllers.robust_pi`,

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from hydrahil.jit import jitable
-from hydrahil.sim.compiled.e2e import crc8_profile2
+from hydrahil.matrix.e2e_profiles import e2e_seal
 
 if TYPE_CHECKING:
     from hydrahil.matrix.codec import MessageCodec
@@ -51,7 +51,9 @@ class CodecTables(NamedTuple):
     msg_fields: np.ndarray    # (n, 2) first and past-last field row of each message
     msg_length: np.ndarray    # (n,) data bytes
     msg_data_id: np.ndarray   # (n,) E2E data ID
-    crc8: np.ndarray          # (256,) CRC-8 AUTOSAR table
+    msg_profile: np.ndarray   # (n,) E2E profile (1, 2 or 5)
+    msg_data_id_mode: np.ndarray  # (n,) profile 1's data ID mode
+    crc_tables: np.ndarray    # (4, 256) the CRC tables (:data:`hydrahil.matrix.crc.CRC_TABLES`)
 
 
 @jitable(inline=True)
@@ -61,7 +63,7 @@ def encode(m: int, values: np.ndarray, counter: int, codec: CodecTables) -> tupl
     raw overflow)."""
     fields, field_scale, field_offset = codec.fields, codec.field_scale, codec.field_offset
     field_low, field_high, msg_fields = codec.field_low, codec.field_high, codec.msg_fields
-    x = counter << 8
+    x = 0
     for f in range(msg_fields[m, 0], msg_fields[m, 1]):
         slot, shift, bits, signed, kind = fields[f, 0], fields[f, 1], fields[f, 2], fields[f, 3], fields[f, 4]
         v = values[slot]
@@ -86,7 +88,8 @@ def encode(m: int, values: np.ndarray, counter: int, codec: CodecTables) -> tupl
             if not 0 <= r <= (1 << bits) - 1:
                 return 0, False
             x |= int(r) << shift
-    return x | crc8_profile2(x, codec.msg_length[m], codec.msg_data_id[m], codec.crc8), True
+    return e2e_seal(codec.msg_profile[m], x, codec.msg_length[m], counter, codec.msg_data_id[m],
+                    codec.msg_data_id_mode[m], codec.crc_tables), True
 
 
 @jitable(inline=True)
@@ -115,11 +118,12 @@ def field_rows(codec: MessageCodec, slots: tuple[str, ...]) -> list[tuple] | str
 
     from hydrahil.matrix.codec import MessageCodec
 
-    if type(codec) is not MessageCodec or codec.fallback_reason is not None or codec.is_fd or codec.length > 8:
+    if type(codec) is not MessageCodec or codec.fallback_reason is not None or codec.is_fd or codec.length > 8 \
+            or codec.profile == 4:
         return f"message {codec.name} is not a classic E2E-protected message on the precompiled path"
     rows = []
     for signal in codec.message.signals:
-        if signal.name in (codec.crc_name, codec.counter_name):
+        if signal.name in codec.e2e_names:
             continue
         conversion: Any = signal.conversion
         if type(conversion) is NamedSignalConversion:
@@ -140,9 +144,9 @@ def field_rows(codec: MessageCodec, slots: tuple[str, ...]) -> list[tuple] | str
 
 
 def codec_tables(messages: Sequence[tuple[MessageCodec, tuple[str, ...]]],
-                 crc8: Sequence[int]) -> CodecTables | str:
+                 crc_tables: Sequence[Sequence[int]]) -> CodecTables | str:
     """The :class:`CodecTables` of ``messages`` (pairs of a :class:`~hydrahil.matrix.codec.MessageCodec`
-    and the slot names of its sender's value vector) with CRC table ``crc8``, or why not."""
+    and the slot names of its sender's value vector) with the CRC tables ``crc_tables``, or why not."""
     rows: list[tuple] = []
     bounds = []
     for codec, slots in messages:
@@ -155,4 +159,7 @@ def codec_tables(messages: Sequence[tuple[MessageCodec, tuple[str, ...]]],
     return CodecTables(table[:, :5].astype(np.int64), table[:, 5].copy(), table[:, 6].copy(), table[:, 7].copy(),
                        table[:, 8].copy(), np.array(bounds, dtype=np.int64),
                        np.array([c.length for c, _ in messages], dtype=np.int64),
-                       np.array([c.data_id for c, _ in messages], dtype=np.int64), np.array(crc8, dtype=np.int64))
+                       np.array([c.data_id for c, _ in messages], dtype=np.int64),
+                       np.array([c.profile for c, _ in messages], dtype=np.int64),
+                       np.array([c.data_id_mode for c, _ in messages], dtype=np.int64),
+                       np.array(crc_tables, dtype=np.int64))

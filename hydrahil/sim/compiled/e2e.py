@@ -1,8 +1,8 @@
-"""The E2E profile-2 check of a frame in the compiled loop (:meth:`hydrahil.matrix.e2e.E2EReceiver.check`).
+"""The E2E check of a frame in the compiled loop (:meth:`hydrahil.matrix.e2e.E2EReceiver.check`).
 
-The counter state machine is :func:`hydrahil.matrix.e2e.counter_check` itself; the CRC over
-a payload held as an ``int`` is a twin of :func:`hydrahil.matrix.crc.profile2_crc_of_length`
-(unrolled over bytes there, which the node engine needs per frame).
+The counter state machine is :func:`hydrahil.matrix.e2e.counter_check` itself, the CRC and
+counter of a payload held as an ``int`` :mod:`hydrahil.matrix.e2e_profiles`' functions: the
+node engine's arithmetic, compiled.
 """
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ import numpy as np
 
 from hydrahil.jit import jitable
 from hydrahil.matrix.e2e import V_CRC, counter_check, silent_cycles
+from hydrahil.matrix.e2e_profiles import e2e_counter, e2e_intact
 
 # E2E receiver state per message: columns of ``rx_state`` (ints); ``rx_heard`` is the last receive time [s]
 LAST, MAX_DELTA, SYNC, NO_NEW, LOST, SILENT, AFTER_GAP = 0, 1, 2, 3, 4, 5, 6
@@ -26,27 +27,18 @@ class E2ETables(NamedTuple):
 
 
 @jitable(inline=True)
-def crc8_profile2(payload: int, length: int, data_id: int, table: np.ndarray) -> int:
-    """E2E profile-2 CRC of the ``length``-byte little-endian ``payload`` (byte 0 ignored).
-
-    Twin of :func:`hydrahil.matrix.crc.profile2_crc_of_length` (unrolled over bytes there, which
-    the node engine needs per frame)."""
-    crc = 0xFF
-    for index in range(1, length):
-        crc = table[crc ^ ((payload >> (8 * index)) & 0xFF)]
-    return table[crc ^ data_id] ^ 0xFF
-
-
-@jitable(inline=True)
 def check(m: int, payload: int, intact: bool, now: float, rx_state: np.ndarray, rx_heard: np.ndarray,
-          msg_length: np.ndarray, msg_data_id: np.ndarray, crc8: np.ndarray, e2e: E2ETables) -> int:
-    """The profile-2 check of one frame of message ``m`` received at ``now`` [s]
+          msg_length: np.ndarray, msg_data_id: np.ndarray, msg_profile: np.ndarray, msg_data_id_mode: np.ndarray,
+          crc_tables: np.ndarray, e2e: E2ETables) -> int:
+    """The E2E check of one frame of message ``m`` received at ``now`` [s]
     (:meth:`E2EReceiver.check`, the same :func:`~hydrahil.matrix.e2e.counter_check`); its
     verdict (``V_*`` of :mod:`hydrahil.matrix.e2e`).
 
     An ``intact`` frame (one the link did not corrupt) carries the CRC its sender computed
     over the same bytes and data ID, so its CRC check passes without being computed."""
-    if not intact and crc8_profile2(payload, msg_length[m], msg_data_id[m], crc8) != payload & 0xFF:
+    profile = msg_profile[m]
+    if not intact and not e2e_intact(profile, payload, msg_length[m], msg_data_id[m], msg_data_id_mode[m],
+                                     crc_tables):
         return V_CRC
     cycle = e2e.msg_cycle[m]
     if cycle > 0.0:
@@ -60,7 +52,7 @@ def check(m: int, payload: int, intact: bool, now: float, rx_state: np.ndarray, 
                 rx_state[m, NO_NEW] = min(rx_state[m, NO_NEW] + silent, 15)
     config = e2e.msg_e2e
     verdict, last, max_delta, no_new, sync, after_gap, lost = counter_check(
-        (payload >> 8) & 0x0F, rx_state[m, LAST], rx_state[m, MAX_DELTA], rx_state[m, NO_NEW],
+        profile, e2e_counter(profile, payload), rx_state[m, LAST], rx_state[m, MAX_DELTA], rx_state[m, NO_NEW],
         rx_state[m, SYNC], rx_state[m, AFTER_GAP] != 0, config[m, 0], config[m, 1], config[m, 2])
     rx_state[m, LAST] = last
     rx_state[m, MAX_DELTA] = max_delta

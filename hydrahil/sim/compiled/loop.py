@@ -21,6 +21,7 @@ import numpy as np
 
 from hydrahil.jit import jit_enabled, jitable
 from hydrahil.matrix.e2e import REJECTED_COUNT_LIMIT, SHORT_COUNT_LIMIT, V_CRC, V_REPEATED
+from hydrahil.matrix.e2e_profiles import counter_modulo
 from hydrahil.plants import eha, pump_cylinder
 from hydrahil.plants.valve_cylinder import advance_held
 from hydrahil.sim.compiled.codec import (
@@ -158,7 +159,7 @@ def _emit(node: int, m: int, values: np.ndarray, now: float, counters: np.ndarra
           wire: WireTables, link: LinkSettings) -> bool:
     """:meth:`Node.emit` of message ``m`` from ``values`` at ``now`` [s]: count, encode, protect,
     submit; False for a payload the loop does not encode."""
-    counter = (counters[m] + 1) % 16
+    counter = (counters[m] + 1) % counter_modulo(codec.msg_profile[m])
     payload, ok = encode(m, values, counter, codec)
     if not ok:
         return False
@@ -186,7 +187,8 @@ def run_engine(duration: float, codec: CodecTables, e2e: E2ETables, wire: WireTa
     li, lf, arr_f, arr_i = s.li, s.lf, s.arr_f, s.arr_i
     counters, rx_state, rx_heard, pv, p_rejected = w.counters, w.rx_state, w.rx_heard, w.pv, w.p_rejected
     prx, cv, crx, c_rejected, law_state = w.prx, w.cv, w.crx, w.c_rejected, w.law
-    msg_length, msg_data_id, crc8 = codec.msg_length, codec.msg_data_id, codec.crc8
+    msg_length, msg_data_id, msg_profile, msg_data_id_mode, crc_tables = codec.msg_length, codec.msg_data_id, \
+        codec.msg_profile, codec.msg_data_id_mode, codec.crc_tables
     msg_every, n_sensors, n_commands = nodes.msg_every, nodes.n_sensors, nodes.n_commands
     plant_period, controller_period = nodes.plant_period, nodes.controller_period
     event_trigger, timeout_ticks, stale_after_s = nodes.event_trigger, nodes.timeout_ticks, nodes.stale_after_s
@@ -252,7 +254,8 @@ def run_engine(duration: float, codec: CodecTables, e2e: E2ETables, wire: WireTa
                 for c in range(5):
                     arr_i[head, c] = arr_i[last, c]
                 li[N_ARR] = last
-                verdict = check(m, payload, intact != 0, now, rx_state, rx_heard, msg_length, msg_data_id, crc8, e2e)
+                verdict = check(m, payload, intact != 0, now, rx_state, rx_heard, msg_length, msg_data_id, msg_profile,
+                                msg_data_id_mode, crc_tables, e2e)
                 rejected = p_rejected if receiver == 0 else c_rejected
                 if verdict == V_CRC:
                     rejected[0] += 1

@@ -72,7 +72,7 @@ def _build_plan(spec: RunSpec) -> CompiledPlan | str:
     from hydrahil.controllers.flatness import FlatnessLaw
     from hydrahil.controllers.ndc import NeuralDisturbanceObserverControl
     from hydrahil.controllers.robust_pi import RobustPI, RobustPIPrinted
-    from hydrahil.matrix.crc import CRC8_AUTOSAR_TABLE
+    from hydrahil.matrix.crc import CRC_TABLES
     from hydrahil.nodes.controller_node import ControllerNode
     from hydrahil.nodes.plant_node import PlantNode
     from hydrahil.plants.eha import EHAPlant
@@ -114,7 +114,7 @@ def _build_plan(spec: RunSpec) -> CompiledPlan | str:
     if [c.name for c in controller.rx] != [c.name for c in plant.sensor_codecs] or \
             [c.name for c in plant.rx] != [c.name for c in controller.command_codecs]:
         return "nodes that listen to other messages"
-    codec = codec_tables([(c, slots) for c, slots, _ in messages], CRC8_AUTOSAR_TABLE)
+    codec = codec_tables([(c, slots) for c, slots, _ in messages], CRC_TABLES)
     if isinstance(codec, str):
         return codec
     listened = [c.name for c in controller.rx + plant.rx]
