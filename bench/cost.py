@@ -3,7 +3,7 @@
 Encode is :meth:`MessageCodec.encode` (saturation, quantisation, alive counter, CRC);
 decode is :meth:`FrameInbox.accept` (length, CRC and counter check, then decode). The
 baseline, measured alongside, is cantools' own ``Message.encode``/``decode`` plus
-``compute_profile2_crc`` on the same frames. The plant cycle is one
+``compute_profile2_crc`` (``compute_profile5_crc`` for a profile-5 message) on the same frames. The plant cycle is one
 :meth:`PlantNode.on_tick` at 1 ms with a moving command (integration, sensors, encode of
 the due frames, status, trace), its send a no-op.
 """
@@ -15,10 +15,11 @@ import statistics
 import time
 import timeit
 
-from cantools.autosar import compute_profile2_crc
+from cantools.autosar import compute_profile2_crc, compute_profile5_crc
 
 from bench.nodes import plant_at
 from hydrahil.matrix.codec import FrameInbox
+from hydrahil.matrix.e2e_profiles import COUNTER_MODULO
 
 #: Messages sent every cycle of the loop (two sensor frames, one command frame).
 CYCLIC = ("PlantMotion", "PlantPressure", "ValveCommandFrame")
@@ -42,9 +43,10 @@ def median_call_s(fns: dict, number: int, repeat: int, timer=time.thread_time) -
     return {name: statistics.median(times) for name, times in runs.items()}
 
 
-def _frames(codec, n: int = 16) -> list[bytes]:
-    """``n`` consecutive payloads of ``codec`` (alive counters all different)."""
-    return [codec.encode(SAMPLE_VALUES) for _ in range(n)]
+def _frames(codec) -> list[bytes]:
+    """One counter cycle of consecutive payloads of ``codec`` (16 in profile 2, 256 in profile 5):
+    cycled through, each frame is the next one's predecessor."""
+    return [codec.encode(SAMPLE_VALUES) for _ in range(COUNTER_MODULO[codec.profile])]
 
 
 def _codec_calls(codec) -> tuple[dict, FrameInbox]:
@@ -59,13 +61,15 @@ def _codec_calls(codec) -> tuple[dict, FrameInbox]:
     raw = {codec.crc_name: 0, codec.counter_name: 1, **values}
     frame = frames[0]
 
+    crc = compute_profile5_crc if codec.profile == 5 else compute_profile2_crc
+
     def cantools_encode():
         payload = bytearray(message.encode(raw, scaling=True, strict=True))
-        payload[0] = compute_profile2_crc(bytes(payload), data_id)
+        payload[0] = crc(bytes(payload), data_id) & 0xFF
         return payload
 
     def cantools_decode():
-        compute_profile2_crc(frame, data_id)
+        crc(frame, data_id)
         return message.decode(frame, decode_choices=False, scaling=True)
 
     return {"encode": lambda: codec.encode(values),

@@ -359,7 +359,7 @@ def build_protected(database: Database, message: Message, dbc_name: str) -> Mess
     if data_id is None:
         raise DbcError(f"{where} has no {DATA_ID_ATTRIBUTE} attribute (E2E profile {profile} required)")
     if crc is None or counter is None:
-        raise DbcError(f"{where} lacks the E2E profile-{profile} layout ({_LAYOUTS[profile]})")
+        raise DbcError(f"{where} lacks the E2E layout of profile {profile} ({_LAYOUTS[profile]})")
     if message.length < MIN_LENGTH[profile]:
         raise DbcError(f"{where} is shorter than the {MIN_LENGTH[profile]} bytes E2E profile {profile} needs")
     capacity = 64 if message.is_fd else 8

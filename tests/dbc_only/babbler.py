@@ -2,9 +2,10 @@
 
 It imports nothing from hydrahil: python-can for the bus, cantools for the matrix.
 Every ``1 / rate`` seconds it sends one frame on a matrix ID drawn at random, of the
-message's DBC length and with random bytes (so about one frame in 256 passes the
-8-bit CRC by chance), or, with ``--impostor``, well-formed frames: the command
-message with a valid E2E profile-2 CRC and counter and a fixed command, under the
+message's DBC length and with random bytes (so about one frame in 256 passes a
+profile-2 CRC-8 by chance, one in 65536 a profile-5 CRC-16), or, with ``--impostor``,
+well-formed frames: the command message with a valid E2E CRC and counter (of its
+profile) and a fixed command, under the
 29-bit (extended) ID of the same number as the command's 11-bit one.
 
 Use it as a lockstep node (:class:`Babbler`: ``period_s``, ``start``, ``on_frame``,
@@ -20,11 +21,11 @@ import time
 
 import can
 import cantools
-from e2e_profile2 import data_id, protect, spin_until
+from dbc_e2e import e2e_signals, next_counter, protect, spin_until
 
 
 class Babbler:
-    """Random payloads on the matrix's IDs, or profile-2-valid impostor commands.
+    """Random payloads on the matrix's IDs, or E2E-valid impostor commands.
 
     Parameters
     ----------
@@ -69,15 +70,16 @@ class Babbler:
     def _impostor_frame(self) -> can.Message:
         message = self.impostor
         values = {}
+        e2e = e2e_signals(message)
         for s in message.signals:
-            if (s.start, s.length) in ((0, 8), (8, 4)):
+            if s.name in e2e:
                 values[s.name] = 0
             else:
                 values[s.name] = s.maximum if self.impostor_value is None else self.impostor_value
         payload = bytearray(message.encode(values, scaling=True, strict=True))
-        self.counter = (self.counter + 1) % 16
+        self.counter = next_counter(message, self.counter)
         return can.Message(arbitration_id=message.frame_id, is_extended_id=True,
-                           data=protect(payload, self.counter, data_id(message)))
+                           data=protect(payload, self.counter, message))
 
     def on_tick(self, now):
         msg = self.frame()

@@ -1,14 +1,14 @@
 """A second, minimal controller node that knows nothing but the DBC.
 
 It imports nothing from hydrahil: python-can for the bus, cantools for the codec and
-the AUTOSAR E2E profile-2 CRC, and the CAN matrix given with ``--dbc``. Every 1 ms (on
+the AUTOSAR E2E profile-2 and profile-5 CRCs, and the CAN matrix given with ``--dbc``. Every 1 ms (on
 absolute deadlines) it sends ``ValveCommandFrame`` with
 
     ValveCommand [%] = Kp * (reference - PistonPosition),  saturated at +-100 %
 
-from the newest valid ``PlantMotion`` (0 % until the first one), protected with a CRC-8
-in byte 0 over bytes 1.. plus the message's ``E2E_DataID`` and an alive counter
-(mod 16) in the low nibble of byte 1. Every frame it hears from the plant is checked
+from the newest valid ``PlantMotion`` (0 % until the first one), protected in the E2E
+profile its ``E2E_Profile`` attribute names (2 where none) with its ``E2E_DataID``
+(cantools' CRCs, ``dbc_e2e.py``). Every frame it hears from the plant is checked
 the same way. Its own transmissions, which a ``udp_multicast`` bus also delivers, are
 filtered out by arbitration ID.
 
@@ -28,7 +28,7 @@ import time
 
 import can
 import cantools
-from e2e_profile2 import Checker, data_id, frames_until, protect, spin_until
+from dbc_e2e import Checker, frames_until, next_counter, protect, spin_until
 
 COMMAND = "ValveCommandFrame"
 MOTION = "PlantMotion"
@@ -49,7 +49,6 @@ def main(argv=None) -> int:
 
     db = cantools.database.load_file(args.dbc, database_format="dbc", strict=True)
     command = db.get_message_by_name(COMMAND)
-    command_did = data_id(command)
     counter = 0
     raw_signals = {s.name: 0 for s in command.signals}
     listened = {m.frame_id: Checker(m) for m in db.messages if "Plant" in m.senders}
@@ -121,8 +120,8 @@ def main(argv=None) -> int:
             u = min(max(u, -100.0), 100.0)
             max_command = max(max_command, abs(u))
             values = dict(raw_signals, ValveCommand=u)
-            counter = (counter + 1) % 16
-            payload = protect(bytearray(command.encode(values, strict=True)), counter, command_did)
+            counter = next_counter(command, counter)
+            payload = protect(bytearray(command.encode(values, strict=True)), counter, command)
             try:
                 bus.send(can.Message(arbitration_id=command.frame_id, data=payload,
                                      is_extended_id=command.is_extended_frame))

@@ -1,11 +1,12 @@
 """A second, minimal plant emulator that knows nothing but the DBC.
 
 It imports nothing from hydrahil: python-can for the bus, cantools for the codec and
-the AUTOSAR E2E profile-2 CRC, and the CAN matrix given with ``--dbc``. Every 1 ms (on
-absolute deadlines) it advances a crude drive model with the newest valid command held,
-then sends ``PlantMotion`` and ``PlantPressure`` (and ``PlantStatus`` every 10 ms), each
-protected with a CRC-8 in byte 0 over bytes 1.. plus the message's ``E2E_DataID`` and an
-alive counter (mod 16) in the low nibble of byte 1. ``ValveCommandFrame`` is accepted
+the AUTOSAR E2E profile-2 and profile-5 CRCs, and the CAN matrix given with ``--dbc``.
+Every 1 ms (on absolute deadlines) it advances a crude drive model with the newest valid
+command held, then sends ``PlantMotion`` and ``PlantPressure`` (and ``PlantStatus`` every
+10 ms), each protected in the E2E profile its ``E2E_Profile`` attribute names (2 where
+none: CRC-8 in byte 0, counter mod 16 in the low nibble of byte 1; 5: CRC-16 in bytes
+0-1, counter mod 256 in byte 2) with its ``E2E_DataID``. ``ValveCommandFrame`` is accepted
 only with the right length, CRC and a new counter; with no valid command for 3 cycles
 the valve closes (PlantState 2, FaultCommandTimeout). Its own transmissions, which a
 ``udp_multicast`` bus also delivers, are filtered out by arbitration ID.
@@ -35,7 +36,7 @@ import time
 
 import can
 import cantools
-from e2e_profile2 import Checker, data_id, frames_until, protect, spin_until
+from dbc_e2e import Checker, e2e_signals, frames_until, next_counter, protect, spin_until
 
 COMMAND = "ValveCommandFrame"
 SENSORS = ("PlantMotion", "PlantPressure")
@@ -53,10 +54,9 @@ class Sender:
 
     def __init__(self, message):
         self.message = message
-        self.did = data_id(message)
         self.counter = 0
         self.sent = 0
-        self.e2e = {s.name for s in message.signals if (s.start, s.length) in ((0, 8), (8, 4))}
+        self.e2e = e2e_signals(message)
 
     def frame(self, values: dict) -> can.Message:
         data = {}
@@ -71,8 +71,8 @@ class Sender:
                     value = min(value, s.maximum)
                 data[s.name] = value
         payload = bytearray(self.message.encode(data, strict=True))
-        self.counter = (self.counter + 1) % 16
-        payload = protect(payload, self.counter, self.did)
+        self.counter = next_counter(self.message, self.counter)
+        payload = protect(payload, self.counter, self.message)
         self.sent += 1
         return can.Message(arbitration_id=self.message.frame_id, data=payload,
                            is_extended_id=self.message.is_extended_frame)

@@ -1,101 +1,43 @@
 """A third node on the bus that knows only the DBC: random payloads and 29-bit impostors.
 
-The babbler (``tests/dbc_only/babbler.py``) sends 2500 frames/s on the matrix's own IDs
-with random bytes: about one in 256 passes the 8-bit CRC by chance, and of those the
-profile-2 counter check lets through only a counter inside its window (2 of 16 values
-with ``E2E_MaxDeltaCounterInit`` 1). With the repeated-counter check alone (any other
-counter passed) 6 seeded 2 s runs moved the piston 3.7-12 mm off its setpoint; with
-the profile-2 check 4 of the 6 stay within 2 um of the run without babbler, one frame
-passing both checks by chance moves it 1.4 and 3.7 mm in the other two.
+The babbler (``tests/dbc_only/babbler.py``, measured by ``python -m bench.babbler``) sends
+2500 frames/s on the matrix's own IDs with random bytes. With every message in profile 2
+about one frame in 256 passed the 8-bit CRC by chance and 2 of 16 counter values passed
+the check after it: 10 seeded 2 s runs moved the piston 0.002-13.8 mm off its setpoint,
+5 of them by more than 0.1 mm (1.4, 3.7, 3.7, 13.8, 13.8 mm). With the command and the
+motion message in profile 5 (CRC-16: one random frame in 65536) all 10 stay at the 3.3 um
+of the run without babbler.
 """
-import statistics
-import sys
-from pathlib import Path
-
 import can
 import cantools
-import pytest
 
-from hydrahil.bus.link import CanLink
-from hydrahil.bus.node import TickedNode
+from bench.babbler import babbler_class, run_babbler, run_with
 from hydrahil.drives import VALVE_CYLINDER
 from hydrahil.metrics.recording import read_recording
-from hydrahil.nodes.factory import build_controller_node, build_plant_node
 from hydrahil.nodes.plant_node import PlantState
-from hydrahil.runtime.lockstep import drive_nodes
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "dbc_only"))
-from babbler import Babbler as DbcOnlyBabbler
-
-
-class Babbler(DbcOnlyBabbler, TickedNode):
-    """The DBC-only babbler declared as a node of hydrahil's drivers (their defaults: no phase)."""
+SEEDS = 10
+BOUND_M = 1e-4  # largest deviation a babbler may cause [m]
 
 
-SETPOINT = 0.05  # [m]
-SETTLED_S = 0.5
-
-
-class PositionProbe(TickedNode):
-    """A lockstep node that samples the emulated piston position every 1 ms."""
-
-    period_s = 1e-3
-
-    def __init__(self, plant):
-        self.plant, self.samples = plant, []
-
-    def start(self, now, send, clock=None):
-        pass
-
-    def on_frame(self, msg, now):
-        pass
-
-    def on_tick(self, now):
-        self.samples.append((now, self.plant.plant.state[0]))
-
-    def stop(self, now):
-        pass
-
-
-def run_with(third=None, duration=2.0, logger=None):
-    """Plant, controller (step to SETPOINT) and ``third`` in lockstep; max deviation after settling [m]."""
-    plant = build_plant_node(record=False)
-    controller = build_controller_node(reference=f"step:{SETPOINT}", record=False)
-    probe = PositionProbe(plant)
-    nodes = {"plant": plant, "controller": controller, "probe": probe}
-    if third is not None:
-        nodes["third"] = third
-    drive_nodes(nodes, CanLink(1_000_000, seed=1), duration, logger=logger)
-    deviation = max(abs(x - SETPOINT) for t, x in probe.samples if t > SETTLED_S)
-    return deviation, plant, controller
-
-
-@pytest.fixture(scope="module")
-def matrix():
-    return cantools.database.load_file(str(VALVE_CYLINDER.dbc))
-
-
-def test_random_payloads_on_the_matrix_ids_no_longer_move_the_piston(matrix):
-    quiet, _, _ = run_with()
-    deviations = []
-    for seed in range(4):
-        deviation, plant, controller = run_with(Babbler(matrix, 2500.0, seed))
-        deviations.append(deviation)
-        assert plant.inbox.rejected["crc"] > 900 and controller.inbox.rejected["crc"] > 1800  # it did babble
-        assert plant.fail_safe_entries == 0 and controller.stale_entries == 0  # and the loop kept running
-    assert quiet < 1e-5
-    assert statistics.median(deviations) < quiet + 1e-5, deviations
-    assert sum(d > 1e-4 for d in deviations) <= 1, deviations
+def test_random_payloads_on_the_matrix_ids_do_not_move_the_piston():
+    quiet = run_babbler(None)
+    assert quiet.deviation_m < 1e-5
+    for seed in range(SEEDS):
+        run = run_babbler(seed, duration_s=2.0, rate_hz=2500.0)
+        assert run.plant_rejected > 900 and run.controller_rejected > 1800, run  # it did babble
+        assert run.fail_safe_entries == 0 and run.stale_entries == 0, run       # and the loop kept running
+        assert run.deviation_m < BOUND_M, run
 
 
 def test_a_29_bit_impostor_of_the_command_is_foreign_to_the_plant_and_to_analyze(tmp_path):
     # well-formed ValveCommandFrame payloads (valid CRC and counter, +100 %) under ID 0x80 extended
     matrix = cantools.database.load_file(str(VALVE_CYLINDER.dbc))
-    impostor = Babbler(matrix, 1000.0, impostor="ValveCommandFrame")
+    impostor = babbler_class()(matrix, 1000.0, impostor="ValveCommandFrame")
     path = tmp_path / "impostor.log"
     logger = can.Logger(str(path))
     try:
-        deviation, plant, _ = run_with(impostor, duration=1.0, logger=logger)
+        deviation, plant, _ = run_with(impostor, duration_s=1.0, logger=logger)
     finally:
         logger.stop()
     assert impostor.sent >= 999
@@ -106,3 +48,4 @@ def test_a_29_bit_impostor_of_the_command_is_foreign_to_the_plant_and_to_analyze
     assert plant.inbox.foreign >= recording.foreign  # (and the controller's heartbeats)
     assert len(recording.tracks["ValveCommandFrame"].times) == plant.inbox.accepted
     assert sum(recording.rejected.values()) == 0
+

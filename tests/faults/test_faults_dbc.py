@@ -24,7 +24,7 @@ def _many_messages(count):
 
 
 HOSTILE = {
-    "overlapping.dbc": (_edited(" SG_ PistonVelocity : 36|18@1-", " SG_ PistonVelocity : 30|18@1-"), "overlapping"),
+    "overlapping.dbc": (_edited(" SG_ PistonVelocity : 44|18@1-", " SG_ PistonVelocity : 38|18@1-"), "overlapping"),
     "duplicate_id.dbc": (_edited("BO_ 257 PlantPressure", "BO_ 256 PlantPressure"), "identical masked frame ids"),
     "multiplexed.dbc": (_edited(" SG_ PressureA : 16|16@1+", " SG_ PressureA M : 16|16@1+")
                         .replace(" SG_ PressureB : 32|16@1+", " SG_ PressureB m1 : 32|16@1+"), "is multiplexed"),
@@ -32,11 +32,11 @@ HOSTILE = {
                        "no E2E_DataID"),
     "no_cycle_time.dbc": (_edited('BA_ "GenMsgCycleTime" BO_ 256 1;', 'BA_ "GenMsgCycleTime" BO_ 256 0;'),
                           "no GenMsgCycleTime"),
-    "data_id_not_a_byte.dbc": (_edited('BA_ "E2E_DataID" BO_ 128 16;', 'BA_ "E2E_DataID" BO_ 128 300;')
-                               .replace('BA_DEF_ BO_ "E2E_DataID" INT 0 255;', 'BA_DEF_ BO_ "E2E_DataID" INT 0 999;'),
+    "data_id_not_a_byte.dbc": (_edited('BA_ "E2E_DataID" BO_ 384 48;', 'BA_ "E2E_DataID" BO_ 384 300;')  # profile 2
+                               .replace('BA_DEF_ BO_ "E2E_DataID" INT 0 65535;', 'BA_DEF_ BO_ "E2E_DataID" INT 0 999;'),
                                "is not a byte"),
-    "too_long.dbc": (_edited("BO_ 128 ValveCommandFrame: 4", "BO_ 128 ValveCommandFrame: 64"), "more than its frame"),
-    "no_e2e_layout.dbc": (_edited(" SG_ E2E_Counter : 8|4@1+ (1,0) [0|15] \"\" Plant\n", ""), "lacks the E2E layout"),
+    "too_long.dbc": (_edited("BO_ 128 ValveCommandFrame: 5", "BO_ 128 ValveCommandFrame: 64"), "more than its frame"),
+    "no_e2e_layout.dbc": (_edited(" SG_ E2E_Counter : 16|8@1+ (1,0) [0|255] \"\" Plant\n", ""), "lacks the E2E layout"),
     "binary.dbc": (bytes(range(256)) * 64, "cannot load DBC"),
     "empty.dbc": ("", "cannot load DBC"),
     "many_messages.dbc": (_many_messages(2000), "message Extra0 lacks the E2E layout"),

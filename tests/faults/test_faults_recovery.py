@@ -64,7 +64,7 @@ def test_a_restarted_controller_is_heard_again_after_a_gap(collides):
     while t < 0.05 or (last_counter == 1) != collides:
         t += 1e-3
         sent = _round(plant, first, pw, cw, t)
-        last_counter = next((m.data[1] & 0x0F for m in reversed(sent) if m.arbitration_id == 128), last_counter)
+        last_counter = next((m.data[2] for m in reversed(sent) if m.arbitration_id == 128), last_counter)  # profile 5
     assert plant.state is PlantState.RUNNING
     for _ in range(20):  # the controller process is gone
         t += 1e-3

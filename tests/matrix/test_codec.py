@@ -1,9 +1,9 @@
-"""Codec: quantisation and saturation from the DBC, E2E profile 2 on send and receive."""
+"""Codec: quantisation and saturation from the DBC, E2E profiles 5 and 2 on send and receive."""
 import math
 
 import cantools
 import pytest
-from cantools.autosar import compute_profile2_crc
+from cantools.autosar import check_profile5_crc, compute_profile2_crc
 
 from hydrahil.bus.busload import bus_load, frame_bits_worst_case
 from hydrahil.drives import VALVE_CYLINDER
@@ -37,9 +37,12 @@ def test_every_message_round_trips_through_plain_cantools(codec):
         decoded = db.decode_message(mc.frame_id, payload)
         for name, value in values.items():
             assert decoded[name] == pytest.approx(value, abs=message.get_signal_by_name(name).scale / 2 + 1e-12)
-        # the CRC is profile 2 over bytes 1.. and the data ID of the E2E_DataID attribute
+        # the CRC is that of the E2E_Profile attribute (5, else profile 2) and the data ID of E2E_DataID
         data_id = message.dbc.attributes["E2E_DataID"].value
-        assert payload[0] == compute_profile2_crc(payload, data_id)
+        if "E2E_Profile" in message.dbc.attributes:
+            assert message.dbc.attributes["E2E_Profile"].value == 5 and check_profile5_crc(payload, data_id)
+        else:
+            assert payload[0] == compute_profile2_crc(payload, data_id)
 
 
 def test_out_of_range_saturates_and_is_counted_never_wraps(codec):
@@ -59,10 +62,12 @@ def test_non_finite_value_is_refused(codec):
         command.encode({"ValveCommand": math.nan})
 
 
-def test_alive_counter_advances_mod_16(codec):
-    command = codec.by_name["ValveCommandFrame"]
-    counters = [command.encode({"ValveCommand": 1.0})[1] & 0x0F for _ in range(20)]
-    assert counters == [(i + 1) % 16 for i in range(20)]
+def test_alive_counter_advances_mod_256_in_profile_5_and_mod_16_in_profile_2(codec):
+    command, status = codec.by_name["ValveCommandFrame"], codec.by_name["ControllerStatus"]
+    counters = [command.encode({"ValveCommand": 1.0})[2] for _ in range(300)]
+    assert counters == [(i + 1) % 256 for i in range(300)]
+    values = dict.fromkeys(status.signal_names, 0)
+    assert [status.encode(values)[1] & 0x0F for _ in range(20)] == [(i + 1) % 16 for i in range(20)]
 
 
 def test_bad_crc_repeated_counter_and_wrong_length_are_rejected_and_counted(codec):

@@ -50,7 +50,7 @@ def test_missing_contract_signal_is_refused(tmp_path):
 
 
 def test_coarse_resolution_is_refused(tmp_path):
-    path = _variant(tmp_path, "PistonPosition : 16|20@1+ (1e-06,0)", "PistonPosition : 16|20@1+ (1e-05,0)")
+    path = _variant(tmp_path, "PistonPosition : 24|20@1+ (1e-06,0)", "PistonPosition : 24|20@1+ (1e-05,0)")
     with pytest.raises(DbcError, match="resolution"):
         load_matrix(VALVE_CYLINDER, path)
 
@@ -62,10 +62,10 @@ def test_wrong_unit_is_refused(tmp_path):
 
 
 def test_command_sharing_its_message_is_refused(tmp_path):
-    path = _variant(tmp_path, ' SG_ ValveCommand : 16|16@1- (0.01,0) [-100|100] "%" Plant\n',
-                    ' SG_ ValveCommand : 16|16@1- (0.01,0) [-100|100] "%" Plant\n'
-                    ' SG_ Enable : 32|1@1+ (1,0) [0|1] "" Plant\n')
-    path.write_text(path.read_text().replace("ValveCommandFrame: 4", "ValveCommandFrame: 5"))
+    path = _variant(tmp_path, ' SG_ ValveCommand : 24|16@1- (0.01,0) [-100|100] "%" Plant\n',
+                    ' SG_ ValveCommand : 24|16@1- (0.01,0) [-100|100] "%" Plant\n'
+                    ' SG_ Enable : 40|1@1+ (1,0) [0|1] "" Plant\n')
+    path.write_text(path.read_text().replace("ValveCommandFrame: 5", "ValveCommandFrame: 6"))
     with pytest.raises(DbcError, match="alone"):
         load_matrix(VALVE_CYLINDER, path)
 
@@ -109,7 +109,7 @@ def test_a_cycle_time_given_only_as_the_dbc_default_is_the_cycle_time(tmp_path):
     defaulted = load_matrix(VALVE_CYLINDER, _without_status_cycle_times(tmp_path))
     assert defaulted.by_name["PlantStatus"].cycle_s == defaulted.by_name["ControllerStatus"].cycle_s == 0.01
     assert {c.name: c.cycle_s for c in defaulted.by_name.values()} == {c.name: c.cycle_s for c in shipped.by_name.values()}
-    assert bus_load(defaulted, 1_000_000)[1] == pytest.approx(0.392)  # 0.365 when the default was read as 0
+    assert bus_load(defaulted, 1_000_000)[1] == pytest.approx(0.402)  # 0.375 when the default was read as 0
 
 
 def test_status_frames_follow_a_default_cycle_time_in_a_run(tmp_path):
@@ -135,11 +135,14 @@ def test_e2e_attributes_fall_back_to_the_dbc_defaults_then_to_the_code_defaults(
     path.write_text(path.read_text().replace('BA_DEF_DEF_ "E2E_DataID" 0;', 'BA_DEF_DEF_ "E2E_DataID" 99;'))
     codec = MatrixCodec(path)
     assert codec.by_name["PlantPressure"].data_id == 99 and codec.by_name["PlantMotion"].data_id == 32
-    assert codec.by_name["ValveCommandFrame"].receiver().max_delta_counter_init == 3   # the message's value
-    assert codec.by_name["PlantMotion"].receiver().max_delta_counter_init == 1         # the DBC's default
+    # profile 5 (command, motion): MaxDeltaCounter is the profile-2 first window, MaxDeltaCounterInit + 1
+    assert codec.by_name["ValveCommandFrame"].receiver().max_delta_counter_init == 3 + 1   # the message's value
+    assert codec.by_name["PlantMotion"].receiver().max_delta_counter_init == 1 + 1         # the DBC's default
+    assert codec.by_name["PlantPressure"].receiver().max_delta_counter_init == 1           # profile 2
     bare = _variant(tmp_path, 'BA_DEF_ BO_ "E2E_MaxDeltaCounterInit" INT 0 15;\n', "", name="bare.dbc")
     bare.write_text(bare.read_text().replace('BA_DEF_DEF_ "E2E_MaxDeltaCounterInit" 1;\n', ""))
-    assert MatrixCodec(bare).by_name["PlantMotion"].receiver().max_delta_counter_init == MAX_DELTA_COUNTER_INIT
+    assert MatrixCodec(bare).by_name["PlantPressure"].receiver().max_delta_counter_init == MAX_DELTA_COUNTER_INIT
+    assert MatrixCodec(bare).by_name["PlantMotion"].receiver().max_delta_counter_init == MAX_DELTA_COUNTER_INIT + 1
 
 
 def test_a_counter_window_that_is_no_counter_step_is_refused(tmp_path):

@@ -219,7 +219,7 @@ def test_the_profile_and_its_data_id_come_from_the_dbc_profile_2_by_default(tmp_
 
 @pytest.mark.parametrize(("edit", "message"), [
     (('BA_ "E2E_Profile" BO_ 16 5;', 'BA_ "E2E_Profile" BO_ 16 3;'), "is no E2E profile"),
-    (("E2E_Counter : 16|8@1+", "E2E_Counter : 16|4@1+"), "lacks the E2E profile-5 layout"),
+    (("E2E_Counter : 16|8@1+", "E2E_Counter : 16|4@1+"), "lacks the E2E layout of profile 5"),
     (('BA_ "E2E_DataID" BO_ 17 200;', 'BA_ "E2E_DataID" BO_ 17 300;'), "is not a byte"),
     (('"E2E_DataIDMode" BO_ 18 "nibble"', '"E2E_DataIDMode" BO_ 18 "odd"'), "E2E_DataIDMode"),
 ])

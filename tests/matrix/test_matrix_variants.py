@@ -10,8 +10,8 @@ from hydrahil.drives import VALVE_CYLINDER
 from hydrahil.matrix.codec import MatrixCodec
 from hydrahil.matrix.variants import matrix_variant
 
-ORIGINAL = " SG_ ValveCommand : 16|16@1- (0.01,0) [-100|100]"
-WITHOUT_RANGE = " SG_ ValveCommand : 16|16@1- (0.01,0) [0|0]"    # cantools: minimum, maximum None
+ORIGINAL = " SG_ ValveCommand : 24|16@1- (0.01,0) [-100|100]"
+WITHOUT_RANGE = " SG_ ValveCommand : 24|16@1- (0.01,0) [0|0]"    # cantools: minimum, maximum None
 
 
 @pytest.fixture

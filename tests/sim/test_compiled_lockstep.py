@@ -360,3 +360,15 @@ def test_a_loop_that_fails_to_build_warns_once_and_the_nodes_run(monkeypatch, ca
     assert compiled_loop._engine is False
     err = capsys.readouterr().err
     assert err.count("warning:") == 1 and "TypingError" in err and "Traceback" not in err
+
+
+def test_profile_5_and_profile_2_messages_run_compiled_to_the_bit_through_a_corrupting_link():
+    # the valve cylinder's command and motion in profile 5, its pressure and status frames in profile 2
+    spec = _spec(7, 125_000, 3.0, "drop-corrupt", None, 0.0)
+    plan = compiled_plans.compiled_plan(spec)
+    assert not isinstance(plan, str), plan
+    assert sorted(set(plan.codec.msg_profile.tolist())) == [2, 5]
+    compiled = compiled_run.run_compiled(spec)
+    nodes = run_lockstep(spec, compiled=False)
+    _assert_same(compiled, nodes)
+    assert compiled.link.corrupted > 0  # corrupted frames were judged by the CRCs of both profiles

@@ -222,8 +222,9 @@ def test_plant_publishes_on_vcan0(db):
 
     by_id = {i: [f for f in frames if f.arbitration_id == i] for i in ids}
     for frame_id, seen in by_id.items():
-        counters = [f.data[1] & 0x0F for f in seen]
-        jumps = sum((b - a) % 16 != 1 for a, b in itertools.pairwise(counters))
+        five = frame_id == motion.frame_id  # E2E profile 5: counter in byte 2, mod 256
+        counters = [f.data[2] if five else f.data[1] & 0x0F for f in seen]
+        jumps = sum((b - a) % (256 if five else 16) != 1 for a, b in itertools.pairwise(counters))
         assert jumps == 0, f"0x{frame_id:X}: {jumps} alive-counter jumps (frames lost or reordered)"
     for f in by_id[motion.frame_id]:
         values = motion.decode(f.data)
