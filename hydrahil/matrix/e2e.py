@@ -90,7 +90,10 @@ def counter_check(profile: int, counter: int, last: int, max_delta: int, no_new:
     check without a pass, a jump beyond it needs ``sync_init`` frames in sequence.
     Profiles 4 and 5 (``E2E_P04Check``, ``E2E_P05Check``): the window is
     ``delta_init`` (MaxDeltaCounter), and every frame with a right CRC becomes the
-    reference of the next, a wrong sequence included; the message cycles that passed in
+    reference of the next; a wrong sequence too only with ``sync_init`` > 0 (as
+    AUTOSAR lays it down), else it is rejected and the reference kept, as in profile 2
+    with SyncCounterInit 0, so that replayed old frames cannot put the sender out of
+    step (the receive timeout resynchronises). The message cycles that passed in
     silence (:meth:`E2EReceiver.no_new_data`, from receive times) widen the window by as
     many frames as they may have lost. In every profile the first frame,
     and the first new counter after :meth:`E2EReceiver.reset`, pass as INITIAL.
@@ -103,8 +106,9 @@ def counter_check(profile: int, counter: int, last: int, max_delta: int, no_new:
             return V_REPEATED, last, max_delta, no_new, sync, after_gap, 0
         if delta == 1:
             return V_OK, counter, delta_init, 0, sync, after_gap, 0
-        if delta > max_delta:
-            return V_WRONG_SEQUENCE, counter, delta_init, no_new, sync, after_gap, 0
+        if delta > max_delta:  # AUTOSAR takes the counter as the next reference: with sync_init > 0 only
+            return V_WRONG_SEQUENCE, counter if sync_init > 0 else last, delta_init if sync_init > 0 else max_delta, \
+                no_new, sync, after_gap, 0
         return V_SOME_LOST, counter, delta_init, 0, sync, after_gap, delta - 1
     window = max_delta
     if window < COUNT_SATURATION:

@@ -49,3 +49,14 @@ def test_a_29_bit_impostor_of_the_command_is_foreign_to_the_plant_and_to_analyze
     assert len(recording.tracks["ValveCommandFrame"].times) == plant.inbox.accepted
     assert sum(recording.rejected.values()) == 0
 
+
+
+def test_replayed_old_frames_do_not_move_the_piston():
+    # every 0.4 ms one of the matrix's frames heard 100 ms or more before, sent again: valid CRC,
+    # stale counter (profile 2 everywhere: 6.1 and 6.6 mm, 78 and 97 fail-safe entries)
+    matrix = cantools.database.load_file(str(VALVE_CYLINDER.dbc))
+    for seed in range(2):
+        replayer = babbler_class()(matrix, 2500.0, seed, replay_s=0.1)
+        deviation, plant, _ = run_with(replayer, duration_s=2.0)
+        assert replayer.sent > 4500 and plant.inbox.rejected["wrong_sequence"] > 1000  # it did replay
+        assert deviation < BOUND_M, deviation

@@ -6,7 +6,8 @@ The reference below is transcribed from the published description of ``E2E_P04Ch
 counter's delta to the last received one (modulo the counter range) is 0: REPEATED, 1: OK,
 up to MaxDeltaCounter: OKSOMELOST, else WRONGSEQUENCE, and in every case the received
 counter becomes the reference; a wrong CRC is ERROR and changes nothing. hydrahil lets the
-first frame (and the first new counter after a receive timeout) pass as INITIAL.
+first frame (and the first new counter after a receive timeout) pass as INITIAL, and keeps
+the reference after a WRONGSEQUENCE unless SyncCounterInit > 0 (replays stay harmless).
 """
 import crccheck
 import pytest
@@ -102,8 +103,8 @@ def test_profile4_header_and_crc32p4_equal_crccheck(payload, data_id, counter):
 class ReferenceP05Check:
     """AUTOSAR ``E2E_P04Check`` / ``E2E_P05Check`` status for frames of known CRC."""
 
-    def __init__(self, max_delta_counter, modulo):
-        self.max_delta, self.modulo = max_delta_counter, modulo
+    def __init__(self, max_delta_counter, modulo, adopt_wrong_sequence):
+        self.max_delta, self.modulo, self.adopt = max_delta_counter, modulo, adopt_wrong_sequence
         self.counter = None
 
     def check(self, crc_ok, received_counter):
@@ -113,12 +114,14 @@ class ReferenceP05Check:
             self.counter = received_counter
             return "INITIAL"
         delta = (received_counter - self.counter) % self.modulo
+        if delta > self.max_delta and delta != 1:
+            if self.adopt:
+                self.counter = received_counter
+            return "WRONGSEQUENCE"
         self.counter = received_counter
         if delta == 0:
             return "REPEATED"
-        if delta == 1:
-            return "OK"
-        return "OKSOMELOST" if delta <= self.max_delta else "WRONGSEQUENCE"
+        return "OK" if delta == 1 else "OKSOMELOST"
 
 
 AUTOSAR_NAME = {Verdict.OK: "OK", Verdict.OK_SOME_LOST: "OKSOMELOST", Verdict.INITIAL: "INITIAL",
@@ -126,13 +129,15 @@ AUTOSAR_NAME = {Verdict.OK: "OK", Verdict.OK_SOME_LOST: "OKSOMELOST", Verdict.IN
 
 
 @settings(max_examples=400, deadline=None)
-@given(profile=st.sampled_from([4, 5]), max_delta=st.integers(0, 15), first=st.integers(0, 0xFFFF),
+@given(profile=st.sampled_from([4, 5]), max_delta=st.integers(0, 15), sync_init=st.integers(0, 2),
+       first=st.integers(0, 0xFFFF),
        steps=st.lists(st.tuples(st.one_of(st.sampled_from([1, 1, 1, 2, 3, 0, -1]), st.integers(0, 0xFFFF)),
                                 st.booleans()), min_size=1, max_size=60))
-def test_receiver_follows_the_autosar_profile4_and_5_state_machines(profile, max_delta, first, steps):
+def test_receiver_follows_the_autosar_profile4_and_5_state_machines(profile, max_delta, sync_init, first, steps):
     modulo, length, data_id = (1 << 16, 16, 0x00C0FFEE) if profile == 4 else (1 << 8, 8, 0xBEEF)
-    receiver = E2EReceiver(data_id, length, max_delta_counter_init=max_delta, profile=profile)
-    reference = ReferenceP05Check(max_delta, modulo)
+    receiver = E2EReceiver(data_id, length, max_delta_counter_init=max_delta, sync_counter_init=sync_init,
+                           profile=profile)
+    reference = ReferenceP05Check(max_delta, modulo, adopt_wrong_sequence=sync_init > 0)
     counter = first % modulo
     lost = 0
     for k, (step, corrupt) in enumerate([(0, False), *steps]):
@@ -161,8 +166,11 @@ def test_profile5_repeats_and_stale_replays_never_pass_and_the_sender_is_taken_b
     assert receiver.check(frame(201)) is Verdict.OK
     assert receiver.check(frame(201)) is Verdict.REPEATED
     assert receiver.check(frame(190)) is Verdict.WRONG_SEQUENCE   # a replay of an old frame
-    assert receiver.check(frame(202)) is Verdict.WRONG_SEQUENCE   # the sender, once out of step
+    assert receiver.check(frame(202)) is Verdict.OK               # does not put the sender out of step
     assert receiver.check(frame(203)) is Verdict.OK
+    autosar = E2EReceiver(0x0102, 8, max_delta_counter_init=1, sync_counter_init=1, profile=5)
+    assert [autosar.check(frame(c)) for c in (200, 201, 190, 202, 203)] == \
+        [Verdict.INITIAL, Verdict.OK, Verdict.WRONG_SEQUENCE, Verdict.WRONG_SEQUENCE, Verdict.OK]
     receiver.reset()
     assert receiver.check(frame(203)) is Verdict.REPEATED         # a frozen sender after a timeout
     assert receiver.check(frame(7)) is Verdict.INITIAL            # a restarted one
