@@ -53,7 +53,7 @@ def test_j1939_matrix_meets_the_valve_cylinder_contract_with_declared_identifier
 def test_j1939_matrix_fits_250_kbit_with_margin_where_the_native_one_does_not():
     _, j1939_load = bus_load(MatrixCodec(DBC), 250_000)
     _, native_load = bus_load(MatrixCodec(VALVE_CYLINDER.dbc), 250_000)
-    assert 0.40 < j1939_load < 0.50      # 45.3 % worst case: 4 ms cycles, 29-bit IDs
+    assert 0.40 < j1939_load < 0.50      # 46.3 % worst case: 4 ms cycles, 29-bit IDs
     assert native_load > 1.5             # 157 %: the 1 kHz matrix does not fit
 
 

@@ -32,7 +32,7 @@ def broken_dbc(tmp_path):
 def dbc_without_position(tmp_path):
     path = tmp_path / "no_position.dbc"
     text = VALVE_CYLINDER.dbc.read_text()
-    path.write_text(text.replace(' SG_ PistonPosition : 16|20@1+ (1e-06,0) [0|0.5] "m" Controller\n', "")
+    path.write_text(text.replace(' SG_ PistonPosition : 24|20@1+ (1e-06,0) [0|0.5] "m" Controller\n', "")
                     .replace('CM_ SG_ 256 PistonPosition "Piston position from the retracted end stop.";\n', ""))
     return path
 
