@@ -21,8 +21,8 @@ from bench.nodes import plant_at
 from hydrahil.matrix.codec import FrameInbox
 from hydrahil.matrix.e2e_profiles import COUNTER_MODULO
 
-#: Messages sent every cycle of the loop (two sensor frames, one command frame).
-CYCLIC = ("PlantMotion", "PlantPressure", "ValveCommandFrame")
+#: Messages sent every cycle of the loop (three sensor frames, one command frame).
+CYCLIC = ("PlantMotion", "PlantPressure", "PlantSpool", "ValveCommandFrame")
 MID_STROKE_M = 0.25
 SAMPLE_VALUES = {"PistonPosition": 0.123456, "PistonVelocity": -0.0321, "PressureA": 85.43, "PressureB": 61.07,
                  "SpoolPosition": 12.34, "ValveCommand": -7.89}

@@ -142,7 +142,7 @@ def _load(path: str, kind: type[_T]) -> type[_T]:
 VALVE_CYLINDER = Drive(
     name="valve-cylinder",
     dbc=DBC_DIR / "valve_cylinder.dbc",
-    sensor_messages=("PlantMotion", "PlantPressure"),
+    sensor_messages=("PlantMotion", "PlantPressure", "PlantSpool"),
     command_messages=("ValveCommandFrame",),
     plant_status="PlantStatus",
     controller_status="ControllerStatus",
@@ -210,7 +210,7 @@ IDENTIFIED = Drive(
 PUMP_CYLINDER = Drive(
     name="pump-cylinder",
     dbc=DBC_DIR / "pump_cylinder.dbc",
-    sensor_messages=("PlantMotion", "PlantPressure"),
+    sensor_messages=("PlantMotion", "PlantPressure", "PlantDrive"),
     command_messages=("PumpCommandFrame",),
     plant_status="PlantStatus",
     controller_status="ControllerStatus",

@@ -62,7 +62,7 @@ def test_every_rate_and_the_cost_breakdown(results):
         assert run["cycles"] > 0 and run["misses"] == run["overruns"] + run["skipped"]
         assert math.isfinite(run["realtime_factor"]) and run["realtime_factor"] > 0
     per_message = data["cost"]["codec"]["per_message"]
-    assert set(per_message) == {"PlantMotion", "PlantPressure", "ValveCommandFrame"}
+    assert set(per_message) == {"PlantMotion", "PlantPressure", "PlantSpool", "ValveCommandFrame"}
     assert all(m["encode_us"] > 0 and m["decode_us"] > 0 for m in per_message.values())
 
 

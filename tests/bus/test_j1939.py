@@ -31,6 +31,7 @@ PLANT_SA, CONTROLLER_SA = 0x30, 0x27
 DECLARED = {"ValveCommandFrame": (3, 0xEF00, CONTROLLER_SA, PLANT_SA),
             "PlantMotion": (3, 0xFF10, PLANT_SA, 0xFF),
             "PlantPressure": (3, 0xFF11, PLANT_SA, 0xFF),
+            "PlantSpool": (3, 0xFF12, PLANT_SA, 0xFF),
             "PlantStatus": (6, 0xFF20, PLANT_SA, 0xFF),
             "ControllerStatus": (6, 0xFF21, CONTROLLER_SA, 0xFF)}
 _channels = itertools.count()
@@ -53,8 +54,8 @@ def test_j1939_matrix_meets_the_valve_cylinder_contract_with_declared_identifier
 def test_j1939_matrix_fits_250_kbit_with_margin_where_the_native_one_does_not():
     _, j1939_load = bus_load(MatrixCodec(DBC), 250_000)
     _, native_load = bus_load(MatrixCodec(VALVE_CYLINDER.dbc), 250_000)
-    assert 0.40 < j1939_load < 0.50      # 46.3 % worst case: 4 ms cycles, 29-bit IDs
-    assert native_load > 1.5             # 157 %: the 1 kHz matrix does not fit
+    assert 0.50 < j1939_load < 0.60      # 58.3 % worst case: 4 ms cycles, 29-bit IDs, E2E profile 5
+    assert native_load > 1.5             # 199 %: the 1 kHz matrix does not fit
 
 
 def _recorded_frames():
@@ -183,7 +184,7 @@ def test_study_prices_the_j1939_matrix_against_ideal_and_native_loops():
               study.StudyPoint(1_000_000, 1.0, 1.0, base=study.study_spec(duration_s=1.0))]
     with ThreadPoolExecutor(max_workers=1) as pool:
         j1939_250k, native_250k, native_1m = study.run_study(points, executor=pool)
-    assert j1939_250k.stable and 1.0 < j1939_250k.itse_ratio < 1.4 and j1939_250k.bus_load < 0.5
+    assert j1939_250k.stable and 1.0 < j1939_250k.itse_ratio < 1.4 and j1939_250k.bus_load < 0.6
     assert not native_250k.stable and "exceeds the bus" in native_250k.note
     assert native_1m.stable and j1939_250k.itse_can < 1.3 * native_1m.itse_can
     table = study.format_table([j1939_250k, native_1m])

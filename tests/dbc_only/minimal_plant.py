@@ -3,8 +3,8 @@
 It imports nothing from hydrahil: python-can for the bus, cantools for the codec and
 the AUTOSAR E2E profile-2 and profile-5 CRCs, and the CAN matrix given with ``--dbc``.
 Every 1 ms (on absolute deadlines) it advances a crude drive model with the newest valid
-command held, then sends ``PlantMotion`` and ``PlantPressure`` (and ``PlantStatus`` every
-10 ms), each protected in the E2E profile its ``E2E_Profile`` attribute names (2 where
+command held, then sends ``PlantMotion``, ``PlantPressure`` and ``PlantSpool`` (and
+``PlantStatus`` every 10 ms), each protected in the E2E profile its ``E2E_Profile`` attribute names (2 where
 none: CRC-8 in byte 0, counter mod 16 in the low nibble of byte 1; 5: CRC-16 in bytes
 0-1, counter mod 256 in byte 2) with its ``E2E_DataID``. ``ValveCommandFrame`` is accepted
 only with the right length, CRC and a new counter; with no valid command for 3 cycles
@@ -39,7 +39,7 @@ import cantools
 from dbc_e2e import Checker, e2e_signals, frames_until, next_counter, protect, spin_until
 
 COMMAND = "ValveCommandFrame"
-SENSORS = ("PlantMotion", "PlantPressure")
+SENSORS = ("PlantMotion", "PlantPressure", "PlantSpool")
 STATUS = "PlantStatus"
 CONTROLLER_STATUS = "ControllerStatus"
 

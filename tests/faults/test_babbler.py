@@ -5,7 +5,7 @@ The babbler (``tests/dbc_only/babbler.py``, measured by ``python -m bench.babble
 about one frame in 256 passed the 8-bit CRC by chance and 2 of 16 counter values passed
 the check after it: 10 seeded 2 s runs moved the piston 0.002-13.8 mm off its setpoint,
 5 of them by more than 0.1 mm (1.4, 3.7, 3.7, 13.8, 13.8 mm). With the command and the
-motion message in profile 5 (CRC-16: one random frame in 65536) all 10 stay at the 3.3 um
+sensor messages in profile 5 (CRC-16: one random frame in 65536) all 10 stay at the 3.3 um
 of the run without babbler.
 """
 import can
@@ -18,6 +18,8 @@ from hydrahil.nodes.plant_node import PlantState
 
 SEEDS = 10
 BOUND_M = 1e-4  # largest deviation a babbler may cause [m]
+#: Messages of the matrix the babbler spreads its frames over; one of them is the plant's command.
+MESSAGES = len(cantools.database.load_file(str(VALVE_CYLINDER.dbc)).messages)
 
 
 def test_random_payloads_on_the_matrix_ids_do_not_move_the_piston():
@@ -25,7 +27,7 @@ def test_random_payloads_on_the_matrix_ids_do_not_move_the_piston():
     assert quiet.deviation_m < 1e-5
     for seed in range(SEEDS):
         run = run_babbler(seed, duration_s=2.0, rate_hz=2500.0)
-        assert run.plant_rejected > 900 and run.controller_rejected > 1800, run  # it did babble
+        assert run.plant_rejected > 0.8 * run.sent / MESSAGES and run.controller_rejected > 1800, run  # it babbled
         assert run.fail_safe_entries == 0 and run.stale_entries == 0, run       # and the loop kept running
         assert run.deviation_m < BOUND_M, run
 
@@ -53,7 +55,7 @@ def test_a_29_bit_impostor_of_the_command_is_foreign_to_the_plant_and_to_analyze
 
 def test_replayed_old_frames_do_not_move_the_piston():
     # every 0.4 ms one of the matrix's frames heard 100 ms or more before, sent again: valid CRC,
-    # stale counter (profile 2 everywhere: 6.1 and 6.6 mm, 78 and 97 fail-safe entries)
+    # stale counter (profile 2 everywhere: 6.1 and 6.6 mm, 78 and 97 fail-safe entries; now 0.003 mm, none)
     matrix = cantools.database.load_file(str(VALVE_CYLINDER.dbc))
     for seed in range(2):
         replayer = babbler_class()(matrix, 2500.0, seed, replay_s=0.1)

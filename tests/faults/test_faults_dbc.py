@@ -26,8 +26,8 @@ def _many_messages(count):
 HOSTILE = {
     "overlapping.dbc": (_edited(" SG_ PistonVelocity : 44|18@1-", " SG_ PistonVelocity : 38|18@1-"), "overlapping"),
     "duplicate_id.dbc": (_edited("BO_ 257 PlantPressure", "BO_ 256 PlantPressure"), "identical masked frame ids"),
-    "multiplexed.dbc": (_edited(" SG_ PressureA : 16|16@1+", " SG_ PressureA M : 16|16@1+")
-                        .replace(" SG_ PressureB : 32|16@1+", " SG_ PressureB m1 : 32|16@1+"), "is multiplexed"),
+    "multiplexed.dbc": (_edited(" SG_ PressureA : 24|16@1+", " SG_ PressureA M : 24|16@1+")
+                        .replace(" SG_ PressureB : 40|16@1+", " SG_ PressureB m1 : 40|16@1+"), "is multiplexed"),
     "no_data_id.dbc": (_edited('BA_ "E2E_DataID" BO_ 256 32;\n', "").replace('BA_DEF_DEF_ "E2E_DataID" 0;\n', ""),
                        "no E2E_DataID"),
     "no_cycle_time.dbc": (_edited('BA_ "GenMsgCycleTime" BO_ 256 1;', 'BA_ "GenMsgCycleTime" BO_ 256 0;'),

@@ -46,14 +46,15 @@ def test_every_message_round_trips_through_plain_cantools(codec):
 
 
 def test_out_of_range_saturates_and_is_counted_never_wraps(codec):
-    pressure = codec.by_name["PlantPressure"]
-    inbox = FrameInbox([pressure])
-    payload = pressure.encode({"PressureA": 900.0, "PressureB": -3.0, "SpoolPosition": 130.0})
+    pressure, spool = codec.by_name["PlantPressure"], codec.by_name["PlantSpool"]
+    inbox = FrameInbox([pressure, spool])
+    payload = pressure.encode({"PressureA": 900.0, "PressureB": -3.0})
     decoded = inbox.accept(pressure.frame_id, False, payload)[1]
     assert decoded["PressureA"] == pytest.approx(600.0)
     assert decoded["PressureB"] == 0.0
-    assert decoded["SpoolPosition"] == pytest.approx(100.0)
-    assert pressure.saturations == {"PressureA": 1, "PressureB": 1, "SpoolPosition": 1}
+    assert inbox.accept(spool.frame_id, False, spool.encode({"SpoolPosition": 130.0}))[1]["SpoolPosition"] == \
+        pytest.approx(100.0)
+    assert pressure.saturations == {"PressureA": 1, "PressureB": 1} and spool.saturations == {"SpoolPosition": 1}
 
 
 def test_non_finite_value_is_refused(codec):
@@ -88,12 +89,12 @@ def test_bad_crc_repeated_counter_and_wrong_length_are_rejected_and_counted(code
 
 
 def test_wrong_data_id_fails_crc(codec):
-    motion = codec.by_name["PlantMotion"]
-    pressure = codec.by_name["PlantPressure"]
-    payload = motion.encode({"PistonPosition": 0.1, "PistonVelocity": 0.0})
-    inbox = FrameInbox([pressure])
-    # a motion payload presented under the pressure frame's id (other data id) is rejected
-    assert inbox.accept(pressure.frame_id, False, payload) is None
+    command, spool = codec.by_name["ValveCommandFrame"], codec.by_name["PlantSpool"]
+    payload = command.encode({"ValveCommand": 10.0})
+    inbox = FrameInbox([spool])
+    # a command payload presented under the spool frame's id (same length, other data id) is rejected
+    assert len(payload) == spool.length
+    assert inbox.accept(spool.frame_id, False, payload) is None
     assert inbox.rejected["crc"] == 1
 
 

@@ -44,7 +44,7 @@ def test_contract_signals_units_resolution_and_cycle_times():
 
 
 def test_missing_contract_signal_is_refused(tmp_path):
-    path = _variant(tmp_path, " SG_ PressureB : 32|16@1+ (0.01,0) [0|600] \"bar\" Controller\n", "")
+    path = _variant(tmp_path, " SG_ PressureB : 40|16@1+ (0.01,0) [0|600] \"bar\" Controller\n", "")
     with pytest.raises(DbcError, match="PressureB"):
         load_matrix(VALVE_CYLINDER, path)
 
@@ -109,7 +109,7 @@ def test_a_cycle_time_given_only_as_the_dbc_default_is_the_cycle_time(tmp_path):
     defaulted = load_matrix(VALVE_CYLINDER, _without_status_cycle_times(tmp_path))
     assert defaulted.by_name["PlantStatus"].cycle_s == defaulted.by_name["ControllerStatus"].cycle_s == 0.01
     assert {c.name: c.cycle_s for c in defaulted.by_name.values()} == {c.name: c.cycle_s for c in shipped.by_name.values()}
-    assert bus_load(defaulted, 1_000_000)[1] == pytest.approx(0.402)  # 0.375 when the default was read as 0
+    assert bus_load(defaulted, 1_000_000)[1] == pytest.approx(0.497)  # 0.470 when the default was read as 0
 
 
 def test_status_frames_follow_a_default_cycle_time_in_a_run(tmp_path):
@@ -131,17 +131,17 @@ def test_status_frames_follow_a_default_cycle_time_in_a_run(tmp_path):
 def test_e2e_attributes_fall_back_to_the_dbc_defaults_then_to_the_code_defaults(tmp_path):
     from hydrahil.matrix.e2e import MAX_DELTA_COUNTER_INIT
 
-    path = _variant(tmp_path, 'BA_ "E2E_DataID" BO_ 257 33;\n', 'BA_ "E2E_MaxDeltaCounterInit" BO_ 128 3;\n')
+    path = _variant(tmp_path, 'BA_ "E2E_DataID" BO_ 384 48;\n', 'BA_ "E2E_MaxDeltaCounterInit" BO_ 128 3;\n')
     path.write_text(path.read_text().replace('BA_DEF_DEF_ "E2E_DataID" 0;', 'BA_DEF_DEF_ "E2E_DataID" 99;'))
     codec = MatrixCodec(path)
-    assert codec.by_name["PlantPressure"].data_id == 99 and codec.by_name["PlantMotion"].data_id == 32
-    # profile 5 (command, motion): MaxDeltaCounter is the profile-2 first window, MaxDeltaCounterInit + 1
+    assert codec.by_name["PlantStatus"].data_id == 99 and codec.by_name["PlantMotion"].data_id == 32
+    # profile 5 (command, sensors): MaxDeltaCounter is the profile-2 first window, MaxDeltaCounterInit + 1
     assert codec.by_name["ValveCommandFrame"].receiver().max_delta_counter_init == 3 + 1   # the message's value
     assert codec.by_name["PlantMotion"].receiver().max_delta_counter_init == 1 + 1         # the DBC's default
-    assert codec.by_name["PlantPressure"].receiver().max_delta_counter_init == 1           # profile 2
+    assert codec.by_name["PlantStatus"].receiver().max_delta_counter_init == 1             # profile 2
     bare = _variant(tmp_path, 'BA_DEF_ BO_ "E2E_MaxDeltaCounterInit" INT 0 15;\n', "", name="bare.dbc")
     bare.write_text(bare.read_text().replace('BA_DEF_DEF_ "E2E_MaxDeltaCounterInit" 1;\n', ""))
-    assert MatrixCodec(bare).by_name["PlantPressure"].receiver().max_delta_counter_init == MAX_DELTA_COUNTER_INIT
+    assert MatrixCodec(bare).by_name["PlantStatus"].receiver().max_delta_counter_init == MAX_DELTA_COUNTER_INIT
     assert MatrixCodec(bare).by_name["PlantMotion"].receiver().max_delta_counter_init == MAX_DELTA_COUNTER_INIT + 1
 
 

@@ -146,6 +146,7 @@ def test_hydrahil_plant_with_minimal_controller(start, netns):
     assert c["crc_failures"] == c["length_failures"] == c["counter_repeats"] == 0, c
     assert c["frames_by_message"]["PlantMotion"] >= 0.95 * p["cycles"], c
     assert c["frames_by_message"]["PlantPressure"] >= 0.95 * p["cycles"], c
+    assert c["frames_by_message"]["PlantSpool"] >= 0.95 * p["cycles"], c
     assert c["frames_by_message"]["PlantStatus"] >= 0.09 * p["cycles"], c
     assert 1 in c["plant_states"], c                          # the plant reported Running
     assert c["last_plant_status"]["RejectedCrc"] == 0, c

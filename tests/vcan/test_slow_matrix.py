@@ -37,7 +37,7 @@ def test_slow_matrix_is_the_matrix_with_20_times_the_cycles(slow_dbc):
         assert b.dbc.attributes["E2E_DataID"].value == a.dbc.attributes["E2E_DataID"].value
         assert b.cycle_time == 20 * a.cycle_time
     assert {m.name: m.cycle_time for m in slow.messages} == {
-        "ValveCommandFrame": 20, "PlantMotion": 20, "PlantPressure": 20, "PlantStatus": 200, "ControllerStatus": 200}
+        "ValveCommandFrame": 20, "PlantMotion": 20, "PlantPressure": 20, "PlantSpool": 20, "PlantStatus": 200, "ControllerStatus": 200}
 
 
 def test_robust_pi_is_designed_for_20ms_and_stable_on_the_guest_plant(slow_dbc):
