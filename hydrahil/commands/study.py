@@ -61,8 +61,8 @@ def run(args: argparse.Namespace) -> int:
             load_matrix(VALVE_CYLINDER, dbc)
     points = [study.StudyPoint(int(b), c, r, dbc, base)
               for dbc in matrices for r in args.resolutions for c in args.cycles_ms for b in args.bitrates]
-    common.load_compiled_loop([study.point_spec(p) for p in points], "study")  # before the pool forks
-    with executor(args) as pool:
+    with executor(args) as pool:   # a process pool forks at its first task: the loop is loaded before
+        common.load_compiled_loop([study.point_spec(p) for p in points], "study")
         results = study.run_study(points, executor=pool, progress=progress_reporter(time.perf_counter(), "points"))
     if args.plot.lower() != "none":
         study.plot_study(results, args.plot)

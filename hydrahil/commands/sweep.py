@@ -121,8 +121,8 @@ def run(args: argparse.Namespace) -> int:
                             reference=args.reference, duration_s=args.duration,
                             link=common.link_model_options(args))
     check_runs(runs)
-    compiled = common.load_compiled_loop([run.spec() for run in runs], "sweep")  # before the pool forks
-    with executor(args) as pool:
+    with executor(args) as pool:   # a process pool forks at its first task: the loop is loaded before
+        compiled = common.load_compiled_loop([run.spec() for run in runs], "sweep")
         chunk = args.chunk or max(1, len(runs) // (4 * (args.workers or _cpus())))
         started = time.perf_counter()
         results = sweep.run_sweep(runs, pool, chunk, progress=progress_reporter(started))

@@ -265,3 +265,14 @@ def test_every_emulated_device_can_start_unconfigured_and_get_its_node_id():
     for device in devices.values():
         assert device.nmt_state == "PRE-OPERATIONAL"
         assert device.integer(0x1800, 1) & 0x7FF == 0x180 + device.node_id
+
+
+def test_a_short_lss_request_is_counted_and_the_next_one_answered():
+    from hydrahil.devices.slave.lss import LssSlave
+
+    replies = []
+    slave = LssSlave(lambda: (1, 2, 3, 4), UNCONFIGURED, {1000}, 1000, replies.append, lambda node_id: None)
+    slave.on_request(b"\x04\x01")                           # switch state global, cut short
+    assert slave.counts["malformed"] == 1 and slave.state == WAITING and replies == []
+    slave.on_request(bytes([0x04, 0x01, 0, 0, 0, 0, 0, 0]))  # the same, whole: configuration state
+    assert slave.state == CONFIGURATION and slave.counts["requests"] == 1

@@ -101,10 +101,10 @@ class LssSlave:
         self.active_node_id = self.pending_node_id
 
     def on_request(self, data: bytes) -> None:
-        """An LSS request from the master (``data``, 8 bytes); ``ValueError`` if it is not 8 bytes long."""
+        """An LSS request from the master (``data``, 8 bytes); one of another length is counted malformed."""
         if len(data) != 8:
             self.counts["malformed"] += 1
-            raise ValueError(f"LSS request of {len(data)} bytes")
+            return
         self.counts["requests"] += 1
         cs = data[0]
         value = struct.unpack_from("<L", data, 1)[0]
