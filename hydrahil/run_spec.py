@@ -538,14 +538,22 @@ class RunSpec:
         return 0.5 * max(self.codec.by_name[n].cycle_s for n in self.drive.sensor_messages)
 
     def device_nodes(self) -> dict:
-        """The drive's nodes by name, fresh: each device of the topology (the valve first), else ``{"plant": ...}``."""
+        """The drive's nodes by name, fresh: each device of the topology (the valve first, then the
+        DBC's sensor devices, then the CiA 404 transducers beside them), else ``{"plant": ...}``."""
         topology = self.topology
         if topology is None:
             return {"plant": self.plant_node()}
+        from hydrahil.bus.node import TickedNode
+        from hydrahil.devices.cia404 import build_transducers
         from hydrahil.nodes.device_node import build_device_nodes
+        from hydrahil.nodes.plant_node import PlantNode
         drive = self.drive
         plant = drive.make_plant(params=dict(self.params), x0=self.x0)
-        nodes = build_device_nodes(drive, self.codec, topology, plant, self.timeout_cycles, record=self.record)
+        nodes: dict[str, TickedNode] = dict(build_device_nodes(drive, self.codec, topology, plant,
+                                                               self.timeout_cycles, record=self.record))
+        valve = nodes[topology.valve.name]
+        assert isinstance(valve, PlantNode), "the valve device integrates the plant"
+        nodes.update(build_transducers(topology.devices, valve.sample))
         self.check_trace(min(node.period_s for node in nodes.values()))
         self.ready_kernels()
         return nodes

@@ -199,3 +199,26 @@ def test_extrapolate_carries_a_reading_older_than_the_window_to_the_step():
     assert seen[1]["PressureA"] == pytest.approx(20.0)
     assert seen[2]["PressureA"] == pytest.approx(31.0, abs=0.1)  # 20 bar at 1 ms, 10 bar/ms, to 2.1 ms
     assert controller.pairings_extrapolated == 1
+
+
+def test_cia404_transducers_of_a_topology_run_beside_the_dbc_devices(tmp_path):
+    """A mixed bus: the foreign DBC's devices and two CiA 404 transducers on the same plant."""
+    from hydrahil.metrics.report import tracking_summary
+
+    text = Path(SPLIT).read_text().replace('dbc = "foreign_cylinder.dbc"', f'dbc = "{DATA / "foreign_cylinder.dbc"}"')
+    text += "".join(f'\n[[device]]\nname = "pressure-{port.lower()}"\nkind = "cia404"\nport = "{port}"\n'
+                    f"node_id = {node_id}\n" for port, node_id in (("A", 21), ("B", 22)))
+    binding = tmp_path / "mixed.toml"
+    binding.write_text(text)
+    spec = RunSpec(binding=str(binding), clock="virtual", duration_s=1.0, reference="step:0.1")
+    nodes, controller = spec.device_nodes(), spec.controller_node()
+    assert list(nodes) == ["valve", "position", "pressure", "pressure-a", "pressure-b"]
+    recorder = Recorder()
+    drive_nodes({**nodes, "controller": controller}, CanLink(1_000_000), 1.0, logger=recorder)
+    boot_ups = [can_id for (can_id, _), data in zip(recorder.frames, recorder.data, strict=True)
+                if can_id in (0x715, 0x716) and data == b"\x00"]
+    assert sorted(boot_ups) == [0x715, 0x716]                                   # each booted once
+    plant = nodes["valve"].plant.sensors()
+    for name, port in (("pressure-a", "A"), ("pressure-b", "B")):               # 0.01 bar per increment
+        assert nodes[name].integer(0x9130, 1) * 0.01 == pytest.approx(plant[f"Pressure{port}"], abs=0.5)
+    assert abs(tracking_summary(controller, 1.0)["final_error"]) < 2e-3       # the DBC loop is undisturbed
