@@ -103,7 +103,7 @@ def test_j1939_matrix_whose_node_sends_from_the_null_address(tmp_path):
 
     path = tmp_path / "null_address.dbc"
     text = (DBC_DIR / "valve_cylinder_j1939.dbc").read_text()
-    for frame_id in (2365526064, 2365526320, 2566856752):  # the plant's frames, source address 0x30
+    for frame_id in (2365526064, 2365526320, 2365526576, 2566856752):  # the plant's frames, source address 0x30
         text = text.replace(str(frame_id), str(frame_id - 0x30 + 0xFE))
     path.write_text(text)
     assert_one_line_error(hydrahil("demo", "--dbc", str(path), "--duration", "0.05", "--plot", "none"),

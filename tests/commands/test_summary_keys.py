@@ -11,7 +11,7 @@ def test_a_j1939_lockstep_demo_names_its_bus_load_by_its_bit_rate_and_has_no_ech
     assert main(["demo", "--clock", "virtual", "--model", "valve-cylinder-j1939", "--link-bitrate", "250000",
                  "--duration", "0.5", "--plot", "none", "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert 0.4 < summary["bus_load_250kbit_worst_case"] < 0.5          # 45.3 % (README)
+    assert 0.5 < summary["bus_load_250kbit_worst_case"] < 0.6          # 58.3 % (README)
     assert not [key for key in summary if "1mbit" in key or key.startswith("echo_") or "_to_echo_" in key]
 
 
