@@ -39,6 +39,10 @@ KEPT_TICKS = 0.5
 #: of it. Real time on a loaded host: 1.034 ms was seen for a 1 ms device with 699 of 2730
 #: ticks overrun. The drift itself (ppm) is checked exactly in lockstep (tests/nodes/test_topology.py).
 PERIOD_TOLERANCE = 0.1
+#: Spacings of at least this many periods hold a skipped tick (the summary counts those); the
+#: period is judged on the others. On a host losing time to others, 843 of 2231 ticks overrun
+#: put the median of all spacings at 1.11-1.35 ms for a 1 ms device.
+SKIPPED_TICK = 1.5
 
 
 def run_split(netns, binding: Path, log: Path) -> tuple[dict, dict]:
@@ -91,7 +95,10 @@ def test_split_devices_and_the_foreign_controller_on_udp_multicast(netns, tmp_pa
         stamps = [f.timestamp for f in frames if f.arbitration_id == message.frame_id and f.is_rx]
         assert len(stamps) >= KEPT_TICKS * PLANT_S / cycle_s, (name, len(stamps), report)
         assert all(f.is_extended_id for f in frames if f.arbitration_id == message.frame_id), name
-        assert np.median(np.diff(stamps)) == pytest.approx(period_s, rel=PERIOD_TOLERANCE), (name, report)
+        spacing = np.diff(stamps)
+        consecutive = spacing[spacing < SKIPPED_TICK * period_s]    # a skipped tick is counted, not timed
+        assert len(consecutive) >= KEPT_TICKS * len(spacing), (name, len(consecutive), len(spacing), report)
+        assert np.median(consecutive) == pytest.approx(period_s, rel=PERIOD_TOLERANCE), (name, report)
 
     # The step tracked in mm on the wire: the controller's last position and the log's.
     position = db.get_message_by_name("CYL_POS")
