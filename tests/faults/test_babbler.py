@@ -8,6 +8,8 @@ the check after it: 10 seeded 2 s runs moved the piston 0.002-13.8 mm off its se
 sensor messages in profile 5 (CRC-16: one random frame in 65536) all 10 stay at the 3.3 um
 of the run without babbler.
 """
+import re
+
 import can
 import cantools
 
@@ -62,3 +64,20 @@ def test_replayed_old_frames_do_not_move_the_piston():
         deviation, plant, _ = run_with(replayer, duration_s=2.0)
         assert replayer.sent > 4500 and plant.inbox.rejected["wrong_sequence"] > 1000  # it did replay
         assert deviation < BOUND_M, deviation
+
+
+def test_random_payloads_on_another_id_range_are_foreign_and_harmless(tmp_path):
+    """The babbler on the matrix's messages moved 0x400 up (0x480..0x581): nothing is checked, nothing moves."""
+    def moved(line):   # the message number in BO_, CM_ BO_/SG_, BA_ ... BO_ and VAL_ lines
+        return re.sub(r"(^(?:BO_|CM_ BO_|CM_ SG_|VAL_) |BO_ )(\d+)", lambda m: f"{m[1]}{int(m[2]) + 0x400}", line)
+
+    text = "\n".join(moved(line) for line in VALVE_CYLINDER.dbc.read_text().splitlines())
+    path = tmp_path / "elsewhere.dbc"
+    path.write_text(text)
+    elsewhere = cantools.database.load_file(str(path))
+    assert min(m.frame_id for m in elsewhere.messages) == 0x480
+    babbler = babbler_class()(elsewhere, 2500.0, 0)
+    deviation, plant, controller = run_with(babbler, duration_s=2.0)
+    assert babbler.sent > 4500 and plant.inbox.foreign + controller.inbox.foreign >= babbler.sent
+    assert sum(plant.inbox.rejected.values()) == sum(controller.inbox.rejected.values()) == 0
+    assert deviation < 1e-5 and plant.fail_safe_entries == 0, deviation
