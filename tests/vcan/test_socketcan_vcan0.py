@@ -198,8 +198,12 @@ def wait_for_frame(bus: can.BusABC, frame_id: int, proc: subprocess.Popen, name:
 
 def test_plant_publishes_on_vcan0(db):
     """The plant alone: its sensor and status frames, E2E-valid and in order, decoded by cantools."""
-    motion, pressure, status = (db.get_message_by_name(n) for n in ("PlantMotion", "PlantPressure", "PlantStatus"))
-    ids = {motion.frame_id, pressure.frame_id, status.frame_id}
+    sent = [db.get_message_by_name(n) for n in ("PlantMotion", "PlantPressure", "PlantSpool", "PlantStatus")]
+    motion, status = sent[0], sent[-1]
+    ids = {m.frame_id for m in sent}
+    profile_5 = {m.frame_id for m in sent if "E2E_Profile" in m.dbc.attributes
+                 and m.dbc.attributes["E2E_Profile"].value == 5}
+    assert profile_5 == ids - {status.frame_id}   # the sensor messages; the status in profile 2
     bus = open_bus(can_filters=[{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in ids])
     try:
         plant = hydrahil("plant", "--duration", "3", "--json")
@@ -222,7 +226,7 @@ def test_plant_publishes_on_vcan0(db):
 
     by_id = {i: [f for f in frames if f.arbitration_id == i] for i in ids}
     for frame_id, seen in by_id.items():
-        five = frame_id == motion.frame_id  # E2E profile 5: counter in byte 2, mod 256
+        five = frame_id in profile_5  # E2E profile 5: counter in byte 2, mod 256; profile 2: low nibble of byte 1
         counters = [f.data[2] if five else f.data[1] & 0x0F for f in seen]
         jumps = sum((b - a) % (256 if five else 16) != 1 for a, b in itertools.pairwise(counters))
         assert jumps == 0, f"0x{frame_id:X}: {jumps} alive-counter jumps (frames lost or reordered)"
