@@ -169,6 +169,7 @@ class E2EReceiver:
     """
 
     __slots__ = (
+        "_holds_header",
         "_last",
         "after_gap",
         "cycle_s",
@@ -196,6 +197,8 @@ class E2EReceiver:
         self.data_id_mode = data_id_mode
         self.data_id = data_id
         self.length = length
+        #: A frame of this length has room for the profile's E2E header (else none can pass its CRC).
+        self._holds_header = length >= MIN_LENGTH[profile]
         self.cycle_s = cycle_s
         self.max_delta_counter_init = max_delta_counter_init
         self.sync_counter_init = sync_counter_init
@@ -219,8 +222,10 @@ class E2EReceiver:
 
         Without ``now`` (or without a cycle time) no silent cycles are counted.
         """
-        if len(data) != self.length or self.length < MIN_LENGTH[self.profile]:
-            return _LENGTH if len(data) != self.length else _CRC
+        if len(data) != self.length:
+            return _LENGTH
+        if not self._holds_header:
+            return _CRC
         payload = int.from_bytes(data, "little")
         if not e2e_intact(self.profile, payload, self.length, self.data_id, self.data_id_mode, CRC_TABLES):
             return _CRC
