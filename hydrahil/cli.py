@@ -16,11 +16,13 @@ import difflib
 import os
 import re
 import sys
+from collections.abc import Collection
 from importlib import metadata
 
+from hydrahil.commands import SUMMARIES
 from hydrahil.errors import BusError, ConfigError, HydrahilError
 
-SUBCOMMANDS = ("demo", "plant", "controller", "study", "sweep", "analyze", "busload", "tune", "matrix")
+SUBCOMMANDS = tuple(SUMMARIES)
 #: Exit code of a bad value on the command line (argparse's own).
 USAGE_ERROR = 2
 #: Exit code when stdout's reader closed the pipe (128 + SIGPIPE, as shells report it).
@@ -98,8 +100,14 @@ def _installed_version() -> str:
         return __version__
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The top-level parser with every subcommand."""
+def build_parser(full: Collection[str] | None = None) -> argparse.ArgumentParser:
+    """The top-level parser with every subcommand.
+
+    ``full``: the subcommands whose options are built (their modules imported); the others
+    are there by name and summary only. None: every one. A run builds only its own, so it
+    does not import what the other subcommands need (about 1.4 s of a 2.5 s start here,
+    half a minute on an emulated guest).
+    """
     import importlib
 
     parser = OneLineErrorParser(
@@ -111,7 +119,10 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True,
                                        parser_class=OneLineErrorParser)
     for name in SUBCOMMANDS:
-        importlib.import_module(f"hydrahil.commands.{name}").add_subparser(subparsers)
+        if full is None or name in full:
+            importlib.import_module(f"hydrahil.commands.{name}").add_subparser(subparsers)
+        else:
+            subparsers.add_parser(name, help=SUMMARIES[name])
     for words, command in _command_parsers(parser).items():
         if words:  # --debug after the subcommand too; unset there, it keeps the top level's value
             command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
@@ -122,7 +133,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point; errors print as one ``error:`` line with a non-zero exit unless --debug."""
     argv = sys.argv[1:] if argv is None else argv
-    parser = build_parser()
+    # The subcommand is the first word that is not a flag: the top level takes no values.
+    parser = build_parser(full=[word for word in argv if not word.startswith("-")][:1])
     args, extras = parser.parse_known_args(argv)
     if extras:
         refuse_unknown(_chosen_parser(parser, args), extras)

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from hydrahil.commands import common
+from hydrahil.commands import SUMMARIES, common
 from hydrahil.drives import Drive
 from hydrahil.matrix.codec import MatrixCodec
 from hydrahil.metrics import performance
@@ -25,7 +25,7 @@ CONTROLLER_REACTION = "controller reaction (last sensor frame of a set -> next c
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "analyze", help="analyse a recorded bus (.log, .asc, .blf, .csv, .trc, candump output)",
+        "analyze", help=SUMMARIES["analyze"],
         description="Decode a recording with the model's DBC (or --dbc), check E2E on every frame, "
                     "and report per-message cycle times, rejected and lost frames, the "
                     "controller's reaction time and, with --reference, the tracking metrics. "

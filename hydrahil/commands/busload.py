@@ -4,13 +4,13 @@ from __future__ import annotations
 import argparse
 
 from hydrahil.bus.busload import bus_load
-from hydrahil.commands import common
+from hydrahil.commands import SUMMARIES, common
 from hydrahil.run_spec import RANGES, RunSpec
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "busload", help="print the bus load of a CAN matrix",
+        "busload", help=SUMMARIES["busload"],
         description="Bus load of every cyclic message at its GenMsgCycleTime, with worst-case "
                     "bit stuffing and the 3-bit interframe space, at the given bit rates.")
     common.add_model_arguments(parser)

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import argparse
 
-from hydrahil.commands import common
+from hydrahil.commands import SUMMARIES, common
 from hydrahil.metrics.report import controller_summary
 
 DESCRIPTION = """Run a control law against any plant that speaks the model's DBC.
@@ -28,7 +28,7 @@ seconds; missing one, or a run in which the law never ran, is an error (exit 1).
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("controller", help="run a controller node", description=DESCRIPTION)
+    parser = subparsers.add_parser("controller", help=SUMMARIES["controller"], description=DESCRIPTION)
     common.add_bus_arguments(parser)
     common.add_model_arguments(parser, device=True)
     common.add_run_arguments(parser, None)

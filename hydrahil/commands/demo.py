@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 from hydrahil.bus.busload import bus_load
 from hydrahil.bus.j1939 import ClaimingNode
 from hydrahil.bus.transport import open_bus
-from hydrahil.commands import common
+from hydrahil.commands import SUMMARIES, common
 from hydrahil.commands.fault_options import add_fault_arguments
 from hydrahil.errors import ConfigError
 from hydrahil.lockstep_run import LockstepRun, build_lockstep
@@ -48,7 +48,7 @@ BITRATE_FOR_LOAD = 1_000_000
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("demo", help="closed loop on an in-process bus (no vcan, no root)",
+    parser = subparsers.add_parser("demo", help=SUMMARIES["demo"],
                                    description=DESCRIPTION)
     common.add_model_arguments(parser, device=True)
     common.add_run_arguments(parser, spec_default("duration_s"), traced=True)

@@ -21,7 +21,7 @@ from pathlib import Path
 from cantools.database.can import Database, Message, Signal
 
 from hydrahil.bus.busload import frame_bits_mean, frame_bits_worst_case
-from hydrahil.commands import common
+from hydrahil.commands import SUMMARIES, common
 from hydrahil.drives import DRIVES, Drive, get_drive
 from hydrahil.errors import DbcError, HydrahilError
 from hydrahil.matrix.binding import Binding, BoundMatrix, BoundSignal, bind_signal, check_needed, load_binding
@@ -35,7 +35,7 @@ SUSTAINED_LOAD_LIMIT = 0.7
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("matrix", help="check a CAN matrix (and a binding onto it) before a run",
+    parser = subparsers.add_parser("matrix", help=SUMMARIES["matrix"],
                                    description=__doc__.splitlines()[0].split(": ", 1)[1])
     actions = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
     check = actions.add_parser(

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import argparse
 
-from hydrahil.commands import common
+from hydrahil.commands import SUMMARIES, common
 from hydrahil.commands.fault_options import add_fault_arguments
 from hydrahil.errors import ConfigError
 from hydrahil.metrics.report import device_summary, plant_summary, unprotected_messages
@@ -24,7 +24,7 @@ PDOs and identity; what the profile needs and the file lacks is one error)."""
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("plant", help="run the plant emulator node", description=DESCRIPTION)
+    parser = subparsers.add_parser("plant", help=SUMMARIES["plant"], description=DESCRIPTION)
     common.add_bus_arguments(parser)
     common.add_model_arguments(parser, device=True)
     common.add_run_arguments(parser, None)

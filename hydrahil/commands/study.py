@@ -6,7 +6,7 @@ import time
 from dataclasses import replace
 
 from hydrahil import study
-from hydrahil.commands import common
+from hydrahil.commands import SUMMARIES, common
 from hydrahil.commands.executor_options import add_executor_arguments, executor
 from hydrahil.commands.sweep import progress_reporter
 from hydrahil.run_spec import RANGES, LinkSpec, spec_default
@@ -14,7 +14,7 @@ from hydrahil.run_spec import RANGES, LinkSpec, spec_default
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "study", help="sweep bit rate, controller cycle and sensor resolution in lockstep",
+        "study", help=SUMMARIES["study"],
         description="Lockstep runs of the valve-cylinder loop over a modelled CAN link for every "
                     "combination of bit rate, controller cycle and signal resolution (a factor on "
                     "every physical signal's DBC resolution), each compared with the ideal sampled "

@@ -8,7 +8,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from hydrahil import sweep
-from hydrahil.commands import common
+from hydrahil.commands import SUMMARIES, common
 from hydrahil.commands.executor_options import add_executor_arguments, executor
 from hydrahil.errors import ConfigError
 from hydrahil.run_spec import RANGES, LinkSpec, spec_default
@@ -29,8 +29,7 @@ GOAL_SIMULATED_S = 162 * 10.0
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     from hydrahil.drives import DRIVES
 
-    parser = subparsers.add_parser("sweep", help="many lockstep runs in parallel: parameters x faults x "
-                                                 "bit rates x cycles x seeds", description=DESCRIPTION)
+    parser = subparsers.add_parser("sweep", help=SUMMARIES["sweep"], description=DESCRIPTION)
     parser.add_argument("--model", default="valve-cylinder", choices=sorted(DRIVES),
                         help="emulated drive (default: %(default)s)")
     parser.add_argument("--law", default=None, help="control law (default: the model's)")

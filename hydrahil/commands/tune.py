@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hydrahil.commands import common
+from hydrahil.commands import SUMMARIES, common
 from hydrahil.commands.executor_options import add_executor_arguments, executor
 from hydrahil.errors import ConfigError
 from hydrahil.run_spec import RANGES
@@ -27,7 +27,7 @@ Each search prints the tuned gains next to the printed ones, with both costs."""
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("tune", help="robust-stability check and SCA / PSO gain searches",
+    parser = subparsers.add_parser("tune", help=SUMMARIES["tune"],
                                    description=DESCRIPTION)
     actions = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
 
