@@ -15,18 +15,21 @@ import numpy as np
 def held_signal(dt: float, inputs: Mapping[str, Sequence[float]]) -> np.ndarray:
     """FMPy input table: ``inputs[name][k]`` held over ``[k dt, (k+1) dt)`` [s].
 
-    Every sequence has the same length ``n``; the table has a row at the start and the
-    end of every step, so the change at ``k dt`` is a discontinuity.
+    Every sequence has the same length ``n``. The table has a row at the start and the end
+    of every run of steps whose inputs do not change, so each change is a discontinuity
+    (a time event of Model Exchange) and nothing else is.
     """
     names = list(inputs)
-    values = np.array([inputs[n] for n in names], dtype=float)
+    values = np.array([inputs[n] for n in names], dtype=float).reshape(len(names), -1)
     n = values.shape[1]
-    rows = np.empty(2 * n, dtype=[("time", float)] + [(name, float) for name in names])
-    rows["time"][0::2] = dt * np.arange(n)
-    rows["time"][1::2] = dt * np.arange(1, n + 1)
+    starts = [0, *(k for k in range(1, n) if not np.array_equal(values[:, k], values[:, k - 1]))]
+    ends = [*starts[1:], n]
+    rows = np.empty(2 * len(starts), dtype=[("time", float)] + [(name, float) for name in names])
+    rows["time"][0::2] = dt * np.array(starts)
+    rows["time"][1::2] = dt * np.array(ends)
     for name, column in zip(names, values, strict=True):
-        rows[name][0::2] = column
-        rows[name][1::2] = column
+        rows[name][0::2] = column[starts]
+        rows[name][1::2] = column[starts]
     return rows
 
 

@@ -36,7 +36,7 @@ static void model_reset(ModelValues* m) {
     memset(m, 0, sizeof(*m));
     r[VR_BETA] = 1e9; r[VR_VOLUME] = 1e-3; r[VR_PUMP_FLOW] = 2e-5; r[VR_P_LOW] = 10e6; r[VR_P_HIGH] = 12e6;
     r[VR_T_ENABLE] = 0.1; r[VR_MAX_STEP] = 1e-3;
-    r[VR_P] = 5e6;
+    r[VR_P] = 5.25e6;  /* switchings fall a third of a millisecond off the 1 ms grid */
 }
 
 static void model_update(ModelValues* m) {

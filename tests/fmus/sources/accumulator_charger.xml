@@ -22,7 +22,7 @@
     <!-- 1 --><ScalarVariable name="demand" valueReference="0" causality="input" variability="continuous" description="flow drawn by the consumer"><Real start="0" unit="m3/s" displayUnit="l/min"/></ScalarVariable>
     <!-- 2 --><ScalarVariable name="pressure" valueReference="1" causality="output" variability="continuous" description="accumulator pressure"><Real unit="Pa" displayUnit="bar"/></ScalarVariable>
     <!-- 3 --><ScalarVariable name="net_flow" valueReference="2" causality="output" variability="continuous" description="pump flow less demand: direct feedthrough of the input"><Real unit="m3/s" displayUnit="l/min"/></ScalarVariable>
-    <!-- 4 --><ScalarVariable name="p" valueReference="3" causality="local" variability="continuous" initial="exact" description="accumulator pressure state"><Real start="5e6" unit="Pa"/></ScalarVariable>
+    <!-- 4 --><ScalarVariable name="p" valueReference="3" causality="local" variability="continuous" initial="exact" description="accumulator pressure state"><Real start="5.25e6" unit="Pa"/></ScalarVariable>
     <!-- 5 --><ScalarVariable name="der(p)" valueReference="4" causality="local" variability="continuous"><Real derivative="4" unit="Pa/s"/></ScalarVariable>
     <!-- 6 --><ScalarVariable name="beta" valueReference="5" causality="parameter" variability="fixed" description="bulk modulus of the charged volume"><Real start="1e9" unit="Pa"/></ScalarVariable>
     <!-- 7 --><ScalarVariable name="V" valueReference="6" causality="parameter" variability="fixed" description="charged volume"><Real start="1e-3" unit="m3"/></ScalarVariable>
