@@ -139,3 +139,38 @@ def test_hydrahil_plant_follows_the_fmus(c_cylinder_fmu, reference):
     fmu = run(c_cylinder_fmu, fmi_type="CoSimulation")
     assert relative_error(np.array(states), reference).max() < 1e-3
     assert relative_error(np.array(states), fmu).max() < 1e-3
+
+
+def test_c_fmu_state_restored_repeats_the_run_bit_for_bit(c_cylinder_fmu, tmp_path):
+    """``canGetAndSetFMUstate``: a state saved after 50 steps, restored (also through its
+    serialized bytes), gives the same next 50 steps to the bit."""
+    description = fmpy.read_model_description(str(c_cylinder_fmu))
+    refs = {v.name: v.valueReference for v in description.modelVariables}
+    assert description.coSimulation.canGetAndSetFMUstate and description.coSimulation.canSerializeFMUstate
+    fmu = fmpy.instantiate_fmu(fmpy.extract(str(c_cylinder_fmu), str(tmp_path)), description,
+                               fmi_type="CoSimulation")
+    outputs = [refs[name] for name in OUTPUTS]
+
+    def steps(first: int, last: int) -> list[list[float]]:
+        rows = []
+        for k in range(first, last):
+            fmu.setReal([refs["spool"], refs["load_force"]], [SPOOL[k], LOAD_FORCE[k]])
+            fmu.doStep(currentCommunicationPoint=k * DT, communicationStepSize=DT)
+            rows.append(fmu.getReal(outputs))
+        return rows
+
+    try:
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        steps(0, 50)
+        saved = fmu.getFMUstate()
+        first = steps(50, 100)
+        fmu.setFMUstate(saved)
+        assert steps(50, 100) == first
+        fmu.setFMUstate(fmu.deSerializeFMUstate(fmu.serializeFMUstate(saved)))
+        assert steps(50, 100) == first
+        fmu.freeFMUstate(saved)
+        fmu.terminate()
+    finally:
+        fmu.freeInstance()
