@@ -67,6 +67,7 @@ def build_c_fmu(name: str, out_dir: Path) -> Path:
 def build_modelica_fmu(name: str, out_dir: Path) -> Path:
     """``NAME.fmu`` from model ``NAME`` of ``sources/NAME.mo``: rumoca's ``fmi2`` target (Model
     Exchange, and a forward-Euler Co-Simulation of its own), compiled by gcc at -O2."""
+    import fmpy
     import rumoca
     from fmpy.util import create_zip_archive
 
@@ -74,9 +75,10 @@ def build_modelica_fmu(name: str, out_dir: Path) -> Path:
     shutil.rmtree(unzipped, ignore_errors=True)
     rumoca.load(str(SOURCES / f"{name}.mo"), model=name).codegen("fmi2").save_all(str(unzipped))
     (unzipped / "build.sh").unlink()  # rumoca's packing script; the same gcc line runs here
-    binaries = unzipped / "binaries" / "linux64"
+    binaries = unzipped / "binaries" / fmpy.platform
     binaries.mkdir(parents=True)
-    subprocess.run(["gcc", "-shared", "-fPIC", C_FLAGS, "-o", str(binaries / f"{name}.so"),
+    library = binaries / f"{name}{fmpy.sharedLibraryExtension}"
+    subprocess.run(["gcc", "-shared", "-fPIC", C_FLAGS, "-o", str(library),
                     str(unzipped / "sources" / f"{name}.c"), "-lm"], check=True, capture_output=True)
     fmu = out_dir / f"{name}.fmu"
     create_zip_archive(fmu, unzipped)

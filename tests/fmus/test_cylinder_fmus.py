@@ -26,6 +26,7 @@ import fmpy
 import fmpy.validation
 import numpy as np
 import pytest
+from fmpy.fmi1 import FMICallException
 from fmpy.model_description import ValidationError
 from held_inputs import simulate_held
 from scipy.integrate import solve_ivp
@@ -174,3 +175,10 @@ def test_c_fmu_state_restored_repeats_the_run_bit_for_bit(c_cylinder_fmu, tmp_pa
         fmu.terminate()
     finally:
         fmu.freeInstance()
+
+
+def test_c_fmu_step_with_a_value_not_finite_returns_fmi2error(c_cylinder_fmu):
+    """The frame checks every value after a step: a parameter set to NaN makes ``fmi2DoStep``
+    return ``fmi2Error`` (what an FMU plant must turn into a fail-safe)."""
+    with pytest.raises(FMICallException, match=r"fmi2DoStep failed with status 3 \(error\)"):
+        run(c_cylinder_fmu, fmi_type="CoSimulation", start_values={"beta": float("nan")})
