@@ -2,6 +2,7 @@
 from fmu_builders import (  # noqa: F401
     c_accumulator_fmu,
     c_cylinder_fmu,
+    modelica_cylinder_fmi3_fmu,
     modelica_cylinder_fmu,
     python_amplifier_fmu,
 )

@@ -64,18 +64,18 @@ def build_c_fmu(name: str, out_dir: Path) -> Path:
     return fmu
 
 
-def build_modelica_fmu(name: str, out_dir: Path) -> Path:
-    """``NAME.fmu`` from model ``NAME`` of ``sources/NAME.mo``: rumoca's ``fmi2`` target (Model
-    Exchange, and a forward-Euler Co-Simulation of its own), compiled by gcc at -O2."""
+def build_modelica_fmu(name: str, out_dir: Path, target: str = "fmi2") -> Path:
+    """``NAME.fmu`` from model ``NAME`` of ``sources/NAME.mo``: rumoca's ``fmi2`` (or ``fmi3``)
+    target, Model Exchange and a forward-Euler Co-Simulation of its own, compiled by gcc at -O2."""
     import fmpy
     import rumoca
     from fmpy.util import create_zip_archive
 
     unzipped = out_dir / f"{name}.unzipped"
     shutil.rmtree(unzipped, ignore_errors=True)
-    rumoca.load(str(SOURCES / f"{name}.mo"), model=name).codegen("fmi2").save_all(str(unzipped))
+    rumoca.load(str(SOURCES / f"{name}.mo"), model=name).codegen(target).save_all(str(unzipped))
     (unzipped / "build.sh").unlink()  # rumoca's packing script; the same gcc line runs here
-    binaries = unzipped / "binaries" / fmpy.platform
+    binaries = unzipped / "binaries" / (fmpy.platform if target == "fmi2" else fmpy.platform_tuple)
     binaries.mkdir(parents=True)
     library = binaries / f"{name}{fmpy.sharedLibraryExtension}"
     subprocess.run(["gcc", "-shared", "-fPIC", C_FLAGS, "-o", str(library),
@@ -83,6 +83,11 @@ def build_modelica_fmu(name: str, out_dir: Path) -> Path:
     fmu = out_dir / f"{name}.fmu"
     create_zip_archive(fmu, unzipped)
     return fmu
+
+
+def build_modelica_fmi3_fmu(name: str, out_dir: Path) -> Path:
+    """:func:`build_modelica_fmu` with rumoca's ``fmi3`` target."""
+    return build_modelica_fmu(name, out_dir, target="fmi3")
 
 
 def build_python_fmu(name: str, out_dir: Path) -> Path:
@@ -113,6 +118,9 @@ def fmu_fixture(builder: Callable[[str, Path], Path], name: str, *programs: str,
 
 #: The Modelica valve-controlled cylinder by rumoca (FMI 2.0 ME + Euler CS).
 modelica_cylinder_fmu = fmu_fixture(build_modelica_fmu, "ValveCylinder", "gcc", modules=("rumoca", "fmpy"))
+#: The same model by rumoca's FMI 3.0 target: an FMU a plant must refuse (FMPy's validation lists
+#: 35 problems, its binary lacks ``fmi3ActivateModelPartition``).
+modelica_cylinder_fmi3_fmu = fmu_fixture(build_modelica_fmi3_fmu, "ValveCylinder", "gcc", modules=("rumoca", "fmpy"))
 #: The C valve-controlled cylinder (FMI 2.0 ME + RK4 CS).
 c_cylinder_fmu = fmu_fixture(build_c_fmu, "valve_cylinder", "gcc", "cmake", modules=("fmpy",))
 #: The C accumulator charging circuit: time event, state events, discrete states, direct feedthrough.
