@@ -35,12 +35,16 @@ FRAME = "fmi2_frame.c"
 C_FLAGS = "-O2"
 
 
-def missing_tools(*programs: str, modules: tuple[str, ...] = ()) -> str | None:
-    """Why the tool chain cannot run (``None`` when it can): a program off the PATH or a
-    Python package not installed."""
+def require_tools(*programs: str, modules: tuple[str, ...] = ()) -> None:
+    """Skip the calling test where a program is off the PATH or a Python package is not
+    installed, with the reason; fail instead under ``CI``."""
     absent = [p for p in programs if shutil.which(p) is None]
     absent += [m for m in modules if importlib.util.find_spec(m) is None]
-    return f"{', '.join(absent)} not found: the test FMU cannot be built" if absent else None
+    if absent:
+        reason = f"{', '.join(absent)} not found: the test FMU cannot be built"
+        if os.environ.get("CI"):
+            pytest.fail(reason)
+        pytest.skip(reason)
 
 
 def build_c_fmu(name: str, out_dir: Path) -> Path:
@@ -106,11 +110,7 @@ def fmu_fixture(builder: Callable[[str, Path], Path], name: str, *programs: str,
     """
     @pytest.fixture(scope="session")
     def fixture(tmp_path_factory) -> Path:
-        reason = missing_tools(*programs, modules=modules)
-        if reason:
-            if os.environ.get("CI"):
-                pytest.fail(reason)
-            pytest.skip(reason)
+        require_tools(*programs, modules=modules)
         return builder(name, tmp_path_factory.mktemp(name))
 
     return fixture
