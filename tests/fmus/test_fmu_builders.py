@@ -17,5 +17,6 @@ def test_a_missing_program_skips_with_its_name(monkeypatch):
 
 def test_a_missing_package_fails_under_ci(monkeypatch):
     monkeypatch.setenv("CI", "true")
-    with pytest.raises(pytest.fail.Exception, match="no_such_package not found"):
+    with pytest.raises((pytest.fail.Exception, pytest.skip.Exception), match="no_such_package not found") as stopped:
         require_tools(modules=("fmpy", "no_such_package"))
+    assert stopped.type is pytest.fail.Exception
