@@ -48,17 +48,25 @@ def require_tools(*programs: str, modules: tuple[str, ...] = ()) -> None:
 
 
 def build_c_fmu(name: str, out_dir: Path) -> Path:
-    """``NAME.fmu`` from ``sources/NAME.xml`` and ``sources/NAME.c``, its binary built by
-    ``fmpy.build.build_platform_binary`` with gcc at -O2; the sources stay in the FMU."""
-    from fmpy.build import build_platform_binary
-    from fmpy.util import create_zip_archive
-
+    """``NAME.fmu`` from ``sources/NAME.xml`` and ``sources/NAME.c`` (with the frame and the
+    shared headers), its binary built by ``fmpy.build`` with gcc at -O2."""
     unzipped = out_dir / f"{name}.unzipped"
     shutil.rmtree(unzipped, ignore_errors=True)
     (unzipped / "sources").mkdir(parents=True)
     shutil.copy(SOURCES / f"{name}.xml", unzipped / "modelDescription.xml")
-    for source in (f"{name}.c", FRAME):
-        shutil.copy(SOURCES / source, unzipped / "sources" / source)
+    shutil.copy(SOURCES / f"{name}.c", unzipped / "sources")
+    return compile_and_pack(name, unzipped, out_dir)
+
+
+def compile_and_pack(name: str, unzipped: Path, out_dir: Path) -> Path:
+    """``out_dir/NAME.fmu`` from the unzipped source FMU: the frame and the shared headers copied
+    into its ``sources/``, its binary built by ``fmpy.build.build_platform_binary`` (CMake, gcc
+    -O2); the sources stay in the FMU."""
+    from fmpy.build import build_platform_binary
+    from fmpy.util import create_zip_archive
+
+    for shared in (SOURCES / FRAME, *sorted(SOURCES.glob("*.h"))):
+        shutil.copy(shared, unzipped / "sources")
     build_dir = out_dir / f"{name}.cmake"
     build_dir.mkdir(exist_ok=True)
     build_platform_binary(unzipped, build_dir, cmake_options={"CMAKE_C_FLAGS_RELEASE:STRING": C_FLAGS,
