@@ -102,6 +102,86 @@ def build_modelica_fmi3_fmu(name: str, out_dir: Path) -> Path:
     return build_modelica_fmu(name, out_dir, target="fmi3")
 
 
+#: Variables of the template cylinder: name, causality, variability, start, unit, description
+#: (the template writes no unit attributes: the unit goes into the description).
+TEMPLATE_CYLINDER_VARIABLES = (
+    ("time", "independent", "continuous", None, "s", "simulation time"),
+    ("spool", "input", "continuous", "0", "m", "spool position command, clipped to +-xv_max"),
+    ("load_force", "input", "continuous", "0", "N", "external load force against the piston"),
+    ("position", "output", "continuous", None, "m", "piston position"),
+    ("velocity", "output", "continuous", None, "m/s", "piston velocity"),
+    ("pressure_a", "output", "continuous", None, "Pa", "chamber A pressure"),
+    ("pressure_b", "output", "continuous", None, "Pa", "chamber B pressure"),
+    *((name, "parameter", "fixed", start, unit, description) for name, start, unit, description in (
+        ("Ps", "17e6", "Pa", "supply pressure"), ("Pt", "0", "Pa", "tank pressure"),
+        ("m", "12.3", "kg", "moving mass"), ("d", "250", "N.s/m", "viscous friction"),
+        ("beta", "689e6", "Pa", "bulk modulus of the oil"), ("k", "30e3", "N/m", "load stiffness"),
+        ("A", "6.33e-4", "m2", "piston area, both sides"), ("V0", "88.7e-6", "m3", "line volume per side"),
+        ("rho", "847", "kg/m3", "oil density"), ("Cd", "0.6", None, "discharge coefficient"),
+        ("w", "20.75e-3", "m", "orifice area gradient"), ("L", "0.5", "m", "stroke"),
+        ("dp_lam", "1e5", "Pa", "laminar transition of the orifice"), ("xv_max", "1e-3", "m", "rated spool opening"),
+        ("max_step", "1e-5", "s", "longest RK4 substep"))),
+)
+
+#: The template's placeholder bodies and what replaces them (the user's edits of ``sources/model.c``).
+TEMPLATE_EDITS = (
+    ("fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {\n    UNUSED(instance);\n    return fmi3OK;\n}",
+     '#include "valve_cylinder_fmi3_step.c"\n\n'
+     "fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {\n"
+     "    cylinder_initialize((Model*)instance);\n    return fmi3OK;\n}"),
+    ("    UNUSED(instance);\n    UNUSED(currentCommunicationPoint);\n    UNUSED(communicationStepSize);\n"
+     "    UNUSED(noSetFMUStatePriorToCurrentPoint);\n    UNUSED(eventHandlingNeeded);\n"
+     "    UNUSED(terminateSimulation);\n    UNUSED(earlyReturn);\n    UNUSED(lastSuccessfulTime);\n",
+     "    UNUSED(noSetFMUStatePriorToCurrentPoint);\n"
+     "    cylinder_step((Model*)instance, currentCommunicationPoint, communicationStepSize);\n"
+     "    *eventHandlingNeeded = fmi3False;\n    *terminateSimulation = fmi3False;\n    *earlyReturn = fmi3False;\n"
+     "    *lastSuccessfulTime = currentCommunicationPoint + communicationStepSize;\n"),
+)
+
+
+def build_template_fmu(name: str, out_dir: Path) -> Path:
+    """``NAME.fmu``: FMPy's own FMI 3.0 Co-Simulation source-FMU template
+    (``fmpy.template.create_fmu``) for the cylinder's variables, its placeholder
+    initialisation and step replaced as a user edits them (:data:`TEMPLATE_EDITS`, the code in
+    ``sources/valve_cylinder_fmi3_step.c``), built by ``fmpy.build``."""
+    import fmpy
+    from fmpy.model_description import (
+        CoSimulation,
+        DefaultExperiment,
+        ModelDescription,
+        ModelVariable,
+        Unknown,
+    )
+    from fmpy.template import create_fmu
+
+    description = ModelDescription(fmiVersion="3.0", modelName=name, instantiationToken=f"{{hydrahil-test-{name}}}",
+                                   description="Valve-controlled symmetric cylinder from FMPy's source-FMU template",
+                                   generationTool="fmpy.template, edited",
+                                   generationDateAndTime="2026-01-01T00:00:00Z")
+    description.coSimulation = CoSimulation(modelIdentifier="model")
+    description.defaultExperiment = DefaultExperiment(startTime="0", stopTime="0.2", stepSize="1e-3")
+    for vr, (variable, causality, variability, start, unit, text) in enumerate(TEMPLATE_CYLINDER_VARIABLES):
+        entry = ModelVariable(name=variable, valueReference=vr, type="Float64", causality=causality,
+                              variability=variability, start=start,
+                              description=f"{text} [{unit}]" if unit else text)
+        description.modelVariables.append(entry)
+        if causality == "output":
+            description.outputs.append(Unknown(variable=entry))
+            description.initialUnknowns.append(Unknown(variable=entry))
+    template = out_dir / f"{name}.template.fmu"
+    create_fmu(description, template)
+    unzipped = Path(fmpy.extract(str(template), str(out_dir / f"{name}.unzipped")))
+    model_c = unzipped / "sources" / "model.c"
+    source = model_c.read_text()
+    for placeholder, edit in TEMPLATE_EDITS:
+        if source.count(placeholder) != 1:
+            raise RuntimeError(f"FMPy's template changed: the placeholder to edit is not found once:\n{placeholder}")
+        source = source.replace(placeholder, edit)
+    model_c.write_text(source)
+    shutil.copy(SOURCES / "valve_cylinder_fmi3_step.c", unzipped / "sources")
+    return compile_and_pack(name, unzipped, out_dir)
+
+
 def build_python_fmu(name: str, out_dir: Path) -> Path:
     """``NAME.fmu`` packed by pythonfmu3 from the slave class ``NAME`` in ``sources/NAME.py``."""
     from pythonfmu3.builder import FmuBuilder
@@ -131,6 +211,8 @@ modelica_cylinder_fmu = fmu_fixture(build_modelica_fmu, "ValveCylinder", "gcc", 
 modelica_cylinder_fmi3_fmu = fmu_fixture(build_modelica_fmi3_fmu, "ValveCylinder", "gcc", modules=("rumoca", "fmpy"))
 #: The C valve-controlled cylinder (FMI 2.0 ME + RK4 CS).
 c_cylinder_fmu = fmu_fixture(build_c_fmu, "valve_cylinder", "gcc", "cmake", modules=("fmpy",))
+#: The C valve-controlled cylinder in FMPy's FMI 3.0 source-FMU template (CS, RK4).
+template_cylinder_fmu = fmu_fixture(build_template_fmu, "template_cylinder", "gcc", "cmake", modules=("fmpy",))
 #: The C accumulator charging circuit: time event, state events, discrete states, direct feedthrough.
 c_accumulator_fmu = fmu_fixture(build_c_fmu, "accumulator_charger", "gcc", "cmake", modules=("fmpy",))
 #: The Python valve amplifier by pythonfmu3 (FMI 3.0 CS): direct feedthrough, counter, time event.

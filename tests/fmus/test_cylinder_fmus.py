@@ -10,7 +10,8 @@ Tolerances are relative to each quantity's range over the run (7 cm, 3.7 m/s, 16
 - Model Exchange through FMPy's CVode at ``relative_tolerance=1e-10`` equals the Radau
   reference (rtol 1e-10) within 1e-7 (measured 1.2e-8, the pressures): both are adaptive,
   the figure is what their error controls leave;
-- the C FMU's own Co-Simulation (RK4 at 10 us substeps) within 1e-7 (measured 1.3e-8);
+- the C FMU's own Co-Simulation (RK4 at 10 us substeps) within 1e-7 (measured 1.3e-8), and
+  the same in FMPy's FMI 3.0 template;
 - the Modelica and the C FMU agree within 1e-7 (both through CVode; measured below 1e-9);
 - hydrahil's ``ValveCylinderPlant`` (RK4 substeps from its spectral bound) within 1e-3
   (measured 8e-7 position, 4e-6 velocity, 2.7e-4 pressure A near supply pressure).
@@ -128,6 +129,13 @@ def test_c_model_exchange_equals_scipy(c_cylinder_fmu, reference):
 
 def test_c_co_simulation_equals_scipy(c_cylinder_fmu, reference):
     states = run(c_cylinder_fmu, fmi_type="CoSimulation")
+    assert relative_error(states, reference).max() < 1e-7
+
+
+def test_template_fmi3_co_simulation_equals_scipy(template_cylinder_fmu, reference):
+    """The same rates in FMPy's own FMI 3.0 source-FMU template, RK4 at 10 us substeps."""
+    assert fmpy.validation.validate_fmu(str(template_cylinder_fmu)) == []
+    states = run(template_cylinder_fmu, fmi_type="CoSimulation")
     assert relative_error(states, reference).max() < 1e-7
 
 
