@@ -3,10 +3,13 @@
 Each builder writes one ``.fmu`` into a folder and returns its path:
 
 - :func:`build_modelica_fmu`: a Modelica model compiled by ``rumoca`` to FMI 2.0 C sources
-  (its ``fmi2`` target), the shared library built with gcc as rumoca's own ``build.sh`` does;
+  (its ``fmi2`` target; :func:`build_modelica_fmi3_fmu` its ``fmi3`` one), the shared
+  library built with gcc as rumoca's own ``build.sh`` does;
 - :func:`build_c_fmu`: a hand-written FMI 2.0 source FMU (``sources/NAME.xml`` as its
   modelDescription, ``sources/NAME.c`` with ``sources/fmi2_frame.c``) whose binary
   ``fmpy.build.build_platform_binary`` compiles (CMake, gcc, -O2);
+- :func:`build_template_fmu`: FMPy's own FMI 3.0 source-FMU template, edited into the
+  cylinder as a user would, built the same way;
 - :func:`build_python_fmu`: an FMI 3.0 Co-Simulation slave in Python packed by ``pythonfmu3``
   (its wheel carries the binaries that embed the interpreter).
 
