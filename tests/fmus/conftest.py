@@ -5,5 +5,6 @@ from fmu_builders import (  # noqa: F401
     modelica_cylinder_fmi3_fmu,
     modelica_cylinder_fmu,
     python_amplifier_fmu,
+    python_servo_valve_fmu,
     template_cylinder_fmu,
 )

@@ -11,7 +11,8 @@ Each builder writes one ``.fmu`` into a folder and returns its path:
 - :func:`build_template_fmu`: FMPy's own FMI 3.0 source-FMU template, edited into the
   cylinder as a user would, built the same way;
 - :func:`build_python_fmu`: an FMI 3.0 Co-Simulation slave in Python packed by ``pythonfmu3``
-  (its wheel carries the binaries that embed the interpreter).
+  (its wheel carries the binaries that embed the interpreter); :func:`build_python_fmi2_fmu`
+  an FMI 2.0 one by ``pythonfmu``.
 
 :func:`fmu_fixture` turns a builder into a session-scoped pytest fixture that builds once per
 session into a temporary folder; it skips with the reason where gcc, cmake or the Python
@@ -186,8 +187,15 @@ def build_template_fmu(name: str, out_dir: Path) -> Path:
 
 
 def build_python_fmu(name: str, out_dir: Path) -> Path:
-    """``NAME.fmu`` packed by pythonfmu3 from the slave class ``NAME`` in ``sources/NAME.py``."""
+    """``NAME.fmu`` (FMI 3.0) packed by pythonfmu3 from the slave class ``NAME`` in ``sources/NAME.py``."""
     from pythonfmu3.builder import FmuBuilder
+
+    return Path(FmuBuilder.build_FMU(SOURCES / f"{name}.py", dest=out_dir))
+
+
+def build_python_fmi2_fmu(name: str, out_dir: Path) -> Path:
+    """``NAME.fmu`` (FMI 2.0) packed by pythonfmu from the slave class ``NAME`` in ``sources/NAME.py``."""
+    from pythonfmu.builder import FmuBuilder
 
     return Path(FmuBuilder.build_FMU(SOURCES / f"{name}.py", dest=out_dir))
 
@@ -220,3 +228,5 @@ template_cylinder_fmu = fmu_fixture(build_template_fmu, "template_cylinder", "gc
 c_accumulator_fmu = fmu_fixture(build_c_fmu, "accumulator_charger", "gcc", "cmake", modules=("fmpy",))
 #: The Python valve amplifier by pythonfmu3 (FMI 3.0 CS): direct feedthrough, counter, time event.
 python_amplifier_fmu = fmu_fixture(build_python_fmu, "ValveAmplifier", modules=("pythonfmu3", "fmpy"))
+#: The Python servo valve by pythonfmu (FMI 2.0 CS): a first-order lag, a discrete output, no units.
+python_servo_valve_fmu = fmu_fixture(build_python_fmi2_fmu, "ServoValve", modules=("pythonfmu", "fmpy"))

@@ -8,8 +8,13 @@ from the parameters in closed form.
 
 ``ValveAmplifier`` (Python, pythonfmu3, FMI 3.0 CS): coil current as a direct feedthrough of
 the command, a step counter and a watchdog time event met at a communication point.
+
+``ServoValve`` (Python, pythonfmu, FMI 2.0 CS): a first-order spool lag integrated exactly over
+each step, a discrete ``saturated`` output, and no units (pythonfmu writes none).
 """
 from __future__ import annotations
+
+import math
 
 import fmpy
 import fmpy.validation
@@ -169,3 +174,28 @@ def test_amplifier_current_follows_the_command_without_a_step(python_amplifier_f
         fmu.terminate()
     finally:
         fmu.freeInstance()
+
+
+SERVO_COMMAND = np.repeat([50.0, 150.0, -20.0, -300.0], 10)  # held command [%]
+SERVO_TAU = 0.005  # [s]
+
+
+def test_servo_valve_passes_fmpy_validation_without_units(python_servo_valve_fmu):
+    description = read_model_description(str(python_servo_valve_fmu))
+    assert fmpy.validation.validate_fmu(str(python_servo_valve_fmu)) == []
+    assert description.fmiVersion == "2.0" and description.unitDefinitions == []
+    assert all(v.unit is None for v in description.modelVariables)
+
+
+def test_servo_valve_lags_the_clipped_command_exactly(python_servo_valve_fmu):
+    """After each step of 1 ms the spool is the exact lag of the command held in it, clipped
+    to +-100 %; ``saturated`` says whether the clip acted in that step."""
+    sampled = simulate_held(python_servo_valve_fmu, DT, {"command": SERVO_COMMAND}, ("spool", "saturated"),
+                            fmi_type="CoSimulation")
+    spool, expected = 0.0, [0.0]
+    for command in SERVO_COMMAND:
+        target = min(max(command, -100.0), 100.0)
+        spool = target + (spool - target) * math.exp(-DT / SERVO_TAU)
+        expected.append(spool)
+    assert np.allclose(sampled[:, 0], expected, rtol=1e-14, atol=1e-12)
+    assert np.array_equal(sampled[1:, 1], (np.abs(SERVO_COMMAND) > 100.0).astype(float))
