@@ -19,7 +19,7 @@ from pathlib import Path
 import cantools
 import pytest
 from slow_matrix import plant_param_args, write_slow_matrix
-from test_socketcan_vcan0 import SLOW_PATIENCE, hydrahil, open_bus, summary_of, wait_for_frame
+from test_socketcan_vcan0 import SLOW_PATIENCE, UNSEEN_START_TIMEOUT_S, hydrahil, open_bus, summary_of, wait_for_frame
 
 pytestmark = pytest.mark.vcan
 
@@ -77,7 +77,7 @@ def run_with_foreign_controller(binding: Path, dbc: Path, position) -> tuple[lis
                          "--timeout-cycles", SLOW_PATIENCE, "--json")
         # The frames wait in the reader's large socket buffer, read after the run: the
         # guest's two vCPUs go to the nodes meanwhile.
-        plant_summary = summary_of(plant, "plant")
+        plant_summary = summary_of(plant, "plant", timeout=UNSEEN_START_TIMEOUT_S)
         controller.send_signal(signal.SIGTERM)
         controller_summary = summary_of(controller, "foreign controller")
         while (msg := reader.recv(timeout=0.5)) is not None:

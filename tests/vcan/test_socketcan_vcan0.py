@@ -30,10 +30,13 @@ pytestmark = pytest.mark.vcan
 CHANNEL = "vcan0"
 REPO = Path(__file__).resolve().parents[2]
 DBC = REPO / "dbc" / "valve_cylinder.dbc"
-#: Generous bounds for the guest under TCG: Python imports of numpy/scipy/cantools alone
-#: take several seconds there.
+#: Generous bounds for the guest under TCG: a node's imports and set-up take a minute
+#: there ('hydrahil plant --duration 0.1' 54 to 70 s from start to exit, '--help' 39 s),
+#: twice that on a slower host. START: until a node's first frame; EXIT: from then until
+#: its summary; a node started without waiting for its first frame gets both.
 START_TIMEOUT_S = 600.0
 EXIT_TIMEOUT_S = 120.0
+UNSEEN_START_TIMEOUT_S = START_TIMEOUT_S + EXIT_TIMEOUT_S
 #: The plant's run in the closed-loop test: 200 cycles of 20 ms.
 SLOW_PLANT_S = 4.0
 #: Watchdogs of the closed-loop test (--timeout-cycles, --stale-cycles): 25 cycles (0.5 s)
@@ -271,7 +274,7 @@ def close_the_loop(controller_args: list[str], plant_args: list[str], command_id
         wait_for_frame(watch, command_id, controller, "controller")
         watch.shutdown()
         plant = hydrahil("plant", "--json", *plant_args)
-        plant_summary = summary_of(plant, "plant")
+        plant_summary = summary_of(plant, "plant", timeout=UNSEEN_START_TIMEOUT_S)
         controller.send_signal(signal.SIGTERM)
         controller_summary = summary_of(controller, "controller")
     finally:
