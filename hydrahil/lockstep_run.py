@@ -49,6 +49,8 @@ class LockstepRun:
     faults: FaultSession | None
     wall_s: float
     devices: dict = field(default_factory=dict)
+    #: Nodes that run beside the loop by name (a rest bus), driven with it.
+    beside: dict = field(default_factory=dict)
 
     def __post_init__(self):
         if not self.devices:
@@ -67,6 +69,7 @@ class LockstepRun:
         duration, faults = self.spec.duration_s, self.faults
         assert duration is not None  # a lockstep RunSpec has one (build_lockstep)
         nodes = {**self.devices, "controller": self.controller} if faults is None else faults.nodes()
+        nodes.update(self.beside)
         with self.spec.frame_logger() if logger is None else nullcontext(logger) as recorder:
             if faults is not None:
                 recorder = faults.recording(recorder)

@@ -303,6 +303,12 @@ class RunSpec:
         ``auto`` (heartbeat where a device has 0x1017, else guarding).
     phase_timeout_s : float
         Time the master gives each phase of operation after the one before [s].
+    rest_bus : str or None
+        Send the DBC's other messages from a rest bus (:mod:`hydrahil.restbus`): this DBC,
+        or ``""`` for the binding's ``[rest_bus]`` DBC, else the run's own; None: only when
+        the binding has a ``[rest_bus]`` table.
+    rest_bus_faults : tuple of (str, str)
+        (rest-bus node, fault as ``--fault`` writes it) beside the binding's ``[rest_bus.faults]``.
     """
 
     model: str | None = None
@@ -339,6 +345,8 @@ class RunSpec:
     encoder_eds: str | None = None
     error_control: str = "auto"
     phase_timeout_s: float = 2.0
+    rest_bus: str | None = None
+    rest_bus_faults: tuple = ()
 
     def __post_init__(self):
         if self.model is None:
@@ -382,6 +390,7 @@ class RunSpec:
             raise ConfigError(f"device {self.device} emulates model {' or '.join(CANOPEN_MODELS[self.device])}, "
                               f"not {self.model}")
         for option, given in (("--binding", self.binding), ("--dbc", self.dbc), ("--fault/--scenario", self.faults),
+                              ("--rest-bus", self.rest_bus is not None or self.rest_bus_faults),
                               ("--latency-from", self.latency_from), ("--trigger", self.trigger != "event"),
                               ("--stale-cycles", self.stale_cycles != 3), ("--timeout-cycles", self.timeout_cycles != 3)):
             if given:
@@ -557,6 +566,16 @@ class RunSpec:
         self.check_trace(min(node.period_s for node in nodes.values()))
         self.ready_kernels()
         return nodes
+
+    def rest_bus_nodes(self):
+        """The :class:`~hydrahil.restbus.build.RestBus` of this run, fresh (None: no rest bus); a
+        ``warning:`` line on stderr for each message it leaves out."""
+        from hydrahil.restbus.setup import rest_bus_of
+        bus = rest_bus_of(self.drive, self.codec, self.rest_bus, self.rest_bus_faults)
+        if bus is not None:
+            for line in bus.warnings:
+                print(f"warning: {line}", file=sys.stderr)
+        return bus
 
     # -- CANopen devices ---------------------------------------------------------------
 

@@ -35,6 +35,7 @@ LAYERS = (
     ("drives",),          # registry of plant, matrix and laws per model
     ("nodes",),
     ("faults",),
+    ("restbus",),         # rest-bus nodes: every DBC message nobody else sends, faults in their send path
     ("devices",),         # CANopen devices (CiA 408 valve, 406 encoder, 402 drive) and their master
     ("sim",),
     ("run_spec",),        # one run described once: builds nodes, link, bus, faults

@@ -12,7 +12,7 @@ import threading
 from collections.abc import Callable
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TypeVar
+from typing import TYPE_CHECKING, TypeVar
 
 import can
 import can.cli
@@ -36,6 +36,9 @@ from hydrahil.run_spec import (  # noqa: F401 (re-exported)
     spec_default,
 )
 from hydrahil.runtime.status_line import StatusLine, said_if_slow
+
+if TYPE_CHECKING:
+    from hydrahil.restbus.build import RestBus
 
 _Number = TypeVar("_Number", int, float)
 
@@ -128,6 +131,23 @@ def add_model_arguments(parser: argparse.ArgumentParser, device: bool = False) -
                         help="map the model's signals onto the messages of any DBC ([signals] "
                              "PistonPosition = \"MESSAGE.SIGNAL\"; units converted); the DBC is --dbc "
                              "or the one the file names (see 'hydrahil matrix check')")
+
+
+def add_rest_bus_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--rest-bus [DBC]`` and ``--rest-bus-fault``: the DBC's other messages sent beside the run."""
+    parser.add_argument("--rest-bus", nargs="?", const="", default=None, metavar="DBC",
+                        help="send every other message of the DBC (the binding's or the run's own; or DBC) from "
+                             "one rest-bus node per sending node, at its GenMsgCycleTime and send type, start "
+                             "values from GenSigStartValue (the binding's [rest_bus] table tunes it)")
+    parser.add_argument("--rest-bus-fault", action="append", default=None, metavar="NODE:KIND:START:DURATION",
+                        help="a frame fault on one rest-bus node, e.g. ENGINE:drop:2:1 silences ENGINE for 1 s "
+                             "from 2 s (drop, delay, duplicate, bad-crc, wrong-dlc, bus-off)")
+
+
+def rest_bus_faults(args: argparse.Namespace) -> tuple:
+    """The ``--rest-bus-fault`` options as (node, fault text) pairs, checked."""
+    from hydrahil.restbus.setup import parse_node_fault
+    return tuple(parse_node_fault(text) for text in getattr(args, "rest_bus_fault", None) or [])
 
 
 def add_device_arguments(parser: argparse.ArgumentParser, role: str) -> None:
@@ -351,6 +371,32 @@ def run_on_bus(spec: RunSpec, node: TickedNode, status: StatusLine,
     return stats, host
 
 
+def run_beside_rest_bus(spec: RunSpec, nodes: dict, rest: RestBus, status: StatusLine) -> tuple[dict, dict]:
+    """Run ``nodes`` (the drive's, by name, the first logged) and the rest bus ``rest`` on the wall clock,
+    one thread and bus each, until the duration or SIGINT/SIGTERM; the stats by node and the host tunings."""
+    from hydrahil.restbus.setup import run_nodes_of
+    from hydrahil.runtime.inprocess import run_nodes
+    status.say(rest.describe())
+    with spec.frame_logger() as logger, stop_on_signals() as stop, status:
+        load_kernels(status.role)
+        host = spec.host.prepare()
+        stats = run_nodes({**nodes, **run_nodes_of(rest)}, spec.duration_s, logger=logger, stop=stop,
+                          logged=next(iter(nodes)), open_one=spec.bus.open)
+    return stats, host
+
+
+def rest_bus_outcome(rest: RestBus | None, summary: dict) -> int:
+    """The rest bus's part of a summary (``rest_bus``: frames per node) and the exit code: 1, with
+    one ``error:`` line each, when a hook failed during the run."""
+    if rest is None:
+        return 0
+    summary["rest_bus"] = rest.summary()
+    failures = rest.hook_failures()
+    for line in failures:
+        print(f"error: {line}", file=sys.stderr)
+    return 1 if failures else 0
+
+
 def status_line(args: argparse.Namespace, role: str, node: object, waiting_for: str) -> StatusLine:
     """The status line of a node command's ``node`` on stderr; off with ``--quiet``."""
     return StatusLine(role, node, waiting_for, enabled=not getattr(args, "quiet", False))
@@ -443,7 +489,9 @@ def run_spec(args: argparse.Namespace, **fixed: object) -> RunSpec:
         ("latency_from", "latency_from"), ("binding", "binding"), ("device", "device"), ("node_id", "node_id"),
         ("encoder_node_id", "encoder_node_id"), ("master_node_id", "master_node_id"), ("eds", "eds"),
         ("encoder_eds", "encoder_eds"), ("error_control", "error_control"),
-        ("phase_timeout_s", "phase_timeout")) if hasattr(args, option)}
+        ("phase_timeout_s", "phase_timeout"), ("rest_bus", "rest_bus")) if hasattr(args, option)}
+    if getattr(args, "rest_bus_fault", None):
+        fields["rest_bus_faults"] = rest_bus_faults(args)
     if hasattr(args, "duration"):
         fields["duration_s"] = args.duration
     if getattr(args, "cycle_ms", None) is not None:

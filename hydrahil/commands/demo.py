@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -30,6 +31,7 @@ from hydrahil.runtime.realtime import TickStats
 
 if TYPE_CHECKING:   # the plot's modules load when a plot is drawn
     from hydrahil.metrics.plots import PlottedControllerNode, PlottedPlantNode
+    from hydrahil.restbus.build import RestBus
 
 DESCRIPTION = """Run plant emulator and controller as two nodes in one process and report
 ITSE, overshoot, settling time, bus load and the plant's round trip (sensor frame sent
@@ -63,6 +65,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
                         help="wall clock on the virtual bus, or lockstep on a modelled link")
     add_link_arguments(parser)
     add_fault_arguments(parser)
+    common.add_rest_bus_arguments(parser)
     common.add_device_arguments(parser, "both")
     parser.set_defaults(run=run)
 
@@ -88,35 +91,45 @@ def run(args: argparse.Namespace) -> int:
         from hydrahil.commands import canopen_run
         summary, plant, controller = canopen_run.run_demo(spec)
         return finish(summary, plant, controller, args)
+    rest = spec.rest_bus_nodes()
+    if rest is not None:
+        print(f"demo: {rest.describe()}", file=sys.stderr)
     if spec.clock == "virtual":
-        summary, lockstep = run_virtual(spec)
-        return finish(summary, lockstep.plant, lockstep.controller, args)
+        summary, lockstep = run_virtual(spec, rest)
+        return finish(summary, lockstep.plant, lockstep.controller, args, rest)
     if spec.topology is not None and spec.faults:
         raise ConfigError("faults act on a one-node plant; give a binding without [[device]]")
     devices = spec.device_nodes()
     plant, controller = next(iter(devices.values())), spec.controller_node()
-    summary = run_wall_clock(spec, plant, controller, devices)
-    return finish(summary, plant, controller, args)
+    summary = run_wall_clock(spec, plant, controller, devices, rest)
+    return finish(summary, plant, controller, args, rest)
 
 
-def finish(summary: dict, plant: PlottedPlantNode, controller: PlottedControllerNode, args: argparse.Namespace) -> int:
+def finish(summary: dict, plant: PlottedPlantNode, controller: PlottedControllerNode, args: argparse.Namespace,
+           rest: RestBus | None = None) -> int:
     """Plot the run (unless ``--plot none``) and print the summary; ``plant`` and ``controller`` are
-    the nodes the plot reads (a plant node or a CANopen device's engine, a controller node or a master)."""
+    the nodes the plot reads (a plant node or a CANopen device's engine, a controller node or a master),
+    ``rest`` the rest bus beside them (its frames per node in the summary)."""
+    code = common.rest_bus_outcome(rest, summary)
     if args.plot.lower() != "none":
         from hydrahil.metrics.plots import plot_any_run
         plot_any_run(plant, controller, Path(args.plot))
         summary["plot"] = args.plot
     common.emit_summary(summary, args.json, "demo")
-    return 0
+    return code
 
 
-def run_virtual(spec: RunSpec) -> tuple[dict, LockstepRun]:
+def run_virtual(spec: RunSpec, rest: RestBus | None = None) -> tuple[dict, LockstepRun]:
     """Lockstep run of ``spec``'s nodes on the modelled link (:func:`~hydrahil.lockstep_run.run_lockstep`,
-    on the nodes: the summary reads their timing); the demo's summary and the run."""
+    on the nodes: the summary reads their timing), the rest bus ``rest`` beside them; the demo's
+    summary and the run."""
     run_spec, timing, recorded = spec, None, None
     if spec.latency_from:
         run_spec, timing, recorded = recorded_timing(spec)
     lockstep = build_lockstep(run_spec)   # on the nodes: the summary reads their timing
+    if rest is not None:
+        from hydrahil.restbus.setup import run_nodes_of
+        lockstep.beside = run_nodes_of(rest)
     common.load_kernels("demo")
     run = lockstep.run(timing=timing, progress=common.progress_callback())
     devices, link, duration = run.devices, run.link, spec.duration_s
@@ -138,10 +151,11 @@ def run_virtual(spec: RunSpec) -> tuple[dict, LockstepRun]:
 
 
 def run_wall_clock(spec: RunSpec, plant: PlantNode | ClaimingNode, controller: ControllerNode | ClaimingNode,
-                   devices: dict | None = None) -> dict:
+                   devices: dict | None = None, rest: RestBus | None = None) -> dict:
     """Real-time run of the nodes next to a raw python-can echo; the demo's summary.
 
-    ``devices``: the drive's nodes by name (default: ``plant`` alone), ``plant`` the first.
+    ``devices``: the drive's nodes by name (default: ``plant`` alone), ``plant`` the first;
+    ``rest``: a rest bus whose nodes run beside them.
     """
     echo_channel = f"hydrahil-echo-{time.monotonic_ns()}"
     echo_buses = [open_bus("virtual", echo_channel) for _ in range(2)]
@@ -153,11 +167,14 @@ def run_wall_clock(spec: RunSpec, plant: PlantNode | ClaimingNode, controller: C
     faults = spec.fault_session(plant, controller)
     common.load_kernels("demo")
     with spec.frame_logger() as logger, common.stop_on_signals() as stop:
-        if devices is None or len(devices) == 1:
+        if (devices is None or len(devices) == 1) and rest is None:
             plant_stats, controller_stats = run_pair(plant, controller, spec.duration_s, logger=logger, stop=stop)
         else:
-            stats = run_nodes({"controller": controller, **devices}, spec.duration_s, logger=logger, stop=stop,
-                              logged=next(iter(devices)))
+            from hydrahil.restbus.setup import run_nodes_of
+            devices = devices or {"plant": plant}
+            beside = {} if rest is None else run_nodes_of(rest)
+            stats = run_nodes({"controller": controller, **devices, **beside}, spec.duration_s, logger=logger,
+                              stop=stop, logged=next(iter(devices)))
             plant_stats, controller_stats = stats[next(iter(devices))], stats["controller"]
     assert spec.duration_s is not None, "the demo's --duration always gives one"
     summary = demo_summary(plant, plant_stats, controller, controller_stats, echo, spec.duration_s)

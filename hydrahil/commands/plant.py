@@ -2,12 +2,16 @@
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
 
 from hydrahil.commands import common
 from hydrahil.commands.fault_options import add_fault_arguments
 from hydrahil.errors import ConfigError
 from hydrahil.metrics.report import device_summary, plant_summary, unprotected_messages
 from hydrahil.run_spec import RANGES, RunSpec, spec_default
+
+if TYPE_CHECKING:
+    from hydrahil.restbus.build import RestBus
 
 DESCRIPTION = """Emulate a hydraulic drive on a CAN bus. Publishes the sensor messages of
 the model's DBC at their GenMsgCycleTime on absolute deadlines, integrates the plant
@@ -40,6 +44,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--spin-us", type=common.in_range("spin_s", 1e-6, "us"), default=None,
                         metavar="US", help=f"busy-wait this long before each deadline, "
                                            f"{RANGES['spin_s'].text(1e-6, 'us')} (default: {spec_default('spin_s') * 1e6:g})")
+    common.add_rest_bus_arguments(parser)
     common.add_device_arguments(parser, "devices")
     parser.add_argument("--write-eds", default=None, metavar="DIR",
                         help="with --device: write the device's and its encoder's EDS files (as shipped) "
@@ -59,33 +64,45 @@ def run(args: argparse.Namespace) -> int:
         if args.write_eds is not None:
             return canopen_run.write_eds(spec, args.write_eds)
         return canopen_run.run_devices(spec, args)
+    rest = spec.rest_bus_nodes()
     if spec.topology is not None:
-        return run_devices(spec, args)
+        return run_devices(spec, args, rest)
     node = spec.plant_node()
     faults = spec.fault_session(node)
-    stats, host = common.run_on_bus(spec, node, common.status_line(args, "plant", node, "commands"))
+    status = common.status_line(args, "plant", node, "commands")
+    if rest is None:
+        stats, host = common.run_on_bus(spec, node, status)
+    else:
+        by_node, host = common.run_beside_rest_bus(spec, {"plant": node}, rest, status)
+        stats = by_node["plant"]
     summary = {**plant_summary(node, stats), "host": host}
     if faults is not None:
         faults.finish(node.clock())
         summary.update(faults.summary())
+    code = common.rest_bus_outcome(rest, summary)
     common.emit_summary(summary, args.json, "plant")
-    return 0
+    return code
 
 
-def run_devices(spec: RunSpec, args: argparse.Namespace) -> int:
-    """Every device node of the binding's topology, each on its own bus, one thread each."""
+def run_devices(spec: RunSpec, args: argparse.Namespace, rest: RestBus | None = None) -> int:
+    """Every device node of the binding's topology, each on its own bus, one thread each (and the
+    rest bus ``rest``'s nodes beside them)."""
     from hydrahil.runtime.inprocess import run_nodes
     if spec.faults:
         raise ConfigError("faults act on a one-node plant; give a binding without [[device]]")
     nodes = spec.device_nodes()
     status = common.status_line(args, "plant", next(iter(nodes.values())), "commands")
     status.say(f"started, {len(nodes)} devices: {', '.join(nodes)}")
-    with spec.frame_logger() as logger, common.stop_on_signals() as stop, status:
-        host = spec.host.prepare()
-        stats = run_nodes(nodes, spec.duration_s, logger=logger, stop=stop, logged=next(iter(nodes)),
-                          open_one=spec.bus.open)
+    if rest is not None:
+        stats, host = common.run_beside_rest_bus(spec, nodes, rest, status)
+    else:
+        with spec.frame_logger() as logger, common.stop_on_signals() as stop, status:
+            host = spec.host.prepare()
+            stats = run_nodes(nodes, spec.duration_s, logger=logger, stop=stop, logged=next(iter(nodes)),
+                              open_one=spec.bus.open)
     valve, name = next(iter(nodes.values())), next(iter(nodes))
     summary = {**plant_summary(valve, stats[name]), "host": host, "devices": device_summary(nodes, stats),
                "unprotected_messages": unprotected_messages(*nodes.values())}   # every device's messages
+    code = common.rest_bus_outcome(rest, summary)
     common.emit_summary(summary, args.json, "plant")
-    return 0
+    return code

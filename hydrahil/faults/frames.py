@@ -11,6 +11,7 @@ import copy
 import errno
 import random
 from collections import deque
+from typing import Protocol, cast
 
 import can
 
@@ -20,6 +21,13 @@ from hydrahil.matrix.codec import MessageCodec
 from hydrahil.matrix.e2e_profiles import COUNTER_MODULO
 from hydrahil.nodes.controller_node import ControllerNode
 from hydrahil.nodes.plant_node import PlantNode
+
+
+class FrameSender(Protocol):
+    """A node whose frames a frame fault hits: the codecs of what it sends (a contract node, a rest-bus node)."""
+
+    tx: list
+
 
 #: Frames count as due this little before their release time [s].
 RELEASE_TOLERANCE_S = 1e-9
@@ -42,13 +50,15 @@ class FrameFault(Effect):
     codecs: dict[int, MessageCodec]
 
     def bind(self, node: FaultedNode) -> None:
-        if not isinstance(node, (PlantNode, ControllerNode)):
+        contract = isinstance(node, (PlantNode, ControllerNode))
+        if not contract and not getattr(node, "faultable_frames", False):
             raise self.refuse(f"acts on the frames of a plant or controller node, not of a {type(node).__name__}")
-        sent = {codec.name: codec for codec in node.tx}
+        sent = {codec.name: codec for codec in cast("FrameSender", node).tx}
         name = self.spec.options.get("message")
         if name is not None and name not in sent:
-            raise self.refuse(f"{node.drive.name} {self.spec.options.get('sender', 'plant')} sends no "
-                              f"message {name!r}; it sends: {', '.join(sent)}")
+            sender = (f"{node.drive.name} {self.spec.options.get('sender', 'plant')}"
+                      if isinstance(node, (PlantNode, ControllerNode)) else getattr(node, "label", "the node"))
+            raise self.refuse(f"{sender} sends no message {name!r}; it sends: {', '.join(sent)}")
         self.codecs = {c.frame_id: c for c in sent.values() if name is None or c.name == name}
 
     def apply(self, msg: can.Message, t: float) -> list[can.Message]:

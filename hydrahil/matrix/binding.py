@@ -20,6 +20,9 @@
     plant_status = "DRIVE_STATUS"           # default: none (the plant sends no status)
     controller_status = "ECU_STATUS"        # default: none
 
+    [rest_bus]                              # optional: the DBC's other messages sent by a rest
+                                            # bus (hydrahil.restbus.config)
+
 Bind only what the device has: a model signal the chosen law needs
 (:meth:`~hydrahil.drives.Drive.signals_needed`) and the binding leaves unbound is refused;
 one the law does not need may stay unbound (:attr:`BoundMatrix.unbound`: the plant does
@@ -85,6 +88,8 @@ class Binding:
     units: dict[tuple[str, str], str] = field(default_factory=dict)
     #: The drive split into devices (:mod:`hydrahil.matrix.topology`); None: one plant node.
     topology: Topology | None = None
+    #: The ``[rest_bus]`` table as written (read by :mod:`hydrahil.restbus.config`); None: none.
+    rest_bus: dict | None = None
 
 
 def load_binding(path: str | Path) -> Binding:
@@ -98,10 +103,11 @@ def load_binding(path: str | Path) -> Binding:
         content = tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"binding {path}: not TOML: {str(exc).splitlines()[0]}") from None
-    unknown = set(content) - {"dbc", "signals", "messages", "constants", "units", "topology", "device"}
+    unknown = set(content) - {"dbc", "signals", "messages", "constants", "units", "topology", "device", "rest_bus"}
     if unknown:
         raise ConfigError(f"binding {path}: unknown key(s) {', '.join(sorted(unknown))} "
-                          "(expected dbc, [signals], [constants], [units], [messages], [topology], [[device]])")
+                          "(expected dbc, [signals], [constants], [units], [messages], [topology], [[device]], "
+                          "[rest_bus])")
     dbc = content.get("dbc")
     if dbc is not None and not isinstance(dbc, str):
         raise ConfigError(f"binding {path}: dbc must be a file name, got {dbc!r}")
@@ -144,7 +150,8 @@ def load_binding(path: str | Path) -> Binding:
             raise ConfigError(f"binding {path}: messages.{key} must be one message name")
     topology = parse_topology(f"binding {path}", content.get("topology"), content.get("device"))
     return Binding(path, None if dbc is None else (path.parent / dbc), signals, roles["sensor"], roles["command"],
-                   messages.get("plant_status"), messages.get("controller_status"), constants, units, topology)
+                   messages.get("plant_status"), messages.get("controller_status"), constants, units, topology,
+                   content.get("rest_bus"))
 
 
 @dataclass(frozen=True)
@@ -278,6 +285,8 @@ class BoundMatrix(MatrixCodec):
         self.command_messages = binding.command_messages or tuple(by_sender["controller"])
         self.plant_status, self.controller_status = binding.plant_status, binding.controller_status
         self.topology = binding.topology
+        #: The binding's ``[rest_bus]`` table (None: none) and the file it is in.
+        self.rest_bus, self.binding_path = binding.rest_bus, binding.path
         if self.topology is not None:
             self.topology.check(where, self.sensor_messages)
         for item in bound_contract:
