@@ -23,8 +23,8 @@ from hydrahil.restbus.timing import attribute
 from hydrahil.restbus.values import physical
 
 #: Counter and checksum signals by name when the DBC's ``SigType`` does not say.
-COUNTER_PATTERN = r"(?i)(^|_)(alive|rolling|msg|message|seq)?_?(counter|cnt|ctr)$"
-CHECKSUM_PATTERN = r"(?i)(^|_)(checksum|chksum|crc|chks|cs)$"
+COUNTER_PATTERN = r"(?i)(counter|cnt|ctr)$"
+CHECKSUM_PATTERN = r"(?i)(checksum|chksum|crc|chks)$"
 
 
 class HookFailed(ConfigError):
