@@ -380,7 +380,7 @@ def run_beside_rest_bus(spec: RunSpec, nodes: dict, rest: RestBus, status: Statu
     with spec.frame_logger() as logger, stop_on_signals() as stop, status:
         load_kernels(status.role)
         host = spec.host.prepare()
-        stats = run_nodes({**nodes, **run_nodes_of(rest)}, spec.duration_s, logger=logger, stop=stop,
+        stats = run_nodes({**nodes, **run_nodes_of(rest, one_thread=True)}, spec.duration_s, logger=logger, stop=stop,
                           logged=next(iter(nodes)), open_one=spec.bus.open)
     return stats, host
 

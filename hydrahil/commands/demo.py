@@ -172,7 +172,7 @@ def run_wall_clock(spec: RunSpec, plant: PlantNode | ClaimingNode, controller: C
         else:
             from hydrahil.restbus.setup import run_nodes_of
             devices = devices or {"plant": plant}
-            beside = {} if rest is None else run_nodes_of(rest)
+            beside = {} if rest is None else run_nodes_of(rest, one_thread=True)
             stats = run_nodes({"controller": controller, **devices, **beside}, spec.duration_s, logger=logger,
                               stop=stop, logged=next(iter(devices)))
             plant_stats, controller_stats = stats[next(iter(devices))], stats["controller"]

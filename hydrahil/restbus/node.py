@@ -129,7 +129,7 @@ class RestBusNode(TickedNode):
         """Send the messages due at this tick."""
         for stage in self.stages:
             stage.before_tick(self, now)
-        k = self.ticks
+        k = round((now - self.t0) / self.period_s)   # from the time: ticks the driver skipped count
         for i, (message, start, every, gap) in enumerate(self._plan):
             if k < start:
                 continue
@@ -146,7 +146,7 @@ class RestBusNode(TickedNode):
                 send = True
             if send:
                 self._emit(i, message, values, now, k)
-        self.ticks = k + 1
+        self.ticks += 1
 
     def _values(self, message: RestMessage, now: float) -> dict[str, float]:
         if message.hook is None or message.hook_error is not None:
@@ -193,3 +193,60 @@ class RestBusNode(TickedNode):
     def hook_errors(self) -> dict[str, str]:
         """Message name -> why its hook failed, for each that did."""
         return {m.name: m.hook_error for m in self.messages if m.hook_error is not None}
+
+
+class RestBusGroup(TickedNode):
+    """Every node of a rest bus as one node of the drivers: one thread and one bus on the wall clock.
+
+    It ticks at the greatest common divisor of its members' periods and ticks each member
+    at its own; the members keep their own frames, counts and fault stages.
+
+    Parameters
+    ----------
+    members : dict
+        Name -> :class:`RestBusNode`.
+    """
+
+    def __init__(self, members: dict[str, RestBusNode]):
+        self.members = members
+        periods_us = [round(node.period_s * 1e6) for node in members.values()]
+        self.period_s = math.gcd(*periods_us) * 1e-6
+        self.phase_s = 0.0
+        self.overruns = 0
+        self.ticks = 0
+        self._every = [(node, max(1, round(node.period_s / self.period_s))) for node in members.values()]
+        self._next = [0] * len(self._every)
+        self.t0 = 0.0
+
+    @property
+    def frames_sent(self) -> int:
+        """Frames the members handed to the bus."""
+        return sum(node.frames_sent for node in self.members.values())
+
+    @property
+    def bits_sent(self) -> int:
+        """Bits of those frames (worst-case stuffing)."""
+        return sum(node.bits_sent for node in self.members.values())
+
+    def on_frame(self, msg: can.Message, now: float) -> None:
+        """A rest bus does not listen."""
+
+    def start(self, now: float, send: Send, clock: Clock | None = None) -> None:
+        """Start every member at ``now`` [s] on the one ``send``."""
+        self.t0 = now
+        for node in self.members.values():
+            node.start(now, send, clock)
+
+    def on_tick(self, now: float) -> None:
+        """Tick the members due at this tick, or since the last one (ticks the driver skipped)."""
+        k = round((now - self.t0) / self.period_s)
+        for i, (node, every) in enumerate(self._every):
+            if k >= self._next[i]:
+                node.on_tick(now)
+                self._next[i] = (k // every + 1) * every
+        self.ticks += 1
+
+    def stop(self, now: float) -> None:
+        """End of the run for every member."""
+        for node in self.members.values():
+            node.stop(now)

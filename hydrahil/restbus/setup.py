@@ -13,6 +13,7 @@ from hydrahil.errors import ConfigError
 from hydrahil.matrix.codec import MatrixCodec
 from hydrahil.restbus.build import RestBus, build_rest_bus
 from hydrahil.restbus.config import RestBusConfig, node_fault, parse_rest_bus
+from hydrahil.restbus.node import RestBusGroup
 
 
 def rest_bus_config(codec: MatrixCodec, rest_bus: str | None, node_faults: tuple = ()) -> RestBusConfig | None:
@@ -57,8 +58,16 @@ def rest_bus_of(drive: Drive, codec: MatrixCodec, rest_bus: str | None, node_fau
 NODE_PREFIX = "rest:"
 
 
-def run_nodes_of(bus: RestBus) -> dict:
-    """The rest bus's nodes by their name among the run's nodes (:data:`NODE_PREFIX` and the DBC's)."""
+#: The name of a rest bus run as one node (:class:`~hydrahil.restbus.node.RestBusGroup`).
+GROUP_NAME = "rest-bus"
+
+
+def run_nodes_of(bus: RestBus, one_thread: bool = False) -> dict:
+    """The rest bus's nodes by their name among the run's nodes (:data:`NODE_PREFIX` and the DBC's);
+    ``one_thread``: all of them as one :class:`~hydrahil.restbus.node.RestBusGroup` (on the wall
+    clock: one thread and one bus instead of one per node)."""
+    if one_thread:
+        return {GROUP_NAME: RestBusGroup(bus.nodes)}
     return {NODE_PREFIX + name: node for name, node in bus.nodes.items()}
 
 
