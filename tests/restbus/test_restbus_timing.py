@@ -10,7 +10,11 @@ from __future__ import annotations
 import cantools
 import numpy as np
 import pytest
-from restbus_harness import DBC, lockstep_frames, rest_bus
+from restbus_harness import DBC, Recorder, decoded, lockstep_frames, rest_bus
+
+from hydrahil.bus.link import CanLink
+from hydrahil.restbus.node import RestBusGroup
+from hydrahil.runtime.lockstep import drive_nodes
 
 DURATION_S = 1.0
 
@@ -88,3 +92,23 @@ def test_overrides_of_cycle_and_send_type_and_leaving_out():
     only = rest_bus({"nodes": ["DISPLAY"], "messages": {"DisplayRequest": {"send_type": "cyclic", "cycle_ms": 30}}})
     frames = lockstep_frames(only, DURATION_S)
     assert np.allclose(_times(frames["DisplayRequest"]), np.arange(0, DURATION_S + 1e-9, 0.030), atol=1e-12)
+
+
+def test_one_group_sends_what_the_nodes_send_one_by_one():
+    separate = lockstep_frames(rest_bus(), DURATION_S)
+    bus = rest_bus()
+    recorder = Recorder()
+    drive_nodes({"rest-bus": RestBusGroup(bus.nodes)}, CanLink(None), DURATION_S, logger=recorder)
+    grouped = decoded(recorder.frames)
+    assert {name: [(t, d) for t, _, d in frames] for name, frames in grouped.items()} == \
+           {name: [(t, d) for t, _, d in frames] for name, frames in separate.items()}
+
+
+def test_ticks_the_driver_skips_delay_one_frame_not_the_cycle():
+    node = rest_bus({"nodes": ["ENGINE"]}).nodes["ENGINE"]
+    sent = []
+    node.start(0.0, lambda msg: sent.append((round(msg.timestamp, 9), msg.arbitration_id)))
+    for now in (0.0, 0.01, 0.02, 0.097, 0.1, 0.11, 0.12):   # 0.03 .. 0.09 skipped, 0.097 a late tick
+        node.on_tick(round(now / node.period_s) * node.period_s if now != 0.097 else now)
+    engine_data = [t for t, frame_id in sent if frame_id == 256]
+    assert engine_data == [0.0, 0.02, 0.097, 0.12]      # one frame for the skipped 0.04..0.08, then on cycle
