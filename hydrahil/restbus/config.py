@@ -3,6 +3,7 @@
 ::
 
     [rest_bus]
+    enabled = true                # optional: false keeps the table but sends no rest bus
     dbc = "vehicle.dbc"           # optional: the DBC of the rest bus (default: the binding's)
     nodes = ["ENGINE", "DISPLAY"] # optional: emulate only these sending nodes (BU_)
     leave_out = ["GATEWAY"]       # optional: sending nodes not emulated

@@ -3,7 +3,10 @@
 The node ticks at the greatest common divisor of its messages' times (whole ms) from
 the start (its first tick at the start, ``phase_s`` 0); a message is due at the ticks
 its :class:`~hydrahil.restbus.timing.Timing` names, counted in ticks, so in lockstep
-every frame leaves exactly on its cycle. A message's values are its start values,
+every frame leaves exactly on its cycle (the tick index comes from the time, so ticks
+a loaded host skips delay one frame, never the cycle). An on-change message goes once at
+the start, then whenever its values change, at most every ``GenMsgDelayTime``; a
+cyclic-if-active one only while a signal differs from its inactive value. A message's values are its start values,
 overridden by constants, then by its hook, called at each tick the message may be sent
 at; the frame is encoded only when its values changed or its protection counts
 (counter, checksum, E2E), else the last payload goes again. The node's fault stages
