@@ -124,6 +124,8 @@ def parse_rest_bus(table: object, where: str, base: Path | None = None) -> RestB
         raise ConfigError(f"{where}: [rest_bus] has unknown key(s) {', '.join(unknown)} "
                           f"(expected {', '.join(sorted(_KEYS))})")
     here = f"{where}: rest_bus"
+    if not isinstance(table.get("enabled", True), bool):
+        raise ConfigError(f"{here}.enabled must be true or false, got {table['enabled']!r}")
     dbc = table.get("dbc")
     if dbc is not None and not isinstance(dbc, str):
         raise ConfigError(f"{here}.dbc must be a file name, got {dbc!r}")

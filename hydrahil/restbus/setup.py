@@ -6,6 +6,7 @@ senders (``BU_``) of the command and controller status messages are the ECU's no
 """
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 from hydrahil.drives import Drive
@@ -33,7 +34,7 @@ def rest_bus_config(codec: MatrixCodec, rest_bus: str | None, node_faults: tuple
     for node, text in node_faults:
         faults[node] = (*faults.get(node, ()), node_fault(text, f"--rest-bus-fault {node}"))
     dbc = Path(rest_bus) if rest_bus else (config.dbc or Path(codec.path))
-    return RestBusConfig(**{**config.__dict__, "dbc": dbc, "faults": faults})
+    return replace(config, dbc=dbc, faults=faults)
 
 
 def rest_bus_of(drive: Drive, codec: MatrixCodec, rest_bus: str | None, node_faults: tuple = ()) -> RestBus | None:

@@ -87,6 +87,7 @@ def test_bad_rest_bus_options_are_one_error_line(extra, says):
 
 @pytest.mark.parametrize(("table", "says"), [
     ('colour = "red"\n', "[rest_bus] has unknown key(s) colour"),
+    ('enabled = "yes"\n', "rest_bus.enabled must be true or false"),
     ('[rest_bus.messages.EngineData]\nhook = "no_such_module:f"\n', "cannot import no_such_module"),
     (f'[rest_bus.messages.EngineData]\nhook = "{HERE / "rest_hooks.py"}:nothing"\n', "has no function nothing"),
     (f'[rest_bus.messages.EngineData]\nhook = "{HERE / "rest_hooks.py"}:raises"\n',
@@ -108,6 +109,13 @@ def test_bad_rest_bus_tables_are_one_error_line(tmp_path, table, says):
     assert "Traceback" not in err
 
 
+def test_a_table_with_enabled_false_sends_no_rest_bus(tmp_path):
+    code, out, err = run_cli("demo", "--clock", "virtual", "--duration", "0.2", "--plot", "none", "--json",
+                             "--binding", _binding(tmp_path, "enabled = false\n"))
+    assert code == 0, err
+    assert "rest_bus" not in _json(out) and "rest bus" not in err
+
+
 def test_a_hook_failing_during_the_run_fails_the_run(tmp_path):
     hooks = tmp_path / "late_hooks.py"
     hooks.write_text("def late(time, signals):\n    if time > 0.1:\n        raise ValueError('table ended')\n"
@@ -118,3 +126,14 @@ def test_a_hook_failing_during_the_run_fails_the_run(tmp_path):
     assert code == 1 and errors == ["error: rest-bus node DISPLAY: hook of DisplayHeartbeat failed: "
                                     "ValueError: table ended"], err
     assert _json(out)["rest_bus"]["DISPLAY"]["hook_errors"] == {"DisplayHeartbeat": "ValueError: table ended"}
+
+
+def test_demo_on_the_wall_clock_runs_the_rest_bus_in_one_thread():
+    code, out, err = run_cli("demo", "--duration", "1", "--plot", "none", "--json", "--rest-bus", DBC)
+    assert code == 0, err
+    summary = _json(out)
+    frames = {name: entry["frames_sent"] for name, entry in summary["rest_bus"].items()}
+    nominal = {"ENGINE": 101 + 51, "DISPLAY": 11 + 1, "ECU": 101 + 11}     # 1 s of their cycles
+    for name, count in nominal.items():
+        assert 0.8 * count <= frames[name] <= count, (name, frames)
+    assert summary["plant_state"] == "running"
