@@ -143,7 +143,8 @@ def build_rest_bus(path: str | Path, config: RestBusConfig | None = None, taken:
         try:
             made = _rest_message(database, path, message, timing, options, config, default_checksum)
         except (DbcError, Unencodable) as exc:
-            bus.warnings.append(f"{path.name}: message {message.name} left out of the rest bus: {exc}")
+            reason = str(exc).removeprefix(f"{path.name}: message {message.name}").lstrip(": ")
+            bus.warnings.append(f"{path.name}: message {message.name} left out of the rest bus: {reason}")
             continue
         grouped.setdefault(node, []).append(made)
     for name, made_messages in grouped.items():

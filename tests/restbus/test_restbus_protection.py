@@ -52,3 +52,12 @@ def test_counter_signal_named_by_option():
     frames = lockstep_frames(rest_bus(table), 0.5)
     assert [v["Load"] for _, v, _ in frames["EngineLoad"]][:3] == [25.0, 25.5, 26.0]   # raw 50, 51, 52
     assert {v["EngineAliveCounter"] for _, v, _ in frames["EngineData"]} == {3}         # pattern matches none
+
+
+def test_a_message_with_incomplete_e2e_attributes_is_one_warning_and_left_out(tmp_path):
+    path = tmp_path / "incomplete.dbc"
+    path.write_text(DBC.read_text() + 'BA_ "E2E_DataID" BO_ 769 5;\n')    # Gearbox: no CRC, no counter
+    bus = rest_bus(path=path)
+    assert bus.warnings == ["incomplete.dbc: message Gearbox left out of the rest bus: lacks the E2E layout of "
+                            "profile 2 (CRC in byte 0, counter in the low nibble of byte 1)"]
+    assert "Gearbox" not in {m.name for node in bus.nodes.values() for m in node.messages}

@@ -96,6 +96,7 @@ def test_bad_rest_bus_options_are_one_error_line(extra, says):
      "returned signal(s) NoSuchSignal the message does not have"),
     ('[rest_bus.messages.EngineData]\nhook = "justaname"\n', "must be \"module:function\""),
     ('checksum = "missing_file.py:xor"\n', "hook file"),
+    (f'checksum = "{HERE / "rest_hooks.py"}:request_steps"\n', "checksum hook failed: TypeError"),
     ('[rest_bus.messages.NoSuchMessage]\ncycle_ms = 10\n', "names message NoSuchMessage"),
     ('[rest_bus.messages.Gearbox]\ne2e_profile = 1\n', "e2e_profile and data_id go together"),
     ('[rest_bus.messages.Gearbox]\ne2e_profile = 4\ndata_id = 1\n', "e2e_profile must be one of 1, 2, 5"),
