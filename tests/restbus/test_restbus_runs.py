@@ -138,3 +138,11 @@ def test_demo_on_the_wall_clock_runs_the_rest_bus_in_one_thread():
     for name, count in nominal.items():
         assert 0.8 * count <= frames[name] <= count, (name, frames)
     assert summary["plant_state"] == "running"
+
+
+def test_a_file_that_is_no_dbc_is_one_error_line(tmp_path):
+    junk = tmp_path / "junk.dbc"
+    junk.write_text("BO_ garbage here\nSG_ ???\n")
+    code, _, err = run_cli("demo", "--clock", "virtual", "--duration", "0.2", "--plot", "none", "--rest-bus", junk)
+    errors = error_lines(err)
+    assert code != 0 and len(errors) == 1 and errors[0].startswith(f"error: cannot load DBC {junk}: "), err
