@@ -103,8 +103,45 @@ def build_rest_bus(path: str | Path, config: RestBusConfig | None = None, taken:
     where = f"rest bus from {path.name}"
     bus = RestBus(path)
     senders = {m.name: (m.senders[0] if m.senders else NO_SENDER) for m in database.messages}
-    known_nodes = {n.name for n in database.nodes} | set(senders.values())
+    _check_names(database, config, where, {n.name for n in database.nodes} | set(senders.values()))
     ecu_nodes = set(config.ecu) | {senders[name] for name in commands if name in senders}
+    skipped_nodes = ecu_nodes | set(config.leave_out)
+    broken = broken_messages(database)
+    taken_set, ids = set(taken), set(taken_ids)
+    default_checksum = None if config.checksum is None else load_hook(config.checksum, f"{where}: rest_bus.checksum",
+                                                                      config.base)
+    grouped: dict[str, list[RestMessage]] = {}
+    for message in database.messages:
+        node = senders[message.name]
+        options = config.messages.get(message.name, MessageOptions())
+        if message.name in taken_set or (message.frame_id, message.is_extended_frame) in ids \
+                or node in skipped_nodes or options.leave_out or (config.nodes is not None and node not in config.nodes):
+            continue
+        timing = message_timing(database, message, options.send_type, options.cycle_ms, config.default_cycle_ms)
+        if timing is None:
+            bus.not_sent += 1
+            continue
+        reason = broken.get(message.name) or _unsendable(message)
+        if reason is None:
+            try:
+                grouped.setdefault(node, []).append(
+                    _rest_message(database, path, message, timing, options, config, default_checksum))
+                continue
+            except (DbcError, Unencodable) as exc:
+                reason = str(exc).removeprefix(f"{path.name}: message {message.name}").lstrip(": ")
+        bus.warnings.append(f"{path.name}: message {message.name} left out of the rest bus: {reason}")
+    for name, made_messages in grouped.items():
+        bus.nodes[name] = RestBusNode(name, made_messages)
+    for name, specs in config.faults.items():
+        if name not in bus.nodes:
+            raise ConfigError(f"{where}: rest_bus.faults names {name}, which sends nothing on this rest bus")
+        faulted = bus.nodes[name]
+        faulted.stages.append(FaultInjector(faulted, [make_effect(spec, None, faulted.period_s) for spec in specs]))
+    return bus
+
+
+def _check_names(database: Database, config: RestBusConfig, where: str, known_nodes: set[str]) -> None:
+    """A :class:`ConfigError` for a node, message or signal of ``config`` that the DBC lacks."""
     for option, named in (("nodes", config.nodes or ()), ("leave_out", config.leave_out), ("ecu", config.ecu),
                           ("faults", tuple(config.faults))):
         unknown = sorted(set(named) - known_nodes)
@@ -120,41 +157,6 @@ def build_rest_bus(path: str | Path, config: RestBusConfig | None = None, taken:
         if signal_name not in {s.name for s in messages[message_name].signals}:
             raise ConfigError(f"{where}: rest_bus.constants names {message_name}.{signal_name}, "
                               "which the DBC does not have")
-    broken = broken_messages(database)
-    taken_set, ids = set(taken), set(taken_ids)
-    default_checksum = None if config.checksum is None else load_hook(config.checksum, f"{where}: rest_bus.checksum",
-                                                                      config.base)
-    grouped: dict[str, list[RestMessage]] = {}
-    for message in database.messages:
-        node = senders[message.name]
-        options = config.messages.get(message.name, MessageOptions())
-        if message.name in taken_set or (message.frame_id, message.is_extended_frame) in ids \
-                or node in ecu_nodes or node in config.leave_out or options.leave_out \
-                or (config.nodes is not None and node not in config.nodes):
-            continue
-        timing = message_timing(database, message, options.send_type, options.cycle_ms, config.default_cycle_ms)
-        if timing is None:
-            bus.not_sent += 1
-            continue
-        reason = broken.get(message.name) or _unsendable(message)
-        if reason is not None:
-            bus.warnings.append(f"{path.name}: message {message.name} left out of the rest bus: {reason}")
-            continue
-        try:
-            made = _rest_message(database, path, message, timing, options, config, default_checksum)
-        except (DbcError, Unencodable) as exc:
-            reason = str(exc).removeprefix(f"{path.name}: message {message.name}").lstrip(": ")
-            bus.warnings.append(f"{path.name}: message {message.name} left out of the rest bus: {reason}")
-            continue
-        grouped.setdefault(node, []).append(made)
-    for name, made_messages in grouped.items():
-        bus.nodes[name] = RestBusNode(name, made_messages)
-    for name, specs in config.faults.items():
-        if name not in bus.nodes:
-            raise ConfigError(f"{where}: rest_bus.faults names {name}, which sends nothing on this rest bus")
-        faulted = bus.nodes[name]
-        faulted.stages.append(FaultInjector(faulted, [make_effect(spec, None, faulted.period_s) for spec in specs]))
-    return bus
 
 
 class Unencodable(HydrahilError):
