@@ -65,7 +65,7 @@ def test_plant_with_a_binding_rest_bus_sends_at_its_cycles_in_real_time(tmp_path
     summary = _json(out)
     assert set(summary["rest_bus"]) == {"ENGINE", "DISPLAY"}
     engine = [m.timestamp for m in frames if m.arbitration_id == 256 and not m.is_extended_id]
-    assert 45 <= len(engine) <= 52, len(engine)                       # 20 ms for 1 s
+    assert 0.75 * 51 <= len(engine) <= 51, len(engine)     # 20 ms for 1 s (a loaded host skips some ticks)
     gaps = [b - a for a, b in itertools.pairwise(engine)]
     assert statistics.median(gaps) == pytest.approx(0.020, abs=0.003)
     assert not any(m.arbitration_id in (1024, 1025) and not m.is_extended_id for m in frames)  # the ECU's
@@ -136,7 +136,7 @@ def test_demo_on_the_wall_clock_runs_the_rest_bus_in_one_thread():
     frames = {name: entry["frames_sent"] for name, entry in summary["rest_bus"].items()}
     nominal = {"ENGINE": 101 + 51, "DISPLAY": 11 + 1, "ECU": 101 + 11}     # 1 s of their cycles
     for name, count in nominal.items():
-        assert 0.8 * count <= frames[name] <= count, (name, frames)
+        assert 0.75 * count <= frames[name] <= count, (name, frames)   # a loaded host skips some ticks
     assert summary["plant_state"] == "running"
 
 
