@@ -158,6 +158,14 @@ class AddressClaim:
         self.talk_from = now if immediate else now + CLAIM_VETO_S
         return self.frame(now)
 
+    def move_to(self, address: int, now: float) -> can.Message:
+        """Take ``address`` (a commanded address) and claim it anew at ``now`` [s]; the frame to send."""
+        if not 0 <= address < NULL_ADDRESS:
+            raise ConfigError(f"a J1939 source address is 0..253, got {address}")
+        self.address = address
+        self.contender = None
+        return self.start(now)
+
     def may_talk(self, now: float) -> bool:
         """Whether frames other than the claim may be sent at ``now`` [s]."""
         if self.state == ClaimState.CLAIMING and now >= self.talk_from:
