@@ -109,13 +109,13 @@ class J1939Ecu(TickedNode):
                 self._on_received(Received(can_id.pgn, can_id.source, can_id.destination, bytes(msg.data), now))
 
     def on_tick(self, now: float) -> None:
-        """Transport timing, DM1 when due or changed, then the device's own tick."""
+        """Transport timing, the device's own tick, then DM1 when due or changed."""
         if not self.claim.may_talk(now):
             return
         self.transport.poll(now)
+        self.device_tick(now)
         if now >= self._next_dm1 or self.diagnostics.changed:
             self.send_dm1(now)
-        self.device_tick(now)
 
     def stop(self, now: float) -> None:
         """Nothing to release."""
@@ -126,7 +126,7 @@ class J1939Ecu(TickedNode):
 
     # -- what a device adds ------------------------------------------------------------------------
     def device_tick(self, now: float) -> None:
-        """The device's work at each tick (after diagnostics)."""
+        """The device's work at each tick (before DM1 goes out, so a change it makes goes out now)."""
 
     def on_message(self, message: Received) -> None:
         """A parameter group for this node (single frame or reassembled)."""
