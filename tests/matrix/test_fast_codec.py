@@ -33,7 +33,9 @@ from hydrahil.matrix.e2e_profiles import COUNTER_MODULO
 from hydrahil.matrix.variants import matrix_variant
 
 DBC_DIR = Path(__file__).resolve().parents[2] / "dbc"
-DBCS = sorted(DBC_DIR.glob("*.dbc"))
+#: Shipped matrices of standard messages, without E2E fields (their own tests check their codec).
+STANDARD_MATRICES = {"iso11783_aux_valves.dbc"}
+DBCS = sorted(p for p in DBC_DIR.glob("*.dbc") if p.name not in STANDARD_MATRICES)
 VARIANTS = {"dbc": False, "ideal": None, "x10": 10.0, "x0.5": 0.5}
 
 SYNTHETIC_DBC = """VERSION ""
