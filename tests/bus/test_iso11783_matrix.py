@@ -1,13 +1,13 @@
 """The shipped ISO 11783-7 matrix: identifiers, codings, bus load, and the real J1939 DBCs' BJM1."""
 import cantools
 import pytest
+from real_files import real_devices_folder
+from sdist_files import sdist_files
 
 from hydrahil.bus.busload import bus_load
 from hydrahil.bus.j1939 import J1939Id
 from hydrahil.drives import DBC_DIR
 from hydrahil.matrix.codec import MatrixCodec
-from real_files import real_devices_folder
-from sdist_files import sdist_files
 
 DBC = DBC_DIR / "iso11783_aux_valves.dbc"
 SECTIONS = 4
