@@ -130,6 +130,12 @@ COMMAND_TIMEOUT_DTC = ("command", 9)
 COMMAND_INVALID_DTC = ("command", 19)
 
 
+def section_spn_fmi(section: int, code: tuple[str, int]) -> tuple[int, int]:
+    """(SPN, FMI) of a (parameter, FMI) ``code`` such as :data:`COMMAND_TIMEOUT_DTC` on ``section``."""
+    parameter, fmi = code
+    return section_spn(section, parameter), fmi
+
+
 def fault_dtc(kind: str, section: int = 0) -> tuple[int, int]:
     """(SPN, FMI) of fault ``kind`` on valve section ``section``."""
     if kind not in FAULT_DTCS:
