@@ -191,7 +191,7 @@ class J1939Ecu(TickedNode):
         if address >= 0xFE or address == self.address:
             return
         self.moves.append((now, address))
-        self.transport.address = address
+        self.transport.move_to(address)
         self._raw(self.claim.move_to(address, now))
 
     # -- frames ------------------------------------------------------------------------------------

@@ -145,6 +145,16 @@ class TransportProtocol:
         #: Aborts and dropped sessions, by (direction, reason).
         self.aborted: Counter[tuple[str, int]] = Counter()
 
+    def move_to(self, address: int) -> None:
+        """Take ``address``: the sessions of the old one end unfinished (counted as resources aborts)."""
+        for _ in self._outgoing:
+            self.aborted["sent", AbortReason.RESOURCES] += 1
+        for _ in self._incoming:
+            self.aborted["received", AbortReason.RESOURCES] += 1
+        self._outgoing.clear()
+        self._incoming.clear()
+        self.address = address
+
     # -- sending -----------------------------------------------------------------------------------
     def busy(self, destination: int = GLOBAL_ADDRESS) -> bool:
         """Whether a transfer to ``destination`` is under way (one at a time per destination)."""

@@ -16,6 +16,7 @@ from hydrahil.bus import j1939_diagnostics as dm
 from hydrahil.bus.j1939 import GLOBAL_ADDRESS, PGN_ADDRESS_CLAIMED, PGN_REQUEST, ClaimState, J1939Id, Name, make_id
 from hydrahil.bus.j1939_diagnostics import Dtc, Lamps
 from hydrahil.bus.j1939_ecu import PGN_COMMANDED_ADDRESS, J1939Ecu
+from hydrahil.bus.j1939_transport import AbortReason
 from hydrahil.bus.link import CanLink
 from hydrahil.bus.transport import open_bus
 from hydrahil.faults import KINDS
@@ -219,7 +220,8 @@ def test_real_time_can_j1939_reads_dm1_by_bam_dm2_by_rts_cts_and_moves_the_node(
     assert any(sa == 0x66 for sa, _, _ in dm1_seen)           # DM1 from the commanded address
     assert dm2_seen and dm.parse_dm(dm2_seen[0])[1] == [Dtc(520195, 2, 1)]
     assert node.address == 0x66 and node.claim.state == ClaimState.CLAIMED
-    assert node.transport.completed["bam sent"] >= 2 and not node.transport.aborted
+    assert node.transport.completed["bam sent"] >= 2
+    assert {reason for _, reason in node.transport.aborted} <= {AbortReason.RESOURCES}   # a BAM cut by the move
 
 
 def test_a_request_to_another_address_is_not_answered():

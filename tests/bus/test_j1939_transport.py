@@ -202,3 +202,17 @@ def test_real_time_both_ways_against_can_j1939():
     assert got == {(0xFF43, PEER, GLOBAL_ADDRESS): bytes(from_peer_all), (0xEF00, PEER, OURS): bytes(from_peer_to_us)}
     assert ours.transport.completed == {"bam sent": 1, "rts sent": 1, "bam received": 1, "rts received": 1}
     assert not ours.transport.aborted
+
+
+def test_a_new_address_ends_the_sessions_of_the_old_one():
+    wire = _Wire()
+    wire.tp.send(PGN_PROPRIETARY_B, _payload(20), 0.0)
+    wire.tp.on_frame(_cm(PEER, OURS, _rts(20, 3)), 0.01)
+    wire.tp.move_to(0x42)
+    assert not wire.tp.busy() and wire.tp.next_due is None
+    assert wire.tp.aborted == {("sent", AbortReason.RESOURCES): 1, ("received", AbortReason.RESOURCES): 1}
+    wire.tp.poll(1.0)
+    wire.tp.on_frame(_dt(PEER, OURS, 1), 1.0)        # for the old address: not ours any more
+    assert len(wire.sent) == 2 and not wire.delivered  # the BAM and the CTS sent before the move
+    assert wire.tp.send(PGN_PROPRIETARY_B, _payload(20), 1.1)
+    assert J1939Id.parse(wire.sent[-1].arbitration_id).source == 0x42
