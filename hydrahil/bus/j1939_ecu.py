@@ -24,10 +24,10 @@ import can
 from hydrahil.bus import j1939_diagnostics as dm
 from hydrahil.bus.j1939 import (
     GLOBAL_ADDRESS,
+    PDU2_FIRST_FORMAT,
     PGN_ADDRESS_CLAIMED,
     PGN_REQUEST,
     AddressClaim,
-    J1939Id,
     Name,
 )
 from hydrahil.bus.j1939_transport import PGN_TP_CM, PGN_TP_DT, Received, TransportProtocol
@@ -56,7 +56,15 @@ class J1939Ecu(TickedNode):
         Packets granted per CTS when it receives by RTS/CTS.
     label : str
         Name in reports.
+
+    Attributes
+    ----------
+    listens : frozenset of int or None
+        PGNs of single-frame groups passed to :meth:`on_message` (None: all); multi-packet
+        groups always are.
     """
+
+    listens: frozenset[int] | None = None
 
     def __init__(self, name: Name, address: int, period_s: float, drift_ppm: float = 0.0,
                  phase_s: float | None = None, cts_window: int = 16, label: str = ""):
@@ -91,22 +99,31 @@ class J1939Ecu(TickedNode):
         self._next_dm1 = now
 
     def on_frame(self, msg: can.Message, now: float) -> None:
-        """Claims, requests, transport frames; single-frame groups for this node to :meth:`on_message`."""
+        """Claims, requests, transport frames; single-frame groups for this node to :meth:`on_message`.
+
+        A node hears every frame of the bus: the identifier is split with integer operations
+        and a group outside :attr:`listens` is dropped before anything is built for it.
+        """
         if not msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame:
             return
-        can_id = J1939Id.parse(msg.arbitration_id)
-        if can_id.pgn == PGN_ADDRESS_CLAIMED:
+        can_id = msg.arbitration_id
+        pdu_format, source = (can_id >> 16) & 0xFF, can_id & 0xFF
+        if pdu_format < PDU2_FIRST_FORMAT:
+            pgn, destination = (can_id >> 8) & 0x3FF00, (can_id >> 8) & 0xFF
+        else:
+            pgn, destination = (can_id >> 8) & 0x3FFFF, GLOBAL_ADDRESS
+        if pgn == PGN_ADDRESS_CLAIMED:
             self._answer(self.claim.on_frame(msg, now))
-        elif can_id.source == self.address and can_id.pgn != PGN_ADDRESS_CLAIMED:
+        elif source == self.address:
             return   # another node talks from our address: its claim decides
-        elif can_id.pgn in (PGN_TP_CM, PGN_TP_DT):
+        elif pgn == PGN_TP_CM or pgn == PGN_TP_DT:
             self.transport.on_frame(msg, now)
-        elif can_id.destination in (GLOBAL_ADDRESS, self.address):
-            if can_id.pgn == PGN_REQUEST:
+        elif destination == GLOBAL_ADDRESS or destination == self.address:
+            if pgn == PGN_REQUEST:
                 if len(msg.data) >= 3:
-                    self._on_request(int.from_bytes(bytes(msg.data[:3]), "little"), can_id, msg, now)
-            else:
-                self._on_received(Received(can_id.pgn, can_id.source, can_id.destination, bytes(msg.data), now))
+                    self._on_request(int.from_bytes(bytes(msg.data[:3]), "little"), source, destination, msg, now)
+            elif self.listens is None or pgn in self.listens:
+                self._on_received(Received(pgn, source, destination, bytes(msg.data), now))
 
     def on_tick(self, now: float) -> None:
         """Transport timing, the device's own tick, then DM1 when due or changed."""
@@ -159,8 +176,8 @@ class J1939Ecu(TickedNode):
         data = bytes([control, 0xFF, 0xFF, 0xFF, requester]) + pgn.to_bytes(3, "little")
         self.send_pg(dm.PGN_ACKNOWLEDGEMENT, data, now, GLOBAL_ADDRESS)
 
-    def _on_request(self, pgn: int, can_id: J1939Id, msg: can.Message, now: float) -> None:
-        requester, to_us = can_id.source, can_id.destination == self.address
+    def _on_request(self, pgn: int, requester: int, destination: int, msg: can.Message, now: float) -> None:
+        to_us = destination == self.address
         reply_to = requester if to_us else GLOBAL_ADDRESS
         if pgn == PGN_ADDRESS_CLAIMED:
             self._answer(self.claim.on_frame(msg, now))

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import can
 
+from hydrahil.bus.frame import Frame
 from hydrahil.bus.j1939 import GLOBAL_ADDRESS, PDU2_FIRST_FORMAT, J1939Id, make_id
 from hydrahil.bus.node import Send
 
@@ -326,4 +327,4 @@ class TransportProtocol:
         self._emit(make_id(TP_PRIORITY, PGN_TP_DT, self.address, destination), data, now)
 
     def _emit(self, can_id: int, data: bytes, now: float) -> None:
-        self.send_frame(can.Message(arbitration_id=can_id, is_extended_id=True, data=data, timestamp=now))
+        self.send_frame(Frame(now, can_id, True, False, False, None, len(data), data, False, False, False, False))

@@ -49,7 +49,6 @@ NOT_LIMITED, OPERATOR_LIMITED, LIMITED_HIGH, NON_RECOVERABLE_FAULT = 0, 1, 2, 6
 #: Exit/reason codes (6 bits).
 NO_REASON, REMOTE_COMMAND_TIMEOUT, REMOTE_COMMAND_OUT_OF_RANGE, FUNCTION_FAULT = 0, 5, 6, 9
 COMMAND_TIMEOUT_S = 0.25
-FLOW_LIMIT_PERCENT = 125.0
 
 
 @dataclass(frozen=True)
@@ -109,6 +108,47 @@ def matrix_messages() -> dict[str, Any]:
     return {message.name: message for message in getattr(database, "messages", [])}
 
 
+class RawLayout:
+    """The fields of one DBC message of little-endian unsigned signals, packed by integer operations.
+
+    Unused and reserved bits are sent as ones (the J1939 convention). A value is turned
+    into its raw field by the signal's scale and offset, rounded and clipped to the field.
+
+    Parameters
+    ----------
+    message : cantools Message
+    """
+
+    def __init__(self, message: Any):
+        self.length = message.length
+        self.fields: dict[str, tuple[int, int, float, float]] = {}
+        used = 0
+        for signal in message.signals:
+            if signal.byte_order != "little_endian" or signal.is_signed or signal.is_float:
+                raise ConfigError(f"{message.name}.{signal.name}: not a little-endian unsigned field")
+            mask = (1 << signal.length) - 1
+            self.fields[signal.name] = (signal.start, mask, signal.scale, signal.offset)
+            used |= mask << signal.start
+        self.unused = ((1 << 8 * self.length) - 1) & ~used
+
+    def raw(self, name: str, value: float) -> int:
+        """The raw field of ``name`` holding ``value`` [DBC unit], clipped to the field."""
+        _, mask, scale, offset = self.fields[name]
+        return min(max(round((value - offset) / scale), 0), mask)
+
+    def pack(self, raw: dict[str, int]) -> bytes:
+        """The payload of raw field values (every field given)."""
+        word = self.unused
+        for name, (start, mask, _, _) in self.fields.items():
+            word |= (raw[name] & mask) << start
+        return word.to_bytes(self.length, "little")
+
+    def unpack(self, data: bytes | bytearray) -> dict[str, int]:
+        """Raw field values of a payload."""
+        word = int.from_bytes(bytes(data[:self.length]), "little")
+        return {name: (word >> start) & mask for name, (start, mask, _, _) in self.fields.items()}
+
+
 class AuxValveNode(J1939Ecu):
     """One auxiliary valve section on the J1939 bus.
 
@@ -145,9 +185,10 @@ class AuxValveNode(J1939Ecu):
         super().__init__(name, address, period_s, drift_ppm, phase_s, label=f"valve-{section}")
         messages = matrix_messages()
         self.section = section
-        self.command_message = messages[f"AV{section:02d}C"]
-        self.estimated_message = messages[f"AV{section:02d}EF"]
-        self.measured_message = messages[f"AV{section:02d}MF"]
+        self.listens = frozenset({PGN_COMMAND + section})
+        self.command_layout = RawLayout(messages[f"AV{section:02d}C"])
+        self.estimated_layout = RawLayout(messages[f"AV{section:02d}EF"])
+        self.measured_layout = RawLayout(messages[f"AV{section:02d}MF"])
         self.flow = flow or LaggedSection()
         self.status_period_s = status_period_s
         self.command_timeout_s = command_timeout_s
@@ -184,9 +225,10 @@ class AuxValveNode(J1939Ecu):
         """AVnnC from any source: accepted, refused or (while latched) the way back from fail-safe."""
         if message.pgn != PGN_COMMAND + self.section:
             return
-        fields = self.command_message.decode(message.data[:8], decode_choices=False, scaling=False)
-        raw_flow, state, failsafe = int(fields["PortFlowCommand"]), int(fields["ValveState"]), \
-            int(fields["FailSafeMode"])
+        if len(message.data) < self.command_layout.length:
+            return
+        fields = self.command_layout.unpack(message.data)
+        raw_flow, state, failsafe = fields["PortFlowCommand"], fields["ValveState"], fields["FailSafeMode"]
         invalid = raw_flow > 250 or state not in (BLOCK, EXTEND, RETRACT, FLOAT)
         self.diagnostics.set(*dm.section_spn_fmi(self.section, dm.COMMAND_INVALID_DTC), invalid)
         if invalid:
@@ -234,17 +276,21 @@ class AuxValveNode(J1939Ecu):
         return self.state
 
     def _send_status(self, now: float) -> None:
-        estimate = self.signed_command_percent
-        estimated = self.estimated_message.encode({
-            "ExtendPortEstimatedFlow": _flow(estimate), "RetractPortEstimatedFlow": _flow(-estimate),
+        estimate, ef, mf = self.signed_command_percent, self.estimated_layout, self.measured_layout
+        estimated = ef.pack({
+            "ExtendPortEstimatedFlow": ef.raw("ExtendPortEstimatedFlow", estimate),
+            "RetractPortEstimatedFlow": ef.raw("RetractPortEstimatedFlow", -estimate),
             "ValveState": self.reported_state(), "FailSafeMode": self.failsafe_mode,
-            "LimitStatus": self.limit_status()}, scaling=True, strict=False)
+            "LimitStatus": self.limit_status()})
         r = self.reading
         exit_code = FUNCTION_FAULT if self.faults and self.exit_code == NO_REASON else self.exit_code
-        measured = self.measured_message.encode({
-            "ExtendPortMeasuredFlow": _flow(r.extend_flow_percent), "RetractPortMeasuredFlow": _flow(r.retract_flow_percent),
-            "ExtendPortPressure": _kpa(r.extend_pressure_pa, 321275), "RetractPortPressure": _kpa(r.retract_pressure_pa, 321275),
-            "ReturnPortPressure": _kpa(r.return_pressure_pa, 4000), "ExitReasonCode": exit_code}, strict=False)
+        measured = mf.pack({
+            "ExtendPortMeasuredFlow": mf.raw("ExtendPortMeasuredFlow", r.extend_flow_percent),
+            "RetractPortMeasuredFlow": mf.raw("RetractPortMeasuredFlow", r.retract_flow_percent),
+            "ExtendPortPressure": mf.raw("ExtendPortPressure", r.extend_pressure_pa / 1e3),
+            "RetractPortPressure": mf.raw("RetractPortPressure", r.retract_pressure_pa / 1e3),
+            "ReturnPortPressure": mf.raw("ReturnPortPressure", r.return_pressure_pa / 1e3),
+            "ExitReasonCode": exit_code})
         self.send_pg(PGN_ESTIMATED + self.section, estimated, now, priority=STATUS_PRIORITY)
         self.send_pg(PGN_MEASURED + self.section, measured, now, priority=STATUS_PRIORITY)
 
@@ -257,11 +303,3 @@ class AuxValveNode(J1939Ecu):
         return {**super().summary(), "section": self.section, "commands": self.commands, "refused": self.refused,
                 "timeouts": self.timeouts, "latched": self.latched, "state": self.reported_state(),
                 "flow_percent": self.reading.extend_flow_percent, "exit_code": self.exit_code}
-
-
-def _flow(percent: float) -> float:
-    return min(max(round(percent), -FLOW_LIMIT_PERCENT), FLOW_LIMIT_PERCENT)
-
-
-def _kpa(pascal: float, limit: float) -> float:
-    return min(max(pascal / 1e3, 0.0), limit)

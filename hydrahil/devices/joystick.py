@@ -31,7 +31,7 @@ from pathlib import Path
 from hydrahil.bus import j1939_diagnostics as dm
 from hydrahil.bus.j1939 import Name
 from hydrahil.bus.j1939_ecu import J1939Ecu
-from hydrahil.devices.aux_valve import matrix_messages
+from hydrahil.devices.aux_valve import RawLayout, matrix_messages
 from hydrahil.errors import ConfigError
 
 PGN_BJM1 = 64982
@@ -166,7 +166,8 @@ class JoystickNode(J1939Ecu):
         super().__init__(Name(identity_number=0x2C00, function=0x8F, industry_group=2), address, profile.period_s,
                          drift_ppm, phase_s, label="joystick")
         self.profile = profile
-        self.message = matrix_messages()["BJM1"]
+        self.listens = frozenset()
+        self.layout = RawLayout(matrix_messages()["BJM1"])
         self.sent = 0
         self._start: float | None = None
 
@@ -184,5 +185,5 @@ class JoystickNode(J1939Ecu):
             fields |= axis_fields(prefix, f"{prefix}{negative}Status", f"{prefix}{positive}Status",
                                   self.profile.position(axis, t), fault)
             self.diagnostics.set(AXIS_SPNS[axis], AXIS_ERROR_FMI, fault == "error")
-        if self.send_pg(PGN_BJM1, self.message.encode(fields, scaling=False), now, priority=PRIORITY):
+        if self.send_pg(PGN_BJM1, self.layout.pack(fields), now, priority=PRIORITY):
             self.sent += 1
