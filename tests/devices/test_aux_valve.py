@@ -268,3 +268,14 @@ def test_real_time_dbc_only_controller_commands_a_section_reads_its_flow_and_dm1
         bus.shutdown()
     assert commander.sources == {0x71} and valve.timeouts == 1 and valve.commands >= 2
     assert valve.transport.completed["bam sent"] >= 1 and not valve.transport.aborted
+
+
+def test_two_sections_on_one_address_the_higher_name_falls_silent():
+    first, second = av.AuxValveNode(0, identity=5), av.AuxValveNode(1, address=0x70, identity=9)
+    frames = _run({"first": first, "second": second}, 0.5)
+    assert first.claim.state == ClaimState.CLAIMED and second.claim.state == ClaimState.LOST
+    cannot_claim = [f for f in frames if J1939Id.parse(f.arbitration_id).source == 0xFE]
+    assert len(cannot_claim) == 1 and Name.from_bytes(cannot_claim[0].data) == second.claim.name
+    after = [J1939Id.parse(f.arbitration_id) for f in frames if f.timestamp > cannot_claim[0].timestamp]
+    assert not any(i.pgn == 0xFE21 for i in after)   # the loser's status stays off the bus
+    assert any(i.pgn == 0xFE20 and i.source == 0x70 for i in after)
