@@ -25,12 +25,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cache
 from typing import Any
 
 import cantools
 
 from hydrahil.bus import j1939_diagnostics as dm
-from hydrahil.bus.j1939 import Name, make_id
+from hydrahil.bus.j1939 import Name
 from hydrahil.bus.j1939_ecu import J1939Ecu
 from hydrahil.bus.j1939_transport import Received
 from hydrahil.drives import DBC_DIR
@@ -102,8 +103,9 @@ class LaggedSection:
         return SectionReading(self.flow_percent, -self.flow_percent, extend_p, retract_p, self.return_pressure_pa)
 
 
+@cache
 def matrix_messages() -> dict[str, Any]:
-    """The cantools messages of the shipped ISO 11783-7 matrix, by name."""
+    """The cantools messages of the shipped ISO 11783-7 matrix, by name (loaded once, read only)."""
     database = cantools.database.load_file(str(DBC), strict=True)
     return {message.name: message for message in getattr(database, "messages", [])}
 
@@ -168,6 +170,8 @@ class AuxValveNode(J1939Ecu):
         Longest wait for the next command while active [s].
     drift_ppm : float
         Clock error [ppm].
+    phase_s : float or None
+        First tick after start [s]; None: one period.
     identity : int
         Identity number of its NAME (default 0x1100 + n).
     """
@@ -293,10 +297,6 @@ class AuxValveNode(J1939Ecu):
             "ExitReasonCode": exit_code})
         self.send_pg(PGN_ESTIMATED + self.section, estimated, now, priority=STATUS_PRIORITY)
         self.send_pg(PGN_MEASURED + self.section, measured, now, priority=STATUS_PRIORITY)
-
-    def status_id(self, pgn: int) -> int:
-        """The 29-bit identifier of a status PGN from the present address."""
-        return make_id(STATUS_PRIORITY, pgn, self.address)
 
     def summary(self) -> dict:
         """The ECU's counts and the section's: commands, refusals, timeouts, state and flow [%]."""

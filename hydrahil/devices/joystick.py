@@ -159,6 +159,8 @@ class JoystickNode(J1939Ecu):
         Source address (default 0x2C).
     drift_ppm : float
         Clock error [ppm].
+    phase_s : float or None
+        First tick after start [s]; None: one period.
     """
 
     def __init__(self, profile: OperatorProfile, address: int = ADDRESS, drift_ppm: float = 0.0,
