@@ -183,17 +183,25 @@ def test_real_time_both_ways_against_can_j1939():
     to_all, to_peer = _payload(23, 1), _payload(30, 2)
     ours = Scripted(OURS, [(0.05, PGN_PROPRIETARY_B, to_all, GLOBAL_ADDRESS), (0.1, PGN_PROPRIETARY_A, to_peer, PEER)])
     bus = open_bus("virtual", channel)
-    runner = threading.Thread(target=run_realtime, args=(ours, bus, 2.5))
+    stop = threading.Event()
+    runner = threading.Thread(target=run_realtime, args=(ours, bus, None, stop))
     from_peer_all, from_peer_to_us = list(_payload(33, 5)), list(_payload(17, 6))
+
+    def wait_for(condition):
+        deadline = time.monotonic() + 30.0   # the driver's spinning thread holds the GIL: wait on events
+        while not condition() and time.monotonic() < deadline:
+            time.sleep(0.01)
+
     try:
         runner.start()
-        deadline = time.monotonic() + 30.0
-        while not ours.transport.completed["bam sent"] and time.monotonic() < deadline:
-            time.sleep(0.01)   # the driver flushes what came before its start: send once ours talked
+        wait_for(lambda: ours.transport.completed["bam sent"])   # the driver flushes what came before its start
         assert ca.send_pgn(0, 0xFF, 0x43, 6, from_peer_all)            # BAM to all
         assert ca.send_pgn(0, 0xEF, OURS, 6, from_peer_to_us)          # RTS/CTS to us
-        runner.join()
+        wait_for(lambda: sum(ours.transport.completed.values()) == 4 and {
+            (PGN_PROPRIETARY_B, OURS, to_all), (PGN_PROPRIETARY_A, OURS, to_peer)} <= set(peer_heard))
     finally:
+        stop.set()
+        runner.join()
         ecu.disconnect()
         bus.shutdown()
     assert (PGN_PROPRIETARY_B, OURS, to_all) in peer_heard        # our BAM, reassembled by the peer
