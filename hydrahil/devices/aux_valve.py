@@ -1,14 +1,16 @@
 """An ISO 11783-7 auxiliary valve section as a J1939 device of its own.
 
 Section n (0..3 in ``dbc/iso11783_aux_valves.dbc``) claims its address (default
-0x70 + n), takes AVnnC (PGN 0xFE30 + n) from any source and sends AVnnEF (0xFE10 + n)
-and AVnnMF (0xFE20 + n) every ``status_period_s`` on its own clock, plus DM1
-(:class:`~hydrahil.bus.j1939_ecu.J1939Ecu`).
+0x70 + n), takes AVnnC (PGN 0xFE30 + n) from any source and sends, every
+``status_period_s`` on its own clock, AVnnEF (0xFE10 + n: the flows it estimates, state,
+fail-safe mode, limit status, exit/reason code) and AVnnMF (0xFE20 + n: measured flows,
+port and return pressures, limit status), plus DM1 (:class:`~hydrahil.bus.j1939_ecu.J1939Ecu`).
 
 The command is a request the valve may refuse:
 
-- a port flow over 100 % or a valve state other than block, extend, retract or float is
-  refused (exit/reason code 6 *remote command out of range*, DTC on the command);
+- a port flow over 100 % or a valve state other than block, extend, retract, float or
+  *don't care* (the state stays) is refused (exit/reason code 6 *remote command out of
+  range*, DTC on the command); the flow is the standard-resolution one (0.4 %/bit);
 - while active (not block) the command must repeat: after ``command_timeout_s`` without
   one (default 250 ms: two lost 100 ms repetitions) the valve takes its fail-safe mode,
   the last one commanded (block: no flow; float: both ports to the tank), reports exit
@@ -43,7 +45,7 @@ FIRST_ADDRESS = 0x70
 PGN_COMMAND, PGN_ESTIMATED, PGN_MEASURED = 0xFE30, 0xFE10, 0xFE20
 STATUS_PRIORITY = 3
 #: Valve states (4 bits) and fail-safe modes (2 bits).
-BLOCK, EXTEND, RETRACT, FLOAT = 0, 1, 2, 3
+BLOCK, EXTEND, RETRACT, FLOAT, DONT_CARE = 0, 1, 2, 3, 15
 FAILSAFE_BLOCK, FAILSAFE_FLOAT = 0, 1
 #: Limit status (3 bits).
 NOT_LIMITED, OPERATOR_LIMITED, LIMITED_HIGH, NON_RECOVERABLE_FAULT = 0, 1, 2, 6
@@ -233,6 +235,8 @@ class AuxValveNode(J1939Ecu):
             return
         fields = self.command_layout.unpack(message.data)
         raw_flow, state, failsafe = fields["PortFlowCommand"], fields["ValveState"], fields["FailSafeMode"]
+        if state == DONT_CARE:
+            state = self.state   # the flow changes, the state stays
         invalid = raw_flow > 250 or state not in (BLOCK, EXTEND, RETRACT, FLOAT)
         self.diagnostics.set(*dm.section_spn_fmi(self.section, dm.COMMAND_INVALID_DTC), invalid)
         if invalid:
@@ -281,20 +285,21 @@ class AuxValveNode(J1939Ecu):
 
     def _send_status(self, now: float) -> None:
         estimate, ef, mf = self.signed_command_percent, self.estimated_layout, self.measured_layout
+        exit_code = FUNCTION_FAULT if self.faults and self.exit_code == NO_REASON else self.exit_code
+        limit = self.limit_status()
         estimated = ef.pack({
             "ExtendPortEstimatedFlow": ef.raw("ExtendPortEstimatedFlow", estimate),
             "RetractPortEstimatedFlow": ef.raw("RetractPortEstimatedFlow", -estimate),
             "ValveState": self.reported_state(), "FailSafeMode": self.failsafe_mode,
-            "LimitStatus": self.limit_status()})
+            "LimitStatus": limit, "ExitReasonCode": exit_code})
         r = self.reading
-        exit_code = FUNCTION_FAULT if self.faults and self.exit_code == NO_REASON else self.exit_code
         measured = mf.pack({
             "ExtendPortMeasuredFlow": mf.raw("ExtendPortMeasuredFlow", r.extend_flow_percent),
             "RetractPortMeasuredFlow": mf.raw("RetractPortMeasuredFlow", r.retract_flow_percent),
             "ExtendPortPressure": mf.raw("ExtendPortPressure", r.extend_pressure_pa / 1e3),
             "RetractPortPressure": mf.raw("RetractPortPressure", r.retract_pressure_pa / 1e3),
             "ReturnPortPressure": mf.raw("ReturnPortPressure", r.return_pressure_pa / 1e3),
-            "ExitReasonCode": exit_code})
+            "LimitStatus": limit})
         self.send_pg(PGN_ESTIMATED + self.section, estimated, now, priority=STATUS_PRIORITY)
         self.send_pg(PGN_MEASURED + self.section, measured, now, priority=STATUS_PRIORITY)
 

@@ -37,16 +37,21 @@ def test_codings_follow_the_standard():
     command = db.get_message_by_name("AV02C")
     flow = command.get_signal_by_name("PortFlowCommand")
     assert (flow.start, flow.length, flow.scale, flow.maximum) == (0, 8, 0.4, 100)   # 0.4 %/bit
-    assert command.encode({"PortFlowCommand": 100, "ValveState": 1, "FailSafeMode": 1}) == \
-        bytes([250, 0, 0x41, 0, 0, 0, 0, 0])
+    assert command.encode({"PortFlowCommand": 100, "ResolutionMode": 0, "ValveState": 1, "FailSafeMode": 1,
+                           "PortFlowCommandExtended": 100}) == bytes([250, 0, 0x41, 0x00, 0xFA, 0, 0, 0])
     assert command.get_signal_by_name("ValveState").choices[3] == "Float"
+    assert command.get_signal_by_name("ValveState").choices[15] == "DontCare"
+    assert command.get_signal_by_name("PortFlowCommandExtended").scale == 0.0015625
     estimated = db.get_message_by_name("AV02EF")
     assert estimated.decode(bytes([125 + 40, 125, 0x01, 6 << 5, 0, 0, 0, 0]), decode_choices=False)[
         "ExtendPortEstimatedFlow"] == 40                                                  # 1 %/bit from -125 %
+    assert estimated.get_signal_by_name("ExitReasonCode").choices[5] == "RemoteCommandTimeout"
+    assert estimated.get_signal_by_name("ExitReasonCode").choices[21] == "ValveLockedOut"
     measured = db.get_message_by_name("AV02MF")
     assert measured.get_signal_by_name("ExtendPortPressure").scale == 5                  # kPa/bit
     assert measured.get_signal_by_name("ReturnPortPressure").scale == 16
-    assert measured.get_signal_by_name("ExitReasonCode").choices[5] == "RemoteCommandTimeout"
+    limit = measured.get_signal_by_name("LimitStatus")
+    assert (limit.start, limit.length, limit.choices[6]) == (61, 3, "NonRecoverableFault")   # byte 8, bits 6-8
     bjm = db.get_message_by_name("BJM1")
     assert bjm.decode(bytes([0x3F << 2 | 0, 0xFF, 0, 0, 0, 0, 0, 0]), decode_choices=False)["XAxisPosition"] == \
         pytest.approx(102.3)                                                              # 1023: not available
@@ -58,7 +63,8 @@ def test_fits_250_kbit_with_room_and_loads_unprotected_in_hydrahil():
     assert 0.05 < load < 0.15           # 10.9 %: twelve 100 ms messages and BJM1 at 20 ms
     assert set(codec.unprotected) == set(codec.by_name)
     command = codec.by_name["AV01C"]
-    values = {"PortFlowCommand": 37.2, "ValveState": 2, "FailSafeMode": 0}
+    values = {"PortFlowCommand": 37.2, "ResolutionMode": 0, "ValveState": 2, "FailSafeMode": 0,
+              "PortFlowCommandExtended": 37.2}
     assert command.encode(values) == command.message.encode(values)   # bit-exact with cantools
 
 

@@ -43,7 +43,8 @@ class ValveCommander:
     def command(self, flow_percent: float, state: str, failsafe: str = "Block") -> None:
         """Command ``flow_percent`` in ``state`` (Block, Extend, Retract, Float) every 100 ms from now on."""
         with self.lock:
-            self._command = {"PortFlowCommand": flow_percent, "ValveState": state, "FailSafeMode": failsafe}
+            self._command = {"PortFlowCommand": flow_percent, "ResolutionMode": 0, "ValveState": state,
+                             "FailSafeMode": failsafe, "PortFlowCommandExtended": 0}
 
     def silence(self) -> None:
         """Stop sending commands (as a controller that died)."""

@@ -50,7 +50,8 @@ class Machine(J1939Ecu):
             if command is not None:
                 flow, state, failsafe = command
                 data = DB.get_message_by_name(f"AV{section:02d}C").encode(
-                    {"PortFlowCommand": flow, "ValveState": state, "FailSafeMode": failsafe}, strict=False)
+                    {"PortFlowCommand": flow, "ResolutionMode": 0, "ValveState": state, "FailSafeMode": failsafe,
+                     "PortFlowCommandExtended": 0}, strict=False)
                 self.send_pg(av.PGN_COMMAND + section, data, now, priority=3)
 
     def on_message(self, message):
@@ -85,7 +86,7 @@ def test_section_follows_the_command_and_reports_every_100_ms():
     assert at_09["ExtendPortMeasuredFlow"] == 40 and at_09["RetractPortMeasuredFlow"] == -40
     assert at_09["ExtendPortPressure"] == 8000 and at_09["ReturnPortPressure"] == 304   # 80 bar, 3 bar (16 kPa/bit)
     last = mf[-1][1]
-    assert last["ExtendPortMeasuredFlow"] == -20 and last["ExitReasonCode"] == av.NO_REASON
+    assert last["ExtendPortMeasuredFlow"] == -20 and ef[-1][1]["ExitReasonCode"] == av.NO_REASON
     assert ef[-1][1]["ExtendPortEstimatedFlow"] == -20 and ef[-1][1]["ValveState"] == av.RETRACT
     status = [J1939Id.parse(f.arbitration_id) for f in frames if J1939Id.parse(f.arbitration_id).source == 0x71]
     assert {(i.priority, i.pgn) for i in status if i.pgn in (0xFE11, 0xFE21)} == {(3, 0xFE11), (3, 0xFE21)}
@@ -108,10 +109,11 @@ def test_command_timeout_takes_the_commanded_fail_safe_latched_until_block():
     assert 0.65 < latched_at <= 0.67
     during = [v for t, v in ef if 0.8 < t < 1.9]
     assert during and all(v["ValveState"] == av.FLOAT and v["LimitStatus"] == av.OPERATOR_LIMITED for v in during)
-    assert all(v["ExitReasonCode"] == av.REMOTE_COMMAND_TIMEOUT for t, v in mf if 0.8 < t < 1.9)
+    assert all(v["ExitReasonCode"] == av.REMOTE_COMMAND_TIMEOUT for v in during)
+    assert all(v["LimitStatus"] == av.OPERATOR_LIMITED for t, v in mf if 0.8 < t < 1.9)
     assert all(abs(v["ExtendPortMeasuredFlow"]) <= 1 for t, v in mf if 1.2 < t < 1.9)   # floating: no flow
     assert ef[-1][1]["ValveState"] == av.EXTEND and mf[-1][1]["ExtendPortMeasuredFlow"] == 30
-    assert mf[-1][1]["ExitReasonCode"] == av.NO_REASON and dm1[-1][1] == [] and valve.timeouts == 1
+    assert ef[-1][1]["ExitReasonCode"] == av.NO_REASON and dm1[-1][1] == [] and valve.timeouts == 1
 
 
 def test_out_of_range_command_is_refused_with_its_reason():
@@ -259,7 +261,7 @@ def test_real_time_dbc_only_controller_commands_a_section_reads_its_flow_and_dm1
         assert wait_for(lambda: any(stuck in dtcs for _, dtcs in commander.dm1))
         commander.silence()
         timeout = dm.section_spn_fmi(1, dm.COMMAND_TIMEOUT_DTC)
-        assert wait_for(lambda: commander.read("MF").get("ExitReasonCode") == "RemoteCommandTimeout")
+        assert wait_for(lambda: commander.read("EF").get("ExitReasonCode") == "RemoteCommandTimeout")
         assert wait_for(lambda: any(dtcs == sorted([stuck, timeout]) for _, dtcs in commander.dm1))   # BAM of 2
     finally:
         stop.set()
@@ -279,3 +281,14 @@ def test_two_sections_on_one_address_the_higher_name_falls_silent():
     after = [J1939Id.parse(f.arbitration_id) for f in frames if f.timestamp > cannot_claim[0].timestamp]
     assert not any(i.pgn == 0xFE21 for i in after)   # the loser's status stays off the bus
     assert any(i.pgn == 0xFE20 and i.source == 0x70 for i in after)
+
+
+def test_a_dont_care_state_changes_the_flow_and_keeps_the_state():
+    valve = av.AuxValveNode(0)
+    valve.start(0.0, lambda msg: None)
+    for t, data in ((0.05, bytes([100, 0xFC, 0x02 | 0x30, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF])),    # retract 40 %
+                    (0.15, bytes([25, 0xFC, 0x0F | 0x30, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF]))):    # don't care, 10 %
+        valve.on_frame(can.Message(arbitration_id=make_id(3, av.PGN_COMMAND, CONTROLLER), data=data,
+                                   is_extended_id=True), t)
+    assert valve.state == av.RETRACT and valve.signed_command_percent == pytest.approx(-10.0)
+    assert valve.refused == 0 and valve.commands == 2
