@@ -20,7 +20,7 @@ from importlib import metadata
 
 from hydrahil.errors import BusError, ConfigError, HydrahilError
 
-SUBCOMMANDS = ("demo", "plant", "controller", "study", "sweep", "analyze", "busload", "tune", "matrix")
+SUBCOMMANDS = ("demo", "plant", "controller", "study", "sweep", "analyze", "busload", "tune", "matrix", "export-fmu")
 #: Exit code of a bad value on the command line (argparse's own).
 USAGE_ERROR = 2
 #: Exit code when stdout's reader closed the pipe (128 + SIGPIPE, as shells report it).
@@ -111,7 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True,
                                        parser_class=OneLineErrorParser)
     for name in SUBCOMMANDS:
-        importlib.import_module(f"hydrahil.commands.{name}").add_subparser(subparsers)
+        importlib.import_module(f"hydrahil.commands.{name.replace('-', '_')}").add_subparser(subparsers)
     for words, command in _command_parsers(parser).items():
         if words:  # --debug after the subcommand too; unset there, it keeps the top level's value
             command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,

@@ -34,7 +34,7 @@ LAYERS = (
     ("controllers",),     # laws; robust-pi takes its designed gains from tuning
     ("drives",),          # registry of plant, matrix and laws per model
     ("nodes",),
-    ("faults",),
+    ("faults", "fmu_export"),   # fmu_export: a drive's plant written as an FMU
     ("devices",),         # CANopen devices (CiA 408 valve, 406 encoder, 402 drive) and their master
     ("sim",),
     ("run_spec",),        # one run described once: builds nodes, link, bus, faults
