@@ -1,7 +1,7 @@
 """Write a drive's plant as an FMI co-simulation FMU: pythonfmu3 (3.0) or pythonfmu (2.0).
 
-The FMU's ``resources`` carry a small generated script (a subclass of
-:class:`~.fmi3_slave.PlantSlave3` or :class:`~.fmi2_slave.PlantSlave2`), the plant's
+The FMU's ``resources`` carry a small generated script (the slave class, handing its
+work to :mod:`.fmi3_slave` or :mod:`.fmi2_slave`), the plant's
 interface (``plant_interface.json``) and the hydrahil modules the plant needs (the
 package root, ``errors``, ``jit``, ``plants`` and this unit): the FMU runs the plant's
 own code in the Python that loads it (pythonfmu's binaries embed the host's Python,
@@ -35,17 +35,16 @@ _MODEL_DESCRIPTION = "modelDescription.xml"
 
 @dataclass(frozen=True)
 class FmiTool:
-    """The package that writes FMUs of one FMI version and hydrahil's slave class for it."""
+    """The package that writes FMUs of one FMI version, its slave base class and hydrahil's slave module."""
 
     package: str
     slave_module: str
-    slave_class: str
     base_class: str
 
 
 TOOLS = {
-    "3.0": FmiTool("pythonfmu3", "hydrahil.fmu_export.fmi3_slave", "PlantSlave3", "Fmi3Slave"),
-    "2.0": FmiTool("pythonfmu", "hydrahil.fmu_export.fmi2_slave", "PlantSlave2", "Fmi2Slave"),
+    "3.0": FmiTool("pythonfmu3", "hydrahil.fmu_export.fmi3_slave", "Fmi3Slave"),
+    "2.0": FmiTool("pythonfmu", "hydrahil.fmu_export.fmi2_slave", "Fmi2Slave"),
 }
 
 
@@ -86,7 +85,8 @@ def export_fmu(model: str, output: str | Path, fmi: str = "3.0", params: dict[st
         package = _bundle(work / "bundle")
         sys_path = list(sys.path)
         try:
-            built = Path(str(build_fmu(script, dest=work / "built", project_files=[work / INTERFACE_FILE, package])))
+            built = Path(str(build_fmu(script, dest=work / "built", project_files=[work / INTERFACE_FILE, package],
+                                        canHandleVariableCommunicationStepSize=True)))
         finally:
             sys.path[:] = sys_path          # pythonfmu leaves the script's folder on the path
             sys.modules.pop(module, None)   # and its module imported
@@ -103,11 +103,20 @@ def _fmu_builder(tool: FmiTool, fmi: str) -> Callable[..., object]:
 
 
 def _script(interface: PlantInterface, tool: FmiTool, fmi: str) -> str:
+    name = model_identifier(interface.model)
+    module = tool.slave_module.rpartition(".")[2]
     return (f'"""hydrahil\'s {interface.model} plant as an FMI {fmi} co-simulation FMU (hydrahil export-fmu)."""\n'
             f"from {tool.package} import {tool.base_class}\n\n"
-            f"from {tool.slave_module} import {tool.slave_class}\n\n\n"
-            f"class {model_identifier(interface.model)}({tool.slave_class}, {tool.base_class}):\n"
-            f'    """The plant of resources/{INTERFACE_FILE}."""\n')
+            f"from {tool.slave_module.rpartition('.')[0]} import {module}\n\n\n"
+            f"class {name}({tool.base_class}):\n"
+            f'    """The plant of resources/{INTERFACE_FILE}."""\n\n'
+            f"    def __init__(self, **kwargs):\n"
+            f"        super().__init__(**kwargs)\n"
+            f"        self.exported = {module}.attach(self)\n\n"
+            f"    def exit_initialization_mode(self):\n"
+            f"        self.exported.build()\n\n"
+            f"    def do_step(self, current_time, step_size):\n"
+            f"        return {module}.do_step(self, self.exported, current_time, step_size)\n")
 
 
 def _bundle(folder: Path) -> Path:

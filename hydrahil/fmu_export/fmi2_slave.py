@@ -1,7 +1,9 @@
 """The FMI 2.0 co-simulation slave (pythonfmu) of an exported plant.
 
-The FMU's script subclasses :class:`PlantSlave2`; its variables are those of the
-interface in the FMU's resources.
+The FMU's script defines the slave class (a direct subclass of ``Fmi2Slave``: pythonfmu
+0.7 cannot instantiate a second time, in one process, a slave whose script imports
+another subclass) and hands its work to :func:`attach` and :func:`do_step`; its
+variables are those of the interface in the FMU's resources.
 """
 from __future__ import annotations
 
@@ -15,29 +17,26 @@ from hydrahil.fmu_export.interface import PlantInterface
 _INITIAL = {"parameter": Fmi2Initial.exact, "output": Fmi2Initial.calculated}
 
 
-class PlantSlave2(Fmi2Slave):
-    """A hydrahil plant behind pythonfmu's FMI 2.0 co-simulation interface."""
+def attach(slave: Fmi2Slave) -> ExportedPlant:
+    """The plant of ``slave``'s resources, its variables registered with ``slave``."""
+    interface = PlantInterface.read(slave.resources)
+    exported = ExportedPlant(interface)
+    slave.description = f"hydrahil's {interface.model} plant"
+    slave.default_experiment = DefaultExperiment(start_time=0.0, step_size=interface.tick_s)
+    for variable in interface.variables:
+        slave.register_variable(Real(
+            variable.name, causality=Fmi2Causality[variable.causality],
+            variability=Fmi2Variability[variable.variability], initial=_INITIAL.get(variable.causality),
+            description=variable.description or None, getter=exported.getter(variable),
+            setter=None if variable.causality == "output" else exported.setter(variable)))
+    return exported
 
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        interface = PlantInterface.read(self.resources)
-        self.exported = ExportedPlant(interface)
-        self.description = f"hydrahil's {interface.model} plant"
-        self.default_experiment = DefaultExperiment(start_time=0.0, step_size=interface.tick_s)
-        for variable in interface.variables:
-            self.register_variable(Real(
-                variable.name, causality=Fmi2Causality[variable.causality],
-                variability=Fmi2Variability[variable.variability], initial=_INITIAL.get(variable.causality),
-                description=variable.description or None, getter=self.exported.getter(variable),
-                setter=None if variable.causality == "output" else self.exported.setter(variable)))
 
-    def exit_initialization_mode(self):
-        self.exported.build()
-
-    def do_step(self, current_time: float, step_size: float) -> bool:
-        try:
-            self.exported.step(step_size)
-        except HydrahilError as exc:
-            self.log(str(exc), Fmi2Status.error)
-            return False
-        return True
+def do_step(slave: Fmi2Slave, exported: ExportedPlant, current_time: float, step_size: float) -> bool:
+    """One step of ``exported``; a plant error is logged and refused (``fmi2Discard``)."""
+    try:
+        exported.step(step_size)
+    except HydrahilError as exc:
+        slave.log(str(exc), Fmi2Status.error)
+        return False
+    return True
