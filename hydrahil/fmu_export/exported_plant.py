@@ -14,11 +14,15 @@ from typing import Any
 
 from hydrahil.fmu_export.interface import PlantInterface, Variable
 
+#: The package this module runs in: ``hydrahil``, or an FMU's copy of it.
+PACKAGE = __name__.partition(".")[0]
+
 
 def load_class(path: str) -> Any:
-    """The class at ``path`` (``"module:Name"``)."""
+    """The class at ``path`` (``"hydrahil.module:Name"``), from :data:`PACKAGE`."""
     module, _, name = path.partition(":")
-    return getattr(importlib.import_module(module), name)
+    root, dot, rest = module.partition(".")
+    return getattr(importlib.import_module((PACKAGE if root == "hydrahil" else root) + dot + rest), name)
 
 
 class ExportedPlant:
