@@ -41,6 +41,8 @@ class ExportedPlant:
         self._parameters = interface.of_kind("parameter")
         self._commands = interface.of_kind("command")
         self.plant: Any = None
+        #: Names of the parameters and inputs set since the last step or build.
+        self._set: set[str] = set()
         self._sensors: dict[str, float] = {}
         self.build()
 
@@ -49,15 +51,18 @@ class ExportedPlant:
         params = load_class(self.interface.params)().with_overrides(
             **{v.key: self.values[v.name] for v in self._parameters})
         self.plant = load_class(self.interface.plant)(params, x0=self.values["x0"])
+        self._set.clear()
         self._sensors = self.plant.sensors()
 
     def step(self, dt: float) -> None:
         """Hold the inputs and advance the plant ``dt`` [s] (raises the plant's errors)."""
         plant = self.plant
-        changed = {v.key: self.values[v.name] for v in self._parameters
-                   if getattr(plant.params, v.key) != self.values[v.name]}
-        if changed:
-            plant.params = plant.params.with_overrides(**changed)
+        if self._set:
+            changed = {v.key: self.values[v.name] for v in self._parameters
+                       if v.name in self._set and getattr(plant.params, v.key) != self.values[v.name]}
+            self._set.clear()
+            if changed:
+                plant.params = plant.params.with_overrides(**changed)
         plant.apply_command({v.key: self.values[v.name] * v.scale for v in self._commands})
         plant.advance(dt)
         self._sensors = plant.sensors()
@@ -75,4 +80,5 @@ class ExportedPlant:
         """A function setting parameter or input ``variable`` [SI]; it acts from the next step."""
         def set_value(value: float) -> None:
             self.values[variable.name] = float(value)
+            self._set.add(variable.name)
         return set_value
