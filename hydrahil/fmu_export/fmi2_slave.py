@@ -33,7 +33,8 @@ def attach(slave: Fmi2Slave) -> ExportedPlant:
 
 
 def do_step(slave: Fmi2Slave, exported: ExportedPlant, current_time: float, step_size: float) -> bool:
-    """One step of ``exported``; a plant error is logged and refused (``fmi2Discard``)."""
+    """One step of ``exported``; a plant error is logged and refused: ``fmi2Discard``, the
+    strongest answer pythonfmu 0.7 gives short of ``fmi2Fatal`` (an exception)."""
     try:
         exported.step(step_size)
     except HydrahilError as exc:

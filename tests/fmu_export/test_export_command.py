@@ -57,20 +57,27 @@ def test_export_writes_the_fmu_with_the_start_values_given_and_its_binding(capsy
     assert "m" in table["parameters"] and "x0" in table["parameters"]
 
 
-def test_a_plant_that_refuses_its_parameters_or_a_step_is_an_fmi_error(capsys, tmp_path):
-    fmu = tmp_path / "vc.fmu"
-    assert run(capsys, "-o", fmu)[0] == 0
+@pytest.mark.parametrize("fmi", ["3.0", "2.0"])
+def test_a_plant_that_refuses_its_parameters_or_a_step_is_an_fmi_error(fmus, fmi):
+    fmu = str(fmus.get("valve-cylinder", fmi))
     supply = np.zeros(6, dtype=[("time", float), ("Ps", float)])
     supply["time"] = np.arange(6) * 1e-3
     supply["Ps"] = 17e6
-    assert len(fmpy.simulate_fmu(str(fmu), stop_time=0.005, input=supply)) == 6
+    assert len(fmpy.simulate_fmu(fmu, stop_time=0.005, input=supply)) == 6
     with pytest.raises(FMICallException):   # the parameter check refuses a supply below zero at the start
-        fmpy.simulate_fmu(str(fmu), stop_time=0.005, start_values={"Ps": -1.0})
+        fmpy.simulate_fmu(fmu, stop_time=0.005, start_values={"Ps": -1.0})
     supply["Ps"][3:] = -1.0
-    messages = []
-    with pytest.raises(FMICallException, match="DoStep failed with status 3"):   # and in a step: fmi3Error
-        fmpy.simulate_fmu(str(fmu), stop_time=0.005, input=supply,
-                          logger=lambda *args: messages.append(args[-1].decode()))
+    messages: list[str] = []
+
+    def log(*args):
+        messages.append(args[-1].decode())
+
+    if fmi == "3.0":   # and in a step: fmi3Error
+        with pytest.raises(FMICallException, match="DoStep failed with status 3"):
+            fmpy.simulate_fmu(fmu, stop_time=0.005, input=supply, logger=log, debug_logging=True)
+    else:   # fmi2Discard (pythonfmu 0.7 has no fmi2Error): FMPy ends the run at the last good step
+        ended = fmpy.simulate_fmu(fmu, stop_time=0.005, input=supply, logger=log, debug_logging=True)
+        assert ended["time"][-1] == pytest.approx(0.003)
     assert any("parameter Ps must be > 0" in m for m in messages), messages
 
 
