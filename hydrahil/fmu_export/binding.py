@@ -16,8 +16,11 @@ own CAN matrix bound signal by signal (``dbc``, ``[signals]``, ``[messages]``) a
     PistonPosition = "PistonPosition"    # m
     PressureA = "PressureA"              # FMU: Pa, CAN: bar
 
-    [fmu.parameters]                     # --param NAME -> FMU parameter
-    m = "m"                              # kg
+    [fmu.parameters]                     # FMU parameter = start value [SI]
+    m = 12.3                             # kg
+
+    [fmu.start]                          # start values by name
+    x0 = 0.0                             # m, the initial position
 """
 from __future__ import annotations
 
@@ -49,13 +52,22 @@ def binding_text(interface: PlantInterface, drive: Drive, fmu: Path, binding: Pa
     lines += ["", "[fmu.outputs]"]
     lines += [_entry(v.key, v) for v in interface.of_kind("sensor")]
     lines += ["", "[fmu.parameters]"]
-    lines += [_entry(v.name, v) for v in interface.variables if v.causality == "parameter"]
+    lines += [_value(v) for v in interface.of_kind("parameter") if v.causality == "parameter"]
+    lines += ["", "[fmu.start]"]
+    lines += [_value(v) for v in interface.of_kind("x0")]
     return "\n".join(lines) + "\n"
 
 
 def _entry(key: str, variable: Variable) -> str:
-    unit = f"FMU: {variable.unit}, CAN: {variable.display_unit}" if variable.display_unit else variable.unit
-    return f"{key} = {_string(variable.name)}  # {unit}"
+    return f"{key} = {_string(variable.name)}  # {_units(variable)}"
+
+
+def _value(variable: Variable) -> str:
+    return f"{variable.name} = {variable.start!r}  # {_units(variable)}"
+
+
+def _units(variable: Variable) -> str:
+    return f"FMU: {variable.unit}, CAN: {variable.display_unit}" if variable.display_unit else variable.unit
 
 
 def _relative(path: Path, binding: Path) -> str:

@@ -52,9 +52,12 @@ def test_export_writes_the_fmu_with_the_start_values_given_and_its_binding(capsy
     assert (binding.parent / table["file"]).resolve() == fmu.resolve()
     assert table["inputs"] == {"ValveVoltage": "ValveVoltage", "load_force": "FL", "supply_pressure": "Ps"}
     assert set(table["outputs"]) == {c.name for c in drive.contract if c.sender == "plant"}
-    for role, causality in (("inputs", "input"), ("outputs", "output"), ("parameters", "parameter")):
+    for role, causality in (("inputs", "input"), ("outputs", "output")):
         assert {variables[name].causality for name in table[role].values()} == {causality}, role
-    assert "m" in table["parameters"] and "x0" in table["parameters"]
+    for key in ("parameters", "start"):   # the FMU's start values, by name
+        assert table[key] and all(float(variables[n].start) == value for n, value in table[key].items()), key
+    assert {variables[name].causality for name in table["parameters"]} == {"parameter"}
+    assert table["parameters"]["m"] == 15.0 and table["start"] == {"x0": 0.0}
 
 
 @pytest.mark.parametrize("fmi", ["3.0", "2.0"])
