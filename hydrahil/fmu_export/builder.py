@@ -47,11 +47,12 @@ class FmiTool:
     package: str
     base_class: str
     slave_module: str
+    state_option: str       # the CoSimulation attribute that declares get and set FMU state
 
 
 TOOLS = {
-    "3.0": FmiTool("pythonfmu3", "Fmi3Slave", "fmi3_slave"),
-    "2.0": FmiTool("pythonfmu", "Fmi2Slave", "fmi2_slave"),
+    "3.0": FmiTool("pythonfmu3", "Fmi3Slave", "fmi3_slave", "canGetAndSetFMUState"),
+    "2.0": FmiTool("pythonfmu", "Fmi2Slave", "fmi2_slave", "canGetAndSetFMUstate"),
 }
 
 
@@ -98,7 +99,8 @@ def export_fmu(model: str, output: str | Path, fmi: str = "3.0", params: dict[st
         with _imports_undone(package, module):
             built = Path(str(build_fmu(script, dest=work / "built",
                                        project_files=[work / INTERFACE_FILE, work / package],
-                                       canHandleVariableCommunicationStepSize=True)))
+                                       canHandleVariableCommunicationStepSize=True,
+                                       **{tool.state_option: True})))
         _write_with_units(built, output, interface)
     return interface
 
@@ -173,7 +175,11 @@ def _script(interface: PlantInterface, tool: FmiTool, fmi: str, package: str) ->
             f"    def exit_initialization_mode(self):\n"
             f"        self.exported.build()\n\n"
             f"    def do_step(self, current_time, step_size):\n"
-            f"        return {module}.do_step(self, self.exported, current_time, step_size)\n")
+            f"        return {module}.do_step(self, self.exported, current_time, step_size)\n\n"
+            f"    def _get_fmu_state(self):\n"
+            f"        return {module}.get_state(self, self.exported)\n\n"
+            f"    def _set_fmu_state(self, state):\n"
+            f"        {module}.set_state(self, self.exported, state)\n")
 
 
 def _write_with_units(built: Path, output: Path, interface: PlantInterface) -> None:

@@ -8,6 +8,7 @@ since the last step replaces the plant's parameter set (``with_overrides``) befo
 """
 from __future__ import annotations
 
+import copy
 import importlib
 from collections.abc import Callable
 from typing import Any
@@ -66,6 +67,15 @@ class ExportedPlant:
         plant.apply_command({v.key: self.values[v.name] * v.scale for v in self._commands})
         plant.advance(dt)
         self._sensors = plant.sensors()
+
+    def snapshot(self) -> object:
+        """The plant and the variable values now (a deep copy), for :meth:`restore`."""
+        return copy.deepcopy((self.plant, self.values, self._sensors))
+
+    def restore(self, snapshot: object) -> None:
+        """Back to a :meth:`snapshot` (which stays as it is, to restore again)."""
+        self.plant, self.values, self._sensors = copy.deepcopy(snapshot)  # type: ignore[misc]
+        self._set.clear()
 
     def getter(self, variable: Variable) -> Callable[[], float]:
         """A function returning the value of ``variable`` [SI]."""

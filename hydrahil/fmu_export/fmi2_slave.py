@@ -2,8 +2,9 @@
 
 The FMU's script defines the slave class (a direct subclass of ``Fmi2Slave``: pythonfmu
 0.7 cannot instantiate a second time, in one process, a slave whose script imports
-another subclass) and hands its work to :func:`attach` and :func:`do_step`; its
-variables are those of the interface in the FMU's resources.
+another subclass) and hands its work to :func:`attach`, :func:`do_step`,
+:func:`get_state` and :func:`set_state`; its variables are those of the interface in the
+FMU's resources.
 """
 from __future__ import annotations
 
@@ -41,3 +42,13 @@ def do_step(slave: Fmi2Slave, exported: ExportedPlant, current_time: float, step
         slave.log(str(exc), Fmi2Status.error)
         return False
     return True
+
+
+def get_state(slave: Fmi2Slave, exported: ExportedPlant) -> object:
+    """``fmi2GetFMUstate``: the plant and the values now."""
+    return exported.snapshot()
+
+
+def set_state(slave: Fmi2Slave, exported: ExportedPlant, state: object) -> None:
+    """``fmi2SetFMUstate``: back to a :func:`get_state`."""
+    exported.restore(state)

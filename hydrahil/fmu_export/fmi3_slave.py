@@ -1,8 +1,9 @@
 """The FMI 3.0 co-simulation slave (pythonfmu3) of an exported plant.
 
 The FMU's script defines the slave class (a direct subclass of ``Fmi3Slave``) and hands
-its work to :func:`attach` and :func:`do_step`; its variables are those of the interface
-in the FMU's resources, plus the independent variable ``time`` [s].
+its work to :func:`attach`, :func:`do_step`, :func:`get_state` and :func:`set_state`;
+its variables are those of the interface in the FMU's resources, plus the independent
+variable ``time`` [s].
 """
 from __future__ import annotations
 
@@ -51,3 +52,14 @@ def do_step(slave: Fmi3Slave, exported: ExportedPlant, current_time: float, step
         return Fmi3StepResult(status=Fmi3Status.error)
     slave.time = current_time + step_size
     return Fmi3StepResult()
+
+
+def get_state(slave: Fmi3Slave, exported: ExportedPlant) -> object:
+    """``fmi3GetFMUState``: the plant, the values and the time now."""
+    return exported.snapshot(), slave.time
+
+
+def set_state(slave: Fmi3Slave, exported: ExportedPlant, state: tuple[object, float]) -> None:
+    """``fmi3SetFMUState``: back to a :func:`get_state`."""
+    exported.restore(state[0])
+    slave.time = state[1]
