@@ -120,3 +120,21 @@ def test_a_missing_extra_is_one_error_line_naming_it(capsys, tmp_path, monkeypat
     monkeypatch.setitem(sys.modules, f"{package}.builder", None)
     code, _, err = run(capsys, "-o", tmp_path / "x.fmu", "--fmi", fmi)
     assert_one_error(code, err, f'needs {package}, which is not installed: pip install "hydrahil[fmu-export]"', 2)
+
+
+@pytest.mark.parametrize("model", ["valve-cylinder", "arm2"])
+def test_the_binding_beside_the_fmu_binds_the_drives_own_matrix(capsys, tmp_path, model):
+    from hydrahil.run_spec import RunSpec
+
+    fmu, binding = tmp_path / "plant.fmu", tmp_path / "plant.toml"
+    assert run(capsys, "--model", model, "-o", fmu, "--binding-out", binding)[0] == 0
+    text = binding.read_text()
+    matrix_only = tmp_path / "matrix_only.toml"   # the binding without its [fmu] table, for this tree's reader
+    matrix_only.write_text(text[:text.index("\n[fmu]")])
+    drive = get_drive(model)
+    codec = RunSpec(model=model, binding=str(matrix_only)).codec
+    assert set(codec.by_name) == {*drive.sensor_messages, *drive.command_messages, drive.plant_status,
+                                  drive.controller_status}
+    own = load_matrix(drive)
+    for name in codec.by_name:
+        assert codec.by_name[name].frame_id == own.by_name[name].frame_id, name
