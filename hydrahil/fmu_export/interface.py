@@ -83,10 +83,6 @@ class PlantInterface:
         """The variables of the given kinds, in interface order."""
         return tuple(v for v in self.variables if v.kind in kinds)
 
-    def by_name(self, name: str) -> Variable:
-        """The variable called ``name``."""
-        return next(v for v in self.variables if v.name == name)
-
     def to_json(self) -> str:
         """The interface as JSON text."""
         return json.dumps(asdict(self), indent=1)
