@@ -11,6 +11,7 @@ from __future__ import annotations
 from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Status
 
+from hydrahil import __version__
 from hydrahil.errors import HydrahilError
 from hydrahil.fmu_export.exported_plant import ExportedPlant
 from hydrahil.fmu_export.interface import PlantInterface
@@ -23,6 +24,7 @@ def attach(slave: Fmi2Slave) -> ExportedPlant:
     interface = PlantInterface.read(slave.resources)
     exported = ExportedPlant(interface)
     slave.description = f"hydrahil's {interface.model} plant"
+    slave.version = __version__
     slave.default_experiment = DefaultExperiment(start_time=0.0, step_size=interface.tick_s)
     for variable in interface.variables:
         slave.register_variable(Real(

@@ -18,6 +18,7 @@ from pythonfmu3 import (
     Fmi3Variability,
 )
 
+from hydrahil import __version__
 from hydrahil.errors import HydrahilError
 from hydrahil.fmu_export.exported_plant import ExportedPlant
 from hydrahil.fmu_export.interface import PlantInterface
@@ -30,6 +31,7 @@ def attach(slave: Fmi3Slave) -> ExportedPlant:
     interface = PlantInterface.read(slave.resources)
     exported = ExportedPlant(interface)
     slave.description = f"hydrahil's {interface.model} plant"
+    slave.version = __version__
     slave.default_experiment = DefaultExperiment(start_time=0.0, step_size=interface.tick_s)
     slave.time = 0.0
     slave.register_variable(Float64("time", causality=Fmi3Causality.independent,

@@ -7,6 +7,7 @@ import pytest
 from fmpy import read_model_description
 from fmu_export_harness import CASES
 
+from hydrahil import __version__
 from hydrahil.drives import get_drive
 from hydrahil.errors import ConfigError
 from hydrahil.fmu_export.si_units import base_exponents
@@ -68,6 +69,7 @@ def test_the_valve_cylinder_states_its_si_units_and_can_display_units(fmus, fmi)
     assert [(d.name, d.factor) for d in units["1"].displayUnits] == [("%", 100.0)]
     assert float(variables["m"].start) == 12.3 and float(variables["Ps"].start) == 17e6
     assert variables["m"].description == "load mass"
+    assert (description.description, description.version) == ("hydrahil's valve-cylinder plant", __version__)
 
 
 def test_the_pump_speeds_display_in_rpm(fmus):
