@@ -120,7 +120,7 @@ def build_parser(full: Collection[str] | None = None) -> argparse.ArgumentParser
                                        parser_class=OneLineErrorParser)
     for name in SUBCOMMANDS:
         if full is None or name in full:
-            importlib.import_module(f"hydrahil.commands.{name}").add_subparser(subparsers)
+            importlib.import_module(f"hydrahil.commands.{name.replace('-', '_')}").add_subparser(subparsers)
         else:
             subparsers.add_parser(name, help=SUMMARIES[name])
     for words, command in _command_parsers(parser).items():
