@@ -303,6 +303,12 @@ class RunSpec:
         ``auto`` (heartbeat where a device has 0x1017, else guarding).
     phase_timeout_s : float
         Time the master gives each phase of operation after the one before [s].
+    fmu : str or None
+        An FMU as the plant (:mod:`hydrahil.plants.fmu`), bound by the binding's ``[fmu]`` table;
+        None: the table's ``file``, else the drive's own plant. :attr:`params` then set the
+        FMU's parameters by name.
+    fmu_solver : {"rk4", "cvode"}
+        Integrator of a model-exchange FMU.
     """
 
     model: str | None = None
@@ -339,6 +345,8 @@ class RunSpec:
     encoder_eds: str | None = None
     error_control: str = "auto"
     phase_timeout_s: float = 2.0
+    fmu: str | None = None
+    fmu_solver: str = "rk4"
 
     def __post_init__(self):
         if self.model is None:
@@ -362,6 +370,40 @@ class RunSpec:
         self._check_device()
         if self.binding is not None:
             self.codec  # noqa: B018 (a binding that does not fit its DBC is refused now)
+        self._check_fmu()
+
+    def _check_fmu(self) -> None:
+        if self.fmu is not None and (self.binding is None or self.codec.fmu is None):
+            raise ConfigError("--fmu runs an FMU as the plant through a binding's [fmu] table (inputs, outputs): "
+                              "give --binding B.toml with one")
+        if self.uses_fmu:
+            if self.device != "native":
+                raise ConfigError(f"an FMU plant speaks the native matrix of its binding, not device {self.device}")
+            self.fmu_plant_maker  # noqa: B018 (an FMU that does not fit its binding is refused now)
+
+    @property
+    def uses_fmu(self) -> bool:
+        """Whether the plant is an FMU (:attr:`fmu`, or the binding's ``[fmu]`` table)."""
+        return self.binding is not None and self.codec.fmu is not None
+
+    @cached_property
+    def fmu_plant_maker(self):
+        """Maker of fresh FMU plants, the FMU checked against the binding when first asked (FMPy's
+        validation problems each a ``warning:`` line on stderr)."""
+        from hydrahil.plants.fmu import fmu_plant_maker
+        table = self.codec.fmu
+        path = self.fmu or table.file
+        if path is None:
+            raise ConfigError(f"binding {self.binding}: [fmu] names no file; give --fmu FILE.fmu")
+        return fmu_plant_maker(path, table, self.drive.contract, self.codec.signals, dict(self.params),
+                               self.fmu_solver, warn=lambda line: print(f"warning: {line}", file=sys.stderr))
+
+    def make_plant(self):
+        """A fresh plant: the FMU (its step times in a histogram), else the drive's own with :attr:`params`."""
+        if self.uses_fmu:
+            from hydrahil.metrics.streaming import DurationHistogram
+            return self.fmu_plant_maker(DurationHistogram())
+        return self.drive.make_plant(params=dict(self.params), x0=self.x0)
 
     def _check_device(self) -> None:
         if self.device not in DEVICES:
@@ -501,8 +543,13 @@ class RunSpec:
         """A fresh plant node (its trace checked by :meth:`check_trace`); on J1939 it claims its address."""
         from hydrahil.bus.j1939 import claiming
         from hydrahil.nodes.factory import build_plant_node
-        node = build_plant_node(self.drive, self.dbc, self.timeout_cycles, dict(self.params), self.x0,
-                                record=self.record, codec=self.codec)
+        if self.uses_fmu:
+            from hydrahil.nodes.plant_node import PlantNode
+            node = PlantNode(self.drive, self.codec, self.make_plant(), timeout_cycles=self.timeout_cycles,
+                             record=self.record)
+        else:
+            node = build_plant_node(self.drive, self.dbc, self.timeout_cycles, dict(self.params), self.x0,
+                                    record=self.record, codec=self.codec)
         self.check_trace(node.period_s)
         self.ready_kernels()
         return claiming(node)
@@ -548,7 +595,7 @@ class RunSpec:
         from hydrahil.nodes.device_node import build_device_nodes
         from hydrahil.nodes.plant_node import PlantNode
         drive = self.drive
-        plant = drive.make_plant(params=dict(self.params), x0=self.x0)
+        plant = self.make_plant()
         nodes: dict[str, TickedNode] = dict(build_device_nodes(drive, self.codec, topology, plant,
                                                                self.timeout_cycles, record=self.record))
         valve = nodes[topology.valve.name]

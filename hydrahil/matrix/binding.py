@@ -20,6 +20,13 @@
     plant_status = "DRIVE_STATUS"           # default: none (the plant sends no status)
     controller_status = "ECU_STATUS"        # default: none
 
+    [fmu]                                   # optional: an FMU is the plant (:class:`FmuTable`)
+    file = "cylinder.fmu"                   # relative to this file (--fmu overrides)
+    inputs = { ValveCommand = "u", supply_pressure = "p_s" }     # role = FMU variable
+    outputs = { PistonPosition = "x", PressureA = "p_a" }       # sensor signal = FMU variable
+    parameters = { m = 12.3 }               # FMU parameters by name, the FMU's units
+    start = { x0 = 0.0 }                    # start values by name
+
 Bind only what the device has: a model signal the chosen law needs
 (:meth:`~hydrahil.drives.Drive.signals_needed`) and the binding leaves unbound is refused;
 one the law does not need may stay unbound (:attr:`BoundMatrix.unbound`: the plant does
@@ -53,6 +60,64 @@ from hydrahil.matrix.units import UnitError, factor_to
 #: Largest binding file read [bytes].
 BINDING_SIZE_LIMIT = 1024 * 1024
 _MESSAGE_KEYS = {"sensor", "command", "plant_status", "controller_status"}
+_FMU_KEYS = {"file", "inputs", "outputs", "parameters", "start", "max_step"}
+
+
+@dataclass(frozen=True)
+class FmuTable:
+    """The ``[fmu]`` table of a binding: an FMU as the plant (:mod:`hydrahil.plants.fmu`).
+
+    Attributes
+    ----------
+    file : Path or None
+        The FMU, resolved against the binding's directory (None: ``--fmu`` gives it).
+    inputs : dict of str to str
+        Role -> FMU input: a command signal of the model, ``load_force`` or ``supply_pressure``.
+    outputs : dict of str to str
+        Sensor signal of the model -> FMU variable it samples.
+    parameters, start : dict of str to float
+        Values set by FMU variable name before initialisation (the FMU's units).
+    max_step : float or None
+        Largest substep [s] of a model-exchange FMU's fixed-step integrator (None: 1e-4 s).
+    """
+
+    file: Path | None = None
+    inputs: dict[str, str] = field(default_factory=dict)
+    outputs: dict[str, str] = field(default_factory=dict)
+    parameters: dict[str, float] = field(default_factory=dict)
+    start: dict[str, float] = field(default_factory=dict)
+    max_step: float | None = None
+
+
+def _fmu_table(path: Path, table: object) -> FmuTable | None:
+    """The ``[fmu]`` table of binding ``path`` (None when it has none); a :class:`ConfigError` when malformed."""
+    if table is None:
+        return None
+    where = f"binding {path}: [fmu]"
+    if not isinstance(table, dict) or set(table) - _FMU_KEYS:
+        raise ConfigError(f"{where} takes {', '.join(sorted(_FMU_KEYS))}")
+    file = table.get("file")
+    if file is not None and not isinstance(file, str):
+        raise ConfigError(f"{where} file must be a file name, got {file!r}")
+    names = {}
+    for key in ("inputs", "outputs"):
+        names[key] = table.get(key, {})
+        if not (isinstance(names[key], dict) and all(isinstance(v, str) for v in names[key].values())):
+            raise ConfigError(f"{where} {key} wants role = \"FMU variable\"")
+    values = {}
+    for key in ("parameters", "start"):
+        values[key] = table.get(key, {})
+        if not (isinstance(values[key], dict) and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                      for v in values[key].values())):
+            raise ConfigError(f"{where} {key} wants NAME = number")
+    max_step = table.get("max_step")
+    if max_step is not None and (isinstance(max_step, bool) or not isinstance(max_step, (int, float))
+                                 or not 0.0 < max_step <= 0.1):
+        raise ConfigError(f"{where} max_step must be > 0 and <= 0.1 s, got {max_step!r}")
+    return FmuTable(None if file is None else path.parent / file, dict(names["inputs"]), dict(names["outputs"]),
+                    {k: float(v) for k, v in values["parameters"].items()},
+                    {k: float(v) for k, v in values["start"].items()},
+                    None if max_step is None else float(max_step))
 
 
 @dataclass(frozen=True)
@@ -85,6 +150,8 @@ class Binding:
     units: dict[tuple[str, str], str] = field(default_factory=dict)
     #: The drive split into devices (:mod:`hydrahil.matrix.topology`); None: one plant node.
     topology: Topology | None = None
+    #: An FMU as the plant (the ``[fmu]`` table); None: the drive's own plant.
+    fmu: FmuTable | None = None
 
 
 def load_binding(path: str | Path) -> Binding:
@@ -98,10 +165,10 @@ def load_binding(path: str | Path) -> Binding:
         content = tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"binding {path}: not TOML: {str(exc).splitlines()[0]}") from None
-    unknown = set(content) - {"dbc", "signals", "messages", "constants", "units", "topology", "device"}
+    unknown = set(content) - {"dbc", "signals", "messages", "constants", "units", "topology", "device", "fmu"}
     if unknown:
         raise ConfigError(f"binding {path}: unknown key(s) {', '.join(sorted(unknown))} "
-                          "(expected dbc, [signals], [constants], [units], [messages], [topology], [[device]])")
+                          "(expected dbc, [signals], [constants], [units], [messages], [topology], [[device]], [fmu])")
     dbc = content.get("dbc")
     if dbc is not None and not isinstance(dbc, str):
         raise ConfigError(f"binding {path}: dbc must be a file name, got {dbc!r}")
@@ -144,7 +211,8 @@ def load_binding(path: str | Path) -> Binding:
             raise ConfigError(f"binding {path}: messages.{key} must be one message name")
     topology = parse_topology(f"binding {path}", content.get("topology"), content.get("device"))
     return Binding(path, None if dbc is None else (path.parent / dbc), signals, roles["sensor"], roles["command"],
-                   messages.get("plant_status"), messages.get("controller_status"), constants, units, topology)
+                   messages.get("plant_status"), messages.get("controller_status"), constants, units, topology,
+                   _fmu_table(path, content.get("fmu")))
 
 
 @dataclass(frozen=True)
@@ -278,6 +346,8 @@ class BoundMatrix(MatrixCodec):
         self.command_messages = binding.command_messages or tuple(by_sender["controller"])
         self.plant_status, self.controller_status = binding.plant_status, binding.controller_status
         self.topology = binding.topology
+        #: The binding's ``[fmu]`` table (None: the drive's own plant).
+        self.fmu = binding.fmu
         if self.topology is not None:
             self.topology.check(where, self.sensor_messages)
         for item in bound_contract:

@@ -1,0 +1,180 @@
+"""An FMU as the :class:`~hydrahil.plants.base.Plant` the plant engine steps.
+
+One :meth:`~FmuPlant.advance` is one co-simulation ``doStep`` over the tick (or the
+model-exchange integrator's substeps) with the command held since the last tick; the
+outputs are read after it and the node samples, quantises and sends them as it does a
+native plant's. Each step's wall time is kept (:attr:`FmuPlant.step_durations`) and a step
+longer than the interval it integrated counts as an overrun. A failing FMI call or an
+output that is not finite raises :class:`~hydrahil.errors.PlantDiverged`: the engine
+freezes the plant in its fail-safe (command inputs at zero) and the summary says why.
+"""
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any, Protocol
+
+from hydrahil.errors import ConfigError, PlantDiverged
+from hydrahil.matrix.binding import FmuTable
+from hydrahil.matrix.contract import SignalContract
+from hydrahil.plants.base import Plant
+from hydrahil.plants.fmu.archive import FmuArchive, open_fmu
+from hydrahil.plants.fmu.instance import FmuCallFailed, FmuInstance
+from hydrahil.plants.fmu.solvers import DEFAULT_MAX_STEP, CvodeStepper, Rk4Stepper
+from hydrahil.plants.fmu.variables import FmuVariables, bind_variables
+
+#: ``--fmu-solver`` choices: a model-exchange FMU's integrator (a co-simulation FMU steps itself).
+SOLVERS = ("rk4", "cvode")
+
+
+class DurationSink(Protocol):
+    """Where step wall times go [s]: a list, or a histogram of constant memory."""
+
+    def append(self, duration_s: float) -> None: ...
+
+
+class FmuPlant(Plant):
+    """An FMU stepped once per plant tick.
+
+    Parameters
+    ----------
+    archive : FmuArchive
+        The opened FMU (:func:`~hydrahil.plants.fmu.archive.open_fmu`).
+    variables : FmuVariables
+        The binding's inputs and outputs, checked (:func:`~hydrahil.plants.fmu.variables.bind_variables`).
+    solver : {"rk4", "cvode"}
+        Integrator of a model-exchange FMU.
+    max_step : float
+        Largest substep of a model-exchange FMU [s].
+    step_durations : list-like, optional
+        Receives each step's wall time [s] (default: a list).
+
+    Attributes
+    ----------
+    state : list of float
+        The FMU's outputs after the last step [FMU units], named :attr:`state_names`.
+    overruns : int
+        Steps whose wall time exceeded the interval they integrated.
+    """
+
+    def __init__(self, archive: FmuArchive, variables: FmuVariables, solver: str = "rk4",
+                 max_step: float = DEFAULT_MAX_STEP, step_durations: DurationSink | None = None):
+        super().__init__()
+        if solver not in SOLVERS:
+            raise ConfigError(f"FMU solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
+        self.name = f"fmu {archive.name}"
+        self.archive = archive
+        self.variables = variables
+        self.instance = FmuInstance(archive, [(v.value_reference, value) for v, value in variables.settings])
+        self.interface = archive.interface
+        self.stepper: Rk4Stepper | CvodeStepper | None = None
+        if not self.instance.co_simulation:
+            self.stepper = (Rk4Stepper if solver == "rk4" else CvodeStepper)(self.instance, max_step)
+        self.solver = solver if self.stepper is not None else "doStep"
+        self.state_names = tuple(v.name for v in variables.outputs)
+        self.state_units = tuple(v.unit for v in variables.outputs)
+        self.held_command_names = tuple(v.name for v in variables.commands)
+        self.held_command_units = tuple(v.unit for v in variables.commands)
+        self._command_refs = [v.value_reference for v in variables.commands]
+        self._output_refs = [v.value_reference for v in variables.outputs]
+        self._sensor_scales = [(v.role, v.factor) for v in variables.outputs]
+        self.held_commands = [0.0] * len(variables.commands)
+        self.step_durations: DurationSink = [] if step_durations is None else step_durations
+        self.overruns = 0
+        self.failed = False
+        self._initial_state: Any = None
+        self.state = self._read_outputs()
+
+    def _read_outputs(self) -> list[float]:
+        return list(self.instance.get(self._output_refs))
+
+    def apply_command(self, signals: dict[str, float]) -> None:
+        """Hold the command signals [model units] as the FMU's inputs; a non-finite one as zero."""
+        values = []
+        for variable in self.variables.commands:
+            value = signals[variable.role] * variable.factor
+            values.append(value if math.isfinite(value) else 0.0)
+        self._hold(values)
+
+    def _hold(self, values: list[float]) -> None:
+        self.held_commands = values
+        if values and not self.failed:
+            self.instance.set(self._command_refs, values)
+
+    def fail_safe(self) -> None:
+        """Every command input at zero (valve closed, motor stopped); nothing more once the FMU failed."""
+        try:
+            self._hold([0.0] * len(self._command_refs))
+        except PlantDiverged:
+            self.failed = True
+
+    def sensors(self) -> dict[str, float]:
+        """The bound outputs after the last step [model units]."""
+        return {role: value * factor for (role, factor), value in zip(self._sensor_scales, self.state, strict=True)}
+
+    def _advance(self, dt: float) -> None:
+        if self.failed:
+            return
+        from fmpy.fmi1 import FMICallException
+        started = time.perf_counter()
+        try:
+            if self.stepper is None:
+                self.instance.do_step(self.t, dt)
+            else:
+                self.stepper.advance(self.t, dt)
+            self.state = self._read_outputs()
+        except (FMICallException, FmuCallFailed) as exc:
+            self.failed = True
+            raise PlantDiverged(f"{self.name}: {exc} at t={self.t:.6f} s" if isinstance(exc, FMICallException)
+                                else str(exc)) from None
+        finally:
+            spent = time.perf_counter() - started
+            self.step_durations.append(spent)
+            if spent > dt > 0.0:
+                self.overruns += 1
+        if not all(map(math.isfinite, self.state)):
+            self.failed = True
+
+    def save_state(self) -> Any:
+        """The FMU's state now, for :meth:`restore_state`; a :class:`ConfigError` when it cannot save one."""
+        if not self.instance.can_save_state:
+            raise ConfigError(f"{self.name}: the FMU cannot get and set its state (canGetAndSetFMUstate)")
+        return (self.t, list(self.state), list(self.held_commands), self.instance.save_state())
+
+    def restore_state(self, saved: Any) -> None:
+        """Back to a state of :meth:`save_state` (time, outputs, held command, the FMU's state)."""
+        self.t, state, held, fmu_state = saved
+        self.instance.restore_state(fmu_state)
+        self.state, self.failed = list(state), False
+        self._hold(list(held))
+
+    def close(self) -> None:
+        """Terminate and free the FMU instance."""
+        self.instance.free()
+
+
+def fmu_plant_maker(path: str | Path, table: FmuTable, contract: Iterable[SignalContract], bound: Iterable[str],
+                    overrides: dict[str, float], solver: str = "rk4",
+                    warn: Callable[[str], None] | None = None) -> Callable[..., FmuPlant]:
+    """Check the FMU at ``path`` against ``table`` now; a maker of fresh :class:`FmuPlant` instances.
+
+    ``contract`` are the model's signals, ``bound`` those the binding puts on the bus,
+    ``overrides`` the ``--param`` values, ``warn(line)`` receives FMPy's validation problems
+    once. The maker takes ``step_durations`` (see :class:`FmuPlant`).
+    """
+    if solver not in SOLVERS:
+        raise ConfigError(f"FMU solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
+    archive = open_fmu(path)
+    if warn is not None:
+        for line in archive.warnings:
+            warn(line)
+    variables = bind_variables(table, archive.description, tuple(contract), bound, overrides,
+                               f"FMU {archive.name} through [fmu]")
+    max_step = table.max_step or DEFAULT_MAX_STEP
+
+    def make(step_durations: DurationSink | None = None) -> FmuPlant:
+        return FmuPlant(archive, variables, solver, max_step, step_durations)
+    make(None).close()   # instantiates and initialises once before any frame
+    return make

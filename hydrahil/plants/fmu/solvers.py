@@ -1,0 +1,134 @@
+"""Stepping a model-exchange FMU over one held-input interval.
+
+:class:`Rk4Stepper`: the project's fixed-step classical RK4, ``ceil(dt / max_step)`` equal
+substeps per interval (as the native plants take substeps), the event indicators watched
+after each substep (a sign change, or ``completedIntegratorStep`` asking for it, runs the
+event iteration there). :class:`CvodeStepper`: FMPy's CVode wrapper (SUNDIALS, BDF),
+restarted at each interval since the inputs jump there, state events located by CVode.
+"""
+from __future__ import annotations
+
+import math
+from ctypes import POINTER, c_double
+from typing import Any
+
+import numpy as np
+
+from hydrahil.plants.fmu.instance import FmuCallFailed, FmuInstance
+
+#: Largest RK4 substep of a model-exchange FMU by default [s].
+DEFAULT_MAX_STEP = 1e-4
+
+
+class _NoInput:
+    """The ``input`` FMPy's CVode wrapper applies at each root evaluation: inputs are held here."""
+
+    def apply(self, t: float) -> None:
+        """Nothing: the plant set the inputs for the interval."""
+
+
+class Rk4Stepper:
+    """Fixed-step RK4 of a model-exchange FMU; ``max_step`` [s] bounds the substep."""
+
+    def __init__(self, instance: FmuInstance, max_step: float = DEFAULT_MAX_STEP):
+        self.instance, self.fmu = instance, instance.fmu
+        self.max_step = max_step
+        n = max(instance.nx, 1)
+        self.x, self.dx = np.zeros(n), np.zeros(n)
+        self._px = self.x.ctypes.data_as(POINTER(c_double))
+        self._pdx = self.dx.ctypes.data_as(POINTER(c_double))
+        self.z = np.zeros(max(instance.nz, 1))
+        self._pz = self.z.ctypes.data_as(POINTER(c_double))
+        self._get_dx = self.fmu.getContinuousStateDerivatives if instance.fmi3 else self.fmu.getDerivatives
+        self.substeps_used = 0
+        self._z_before = self._indicators()
+
+    def _indicators(self) -> np.ndarray:
+        if not self.instance.nz:
+            return self.z[:0].copy()
+        self.fmu.getEventIndicators(self._pz, self.instance.nz)
+        return self.z.copy()
+
+    def _rates(self, t: float, x: np.ndarray) -> np.ndarray:
+        self.fmu.setTime(t)
+        self.x[:] = x
+        self.fmu.setContinuousStates(self._px, self.instance.nx)
+        self._get_dx(self._pdx, self.instance.nx)
+        return self.dx.copy()
+
+    def advance(self, t: float, dt: float) -> None:
+        """Integrate from ``t`` over ``dt`` [s] with the inputs held."""
+        nx = self.instance.nx
+        n = max(1, math.ceil(dt / self.max_step - 1e-9))
+        self.substeps_used = n
+        h = dt / n
+        if nx:
+            self.fmu.getContinuousStates(self._px, nx)
+        x = self.x.copy()
+        for i in range(n):
+            t0 = t + i * h
+            if nx:
+                k1 = self._rates(t0, x)
+                k2 = self._rates(t0 + h / 2, x + h / 2 * k1)
+                k3 = self._rates(t0 + h / 2, x + h / 2 * k2)
+                k4 = self._rates(t0 + h, x + h * k3)
+                x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+                self.x[:] = x
+            self.fmu.setTime(t + (i + 1) * h)
+            if nx:
+                self.fmu.setContinuousStates(self._px, nx)
+            x = self._after_substep(x)
+
+    def _after_substep(self, x: np.ndarray) -> np.ndarray:
+        """``completedIntegratorStep`` and the event indicators; the states after any event."""
+        asked, terminate = self.fmu.completedIntegratorStep()[:2]
+        if terminate:
+            raise FmuCallFailed(f"FMU {self.instance.name}: asked to terminate")
+        z = self._indicators()
+        crossed = bool(np.any(np.sign(z) != np.sign(self._z_before)))
+        self._z_before = z
+        if not (asked or crossed):
+            return x
+        self.fmu.enterEventMode()
+        changed = self.instance.event_iteration()
+        self.fmu.enterContinuousTimeMode()
+        self._z_before = self._indicators()
+        if changed and self.instance.nx:
+            self.fmu.getContinuousStates(self._px, self.instance.nx)
+            return self.x.copy()
+        return x
+
+
+class CvodeStepper:
+    """FMPy's CVode (relative tolerance ``rtol``) on a model-exchange FMU; ``max_step`` [s] bounds its step."""
+
+    def __init__(self, instance: FmuInstance, max_step: float = DEFAULT_MAX_STEP, rtol: float = 1e-6):
+        from fmpy.sundials import CVodeSolver
+        fmu = instance.fmu
+        self.instance, self.fmu = instance, fmu
+        self.substeps_used = 0
+        self.solver: Any = CVodeSolver(
+            nx=instance.nx, nz=instance.nz, get_x=fmu.getContinuousStates, set_x=fmu.setContinuousStates,
+            get_dx=fmu.getContinuousStateDerivatives if instance.fmi3 else fmu.getDerivatives,
+            get_z=fmu.getEventIndicators, get_nominals=fmu.getNominalsOfContinuousStates, set_time=fmu.setTime,
+            input=_NoInput(), startTime=0.0, maxStep=max_step * 100, relativeTolerance=rtol)
+
+    def advance(self, t: float, dt: float) -> None:
+        """Integrate from ``t`` to ``t + dt`` [s] with the inputs held (CVode restarted at ``t``)."""
+        end = t + dt
+        self.solver.reset(t)
+        now = t
+        while now < end:
+            try:
+                event, _, now = self.solver.step(now, end)
+            except RuntimeError as exc:
+                raise FmuCallFailed(f"FMU {self.instance.name}: {exc}") from None
+            self.fmu.setTime(now)
+            asked, terminate = self.fmu.completedIntegratorStep()[:2]
+            if terminate:
+                raise FmuCallFailed(f"FMU {self.instance.name}: asked to terminate")
+            if event or asked:
+                self.fmu.enterEventMode()
+                self.instance.event_iteration()
+                self.fmu.enterContinuousTimeMode()
+                self.solver.reset(now)
