@@ -130,6 +130,33 @@ def add_model_arguments(parser: argparse.ArgumentParser, device: bool = False) -
                              "or the one the file names (see 'hydrahil matrix check')")
 
 
+def add_fmu_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--fmu`` and ``--fmu-solver``: an FMU as the plant, bound by the binding's ``[fmu]`` table."""
+    from hydrahil.plants.fmu import SOLVERS
+    parser.add_argument("--fmu", default=None, metavar="FILE.fmu",
+                        help="run this FMU (FMI 2.0/3.0, co-simulation or model exchange) as the plant, bound by "
+                             "the --binding file's [fmu] table (overrides its file); --param NAME=VALUE then sets "
+                             "the FMU's parameters by name")
+    parser.add_argument("--fmu-solver", default=spec_default("fmu_solver"), choices=SOLVERS,
+                        help="integrator of a model-exchange FMU: fixed-step RK4 substeps ([fmu] max_step, "
+                             "default 0.1 ms) or FMPy's CVode (default: %(default)s)")
+
+
+def fmu_summary(plant: object) -> dict:
+    """The ``fmu`` entry of a run's summary when ``plant`` (a node's plant) is an FMU, else nothing:
+    file, interface, solver, step wall time p50/p99/max [us], overruns (steps longer than their
+    interval) and whether the FMU failed."""
+    from hydrahil.metrics.streaming import duration_percentiles_us
+    from hydrahil.plants.fmu import FmuPlant
+    if not isinstance(plant, FmuPlant):
+        return {}
+    times = duration_percentiles_us(plant.step_durations, points=(50, 99))  # type: ignore[arg-type]
+    return {"fmu": {"file": str(plant.archive.path), "interface": plant.interface, "solver": plant.solver,
+                    "steps": len(plant.step_durations),  # type: ignore[arg-type]
+                    "step_us": {"p50": times["p50"], "p99": times["p99"], "max": times["max"]},
+                    "overruns": plant.overruns, "failed": plant.failed}}
+
+
 def add_device_arguments(parser: argparse.ArgumentParser, role: str) -> None:
     """``--device``, ``--node-id``, ``--encoder-node-id``, ``--master-node-id``; ``role`` says what
     this command runs of a CANopen device (``devices``, ``master`` or ``both``)."""
@@ -443,7 +470,7 @@ def run_spec(args: argparse.Namespace, **fixed: object) -> RunSpec:
         ("latency_from", "latency_from"), ("binding", "binding"), ("device", "device"), ("node_id", "node_id"),
         ("encoder_node_id", "encoder_node_id"), ("master_node_id", "master_node_id"), ("eds", "eds"),
         ("encoder_eds", "encoder_eds"), ("error_control", "error_control"),
-        ("phase_timeout_s", "phase_timeout")) if hasattr(args, option)}
+        ("phase_timeout_s", "phase_timeout"), ("fmu", "fmu"), ("fmu_solver", "fmu_solver")) if hasattr(args, option)}
     if hasattr(args, "duration"):
         fields["duration_s"] = args.duration
     if getattr(args, "cycle_ms", None) is not None:

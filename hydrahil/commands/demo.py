@@ -51,6 +51,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("demo", help="closed loop on an in-process bus (no vcan, no root)",
                                    description=DESCRIPTION)
     common.add_model_arguments(parser, device=True)
+    common.add_fmu_arguments(parser)
     common.add_run_arguments(parser, spec_default("duration_s"), traced=True)
     common.add_law_arguments(parser)
     parser.add_argument("--plot", type=common.output_file, default="hydrahil-demo.png", metavar="FILE",
@@ -106,8 +107,9 @@ def finish(summary: dict, plant: PlottedPlantNode, controller: PlottedController
         from hydrahil.metrics.plots import plot_any_run
         plot_any_run(plant, controller, Path(args.plot))
         summary["plot"] = args.plot
+    summary.update(common.fmu_summary(getattr(plant, "plant", None)))
     common.emit_summary(summary, args.json, "demo")
-    return 0
+    return 1 if summary.get("fmu", {}).get("failed") else 0
 
 
 def run_virtual(spec: RunSpec) -> tuple[dict, LockstepRun]:

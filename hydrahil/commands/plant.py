@@ -27,6 +27,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("plant", help="run the plant emulator node", description=DESCRIPTION)
     common.add_bus_arguments(parser)
     common.add_model_arguments(parser, device=True)
+    common.add_fmu_arguments(parser)
     common.add_run_arguments(parser, None)
     parser.add_argument("--timeout-cycles", type=common.in_range("timeout_cycles"),
                         default=spec_default("timeout_cycles"), metavar="N",
@@ -64,12 +65,12 @@ def run(args: argparse.Namespace) -> int:
     node = spec.plant_node()
     faults = spec.fault_session(node)
     stats, host = common.run_on_bus(spec, node, common.status_line(args, "plant", node, "commands"))
-    summary = {**plant_summary(node, stats), "host": host}
+    summary = {**plant_summary(node, stats), "host": host, **common.fmu_summary(getattr(node, "plant", None))}
     if faults is not None:
         faults.finish(node.clock())
         summary.update(faults.summary())
     common.emit_summary(summary, args.json, "plant")
-    return 0
+    return 1 if summary.get("fmu", {}).get("failed") else 0
 
 
 def run_devices(spec: RunSpec, args: argparse.Namespace) -> int:

@@ -60,7 +60,9 @@ from hydrahil.matrix.units import UnitError, factor_to
 #: Largest binding file read [bytes].
 BINDING_SIZE_LIMIT = 1024 * 1024
 _MESSAGE_KEYS = {"sensor", "command", "plant_status", "controller_status"}
-_FMU_KEYS = {"file", "inputs", "outputs", "parameters", "start", "max_step"}
+_FMU_KEYS = {"file", "interface", "inputs", "outputs", "parameters", "start", "max_step"}
+#: ``[fmu] interface`` values and the FMI interface each names.
+FMU_INTERFACES = {"co-simulation": "CoSimulation", "model-exchange": "ModelExchange"}
 
 
 @dataclass(frozen=True)
@@ -79,6 +81,8 @@ class FmuTable:
         Values set by FMU variable name before initialisation (the FMU's units).
     max_step : float or None
         Largest substep [s] of a model-exchange FMU's fixed-step integrator (None: 1e-4 s).
+    interface : {"CoSimulation", "ModelExchange"} or None
+        The interface to run (None: co-simulation where the FMU has it).
     """
 
     file: Path | None = None
@@ -87,6 +91,7 @@ class FmuTable:
     parameters: dict[str, float] = field(default_factory=dict)
     start: dict[str, float] = field(default_factory=dict)
     max_step: float | None = None
+    interface: str | None = None
 
 
 def _fmu_table(path: Path, table: object) -> FmuTable | None:
@@ -114,10 +119,13 @@ def _fmu_table(path: Path, table: object) -> FmuTable | None:
     if max_step is not None and (isinstance(max_step, bool) or not isinstance(max_step, (int, float))
                                  or not 0.0 < max_step <= 0.1):
         raise ConfigError(f"{where} max_step must be > 0 and <= 0.1 s, got {max_step!r}")
+    interface = table.get("interface")
+    if interface is not None and interface not in FMU_INTERFACES:
+        raise ConfigError(f"{where} interface must be {' or '.join(FMU_INTERFACES)}, got {interface!r}")
     return FmuTable(None if file is None else path.parent / file, dict(names["inputs"]), dict(names["outputs"]),
                     {k: float(v) for k, v in values["parameters"].items()},
                     {k: float(v) for k, v in values["start"].items()},
-                    None if max_step is None else float(max_step))
+                    None if max_step is None else float(max_step), FMU_INTERFACES.get(interface or ""))
 
 
 @dataclass(frozen=True)

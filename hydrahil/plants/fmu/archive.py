@@ -97,7 +97,7 @@ def _open(path: Path, interface: str | None) -> FmuArchive:
                           f"{' and '.join(INTERFACES[n] for n in offered)})")
     chosen = interface or offered[0]
     platforms = fmpy.supported_platforms(str(path))
-    wanted = fmpy.platform if description.fmiVersion == "2.0" else fmpy.platform_tuple
+    wanted = fmpy.platform  # FMPy names FMI 3.0 binaries (x86_64-linux) as FMI 2.0 ones (linux64)
     if wanted not in platforms:
         raise ConfigError(f"FMU {path.name}: no binary for this platform ({wanted}); it has "
                           f"{', '.join(p for p in platforms if p not in ('c-code',)) or 'none'}"

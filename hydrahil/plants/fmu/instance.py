@@ -100,12 +100,8 @@ class FmuInstance:
         """Model exchange: update the discrete states until stable; whether the continuous states changed."""
         changed = False
         while True:
-            if self.fmi3:
-                needed, terminate, _, values_changed, _, _ = self.fmu.updateDiscreteStates()
-            else:
-                info = self.fmu.newDiscreteStates()
-                needed, terminate, values_changed = (info.newDiscreteStatesNeeded, info.terminateSimulation,
-                                                     info.valuesOfContinuousStatesChanged)
+            update = self.fmu.updateDiscreteStates if self.fmi3 else self.fmu.newDiscreteStates
+            needed, terminate, _, values_changed, _, _ = update()
             changed = changed or bool(values_changed)
             if terminate:
                 raise FmuCallFailed(f"FMU {self.name}: asked to terminate in its event iteration")

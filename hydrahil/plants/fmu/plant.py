@@ -157,21 +157,21 @@ class FmuPlant(Plant):
 
 def fmu_plant_maker(path: str | Path, table: FmuTable, contract: Iterable[SignalContract], bound: Iterable[str],
                     overrides: dict[str, float], solver: str = "rk4",
-                    warn: Callable[[str], None] | None = None) -> Callable[..., FmuPlant]:
+                    warn: Callable[[str], None] | None = None, interface: str | None = None) -> Callable[..., FmuPlant]:
     """Check the FMU at ``path`` against ``table`` now; a maker of fresh :class:`FmuPlant` instances.
 
     ``contract`` are the model's signals, ``bound`` those the binding puts on the bus,
     ``overrides`` the ``--param`` values, ``warn(line)`` receives FMPy's validation problems
-    once. The maker takes ``step_durations`` (see :class:`FmuPlant`).
+    and the bound variables without a unit once, ``interface`` overrides the table's. The maker takes ``step_durations`` (see :class:`FmuPlant`).
     """
     if solver not in SOLVERS:
         raise ConfigError(f"FMU solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
-    archive = open_fmu(path)
-    if warn is not None:
-        for line in archive.warnings:
-            warn(line)
+    archive = open_fmu(path, interface or table.interface)
     variables = bind_variables(table, archive.description, tuple(contract), bound, overrides,
                                f"FMU {archive.name} through [fmu]")
+    if warn is not None:
+        for line in (*archive.warnings, *variables.warnings):
+            warn(line)
     max_step = table.max_step or DEFAULT_MAX_STEP
 
     def make(step_durations: DurationSink | None = None) -> FmuPlant:

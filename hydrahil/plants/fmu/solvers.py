@@ -102,7 +102,7 @@ class Rk4Stepper:
 class CvodeStepper:
     """FMPy's CVode (relative tolerance ``rtol``) on a model-exchange FMU; ``max_step`` [s] bounds its step."""
 
-    def __init__(self, instance: FmuInstance, max_step: float = DEFAULT_MAX_STEP, rtol: float = 1e-6):
+    def __init__(self, instance: FmuInstance, max_step: float = DEFAULT_MAX_STEP, rtol: float = 1e-8):
         from fmpy.sundials import CVodeSolver
         fmu = instance.fmu
         self.instance, self.fmu = instance, fmu

@@ -48,11 +48,14 @@ class FmuVariables:
         FMU outputs -> sensor signals (``factor``: model unit per FMU unit).
     settings : tuple of (BoundVariable, float)
         Values set before initialisation [FMU units]: start values, parameters, ``--param`` and held inputs.
+    warnings : tuple of str
+        One per bound variable without a unit (taken in the model signal's unit).
     """
 
     commands: tuple[BoundVariable, ...]
     outputs: tuple[BoundVariable, ...]
     settings: tuple[tuple[BoundVariable, float], ...]
+    warnings: tuple[str, ...] = ()
 
 
 def bind_variables(table: FmuTable, description: Any, contract: Iterable[SignalContract], bound: Iterable[str],
@@ -83,7 +86,12 @@ def bind_variables(table: FmuTable, description: Any, contract: Iterable[SignalC
                               "expected continuous or discrete")
         return found
 
+    warnings = []
+
     def factor(found: Any, model_unit: str, to_fmu: bool, what: str) -> float:
+        if not variable_unit(found) and model_unit not in ("", "1", "%"):
+            warnings.append(f"{where}: {what} has no unit: taken in {model_unit}")
+            return 1.0
         try:
             if to_fmu:
                 return 1.0 / factor_from_fmu(found, model_unit, description, what)
@@ -145,5 +153,5 @@ def bind_variables(table: FmuTable, description: Any, contract: Iterable[SignalC
         if not math.isfinite(value):
             raise ConfigError(f"{where}: --param {name}: not finite")
         settings.append((BoundVariable(name, name, found.valueReference, variable_unit(found), 1.0), value))
-    return FmuVariables(tuple(commands), tuple(outputs), tuple(settings))
+    return FmuVariables(tuple(commands), tuple(outputs), tuple(settings), tuple(warnings))
 
