@@ -10,6 +10,7 @@
      dv/dt   = (A (p_a - p_b) - d v - k x - F_load) / m
 
    Co-simulation integrates a communication step with classical RK4 substeps of at most h_max.
+   Initialisation fails (fmi2Error) on a mass, volume, area or substep that is not positive.
    Test hooks: fmi2DoStep returns fmi2Error from time fail_at on (a negative value: never),
    the outputs are NaN from time nan_at on. */
 #include <math.h>
@@ -119,7 +120,12 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDefined, fmi2Real
     return fmi2OK;
 }
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) { (void)c; return fmi2OK; }
-fmi2Status fmi2ExitInitializationMode(fmi2Component c) { rest_state((Model *)c); return fmi2OK; }
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    const double *p = ((Model *)c)->value;
+    if (p[vr_m] <= 0.0 || p[vr_V0] <= 0.0 || p[vr_A] <= 0.0 || p[vr_h_max] <= 0.0) return fmi2Error;
+    rest_state((Model *)c);
+    return fmi2OK;
+}
 fmi2Status fmi2Terminate(fmi2Component c) { (void)c; return fmi2OK; }
 fmi2Status fmi2Reset(fmi2Component c) {
     Model *m = (Model *)c;
