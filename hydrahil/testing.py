@@ -179,14 +179,18 @@ class PlantUnderTest:
     binding : str or Path, optional
         Binding file putting the model's signals onto the controller's own DBC
         (``--binding``; :mod:`hydrahil.matrix.binding`).
+    fmu : str or Path, optional
+        An FMU as the plant, bound by the binding's ``[fmu]`` table (``--fmu``; ``params`` then
+        set its parameters by name).
     """
 
     def __init__(self, interface: str = "virtual", channel: str = "hydrahil-hil", model: str = "valve-cylinder",
                  dbc: str | Path | None = None, params: dict | None = None, timeout_cycles: int = 3, x0: float = 0.0,
-                 spin_s: float = SHARED_SPIN_S, binding: str | Path | None = None):
+                 spin_s: float = SHARED_SPIN_S, binding: str | Path | None = None, fmu: str | Path | None = None):
         self.spec = RunSpec(model=model, dbc=None if dbc is None else str(dbc), params=dict(params or {}),
                             timeout_cycles=timeout_cycles, x0=x0, spin_s=spin_s, duration_s=None,
-                            bus=BusSpec(interface, channel), binding=None if binding is None else str(binding))
+                            bus=BusSpec(interface, channel), binding=None if binding is None else str(binding),
+                            fmu=None if fmu is None else str(fmu))
         self.node = self.spec.plant_node()
         self.scenario = _Scenario(self.node)
         self.bus = self.spec.bus.open()
@@ -197,6 +201,9 @@ class PlantUnderTest:
 
     def at(self, t: float, **overrides: float) -> PlantUnderTest:
         """Change plant parameters (SI, e.g. ``F0=100.0``, ``Ps=14e6``) at run time ``t`` [s]."""
+        if self.spec.uses_fmu:
+            raise ConfigError("at() changes a native plant's parameters; an FMU plant's are set before the run "
+                              "(params)")
         self.node.plant.params.with_overrides(**overrides)  # refuse bad names now
         self.scenario.events.append((t, overrides))
         self.scenario.events.sort(key=lambda e: e[0])

@@ -7,6 +7,6 @@ against its variables, :mod:`~hydrahil.plants.fmu.instance` instantiates and ini
 :class:`~hydrahil.plants.fmu.plant.FmuPlant` is the :class:`~hydrahil.plants.base.Plant` the
 plant engine runs. FMPy is the optional extra ``fmu``: imported when an FMU is opened.
 """
-from hydrahil.plants.fmu.plant import SOLVERS, FmuPlant, fmu_plant_maker
+from hydrahil.plants.fmu.plant import SOLVERS, FmuPlant, FmuPlantMaker, fmu_plant_maker
 
-__all__ = ["SOLVERS", "FmuPlant", "fmu_plant_maker"]
+__all__ = ["SOLVERS", "FmuPlant", "FmuPlantMaker", "fmu_plant_maker"]

@@ -8,6 +8,8 @@ as warnings.
 """
 from __future__ import annotations
 
+import atexit
+import shutil
 import tempfile
 import zipfile
 from dataclasses import dataclass
@@ -104,6 +106,7 @@ def _open(path: Path, interface: str | None) -> FmuArchive:
                           f"{' and C sources (compile them: fmpy compile)' if 'c-code' in platforms else ''}")
     problems = tuple(" ".join(str(p).split()) for p in validate_fmu(str(path)))
     unzipdir = tempfile.mkdtemp(prefix=f"hydrahil-fmu-{path.stem}-")
+    atexit.register(shutil.rmtree, unzipdir, True)
     try:
         fmpy.extract(str(path), unzipdir=unzipdir)
     except Exception as exc:

@@ -155,26 +155,57 @@ class FmuPlant(Plant):
         self.instance.free()
 
 
+class FmuPlantMaker:
+    """Makes fresh :class:`FmuPlant` instances of one FMU and binding, checked once.
+
+    Pickles as its inputs only: a worker process of a sweep or study opens, checks and
+    instantiates its own copy of the FMU from the file.
+    """
+
+    def __init__(self, path: str | Path, table: FmuTable, contract: Iterable[SignalContract], bound: Iterable[str],
+                 overrides: dict[str, float], solver: str = "rk4", interface: str | None = None):
+        if solver not in SOLVERS:
+            raise ConfigError(f"FMU solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
+        self.inputs = (Path(path), table, tuple(contract), tuple(bound), dict(overrides), solver, interface)
+        self._open()
+
+    def _open(self) -> None:
+        path, table, contract, bound, overrides, _, interface = self.inputs
+        self.archive: FmuArchive = open_fmu(path, interface or table.interface)
+        self.variables: FmuVariables = bind_variables(table, self.archive.description, contract, bound, overrides,
+                                                      f"FMU {self.archive.name} through [fmu]")
+        self.max_step = table.max_step or DEFAULT_MAX_STEP
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """FMPy's validation problems and the bound variables without a unit, one line each."""
+        return (*self.archive.warnings, *self.variables.warnings)
+
+    def __call__(self, step_durations: DurationSink | None = None) -> FmuPlant:
+        """A fresh plant, instantiated and initialised; ``step_durations`` as :class:`FmuPlant` takes it."""
+        return FmuPlant(self.archive, self.variables, self.inputs[5], self.max_step, step_durations)
+
+    def __getstate__(self) -> dict:
+        return {"inputs": self.inputs}
+
+    def __setstate__(self, state: dict) -> None:
+        self.inputs = state["inputs"]
+        self._open()
+
+
 def fmu_plant_maker(path: str | Path, table: FmuTable, contract: Iterable[SignalContract], bound: Iterable[str],
                     overrides: dict[str, float], solver: str = "rk4",
-                    warn: Callable[[str], None] | None = None, interface: str | None = None) -> Callable[..., FmuPlant]:
-    """Check the FMU at ``path`` against ``table`` now; a maker of fresh :class:`FmuPlant` instances.
+                    warn: Callable[[str], None] | None = None, interface: str | None = None) -> FmuPlantMaker:
+    """Check the FMU at ``path`` against ``table`` now, instantiating and initialising it once;
+    the :class:`FmuPlantMaker` of fresh plants.
 
     ``contract`` are the model's signals, ``bound`` those the binding puts on the bus,
-    ``overrides`` the ``--param`` values, ``warn(line)`` receives FMPy's validation problems
-    and the bound variables without a unit once, ``interface`` overrides the table's. The maker takes ``step_durations`` (see :class:`FmuPlant`).
+    ``overrides`` the ``--param`` values, ``warn(line)`` receives its warnings once,
+    ``interface`` overrides the table's.
     """
-    if solver not in SOLVERS:
-        raise ConfigError(f"FMU solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
-    archive = open_fmu(path, interface or table.interface)
-    variables = bind_variables(table, archive.description, tuple(contract), bound, overrides,
-                               f"FMU {archive.name} through [fmu]")
+    maker = FmuPlantMaker(path, table, contract, bound, overrides, solver, interface)
     if warn is not None:
-        for line in (*archive.warnings, *variables.warnings):
+        for line in maker.warnings:
             warn(line)
-    max_step = table.max_step or DEFAULT_MAX_STEP
-
-    def make(step_durations: DurationSink | None = None) -> FmuPlant:
-        return FmuPlant(archive, variables, solver, max_step, step_durations)
-    make(None).close()   # instantiates and initialises once before any frame
-    return make
+    maker().close()
+    return maker
