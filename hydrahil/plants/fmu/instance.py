@@ -4,7 +4,8 @@
 the start values and parameters, and initialises it at t = 0 (a model-exchange FMU then
 in continuous-time mode after its initial event iteration). A failing call is a
 :class:`~hydrahil.errors.ConfigError` when made (instantiate, initialise) and an
-:class:`FmuCallFailed` while stepping.
+:class:`FmuCallFailed` while stepping (:mod:`~hydrahil.plants.fmu.exchange` makes the
+per-tick calls).
 """
 from __future__ import annotations
 
@@ -62,18 +63,6 @@ class FmuInstance:
             raise ConfigError(f"FMU {archive.name}: fails to initialise: {exc}") from None
         self.nx = description.numberOfContinuousStates
         self.nz = description.numberOfEventIndicators
-        self.set = self._checked(self.set)  # type: ignore[method-assign]
-        self.get = self._checked(self.get)  # type: ignore[method-assign]
-
-    def _checked(self, call):
-        from fmpy.fmi1 import FMICallException
-
-        def checked(*args):
-            try:
-                return call(*args)
-            except FMICallException as exc:
-                raise FmuCallFailed(f"FMU {self.name}: {exc}") from None
-        return checked
 
     def set(self, references: Sequence[int], values: Sequence[float]) -> None:
         """Set Real / Float64 variables by value reference."""
@@ -85,16 +74,6 @@ class FmuInstance:
     def get(self, references: Sequence[int]) -> list[float]:
         """Real / Float64 variables by value reference."""
         return self.fmu.getFloat64(references) if self.fmi3 else self.fmu.getReal(references)
-
-    def do_step(self, t: float, dt: float) -> None:
-        """One co-simulation step from ``t`` over ``dt`` [s]; :class:`FmuCallFailed` when it fails or ends early."""
-        from fmpy.fmi1 import FMICallException
-        try:
-            result = self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
-        except FMICallException as exc:
-            raise FmuCallFailed(f"FMU {self.name}: {exc} at t={t:.6f} s") from None
-        if self.fmi3 and result[1]:
-            raise FmuCallFailed(f"FMU {self.name}: fmi3DoStep asked to terminate at t={t:.6f} s")
 
     def event_iteration(self) -> bool:
         """Model exchange: update the discrete states until stable; whether the continuous states changed."""

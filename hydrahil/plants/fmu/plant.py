@@ -21,6 +21,7 @@ from hydrahil.matrix.binding import FmuTable
 from hydrahil.matrix.contract import SignalContract
 from hydrahil.plants.base import Plant
 from hydrahil.plants.fmu.archive import FmuArchive, open_fmu
+from hydrahil.plants.fmu.exchange import TickExchange
 from hydrahil.plants.fmu.instance import FmuCallFailed, FmuInstance
 from hydrahil.plants.fmu.solvers import DEFAULT_MAX_STEP, CvodeStepper, Rk4Stepper
 from hydrahil.plants.fmu.variables import FmuVariables, bind_variables
@@ -73,22 +74,21 @@ class FmuPlant(Plant):
         if not self.instance.co_simulation:
             self.stepper = (Rk4Stepper if solver == "rk4" else CvodeStepper)(self.instance, max_step)
         self.solver = solver if self.stepper is not None else "doStep"
+        from fmpy.fmi1 import FMICallException  # what FMPy's methods raise (the model-exchange steppers call them)
+        self._call_errors = (FMICallException, FmuCallFailed)
         self.state_names = tuple(v.name for v in variables.outputs)
         self.state_units = tuple(v.unit for v in variables.outputs)
         self.held_command_names = tuple(v.name for v in variables.commands)
         self.held_command_units = tuple(v.unit for v in variables.commands)
         self._command_refs = [v.value_reference for v in variables.commands]
-        self._output_refs = [v.value_reference for v in variables.outputs]
+        self.exchange = TickExchange(self.instance, self._command_refs, [v.value_reference for v in variables.outputs])
+        self._step = self.exchange.do_step if self.stepper is None else self.stepper.advance
         self._sensor_scales = [(v.role, v.factor) for v in variables.outputs]
         self.held_commands = [0.0] * len(variables.commands)
         self.step_durations: DurationSink = [] if step_durations is None else step_durations
         self.overruns = 0
         self.failed = False
-        self._initial_state: Any = None
-        self.state = self._read_outputs()
-
-    def _read_outputs(self) -> list[float]:
-        return list(self.instance.get(self._output_refs))
+        self.state = self.exchange.outputs()
 
     def apply_command(self, signals: dict[str, float]) -> None:
         """Hold the command signals [model units] as the FMU's inputs; a non-finite one as zero."""
@@ -100,8 +100,8 @@ class FmuPlant(Plant):
 
     def _hold(self, values: list[float]) -> None:
         self.held_commands = values
-        if values and not self.failed:
-            self.instance.set(self._command_refs, values)
+        if not self.failed:
+            self.exchange.set_commands(values)
 
     def fail_safe(self) -> None:
         """Every command input at zero (valve closed, motor stopped); nothing more once the FMU failed."""
@@ -117,20 +117,16 @@ class FmuPlant(Plant):
     def _advance(self, dt: float) -> None:
         if self.failed:
             return
-        from fmpy.fmi1 import FMICallException
-        started = time.perf_counter()
+        clock = time.perf_counter
+        started = clock()
         try:
-            if self.stepper is None:
-                self.instance.do_step(self.t, dt)
-            else:
-                self.stepper.advance(self.t, dt)
-            self.state = self._read_outputs()
-        except (FMICallException, FmuCallFailed) as exc:
+            self._step(self.t, dt)
+            self.state = self.exchange.outputs()
+        except self._call_errors as exc:
             self.failed = True
-            raise PlantDiverged(f"{self.name}: {exc} at t={self.t:.6f} s" if isinstance(exc, FMICallException)
-                                else str(exc)) from None
+            raise PlantDiverged(f"{exc} at t={self.t:.6f} s") from None
         finally:
-            spent = time.perf_counter() - started
+            spent = clock() - started
             self.step_durations.append(spent)
             if spent > dt > 0.0:
                 self.overruns += 1
