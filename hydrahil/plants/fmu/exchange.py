@@ -47,7 +47,7 @@ class TickExchange:
     def _check(self, name: str, status: int) -> None:
         if status > _WARNING:
             label = _STATUS[status] if 0 <= status < len(_STATUS) else "illegal return code"
-            raise FmuCallFailed(f"FMU {self.instance.name}: {name} failed with status {status} ({label})")
+            raise FmuCallFailed(f"{name} failed with status {status} ({label})")
 
     def set_commands(self, values: Sequence[float]) -> None:
         """The command inputs [FMU units]."""
@@ -71,6 +71,6 @@ class TickExchange:
                                 byref(self._early), byref(self._last))
             self._check("fmi3DoStep", status)
             if self._terminate.value:
-                raise FmuCallFailed(f"FMU {self.instance.name}: fmi3DoStep asked to terminate at t={t:.6f} s")
+                raise FmuCallFailed("fmi3DoStep asked to terminate")
         else:
             self._check("fmi2DoStep", self._step(self._component, t, dt, 1))

@@ -83,7 +83,7 @@ class FmuInstance:
             needed, terminate, _, values_changed, _, _ = update()
             changed = changed or bool(values_changed)
             if terminate:
-                raise FmuCallFailed(f"FMU {self.name}: asked to terminate in its event iteration")
+                raise FmuCallFailed("asked to terminate in its event iteration")
             if not needed:
                 return changed
 

@@ -65,7 +65,7 @@ class FmuPlant(Plant):
         super().__init__()
         if solver not in SOLVERS:
             raise ConfigError(f"FMU solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
-        self.name = f"fmu {archive.name}"
+        self.name = f"FMU {archive.name}"
         self.archive = archive
         self.variables = variables
         self.instance = FmuInstance(archive, [(v.value_reference, value) for v, value in variables.settings])
@@ -124,7 +124,7 @@ class FmuPlant(Plant):
             self.state = self.exchange.outputs()
         except self._call_errors as exc:
             self.failed = True
-            raise PlantDiverged(f"{exc} at t={self.t:.6f} s") from None
+            raise PlantDiverged(str(exc)) from None
         finally:
             spent = clock() - started
             self.step_durations.append(spent)

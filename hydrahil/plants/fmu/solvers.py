@@ -83,7 +83,7 @@ class Rk4Stepper:
         """``completedIntegratorStep`` and the event indicators; the states after any event."""
         asked, terminate = self.fmu.completedIntegratorStep()[:2]
         if terminate:
-            raise FmuCallFailed(f"FMU {self.instance.name}: asked to terminate")
+            raise FmuCallFailed("asked to terminate")
         z = self._indicators()
         crossed = bool(np.any(np.sign(z) != np.sign(self._z_before)))
         self._z_before = z
@@ -122,11 +122,11 @@ class CvodeStepper:
             try:
                 event, _, now = self.solver.step(now, end)
             except RuntimeError as exc:
-                raise FmuCallFailed(f"FMU {self.instance.name}: {exc}") from None
+                raise FmuCallFailed(str(exc)) from None
             self.fmu.setTime(now)
             asked, terminate = self.fmu.completedIntegratorStep()[:2]
             if terminate:
-                raise FmuCallFailed(f"FMU {self.instance.name}: asked to terminate")
+                raise FmuCallFailed("asked to terminate")
             if event or asked:
                 self.fmu.enterEventMode()
                 self.instance.event_iteration()
