@@ -43,12 +43,14 @@ DURATION_S = 1.0
 
 
 def sweep_spec(model: str = "valve-cylinder", law: str | None = None, reference: str | None = None,
-               duration_s: float = DURATION_S, link: dict | None = None) -> RunSpec:
+               duration_s: float = DURATION_S, link: dict | None = None, binding: str | None = None,
+               fmu: str | None = None, fmu_solver: str = "rk4") -> RunSpec:
     """What every run of a sweep shares: drive, law, reference, run time [s] and the link's
     options other than its bit rate and seed (:class:`LinkSpec`'s fields: latency, jitter, drop,
-    corruption), on the virtual clock."""
+    corruption), on the virtual clock; a binding, and an FMU as the plant (each worker process
+    instantiates its own from the file)."""
     return RunSpec(model=model, law=law, reference=reference, duration_s=duration_s, clock="virtual",
-                   link=LinkSpec(**(link or {})))
+                   link=LinkSpec(**(link or {})), binding=binding, fmu=fmu, fmu_solver=fmu_solver)
 
 
 @dataclass(frozen=True)
@@ -140,6 +142,9 @@ class SweepCommon(TypedDict, total=False):
     reference: str | None
     duration_s: float
     link: dict | None
+    binding: str | None
+    fmu: str | None
+    fmu_solver: str
 
 
 def sweep_runs(parameter_sets: list[dict], fault_sets: list[tuple], bitrates: Sequence[int],
@@ -148,7 +153,7 @@ def sweep_runs(parameter_sets: list[dict], fault_sets: list[tuple], bitrates: Se
     """Every combination, in order: parameter set, fault set, bit rate, cycle, replicate.
 
     ``common`` is what every run shares: :func:`sweep_spec`'s model, law, reference,
-    duration_s and link.
+    duration_s, link, binding, fmu and fmu_solver.
     """
     combos = list(itertools.product(parameter_sets, fault_sets, bitrates, cycles_ms, range(seeds)))
     link_seeds = run_seeds(root_seed, len(combos))

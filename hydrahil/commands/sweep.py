@@ -33,6 +33,9 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
                                                  "bit rates x cycles x seeds", description=DESCRIPTION)
     parser.add_argument("--model", default="valve-cylinder", choices=sorted(DRIVES),
                         help="emulated drive (default: %(default)s)")
+    parser.add_argument("--binding", default=None, metavar="FILE.toml",
+                        help="map the model's signals onto the messages of any DBC (as demo --binding)")
+    common.add_fmu_arguments(parser)
     parser.add_argument("--law", default=None, help="control law (default: the model's)")
     parser.add_argument("--reference", default=None, help="reference (default: the model's)")
     parser.add_argument("--duration", type=common.in_range("study_duration_s"), default=sweep.DURATION_S,
@@ -119,7 +122,8 @@ def run(args: argparse.Namespace) -> int:
     runs = sweep.sweep_runs(sweep.parameter_sets(args.grid, parameter_levels(args.param)), fault_sets(args.fault),
                             args.bitrates, args.cycles_ms, args.seeds, args.seed, model=args.model, law=args.law,
                             reference=args.reference, duration_s=args.duration,
-                            link=common.link_model_options(args))
+                            link=common.link_model_options(args), binding=args.binding, fmu=args.fmu,
+                            fmu_solver=args.fmu_solver)
     check_runs(runs)
     with executor(args) as pool:   # a process pool forks at its first task: the loop is loaded before
         compiled = common.load_compiled_loop([run.spec() for run in runs], "sweep")

@@ -1,6 +1,7 @@
 """FMU plants in the other places a plant runs: worker processes, and PlantUnderTest on the wall clock."""
 from __future__ import annotations
 
+import json
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
@@ -38,3 +39,16 @@ def test_plant_under_test_runs_the_fmu_on_the_wall_clock(cylinder_binding, cylin
     assert 295 <= stats.ticks + stats.skipped <= 302        # 1 ms absolute deadlines (late ones skipped)
     assert np.all(trace.signal("PistonPosition") == 0.0)   # no controller: the spool stays closed
     trace.assert_never_running()
+
+
+def test_a_sweep_runs_the_fmu_on_the_process_pool(capsys, cylinder_binding):
+    from hydrahil.cli import main
+
+    status = main(["sweep", "--binding", str(cylinder_binding()), "--param", "m=8,20", "--duration", "0.3",
+                   "--workers", "2", "--csv", "none", "--plot", "none", "--json"])
+    summary = json.loads(capsys.readouterr().out)
+    assert status == 0 and summary["executor"] == "process" and summary["compiled_loop_runs"] == 0
+    rows = {row["m"]: row for row in summary["table"]}
+    assert set(rows) == {8.0, 20.0} and all(row["plant_state"] == "running" for row in rows.values())
+    assert rows[8.0]["itse"] != rows[20.0]["itse"]      # each worker's FMU took its own mass
+    assert all(abs(row["final_error_m"]) < 1e-3 for row in rows.values())
