@@ -379,6 +379,9 @@ class RunSpec:
         if self.uses_fmu:
             if self.device != "native":
                 raise ConfigError(f"an FMU plant speaks the native matrix of its binding, not device {self.device}")
+            if self.x0 != 0.0:
+                raise ConfigError("--x0 places a native plant; an FMU starts from its own start values "
+                                  "(set them in the binding's [fmu] start table)")
             self.fmu_plant_maker  # noqa: B018 (an FMU that does not fit its binding is refused now)
 
     @property

@@ -142,3 +142,9 @@ def test_the_fmu_file_is_resolved_against_the_binding(cylinder_binding, cylinder
     from hydrahil.matrix.binding import load_binding
     table = load_binding(path).fmu
     assert table is not None and table.file == local
+
+
+def test_x0_is_refused_for_an_fmu_plant(capsys, cylinder_binding):
+    status = main(["plant", "--binding", str(cylinder_binding()), "--x0", "0.1", "--duration", "0.1"])
+    assert status != 0
+    assert "an FMU starts from its own start values" in one_error(capsys.readouterr()[1])
