@@ -165,3 +165,15 @@ def test_step_wall_times_are_kept_and_sensors_convert(cylinder_binding):
     assert sensors["PressureA"] == pytest.approx(plant.state[2] * 1e-5)  # Pa in the FMU, bar in the model
     assert plant.held_commands == [0.1]   # 10 % of the rated opening as the FMU's fraction
     plant.close()
+
+
+def test_an_fmu_slower_than_the_period_counts_its_overruns(first_order_fmu):
+    table = FmuTable(first_order_fmu, {"ValveCommand": "u"}, {"PistonPosition": "y"})
+    maker = fmu_plant_maker(first_order_fmu, table, CONTRACT, ("PistonPosition", "ValveCommand"), {"busy": 1.5e-3})
+    plant = maker()
+    for k in range(10):
+        plant.apply_command({"ValveCommand": 10.0})
+        plant.advance(DT)
+    assert plant.overruns == 10 and min(plant.step_durations) > DT   # type: ignore[type-var]
+    assert plant.sensors()["PistonPosition"] > 0.0                    # late, and still stepped
+    plant.close()
