@@ -171,7 +171,7 @@ def test_an_fmu_slower_than_the_period_counts_its_overruns(first_order_fmu):
     table = FmuTable(first_order_fmu, {"ValveCommand": "u"}, {"PistonPosition": "y"})
     maker = fmu_plant_maker(first_order_fmu, table, CONTRACT, ("PistonPosition", "ValveCommand"), {"busy": 1.5e-3})
     plant = maker()
-    for k in range(10):
+    for _ in range(10):
         plant.apply_command({"ValveCommand": 10.0})
         plant.advance(DT)
     assert plant.overruns == 10 and min(plant.step_durations) > DT   # type: ignore[type-var]
