@@ -3,7 +3,7 @@
 FMPy's methods build new ctypes arrays and wrap each call in Python on every call (about
 15 us each here); :class:`TickExchange` builds the value-reference and value arrays once
 and calls the FMU's functions (as FMPy loaded them, with their argument types) directly,
-checking each status as FMPy does: above warning is an :class:`FmuCallFailed` naming the call.
+checking each status as FMPy does: above warning is a :class:`~hydrahil.errors.PlantDiverged` naming the call.
 """
 from __future__ import annotations
 
@@ -11,7 +11,8 @@ from collections.abc import Sequence
 from ctypes import byref, c_bool, c_double, c_uint
 from typing import Any
 
-from hydrahil.plants.fmu.instance import FmuCallFailed, FmuInstance
+from hydrahil.errors import PlantDiverged
+from hydrahil.plants.fmu.instance import FmuInstance
 
 _STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 _WARNING = 1
@@ -47,7 +48,7 @@ class TickExchange:
     def _check(self, name: str, status: int) -> None:
         if status > _WARNING:
             label = _STATUS[status] if 0 <= status < len(_STATUS) else "illegal return code"
-            raise FmuCallFailed(f"{name} failed with status {status} ({label})")
+            raise PlantDiverged(f"{name} failed with status {status} ({label})")
 
     def set_commands(self, values: Sequence[float]) -> None:
         """The command inputs [FMU units]."""
@@ -71,6 +72,6 @@ class TickExchange:
                                 byref(self._early), byref(self._last))
             self._check("fmi3DoStep", status)
             if self._terminate.value:
-                raise FmuCallFailed("fmi3DoStep asked to terminate")
+                raise PlantDiverged("fmi3DoStep asked to terminate")
         else:
             self._check("fmi2DoStep", self._step(self._component, t, dt, 1))

@@ -4,7 +4,7 @@
 the start values and parameters, and initialises it at t = 0 (a model-exchange FMU then
 in continuous-time mode after its initial event iteration). A failing call is a
 :class:`~hydrahil.errors.ConfigError` when made (instantiate, initialise) and an
-:class:`FmuCallFailed` while stepping (:mod:`~hydrahil.plants.fmu.exchange` makes the
+:class:`~hydrahil.errors.PlantDiverged` while stepping (:mod:`~hydrahil.plants.fmu.exchange` makes the
 per-tick calls).
 """
 from __future__ import annotations
@@ -14,10 +14,6 @@ from typing import Any
 
 from hydrahil.errors import ConfigError, PlantDiverged
 from hydrahil.plants.fmu.archive import FmuArchive, import_fmpy
-
-
-class FmuCallFailed(PlantDiverged):
-    """An FMI call returned fmi2Error / fmi3Error (or worse) during the run."""
 
 
 class FmuInstance:
@@ -83,7 +79,7 @@ class FmuInstance:
             needed, terminate, _, values_changed, _, _ = update()
             changed = changed or bool(values_changed)
             if terminate:
-                raise FmuCallFailed("asked to terminate in its event iteration")
+                raise PlantDiverged("asked to terminate in its event iteration")
             if not needed:
                 return changed
 

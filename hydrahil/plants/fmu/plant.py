@@ -22,7 +22,7 @@ from hydrahil.matrix.contract import SignalContract
 from hydrahil.plants.base import Plant
 from hydrahil.plants.fmu.archive import FmuArchive, open_fmu
 from hydrahil.plants.fmu.exchange import TickExchange
-from hydrahil.plants.fmu.instance import FmuCallFailed, FmuInstance
+from hydrahil.plants.fmu.instance import FmuInstance
 from hydrahil.plants.fmu.solvers import DEFAULT_MAX_STEP, CvodeStepper, Rk4Stepper
 from hydrahil.plants.fmu.variables import FmuVariables, bind_variables
 
@@ -75,7 +75,7 @@ class FmuPlant(Plant):
             self.stepper = (Rk4Stepper if solver == "rk4" else CvodeStepper)(self.instance, max_step)
         self.solver = solver if self.stepper is not None else "doStep"
         from fmpy.fmi1 import FMICallException  # what FMPy's methods raise (the model-exchange steppers call them)
-        self._call_errors = (FMICallException, FmuCallFailed)
+        self._call_errors = (FMICallException, PlantDiverged)
         self.state_names = tuple(v.name for v in variables.outputs)
         self.state_units = tuple(v.unit for v in variables.outputs)
         self.held_command_names = tuple(v.name for v in variables.commands)

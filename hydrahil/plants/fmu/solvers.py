@@ -14,7 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from hydrahil.plants.fmu.instance import FmuCallFailed, FmuInstance
+from hydrahil.errors import PlantDiverged
+from hydrahil.plants.fmu.instance import FmuInstance
 
 #: Largest RK4 substep of a model-exchange FMU by default [s].
 DEFAULT_MAX_STEP = 1e-4
@@ -83,7 +84,7 @@ class Rk4Stepper:
         """``completedIntegratorStep`` and the event indicators; the states after any event."""
         asked, terminate = self.fmu.completedIntegratorStep()[:2]
         if terminate:
-            raise FmuCallFailed("asked to terminate")
+            raise PlantDiverged("asked to terminate")
         z = self._indicators()
         crossed = bool(np.any(np.sign(z) != np.sign(self._z_before)))
         self._z_before = z
@@ -122,11 +123,11 @@ class CvodeStepper:
             try:
                 event, _, now = self.solver.step(now, end)
             except RuntimeError as exc:
-                raise FmuCallFailed(str(exc)) from None
+                raise PlantDiverged(str(exc)) from None
             self.fmu.setTime(now)
             asked, terminate = self.fmu.completedIntegratorStep()[:2]
             if terminate:
-                raise FmuCallFailed("asked to terminate")
+                raise PlantDiverged("asked to terminate")
             if event or asked:
                 self.fmu.enterEventMode()
                 self.instance.event_iteration()
