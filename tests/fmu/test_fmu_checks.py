@@ -148,3 +148,15 @@ def test_x0_is_refused_for_an_fmu_plant(capsys, cylinder_binding):
     status = main(["plant", "--binding", str(cylinder_binding()), "--x0", "0.1", "--duration", "0.1"])
     assert status != 0
     assert "an FMU starts from its own start values" in one_error(capsys.readouterr()[1])
+
+
+@pytest.mark.parametrize(("extra", "says"), [
+    ("bogus = 1\n", r"\[fmu\] takes file, inputs, interface, max_step, outputs, parameters, start"),
+    ("max_step = 0\n", r"\[fmu\] max_step must be > 0 and <= 0.1 s, got 0"),
+    ('interface = "scheduled"\n', r"\[fmu\] interface must be co-simulation or model-exchange, got 'scheduled'"),
+    ("start = { x0 = \"far\" }\n", r"\[fmu\] start wants NAME = number"),
+])
+def test_a_malformed_fmu_table_is_one_error(capsys, cylinder_binding, extra, says):
+    status, out, err = demo(capsys, cylinder_binding(extra))
+    assert status != 0 and not out
+    assert re.search(says, one_error(err)), err
