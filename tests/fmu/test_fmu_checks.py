@@ -109,7 +109,7 @@ def test_fmpy_validation_is_quoted_as_warnings(capsys, cylinder_binding, cylinde
     with zipfile.ZipFile(cylinder_fmu) as source:
         xml = source.read("modelDescription.xml").decode()
     # an output without its entry in <Outputs>: FMPy's model structure check names it
-    broken = xml.replace('      <Unknown index="4"/>\n    </Outputs>', "    </Outputs>")
+    broken = xml.replace('      <Unknown index="29"/>\n    </Outputs>', "    </Outputs>")
     assert broken != xml
     fmu = rezipped(cylinder_fmu, tmp_path / "unlisted.fmu", replace={"modelDescription.xml": broken.encode()})
     status, out, err = demo(capsys, cylinder_binding(), "--fmu", str(fmu))

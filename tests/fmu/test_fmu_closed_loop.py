@@ -7,6 +7,7 @@ Two lockstep runs record byte-identical frame logs.
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -42,3 +43,21 @@ def test_two_lockstep_runs_log_byte_identical_frames(capsys, cylinder_binding, t
         assert json.loads(capsys.readouterr()[0])["fmu"]["steps"] == 300
     first, second = (log.read_bytes() for log in logs)
     assert first == second and first.count(b"\n") > 600
+
+
+def test_the_fmu_is_the_valve_device_of_a_topology(cylinder_fmu, tmp_path):
+    split = (Path(__file__).resolve().parent.parent / "data" / "foreign_cylinder_split.toml").read_text()
+    dbc = Path(__file__).resolve().parent.parent / "data" / "foreign_cylinder.dbc"
+    binding = tmp_path / "split.toml"
+    binding.write_text(split.replace('dbc = "foreign_cylinder.dbc"', f'dbc = "{dbc}"') + f'''
+[fmu]
+file = "{cylinder_fmu}"
+inputs = {{ ValveCommand = "u" }}
+outputs = {{ PistonPosition = "x", PistonVelocity = "v", PressureA = "p_a", PressureB = "p_b", SpoolPosition = "spool" }}
+''')
+    run = run_lockstep(RunSpec(binding=str(binding), clock="virtual", duration_s=0.6, reference="step:0.1"))
+    assert list(run.devices) == ["valve", "position", "pressure"]
+    valve = run.devices["valve"]
+    assert isinstance(valve.plant, FmuPlant) and not valve.plant.failed
+    position = run.controller.trace["PistonPosition"]
+    assert abs(position[-1] - 0.1) < 5e-4     # the law closed the loop on the sensor devices' frames

@@ -2,6 +2,7 @@
 
    States: x piston position [m], v piston velocity [m/s], p_a, p_b chamber pressures [Pa].
    Inputs: u spool opening [fraction of xv_max], F_load load force [N], p_s supply pressure [Pa].
+   Outputs: the states and spool, the ideal spool position clip(u, -1, 1) [fraction of xv_max].
 
      xv      = clip(u, -1, 1) xv_max
      Q_a,Q_b = Cd w xv sqrt(2/rho) r(dp),    r(dp) = dp / (dp^2 + dp_lam^2)^(1/4)
@@ -23,7 +24,7 @@ enum {
     vr_x, vr_v, vr_p_a, vr_p_b, vr_der_x, vr_der_v, vr_der_p_a, vr_der_p_b,
     vr_u, vr_F_load, vr_p_s,
     vr_A, vr_m, vr_d, vr_k, vr_beta, vr_V0, vr_L, vr_rho, vr_Cd, vr_w, vr_xv_max, vr_p_t, vr_dp_lam,
-    vr_x0, vr_h_max, vr_fail_at, vr_nan_at, vr_count
+    vr_x0, vr_h_max, vr_fail_at, vr_nan_at, vr_spool, vr_count
 };
 
 typedef struct {
@@ -37,10 +38,14 @@ static double orifice_root(double dp, double dp_lam) {
     return dp / sqrt(sqrt(dp * dp + dp_lam * dp_lam));
 }
 
+static double spool(const Model *m) {
+    double u = m->value[vr_u];
+    return u > 1.0 ? 1.0 : (u < -1.0 ? -1.0 : u);
+}
+
 static void rates(const Model *m, const double *s, double *ds) {
     const double *p = m->value;
-    double u = p[vr_u] > 1.0 ? 1.0 : (p[vr_u] < -1.0 ? -1.0 : p[vr_u]);
-    double xv = u * p[vr_xv_max];
+    double xv = spool(m) * p[vr_xv_max];
     double gain = p[vr_Cd] * p[vr_w] * xv * sqrt(2.0 / p[vr_rho]);
     double qa, qb;
     if (xv >= 0.0) {
@@ -86,6 +91,7 @@ static double output(const Model *m, fmi2ValueReference vr) {
         rates(m, m->s, ds);
         return ds[vr - vr_der_x];
     }
+    if (vr == vr_spool) return spool(m);
     return m->value[vr];
 }
 
@@ -93,7 +99,7 @@ static const double defaults[vr_count] = {
     0, 0, 0, 0, 0, 0, 0, 0,
     0.0, 0.0, 17e6,
     6.33e-4, 12.3, 250.0, 30e3, 689e6, 88.7e-6, 0.5, 847.0, 0.6, 20.75e-3, 1e-3, 0.0, 1e5,
-    0.0, 1e-5, -1.0, -1.0
+    0.0, 1e-5, -1.0, -1.0, 0.0
 };
 
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String location,
@@ -145,7 +151,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real value[]) {
     size_t i;
     for (i = 0; i < n; i++) {
-        if (vr[i] < vr_u || vr[i] >= vr_count) return fmi2Error;
+        if (vr[i] < vr_u || vr[i] >= vr_spool) return fmi2Error;
         ((Model *)c)->value[vr[i]] = value[i];
     }
     return fmi2OK;

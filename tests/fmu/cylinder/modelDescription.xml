@@ -144,6 +144,9 @@
     <ScalarVariable name="nan_at" valueReference="27" causality="parameter" variability="fixed" initial="exact" description="outputs are NaN from this time on (negative: never)">
       <Real unit="s" start="-1.0"/>
     </ScalarVariable>
+    <ScalarVariable name="spool" valueReference="28" causality="output" variability="continuous" initial="calculated" description="spool position, fraction of the rated opening">
+      <Real unit="1"/>
+    </ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
@@ -151,6 +154,7 @@
       <Unknown index="2"/>
       <Unknown index="3"/>
       <Unknown index="4"/>
+      <Unknown index="29"/>
     </Outputs>
     <Derivatives>
       <Unknown index="5"/>
@@ -167,6 +171,7 @@
       <Unknown index="6"/>
       <Unknown index="7"/>
       <Unknown index="8"/>
+      <Unknown index="29"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>
