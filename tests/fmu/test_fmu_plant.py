@@ -177,3 +177,13 @@ def test_an_fmu_slower_than_the_period_counts_its_overruns(first_order_fmu):
     assert plant.overruns == 10 and min(plant.step_durations) > DT   # type: ignore[type-var]
     assert plant.sensors()["PistonPosition"] > 0.0                    # late, and still stepped
     plant.close()
+
+
+def test_a_dropped_plant_frees_its_fmu_instance(cylinder_binding):
+    import gc
+    plant = cylinder_maker(cylinder_binding)()
+    release = plant.instance._release
+    assert release.alive
+    del plant
+    gc.collect()
+    assert not release.alive          # terminated and freed when collected

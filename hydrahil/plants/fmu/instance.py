@@ -9,6 +9,7 @@ per-tick calls).
 """
 from __future__ import annotations
 
+import weakref
 from collections.abc import Sequence
 from typing import Any
 
@@ -59,6 +60,9 @@ class FmuInstance:
             raise ConfigError(f"FMU {archive.name}: fails to initialise: {exc}") from None
         self.nx = description.numberOfContinuousStates
         self.nz = description.numberOfEventIndicators
+        # a plant nobody closes (a run's node dropped) frees its instance when collected; not at exit
+        self._release = weakref.finalize(self, _release, fmu)
+        self._release.atexit = False
 
     def set(self, references: Sequence[int], values: Sequence[float]) -> None:
         """Set Real / Float64 variables by value reference."""
@@ -95,12 +99,21 @@ class FmuInstance:
             self.fmu.setFMUstate(state)
 
     def free(self) -> None:
-        """Terminate and free the instance, ignoring an FMU that already failed."""
-        try:
-            self.fmu.terminate()
-        except Exception:  # a failed FMU may refuse to terminate; it is freed all the same
-            pass
-        try:
-            self.fmu.freeInstance()
-        except Exception:
-            pass
+        """Terminate and free the instance (once), ignoring an FMU that already failed."""
+        release = getattr(self, "_release", None)
+        if release is not None:
+            release()
+        else:  # failed before it was initialised
+            _release(self.fmu)
+
+
+def _release(fmu: Any) -> None:
+    """Terminate and free an FMPy instance; a failed FMU may refuse to terminate and is freed all the same."""
+    try:
+        fmu.terminate()
+    except Exception:
+        pass
+    try:
+        fmu.freeInstance()
+    except Exception:
+        pass
