@@ -154,7 +154,7 @@ class FmuPlant(Plant):
 class FmuPlantMaker:
     """Makes fresh :class:`FmuPlant` instances of one FMU and binding, checked once.
 
-    Pickles as its inputs only: a worker process of a sweep or study opens, checks and
+    Pickles as its inputs only: a worker process (a sweep's) opens, checks and
     instantiates its own copy of the FMU from the file.
     """
 
