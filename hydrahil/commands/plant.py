@@ -31,6 +31,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("plant", help=SUMMARIES["plant"], description=DESCRIPTION)
     common.add_bus_arguments(parser)
     common.add_model_arguments(parser, device=True)
+    common.add_fmu_arguments(parser)
     common.add_run_arguments(parser, None)
     parser.add_argument("--timeout-cycles", type=common.in_range("timeout_cycles"),
                         default=spec_default("timeout_cycles"), metavar="N",
@@ -75,13 +76,13 @@ def run(args: argparse.Namespace) -> int:
     else:
         by_node, host = common.run_beside_rest_bus(spec, {"plant": node}, rest, status)
         stats = by_node["plant"]
-    summary = {**plant_summary(node, stats), "host": host}
+    summary = {**plant_summary(node, stats), "host": host, **common.fmu_summary(getattr(node, "plant", None))}
     if faults is not None:
         faults.finish(node.clock())
         summary.update(faults.summary())
     code = common.rest_bus_outcome(rest, summary)
     common.emit_summary(summary, args.json, "plant")
-    return code
+    return code or (1 if summary.get("fmu", {}).get("failed") else 0)
 
 
 def run_devices(spec: RunSpec, args: argparse.Namespace, rest: RestBus | None = None) -> int:

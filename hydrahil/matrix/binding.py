@@ -22,6 +22,12 @@
 
     [rest_bus]                              # optional: the DBC's other messages sent by a rest
                                             # bus (hydrahil.restbus.config)
+    [fmu]                                   # optional: an FMU is the plant (:class:`FmuTable`)
+    file = "cylinder.fmu"                   # relative to this file (--fmu overrides)
+    inputs = { ValveCommand = "u", supply_pressure = "p_s" }     # role = FMU variable
+    outputs = { PistonPosition = "x", PressureA = "p_a" }       # sensor signal = FMU variable
+    parameters = { m = 12.3 }               # FMU parameters by name, the FMU's units
+    start = { x0 = 0.0 }                    # start values by name
 
 Bind only what the device has: a model signal the chosen law needs
 (:meth:`~hydrahil.drives.Drive.signals_needed`) and the binding leaves unbound is refused;
@@ -56,6 +62,72 @@ from hydrahil.matrix.units import UnitError, factor_to
 #: Largest binding file read [bytes].
 BINDING_SIZE_LIMIT = 1024 * 1024
 _MESSAGE_KEYS = {"sensor", "command", "plant_status", "controller_status"}
+_FMU_KEYS = {"file", "interface", "inputs", "outputs", "parameters", "start", "max_step"}
+#: ``[fmu] interface`` values and the FMI interface each names.
+FMU_INTERFACES = {"co-simulation": "CoSimulation", "model-exchange": "ModelExchange"}
+
+
+@dataclass(frozen=True)
+class FmuTable:
+    """The ``[fmu]`` table of a binding: an FMU as the plant (:mod:`hydrahil.plants.fmu`).
+
+    Attributes
+    ----------
+    file : Path or None
+        The FMU, resolved against the binding's directory (None: ``--fmu`` gives it).
+    inputs : dict of str to str
+        Role -> FMU input: a command signal of the model, ``load_force`` or ``supply_pressure``.
+    outputs : dict of str to str
+        Sensor signal of the model -> FMU variable it samples.
+    parameters, start : dict of str to float
+        Values set by FMU variable name before initialisation (the FMU's units).
+    max_step : float or None
+        Largest substep [s] of a model-exchange FMU's fixed-step integrator (None: 1e-4 s).
+    interface : {"CoSimulation", "ModelExchange"} or None
+        The interface to run (None: co-simulation where the FMU has it).
+    """
+
+    file: Path | None = None
+    inputs: dict[str, str] = field(default_factory=dict)
+    outputs: dict[str, str] = field(default_factory=dict)
+    parameters: dict[str, float] = field(default_factory=dict)
+    start: dict[str, float] = field(default_factory=dict)
+    max_step: float | None = None
+    interface: str | None = None
+
+
+def _fmu_table(path: Path, table: object) -> FmuTable | None:
+    """The ``[fmu]`` table of binding ``path`` (None when it has none); a :class:`ConfigError` when malformed."""
+    if table is None:
+        return None
+    where = f"binding {path}: [fmu]"
+    if not isinstance(table, dict) or set(table) - _FMU_KEYS:
+        raise ConfigError(f"{where} takes {', '.join(sorted(_FMU_KEYS))}")
+    file = table.get("file")
+    if file is not None and not isinstance(file, str):
+        raise ConfigError(f"{where} file must be a file name, got {file!r}")
+    names = {}
+    for key in ("inputs", "outputs"):
+        names[key] = table.get(key, {})
+        if not (isinstance(names[key], dict) and all(isinstance(v, str) for v in names[key].values())):
+            raise ConfigError(f"{where} {key} wants role = \"FMU variable\"")
+    values = {}
+    for key in ("parameters", "start"):
+        values[key] = table.get(key, {})
+        if not (isinstance(values[key], dict) and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                      for v in values[key].values())):
+            raise ConfigError(f"{where} {key} wants NAME = number")
+    max_step = table.get("max_step")
+    if max_step is not None and (isinstance(max_step, bool) or not isinstance(max_step, (int, float))
+                                 or not 0.0 < max_step <= 0.1):
+        raise ConfigError(f"{where} max_step must be > 0 and <= 0.1 s, got {max_step!r}")
+    interface = table.get("interface")
+    if interface is not None and interface not in FMU_INTERFACES:
+        raise ConfigError(f"{where} interface must be {' or '.join(FMU_INTERFACES)}, got {interface!r}")
+    return FmuTable(None if file is None else path.parent / file, dict(names["inputs"]), dict(names["outputs"]),
+                    {k: float(v) for k, v in values["parameters"].items()},
+                    {k: float(v) for k, v in values["start"].items()},
+                    None if max_step is None else float(max_step), FMU_INTERFACES.get(interface or ""))
 
 
 @dataclass(frozen=True)
@@ -90,6 +162,8 @@ class Binding:
     topology: Topology | None = None
     #: The ``[rest_bus]`` table as written (read by :mod:`hydrahil.restbus.config`); None: none.
     rest_bus: dict | None = None
+    #: An FMU as the plant (the ``[fmu]`` table); None: the drive's own plant.
+    fmu: FmuTable | None = None
 
 
 def load_binding(path: str | Path) -> Binding:
@@ -103,11 +177,12 @@ def load_binding(path: str | Path) -> Binding:
         content = tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"binding {path}: not TOML: {str(exc).splitlines()[0]}") from None
-    unknown = set(content) - {"dbc", "signals", "messages", "constants", "units", "topology", "device", "rest_bus"}
+    unknown = set(content) - {"dbc", "signals", "messages", "constants", "units", "topology", "device", "rest_bus",
+                              "fmu"}
     if unknown:
         raise ConfigError(f"binding {path}: unknown key(s) {', '.join(sorted(unknown))} "
                           "(expected dbc, [signals], [constants], [units], [messages], [topology], [[device]], "
-                          "[rest_bus])")
+                          "[rest_bus], [fmu])")
     dbc = content.get("dbc")
     if dbc is not None and not isinstance(dbc, str):
         raise ConfigError(f"binding {path}: dbc must be a file name, got {dbc!r}")
@@ -151,7 +226,7 @@ def load_binding(path: str | Path) -> Binding:
     topology = parse_topology(f"binding {path}", content.get("topology"), content.get("device"))
     return Binding(path, None if dbc is None else (path.parent / dbc), signals, roles["sensor"], roles["command"],
                    messages.get("plant_status"), messages.get("controller_status"), constants, units, topology,
-                   content.get("rest_bus"))
+                   content.get("rest_bus"), _fmu_table(path, content.get("fmu")))
 
 
 @dataclass(frozen=True)
@@ -287,6 +362,8 @@ class BoundMatrix(MatrixCodec):
         self.topology = binding.topology
         #: The binding's ``[rest_bus]`` table (None: none) and the file it is in.
         self.rest_bus, self.binding_path = binding.rest_bus, binding.path
+        #: The binding's ``[fmu]`` table (None: the drive's own plant).
+        self.fmu = binding.fmu
         if self.topology is not None:
             self.topology.check(where, self.sensor_messages)
         for item in bound_contract:
