@@ -40,3 +40,11 @@ class PlantDiverged(HydrahilError, ArithmeticError):
 class Unsupported(HydrahilError):
     """A message the precompiled codec (:mod:`hydrahil.matrix.compiled_codec`) does not handle; the
     codec then takes the cantools path, so it never reaches a user."""
+
+
+class Unencodable(HydrahilError):
+    """cantools cannot encode a rest-bus message's start values (the text says why)."""
+
+
+class HookFailed(ConfigError):
+    """A rest-bus checksum hook raised or returned no whole number (the text says which)."""

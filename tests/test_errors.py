@@ -69,6 +69,11 @@ INTERNAL_VALUE_ERRORS = {
     "window must be > 0 s, got ": "CanLink.load_timeline, called with a fixed window",
     "byte must be in range(0, 256)": "what cantools raises; the DBC's data IDs are checked as bytes",
     "not a J1939 identifier: priority ": "J1939Id of fields parsed from a 29-bit ID",
+    "not a J1939 DTC: SPN ": "a Dtc built from the package's fault table or a parsed DM1",
+    "no DTC for fault kind ": "fault_dtc of a kind the fault library does not have (every one has a DTC)",
+    "a CTS window is 1..255 packets, got ": "a transport set up by a device, not from user input",
+    "BAM packets are 50..200 ms apart, got ": "a transport set up by a device, not from user input",
+    "a J1939 message holds at most ": "a device sending more than J1939-21 carries: a programming error",
     # readers in python-can's reader contract: log_files turns each into one ConfigError line
     "not a candump frame line: ": "caught by metrics.log_files",
     "[": "caught by metrics.log_files (a candump line cut short)",

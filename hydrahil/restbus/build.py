@@ -17,14 +17,14 @@ from pathlib import Path
 
 from cantools.database.can import Database, Message
 
-from hydrahil.errors import ConfigError, DbcError, HydrahilError
+from hydrahil.errors import ConfigError, DbcError, HookFailed, HydrahilError, Unencodable
 from hydrahil.faults.effects import make_effect
 from hydrahil.faults.injector import FaultInjector
 from hydrahil.matrix.codec import broken_messages, build_protected, cantools_text, e2e_data_id, load_database
 from hydrahil.restbus.config import MessageOptions, RestBusConfig
 from hydrahil.restbus.hooks import load_hook
 from hydrahil.restbus.node import RestBusNode, RestMessage
-from hydrahil.restbus.protection import E2EEncoder, HookFailed, PlainEncoder, find_signal, profile_codec
+from hydrahil.restbus.protection import E2EEncoder, PlainEncoder, find_signal, profile_codec
 from hydrahil.restbus.timing import Timing, message_timing
 from hydrahil.restbus.values import inactive_values, start_values
 
@@ -157,10 +157,6 @@ def _check_names(database: Database, config: RestBusConfig, where: str, known_no
         if signal_name not in {s.name for s in messages[message_name].signals}:
             raise ConfigError(f"{where}: rest_bus.constants names {message_name}.{signal_name}, "
                               "which the DBC does not have")
-
-
-class Unencodable(HydrahilError):
-    """cantools cannot encode a message's start values (the text says why)."""
 
 
 def _unsendable(message: Message) -> str | None:

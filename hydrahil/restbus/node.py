@@ -24,7 +24,8 @@ import can
 from hydrahil.bus.busload import frame_bits_worst_case
 from hydrahil.bus.frame import Frame
 from hydrahil.bus.node import Clock, Send, TickedNode, not_started
-from hydrahil.restbus.protection import E2EEncoder, HookFailed, PlainEncoder
+from hydrahil.errors import HookFailed
+from hydrahil.restbus.protection import E2EEncoder, PlainEncoder
 from hydrahil.restbus.timing import Timing
 
 #: A message hook: ``hook(time [s], signals [DBC units]) -> signals``.

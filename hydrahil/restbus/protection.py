@@ -16,7 +16,7 @@ from collections.abc import Callable
 
 from cantools.database.can import Database, Message, Signal
 
-from hydrahil.errors import ConfigError
+from hydrahil.errors import HookFailed
 from hydrahil.matrix.codec import MessageCodec
 from hydrahil.matrix.e2e_profiles import header_bits
 from hydrahil.restbus.timing import attribute
@@ -25,10 +25,6 @@ from hydrahil.restbus.values import physical
 #: Counter and checksum signals by name when the DBC's ``SigType`` does not say.
 COUNTER_PATTERN = r"(?i)(counter|cnt|ctr)$"
 CHECKSUM_PATTERN = r"(?i)(checksum|chksum|crc|chks)$"
-
-
-class HookFailed(ConfigError):
-    """A checksum hook raised or returned no whole number (the text says which)."""
 
 
 def find_signal(database: Database, message: Message, sig_type: str, pattern: str) -> Signal | None:

@@ -76,9 +76,12 @@ class FmuPlant(Plant):
         self.solver = solver if self.stepper is not None else "doStep"
         from fmpy.fmi1 import FMICallException  # what FMPy's methods raise (the model-exchange steppers call them)
         self._call_errors = (FMICallException, PlantDiverged)
-        self.state_names = tuple(v.name for v in variables.outputs)
+        # Trace columns: the FMU's variable names, as "fmu.NAME" where one is also a sensor's
+        # name (an exported plant's outputs are named as the DBC signals they feed).
+        sensors = {v.role for v in variables.outputs}
+        self.state_names = tuple(_column(v.name, sensors) for v in variables.outputs)
         self.state_units = tuple(v.unit for v in variables.outputs)
-        self.held_command_names = tuple(v.name for v in variables.commands)
+        self.held_command_names = tuple(_column(v.name, sensors | set(self.state_names)) for v in variables.commands)
         self.held_command_units = tuple(v.unit for v in variables.commands)
         self._command_refs = [v.value_reference for v in variables.commands]
         self.exchange = TickExchange(self.instance, self._command_refs, [v.value_reference for v in variables.outputs])
@@ -205,3 +208,8 @@ def fmu_plant_maker(path: str | Path, table: FmuTable, contract: Iterable[Signal
             warn(line)
     maker().close()
     return maker
+
+
+def _column(name: str, taken: set[str]) -> str:
+    """The trace column of FMU variable ``name``: itself, or ``fmu.NAME`` where ``taken`` has it."""
+    return f"fmu.{name}" if name in taken else name
