@@ -67,7 +67,8 @@ class LockstepRun:
         duration, faults = self.spec.duration_s, self.faults
         assert duration is not None  # a lockstep RunSpec has one (build_lockstep)
         nodes = {**self.devices, "controller": self.controller} if faults is None else faults.nodes()
-        with self.spec.frame_logger() if logger is None else nullcontext(logger) as recorder:
+        traced = {**self.devices, "controller": self.controller}
+        with self.spec.frame_logger(traced) if logger is None else nullcontext(logger) as recorder:
             if faults is not None:
                 recorder = faults.recording(recorder)
             wall = time.perf_counter()
@@ -186,7 +187,7 @@ def run_canopen(spec: RunSpec, logger: can.Listener | None = None, progress: Cal
     devices = exchange.attach(spec.canopen_devices())
     master = spec.canopen_master(exchange)
     link = spec.link.build()
-    with spec.frame_logger() if logger is None else nullcontext(logger) as recorder:
+    with spec.frame_logger({**devices, "controller": master}) if logger is None else nullcontext(logger) as recorder:
         wall = time.perf_counter()
         stats = drive_nodes({**devices, "controller": master}, link, duration, logger=recorder, progress=progress)
         wall = time.perf_counter() - wall

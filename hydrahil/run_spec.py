@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import AbstractContextManager, contextmanager
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import TYPE_CHECKING, Any, TypeVar
@@ -663,9 +663,12 @@ class RunSpec:
                 raise ConfigError(f"fault {spec.text} acts on E2E fields, and {', '.join(bare)} "
                                   "carry none (unprotected in the DBC)")
 
-    def frame_logger(self):
-        """Context manager: the recorder of :attr:`log` (None without one)."""
-        return frame_logger(self.log)
+    def frame_logger(self, nodes: Mapping[str, Any] | None = None) -> AbstractContextManager[Any]:
+        """Context manager: the recorder of :attr:`log` (None without one); an ``.mf4`` also
+        decodes the matrix's signals and writes the traces of ``nodes`` (name -> node)."""
+        from hydrahil.metrics.mdf4 import is_mdf4
+        codec = self.codec if is_mdf4(self.log) and not self.canopen else None
+        return frame_logger(self.log, codec, nodes)
 
     def run_realtime(self, node, bus, stop=None, logger=None, progress=None):
         """Run ``node`` on ``bus`` on the wall clock with this run's duration and spin."""
@@ -736,18 +739,23 @@ def bound_matrix(drive: Drive, binding: str, dbc: str | None = None, law: str | 
     return matrix
 
 
-#: The recording formats of ``--log``, told by the file's suffix (python-can's writers).
-LOG_SUFFIXES = ".log candump, .asc, .blf, .csv, .trc"
+#: The recording formats of ``--log``, told by the file's suffix (python-can's writers; hydrahil's for .mf4).
+LOG_SUFFIXES = ".log candump, .asc, .blf, .csv, .trc, .mf4 ASAM MDF4 with decoded signals and traces"
 
 
 @contextmanager
-def frame_logger(path: str | None) -> Iterator[MessageWriter | None]:
-    """A python-can ``Logger`` for ``path`` (None: no recording), stopped on exit."""
+def frame_logger(path: str | None, codec: Any = None,
+                 nodes: Mapping[str, Any] | None = None) -> Iterator[MessageWriter | can.Listener | None]:
+    """A python-can ``Logger`` for ``path`` (None: no recording), stopped on exit; for an ``.mf4``
+    an :class:`~hydrahil.metrics.mdf4.Mdf4Recorder` with ``codec`` and ``nodes``."""
     if path is None:
         yield None
         return
+    from hydrahil.metrics.mdf4 import Mdf4Recorder, is_mdf4
     try:
-        logger = can.Logger(path)
+        logger = Mdf4Recorder(path, codec, nodes) if is_mdf4(path) else can.Logger(path)
+    except ConfigError:   # the recorder's own one line
+        raise
     except ValueError as exc:   # a suffix python-can has no writer for
         raise ConfigError(f"cannot record to {path}: {exc}; give a file ending in one of {LOG_SUFFIXES}") from None
     except OSError as exc:

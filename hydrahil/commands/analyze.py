@@ -25,7 +25,7 @@ CONTROLLER_REACTION = "controller reaction (last sensor frame of a set -> next c
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "analyze", help="analyse a recorded bus (.log, .asc, .blf, .csv, .trc, candump output)",
+        "analyze", help="analyse a recorded bus (.log, .asc, .blf, .csv, .trc, .mf4, candump output)",
         description="Decode a recording with the model's DBC (or --dbc), check E2E on every frame, "
                     "and report per-message cycle times, rejected and lost frames, the "
                     "controller's reaction time and, with --reference, the tracking metrics. "

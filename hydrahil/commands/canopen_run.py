@@ -56,7 +56,7 @@ def run_devices(spec: RunSpec, args: argparse.Namespace) -> int:
     status = common.status_line(args, "plant", first, "the master")
     status.say(f"started, CANopen {spec.device} devices at node IDs "
                f"{', '.join(str(node.node_id) for node in devices.values())}, waiting for the master's NMT")
-    with spec.frame_logger() as logger, common.stop_on_signals() as stop, status:
+    with spec.frame_logger(devices) as logger, common.stop_on_signals() as stop, status:
         host = spec.host.prepare()
         stats = run_nodes(devices, spec.duration_s, logger=logger, stop=stop, logged=next(iter(devices)),
                           open_one=spec.bus.open)
@@ -170,7 +170,7 @@ def wall_clock_demo(spec: RunSpec) -> tuple[dict, object, CanopenMaster]:
     bus = open_bus("virtual", channel)
     thread.start()
     try:
-        with spec.frame_logger() as logger, common.stop_on_signals() as interrupted:
+        with spec.frame_logger({**devices, "controller": master}) as logger, common.stop_on_signals() as interrupted:
             master.configure(NotifierExchange(bus))
             stats = run_realtime(master, bus, spec.duration_s, interrupted, spin_s=SHARED_SPIN_S, logger=logger)
     finally:

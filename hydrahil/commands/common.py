@@ -336,7 +336,7 @@ def run_on_bus(spec: RunSpec, node: TickedNode, status: StatusLine,
     host tunings in effect; the bus is shut."""
     bus = spec.bus.open()
     try:
-        with spec.frame_logger() as logger, stop_on_signals() as stop:
+        with spec.frame_logger({status.role: node}) as logger, stop_on_signals() as stop:
             where = bus.channel_info if bus.channel_info != "unknown" else type(bus).__name__
             status.say(f"started on {where}, " + (
                 f"for {spec.duration_s:g} s" if spec.duration_s is not None else "until Ctrl-C or SIGTERM"))

@@ -152,7 +152,8 @@ def run_wall_clock(spec: RunSpec, plant: PlantNode | ClaimingNode, controller: C
             bus.shutdown()
     faults = spec.fault_session(plant, controller)
     common.load_kernels("demo")
-    with spec.frame_logger() as logger, common.stop_on_signals() as stop:
+    traced = {"controller": controller, **(devices or {"plant": plant})}
+    with spec.frame_logger(traced) as logger, common.stop_on_signals() as stop:
         if devices is None or len(devices) == 1:
             plant_stats, controller_stats = run_pair(plant, controller, spec.duration_s, logger=logger, stop=stop)
         else:

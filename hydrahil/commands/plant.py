@@ -80,7 +80,7 @@ def run_devices(spec: RunSpec, args: argparse.Namespace) -> int:
     nodes = spec.device_nodes()
     status = common.status_line(args, "plant", next(iter(nodes.values())), "commands")
     status.say(f"started, {len(nodes)} devices: {', '.join(nodes)}")
-    with spec.frame_logger() as logger, common.stop_on_signals() as stop, status:
+    with spec.frame_logger(nodes) as logger, common.stop_on_signals() as stop, status:
         host = spec.host.prepare()
         stats = run_nodes(nodes, spec.duration_s, logger=logger, stop=stop, logged=next(iter(nodes)),
                           open_one=spec.bus.open)

@@ -30,7 +30,7 @@ from hydrahil.metrics.candump_text import CANDUMP_PATTERNS, CandumpTextReader
 FORMAT_NAMES = {"log": "candump -l", "asc": "Vector ASC", "blf": "Vector BLF", "csv": "python-can CSV",
                 "trc": "PEAK TRC", "db": "python-can SQLite", "mf4": "ASAM MF4", "candump": "candump output"}
 _TEXT_FORMATS = {"log", "asc", "csv", "trc", "candump"}
-_BINARY_FORMATS = {"blf", "mf4"}
+_BINARY_FORMATS = {"blf"}   # .db and .mf4: python-can opens the file itself
 _HEAD_BYTES = 1 << 16
 
 #: Signs of each text format on one of a file's first lines, checked in this order.
