@@ -112,6 +112,32 @@ class Trace:
         hits = np.flatnonzero(self.node_states == int(state))
         return float(self.t[hits[0]]) if hits.size else None
 
+    def summary(self) -> dict:
+        """The run's figures for a test report: ticks, overruns, the tracked signal's last value,
+        latency percentiles [us], first fail-safe [s] and the fault reactions that failed."""
+        latency = self.latency_us()
+        x = self.tracked
+        return {"duration_s": float(self.t[-1]) if len(self.t) else 0.0, "ticks": self.ticks,
+                "overruns": self.overruns,
+                f"{self.tracked_name}_final_{self.tracked_unit}": float(x[-1]) if len(x) else math.nan,
+                "latency_n": latency["n"], "latency_p50_us": latency["p50"], "latency_p99_us": latency["p99"],
+                "first_fail_safe_s": self.first_time_in(PlantState.FAIL_SAFE),
+                "fault_reactions": len(self.reactions), "reaction_failures": list(self.reaction_failures)}
+
+    def figure(self):
+        """A matplotlib figure of the run: the tracked signal, the held inputs and the node's state
+        over time, whole run and transient (:func:`~hydrahil.metrics.trace_plot.run_panels`)."""
+        from hydrahil.metrics.trace_plot import Curve, run_panels, transient_window
+
+        t, x, plant = self.t, self.tracked, self.plant
+        states = self.node_states[:len(t)].astype(float)
+        rows = [[Curve(t, x, "-", f"{self.tracked_name} (plant, true)")],
+                [Curve(t, plant[name], "-", plant.label(name)) for name in plant.names("input")],
+                [Curve(t[:len(states)], states, "-", "plant node state (PlantState)")]]
+        ylabels = [plant.label(self.tracked_name), "held input", "state"]
+        window = transient_window(t, x - x[-1]) if len(x) else (0.0, 1.0)
+        return run_panels(rows, ylabels, window, "HIL test: the plant's trace")
+
     def assert_settles(self, target: float, within_s: float, band: float = 0.02) -> None:
         """Fail unless :attr:`tracked` settles at ``target`` within ``within_s`` seconds."""
         settling = self.settling_time(target, band)
@@ -194,6 +220,8 @@ class PlantUnderTest:
         #: Tick counts of the last run (None before one).
         self.stats: TickStats | None = None
         self.faults: list = []
+        #: The :class:`Trace` of the last run (None before one): the pytest plugin reports it.
+        self.last_trace: Trace | None = None
 
     def at(self, t: float, **overrides: float) -> PlantUnderTest:
         """Change plant parameters (SI, e.g. ``F0=100.0``, ``Ps=14e6``) at run time ``t`` [s]."""
@@ -245,9 +273,10 @@ class PlantUnderTest:
             reactions = tuple(session.monitor.rows())
             failures = tuple(f"{w.fault}: {w.reaction} {w.verdict}" for w in session.monitor.failures())
             failures += tuple(f"{name} ({count}x)" for name, count in session.monitor.violations.items())
-        return Trace(self.node.trace, self.node.drive.tracked_signals()[0],
-                     np.asarray(self.scenario.node_states), np.asarray(self.node.latencies),
-                     stats.ticks, stats.overruns, reactions, failures)
+        self.last_trace = Trace(self.node.trace, self.node.drive.tracked_signals()[0],
+                                np.asarray(self.scenario.node_states), np.asarray(self.node.latencies),
+                                stats.ticks, stats.overruns, reactions, failures)
+        return self.last_trace
 
     def close(self) -> None:
         """Release the bus."""

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -55,6 +56,10 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     common.add_law_arguments(parser)
     parser.add_argument("--plot", type=common.output_file, default="hydrahil-demo.png", metavar="FILE",
                         help="PNG of the run (default: %(default)s; 'none' to skip)")
+    parser.add_argument("--report", type=report_folder, default=None, metavar="DIR",
+                        help="also write DIR/index.html: the summary table, the plot (embedded PNG) and "
+                             "the bus statistics of the run, one page a browser opens without network "
+                             "(DIR/run.png beside it)")
     parser.add_argument("--param", action="append", metavar="NAME=VALUE", help="plant parameter override (SI)")
     parser.add_argument("--echo-count", type=common.in_range("echo_count"), default=spec_default("echo_count"),
                         metavar="N", help=f"round trips of the raw python-can echo baseline, "
@@ -99,15 +104,47 @@ def run(args: argparse.Namespace) -> int:
     return finish(summary, plant, controller, args)
 
 
+def report_folder(text: str) -> str:
+    """argparse type: the folder of ``--report``, refused before any run when it is a file or
+    cannot be made (its parent missing or not writable)."""
+    path = Path(text).expanduser()
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is a file; give a folder for the report")
+    if not path.exists() and not path.parent.is_dir():
+        raise argparse.ArgumentTypeError(f"folder {path.parent} of {text} does not exist; create it or give another")
+    if not os.access(path if path.exists() else path.parent, os.W_OK):
+        raise argparse.ArgumentTypeError(f"{text} is not writable; give another folder")
+    return text
+
+
 def finish(summary: dict, plant: PlottedPlantNode, controller: PlottedControllerNode, args: argparse.Namespace) -> int:
-    """Plot the run (unless ``--plot none``) and print the summary; ``plant`` and ``controller`` are
-    the nodes the plot reads (a plant node or a CANopen device's engine, a controller node or a master)."""
+    """Plot the run (unless ``--plot none``), write its page (``--report``) and print the summary;
+    ``plant`` and ``controller`` are the nodes the plot reads (a plant node or a CANopen device's
+    engine, a controller node or a master)."""
     if args.plot.lower() != "none":
         from hydrahil.metrics.plots import plot_any_run
         plot_any_run(plant, controller, Path(args.plot))
         summary["plot"] = args.plot
+    if args.report is not None:
+        summary["report"] = str(write_run_report(Path(args.report), summary, plant, controller, args))
     common.emit_summary(summary, args.json, "demo")
     return 0
+
+
+def write_run_report(folder: Path, summary: dict, plant: PlottedPlantNode, controller: PlottedControllerNode,
+                     args: argparse.Namespace) -> Path:
+    """``folder/index.html`` of the run (:mod:`hydrahil.metrics.html_report`), its plot as
+    ``folder/run.png`` beside it; the page's path."""
+    from hydrahil.metrics.html_report import bus_statistics, write_report
+    from hydrahil.metrics.plots import plot_any_run
+
+    folder.mkdir(parents=True, exist_ok=True)
+    png = plot_any_run(plant, controller, folder / "run.png").read_bytes()
+    codec = getattr(plant, "codec", None)
+    bitrate = (args.link_bitrate if args.clock == "virtual" else None) or BITRATE_FOR_LOAD
+    bus = bus_statistics(codec, bitrate, {"plant": plant, "controller": controller}, summary) if codec else None
+    title = f"hydrahil demo: {summary.get('model', '')} / {summary.get('law', '')} ({args.clock} clock)"
+    return write_report(folder, title, summary, {"position, pressures and spool (whole run and transient)": png}, bus)
 
 
 def run_virtual(spec: RunSpec) -> tuple[dict, LockstepRun]:
