@@ -8,13 +8,16 @@ logger killed mid-write) or damaged, yields every frame before the damage and ke
 """
 from __future__ import annotations
 
+import gc
 import gzip
 import logging
 import re
 import sqlite3
 import struct
+import sys
 import zlib
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -44,9 +47,20 @@ _TEXT_SIGNS = (
     *(("candump", pattern) for pattern in CANDUMP_PATTERNS),
 )
 _MAGIC = ((b"LOGG", "blf"), (b"SQLite format 3\x00", "db"), (b"MDF     ", "mf4"))
+
+def _mdf_errors() -> tuple[type[Exception], ...]:
+    """asammdf's own error, which python-can's MF4 reader lets through (none without asammdf)."""
+    try:
+        from asammdf.blocks.utils import MdfException
+    except ImportError:
+        return ()
+    return (MdfException,)
+
+
 #: What a python-can reader raises on content it cannot parse.
-_UNREADABLE = (ValueError, IndexError, KeyError, TypeError, EOFError, OSError, struct.error, zlib.error,
-               sqlite3.Error, BLFParseError, NotImplementedError)
+_UNREADABLE: tuple[type[Exception], ...] = (
+    ValueError, IndexError, KeyError, TypeError, EOFError, OSError, struct.error, zlib.error, sqlite3.Error,
+    BLFParseError, NotImplementedError, *_mdf_errors())
 
 
 def _readers() -> dict:
@@ -232,6 +246,23 @@ class _PythonCanWarnings(logging.Handler):
         self.logger.propagate = self._propagate
 
 
+@contextmanager
+def _quiet_clean_up() -> Iterator[None]:
+    """Errors in the clean-up of a reader's half-made objects are not reported a second time (asammdf's
+    MDF4 fails in ``__del__`` after refusing a damaged file, whose problem is already noted)."""
+    previous = sys.unraisablehook
+
+    def hook(unraisable):
+        if not str(getattr(unraisable.object, "__module__", "")).startswith("asammdf"):
+            previous(unraisable)
+
+    sys.unraisablehook = hook
+    try:
+        yield
+    finally:
+        sys.unraisablehook = previous
+
+
 class LogFile:
     """A recording on disk, read by its content's format up to the first damage.
 
@@ -291,7 +322,7 @@ class LogFile:
         self.problems, self.frames, self._last_line_kept = [], 0, False
         source, file = self._open()
         try:
-            with _PythonCanWarnings(source, self.problems):
+            with _PythonCanWarnings(source, self.problems), _quiet_clean_up():
                 yield from self._frames(source, file)
         finally:
             source.close()
@@ -318,6 +349,7 @@ class LogFile:
         return True
 
     def _frames(self, source: _Source, file: Any) -> Iterator[can.Message]:
+        refused = None   # raised once the reader's half-made objects are gone with the exception
         try:
             for msg in self._reader(file):
                 if not self._trusted(msg, source):
@@ -336,7 +368,15 @@ class LogFile:
                 raise self._not_this_format() from None
             if isinstance(exc, NotImplementedError) and self.frames == 0:  # e.g. MF4 without asammdf
                 raise ConfigError(f"{self.path}: cannot read {self.name}: {exc}") from None
-            self.problems.append(Problem(source.position(), f"cannot read it as {self.name}: {exc}"))
+            if self.format == "mf4" and self.frames == 0:   # an .mf4 is written whole, when its run ends
+                reason = "not a whole MDF file" if "mmap" in str(exc) else str(exc)   # not asammdf's buffer
+                refused = ConfigError(f"{self.path}: cannot read {self.name}: {reason} (cut short, or its run "
+                                      "killed before it ended?)")
+            else:
+                self.problems.append(Problem(source.position(), f"cannot read it as {self.name}: {exc}"))
+        if refused is not None:
+            gc.collect()   # the half-made reader's clean-up, while _quiet_clean_up holds its error
+            raise refused
 
     def damage(self) -> str | None:
         """One line: the file, where the first damage is and what; None for an undamaged file."""

@@ -162,6 +162,18 @@ def test_a_run_that_fails_keeps_every_frame_recorded_so_far(tmp_path):
         assert position.samples[-1] == pytest.approx(1e-5 * (count - 1), abs=1e-6)
 
 
+@pytest.mark.parametrize("kept", [0, 64, 0.5])
+def test_analyze_of_an_mf4_cut_short_is_one_error_line(recorded, tmp_path, kept):
+    whole = recorded[0].read_bytes()
+    cut = tmp_path / "cut.mf4"
+    cut.write_bytes(whole[:int(kept * len(whole)) if isinstance(kept, float) else kept])
+    result = subprocess.run([*HYDRAHIL, "analyze", str(cut)], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2 and result.stdout == ""
+    (line,) = result.stderr.strip().splitlines()
+    assert line.startswith(f"error: {cut}: ")
+    assert ("the file is empty" if kept == 0 else "(cut short, or its run killed before it ended?)") in line
+
+
 def test_without_asammdf_one_error_names_the_extra(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "asammdf", None)
     with pytest.raises(ConfigError, match=r"asammdf: pip install 'hydrahil\[mdf4\]'"):
@@ -214,12 +226,13 @@ def test_a_real_time_demo_puts_traces_on_the_frames_time_axis(tmp_path):
 
 def test_ctrl_c_closes_the_file_with_every_frame(tmp_path):
     path = tmp_path / "interrupted.mf4"
-    plant = subprocess.Popen([*HYDRAHIL, "plant", "-i", "virtual", "-c", f"mdf4-{os.getpid()}", "--quiet",
+    plant = subprocess.Popen([*HYDRAHIL, "plant", "-i", "virtual", "-c", f"mdf4-{os.getpid()}", "--json",
                               "--log", str(path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert "started" in plant.stderr.readline()   # its status line, once the bus and the recorder are open
     time.sleep(4.0)
     plant.send_signal(signal.SIGINT)
-    _, err = plant.communicate(timeout=120)
+    out, err = plant.communicate(timeout=120)
     assert plant.returncode == 0, err
     groups, _ = _groups(path)
-    assert groups["CAN"] > 1000
+    assert groups["CAN"] == json.loads(out)["frames_sent"] > 0   # every frame the plant sent until Ctrl-C
     assert groups["PlantMotion"] == pytest.approx(groups["CAN"] * 10 / 31, rel=0.05)
