@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import struct
+import sys
 import time
 from collections.abc import Mapping
 from datetime import UTC, datetime
@@ -205,8 +206,11 @@ class Mdf4Recorder(can.Listener):
         try:
             self._flush()
             self._group("CAN_DataFrame")   # an empty run still has its bus group
-            self._write_signals()
-            self._write_traces()
+            for part, write in (("decoded signals", self._write_signals), ("traces", self._write_traces)):
+                try:
+                    write()
+                except Exception as exc:   # the frames are written all the same
+                    print(f"warning: {self.path}: {part} not written: {exc}", file=sys.stderr)
             self._mdf.header.comment = self._file_comment()
             self._mdf.save(self._file, overwrite=True, compression=2)
         finally:
@@ -236,9 +240,9 @@ class Mdf4Recorder(can.Listener):
             if not len(rows):
                 continue
             decoded = [message.decode(data[i, :message.length].tobytes()) for i in rows]
-            names = list(decoded[0])
+            names = list(dict.fromkeys(name for values in decoded for name in values))  # all of a multiplexed one
             t = frames.timestamps[rows]
-            signals = [asammdf.Signal(np.array([d[name] for d in decoded], dtype=float), t, name=name,
+            signals = [asammdf.Signal(np.array([d.get(name, math.nan) for d in decoded], dtype=float), t, name=name,
                                       unit=message.message.get_signal_by_name(name).unit or "",
                                       comment=f"{message.name}.{name} decoded from the CAN_DataFrame group")
                        for name in names]

@@ -162,6 +162,24 @@ def test_a_run_that_fails_keeps_every_frame_recorded_so_far(tmp_path):
         assert position.samples[-1] == pytest.approx(1e-5 * (count - 1), abs=1e-6)
 
 
+def test_a_decoding_that_fails_leaves_the_frames_written_and_one_warning(tmp_path, capsys, monkeypatch):
+    path = tmp_path / "undecoded.mf4"
+    codec = load_matrix(VALVE_CYLINDER)
+    message = codec.by_name["PlantMotion"]
+
+    def broken(data):
+        raise ValueError("no such layout")
+
+    monkeypatch.setattr(message, "decode", broken)
+    with frame_logger(str(path), codec) as recorder:
+        for k in range(10):
+            recorder.on_message_received(can.Message(timestamp=1e-3 * k, arbitration_id=message.frame_id,
+                                                     is_extended_id=False, data=bytes(message.length)))
+    assert capsys.readouterr().err.splitlines() == [f"warning: {path}: decoded signals not written: no such layout"]
+    with MDF(path) as mdf:
+        assert len(mdf.get("CAN_DataFrame", raw=True).samples) == 10
+
+
 @pytest.mark.parametrize("kept", [0, 64, 0.5])
 def test_analyze_of_an_mf4_cut_short_is_one_error_line(recorded, tmp_path, kept):
     whole = recorded[0].read_bytes()
