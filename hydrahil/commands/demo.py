@@ -56,7 +56,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     common.add_law_arguments(parser)
     parser.add_argument("--plot", type=common.output_file, default="hydrahil-demo.png", metavar="FILE",
                         help="PNG of the run (default: %(default)s; 'none' to skip)")
-    parser.add_argument("--report", type=report_folder, default=None, metavar="DIR",
+    parser.add_argument("--report", default=None, metavar="DIR",
                         help="also write DIR/index.html: the summary table, the plot (embedded PNG) and "
                              "the bus statistics of the run, one page a browser opens without network "
                              "(DIR/run.png beside it)")
@@ -88,6 +88,8 @@ def add_link_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.report is not None:
+        check_report_folder(args.report)
     spec = common.run_spec(args)
     if spec.canopen:
         from hydrahil.commands import canopen_run
@@ -104,17 +106,16 @@ def run(args: argparse.Namespace) -> int:
     return finish(summary, plant, controller, args)
 
 
-def report_folder(text: str) -> str:
-    """argparse type: the folder of ``--report``, refused before any run when it is a file or
-    cannot be made (its parent missing or not writable)."""
+def check_report_folder(text: str) -> None:
+    """Refuse the folder of ``--report`` before any run when it is a file or cannot be made (its
+    parent missing or not writable)."""
     path = Path(text).expanduser()
     if path.exists() and not path.is_dir():
-        raise argparse.ArgumentTypeError(f"{text} is a file; give a folder for the report")
+        raise ConfigError(f"--report {text} is a file; give a folder for the report")
     if not path.exists() and not path.parent.is_dir():
-        raise argparse.ArgumentTypeError(f"folder {path.parent} of {text} does not exist; create it or give another")
+        raise ConfigError(f"--report {text}: folder {path.parent} does not exist; create it or give another")
     if not os.access(path if path.exists() else path.parent, os.W_OK):
-        raise argparse.ArgumentTypeError(f"{text} is not writable; give another folder")
-    return text
+        raise ConfigError(f"--report {text} is not writable; give another folder")
 
 
 def finish(summary: dict, plant: PlottedPlantNode, controller: PlottedControllerNode, args: argparse.Namespace) -> int:

@@ -101,8 +101,7 @@ def test_a_report_folder_that_is_a_file_is_one_error_line(tmp_path):
     result = subprocess.run([*HYDRAHIL, "demo", "--clock", "virtual", "--duration", "0.05", "--plot", "none",
                              "--report", str(file)], capture_output=True, text=True, timeout=120)
     assert result.returncode == 2
-    assert result.stderr.strip().splitlines() == [f"error: argument --report: {file} is a file; give a folder for "
-                                                  "the report (see 'hydrahil demo --help')"]
+    assert result.stderr.strip().splitlines() == [f"error: --report {file} is a file; give a folder for the report"]
 
 
 def _chromium():
