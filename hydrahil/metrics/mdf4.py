@@ -172,7 +172,7 @@ class Mdf4Recorder(can.Listener):
             source = SourceInformation(source_type=SOURCE_BUS, bus_type=BUS_TYPE_CAN)
             index = self._mdf.append(asammdf.Signal(np.zeros(0, dtype=_bus_dtype(kind)), np.zeros(0), name=kind,
                                                     source=source),
-                                     acq_name="CAN bus", comment=self._bus_comment(kind))
+                                     acq_name="CAN", comment=self._bus_comment(kind))
             self._groups[kind] = len(self._mdf.groups) - 1 if index is None else index
         return self._groups[kind]
 
@@ -218,7 +218,7 @@ class Mdf4Recorder(can.Listener):
             self._file.close()
 
     def _file_comment(self) -> str:
-        parts = ["hydrahil run: the raw CAN frames (group 'CAN bus', ASAM bus logging)"]
+        parts = ["hydrahil run: the raw CAN frames (group 'CAN', ASAM bus logging)"]
         if self.codec is not None:
             parts.append(f"the signals of {Path(self.codec.path).name} decoded from them (one group per message)")
         if self.nodes:
