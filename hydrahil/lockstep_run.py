@@ -66,8 +66,8 @@ class LockstepRun:
         """
         duration, faults = self.spec.duration_s, self.faults
         assert duration is not None  # a lockstep RunSpec has one (build_lockstep)
-        nodes = {**self.devices, "controller": self.controller} if faults is None else faults.nodes()
-        traced = {**self.devices, "controller": self.controller}
+        traced = {**self.devices, "controller": self.controller}   # their traces go into an .mf4 log
+        nodes = traced if faults is None else faults.nodes()
         with self.spec.frame_logger(traced) if logger is None else nullcontext(logger) as recorder:
             if faults is not None:
                 recorder = faults.recording(recorder)
