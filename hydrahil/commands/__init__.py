@@ -7,7 +7,7 @@ SUMMARIES = {
     "controller": 'run a controller node',
     "study": 'sweep bit rate, controller cycle and sensor resolution in lockstep',
     "sweep": 'many lockstep runs in parallel: parameters x faults x bit rates x cycles x seeds',
-    "analyze": 'analyse a recorded bus (.log, .asc, .blf, .csv, .trc, candump output)',
+    "analyze": 'analyse a recorded bus (.log, .asc, .blf, .csv, .trc, .mf4, candump output)',
     "busload": 'print the bus load of a CAN matrix',
     "tune": 'robust-stability check and SCA / PSO gain searches',
     "matrix": 'check a CAN matrix (and a binding onto it) before a run',

@@ -383,7 +383,7 @@ def run_on_bus(spec: RunSpec, node: TickedNode, status: StatusLine,
     host tunings in effect; the bus is shut."""
     bus = spec.bus.open()
     try:
-        with spec.frame_logger() as logger, stop_on_signals() as stop:
+        with spec.frame_logger({status.role: node}) as logger, stop_on_signals() as stop:
             where = bus.channel_info if bus.channel_info != "unknown" else type(bus).__name__
             status.say(f"started on {where}, " + (
                 f"for {spec.duration_s:g} s" if spec.duration_s is not None else "until Ctrl-C or SIGTERM"))
@@ -404,7 +404,7 @@ def run_beside_rest_bus(spec: RunSpec, nodes: dict, rest: RestBus, status: Statu
     from hydrahil.restbus.setup import run_nodes_of
     from hydrahil.runtime.inprocess import run_nodes
     status.say(rest.describe())
-    with spec.frame_logger() as logger, stop_on_signals() as stop, status:
+    with spec.frame_logger(nodes) as logger, stop_on_signals() as stop, status:
         load_kernels(status.role)
         host = spec.host.prepare()
         stats = run_nodes({**nodes, **run_nodes_of(rest, one_thread=True)}, spec.duration_s, logger=logger, stop=stop,

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from dataclasses import replace
@@ -58,6 +59,10 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     common.add_law_arguments(parser)
     parser.add_argument("--plot", type=common.output_file, default="hydrahil-demo.png", metavar="FILE",
                         help="PNG of the run (default: %(default)s; 'none' to skip)")
+    parser.add_argument("--report", default=None, metavar="DIR",
+                        help="also write DIR/index.html: the summary table, the plot (embedded PNG) and "
+                             "the bus statistics of the run, one page a browser opens without network "
+                             "(DIR/run.png beside it)")
     parser.add_argument("--param", action="append", metavar="NAME=VALUE", help="plant parameter override (SI)")
     parser.add_argument("--echo-count", type=common.in_range("echo_count"), default=spec_default("echo_count"),
                         metavar="N", help=f"round trips of the raw python-can echo baseline, "
@@ -87,6 +92,8 @@ def add_link_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.report is not None:
+        check_report_folder(args.report)
     spec = common.run_spec(args)
     if spec.canopen:
         from hydrahil.commands import canopen_run
@@ -106,19 +113,50 @@ def run(args: argparse.Namespace) -> int:
     return finish(summary, plant, controller, args, rest)
 
 
+def check_report_folder(text: str) -> None:
+    """Refuse the folder of ``--report`` before any run when it is a file or cannot be made (its
+    parent missing or not writable)."""
+    path = Path(text).expanduser()
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"--report {text} is a file; give a folder for the report")
+    if not path.exists() and not path.parent.is_dir():
+        raise ConfigError(f"--report {text}: folder {path.parent} does not exist; create it or give another")
+    if not os.access(path if path.exists() else path.parent, os.W_OK):
+        raise ConfigError(f"--report {text} is not writable; give another folder")
+
+
 def finish(summary: dict, plant: PlottedPlantNode, controller: PlottedControllerNode, args: argparse.Namespace,
            rest: RestBus | None = None) -> int:
-    """Plot the run (unless ``--plot none``) and print the summary; ``plant`` and ``controller`` are
-    the nodes the plot reads (a plant node or a CANopen device's engine, a controller node or a master),
-    ``rest`` the rest bus beside them (its frames per node in the summary)."""
+    """Plot the run (unless ``--plot none``), write its page (``--report``) and print the summary;
+    ``plant`` and ``controller`` are the nodes the plot reads (a plant node or a CANopen device's
+    engine, a controller node or a master), ``rest`` the rest bus beside them (its frames per node
+    in the summary)."""
     code = common.rest_bus_outcome(rest, summary)
     if args.plot.lower() != "none":
         from hydrahil.metrics.plots import plot_any_run
         plot_any_run(plant, controller, Path(args.plot))
         summary["plot"] = args.plot
     summary.update(common.fmu_summary(getattr(plant, "plant", None)))
+    if args.report is not None:
+        summary["report"] = str(write_run_report(Path(args.report), summary, plant, controller, args))
     common.emit_summary(summary, args.json, "demo")
     return code or (1 if summary.get("fmu", {}).get("failed") else 0)
+
+
+def write_run_report(folder: Path, summary: dict, plant: PlottedPlantNode, controller: PlottedControllerNode,
+                     args: argparse.Namespace) -> Path:
+    """``folder/index.html`` of the run (:mod:`hydrahil.metrics.html_report`), its plot as
+    ``folder/run.png`` beside it; the page's path."""
+    from hydrahil.metrics.html_report import bus_statistics, write_report
+    from hydrahil.metrics.plots import plot_any_run
+
+    folder.mkdir(parents=True, exist_ok=True)
+    png = plot_any_run(plant, controller, folder / "run.png").read_bytes()
+    codec = getattr(plant, "codec", None)
+    bitrate = (args.link_bitrate if args.clock == "virtual" else None) or BITRATE_FOR_LOAD
+    bus = bus_statistics(codec, bitrate, {"plant": plant, "controller": controller}, summary) if codec else None
+    title = f"hydrahil demo: {summary.get('model', '')} / {summary.get('law', '')} ({args.clock} clock)"
+    return write_report(folder, title, summary, {"position, pressures and spool (whole run and transient)": png}, bus)
 
 
 def run_virtual(spec: RunSpec, rest: RestBus | None = None) -> tuple[dict, LockstepRun]:
@@ -168,7 +206,8 @@ def run_wall_clock(spec: RunSpec, plant: PlantNode | ClaimingNode, controller: C
             bus.shutdown()
     faults = spec.fault_session(plant, controller)
     common.load_kernels("demo")
-    with spec.frame_logger() as logger, common.stop_on_signals() as stop:
+    traced = {"controller": controller, **(devices or {"plant": plant})}
+    with spec.frame_logger(traced) as logger, common.stop_on_signals() as stop:
         if (devices is None or len(devices) == 1) and rest is None:
             plant_stats, controller_stats = run_pair(plant, controller, spec.duration_s, logger=logger, stop=stop)
         else:

@@ -97,7 +97,7 @@ def run_devices(spec: RunSpec, args: argparse.Namespace, rest: RestBus | None = 
     if rest is not None:
         stats, host = common.run_beside_rest_bus(spec, nodes, rest, status)
     else:
-        with spec.frame_logger() as logger, common.stop_on_signals() as stop, status:
+        with spec.frame_logger(nodes) as logger, common.stop_on_signals() as stop, status:
             host = spec.host.prepare()
             stats = run_nodes(nodes, spec.duration_s, logger=logger, stop=stop, logged=next(iter(nodes)),
                               open_one=spec.bus.open)
