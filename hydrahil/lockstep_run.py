@@ -147,7 +147,7 @@ def run_lockstep(spec: RunSpec, *, compiled: bool = True, timing: dict | None = 
     _check(spec)
     if spec.canopen:
         return run_canopen(spec, logger=logger, progress=progress)
-    if compiled and timing is None and logger is None and spec.log is None:
+    if compiled and timing is None and logger is None and spec.log is None and spec.stimulus is None:
         from hydrahil.sim.compiled.run import run_compiled
 
         run = run_compiled(spec)

@@ -36,6 +36,7 @@ if TYPE_CHECKING:
     from hydrahil.matrix.binding import BoundMatrix
     from hydrahil.nodes.controller_node import ControllerNode
     from hydrahil.nodes.plant_node import PlantNode
+    from hydrahil.stimulus import Stimulus
 
 _Value = TypeVar("_Value")
 
@@ -309,6 +310,9 @@ class RunSpec:
         the binding has a ``[rest_bus]`` table.
     rest_bus_faults : tuple of (str, str)
         (rest-bus node, fault as ``--fault`` writes it) beside the binding's ``[rest_bus.faults]``.
+    stimulus : Stimulus or None
+        Plant inputs and parameters set at the plant's ticks (its faults and reference are
+        already in :attr:`faults` and :attr:`reference`).
     """
 
     model: str | None = None
@@ -347,6 +351,7 @@ class RunSpec:
     phase_timeout_s: float = 2.0
     rest_bus: str | None = None
     rest_bus_faults: tuple = ()
+    stimulus: Stimulus | None = None
 
     def __post_init__(self):
         if self.model is None:
@@ -512,6 +517,8 @@ class RunSpec:
         from hydrahil.nodes.factory import build_plant_node
         node = build_plant_node(self.drive, self.dbc, self.timeout_cycles, dict(self.params), self.x0,
                                 record=self.record, codec=self.codec)
+        if self.stimulus is not None:
+            self.stimulus.stage(node)
         self.check_trace(node.period_s)
         self.ready_kernels()
         return claiming(node)
@@ -562,6 +569,8 @@ class RunSpec:
                                                                self.timeout_cycles, record=self.record))
         valve = nodes[topology.valve.name]
         assert isinstance(valve, PlantNode), "the valve device integrates the plant"
+        if self.stimulus is not None:
+            self.stimulus.stage(valve)
         nodes.update(build_transducers(topology.devices, valve.sample))
         self.check_trace(min(node.period_s for node in nodes.values()))
         self.ready_kernels()

@@ -18,6 +18,7 @@ import can
 import can.cli
 
 from hydrahil.bus.node import TickedNode
+from hydrahil.commands.stimulus_options import stimulus_fields
 from hydrahil.drives import DRIVES
 from hydrahil.errors import ConfigError
 from hydrahil.nodes.controller_node import TRIGGERS
@@ -502,5 +503,6 @@ def run_spec(args: argparse.Namespace, **fixed: object) -> RunSpec:
         fields["heartbeat_s"] = args.heartbeat_ms * 1e-3
     fields.update(params=parse_params(getattr(args, "param", None)), faults=fault_specs(args),
                   link=link_spec(args), bus=bus_spec(args), host=host_spec(args))
+    fields.update(stimulus_fields(args, fields["faults"], fields.get("reference")))
     fields.update(fixed)
     return RunSpec(**fields)

@@ -13,6 +13,7 @@ from hydrahil.bus.j1939 import ClaimingNode
 from hydrahil.bus.transport import open_bus
 from hydrahil.commands import SUMMARIES, common
 from hydrahil.commands.fault_options import add_fault_arguments
+from hydrahil.commands.stimulus_options import add_stimulus_arguments
 from hydrahil.errors import ConfigError
 from hydrahil.lockstep_run import LockstepRun, build_lockstep
 from hydrahil.metrics.latency import echo_round_trips, percentiles_us
@@ -28,6 +29,7 @@ from hydrahil.nodes.plant_node import PlantNode
 from hydrahil.run_spec import CLOCKS, RANGES, LinkSpec, RunSpec, spec_default
 from hydrahil.runtime.inprocess import run_nodes, run_pair
 from hydrahil.runtime.realtime import TickStats
+from hydrahil.stimulus import stimulus_summary
 
 if TYPE_CHECKING:   # the plot's modules load when a plot is drawn
     from hydrahil.metrics.plots import PlottedControllerNode, PlottedPlantNode
@@ -65,6 +67,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
                         help="wall clock on the virtual bus, or lockstep on a modelled link")
     add_link_arguments(parser)
     add_fault_arguments(parser)
+    add_stimulus_arguments(parser)
     common.add_rest_bus_arguments(parser)
     common.add_device_arguments(parser, "both")
     parser.set_defaults(run=run)
@@ -147,6 +150,7 @@ def run_virtual(spec: RunSpec, rest: RestBus | None = None) -> tuple[dict, Locks
                    frames_dropped=link.dropped, frames_corrupted=link.corrupted, frames_refused=link.tx_overflow)
     if run.faults is not None:
         summary.update(run.faults.summary(link))
+    summary.update(stimulus_summary(run.plant))
     return summary, run
 
 
@@ -183,6 +187,7 @@ def run_wall_clock(spec: RunSpec, plant: PlantNode | ClaimingNode, controller: C
     if faults is not None:
         faults.finish(plant.clock())
         summary.update(faults.summary())
+    summary.update(stimulus_summary(plant))
     return summary
 
 

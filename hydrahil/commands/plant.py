@@ -6,9 +6,11 @@ from typing import TYPE_CHECKING
 
 from hydrahil.commands import SUMMARIES, common
 from hydrahil.commands.fault_options import add_fault_arguments
+from hydrahil.commands.stimulus_options import add_stimulus_arguments
 from hydrahil.errors import ConfigError
 from hydrahil.metrics.report import device_summary, plant_summary, unprotected_messages
 from hydrahil.run_spec import RANGES, RunSpec, spec_default
+from hydrahil.stimulus import stimulus_summary
 
 if TYPE_CHECKING:
     from hydrahil.restbus.build import RestBus
@@ -52,6 +54,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     common.add_host_arguments(parser)
     common.add_quiet_argument(parser)
     add_fault_arguments(parser)
+    add_stimulus_arguments(parser)
     parser.set_defaults(run=run)
 
 
@@ -75,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         by_node, host = common.run_beside_rest_bus(spec, {"plant": node}, rest, status)
         stats = by_node["plant"]
-    summary = {**plant_summary(node, stats), "host": host}
+    summary = {**plant_summary(node, stats), "host": host, **stimulus_summary(node)}
     if faults is not None:
         faults.finish(node.clock())
         summary.update(faults.summary())
@@ -102,7 +105,8 @@ def run_devices(spec: RunSpec, args: argparse.Namespace, rest: RestBus | None = 
                               open_one=spec.bus.open)
     valve, name = next(iter(nodes.values())), next(iter(nodes))
     summary = {**plant_summary(valve, stats[name]), "host": host, "devices": device_summary(nodes, stats),
-               "unprotected_messages": unprotected_messages(*nodes.values())}   # every device's messages
+               "unprotected_messages": unprotected_messages(*nodes.values()),   # every device's messages
+               **stimulus_summary(valve)}
     code = common.rest_bus_outcome(rest, summary)
     common.emit_summary(summary, args.json, "plant")
     return code
