@@ -11,4 +11,5 @@ SUMMARIES = {
     "busload": 'print the bus load of a CAN matrix',
     "tune": 'robust-stability check and SCA / PSO gain searches',
     "matrix": 'check a CAN matrix (and a binding onto it) before a run',
+    "ctl": 'steer a running plant through its control socket (--control)',
 }

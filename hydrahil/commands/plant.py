@@ -2,11 +2,12 @@
 from __future__ import annotations
 
 import argparse
+from contextlib import nullcontext
 from typing import TYPE_CHECKING
 
 from hydrahil.commands import SUMMARIES, common
 from hydrahil.commands.fault_options import add_fault_arguments
-from hydrahil.commands.stimulus_options import add_stimulus_arguments
+from hydrahil.commands.stimulus_options import add_control_argument, add_stimulus_arguments
 from hydrahil.errors import ConfigError
 from hydrahil.metrics.report import device_summary, plant_summary, unprotected_messages
 from hydrahil.run_spec import RANGES, RunSpec, spec_default
@@ -55,6 +56,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     common.add_quiet_argument(parser)
     add_fault_arguments(parser)
     add_stimulus_arguments(parser)
+    add_control_argument(parser)
     parser.set_defaults(run=run)
 
 
@@ -62,6 +64,8 @@ def run(args: argparse.Namespace) -> int:
     spec = common.run_spec(args, record=False)
     if args.write_eds is not None and not spec.canopen:
         raise ConfigError("--write-eds writes the EDS files of a CANopen device: give --device cia408 or cia402")
+    if args.control is not None and (spec.canopen or spec.topology is not None):
+        raise ConfigError("--control steers a one-node plant; give no --device and a binding without [[device]]")
     if spec.canopen:
         from hydrahil.commands import canopen_run
         if args.write_eds is not None:
@@ -73,12 +77,18 @@ def run(args: argparse.Namespace) -> int:
     node = spec.plant_node()
     faults = spec.fault_session(node)
     status = common.status_line(args, "plant", node, "commands")
-    if rest is None:
-        stats, host = common.run_on_bus(spec, node, status)
-    else:
-        by_node, host = common.run_beside_rest_bus(spec, {"plant": node}, rest, status)
-        stats = by_node["plant"]
-    summary = {**plant_summary(node, stats), "host": host, **stimulus_summary(node)}
+    control = None
+    if args.control is not None:
+        from hydrahil.stimulus.control import ControlServer
+        control = ControlServer(args.control, node)
+    with control or nullcontext():
+        if rest is None:
+            stats, host = common.run_on_bus(spec, node, status)
+        else:
+            by_node, host = common.run_beside_rest_bus(spec, {"plant": node}, rest, status)
+            stats = by_node["plant"]
+    summary = {**plant_summary(node, stats), "host": host, **stimulus_summary(node),
+               **(control.summary() if control is not None else {})}
     if faults is not None:
         faults.finish(node.clock())
         summary.update(faults.summary())

@@ -1,4 +1,5 @@
-"""``--stimulus``: plant inputs, parameters, reference and faults over the run, for ``demo`` and ``plant``."""
+"""``--stimulus`` (plant inputs, parameters, reference and faults over the run, for ``demo`` and
+``plant``) and ``--control`` (the control socket of a running ``plant``)."""
 from __future__ import annotations
 
 import argparse
@@ -10,6 +11,14 @@ def add_stimulus_arguments(parser: argparse.ArgumentParser) -> None:
                         help="TOML file scheduling plant inputs (load_force, supply_pressure), parameters, "
                              "the reference and faults as steps, ramps, tables and recorded signals "
                              "(README: Stimulus, replay and remote control)")
+
+
+def add_control_argument(parser: argparse.ArgumentParser) -> None:
+    """``--control PATH``: the plant listens there for ``hydrahil ctl`` (default: no socket)."""
+    parser.add_argument("--control", default=None, metavar="PATH",
+                        help="listen on a local Unix socket at PATH for 'hydrahil ctl PATH ...': set a "
+                             "parameter or input, start or clear a fault, read the summary so far "
+                             "(default: no socket)")
 
 
 def stimulus_fields(args: argparse.Namespace, faults: tuple, reference: object) -> dict:

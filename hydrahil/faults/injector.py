@@ -73,11 +73,7 @@ class FaultInjector:
         """Close ended windows, open due ones, release held frames, flood."""
         t = now - node.t0
         for effect in [e for e in self._open if t >= e.spec.end_s - EDGE_TOLERANCE_S]:
-            self._open.remove(effect)
-            effect.deactivate(node, t)
-            self._unlist(effect)
-            if self.monitor is not None:
-                self.monitor.on_close(effect, node, now)
+            self._close(effect, node, now)
         while self._pending and self._pending[0].spec.start_s <= t + EDGE_TOLERANCE_S:
             effect = self._pending.popleft()
             effect.activate(node, t)
@@ -102,7 +98,29 @@ class FaultInjector:
             signals = effect.filter(signals, t)
         return signals
 
+    def add(self, effect: Effect) -> None:
+        """Schedule ``effect`` while the node runs (bound to it here: :class:`ConfigError` if it
+        does not fit); its window opens at the first tick at or after its start."""
+        effect.bind(self.node)
+        self.effects.append(effect)
+        self._pending = deque(sorted([*self._pending, effect], key=lambda e: e.spec.start_s))
+
+    def clear(self, node: FaultedNode, now: float) -> int:
+        """Close every open window at ``now`` [s] and drop those not yet open; how many were open."""
+        opened = list(self._open)
+        for effect in opened:
+            self._close(effect, node, now)
+        self._pending.clear()
+        return len(opened)
+
     # -- internals ---------------------------------------------------------------
+
+    def _close(self, effect: Effect, node: FaultedNode, now: float) -> None:
+        self._open.remove(effect)
+        effect.deactivate(node, now - node.t0)
+        self._unlist(effect)
+        if self.monitor is not None:
+            self.monitor.on_close(effect, node, now)
 
     def _send(self, msg: can.Message) -> None:
         if not self._sending:

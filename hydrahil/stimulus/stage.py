@@ -11,6 +11,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any
 
+from hydrahil.bus.node import Send
 from hydrahil.errors import ConfigError
 from hydrahil.stimulus.shapes import Shape
 
@@ -82,7 +83,7 @@ class StimulusStage:
                                          "first": None, "last": None, **({} if target.shape.linear else {"at": []})}
         self._last: dict[str, float] = {}
 
-    def wrap_send(self, send):
+    def wrap_send(self, send: Send) -> Send:
         return send
 
     def filter_sensors(self, signals, now):
