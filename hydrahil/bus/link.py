@@ -123,7 +123,7 @@ def _run_pending(state: int) -> bool:
     return state >> 1 == _STUFF_RUN
 
 
-def _check_frame(msg: can.Message) -> None:
+def check_frame(msg: can.Message) -> None:
     """Raise ValueError for a frame no CAN controller sends."""
     if msg.is_error_frame:
         raise ValueError("error frames have no data-frame length")
@@ -193,7 +193,7 @@ def _classic_bits(can_id: int, extended: bool, remote: bool, dlc: int, data: byt
 
 @lru_cache(maxsize=4096)
 def _classic_frame(can_id: int, extended: bool, remote: bool, dlc: int, data: bytes) -> tuple[int, int]:
-    """(bits on the wire, arbitration key) of a classic frame; ValueError as :func:`_check_frame`."""
+    """(bits on the wire, arbitration key) of a classic frame; ValueError as :func:`check_frame`."""
     if not 0 <= can_id < (1 << (29 if extended else 11)):
         raise ValueError(f"{'extended' if extended else 'standard'} CAN ID out of range: {can_id:#x}")
     if remote and not 0 <= dlc <= 15:
@@ -213,7 +213,7 @@ def frame_bits(msg: can.Message) -> int:
     """
     if msg.is_fd:
         raise ValueError("CAN FD frame: use frame_bits_fd")
-    _check_frame(msg)
+    check_frame(msg)
     return _cached_classic_bits(msg, bytes(msg.data))
 
 
@@ -236,7 +236,7 @@ def frame_bits_fd(msg: can.Message) -> tuple[int, int]:
     """
     if not msg.is_fd:
         raise ValueError("classic CAN frame: use frame_bits")
-    _check_frame(msg)
+    check_frame(msg)
     dlc = len2dlc(len(msg.data))
     length = dlc2len(dlc)
     payload = int.from_bytes(msg.data, "big") << 8 * (length - len(msg.data))
@@ -463,7 +463,7 @@ class CanLink:
         data = bytes(msg.data)
         bitrate = self.bitrate
         if bitrate is None or is_fd or msg.is_error_frame:
-            _check_frame(msg)
+            check_frame(msg)
             duration = 0.0 if bitrate is None else frame_time(msg, bitrate, self.data_bitrate)
             key = _arbitration_key(can_id, extended, remote)
         else:  # a classic frame: checked, timed and ranked by one cached call

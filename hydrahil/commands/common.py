@@ -372,16 +372,19 @@ def run_on_bus(spec: RunSpec, node: TickedNode, status: StatusLine,
     return stats, host
 
 
-def run_beside_rest_bus(spec: RunSpec, nodes: dict, rest: RestBus, status: StatusLine) -> tuple[dict, dict]:
-    """Run ``nodes`` (the drive's, by name, the first logged) and the rest bus ``rest`` on the wall clock,
-    one thread and bus each, until the duration or SIGINT/SIGTERM; the stats by node and the host tunings."""
+def run_beside_rest_bus(spec: RunSpec, nodes: dict, rest: RestBus | None, status: StatusLine) -> tuple[dict, dict]:
+    """Run ``nodes`` (the drive's, by name, the first logged, and any beside them) and the rest bus
+    ``rest`` (None: none) on the wall clock, one thread and bus each, until the duration or SIGINT/SIGTERM;
+    the stats by node and the host tunings."""
     from hydrahil.restbus.setup import run_nodes_of
     from hydrahil.runtime.inprocess import run_nodes
-    status.say(rest.describe())
+    if rest is not None:
+        status.say(rest.describe())
+    beside = {} if rest is None else run_nodes_of(rest, one_thread=True)
     with spec.frame_logger() as logger, stop_on_signals() as stop, status:
         load_kernels(status.role)
         host = spec.host.prepare()
-        stats = run_nodes({**nodes, **run_nodes_of(rest, one_thread=True)}, spec.duration_s, logger=logger, stop=stop,
+        stats = run_nodes({**nodes, **beside}, spec.duration_s, logger=logger, stop=stop,
                           logged=next(iter(nodes)), open_one=spec.bus.open)
     return stats, host
 

@@ -13,7 +13,7 @@ from hydrahil.bus.j1939 import ClaimingNode
 from hydrahil.bus.transport import open_bus
 from hydrahil.commands import SUMMARIES, common
 from hydrahil.commands.fault_options import add_fault_arguments
-from hydrahil.commands.stimulus_options import add_stimulus_arguments
+from hydrahil.commands.stimulus_options import add_replay_arguments, add_stimulus_arguments, replay_node
 from hydrahil.errors import ConfigError
 from hydrahil.lockstep_run import LockstepRun, build_lockstep
 from hydrahil.metrics.latency import echo_round_trips, percentiles_us
@@ -34,6 +34,7 @@ from hydrahil.stimulus import stimulus_summary
 if TYPE_CHECKING:   # the plot's modules load when a plot is drawn
     from hydrahil.metrics.plots import PlottedControllerNode, PlottedPlantNode
     from hydrahil.restbus.build import RestBus
+    from hydrahil.stimulus.replay import ReplayNode
 
 DESCRIPTION = """Run plant emulator and controller as two nodes in one process and report
 ITSE, overshoot, settling time, bus load and the plant's round trip (sensor frame sent
@@ -68,6 +69,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     add_link_arguments(parser)
     add_fault_arguments(parser)
     add_stimulus_arguments(parser)
+    add_replay_arguments(parser)
     common.add_rest_bus_arguments(parser)
     common.add_device_arguments(parser, "both")
     parser.set_defaults(run=run)
@@ -91,20 +93,23 @@ def add_link_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     spec = common.run_spec(args)
     if spec.canopen:
+        if args.replay is not None:
+            raise ConfigError("--replay runs beside the native matrix; give no --device")
         from hydrahil.commands import canopen_run
         summary, plant, controller = canopen_run.run_demo(spec)
         return finish(summary, plant, controller, args)
     rest = spec.rest_bus_nodes()
     if rest is not None:
         print(f"demo: {rest.describe()}", file=sys.stderr)
+    replay = replay_node(args, spec)
     if spec.clock == "virtual":
-        summary, lockstep = run_virtual(spec, rest)
+        summary, lockstep = run_virtual(spec, rest, replay)
         return finish(summary, lockstep.plant, lockstep.controller, args, rest)
     if spec.topology is not None and spec.faults:
         raise ConfigError("faults act on a one-node plant; give a binding without [[device]]")
     devices = spec.device_nodes()
     plant, controller = next(iter(devices.values())), spec.controller_node()
-    summary = run_wall_clock(spec, plant, controller, devices, rest)
+    summary = run_wall_clock(spec, plant, controller, devices, rest, replay)
     return finish(summary, plant, controller, args, rest)
 
 
@@ -122,10 +127,10 @@ def finish(summary: dict, plant: PlottedPlantNode, controller: PlottedController
     return code
 
 
-def run_virtual(spec: RunSpec, rest: RestBus | None = None) -> tuple[dict, LockstepRun]:
+def run_virtual(spec: RunSpec, rest: RestBus | None = None, replay: ReplayNode | None = None) -> tuple[dict, LockstepRun]:
     """Lockstep run of ``spec``'s nodes on the modelled link (:func:`~hydrahil.lockstep_run.run_lockstep`,
-    on the nodes: the summary reads their timing), the rest bus ``rest`` beside them; the demo's
-    summary and the run."""
+    on the nodes: the summary reads their timing), the rest bus ``rest`` and the replay ``replay``
+    beside them; the demo's summary and the run."""
     run_spec, timing, recorded = spec, None, None
     if spec.latency_from:
         run_spec, timing, recorded = recorded_timing(spec)
@@ -133,6 +138,8 @@ def run_virtual(spec: RunSpec, rest: RestBus | None = None) -> tuple[dict, Locks
     if rest is not None:
         from hydrahil.restbus.setup import run_nodes_of
         lockstep.beside = run_nodes_of(rest)
+    if replay is not None:
+        lockstep.beside["replay"] = replay
     common.load_kernels("demo")
     run = lockstep.run(timing=timing, progress=common.progress_callback())
     devices, link, duration = run.devices, run.link, spec.duration_s
@@ -150,16 +157,17 @@ def run_virtual(spec: RunSpec, rest: RestBus | None = None) -> tuple[dict, Locks
                    frames_dropped=link.dropped, frames_corrupted=link.corrupted, frames_refused=link.tx_overflow)
     if run.faults is not None:
         summary.update(run.faults.summary(link))
-    summary.update(stimulus_summary(run.plant))
+    summary.update(stimulus_summary(run.plant), **(replay.summary() if replay is not None else {}))
     return summary, run
 
 
 def run_wall_clock(spec: RunSpec, plant: PlantNode | ClaimingNode, controller: ControllerNode | ClaimingNode,
-                   devices: dict | None = None, rest: RestBus | None = None) -> dict:
+                   devices: dict | None = None, rest: RestBus | None = None,
+                   replay: ReplayNode | None = None) -> dict:
     """Real-time run of the nodes next to a raw python-can echo; the demo's summary.
 
     ``devices``: the drive's nodes by name (default: ``plant`` alone), ``plant`` the first;
-    ``rest``: a rest bus whose nodes run beside them.
+    ``rest``: a rest bus whose nodes run beside them; ``replay``: a recording replayed beside them.
     """
     echo_channel = f"hydrahil-echo-{time.monotonic_ns()}"
     echo_buses = [open_bus("virtual", echo_channel) for _ in range(2)]
@@ -171,12 +179,13 @@ def run_wall_clock(spec: RunSpec, plant: PlantNode | ClaimingNode, controller: C
     faults = spec.fault_session(plant, controller)
     common.load_kernels("demo")
     with spec.frame_logger() as logger, common.stop_on_signals() as stop:
-        if (devices is None or len(devices) == 1) and rest is None:
+        if (devices is None or len(devices) == 1) and rest is None and replay is None:
             plant_stats, controller_stats = run_pair(plant, controller, spec.duration_s, logger=logger, stop=stop)
         else:
             from hydrahil.restbus.setup import run_nodes_of
             devices = devices or {"plant": plant}
             beside = {} if rest is None else run_nodes_of(rest, one_thread=True)
+            beside.update({} if replay is None else {"replay": replay})
             stats = run_nodes({"controller": controller, **devices, **beside}, spec.duration_s, logger=logger,
                               stop=stop, logged=next(iter(devices)))
             plant_stats, controller_stats = stats[next(iter(devices))], stats["controller"]
@@ -187,7 +196,7 @@ def run_wall_clock(spec: RunSpec, plant: PlantNode | ClaimingNode, controller: C
     if faults is not None:
         faults.finish(plant.clock())
         summary.update(faults.summary())
-    summary.update(stimulus_summary(plant))
+    summary.update(stimulus_summary(plant), **(replay.summary() if replay is not None else {}))
     return summary
 
 

@@ -7,7 +7,12 @@ from typing import TYPE_CHECKING
 
 from hydrahil.commands import SUMMARIES, common
 from hydrahil.commands.fault_options import add_fault_arguments
-from hydrahil.commands.stimulus_options import add_control_argument, add_stimulus_arguments
+from hydrahil.commands.stimulus_options import (
+    add_control_argument,
+    add_replay_arguments,
+    add_stimulus_arguments,
+    replay_node,
+)
 from hydrahil.errors import ConfigError
 from hydrahil.metrics.report import device_summary, plant_summary, unprotected_messages
 from hydrahil.run_spec import RANGES, RunSpec, spec_default
@@ -57,6 +62,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     add_fault_arguments(parser)
     add_stimulus_arguments(parser)
     add_control_argument(parser)
+    add_replay_arguments(parser)
     parser.set_defaults(run=run)
 
 
@@ -64,8 +70,9 @@ def run(args: argparse.Namespace) -> int:
     spec = common.run_spec(args, record=False)
     if args.write_eds is not None and not spec.canopen:
         raise ConfigError("--write-eds writes the EDS files of a CANopen device: give --device cia408 or cia402")
-    if args.control is not None and (spec.canopen or spec.topology is not None):
-        raise ConfigError("--control steers a one-node plant; give no --device and a binding without [[device]]")
+    for flag, given in (("--control", args.control), ("--replay", args.replay)):
+        if given is not None and (spec.canopen or spec.topology is not None):
+            raise ConfigError(f"{flag} acts beside a one-node plant; give no --device and a binding without [[device]]")
     if spec.canopen:
         from hydrahil.commands import canopen_run
         if args.write_eds is not None:
@@ -75,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
     if spec.topology is not None:
         return run_devices(spec, args, rest)
     node = spec.plant_node()
+    replay = replay_node(args, spec)
     faults = spec.fault_session(node)
     status = common.status_line(args, "plant", node, "commands")
     control = None
@@ -82,13 +90,14 @@ def run(args: argparse.Namespace) -> int:
         from hydrahil.stimulus.control import ControlServer
         control = ControlServer(args.control, node)
     with control or nullcontext():
-        if rest is None:
+        if rest is None and replay is None:
             stats, host = common.run_on_bus(spec, node, status)
         else:
-            by_node, host = common.run_beside_rest_bus(spec, {"plant": node}, rest, status)
+            beside = {} if replay is None else {"replay": replay}
+            by_node, host = common.run_beside_rest_bus(spec, {"plant": node, **beside}, rest, status)
             stats = by_node["plant"]
     summary = {**plant_summary(node, stats), "host": host, **stimulus_summary(node),
-               **(control.summary() if control is not None else {})}
+               **(control.summary() if control is not None else {}), **(replay.summary() if replay else {})}
     if faults is not None:
         faults.finish(node.clock())
         summary.update(faults.summary())

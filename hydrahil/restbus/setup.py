@@ -43,16 +43,26 @@ def rest_bus_of(drive: Drive, codec: MatrixCodec, rest_bus: str | None, node_fau
     if config is None:
         return None
     assert config.dbc is not None, "rest_bus_config names the DBC"
-    statuses = [m for m in (drive.plant_status, drive.controller_status) if m]
-    taken = (*drive.sensor_messages, *drive.command_messages, *statuses)
-    ids = tuple((codec.by_name[name].frame_id, codec.by_name[name].is_extended_id) for name in taken
-                if name in codec.by_name)
+    taken = own_messages(drive)
+    ids = own_frame_ids(drive, codec)
     commands = (*drive.command_messages, *([drive.controller_status] if drive.controller_status else []))
     bus = build_rest_bus(config.dbc, config, taken, ids, commands)
     if not bus.nodes:
         raise ConfigError(f"{bus.describe()}: nothing to send (every message is the drive's or the ECU's, "
                           "left out, or without a cycle time; rest_bus.default_cycle_ms gives one)")
     return bus
+
+
+def own_messages(drive: Drive) -> tuple[str, ...]:
+    """The messages the drive's nodes and the ECU under test send: sensors, commands, statuses."""
+    statuses = [m for m in (drive.plant_status, drive.controller_status) if m]
+    return (*drive.sensor_messages, *drive.command_messages, *statuses)
+
+
+def own_frame_ids(drive: Drive, codec: MatrixCodec) -> tuple[tuple[int, bool], ...]:
+    """(frame ID, extended) of :func:`own_messages` on ``codec``."""
+    return tuple((codec.by_name[name].frame_id, codec.by_name[name].is_extended_id) for name in own_messages(drive)
+                 if name in codec.by_name)
 
 
 #: Prefix of a rest-bus node's name among the run's nodes (a DBC node may be called ``plant``).
