@@ -1,4 +1,5 @@
 """Stimulus files: shapes applied at the plant's ticks in lockstep, recorded signals, bad files."""
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -142,3 +143,18 @@ def test_the_cli_reports_a_bad_file_in_one_line(tmp_path):
     assert result.returncode != 0 and "Traceback" not in result.stderr
     lines = [line for line in result.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("error:") and "step.at_s" in lines[0], result.stderr
+
+
+def test_a_real_time_plant_applies_the_stimulus_at_its_ticks(stimulus_file):
+    result = subprocess.run([sys.executable, "-m", "hydrahil", "plant", "-i", "virtual", "-c", "stimulus-rt",
+                             "--duration", "0.3", "--stimulus", str(stimulus_file), "--json", "--quiet"],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    summary = json.loads(result.stdout.strip().splitlines()[-1])
+    (step_at, value), = summary["stimulus"]["input.load_force"]["at"]
+    assert value == 1500.0 and 0.1 <= step_at < 0.15
+    ramp = summary["stimulus"]["param.Ps"]
+    assert ramp["last"] == [0.15, 12e6] or ramp["last"][0] > 0.15   # its end, or the first tick after
+    for t, _ in (ramp["first"], ramp["last"], (step_at, value)):
+        assert abs(t * 1000 - round(t * 1000)) < 1e-6   # on a 1 ms tick boundary
+    assert summary["faults"] == ["drop:0.12:0.01"]
