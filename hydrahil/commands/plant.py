@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from contextlib import nullcontext
 from typing import TYPE_CHECKING
 
@@ -68,6 +69,9 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     spec = common.run_spec(args, record=False)
+    if spec.stimulus is not None and spec.stimulus.reference is not None:
+        print(f"warning: {spec.stimulus.path.name}: [reference] is the controller's; the plant runs none, "
+              "so it is not used", file=sys.stderr)
     if args.write_eds is not None and not spec.canopen:
         raise ConfigError("--write-eds writes the EDS files of a CANopen device: give --device cia408 or cia402")
     for flag, given in (("--control", args.control), ("--replay", args.replay)):

@@ -158,3 +158,14 @@ def test_a_real_time_plant_applies_the_stimulus_at_its_ticks(stimulus_file):
     for t, _ in (ramp["first"], ramp["last"], (step_at, value)):
         assert abs(t * 1000 - round(t * 1000)) < 1e-6   # on a 1 ms tick boundary
     assert summary["faults"] == ["drop:0.12:0.01"]
+
+
+def test_a_plant_alone_warns_that_the_reference_is_not_used(tmp_path):
+    path = tmp_path / "reference.toml"
+    path.write_text('[reference]\nstep = { at_s = 0.1, value = 0.02 }\n')
+    result = subprocess.run([sys.executable, "-m", "hydrahil", "plant", "-i", "virtual", "-c", "stimulus-ref",
+                             "--duration", "0.05", "--stimulus", str(path), "--json", "--quiet"],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert lines == ["warning: reference.toml: [reference] is the controller's; the plant runs none, so it is not used"]
