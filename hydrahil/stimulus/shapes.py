@@ -10,6 +10,8 @@ from bisect import bisect_right
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from hydrahil.faults.injector import EDGE_TOLERANCE_S
+
 
 @dataclass(frozen=True)
 class Shape:
@@ -33,15 +35,16 @@ class Shape:
     text: str
 
     def __call__(self, t: float) -> float | None:
-        """The value at ``t`` [s]; None before the first time."""
-        k = bisect_right(self.times, t)
+        """The value at ``t`` [s]; None before the first time (a time within
+        :data:`EDGE_TOLERANCE_S` before a point counts as the point: a tick's time rounded)."""
+        k = bisect_right(self.times, t + EDGE_TOLERANCE_S)
         if k == 0:
             return None
         if k == len(self.times) or not self.linear:
             return self.values[k - 1]
         t0, t1 = self.times[k - 1], self.times[k]
         v0, v1 = self.values[k - 1], self.values[k]
-        return v0 + (v1 - v0) * (t - t0) / (t1 - t0)
+        return v0 + (v1 - v0) * max(0.0, (t - t0) / (t1 - t0))
 
     @property
     def extremes(self) -> tuple[float, float]:

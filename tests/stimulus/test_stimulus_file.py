@@ -153,6 +153,8 @@ def test_a_real_time_plant_applies_the_stimulus_at_its_ticks(stimulus_file):
     summary = json.loads(result.stdout.strip().splitlines()[-1])
     (step_at, value), = summary["stimulus"]["input.load_force"]["at"]
     assert value == 1500.0 and 0.1 <= step_at < 0.15
+    if summary["skipped"] == 0:   # a host that skipped no tick: the value at its own time's tick
+        assert step_at == 0.1
     ramp = summary["stimulus"]["param.Ps"]
     assert ramp["last"] == [0.15, 12e6] or ramp["last"][0] > 0.15   # its end, or the first tick after
     for t, _ in (ramp["first"], ramp["last"], (step_at, value)):
@@ -169,3 +171,11 @@ def test_a_plant_alone_warns_that_the_reference_is_not_used(tmp_path):
     assert result.returncode == 0, result.stderr
     lines = [line for line in result.stderr.splitlines() if line.strip()]
     assert lines == ["warning: reference.toml: [reference] is the controller's; the plant runs none, so it is not used"]
+
+
+def test_a_tick_whose_time_is_rounded_still_takes_the_step():
+    from hydrahil.stimulus.shapes import ramp, step
+    t = (1000.0 + 300 * 0.001) - 1000.0     # the wall clock's tick 300 on a node started at 1000 s
+    assert t < 0.3
+    assert step(0.3, 1.0)(t) == 1.0
+    assert ramp(0.3, 0.4, 5.0, 6.0)(t) == 5.0
