@@ -196,10 +196,7 @@ def shape_of(entry: dict, where: str, folder: Path, other_keys: tuple[str, ...] 
 
 def _points(times: list[float], values: list[float], linear: bool, offset: float, scale: float, where: str,
             text: str) -> Shape:
-    try:
-        return table([t + offset for t in times], [v * scale for v in values], linear, text)
-    except ValueError as exc:
-        raise ConfigError(f"{where}: {exc}") from None
+    return table([t + offset for t in times], [v * scale for v in values], linear, text, where)
 
 
 def _number(value: object, where: str) -> float:

@@ -10,6 +10,7 @@ from bisect import bisect_right
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from hydrahil.errors import ConfigError
 from hydrahil.faults.injector import EDGE_TOLERANCE_S
 
 
@@ -62,15 +63,15 @@ def ramp(start_s: float, end_s: float, start: float, end: float) -> Shape:
     return Shape((start_s, end_s), (start, end), True, f"ramp {start:g} to {end:g} over {start_s:g}..{end_s:g} s")
 
 
-def table(times: Sequence[float], values: Sequence[float], linear: bool, text: str) -> Shape:
-    """Points (``times`` [s] increasing, ``values``); raises ValueError naming what is wrong."""
+def table(times: Sequence[float], values: Sequence[float], linear: bool, text: str, where: str) -> Shape:
+    """Points (``times`` [s] increasing, ``values``); :class:`ConfigError` after ``where`` naming what is wrong."""
     if len(times) != len(values) or not times:
-        raise ValueError("needs at least one (time, value) point")
+        raise ConfigError(f"{where}: needs at least one (time, value) point")
     for k, (t, v) in enumerate(zip(times, values, strict=True)):
         if not (math.isfinite(t) and math.isfinite(v)):
-            raise ValueError(f"point {k + 1} is not finite: ({t}, {v})")
+            raise ConfigError(f"{where}: point {k + 1} is not finite: ({t}, {v})")
         if t < 0:
-            raise ValueError(f"point {k + 1}: time must be >= 0 s, got {t:g}")
+            raise ConfigError(f"{where}: point {k + 1}: time must be >= 0 s, got {t:g}")
         if k and t <= times[k - 1]:
-            raise ValueError(f"point {k + 1}: times must increase, {t:g} s after {times[k - 1]:g} s")
+            raise ConfigError(f"{where}: point {k + 1}: times must increase, {t:g} s after {times[k - 1]:g} s")
     return Shape(tuple(map(float, times)), tuple(map(float, values)), linear, text)
