@@ -4,7 +4,9 @@
 signal), :mod:`~hydrahil.stimulus.recorded` reads recorded signals from CSV columns or
 from a recording decoded with its DBC, :mod:`~hydrahil.stimulus.file` reads and checks
 a stimulus file, and :mod:`~hydrahil.stimulus.stage` applies it to a plant node at its
-tick boundaries (both clocks).
+tick boundaries (both clocks). :mod:`~hydrahil.stimulus.replay` sends a recording beside
+the run with renewed E2E counters and CRCs; :mod:`~hydrahil.stimulus.control` is the
+control socket of a running plant (``hydrahil ctl``).
 """
 from hydrahil.stimulus.file import Stimulus, load_stimulus
 from hydrahil.stimulus.stage import StimulusStage, stimulus_summary
