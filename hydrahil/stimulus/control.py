@@ -157,11 +157,13 @@ class ControlStage:
         return {"summary": self.summary_so_far(node, now)}
 
     def summary_so_far(self, node: PlantNode, now: float) -> dict:
-        """The plant's run up to ``now`` [s]: state, ticks, E2E verdicts, faults and stimulus applied."""
+        """The plant's run up to ``now`` [s]: state, ticks, E2E verdicts, the faults started here and the
+        frames they kept off the bus, the requests and the stimulus applied."""
         return {"t_s": now - node.t0, "state": node.state.name.lower(), "ticks": node.ticks,
                 "overruns": node.overruns, "fail_safe_entries": node.fail_safe_entries,
                 "fault": node.fault_message or None, **rejection_summary(node),
                 "faults_active": [e.spec.text for e in self.faults.effects if e.active],
+                "frames_withheld_by_control_faults": self.faults.withheld(),
                 "control": list(self.applied), **stimulus_summary(node)}
 
 

@@ -47,12 +47,18 @@ def test_a_running_plant_is_steered_through_its_socket(tmp_path):
         lines = [line for line in refused.stderr.splitlines() if line.strip()]
         assert refused.returncode != 0 and len(lines) == 1 and lines[0].startswith("error:"), refused.stderr
         assert "no parameter 'colour'" in lines[0]
+        time.sleep(0.1)   # PlantMotion goes every 1 ms
         so_far = ctl(path, "summary")["summary"]
         assert so_far["faults_active"] == [fault["fault"]]
+        assert so_far["frames_withheld_by_control_faults"] >= 50
         assert [c["command"] for c in so_far["control"]] == [
             "set-input load_force -800", "set-param Ps 1.2e+07", f"fault start {fault['fault']}"]
         assert ctl(path, "fault", "clear")["cleared"] == 1
-        assert ctl(path, "summary")["summary"]["faults_active"] == []
+        cleared = ctl(path, "summary")["summary"]
+        assert cleared["faults_active"] == []
+        time.sleep(0.1)
+        assert ctl(path, "summary")["summary"]["frames_withheld_by_control_faults"] == \
+            cleared["frames_withheld_by_control_faults"]
         times = [c["t_s"] for c in ctl(path, "summary")["summary"]["control"]]
         assert times == sorted(times)
     finally:
