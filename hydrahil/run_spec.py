@@ -36,6 +36,7 @@ if TYPE_CHECKING:
     from hydrahil.matrix.binding import BoundMatrix
     from hydrahil.nodes.controller_node import ControllerNode
     from hydrahil.nodes.plant_node import PlantNode
+    from hydrahil.stimulus import Stimulus
 
 _Value = TypeVar("_Value")
 
@@ -315,6 +316,9 @@ class RunSpec:
         FMU's parameters by name.
     fmu_solver : {"rk4", "cvode"}
         Integrator of a model-exchange FMU.
+    stimulus : Stimulus or None
+        Plant inputs and parameters set at the plant's ticks (its faults and reference are
+        already in :attr:`faults` and :attr:`reference`).
     """
 
     model: str | None = None
@@ -355,6 +359,7 @@ class RunSpec:
     rest_bus_faults: tuple = ()
     fmu: str | None = None
     fmu_solver: str = "rk4"
+    stimulus: Stimulus | None = None
 
     def __post_init__(self):
         if self.model is None:
@@ -562,6 +567,8 @@ class RunSpec:
         else:
             node = build_plant_node(self.drive, self.dbc, self.timeout_cycles, dict(self.params), self.x0,
                                     record=self.record, codec=self.codec)
+        if self.stimulus is not None:
+            self.stimulus.stage(node)
         self.check_trace(node.period_s)
         self.ready_kernels()
         return claiming(node)
@@ -612,6 +619,8 @@ class RunSpec:
                                                                self.timeout_cycles, record=self.record))
         valve = nodes[topology.valve.name]
         assert isinstance(valve, PlantNode), "the valve device integrates the plant"
+        if self.stimulus is not None:
+            self.stimulus.stage(valve)
         nodes.update(build_transducers(topology.devices, valve.sample))
         self.check_trace(min(node.period_s for node in nodes.values()))
         self.ready_kernels()

@@ -12,4 +12,5 @@ SUMMARIES = {
     "tune": 'robust-stability check and SCA / PSO gain searches',
     "matrix": 'check a CAN matrix (and a binding onto it) before a run',
     "export-fmu": "write a drive's plant as an FMU",
+    "ctl": 'steer a running plant through its control socket (--control)',
 }

@@ -2,13 +2,22 @@
 from __future__ import annotations
 
 import argparse
+import sys
+from contextlib import nullcontext
 from typing import TYPE_CHECKING
 
 from hydrahil.commands import SUMMARIES, common
 from hydrahil.commands.fault_options import add_fault_arguments
+from hydrahil.commands.stimulus_options import (
+    add_control_argument,
+    add_replay_arguments,
+    add_stimulus_arguments,
+    replay_node,
+)
 from hydrahil.errors import ConfigError
 from hydrahil.metrics.report import device_summary, plant_summary, unprotected_messages
 from hydrahil.run_spec import RANGES, RunSpec, spec_default
+from hydrahil.stimulus import stimulus_summary
 
 if TYPE_CHECKING:
     from hydrahil.restbus.build import RestBus
@@ -53,13 +62,22 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     common.add_host_arguments(parser)
     common.add_quiet_argument(parser)
     add_fault_arguments(parser)
+    add_stimulus_arguments(parser)
+    add_control_argument(parser)
+    add_replay_arguments(parser)
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     spec = common.run_spec(args, record=False)
+    if spec.stimulus is not None and spec.stimulus.reference is not None:
+        print(f"warning: {spec.stimulus.path.name}: [reference] is the controller's; the plant runs none, "
+              "so it is not used", file=sys.stderr)
     if args.write_eds is not None and not spec.canopen:
         raise ConfigError("--write-eds writes the EDS files of a CANopen device: give --device cia408 or cia402")
+    for flag, given in (("--control", args.control), ("--replay", args.replay)):
+        if given is not None and (spec.canopen or spec.topology is not None):
+            raise ConfigError(f"{flag} acts beside a one-node plant; give no --device and a binding without [[device]]")
     if spec.canopen:
         from hydrahil.commands import canopen_run
         if args.write_eds is not None:
@@ -69,14 +87,23 @@ def run(args: argparse.Namespace) -> int:
     if spec.topology is not None:
         return run_devices(spec, args, rest)
     node = spec.plant_node()
+    replay = replay_node(args, spec)
     faults = spec.fault_session(node)
     status = common.status_line(args, "plant", node, "commands")
-    if rest is None:
-        stats, host = common.run_on_bus(spec, node, status)
-    else:
-        by_node, host = common.run_beside_rest_bus(spec, {"plant": node}, rest, status)
-        stats = by_node["plant"]
-    summary = {**plant_summary(node, stats), "host": host, **common.fmu_summary(getattr(node, "plant", None))}
+    control = None
+    if args.control is not None:
+        from hydrahil.stimulus.control import ControlServer
+        control = ControlServer(args.control, node)
+    with control or nullcontext():
+        if rest is None and replay is None:
+            stats, host = common.run_on_bus(spec, node, status)
+        else:
+            beside = {} if replay is None else {"replay": replay}
+            by_node, host = common.run_beside_rest_bus(spec, {"plant": node, **beside}, rest, status)
+            stats = by_node["plant"]
+    summary = {**plant_summary(node, stats), "host": host, **stimulus_summary(node),
+               **common.fmu_summary(getattr(node, "plant", None)),
+               **(control.summary() if control is not None else {}), **(replay.summary() if replay else {})}
     if faults is not None:
         faults.finish(node.clock())
         summary.update(faults.summary())
@@ -103,7 +130,8 @@ def run_devices(spec: RunSpec, args: argparse.Namespace, rest: RestBus | None = 
                               open_one=spec.bus.open)
     valve, name = next(iter(nodes.values())), next(iter(nodes))
     summary = {**plant_summary(valve, stats[name]), "host": host, "devices": device_summary(nodes, stats),
-               "unprotected_messages": unprotected_messages(*nodes.values())}   # every device's messages
+               "unprotected_messages": unprotected_messages(*nodes.values()),   # every device's messages
+               **stimulus_summary(valve)}
     code = common.rest_bus_outcome(rest, summary)
     common.emit_summary(summary, args.json, "plant")
     return code
