@@ -116,3 +116,20 @@ def test_the_digging_cycle_figure(tmp_path, capsys):
     assert main([str(tmp_path / "missing" / "cycle.png")]) == 1
     err = capsys.readouterr().err
     assert err.count("error:") == 1 and "Traceback" not in err
+
+
+def test_the_plant_engine_runs_the_machine():
+    from hydrahil.nodes.plant_engine import PlantEngine
+
+    plant = MachinePlant(excavator(), START["excavator"])
+    engine = PlantEngine(plant, {"BoomPosition": "m", "PumpPressure": "bar"})
+    engine.start(0.0)
+    plant.apply_command({"BoomCommand": 50.0})   # one section's message: the others keep theirs
+    for k in range(1, 201):
+        engine.advance_to(k * 1e-3)
+        engine.record(k * 1e-3, tuple(plant.sensors().values()))
+    signals = engine.sample(0.2)
+    trace = engine.trace.to_numpy()
+    assert len(trace) == 200 and not engine.diverged
+    assert signals["BoomPosition"] > START["excavator"]["boom"] and signals["PumpPressure"] > 100.0
+    assert trace[-1, 1 + plant.state_names.index("boom_x")] == signals["BoomPosition"]
