@@ -121,6 +121,23 @@ def rhs(t, y, u, machine):
     return dy
 
 
+def jacobian(t, y, u, machine):
+    """Forward differences of :func:`rhs` with fixed steps (1e-7 relative, at least 1e-9 m or 1 Pa): the
+    Newton iterations' matrix (scipy's adaptive differences overflow on the columns of frozen states)."""
+    base = rhs(t, y, u, machine)
+    jac = np.empty((len(y), len(y)))
+    floor = np.full(len(y), 1e-9)
+    floor[0] = 1.0
+    for i in range(len(machine.functions)):
+        floor[PUMP_STATES + i * FUNCTION_STATES + 2: PUMP_STATES + i * FUNCTION_STATES + 4] = 1.0
+    for j in range(len(y)):
+        step = max(1e-7 * abs(y[j]), floor[j])
+        shifted = y.copy()
+        shifted[j] += step
+        jac[:, j] = (rhs(t, shifted, u, machine) - base) / step
+    return jac
+
+
 def radau_run(machine, state, commands, dt):
     """States after each held interval of ``dt`` [s] (``commands[k]`` the fractions held in interval k):
     Radau, rtol 1e-9, atol 1e-9 m (m/s, rad) and 1e-2 Pa; no end stops (runs stay inside the strokes)."""
@@ -130,7 +147,8 @@ def radau_run(machine, state, commands, dt):
         atol[PUMP_STATES + i * FUNCTION_STATES + 2: PUMP_STATES + i * FUNCTION_STATES + 4] = 1e-2
     states = [np.asarray(state, dtype=float)]
     for u in commands:
-        sol = solve_ivp(rhs, (0.0, dt), states[-1], method="Radau", rtol=1e-9, atol=atol, args=(u, machine))
+        sol = solve_ivp(rhs, (0.0, dt), states[-1], method="Radau", rtol=1e-9, atol=atol, args=(u, machine),
+                        jac=jacobian)
         y = sol.y[:, -1].copy()
         for i, f in enumerate(machine.functions):
             at = PUMP_STATES + i * FUNCTION_STATES
