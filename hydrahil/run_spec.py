@@ -132,6 +132,7 @@ RANGES = {
     "node_id": Range(1, 127, integer=True),
     "heartbeat_s": Range(1e-3, 65.535, "s"),
     "phase_timeout_s": Range(0.1, 600.0, "s"),
+    "stream_rate_hz": Range(0.0, 1000.0, "Hz", open_low=True),   # --stream's samples per second and node
 }
 
 

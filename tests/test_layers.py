@@ -36,6 +36,7 @@ LAYERS = (
     ("nodes",),
     ("faults",),
     ("restbus",),         # rest-bus nodes: every DBC message nobody else sends, faults in their send path
+    ("monitor",),         # the live stream of running nodes and the terminal dashboard that reads it
     ("devices",),         # CANopen devices (CiA 408 valve, 406 encoder, 402 drive) and their master
     ("sim",),
     ("run_spec",),        # one run described once: builds nodes, link, bus, faults

@@ -11,4 +11,5 @@ SUMMARIES = {
     "busload": 'print the bus load of a CAN matrix',
     "tune": 'robust-stability check and SCA / PSO gain searches',
     "matrix": 'check a CAN matrix (and a binding onto it) before a run',
+    "monitor": 'terminal dashboard of a running bench started with --stream',
 }

@@ -9,7 +9,7 @@ import os
 import signal
 import sys
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, TypeVar
@@ -38,6 +38,7 @@ from hydrahil.run_spec import (  # noqa: F401 (re-exported)
 from hydrahil.runtime.status_line import StatusLine, said_if_slow
 
 if TYPE_CHECKING:
+    from hydrahil.monitor.publisher import LiveStream
     from hydrahil.restbus.build import RestBus
 
 _Number = TypeVar("_Number", int, float)
@@ -142,6 +143,39 @@ def add_rest_bus_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rest-bus-fault", action="append", default=None, metavar="NODE:KIND:START:DURATION",
                         help="a frame fault on one rest-bus node, e.g. ENGINE:drop:2:1 silences ENGINE for 1 s "
                              "from 2 s (drop, delay, duplicate, bad-crc, wrong-dlc, bus-off)")
+
+
+def add_stream_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--stream HOST:PORT`` (repeatable) and ``--stream-rate HZ``: the live view of the run."""
+    parser.add_argument("--stream", action="append", default=None, metavar="HOST:PORT",
+                        help="send every trace column and node counter as one JSON object per UDP datagram to "
+                             "HOST:PORT (PlotJuggler's UDP server, protocol JSON, timestamp field 'timestamp'; "
+                             "or 'hydrahil monitor'); repeat for more receivers")
+    parser.add_argument("--stream-rate", type=in_range("stream_rate_hz"), default=None, metavar="HZ",
+                        help=f"samples per second and node of --stream, {RANGES['stream_rate_hz'].text()} "
+                             "(default: 50)")
+
+
+def rest_bus_members(rest: RestBus | None) -> dict:
+    """The rest bus's nodes by their run names (none without a rest bus), for the live stream."""
+    if rest is None:
+        return {}
+    from hydrahil.restbus.setup import run_nodes_of
+    return run_nodes_of(rest)
+
+
+@contextmanager
+def live_stream(args: argparse.Namespace, nodes: dict) -> Iterator[LiveStream | None]:
+    """A ``with`` block streaming ``nodes`` (name -> node) as ``--stream`` asks; nothing without it."""
+    if not getattr(args, "stream", None):
+        yield None
+        return
+    from hydrahil.monitor.publisher import DEFAULT_RATE_HZ, LiveStream, parse_address
+    stream = LiveStream([parse_address(text) for text in args.stream],
+                        DEFAULT_RATE_HZ if args.stream_rate is None else args.stream_rate)
+    stream.attach(nodes)
+    with stream:
+        yield stream
 
 
 def rest_bus_faults(args: argparse.Namespace) -> tuple:

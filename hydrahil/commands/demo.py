@@ -67,6 +67,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     add_fault_arguments(parser)
     common.add_rest_bus_arguments(parser)
     common.add_device_arguments(parser, "both")
+    common.add_stream_arguments(parser)
     parser.set_defaults(run=run)
 
 
@@ -87,6 +88,9 @@ def add_link_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     spec = common.run_spec(args)
+    if args.stream and (spec.canopen or spec.clock == "virtual"):
+        raise ConfigError("--stream shows a wall-clock run of the native matrix: give --clock realtime "
+                          "and no --device")
     if spec.canopen:
         from hydrahil.commands import canopen_run
         summary, plant, controller = canopen_run.run_demo(spec)
@@ -101,7 +105,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("faults act on a one-node plant; give a binding without [[device]]")
     devices = spec.device_nodes()
     plant, controller = next(iter(devices.values())), spec.controller_node()
-    summary = run_wall_clock(spec, plant, controller, devices, rest)
+    with common.live_stream(args, {"controller": controller, **devices, **common.rest_bus_members(rest)}):
+        summary = run_wall_clock(spec, plant, controller, devices, rest)
     return finish(summary, plant, controller, args, rest)
 
 

@@ -51,6 +51,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
                              "into DIR for a CANopen master's configuration tool, and exit")
     common.add_host_arguments(parser)
     common.add_quiet_argument(parser)
+    common.add_stream_arguments(parser)
     add_fault_arguments(parser)
     parser.set_defaults(run=run)
 
@@ -59,6 +60,8 @@ def run(args: argparse.Namespace) -> int:
     spec = common.run_spec(args, record=False)
     if args.write_eds is not None and not spec.canopen:
         raise ConfigError("--write-eds writes the EDS files of a CANopen device: give --device cia408 or cia402")
+    if spec.canopen and args.stream:
+        raise ConfigError("--stream streams the nodes of the native matrix: give no --device")
     if spec.canopen:
         from hydrahil.commands import canopen_run
         if args.write_eds is not None:
@@ -70,11 +73,12 @@ def run(args: argparse.Namespace) -> int:
     node = spec.plant_node()
     faults = spec.fault_session(node)
     status = common.status_line(args, "plant", node, "commands")
-    if rest is None:
-        stats, host = common.run_on_bus(spec, node, status)
-    else:
-        by_node, host = common.run_beside_rest_bus(spec, {"plant": node}, rest, status)
-        stats = by_node["plant"]
+    with common.live_stream(args, {"plant": node, **common.rest_bus_members(rest)}):
+        if rest is None:
+            stats, host = common.run_on_bus(spec, node, status)
+        else:
+            by_node, host = common.run_beside_rest_bus(spec, {"plant": node}, rest, status)
+            stats = by_node["plant"]
     summary = {**plant_summary(node, stats), "host": host}
     if faults is not None:
         faults.finish(node.clock())
@@ -93,16 +97,18 @@ def run_devices(spec: RunSpec, args: argparse.Namespace, rest: RestBus | None = 
     nodes = spec.device_nodes()
     status = common.status_line(args, "plant", next(iter(nodes.values())), "commands")
     status.say(f"started, {len(nodes)} devices: {', '.join(nodes)}")
-    if rest is not None:
-        stats, host = common.run_beside_rest_bus(spec, nodes, rest, status)
-    else:
-        with spec.frame_logger() as logger, common.stop_on_signals() as stop, status:
-            host = spec.host.prepare()
-            stats = run_nodes(nodes, spec.duration_s, logger=logger, stop=stop, logged=next(iter(nodes)),
-                              open_one=spec.bus.open)
+    with common.live_stream(args, {**nodes, **common.rest_bus_members(rest)}):
+        if rest is not None:
+            stats, host = common.run_beside_rest_bus(spec, nodes, rest, status)
+        else:
+            with spec.frame_logger() as logger, common.stop_on_signals() as stop, status:
+                host = spec.host.prepare()
+                stats = run_nodes(nodes, spec.duration_s, logger=logger, stop=stop, logged=next(iter(nodes)),
+                                  open_one=spec.bus.open)
     valve, name = next(iter(nodes.values())), next(iter(nodes))
     summary = {**plant_summary(valve, stats[name]), "host": host, "devices": device_summary(nodes, stats),
                "unprotected_messages": unprotected_messages(*nodes.values())}   # every device's messages
     code = common.rest_bus_outcome(rest, summary)
     common.emit_summary(summary, args.json, "plant")
     return code
+
