@@ -8,6 +8,7 @@ last values of the bound signals, the faults active.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -21,8 +22,8 @@ COUNTERS = ("t", "state", "ticks", "frames_sent", "bits_sent", "overruns", "acce
             "rejected_by", "faults", "lateness_us", "lateness_bins")
 #: Seconds of samples the bus load is averaged over.
 LOAD_WINDOW_S = 1.0
-#: Widest bar of the lateness histogram [characters].
-BAR_WIDTH = 30
+#: Bars of the lateness histogram, from none to all of a node's ticks.
+BARS = " ▁▂▃▄▅▆▇█"
 
 
 @dataclass
@@ -80,6 +81,11 @@ class BenchView:
                 for name, value in (values.get("faults") or {}).items() if value]
 
 
+def bar(share: float) -> str:
+    """A share [0..1] as one of :data:`BARS`, four wide."""
+    return BARS[min(len(BARS) - 1, math.ceil(share * (len(BARS) - 1)))] * 4
+
+
 def _number(value: object, digits: int = 6) -> str:
     return "-" if value is None else f"{value:.{digits}g}" if isinstance(value, float) else str(value)
 
@@ -107,19 +113,16 @@ def render(view: BenchView, source: str) -> Group:
         if "accepted" in values:
             by = ", ".join(f"{k} {v}" for k, v in values.get("rejected_by", {}).items() if v) or "none"
             verdicts.add_row(name, str(values["accepted"]), str(values["rejected"]), by)
-    histogram = Table(title="tick lateness (ticks per band)", title_justify="left")
+    histogram = Table(title="tick lateness (ticks per band, bar: share of the node's ticks)", title_justify="left")
     histogram.add_column("node")
-    histogram.add_column("band")
-    histogram.add_column("ticks", justify="right")
-    histogram.add_column("")
+    for band in band_names():
+        histogram.add_column(band, justify="right")
     for name, values in view.nodes.items():
         bins = values.get("lateness_bins")
-        if not bins:
-            continue
-        most = max(bins.values()) or 1
-        for i, band in enumerate(band_names()):
-            count = int(bins.get(band, 0))
-            histogram.add_row(name if i == 0 else "", band, str(count), "#" * round(BAR_WIDTH * count / most))
+        if bins:
+            counts = [int(bins.get(band, 0)) for band in band_names()]
+            histogram.add_row(name, *(str(c) for c in counts))
+            histogram.add_row("", *(bar(c / (sum(counts) or 1)) for c in counts))
     signals = Table(title="signals (last values)", title_justify="left")
     for column in ("node", "signal", "value"):
         signals.add_column(column, justify="right" if column == "value" else "left")
