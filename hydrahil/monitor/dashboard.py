@@ -19,7 +19,7 @@ if TYPE_CHECKING:
 
 #: Keys of a node's sample that are counters or figures, not trace columns.
 COUNTERS = ("t", "state", "ticks", "frames_sent", "bits_sent", "overruns", "accepted", "rejected",
-            "rejected_by", "faults", "lateness_us", "lateness_bins")
+            "rejected_by", "faults", "injected", "lateness_us", "lateness_bins")
 #: Seconds of samples the bus load is averaged over.
 LOAD_WINDOW_S = 1.0
 #: Bars of the lateness histogram, from none to all of a node's ticks.
@@ -76,9 +76,9 @@ class BenchView:
                 for name, value in values.items() if name not in COUNTERS]
 
     def active_faults(self) -> list[tuple[str, str, int]]:
-        """(node, fault flag, value) of every flag set now."""
+        """(node, fault, value) of every fault flag set and every injected fault's window open now."""
         return [(node, name, value) for node, values in self.nodes.items()
-                for name, value in (values.get("faults") or {}).items() if value]
+                for flags in ("faults", "injected") for name, value in (values.get(flags) or {}).items() if value]
 
 
 def bar(share: float) -> str:

@@ -12,7 +12,7 @@ One datagram per node sample::
 
     {"timestamp": 1766650000.123, "plant": {"t": 1.02, "state": "running", "ticks": 1020,
      "frames_sent": 2041, "bits_sent": ..., "overruns": 0, "accepted": 1019, "rejected": 0,
-     "rejected_by": {}, "faults": {"FaultCommandTimeout": 0, ...},
+     "rejected_by": {}, "faults": {"FaultCommandTimeout": 0, ...}, "injected": {"noise@0.5s": 1},
      "lateness_us": {"p50": ..., "p99": ..., "max": ..., "n": ...},
      "lateness_bins": {"<10us": ..., ...}, "PistonPosition": 0.05, ...},
      "stream": {"sent": 51, "dropped": 0}}
@@ -233,6 +233,10 @@ class LiveStream:
         faults = getattr(node, "faults", None)
         if isinstance(faults, dict):
             values["faults"] = dict(faults)
+        injected = {f"{effect.spec.kind}@{effect.spec.start_s:g}s": int(effect.active)
+                    for stage in getattr(node, "stages", ()) for effect in getattr(stage, "effects", ())}
+        if injected:   # the faults of --fault and --rest-bus-fault on this node: 1 while the window is open
+            values["injected"] = injected
         lateness = tap.take_lateness()
         if lateness.n:
             values["lateness_us"] = lateness.percentiles_us((50, 99))

@@ -18,6 +18,8 @@ from hydrahil.monitor import publisher
 from hydrahil.monitor.publisher import LiveStream, parse_address
 
 DURATION_S, RATE_HZ = 2.0, 20.0
+#: A sensor fault on the plant from 0.5 s for 0.8 s, small enough to leave the step as it is.
+NOISE = "noise:0.5:0.8:signal=PressureA,sigma=0.5"
 
 
 class RecordingSocket(socket.socket):
@@ -39,7 +41,7 @@ def streamed_demo():
     try:
         with Receiver() as receiver:
             code = main(["demo", "--duration", str(DURATION_S), "--plot", "none", "--stream", receiver.address,
-                         "--stream-rate", str(RATE_HZ)])
+                         "--stream-rate", str(RATE_HZ), "--fault", NOISE])
             threading.Event().wait(0.5)   # the last datagrams on their way
     finally:
         monkeypatch.undo()
@@ -70,6 +72,15 @@ def test_every_trace_column_and_counter_is_streamed(streamed_demo):
     assert last["plant"]["state"] == "running" and last["plant"]["ticks"] > 0
     assert abs(last["plant"]["PistonPosition"] - 0.1) < 0.01   # the demo's step reached
     assert sum(last["plant"]["lateness_bins"].values()) == last["plant"]["lateness_us"]["n"]
+
+
+def test_an_injected_fault_is_on_while_its_window_is_open(streamed_demo):
+    receiver, _ = streamed_demo
+    plant = [s["plant"] for s in receiver.samples() if node_of(s) == "plant"]
+    assert all(set(p["injected"]) == {"noise@0.5s"} for p in plant)
+    on = [p["t"] for p in plant if p["injected"]["noise@0.5s"]]
+    assert on and 0.5 <= min(on) < 0.56 and 1.25 < max(on) <= 1.3 + 1e-3, on
+    assert len(on) >= 0.75 * 0.8 * RATE_HZ
 
 
 def test_samples_are_decimated_to_the_rate(streamed_demo):

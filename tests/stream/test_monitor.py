@@ -31,10 +31,11 @@ def test_what_is_no_sample_is_counted_not_shown():
     view = BenchView()
     for junk in (b"not json", b"[1, 2]", b'{"plant": {}}', b'{"timestamp": "x", "plant": {}}'):
         view.feed(junk)
-    view.feed(sample("plant", 1.0, 0, PistonPosition=0.1, faults={"FaultCommandTimeout": 1, "FaultEndStop": 0}))
+    view.feed(sample("plant", 1.0, 0, PistonPosition=0.1, faults={"FaultCommandTimeout": 1, "FaultEndStop": 0},
+                     injected={"noise@0.5s": 0, "drop@1s": 1}))
     assert (view.ignored, view.datagrams) == (4, 1)
     assert view.signals() == [("plant", "PistonPosition", 0.1)]
-    assert view.active_faults() == [("plant", "FaultCommandTimeout", 1)]
+    assert view.active_faults() == [("plant", "FaultCommandTimeout", 1), ("plant", "drop@1s", 1)]
 
 
 def test_without_rich_the_monitor_is_one_error_line_naming_the_extra(monkeypatch, capsys):
