@@ -70,14 +70,18 @@ class BenchView:
                 rate += (history[-1][1] - history[0][1]) / (history[-1][0] - history[0][0])
         return rate / self.bitrate
 
+    def ordered(self) -> list[tuple[str, dict]]:
+        """(node, newest sample) of every node: the drive's by name, then the rest bus's."""
+        return sorted(self.nodes.items(), key=lambda item: (item[0].startswith("rest:"), item[0]))
+
     def signals(self) -> list[tuple[str, str, float | None]]:
         """(node, signal, newest value) of every trace column the nodes stream."""
-        return [(node, name, value) for node, values in self.nodes.items()
+        return [(node, name, value) for node, values in self.ordered()
                 for name, value in values.items() if name not in COUNTERS]
 
     def active_faults(self) -> list[tuple[str, str, int]]:
         """(node, fault, value) of every fault flag set and every injected fault's window open now."""
-        return [(node, name, value) for node, values in self.nodes.items()
+        return [(node, name, value) for node, values in self.ordered()
                 for flags in ("faults", "injected") for name, value in (values.get(flags) or {}).items() if value]
 
 
@@ -96,38 +100,41 @@ def render(view: BenchView, source: str) -> Group:
     from rich.table import Table
     from rich.text import Text
 
+    def row(table: Table, *cells: str) -> None:   # names and values as text, never as rich markup
+        table.add_row(*(Text(cell) for cell in cells))
+
     head = Text(f"hydrahil monitor  {source}  datagrams {view.datagrams}  dropped {view.dropped}"
                 f"  bus load {100 * view.bus_load():.1f} % of {view.bitrate / 1e3:g} kbit/s", style="bold")
     nodes = Table(title="nodes", title_justify="left", expand=False)
     for column in ("node", "state", "t [s]", "ticks", "frames", "overruns", "lateness p50 [us]", "p99 [us]"):
-        nodes.add_column(column, justify="left" if column in ("node", "state") else "right")
-    for name, values in view.nodes.items():
+        nodes.add_column(Text(column), justify="left" if column in ("node", "state") else "right")
+    for name, values in view.ordered():
         lateness = values.get("lateness_us", {})
-        nodes.add_row(name, str(values.get("state", "")), f"{values.get('t', 0.0):.1f}", str(values.get("ticks", "")),
+        row(nodes, name, str(values.get("state", "")), f"{values.get('t', 0.0):.1f}", str(values.get("ticks", "")),
                       str(values.get("frames_sent", "")), str(values.get("overruns", "")),
                       _number(lateness.get("p50"), 4), _number(lateness.get("p99"), 4))
     verdicts = Table(title="E2E verdicts", title_justify="left")
     for column in ("node", "accepted", "rejected", "by verdict"):
         verdicts.add_column(column, justify="left" if column in ("node", "by verdict") else "right")
-    for name, values in view.nodes.items():
+    for name, values in view.ordered():
         if "accepted" in values:
             by = ", ".join(f"{k} {v}" for k, v in values.get("rejected_by", {}).items() if v) or "none"
-            verdicts.add_row(name, str(values["accepted"]), str(values["rejected"]), by)
+            row(verdicts, name, str(values["accepted"]), str(values["rejected"]), by)
     histogram = Table(title="tick lateness (ticks per band, bar: share of the node's ticks)", title_justify="left")
     histogram.add_column("node")
     for band in band_names():
         histogram.add_column(band, justify="right")
-    for name, values in view.nodes.items():
+    for name, values in view.ordered():
         bins = values.get("lateness_bins")
         if bins:
             counts = [int(bins.get(band, 0)) for band in band_names()]
-            histogram.add_row(name, *(str(c) for c in counts))
-            histogram.add_row("", *(bar(c / (sum(counts) or 1)) for c in counts))
+            row(histogram, name, *(str(c) for c in counts))
+            row(histogram, "", *(bar(c / (sum(counts) or 1)) for c in counts))
     signals = Table(title="signals (last values)", title_justify="left")
     for column in ("node", "signal", "value"):
         signals.add_column(column, justify="right" if column == "value" else "left")
     for node, name, value in view.signals():
-        signals.add_row(node, name, _number(value))
+        row(signals, node, name, _number(value))
     faults = view.active_faults()
     fault_text = Text("faults active: " + (", ".join(f"{node} {name}" for node, name, _ in faults) or "none"),
                       style="bold red" if faults else "")
