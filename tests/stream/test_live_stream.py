@@ -5,6 +5,7 @@ import json
 import math
 import socket
 import threading
+from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
@@ -147,3 +148,21 @@ def test_a_bad_address_is_one_error_line():
                           "--stream 'no-such-host.invalid:1': no such host", 2)
     assert_one_line_error(hydrahil("demo", "--duration", "0.2", "--plot", "none", "--clock", "virtual",
                                    "--stream", "127.0.0.1:9870"), "--stream shows a wall-clock run", 2)
+
+
+def test_the_plant_command_streams_its_states_and_the_rest_bus_nodes():
+    rest_dbc = Path(__file__).resolve().parents[1] / "restbus" / "data" / "rest_bus.dbc"
+    with Receiver() as receiver:
+        code = main(["plant", "-i", "virtual", "-c", "hydrahil-stream-test", "--duration", "1.5", "--quiet",
+                     "--rest-bus", str(rest_dbc), "--stream", receiver.address, "--stream-rate", "10"])
+        threading.Event().wait(0.5)
+    assert code == 0
+    by_node: dict[str, list] = {}
+    for sample in receiver.samples():
+        by_node.setdefault(node_of(sample), []).append(sample[node_of(sample)])
+    assert {"plant", "rest:ENGINE", "rest:DISPLAY"} <= set(by_node)
+    plant = by_node["plant"][-1]   # a plant that keeps no trace: its row built from its engine
+    assert {"x", "v", "p1", "p2", "xv", "PistonPosition", "PressureA"} <= set(plant)
+    assert plant["x"] == plant["PistonPosition"] and plant["p1"] / 1e5 == pytest.approx(plant["PressureA"])
+    assert by_node["rest:ENGINE"][-1]["frames_sent"] > 0
+    assert 10 <= len(by_node["plant"]) <= 16
