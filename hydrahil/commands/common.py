@@ -176,6 +176,9 @@ def live_stream(args: argparse.Namespace, nodes: dict) -> Iterator[LiveStream | 
     stream.attach(nodes)
     with stream:
         yield stream
+    if stream.dropped:
+        print(f"warning: --stream dropped {stream.dropped} samples: the sender fell behind the nodes",
+              file=sys.stderr)
 
 
 def rest_bus_faults(args: argparse.Namespace) -> tuple:

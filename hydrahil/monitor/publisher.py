@@ -194,8 +194,8 @@ class LiveStream:
         return self
 
     def __exit__(self, *exc_info: object) -> None:
-        self.queue.put(None)
         if self._thread is not None:
+            self.queue.put(None)
             self._thread.join()
         if self._socket is not None:
             self._socket.close()
@@ -209,7 +209,11 @@ class LiveStream:
 
     def _send(self, sample: tuple) -> None:
         """One sample as a JSON line to every address."""
-        data = (json.dumps(self.datagram(*sample), allow_nan=False, default=str) + "\n").encode()
+        try:
+            data = (json.dumps(self.datagram(*sample), allow_nan=False, default=str) + "\n").encode()
+        except (ValueError, TypeError):   # a value JSON cannot carry: this sample is lost, the stream goes on
+            self.send_errors += 1
+            return
         for address in self.addresses:
             try:
                 assert self._socket is not None

@@ -5,6 +5,7 @@ import json
 import math
 import socket
 import threading
+import time
 from pathlib import Path
 from typing import ClassVar
 
@@ -166,3 +167,21 @@ def test_the_plant_command_streams_its_states_and_the_rest_bus_nodes():
     assert plant["x"] == plant["PistonPosition"] and plant["p1"] / 1e5 == pytest.approx(plant["PressureA"])
     assert by_node["rest:ENGINE"][-1]["frames_sent"] > 0
     assert 10 <= len(by_node["plant"]) <= 16
+
+
+def test_a_sample_json_cannot_carry_is_counted_and_the_stream_goes_on():
+    node = CountingNode()
+    with Receiver() as receiver:
+        host, port = receiver.address.rsplit(":", 1)
+        with LiveStream([(host, int(port))], rate_hz=1000.0) as stream:
+            stream.attach({"node": node})
+            node.faults = {"FaultOdd": math.nan}   # type: ignore[attr-defined]
+            node.on_tick(0.0)
+            give_up = time.monotonic() + 5
+            while stream.sent + stream.send_errors == 0 and time.monotonic() < give_up:
+                time.sleep(0.01)   # the sender reads the node's flags when it takes the sample
+            node.faults = {"FaultOdd": 0}   # type: ignore[attr-defined]
+            node.on_tick(0.01)
+        threading.Event().wait(0.3)
+    assert stream.send_errors == 1 and stream.sent == 1
+    assert [s["node"]["faults"] for s in receiver.samples()] == [{"FaultOdd": 0}]
