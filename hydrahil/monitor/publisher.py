@@ -34,13 +34,15 @@ import numpy as np
 
 from hydrahil.errors import ConfigError
 from hydrahil.metrics.streaming import DurationHistogram
-from hydrahil.runtime.status_line import node_state
+from hydrahil.runtime.status_line import _total, node_state  # the status line's sum of a live counter dict
 from hydrahil.trace import values_of
 
 #: Samples per second and node unless ``--stream-rate`` says otherwise [Hz].
 DEFAULT_RATE_HZ = 50.0
 #: Samples the queue holds before the tap drops them.
 QUEUE_SIZE = 4096
+#: Counters read on the tick with each sample (0 where a node has none).
+COUNTED = ("ticks", "frames_sent", "bits_sent", "overruns")
 #: Upper edges of the lateness bands the dashboard draws [us] (the last band is open).
 LATENESS_BANDS_US = (10, 50, 100, 200, 500, 1000, 2000)
 
@@ -69,14 +71,6 @@ def lateness_bands(histogram: DurationHistogram) -> dict[str, int]:
     cumulative = [int(counts[:edge].sum()) for edge in edges]
     per_band = [b - a for a, b in zip([0, *cumulative], cumulative, strict=False)]
     return dict(zip(band_names(), [*per_band, histogram.n - cumulative[-1]], strict=True))
-
-
-def _total(counts: object) -> int:
-    """Sum of a counter dict the tick thread may be filling (0 while it grows a key)."""
-    try:
-        return sum(dict(counts).values()) if isinstance(counts, dict) else 0
-    except RuntimeError:
-        return 0
 
 
 def _last_row(trace: object) -> tuple | None:
@@ -165,7 +159,7 @@ class LiveStream:
             if now >= due[0]:   # the next sample on the grid, or a period on after a late one
                 due[0] = due[0] + interval if now < due[0] + interval else now + interval
                 try:
-                    put((tap, now, row(), node.ticks, node.frames_sent, node.bits_sent, node.overruns))
+                    put((tap, now, row(), *(getattr(node, name, 0) for name in COUNTED)))
                 except queue.Full:
                     self.dropped += 1
         node.on_tick = tapped

@@ -185,3 +185,20 @@ def test_a_sample_json_cannot_carry_is_counted_and_the_stream_goes_on():
         threading.Event().wait(0.3)
     assert stream.send_errors == 1 and stream.sent == 1
     assert [s["node"]["faults"] for s in receiver.samples()] == [{"FaultOdd": 0}]
+
+
+class BareNode:
+    """A node with a tick and no counters (a driver's own helper, a node of another package)."""
+
+    def on_tick(self, now: float) -> None:
+        pass
+
+
+def test_a_node_without_counters_streams_zeros():
+    stream = LiveStream([("127.0.0.1", 9)])
+    node = BareNode()
+    stream.attach({"bare": node})
+    node.on_tick(1.0)
+    sample = stream.datagram(*stream.queue.get_nowait())
+    assert {k: sample["bare"][k] for k in ("ticks", "frames_sent", "bits_sent", "overruns")} == dict.fromkeys(
+        ("ticks", "frames_sent", "bits_sent", "overruns"), 0)
