@@ -70,11 +70,14 @@ def run(args: argparse.Namespace) -> int:
     view = BenchView(bitrate=args.bitrate)
     console = Console()
     try:
-        if not _first_datagram(listener, view, args.wait):
+        if not _take(listener, view, time.monotonic() + args.wait, first_only=True):
             raise HydrahilError(f"no datagram on {args.listen} within {args.wait:g} s: start the bench with "
                                 f"--stream {args.listen}")
         if args.once:
             _take(listener, view, time.monotonic() + args.collect)
+            if not view.datagrams:
+                raise HydrahilError(f"the {view.ignored} datagrams on {args.listen} were no samples of a "
+                                    "hydrahil --stream")
             console.print(render(view, args.listen))
             return 0
         with Live(render(view, args.listen), console=console, refresh_per_second=4) as live:
@@ -89,19 +92,9 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _first_datagram(listener: socket.socket, view: BenchView, wait_s: float) -> bool:
-    """Wait up to ``wait_s`` [s] for one datagram and feed it to ``view``; whether one came."""
-    listener.settimeout(wait_s)
-    try:
-        data = listener.recv(65536)
-    except TimeoutError:
-        return False
-    view.feed(data)
-    return True
-
-
-def _take(listener: socket.socket, view: BenchView, until: float) -> bool:
-    """Feed ``view`` every datagram until the monotonic time ``until`` [s]; whether any came."""
+def _take(listener: socket.socket, view: BenchView, until: float, first_only: bool = False) -> bool:
+    """Feed ``view`` every datagram (``first_only``: the first) until the monotonic time ``until`` [s];
+    whether any came."""
     took = False
     while (left := until - time.monotonic()) > 0:
         listener.settimeout(left)
@@ -111,4 +104,6 @@ def _take(listener: socket.socket, view: BenchView, until: float) -> bool:
             break
         view.feed(data)
         took = True
+        if first_only:
+            break
     return took

@@ -54,6 +54,21 @@ def test_no_stream_and_a_bad_address_are_one_error_line():
     assert_one_line_error(hydrahil("monitor", "--listen", "localhost", "--once"), "expected HOST:PORT", 2)
 
 
+def test_once_on_a_port_of_something_else_is_one_error_line():
+    with Receiver() as probe:
+        address = probe.address   # a free port on this machine
+    host, port = address.rsplit(":", 1)
+    sender = subprocess.Popen([sys.executable, "-c", (
+        "import socket, time\n"
+        "s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)\n"
+        f"for _ in range(60): s.sendto(b'hello', ({host!r}, {port})); time.sleep(0.05)\n")])
+    try:
+        assert_one_line_error(hydrahil("monitor", "--listen", address, "--once", "--collect", "0.5", "--wait", "10"),
+                              f"datagrams on {address} were no samples of a hydrahil --stream", 1)
+    finally:
+        sender.wait(timeout=30)
+
+
 def free_port() -> int:
     with Receiver() as receiver:
         return int(receiver.address.rsplit(":", 1)[1])
