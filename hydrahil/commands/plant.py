@@ -111,4 +111,3 @@ def run_devices(spec: RunSpec, args: argparse.Namespace, rest: RestBus | None = 
     code = common.rest_bus_outcome(rest, summary)
     common.emit_summary(summary, args.json, "plant")
     return code
-
