@@ -37,6 +37,7 @@ LAYERS = (
     ("faults", "fmu_export"),   # fmu_export: a drive's plant written as an FMU
     ("restbus",),         # rest-bus nodes: every DBC message nobody else sends, faults in their send path
     ("stimulus",),        # plant inputs, parameters, references and faults scheduled over a run
+    ("monitor",),         # the live stream of running nodes and the terminal dashboard that reads it
     ("devices",),         # CANopen devices (CiA 408 valve, 406 encoder, 402 drive) and their master
     ("sim",),
     ("run_spec",),        # one run described once: builds nodes, link, bus, faults

@@ -13,4 +13,5 @@ SUMMARIES = {
     "matrix": 'check a CAN matrix (and a binding onto it) before a run',
     "export-fmu": "write a drive's plant as an FMU",
     "ctl": 'steer a running plant through its control socket (--control)',
+    "monitor": 'terminal dashboard of a running bench started with --stream',
 }

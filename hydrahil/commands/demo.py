@@ -78,6 +78,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     add_replay_arguments(parser)
     common.add_rest_bus_arguments(parser)
     common.add_device_arguments(parser, "both")
+    common.add_stream_arguments(parser)
     parser.set_defaults(run=run)
 
 
@@ -100,6 +101,9 @@ def run(args: argparse.Namespace) -> int:
     if args.report is not None:
         check_report_folder(args.report)
     spec = common.run_spec(args)
+    if args.stream and (spec.canopen or spec.clock == "virtual"):
+        raise ConfigError("--stream shows a wall-clock run of the native matrix: give --clock realtime "
+                          "and no --device")
     if spec.canopen:
         if args.replay is not None:
             raise ConfigError("--replay runs beside the native matrix; give no --device")
@@ -117,7 +121,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("faults act on a one-node plant; give a binding without [[device]]")
     devices = spec.device_nodes()
     plant, controller = next(iter(devices.values())), spec.controller_node()
-    summary = run_wall_clock(spec, plant, controller, devices, rest, replay)
+    with common.live_stream(args, {"controller": controller, **devices, **common.rest_bus_members(rest)}):
+        summary = run_wall_clock(spec, plant, controller, devices, rest, replay)
     return finish(summary, plant, controller, args, rest)
 
 

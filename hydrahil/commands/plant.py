@@ -61,6 +61,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
                              "into DIR for a CANopen master's configuration tool, and exit")
     common.add_host_arguments(parser)
     common.add_quiet_argument(parser)
+    common.add_stream_arguments(parser)
     add_fault_arguments(parser)
     add_stimulus_arguments(parser)
     add_control_argument(parser)
@@ -78,6 +79,8 @@ def run(args: argparse.Namespace) -> int:
     for flag, given in (("--control", args.control), ("--replay", args.replay)):
         if given is not None and (spec.canopen or spec.topology is not None):
             raise ConfigError(f"{flag} acts beside a one-node plant; give no --device and a binding without [[device]]")
+    if spec.canopen and args.stream:
+        raise ConfigError("--stream streams the nodes of the native matrix: give no --device")
     if spec.canopen:
         from hydrahil.commands import canopen_run
         if args.write_eds is not None:
@@ -94,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
     if args.control is not None:
         from hydrahil.stimulus.control import ControlServer
         control = ControlServer(args.control, node)
-    with control or nullcontext():
+    with control or nullcontext(), common.live_stream(args, {"plant": node, **common.rest_bus_members(rest)}):
         if rest is None and replay is None:
             stats, host = common.run_on_bus(spec, node, status)
         else:
@@ -121,13 +124,14 @@ def run_devices(spec: RunSpec, args: argparse.Namespace, rest: RestBus | None = 
     nodes = spec.device_nodes()
     status = common.status_line(args, "plant", next(iter(nodes.values())), "commands")
     status.say(f"started, {len(nodes)} devices: {', '.join(nodes)}")
-    if rest is not None:
-        stats, host = common.run_beside_rest_bus(spec, nodes, rest, status)
-    else:
-        with spec.frame_logger(nodes) as logger, common.stop_on_signals() as stop, status:
-            host = spec.host.prepare()
-            stats = run_nodes(nodes, spec.duration_s, logger=logger, stop=stop, logged=next(iter(nodes)),
-                              open_one=spec.bus.open)
+    with common.live_stream(args, {**nodes, **common.rest_bus_members(rest)}):
+        if rest is not None:
+            stats, host = common.run_beside_rest_bus(spec, nodes, rest, status)
+        else:
+            with spec.frame_logger(nodes) as logger, common.stop_on_signals() as stop, status:
+                host = spec.host.prepare()
+                stats = run_nodes(nodes, spec.duration_s, logger=logger, stop=stop, logged=next(iter(nodes)),
+                                  open_one=spec.bus.open)
     valve, name = next(iter(nodes.values())), next(iter(nodes))
     summary = {**plant_summary(valve, stats[name]), "host": host, "devices": device_summary(nodes, stats),
                "unprotected_messages": unprotected_messages(*nodes.values()),   # every device's messages
