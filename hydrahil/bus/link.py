@@ -308,7 +308,7 @@ def _arbitration_key(can_id: int, extended: bool, remote: bool) -> int:
 
 
 class _Node:
-    __slots__ = ("by_id", "last_arrival", "name", "queue", "receivers", "sent")
+    __slots__ = ("by_id", "last_arrival", "name", "overflow", "queue", "receivers", "sent")
 
     def __init__(self, name: str, by_id: bool):
         self.name = name
@@ -318,6 +318,7 @@ class _Node:
         self.queue: Any = [] if by_id else deque()
         self.last_arrival = -math.inf
         self.sent = 0
+        self.overflow = 0
         #: The other nodes, in attachment order: the receivers of this node's frames.
         self.receivers: tuple[_Node, ...] = ()
 
@@ -443,6 +444,11 @@ class CanLink:
         """Frames put on the wire per sender."""
         return {node.name: node.sent for node in self._node_list}
 
+    @property
+    def overflowed(self) -> dict[str, int]:
+        """Frames refused by a full transmit queue per sender (their sum is :attr:`tx_overflow`)."""
+        return {node.name: node.overflow for node in self._node_list}
+
     def submit(self, node: str, msg: can.Message, t: float) -> None:
         """Queue ``msg`` for transmission by ``node`` from time ``t`` [s].
 
@@ -558,6 +564,7 @@ class CanLink:
                 node = entry[1]
                 if depth is not None and len(node.queue) >= depth:
                     self.tx_overflow += 1
+                    node.overflow += 1
                     continue
                 if node.by_id:
                     push(node.queue, entry)

@@ -126,12 +126,19 @@ class FaultSession:
         counts = {"sent": sent, "withheld": withheld, "added": added, "to_bus": to_bus,
                   "balanced": sent - withheld + added == to_bus}
         if link is not None:
-            carried = sum(n for name, n in link.sent.items() if name != LOG_NODE)
-            counts.update(carried=carried, queue_overflow=link.tx_overflow, link_dropped=link.dropped,
-                          balanced=counts["balanced"] and to_bus == carried + link.tx_overflow)
+            # The run's own nodes against what their injectors forwarded; nodes beside them (a
+            # rest bus, a replay) send past the faults, and only the recording counts them too.
+            own = self.nodes()
+            carried = sum(n for name, n in link.sent.items() if name in own)
+            overflow = sum(n for name, n in link.overflowed.items() if name in own)
+            on_wire = sum(n for name, n in link.sent.items() if name != LOG_NODE)
+            counts.update(carried=carried, queue_overflow=overflow, link_dropped=link.dropped,
+                          balanced=counts["balanced"] and to_bus == carried + overflow)
+            if on_wire != carried:
+                counts["carried_beside"] = on_wire - carried
             if hasattr(self, "recorded"):
                 counts["recorded"] = self.recorded.count
-                counts["balanced"] = counts["balanced"] and self.recorded.count == carried - link.dropped
+                counts["balanced"] = counts["balanced"] and self.recorded.count == on_wire - link.dropped
         return counts
 
     def summary(self, link: CanLink | None = None) -> dict:

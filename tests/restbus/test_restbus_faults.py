@@ -44,3 +44,21 @@ def test_bad_crc_on_a_node_corrupts_its_e2e_frames():
 def test_a_fault_the_node_cannot_take_is_one_config_error(faults, says):
     with pytest.raises(ConfigError, match=says.replace("(", r"\(")):
         rest_bus({"faults": faults})
+
+
+def test_frame_accounting_of_a_faulted_run_balances_beside_a_rest_bus(tmp_path, capsys):
+    import json
+    from pathlib import Path
+
+    from hydrahil.cli import main
+    dbc = Path(__file__).parent / "data" / "rest_bus.dbc"
+    code = main(["demo", "--clock", "virtual", "--duration", "0.5", "--rest-bus", str(dbc), "--fault", "drop:0.1:0.1",
+                 "--json", "--plot", "none"])
+    frames = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["frames"]
+    assert code == 0
+    # The drive's nodes: sent - withheld reached the wire; the rest bus's frames are counted apart
+    # and the recording holds both.
+    assert frames["withheld"] > 0 and frames["carried"] == frames["to_bus"] == frames["sent"] - frames["withheld"]
+    assert frames["carried_beside"] > 0
+    assert frames["recorded"] == frames["carried"] + frames["carried_beside"]
+    assert frames["balanced"] is True
