@@ -94,9 +94,12 @@ def broken_fmus(fmu: Path, folder: Path) -> dict[str, tuple[Path, str]]:
 @pytest.mark.parametrize("kind", ["text", "damaged", "neither", "no binary", "broken binary"])
 def test_a_broken_fmu_is_one_error(capsys, cylinder_binding, cylinder_fmu, tmp_path, kind):
     fmu, message = broken_fmus(cylinder_fmu, tmp_path)[kind]
+    before = Path.cwd()
     status, out, err = demo(capsys, cylinder_binding(), "--fmu", str(fmu))
     assert status != 0 and not out
     assert re.search(message, one_error(err)), err
+    # FMPy changes into the binary's folder to load it and stays there when loading fails.
+    assert Path.cwd() == before
 
 
 def test_an_fmu_that_fails_to_initialise_is_one_error(capsys, cylinder_binding):

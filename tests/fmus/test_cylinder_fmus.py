@@ -22,6 +22,7 @@ neither the cavitation floor nor the end stops of hydrahil's plant act (the FMUs
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import fmpy
 import fmpy.validation
@@ -102,13 +103,16 @@ def test_modelica_fmu_is_refused_by_fmpy_validation_for_its_relation_start_value
         fmpy.read_model_description(str(modelica_cylinder_fmu))
 
 
-def test_modelica_fmi3_fmu_is_refused_by_fmpy(modelica_cylinder_fmi3_fmu):
+def test_modelica_fmi3_fmu_is_refused_by_fmpy(modelica_cylinder_fmi3_fmu, monkeypatch):
     """rumoca's FMI 3.0 target: its modelDescription fails FMPy's validation (no independent
     variable, units not defined, start values of calculated variables) and FMPy cannot load
     its binary, which lacks a function of the standard."""
     problems = fmpy.validation.validate_fmu(str(modelica_cylinder_fmi3_fmu))
     assert "Exactly one independent variable must be defined." in problems
     assert 'The unit "Pa" of variable "pressure_a" (line 75) is not defined.' in problems
+    # FMPy changes into the binary's folder to load it and stays there when loading fails:
+    # the working directory comes back at teardown.
+    monkeypatch.chdir(Path.cwd())
     with pytest.raises(AttributeError, match="undefined symbol: fmi3ActivateModelPartition"):
         fmpy.simulate_fmu(str(modelica_cylinder_fmi3_fmu), validate=False, fmi_type="ModelExchange", stop_time=DT)
 

@@ -9,6 +9,7 @@ per-tick calls).
 """
 from __future__ import annotations
 
+import os
 import weakref
 from collections.abc import Sequence
 from typing import Any
@@ -37,10 +38,13 @@ class FmuInstance:
         kind = description.coSimulation if self.co_simulation else description.modelExchange
         self.can_save_state = bool(getattr(kind, "canGetAndSetFMUstate", False))
         self.name = archive.name
+        working_directory = os.getcwd()
         try:
             self.fmu = fmpy.instantiate_fmu(archive.unzipdir, description, archive.interface)
         except Exception as exc:
             raise ConfigError(f"FMU {archive.name}: fails to instantiate: {exc}") from None
+        finally:  # FMPy changes into the binary's folder to load it and stays there when that fails
+            os.chdir(working_directory)
         fmu = self.fmu
         try:
             if not self.fmi3:
