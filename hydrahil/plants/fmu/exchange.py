@@ -42,6 +42,9 @@ class TickExchange:
         self._output_refs = (c_uint * len(outputs))(*outputs)
         self._output_values = (c_double * len(outputs))()
         self._n_commands, self._n_outputs = len(commands), len(outputs)
+        # The value arguments after (component, refs, n): FMI 3.0 passes the values' count again.
+        self._set_args = (self._command_values, self._n_commands) if instance.fmi3 else (self._command_values,)
+        self._get_args = (self._output_values, self._n_outputs) if instance.fmi3 else (self._output_values,)
         # FMI 3.0 doStep's answers: event encountered, terminate, early return, last successful time
         self._event, self._terminate, self._early, self._last = c_bool(), c_bool(), c_bool(), c_double()
 
@@ -55,13 +58,11 @@ class TickExchange:
         if not self._n_commands:
             return
         self._command_values[:] = list(values)
-        args = (self._command_values, self._n_commands) if self.instance.fmi3 else (self._command_values,)
-        self._check("set command", self._set(self._component, self._command_refs, self._n_commands, *args))
+        self._check("set command", self._set(self._component, self._command_refs, self._n_commands, *self._set_args))
 
     def outputs(self) -> list[float]:
         """The outputs [FMU units]."""
-        args = (self._output_values, self._n_outputs) if self.instance.fmi3 else (self._output_values,)
-        self._check("get outputs", self._get(self._component, self._output_refs, self._n_outputs, *args))
+        self._check("get outputs", self._get(self._component, self._output_refs, self._n_outputs, *self._get_args))
         return self._output_values[:]
 
     def do_step(self, t: float, dt: float) -> None:
