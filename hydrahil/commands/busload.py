@@ -5,6 +5,7 @@ import argparse
 
 from hydrahil.bus.busload import bus_load
 from hydrahil.commands import SUMMARIES, common
+from hydrahil.matrix.codec import MatrixCodec
 from hydrahil.run_spec import RANGES, RunSpec
 
 
@@ -22,7 +23,11 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    codec = RunSpec(model=args.model, dbc=args.dbc, binding=args.binding).codec
+    if args.dbc is not None and args.binding is None:
+        # a matrix of its own (a J1939 machine's, a rest bus's): its load, not the drive's contract
+        codec = MatrixCodec(args.dbc, allow_unprotected=True)
+    else:
+        codec = RunSpec(model=args.model, dbc=args.dbc, binding=args.binding).codec
     rates = args.bitrate or [500_000, 1_000_000]
     lines, _ = bus_load(codec, rates[0])
     totals = {rate: bus_load(codec, rate)[1] for rate in rates}

@@ -150,3 +150,13 @@ def test_the_real_pump_unit_is_refused_naming_the_piston_signals_the_law_needs(l
     code, _, err = run_cli("demo", *base, "--clock", "virtual", "--duration", "0.1", "--plot", "none")
     (line,) = error_lines(err)
     assert code != 0 and "PistonPosition" in line and "Traceback" not in err
+
+
+def test_busload_of_a_real_j1939_dbc_is_matrix_checks_worst_case():
+    """A real device's matrix has no E2E: ``busload --dbc`` reports its load as ``matrix check`` does."""
+    for dbc in real_files("dbc", ".dbc"):
+        code, out, err = run_cli("busload", "--dbc", dbc, "--bitrate", "250000", "--json")
+        assert code == 0 and not error_lines(err), (dbc.name, err)
+        check_code, check_out, _ = run_cli("matrix", "check", "--dbc", dbc, "--bitrate", "250000", "--json")
+        assert check_code == 0, dbc.name
+        assert json.loads(out)["load"]["250000"] == pytest.approx(json.loads(check_out)["load"]["worst_case"]), dbc.name
