@@ -317,6 +317,9 @@ class RunSpec:
         FMU's parameters by name.
     fmu_solver : {"rk4", "cvode"}
         Integrator of a model-exchange FMU.
+    fmu_start : SavedStart or None
+        The saved initialised FMU state the plant starts from (:mod:`hydrahil.plants.fmu.start`,
+        a sweep's); None: the plant initialises its FMU.
     stimulus : Stimulus or None
         Plant inputs and parameters set at the plant's ticks (its faults and reference are
         already in :attr:`faults` and :attr:`reference`).
@@ -360,6 +363,7 @@ class RunSpec:
     rest_bus_faults: tuple = ()
     fmu: str | None = None
     fmu_solver: str = "rk4"
+    fmu_start: Any = None
     stimulus: Stimulus | None = None
 
     def __post_init__(self):
@@ -413,7 +417,8 @@ class RunSpec:
         if path is None:
             raise ConfigError(f"binding {self.binding}: [fmu] names no file; give --fmu FILE.fmu")
         return fmu_plant_maker(path, table, self.drive.contract, self.codec.signals, dict(self.params),
-                               self.fmu_solver, warn=lambda line: print(f"warning: {line}", file=sys.stderr))
+                               self.fmu_solver, warn=lambda line: print(f"warning: {line}", file=sys.stderr),
+                               start=self.fmu_start)
 
     def make_plant(self):
         """A fresh plant: the FMU (its step times in a histogram), else the drive's own with :attr:`params`."""

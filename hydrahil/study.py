@@ -6,7 +6,9 @@ bit rate, controller cycle and sensor resolution (a matrix variant) of one CAN m
 matrix), and compares its
 ITSE with the ideal sampled-data loop of the same law (scipy, no bus, no
 quantisation, one cycle of delay). Points run in parallel through any
-``concurrent.futures`` executor.
+``concurrent.futures`` executor. The plant may be an FMU bound by a binding's ``[fmu]``
+table (each worker instantiates its own from the file); its ideal loop is still the
+valve-cylinder drive's own model.
 """
 from __future__ import annotations
 
@@ -29,6 +31,8 @@ from hydrahil.trace import LabelledTrace, reference_name
 if TYPE_CHECKING:   # the figure's modules load when a figure is drawn
     from matplotlib.figure import Figure
 
+    from hydrahil.plants.fmu import FmuPlant
+
 BITRATES = (125_000, 250_000, 500_000, 1_000_000)
 CYCLES_MS = (0.5, 1.0, 2.0, 5.0, 10.0)
 RESOLUTIONS = (1.0, 10.0, 100.0)
@@ -38,13 +42,15 @@ RESOLUTIONS = (1.0, 10.0, 100.0)
 LAW, REFERENCE, DURATION_S = "robust-pi", "step:0.1", 2.0
 
 
-def study_spec(law: str = LAW, reference: str = REFERENCE, duration_s: float = DURATION_S, seed: int = 0) -> RunSpec:
+def study_spec(law: str = LAW, reference: str = REFERENCE, duration_s: float = DURATION_S, seed: int = 0,
+               binding: str | None = None, fmu: str | None = None, fmu_solver: str = "rk4") -> RunSpec:
     """What every point of a study shares: the valve-cylinder drive, the law on its own cycle, the
-    reference, the run time [s] and the links' seed, on the virtual clock."""
+    reference, the run time [s] and the links' seed, on the virtual clock; a binding onto another
+    DBC, and an FMU as the plant through its ``[fmu]`` table."""
     from hydrahil.drives import VALVE_CYLINDER
 
     return RunSpec(model=VALVE_CYLINDER.name, law=law, reference=reference, duration_s=duration_s, trigger="cycle",
-                   clock="virtual", link=LinkSpec(seed=seed))
+                   clock="virtual", link=LinkSpec(seed=seed), binding=binding, fmu=fmu, fmu_solver=fmu_solver)
 
 
 @dataclass(frozen=True)
@@ -63,9 +69,11 @@ class StudyPoint:
 
     @property
     def matrix(self) -> str:
-        """File name of the point's CAN matrix."""
+        """File name of the point's CAN matrix (a binding's: its DBC's)."""
         from hydrahil.drives import VALVE_CYLINDER
-        return Path(self.dbc).name if self.dbc else VALVE_CYLINDER.dbc.name
+        if self.dbc:
+            return Path(self.dbc).name
+        return self.base.codec.path.name if self.base.binding is not None else VALVE_CYLINDER.dbc.name
 
     @property
     def duration_s(self) -> float:
@@ -146,6 +154,7 @@ def run_point(point: StudyPoint, itse_ideal_value: float) -> StudyResult:
         note = f"{note}; offered load {offered:.0%} exceeds the bus ({run.link.tx_overflow} frames refused)"
     tracking = run_tracking(run, horizon_s=point.duration_s)
     itse_can = tracking["itse"]
+    release_fmu_plant(run)
     return StudyResult(point, itse_can, itse_ideal_value, itse_can / itse_ideal_value, tracking["overshoot_pct"],
                        tracking["settling_time_s"], run.link.busy_time_s / point.duration_s, stable, note)
 
@@ -153,6 +162,20 @@ def run_point(point: StudyPoint, itse_ideal_value: float) -> StudyResult:
 def _run_point_with_ideal(point_and_ideal: tuple[StudyPoint, float]) -> StudyResult:
     """:func:`run_point` of one ``(point, ideal ITSE)`` pair (a worker's task)."""
     return run_point(*point_and_ideal)
+
+
+def fmu_plant(run: AnyRun) -> FmuPlant | None:
+    """The FMU plant of a run's plant node (None: no FMU plant)."""
+    from hydrahil.plants.fmu import FmuPlant
+    plant = getattr(run.plant, "plant", None)
+    return plant if isinstance(plant, FmuPlant) else None
+
+
+def release_fmu_plant(run: AnyRun) -> None:
+    """Close a finished run's FMU plant: its instance is freed, or kept for the next run of its saved start."""
+    plant = fmu_plant(run)
+    if plant is not None:
+        plant.close()
 
 
 def run_tracking(run: AnyRun, horizon_s: float | None = None) -> dict[str, Any]:

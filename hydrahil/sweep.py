@@ -7,7 +7,9 @@ sweep is split over workers or chunks. Chunks of runs go to any ``concurrent.fut
 executor (a process pool, or dask's ``Client.get_executor()``); each run is
 :func:`hydrahil.lockstep_run.run_lockstep` of its :class:`~hydrahil.run_spec.RunSpec`: the
 run ``hydrahil demo --clock virtual`` makes of the same settings, by the compiled loop
-where it models the run (same numbers), else by the nodes.
+where it models the run (same numbers), else by the nodes. An FMU plant starts every run
+from one saved initialised state per parameter set where the FMU can get and set its state
+(:func:`start_from_saved_state`).
 """
 from __future__ import annotations
 
@@ -19,7 +21,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TypedDict, Unpack
+from typing import TYPE_CHECKING, TypedDict, Unpack
 
 import numpy as np
 
@@ -28,7 +30,10 @@ from hydrahil.errors import ConfigError
 from hydrahil.executors import map_counted
 from hydrahil.lockstep_run import run_lockstep
 from hydrahil.run_spec import LinkSpec, RunSpec, spec_default, watchdog_cycles
-from hydrahil.study import judge_run, plant_state, run_tracking
+from hydrahil.study import fmu_plant, judge_run, plant_state, release_fmu_plant, run_tracking
+
+if TYPE_CHECKING:
+    from hydrahil.plants.fmu.start import SavedStart
 
 #: Plant parameters the uncertainty grid varies.
 GRID_PARAMETERS = ("Ps", "m", "d", "beta", "k")
@@ -104,11 +109,13 @@ class SweepRun:
 
 @dataclass(frozen=True)
 class SweepResult:
-    """Outcome of one run: its table ``row`` and wall time ``wall_s`` [s] (kept out of the row)."""
+    """Outcome of one run: its table ``row`` and wall time ``wall_s`` [s] (kept out of the row);
+    an FMU plant's ``plant_start_s`` [s], the time to initialise its FMU or restore its saved start."""
 
     row: dict
     wall_s: float
     duration_s: float
+    plant_start_s: float | None = None
 
 
 def run_seeds(root_seed: int, count: int) -> list[int]:
@@ -180,7 +187,60 @@ def run_one(run: SweepRun) -> SweepResult:
            "fail_safe_entries": done.plant.fail_safe_entries, "bus_load": done.link.busy_time_s / run.duration_s,
            "frames_dropped": done.link.dropped, "frames_refused": done.link.tx_overflow,
            "reactions_failed": faults.get("reactions_failed", 0), "note": note}
-    return SweepResult(row, done.wall_s, run.duration_s)
+    plant = fmu_plant(done)
+    release_fmu_plant(done)
+    return SweepResult(row, done.wall_s, run.duration_s, None if plant is None else plant.start_s)
+
+
+def start_from_saved_state(runs: list[SweepRun], warn: Callable[[str], None]) -> tuple[list[SweepRun], SavedStart | None]:
+    """``runs`` whose FMU plants start from one saved initialised state per parameter set, and
+    that :class:`~hydrahil.plants.fmu.start.SavedStart` (:func:`saved_start_base`)."""
+    if not runs:
+        return runs, None
+    base, start = saved_start_base(runs[0].base, [run.params for run in runs], warn)
+    return ([replace(run, base=base) for run in runs] if start is not None else runs), start
+
+
+def saved_start_base(base: RunSpec, parameter_sets: Sequence[tuple], warn: Callable[[str], None]
+                     ) -> tuple[RunSpec, SavedStart | None]:
+    """``base`` whose FMU plant starts from one saved initialised state per parameter set of
+    ``parameter_sets`` (each a tuple of (name, value)), each initialised here once, and that
+    :class:`~hydrahil.plants.fmu.start.SavedStart`.
+
+    A native plant: ``base`` as it is. An FMU that cannot get and set its state: ``base`` as
+    it is (every run initialises its FMU) and one line to ``warn``.
+    """
+    from hydrahil.plants.fmu.start import SavedStart, start_mode
+
+    if not base.uses_fmu:
+        return base, None
+    archive = base.fmu_plant_maker.archive
+    mode = start_mode(archive)
+    if mode is None:
+        warn(f"FMU {archive.name}: cannot get and set its state (canGetAndSetFMUstate is false): "
+             "every run instantiates and initialises it")
+        return base, None
+    start = SavedStart(mode)
+    base = replace(base, fmu_start=start)
+    for params in dict.fromkeys(parameter_sets):
+        replace(base, params={**base.params, **dict(params)})   # its check initialises the FMU once and saves the state
+    return base, start
+
+
+def start_summary(start: SavedStart | None, results: list[SweepResult]) -> dict:
+    """How a sweep's FMU plants started: the mode, the median wall time of a fresh
+    instantiation and initialisation and of a run's start, and the time saved per run [ms]."""
+    from hydrahil.plants.fmu.start import MODE_TEXT
+
+    run_start = [r.plant_start_s for r in results if r.plant_start_s is not None]
+    if not run_start:
+        return {}
+    run_ms = float(np.median(run_start)) * 1e3
+    if start is None:
+        return {"fmu_start": {"mode": "every run instantiates and initialises the FMU", "run_start_ms": run_ms}}
+    fresh_ms = float(np.median(start.fresh_start_s)) * 1e3
+    return {"fmu_start": {"mode": MODE_TEXT[start.mode], "fresh_start_ms": fresh_ms, "run_start_ms": run_ms,
+                          "saved_per_run_ms": fresh_ms - run_ms}}
 
 
 def run_chunk(runs: list[SweepRun]) -> list[SweepResult]:

@@ -124,6 +124,7 @@ def run(args: argparse.Namespace) -> int:
                             link=common.link_model_options(args), binding=args.binding, fmu=args.fmu,
                             fmu_solver=args.fmu_solver)
     check_runs(runs)
+    runs, start = sweep.start_from_saved_state(runs, lambda line: print(f"warning: {line}", file=sys.stderr))
     with executor(args) as pool:   # a process pool forks at its first task: the loop is loaded before
         compiled = common.load_compiled_loop([run.spec() for run in runs], "sweep")
         chunk = args.chunk or max(1, len(runs) // (4 * (args.workers or _cpus())))
@@ -141,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
         written["plot"] = args.plot
     summary = {**speed.summary(), "workers": args.workers or (_cpus() if args.executor != "dask" else None),
                "executor": args.executor, "chunk": chunk, "compiled_loop_runs": compiled,
-               "unstable": sum(not row["stable"] for row in rows), **written,
+               "unstable": sum(not row["stable"] for row in rows), **sweep.start_summary(start, results), **written,
                "goal_note": goal_note(speed)}
     if args.json:
         print(common.summary_json({**summary, "table": rows}))

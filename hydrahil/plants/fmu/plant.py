@@ -24,6 +24,7 @@ from hydrahil.plants.fmu.archive import FmuArchive, open_fmu
 from hydrahil.plants.fmu.exchange import TickExchange
 from hydrahil.plants.fmu.instance import FmuInstance
 from hydrahil.plants.fmu.solvers import DEFAULT_MAX_STEP, CvodeStepper, Rk4Stepper
+from hydrahil.plants.fmu.start import SavedStart
 from hydrahil.plants.fmu.variables import FmuVariables, bind_variables
 
 #: ``--fmu-solver`` choices: a model-exchange FMU's integrator (a co-simulation FMU steps itself).
@@ -51,6 +52,8 @@ class FmuPlant(Plant):
         Largest substep of a model-exchange FMU [s].
     step_durations : list-like, optional
         Receives each step's wall time [s] (default: a list).
+    start : SavedStart, optional
+        Start from its saved initialised state (a sweep's) instead of initialising the FMU.
 
     Attributes
     ----------
@@ -58,17 +61,27 @@ class FmuPlant(Plant):
         The FMU's outputs after the last step [FMU units], named :attr:`state_names`.
     overruns : int
         Steps whose wall time exceeded the interval they integrated.
+    start_s : float
+        Wall time to instantiate and initialise the FMU, or to restore its saved start [s].
     """
 
     def __init__(self, archive: FmuArchive, variables: FmuVariables, solver: str = "rk4",
-                 max_step: float = DEFAULT_MAX_STEP, step_durations: DurationSink | None = None):
+                 max_step: float = DEFAULT_MAX_STEP, step_durations: DurationSink | None = None,
+                 start: SavedStart | None = None):
         super().__init__()
         if solver not in SOLVERS:
             raise ConfigError(f"FMU solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
         self.name = f"FMU {archive.name}"
         self.archive = archive
         self.variables = variables
-        self.instance = FmuInstance(archive, [(v.value_reference, value) for v, value in variables.settings])
+        settings = [(v.value_reference, value) for v, value in variables.settings]
+        if start is None:
+            started = time.perf_counter()
+            instance = self.instance = FmuInstance(archive, settings)
+            self.start_s = time.perf_counter() - started
+            self._release: Callable[[bool], None] = lambda _reusable: instance.free()
+        else:
+            self.instance, self._release, self.start_s = start.acquire(archive, settings)
         self.interface = archive.interface
         self.stepper: Rk4Stepper | CvodeStepper | None = None
         if not self.instance.co_simulation:
@@ -88,6 +101,7 @@ class FmuPlant(Plant):
         self._step = self.exchange.do_step if self.stepper is None else self.stepper.advance
         self._sensor_scales = [(v.role, v.factor) for v in variables.outputs]
         self.held_commands = [0.0] * len(variables.commands)
+        self._input_step = False
         self.step_durations: DurationSink = [] if step_durations is None else step_durations
         self.overruns = 0
         self.failed = False
@@ -102,9 +116,11 @@ class FmuPlant(Plant):
         self._hold(values)
 
     def _hold(self, values: list[float]) -> None:
+        stepped = values != self.held_commands
         self.held_commands = values
         if not self.failed:
             self.exchange.set_commands(values)
+            self._input_step = self._input_step or (stepped and self.stepper is not None and self.instance.nz > 0)
 
     def fail_safe(self) -> None:
         """Every command input at zero (valve closed, motor stopped); nothing more once the FMU failed."""
@@ -123,6 +139,10 @@ class FmuPlant(Plant):
         clock = time.perf_counter
         started = clock()
         try:
+            if self._input_step:   # the held inputs stepped: an FMU with event indicators meets it as an event
+                assert self.stepper is not None
+                self._input_step = False
+                self.stepper.input_step()
             self._step(self.t, dt)
             self.state = self.exchange.outputs()
         except self._call_errors as exc:
@@ -150,8 +170,8 @@ class FmuPlant(Plant):
         self._hold(list(held))
 
     def close(self) -> None:
-        """Terminate and free the FMU instance."""
-        self.instance.free()
+        """Terminate and free the FMU instance (back to its saved start's for the next run, unless it failed)."""
+        self._release(not self.failed)
 
 
 class FmuPlantMaker:
@@ -162,14 +182,15 @@ class FmuPlantMaker:
     """
 
     def __init__(self, path: str | Path, table: FmuTable, contract: Iterable[SignalContract], bound: Iterable[str],
-                 overrides: dict[str, float], solver: str = "rk4", interface: str | None = None):
+                 overrides: dict[str, float], solver: str = "rk4", interface: str | None = None,
+                 start: SavedStart | None = None):
         if solver not in SOLVERS:
             raise ConfigError(f"FMU solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
-        self.inputs = (Path(path), table, tuple(contract), tuple(bound), dict(overrides), solver, interface)
+        self.inputs = (Path(path), table, tuple(contract), tuple(bound), dict(overrides), solver, interface, start)
         self._open()
 
     def _open(self) -> None:
-        path, table, contract, bound, overrides, _, interface = self.inputs
+        path, table, contract, bound, overrides, _, interface, _ = self.inputs
         self.archive: FmuArchive = open_fmu(path, interface or table.interface)
         self.variables: FmuVariables = bind_variables(table, self.archive.description, contract, bound, overrides,
                                                       f"FMU {self.archive.name} through [fmu]")
@@ -182,7 +203,7 @@ class FmuPlantMaker:
 
     def __call__(self, step_durations: DurationSink | None = None) -> FmuPlant:
         """A fresh plant, instantiated and initialised; ``step_durations`` as :class:`FmuPlant` takes it."""
-        return FmuPlant(self.archive, self.variables, self.inputs[5], self.max_step, step_durations)
+        return FmuPlant(self.archive, self.variables, self.inputs[5], self.max_step, step_durations, self.inputs[7])
 
     def __getstate__(self) -> dict:
         return {"inputs": self.inputs}
@@ -194,15 +215,17 @@ class FmuPlantMaker:
 
 def fmu_plant_maker(path: str | Path, table: FmuTable, contract: Iterable[SignalContract], bound: Iterable[str],
                     overrides: dict[str, float], solver: str = "rk4",
-                    warn: Callable[[str], None] | None = None, interface: str | None = None) -> FmuPlantMaker:
-    """Check the FMU at ``path`` against ``table`` now, instantiating and initialising it once;
-    the :class:`FmuPlantMaker` of fresh plants.
+                    warn: Callable[[str], None] | None = None, interface: str | None = None,
+                    start: SavedStart | None = None) -> FmuPlantMaker:
+    """Check the FMU at ``path`` against ``table`` now, instantiating and initialising it once
+    (or restoring ``start``'s saved state); the :class:`FmuPlantMaker` of fresh plants.
 
     ``contract`` are the model's signals, ``bound`` those the binding puts on the bus,
     ``overrides`` the ``--param`` values, ``warn(line)`` receives its warnings once,
-    ``interface`` overrides the table's.
+    ``interface`` overrides the table's, ``start`` is where the plants start (None: each
+    initialises its FMU).
     """
-    maker = FmuPlantMaker(path, table, contract, bound, overrides, solver, interface)
+    maker = FmuPlantMaker(path, table, contract, bound, overrides, solver, interface, start)
     if warn is not None:
         for line in maker.warnings:
             warn(line)

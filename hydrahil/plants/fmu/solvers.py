@@ -3,8 +3,11 @@
 :class:`Rk4Stepper`: the project's fixed-step classical RK4, ``ceil(dt / max_step)`` equal
 substeps per interval (as the native plants take substeps), the event indicators watched
 after each substep (a sign change, or ``completedIntegratorStep`` asking for it, runs the
-event iteration there). :class:`CvodeStepper`: FMPy's CVode wrapper (SUNDIALS, BDF),
+event iteration there; a time event splits its substep). :class:`CvodeStepper`: FMPy's CVode wrapper (SUNDIALS, BDF),
 restarted at each interval since the inputs jump there, state events located by CVode.
+Both stop at the time events the FMU announces, and the plant runs the event iteration at a
+step of the held inputs of an FMU with event indicators (:meth:`Rk4Stepper.input_step`), as
+FMPy's own simulation meets an input step as a time event.
 """
 from __future__ import annotations
 
@@ -19,6 +22,8 @@ from hydrahil.plants.fmu.instance import FmuInstance
 
 #: Largest RK4 substep of a model-exchange FMU by default [s].
 DEFAULT_MAX_STEP = 1e-4
+#: A time event this close to a substep's end [substeps] is met at its end.
+EVENT_TIME_TOLERANCE = 1e-9
 
 
 class _NoInput:
@@ -58,7 +63,8 @@ class Rk4Stepper:
         return self.dx.copy()
 
     def advance(self, t: float, dt: float) -> None:
-        """Integrate from ``t`` over ``dt`` [s] with the inputs held."""
+        """Integrate from ``t`` over ``dt`` [s] with the inputs held; a time event inside a
+        substep splits it there."""
         nx = self.instance.nx
         n = max(1, math.ceil(dt / self.max_step - 1e-9))
         self.substeps_used = n
@@ -67,37 +73,51 @@ class Rk4Stepper:
             self.fmu.getContinuousStates(self._px, nx)
         x = self.x.copy()
         for i in range(n):
-            t0 = t + i * h
-            if nx:
-                k1 = self._rates(t0, x)
-                k2 = self._rates(t0 + h / 2, x + h / 2 * k1)
-                k3 = self._rates(t0 + h / 2, x + h / 2 * k2)
-                k4 = self._rates(t0 + h, x + h * k3)
-                x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-                self.x[:] = x
-            self.fmu.setTime(t + (i + 1) * h)
-            if nx:
-                self.fmu.setContinuousStates(self._px, nx)
-            x = self._after_substep(x)
+            t0, t1 = t + i * h, t + (i + 1) * h
+            due = self.instance.next_event_time
+            if t0 < due < t1 - EVENT_TIME_TOLERANCE * h:
+                x = self._after_substep(self._rk4(t0, x, due - t0), due, time_event=True)
+                t0 = due
+            x = self._after_substep(self._rk4(t0, x, t1 - t0), t1,
+                                    time_event=self.instance.next_event_time <= t1 + EVENT_TIME_TOLERANCE * h)
 
-    def _after_substep(self, x: np.ndarray) -> np.ndarray:
-        """``completedIntegratorStep`` and the event indicators; the states after any event."""
+    def _rk4(self, t0: float, x: np.ndarray, h: float) -> np.ndarray:
+        """One classical RK4 step of ``h`` [s] from ``x`` at ``t0``; the states set in the FMU at ``t0 + h``."""
+        nx = self.instance.nx
+        if nx:
+            k1 = self._rates(t0, x)
+            k2 = self._rates(t0 + h / 2, x + h / 2 * k1)
+            k3 = self._rates(t0 + h / 2, x + h / 2 * k2)
+            k4 = self._rates(t0 + h, x + h * k3)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            self.x[:] = x
+        self.fmu.setTime(t0 + h)
+        if nx:
+            self.fmu.setContinuousStates(self._px, nx)
+        return x
+
+    def _after_substep(self, x: np.ndarray, t: float, time_event: bool = False) -> np.ndarray:
+        """``completedIntegratorStep`` at ``t`` [s] and the event indicators; the states after any
+        event (a step event, an indicator's sign change, or the time event due at ``t``)."""
         asked, terminate = self.fmu.completedIntegratorStep()[:2]
         if terminate:
             raise PlantDiverged("asked to terminate")
         z = self._indicators()
         crossed = bool(np.any(np.sign(z) != np.sign(self._z_before)))
         self._z_before = z
-        if not (asked or crossed):
+        if not (asked or crossed or time_event):
             return x
-        self.fmu.enterEventMode()
-        changed = self.instance.event_iteration()
-        self.fmu.enterContinuousTimeMode()
+        changed = event_mode_iteration(self.instance)
         self._z_before = self._indicators()
         if changed and self.instance.nx:
             self.fmu.getContinuousStates(self._px, self.instance.nx)
             return self.x.copy()
         return x
+
+    def input_step(self) -> None:
+        """The event iteration at a step of the held inputs, before the interval after it."""
+        event_mode_iteration(self.instance)
+        self._z_before = self._indicators()
 
 
 class CvodeStepper:
@@ -115,21 +135,33 @@ class CvodeStepper:
             input=_NoInput(), startTime=0.0, maxStep=max_step * 100, relativeTolerance=rtol)
 
     def advance(self, t: float, dt: float) -> None:
-        """Integrate from ``t`` to ``t + dt`` [s] with the inputs held (CVode restarted at ``t``)."""
+        """Integrate from ``t`` to ``t + dt`` [s] with the inputs held (CVode restarted at ``t``),
+        stopping at the FMU's time events."""
         end = t + dt
         self.solver.reset(t)
         now = t
         while now < end:
+            due = self.instance.next_event_time
             try:
-                event, _, now = self.solver.step(now, end)
+                event, _, now = self.solver.step(now, due if now < due < end else end)
             except RuntimeError as exc:
                 raise PlantDiverged(str(exc)) from None
             self.fmu.setTime(now)
             asked, terminate = self.fmu.completedIntegratorStep()[:2]
             if terminate:
                 raise PlantDiverged("asked to terminate")
-            if event or asked:
-                self.fmu.enterEventMode()
-                self.instance.event_iteration()
-                self.fmu.enterContinuousTimeMode()
+            if event or asked or now >= due - EVENT_TIME_TOLERANCE * dt:
+                event_mode_iteration(self.instance)
                 self.solver.reset(now)
+
+    def input_step(self) -> None:
+        """The event iteration at a step of the held inputs (CVode restarts at each interval anyway)."""
+        event_mode_iteration(self.instance)
+
+
+def event_mode_iteration(instance: FmuInstance) -> bool:
+    """Event mode, the event iteration, back to continuous time; whether the continuous states changed."""
+    instance.fmu.enterEventMode()
+    changed = instance.event_iteration()
+    instance.fmu.enterContinuousTimeMode()
+    return changed
