@@ -3,7 +3,8 @@
 :class:`Rk4Stepper`: the project's fixed-step classical RK4, ``ceil(dt / max_step)`` equal
 substeps per interval (as the native plants take substeps), the event indicators watched
 after each substep (a sign change, or ``completedIntegratorStep`` asking for it, runs the
-event iteration there; a time event splits its substep). :class:`CvodeStepper`: FMPy's CVode wrapper (SUNDIALS, BDF),
+event iteration there, a state event located inside the substep by bisection; a time event
+ends the substep there). :class:`CvodeStepper`: FMPy's CVode wrapper (SUNDIALS, BDF),
 restarted at each interval since the inputs jump there, state events located by CVode.
 Both stop at the time events the FMU announces, and the plant runs the event iteration at a
 step of the held inputs of an FMU with event indicators (:meth:`Rk4Stepper.input_step`), as
@@ -24,6 +25,8 @@ from hydrahil.plants.fmu.instance import FmuInstance
 DEFAULT_MAX_STEP = 1e-4
 #: A time event this close to a substep's end [substeps] is met at its end.
 EVENT_TIME_TOLERANCE = 1e-9
+#: Bisections locating a state event inside an RK4 substep (to 2**-30 of it).
+LOCATE_ITERATIONS = 30
 
 
 class _NoInput:
@@ -64,22 +67,43 @@ class Rk4Stepper:
 
     def advance(self, t: float, dt: float) -> None:
         """Integrate from ``t`` over ``dt`` [s] with the inputs held; a time event inside a
-        substep splits it there."""
+        substep, or a state event located inside it, ends it there and the rest follows."""
         nx = self.instance.nx
         n = max(1, math.ceil(dt / self.max_step - 1e-9))
         self.substeps_used = n
         h = dt / n
+        tolerance = EVENT_TIME_TOLERANCE * h
         if nx:
             self.fmu.getContinuousStates(self._px, nx)
         x = self.x.copy()
         for i in range(n):
-            t0, t1 = t + i * h, t + (i + 1) * h
-            due = self.instance.next_event_time
-            if t0 < due < t1 - EVENT_TIME_TOLERANCE * h:
-                x = self._after_substep(self._rk4(t0, x, due - t0), due, time_event=True)
-                t0 = due
-            x = self._after_substep(self._rk4(t0, x, t1 - t0), t1,
-                                    time_event=self.instance.next_event_time <= t1 + EVENT_TIME_TOLERANCE * h)
+            now, t1 = t + i * h, t + (i + 1) * h
+            while now < t1:
+                due = self.instance.next_event_time
+                end = due if now < due < t1 - tolerance else t1
+                x, reached = self._to_event(now, x, end)
+                x = self._after_substep(x, time_event=reached == end and self.instance.next_event_time <= end + tolerance)
+                now = reached
+
+    def _to_event(self, t0: float, x: np.ndarray, t1: float) -> tuple[np.ndarray, float]:
+        """RK4 from ``x`` at ``t0`` to ``t1`` [s], or to just after the first sign change of an event
+        indicator inside, located by bisection (:data:`LOCATE_ITERATIONS`): the states and the time reached."""
+        x1 = self._rk4(t0, x, t1 - t0)
+        if not self._crossed():
+            return x1, t1
+        before, after = t0, t1
+        for _ in range(LOCATE_ITERATIONS):
+            middle = 0.5 * (before + after)
+            self._rk4(t0, x, middle - t0)
+            if self._crossed():
+                after = middle
+            else:
+                before = middle
+        return self._rk4(t0, x, after - t0), after
+
+    def _crossed(self) -> bool:
+        """Whether an event indicator changed sign since the last accepted step."""
+        return bool(np.any(np.sign(self._indicators()) != np.sign(self._z_before)))
 
     def _rk4(self, t0: float, x: np.ndarray, h: float) -> np.ndarray:
         """One classical RK4 step of ``h`` [s] from ``x`` at ``t0``; the states set in the FMU at ``t0 + h``."""
@@ -96,9 +120,9 @@ class Rk4Stepper:
             self.fmu.setContinuousStates(self._px, nx)
         return x
 
-    def _after_substep(self, x: np.ndarray, t: float, time_event: bool = False) -> np.ndarray:
-        """``completedIntegratorStep`` at ``t`` [s] and the event indicators; the states after any
-        event (a step event, an indicator's sign change, or the time event due at ``t``)."""
+    def _after_substep(self, x: np.ndarray, time_event: bool = False) -> np.ndarray:
+        """``completedIntegratorStep`` and the event indicators; the states after any event (a
+        step event, an indicator's sign change, or the ``time_event`` due now)."""
         asked, terminate = self.fmu.completedIntegratorStep()[:2]
         if terminate:
             raise PlantDiverged("asked to terminate")
