@@ -19,7 +19,9 @@ fault set, bit rate, controller cycle and seed replicate, in parallel on a proce
 a dask cluster. Run i takes its link seed from child i of numpy's SeedSequence(--seed), so
 every run's result is that of the same run alone (its seed is in the table: demo --clock
 virtual --seed SEED repeats it), however the sweep is split. Writes the table as CSV
-(and JSON with --json) and a PNG of the ITSE of every run; prints the speed."""
+(and JSON with --json) and a PNG of the ITSE of every run; prints the speed. An FMU plant
+that can get and set its state starts every run from one saved initialised state per
+parameter set (the summary's fmu_start says how, and the time it saves per run)."""
 #: The aggregate speed asked of a sweep of the 162-point grid x 10 s on two cores.
 AGGREGATE_GOAL = 2000.0
 #: Simulated seconds of that sweep.
