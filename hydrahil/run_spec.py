@@ -14,7 +14,7 @@ import math
 import sys
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import AbstractContextManager, contextmanager
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from functools import cached_property
 from typing import TYPE_CHECKING, Any, TypeVar
 
@@ -389,6 +389,11 @@ class RunSpec:
         if self.binding is not None:
             self.codec  # noqa: B018 (a binding that does not fit its DBC is refused now)
         self._check_fmu()
+
+    def __getstate__(self) -> dict:
+        """The fields only: what is made from them and cached (the matrix with its generated
+        packing functions, the FMU's maker) is made again where the spec is unpickled."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
 
     def _check_fmu(self) -> None:
         if self.fmu is not None and (self.binding is None or self.codec.fmu is None):

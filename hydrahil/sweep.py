@@ -217,7 +217,8 @@ def saved_start_base(base: RunSpec, parameter_sets: Sequence[tuple], warn: Calla
     archive = base.fmu_plant_maker.archive
     mode = start_mode(archive)
     if mode is None:
-        warn(f"FMU {archive.name}: cannot get and set its state (canGetAndSetFMUstate is false): "
+        flag = "canGetAndSetFMUState" if archive.description.fmiVersion == "3.0" else "canGetAndSetFMUstate"
+        warn(f"FMU {archive.name}: cannot get and set its state ({flag} is false): "
              "every run instantiates and initialises it")
         return base, None
     start = SavedStart(mode)
