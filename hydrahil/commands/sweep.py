@@ -19,7 +19,9 @@ fault set, bit rate, controller cycle and seed replicate, in parallel on a proce
 a dask cluster. Run i takes its link seed from child i of numpy's SeedSequence(--seed), so
 every run's result is that of the same run alone (its seed is in the table: demo --clock
 virtual --seed SEED repeats it), however the sweep is split. Writes the table as CSV
-(and JSON with --json) and a PNG of the ITSE of every run; prints the speed."""
+(and JSON with --json) and a PNG of the ITSE of every run; prints the speed. An FMU plant
+that can get and set its state starts every run from one saved initialised state per
+parameter set (the summary's fmu_start says how, and the time it saves per run)."""
 #: The aggregate speed asked of a sweep of the 162-point grid x 10 s on two cores.
 AGGREGATE_GOAL = 2000.0
 #: Simulated seconds of that sweep.
@@ -124,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
                             link=common.link_model_options(args), binding=args.binding, fmu=args.fmu,
                             fmu_solver=args.fmu_solver)
     check_runs(runs)
+    runs, start = sweep.start_from_saved_state(runs, lambda line: print(f"warning: {line}", file=sys.stderr))
     with executor(args) as pool:   # a process pool forks at its first task: the loop is loaded before
         compiled = common.load_compiled_loop([run.spec() for run in runs], "sweep")
         chunk = args.chunk or max(1, len(runs) // (4 * (args.workers or _cpus())))
@@ -141,7 +144,7 @@ def run(args: argparse.Namespace) -> int:
         written["plot"] = args.plot
     summary = {**speed.summary(), "workers": args.workers or (_cpus() if args.executor != "dask" else None),
                "executor": args.executor, "chunk": chunk, "compiled_loop_runs": compiled,
-               "unstable": sum(not row["stable"] for row in rows), **written,
+               "unstable": sum(not row["stable"] for row in rows), **sweep.start_summary(start, results), **written,
                "goal_note": goal_note(speed)}
     if args.json:
         print(common.summary_json({**summary, "table": rows}))
