@@ -1,4 +1,6 @@
 """The shipped ISO 11783-7 matrix: identifiers, codings, bus load, and the real J1939 DBCs' BJM1."""
+import math
+
 import cantools
 import pytest
 from real_files import real_devices_folder
@@ -12,6 +14,7 @@ from hydrahil.matrix.codec import MatrixCodec
 DBC = DBC_DIR / "iso11783_aux_valves.dbc"
 SECTIONS = 4
 CONTROLLER, JOYSTICK, FIRST_VALVE = 0x27, 0x2C, 0x70
+PUMP_CONTROLLER, PRESSURE_SENSORS, FIRST_POSITION_SENSOR = 0x60, 0x61, 0x80
 
 
 def _database():
@@ -23,7 +26,10 @@ def test_messages_have_the_iso_11783_7_pgns_priority_3_and_cycles():
     expected = {"BJM1": (0xFDD6, JOYSTICK, 20)}
     for n in range(SECTIONS):
         expected |= {f"AV{n:02d}C": (0xFE30 + n, CONTROLLER, 100), f"AV{n:02d}EF": (0xFE10 + n, FIRST_VALVE + n, 100),
-                     f"AV{n:02d}MF": (0xFE20 + n, FIRST_VALVE + n, 100)}
+                     f"AV{n:02d}MF": (0xFE20 + n, FIRST_VALVE + n, 100),
+                     f"POS{n:02d}": (0xFF50 + n, FIRST_POSITION_SENSOR + n, 10)}
+    expected |= {"PUMPS": (0xFF60, PUMP_CONTROLLER, 20), "PUMPC": (0xFF61, CONTROLLER, 100),
+                 "PRESS": (0xFF62, PRESSURE_SENSORS, 10)}
     assert set(by_name) == set(expected)
     for name, (pgn, source, cycle_ms) in expected.items():
         message = by_name[name]
@@ -60,12 +66,35 @@ def test_codings_follow_the_standard():
 def test_fits_250_kbit_with_room_and_loads_unprotected_in_hydrahil():
     codec = MatrixCodec(DBC, allow_unprotected=True)
     _, load = bus_load(codec, 250_000)
-    assert 0.05 < load < 0.15           # 10.9 %: twelve 100 ms messages and BJM1 at 20 ms
+    assert 0.40 < load < 0.50           # 46.7 %: four POSnn and PRESS at 10 ms are 32 % of it
     assert set(codec.unprotected) == set(codec.by_name)
     command = codec.by_name["AV01C"]
     values = {"PortFlowCommand": 37.2, "ResolutionMode": 0, "ValveState": 2, "FailSafeMode": 0,
               "PortFlowCommandExtended": 37.2}
     assert command.encode(values) == command.message.encode(values)   # bit-exact with cantools
+
+
+def test_machine_messages_cover_strokes_angles_and_pressures_at_their_resolution():
+    db = _database()
+    for n in range(SECTIONS):
+        position = db.get_message_by_name(f"POS{n:02d}")
+        stroke = position.get_signal_by_name("Position")
+        assert stroke.length >= 16 and stroke.scale <= 5e-5 and stroke.scale <= 1e-4
+        assert stroke.minimum <= -math.pi and stroke.maximum >= 2.6
+        for value in (0.0, 2.6, -math.pi, math.pi, 1.234567):
+            decoded = position.decode(position.encode({"Position": value, "Velocity": -0.25, "SensorStatus": 0}))
+            assert decoded["Position"] == pytest.approx(value, abs=stroke.scale)
+            assert decoded["Velocity"] == pytest.approx(-0.25, abs=1e-4)
+        assert position.get_signal_by_name("SensorStatus").choices[3] == "NotAvailable"
+    press = db.get_message_by_name("PRESS")
+    assert all(press.get_signal_by_name(name).scale <= 0.1 for name in ("PumpPressure", "LSPressure"))
+    pumps = db.get_message_by_name("PUMPS")
+    decoded = pumps.decode(pumps.encode({"PumpPressure": 350.0, "LSPressure": 320.0, "PumpFlow": 396.0,
+                                         "Displacement": 100.0, "FlowLimited": 1, "PressureLimited": 0}),
+                           decode_choices=False)
+    assert decoded["PumpFlow"] == pytest.approx(396.0) and decoded["FlowLimited"] == 1
+    limits = db.get_message_by_name("PUMPC")
+    assert limits.receivers == {"PumpController"} and limits.senders == ["MachineController"]
 
 
 def _layout(message, names):
