@@ -20,8 +20,12 @@ The command is a request the valve may refuse:
 
 What flows comes from ``flow(signed_command_percent, floating, now) -> SectionReading``:
 a machine hydraulics model plugs in there; :class:`LaggedSection` (a first-order lag
-on fixed pressures) is the default. A stuck spool (fault kind ``stuck-spool``) freezes
-the flow where it was and reports limit status 6 *non-recoverable fault*.
+on fixed pressures) is the default. Faults (:data:`FAULT_KINDS`): a stuck spool
+(``stuck-spool``) freezes the flow where it was and reports limit status 6
+*non-recoverable fault*; a lost command (``lost-command``) never reaches the section (the
+DTC is that of the timeout it then detects while active); a leaking compensator
+(``leaking-compensator``: its hydraulics pass more flow than commanded) is reported with
+its DTC (flow above normal) while the flow model carries its effect.
 """
 from __future__ import annotations
 
@@ -52,6 +56,9 @@ NOT_LIMITED, OPERATOR_LIMITED, LIMITED_HIGH, NON_RECOVERABLE_FAULT = 0, 1, 2, 6
 #: Exit/reason codes (6 bits).
 NO_REASON, REMOTE_COMMAND_TIMEOUT, REMOTE_COMMAND_OUT_OF_RANGE, FUNCTION_FAULT = 0, 5, 6, 9
 COMMAND_TIMEOUT_S = 0.25
+#: Fault kind -> its (section parameter, FMI), or None: the section detects it itself (the timeout).
+FAULT_KINDS: dict[str, tuple[str, int] | None] = {
+    "stuck-spool": dm.FAULT_DTCS["stuck-spool"], "leaking-compensator": ("flow", 16), "lost-command": None}
 
 
 @dataclass(frozen=True)
@@ -202,7 +209,7 @@ class AuxValveNode(J1939Ecu):
         self.exit_code = NO_REASON
         self.latched = False
         self.last_command: float | None = None
-        self.commands, self.refused, self.timeouts = 0, 0, 0
+        self.commands, self.refused, self.timeouts, self.commands_lost = 0, 0, 0, 0
         self.faults: set[str] = set()
         self.reading = SectionReading(0.0, 0.0)
         self._next_status = 0.0
@@ -222,9 +229,12 @@ class AuxValveNode(J1939Ecu):
         return self.state == FLOAT
 
     def inject(self, kind: str, active: bool = True) -> None:
-        """Start (or end) a fault of ``kind``: its DTC (:data:`~hydrahil.bus.j1939_diagnostics.FAULT_DTCS`)."""
-        spn, fmi = dm.fault_dtc(kind, self.section)
-        self.diagnostics.set(spn, fmi, active)
+        """Start (or end) a fault of ``kind`` with its DTC: a section's own (:data:`FAULT_KINDS`, none for
+        what it detects itself) or the fault library's (:data:`~hydrahil.bus.j1939_diagnostics.FAULT_DTCS`)."""
+        if kind not in FAULT_KINDS:
+            self.diagnostics.set(*dm.fault_dtc(kind, self.section), active)
+        elif (code := FAULT_KINDS[kind]) is not None:
+            self.diagnostics.set(*dm.section_spn_fmi(self.section, code), active)
         (self.faults.add if active else self.faults.discard)(kind)
 
     def on_message(self, message: Received) -> None:
@@ -232,6 +242,9 @@ class AuxValveNode(J1939Ecu):
         if message.pgn != PGN_COMMAND + self.section:
             return
         if len(message.data) < self.command_layout.length:
+            return
+        if "lost-command" in self.faults:
+            self.commands_lost += 1
             return
         fields = self.command_layout.unpack(message.data)
         raw_flow, state, failsafe = fields["PortFlowCommand"], fields["ValveState"], fields["FailSafeMode"]
@@ -306,5 +319,5 @@ class AuxValveNode(J1939Ecu):
     def summary(self) -> dict:
         """The ECU's counts and the section's: commands, refusals, timeouts, state and flow [%]."""
         return {**super().summary(), "section": self.section, "commands": self.commands, "refused": self.refused,
-                "timeouts": self.timeouts, "latched": self.latched, "state": self.reported_state(),
+                "timeouts": self.timeouts, "commands_lost": self.commands_lost, "latched": self.latched, "state": self.reported_state(),
                 "flow_percent": self.reading.extend_flow_percent, "exit_code": self.exit_code}

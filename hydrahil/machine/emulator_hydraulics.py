@@ -1,0 +1,194 @@
+"""The emulated machine's hydraulics as a node, and what the bus devices read from it.
+
+:class:`HydraulicsNode` advances a :class:`~hydrahil.plants.machine.plant.MachinePlant`
+at its own tick (1 ms) and sends nothing. The devices around it see the machine through
+small views: :class:`SectionFlow` (a valve section's :data:`~hydrahil.devices.aux_valve.FlowModel`:
+the command in, the section's flows and pressures out), :class:`PumpView` (the pump
+controller's :class:`~hydrahil.devices.pump_controller.PumpModel`) and the position and
+pressure readers. Every reading comes from one snapshot of the plant per tick, taken
+when first asked for.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import can
+import numpy as np
+
+from hydrahil.bus.node import Clock, Send, TickedNode
+from hydrahil.devices.aux_valve import SectionReading
+from hydrahil.devices.pump_controller import PumpReading
+from hydrahil.plants.machine import layout as L
+from hydrahil.plants.machine.plant import MachinePlant, SectionStatus, command_signal
+
+PERIOD_S = 1e-3
+#: Longest interval one tick integrates [s] (a wall-clock driver that fell behind catches up in steps).
+MAX_STEP_S = 0.02
+
+
+@dataclasses.dataclass(frozen=True)
+class Snapshot:
+    """The plant at one tick: ``sensors`` (:meth:`MachinePlant.sensors`) and ``flows`` (:meth:`MachinePlant.flows`)."""
+
+    sensors: dict[str, float]
+    flows: np.ndarray
+
+
+class HydraulicsNode(TickedNode):
+    """Advances the machine plant on its own clock; sends no frames.
+
+    Parameters
+    ----------
+    plant : MachinePlant
+    period_s : float
+        Tick of its clock [s].
+    drift_ppm : float
+        Clock error [ppm].
+    """
+
+    def __init__(self, plant: MachinePlant, period_s: float = PERIOD_S, drift_ppm: float = 0.0):
+        self.plant = plant
+        self.period_s = period_s * (1.0 + drift_ppm * 1e-6)
+        self.phase_s: float | None = None
+        self.frame_due: float | None = None
+        self.overruns = 0
+        self.ticks = 0
+        self.catch_ups = 0
+        self._last: float | None = None
+        self._snapshot: Snapshot | None = None
+
+    def start(self, now: float, send: Send, clock: Clock | None = None) -> None:
+        """Integrate from ``now`` [s]."""
+        self._last = now
+
+    def on_frame(self, msg: can.Message, now: float) -> None:
+        """The hydraulics hear no frames: their devices do."""
+
+    def on_tick(self, now: float) -> None:
+        """Integrate the plant to ``now`` [s] with the commands its sections hold."""
+        last = now - self.period_s if self._last is None else self._last
+        dt = now - last
+        if dt > MAX_STEP_S:
+            self.catch_ups += 1
+            dt = MAX_STEP_S
+        if dt > 0.0:
+            self.plant.advance(dt)
+            self._snapshot = None
+        self._last = now
+        self.ticks += 1
+
+    def stop(self, now: float) -> None:
+        """Nothing to release."""
+
+    def on_send_error(self, exc: Exception) -> None:
+        """It sends nothing."""
+
+    def snapshot(self) -> Snapshot:
+        """The plant's sensors and flows at the last tick (computed once per tick)."""
+        if self._snapshot is None:
+            self._snapshot = Snapshot(self.plant.sensors(), self.plant.flows())
+        return self._snapshot
+
+    def invalidate(self) -> None:
+        """Drop the snapshot: the plant's parameters or commands changed."""
+        self._snapshot = None
+
+    def summary(self) -> dict:
+        """Ticks, catch-ups, and the plant's positions and pump figures now."""
+        sensors = self.snapshot().sensors
+        keep = ("Position", "PumpPressure", "PumpFlow", "LSPressure", "PumpDisplacement")
+        return {"ticks": self.ticks, "catch_ups": self.catch_ups, "t": self.plant.t,
+                **{k: v for k, v in sensors.items() if k.endswith(keep)}}
+
+
+class SectionFlow:
+    """A valve section's hydraulics in the plant: the :data:`~hydrahil.devices.aux_valve.FlowModel` of one function.
+
+    Float (both ports to tank) is held as a closed section: the model has no float position.
+    """
+
+    def __init__(self, hydraulics: HydraulicsNode, name: str):
+        self.hydraulics = hydraulics
+        self.plant = hydraulics.plant
+        self.name = name
+        self.index = self.plant.params.names.index(name)
+        self.signal = command_signal(name)
+        function = self.plant.params.functions[self.index]
+        self.rated = function.flow_a, function.flow_b   # the section's own, whatever a fault does to it later
+        self.held: float | None = None
+
+    def __call__(self, command_percent: float, floating: bool, now: float) -> SectionReading:
+        command = 0.0 if floating else command_percent
+        if command != self.held:
+            self.held = command
+            self.plant.apply_command({self.signal: command})
+        snapshot = self.hydraulics.snapshot()
+        status = self.status(snapshot.flows)
+        percent = self.flow_percent(status)
+        limited = snapshot.flows[L.SATURATED] > 0.5 and abs(command) > 0.0
+        return SectionReading(percent, -percent, status.pressure_a, status.pressure_b, 0.0, limited=bool(limited))
+
+    def status(self, flows: np.ndarray | None = None) -> SectionStatus:
+        """The section's status in the plant now."""
+        return self.plant.section_status(self.name, flows)
+
+    def flow_percent(self, status: SectionStatus) -> float:
+        """Flow into the extend port (A) in % of the section's rated flow that way; negative into B."""
+        return 100.0 * status.flow / (self.rated[0] if status.flow >= 0.0 else self.rated[1])
+
+
+class PumpView:
+    """The pump of the plant as the pump controller sees it (:class:`~hydrahil.devices.pump_controller.PumpModel`).
+
+    Its limits replace the plant's pump parameters: the cut-off, and the displacement scaled
+    by the flow fraction (the maximum flow at the same speed).
+    """
+
+    def __init__(self, hydraulics: HydraulicsNode):
+        self.hydraulics = hydraulics
+        self.plant = hydraulics.plant
+        self.own = self.plant.params
+        self.flow_fraction = 1.0
+
+    def set_own(self) -> None:
+        """The plant's present parameters become the pump's own (after a fault changed them)."""
+        self.own = self.plant.params
+
+    def set_limits(self, cutoff_pa: float | None, flow_fraction: float) -> None:
+        """Hold the pump at ``cutoff_pa`` [Pa] (None: its own) and ``flow_fraction`` of its own maximum flow."""
+        pump = self.own.pump
+        cutoff = pump.cutoff if cutoff_pa is None else min(pump.cutoff, max(cutoff_pa, pump.margin))
+        self.flow_fraction = min(1.0, max(flow_fraction, 1e-3))
+        limited = dataclasses.replace(pump, cutoff=cutoff, displacement=pump.displacement * self.flow_fraction)
+        self.plant.params = dataclasses.replace(self.own, pump=limited)
+        self.hydraulics.invalidate()
+
+    def pump_reading(self) -> PumpReading:
+        """The pump now."""
+        snapshot = self.hydraulics.snapshot()
+        flows, pump = snapshot.flows, self.plant.params.pump
+        ls = float(flows[L.LS_PRESSURE])
+        pressure_limited = flows[L.RELIEF_FLOW] > 0.0 or (pump.kind == "load-sensing" and ls + pump.margin >= pump.cutoff)
+        return PumpReading(pressure_pa=snapshot.sensors["PumpPressure"] * 1e5, ls_pressure_pa=ls,
+                           flow_m3_s=float(flows[L.PUMP_FLOW]),
+                           displacement=snapshot.sensors["PumpDisplacement"] / 100.0 * self.flow_fraction,
+                           flow_limited=bool(flows[L.SATURATED] > 0.5), pressure_limited=bool(pressure_limited))
+
+    def pressures(self) -> tuple[float, float]:
+        """Pump outlet and LS line pressures [Pa] (what the pressure transducers see)."""
+        snapshot = self.hydraulics.snapshot()
+        return snapshot.sensors["PumpPressure"] * 1e5, float(snapshot.flows[L.LS_PRESSURE])
+
+
+class PositionView:
+    """A function's position and velocity in the plant [m, m/s or rad, rad/s]."""
+
+    def __init__(self, hydraulics: HydraulicsNode, name: str):
+        self.hydraulics = hydraulics
+        prefix = command_signal(name).removesuffix("Command")
+        self.keys = f"{prefix}Position", f"{prefix}Velocity"
+
+    def __call__(self) -> tuple[float, float]:
+        sensors = self.hydraulics.snapshot().sensors
+        return sensors[self.keys[0]], sensors[self.keys[1]]
+
