@@ -5,8 +5,8 @@ at its own tick (1 ms) and sends nothing. The devices around it see the machine 
 small views: :class:`SectionFlow` (a valve section's :data:`~hydrahil.devices.aux_valve.FlowModel`:
 the command in, the section's flows and pressures out), :class:`PumpView` (the pump
 controller's :class:`~hydrahil.devices.pump_controller.PumpModel`) and the position and
-pressure readers. Every reading comes from one snapshot of the plant per tick, taken
-when first asked for.
+pressure readers. They read the plant's state and its flow array (:mod:`~hydrahil.plants.machine.layout`),
+which is evaluated once per tick, when first asked for.
 """
 from __future__ import annotations
 
@@ -24,14 +24,6 @@ from hydrahil.plants.machine.plant import MachinePlant, SectionStatus, command_s
 PERIOD_S = 1e-3
 #: Longest interval one tick integrates [s] (a wall-clock driver that fell behind catches up in steps).
 MAX_STEP_S = 0.02
-
-
-@dataclasses.dataclass(frozen=True)
-class Snapshot:
-    """The plant at one tick: ``sensors`` (:meth:`MachinePlant.sensors`) and ``flows`` (:meth:`MachinePlant.flows`)."""
-
-    sensors: dict[str, float]
-    flows: np.ndarray
 
 
 class HydraulicsNode(TickedNode):
@@ -55,7 +47,7 @@ class HydraulicsNode(TickedNode):
         self.ticks = 0
         self.catch_ups = 0
         self._last: float | None = None
-        self._snapshot: Snapshot | None = None
+        self._flows: np.ndarray | None = None
 
     def start(self, now: float, send: Send, clock: Clock | None = None) -> None:
         """Integrate from ``now`` [s]."""
@@ -73,7 +65,7 @@ class HydraulicsNode(TickedNode):
             dt = MAX_STEP_S
         if dt > 0.0:
             self.plant.advance(dt)
-            self._snapshot = None
+            self._flows = None
         self._last = now
         self.ticks += 1
 
@@ -83,19 +75,23 @@ class HydraulicsNode(TickedNode):
     def on_send_error(self, exc: Exception) -> None:
         """It sends nothing."""
 
-    def snapshot(self) -> Snapshot:
-        """The plant's sensors and flows at the last tick (computed once per tick)."""
-        if self._snapshot is None:
-            self._snapshot = Snapshot(self.plant.sensors(), self.plant.flows())
-        return self._snapshot
+    def flows(self) -> np.ndarray:
+        """The plant's flow array at the last tick (:meth:`MachinePlant.flows`, evaluated once per tick)."""
+        if self._flows is None:
+            self._flows = self.plant.flows()
+        return self._flows
 
     def invalidate(self) -> None:
-        """Drop the snapshot: the plant's parameters or commands changed."""
-        self._snapshot = None
+        """Drop the flow array: the plant's parameters changed."""
+        self._flows = None
+
+    def function_state(self, index: int, entry: int) -> float:
+        """State ``entry`` (:mod:`~hydrahil.plants.machine.layout`: POSITION, RATE, ...) of function ``index``."""
+        return self.plant.state[L.PUMP_STATES + index * L.FUNCTION_STATES + entry]
 
     def summary(self) -> dict:
         """Ticks, catch-ups, and the plant's positions and pump figures now."""
-        sensors = self.snapshot().sensors
+        sensors = self.plant.sensors()
         keep = ("Position", "PumpPressure", "PumpFlow", "LSPressure", "PumpDisplacement")
         return {"ticks": self.ticks, "catch_ups": self.catch_ups, "t": self.plant.t,
                 **{k: v for k, v in sensors.items() if k.endswith(keep)}}
@@ -122,10 +118,10 @@ class SectionFlow:
         if command != self.held:
             self.held = command
             self.plant.apply_command({self.signal: command})
-        snapshot = self.hydraulics.snapshot()
-        status = self.status(snapshot.flows)
+        flows = self.hydraulics.flows()
+        status = self.status(flows)
         percent = self.flow_percent(status)
-        limited = snapshot.flows[L.SATURATED] > 0.5 and abs(command) > 0.0
+        limited = flows[L.SATURATED] > 0.5 and abs(command) > 0.0
         return SectionReading(percent, -percent, status.pressure_a, status.pressure_b, 0.0, limited=bool(limited))
 
     def status(self, flows: np.ndarray | None = None) -> SectionStatus:
@@ -165,19 +161,16 @@ class PumpView:
 
     def pump_reading(self) -> PumpReading:
         """The pump now."""
-        snapshot = self.hydraulics.snapshot()
-        flows, pump = snapshot.flows, self.plant.params.pump
+        flows, pump, state = self.hydraulics.flows(), self.plant.params.pump, self.plant.state
         ls = float(flows[L.LS_PRESSURE])
         pressure_limited = flows[L.RELIEF_FLOW] > 0.0 or (pump.kind == "load-sensing" and ls + pump.margin >= pump.cutoff)
-        return PumpReading(pressure_pa=snapshot.sensors["PumpPressure"] * 1e5, ls_pressure_pa=ls,
-                           flow_m3_s=float(flows[L.PUMP_FLOW]),
-                           displacement=snapshot.sensors["PumpDisplacement"] / 100.0 * self.flow_fraction,
+        return PumpReading(pressure_pa=state[L.PUMP_PRESSURE], ls_pressure_pa=ls, flow_m3_s=float(flows[L.PUMP_FLOW]),
+                           displacement=state[L.PUMP_EPS] * self.flow_fraction,
                            flow_limited=bool(flows[L.SATURATED] > 0.5), pressure_limited=bool(pressure_limited))
 
     def pressures(self) -> tuple[float, float]:
         """Pump outlet and LS line pressures [Pa] (what the pressure transducers see)."""
-        snapshot = self.hydraulics.snapshot()
-        return snapshot.sensors["PumpPressure"] * 1e5, float(snapshot.flows[L.LS_PRESSURE])
+        return self.plant.state[L.PUMP_PRESSURE], float(self.hydraulics.flows()[L.LS_PRESSURE])
 
 
 class PositionView:
@@ -185,10 +178,8 @@ class PositionView:
 
     def __init__(self, hydraulics: HydraulicsNode, name: str):
         self.hydraulics = hydraulics
-        prefix = command_signal(name).removesuffix("Command")
-        self.keys = f"{prefix}Position", f"{prefix}Velocity"
+        self.index = hydraulics.plant.params.names.index(name)
 
     def __call__(self) -> tuple[float, float]:
-        sensors = self.hydraulics.snapshot().sensors
-        return sensors[self.keys[0]], sensors[self.keys[1]]
-
+        return (self.hydraulics.function_state(self.index, L.POSITION),
+                self.hydraulics.function_state(self.index, L.RATE))

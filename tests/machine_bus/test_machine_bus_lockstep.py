@@ -45,7 +45,7 @@ class Recording:
 
     def __call__(self, command, floating, now):
         reading = self.flow(command, floating, now)
-        self.readings.append((now, reading, self.flow.status(self.flow.hydraulics.snapshot().flows)))
+        self.readings.append((now, reading, self.flow.status(self.flow.hydraulics.flows())))
         return reading
 
 
