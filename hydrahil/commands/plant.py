@@ -16,6 +16,7 @@ from hydrahil.commands.stimulus_options import (
 )
 from hydrahil.errors import ConfigError
 from hydrahil.metrics.report import device_summary, plant_summary, unprotected_messages
+from hydrahil.plants.machine.presets import PRESETS as MACHINE_PRESETS
 from hydrahil.run_spec import RANGES, RunSpec, spec_default
 from hydrahil.stimulus import stimulus_summary
 
@@ -40,6 +41,12 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("plant", help=SUMMARIES["plant"], description=DESCRIPTION)
     common.add_bus_arguments(parser)
     common.add_model_arguments(parser, device=True)
+    parser.add_argument("--machine", default=None, metavar="PRESET", choices=sorted(MACHINE_PRESETS),
+                        help="emulate a whole machine instead: its hydraulics, one ISO 11783-7 valve section per "
+                             "function, the pump controller and the sensors, each a J1939 device on the bus "
+                             "(dbc/iso11783_aux_valves.dbc; 250 kbit/s), for an external machine controller; "
+                             "--fault KIND:FUNCTION per section (stuck-spool, lost-command, leaking-compensator) "
+                             f"or pump-at-limit; presets: {', '.join(sorted(MACHINE_PRESETS))}")
     common.add_fmu_arguments(parser)
     common.add_run_arguments(parser, None)
     parser.add_argument("--timeout-cycles", type=common.in_range("timeout_cycles"),
@@ -70,6 +77,8 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.machine is not None:
+        return run_machine(args)
     spec = common.run_spec(args, record=False)
     if spec.stimulus is not None and spec.stimulus.reference is not None:
         print(f"warning: {spec.stimulus.path.name}: [reference] is the controller's; the plant runs none, "
@@ -139,3 +148,18 @@ def run_devices(spec: RunSpec, args: argparse.Namespace, rest: RestBus | None = 
     code = common.rest_bus_outcome(rest, summary)
     common.emit_summary(summary, args.json, "plant")
     return code
+
+
+def run_machine(args: argparse.Namespace) -> int:
+    """``--machine PRESET``: the emulated machine alone on the bus of the bus flags; its summary on exit."""
+    from hydrahil.machine.emulator import build_machine_emulator
+    from hydrahil.machine.emulator_run import run_machine_emulator
+    build_machine_emulator(args.machine, faults=args.fault)   # a bad fault is one error before the bus opens
+    with common.bus_spec(args).open() as bus, common.stop_on_signals() as stop:
+        summary = run_machine_emulator(args.machine, bus, args.duration, faults=args.fault, stop=stop)
+    common.emit_summary(summary, args.json, "plant")
+    failed = [name for name, device in summary["devices"].items() if device["claim"] != "claimed"]
+    if failed:
+        print(f"error: {', '.join(failed)} did not claim an address", file=sys.stderr)
+        return 1
+    return 0
