@@ -1,5 +1,5 @@
-"""``python -m bench.excavator [--seconds S] [--json FILE]``: where the lockstep time of the emulated
-excavator goes.
+"""``python -m bench.excavator [--seconds S] [--realtime S] [--json FILE]``: where the lockstep time of the
+emulated excavator goes, and how late its ticks are on the wall clock.
 
 The emulated machine (:func:`hydrahil.machine.emulator.build_machine_emulator`: hydraulics
 at 1 ms, four valve sections, pump controller, four position sensors, pressure sensors)
@@ -7,21 +7,31 @@ runs in lockstep on a modelled 250 kbit/s link beside a scripted section command
 digging-like cycle of the four sections). Every node's ``on_tick`` and ``on_frame`` is
 timed; what is left of the wall time is the driver and the link (arbitration, frame
 timing, delivery). Figures are CPU microseconds per simulated millisecond, one run.
+
+With ``--realtime S`` the same pair runs on the wall clock over python-can ``virtual``
+(each on its own thread, :func:`~hydrahil.runtime.realtime.run_realtime`): the emulator's
+1 ms ticks' lateness (p50, p99, max) and overruns.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 from bench.machine import machine_info
 from hydrahil.bus.link import CanLink
+from hydrahil.bus.transport import open_bus
 from hydrahil.machine.emulator import build_machine_emulator
 from hydrahil.machine.emulator_commander import SectionCommander
 from hydrahil.runtime.lockstep import drive_nodes
+from hydrahil.runtime.realtime import run_realtime
 
 #: (from [s], section, signed flow [%]) of one 4 s cycle: dig, lift and swing, dump, swing back.
 CYCLE = ((0.0, 1, 80.0), (0.0, 2, 60.0), (0.0, 0, -20.0), (1.0, 0, 70.0), (1.0, 1, 0.0), (1.0, 2, 0.0),
@@ -88,9 +98,36 @@ def measure(seconds: float, seed: int = 0) -> dict:
             "boom_position_m": emulator.plant.sensors()["BoomPosition"]}
 
 
+def measure_realtime(seconds: float, seed: int = 0) -> dict:
+    """The emulator and the commander on the wall clock for ``seconds``: the emulator's tick lateness [us]."""
+    emulator = build_machine_emulator("excavator", seed=seed, positions=START)
+    commander = SectionCommander(script(seconds), keep=False)
+    channel = f"bench-excavator-{os.getpid()}"
+    buses = [open_bus("virtual", channel), open_bus("virtual", channel)]
+    group = emulator.group()
+    results: dict = {}
+    threads = [threading.Thread(target=lambda: results.__setitem__("emulator", run_realtime(group, buses[0], seconds))),
+               threading.Thread(target=lambda: results.__setitem__("commander", run_realtime(commander, buses[1],
+                                                                                             seconds)))]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    for bus in buses:
+        bus.shutdown()
+    stats = results["emulator"]
+    late = np.asarray(stats.lateness, dtype=float) * 1e6
+    return {"seconds": seconds, "ticks": stats.ticks, "overruns": stats.overruns, "skipped": stats.skipped,
+            "lateness_us": {"p50": float(np.percentile(late, 50)), "p99": float(np.percentile(late, 99)),
+                            "max": float(late.max())},
+            "claimed": all(d.claim.state == "claimed" for d in emulator.devices.values())}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bench.excavator", description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="simulated time [s] (default 10)")
+    parser.add_argument("--realtime", type=float, default=0.0, metavar="S",
+                        help="also run S seconds on the wall clock (python-can virtual) and report tick lateness")
     parser.add_argument("--json", type=Path, help="also write the figures to this file")
     args = parser.parse_args(argv)
     if not args.seconds > 0:
@@ -104,8 +141,15 @@ def main(argv: list[str] | None = None) -> int:
     for part, us in result["us_per_simulated_ms"].items():
         print(f"  {part:<18} {us:7.1f} us per simulated ms")
     print(f"  {'total':<18} {result['total_us_per_simulated_ms']:7.1f} us per simulated ms")
+    figures = {"lockstep": result}
+    if args.realtime > 0:
+        live = figures["realtime"] = measure_realtime(args.realtime)
+        late = live["lateness_us"]
+        print(f"real time, python-can virtual, {live['seconds']:.1f} s: {live['ticks']} ticks of 1 ms, lateness "
+              f"p50 {late['p50']:.0f} us, p99 {late['p99']:.0f} us, max {late['max']:.0f} us, "
+              f"{live['overruns']} overruns, {live['skipped']} skipped")
     if args.json:
-        args.json.write_text(json.dumps({"lockstep": result, "machine": machine_info()}, indent=2))
+        args.json.write_text(json.dumps({**figures, "machine": machine_info()}, indent=2))
     return 0
 
 
