@@ -17,11 +17,14 @@ from hydrahil.commands.stimulus_options import (
 from hydrahil.errors import ConfigError
 from hydrahil.metrics.report import device_summary, plant_summary, unprotected_messages
 from hydrahil.plants.machine.presets import PRESETS as MACHINE_PRESETS
-from hydrahil.run_spec import RANGES, RunSpec, spec_default
+from hydrahil.run_spec import RANGES, RunSpec, frame_logger, spec_default
 from hydrahil.stimulus import stimulus_summary
 
 if TYPE_CHECKING:
     from hydrahil.restbus.build import RestBus
+
+#: The bit rate the ISO 11783-7 matrix of ``--machine`` is laid out for [bit/s].
+MACHINE_BITRATE = 250_000
 
 DESCRIPTION = """Emulate a hydraulic drive on a CAN bus. Publishes the sensor messages of
 the model's DBC at their GenMsgCycleTime on absolute deadlines, integrates the plant
@@ -155,8 +158,14 @@ def run_machine(args: argparse.Namespace) -> int:
     from hydrahil.machine.emulator import build_machine_emulator
     from hydrahil.machine.emulator_run import run_machine_emulator
     build_machine_emulator(args.machine, faults=args.fault)   # a bad fault is one error before the bus opens
-    with common.bus_spec(args).open() as bus, common.stop_on_signals() as stop:
-        summary = run_machine_emulator(args.machine, bus, args.duration, faults=args.fault, stop=stop)
+    if args.log is not None and args.log.endswith(".mf4"):
+        raise ConfigError("--machine records frames only: give --log a .log, .asc, .blf, .csv or .trc file")
+    bus_spec = common.bus_spec(args)
+    if bus_spec.bitrate is not None and bus_spec.bitrate != MACHINE_BITRATE:
+        print(f"warning: the machine's matrix is laid out for {MACHINE_BITRATE} bit/s; the bus runs at "
+              f"{bus_spec.bitrate} bit/s", file=sys.stderr)
+    with bus_spec.open() as bus, common.stop_on_signals() as stop, frame_logger(args.log) as logger:
+        summary = run_machine_emulator(args.machine, bus, args.duration, faults=args.fault, stop=stop, logger=logger)
     common.emit_summary(summary, args.json, "plant")
     failed = [name for name, device in summary["devices"].items() if device["claim"] != "claimed"]
     if failed:

@@ -8,11 +8,13 @@ from hydrahil.bus.j1939 import J1939Id
 from hydrahil.cli import main
 
 
-def test_plant_machine_puts_every_device_on_the_bus_with_its_fault_in_dm1(capsys):
+def test_plant_machine_puts_every_device_on_the_bus_with_its_fault_in_dm1(capsys, tmp_path):
     channel = f"hydrahil-plant-machine-{os.getpid()}"
+    log = tmp_path / "machine.log"
     with can.Bus(interface="virtual", channel=channel) as listener:
         code = main(["plant", "--machine", "excavator", "-i", "virtual", "-c", channel, "--duration", "1.5",
-                     "--fault", "stuck-spool:boom", "--fault", "pump-at-limit", "--json", "--quiet"])
+                     "--fault", "stuck-spool:boom", "--fault", "pump-at-limit", "--json", "--quiet",
+                     "--log", str(log)])
         frames = []
         while (msg := listener.recv(0)) is not None:
             frames.append(msg)
@@ -26,6 +28,8 @@ def test_plant_machine_puts_every_device_on_the_bus_with_its_fault_in_dm1(capsys
     heard = {(i.pgn, i.source) for i in (J1939Id.parse(f.arbitration_id) for f in frames)}
     expected = {(0xFF50 + n, 0x80 + n) for n in range(4)} | {(0xFE10 + n, 0x70 + n) for n in range(4)}
     assert expected | {(0xFF60, 0x60), (0xFF62, 0x61), (65226, 0x70)} <= heard
+    recorded = list(can.LogReader(str(log)))
+    assert len(recorded) == len(frames)                     # every frame the devices sent, in the log
 
 
 def test_plant_machine_refuses_a_bad_fault_in_one_line(capsys):
