@@ -230,3 +230,46 @@ def test_bad_faults_are_refused_with_one_line():
             build_machine_emulator("excavator", faults=[fault])
     with pytest.raises(ConfigError, match="no machine preset"):
         build_machine_emulator("bulldozer")
+
+
+def test_a_leaking_compensator_passes_more_flow_than_commanded_and_the_bus_shows_it():
+    measured = {}
+    for faults in ((), ("leaking-compensator:boom",)):
+        emulator = build_machine_emulator("excavator", positions=START, faults=faults)
+        commander = SectionCommander([(0.1, 0, 40.0)])
+        _run(emulator, commander, 1.0)
+        last = _decoded(commander, "AV00MF")[-1][1]
+        assert _decoded(commander, "AV00EF")[-1][1]["ExtendPortEstimatedFlow"] == 40     # what it was told
+        measured[faults] = last["ExtendPortMeasuredFlow"]
+        dtcs = [d.key for d in dm.parse_dm(commander.from_source(dm.PGN_DM1, 0x70)[-1].data)[1]]
+        assert dtcs == ([(dm.section_spn(0, "flow"), 16)] if faults else [])
+    healthy, leaking = measured.values()
+    assert healthy == pytest.approx(40, abs=2) and leaking == pytest.approx(40 * 1.3, abs=3)
+
+
+class Requester(SectionCommander):
+    """Ends the pump's fault at ``end`` and asks the pump for DM2 at ``ask``."""
+
+    def __init__(self, emulator, end, ask):
+        super().__init__([])
+        self.emulator, self.end, self.ask, self.steps = emulator, end, ask, 0
+
+    def device_tick(self, now):
+        super().device_tick(now)
+        if self.steps == 0 and now >= self.end:
+            self.emulator.inject("pump-at-limit", active=False)
+            self.steps = 1
+        elif self.steps == 1 and now >= self.ask:
+            self.send_pg(0xEA00, dm.PGN_DM2.to_bytes(3, "little"), now, destination=pc.ADDRESS)
+            self.steps = 2
+
+
+def test_dm2_on_request_holds_the_pumps_fault_once_it_has_gone():
+    emulator = build_machine_emulator("excavator", faults=["pump-at-limit"])
+    commander = Requester(emulator, end=0.6, ask=0.9)
+    _run(emulator, commander, 1.2)
+    dm1 = [dm.parse_dm(m.data)[1] for m in commander.from_source(dm.PGN_DM1, pc.ADDRESS)]
+    assert [d.key for d in dm1[0]] == [pc.PUMP_FLOW_DTC] and dm1[-1] == []           # active, then gone (on change)
+    dm2 = [dm.parse_dm(m.data)[1] for m in commander.from_source(dm.PGN_DM2, pc.ADDRESS)]
+    assert len(dm2) == 1 and [(d.key, d.occurrences) for d in dm2[0]] == [(pc.PUMP_FLOW_DTC, 1)]
+    assert emulator.plant.params.pump.max_flow == pytest.approx(build_machine_emulator("excavator").plant.params.pump.max_flow)
