@@ -91,8 +91,11 @@ class MachineEmulator:
         return {name: node for name, node in self.nodes.items() if isinstance(node, J1939Ecu)}
 
     def inject(self, fault: str | MachineFault, active: bool = True) -> MachineFault:
-        """Start (or end) ``fault`` (``KIND:FUNCTION`` or ``KIND``, :mod:`.emulator_faults`) now."""
+        """Start (or end) ``fault`` (``KIND:FUNCTION`` or ``KIND``, :mod:`.emulator_faults`) now; a fault
+        already in that state stays as it is."""
         parsed = parse_fault(fault, self.plant.params)
+        if (parsed in self.faults) == active:
+            return parsed
         if parsed.function is None:
             self.pump.inject(parsed.kind, active)
         else:
@@ -100,10 +103,7 @@ class MachineEmulator:
             self.valves[section].inject(parsed.kind, active)
             if parsed.kind == "leaking-compensator":
                 self._leak(parsed.function, active)
-        if active and parsed not in self.faults:
-            self.faults.append(parsed)
-        elif not active and parsed in self.faults:
-            self.faults.remove(parsed)
+        (self.faults.append if active else self.faults.remove)(parsed)
         return parsed
 
     def _leak(self, name: str, active: bool) -> None:

@@ -273,3 +273,15 @@ def test_dm2_on_request_holds_the_pumps_fault_once_it_has_gone():
     dm2 = [dm.parse_dm(m.data)[1] for m in commander.from_source(dm.PGN_DM2, pc.ADDRESS)]
     assert len(dm2) == 1 and [(d.key, d.occurrences) for d in dm2[0]] == [(pc.PUMP_FLOW_DTC, 1)]
     assert emulator.plant.params.pump.max_flow == pytest.approx(build_machine_emulator("excavator").plant.params.pump.max_flow)
+
+
+def test_a_fault_injected_twice_acts_once_and_ending_it_restores_the_section():
+    emulator = build_machine_emulator("excavator")
+    own = emulator.plant.params.function("boom")
+    for _ in range(2):
+        emulator.inject("leaking-compensator:boom")
+    assert emulator.plant.params.function("boom").flow_a == pytest.approx(own.flow_a * 1.3)
+    assert [str(f) for f in emulator.faults] == ["leaking-compensator:boom"]
+    emulator.inject("leaking-compensator:boom", active=False)
+    assert emulator.plant.params.function("boom") == own and emulator.faults == []
+    assert not emulator.valves[0].diagnostics.active
