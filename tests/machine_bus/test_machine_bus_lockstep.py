@@ -1,5 +1,7 @@
 """The emulated machine in lockstep at 250 kbit/s: sections move the hydraulics, the bus reports them,
 DM1 by BAM, Commanded Address, command timeout, the pump's limits and faults."""
+import math
+
 import can
 import cantools
 import pytest
@@ -285,3 +287,16 @@ def test_a_fault_injected_twice_acts_once_and_ending_it_restores_the_section():
     emulator.inject("leaking-compensator:boom", active=False)
     assert emulator.plant.params.function("boom") == own and emulator.faults == []
     assert not emulator.valves[0].diagnostics.active
+
+
+def test_the_tractors_fixed_pump_runs_out_of_flow_and_its_fan_angle_stays_wrapped():
+    emulator = build_machine_emulator("tractor")
+    commander = SectionCommander([(0.1, 3, 100.0), (0.5, 0, 100.0), (0.5, 1, 100.0), (0.5, 2, 100.0)])
+    _run(emulator, commander, 1.2)
+    fan = [v for t, v in _decoded(commander, "POS03") if t > 0.3]
+    assert all(-math.pi <= v["Position"] <= math.pi for v in fan) and fan[-1]["Velocity"] > 50   # turning, wrapped
+    alone = [v for t, v in _decoded(commander, "PUMPS") if 0.3 < t < 0.5]
+    together = [v for t, v in _decoded(commander, "PUMPS") if t > 0.9]
+    assert not any(v["FlowLimited"] for v in alone)                # 35 l/min of its 60: the unloading valve spills
+    assert all(v["FlowLimited"] for v in together)                 # 125 l/min asked of 60
+    assert emulator.pump.reading is not None and emulator.pump.reading.displacement == 1.0   # a fixed pump
