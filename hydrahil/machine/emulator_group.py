@@ -3,13 +3,21 @@
 :class:`NodeGroup` ticks at its fastest member's period and ticks every member on its
 own clock (its period, drift and phase: the member's due times, not the group's ticks).
 A frame a member sends goes to the bus and to every other member, as a bus delivers it
-to all but its sender; a frame from the bus goes to every member.
+to all but its sender; a frame from the bus goes to every member, except the group's own
+frames coming back (a python-can ``udp_multicast`` bus hears its own transmissions): a
+frame equal in identifier and data to one of the last :data:`ECHO_WINDOW` sent is taken
+for that echo once.
 """
 from __future__ import annotations
+
+from collections import Counter, deque
 
 import can
 
 from hydrahil.bus.node import Clock, Send, TickedNode, not_started
+
+#: Frames sent whose echo the group still expects, at most.
+ECHO_WINDOW = 256
 
 
 class NodeGroup(TickedNode):
@@ -33,6 +41,9 @@ class NodeGroup(TickedNode):
         self._due = [0.0] * len(self._nodes)
         self._pending: list[tuple[int, can.Message]] = []
         self._send: Send = not_started
+        self._sent: deque[tuple[int, bytes]] = deque()
+        self._unechoed: Counter[tuple[int, bytes]] = Counter()
+        self.echoes_dropped = 0
 
     def start(self, now: float, send: Send, clock: Clock | None = None) -> None:
         """Start every member at ``now`` [s]; each first ticks after its own phase."""
@@ -47,10 +58,26 @@ class NodeGroup(TickedNode):
         def send(msg: can.Message) -> None:
             self._send(msg)
             self._pending.append((index, msg))
+            key = (msg.arbitration_id, bytes(msg.data))
+            self._sent.append(key)
+            self._unechoed[key] += 1
+            if len(self._sent) > ECHO_WINDOW:
+                self._forget(self._sent.popleft())
         return send
 
+    def _forget(self, key: tuple[int, bytes]) -> None:
+        self._unechoed[key] -= 1
+        if self._unechoed[key] <= 0:
+            del self._unechoed[key]
+
     def on_frame(self, msg: can.Message, now: float) -> None:
-        """A frame from the bus, to every member."""
+        """A frame from the bus, to every member (the group's own coming back: dropped)."""
+        key = (msg.arbitration_id, bytes(msg.data))
+        if key in self._unechoed:
+            self._forget(key)
+            self._sent.remove(key)
+            self.echoes_dropped += 1
+            return
         for node in self._nodes:
             node.on_frame(msg, now)
         self._flush(now)

@@ -22,6 +22,7 @@ def run_machine_emulator(preset: str, bus: can.BusABC, duration_s: float | None,
     lateness = np.asarray(stats.lateness, dtype=float) * 1e6
     timing = {"ticks": stats.ticks, "overruns": stats.overruns, "skipped": stats.skipped,
               "member_ticks_skipped": group.skipped_ticks, "send_errors": group.send_errors,
+              "echoes_dropped": group.echoes_dropped,
               "lateness_us": {"p50": float(np.percentile(lateness, 50)), "p99": float(np.percentile(lateness, 99)),
                               "max": float(lateness.max())} if lateness.size else None}
     return {**emulator.summary(), "timing": timing}
