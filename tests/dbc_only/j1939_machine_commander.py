@@ -94,3 +94,37 @@ class MachineCommander:
         self.ca.stop()
         self.ecu.stop()
         self.ecu.disconnect()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Claim, raise the boom at 60 % for 1.5 s, then all four sections at 100 % for 1.5 s; print what it read (JSON)."""
+    import argparse
+    import json
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--dbc", required=True)
+    parser.add_argument("--interface", default="udp_multicast")
+    parser.add_argument("--channel", required=True)
+    args = parser.parse_args(argv)
+    commander = MachineCommander(args.dbc, args.channel, interface=args.interface)
+    try:
+        deadline = time.monotonic() + 20.0
+        while not (commander.claimed() and commander.read("POS00")) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        start = commander.read("POS00").get("Position")
+        commander.command(0, 60.0)
+        time.sleep(1.5)
+        raised = {"position": commander.read("POS00").get("Position"), "flow": commander.read("AV00MF")}
+        for section in range(4):
+            commander.command(section, 100.0)
+        time.sleep(1.5)
+        result = {"claimed": commander.claimed(), "start": start, "raised": raised, "pumps": commander.read("PUMPS"),
+                  "limits": [commander.read(f"AV{n:02d}EF").get("LimitStatus") for n in range(4)],
+                  "dm1": commander.dm1[-20:], "sent": commander.sent}
+    finally:
+        commander.close()
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
