@@ -22,8 +22,10 @@ from hydrahil.plants.machine import layout as L
 from hydrahil.plants.machine.plant import MachinePlant, SectionStatus, command_signal
 
 PERIOD_S = 1e-3
-#: Longest interval one tick integrates [s] (a wall-clock driver that fell behind catches up in steps).
+#: Longest interval integrated in one step [s]: a wall-clock driver that fell behind catches up in such steps.
 MAX_STEP_S = 0.02
+#: Longest interval one tick catches up [s]; beyond it the plant's time falls behind the clock (counted).
+MAX_CATCH_UP_S = 1.0
 
 
 class HydraulicsNode(TickedNode):
@@ -46,6 +48,7 @@ class HydraulicsNode(TickedNode):
         self.overruns = 0
         self.ticks = 0
         self.catch_ups = 0
+        self.time_lost_s = 0.0
         self._last: float | None = None
         self._flows: np.ndarray | None = None
 
@@ -62,7 +65,12 @@ class HydraulicsNode(TickedNode):
         dt = now - last
         if dt > MAX_STEP_S:
             self.catch_ups += 1
-            dt = MAX_STEP_S
+            if dt > MAX_CATCH_UP_S:
+                self.time_lost_s += dt - MAX_CATCH_UP_S
+                dt = MAX_CATCH_UP_S
+            while dt > MAX_STEP_S:
+                self.plant.advance(MAX_STEP_S)
+                dt -= MAX_STEP_S
         if dt > 0.0:
             self.plant.advance(dt)
             self._flows = None
@@ -90,10 +98,10 @@ class HydraulicsNode(TickedNode):
         return self.plant.state[L.PUMP_STATES + index * L.FUNCTION_STATES + entry]
 
     def summary(self) -> dict:
-        """Ticks, catch-ups, and the plant's positions and pump figures now."""
+        """Ticks, catch-ups, time lost [s], and the plant's positions and pump figures now."""
         sensors = self.plant.sensors()
         keep = ("Position", "PumpPressure", "PumpFlow", "LSPressure", "PumpDisplacement")
-        return {"ticks": self.ticks, "catch_ups": self.catch_ups, "t": self.plant.t,
+        return {"ticks": self.ticks, "catch_ups": self.catch_ups, "time_lost_s": self.time_lost_s, "t": self.plant.t,
                 **{k: v for k, v in sensors.items() if k.endswith(keep)}}
 
 

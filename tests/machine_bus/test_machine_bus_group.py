@@ -40,3 +40,14 @@ def test_members_tick_on_their_own_clocks_and_hear_each_other_once_even_over_an_
     assert 0x101 not in fast.heard and group.echoes_dropped == 33
     group.on_frame(can.Message(arbitration_id=0x101, data=bytes([1])), 0.05)  # not an echo: a frame of another node
     assert fast.heard[-1] == 0x101 and slow.heard[-1] == 0x101
+
+
+def test_hydraulics_late_on_the_wall_clock_catch_up_in_steps_and_count_what_they_lose():
+    from hydrahil.machine.emulator import build_machine_emulator
+    from hydrahil.machine.emulator_hydraulics import MAX_CATCH_UP_S
+    hydraulics = build_machine_emulator("excavator").hydraulics
+    hydraulics.start(0.0, lambda msg: None)
+    for now in (0.001, 0.002, 0.150, 0.151, 0.151 + MAX_CATCH_UP_S + 0.5):    # two stalls: 148 ms, 1.5 s
+        hydraulics.on_tick(now)
+    assert hydraulics.catch_ups == 2 and hydraulics.time_lost_s == pytest.approx(0.5)
+    assert hydraulics.plant.t == pytest.approx(0.151 + MAX_CATCH_UP_S)
