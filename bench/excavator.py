@@ -1,0 +1,157 @@
+"""``python -m bench.excavator [--seconds S] [--realtime S] [--json FILE]``: where the lockstep time of the
+emulated excavator goes, and how late its ticks are on the wall clock.
+
+The emulated machine (:func:`hydrahil.machine.emulator.build_machine_emulator`: hydraulics
+at 1 ms, four valve sections, pump controller, four position sensors, pressure sensors)
+runs in lockstep on a modelled 250 kbit/s link beside a scripted section commander (a
+digging-like cycle of the four sections). Every node's ``on_tick`` and ``on_frame`` is
+timed; what is left of the wall time is the driver and the link (arbitration, frame
+timing, delivery). Figures are CPU microseconds per simulated millisecond, one run.
+
+With ``--realtime S`` the same pair runs on the wall clock over python-can ``virtual``
+(each on its own thread, :func:`~hydrahil.runtime.realtime.run_realtime`): the emulator's
+1 ms ticks' lateness (p50, p99, max) and overruns.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from bench.machine import machine_info
+from hydrahil.bus.link import CanLink
+from hydrahil.bus.transport import open_bus
+from hydrahil.machine.emulator import build_machine_emulator
+from hydrahil.machine.emulator_commander import SectionCommander
+from hydrahil.runtime.lockstep import drive_nodes
+from hydrahil.runtime.realtime import run_realtime
+
+#: (from [s], section, signed flow [%]) of one 4 s cycle: dig, lift and swing, dump, swing back.
+CYCLE = ((0.0, 1, 80.0), (0.0, 2, 60.0), (0.0, 0, -20.0), (1.0, 0, 70.0), (1.0, 1, 0.0), (1.0, 2, 0.0),
+         (1.0, 3, 50.0), (2.0, 0, 0.0), (2.0, 3, 0.0), (2.0, 2, -80.0), (2.0, 1, -60.0), (3.0, 3, -50.0),
+         (3.0, 2, 0.0), (3.0, 1, 0.0), (3.0, 0, -40.0))
+CYCLE_S = 4.0
+START = {"boom": 0.6, "arm": 0.5, "bucket": 0.4}
+
+
+def script(seconds: float) -> list[tuple[float, int, float]]:
+    """The cycle repeated over ``seconds``, from 0.1 s on."""
+    steps = []
+    start = 0.1
+    while start < seconds:
+        steps += [(start + t, section, percent) for t, section, percent in CYCLE]
+        start += CYCLE_S
+    return steps
+
+
+class Timed:
+    """Adds the time spent in a node's ``on_tick`` and ``on_frame`` to ``spent[part]``."""
+
+    def __init__(self, node, part: str, spent: dict[str, float]):
+        self.node, self.part, self.spent = node, part, spent
+        node.on_tick = self._timed(node.on_tick)
+        node.on_frame = self._timed(node.on_frame)
+
+    def _timed(self, call: Callable) -> Callable:
+        clock, spent, part = time.perf_counter, self.spent, self.part
+
+        def timed(*args):
+            t0 = clock()
+            call(*args)
+            spent[part] += clock() - t0
+        return timed
+
+
+def part_of(name: str) -> str:
+    """The part a node of the emulator belongs to."""
+    if name == "hydraulics":
+        return "hydraulics"
+    return "valves" if name.startswith("valve") else "sensors and pump"
+
+
+def measure(seconds: float, seed: int = 0) -> dict:
+    """One lockstep run of ``seconds`` simulated: microseconds per simulated ms per part, frames, real-time factor."""
+    emulator = build_machine_emulator("excavator", seed=seed, positions=START)
+    commander = SectionCommander(script(seconds), keep=False)
+    spent = {"hydraulics": 0.0, "valves": 0.0, "sensors and pump": 0.0, "commander": 0.0}
+    for name, node in emulator.nodes.items():
+        Timed(node, part_of(name), spent)
+    Timed(commander, "commander", spent)
+    link = CanLink(250_000)
+    t0 = time.perf_counter()
+    drive_nodes({**emulator.nodes, "controller": commander}, link, seconds)
+    wall = time.perf_counter() - t0
+    per_ms = 1e6 / (seconds * 1e3)
+    parts = {part: s * per_ms for part, s in spent.items()}
+    parts["driver and link"] = (wall - sum(spent.values())) * per_ms
+    frames = sum(link.sent.values())
+    return {"simulated_s": seconds, "wall_s": wall, "real_time_factor": seconds / wall,
+            "us_per_simulated_ms": parts, "total_us_per_simulated_ms": wall * per_ms,
+            "frames": frames, "frames_per_s": frames / seconds, "bus_busy": link.busy_time_s / seconds,
+            "boom_position_m": emulator.plant.sensors()["BoomPosition"]}
+
+
+def measure_realtime(seconds: float, seed: int = 0) -> dict:
+    """The emulator and the commander on the wall clock for ``seconds``: the emulator's tick lateness [us]."""
+    emulator = build_machine_emulator("excavator", seed=seed, positions=START)
+    commander = SectionCommander(script(seconds), keep=False)
+    channel = f"bench-excavator-{os.getpid()}"
+    buses = [open_bus("virtual", channel), open_bus("virtual", channel)]
+    group = emulator.group()
+    results: dict = {}
+    threads = [threading.Thread(target=lambda: results.__setitem__("emulator", run_realtime(group, buses[0], seconds))),
+               threading.Thread(target=lambda: results.__setitem__("commander", run_realtime(commander, buses[1],
+                                                                                             seconds)))]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    for bus in buses:
+        bus.shutdown()
+    stats = results["emulator"]
+    late = np.asarray(stats.lateness, dtype=float) * 1e6
+    return {"seconds": seconds, "ticks": stats.ticks, "overruns": stats.overruns, "skipped": stats.skipped,
+            "lateness_us": {"p50": float(np.percentile(late, 50)), "p99": float(np.percentile(late, 99)),
+                            "max": float(late.max())},
+            "claimed": all(d.claim.state == "claimed" for d in emulator.devices.values())}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m bench.excavator", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seconds", type=float, default=10.0, help="simulated time [s] (default 10)")
+    parser.add_argument("--realtime", type=float, default=0.0, metavar="S",
+                        help="also run S seconds on the wall clock (python-can virtual) and report tick lateness")
+    parser.add_argument("--json", type=Path, help="also write the figures to this file")
+    args = parser.parse_args(argv)
+    if not args.seconds > 0:
+        print("error: --seconds must be > 0", file=sys.stderr)
+        return 2
+    build_machine_emulator("excavator").plant.advance(1e-3)   # compiled kernels loaded before timing
+    result = measure(args.seconds)
+    print(f"excavator emulator, lockstep at 250 kbit/s: {result['simulated_s']:.1f} s simulated in "
+          f"{result['wall_s']:.2f} s wall ({result['real_time_factor']:.1f}x real time), "
+          f"{result['frames_per_s']:.0f} frames/s, bus busy {100 * result['bus_busy']:.1f} %")
+    for part, us in result["us_per_simulated_ms"].items():
+        print(f"  {part:<18} {us:7.1f} us per simulated ms")
+    print(f"  {'total':<18} {result['total_us_per_simulated_ms']:7.1f} us per simulated ms")
+    figures = {"lockstep": result}
+    if args.realtime > 0:
+        live = figures["realtime"] = measure_realtime(args.realtime)
+        late = live["lateness_us"]
+        print(f"real time, python-can virtual, {live['seconds']:.1f} s: {live['ticks']} ticks of 1 ms, lateness "
+              f"p50 {late['p50']:.0f} us, p99 {late['p99']:.0f} us, max {late['max']:.0f} us, "
+              f"{live['overruns']} overruns, {live['skipped']} skipped")
+    if args.json:
+        args.json.write_text(json.dumps({**figures, "machine": machine_info()}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
