@@ -39,6 +39,7 @@ LAYERS = (
     ("stimulus",),        # plant inputs, parameters, references and faults scheduled over a run
     ("monitor",),         # the live stream of running nodes and the terminal dashboard that reads it
     ("devices",),         # CANopen devices (CiA 408 valve, 406 encoder, 402 drive) and their master
+    ("machine",),         # the whole machine on one J1939 bus: emulated devices and the machine controller
     ("sim",),
     ("run_spec",),        # one run described once: builds nodes, link, bus, faults
     ("lockstep_run",),    # one lockstep run of a spec: the compiled loop or the nodes, faults attached
