@@ -79,7 +79,25 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     common.add_rest_bus_arguments(parser)
     common.add_device_arguments(parser, "both")
     common.add_stream_arguments(parser)
+    add_machine_arguments(parser)
     parser.set_defaults(run=run)
+
+
+def add_machine_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--machine PRESET``, ``--mode``, ``--lockstep``: the whole machine on one J1939 bus."""
+    group = parser.add_argument_group("a whole machine (--machine)")
+    group.add_argument("--machine", default=None, metavar="PRESET", choices=("excavator", "tractor"),
+                       help="run the emulated machine (every valve section, pump, sensors), two joysticks with "
+                            "the preset's cycle and the machine controller on a 250 kbit/s J1939 bus "
+                            "(excavator or tractor); the summary gives per function the tracking error, the "
+                            "time its section was flow limited and ITSE over CAN / ITSE of the ideal loop. "
+                            "--fault then takes KIND:FUNCTION[@START_S[-END_S]] (stuck-spool, lost-command, "
+                            "leaking-compensator) or pump-at-limit[@START_S[-END_S]]; --plot draws the cycle")
+    group.add_argument("--mode", choices=("closed-loop", "operator"), default="closed-loop",
+                       help="with --machine: the controller follows the cycle's positions (closed-loop, default) "
+                            "or maps the joysticks to the sections (operator)")
+    group.add_argument("--lockstep", action="store_true",
+                       help="with --machine: lockstep on the modelled link (as --clock virtual)")
 
 
 def add_link_arguments(parser: argparse.ArgumentParser) -> None:
@@ -98,6 +116,8 @@ def add_link_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.machine is not None:
+        return run_machine(args)
     if args.report is not None:
         check_report_folder(args.report)
     spec = common.run_spec(args)
@@ -124,6 +144,21 @@ def run(args: argparse.Namespace) -> int:
     with common.live_stream(args, {"controller": controller, **devices, **common.rest_bus_members(rest)}):
         summary = run_wall_clock(spec, plant, controller, devices, rest, replay)
     return finish(summary, plant, controller, args, rest)
+
+
+def run_machine(args: argparse.Namespace) -> int:
+    """``demo --machine``: the run, its summary, its figure; 1 with an ``error:`` line when it did not do its job."""
+    from hydrahil.machine.demo_run import machine_demo_outcome, run_machine_demo
+
+    lockstep = args.lockstep or args.clock == "virtual"
+    duration = None if args.duration == spec_default("duration_s") else args.duration
+    plot = None if args.plot.lower() == "none" else Path(args.plot)
+    summary = run_machine_demo(args.machine, args.mode, lockstep, args.fault, args.seed, duration, plot)
+    common.emit_summary(summary, args.json, "demo --machine")
+    code, error = machine_demo_outcome(summary)
+    if error is not None:
+        print(f"error: {error}", file=sys.stderr)
+    return code
 
 
 def check_report_folder(text: str) -> None:

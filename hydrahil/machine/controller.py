@@ -15,9 +15,12 @@
   reports its limit (:mod:`.controller_laws`);
 - in both: a section whose DM1 lists an active DTC is blocked until its DM1 no longer does;
   a section reporting exit code 5 *remote command timeout* is sent block (its way out of
-  the latched fail-safe) and followed again once it reports no reason; a function whose
-  POSnn stays away longer than ``stale_s`` or reports a sensor error is blocked (closed
-  loop) until fresh positions return. Each reaction is counted and logged with its time.
+  the latched fail-safe, repeated every 100 ms until heard) and followed again once it
+  reports no reason; a function whose POSnn stays away longer than ``stale_s`` or reports a
+  sensor error is blocked (closed loop) until fresh positions return; while the pump's DM1
+  lists a DTC, the common scale takes the flow the pump delivered at its limit (the
+  highest PUMPS ``PumpFlow`` with ``FlowLimited`` since the DTC came) instead of its full
+  flow. Each reaction is counted and logged with its time.
 """
 from __future__ import annotations
 
@@ -33,6 +36,7 @@ from hydrahil.devices import aux_valve as av
 from hydrahil.devices import joystick as js
 from hydrahil.errors import ConfigError
 from hydrahil.machine import controller_laws as laws
+from hydrahil.machine.controller_loop import MachineLaw
 from hydrahil.machine.controller_reference import MachineReference
 from hydrahil.plants.machine.parameters import MachineParams
 
@@ -97,7 +101,7 @@ class MachineController(J1939Ecu):
     mode : str
         ``operator`` or ``closed-loop``.
     reference : MachineReference, optional
-        Closed loop: positions to follow (required there).
+        Positions to follow (required in closed loop; in operator mode only recorded beside).
     pattern : mapping, optional
         Operator: function -> (joystick, axis) (default :func:`~.controller_laws.joystick_pattern`).
     function_laws : mapping, optional
@@ -130,12 +134,10 @@ class MachineController(J1939Ecu):
                          label="machine-controller")
         self.params, self.mode, self.reference = params, mode, reference
         self.pattern = dict(pattern or laws.joystick_pattern(params.names))
-        self.laws = dict(function_laws or laws.default_laws(params))
+        self.law = MachineLaw(params, reference, function_laws, period_s) \
+            if mode == "closed-loop" and reference is not None else None
         self.deadband_percent, self.stale_s = deadband_percent, stale_s
         self.joysticks = dict(joysticks or JOYSTICK_ADDRESSES)
-        self.motors = {f.name for f in params.functions if f.is_motor}
-        self.flows = laws.rated_flows(params)
-        self.pump_l_min = laws.pump_flow_l_min(params)
         self.functions = {name: FunctionState(n, av.FIRST_ADDRESS + n) for n, name in enumerate(params.names)}
         messages = av.matrix_messages()
         self.command_layouts = [av.RawLayout(messages[f"AV{n:02d}C"]) for n in range(len(params.names))]
@@ -148,16 +150,18 @@ class MachineController(J1939Ecu):
                                  | {av.PGN_ESTIMATED + k for k in range(n)} | {PGN_POSITION + k for k in range(n)})
         self.axes: dict[str, tuple[float, dict[str, int]]] = {}   # joystick -> (time, raw BJM1 fields)
         self.pump_flow_limited = False
-        self.pump_flow_l_min_now = 0.0
+        self.pump_address: int | None = None
+        self.pump_dtcs: set[tuple[int, int]] = set()
+        self.pump_available_l_min: float | None = None   # None: the pump's full flow
         self.start_time: float | None = None
         self.scale = 1.0
         self.counts = {"commands_sent": 0, "dtc_blocks": 0, "dtc_releases": 0, "timeouts_seen": 0,
                        "timeouts_unlatched": 0, "stale_blocks": 0, "sensor_recoveries": 0, "axis_faults": 0,
-                       "joystick_lost": 0, "scaled_ticks": 0, "held_integrator_ticks": 0, "ticks": 0}
+                       "joystick_lost": 0, "pump_dtcs": 0, "scaled_ticks": 0, "held_integrator_ticks": 0, "ticks": 0}
         self.events: list[tuple[float, str, str]] = []
-        self.record: dict[str, list[float]] = {"t": [], "scale": []}
+        self.record: dict[str, list[float]] = {"t": [], "scale": [], "pump_flow_limited": []}
         for name in params.names:
-            self.record |= {f"{name}_position": [], f"{name}_reference": [], f"{name}_command": []}
+            self.record |= {f"{name}_{what}": [] for what in ("position", "reference", "command", "limited")}
 
     # -- what it hears -----------------------------------------------------------------------------
     def on_message(self, message: Received) -> None:
@@ -171,8 +175,10 @@ class MachineController(J1939Ecu):
             self._on_position(self.params.names[pgn - PGN_POSITION], message)
         elif pgn == PGN_PUMP_STATUS:
             values = decoded(self.pump_layout, message.data)
+            self.pump_address = message.source
             self.pump_flow_limited = values["FlowLimited"] >= 0.5
-            self.pump_flow_l_min_now = values["PumpFlow"]
+            if self.pump_dtcs and self.pump_flow_limited:
+                self.pump_available_l_min = max(self.pump_available_l_min or 0.0, values["PumpFlow"])
         elif av.PGN_ESTIMATED <= pgn < av.PGN_ESTIMATED + len(self.functions):
             self._on_estimated(self.params.names[pgn - av.PGN_ESTIMATED], message)
         elif pgn == dm.PGN_DM1:
@@ -202,14 +208,24 @@ class MachineController(J1939Ecu):
             self._log(message.time, name, "section unlatched: commands resume")
 
     def _on_dm1(self, message: Received) -> None:
+        if message.source == self.pump_address:
+            active = {d.key for d in dm.parse_dm(message.data)[1]}
+            if active and not self.pump_dtcs:
+                self.counts["pump_dtcs"] += 1
+                self._log(message.time, "pump", f"DM1 {self._keys(active)} active: scale to the flow it delivers")
+            elif self.pump_dtcs and not active:
+                self.pump_available_l_min = None
+                self._log(message.time, "pump", "DM1 clear: scale to its full flow")
+            self.pump_dtcs = active
+            return
         for name, state in self.functions.items():
             if message.source != state.address:
                 continue
             own_timeout = dm.section_spn_fmi(state.section, dm.COMMAND_TIMEOUT_DTC)
             active = {d.key for d in dm.parse_dm(message.data)[1]} - {own_timeout}
-            for key in sorted(active - state.dtcs):
+            if active - state.dtcs:
                 self.counts["dtc_blocks"] += 1
-                self._log(message.time, name, f"DM1 SPN {key[0]} FMI {key[1]} active: section blocked")
+                self._log(message.time, name, f"DM1 {self._keys(active - state.dtcs)} active: section blocked")
             if state.dtcs and not active:
                 self.counts["dtc_releases"] += 1
                 self._log(message.time, name, "DM1 clear: section released")
@@ -219,19 +235,17 @@ class MachineController(J1939Ecu):
     def device_tick(self, now: float) -> None:
         """One law step: the commands of every function, then AVnnC where due."""
         self.counts["ticks"] += 1
-        if self.start_time is None and (self.mode == "operator" or all(
-                s.position is not None for s in self.functions.values())):
-            self.start_time = now   # the reference's time 0: the first tick with every position at hand
+        if self.start_time is None and (all(side in self.axes for side in self.joysticks) if self.mode == "operator"
+                                        else all(s.position is not None for s in self.functions.values())):
+            self.start_time = now   # the reference's time 0: every joystick, or every position, heard
         commands = self._operator(now) if self.mode == "operator" else self._closed_loop(now)
         for name, percent in commands.items():
             state = self.functions[name]
             if state.dtcs or state.unlatching:
                 percent = 0.0
-                if self.mode == "closed-loop":
-                    self.laws[name].reset()
             state.command = percent
             self._send_command(name, state, percent, now)
-        self._keep(now, commands)
+        self._keep(now)
 
     def _operator(self, now: float) -> dict[str, float]:
         commands = {}
@@ -258,11 +272,10 @@ class MachineController(J1939Ecu):
         return commands
 
     def _closed_loop(self, now: float) -> dict[str, float]:
-        assert self.reference is not None, "the closed loop has a reference"
+        assert self.law is not None, "the closed loop has a law"
         if self.start_time is None:
             return dict.fromkeys(self.functions, 0.0)
-        t = now - self.start_time
-        raw, errors = {}, {}
+        positions = {}
         for name, state in self.functions.items():
             fresh = state.position is not None and now - state.position_time <= self.stale_s
             if not fresh and not state.stale and state.position is not None:
@@ -272,21 +285,17 @@ class MachineController(J1939Ecu):
                 self.counts["sensor_recoveries"] += 1
                 self._log(now, name, "position back: closed loop resumes")
             state.stale = not fresh and state.position is not None
-            if not fresh or state.dtcs or state.unlatching:
-                continue
-            assert state.position is not None, "fresh means a position was heard"
-            target, target_rate = self.reference.at(name, t)
-            error = target - state.position
-            errors[name] = laws.wrapped(error) if name in self.motors else error
-            raw[name] = self.laws[name].raw(errors[name], target_rate)
-        self.scale = laws.common_scale(raw, self.flows, self.pump_l_min)
-        held = self.scale < 1.0 or self.pump_flow_limited or any(s.limited for s in self.functions.values())
+            if fresh and not state.dtcs and not state.unlatching:
+                assert state.position is not None, "fresh means a position was heard"
+                positions[name] = state.position
+            else:
+                self.law.laws[name].reset()
+        limited = self.pump_flow_limited or any(s.limited for s in self.functions.values())
+        commands = self.law.step(now - self.start_time, positions, limited, self.pump_available_l_min)
+        self.scale = self.law.scale
         self.counts["scaled_ticks"] += self.scale < 1.0
-        self.counts["held_integrator_ticks"] += held
-        if not held:
-            for name, error in errors.items():
-                self.laws[name].integrate(error, self.period_s)
-        return {name: self.scale * raw.get(name, 0.0) for name in self.functions}
+        self.counts["held_integrator_ticks"] += self.law.held
+        return {name: commands.get(name, 0.0) for name in self.functions}
 
     def _send_command(self, name: str, state: FunctionState, percent: float, now: float) -> None:
         layout = self.command_layouts[state.section]
@@ -303,15 +312,25 @@ class MachineController(J1939Ecu):
             state.sent, state.sent_at = command, now
             self.counts["commands_sent"] += 1
 
-    def _keep(self, now: float, commands: Mapping[str, float]) -> None:
-        t = now - (self.start_time or now)
-        self.record["t"].append(now)
-        self.record["scale"].append(self.scale)
+    def _keep(self, now: float) -> None:
+        """One row of :attr:`record` per tick from the reference's start: time since then [s],
+        scale, flow limits, and per function position, reference [m or rad], command [%]."""
+        if self.start_time is None:
+            return
+        t = now - self.start_time
+        row = self.record
+        row["t"].append(t)
+        row["scale"].append(self.scale)
+        row["pump_flow_limited"].append(float(self.pump_flow_limited))
         for name, state in self.functions.items():
-            target = self.reference.at(name, t)[0] if self.reference is not None else math.nan
-            self.record[f"{name}_position"].append(math.nan if state.position is None else state.position)
-            self.record[f"{name}_reference"].append(target)
-            self.record[f"{name}_command"].append(state.command)
+            row[f"{name}_position"].append(math.nan if state.position is None else state.position)
+            row[f"{name}_reference"].append(self.reference.position_at(name, t) if self.reference else math.nan)
+            row[f"{name}_command"].append(state.command)
+            row[f"{name}_limited"].append(float(state.limited))
+
+    @staticmethod
+    def _keys(keys: set[tuple[int, int]]) -> str:
+        return ", ".join(f"SPN {spn} FMI {fmi}" for spn, fmi in sorted(keys))
 
     def _log(self, now: float, name: str, what: str) -> None:
         self.events.append((now, name, what))

@@ -1,5 +1,6 @@
 """What the machine controller computes, apart from the bus: joystick patterns and deadband,
-the per-function P/PI law and the common scale that keeps the machine on its path.
+the per-function P/PI law and the common scale that keeps the machine on its path
+(:class:`~.controller_loop.MachineLaw` runs them over the whole machine).
 
 The saturation rule (:func:`common_scale`): the raw commands of all functions are scaled by
 one factor ``s = min(1, 100 / max |u_i|, Q_pump / sum |u_i| Q_rated_i / 100)``, so that no
@@ -25,8 +26,11 @@ ISO_EXCAVATOR = {"swing": (LEFT, "x"), "arm": (LEFT, "y"), "boom": (RIGHT, "y"),
 #: The tractor's remote valves on two joysticks: loader lift and tilt left, top link and fan right.
 TRACTOR_PATTERN = {"lift": (LEFT, "y"), "tilt": (LEFT, "x"), "top_link": (RIGHT, "y"), "fan": (RIGHT, "x")}
 DEADBAND_PERCENT = 5.0
-#: Closed-loop bandwidth the default gains give each function [rad/s].
-BANDWIDTH_RAD_S = 6.0
+#: Crossover the default gains give a cylinder and a positioned motor [rad/s]: well under the
+#: loads' hydraulic resonances (the swing's is near 15 rad/s), on top of the feed-forward.
+CYLINDER_BANDWIDTH_RAD_S, MOTOR_BANDWIDTH_RAD_S = 1.0, 0.5
+#: Integral corner as a share of the crossover [-].
+INTEGRAL_SHARE = 0.2
 
 
 def joystick_pattern(names: Sequence[str]) -> dict[str, tuple[str, str]]:
@@ -52,9 +56,9 @@ def deadband(percent: float, band_percent: float = DEADBAND_PERCENT) -> float:
 
 @dataclass
 class FunctionLaw:
-    """A PI law with velocity feed-forward for one function.
+    """A PI law with feed-forward for one function.
 
-    ``u = feedforward * ff_gain + kp * e + ki * integral(e)`` [% of rated flow], ``e`` in m or rad.
+    ``u = ff_gain * feedforward + kp * e + ki * integral(e)`` [% of rated flow], ``e`` in m or rad.
 
     Attributes
     ----------
@@ -62,24 +66,20 @@ class FunctionLaw:
         Proportional gain [% per m or per rad].
     ki : float
         Integral gain [% per m s or per rad s]; 0: a P law.
-    rate_per_percent : float
-        Speed of the function per percent of command at the rated drop [m/s or rad/s per %]:
-        turns the reference's velocity into its feed-forward command.
     ff_gain : float
-        Share of the velocity feed-forward [-].
+        Share of the reference's feed-forward command [-].
     integral : float
         The integrator's state [m s or rad s].
     """
 
     kp: float
     ki: float
-    rate_per_percent: float
     ff_gain: float = 1.0
     integral: float = 0.0
 
-    def raw(self, error: float, reference_rate: float) -> float:
-        """The command before scaling [%]: ``error`` [m or rad], ``reference_rate`` [m/s or rad/s]."""
-        return self.ff_gain * reference_rate / self.rate_per_percent + self.kp * error + self.ki * self.integral
+    def raw(self, error: float, feedforward: float) -> float:
+        """The command before scaling [%]: ``error`` [m or rad], ``feedforward`` [%]."""
+        return self.ff_gain * feedforward + self.kp * error + self.ki * self.integral
 
     def integrate(self, error: float, dt: float) -> None:
         """Add ``error * dt`` to the integrator (called only while nothing saturates)."""
@@ -96,15 +96,18 @@ def rate_per_percent(params: MachineParams, name: str) -> float:
     return f.flow_a / f.area_a / 100.0
 
 
-def default_laws(params: MachineParams, bandwidth_rad_s: float = BANDWIDTH_RAD_S,
-                 integral: bool = True) -> dict[str, FunctionLaw]:
-    """One law per function: ``kp`` puts the loop's crossover at ``bandwidth_rad_s``, ``ki`` a fifth
-    of it lower (``integral`` False: P laws)."""
+def default_laws(params: MachineParams, integral: bool = True) -> dict[str, FunctionLaw]:
+    """One law per function: ``kp`` puts the loop's crossover at the bandwidth of its kind, ``ki``
+    its corner at :data:`INTEGRAL_SHARE` of it (``integral`` False: P laws). A motor without a joint
+    (a fan, an auger) is a speed function with no position to hold: feed-forward alone."""
     laws = {}
-    for name in params.names:
-        rate = rate_per_percent(params, name)
-        kp = bandwidth_rad_s / rate
-        laws[name] = FunctionLaw(kp=kp, ki=kp * bandwidth_rad_s / 5.0 if integral else 0.0, rate_per_percent=rate)
+    for f in params.functions:
+        if f.is_motor and not f.joint:
+            laws[f.name] = FunctionLaw(kp=0.0, ki=0.0)
+            continue
+        bandwidth = MOTOR_BANDWIDTH_RAD_S if f.is_motor else CYLINDER_BANDWIDTH_RAD_S
+        kp = bandwidth / rate_per_percent(params, f.name)
+        laws[f.name] = FunctionLaw(kp=kp, ki=kp * bandwidth * INTEGRAL_SHARE if integral else 0.0)
     return laws
 
 

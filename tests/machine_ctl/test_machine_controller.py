@@ -156,25 +156,26 @@ def test_dm1_blocks_the_function_until_clear_and_a_timeout_is_unlatched_by_block
     assert any(f"SPN {leak[0]} FMI {leak[1]} active" in e for e in events)
 
 
-def _ramp_reference(rate=0.05, duration=3.0):
-    t = np.linspace(0.0, duration, 301)
+def _ramp_reference(rate=0.05, duration=4.0):
+    t = np.linspace(0.0, duration, 401)
     positions = {name: 0.5 + rate * t for name in NAMES}
-    return MachineReference(t, positions, {name: np.full_like(t, rate) for name in NAMES})
+    feedforward = {name: np.full_like(t, rate / laws.rate_per_percent(PARAMS, name)) for name in NAMES}
+    return MachineReference(t, positions, feedforward)
 
 
 def test_closed_loop_follows_the_reference_and_a_silent_sensor_blocks_its_function():
     valves = [av.AuxValveNode(n) for n in range(4)]
     source = PositionSource(valves, silent=[(1.5, 2.0)])
     controller = mc.MachineController(PARAMS, "closed-loop", _ramp_reference(), period_s=0.02)
-    _run({"controller": controller, "positions": source, **{f"valve{n}": v for n, v in enumerate(valves)}}, 3.0)
-    t = np.array(controller.record["t"])
+    _run({"controller": controller, "positions": source, **{f"valve{n}": v for n, v in enumerate(valves)}}, 4.0)
+    t = np.array(controller.record["t"]) + controller.start_time   # bus time [s]
     error = np.array(controller.record["arm_reference"]) - np.array(controller.record["arm_position"])
     settled = (t > 0.8) & (t < 1.5)
     assert np.abs(error[settled]).max() < 0.005                               # 5 mm on a 50 mm/s ramp
     assert controller.counts["stale_blocks"] == 4 and controller.counts["sensor_recoveries"] == 4
     blocked = [c for tt, c in zip(t, controller.record["arm_command"], strict=True) if 1.65 < tt < 1.95]
     assert blocked and all(c == 0.0 for c in blocked)
-    assert np.abs(error[t > 2.7]).max() < 0.01
+    assert np.abs(error[t > 3.7]).max() < 0.005                              # caught up after the gap
 
 
 @pytest.mark.parametrize("limited", [True, False])
@@ -184,10 +185,10 @@ def test_flow_limit_holds_the_integrators(limited):
     controller = mc.MachineController(PARAMS, "closed-loop", _ramp_reference(), period_s=0.02)
     _run({"controller": controller, "positions": source, **{f"valve{n}": v for n, v in enumerate(valves)}}, 1.0)
     if limited:
-        assert all(law.integral == 0.0 for law in controller.laws.values())
+        assert all(law.integral == 0.0 for law in controller.law.laws.values())
         assert controller.counts["held_integrator_ticks"] >= 35      # every tick after the first PUMPS
     else:
-        assert all(law.integral > 0.0 for law in controller.laws.values())
+        assert all(law.integral > 0.0 for law in controller.law.laws.values())
         assert controller.counts["held_integrator_ticks"] == 0
 
 
