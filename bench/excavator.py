@@ -17,6 +17,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 from bench.machine import machine_info
 from hydrahil.bus.link import CanLink
 from hydrahil.machine.emulator import build_machine_emulator
@@ -92,7 +94,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bench.excavator", description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="simulated time [s] (default 10)")
     parser.add_argument("--json", type=Path, help="also write the figures to this file")
+    parser.add_argument("--whole", action="store_true",
+                        help="the whole machine instead: the closed-loop digging cycle with joysticks and the "
+                             "machine controller in lockstep, then in real time beside a raw echo pair")
     args = parser.parse_args(argv)
+    if args.whole:
+        return main_whole(args.json)
     if not args.seconds > 0:
         print("error: --seconds must be > 0", file=sys.stderr)
         return 2
@@ -106,6 +113,79 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  {'total':<18} {result['total_us_per_simulated_ms']:7.1f} us per simulated ms")
     if args.json:
         args.json.write_text(json.dumps({"lockstep": result, "machine": machine_info()}, indent=2))
+    return 0
+
+
+
+
+def measure_whole_lockstep(seed: int = 0) -> dict:
+    """The closed-loop digging cycle of the whole excavator (every device, two joysticks, the machine
+    controller, the fault schedule's sampler) in lockstep on the modelled 250 kbit/s link: real-time
+    factor, microseconds per simulated ms per part, one run."""
+    from hydrahil.machine.demo import build_machine_demo, run_machine_lockstep
+
+    demo = build_machine_demo("excavator", "closed-loop", seed=seed)
+    spent = {"hydraulics": 0.0, "valves": 0.0, "sensors and pump": 0.0, "joysticks": 0.0, "controller": 0.0,
+             "plant sampler": 0.0}
+    for name, node in demo.emulator.nodes.items():
+        Timed(node, part_of(name), spent)
+    for joystick in demo.joysticks.values():
+        Timed(joystick, "joysticks", spent)
+    Timed(demo.controller, "controller", spent)
+    Timed(demo.schedule, "plant sampler", spent)
+    run_machine_lockstep(demo, seed)
+    per_ms = 1e6 / (demo.duration_s * 1e3)
+    parts = {part: t * per_ms for part, t in spent.items()}
+    parts["driver and link"] = (demo.wall_s - sum(spent.values())) * per_ms
+    assert demo.link is not None, "a lockstep run has its link"
+    return {"simulated_s": demo.duration_s, "wall_s": demo.wall_s, "real_time_factor": demo.duration_s / demo.wall_s,
+            "us_per_simulated_ms": parts, "frames": demo.record.frames,
+            "bus_busy": demo.link.busy_time_s / demo.duration_s}
+
+
+def measure_whole_realtime(echo_count: int = 2000) -> dict:
+    """The same cycle in real time on python-can's in-process bus (the machine as one node at 1 ms
+    ticks, joysticks and controller in threads of their own): the machine's tick lateness beside a raw
+    python-can echo pair on the virtual bus, measured in the same process just before [us]."""
+    from hydrahil.bus.transport import open_bus
+    from hydrahil.machine.demo import build_machine_demo, run_machine_realtime
+    from hydrahil.metrics.latency import echo_round_trips, percentiles_us
+
+    channel = f"bench-excavator-echo-{time.monotonic_ns()}"
+    buses = [open_bus("virtual", channel) for _ in range(2)]
+    try:
+        echo = echo_round_trips(buses[0], buses[1], count=echo_count)
+    finally:
+        for bus in buses:
+            bus.shutdown()
+    demo = run_machine_realtime(build_machine_demo("excavator", "closed-loop"))
+    machine = demo.stats["machine"]
+    lateness = percentiles_us(np.asarray(machine.lateness))
+    echo_us = percentiles_us(echo)
+    return {"seconds": demo.duration_s, "machine_ticks": machine.ticks, "machine_overruns": machine.overruns,
+            "machine_skipped": machine.skipped, "tick_lateness_us": lateness, "echo_round_trip_us": echo_us,
+            "lateness_p99_to_echo_p99": lateness["p99"] / echo_us["p99"]}
+
+
+def main_whole(json_path: Path | None) -> int:
+    """Print (and write) the whole machine's lockstep and real-time figures."""
+    from hydrahil.machine.controller_reference import profile_reference
+
+    profile_reference("excavator")   # the reference and the compiled kernels before any timing
+    lockstep = measure_whole_lockstep()
+    print(f"whole excavator, closed loop, lockstep at 250 kbit/s: {lockstep['simulated_s']:.1f} s simulated in "
+          f"{lockstep['wall_s']:.2f} s wall ({lockstep['real_time_factor']:.1f}x real time), "
+          f"bus busy {100 * lockstep['bus_busy']:.1f} %")
+    for part, us in lockstep["us_per_simulated_ms"].items():
+        print(f"  {part:<18} {us:7.1f} us per simulated ms")
+    realtime = measure_whole_realtime()
+    late, echo = realtime["tick_lateness_us"], realtime["echo_round_trip_us"]
+    print(f"whole excavator in real time, 1 ms plant ticks: tick lateness p50 {late['p50']:.0f} us, "
+          f"p99 {late['p99']:.0f} us, overruns {realtime['machine_overruns']}, skipped {realtime['machine_skipped']}; "
+          f"raw echo p50 {echo['p50']:.0f} us, p99 {echo['p99']:.0f} us")
+    if json_path:
+        json_path.write_text(json.dumps({"whole_lockstep": lockstep, "whole_realtime": realtime,
+                                         "machine": machine_info()}, indent=2))
     return 0
 
 
