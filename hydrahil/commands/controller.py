@@ -36,10 +36,23 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     common.add_device_arguments(parser, "master")
     common.add_host_arguments(parser)
     common.add_quiet_argument(parser)
+    group = parser.add_argument_group("a whole machine (--machine)")
+    group.add_argument("--machine", default=None, metavar="PRESET", choices=("excavator", "tractor"),
+                       help="be the machine controller of PRESET on a J1939 bus (dbc/iso11783_aux_valves.dbc, "
+                            "address 0x27): joysticks (operator) or the cycle's positions (closed-loop) to the "
+                            "valve sections' AVnnC; blocks a section whose DM1 lists a DTC, unlatches a timed-out "
+                            "one, blocks a function whose POSnn goes stale; summary on exit")
+    group.add_argument("--mode", choices=("closed-loop", "operator"), default="closed-loop",
+                       help="with --machine: follow the positions (closed-loop, default) or the joysticks")
+    group.add_argument("--profile", default=None, metavar="TOML",
+                       help="with --machine: the cycle to follow ([start] positions, [cycle] key frames "
+                            "[t, command %%] per function); default: the preset's own")
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.machine is not None:
+        return run_machine(args)
     spec = common.run_spec(args, record=False)  # tracking figures are kept running, no trace
     if spec.canopen:
         from hydrahil.commands import canopen_run
@@ -47,4 +60,20 @@ def run(args: argparse.Namespace) -> int:
     node = spec.controller_node()
     stats, host = common.run_on_bus(spec, node, common.status_line(args, "controller", node, "sensors"))
     common.emit_summary({**controller_summary(node, stats), "host": host}, args.json, "controller")
+    return 0
+
+
+def run_machine(args: argparse.Namespace) -> int:
+    """``--machine PRESET``: the machine controller on the bus of the bus flags; 1 with an ``error:``
+    line when it never claimed its address or never heard what it follows."""
+    import sys
+
+    from hydrahil.machine.controller_run import machine_reference, run_machine_controller
+    machine_reference(args.machine, args.mode, args.profile)   # a bad cycle file is one error before the bus opens
+    with common.bus_spec(args).open() as bus, common.stop_on_signals() as stop:
+        summary, error = run_machine_controller(args.machine, args.mode, bus, args.duration, args.profile, stop)
+    common.emit_summary(summary, args.json, "controller --machine")
+    if error is not None:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
     return 0
