@@ -121,3 +121,12 @@ def test_bad_machine_faults_are_one_error_each(text, message, capsys):
     assert cli.main(["demo", "--machine", "excavator", "--lockstep", "--fault", text]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error:") and message in err[0]
+
+
+def test_real_time_on_the_virtual_bus_tracks_and_reports_the_machines_tick_lateness():
+    summary = run_machine_demo("excavator", "closed-loop", lockstep=False, duration_s=4.0)
+    assert summary["clock"] == "realtime" and summary["controller"]["commands_sent"] > 100
+    assert summary["functions"]["arm"]["rms_error_milli"] < 15.0           # the dig, over a loaded host's bus
+    assert summary["machine_tick_lateness_p50_us"] < summary["machine_tick_lateness_p99_us"]
+    assert summary["controller"]["timeouts_seen"] == summary["controller"]["dtc_blocks"] == 0
+    assert 0.2 < summary["bus_load_mean"] < 0.7
