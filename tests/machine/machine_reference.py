@@ -16,6 +16,12 @@ def root(dp, lam):
     return dp / (dp * dp + lam * lam) ** 0.25
 
 
+def smoothstep(r):
+    """0 at r <= 0, 1 at r >= 1, 3 r^2 - 2 r^3 between (slope 0 at both ends)."""
+    r = min(max(r, 0.0), 1.0)
+    return r * r * (3 - 2 * r)
+
+
 def points(machine, x_boom, x_arm, x_bucket):
     """``(x, y, mass)`` of the centres of mass of boom, arm, bucket and of the payload in the
     vertical plane [m, m, kg], from the swing axis."""
@@ -68,7 +74,7 @@ def rhs(t, y, u, machine):
         else:
             spools.append(target)
     loads = [y[PUMP_STATES + i * FUNCTION_STATES + (2 if s >= 0 else 3)] for i, s in enumerate(spools)]
-    p_ls = max([0.0] + [p for p, s in zip(loads, spools, strict=True) if abs(s) >= machine.ls_threshold])
+    p_ls = max([0.0] + [smoothstep(abs(s) / machine.ls_threshold) * p for p, s in zip(loads, spools, strict=True)])
     roles = {f.joint: i for i, f in enumerate(machine.functions) if f.joint}
     if machine.linkage is not None:
         xs = [y[PUMP_STATES + roles[r] * FUNCTION_STATES] for r in ("boom", "arm", "bucket")]

@@ -133,3 +133,27 @@ def test_the_plant_engine_runs_the_machine():
     assert len(trace) == 200 and not engine.diverged
     assert signals["BoomPosition"] > START["excavator"]["boom"] and signals["PumpPressure"] > 100.0
     assert trace[-1, 1 + plant.state_names.index("boom_x")] == signals["BoomPosition"]
+
+
+def test_flows_and_section_statuses_follow_state_and_commands():
+    """The flow array advance leaves is what evaluating the state gives, and it is evaluated anew once
+    the state or an ideal spool's command changes; every section's status at once equals each alone."""
+    params = preset("tractor")
+    params = params.with_overrides(functions=tuple(f.with_overrides(spool_lag=0.0) for f in params.functions))
+    plant = MachinePlant(params, START["tractor"])
+    plant.apply_command({"TiltCommand": 60.0, "FanCommand": 80.0})
+    for _ in range(20):
+        plant.advance(1e-3)
+
+    def fresh():
+        return evaluated(plant.state, plant.commands, params.values)[1]
+
+    assert np.array_equal(plant.flows(), fresh())
+    plant.set_section("top_link", -50.0)   # an ideal spool follows its command at once
+    assert np.array_equal(plant.flows(), fresh())
+    plant.state = [*plant.state[:-2], plant.state[-2] + 5e5, plant.state[-1]]   # the fan's port B
+    assert np.array_equal(plant.flows(), fresh())
+    statuses = plant.section_statuses()
+    assert list(statuses) == list(params.names)
+    assert statuses == {name: plant.section_status(name) for name in params.names}
+    assert statuses["top_link"].command == -50.0 and statuses["top_link"].flow < 0.0

@@ -50,6 +50,15 @@ def load_pressure(spool: float, pa: float, pb: float) -> float:
 
 
 @jitable
+def ls_weight(spool: float, threshold: float) -> float:
+    """Share [-] of its load pressure a section passes to the LS network at opening ``spool``: its LS
+    port opens over the first ``threshold`` of the spool's travel, ``3 r^2 - 2 r^3`` of
+    ``r = |spool| / threshold`` (slope 0 at both ends, so that no integrator step meets a jump), then 1."""
+    opened = smaller(abs(spool) / threshold, 1.0)
+    return opened * opened * (3.0 - 2.0 * opened)
+
+
+@jitable
 def above(p: float, setting: float, gain: float) -> float:
     """Flow of a relief or unloading valve [m^3/s]: ``gain`` times the pressure above ``setting``."""
     return gain * larger(p - setting, 0.0)

@@ -24,10 +24,10 @@ import numpy as np
 from hydrahil.jit import Kernel, jitable, larger, smaller
 from hydrahil.plants.eha import orifice_slope
 from hydrahil.plants.end_stops import stop_at_ends
-from hydrahil.plants.integrators import substeps_for
+from hydrahil.plants.integrators import RK4_LAMBDA_H, substeps_for
 from hydrahil.plants.lag import lagged
 from hydrahil.plants.machine import layout as L
-from hydrahil.plants.machine.hydraulics import above, load_pressure, ls_controller, section_flows
+from hydrahil.plants.machine.hydraulics import above, load_pressure, ls_controller, ls_weight, section_flows
 from hydrahil.plants.machine.linkage import linkage_loads
 from hydrahil.plants.valve_cylinder import symmetric_clip
 
@@ -42,13 +42,14 @@ def spool_opening(state: np.ndarray, commands: np.ndarray, values: np.ndarray, i
 
 @jitable
 def ls_pressure(state: np.ndarray, commands: np.ndarray, values: np.ndarray) -> float:
-    """The LS network's pressure [Pa]: the highest load among sections open beyond the threshold, or tank."""
+    """The LS network's pressure [Pa]: the highest load pressure as the sections' LS ports pass it
+    (:func:`~.hydraulics.ls_weight`), or tank."""
     highest = 0.0
     for i in range(int(values[L.N_FUNCTIONS])):
         at = L.PUMP_STATES + i * L.FUNCTION_STATES
         s = spool_opening(state, commands, values, i)[0]
-        if abs(s) >= values[L.LS_THRESHOLD]:
-            highest = larger(highest, load_pressure(s, state[at + L.PRESSURE_A], state[at + L.PRESSURE_B]))
+        highest = larger(highest, ls_weight(s, values[L.LS_THRESHOLD])
+                         * load_pressure(s, state[at + L.PRESSURE_A], state[at + L.PRESSURE_B]))
     return highest
 
 
@@ -216,18 +217,26 @@ def spectral_radius(state: np.ndarray, commands: np.ndarray, values: np.ndarray,
     return worst + stiffness * valves + metering + loop
 
 
-def advance_held(state: np.ndarray, commands: np.ndarray, values: np.ndarray, dt: float) -> tuple[np.ndarray, int, bool]:
+#: |bound| h of one RK4 substep: the bound of :func:`spectral_radius` is 2 to 6 times the largest
+#: |eigenvalue| (at most 0.53 of it along moving runs), so every mode keeps |lambda| h <= 0.8, well
+#: inside RK4's stability (2.78 on the real axis); the Radau checks hold at it with margin.
+BOUND_H = 1.5
+
+
+def advance_held(state: np.ndarray, commands: np.ndarray, values: np.ndarray,
+                 dt: float) -> tuple[np.ndarray, np.ndarray, int, bool]:
     """One held-command interval of ``dt`` [s]: RK4 substeps from the spectral bound, end stops after
     each, ideal spools set to their command at the end.
 
-    Returns ``(state, substeps, touched)``: a new state array, the substep count and whether a
-    cylinder reached an end stop.
+    Returns ``(state, flows, substeps, touched)``: a new state array, the flow array of
+    :func:`evaluate` there (with ``commands``), the substep count and whether a cylinder reached
+    an end stop.
     """
     size = state_size(values)
     rates = np.empty(size)
     flows = np.empty(flow_size(values))
     evaluate(state, commands, values, rates, flows)
-    steps = substeps_for(spectral_radius(state, commands, values, flows), dt)
+    steps = substeps_for(spectral_radius(state, commands, values, flows) * (RK4_LAMBDA_H / BOUND_H), dt)
     h = dt / steps
     x = state.copy()
     stage = np.empty(size)
@@ -260,13 +269,15 @@ def advance_held(state: np.ndarray, commands: np.ndarray, values: np.ndarray, dt
     for i in range(n):
         if values[L.FUNCTIONS + i * L.FUNCTION_SIZE + L.SPOOL_LAG] == 0.0:
             x[L.PUMP_STATES + i * L.FUNCTION_STATES + L.SPOOL] = symmetric_clip(commands[i], 1.0)
-    return x, steps, touched
+    end_flows = np.empty(flow_size(values))
+    evaluate(x, commands, values, rates, end_flows)
+    return x, end_flows, steps, touched
 
 
 #: :func:`advance_held`, compiled where numba is available (see :mod:`hydrahil.jit`).
 ADVANCE_HELD = Kernel(advance_held, "(float64[::1], float64[::1], float64[::1], float64)")
 #: The same, typed for its array arguments (a :class:`~hydrahil.jit.Kernel` declares floats and tuples).
-advance_compiled: Callable[..., tuple[np.ndarray, int, bool]] = ADVANCE_HELD
+advance_compiled: Callable[..., tuple[np.ndarray, np.ndarray, int, bool]] = ADVANCE_HELD
 
 
 #: :func:`evaluate`, compiled where numba is available.

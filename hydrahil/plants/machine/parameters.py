@@ -200,7 +200,7 @@ class MachineParams(Overridable):
     beta: float = 1.2e9             # effective bulk modulus of oil and hoses [Pa]
     dp_lam: float = 1e5             # laminar transition of the orifices [Pa]
     g: float = 9.81                 # gravity [m/s^2]
-    ls_threshold: float = 0.01      # spool opening from which a section's port reaches the LS network [-]
+    ls_threshold: float = 0.05      # spool opening over which a section's LS port opens to its load [-]
 
     def __post_init__(self):
         check_numbers(self, positive=("beta", "dp_lam", "ls_threshold"), nonnegative=("g",))

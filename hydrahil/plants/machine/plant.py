@@ -3,7 +3,7 @@ command per valve section and the sections' flows and pressures out."""
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -42,8 +42,7 @@ def state_units(params: MachineParams) -> tuple[str, ...]:
     return tuple(units)
 
 
-@dataclass(frozen=True)
-class SectionStatus:
+class SectionStatus(NamedTuple):
     """What one valve section knows of itself: what a section device reports on the bus.
 
     Attributes
@@ -101,6 +100,13 @@ class MachinePlant(Plant):
         self.guard = CommandGuard({signal: (-100.0, 100.0) for signal in self.signals})
         self.end_stop = False
         self.substeps_used = 0
+        self._index = {name: i for i, name in enumerate(params.names)}
+        self._prefixes = tuple(signal.removesuffix("Command") for signal in self.signals)
+        self._lagged = tuple(f.spool_lag > 0 for f in params.functions)
+        # the flow array at (state, commands) as the last advance or flows() left it
+        self._flows: np.ndarray | None = None
+        self._flows_key = b""
+        self._flows_state: list[float] = []
         # their Python path costs about 30 ms a simulated millisecond (numba's about 0.15 ms): compiled
         # (or loaded from the cache) now rather than after the kernels' usual Python calls
         ADVANCE_HELD.resolve()
@@ -128,45 +134,67 @@ class MachinePlant(Plant):
 
     def flows(self) -> np.ndarray:
         """The flow array at the present state (:mod:`.layout`): pump, relief, unloading flows [m^3/s],
-        LS pressure [Pa], saturation flag, then per function."""
-        return evaluated(self.state, self.commands, self.params.values)[1]
+        LS pressure [Pa], saturation flag, then per function.
+
+        The one :meth:`advance` left, while state and commands are as it left them; else evaluated
+        anew (and kept for the next call). Not to be written into.
+        """
+        key = self.commands.tobytes()
+        if self._flows is None or self._flows_key != key or self._flows_state != self.state:
+            self._flows = evaluated(self.state, self.commands, self.params.values)[1]
+            self._flows_key, self._flows_state = key, list(self.state)
+        return self._flows
 
     def section_status(self, name: str, flows: np.ndarray | None = None) -> SectionStatus:
         """The section of function ``name`` now (``flows``: :meth:`flows`, when already at hand)."""
-        i = self.params.names.index(self.params.function(name).name)
-        at = L.PUMP_STATES + i * L.FUNCTION_STATES
-        flows = self.flows() if flows is None else flows
+        i = self._index.get(name)
+        if i is None:
+            i = self.params.names.index(self.params.function(name).name)   # refuses an unknown name
+        return self._status(i, self.flows() if flows is None else flows)
+
+    def section_statuses(self) -> dict[str, SectionStatus]:
+        """Every section's :meth:`section_status` now, from one flow array."""
+        flows = self.flows()
+        return {name: self._status(i, flows) for name, i in self._index.items()}
+
+    def _spool_and_flow(self, i: int, flows: np.ndarray) -> tuple[float, float]:
+        """Spool opening of section ``i`` [-] and the flow into the port it feeds [m^3/s]."""
+        spool = self.state[L.PUMP_STATES + i * L.FUNCTION_STATES + L.SPOOL] if self._lagged[i] \
+            else float(self.commands[i])
         out = L.PUMP_FLOWS + i * L.FUNCTION_FLOWS
-        spool = self.state[at + L.SPOOL] if self.params.functions[i].spool_lag > 0 else float(self.commands[i])
-        fed = flows[out + L.PORT_A_FLOW] if spool >= 0.0 else -flows[out + L.PORT_B_FLOW]
-        return SectionStatus(command=100.0 * float(self.commands[i]), estimated_flow=100.0 * spool, flow=float(fed),
-                             pressure_a=self.state[at + L.PRESSURE_A], pressure_b=self.state[at + L.PRESSURE_B])
+        return spool, float(flows[out + L.PORT_A_FLOW] if spool >= 0.0 else -flows[out + L.PORT_B_FLOW])
+
+    def _status(self, i: int, flows: np.ndarray) -> SectionStatus:
+        at = L.PUMP_STATES + i * L.FUNCTION_STATES
+        spool, fed = self._spool_and_flow(i, flows)
+        return SectionStatus(100.0 * float(self.commands[i]), 100.0 * spool, fed, self.state[at + L.PRESSURE_A],
+                             self.state[at + L.PRESSURE_B])
 
     def sensors(self) -> dict[str, float]:
         """Per function ``<Name>Position`` [m or rad], ``Velocity`` [m/s or rad/s], ``PressureA``,
         ``PressureB`` [bar], ``Spool`` [%], ``Flow`` [l/min into the fed port]; ``PumpPressure``,
         ``LSPressure`` [bar], ``PumpFlow`` [l/min], ``PumpDisplacement`` [%]."""
         flows = self.flows()
+        state = self.state
         out: dict[str, float] = {
-            "PumpPressure": self.state[L.PUMP_PRESSURE] * BAR_PER_PA,
+            "PumpPressure": state[L.PUMP_PRESSURE] * BAR_PER_PA,
             "LSPressure": float(flows[L.LS_PRESSURE]) * BAR_PER_PA,
             "PumpFlow": float(flows[L.PUMP_FLOW]) * LITRE_PER_MIN_PER_M3_S,
-            "PumpDisplacement": 100.0 * self.state[L.PUMP_EPS],
+            "PumpDisplacement": 100.0 * state[L.PUMP_EPS],
         }
-        for name, signal in zip(self.params.names, self.signals, strict=True):
-            prefix = signal.removesuffix("Command")
-            status = self.section_status(name, flows)
-            i = self.params.names.index(name)
+        for i, prefix in enumerate(self._prefixes):
+            spool, fed = self._spool_and_flow(i, flows)
             at = L.PUMP_STATES + i * L.FUNCTION_STATES
-            out[f"{prefix}Position"] = self.state[at + L.POSITION]
-            out[f"{prefix}Velocity"] = self.state[at + L.RATE]
-            out[f"{prefix}PressureA"] = status.pressure_a * BAR_PER_PA
-            out[f"{prefix}PressureB"] = status.pressure_b * BAR_PER_PA
-            out[f"{prefix}Spool"] = status.estimated_flow
-            out[f"{prefix}Flow"] = status.flow * LITRE_PER_MIN_PER_M3_S
+            out[prefix + "Position"] = state[at + L.POSITION]
+            out[prefix + "Velocity"] = state[at + L.RATE]
+            out[prefix + "PressureA"] = state[at + L.PRESSURE_A] * BAR_PER_PA
+            out[prefix + "PressureB"] = state[at + L.PRESSURE_B] * BAR_PER_PA
+            out[prefix + "Spool"] = 100.0 * spool
+            out[prefix + "Flow"] = fed * LITRE_PER_MIN_PER_M3_S
         return out
 
     def _advance(self, dt: float) -> None:
-        state, self.substeps_used, self.end_stop = advance_compiled(np.array(self.state, dtype=float), self.commands,
-                                                                self.params.values, dt)
-        self.state = [float(s) for s in state]
+        state, flows, self.substeps_used, self.end_stop = advance_compiled(np.array(self.state, dtype=float),
+                                                                           self.commands, self.params.values, dt)
+        self.state = state.tolist()
+        self._flows, self._flows_key, self._flows_state = flows, self.commands.tobytes(), list(self.state)
