@@ -101,12 +101,15 @@ class MachinePlant(Plant):
         self.end_stop = False
         self.substeps_used = 0
         self._index = {name: i for i, name in enumerate(params.names)}
-        self._prefixes = tuple(signal.removesuffix("Command") for signal in self.signals)
         self._lagged = tuple(f.spool_lag > 0 for f in params.functions)
+        self._sensor_names = ("PumpPressure", "LSPressure", "PumpFlow", "PumpDisplacement", *(
+            signal.removesuffix("Command") + reading for signal in self.signals
+            for reading in ("Position", "Velocity", "PressureA", "PressureB", "Spool", "Flow")))
         # the flow array at (state, commands) as the last advance or flows() left it
-        self._flows: np.ndarray | None = None
         self._flows_key = b""
         self._flows_state: list[float] = []
+        self._statuses: dict[str, SectionStatus] | None = None
+        self._keep(evaluated(self.state, self.commands, params.values)[1])
         # their Python path costs about 30 ms a simulated millisecond (numba's about 0.15 ms): compiled
         # (or loaded from the cache) now rather than after the kernels' usual Python calls
         ADVANCE_HELD.resolve()
@@ -139,62 +142,65 @@ class MachinePlant(Plant):
         The one :meth:`advance` left, while state and commands are as it left them; else evaluated
         anew (and kept for the next call). Not to be written into.
         """
-        key = self.commands.tobytes()
-        if self._flows is None or self._flows_key != key or self._flows_state != self.state:
-            self._flows = evaluated(self.state, self.commands, self.params.values)[1]
-            self._flows_key, self._flows_state = key, list(self.state)
-        return self._flows
+        return self._current()[0]
 
     def section_status(self, name: str, flows: np.ndarray | None = None) -> SectionStatus:
         """The section of function ``name`` now (``flows``: :meth:`flows`, when already at hand)."""
         i = self._index.get(name)
         if i is None:
             i = self.params.names.index(self.params.function(name).name)   # refuses an unknown name
-        return self._status(i, self.flows() if flows is None else flows)
+        if flows is None or flows is self._flows:
+            return self.section_statuses()[name]
+        return self._status(i, flows.tolist(), self.commands.tolist())
 
     def section_statuses(self) -> dict[str, SectionStatus]:
-        """Every section's :meth:`section_status` now, from one flow array."""
-        flows = self.flows()
-        return {name: self._status(i, flows) for name, i in self._index.items()}
-
-    def _spool_and_flow(self, i: int, flows: np.ndarray) -> tuple[float, float]:
-        """Spool opening of section ``i`` [-] and the flow into the port it feeds [m^3/s]."""
-        spool = self.state[L.PUMP_STATES + i * L.FUNCTION_STATES + L.SPOOL] if self._lagged[i] \
-            else float(self.commands[i])
-        out = L.PUMP_FLOWS + i * L.FUNCTION_FLOWS
-        return spool, float(flows[out + L.PORT_A_FLOW] if spool >= 0.0 else -flows[out + L.PORT_B_FLOW])
-
-    def _status(self, i: int, flows: np.ndarray) -> SectionStatus:
-        at = L.PUMP_STATES + i * L.FUNCTION_STATES
-        spool, fed = self._spool_and_flow(i, flows)
-        return SectionStatus(100.0 * float(self.commands[i]), 100.0 * spool, fed, self.state[at + L.PRESSURE_A],
-                             self.state[at + L.PRESSURE_B])
+        """Every section's :meth:`section_status` now, from one flow array (kept while state and commands
+        stay as they are). Not to be written into."""
+        values = self._current()[1]
+        if self._statuses is None:
+            commands = self.commands.tolist()
+            self._statuses = {name: self._status(i, values, commands) for name, i in self._index.items()}
+        return self._statuses
 
     def sensors(self) -> dict[str, float]:
         """Per function ``<Name>Position`` [m or rad], ``Velocity`` [m/s or rad/s], ``PressureA``,
         ``PressureB`` [bar], ``Spool`` [%], ``Flow`` [l/min into the fed port]; ``PumpPressure``,
         ``LSPressure`` [bar], ``PumpFlow`` [l/min], ``PumpDisplacement`` [%]."""
-        flows = self.flows()
-        state = self.state
-        out: dict[str, float] = {
-            "PumpPressure": state[L.PUMP_PRESSURE] * BAR_PER_PA,
-            "LSPressure": float(flows[L.LS_PRESSURE]) * BAR_PER_PA,
-            "PumpFlow": float(flows[L.PUMP_FLOW]) * LITRE_PER_MIN_PER_M3_S,
-            "PumpDisplacement": 100.0 * state[L.PUMP_EPS],
-        }
-        for i, prefix in enumerate(self._prefixes):
-            spool, fed = self._spool_and_flow(i, flows)
+        flows, commands, state = self._current()[1], self.commands.tolist(), self.state
+        readings = [state[L.PUMP_PRESSURE] * BAR_PER_PA, flows[L.LS_PRESSURE] * BAR_PER_PA,
+                    flows[L.PUMP_FLOW] * LITRE_PER_MIN_PER_M3_S, 100.0 * state[L.PUMP_EPS]]
+        for i in range(len(commands)):
+            spool, fed = self._spool_and_flow(i, flows, commands)
             at = L.PUMP_STATES + i * L.FUNCTION_STATES
-            out[prefix + "Position"] = state[at + L.POSITION]
-            out[prefix + "Velocity"] = state[at + L.RATE]
-            out[prefix + "PressureA"] = state[at + L.PRESSURE_A] * BAR_PER_PA
-            out[prefix + "PressureB"] = state[at + L.PRESSURE_B] * BAR_PER_PA
-            out[prefix + "Spool"] = 100.0 * spool
-            out[prefix + "Flow"] = fed * LITRE_PER_MIN_PER_M3_S
-        return out
+            readings += (state[at + L.POSITION], state[at + L.RATE], state[at + L.PRESSURE_A] * BAR_PER_PA,
+                         state[at + L.PRESSURE_B] * BAR_PER_PA, 100.0 * spool, fed * LITRE_PER_MIN_PER_M3_S)
+        return dict(zip(self._sensor_names, readings, strict=True))
+
+    def _current(self) -> tuple[np.ndarray, list[float]]:
+        """The flow array at the present state and commands, and its values as a list."""
+        if self._flows_key != self.commands.tobytes() or self._flows_state != self.state:
+            self._keep(evaluated(self.state, self.commands, self.params.values)[1])
+        return self._flows, self._flow_values
+
+    def _keep(self, flows: np.ndarray) -> None:
+        """Keep ``flows`` as the flow array of the present state and commands."""
+        self._flows, self._flow_values, self._statuses = flows, flows.tolist(), None
+        self._flows_key, self._flows_state = self.commands.tobytes(), list(self.state)
+
+    def _spool_and_flow(self, i: int, flows: list[float], commands: list[float]) -> tuple[float, float]:
+        """Spool opening of section ``i`` [-] and the flow into the port it feeds [m^3/s]."""
+        spool = self.state[L.PUMP_STATES + i * L.FUNCTION_STATES + L.SPOOL] if self._lagged[i] else commands[i]
+        out = L.PUMP_FLOWS + i * L.FUNCTION_FLOWS
+        return spool, flows[out + L.PORT_A_FLOW] if spool >= 0.0 else -flows[out + L.PORT_B_FLOW]
+
+    def _status(self, i: int, flows: list[float], commands: list[float]) -> SectionStatus:
+        at = L.PUMP_STATES + i * L.FUNCTION_STATES
+        spool, fed = self._spool_and_flow(i, flows, commands)
+        return SectionStatus(100.0 * commands[i], 100.0 * spool, fed, self.state[at + L.PRESSURE_A],
+                             self.state[at + L.PRESSURE_B])
 
     def _advance(self, dt: float) -> None:
         state, flows, self.substeps_used, self.end_stop = advance_compiled(np.array(self.state, dtype=float),
                                                                            self.commands, self.params.values, dt)
         self.state = state.tolist()
-        self._flows, self._flows_key, self._flows_state = flows, self.commands.tobytes(), list(self.state)
+        self._keep(flows)
