@@ -70,18 +70,37 @@ def role_positions(state: np.ndarray, values: np.ndarray) -> tuple[float, float,
 
 
 @jitable
+def linked(values: np.ndarray) -> bool:
+    """Whether the machine has an excavator linkage."""
+    return values[L.LINKAGE + L.JOINT_SIZE + L.PIN_A] > 0.0
+
+
+@jitable
+def machine_loads(state: np.ndarray, values: np.ndarray) -> tuple[float, float, float, float, float, float, float]:
+    """The linkage's loads at ``state`` (:func:`~.linkage.linkage_loads`), zeros without a linkage."""
+    if not linked(values):
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    boom, arm, bucket = role_positions(state, values)
+    return linkage_loads(boom, arm, bucket, values)
+
+
+@jitable
 def evaluate(state: np.ndarray, commands: np.ndarray, values: np.ndarray, rates: np.ndarray, flows: np.ndarray) -> None:
     """Fill ``rates`` with the state's rates [SI per s] and ``flows`` with the flows [m^3/s],
     the LS pressure [Pa] and the pump's saturation flag (:mod:`.layout`)."""
+    evaluate_loaded(state, commands, values, machine_loads(state, values), rates, flows)
+
+
+@jitable
+def evaluate_loaded(state: np.ndarray, commands: np.ndarray, values: np.ndarray,
+                    loads: tuple[float, float, float, float, float, float, float], rates: np.ndarray,
+                    flows: np.ndarray) -> None:
+    """:func:`evaluate` with the linkage's ``loads`` (:func:`machine_loads`) given."""
     n = int(values[L.N_FUNCTIONS])
     beta, dp_lam = values[L.BETA], values[L.DP_LAM]
     ps, eps, integral = state[L.PUMP_PRESSURE], state[L.PUMP_EPS], state[L.PUMP_INTEGRAL]
     p_ls = ls_pressure(state, commands, values)
-    linked = values[L.LINKAGE + L.JOINT_SIZE + L.PIN_A] > 0.0
-    loads = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    if linked:
-        boom, arm, bucket = role_positions(state, values)
-        loads = linkage_loads(boom, arm, bucket, values)
+    has_linkage = linked(values)
     supply = 0.0
     for i in range(n):
         base = L.FUNCTIONS + i * L.FUNCTION_SIZE
@@ -104,7 +123,7 @@ def evaluate(state: np.ndarray, commands: np.ndarray, values: np.ndarray, rates:
             volume_b += area_b * (values[base + L.STROKE] - x)
         force, mass = 0.0, values[base + L.MASS]
         role = values[base + L.JOINT]
-        if linked and role >= 0.0:
+        if has_linkage and role >= 0.0:
             if role == L.SWING:
                 mass += loads[6]
             else:
@@ -246,17 +265,19 @@ def advance_held(state: np.ndarray, commands: np.ndarray, values: np.ndarray,
     touched = False
     n = int(values[L.N_FUNCTIONS])
     for step in range(steps):
+        # the linkage's loads held through the substep's stages: positions move a few um in it
+        loads = machine_loads(x, values)
         if step > 0:
-            evaluate(x, commands, values, rates, flows)
+            evaluate_loaded(x, commands, values, loads, rates, flows)
         for j in range(size):
             stage[j] = x[j] + 0.5 * h * rates[j]
-        evaluate(stage, commands, values, k2, flows)
+        evaluate_loaded(stage, commands, values, loads, k2, flows)
         for j in range(size):
             stage[j] = x[j] + 0.5 * h * k2[j]
-        evaluate(stage, commands, values, k3, flows)
+        evaluate_loaded(stage, commands, values, loads, k3, flows)
         for j in range(size):
             stage[j] = x[j] + h * k3[j]
-        evaluate(stage, commands, values, k4, flows)
+        evaluate_loaded(stage, commands, values, loads, k4, flows)
         for j in range(size):
             x[j] = x[j] + h / 6.0 * (rates[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
         for i in range(n):
