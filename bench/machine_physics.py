@@ -58,7 +58,7 @@ def measure(name: str, repeat: int, seconds: float | None) -> dict[str, float]:
         substeps.clear()
         x = start
         for u in fractions:
-            x, _, steps, _ = advance_compiled(x, u, values, DT)
+            x, _, _, steps, _ = advance_compiled(x, u, values, DT)
             substeps.append(steps)
 
     def plant_ticks() -> None:

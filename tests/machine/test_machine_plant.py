@@ -157,3 +157,16 @@ def test_flows_and_section_statuses_follow_state_and_commands():
     assert list(statuses) == list(params.names)
     assert statuses == {name: plant.section_status(name) for name in params.names}
     assert statuses["top_link"].command == -50.0 and statuses["top_link"].flow < 0.0
+
+
+def test_a_section_status_shows_a_new_command_at_once_and_sensors_follow_a_set_state():
+    plant = MachinePlant(tractor(), START["tractor"])
+    plant.set_section("lift", 40.0)
+    plant.advance(1e-3)
+    assert plant.section_status("lift").command == 40.0
+    plant.set_section("lift", -20.0)   # a lagged spool: the flows stay, the command shown changes
+    assert plant.section_status("lift").command == -20.0 and plant.section_statuses()["lift"].command == -20.0
+    moved = list(plant.state)
+    moved[L.PUMP_STATES + L.POSITION] += 0.01
+    plant.state = moved
+    assert plant.sensors()["LiftPosition"] == moved[L.PUMP_STATES + L.POSITION]

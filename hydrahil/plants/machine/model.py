@@ -29,6 +29,7 @@ from hydrahil.plants.lag import lagged
 from hydrahil.plants.machine import layout as L
 from hydrahil.plants.machine.hydraulics import above, load_pressure, ls_controller, ls_weight, section_flows
 from hydrahil.plants.machine.linkage import linkage_loads
+from hydrahil.plants.machine.readings import fill_sensors, sensor_size
 from hydrahil.plants.valve_cylinder import symmetric_clip
 
 
@@ -243,13 +244,13 @@ BOUND_H = 1.5
 
 
 def advance_held(state: np.ndarray, commands: np.ndarray, values: np.ndarray,
-                 dt: float) -> tuple[np.ndarray, np.ndarray, int, bool]:
+                 dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, bool]:
     """One held-command interval of ``dt`` [s]: RK4 substeps from the spectral bound, end stops after
     each, ideal spools set to their command at the end.
 
-    Returns ``(state, flows, substeps, touched)``: a new state array, the flow array of
-    :func:`evaluate` there (with ``commands``), the substep count and whether a cylinder reached
-    an end stop.
+    Returns ``(state, flows, sensors, substeps, touched)``: a new state array, the flow and sensor
+    arrays there (:func:`observe`, with ``commands``), the substep count and whether a cylinder
+    reached an end stop.
     """
     size = state_size(values)
     rates = np.empty(size)
@@ -291,14 +292,27 @@ def advance_held(state: np.ndarray, commands: np.ndarray, values: np.ndarray,
         if values[L.FUNCTIONS + i * L.FUNCTION_SIZE + L.SPOOL_LAG] == 0.0:
             x[L.PUMP_STATES + i * L.FUNCTION_STATES + L.SPOOL] = symmetric_clip(commands[i], 1.0)
     end_flows = np.empty(flow_size(values))
-    evaluate(x, commands, values, rates, end_flows)
-    return x, end_flows, steps, touched
+    sensors = np.empty(sensor_size(values))
+    observe(x, commands, values, end_flows, sensors)
+    return x, end_flows, sensors, steps, touched
+
+
+@jitable
+def observe(state: np.ndarray, commands: np.ndarray, values: np.ndarray, flows: np.ndarray,
+            sensors: np.ndarray) -> None:
+    """Fill ``flows`` (:func:`evaluate`) and ``sensors`` (:func:`~.readings.fill_sensors`) at ``state``."""
+    evaluate(state, commands, values, np.empty(state_size(values)), flows)
+    fill_sensors(state, commands, values, flows, sensors)
 
 
 #: :func:`advance_held`, compiled where numba is available (see :mod:`hydrahil.jit`).
 ADVANCE_HELD = Kernel(advance_held, "(float64[::1], float64[::1], float64[::1], float64)")
 #: The same, typed for its array arguments (a :class:`~hydrahil.jit.Kernel` declares floats and tuples).
-advance_compiled: Callable[..., tuple[np.ndarray, np.ndarray, int, bool]] = ADVANCE_HELD
+advance_compiled: Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray, int, bool]] = ADVANCE_HELD
+
+#: :func:`observe`, compiled where numba is available.
+OBSERVE = Kernel(observe, "(float64[::1], float64[::1], float64[::1], float64[::1], float64[::1])")
+observe_compiled: Callable[..., None] = OBSERVE
 
 
 #: :func:`evaluate`, compiled where numba is available.

@@ -11,12 +11,22 @@ from hydrahil.errors import ConfigError
 from hydrahil.plants.base import Plant
 from hydrahil.plants.command_guard import CommandGuard
 from hydrahil.plants.machine import layout as L
-from hydrahil.plants.machine.model import ADVANCE_HELD, EVALUATE, advance_compiled, evaluated
+from hydrahil.plants.machine.model import (
+    ADVANCE_HELD,
+    EVALUATE,
+    OBSERVE,
+    advance_compiled,
+    flow_size,
+    observe_compiled,
+)
 from hydrahil.plants.machine.parameters import MachineParams
+from hydrahil.plants.machine.readings import (
+    FUNCTION_SENSORS,
+    PUMP_SENSORS,
+    fed_flow,
+    sensor_size,
+)
 from hydrahil.plants.machine.rest import rest_state
-
-BAR_PER_PA = 1e-5
-LITRE_PER_MIN_PER_M3_S = 6e4
 
 FUNCTION_STATE_NAMES = ("x", "v", "pa", "pb", "spool")
 PUMP_STATE_NAMES = ("pump_p", "pump_eps", "pump_integral")
@@ -101,19 +111,20 @@ class MachinePlant(Plant):
         self.end_stop = False
         self.substeps_used = 0
         self._index = {name: i for i, name in enumerate(params.names)}
-        self._lagged = tuple(f.spool_lag > 0 for f in params.functions)
-        self._sensor_names = ("PumpPressure", "LSPressure", "PumpFlow", "PumpDisplacement", *(
-            signal.removesuffix("Command") + reading for signal in self.signals
-            for reading in ("Position", "Velocity", "PressureA", "PressureB", "Spool", "Flow")))
-        # the flow array at (state, commands) as the last advance or flows() left it
-        self._flows_key = b""
-        self._flows_state: list[float] = []
+        self._ideal = any(f.spool_lag == 0 for f in params.functions)   # flows that follow the commands
+        self._sensor_names = PUMP_SENSORS + tuple(signal.removesuffix("Command") + reading
+                                                  for signal in self.signals for reading in FUNCTION_SENSORS)
+        # flows, sensors and statuses at (state, commands) as the last advance or _observed() left them
+        self._observed_key = b""
+        self._observed_state: list[float] = []
         self._statuses: dict[str, SectionStatus] | None = None
-        self._keep(evaluated(self.state, self.commands, params.values)[1])
+        self._statuses_key = b""
         # their Python path costs about 30 ms a simulated millisecond (numba's about 0.15 ms): compiled
         # (or loaded from the cache) now rather than after the kernels' usual Python calls
         ADVANCE_HELD.resolve()
         EVALUATE.resolve()
+        OBSERVE.resolve()
+        self._observed()
 
     @property
     def held_commands(self) -> tuple[float, ...]:
@@ -139,10 +150,10 @@ class MachinePlant(Plant):
         """The flow array at the present state (:mod:`.layout`): pump, relief, unloading flows [m^3/s],
         LS pressure [Pa], saturation flag, then per function.
 
-        The one :meth:`advance` left, while state and commands are as it left them; else evaluated
-        anew (and kept for the next call). Not to be written into.
+        The one :meth:`advance` left, while the state (and the commands of ideal spools) are as it
+        left them; else evaluated anew (and kept for the next call). Not to be written into.
         """
-        return self._current()[0]
+        return self._observed()[0]
 
     def section_status(self, name: str, flows: np.ndarray | None = None) -> SectionStatus:
         """The section of function ``name`` now (``flows``: :meth:`flows`, when already at hand)."""
@@ -156,51 +167,42 @@ class MachinePlant(Plant):
     def section_statuses(self) -> dict[str, SectionStatus]:
         """Every section's :meth:`section_status` now, from one flow array (kept while state and commands
         stay as they are). Not to be written into."""
-        values = self._current()[1]
-        if self._statuses is None:
+        values = self._observed()[1]
+        key = self.commands.tobytes()
+        if self._statuses is None or self._statuses_key != key:
             commands = self.commands.tolist()
             self._statuses = {name: self._status(i, values, commands) for name, i in self._index.items()}
+            self._statuses_key = key
         return self._statuses
 
     def sensors(self) -> dict[str, float]:
         """Per function ``<Name>Position`` [m or rad], ``Velocity`` [m/s or rad/s], ``PressureA``,
         ``PressureB`` [bar], ``Spool`` [%], ``Flow`` [l/min into the fed port]; ``PumpPressure``,
         ``LSPressure`` [bar], ``PumpFlow`` [l/min], ``PumpDisplacement`` [%]."""
-        flows, commands, state = self._current()[1], self.commands.tolist(), self.state
-        readings = [state[L.PUMP_PRESSURE] * BAR_PER_PA, flows[L.LS_PRESSURE] * BAR_PER_PA,
-                    flows[L.PUMP_FLOW] * LITRE_PER_MIN_PER_M3_S, 100.0 * state[L.PUMP_EPS]]
-        for i in range(len(commands)):
-            spool, fed = self._spool_and_flow(i, flows, commands)
-            at = L.PUMP_STATES + i * L.FUNCTION_STATES
-            readings += (state[at + L.POSITION], state[at + L.RATE], state[at + L.PRESSURE_A] * BAR_PER_PA,
-                         state[at + L.PRESSURE_B] * BAR_PER_PA, 100.0 * spool, fed * LITRE_PER_MIN_PER_M3_S)
-        return dict(zip(self._sensor_names, readings, strict=True))
+        return dict(zip(self._sensor_names, self._observed()[2], strict=True))
 
-    def _current(self) -> tuple[np.ndarray, list[float]]:
-        """The flow array at the present state and commands, and its values as a list."""
-        if self._flows_key != self.commands.tobytes() or self._flows_state != self.state:
-            self._keep(evaluated(self.state, self.commands, self.params.values)[1])
-        return self._flows, self._flow_values
+    def _observed(self) -> tuple[np.ndarray, list[float], list[float]]:
+        """The flow array at the present state and commands, its values and the sensors' as lists."""
+        if self._observed_state != self.state or (self._ideal and self._observed_key != self.commands.tobytes()):
+            values = self.params.values
+            flows, sensors = np.empty(flow_size(values)), np.empty(sensor_size(values))
+            observe_compiled(np.array(self.state, dtype=float), self.commands, values, flows, sensors)
+            self._keep(flows, sensors)
+        return self._flows, self._flow_values, self._sensor_values
 
-    def _keep(self, flows: np.ndarray) -> None:
-        """Keep ``flows`` as the flow array of the present state and commands."""
-        self._flows, self._flow_values, self._statuses = flows, flows.tolist(), None
-        self._flows_key, self._flows_state = self.commands.tobytes(), list(self.state)
-
-    def _spool_and_flow(self, i: int, flows: list[float], commands: list[float]) -> tuple[float, float]:
-        """Spool opening of section ``i`` [-] and the flow into the port it feeds [m^3/s]."""
-        spool = self.state[L.PUMP_STATES + i * L.FUNCTION_STATES + L.SPOOL] if self._lagged[i] else commands[i]
-        out = L.PUMP_FLOWS + i * L.FUNCTION_FLOWS
-        return spool, flows[out + L.PORT_A_FLOW] if spool >= 0.0 else -flows[out + L.PORT_B_FLOW]
+    def _keep(self, flows: np.ndarray, sensors: np.ndarray) -> None:
+        """Keep ``flows`` and ``sensors`` as those of the present state and commands."""
+        self._flows, self._flow_values, self._sensor_values = flows, flows.tolist(), sensors.tolist()
+        self._observed_key, self._observed_state, self._statuses = self.commands.tobytes(), list(self.state), None
 
     def _status(self, i: int, flows: list[float], commands: list[float]) -> SectionStatus:
         at = L.PUMP_STATES + i * L.FUNCTION_STATES
-        spool, fed = self._spool_and_flow(i, flows, commands)
+        spool, fed = fed_flow(self.state, commands, self.params.values, flows, i)
         return SectionStatus(100.0 * commands[i], 100.0 * spool, fed, self.state[at + L.PRESSURE_A],
                              self.state[at + L.PRESSURE_B])
 
     def _advance(self, dt: float) -> None:
-        state, flows, self.substeps_used, self.end_stop = advance_compiled(np.array(self.state, dtype=float),
-                                                                           self.commands, self.params.values, dt)
+        state, flows, sensors, self.substeps_used, self.end_stop = advance_compiled(
+            np.array(self.state, dtype=float), self.commands, self.params.values, dt)
         self.state = state.tolist()
-        self._keep(flows)
+        self._keep(flows, sensors)
