@@ -119,7 +119,7 @@ class MachinePlant(Plant):
         self._observed_state: list[float] = []
         self._statuses: dict[str, SectionStatus] | None = None
         self._statuses_key = b""
-        # their Python path costs about 30 ms a simulated millisecond (numba's about 0.15 ms): compiled
+        # their Python path costs about 2.4 ms a simulated millisecond (numba's about 0.01 ms): compiled
         # (or loaded from the cache) now rather than after the kernels' usual Python calls
         ADVANCE_HELD.resolve()
         EVALUATE.resolve()
