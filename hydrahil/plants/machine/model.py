@@ -237,10 +237,36 @@ def spectral_radius(state: np.ndarray, commands: np.ndarray, values: np.ndarray,
     return worst + stiffness * valves + metering + loop
 
 
-#: |bound| h of one RK4 substep: the bound of :func:`spectral_radius` is 2 to 6 times the largest
-#: |eigenvalue| (at most 0.53 of it along moving runs), so every mode keeps |lambda| h <= 0.8, well
-#: inside RK4's stability (2.78 on the real axis); the Radau checks hold at it with margin.
+#: |bound| h of one RK4 substep near a switch: the bound of :func:`spectral_radius` is 2 to 6 times the
+#: largest |eigenvalue| (at most 0.53 of it along moving runs), so every mode keeps |lambda| h <= 0.8,
+#: well inside RK4's stability (2.78 on the real axis); the Radau checks hold at it with margin.
 BOUND_H = 1.5
+
+
+#: |bound| h where no switch is near (:func:`near_a_switch`): every mode keeps |lambda| h <= 1.6, still
+#: inside RK4's stability; away from the switches the Radau checks hold at it as at :data:`BOUND_H`.
+BOUND_H_SMOOTH = 3.0
+#: Pump pressure less than this above the LS pressure [Pa]: the flow-sharing compensators near closing.
+SWITCH_BAND = 5e5
+#: Opening [fraction of ``ls_threshold``] below which a section's LS port counts as shut.
+LS_SHUT = 0.02
+
+
+@jitable
+def near_a_switch(state: np.ndarray, commands: np.ndarray, values: np.ndarray, flows: np.ndarray) -> bool:
+    """Whether the interval from ``state`` may pass one of the model's fast switches, where RK4 needs
+    the finer substeps of :data:`BOUND_H`: a section's LS port partly open, or shut with the section
+    commanded open; or, with a post-compensated section open, the pump's pressure within
+    :data:`SWITCH_BAND` of the LS pressure (the flow-sharing compensators about to close on the
+    laminar slope of their orifices). ``flows`` must be those :func:`evaluate` gave at ``state``."""
+    shut = LS_SHUT * values[L.LS_THRESHOLD]
+    sharing = False
+    for i in range(int(values[L.N_FUNCTIONS])):
+        s = abs(spool_opening(state, commands, values, i)[0])
+        if shut < s < values[L.LS_THRESHOLD] or (s <= shut and abs(commands[i]) > shut):
+            return True
+        sharing = sharing or (s > shut and values[L.FUNCTIONS + i * L.FUNCTION_SIZE + L.POST] > 0.5)
+    return sharing and state[L.PUMP_PRESSURE] - flows[L.LS_PRESSURE] < SWITCH_BAND
 
 
 def advance_held(state: np.ndarray, commands: np.ndarray, values: np.ndarray,
@@ -256,7 +282,8 @@ def advance_held(state: np.ndarray, commands: np.ndarray, values: np.ndarray,
     rates = np.empty(size)
     flows = np.empty(flow_size(values))
     evaluate(state, commands, values, rates, flows)
-    steps = substeps_for(spectral_radius(state, commands, values, flows) * (RK4_LAMBDA_H / BOUND_H), dt)
+    h_bound = BOUND_H if near_a_switch(state, commands, values, flows) else BOUND_H_SMOOTH
+    steps = substeps_for(spectral_radius(state, commands, values, flows) * (RK4_LAMBDA_H / h_bound), dt)
     h = dt / steps
     x = state.copy()
     stage = np.empty(size)
