@@ -20,10 +20,11 @@ from collections.abc import Callable
 import numpy as np
 
 from hydrahil.plants.machine.cycle import DIGGING_CYCLE, TRACTOR_CYCLE, commands_at, duration
-from hydrahil.plants.machine.model import advance_compiled
+from hydrahil.plants.machine.model import advance_compiled, flow_size
 from hydrahil.plants.machine.plant import MachinePlant, command_signal
 from hydrahil.plants.machine.plot import START
 from hydrahil.plants.machine.presets import excavator, tractor
+from hydrahil.plants.machine.readings import sensor_size
 
 DT = 1e-3
 CASES = {
@@ -56,10 +57,12 @@ def measure(name: str, repeat: int, seconds: float | None) -> dict[str, float]:
 
     def physics() -> None:
         substeps.clear()
-        x = start
+        x, new = start.copy(), np.empty(len(start))
+        flows, sensors = np.empty(flow_size(values)), np.empty(sensor_size(values))
         for u in fractions:
-            x, _, _, steps, _ = advance_compiled(x, u, values, DT)
+            steps, _ = advance_compiled(x, u, values, DT, new, flows, sensors)
             substeps.append(steps)
+            x, new = new, x
 
     def plant_ticks() -> None:
         plant = MachinePlant(params, positions)

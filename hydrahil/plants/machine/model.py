@@ -29,7 +29,7 @@ from hydrahil.plants.lag import lagged
 from hydrahil.plants.machine import layout as L
 from hydrahil.plants.machine.hydraulics import above, load_pressure, ls_controller, ls_weight, section_flows
 from hydrahil.plants.machine.linkage import linkage_loads
-from hydrahil.plants.machine.readings import fill_sensors, sensor_size
+from hydrahil.plants.machine.readings import fill_sensors
 from hydrahil.plants.valve_cylinder import symmetric_clip
 
 
@@ -269,14 +269,15 @@ def near_a_switch(state: np.ndarray, commands: np.ndarray, values: np.ndarray, f
     return sharing and state[L.PUMP_PRESSURE] - flows[L.LS_PRESSURE] < SWITCH_BAND
 
 
-def advance_held(state: np.ndarray, commands: np.ndarray, values: np.ndarray,
-                 dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, bool]:
+def advance_held(state: np.ndarray, commands: np.ndarray, values: np.ndarray, dt: float, x: np.ndarray,
+                 flows_out: np.ndarray, sensors_out: np.ndarray) -> tuple[int, bool]:
     """One held-command interval of ``dt`` [s]: RK4 substeps from the spectral bound, end stops after
     each, ideal spools set to their command at the end.
 
-    Returns ``(state, flows, sensors, substeps, touched)``: a new state array, the flow and sensor
-    arrays there (:func:`observe`, with ``commands``), the substep count and whether a cylinder
-    reached an end stop.
+    Fills ``x`` with the new state and ``flows_out``, ``sensors_out`` with the flow and sensor arrays
+    there (:func:`observe`, with ``commands``); returns ``(substeps, touched)``: the substep count and
+    whether a cylinder reached an end stop. (Arrays handed in cost a call far less than arrays
+    handed back, about 0.1 against 1.5 us each.)
     """
     size = state_size(values)
     rates = np.empty(size)
@@ -285,7 +286,7 @@ def advance_held(state: np.ndarray, commands: np.ndarray, values: np.ndarray,
     h_bound = BOUND_H if near_a_switch(state, commands, values, flows) else BOUND_H_SMOOTH
     steps = substeps_for(spectral_radius(state, commands, values, flows) * (RK4_LAMBDA_H / h_bound), dt)
     h = dt / steps
-    x = state.copy()
+    x[:] = state
     stage = np.empty(size)
     k2 = np.empty(size)
     k3 = np.empty(size)
@@ -318,10 +319,8 @@ def advance_held(state: np.ndarray, commands: np.ndarray, values: np.ndarray,
     for i in range(n):
         if values[L.FUNCTIONS + i * L.FUNCTION_SIZE + L.SPOOL_LAG] == 0.0:
             x[L.PUMP_STATES + i * L.FUNCTION_STATES + L.SPOOL] = symmetric_clip(commands[i], 1.0)
-    end_flows = np.empty(flow_size(values))
-    sensors = np.empty(sensor_size(values))
-    observe(x, commands, values, end_flows, sensors)
-    return x, end_flows, sensors, steps, touched
+    observe(x, commands, values, flows_out, sensors_out)
+    return steps, touched
 
 
 @jitable
@@ -333,9 +332,10 @@ def observe(state: np.ndarray, commands: np.ndarray, values: np.ndarray, flows: 
 
 
 #: :func:`advance_held`, compiled where numba is available (see :mod:`hydrahil.jit`).
-ADVANCE_HELD = Kernel(advance_held, "(float64[::1], float64[::1], float64[::1], float64)")
+ADVANCE_HELD = Kernel(advance_held, "(float64[::1], float64[::1], float64[::1], float64, float64[::1], "
+                                    "float64[::1], float64[::1])")
 #: The same, typed for its array arguments (a :class:`~hydrahil.jit.Kernel` declares floats and tuples).
-advance_compiled: Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray, int, bool]] = ADVANCE_HELD
+advance_compiled: Callable[..., tuple[int, bool]] = ADVANCE_HELD
 
 #: :func:`observe`, compiled where numba is available.
 OBSERVE = Kernel(observe, "(float64[::1], float64[::1], float64[::1], float64[::1], float64[::1])")

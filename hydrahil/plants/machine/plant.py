@@ -119,6 +119,7 @@ class MachinePlant(Plant):
         self._observed_state: list[float] = []
         self._statuses: dict[str, SectionStatus] | None = None
         self._statuses_key = b""
+        self._state_out, self._sensors_out = np.empty(len(self.state)), np.empty(sensor_size(params.values))
         # their Python path costs about 2.4 ms a simulated millisecond (numba's about 0.01 ms): compiled
         # (or loaded from the cache) now rather than after the kernels' usual Python calls
         ADVANCE_HELD.resolve()
@@ -202,7 +203,10 @@ class MachinePlant(Plant):
                              self.state[at + L.PRESSURE_B])
 
     def _advance(self, dt: float) -> None:
-        state, flows, sensors, self.substeps_used, self.end_stop = advance_compiled(
-            np.array(self.state, dtype=float), self.commands, self.params.values, dt)
-        self.state = state.tolist()
-        self._keep(flows, sensors)
+        # state and sensors leave the buffers as lists; the flow array is handed out by flows(), so a new one
+        flows = np.empty(flow_size(self.params.values))
+        self.substeps_used, self.end_stop = advance_compiled(np.array(self.state, dtype=float), self.commands,
+                                                             self.params.values, dt, self._state_out, flows,
+                                                             self._sensors_out)
+        self.state = self._state_out.tolist()
+        self._keep(flows, self._sensors_out)
