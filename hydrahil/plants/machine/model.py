@@ -243,9 +243,10 @@ def spectral_radius(state: np.ndarray, commands: np.ndarray, values: np.ndarray,
 BOUND_H = 1.5
 
 
-#: |bound| h where no switch is near (:func:`near_a_switch`): every mode keeps |lambda| h <= 1.6, still
-#: inside RK4's stability; away from the switches the Radau checks hold at it as at :data:`BOUND_H`.
-BOUND_H_SMOOTH = 3.0
+#: |bound| h where no switch is near (:func:`near_a_switch`): every mode keeps |lambda| h <= 2.1, where
+#: RK4 damps by 0.68 at worst (its stability region holds the left half-disc of radius 2.6); away from
+#: the switches the Radau checks hold at it as at :data:`BOUND_H`.
+BOUND_H_SMOOTH = 4.0
 #: Pump pressure less than this above the LS pressure [Pa]: the flow-sharing compensators near closing.
 SWITCH_BAND = 5e5
 #: Opening [fraction of ``ls_threshold``] below which a section's LS port counts as shut.
