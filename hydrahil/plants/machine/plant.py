@@ -3,7 +3,7 @@ command per valve section and the sections' flows and pressures out."""
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -11,12 +11,22 @@ from hydrahil.errors import ConfigError
 from hydrahil.plants.base import Plant
 from hydrahil.plants.command_guard import CommandGuard
 from hydrahil.plants.machine import layout as L
-from hydrahil.plants.machine.model import ADVANCE_HELD, EVALUATE, advance_compiled, evaluated
+from hydrahil.plants.machine.model import (
+    ADVANCE_HELD,
+    EVALUATE,
+    OBSERVE,
+    advance_compiled,
+    flow_size,
+    observe_compiled,
+)
 from hydrahil.plants.machine.parameters import MachineParams
+from hydrahil.plants.machine.readings import (
+    FUNCTION_SENSORS,
+    PUMP_SENSORS,
+    fed_flow,
+    sensor_size,
+)
 from hydrahil.plants.machine.rest import rest_state
-
-BAR_PER_PA = 1e-5
-LITRE_PER_MIN_PER_M3_S = 6e4
 
 FUNCTION_STATE_NAMES = ("x", "v", "pa", "pb", "spool")
 PUMP_STATE_NAMES = ("pump_p", "pump_eps", "pump_integral")
@@ -42,8 +52,7 @@ def state_units(params: MachineParams) -> tuple[str, ...]:
     return tuple(units)
 
 
-@dataclass(frozen=True)
-class SectionStatus:
+class SectionStatus(NamedTuple):
     """What one valve section knows of itself: what a section device reports on the bus.
 
     Attributes
@@ -101,10 +110,22 @@ class MachinePlant(Plant):
         self.guard = CommandGuard({signal: (-100.0, 100.0) for signal in self.signals})
         self.end_stop = False
         self.substeps_used = 0
-        # their Python path costs about 30 ms a simulated millisecond (numba's about 0.15 ms): compiled
+        self._index = {name: i for i, name in enumerate(params.names)}
+        self._ideal = any(f.spool_lag == 0 for f in params.functions)   # flows that follow the commands
+        self._sensor_names = PUMP_SENSORS + tuple(signal.removesuffix("Command") + reading
+                                                  for signal in self.signals for reading in FUNCTION_SENSORS)
+        # flows, sensors and statuses at (state, commands) as the last advance or _observed() left them
+        self._observed_key = b""
+        self._observed_state: list[float] = []
+        self._statuses: dict[str, SectionStatus] | None = None
+        self._statuses_key = b""
+        self._state_out, self._sensors_out = np.empty(len(self.state)), np.empty(sensor_size(params.values))
+        # their Python path costs about 2.4 ms a simulated millisecond (numba's about 0.01 ms): compiled
         # (or loaded from the cache) now rather than after the kernels' usual Python calls
         ADVANCE_HELD.resolve()
         EVALUATE.resolve()
+        OBSERVE.resolve()
+        self._observed()
 
     @property
     def held_commands(self) -> tuple[float, ...]:
@@ -128,45 +149,64 @@ class MachinePlant(Plant):
 
     def flows(self) -> np.ndarray:
         """The flow array at the present state (:mod:`.layout`): pump, relief, unloading flows [m^3/s],
-        LS pressure [Pa], saturation flag, then per function."""
-        return evaluated(self.state, self.commands, self.params.values)[1]
+        LS pressure [Pa], saturation flag, then per function.
+
+        The one :meth:`advance` left, while the state (and the commands of ideal spools) are as it
+        left them; else evaluated anew (and kept for the next call). Not to be written into.
+        """
+        return self._observed()[0]
 
     def section_status(self, name: str, flows: np.ndarray | None = None) -> SectionStatus:
         """The section of function ``name`` now (``flows``: :meth:`flows`, when already at hand)."""
-        i = self.params.names.index(self.params.function(name).name)
-        at = L.PUMP_STATES + i * L.FUNCTION_STATES
-        flows = self.flows() if flows is None else flows
-        out = L.PUMP_FLOWS + i * L.FUNCTION_FLOWS
-        spool = self.state[at + L.SPOOL] if self.params.functions[i].spool_lag > 0 else float(self.commands[i])
-        fed = flows[out + L.PORT_A_FLOW] if spool >= 0.0 else -flows[out + L.PORT_B_FLOW]
-        return SectionStatus(command=100.0 * float(self.commands[i]), estimated_flow=100.0 * spool, flow=float(fed),
-                             pressure_a=self.state[at + L.PRESSURE_A], pressure_b=self.state[at + L.PRESSURE_B])
+        i = self._index.get(name)
+        if i is None:
+            i = self.params.names.index(self.params.function(name).name)   # refuses an unknown name
+        if flows is None or flows is self._flows:
+            return self.section_statuses()[name]
+        return self._status(i, flows.tolist(), self.commands.tolist())
+
+    def section_statuses(self) -> dict[str, SectionStatus]:
+        """Every section's :meth:`section_status` now, from one flow array (kept while state and commands
+        stay as they are). Not to be written into."""
+        values = self._observed()[1]
+        key = self.commands.tobytes()
+        if self._statuses is None or self._statuses_key != key:
+            commands = self.commands.tolist()
+            self._statuses = {name: self._status(i, values, commands) for name, i in self._index.items()}
+            self._statuses_key = key
+        return self._statuses
 
     def sensors(self) -> dict[str, float]:
         """Per function ``<Name>Position`` [m or rad], ``Velocity`` [m/s or rad/s], ``PressureA``,
         ``PressureB`` [bar], ``Spool`` [%], ``Flow`` [l/min into the fed port]; ``PumpPressure``,
         ``LSPressure`` [bar], ``PumpFlow`` [l/min], ``PumpDisplacement`` [%]."""
-        flows = self.flows()
-        out: dict[str, float] = {
-            "PumpPressure": self.state[L.PUMP_PRESSURE] * BAR_PER_PA,
-            "LSPressure": float(flows[L.LS_PRESSURE]) * BAR_PER_PA,
-            "PumpFlow": float(flows[L.PUMP_FLOW]) * LITRE_PER_MIN_PER_M3_S,
-            "PumpDisplacement": 100.0 * self.state[L.PUMP_EPS],
-        }
-        for name, signal in zip(self.params.names, self.signals, strict=True):
-            prefix = signal.removesuffix("Command")
-            status = self.section_status(name, flows)
-            i = self.params.names.index(name)
-            at = L.PUMP_STATES + i * L.FUNCTION_STATES
-            out[f"{prefix}Position"] = self.state[at + L.POSITION]
-            out[f"{prefix}Velocity"] = self.state[at + L.RATE]
-            out[f"{prefix}PressureA"] = status.pressure_a * BAR_PER_PA
-            out[f"{prefix}PressureB"] = status.pressure_b * BAR_PER_PA
-            out[f"{prefix}Spool"] = status.estimated_flow
-            out[f"{prefix}Flow"] = status.flow * LITRE_PER_MIN_PER_M3_S
-        return out
+        return dict(zip(self._sensor_names, self._observed()[2], strict=True))
+
+    def _observed(self) -> tuple[np.ndarray, list[float], list[float]]:
+        """The flow array at the present state and commands, its values and the sensors' as lists."""
+        if self._observed_state != self.state or (self._ideal and self._observed_key != self.commands.tobytes()):
+            values = self.params.values
+            flows, sensors = np.empty(flow_size(values)), np.empty(sensor_size(values))
+            observe_compiled(np.array(self.state, dtype=float), self.commands, values, flows, sensors)
+            self._keep(flows, sensors)
+        return self._flows, self._flow_values, self._sensor_values
+
+    def _keep(self, flows: np.ndarray, sensors: np.ndarray) -> None:
+        """Keep ``flows`` and ``sensors`` as those of the present state and commands."""
+        self._flows, self._flow_values, self._sensor_values = flows, flows.tolist(), sensors.tolist()
+        self._observed_key, self._observed_state, self._statuses = self.commands.tobytes(), list(self.state), None
+
+    def _status(self, i: int, flows: list[float], commands: list[float]) -> SectionStatus:
+        at = L.PUMP_STATES + i * L.FUNCTION_STATES
+        spool, fed = fed_flow(self.state, commands, self.params.values, flows, i)
+        return SectionStatus(100.0 * commands[i], 100.0 * spool, fed, self.state[at + L.PRESSURE_A],
+                             self.state[at + L.PRESSURE_B])
 
     def _advance(self, dt: float) -> None:
-        state, self.substeps_used, self.end_stop = advance_compiled(np.array(self.state, dtype=float), self.commands,
-                                                                self.params.values, dt)
-        self.state = [float(s) for s in state]
+        # state and sensors leave the buffers as lists; the flow array is handed out by flows(), so a new one
+        flows = np.empty(flow_size(self.params.values))
+        self.substeps_used, self.end_stop = advance_compiled(np.array(self.state, dtype=float), self.commands,
+                                                             self.params.values, dt, self._state_out, flows,
+                                                             self._sensors_out)
+        self.state = self._state_out.tolist()
+        self._keep(flows, self._sensors_out)
