@@ -55,6 +55,7 @@ from hydrahil.sim.compiled.codec import (
     encode,
 )
 from hydrahil.sim.compiled.e2e import AFTER_GAP, LAST, E2ETables, check
+from hydrahil.sim.compiled.fmu_plant import FmuCalls, fmu_hold, fmu_step, register_calls
 from hydrahil.sim.compiled.laws import LawScratch, LawTables, control
 from hydrahil.sim.compiled.link import (
     BAIL,
@@ -77,17 +78,22 @@ jitable(advance_held)  # the valve cylinder's held interval, called from the loo
 jitable(eha.advance_held)  # the EHA's
 jitable(pump_cylinder.advance_held)  # the pump cylinder's
 
-#: Plants of the loop (:attr:`NodeTables.plant_kind`).
-PLANT_VALVE_CYLINDER, PLANT_EHA, PLANT_PUMP_CYLINDER = 0, 1, 2
+#: Plants of the loop (:attr:`NodeTables.plant_kind`): the drives' own, and a co-simulation FMU
+#: (:mod:`.fmu_plant`) in the valve cylinder's place.
+PLANT_VALVE_CYLINDER, PLANT_EHA, PLANT_PUMP_CYLINDER, PLANT_FMU = 0, 1, 2, 3
 
 # plant states (PlantState), controller states (ControllerState)
-_P_INIT, _P_RUNNING, _P_FAIL_SAFE = 0, 1, 2
+_P_INIT, _P_RUNNING, _P_FAIL_SAFE, _P_FAULT = 0, 1, 2, 3
+#: The plant node's FAULT state (an FMU that failed), as ``out[OUT_PLANT_STATE]`` gives it.
+PLANT_STATE_FAULT = _P_FAULT
 _C_INIT, _C_RUNNING, _C_STALE = 0, 1, 2
 # outcome codes of the compiled loop
 DONE, BAILED = 0, 1
 # entries of the ``out`` counters
 OUT_OUTCOME, OUT_PLANT_STATE, OUT_FAIL_SAFE, OUT_DROPPED, OUT_CORRUPTED, OUT_OVERFLOW, OUT_TX, OUT_STEPS, \
-    OUT_CONTROLLER_STATE, OUT_STALE, OUT_PLANT_TICKS, OUT_CONTROLLER_TICKS = range(12)
+    OUT_CONTROLLER_STATE, OUT_STALE, OUT_PLANT_TICKS, OUT_CONTROLLER_TICKS, OUT_FMU_STEPS, OUT_FMU_OVERRUNS = range(14)
+#: Entries of the ``out`` counters.
+N_OUT = 14
 
 _engine_lock = threading.Lock()
 _engine = None
@@ -97,7 +103,7 @@ class NodeTables(NamedTuple):
     """The plant, the two nodes' timing and messages. Message order: the plant's ``n_sensors``
     sensor messages, its status, the controller's ``n_commands`` command messages, its status."""
 
-    plant_kind: int           # PLANT_VALVE_CYLINDER, PLANT_EHA or PLANT_PUMP_CYLINDER
+    plant_kind: int           # PLANT_VALVE_CYLINDER, PLANT_EHA, PLANT_PUMP_CYLINDER or PLANT_FMU
     command_slot: int         # the command's slot of the controller's value vector (COMMAND, VOLTAGE or
                               # SPEED_COMMAND)
     msg_every: np.ndarray     # (n,) send every so many ticks of the sender
@@ -126,7 +132,7 @@ class Outputs(NamedTuple):
 
     trace: np.ndarray     # (rows, 4) the controller's law steps (t, r, x, command)
     tx_times: np.ndarray  # (frames, 2) start and end of every frame on the wire [s]
-    out: np.ndarray       # (12,) counters, OUT_*
+    out: np.ndarray       # (N_OUT,) counters, OUT_*
 
 
 class NodeScratch(NamedTuple):
@@ -170,7 +176,7 @@ def _emit(node: int, m: int, values: np.ndarray, now: float, counters: np.ndarra
 
 def run_engine(duration: float, codec: CodecTables, e2e: E2ETables, wire: WireTables, nodes: NodeTables,
                law: LawTables, plant: PlantStart, link: LinkSettings, outputs: Outputs, s: LinkScratch,
-               w: NodeScratch) -> None:
+               w: NodeScratch, fmu: FmuCalls) -> None:
     """The lockstep run of :func:`hydrahil.lockstep_run.run_lockstep` for a plant node and a
     controller node of the valve cylinder, the EHA or the pump cylinder on a
     :class:`~hydrahil.bus.link.CanLink`, in one loop, for ``duration`` [s].
@@ -181,7 +187,11 @@ def run_engine(duration: float, codec: CodecTables, e2e: E2ETables, wire: WireTa
     (then the node engine runs it). ``s`` and ``w`` are the working arrays of
     :func:`~hydrahil.sim.compiled.link.link_scratch` and :func:`node_scratch`: the loop
     allocates nothing, so it compiles without numba's reference counting (an atomic
-    operation per array per call).
+    operation per array per call). ``fmu``: the FMU plant's calls and buffers
+    (:func:`~hydrahil.sim.compiled.fmu_plant.fmu_calls`; unused by the native plants). Where
+    the FMU fails (a call's status, a request to terminate, an output not finite) the plant
+    node enters FAULT as :class:`~hydrahil.nodes.plant_engine.PlantEngine` freezes it: no
+    sensor frames, no command taken, ``FaultNonFinite`` in its status frames.
     """
     trace, tx_times, out = outputs.trace, outputs.tx_times, outputs.out
     li, lf, arr_f, arr_i = s.li, s.lf, s.arr_f, s.arr_i
@@ -194,6 +204,7 @@ def run_engine(duration: float, codec: CodecTables, e2e: E2ETables, wire: WireTa
     event_trigger, timeout_ticks, stale_after_s = nodes.event_trigger, nodes.timeout_ticks, nodes.stale_after_s
     is_eha, is_pump, command_slot = nodes.plant_kind == PLANT_EHA, nodes.plant_kind == PLANT_PUMP_CYLINDER, \
         nodes.command_slot
+    is_fmu = nodes.plant_kind == PLANT_FMU
     n_messages = len(msg_length)
     plant_status = n_sensors
     controller_status = n_messages - 1
@@ -215,6 +226,10 @@ def run_engine(duration: float, codec: CodecTables, e2e: E2ETables, wire: WireTa
     fail_safe_entries = 0
     fail_safe_reported = 0
     timeout_flag = 0
+    non_finite_flag = 0
+    fmu_t = fmu.time[0]
+    fmu_steps = 0
+    fmu_overruns = 0
     # controller node
     c_state = _C_INIT
     c_ticks = 0
@@ -296,7 +311,21 @@ def run_engine(duration: float, codec: CodecTables, e2e: E2ETables, wire: WireTa
             break
         now = t_tick
         if p_next == t_tick:  # -- PlantNode.on_tick
-            if now >= p_last_tick:
+            if is_fmu and now >= p_last_tick:  # PlantEngine.advance_to, FmuPlant.advance
+                if p_state != _P_FAULT:
+                    dt = now - p_last_tick
+                    ok, spent = fmu_step(fmu, fmu_t, dt)
+                    fmu.durations[fmu_steps] = spent
+                    fmu_steps += 1
+                    if spent > dt > 0.0:
+                        fmu_overruns += 1
+                    if ok:
+                        fmu_t += dt
+                    else:  # PlantEngine.fault: frozen, the command inputs left as they are
+                        p_state = _P_FAULT
+                        non_finite_flag = 1
+                p_last_tick = now
+            elif now >= p_last_tick:
                 for value in (x, v, p1, p2, xv):
                     if not math.isfinite(value):
                         out[OUT_OUTCOME] = BAILED
@@ -315,7 +344,10 @@ def run_engine(duration: float, codec: CodecTables, e2e: E2ETables, wire: WireTa
                         out[OUT_OUTCOME] = BAILED
                         return
                 p_last_tick = now
-            if is_eha:
+            if is_fmu:  # FmuPlant.sensors
+                for k in range(len(fmu.output_slots)):
+                    pv[fmu.output_slots[k]] = fmu.output_values[k] * fmu.output_factors[k]
+            elif is_eha:
                 pv[X], pv[V], pv[PL], pv[SPOOL] = eha.readings(x, v, p1, xv, plant_values)
             elif is_pump:
                 pv[X], pv[V], pv[PA], pv[PB], pv[MOTOR_SPEED], pv[MOTOR_CURRENT] = pump_cylinder.readings(
@@ -331,14 +363,21 @@ def run_engine(duration: float, codec: CodecTables, e2e: E2ETables, wire: WireTa
                     spool = spool if spool <= xv_max else xv_max
                 pv[SPOOL] = 100.0 * spool / xv_max
             for m in range(n_sensors):
-                if p_ticks % msg_every[m] == 0:
+                if p_ticks % msg_every[m] == 0 and p_state != _P_FAULT:
                     if not _emit(0, m, pv, now, counters, s, codec, wire, link):
                         out[OUT_OUTCOME] = BAILED
                         return
             # PlantNode._take_command
-            if pending:
+            if pending and p_state == _P_FAULT:  # the FMU failed: the command is dropped
+                pending = False
+                ticks_since_command = 0
+            elif pending:
                 command = pending_command
-                if is_eha:  # VoltageDrivenPlant.apply_command: the voltage held as sent
+                if is_fmu:  # FmuPlant.apply_command
+                    if not fmu_hold(fmu, command):
+                        out[OUT_OUTCOME] = BAILED
+                        return
+                elif is_eha:  # VoltageDrivenPlant.apply_command: the voltage held as sent
                     xv_cmd = command
                 elif is_pump:  # PumpCylinderPlant.apply_command
                     xv_cmd = pump_cylinder.held_speed(command, pump_values)
@@ -355,6 +394,9 @@ def run_engine(duration: float, codec: CodecTables, e2e: E2ETables, wire: WireTa
                 ticks_since_command += 1
                 if ticks_since_command >= timeout_ticks and p_state == _P_RUNNING:
                     xv_cmd = 0.0
+                    if is_fmu and not fmu_hold(fmu, 0.0):  # FmuPlant.fail_safe
+                        out[OUT_OUTCOME] = BAILED
+                        return
                     p_state = _P_FAIL_SAFE
                     timeout_flag = 1
                     fail_safe_entries += 1
@@ -364,7 +406,7 @@ def run_engine(duration: float, codec: CodecTables, e2e: E2ETables, wire: WireTa
                 pv[PLANT_STATE] = p_state
                 pv[F_TIMEOUT] = 1 if (timeout_flag or fail_safe_entries > fail_safe_reported) else 0
                 fail_safe_reported = fail_safe_entries
-                pv[F_NONFINITE] = 0
+                pv[F_NONFINITE] = non_finite_flag
                 pv[F_OVERRUN] = 0
                 pv[F_ENDSTOP] = 1 if end_stop else 0
                 pv[P_REJ_CRC] = min(p_rejected[0], REJECTED_COUNT_LIMIT)
@@ -423,6 +465,9 @@ def run_engine(duration: float, codec: CodecTables, e2e: E2ETables, wire: WireTa
     out[OUT_STALE] = stale_entries
     out[OUT_PLANT_TICKS] = p_ticks
     out[OUT_CONTROLLER_TICKS] = c_ticks
+    out[OUT_FMU_STEPS] = fmu_steps
+    out[OUT_FMU_OVERRUNS] = fmu_overruns
+    fmu.time[0] = fmu_t
 
 
 def engine():
@@ -439,6 +484,7 @@ def engine():
                 from numba.core.errors import NumbaIRAssumptionWarning
                 warnings.filterwarnings("ignore", message=r"variable '.*' is not in scope",
                                         category=NumbaIRAssumptionWarning)
+                register_calls()
                 _engine = jit._compile(run_engine, None, _nrt=False)
             except Exception as exc:  # ImportError, numba's typing and lowering errors
                 give_up(exc)

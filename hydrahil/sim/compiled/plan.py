@@ -2,7 +2,7 @@
 built once per configuration, or why the spec does not qualify."""
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -17,9 +17,17 @@ from hydrahil.sim.compiled.codec import (
     codec_tables,
 )
 from hydrahil.sim.compiled.e2e import E2ETables
+from hydrahil.sim.compiled.fmu_plant import clock_function
 from hydrahil.sim.compiled.laws import LawTables, law_tables
 from hydrahil.sim.compiled.link import WireTables
-from hydrahil.sim.compiled.loop import PLANT_EHA, PLANT_PUMP_CYLINDER, PLANT_VALVE_CYLINDER, NodeTables, engine
+from hydrahil.sim.compiled.loop import (
+    PLANT_EHA,
+    PLANT_FMU,
+    PLANT_PUMP_CYLINDER,
+    PLANT_VALVE_CYLINDER,
+    NodeTables,
+    engine,
+)
 
 #: A :class:`hydrahil.run_spec.RunSpec` (run_spec/ sits above sim/: not imported here).
 RunSpec = Any
@@ -47,7 +55,9 @@ def _plan_key(spec: RunSpec) -> str:
     law's gains: a gain search's candidates share one plan)."""
     gains = spec.law_gains()
     settings = {name: None if name in gains else value for name, value in spec.law_settings.items()}
-    return repr(replace(spec, params={}, x0=0.0, link=type(spec.link)(), law_settings=settings))
+    varying = {"params": {}, "x0": 0.0, "link": type(spec.link)(), "law_settings": settings}
+    # the fields read, not a new RunSpec made: that one would load its binding's DBC and FMU again
+    return repr([(f.name, varying.get(f.name, getattr(spec, f.name))) for f in fields(spec)])
 
 
 def compiled_plan(spec: RunSpec) -> CompiledPlan | str:
@@ -81,7 +91,7 @@ def _build_plan(spec: RunSpec) -> CompiledPlan | str:
 
     if spec.faults:
         return "faults are injected (node engine)"
-    if spec.binding is not None or spec.device != "native":
+    if (spec.binding is not None and not spec.uses_fmu) or spec.device != "native" or spec.topology is not None:
         return "not the drive's own matrix with one plant node"
     if not spec.record or spec.duration_s is None:
         return "a run without a trace or a duration"
@@ -89,7 +99,12 @@ def _build_plan(spec: RunSpec) -> CompiledPlan | str:
     if type(plant) is not PlantNode or type(controller) is not ControllerNode:
         return "nodes other than the native plant and controller"
     law = controller.law
-    if type(plant.plant) is ValveCylinderPlant and type(law) in (RobustPI, RobustPIPrinted):
+    if spec.uses_fmu:
+        why = _fmu_refusal(plant, controller)
+        if why is not None:
+            return why
+        plant_kind, command_slot = PLANT_FMU, COMMAND
+    elif type(plant.plant) is ValveCylinderPlant and type(law) in (RobustPI, RobustPIPrinted):
         plant_kind, command_slot = PLANT_VALVE_CYLINDER, COMMAND
     elif type(plant.plant) is EHAPlant and type(law) is FlatnessLaw:
         plant_kind, command_slot = PLANT_EHA, VOLTAGE
@@ -114,6 +129,9 @@ def _build_plan(spec: RunSpec) -> CompiledPlan | str:
     if [c.name for c in controller.rx] != [c.name for c in plant.sensor_codecs] or \
             [c.name for c in plant.rx] != [c.name for c in controller.command_codecs]:
         return "nodes that listen to other messages"
+    if spec.uses_fmu:  # the binding onto the drive's own matrix, signal for signal: its messages' own codecs
+        statuses = (plant.status_codec, controller.status_codec)
+        messages = [(_unbound(c, c in statuses), slots, every) for c, slots, every in messages]
     codec = codec_tables([(c, slots) for c, slots, _ in messages], CRC_TABLES)
     if isinstance(codec, str):
         return codec
@@ -134,3 +152,37 @@ def _build_plan(spec: RunSpec) -> CompiledPlan | str:
                        len(controller.command_codecs), plant.period_s * 1.0, plant.timeout_ticks,
                        controller.period_s * 1.0, controller.trigger == "event", controller.stale_after_s)
     return CompiledPlan(codec, e2e, wire, nodes, laws, plant, controller)
+
+
+def _fmu_refusal(plant: Any, controller: Any) -> str | None:
+    """Why the compiled loop does not run the FMU plant of ``plant`` under ``controller``'s law
+    (None: it does: a co-simulation FMU with the valve command as its one input, behind the
+    valve cylinder's robust-pi or robust-pi-printed)."""
+    from hydrahil.controllers.robust_pi import RobustPI, RobustPIPrinted
+
+    fmu = plant.plant
+    if type(controller.law) not in (RobustPI, RobustPIPrinted):
+        return "an FMU plant under a law other than the valve cylinder's robust-pi or robust-pi-printed"
+    if fmu.stepper is not None:
+        return "a model-exchange FMU (its integrator's substeps run in Python)"
+    if [v.role for v in fmu.variables.commands] != ["ValveCommand"]:
+        return "an FMU whose inputs are other than the one valve command"
+    if any(v.role not in PLANT_SIGNALS for v in fmu.variables.outputs):
+        return "an FMU output the compiled loop has no sensor slot for"
+    if not clock_function():
+        return "no clock_gettime in this platform's C library (the FMU's steps are timed)"
+    return None
+
+
+def _unbound(codec: Any, status: bool) -> Any:
+    """The DBC message's own codec under a binding's ``codec`` that binds every signal by its own
+    name and unit, its encode and decode then giving the same bits and values; else ``codec``
+    itself, which :func:`~hydrahil.sim.compiled.codec.codec_tables` refuses. A ``status``
+    message's signals pass through unbound: its sender gives every one by its DBC name."""
+    from hydrahil.matrix.binding import BoundMessageCodec
+
+    if type(codec) is not BoundMessageCodec or (codec.passthrough and not status):
+        return codec
+    if all(s.name == s.dbc_signal and s.factor == 1.0 for s in codec.bound):
+        return codec.inner
+    return codec

@@ -11,15 +11,20 @@ from typing import Any
 import numpy as np
 
 from hydrahil.sim.compiled import loop
+from hydrahil.sim.compiled.codec import PLANT_SIGNALS
+from hydrahil.sim.compiled.fmu_plant import FmuCalls, fmu_calls, no_fmu
 from hydrahil.sim.compiled.laws import NO_MODEL, NO_PUMP_MODEL, gains_row, law_scratch
 from hydrahil.sim.compiled.link import LinkSettings, link_scratch
 from hydrahil.sim.compiled.loop import (
     DONE,
+    N_OUT,
     OUT_CONTROLLER_STATE,
     OUT_CONTROLLER_TICKS,
     OUT_CORRUPTED,
     OUT_DROPPED,
     OUT_FAIL_SAFE,
+    OUT_FMU_OVERRUNS,
+    OUT_FMU_STEPS,
     OUT_OUTCOME,
     OUT_OVERFLOW,
     OUT_PLANT_STATE,
@@ -27,6 +32,7 @@ from hydrahil.sim.compiled.loop import (
     OUT_STALE,
     OUT_STEPS,
     OUT_TX,
+    PLANT_FMU,
     PLANT_PUMP_CYLINDER,
     Outputs,
     PlantStart,
@@ -47,6 +53,7 @@ class CompiledPlant:
     ticks: int
     codec: object
     drive: object
+    plant: object = None  # the FmuPlant of an FMU run (its step times, overruns, failure), else None
 
 
 @dataclass(frozen=True)
@@ -144,7 +151,6 @@ def run_compiled(spec: RunSpec, law_gains: np.ndarray | Sequence[float] | None =
     if engine is None:
         return None
     wall = time.perf_counter()
-    plant = spec.drive.make_plant(params=dict(spec.params), x0=spec.x0)
     link = spec.link
     nodes = plan.nodes
     duration, bitrate = spec.duration_s, link.bitrate
@@ -157,12 +163,20 @@ def run_compiled(spec: RunSpec, law_gains: np.ndarray | Sequence[float] | None =
     settings = LinkSettings(float(bitrate), float(link.latency_s), float(link.jitter_s), float(link.drop),
                             float(link.corrupt), -1 if link.tx_queue_depth is None else int(link.tx_queue_depth),
                             draws, draws_needed)
-    outputs = Outputs(np.empty((plant_ticks + controller_ticks, 4)), np.empty((frames, 2)), np.zeros(12, dtype=np.int64))
+    outputs = Outputs(np.empty((plant_ticks + controller_ticks, 4)), np.empty((frames, 2)),
+                      np.zeros(N_OUT, dtype=np.int64))
     law = plan.law if law_gains is None else plan.law._replace(gains=np.asarray(law_gains, dtype=float))
-    start = plant_start(nodes.plant_kind, plant)
+    if nodes.plant_kind == PLANT_FMU:
+        fmu_plant = spec.make_plant()
+        fmu_plant.fail_safe()  # PlantEngine.start
+        fmu = fmu_calls(fmu_plant, PLANT_SIGNALS, plant_ticks)
+        start = PlantStart(NO_MODEL, NO_PUMP_MODEL, np.zeros(5))
+    else:
+        fmu_plant, fmu = None, no_fmu()
+        start = plant_start(nodes.plant_kind, spec.drive.make_plant(params=dict(spec.params), x0=spec.x0))
     try:
         engine(float(duration), plan.codec, plan.e2e, plan.wire, nodes, law, start, settings, outputs,
-               link_scratch(), node_scratch(len(plan.codec.msg_length), law_scratch(law)))
+               link_scratch(), node_scratch(len(plan.codec.msg_length), law_scratch(law)), fmu)
     except (ArithmeticError, ValueError):  # the plant's integration failed: the node engine says how
         return None
     except Exception as exc:  # numba compiles at the first call: a typing or lowering error shows here
@@ -171,6 +185,8 @@ def run_compiled(spec: RunSpec, law_gains: np.ndarray | Sequence[float] | None =
     out = outputs.out
     if out[OUT_OUTCOME] != DONE:
         return None
+    if fmu_plant is not None:
+        _finish_fmu(fmu_plant, fmu, out)
     node = plan.controller_node
     layout = controller_trace({n: node.trace.unit(n) for n in node.trace.tracked()},
                               {n: node.trace.unit(n) for n in node.trace.names("command")})
@@ -179,9 +195,20 @@ def run_compiled(spec: RunSpec, law_gains: np.ndarray | Sequence[float] | None =
     return CompiledRun(
         spec,
         CompiledPlant(PlantState(int(out[OUT_PLANT_STATE])), int(out[OUT_FAIL_SAFE]), int(out[OUT_PLANT_TICKS]),
-                      plan.plant_node.codec, spec.drive),
+                      plan.plant_node.codec, spec.drive, fmu_plant),
         CompiledController(layout, spec.drive, ControllerState(int(out[OUT_CONTROLLER_STATE])), int(out[OUT_STEPS]),
                            int(out[OUT_STALE]), int(out[OUT_CONTROLLER_TICKS])),
         CompiledLink(float(bitrate), int(out[OUT_DROPPED]), int(out[OUT_CORRUPTED]), int(out[OUT_OVERFLOW]),
                      outputs.tx_times[:out[OUT_TX]]),  # a view: the buffer is this run's own
         wall)
+
+
+def _finish_fmu(plant: Any, fmu: FmuCalls, out: np.ndarray) -> None:
+    """The FMU plant as :class:`~hydrahil.plants.fmu.FmuPlant` is after the node engine's run:
+    its outputs, time, held command, step wall times, overruns and whether it failed."""
+    failed = out[OUT_PLANT_STATE] == loop.PLANT_STATE_FAULT
+    plant.state, plant.t, plant.failed = fmu.output_values.tolist(), float(fmu.time[0]), bool(failed)
+    plant.held_commands = [0.0] if failed else fmu.command_values.tolist()
+    for spent in fmu.durations[:out[OUT_FMU_STEPS]]:
+        plant.step_durations.append(float(spent))
+    plant.overruns = int(out[OUT_FMU_OVERRUNS])
