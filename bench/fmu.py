@@ -12,7 +12,13 @@ of ``tests/fmu/cylinder`` (FMI 2.0, compiled by FMPy's CMake build with gcc) and
   ``--runs`` runs), and the cost of one ``time.perf_counter()`` call, to judge the host;
 * the lockstep real-time factor of the closed loop over CAN (robust-pi on the foreign
   axis DBC, modelled 1 Mbit/s link) with the FMU plant, and of the same loop with the
-  native valve-cylinder plant on the node engine, for scale.
+  native valve-cylinder plant on the node engine, for scale;
+* the lockstep real-time factor of the FMU bound onto the valve cylinder's own matrix
+  (``tests/sim/test_compiled_fmu.py``'s binding), on the node engine and in the compiled
+  loop (:mod:`hydrahil.sim.compiled.fmu_plant`: ``SetReal``/``DoStep``/``GetReal`` from
+  machine code), side by side with their ratio (medians of ``--runs`` runs; instantiating
+  the FMU is part of each run), with the FMU's own 100 RK4 substeps per step (``h_max`` 10 us)
+  and with 10 (``h_max`` 0.1 ms).
 """
 from __future__ import annotations
 
@@ -95,15 +101,38 @@ def plant_loop_us(maker, ticks: int) -> float:
     return spent / ticks * 1e6
 
 
-def lockstep_factor(binding: Path | None, duration: float) -> float:
-    """Simulated over wall time of the closed loop over CAN on the node engine."""
+def lockstep_factor(binding: Path | None, duration: float, compiled: bool = False, params: dict | None = None,
+                    runs: int = 1) -> float:
+    """Simulated over wall time of the closed loop over CAN (the median of ``runs`` runs), on the
+    node engine or in the compiled loop (which must take it), the whole of ``run_lockstep`` timed."""
     from hydrahil.lockstep_run import run_lockstep
-    from hydrahil.run_spec import RunSpec
+    from hydrahil.run_spec import LinkSpec, RunSpec
+    from hydrahil.sim.compiled.plan import compiled_plan
+    from hydrahil.sim.compiled.run import CompiledRun, prepare
 
-    spec = (RunSpec(binding=str(binding), clock="virtual", duration_s=duration) if binding is not None else
-            RunSpec(clock="virtual", duration_s=duration))
-    run = run_lockstep(spec, compiled=False)
-    return duration / run.wall_s
+    spec = RunSpec(binding=None if binding is None else str(binding), clock="virtual", duration_s=duration,
+                   params=params or {}, link=LinkSpec(1_000_000))
+    if compiled:
+        if not prepare([spec]):  # numba loads the loop (or compiles it) before the timed runs
+            raise SystemExit(f"error: the compiled loop does not take the FMU run: {compiled_plan(spec)}")
+    factors = []
+    for _ in range(runs):
+        started = time.perf_counter()
+        run = run_lockstep(spec, compiled=compiled)
+        factors.append(duration / (time.perf_counter() - started))
+        assert isinstance(run, CompiledRun) == compiled
+    return statistics.median(factors)
+
+
+def native_matrix_binding(fmu: Path, folder: Path) -> Path:
+    """The C cylinder FMU bound onto the valve cylinder's own matrix, written into ``folder``."""
+    for tests in ("sim", "fmus"):
+        sys.path.insert(0, str(TESTS / tests))
+    from test_compiled_fmu import CYLINDER_VARIABLES, DBC, NATIVE_BINDING
+
+    binding = folder / "cylinder-native.toml"
+    binding.write_text(NATIVE_BINDING.format(dbc=DBC, fmu=fmu, extra="", **CYLINDER_VARIABLES))
+    return binding
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -131,6 +160,9 @@ def main(argv: list[str] | None = None) -> int:
         clock = clock_call_us()
         fmu_factor = lockstep_factor(binding, args.duration)
         native_factor = lockstep_factor(None, args.duration)
+        native_binding = native_matrix_binding(fmu, Path(folder))
+        side_by_side = {h_max: [lockstep_factor(native_binding, args.duration, compiled, {"h_max": h_max}, args.runs)
+                                for compiled in (False, True)] for h_max in (1e-5, 1e-4)}
     print(f"C cylinder FMU (FMI 2.0 co-simulation, 100 RK4 substeps per doStep), {args.ticks} ticks x {args.runs} runs")
     print(f"  bare loop through FMPy (set, doStep, get)   {statistics.median(bare):8.2f} us per 1 ms step")
     print(f"  bare loop through ctypes (set, doStep, get) {statistics.median(raw):8.2f} us per 1 ms step")
@@ -139,6 +171,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  one time.perf_counter() call on this host   {clock:8.3f} us")
     print(f"  lockstep closed loop over CAN, FMU plant    {fmu_factor:8.1f} x real time ({args.duration:g} s)")
     print(f"  the same with the native plant (nodes)      {native_factor:8.1f} x real time")
+    print(f"lockstep closed loop over CAN, the FMU on the drive's own matrix ({args.duration:g} s, "
+          f"median of {args.runs} runs)")
+    for h_max, (nodes, compiled) in side_by_side.items():
+        print(f"  h_max {h_max * 1e6:5g} us: node engine {nodes:7.1f} x, compiled loop {compiled:7.1f} x real time "
+              f"({compiled / nodes:5.1f} times faster)")
     return 0
 
 
