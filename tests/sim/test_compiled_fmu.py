@@ -18,6 +18,7 @@ import pytest
 from fmu_builders import require_tools, template_cylinder_fmu  # noqa: F401  (a fixture)
 from test_compiled_lockstep import _assert_same
 
+from hydrahil.cli import main
 from hydrahil.commands.common import fmu_summary
 from hydrahil.lockstep_run import LockstepRun, run_lockstep
 from hydrahil.run_spec import LinkSpec, RunSpec
@@ -167,3 +168,15 @@ def test_fmu_specs_the_compiled_loop_does_not_model_fall_back_with_the_reason(cy
     spec = replace(_spec(_binding(tmp_path, cylinder_fmu, CYLINDER_VARIABLES)), binding=str(path))
     assert isinstance(compiled_plans.compiled_plan(spec), str)
     assert isinstance(run_lockstep(spec), LockstepRun)
+
+
+@pytest.mark.parametrize("fmi", ["3.0", "2.0"])
+def test_the_exported_valve_cylinder_runs_compiled_to_the_bit(tmp_path, fmi):
+    """hydrahil's own plant exported (pythonfmu3 / pythonfmu: Python inside the FMU) with the
+    binding onto its drive's matrix that ``export-fmu --binding-out`` writes."""
+    require_tools(modules=("pythonfmu3" if fmi == "3.0" else "pythonfmu", "fmpy"))
+    fmu, binding = tmp_path / "plant.fmu", tmp_path / "plant.toml"
+    assert main(["export-fmu", "--model", "valve-cylinder", "--fmi", fmi, "-o", str(fmu),
+                 "--binding-out", str(binding)]) == 0
+    compiled, _ = _assert_fmu_run_same(_spec(binding, "lossy", reference="step:0.1"))
+    assert compiled.plant.plant.failed is False
