@@ -154,10 +154,22 @@ def test_the_compiled_fmu_run_is_run_lockstep_s(cylinder_fmu, tmp_path):
     assert np.array_equal(run.controller.trace.to_numpy(), again.controller.trace.to_numpy())
 
 
+@pytest.mark.parametrize("link", ["clean", "lossy"])
+def test_the_model_exchange_cylinder_runs_compiled_to_the_bit(cylinder_fmu, tmp_path, link):
+    """Model exchange: the RK4 substeps of the plant's stepper (0.1 ms, ten per tick), in machine code."""
+    binding = _binding(tmp_path, cylinder_fmu, CYLINDER_VARIABLES, 'interface = "model-exchange"\n')
+    compiled, _ = _assert_fmu_run_same(_spec(binding, link))
+    assert compiled.plant.plant.interface == "ModelExchange" and compiled.plant.plant.failed is False
+    assert compiled.plant.plant.stepper is not None
+    x = compiled.controller.trace.to_numpy()[:, 2]
+    assert abs(x[-1] - 0.1) < 2e-3
+
+
 def test_fmu_specs_the_compiled_loop_does_not_model_fall_back_with_the_reason(cylinder_fmu, tmp_path):
-    model_exchange = _spec(_binding(tmp_path, cylinder_fmu, CYLINDER_VARIABLES, 'interface = "model-exchange"\n'))
-    assert "model-exchange" in compiled_plans.compiled_plan(model_exchange)
-    assert isinstance(run_lockstep(model_exchange), LockstepRun)
+    binding = _binding(tmp_path, cylinder_fmu, CYLINDER_VARIABLES, 'interface = "model-exchange"\n')
+    cvode = _spec(binding, fmu_solver="cvode")
+    assert "CVode" in compiled_plans.compiled_plan(cvode)
+    assert isinstance(run_lockstep(cvode), LockstepRun)
     foreign = TESTS / "fmu" / "conftest.py"   # the cylinder onto the foreign axis DBC (mm, kPa)
     where = importlib.util.spec_from_file_location("fmu_cylinder_binding", foreign)
     assert where is not None and where.loader is not None

@@ -1,4 +1,4 @@
-"""A co-simulation FMU as the compiled loop's plant: its per-tick C calls from machine code.
+"""An FMU as the compiled loop's plant: its per-tick C calls from machine code.
 
 :class:`~hydrahil.plants.fmu.FmuPlant` steps the FMU through
 :class:`~hydrahil.plants.fmu.exchange.TickExchange` (ctypes, from Python). Here the same
@@ -7,7 +7,8 @@ outputs out (``fmi2GetReal`` / ``fmi3GetFloat64``) - and the ``clock_gettime`` t
 each step are made from the compiled loop through the functions' addresses, which
 :func:`fmu_calls` reads from the instance FMPy loaded and initialised. The addresses are
 arguments of the loop, never constants of its machine code, so the loop stays cached on
-disk for every FMU and run. A status above warning, an FMI 3.0 step that asks to
+disk for every FMU and run (:mod:`.ccall`). A model-exchange FMU's ``DoStep`` is the
+RK4 substeps of :mod:`.fmu_rk4`. A status above warning, an FMI 3.0 step that asks to
 terminate, or an output that is not finite is a failed step, as
 :meth:`TickExchange.do_step` and :meth:`FmuPlant._advance` judge it.
 """
@@ -20,11 +21,11 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from hydrahil.jit import jitable
+from hydrahil.sim.compiled.ccall import call_values, ccall
+from hydrahil.sim.compiled.fmu_rk4 import Rk4Calls, no_rk4, rk4_advance, rk4_calls
 
 #: Status of an FMI call above which it failed (fmi2Warning, fmi3Warning).
 _WARNING = 1
-
-_registered = False
 
 
 class FmuCalls(NamedTuple):
@@ -32,10 +33,12 @@ class FmuCalls(NamedTuple):
     buffers they read and write (kept alive here while the loop runs)."""
 
     fmi3: bool
+    model_exchange: bool       # integrated by the RK4 substeps of ``rk4`` (else DoStep)
     component: int             # the instance (fmi2Component, fmi3Instance)
     set_values: int            # fmi2SetReal or fmi3SetFloat64
     get_values: int            # fmi2GetReal or fmi3GetFloat64
-    do_step: int               # fmi2DoStep or fmi3DoStep
+    do_step: int               # fmi2DoStep or fmi3DoStep (co-simulation)
+    rk4: Rk4Calls              # the integrator's calls (model exchange)
     clock: int                 # clock_gettime of the C library
     clock_id: int              # CLOCK_MONOTONIC, the clock of time.perf_counter
     command_refs: np.ndarray   # (1,) uint32 value reference of the command input
@@ -65,18 +68,20 @@ def clock_function() -> int:
 
 
 def fmu_calls(plant: Any, slots: tuple[str, ...], ticks: int) -> FmuCalls:
-    """The :class:`FmuCalls` of the initialised co-simulation ``plant`` (an
-    :class:`~hydrahil.plants.fmu.FmuPlant` with one command input) for ``ticks`` steps;
-    ``slots`` names the plant's value vector (the loop's ``PLANT_SIGNALS``)."""
+    """The :class:`FmuCalls` of the initialised ``plant`` (an :class:`~hydrahil.plants.fmu.FmuPlant`
+    with one command input; co-simulation, or model exchange on its RK4 stepper) for ``ticks``
+    steps; ``slots`` names the plant's value vector (the loop's ``PLANT_SIGNALS``)."""
     instance = plant.instance
     functions = instance.fmu._functions  # FMPy's loaded functions
     prefix = "fmi3" if instance.fmi3 else "fmi2"
     (command,), outputs = plant.variables.commands, plant.variables.outputs
+    model_exchange = not instance.co_simulation
     return FmuCalls(
-        bool(instance.fmi3), int(ctypes.cast(instance.fmu.component, ctypes.c_void_p).value or 0),
+        bool(instance.fmi3), model_exchange, int(ctypes.cast(instance.fmu.component, ctypes.c_void_p).value or 0),
         _address(functions[f"{prefix}SetFloat64" if instance.fmi3 else "fmi2SetReal"]),
         _address(functions[f"{prefix}GetFloat64" if instance.fmi3 else "fmi2GetReal"]),
-        _address(functions[f"{prefix}DoStep"]), clock_function(), int(time.CLOCK_MONOTONIC),
+        0 if model_exchange else _address(functions[f"{prefix}DoStep"]),
+        rk4_calls(plant) if model_exchange else no_rk4(), clock_function(), int(time.CLOCK_MONOTONIC),
         np.array([command.value_reference], dtype=np.uint32), np.array(plant.held_commands, dtype=float),
         float(command.factor), np.array([v.value_reference for v in outputs], dtype=np.uint32),
         np.array(plant.state, dtype=float), np.array([slots.index(v.role) for v in outputs], dtype=np.int64),
@@ -87,113 +92,9 @@ def fmu_calls(plant: Any, slots: tuple[str, ...], ticks: int) -> FmuCalls:
 def no_fmu() -> FmuCalls:
     """The :class:`FmuCalls` of a native plant's run: never called."""
     refs = np.zeros(0, dtype=np.uint32)
-    return FmuCalls(False, 0, 0, 0, 0, 0, 0, refs, np.zeros(1), 1.0, refs, np.zeros(0), np.zeros(0, dtype=np.int64),
+    return FmuCalls(False, False, 0, 0, 0, 0, no_rk4(), 0, 0, refs, np.zeros(1), 1.0, refs, np.zeros(0), np.zeros(0, dtype=np.int64),
                     np.zeros(0), np.zeros(4, dtype=np.uint8), np.zeros(1), np.zeros(2, dtype=np.int64), np.zeros(0),
                     np.zeros(1))
-
-
-# -- the C calls: Python stubs, machine code once register_calls() ran ---------------------------
-
-def call_values(function: int, component: int, refs: int, n: int, values: int, fmi3: bool) -> int:
-    """``function(component, refs, n, values[, n])``: fmi2SetReal / fmi2GetReal, or with FMI 3.0's
-    second count fmi3SetFloat64 / fmi3GetFloat64; its status."""
-    raise NotImplementedError("called from the compiled loop only")
-
-
-def call_do_step(function: int, component: int, t: float, dt: float, fmi3: bool, answers: int,
-                 last_time: int) -> int:
-    """``fmi2DoStep(component, t, dt, true)`` or ``fmi3DoStep(component, t, dt, true, &event,
-    &terminate, &early, &last)`` (``answers``: three bytes; ``last_time``: a double); its status."""
-    raise NotImplementedError("called from the compiled loop only")
-
-
-def call_clock(function: int, clock_id: int, timespec: int) -> int:
-    """``clock_gettime(clock_id, timespec)``; 0 when it succeeded."""
-    raise NotImplementedError("called from the compiled loop only")
-
-
-def register_calls() -> None:
-    """Give :func:`call_values`, :func:`call_do_step` and :func:`call_clock` their machine code
-    (numba intrinsics: an indirect call through the address); once per process, before the
-    loop is compiled or loaded."""
-    global _registered
-    if _registered:
-        return
-    from llvmlite import ir
-    from numba import types
-    from numba.extending import intrinsic, overload
-
-    i8p, i32, i64 = ir.IntType(8).as_pointer(), ir.IntType(32), ir.IntType(64)
-
-    def indirect(builder: Any, address: Any, result: Any, arguments: list) -> Any:
-        kind = ir.FunctionType(result, [a.type for a in arguments])
-        return builder.call(builder.inttoptr(address, kind.as_pointer()), arguments)
-
-    @intrinsic
-    def values4(typingctx, function, component, refs, n, values):
-        def codegen(context, builder, signature, args):
-            fn, c, r, k, v = args
-            return indirect(builder, fn, i32, [builder.inttoptr(c, i8p), builder.inttoptr(r, i8p), k,
-                                                builder.inttoptr(v, i8p)])
-        return types.int32(types.int64, types.int64, types.int64, types.int64, types.int64), codegen
-
-    @intrinsic
-    def values5(typingctx, function, component, refs, n, values):
-        def codegen(context, builder, signature, args):
-            fn, c, r, k, v = args
-            return indirect(builder, fn, i32, [builder.inttoptr(c, i8p), builder.inttoptr(r, i8p), k,
-                                                builder.inttoptr(v, i8p), k])
-        return types.int32(types.int64, types.int64, types.int64, types.int64, types.int64), codegen
-
-    @intrinsic
-    def step2(typingctx, function, component, t, dt):
-        def codegen(context, builder, signature, args):
-            fn, c, start, size = args
-            return indirect(builder, fn, i32, [builder.inttoptr(c, i8p), start, size, ir.Constant(i32, 1)])
-        return types.int32(types.int64, types.int64, types.float64, types.float64), codegen
-
-    @intrinsic
-    def step3(typingctx, function, component, t, dt, answers, last_time):
-        def codegen(context, builder, signature, args):
-            fn, c, start, size, flags, last = args
-            # fmi3Boolean (C bool) noSetFMUStatePriorToCurrentPoint: true, zero-extended to an int
-            return indirect(builder, fn, i32, [builder.inttoptr(c, i8p), start, size, ir.Constant(i32, 1),
-                                                builder.inttoptr(flags, i8p),
-                                                builder.inttoptr(builder.add(flags, ir.Constant(i64, 1)), i8p),
-                                                builder.inttoptr(builder.add(flags, ir.Constant(i64, 2)), i8p),
-                                                builder.inttoptr(last, i8p)])
-        return types.int32(types.int64, types.int64, types.float64, types.float64, types.int64, types.int64), codegen
-
-    @intrinsic
-    def clock(typingctx, function, clock_id, timespec):
-        def codegen(context, builder, signature, args):
-            fn, which, buffer = args
-            return indirect(builder, fn, i32, [builder.trunc(which, i32), builder.inttoptr(buffer, i8p)])
-        return types.int32(types.int64, types.int64, types.int64), codegen
-
-    @overload(call_values)
-    def _values(function, component, refs, n, values, fmi3):
-        def impl(function, component, refs, n, values, fmi3):
-            if fmi3:
-                return values5(function, component, refs, n, values)
-            return values4(function, component, refs, n, values)
-        return impl
-
-    @overload(call_do_step)
-    def _do_step(function, component, t, dt, fmi3, answers, last_time):
-        def impl(function, component, t, dt, fmi3, answers, last_time):
-            if fmi3:
-                return step3(function, component, t, dt, answers, last_time)
-            return step2(function, component, t, dt)
-        return impl
-
-    @overload(call_clock)
-    def _clock(function, clock_id, timespec):
-        def impl(function, clock_id, timespec):
-            return clock(function, clock_id, timespec)
-        return impl
-
-    _registered = True
 
 
 # -- what the loop calls ---------------------------------------------------------------------------
@@ -211,17 +112,23 @@ def fmu_hold(f: FmuCalls, command: float) -> bool:
 
 @jitable(inline=True)
 def _now(f: FmuCalls) -> float:
-    call_clock(f.clock, f.clock_id, f.timespec.ctypes.data)
+    ccall(f.clock, (f.clock_id, f.timespec.ctypes.data))
     return f.timespec[0] + f.timespec[1] * 1e-9
 
 
 @jitable(inline=True)
 def fmu_step(f: FmuCalls, t: float, dt: float) -> tuple[bool, float]:
-    """One ``DoStep`` from ``t`` over ``dt`` [s] and the outputs read after it
-    (:meth:`FmuPlant._advance`); ``(ok, wall time [s])``, not ok when a call failed, the FMU
+    """One ``DoStep`` (or the RK4 substeps) from ``t`` over ``dt`` [s] and the outputs read after
+    it (:meth:`FmuPlant._advance`); ``(ok, wall time [s])``, not ok when a call failed, the FMU
     asked to terminate or an output is not finite."""
     started = _now(f)
-    status = call_do_step(f.do_step, f.component, t, dt, f.fmi3, f.answers.ctypes.data, f.last_time.ctypes.data)
+    if f.model_exchange:
+        status = 0 if rk4_advance(f.rk4, f.component, f.fmi3, t, dt) else _WARNING + 1
+    elif f.fmi3:  # noSetFMUStatePriorToCurrentPoint true; event, terminate, early return, last time
+        flags = f.answers.ctypes.data
+        status = ccall(f.do_step, (f.component, t, dt, 1, flags, flags + 1, flags + 2, f.last_time.ctypes.data))
+    else:
+        status = ccall(f.do_step, (f.component, t, dt, 1))
     ok = status <= _WARNING and not (f.fmi3 and f.answers[1] != 0)
     if ok:
         status = call_values(f.get_values, f.component, f.output_refs.ctypes.data, len(f.output_refs),

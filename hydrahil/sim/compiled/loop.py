@@ -24,6 +24,7 @@ from hydrahil.matrix.e2e import REJECTED_COUNT_LIMIT, SHORT_COUNT_LIMIT, V_CRC, 
 from hydrahil.matrix.e2e_profiles import counter_modulo
 from hydrahil.plants import eha, pump_cylinder
 from hydrahil.plants.valve_cylinder import advance_held
+from hydrahil.sim.compiled.ccall import register_calls
 from hydrahil.sim.compiled.codec import (
     C_OVERRUNS,
     C_REJ_COUNTER,
@@ -55,7 +56,7 @@ from hydrahil.sim.compiled.codec import (
     encode,
 )
 from hydrahil.sim.compiled.e2e import AFTER_GAP, LAST, E2ETables, check
-from hydrahil.sim.compiled.fmu_plant import FmuCalls, fmu_hold, fmu_step, register_calls
+from hydrahil.sim.compiled.fmu_plant import FmuCalls, fmu_hold, fmu_step
 from hydrahil.sim.compiled.laws import LawScratch, LawTables, control
 from hydrahil.sim.compiled.link import (
     BAIL,

@@ -163,8 +163,8 @@ def _fmu_refusal(plant: Any, controller: Any) -> str | None:
     fmu = plant.plant
     if type(controller.law) not in (RobustPI, RobustPIPrinted):
         return "an FMU plant under a law other than the valve cylinder's robust-pi or robust-pi-printed"
-    if fmu.stepper is not None:
-        return "a model-exchange FMU (its integrator's substeps run in Python)"
+    if fmu.solver == "cvode":
+        return "a model-exchange FMU on FMPy's CVode (the compiled loop integrates by RK4 substeps)"
     if [v.role for v in fmu.variables.commands] != ["ValveCommand"]:
         return "an FMU whose inputs are other than the one valve command"
     if any(v.role not in PLANT_SIGNALS for v in fmu.variables.outputs):
