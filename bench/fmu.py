@@ -18,7 +18,7 @@ of ``tests/fmu/cylinder`` (FMI 2.0, compiled by FMPy's CMake build with gcc) and
   loop (:mod:`hydrahil.sim.compiled.fmu_plant`: ``SetReal``/``DoStep``/``GetReal`` from
   machine code), side by side with their ratio (medians of ``--runs`` runs; instantiating
   the FMU is part of each run), with the FMU's own 100 RK4 substeps per step (``h_max`` 10 us)
-  and with 10 (``h_max`` 0.1 ms).
+  and with 10 (``h_max`` 0.1 ms), and as model exchange on hydrahil's RK4 substeps (0.1 ms).
 """
 from __future__ import annotations
 
@@ -124,14 +124,15 @@ def lockstep_factor(binding: Path | None, duration: float, compiled: bool = Fals
     return statistics.median(factors)
 
 
-def native_matrix_binding(fmu: Path, folder: Path) -> Path:
-    """The C cylinder FMU bound onto the valve cylinder's own matrix, written into ``folder``."""
+def native_matrix_binding(fmu: Path, folder: Path, extra: str = "") -> Path:
+    """The C cylinder FMU bound onto the valve cylinder's own matrix, written into ``folder``
+    (``extra``: lines of its [fmu] table)."""
     for tests in ("sim", "fmus"):
         sys.path.insert(0, str(TESTS / tests))
     from test_compiled_fmu import CYLINDER_VARIABLES, DBC, NATIVE_BINDING
 
-    binding = folder / "cylinder-native.toml"
-    binding.write_text(NATIVE_BINDING.format(dbc=DBC, fmu=fmu, extra="", **CYLINDER_VARIABLES))
+    binding = folder / f"cylinder-native{len(extra)}.toml"
+    binding.write_text(NATIVE_BINDING.format(dbc=DBC, fmu=fmu, extra=extra, **CYLINDER_VARIABLES))
     return binding
 
 
@@ -161,8 +162,12 @@ def main(argv: list[str] | None = None) -> int:
         fmu_factor = lockstep_factor(binding, args.duration)
         native_factor = lockstep_factor(None, args.duration)
         native_binding = native_matrix_binding(fmu, Path(folder))
-        side_by_side = {h_max: [lockstep_factor(native_binding, args.duration, compiled, {"h_max": h_max}, args.runs)
-                                for compiled in (False, True)] for h_max in (1e-5, 1e-4)}
+        side_by_side = {f"h_max {h_max * 1e6:5g} us": [
+            lockstep_factor(native_binding, args.duration, compiled, {"h_max": h_max}, args.runs)
+            for compiled in (False, True)] for h_max in (1e-5, 1e-4)}
+        exchange = native_matrix_binding(fmu, Path(folder), 'interface = "model-exchange"\n')
+        side_by_side["model exchange"] = [lockstep_factor(exchange, args.duration, compiled, runs=args.runs)
+                                          for compiled in (False, True)]
     print(f"C cylinder FMU (FMI 2.0 co-simulation, 100 RK4 substeps per doStep), {args.ticks} ticks x {args.runs} runs")
     print(f"  bare loop through FMPy (set, doStep, get)   {statistics.median(bare):8.2f} us per 1 ms step")
     print(f"  bare loop through ctypes (set, doStep, get) {statistics.median(raw):8.2f} us per 1 ms step")
@@ -173,8 +178,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  the same with the native plant (nodes)      {native_factor:8.1f} x real time")
     print(f"lockstep closed loop over CAN, the FMU on the drive's own matrix ({args.duration:g} s, "
           f"median of {args.runs} runs)")
-    for h_max, (nodes, compiled) in side_by_side.items():
-        print(f"  h_max {h_max * 1e6:5g} us: node engine {nodes:7.1f} x, compiled loop {compiled:7.1f} x real time "
+    for case, (nodes, compiled) in side_by_side.items():
+        print(f"  {case:>14}: node engine {nodes:7.1f} x, compiled loop {compiled:7.1f} x real time "
               f"({compiled / nodes:5.1f} times faster)")
     return 0
 
