@@ -79,7 +79,7 @@ jitable(advance_held)  # the valve cylinder's held interval, called from the loo
 jitable(eha.advance_held)  # the EHA's
 jitable(pump_cylinder.advance_held)  # the pump cylinder's
 
-#: Plants of the loop (:attr:`NodeTables.plant_kind`): the drives' own, and a co-simulation FMU
+#: Plants of the loop (:attr:`NodeTables.plant_kind`): the drives' own, and an FMU
 #: (:mod:`.fmu_plant`) in the valve cylinder's place.
 PLANT_VALVE_CYLINDER, PLANT_EHA, PLANT_PUMP_CYLINDER, PLANT_FMU = 0, 1, 2, 3
 

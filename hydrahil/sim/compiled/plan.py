@@ -156,8 +156,8 @@ def _build_plan(spec: RunSpec) -> CompiledPlan | str:
 
 def _fmu_refusal(plant: Any, controller: Any) -> str | None:
     """Why the compiled loop does not run the FMU plant of ``plant`` under ``controller``'s law
-    (None: it does: a co-simulation FMU with the valve command as its one input, behind the
-    valve cylinder's robust-pi or robust-pi-printed)."""
+    (None: it does: a co-simulation FMU, or a model-exchange one on the RK4 substeps, with the
+    valve command as its one input, behind the valve cylinder's robust-pi or robust-pi-printed)."""
     from hydrahil.controllers.robust_pi import RobustPI, RobustPIPrinted
 
     fmu = plant.plant
