@@ -24,11 +24,12 @@ import numpy as np
 from hydrahil.jit import Kernel, jitable, larger, smaller
 from hydrahil.plants.eha import orifice_slope
 from hydrahil.plants.end_stops import stop_at_ends
-from hydrahil.plants.integrators import substeps_for
+from hydrahil.plants.integrators import RK4_LAMBDA_H, substeps_for
 from hydrahil.plants.lag import lagged
 from hydrahil.plants.machine import layout as L
-from hydrahil.plants.machine.hydraulics import above, load_pressure, ls_controller, section_flows
+from hydrahil.plants.machine.hydraulics import above, load_pressure, ls_controller, ls_weight, section_flows
 from hydrahil.plants.machine.linkage import linkage_loads
+from hydrahil.plants.machine.readings import fill_sensors, sensor_size
 from hydrahil.plants.valve_cylinder import symmetric_clip
 
 
@@ -42,13 +43,14 @@ def spool_opening(state: np.ndarray, commands: np.ndarray, values: np.ndarray, i
 
 @jitable
 def ls_pressure(state: np.ndarray, commands: np.ndarray, values: np.ndarray) -> float:
-    """The LS network's pressure [Pa]: the highest load among sections open beyond the threshold, or tank."""
+    """The LS network's pressure [Pa]: the highest load pressure as the sections' LS ports pass it
+    (:func:`~.hydraulics.ls_weight`), or tank."""
     highest = 0.0
     for i in range(int(values[L.N_FUNCTIONS])):
         at = L.PUMP_STATES + i * L.FUNCTION_STATES
         s = spool_opening(state, commands, values, i)[0]
-        if abs(s) >= values[L.LS_THRESHOLD]:
-            highest = larger(highest, load_pressure(s, state[at + L.PRESSURE_A], state[at + L.PRESSURE_B]))
+        highest = larger(highest, ls_weight(s, values[L.LS_THRESHOLD])
+                         * load_pressure(s, state[at + L.PRESSURE_A], state[at + L.PRESSURE_B]))
     return highest
 
 
@@ -69,18 +71,37 @@ def role_positions(state: np.ndarray, values: np.ndarray) -> tuple[float, float,
 
 
 @jitable
+def linked(values: np.ndarray) -> bool:
+    """Whether the machine has an excavator linkage."""
+    return values[L.LINKAGE + L.JOINT_SIZE + L.PIN_A] > 0.0
+
+
+@jitable
+def machine_loads(state: np.ndarray, values: np.ndarray) -> tuple[float, float, float, float, float, float, float]:
+    """The linkage's loads at ``state`` (:func:`~.linkage.linkage_loads`), zeros without a linkage."""
+    if not linked(values):
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    boom, arm, bucket = role_positions(state, values)
+    return linkage_loads(boom, arm, bucket, values)
+
+
+@jitable
 def evaluate(state: np.ndarray, commands: np.ndarray, values: np.ndarray, rates: np.ndarray, flows: np.ndarray) -> None:
     """Fill ``rates`` with the state's rates [SI per s] and ``flows`` with the flows [m^3/s],
     the LS pressure [Pa] and the pump's saturation flag (:mod:`.layout`)."""
+    evaluate_loaded(state, commands, values, machine_loads(state, values), rates, flows)
+
+
+@jitable
+def evaluate_loaded(state: np.ndarray, commands: np.ndarray, values: np.ndarray,
+                    loads: tuple[float, float, float, float, float, float, float], rates: np.ndarray,
+                    flows: np.ndarray) -> None:
+    """:func:`evaluate` with the linkage's ``loads`` (:func:`machine_loads`) given."""
     n = int(values[L.N_FUNCTIONS])
     beta, dp_lam = values[L.BETA], values[L.DP_LAM]
     ps, eps, integral = state[L.PUMP_PRESSURE], state[L.PUMP_EPS], state[L.PUMP_INTEGRAL]
     p_ls = ls_pressure(state, commands, values)
-    linked = values[L.LINKAGE + L.JOINT_SIZE + L.PIN_A] > 0.0
-    loads = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    if linked:
-        boom, arm, bucket = role_positions(state, values)
-        loads = linkage_loads(boom, arm, bucket, values)
+    has_linkage = linked(values)
     supply = 0.0
     for i in range(n):
         base = L.FUNCTIONS + i * L.FUNCTION_SIZE
@@ -103,7 +124,7 @@ def evaluate(state: np.ndarray, commands: np.ndarray, values: np.ndarray, rates:
             volume_b += area_b * (values[base + L.STROKE] - x)
         force, mass = 0.0, values[base + L.MASS]
         role = values[base + L.JOINT]
-        if linked and role >= 0.0:
+        if has_linkage and role >= 0.0:
             if role == L.SWING:
                 mass += loads[6]
             else:
@@ -216,18 +237,26 @@ def spectral_radius(state: np.ndarray, commands: np.ndarray, values: np.ndarray,
     return worst + stiffness * valves + metering + loop
 
 
-def advance_held(state: np.ndarray, commands: np.ndarray, values: np.ndarray, dt: float) -> tuple[np.ndarray, int, bool]:
+#: |bound| h of one RK4 substep: the bound of :func:`spectral_radius` is 2 to 6 times the largest
+#: |eigenvalue| (at most 0.53 of it along moving runs), so every mode keeps |lambda| h <= 0.8, well
+#: inside RK4's stability (2.78 on the real axis); the Radau checks hold at it with margin.
+BOUND_H = 1.5
+
+
+def advance_held(state: np.ndarray, commands: np.ndarray, values: np.ndarray,
+                 dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, bool]:
     """One held-command interval of ``dt`` [s]: RK4 substeps from the spectral bound, end stops after
     each, ideal spools set to their command at the end.
 
-    Returns ``(state, substeps, touched)``: a new state array, the substep count and whether a
-    cylinder reached an end stop.
+    Returns ``(state, flows, sensors, substeps, touched)``: a new state array, the flow and sensor
+    arrays there (:func:`observe`, with ``commands``), the substep count and whether a cylinder
+    reached an end stop.
     """
     size = state_size(values)
     rates = np.empty(size)
     flows = np.empty(flow_size(values))
     evaluate(state, commands, values, rates, flows)
-    steps = substeps_for(spectral_radius(state, commands, values, flows), dt)
+    steps = substeps_for(spectral_radius(state, commands, values, flows) * (RK4_LAMBDA_H / BOUND_H), dt)
     h = dt / steps
     x = state.copy()
     stage = np.empty(size)
@@ -237,17 +266,19 @@ def advance_held(state: np.ndarray, commands: np.ndarray, values: np.ndarray, dt
     touched = False
     n = int(values[L.N_FUNCTIONS])
     for step in range(steps):
+        # the linkage's loads held through the substep's stages: positions move a few um in it
+        loads = machine_loads(x, values)
         if step > 0:
-            evaluate(x, commands, values, rates, flows)
+            evaluate_loaded(x, commands, values, loads, rates, flows)
         for j in range(size):
             stage[j] = x[j] + 0.5 * h * rates[j]
-        evaluate(stage, commands, values, k2, flows)
+        evaluate_loaded(stage, commands, values, loads, k2, flows)
         for j in range(size):
             stage[j] = x[j] + 0.5 * h * k2[j]
-        evaluate(stage, commands, values, k3, flows)
+        evaluate_loaded(stage, commands, values, loads, k3, flows)
         for j in range(size):
             stage[j] = x[j] + h * k3[j]
-        evaluate(stage, commands, values, k4, flows)
+        evaluate_loaded(stage, commands, values, loads, k4, flows)
         for j in range(size):
             x[j] = x[j] + h / 6.0 * (rates[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
         for i in range(n):
@@ -260,13 +291,28 @@ def advance_held(state: np.ndarray, commands: np.ndarray, values: np.ndarray, dt
     for i in range(n):
         if values[L.FUNCTIONS + i * L.FUNCTION_SIZE + L.SPOOL_LAG] == 0.0:
             x[L.PUMP_STATES + i * L.FUNCTION_STATES + L.SPOOL] = symmetric_clip(commands[i], 1.0)
-    return x, steps, touched
+    end_flows = np.empty(flow_size(values))
+    sensors = np.empty(sensor_size(values))
+    observe(x, commands, values, end_flows, sensors)
+    return x, end_flows, sensors, steps, touched
+
+
+@jitable
+def observe(state: np.ndarray, commands: np.ndarray, values: np.ndarray, flows: np.ndarray,
+            sensors: np.ndarray) -> None:
+    """Fill ``flows`` (:func:`evaluate`) and ``sensors`` (:func:`~.readings.fill_sensors`) at ``state``."""
+    evaluate(state, commands, values, np.empty(state_size(values)), flows)
+    fill_sensors(state, commands, values, flows, sensors)
 
 
 #: :func:`advance_held`, compiled where numba is available (see :mod:`hydrahil.jit`).
 ADVANCE_HELD = Kernel(advance_held, "(float64[::1], float64[::1], float64[::1], float64)")
 #: The same, typed for its array arguments (a :class:`~hydrahil.jit.Kernel` declares floats and tuples).
-advance_compiled: Callable[..., tuple[np.ndarray, int, bool]] = ADVANCE_HELD
+advance_compiled: Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray, int, bool]] = ADVANCE_HELD
+
+#: :func:`observe`, compiled where numba is available.
+OBSERVE = Kernel(observe, "(float64[::1], float64[::1], float64[::1], float64[::1], float64[::1])")
+observe_compiled: Callable[..., None] = OBSERVE
 
 
 #: :func:`evaluate`, compiled where numba is available.
