@@ -6,7 +6,10 @@ at 1 ms, four valve sections, pump controller, four position sensors, pressure s
 runs in lockstep on a modelled 250 kbit/s link beside a scripted section commander (a
 digging-like cycle of the four sections). Every node's ``on_tick`` and ``on_frame`` is
 timed; what is left of the wall time is the driver and the link (arbitration, frame
-timing, delivery). Figures are CPU microseconds per simulated millisecond, one run.
+timing, delivery). The parts are wall microseconds per simulated millisecond, one run (on a
+loaded host they include the waits for a core); the total is also given in the process's
+CPU time. The hydraulics' share is their integration wherever it runs: in lockstep the held
+ticks are integrated when a device next reads the plant.
 
 With ``--realtime S`` the same pair runs on the wall clock over python-can ``virtual``
 (each on its own thread, :func:`~hydrahil.runtime.realtime.run_realtime`): the emulator's
@@ -52,7 +55,12 @@ def script(seconds: float) -> list[tuple[float, int, float]]:
 
 
 class Timed:
-    """Adds the time spent in a node's ``on_tick`` and ``on_frame`` to ``spent[part]``."""
+    """Adds the time spent in a node's ``on_tick`` and ``on_frame`` to ``spent[part]``.
+
+    Time spent inside them in the hydraulics' integration (held ticks integrated when a
+    device reads the plant, :class:`~hydrahil.machine.emulator_hydraulics.HydraulicsNode`)
+    goes to ``spent["hydraulics"]`` instead (:func:`time_integration`).
+    """
 
     def __init__(self, node, part: str, spent: dict[str, float]):
         self.node, self.part, self.spent = node, part, spent
@@ -63,10 +71,28 @@ class Timed:
         clock, spent, part = time.perf_counter, self.spent, self.part
 
         def timed(*args):
+            nested = spent[NESTED]
             t0 = clock()
             call(*args)
-            spent[part] += clock() - t0
+            spent[part] += clock() - t0 - (spent[NESTED] - nested)
         return timed
+
+
+#: Key of ``spent``: the integration time already counted inside the nodes' calls [s].
+NESTED = "nested"
+
+
+def time_integration(plant, spent: dict[str, float]) -> None:
+    """Add the time of ``plant``'s :meth:`~MachinePlant.advance_each` calls to ``spent["hydraulics"]``."""
+    call, clock = plant.advance_each, time.perf_counter
+
+    def timed(dts):
+        t0 = clock()
+        call(dts)
+        elapsed = clock() - t0
+        spent["hydraulics"] += elapsed
+        spent[NESTED] += elapsed
+    plant.advance_each = timed
 
 
 def part_of(name: str) -> str:
@@ -80,19 +106,22 @@ def measure(seconds: float, seed: int = 0) -> dict:
     """One lockstep run of ``seconds`` simulated: microseconds per simulated ms per part, frames, real-time factor."""
     emulator = build_machine_emulator("excavator", seed=seed, positions=START)
     commander = SectionCommander(script(seconds), keep=False)
-    spent = {"hydraulics": 0.0, "valves": 0.0, "sensors and pump": 0.0, "commander": 0.0}
+    spent = {"hydraulics": 0.0, "valves": 0.0, "sensors and pump": 0.0, "commander": 0.0, NESTED: 0.0}
+    time_integration(emulator.plant, spent)
     for name, node in emulator.nodes.items():
         Timed(node, part_of(name), spent)
     Timed(commander, "commander", spent)
     link = CanLink(250_000)
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     drive_nodes({**emulator.nodes, "controller": commander}, link, seconds)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - cpu0
     per_ms = 1e6 / (seconds * 1e3)
+    spent.pop(NESTED)
     parts = {part: s * per_ms for part, s in spent.items()}
     parts["driver and link"] = (wall - sum(spent.values())) * per_ms
     frames = sum(link.sent.values())
-    return {"simulated_s": seconds, "wall_s": wall, "real_time_factor": seconds / wall,
+    return {"simulated_s": seconds, "wall_s": wall, "real_time_factor": seconds / wall, "cpu_s": cpu,
+            "cpu_real_time_factor": seconds / cpu, "cpu_us_per_simulated_ms": cpu * per_ms,
             "us_per_simulated_ms": parts, "total_us_per_simulated_ms": wall * per_ms,
             "frames": frames, "frames_per_s": frames / seconds, "bus_busy": link.busy_time_s / seconds,
             "boom_position_m": emulator.plant.sensors()["BoomPosition"]}
@@ -140,7 +169,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{result['frames_per_s']:.0f} frames/s, bus busy {100 * result['bus_busy']:.1f} %")
     for part, us in result["us_per_simulated_ms"].items():
         print(f"  {part:<18} {us:7.1f} us per simulated ms")
-    print(f"  {'total':<18} {result['total_us_per_simulated_ms']:7.1f} us per simulated ms")
+    print(f"  {'total':<18} {result['total_us_per_simulated_ms']:7.1f} us per simulated ms "
+          f"(CPU {result['cpu_us_per_simulated_ms']:.1f} us: {result['cpu_real_time_factor']:.1f}x real time)")
     figures = {"lockstep": result}
     if args.realtime > 0:
         live = figures["realtime"] = measure_realtime(args.realtime)

@@ -46,7 +46,6 @@ class MachineEmulator:
     ----------
     nodes : dict
         Node name -> node: ``hydraulics``, ``valve-n``, ``pump``, ``position-n``, ``pressures``.
-    plant : MachinePlant
     valves, positions : list
         The valve sections and position sensors, function i at index i.
     pump : PumpControllerNode
@@ -57,7 +56,6 @@ class MachineEmulator:
 
     def __init__(self, preset: str, plant: MachinePlant, seed: int):
         self.preset = preset
-        self.plant = plant
         names = plant.params.names
         if len(names) > SECTIONS:
             raise ConfigError(f"the bus matrix has {SECTIONS} valve sections; preset {preset} has {len(names)}")
@@ -84,6 +82,11 @@ class MachineEmulator:
             self.nodes[f"position-{i}"] = sensor
         self.nodes["pressures"] = self.pressures
         self.faults: list[MachineFault] = []
+
+    @property
+    def plant(self) -> MachinePlant:
+        """The machine's plant, integrated through the hydraulics' last tick."""
+        return self.hydraulics.plant
 
     @property
     def devices(self) -> dict[str, J1939Ecu]:

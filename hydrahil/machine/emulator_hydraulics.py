@@ -38,10 +38,16 @@ class HydraulicsNode(TickedNode):
         Tick of its clock [s].
     drift_ppm : float
         Clock error [ppm].
+
+    Attributes
+    ----------
+    defer : bool
+        On a virtual clock, integrate the held ticks when the plant is next looked at (True)
+        rather than at each tick: the same states either way.
     """
 
     def __init__(self, plant: MachinePlant, period_s: float = PERIOD_S, drift_ppm: float = 0.0):
-        self.plant = plant
+        self._plant = plant
         self.period_s = period_s * (1.0 + drift_ppm * 1e-6)
         self.phase_s: float | None = None
         self.frame_due: float | None = None
@@ -51,10 +57,26 @@ class HydraulicsNode(TickedNode):
         self.time_lost_s = 0.0
         self._last: float | None = None
         self._flows: np.ndarray | None = None
+        self.defer = True
+        self._deferred = False
+        self._held: list[float] = []   # intervals ticked but not yet integrated [s]
+
+    @property
+    def plant(self) -> MachinePlant:
+        """The plant, integrated through the last tick."""
+        if self._held:
+            self._integrate_held()
+        return self._plant
 
     def start(self, now: float, send: Send, clock: Clock | None = None) -> None:
-        """Integrate from ``now`` [s]."""
+        """Integrate from ``now`` [s].
+
+        On a virtual clock (lockstep: ``clock.virtual``) the ticks' intervals are integrated when
+        the plant is next looked at, all in one compiled call (:meth:`MachinePlant.advance_each`):
+        the same states as integrating at every tick. On the wall clock each tick integrates.
+        """
         self._last = now
+        self._deferred = self.defer and bool(getattr(clock, "virtual", False))
 
     def on_frame(self, msg: can.Message, now: float) -> None:
         """The hydraulics hear no frames: their devices do."""
@@ -63,30 +85,44 @@ class HydraulicsNode(TickedNode):
         """Integrate the plant to ``now`` [s] with the commands its sections hold."""
         last = now - self.period_s if self._last is None else self._last
         dt = now - last
+        if self._deferred and 0.0 < dt <= MAX_STEP_S:
+            self._held.append(dt)
+            self._last = now
+            self.ticks += 1
+            return
+        plant = self.plant
         if dt > MAX_STEP_S:
             self.catch_ups += 1
             if dt > MAX_CATCH_UP_S:
                 self.time_lost_s += dt - MAX_CATCH_UP_S
                 dt = MAX_CATCH_UP_S
             while dt > MAX_STEP_S:
-                self.plant.advance(MAX_STEP_S)
+                plant.advance(MAX_STEP_S)
                 dt -= MAX_STEP_S
         if dt > 0.0:
-            self.plant.advance(dt)
+            plant.advance(dt)
             self._flows = None
         self._last = now
         self.ticks += 1
 
+    def _integrate_held(self) -> None:
+        held, self._held = self._held, []
+        self._flows = None
+        self._plant.advance_each(held)
+
     def stop(self, now: float) -> None:
-        """Nothing to release."""
+        """Integrate what the last ticks held."""
+        if self._held:
+            self._integrate_held()
 
     def on_send_error(self, exc: Exception) -> None:
         """It sends nothing."""
 
     def flows(self) -> np.ndarray:
         """The plant's flow array at the last tick (:meth:`MachinePlant.flows`, evaluated once per tick)."""
+        plant = self.plant   # integrates the held ticks first
         if self._flows is None:
-            self._flows = self.plant.flows()
+            self._flows = plant.flows()
         return self._flows
 
     def invalidate(self) -> None:
@@ -113,11 +149,11 @@ class SectionFlow:
 
     def __init__(self, hydraulics: HydraulicsNode, name: str):
         self.hydraulics = hydraulics
-        self.plant = hydraulics.plant
         self.name = name
-        self.index = self.plant.params.names.index(name)
+        params = hydraulics.plant.params
+        self.index = params.names.index(name)
         self.signal = command_signal(name)
-        function = self.plant.params.functions[self.index]
+        function = params.functions[self.index]
         self.rated = function.flow_a, function.flow_b   # the section's own, whatever a fault does to it later
         self.held: float | None = None
 
@@ -125,7 +161,7 @@ class SectionFlow:
         command = 0.0 if floating else command_percent
         if command != self.held:
             self.held = command
-            self.plant.apply_command({self.signal: command})
+            self.hydraulics.plant.apply_command({self.signal: command})
         flows = self.hydraulics.flows()
         status = self.status(flows)
         percent = self.flow_percent(status)
@@ -134,7 +170,7 @@ class SectionFlow:
 
     def status(self, flows: np.ndarray | None = None) -> SectionStatus:
         """The section's status in the plant now."""
-        return self.plant.section_status(self.name, flows)
+        return self.hydraulics.plant.section_status(self.name, flows)
 
     def flow_percent(self, status: SectionStatus) -> float:
         """Flow into the extend port (A) in % of the section's rated flow that way; negative into B."""
@@ -150,13 +186,12 @@ class PumpView:
 
     def __init__(self, hydraulics: HydraulicsNode):
         self.hydraulics = hydraulics
-        self.plant = hydraulics.plant
-        self.own = self.plant.params
+        self.own = hydraulics.plant.params
         self.flow_fraction = 1.0
 
     def set_own(self) -> None:
         """The plant's present parameters become the pump's own (after a fault changed them)."""
-        self.own = self.plant.params
+        self.own = self.hydraulics.plant.params
 
     def set_limits(self, cutoff_pa: float | None, flow_fraction: float) -> None:
         """Hold the pump at ``cutoff_pa`` [Pa] (None: its own) and ``flow_fraction`` of its own maximum flow."""
@@ -164,12 +199,13 @@ class PumpView:
         cutoff = pump.cutoff if cutoff_pa is None else min(pump.cutoff, max(cutoff_pa, pump.margin))
         self.flow_fraction = min(1.0, max(flow_fraction, 1e-3))
         limited = dataclasses.replace(pump, cutoff=cutoff, displacement=pump.displacement * self.flow_fraction)
-        self.plant.params = dataclasses.replace(self.own, pump=limited)
+        self.hydraulics.plant.params = dataclasses.replace(self.own, pump=limited)
         self.hydraulics.invalidate()
 
     def pump_reading(self) -> PumpReading:
         """The pump now."""
-        flows, pump, state = self.hydraulics.flows(), self.plant.params.pump, self.plant.state
+        plant = self.hydraulics.plant
+        flows, pump, state = self.hydraulics.flows(), plant.params.pump, plant.state
         ls = float(flows[L.LS_PRESSURE])
         pressure_limited = flows[L.RELIEF_FLOW] > 0.0 or (pump.kind == "load-sensing" and ls + pump.margin >= pump.cutoff)
         return PumpReading(pressure_pa=state[L.PUMP_PRESSURE], ls_pressure_pa=ls, flow_m3_s=float(flows[L.PUMP_FLOW]),
@@ -178,7 +214,7 @@ class PumpView:
 
     def pressures(self) -> tuple[float, float]:
         """Pump outlet and LS line pressures [Pa] (what the pressure transducers see)."""
-        return self.plant.state[L.PUMP_PRESSURE], float(self.hydraulics.flows()[L.LS_PRESSURE])
+        return self.hydraulics.plant.state[L.PUMP_PRESSURE], float(self.hydraulics.flows()[L.LS_PRESSURE])
 
 
 class PositionView:

@@ -59,9 +59,14 @@ class NodeTiming:
 
 
 class _VirtualClock:
-    """Shared simulated time [s]."""
+    """Shared simulated time [s].
+
+    ``virtual``: nothing waits on the wall clock, so a node may leave work no one reads
+    until the next event (the machine's hydraulics integrate their held ticks then).
+    """
 
     __slots__ = ("now",)
+    virtual = True
 
     def __init__(self) -> None:
         self.now = 0.0

@@ -243,6 +243,7 @@ def spectral_radius(state: np.ndarray, commands: np.ndarray, values: np.ndarray,
 BOUND_H = 1.5
 
 
+@jitable
 def advance_held(state: np.ndarray, commands: np.ndarray, values: np.ndarray,
                  dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, bool]:
     """One held-command interval of ``dt`` [s]: RK4 substeps from the spectral bound, end stops after
@@ -309,6 +310,31 @@ def observe(state: np.ndarray, commands: np.ndarray, values: np.ndarray, flows: 
 ADVANCE_HELD = Kernel(advance_held, "(float64[::1], float64[::1], float64[::1], float64)")
 #: The same, typed for its array arguments (a :class:`~hydrahil.jit.Kernel` declares floats and tuples).
 advance_compiled: Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray, int, bool]] = ADVANCE_HELD
+
+def advance_intervals(state: np.ndarray, commands: np.ndarray, values: np.ndarray,
+                      dts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, bool, int]:
+    """:func:`advance_held` over each interval of ``dts`` [s] in turn, the commands held throughout.
+
+    The same arithmetic as one call per interval, so the same states bit for bit; it stops
+    after the first interval that leaves a state not finite. Returns ``(state, flows,
+    sensors, substeps, touched, done)``: those of the last interval run and how many ran.
+    """
+    x = state.copy()
+    flows = np.empty(flow_size(values))
+    sensors = np.empty(sensor_size(values))
+    steps, touched, done = 0, False, 0
+    for k in range(len(dts)):
+        x, flows, sensors, steps, touched = advance_held(x, commands, values, dts[k])
+        done = k + 1
+        for j in range(len(x)):
+            if not math.isfinite(x[j]):
+                return x, flows, sensors, steps, touched, done
+    return x, flows, sensors, steps, touched, done
+
+
+#: :func:`advance_intervals`, compiled where numba is available: lockstep's held 1 ms ticks in one call.
+ADVANCE_INTERVALS = Kernel(advance_intervals, "(float64[::1], float64[::1], float64[::1], float64[::1])")
+advance_intervals_compiled: Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray, int, bool, int]] = ADVANCE_INTERVALS
 
 #: :func:`observe`, compiled where numba is available.
 OBSERVE = Kernel(observe, "(float64[::1], float64[::1], float64[::1], float64[::1], float64[::1])")

@@ -7,15 +7,17 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hydrahil.errors import ConfigError
+from hydrahil.errors import ConfigError, PlantDiverged
 from hydrahil.plants.base import Plant
 from hydrahil.plants.command_guard import CommandGuard
 from hydrahil.plants.machine import layout as L
 from hydrahil.plants.machine.model import (
     ADVANCE_HELD,
+    ADVANCE_INTERVALS,
     EVALUATE,
     OBSERVE,
     advance_compiled,
+    advance_intervals_compiled,
     flow_size,
     observe_compiled,
 )
@@ -122,6 +124,7 @@ class MachinePlant(Plant):
         # their Python path costs about 2.4 ms a simulated millisecond (numba's about 0.01 ms): compiled
         # (or loaded from the cache) now rather than after the kernels' usual Python calls
         ADVANCE_HELD.resolve()
+        ADVANCE_INTERVALS.resolve()
         EVALUATE.resolve()
         OBSERVE.resolve()
         self._observed()
@@ -200,6 +203,23 @@ class MachinePlant(Plant):
         spool, fed = fed_flow(self.state, commands, self.params.values, flows, i)
         return SectionStatus(100.0 * commands[i], 100.0 * spool, fed, self.state[at + L.PRESSURE_A],
                              self.state[at + L.PRESSURE_B])
+
+    def advance_each(self, dts: list[float]) -> None:
+        """:meth:`advance` by each interval of ``dts`` [s] in turn, in one compiled call: the same
+        states, flows, sensors and time, bit for bit, the commands held throughout."""
+        if not dts:
+            return
+        self._check_finite()
+        try:
+            state, flows, sensors, self.substeps_used, self.end_stop, done = advance_intervals_compiled(
+                np.array(self.state, dtype=float), self.commands, self.params.values, np.array(dts, dtype=float))
+        except (ArithmeticError, ValueError) as exc:
+            raise PlantDiverged(f"{self.name} integration failed at t={self.t:.6f} s: {exc}") from None
+        for dt in dts[:done]:
+            self.t += dt
+        self.state = state.tolist()
+        self._keep(flows, sensors)
+        self._check_finite()
 
     def _advance(self, dt: float) -> None:
         state, flows, sensors, self.substeps_used, self.end_stop = advance_compiled(
