@@ -37,6 +37,13 @@ PGN_COMMANDED_ADDRESS = 65240
 ACK, NACK = 0, 1
 
 
+def _split(can_id: int) -> tuple[int, int, int]:
+    """``(pgn, destination, source)`` of a 29-bit identifier (destination global for PDU2)."""
+    if (can_id >> 16) & 0xFF < PDU2_FIRST_FORMAT:
+        return (can_id >> 8) & 0x3FF00, (can_id >> 8) & 0xFF, can_id & 0xFF
+    return (can_id >> 8) & 0x3FFFF, GLOBAL_ADDRESS, can_id & 0xFF
+
+
 class J1939Ecu(TickedNode):
     """One J1939 controller application with its own address, clock and diagnostics.
 
@@ -106,12 +113,7 @@ class J1939Ecu(TickedNode):
         """
         if not msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame:
             return
-        can_id = msg.arbitration_id
-        pdu_format, source = (can_id >> 16) & 0xFF, can_id & 0xFF
-        if pdu_format < PDU2_FIRST_FORMAT:
-            pgn, destination = (can_id >> 8) & 0x3FF00, (can_id >> 8) & 0xFF
-        else:
-            pgn, destination = (can_id >> 8) & 0x3FFFF, GLOBAL_ADDRESS
+        pgn, destination, source = _split(msg.arbitration_id)
         if pgn == PGN_ADDRESS_CLAIMED:
             self._answer(self.claim.on_frame(msg, now))
         elif source == self.address:
@@ -124,6 +126,22 @@ class J1939Ecu(TickedNode):
                     self._on_request(int.from_bytes(bytes(msg.data[:3]), "little"), source, destination, msg, now)
             elif self.listens is None or pgn in self.listens:
                 self._on_received(Received(pgn, source, destination, bytes(msg.data), now))
+
+    def accepts_frame(self, can_id: int, extended: bool, remote: bool) -> bool:
+        """Whether :meth:`on_frame` may act on a frame with this identifier (the modelled link hands
+        over only those): claims; else not from this node's address, to it or global, and a request,
+        a transport frame or a group it :attr:`listens` to."""
+        if not extended or remote:
+            return False
+        pgn, destination, source = _split(can_id)
+        if pgn == PGN_ADDRESS_CLAIMED:
+            return True
+        address = self.claim.address
+        if source == address or (destination != GLOBAL_ADDRESS and destination != address):
+            return False
+        listens = self.listens
+        return (pgn == PGN_REQUEST or pgn == PGN_TP_CM or pgn == PGN_TP_DT or listens is None
+                or pgn in listens)
 
     def on_tick(self, now: float) -> None:
         """Transport timing, the device's own tick, then DM1 when due or changed."""

@@ -307,12 +307,17 @@ def _arbitration_key(can_id: int, extended: bool, remote: bool) -> int:
     return (can_id << 21) | (bool(remote) << 20)
 
 
-class _Node:
-    __slots__ = ("by_id", "last_arrival", "name", "overflow", "queue", "receivers", "sent")
+#: ``accepts(can_id, extended, remote)``: whether a node can act on a frame with that identifier.
+FrameFilter = Callable[[int, bool, bool], bool]
 
-    def __init__(self, name: str, by_id: bool):
+
+class _Node:
+    __slots__ = ("accepts", "by_id", "last_arrival", "name", "overflow", "queue", "receivers", "sent")
+
+    def __init__(self, name: str, by_id: bool, accepts: FrameFilter | None = None):
         self.name = name
         self.by_id = by_id
+        self.accepts = accepts
         # entries (rank, node, fields, duration, draws); rank = (arbitration key, t, seq); a heap
         # (list, lowest rank first) when by_id, else a FIFO deque: Any, as the two pop differently
         self.queue: Any = [] if by_id else deque()
@@ -414,16 +419,18 @@ class CanLink:
 
     # -- nodes and submission -------------------------------------------------------
 
-    def add_node(self, name: str, by_id: bool = False) -> None:
+    def add_node(self, name: str, by_id: bool = False, accepts: FrameFilter | None = None) -> None:
         """Attach node ``name``; it hears every frame sent from now on.
 
         ``by_id``: offer the lowest pending ID first, like a controller's transmit
         mailboxes; otherwise the node's frames leave in submission order (FIFO).
-        A node first seen by :meth:`submit` is attached as FIFO.
+        A node first seen by :meth:`submit` is attached as FIFO. ``accepts(can_id,
+        extended, remote)``: frames it returns False for are not handed to the node (a
+        node that would ignore them; their arrival times and order at it are as without).
         """
         if name in self._nodes:
             raise ValueError(f"node {name!r} is already on the link")
-        node = _Node(name, by_id)
+        node = _Node(name, by_id, accepts)
         self._nodes[name] = node
         self._node_list.append(node)
         for each in self._node_list:
@@ -613,6 +620,8 @@ class CanLink:
             t = arrival if arrival > node.last_arrival else node.last_arrival
             node.last_arrival = t
             seq += 1
+            if node.accepts is not None and not node.accepts(can_id, extended, remote):
+                continue
             # positional: timestamp, ID, extended, remote, error, channel, dlc, data, fd, rx, BRS, ESI
             push(arrivals, (t, seq, node.name, Frame(t, can_id, extended, remote, False, channel, dlc, data,
                                                      is_fd, True, brs, esi), sender_name, start, end, corrupted))

@@ -81,6 +81,10 @@ class HydraulicsNode(TickedNode):
     def on_frame(self, msg: can.Message, now: float) -> None:
         """The hydraulics hear no frames: their devices do."""
 
+    def accepts_frame(self, can_id: int, extended: bool, remote: bool) -> bool:
+        """None: the link hands the hydraulics no frame."""
+        return False
+
     def on_tick(self, now: float) -> None:
         """Integrate the plant to ``now`` [s] with the commands its sections hold."""
         last = now - self.period_s if self._last is None else self._last

@@ -80,7 +80,9 @@ def drive_nodes(nodes: Mapping[str, TickedNode], link: CanLink, duration: float,
                 progress: Callable[[float], None] | None = None) -> dict[str, TickStats]:
     """Run ``nodes`` (name -> node) on ``link`` for ``duration`` simulated seconds.
 
-    ``logger`` (a python-can listener) records every frame as it arrives on the bus.
+    ``logger`` (a python-can listener) records every frame as it arrives on the bus. A node
+    with an ``accepts_frame(can_id, extended, remote)`` method is handed only the frames it
+    accepts (:meth:`CanLink.add_node`).
     ``progress(t)`` is called about every simulated second. Returns tick statistics per
     node (no overruns in virtual time).
     """
@@ -89,7 +91,7 @@ def drive_nodes(nodes: Mapping[str, TickedNode], link: CanLink, duration: float,
     names = list(nodes)
     periods, phases = [], []
     for name in names:
-        link.add_node(name)
+        link.add_node(name, accepts=getattr(nodes[name], "accepts_frame", None))
     if logger is not None:
         link.add_node(LOG_NODE)
     for name in names:

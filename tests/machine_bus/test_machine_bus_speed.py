@@ -1,5 +1,6 @@
 """Lockstep speed-ups keep the emulated machine's run bit for bit: the hydraulics integrating their
-held ticks in one call give the same frames and states as integrating at every tick."""
+held ticks in one call, and the link handing each node only the frames it accepts, give the same
+frames and states as integrating at every tick and handing every node every frame."""
 import can
 import pytest
 
@@ -10,10 +11,13 @@ from hydrahil.machine.emulator_commander import SectionCommander
 from hydrahil.runtime.lockstep import drive_nodes
 
 
-def _frames_and_state(defer, faults=(), pump_limits=None, seconds=2.5):
+def _frames_and_state(fast, faults=(), pump_limits=None, seconds=2.5):
     emulator = build_machine_emulator("excavator", faults=faults, positions=START)
-    emulator.hydraulics.defer = defer
     commander = SectionCommander(script(seconds), pump_limits=pump_limits, keep=False)
+    if not fast:
+        emulator.hydraulics.defer = False
+        for node in [*emulator.nodes.values(), commander]:
+            node.accepts_frame = None   # every frame to every node
     frames = []
 
     class Recorder(can.Listener):
@@ -26,9 +30,10 @@ def _frames_and_state(defer, faults=(), pump_limits=None, seconds=2.5):
 
 
 @pytest.mark.parametrize(("faults", "pump_limits"), [((), None), (("leaking-compensator:boom",), (180.0, 60.0))])
-def test_held_ticks_integrated_at_once_give_the_frames_and_states_of_every_tick(faults, pump_limits):
-    deferred = _frames_and_state(True, faults, pump_limits)
-    ticked = _frames_and_state(False, faults, pump_limits)
-    assert len(deferred[0]) > 1000
-    assert deferred[0] == ticked[0]              # every frame, its time and its bytes
-    assert deferred[1:] == ticked[1:]            # the plant's state, time, substeps and every summary
+def test_held_ticks_at_once_and_frames_to_whom_they_concern_give_the_run_of_every_tick_and_frame(faults,
+                                                                                                   pump_limits):
+    fast = _frames_and_state(True, faults, pump_limits)
+    plain = _frames_and_state(False, faults, pump_limits)
+    assert len(fast[0]) > 1000
+    assert fast[0] == plain[0]              # every frame, its time and its bytes
+    assert fast[1:] == plain[1:]            # the plant's state, time, substeps and every summary
