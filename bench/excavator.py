@@ -8,7 +8,7 @@ digging-like cycle of the four sections). Every node's ``on_tick`` and ``on_fram
 timed; what is left of the wall time is the driver and the link (arbitration, frame
 timing, delivery). The parts are wall microseconds per simulated millisecond, one run (on a
 loaded host they include the waits for a core); the total is also given in the process's
-CPU time. The hydraulics' share is their integration wherever it runs: in lockstep the held
+CPU time, and each part in proportion to it. The hydraulics' share is their integration wherever it runs: in lockstep the held
 ticks are integrated when a device next reads the plant.
 
 With ``--realtime S`` the same pair runs on the wall clock over python-can ``virtual``
@@ -167,8 +167,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"excavator emulator, lockstep at 250 kbit/s: {result['simulated_s']:.1f} s simulated in "
           f"{result['wall_s']:.2f} s wall ({result['real_time_factor']:.1f}x real time), "
           f"{result['frames_per_s']:.0f} frames/s, bus busy {100 * result['bus_busy']:.1f} %")
+    share = result["cpu_s"] / result["wall_s"]   # the parts' wall time in CPU time, in proportion
     for part, us in result["us_per_simulated_ms"].items():
-        print(f"  {part:<18} {us:7.1f} us per simulated ms")
+        print(f"  {part:<18} {us:7.1f} us per simulated ms (~{us * share:.1f} us CPU)")
     print(f"  {'total':<18} {result['total_us_per_simulated_ms']:7.1f} us per simulated ms "
           f"(CPU {result['cpu_us_per_simulated_ms']:.1f} us: {result['cpu_real_time_factor']:.1f}x real time)")
     figures = {"lockstep": result}
