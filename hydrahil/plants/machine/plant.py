@@ -164,7 +164,10 @@ class MachinePlant(Plant):
         if i is None:
             i = self.params.names.index(self.params.function(name).name)   # refuses an unknown name
         if flows is None or flows is self._flows:
-            return self.section_statuses()[name]
+            values = self._observed()[1]
+            if self._statuses is not None and self._statuses_key == self.commands.tobytes():
+                return self._statuses[name]
+            return self._status(i, values, self.commands.tolist())   # this one only, not every section's
         return self._status(i, flows.tolist(), self.commands.tolist())
 
     def section_statuses(self) -> dict[str, SectionStatus]:
