@@ -18,7 +18,7 @@ import can
 import numpy as np
 
 from hydrahil.bus.link import CanLink
-from hydrahil.bus.node import Clock, Send
+from hydrahil.bus.node import Clock, Send, TickedNode
 from hydrahil.devices.joystick import JoystickNode
 from hydrahil.errors import ConfigError
 from hydrahil.machine.controller import JOYSTICK_ADDRESSES, MachineController
@@ -66,7 +66,7 @@ def parse_timed_fault(text: str, preset_name: str) -> TimedFault:
     return TimedFault(fault, start_s, end_s)
 
 
-class FaultSchedule:
+class FaultSchedule(TickedNode):
     """A node beside the hydraulics that sends nothing: it starts each fault on the machine at its
     time and samples the plant every tick (the figure's data).
 

@@ -270,6 +270,7 @@ def near_a_switch(state: np.ndarray, commands: np.ndarray, values: np.ndarray, f
     return sharing and state[L.PUMP_PRESSURE] - flows[L.LS_PRESSURE] < SWITCH_BAND
 
 
+@jitable
 def advance_held(state: np.ndarray, commands: np.ndarray, values: np.ndarray, dt: float, x: np.ndarray,
                  flows_out: np.ndarray, sensors_out: np.ndarray) -> tuple[int, bool]:
     """One held-command interval of ``dt`` [s]: RK4 substeps from the spectral bound, end stops after
@@ -337,6 +338,32 @@ ADVANCE_HELD = Kernel(advance_held, "(float64[::1], float64[::1], float64[::1], 
                                     "float64[::1], float64[::1])")
 #: The same, typed for its array arguments (a :class:`~hydrahil.jit.Kernel` declares floats and tuples).
 advance_compiled: Callable[..., tuple[int, bool]] = ADVANCE_HELD
+
+def advance_intervals(state: np.ndarray, commands: np.ndarray, values: np.ndarray, dts: np.ndarray,
+                      x: np.ndarray, flows_out: np.ndarray, sensors_out: np.ndarray) -> tuple[int, bool, int]:
+    """:func:`advance_held` over each interval of ``dts`` [s] in turn, the commands held throughout.
+
+    The same arithmetic as one call per interval, so the same states bit for bit; it stops
+    after the first interval that leaves a state not finite. Fills ``x``, ``flows_out`` and
+    ``sensors_out`` as :func:`advance_held` does for the last interval run; returns
+    ``(substeps, touched, done)``: those of the last interval and how many ran.
+    """
+    start = state.copy()
+    steps, touched, done = 0, False, 0
+    for k in range(len(dts)):
+        steps, touched = advance_held(start, commands, values, dts[k], x, flows_out, sensors_out)
+        done = k + 1
+        for j in range(len(x)):
+            if not math.isfinite(x[j]):
+                return steps, touched, done
+        start[:] = x
+    return steps, touched, done
+
+
+#: :func:`advance_intervals`, compiled where numba is available: lockstep's held 1 ms ticks in one call.
+ADVANCE_INTERVALS = Kernel(advance_intervals, "(float64[::1], float64[::1], float64[::1], float64[::1], "
+                                              "float64[::1], float64[::1], float64[::1])")
+advance_intervals_compiled: Callable[..., tuple[int, bool, int]] = ADVANCE_INTERVALS
 
 #: :func:`observe`, compiled where numba is available.
 OBSERVE = Kernel(observe, "(float64[::1], float64[::1], float64[::1], float64[::1], float64[::1])")
