@@ -199,7 +199,8 @@ def measure_whole_lockstep(seed: int = 0) -> dict:
 
     demo = build_machine_demo("excavator", "closed-loop", seed=seed)
     spent = {"hydraulics": 0.0, "valves": 0.0, "sensors and pump": 0.0, "joysticks": 0.0, "controller": 0.0,
-             "plant sampler": 0.0}
+             "plant sampler": 0.0, NESTED: 0.0}
+    time_integration(demo.emulator.plant, spent)
     for name, node in demo.emulator.nodes.items():
         Timed(node, part_of(name), spent)
     for joystick in demo.joysticks.values():
@@ -208,6 +209,7 @@ def measure_whole_lockstep(seed: int = 0) -> dict:
     Timed(demo.schedule, "plant sampler", spent)
     run_machine_lockstep(demo, seed)
     per_ms = 1e6 / (demo.duration_s * 1e3)
+    spent.pop(NESTED)
     parts = {part: t * per_ms for part, t in spent.items()}
     parts["driver and link"] = (demo.wall_s - sum(spent.values())) * per_ms
     assert demo.link is not None, "a lockstep run has its link"
