@@ -49,10 +49,14 @@ def test_a_run_restored_from_the_saved_state_equals_a_fresh_run(cylinder_binding
     fresh = RunSpec(binding=str(cylinder_binding(extra)), clock="virtual", duration_s=0.2, params={"m": 8.0})
     base, start = saved_start_base(fresh, [()], no_warning)
     assert start is not None and start.mode == SERIALIZED and len(start.serialized) == 1
-    *expected, fresh_s = traces(fresh)
-    *restored, restored_s = traces(base)         # an instance of this process restored to the saved state
+    *expected, _ = traces(fresh)
+    initialised = []
+    initialise = FmuInstance._initialise
+    monkeypatch.setattr(FmuInstance, "_initialise",
+                        lambda *args, **kwargs: initialised.append(args) or initialise(*args, **kwargs))
+    *restored, _ = traces(base)                  # an instance of this process restored to the saved state
     *again, _ = traces(base)                     # the instance that ran the run before, restored
-    assert restored_s < fresh_s
+    assert not initialised
     # as a worker process does: the pickled start, no ready instance, the serialised state restored
     # into an instance that is never initialised
     monkeypatch.setattr(start_module, "_ready", {})

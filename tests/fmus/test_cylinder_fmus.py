@@ -22,13 +22,15 @@ neither the cavitation floor nor the end stops of hydrahil's plant act (the FMUs
 from __future__ import annotations
 
 import math
+import re
+import subprocess
+import sys
 from pathlib import Path
 
 import fmpy
 import fmpy.validation
 import numpy as np
 import pytest
-from fmpy.fmi1 import FMICallException
 from fmpy.model_description import ValidationError
 from held_inputs import simulate_held
 from scipy.integrate import solve_ivp
@@ -202,6 +204,18 @@ def test_c_fmu_state_restored_repeats_the_run_bit_for_bit(c_cylinder_fmu, tmp_pa
 
 def test_c_fmu_step_with_a_value_not_finite_returns_fmi2error(c_cylinder_fmu):
     """The frame checks every value after a step: a parameter set to NaN makes ``fmi2DoStep``
-    return ``fmi2Error`` (what an FMU plant must turn into a fail-safe)."""
-    with pytest.raises(FMICallException, match=r"fmi2DoStep failed with status 3 \(error\)"):
-        run(c_cylinder_fmu, fmi_type="CoSimulation", start_values={"beta": float("nan")})
+    return ``fmi2Error`` (what an FMU plant must turn into a fail-safe).
+
+    Run in a process of its own: in a process that had loaded the pythonfmu FMUs of
+    ``tests/fmu_export`` and used this C FMU's saved states, this error path died of SIGSEGV
+    inside ``fmi2DoStep``; alone it does not."""
+    script = (f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r})\n"
+              "from fmpy.fmi1 import FMICallException\n"
+              "from test_cylinder_fmus import run\n"
+              "try:\n"
+              f"    run({str(c_cylinder_fmu)!r}, fmi_type='CoSimulation', start_values={{'beta': float('nan')}})\n"
+              "except FMICallException as exc:\n"
+              "    print(exc)\n")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert re.search(r"fmi2DoStep failed with status 3 \(error\)", done.stdout), done.stdout
