@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 import threading
 import time
@@ -33,6 +34,7 @@ from hydrahil.bus.link import CanLink
 from hydrahil.bus.transport import open_bus
 from hydrahil.machine.emulator import build_machine_emulator
 from hydrahil.machine.emulator_commander import SectionCommander
+from hydrahil.metrics.latency import percentiles_us
 from hydrahil.runtime.lockstep import drive_nodes
 from hydrahil.runtime.realtime import run_realtime
 
@@ -224,7 +226,7 @@ def measure_whole_realtime(echo_count: int = 2000) -> dict:
     python-can echo pair on the virtual bus, measured in the same process just before [us]."""
     from hydrahil.bus.transport import open_bus
     from hydrahil.machine.demo import build_machine_demo, run_machine_realtime
-    from hydrahil.metrics.latency import echo_round_trips, percentiles_us
+    from hydrahil.metrics.latency import echo_round_trips
 
     channel = f"bench-excavator-echo-{time.monotonic_ns()}"
     buses = [open_bus("virtual", channel) for _ in range(2)]
@@ -240,6 +242,37 @@ def measure_whole_realtime(echo_count: int = 2000) -> dict:
     return {"seconds": demo.duration_s, "machine_ticks": machine.ticks, "machine_overruns": machine.overruns,
             "machine_skipped": machine.skipped, "tick_lateness_us": lateness, "echo_round_trip_us": echo_us,
             "lateness_p99_to_echo_p99": lateness["p99"] / echo_us["p99"]}
+
+
+def measure_two_processes(seconds: float, echo_count: int = 2000) -> dict:
+    """``hydrahil plant --machine excavator`` and ``hydrahil controller --machine excavator`` as two
+    processes on ``udp_multicast`` in a private network namespace, as an emulator and the ECU under test
+    run: the machine's 1 ms tick lateness [us] beside a raw python-can echo between two processes of
+    the same namespace, measured just before."""
+    from bench.latency import udp_echo
+    from bench.namespace import helpers, unavailable
+    from bench.processes import HYDRAHIL, STARTUP_S, Processes, last_json
+
+    reason = unavailable()
+    if reason:
+        return {"skipped": reason}
+    netns_helpers = helpers()
+    channel = netns_helpers.CHANNEL
+    bus = ["-i", "udp_multicast", "-c", channel]
+    with netns_helpers.network_namespace("excavator") as netns:
+        echo = percentiles_us(udp_echo(netns, channel, echo_count))
+        with Processes(netns) as procs:
+            controller = procs.start([*HYDRAHIL, "controller", "--machine", "excavator", *bus, "--json"])
+            plant = procs.start([*HYDRAHIL, "plant", "--machine", "excavator", *bus, "--json", "--quiet",
+                                 "--duration", str(seconds)])
+            machine = last_json(plant, "hydrahil plant --machine", timeout=seconds + STARTUP_S)
+            controller.send_signal(signal.SIGTERM)
+            ecu = last_json(controller, "hydrahil controller --machine", timeout=30)
+    timing = machine["timing"]
+    late = timing["lateness_us"]
+    return {"seconds": seconds, "machine_ticks": timing["ticks"], "machine_overruns": timing["overruns"],
+            "machine_skipped": timing["skipped"], "tick_lateness_us": late, "echo_round_trip_us": echo,
+            "lateness_p99_to_echo_p99": late["p99"] / echo["p99"], "controller": ecu}
 
 
 def main_whole(json_path: Path | None) -> int:
@@ -258,9 +291,19 @@ def main_whole(json_path: Path | None) -> int:
     print(f"whole excavator in real time, 1 ms plant ticks: tick lateness p50 {late['p50']:.0f} us, "
           f"p99 {late['p99']:.0f} us, overruns {realtime['machine_overruns']}, skipped {realtime['machine_skipped']}; "
           f"raw echo p50 {echo['p50']:.0f} us, p99 {echo['p99']:.0f} us")
+    processes = measure_two_processes(15.0)
+    if "skipped" in processes:
+        print(f"emulator and controller as two processes: skipped ({processes['skipped']})")
+    else:
+        late, echo = processes["tick_lateness_us"], processes["echo_round_trip_us"]
+        print(f"plant --machine and controller --machine as two processes on udp_multicast, 15 s: tick lateness "
+              f"p50 {late['p50']:.0f} us, p99 {late['p99']:.0f} us, overruns {processes['machine_overruns']}, "
+              f"skipped {processes['machine_skipped']} of {processes['machine_ticks']}; raw echo between two "
+              f"processes p50 {echo['p50']:.0f} us, p99 {echo['p99']:.0f} us "
+              f"(lateness p99 / echo p99 {processes['lateness_p99_to_echo_p99']:.2f})")
     if json_path:
         json_path.write_text(json.dumps({"whole_lockstep": lockstep, "whole_realtime": realtime,
-                                         "machine": machine_info()}, indent=2))
+                                         "two_processes": processes, "machine": machine_info()}, indent=2))
     return 0
 
 
