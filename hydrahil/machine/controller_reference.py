@@ -11,6 +11,7 @@ from functools import cache
 
 import numpy as np
 
+from hydrahil.errors import ConfigError
 from hydrahil.machine.controller_laws import common_scale, pump_flow_l_min, rated_flows
 from hydrahil.plants.machine import layout as L
 from hydrahil.plants.machine.cycle import DIGGING_CYCLE, TRACTOR_CYCLE, commands_at, duration
@@ -46,7 +47,7 @@ class MachineReference:
     def __post_init__(self) -> None:
         steps = np.diff(self.t)
         if self.t[0] != 0.0 or steps.size == 0 or not np.allclose(steps, steps[0]):
-            raise ValueError("a machine reference needs evenly spaced times from 0")
+            raise ConfigError("a machine reference needs evenly spaced times from 0")
 
     @property
     def duration_s(self) -> float:
