@@ -4,15 +4,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from hydrahil.errors import OutputError
 from hydrahil.machine.demo import MachineDemo
+from hydrahil.metrics.trace_plot import save_figure
 from hydrahil.plants.machine.plot import cycle_figure
 
 
 def plot_machine_run(demo: MachineDemo, path: Path, title: str) -> Path:
     """Write positions, section flows, pump pressure and flow, and the bus load [% per 100 ms] of
     ``demo`` (a finished run) as a PNG to ``path``."""
-    import matplotlib.pyplot as plt
 
     fig = cycle_figure(demo.schedule.machine_run(), demo.emulator.plant.params.values, title)
     load_t, load = demo.record.load()
@@ -22,10 +21,4 @@ def plot_machine_run(demo: MachineDemo, path: Path, title: str) -> Path:
     bus_axis.set_ylabel("bus load [%] (250 kbit/s, 100 ms windows)")
     bus_axis.set_ylim(0.0, 100.0)
     bus_axis.legend(loc="upper left", fontsize=8)
-    try:
-        fig.savefig(path, dpi=100)
-    except OSError as exc:
-        raise OutputError(f"cannot write the figure {path}: {exc.strerror or exc}") from None
-    finally:
-        plt.close(fig)
-    return path
+    return save_figure(fig, path)
