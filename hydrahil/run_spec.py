@@ -133,6 +133,7 @@ RANGES = {
     "node_id": Range(1, 127, integer=True),
     "heartbeat_s": Range(1e-3, 65.535, "s"),
     "phase_timeout_s": Range(0.1, 600.0, "s"),
+    "boot_timeout_s": Range(0.1, 600.0, "s"),
     "stream_rate_hz": Range(0.0, 1000.0, "Hz", open_low=True),   # --stream's samples per second and node
 }
 
@@ -305,6 +306,8 @@ class RunSpec:
         ``auto`` (heartbeat where a device has 0x1017, else guarding).
     phase_timeout_s : float
         Time the master gives each phase of operation after the one before [s].
+    boot_timeout_s : float
+        Time the master waits for every device's boot-up after its reset communication [s].
     rest_bus : str or None
         Send the DBC's other messages from a rest bus (:mod:`hydrahil.restbus`): this DBC,
         or ``""`` for the binding's ``[rest_bus]`` DBC, else the run's own; None: only when
@@ -359,6 +362,7 @@ class RunSpec:
     encoder_eds: str | None = None
     error_control: str = "auto"
     phase_timeout_s: float = 2.0
+    boot_timeout_s: float = 10.0
     rest_bus: str | None = None
     rest_bus_faults: tuple = ()
     fmu: str | None = None
@@ -460,6 +464,7 @@ class RunSpec:
                                   "command timeout)")
         RANGES["heartbeat_s"].check("heartbeat", self.heartbeat_s, 1e-3, "ms")
         RANGES["phase_timeout_s"].check("phase timeout", self.phase_timeout_s)
+        RANGES["boot_timeout_s"].check("boot timeout", self.boot_timeout_s)
         ids = self.canopen_node_ids()
         for name, value in ids.items():
             if not RANGES["node_id"].contains(value):
@@ -710,7 +715,8 @@ class RunSpec:
             reference = parse_reference(reference)
         return CanopenMaster(drive, profile, law, reference, transport, master_node_id=ids["master"],
                              heartbeat_ms=round(self.heartbeat_s * 1e3), record=self.record,
-                             error_control=self.error_control, phase_timeout_s=self.phase_timeout_s)
+                             error_control=self.error_control, phase_timeout_s=self.phase_timeout_s,
+                             boot_timeout_s=self.boot_timeout_s)
 
     def nodes(self) -> tuple:
         """``(plant, controller)``, fresh."""

@@ -265,6 +265,10 @@ def add_device_arguments(parser: argparse.ArgumentParser, role: str) -> None:
                                              f"OPERATIONAL, a first complete set of TPDOs, the device enabled), "
                                              f"{RANGES['phase_timeout_s'].text()}; missing one is an error "
                                              "(default: %(default)s)")
+        group.add_argument("--boot-timeout", type=in_range("boot_timeout_s"), default=spec_default("boot_timeout_s"),
+                           metavar="S", help=f"time the master waits for every device's boot-up after it resets "
+                                             f"their communication, {RANGES['boot_timeout_s'].text()}; a device "
+                                             "still silent then is an error (default: %(default)s)")
 
 
 def add_run_arguments(parser: argparse.ArgumentParser, default_duration: float | None, traced: bool = False) -> None:
@@ -557,7 +561,7 @@ def run_spec(args: argparse.Namespace, **fixed: object) -> RunSpec:
         ("latency_from", "latency_from"), ("binding", "binding"), ("device", "device"), ("node_id", "node_id"),
         ("encoder_node_id", "encoder_node_id"), ("master_node_id", "master_node_id"), ("eds", "eds"),
         ("encoder_eds", "encoder_eds"), ("error_control", "error_control"),
-        ("phase_timeout_s", "phase_timeout"), ("rest_bus", "rest_bus"), ("fmu", "fmu"),
+        ("phase_timeout_s", "phase_timeout"), ("boot_timeout_s", "boot_timeout"), ("rest_bus", "rest_bus"), ("fmu", "fmu"),
         ("fmu_solver", "fmu_solver")) if hasattr(args, option)}
     if getattr(args, "rest_bus_fault", None):
         fields["rest_bus_faults"] = rest_bus_faults(args)

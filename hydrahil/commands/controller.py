@@ -22,8 +22,8 @@ control word, sends the commands by RPDO and reads the signals from the TPDOs; a
 heartbeat or an EMCY disables the device and is reported under 'reactions'. A real valve's
 or drive's own EDS or DCF (--eds, --encoder-eds) is checked before any frame for the objects
 the master and the law use, and its 0x1000 and 0x1018 against the device's. A device with
-only node guarding (0x100C/0x100D) is guarded instead (--error-control). Every phase after
-NMT start (all OPERATIONAL, a first complete set of TPDOs, enabled) has --phase-timeout
+only node guarding (0x100C/0x100D) is guarded instead (--error-control). The devices have
+--boot-timeout seconds to send their boot-up after the reset; every phase after NMT start (all OPERATIONAL, a first complete set of TPDOs, enabled) has --phase-timeout
 seconds; missing one, or a run in which the law never ran, is an error (exit 1)."""
 
 

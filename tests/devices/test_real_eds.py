@@ -458,3 +458,19 @@ def test_the_controller_command_never_exits_0_when_the_law_did_not_run(monkeypat
     err = capsys.readouterr().err
     lines = [line for line in err.splitlines() if line.strip()]
     assert code == 1 and len(lines) == 1 and lines[0].startswith(fragment), err
+
+
+def test_the_master_waits_boot_timeout_for_the_boot_ups_and_names_the_silent_node(capsys):
+    """No device on the bus: after ``--boot-timeout`` the controller names the first silent node
+    and exits 1, in one line."""
+    from hydrahil.cli import main
+
+    path = str(next(p for p in eds_files() if p.name == "technosoft_iPOS.eds"))
+    started = time.monotonic()
+    code = main(["controller", "--device", "cia402", "--eds", path, "--law", "pid", "-i", "virtual", "-c",
+                 f"silent-{uuid.uuid4().hex}", "--duration", "1", "--boot-timeout", "0.4", "--quiet"])
+    waited = time.monotonic() - started
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert code == 1 and len(lines) == 1, lines
+    assert lines[0].startswith(f"error: no boot-up from CANopen node {DRIVE_ID}") and "within 0.4 s" in lines[0], lines
+    assert waited >= 0.4, waited

@@ -85,6 +85,9 @@ def test_foreign_master_drives_the_cia408_plant_on_vcan0():
 
 #: A maker's drive on vcan0: slow cycles for the guest (20 ms SYNC, 1 s heartbeats, 20 s per phase).
 MAKER_TIMING = ["--cycle-ms", "20", "--heartbeat-ms", "1000", "--phase-timeout", "20"]
+#: The master's wait for the drive's and its encoder's boot-ups: the guest's plant answers the
+#: reset of each node in turn, and a slow host has taken more than 10 s for the second one.
+MAKER_BOOT_TIMEOUT = ["--boot-timeout", "120"]
 MAKER_DRIVE_ID = 32
 
 
@@ -102,6 +105,7 @@ def test_hydrahils_master_drives_a_makers_emulated_drive_on_vcan0():
         wait_for_frame(reader, 0x700 + MAKER_DRIVE_ID, plant, "plant")
         controller = hydrahil("controller", "--device", "cia402", "--eds", str(path), "--law", "pid",
                               "--reference", "step:0.05", "--error-control", "guarding", *MAKER_TIMING,
+                              *MAKER_BOOT_TIMEOUT,
                               "--duration", "20", "--json")
         seen = summary_of(controller, "controller", timeout=MASTER_TIMEOUT_S)
         plant.send_signal(signal.SIGTERM)
