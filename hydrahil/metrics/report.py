@@ -284,8 +284,9 @@ def pairing_summary(node: PairingNode) -> dict[str, Any]:
 
 
 def device_summary(nodes: Mapping[str, TickedNodeTiming], stats: Mapping[str, TickStatistics]) -> dict[str, Any]:
-    """Per device node of a topology: its cycles, frames sent, tick period [us] and phase [us]."""
-    return {name: {"cycles": stats[name].ticks, "frames_sent": node.frames_sent,
+    """Per device node of a topology: its cycles, the due cycles it skipped (a late host), frames
+    sent, tick period [us] and phase [us]."""
+    return {name: {"cycles": stats[name].ticks, "skipped": stats[name].skipped, "frames_sent": node.frames_sent,
                    "period_us": node.period_s * 1e6, "phase_us": _us(node.phase_s)}
             for name, node in nodes.items()}
 

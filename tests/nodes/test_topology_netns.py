@@ -33,8 +33,11 @@ PLANT_S = 3.0
 REFERENCE_MM = 100.0
 #: Share of a device's due ticks it must keep on a loaded 2-core host (2907 of 3000 seen
 #: for the valve with the controller in the same namespace, 2389 for the position sensor
-#: with two other CPU-bound processes on the host; the rest are counted as skipped).
-KEPT_TICKS = 0.5
+#: with two other CPU-bound processes on the host, 1134 on a CI host under load); the rest
+#: must be counted as skipped (every due tick is run or counted: ACCOUNTED_TICKS).
+KEPT_TICKS = 0.2
+#: Share of a device's due ticks (``PLANT_S`` over its cycle) that are run or counted as skipped.
+ACCOUNTED_TICKS = 0.95
 #: Median spacing of a device's frames in the log, off its own period by at most this share
 #: of it. Real time on a loaded host: 1.034 ms was seen for a 1 ms device with 699 of 2730
 #: ticks overrun. The drift itself (ppm) is checked exactly in lockstep (tests/nodes/test_topology.py).
@@ -90,6 +93,7 @@ def test_split_devices_and_the_foreign_controller_on_udp_multicast(netns, tmp_pa
         assert figures["period_us"] == pytest.approx(period_s * 1e6, abs=1e-6), (name, report)
         assert figures["phase_us"] == pytest.approx(device["phase_s"] * 1e6, abs=1e-6), (name, report)
         assert figures["cycles"] >= KEPT_TICKS * PLANT_S / cycle_s, (name, report)
+        assert figures["cycles"] + figures["skipped"] >= ACCOUNTED_TICKS * PLANT_S / cycle_s, (name, report)
         assert figures["frames_sent"] == figures["cycles"], (name, report)
         # Its frames on the wire, 29-bit, at its own cycle.
         stamps = [f.timestamp for f in frames if f.arbitration_id == message.frame_id and f.is_rx]
