@@ -512,6 +512,17 @@ def bus_spec(args: argparse.Namespace) -> BusSpec:
                    getattr(args, "bitrate", None), options)
 
 
+@contextmanager
+def host_tuning(args: argparse.Namespace) -> Iterator[dict]:
+    """The host tuning of the flags applied for the ``with`` block (the tunings in effect), then undone."""
+    from hydrahil.runtime.host import release_realtime
+    tuning = host_spec(args).prepare()
+    try:
+        yield tuning
+    finally:
+        release_realtime(tuning)
+
+
 def host_spec(args: argparse.Namespace) -> HostSpec:
     """The host tuning of :func:`add_host_arguments` flags (the defaults where the command has none)."""
     if not hasattr(args, "gc_freeze"):

@@ -71,7 +71,9 @@ def run_machine(args: argparse.Namespace) -> int:
     from hydrahil.machine.controller_run import machine_reference, run_machine_controller
     machine_reference(args.machine, args.mode, args.profile)   # a bad cycle file is one error before the bus opens
     with common.bus_spec(args).open() as bus, common.stop_on_signals() as stop:
-        summary, error = run_machine_controller(args.machine, args.mode, bus, args.duration, args.profile, stop)
+        with common.host_tuning(args) as host:
+            summary, error = run_machine_controller(args.machine, args.mode, bus, args.duration, args.profile, stop)
+    summary["host"] = host
     common.emit_summary(summary, args.json, "controller --machine")
     if error is not None:
         print(f"error: {error}", file=sys.stderr)

@@ -165,7 +165,10 @@ def run_machine(args: argparse.Namespace) -> int:
         print(f"warning: the machine's matrix is laid out for {MACHINE_BITRATE} bit/s; the bus runs at "
               f"{bus_spec.bitrate} bit/s", file=sys.stderr)
     with bus_spec.open() as bus, common.stop_on_signals() as stop, frame_logger(args.log) as logger:
-        summary = run_machine_emulator(args.machine, bus, args.duration, faults=args.fault, stop=stop, logger=logger)
+        with common.host_tuning(args) as host:
+            summary = run_machine_emulator(args.machine, bus, args.duration, faults=args.fault, stop=stop,
+                                           logger=logger)
+    summary["host"] = host
     common.emit_summary(summary, args.json, "plant")
     failed = [name for name, device in summary["devices"].items() if device["claim"] != "claimed"]
     if failed:
