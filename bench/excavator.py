@@ -1,5 +1,5 @@
-"""``python -m bench.excavator [--seconds S] [--realtime S] [--json FILE]``: where the lockstep time of the
-emulated excavator goes, and how late its ticks are on the wall clock.
+"""``python -m bench.excavator [--seconds S] [--realtime S] [--whole [--runs N] [--rt-priority N]] [--json FILE]``:
+where the lockstep time of the emulated excavator goes, and how late its ticks are on the wall clock.
 
 The emulated machine (:func:`hydrahil.machine.emulator.build_machine_emulator`: hydraulics
 at 1 ms, four valve sections, pump controller, four position sensors, pressure sensors)
@@ -14,6 +14,13 @@ ticks are integrated when a device next reads the plant.
 With ``--realtime S`` the same pair runs on the wall clock over python-can ``virtual``
 (each on its own thread, :func:`~hydrahil.runtime.realtime.run_realtime`): the emulator's
 1 ms ticks' lateness (p50, p99, max) and overruns.
+
+With ``--whole`` the whole machine (joysticks, machine controller) in lockstep, in real time
+in one process, and as two processes (``plant --machine``, ``controller --machine``) on
+``udp_multicast`` ``--runs`` times (default 3), each beside a raw echo pair measured just
+before and a bare cyclic sleeper running all the while: the medians and the ratios of the
+machine's tick lateness p99 to theirs, under the default policy or, with ``--rt-priority N``,
+every process under ``SCHED_FIFO`` at N.
 """
 from __future__ import annotations
 
@@ -163,9 +170,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--whole", action="store_true",
                         help="the whole machine instead: the closed-loop digging cycle with joysticks and the "
                              "machine controller in lockstep, then in real time beside a raw echo pair")
+    parser.add_argument("--runs", type=int, default=3,
+                        help="with --whole: runs of the two-process real-time part, reported with medians (default 3)")
+    parser.add_argument("--rt-priority", type=int, default=None, metavar="N",
+                        help="with --whole: every process of the two-process part under SCHED_FIFO at N")
     args = parser.parse_args(argv)
     if args.whole:
-        return main_whole(args.json)
+        if args.runs < 1:
+            print("error: --runs must be >= 1", file=sys.stderr)
+            return 2
+        return main_whole(args.json, args.runs, args.rt_priority)
     if not args.seconds > 0:
         print("error: --seconds must be > 0", file=sys.stderr)
         return 2
@@ -244,14 +258,15 @@ def measure_whole_realtime(echo_count: int = 2000) -> dict:
             "lateness_p99_to_echo_p99": lateness["p99"] / echo_us["p99"]}
 
 
-def measure_two_processes(seconds: float, echo_count: int = 2000) -> dict:
+def measure_two_processes(seconds: float, echo_count: int = 2000, fifo_priority: int | None = None) -> dict:
     """``hydrahil plant --machine excavator`` and ``hydrahil controller --machine excavator`` as two
     processes on ``udp_multicast`` in a private network namespace, as an emulator and the ECU under test
     run: the machine's 1 ms tick lateness [us] beside a raw python-can echo between two processes of
-    the same namespace, measured just before."""
+    the same namespace, measured just before, and a bare cyclic sleeper (:mod:`bench.cyclic_probe`)
+    at 1 ms running all the while. ``fifo_priority``: every process under ``SCHED_FIFO`` at it."""
     from bench.latency import udp_echo
     from bench.namespace import helpers, unavailable
-    from bench.processes import HYDRAHIL, STARTUP_S, Processes, last_json
+    from bench.processes import HYDRAHIL, STARTUP_S, Processes, host_flags, last_json
 
     reason = unavailable()
     if reason:
@@ -259,24 +274,67 @@ def measure_two_processes(seconds: float, echo_count: int = 2000) -> dict:
     netns_helpers = helpers()
     channel = netns_helpers.CHANNEL
     bus = ["-i", "udp_multicast", "-c", channel]
+    host = host_flags(fifo_priority)
     with netns_helpers.network_namespace("excavator") as netns:
-        echo = percentiles_us(udp_echo(netns, channel, echo_count))
+        echo = percentiles_us(udp_echo(netns, channel, echo_count, fifo_priority))
         with Processes(netns) as procs:
-            controller = procs.start([*HYDRAHIL, "controller", "--machine", "excavator", *bus, "--json"])
+            controller = procs.start([*HYDRAHIL, "controller", "--machine", "excavator", *bus, "--json", *host])
             plant = procs.start([*HYDRAHIL, "plant", "--machine", "excavator", *bus, "--json", "--quiet",
-                                 "--duration", str(seconds)])
+                                 "--duration", str(seconds), *host])
+            sleeper = procs.start([sys.executable, "-m", "bench.cyclic_probe", "--seconds", str(seconds), *host])
             machine = last_json(plant, "hydrahil plant --machine", timeout=seconds + STARTUP_S)
+            floor = last_json(sleeper, "cyclic probe", timeout=30)
             controller.send_signal(signal.SIGTERM)
             ecu = last_json(controller, "hydrahil controller --machine", timeout=30)
     timing = machine["timing"]
     late = timing["lateness_us"]
-    return {"seconds": seconds, "machine_ticks": timing["ticks"], "machine_overruns": timing["overruns"],
-            "machine_skipped": timing["skipped"], "tick_lateness_us": late, "echo_round_trip_us": echo,
-            "lateness_p99_to_echo_p99": late["p99"] / echo["p99"], "controller": ecu}
+    sleeper_us = {"p50": floor["late_p50_us"], "p99": floor["late_p99_us"], "max": floor["late_max_us"]}
+    return {"seconds": seconds, "fifo_priority": fifo_priority, "machine_ticks": timing["ticks"],
+            "machine_overruns": timing["overruns"], "machine_skipped": timing["skipped"], "tick_lateness_us": late,
+            "echo_round_trip_us": echo, "sleeper_lateness_us": sleeper_us, "sleeper_misses": floor["misses"],
+            "steal_ms": floor["steal_ms"], "lateness_p99_to_echo_p99": late["p99"] / echo["p99"],
+            "lateness_p99_to_sleeper_p99": late["p99"] / sleeper_us["p99"], "controller": ecu,
+            "load_average": os.getloadavg()}
 
 
-def main_whole(json_path: Path | None) -> int:
-    """Print (and write) the whole machine's lockstep and real-time figures."""
+#: Figures of :func:`measure_two_processes` whose median over the runs :func:`two_process_medians` gives.
+MEDIAN_FIGURES = {"lateness p50": ("tick_lateness_us", "p50"), "lateness p99": ("tick_lateness_us", "p99"),
+                  "echo p99": ("echo_round_trip_us", "p99"), "sleeper p99": ("sleeper_lateness_us", "p99"),
+                  "lateness p99 / echo p99": ("lateness_p99_to_echo_p99", None),
+                  "lateness p99 / sleeper p99": ("lateness_p99_to_sleeper_p99", None)}
+
+
+def two_process_medians(runs: list[dict]) -> dict:
+    """The median of each of :data:`MEDIAN_FIGURES` over ``runs`` (those not skipped)."""
+    done = [run for run in runs if "skipped" not in run]
+    if not done:
+        return {}
+    return {name: float(np.median([run[key] if sub is None else run[key][sub] for run in done]))
+            for name, (key, sub) in MEDIAN_FIGURES.items()}
+
+
+def print_two_processes(runs: list[dict], medians: dict, seconds: float, fifo_priority: int | None) -> None:
+    """One line per run and one of the medians."""
+    policy = "default scheduling" if fifo_priority is None else f"SCHED_FIFO {fifo_priority}"
+    for run in runs:
+        if "skipped" in run:
+            print(f"emulator and controller as two processes: skipped ({run['skipped']})")
+            continue
+        late, echo, floor = run["tick_lateness_us"], run["echo_round_trip_us"], run["sleeper_lateness_us"]
+        print(f"plant --machine and controller --machine as two processes on udp_multicast, {seconds:g} s, "
+              f"{policy}: tick lateness p50 {late['p50']:.0f} us, p99 {late['p99']:.0f} us, overruns "
+              f"{run['machine_overruns']}, skipped {run['machine_skipped']} of {run['machine_ticks']}; raw echo "
+              f"p99 {echo['p99']:.0f} us; bare sleeper p99 {floor['p99']:.0f} us; load "
+              f"{run['load_average'][0]:.2f}")
+    if medians:
+        print(f"  median of {len(runs)} ({policy}): " + ", ".join(
+            f"{name} {value:.2f}" if "/" in name else f"{name} {value:.0f} us" for name, value in medians.items()))
+
+
+def main_whole(json_path: Path | None, runs: int = 3, fifo_priority: int | None = None,
+               seconds: float = 15.0) -> int:
+    """Print (and write) the whole machine's lockstep and real-time figures; the two-process run
+    ``runs`` times (``fifo_priority``: under ``SCHED_FIFO``)."""
     from hydrahil.machine.controller_reference import profile_reference
 
     profile_reference("excavator")   # the reference and the compiled kernels before any timing
@@ -291,19 +349,13 @@ def main_whole(json_path: Path | None) -> int:
     print(f"whole excavator in real time, 1 ms plant ticks: tick lateness p50 {late['p50']:.0f} us, "
           f"p99 {late['p99']:.0f} us, overruns {realtime['machine_overruns']}, skipped {realtime['machine_skipped']}; "
           f"raw echo p50 {echo['p50']:.0f} us, p99 {echo['p99']:.0f} us")
-    processes = measure_two_processes(15.0)
-    if "skipped" in processes:
-        print(f"emulator and controller as two processes: skipped ({processes['skipped']})")
-    else:
-        late, echo = processes["tick_lateness_us"], processes["echo_round_trip_us"]
-        print(f"plant --machine and controller --machine as two processes on udp_multicast, 15 s: tick lateness "
-              f"p50 {late['p50']:.0f} us, p99 {late['p99']:.0f} us, overruns {processes['machine_overruns']}, "
-              f"skipped {processes['machine_skipped']} of {processes['machine_ticks']}; raw echo between two "
-              f"processes p50 {echo['p50']:.0f} us, p99 {echo['p99']:.0f} us "
-              f"(lateness p99 / echo p99 {processes['lateness_p99_to_echo_p99']:.2f})")
+    processes = [measure_two_processes(seconds, fifo_priority=fifo_priority) for _ in range(runs)]
+    medians = two_process_medians(processes)
+    print_two_processes(processes, medians, seconds, fifo_priority)
     if json_path:
         json_path.write_text(json.dumps({"whole_lockstep": lockstep, "whole_realtime": realtime,
-                                         "two_processes": processes, "machine": machine_info()}, indent=2))
+                                         "two_processes": processes, "two_process_medians": medians,
+                                         "machine": machine_info()}, indent=2))
     return 0
 
 
