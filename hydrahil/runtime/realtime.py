@@ -19,6 +19,11 @@ clock [s], or None) is polled, not woken, from ``spin_s`` before that time until
 frame came or ``spin_s`` after it: a thread woken from an idle wait by a datagram
 starts its work tens of microseconds late, and on a cold core.
 
+A node alone in its process whose cyclic garbage collector is disabled (frozen by
+:func:`~hydrahil.runtime.host.prepare_realtime`) has it collected in idle time instead: a
+young generation past its threshold is collected while at least :data:`IDLE_COLLECT_S` are
+left before the spin, never inside a tick, so that a long run's cycles are still freed.
+
 A thread under a real-time policy (SCHED_FIFO, SCHED_RR) yields the CPU after every
 poll of its spin: other real-time threads of its priority (the other node, an echo, a
 logger) run in between instead of waiting for the spin to end, which on a host with
@@ -26,6 +31,7 @@ few cores would delay them by up to the whole spin.
 """
 from __future__ import annotations
 
+import gc
 import os
 import threading
 import time
@@ -50,6 +56,8 @@ SPIN_S = 200e-6
 #: Busy-wait of a node whose process runs other threads too [s]: none, since a spinning
 #: thread holds the interpreter lock for the whole switch interval.
 SHARED_SPIN_S = 0.0
+#: Least time left before the spin for a collection in idle time [s].
+IDLE_COLLECT_S = 400e-6
 
 
 @dataclass
@@ -112,6 +120,7 @@ def run_realtime(node: TickedNode, bus: can.BusABC, duration: float | None, stop
         return True
 
     yield_cpu = spin_s > 0 and real_time_policy()
+    collect_idle = spin_s > 0 and not gc.isenabled()   # alone in its process, the collector held off
 
     def poll() -> None:
         receive(0.0)
@@ -137,6 +146,8 @@ def run_realtime(node: TickedNode, bus: can.BusABC, duration: float | None, stop
             now = clock()
             if now >= wake:
                 break
+            if collect_idle and wake - now > IDLE_COLLECT_S and collect_if_due():
+                continue
             due = node.frame_due
             if spin_s > 0 and due is not None and due - spin_s <= now < due + spin_s:
                 poll()  # the frame is due: poll for it
@@ -170,6 +181,16 @@ def run_realtime(node: TickedNode, bus: can.BusABC, duration: float | None, stop
             next_progress += 1.0
     node.stop(clock())
     return stats
+
+
+def collect_if_due() -> bool:
+    """Collect the oldest generation past its threshold, as the enabled collector would; whether one was."""
+    counts, thresholds = gc.get_count(), gc.get_threshold()
+    if counts[0] < thresholds[0]:
+        return False
+    generation = 2 if counts[2] >= thresholds[2] else 1 if counts[1] >= thresholds[1] else 0
+    gc.collect(generation)
+    return True
 
 
 def flush_queued(bus: can.BusABC, logger: can.Listener | None = None, budget_s: float = START_FLUSH_S) -> int:
