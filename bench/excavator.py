@@ -17,10 +17,10 @@ With ``--realtime S`` the same pair runs on the wall clock over python-can ``vir
 
 With ``--whole`` the whole machine (joysticks, machine controller) in lockstep, in real time
 in one process, and as two processes (``plant --machine``, ``controller --machine``) on
-``udp_multicast`` ``--runs`` times (default 3), each beside a raw echo pair measured just
-before and a bare cyclic sleeper running all the while: the medians and the ratios of the
-machine's tick lateness p99 to theirs, under the default policy or, with ``--rt-priority N``,
-every process under ``SCHED_FIFO`` at N.
+``udp_multicast`` ``--runs`` times (default 3) under each policy, alternating, each beside a
+raw echo pair measured just before and a bare cyclic sleeper running all the while: the
+medians and the ratios of the machine's tick lateness p99 to theirs, under the default
+policy and with every process under ``SCHED_FIFO`` at ``--rt-priority`` (default 10).
 """
 from __future__ import annotations
 
@@ -172,8 +172,9 @@ def main(argv: list[str] | None = None) -> int:
                              "machine controller in lockstep, then in real time beside a raw echo pair")
     parser.add_argument("--runs", type=int, default=3,
                         help="with --whole: runs of the two-process real-time part, reported with medians (default 3)")
-    parser.add_argument("--rt-priority", type=int, default=None, metavar="N",
-                        help="with --whole: every process of the two-process part under SCHED_FIFO at N")
+    parser.add_argument("--rt-priority", type=int, default=RT_PRIORITY, metavar="N",
+                        help="with --whole: SCHED_FIFO priority of every process in the two-process part's "
+                             f"second pass (default {RT_PRIORITY}; the first runs under the default policy)")
     args = parser.parse_args(argv)
     if args.whole:
         if args.runs < 1:
@@ -293,10 +294,13 @@ def measure_two_processes(seconds: float, echo_count: int = 2000, fifo_priority:
             "machine_overruns": timing["overruns"], "machine_skipped": timing["skipped"], "tick_lateness_us": late,
             "echo_round_trip_us": echo, "sleeper_lateness_us": sleeper_us, "sleeper_misses": floor["misses"],
             "steal_ms": floor["steal_ms"], "lateness_p99_to_echo_p99": late["p99"] / echo["p99"],
-            "lateness_p99_to_sleeper_p99": late["p99"] / sleeper_us["p99"], "controller": ecu,
+            "lateness_p99_to_sleeper_p99": late["p99"] / sleeper_us["p99"], "plant_fifo": machine["host"]["fifo"],
+            "controller": ecu,
             "load_average": os.getloadavg()}
 
 
+#: ``SCHED_FIFO`` priority of the second pass of ``--whole``'s two-process part.
+RT_PRIORITY = 10
 #: Figures of :func:`measure_two_processes` whose median over the runs :func:`two_process_medians` gives.
 MEDIAN_FIGURES = {"lateness p50": ("tick_lateness_us", "p50"), "lateness p99": ("tick_lateness_us", "p99"),
                   "echo p99": ("echo_round_trip_us", "p99"), "sleeper p99": ("sleeper_lateness_us", "p99"),
@@ -316,6 +320,9 @@ def two_process_medians(runs: list[dict]) -> dict:
 def print_two_processes(runs: list[dict], medians: dict, seconds: float, fifo_priority: int | None) -> None:
     """One line per run and one of the medians."""
     policy = "default scheduling" if fifo_priority is None else f"SCHED_FIFO {fifo_priority}"
+    refused = [run["plant_fifo"] for run in runs if fifo_priority is not None and run.get("plant_fifo") != "applied"]
+    if refused:
+        print(f"warning: SCHED_FIFO {fifo_priority} not applied to the plant ({refused[0]})", file=sys.stderr)
     for run in runs:
         if "skipped" in run:
             print(f"emulator and controller as two processes: skipped ({run['skipped']})")
@@ -331,10 +338,10 @@ def print_two_processes(runs: list[dict], medians: dict, seconds: float, fifo_pr
             f"{name} {value:.2f}" if "/" in name else f"{name} {value:.0f} us" for name, value in medians.items()))
 
 
-def main_whole(json_path: Path | None, runs: int = 3, fifo_priority: int | None = None,
+def main_whole(json_path: Path | None, runs: int = 3, fifo_priority: int = RT_PRIORITY,
                seconds: float = 15.0) -> int:
     """Print (and write) the whole machine's lockstep and real-time figures; the two-process run
-    ``runs`` times (``fifo_priority``: under ``SCHED_FIFO``)."""
+    ``runs`` times under each policy, alternating (default scheduling, ``SCHED_FIFO`` at ``fifo_priority``)."""
     from hydrahil.machine.controller_reference import profile_reference
 
     profile_reference("excavator")   # the reference and the compiled kernels before any timing
@@ -349,9 +356,14 @@ def main_whole(json_path: Path | None, runs: int = 3, fifo_priority: int | None 
     print(f"whole excavator in real time, 1 ms plant ticks: tick lateness p50 {late['p50']:.0f} us, "
           f"p99 {late['p99']:.0f} us, overruns {realtime['machine_overruns']}, skipped {realtime['machine_skipped']}; "
           f"raw echo p50 {echo['p50']:.0f} us, p99 {echo['p99']:.0f} us")
-    processes = [measure_two_processes(seconds, fifo_priority=fifo_priority) for _ in range(runs)]
-    medians = two_process_medians(processes)
-    print_two_processes(processes, medians, seconds, fifo_priority)
+    policies: dict[str, int | None] = {"default": None, "sched_fifo": fifo_priority}
+    processes: dict[str, list[dict]] = {policy: [] for policy in policies}
+    for _ in range(runs):
+        for policy, priority in policies.items():
+            processes[policy].append(measure_two_processes(seconds, fifo_priority=priority))
+    medians = {policy: two_process_medians(done) for policy, done in processes.items()}
+    for policy, priority in policies.items():
+        print_two_processes(processes[policy], medians[policy], seconds, priority)
     if json_path:
         json_path.write_text(json.dumps({"whole_lockstep": lockstep, "whole_realtime": realtime,
                                          "two_processes": processes, "two_process_medians": medians,
