@@ -51,7 +51,7 @@ def collections_during(run) -> tuple[int, int]:
     gc.disable()
     try:
         run()
-        alive = sum(isinstance(o, Cycle) for o in gc.get_objects())
+        alive = sum(type(o) is Cycle for o in gc.get_objects())   # type(): no proxy is dereferenced
     finally:
         gc.enable()
         gc.callbacks.remove(note)
