@@ -238,7 +238,12 @@ def measure_whole_lockstep(seed: int = 0) -> dict:
 def measure_whole_realtime(echo_count: int = 2000) -> dict:
     """The same cycle in real time on python-can's in-process bus (the machine as one node at 1 ms
     ticks, joysticks and controller in threads of their own): the machine's tick lateness beside a raw
-    python-can echo pair on the virtual bus, measured in the same process just before [us]."""
+    python-can echo pair on the virtual bus, measured in the same process just before, and a bare
+    cyclic sleeper (:mod:`bench.cyclic_probe`, a process of its own) running all the while [us]."""
+    import subprocess
+
+    from bench.namespace import REPO, child_env
+    from bench.processes import last_json
     from hydrahil.bus.transport import open_bus
     from hydrahil.machine.demo import build_machine_demo, run_machine_realtime
     from hydrahil.metrics.latency import echo_round_trips
@@ -250,13 +255,24 @@ def measure_whole_realtime(echo_count: int = 2000) -> dict:
     finally:
         for bus in buses:
             bus.shutdown()
-    demo = run_machine_realtime(build_machine_demo("excavator", "closed-loop"))
+    demo = build_machine_demo("excavator", "closed-loop")
+    sleeper = subprocess.Popen([sys.executable, "-m", "bench.cyclic_probe", "--seconds", str(demo.duration_s)],
+                               cwd=REPO, env=child_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        run_machine_realtime(demo)
+        floor = last_json(sleeper, "cyclic probe", timeout=30)
+    finally:
+        if sleeper.poll() is None:
+            sleeper.kill()
+            sleeper.wait()
     machine = demo.stats["machine"]
     lateness = percentiles_us(np.asarray(machine.lateness))
     echo_us = percentiles_us(echo)
+    sleeper_us = {"p50": floor["late_p50_us"], "p99": floor["late_p99_us"], "max": floor["late_max_us"]}
     return {"seconds": demo.duration_s, "machine_ticks": machine.ticks, "machine_overruns": machine.overruns,
             "machine_skipped": machine.skipped, "tick_lateness_us": lateness, "echo_round_trip_us": echo_us,
-            "lateness_p99_to_echo_p99": lateness["p99"] / echo_us["p99"]}
+            "sleeper_lateness_us": sleeper_us, "lateness_p99_to_echo_p99": lateness["p99"] / echo_us["p99"],
+            "lateness_p99_to_sleeper_p99": lateness["p99"] / sleeper_us["p99"]}
 
 
 def measure_two_processes(seconds: float, echo_count: int = 2000, fifo_priority: int | None = None) -> dict:
@@ -355,7 +371,8 @@ def main_whole(json_path: Path | None, runs: int = 3, fifo_priority: int = RT_PR
     late, echo = realtime["tick_lateness_us"], realtime["echo_round_trip_us"]
     print(f"whole excavator in real time, 1 ms plant ticks: tick lateness p50 {late['p50']:.0f} us, "
           f"p99 {late['p99']:.0f} us, overruns {realtime['machine_overruns']}, skipped {realtime['machine_skipped']}; "
-          f"raw echo p50 {echo['p50']:.0f} us, p99 {echo['p99']:.0f} us")
+          f"raw echo p50 {echo['p50']:.0f} us, p99 {echo['p99']:.0f} us; bare sleeper p99 "
+          f"{realtime['sleeper_lateness_us']['p99']:.0f} us")
     policies: dict[str, int | None] = {"default": None, "sched_fifo": fifo_priority}
     processes: dict[str, list[dict]] = {policy: [] for policy in policies}
     for _ in range(runs):
