@@ -59,8 +59,9 @@ def script(seconds: float) -> list[tuple[float, int, float]]:
 class Timed:
     """Adds the time spent in a node's ``on_tick`` and ``on_frame`` to ``spent[part]``.
 
-    Time spent inside them in the hydraulics' integration (held ticks integrated when a
-    device reads the plant, :class:`~hydrahil.machine.emulator_hydraulics.HydraulicsNode`)
+    Time spent inside them in the hydraulics' integration (held ticks integrated, or taken from
+    those integrated ahead, when a device reads the plant,
+    :class:`~hydrahil.machine.emulator_hydraulics.HydraulicsNode`)
     goes to ``spent["hydraulics"]`` instead (:func:`time_integration`).
     """
 
@@ -84,17 +85,18 @@ class Timed:
 NESTED = "nested"
 
 
-def time_integration(plant, spent: dict[str, float]) -> None:
-    """Add the time of ``plant``'s :meth:`~MachinePlant.advance_each` calls to ``spent["hydraulics"]``."""
-    call, clock = plant.advance_each, time.perf_counter
+def time_integration(hydraulics, spent: dict[str, float]) -> None:
+    """Add the time of ``hydraulics``' :meth:`~HydraulicsNode.integrate_held` calls (the held ticks,
+    from those integrated ahead or anew) to ``spent["hydraulics"]``."""
+    call, clock = hydraulics.integrate_held, time.perf_counter
 
-    def timed(dts):
+    def timed():
         t0 = clock()
-        call(dts)
+        call()
         elapsed = clock() - t0
         spent["hydraulics"] += elapsed
         spent[NESTED] += elapsed
-    plant.advance_each = timed
+    hydraulics.integrate_held = timed
 
 
 def part_of(name: str) -> str:
@@ -109,7 +111,7 @@ def measure(seconds: float, seed: int = 0) -> dict:
     emulator = build_machine_emulator("excavator", seed=seed, positions=START)
     commander = SectionCommander(script(seconds), keep=False)
     spent = {"hydraulics": 0.0, "valves": 0.0, "sensors and pump": 0.0, "commander": 0.0, NESTED: 0.0}
-    time_integration(emulator.plant, spent)
+    time_integration(emulator.hydraulics, spent)
     for name, node in emulator.nodes.items():
         Timed(node, part_of(name), spent)
     Timed(commander, "commander", spent)
@@ -122,11 +124,14 @@ def measure(seconds: float, seed: int = 0) -> dict:
     parts = {part: s * per_ms for part, s in spent.items()}
     parts["driver and link"] = (wall - sum(spent.values())) * per_ms
     frames = sum(link.sent.values())
+    ahead = emulator.hydraulics.ahead
+    integration = {"ticks": emulator.hydraulics.ticks, "kernel_calls": ahead.calls if ahead else None,
+                   "ticks_integrated": ahead.computed if ahead else None}
     return {"simulated_s": seconds, "wall_s": wall, "real_time_factor": seconds / wall, "cpu_s": cpu,
             "cpu_real_time_factor": seconds / cpu, "cpu_us_per_simulated_ms": cpu * per_ms,
             "us_per_simulated_ms": parts, "total_us_per_simulated_ms": wall * per_ms,
             "frames": frames, "frames_per_s": frames / seconds, "bus_busy": link.busy_time_s / seconds,
-            "boom_position_m": emulator.plant.sensors()["BoomPosition"]}
+            "hydraulics_integration": integration, "boom_position_m": emulator.plant.sensors()["BoomPosition"]}
 
 
 def measure_realtime(seconds: float, seed: int = 0) -> dict:
@@ -179,6 +184,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {part:<18} {us:7.1f} us per simulated ms (~{us * share:.1f} us CPU)")
     print(f"  {'total':<18} {result['total_us_per_simulated_ms']:7.1f} us per simulated ms "
           f"(CPU {result['cpu_us_per_simulated_ms']:.1f} us: {result['cpu_real_time_factor']:.1f}x real time)")
+    integration = result["hydraulics_integration"]
+    if integration["kernel_calls"]:
+        print(f"  hydraulics: {integration['ticks']} ticks of 1 ms, {integration['ticks_integrated']} integrated "
+              f"ahead in {integration['kernel_calls']} compiled calls (the rest dropped at command changes)")
     figures = {"lockstep": result}
     if args.realtime > 0:
         live = figures["realtime"] = measure_realtime(args.realtime)
@@ -202,7 +211,7 @@ def measure_whole_lockstep(seed: int = 0) -> dict:
     demo = build_machine_demo("excavator", "closed-loop", seed=seed)
     spent = {"hydraulics": 0.0, "valves": 0.0, "sensors and pump": 0.0, "joysticks": 0.0, "controller": 0.0,
              "plant sampler": 0.0, NESTED: 0.0}
-    time_integration(demo.emulator.plant, spent)
+    time_integration(demo.emulator.hydraulics, spent)
     for name, node in demo.emulator.nodes.items():
         Timed(node, part_of(name), spent)
     for joystick in demo.joysticks.values():

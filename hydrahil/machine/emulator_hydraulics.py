@@ -18,6 +18,7 @@ import numpy as np
 from hydrahil.bus.node import Clock, Send, TickedNode
 from hydrahil.devices.aux_valve import SectionReading
 from hydrahil.devices.pump_controller import PumpReading
+from hydrahil.machine.emulator_ahead import TicksAhead
 from hydrahil.plants.machine import layout as L
 from hydrahil.plants.machine.plant import MachinePlant, SectionStatus, command_signal
 
@@ -60,12 +61,15 @@ class HydraulicsNode(TickedNode):
         self.defer = True
         self._deferred = False
         self._held: list[float] = []   # intervals ticked but not yet integrated [s]
+        self._schedule: tuple[float, float] | None = None
+        self.ahead: TicksAhead | None = None
+        self._ticks_at_start = 0
 
     @property
     def plant(self) -> MachinePlant:
         """The plant, integrated through the last tick."""
         if self._held:
-            self._integrate_held()
+            self.integrate_held()
         return self._plant
 
     def start(self, now: float, send: Send, clock: Clock | None = None) -> None:
@@ -77,6 +81,14 @@ class HydraulicsNode(TickedNode):
         """
         self._last = now
         self._deferred = self.defer and bool(getattr(clock, "virtual", False))
+        self._ticks_at_start = self.ticks
+        schedule, self._schedule = self._schedule, None
+        self.ahead = TicksAhead(*schedule) if self._deferred and schedule is not None else None
+
+    def tick_schedule(self, phase_s: float, period_s: float) -> None:
+        """The driver ticks this node at ``phase_s + n * period_s`` [s] from the next start on: on a
+        virtual clock the coming ticks are integrated ahead (:class:`~.emulator_ahead.TicksAhead`)."""
+        self._schedule = (phase_s, period_s)
 
     def on_frame(self, msg: can.Message, now: float) -> None:
         """The hydraulics hear no frames: their devices do."""
@@ -109,15 +121,20 @@ class HydraulicsNode(TickedNode):
         self._last = now
         self.ticks += 1
 
-    def _integrate_held(self) -> None:
+    def integrate_held(self) -> None:
+        """Integrate the ticks held (lockstep), from the ticks integrated ahead when the driver gave the schedule."""
         held, self._held = self._held, []
         self._flows = None
-        self._plant.advance_each(held)
+        if self.ahead is None:
+            self._plant.advance_each(held)
+        else:
+            assert self._last is not None, "a tick was held, so the node started"
+            self.ahead.advance(self._plant, held, self.ticks - self._ticks_at_start, self._last)
 
     def stop(self, now: float) -> None:
         """Integrate what the last ticks held."""
         if self._held:
-            self._integrate_held()
+            self.integrate_held()
 
     def on_send_error(self, exc: Exception) -> None:
         """It sends nothing."""
@@ -227,7 +244,8 @@ class PositionView:
     def __init__(self, hydraulics: HydraulicsNode, name: str):
         self.hydraulics = hydraulics
         self.index = hydraulics.plant.params.names.index(name)
+        self._at = L.PUMP_STATES + self.index * L.FUNCTION_STATES
 
     def __call__(self) -> tuple[float, float]:
-        return (self.hydraulics.function_state(self.index, L.POSITION),
-                self.hydraulics.function_state(self.index, L.RATE))
+        state = self.hydraulics.plant.state
+        return state[self._at + L.POSITION], state[self._at + L.RATE]

@@ -8,6 +8,7 @@ in the order given, so a run is a pure function of its inputs and seed.
 """
 from __future__ import annotations
 
+import heapq
 from array import array
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -82,7 +83,8 @@ def drive_nodes(nodes: Mapping[str, TickedNode], link: CanLink, duration: float,
 
     ``logger`` (a python-can listener) records every frame as it arrives on the bus. A node
     with an ``accepts_frame(can_id, extended, remote)`` method is handed only the frames it
-    accepts (:meth:`CanLink.add_node`).
+    accepts (:meth:`CanLink.add_node`). A node with a ``tick_schedule(phase_s, period_s)`` method
+    is told, before its start, that it ticks at ``phase_s + n * period_s`` [s], n = 0, 1, ...
     ``progress(t)`` is called about every simulated second. Returns tick statistics per
     node (no overruns in virtual time).
     """
@@ -101,6 +103,9 @@ def drive_nodes(nodes: Mapping[str, TickedNode], link: CanLink, duration: float,
         phase = node_timing.phase_s if node_timing.phase_s is not None else node.phase_s
         periods.append(period)
         phases.append(period if phase is None else phase)
+        schedule = getattr(node, "tick_schedule", None)
+        if schedule is not None:
+            schedule(phases[-1], period)
         node.start(0.0, _sender(link, name, node_timing, clock), clock)
     handlers = {name: node.on_frame for name, node in nodes.items()}
     if logger is not None:
@@ -141,22 +146,26 @@ def _tick_loop(on_tick: list[Callable[[float], None]], periods: list[float], pha
     Node k ticks at ``phases[k] + n * periods[k]`` [s], n = 0, 1, ...; nodes due together
     tick in list order, after every arrival up to that instant. Returns the ticks per node.
     """
-    next_tick = list(phases)
     ticks = [0] * len(on_tick)
-    order = range(len(on_tick))
+    due = [(phase, k) for k, phase in enumerate(phases)]   # heap of (next tick [s], node)
+    heapq.heapify(due)
+    pop, push = heapq.heappop, heapq.heappush
     deliver_through = link.deliver_through
     next_progress = 1.0
+    ticking: list[int] = []
     while True:
-        t_tick = min(next_tick)
+        t_tick = due[0][0]
         deliver_through(t_tick if t_tick < end else end, handlers, clock)
         if t_tick > end:
             return ticks
         clock.now = t_tick
-        for k in order:
-            if next_tick[k] == t_tick:
-                on_tick[k](t_tick)
-                count = ticks[k] = ticks[k] + 1
-                next_tick[k] = phases[k] + count * periods[k]
+        while due and due[0][0] == t_tick:
+            ticking.append(pop(due)[1])
+        for k in ticking:   # in list order: the heap orders equal times by node
+            on_tick[k](t_tick)
+            count = ticks[k] = ticks[k] + 1
+            push(due, (phases[k] + count * periods[k], k))
+        ticking.clear()
         if progress is not None and t_tick >= next_progress:
             progress(t_tick)
             next_progress += 1.0

@@ -365,6 +365,35 @@ ADVANCE_INTERVALS = Kernel(advance_intervals, "(float64[::1], float64[::1], floa
                                               "float64[::1], float64[::1], float64[::1])")
 advance_intervals_compiled: Callable[..., tuple[int, bool, int]] = ADVANCE_INTERVALS
 
+def advance_trajectory(state: np.ndarray, commands: np.ndarray, values: np.ndarray, dts: np.ndarray,
+                       xs: np.ndarray, flows_out: np.ndarray, sensors_out: np.ndarray, substeps: np.ndarray,
+                       touched: np.ndarray) -> int:
+    """:func:`advance_intervals` keeping every interval's result: row k of ``xs``, ``flows_out`` and
+    ``sensors_out`` after interval k of ``dts`` [s], its substeps and end-stop flag (1.0 when touched)
+    in ``substeps[k]`` and ``touched[k]``.
+
+    The same arithmetic as :func:`advance_held` interval by interval, so each row is the state
+    one call per interval leaves, bit for bit; it stops at the first interval that leaves a
+    state not finite. Returns how many rows hold finite states.
+    """
+    start = state.copy()
+    for k in range(len(dts)):
+        steps, hit = advance_held(start, commands, values, dts[k], xs[k], flows_out[k], sensors_out[k])
+        substeps[k] = steps
+        touched[k] = 1.0 if hit else 0.0
+        for j in range(xs.shape[1]):
+            if not math.isfinite(xs[k, j]):
+                return k
+        start[:] = xs[k]
+    return len(dts)
+
+
+#: :func:`advance_trajectory`, compiled where numba is available: lockstep's coming 1 ms ticks ahead.
+ADVANCE_TRAJECTORY = Kernel(advance_trajectory, "(float64[::1], float64[::1], float64[::1], float64[::1], "
+                                                "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[::1], "
+                                                "float64[::1])")
+advance_trajectory_compiled: Callable[..., int] = ADVANCE_TRAJECTORY
+
 #: :func:`observe`, compiled where numba is available.
 OBSERVE = Kernel(observe, "(float64[::1], float64[::1], float64[::1], float64[::1], float64[::1])")
 observe_compiled: Callable[..., None] = OBSERVE

@@ -227,6 +227,17 @@ class MachinePlant(Plant):
         self._keep(flows, self._sensors_out)
         self._check_finite()
 
+    def adopt_advance(self, dts: list[float], state: np.ndarray, flows: np.ndarray, sensors: np.ndarray,
+                      substeps: int, touched: bool) -> None:
+        """The plant as :meth:`advance_each` (``dts`` [s]) leaves it, from that call's results computed
+        ahead (:func:`~.model.advance_trajectory`): its time, ``state``, ``flows``, ``sensors``, the
+        last interval's ``substeps`` and end-stop flag ``touched``. ``flows`` is handed out, not copied."""
+        for dt in dts:
+            self.t += dt
+        self.substeps_used, self.end_stop = substeps, touched
+        self.state = state.tolist()
+        self._keep(flows, sensors)
+
     def _advance(self, dt: float) -> None:
         # state and sensors leave the buffers as lists; the flow array is handed out by flows(), so a new one
         flows = np.empty(flow_size(self.params.values))
