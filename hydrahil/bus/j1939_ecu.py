@@ -91,6 +91,9 @@ class J1939Ecu(TickedNode):
         self._send: Send = not_started
         self._clock: Clock = not_started
         self._next_dm1 = 0.0
+        self._accepts: dict[int, bool] = {}   # accepts_frame's answers per 29-bit identifier
+        self._accepts_address: int | None = None
+        self._accepts_listens: frozenset[int] | None = None
 
     @property
     def address(self) -> int:
@@ -130,9 +133,19 @@ class J1939Ecu(TickedNode):
     def accepts_frame(self, can_id: int, extended: bool, remote: bool) -> bool:
         """Whether :meth:`on_frame` may act on a frame with this identifier (the modelled link hands
         over only those): claims; else not from this node's address, to it or global, and a request,
-        a transport frame or a group it :attr:`listens` to."""
+        a transport frame or a group it :attr:`listens` to. Answers are kept per identifier while
+        the address and :attr:`listens` stay."""
         if not extended or remote:
             return False
+        if self.claim.address != self._accepts_address or self.listens is not self._accepts_listens:
+            self._accepts.clear()
+            self._accepts_address, self._accepts_listens = self.claim.address, self.listens
+        accepted = self._accepts.get(can_id)
+        if accepted is None:
+            accepted = self._accepts[can_id] = self._accepts_id(can_id)
+        return accepted
+
+    def _accepts_id(self, can_id: int) -> bool:
         pgn, destination, source = _split(can_id)
         if pgn == PGN_ADDRESS_CLAIMED:
             return True

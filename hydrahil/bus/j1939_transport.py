@@ -191,6 +191,8 @@ class TransportProtocol:
 
     def poll(self, now: float) -> None:
         """Send the BAM packets due at ``now`` [s] and end the sessions whose timeout expired."""
+        if not self._outgoing and not self._incoming:
+            return
         for destination, out in list(self._outgoing.items()):
             if now < out.deadline:
                 continue

@@ -23,7 +23,7 @@ from can.util import dlc2len, len2dlc
 from hydrahil.bus.busload import INTERFRAME_SPACE_BITS
 from hydrahil.bus.frame import Frame
 from hydrahil.errors import ConfigError
-from hydrahil.jit import jitable
+from hydrahil.jit import Kernel, jitable
 
 CRC15_POLYNOMIAL = 0x4599
 #: Classic CAN bit rates the link accepts [bit/s].
@@ -185,10 +185,25 @@ def data_frame_bits(payload: int, length: int, header_bits: int, header_crc: int
     return header_bits + 8 * length + 15 + stuffed + _CLASSIC_TAIL_BITS
 
 
+#: The tables of :func:`data_frame_bits` as arrays: constants of the compiled :func:`classic_data_bits`.
+_CRC15_TABLE, _STUFF8_TABLE, _STUFF7_TABLE = (np.array(table, dtype=np.int64) for table in (_CRC15, _STUFF8, _STUFF7))
+
+
+def classic_data_bits(payload: int, length: int, header_bits: int, header_crc: int, header_stuffed: int,
+                      header_state: int) -> int:
+    """:func:`data_frame_bits` with the link's tables (one compiled call per frame, :data:`CLASSIC_DATA_BITS`)."""
+    return data_frame_bits(payload, length, header_bits, header_crc, header_stuffed, header_state, _CRC15_TABLE,
+                           _STUFF8_TABLE, _STUFF7_TABLE)
+
+
+#: :func:`classic_data_bits`, compiled where numba is available (the payload as 64 unsigned bits).
+CLASSIC_DATA_BITS = Kernel(classic_data_bits, "int64(uint64, int64, int64, int64, int64, int64)")
+
+
 @lru_cache(maxsize=4096)
 def _classic_bits(can_id: int, extended: bool, remote: bool, dlc: int, data: bytes) -> int:
-    return data_frame_bits(int.from_bytes(data, "little"), len(data), *_classic_header(can_id, extended, remote, dlc),
-                           _CRC15, _STUFF8, _STUFF7)
+    return int(CLASSIC_DATA_BITS(int.from_bytes(data, "little"), len(data),
+                                 *_classic_header(can_id, extended, remote, dlc)))
 
 
 @lru_cache(maxsize=4096)
@@ -394,6 +409,8 @@ class CanLink:
         self.bitrate = bitrate
         self.data_bitrate = data_bitrate
         self.tx_queue_depth = tx_queue_depth
+        if bitrate is not None:
+            CLASSIC_DATA_BITS.resolve()   # compiled (or loaded from the cache) now: frames' bits in ~1 us, not ~7
         #: Frames refused because the sender's transmit queue was full.
         self.tx_overflow = 0
         self.latency_s = float(latency_s)
