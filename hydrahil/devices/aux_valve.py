@@ -29,7 +29,7 @@ its DTC (flow above normal) while the flow model carries its effect.
 """
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cache
 from typing import Any
@@ -119,6 +119,11 @@ def matrix_messages() -> dict[str, Any]:
     return {message.name: message for message in getattr(database, "messages", [])}
 
 
+def _clipped_raw(value: float, mask: int, scale: float, offset: float) -> int:
+    """The raw field of ``mask`` holding ``value`` [DBC unit] by ``scale`` and ``offset``, clipped to it."""
+    return min(max(round((value - offset) / scale), 0), mask)
+
+
 class RawLayout:
     """The fields of one DBC message of little-endian unsigned signals, packed by integer operations.
 
@@ -145,7 +150,32 @@ class RawLayout:
     def raw(self, name: str, value: float) -> int:
         """The raw field of ``name`` holding ``value`` [DBC unit], clipped to the field."""
         _, mask, scale, offset = self.fields[name]
-        return min(max(round((value - offset) / scale), 0), mask)
+        return _clipped_raw(value, mask, scale, offset)
+
+    def packer(self, scaled: Sequence[str], raw: Sequence[str] = ()) -> Callable[..., bytes]:
+        """``pack(*values)``: the payload of the fields ``scaled`` given in DBC units (made raw as
+        :meth:`raw` does), then of the fields ``raw`` given raw; the same bytes as :meth:`pack`.
+
+        Raises
+        ------
+        ConfigError
+            Not every field named once.
+        """
+        names = [*scaled, *raw]
+        if sorted(names) != sorted(self.fields):
+            raise ConfigError(f"a packer names every field once: {', '.join(self.fields)}")
+        to_scale = [self.fields[name] for name in scaled]
+        as_raw = [self.fields[name][:2] for name in raw]
+        unused, length = self.unused, self.length
+
+        def pack(*values: float) -> bytes:
+            word = unused
+            for value, (start, mask, scale, offset) in zip(values, to_scale, strict=False):
+                word |= _clipped_raw(value, mask, scale, offset) << start
+            for value, (start, mask) in zip(values[len(to_scale):], as_raw, strict=True):
+                word |= (int(value) & mask) << start
+            return word.to_bytes(length, "little")
+        return pack
 
     def pack(self, raw: dict[str, int]) -> bytes:
         """The payload of raw field values (every field given)."""
@@ -202,6 +232,12 @@ class AuxValveNode(J1939Ecu):
         self.command_layout = RawLayout(messages[f"AV{section:02d}C"])
         self.estimated_layout = RawLayout(messages[f"AV{section:02d}EF"])
         self.measured_layout = RawLayout(messages[f"AV{section:02d}MF"])
+        self._pack_estimated = self.estimated_layout.packer(
+            ("ExtendPortEstimatedFlow", "RetractPortEstimatedFlow"),
+            ("ValveState", "FailSafeMode", "LimitStatus", "ExitReasonCode"))
+        self._pack_measured = self.measured_layout.packer(
+            ("ExtendPortMeasuredFlow", "RetractPortMeasuredFlow", "ExtendPortPressure", "RetractPortPressure",
+             "ReturnPortPressure"), ("LimitStatus",))
         self.flow = flow or LaggedSection()
         self.status_period_s = status_period_s
         self.command_timeout_s = command_timeout_s
@@ -297,22 +333,14 @@ class AuxValveNode(J1939Ecu):
         return self.state
 
     def _send_status(self, now: float) -> None:
-        estimate, ef, mf = self.signed_command_percent, self.estimated_layout, self.measured_layout
+        estimate = self.signed_command_percent
         exit_code = FUNCTION_FAULT if self.faults and self.exit_code == NO_REASON else self.exit_code
         limit = self.limit_status()
-        estimated = ef.pack({
-            "ExtendPortEstimatedFlow": ef.raw("ExtendPortEstimatedFlow", estimate),
-            "RetractPortEstimatedFlow": ef.raw("RetractPortEstimatedFlow", -estimate),
-            "ValveState": self.reported_state(), "FailSafeMode": self.failsafe_mode,
-            "LimitStatus": limit, "ExitReasonCode": exit_code})
+        estimated = self._pack_estimated(estimate, -estimate, self.reported_state(), self.failsafe_mode, limit,
+                                         exit_code)
         r = self.reading
-        measured = mf.pack({
-            "ExtendPortMeasuredFlow": mf.raw("ExtendPortMeasuredFlow", r.extend_flow_percent),
-            "RetractPortMeasuredFlow": mf.raw("RetractPortMeasuredFlow", r.retract_flow_percent),
-            "ExtendPortPressure": mf.raw("ExtendPortPressure", r.extend_pressure_pa / 1e3),
-            "RetractPortPressure": mf.raw("RetractPortPressure", r.retract_pressure_pa / 1e3),
-            "ReturnPortPressure": mf.raw("ReturnPortPressure", r.return_pressure_pa / 1e3),
-            "LimitStatus": limit})
+        measured = self._pack_measured(r.extend_flow_percent, r.retract_flow_percent, r.extend_pressure_pa / 1e3,
+                                       r.retract_pressure_pa / 1e3, r.return_pressure_pa / 1e3, limit)
         self.send_pg(PGN_ESTIMATED + self.section, estimated, now, priority=STATUS_PRIORITY)
         self.send_pg(PGN_MEASURED + self.section, measured, now, priority=STATUS_PRIORITY)
 

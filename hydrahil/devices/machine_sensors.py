@@ -104,6 +104,7 @@ class PositionSensorNode(_SensorEcu):
         self.read, self.angle = read, angle
         self.listens = frozenset()
         self.layout = RawLayout(matrix_messages()[f"POS{function:02d}"])
+        self._pack = self.layout.packer(("Position", "Velocity"), ("SensorStatus",))
         self.position, self.velocity = 0.0, 0.0
 
     def device_tick(self, now: float) -> None:
@@ -111,9 +112,7 @@ class PositionSensorNode(_SensorEcu):
         if "stuck" not in self.faults:
             position, self.velocity = self.read()
             self.position = wrapped_angle(position) if self.angle else position
-        layout = self.layout
-        payload = layout.pack({"Position": layout.raw("Position", self.position),
-                               "Velocity": layout.raw("Velocity", self.velocity), "SensorStatus": self.status})
+        payload = self._pack(self.position, self.velocity, self.status)
         self.sent += self.send_pg(PGN_POSITION + self.function, payload, now, priority=PRIORITY)
 
     def summary(self) -> dict:
@@ -149,6 +148,7 @@ class PressureSensorNode(_SensorEcu):
         self.read = read
         self.listens = frozenset()
         self.layout = RawLayout(matrix_messages()["PRESS"])
+        self._pack = self.layout.packer(("PumpPressure", "LSPressure"))
         rng = np.random.default_rng(seed)
         self.gains = tuple(float(g) for g in 1.0 + 1e-3 * rng.standard_normal(2))
         self.offsets_pa = tuple(float(o) for o in 0.1 * PA_PER_BAR * rng.standard_normal(2))
@@ -160,9 +160,7 @@ class PressureSensorNode(_SensorEcu):
             true = self.read()
             self.pressures_pa = (max(0.0, true[0] * self.gains[0] + self.offsets_pa[0]),
                                  max(0.0, true[1] * self.gains[1] + self.offsets_pa[1]))
-        layout = self.layout
-        payload = layout.pack({"PumpPressure": layout.raw("PumpPressure", self.pressures_pa[0] / PA_PER_BAR),
-                               "LSPressure": layout.raw("LSPressure", self.pressures_pa[1] / PA_PER_BAR)})
+        payload = self._pack(self.pressures_pa[0] / PA_PER_BAR, self.pressures_pa[1] / PA_PER_BAR)
         self.sent += self.send_pg(PGN_PRESSURES, payload, now, priority=PRIORITY)
 
     def summary(self) -> dict:

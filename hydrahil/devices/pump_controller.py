@@ -101,6 +101,8 @@ class PumpControllerNode(J1939Ecu):
         self.listens = frozenset({PGN_PUMP_LIMITS})
         self.status_layout = RawLayout(messages["PUMPS"])
         self.limits_layout = RawLayout(messages["PUMPC"])
+        self._pack_status = self.status_layout.packer(("PumpPressure", "LSPressure", "PumpFlow", "Displacement"),
+                                                      ("FlowLimited", "PressureLimited"))
         self.status_period_s = status_period_s
         self.limits_timeout_s = limits_timeout_s
         self.cutoff_pa: float | None = None
@@ -146,13 +148,9 @@ class PumpControllerNode(J1939Ecu):
 
     def _send_status(self, now: float) -> None:
         r = self.reading = self.pump.pump_reading()
-        layout = self.status_layout
-        payload = layout.pack({
-            "PumpPressure": layout.raw("PumpPressure", r.pressure_pa / PA_PER_BAR),
-            "LSPressure": layout.raw("LSPressure", r.ls_pressure_pa / PA_PER_BAR),
-            "PumpFlow": layout.raw("PumpFlow", r.flow_m3_s * LITRE_PER_MIN_PER_M3_S),
-            "Displacement": layout.raw("Displacement", 100.0 * r.displacement),
-            "FlowLimited": int(r.flow_limited), "PressureLimited": int(r.pressure_limited)})
+        payload = self._pack_status(r.pressure_pa / PA_PER_BAR, r.ls_pressure_pa / PA_PER_BAR,
+                                    r.flow_m3_s * LITRE_PER_MIN_PER_M3_S, 100.0 * r.displacement,
+                                    int(r.flow_limited), int(r.pressure_limited))
         self.send_pg(PGN_PUMP_STATUS, payload, now, priority=PRIORITY)
 
     def summary(self) -> dict:

@@ -47,6 +47,9 @@ class SectionCommander(J1939Ecu):
         self.listens = None if keep else frozenset()
         messages = matrix_messages()
         self.command_layouts = {n: RawLayout(messages[f"AV{n:02d}C"]) for n in range(4)}
+        self._pack_commands = {n: layout.packer(("PortFlowCommand",), ("ResolutionMode", "ValveState", "FailSafeMode",
+                                                                       "PortFlowCommandExtended"))
+                               for n, layout in self.command_layouts.items()}
         self.limits_layout = RawLayout(messages["PUMPC"])
         self.commanding: dict[int, float | None] = {}
         self.heard: list[Received] = []
@@ -74,11 +77,8 @@ class SectionCommander(J1939Ecu):
 
     def command(self, section: int, percent: float) -> bytes:
         """AVnnC of ``section`` for a signed flow [%]."""
-        layout = self.command_layouts[section]
         state = BLOCK if percent == 0 else EXTEND if percent > 0 else RETRACT
-        return layout.pack({"PortFlowCommand": layout.raw("PortFlowCommand", abs(percent)), "ResolutionMode": 0,
-                            "ValveState": state, "FailSafeMode": self.failsafe,
-                            "PortFlowCommandExtended": 0xFFFF})
+        return self._pack_commands[section](abs(percent), 0, state, self.failsafe, 0xFFFF)
 
     def on_message(self, message: Received) -> None:
         """Keep what it hears (when asked to)."""
