@@ -120,9 +120,8 @@ def measure(seconds: float, seed: int = 0) -> dict:
     drive_nodes({**emulator.nodes, "controller": commander}, link, seconds)
     wall, cpu = time.perf_counter() - t0, time.process_time() - cpu0
     per_ms = 1e6 / (seconds * 1e3)
-    spent.pop(NESTED)
-    parts = {part: s * per_ms for part, s in spent.items()}
-    parts["driver and link"] = (wall - sum(spent.values())) * per_ms
+    parts = {part: s * per_ms for part, s in spent.items() if part != NESTED}
+    parts["driver and link"] = wall * per_ms - sum(parts.values())
     frames = sum(link.sent.values())
     ahead = emulator.hydraulics.ahead
     integration = {"ticks": emulator.hydraulics.ticks, "kernel_calls": ahead.calls if ahead else None,
@@ -220,9 +219,8 @@ def measure_whole_lockstep(seed: int = 0) -> dict:
     Timed(demo.schedule, "plant sampler", spent)
     run_machine_lockstep(demo, seed)
     per_ms = 1e6 / (demo.duration_s * 1e3)
-    spent.pop(NESTED)
-    parts = {part: t * per_ms for part, t in spent.items()}
-    parts["driver and link"] = (demo.wall_s - sum(spent.values())) * per_ms
+    parts = {part: t * per_ms for part, t in spent.items() if part != NESTED}
+    parts["driver and link"] = demo.wall_s * per_ms - sum(parts.values())
     assert demo.link is not None, "a lockstep run has its link"
     return {"simulated_s": demo.duration_s, "wall_s": demo.wall_s, "real_time_factor": demo.duration_s / demo.wall_s,
             "us_per_simulated_ms": parts, "frames": demo.record.frames,

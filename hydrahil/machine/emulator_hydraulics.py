@@ -11,6 +11,7 @@ which is evaluated once per tick, when first asked for.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import can
 import numpy as np
@@ -61,14 +62,16 @@ class HydraulicsNode(TickedNode):
         self.defer = True
         self._deferred = False
         self._held: list[float] = []   # intervals ticked but not yet integrated [s]
-        self._schedule: tuple[float, float] | None = None
+        self._schedule: tuple[float, float, Callable[[], int] | None] | None = None
         self.ahead: TicksAhead | None = None
         self._ticks_at_start = 0
+        self._ticks_run: Callable[[], int] | None = None   # the driver leaves the ticks to the node
+        self._made = 0   # ticks made since start of those the driver left
 
     @property
     def plant(self) -> MachinePlant:
         """The plant, integrated through the last tick."""
-        if self._held:
+        if self._held or self._ticks_run is not None:
             self.integrate_held()
         return self._plant
 
@@ -83,12 +86,23 @@ class HydraulicsNode(TickedNode):
         self._deferred = self.defer and bool(getattr(clock, "virtual", False))
         self._ticks_at_start = self.ticks
         schedule, self._schedule = self._schedule, None
-        self.ahead = TicksAhead(*schedule) if self._deferred and schedule is not None else None
+        self.ahead, self._ticks_run, self._made = None, None, 0
+        if self._deferred and schedule is not None:
+            phase, period, self._ticks_run = schedule
+            self.ahead = TicksAhead(phase, period)
 
-    def tick_schedule(self, phase_s: float, period_s: float) -> None:
+    def tick_schedule(self, phase_s: float, period_s: float, ticks_run: Callable[[], int] | None = None) -> bool:
         """The driver ticks this node at ``phase_s + n * period_s`` [s] from the next start on: on a
-        virtual clock the coming ticks are integrated ahead (:class:`~.emulator_ahead.TicksAhead`)."""
-        self._schedule = (phase_s, period_s)
+        virtual clock the coming ticks are integrated ahead (:class:`~.emulator_ahead.TicksAhead`).
+
+        With ``ticks_run`` (how many ticks the driver has made by now) and intervals short enough
+        to be held, the node makes its ticks itself when it is next looked at (returns True):
+        they only hold their intervals. :attr:`ticks` then counts them as of the last look.
+        """
+        lazy = (ticks_run is not None and self.defer and 0.0 < phase_s <= MAX_STEP_S / 2
+                and 0.0 < period_s <= MAX_STEP_S / 2)
+        self._schedule = (phase_s, period_s, ticks_run if lazy else None)
+        return lazy
 
     def on_frame(self, msg: can.Message, now: float) -> None:
         """The hydraulics hear no frames: their devices do."""
@@ -99,6 +113,9 @@ class HydraulicsNode(TickedNode):
 
     def on_tick(self, now: float) -> None:
         """Integrate the plant to ``now`` [s] with the commands its sections hold."""
+        self._tick(now)
+
+    def _tick(self, now: float) -> None:
         last = now - self.period_s if self._last is None else self._last
         dt = now - last
         if self._deferred and 0.0 < dt <= MAX_STEP_S:
@@ -122,7 +139,12 @@ class HydraulicsNode(TickedNode):
         self.ticks += 1
 
     def integrate_held(self) -> None:
-        """Integrate the ticks held (lockstep), from the ticks integrated ahead when the driver gave the schedule."""
+        """Make the ticks the driver left to the node, then integrate the ticks held (lockstep), from
+        the ticks integrated ahead when the driver gave the schedule."""
+        if self._ticks_run is not None:
+            self._make_ticks()
+        if not self._held:
+            return
         held, self._held = self._held, []
         self._flows = None
         if self.ahead is None:
@@ -131,9 +153,17 @@ class HydraulicsNode(TickedNode):
             assert self._last is not None, "a tick was held, so the node started"
             self.ahead.advance(self._plant, held, self.ticks - self._ticks_at_start, self._last)
 
+    def _make_ticks(self) -> None:
+        """The ticks the driver has made by now (:meth:`tick_schedule`), at its times."""
+        assert self._ticks_run is not None and self.ahead is not None, "the driver left the ticks to the node"
+        run, phase, period = self._ticks_run(), self.ahead.phase_s, self.ahead.period_s
+        while self._made < run:
+            self._tick(phase + self._made * period)   # the driver's time of that tick
+            self._made += 1
+
     def stop(self, now: float) -> None:
         """Integrate what the last ticks held."""
-        if self._held:
+        if self._held or self._ticks_run is not None:
             self.integrate_held()
 
     def on_send_error(self, exc: Exception) -> None:

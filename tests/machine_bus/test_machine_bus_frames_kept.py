@@ -2,7 +2,8 @@
 
 The digests are those of the frames (arrival time, identifier, bytes) and of the plant's final
 state and time of a 2.5 s run, taken before the hydraulics integrated their coming ticks ahead
-and before the driver and link were sped up: any change of a frame's time or byte fails here.
+and made their ticks themselves, and before the driver and link were sped up: any change of a
+frame's time or byte fails here.
 """
 import hashlib
 
@@ -31,8 +32,10 @@ def test_the_digging_cycle_sends_the_frames_it_sent_before_the_speed_ups(faults,
         def on_message_received(self, msg):
             frames.append((msg.timestamp, msg.arbitration_id, bytes(msg.data)))
 
-    drive_nodes({**emulator.nodes, "controller": commander}, CanLink(250_000), seconds, logger=Recorder())
-    assert emulator.hydraulics.ahead is not None and emulator.hydraulics.ahead.used == emulator.hydraulics.ticks
+    stats = drive_nodes({**emulator.nodes, "controller": commander}, CanLink(250_000), seconds, logger=Recorder())
+    hydraulics = emulator.hydraulics
+    assert stats["hydraulics"].ticks == hydraulics.ticks == 2500   # made by the node itself, as the driver would
+    assert hydraulics.ahead is not None and hydraulics.ahead.used == hydraulics.ticks
     assert len(frames) == count
     run = repr((frames, list(emulator.plant.state), emulator.plant.t))
     assert hashlib.sha256(run.encode()).hexdigest() == digest
