@@ -423,6 +423,7 @@ class CanLink:
         self._node_list: list[_Node] = []
         self._submitted: list = []     # heap of (t, seq, queue entry)
         self._queued = 0               # entries in node queues, ready to arbitrate
+        self._waiting: list[_Node] = []   # the nodes whose queues hold them
         self._arrivals: list = []      # heap of (time, seq, *Delivery fields)
         self._seq = 0
         self._now = -math.inf
@@ -575,7 +576,7 @@ class CanLink:
 
     def _run_bus(self, t_until: float) -> None:
         """Put on the wire, one after another, every frame whose transmission starts by ``t_until`` [s]."""
-        submitted, nodes, depth = self._submitted, self._node_list, self.tx_queue_depth
+        submitted, depth = self._submitted, self.tx_queue_depth
         pop, push = heapq.heappop, heapq.heappush
         while True:
             start = self._bus_free
@@ -590,6 +591,8 @@ class CanLink:
                     self.tx_overflow += 1
                     node.overflow += 1
                     continue
+                if not node.queue:
+                    self._waiting.append(node)
                 if node.by_id:
                     push(node.queue, entry)
                 else:
@@ -600,15 +603,18 @@ class CanLink:
             # arbitration among the nodes' head frames: the lowest rank wins (twin: run_bus of
             # hydrahil.sim.compiled.link compares the same (key, t, seq) field by field, keys from
             # _arbitration_key; a call per frame here would slow the node engine)
-            winner: _Node | None = None
-            best = None
-            for node in nodes:
-                if node.queue:
-                    rank = node.queue[0][0]
-                    if best is None or rank < best:
-                        winner, best = node, rank
-            assert winner is not None, "a frame is queued, so some node's queue has a head"
-            self._transmit(start, pop(winner.queue) if winner.by_id else winner.queue.popleft())
+            # ranks are unique (seq), so the nodes' order does not matter
+            waiting = self._waiting
+            winner = waiting[0]
+            best = winner.queue[0][0]
+            for node in waiting:
+                rank = node.queue[0][0]
+                if rank < best:
+                    winner, best = node, rank
+            entry = pop(winner.queue) if winner.by_id else winner.queue.popleft()
+            if not winner.queue:
+                waiting.remove(winner)
+            self._transmit(start, entry)
 
     def _transmit(self, start: float, entry: tuple) -> None:
         """Put the frame of queue ``entry`` on the wire at ``start`` [s] and schedule its arrivals."""
