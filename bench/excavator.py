@@ -117,20 +117,24 @@ def measure(seconds: float, seed: int = 0) -> dict:
     Timed(commander, "commander", spent)
     link = CanLink(250_000)
     t0, cpu0 = time.perf_counter(), time.process_time()
-    drive_nodes({**emulator.nodes, "controller": commander}, link, seconds)
+    stats = drive_nodes({**emulator.nodes, "controller": commander}, link, seconds)
     wall, cpu = time.perf_counter() - t0, time.process_time() - cpu0
     per_ms = 1e6 / (seconds * 1e3)
     parts = {part: s * per_ms for part, s in spent.items() if part != NESTED}
     parts["driver and link"] = wall * per_ms - sum(parts.values())
     frames = sum(link.sent.values())
     ahead = emulator.hydraulics.ahead
+    ticks_per_s: dict[str, float] = {}
+    for name, stat in stats.items():
+        part = "commander" if name == "controller" else part_of(name)
+        ticks_per_s[part] = ticks_per_s.get(part, 0.0) + stat.ticks / seconds
     integration = {"ticks": emulator.hydraulics.ticks, "kernel_calls": ahead.calls if ahead else None,
                    "ticks_integrated": ahead.computed if ahead else None}
     return {"simulated_s": seconds, "wall_s": wall, "real_time_factor": seconds / wall, "cpu_s": cpu,
             "cpu_real_time_factor": seconds / cpu, "cpu_us_per_simulated_ms": cpu * per_ms,
             "us_per_simulated_ms": parts, "total_us_per_simulated_ms": wall * per_ms,
             "frames": frames, "frames_per_s": frames / seconds, "bus_busy": link.busy_time_s / seconds,
-            "hydraulics_integration": integration, "boom_position_m": emulator.plant.sensors()["BoomPosition"]}
+            "hydraulics_integration": integration, "ticks_per_s": ticks_per_s, "boom_position_m": emulator.plant.sensors()["BoomPosition"]}
 
 
 def measure_realtime(seconds: float, seed: int = 0) -> dict:
@@ -183,10 +187,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {part:<18} {us:7.1f} us per simulated ms (~{us * share:.1f} us CPU)")
     print(f"  {'total':<18} {result['total_us_per_simulated_ms']:7.1f} us per simulated ms "
           f"(CPU {result['cpu_us_per_simulated_ms']:.1f} us: {result['cpu_real_time_factor']:.1f}x real time)")
+    print("  ticks per simulated s: " + ", ".join(f"{part} {n:.0f}" for part, n in result["ticks_per_s"].items()))
     integration = result["hydraulics_integration"]
     if integration["kernel_calls"]:
-        print(f"  hydraulics: {integration['ticks']} ticks of 1 ms, {integration['ticks_integrated']} integrated "
-              f"ahead in {integration['kernel_calls']} compiled calls (the rest dropped at command changes)")
+        print(f"  hydraulics: {integration['ticks']} ticks of 1 ms (made by the node when read), "
+              f"{integration['ticks_integrated']} integrated ahead in {integration['kernel_calls']} compiled calls "
+              f"(the rest dropped at command changes)")
     figures = {"lockstep": result}
     if args.realtime > 0:
         live = figures["realtime"] = measure_realtime(args.realtime)

@@ -71,7 +71,8 @@ class HydraulicsNode(TickedNode):
     @property
     def plant(self) -> MachinePlant:
         """The plant, integrated through the last tick."""
-        if self._held or self._ticks_run is not None:
+        ticks_run = self._ticks_run
+        if self._held or (ticks_run is not None and ticks_run() > self._made):
             self.integrate_held()
         return self._plant
 
