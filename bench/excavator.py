@@ -8,8 +8,10 @@ digging-like cycle of the four sections). Every node's ``on_tick`` and ``on_fram
 timed; what is left of the wall time is the driver and the link (arbitration, frame
 timing, delivery). The parts are wall microseconds per simulated millisecond, one run (on a
 loaded host they include the waits for a core); the total is also given in the process's
-CPU time, and each part in proportion to it. The hydraulics' share is their integration wherever it runs: in lockstep the held
-ticks are integrated when a device next reads the plant.
+CPU time, and each part in proportion to it. The hydraulics' share is their integration wherever it runs: in lockstep the
+hydraulics make their 1 ms ticks and integrate them when a device next reads the plant, from the ticks integrated
+ahead in one compiled call (about 5 us of compiled arithmetic per tick: two RK4 substeps); the ticks per simulated
+second of each part and the hydraulics' compiled calls are printed too.
 
 With ``--realtime S`` the same pair runs on the wall clock over python-can ``virtual``
 (each on its own thread, :func:`~hydrahil.runtime.realtime.run_realtime`): the emulator's
