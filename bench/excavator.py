@@ -8,8 +8,10 @@ digging-like cycle of the four sections). Every node's ``on_tick`` and ``on_fram
 timed; what is left of the wall time is the driver and the link (arbitration, frame
 timing, delivery). The parts are wall microseconds per simulated millisecond, one run (on a
 loaded host they include the waits for a core); the total is also given in the process's
-CPU time, and each part in proportion to it. The hydraulics' share is their integration wherever it runs: in lockstep the held
-ticks are integrated when a device next reads the plant.
+CPU time, and each part in proportion to it. The hydraulics' share is their integration wherever it runs: in lockstep the
+hydraulics make their 1 ms ticks and integrate them when a device next reads the plant, from the ticks integrated
+ahead in one compiled call (about 5 us of compiled arithmetic per tick: two RK4 substeps); the ticks per simulated
+second of each part and the hydraulics' compiled calls are printed too.
 
 With ``--realtime S`` the same pair runs on the wall clock over python-can ``virtual``
 (each on its own thread, :func:`~hydrahil.runtime.realtime.run_realtime`): the emulator's
@@ -66,8 +68,9 @@ def script(seconds: float) -> list[tuple[float, int, float]]:
 class Timed:
     """Adds the time spent in a node's ``on_tick`` and ``on_frame`` to ``spent[part]``.
 
-    Time spent inside them in the hydraulics' integration (held ticks integrated when a
-    device reads the plant, :class:`~hydrahil.machine.emulator_hydraulics.HydraulicsNode`)
+    Time spent inside them in the hydraulics' integration (held ticks integrated, or taken from
+    those integrated ahead, when a device reads the plant,
+    :class:`~hydrahil.machine.emulator_hydraulics.HydraulicsNode`)
     goes to ``spent["hydraulics"]`` instead (:func:`time_integration`).
     """
 
@@ -91,17 +94,18 @@ class Timed:
 NESTED = "nested"
 
 
-def time_integration(plant, spent: dict[str, float]) -> None:
-    """Add the time of ``plant``'s :meth:`~MachinePlant.advance_each` calls to ``spent["hydraulics"]``."""
-    call, clock = plant.advance_each, time.perf_counter
+def time_integration(hydraulics, spent: dict[str, float]) -> None:
+    """Add the time of ``hydraulics``' :meth:`~HydraulicsNode.integrate_held` calls (the held ticks,
+    from those integrated ahead or anew) to ``spent["hydraulics"]``."""
+    call, clock = hydraulics.integrate_held, time.perf_counter
 
-    def timed(dts):
+    def timed():
         t0 = clock()
-        call(dts)
+        call()
         elapsed = clock() - t0
         spent["hydraulics"] += elapsed
         spent[NESTED] += elapsed
-    plant.advance_each = timed
+    hydraulics.integrate_held = timed
 
 
 def part_of(name: str) -> str:
@@ -116,24 +120,30 @@ def measure(seconds: float, seed: int = 0) -> dict:
     emulator = build_machine_emulator("excavator", seed=seed, positions=START)
     commander = SectionCommander(script(seconds), keep=False)
     spent = {"hydraulics": 0.0, "valves": 0.0, "sensors and pump": 0.0, "commander": 0.0, NESTED: 0.0}
-    time_integration(emulator.plant, spent)
+    time_integration(emulator.hydraulics, spent)
     for name, node in emulator.nodes.items():
         Timed(node, part_of(name), spent)
     Timed(commander, "commander", spent)
     link = CanLink(250_000)
     t0, cpu0 = time.perf_counter(), time.process_time()
-    drive_nodes({**emulator.nodes, "controller": commander}, link, seconds)
+    stats = drive_nodes({**emulator.nodes, "controller": commander}, link, seconds)
     wall, cpu = time.perf_counter() - t0, time.process_time() - cpu0
     per_ms = 1e6 / (seconds * 1e3)
-    spent.pop(NESTED)
-    parts = {part: s * per_ms for part, s in spent.items()}
-    parts["driver and link"] = (wall - sum(spent.values())) * per_ms
+    parts = {part: s * per_ms for part, s in spent.items() if part != NESTED}
+    parts["driver and link"] = wall * per_ms - sum(parts.values())
     frames = sum(link.sent.values())
+    ahead = emulator.hydraulics.ahead
+    ticks_per_s: dict[str, float] = {}
+    for name, stat in stats.items():
+        part = "commander" if name == "controller" else part_of(name)
+        ticks_per_s[part] = ticks_per_s.get(part, 0.0) + stat.ticks / seconds
+    integration = {"ticks": emulator.hydraulics.ticks, "kernel_calls": ahead.calls if ahead else None,
+                   "ticks_integrated": ahead.computed if ahead else None}
     return {"simulated_s": seconds, "wall_s": wall, "real_time_factor": seconds / wall, "cpu_s": cpu,
             "cpu_real_time_factor": seconds / cpu, "cpu_us_per_simulated_ms": cpu * per_ms,
             "us_per_simulated_ms": parts, "total_us_per_simulated_ms": wall * per_ms,
             "frames": frames, "frames_per_s": frames / seconds, "bus_busy": link.busy_time_s / seconds,
-            "boom_position_m": emulator.plant.sensors()["BoomPosition"]}
+            "hydraulics_integration": integration, "ticks_per_s": ticks_per_s, "boom_position_m": emulator.plant.sensors()["BoomPosition"]}
 
 
 def measure_realtime(seconds: float, seed: int = 0) -> dict:
@@ -194,6 +204,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {part:<18} {us:7.1f} us per simulated ms (~{us * share:.1f} us CPU)")
     print(f"  {'total':<18} {result['total_us_per_simulated_ms']:7.1f} us per simulated ms "
           f"(CPU {result['cpu_us_per_simulated_ms']:.1f} us: {result['cpu_real_time_factor']:.1f}x real time)")
+    print("  ticks per simulated s: " + ", ".join(f"{part} {n:.0f}" for part, n in result["ticks_per_s"].items()))
+    integration = result["hydraulics_integration"]
+    if integration["kernel_calls"]:
+        print(f"  hydraulics: {integration['ticks']} ticks of 1 ms (made by the node when read), "
+              f"{integration['ticks_integrated']} integrated ahead in {integration['kernel_calls']} compiled calls "
+              f"(the rest dropped at command changes)")
     figures = {"lockstep": result}
     if args.realtime > 0:
         live = figures["realtime"] = measure_realtime(args.realtime)
@@ -217,7 +233,7 @@ def measure_whole_lockstep(seed: int = 0) -> dict:
     demo = build_machine_demo("excavator", "closed-loop", seed=seed)
     spent = {"hydraulics": 0.0, "valves": 0.0, "sensors and pump": 0.0, "joysticks": 0.0, "controller": 0.0,
              "plant sampler": 0.0, NESTED: 0.0}
-    time_integration(demo.emulator.plant, spent)
+    time_integration(demo.emulator.hydraulics, spent)
     for name, node in demo.emulator.nodes.items():
         Timed(node, part_of(name), spent)
     for joystick in demo.joysticks.values():
@@ -226,9 +242,8 @@ def measure_whole_lockstep(seed: int = 0) -> dict:
     Timed(demo.schedule, "plant sampler", spent)
     run_machine_lockstep(demo, seed)
     per_ms = 1e6 / (demo.duration_s * 1e3)
-    spent.pop(NESTED)
-    parts = {part: t * per_ms for part, t in spent.items()}
-    parts["driver and link"] = (demo.wall_s - sum(spent.values())) * per_ms
+    parts = {part: t * per_ms for part, t in spent.items() if part != NESTED}
+    parts["driver and link"] = demo.wall_s * per_ms - sum(parts.values())
     assert demo.link is not None, "a lockstep run has its link"
     return {"simulated_s": demo.duration_s, "wall_s": demo.wall_s, "real_time_factor": demo.duration_s / demo.wall_s,
             "us_per_simulated_ms": parts, "frames": demo.record.frames,

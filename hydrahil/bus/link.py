@@ -23,7 +23,7 @@ from can.util import dlc2len, len2dlc
 from hydrahil.bus.busload import INTERFRAME_SPACE_BITS
 from hydrahil.bus.frame import Frame
 from hydrahil.errors import ConfigError
-from hydrahil.jit import jitable
+from hydrahil.jit import Kernel, jitable
 
 CRC15_POLYNOMIAL = 0x4599
 #: Classic CAN bit rates the link accepts [bit/s].
@@ -185,10 +185,25 @@ def data_frame_bits(payload: int, length: int, header_bits: int, header_crc: int
     return header_bits + 8 * length + 15 + stuffed + _CLASSIC_TAIL_BITS
 
 
+#: The tables of :func:`data_frame_bits` as arrays: constants of the compiled :func:`classic_data_bits`.
+_CRC15_TABLE, _STUFF8_TABLE, _STUFF7_TABLE = (np.array(table, dtype=np.int64) for table in (_CRC15, _STUFF8, _STUFF7))
+
+
+def classic_data_bits(payload: int, length: int, header_bits: int, header_crc: int, header_stuffed: int,
+                      header_state: int) -> int:
+    """:func:`data_frame_bits` with the link's tables (one compiled call per frame, :data:`CLASSIC_DATA_BITS`)."""
+    return data_frame_bits(payload, length, header_bits, header_crc, header_stuffed, header_state, _CRC15_TABLE,
+                           _STUFF8_TABLE, _STUFF7_TABLE)
+
+
+#: :func:`classic_data_bits`, compiled where numba is available (the payload as 64 unsigned bits).
+CLASSIC_DATA_BITS = Kernel(classic_data_bits, "int64(uint64, int64, int64, int64, int64, int64)")
+
+
 @lru_cache(maxsize=4096)
 def _classic_bits(can_id: int, extended: bool, remote: bool, dlc: int, data: bytes) -> int:
-    return data_frame_bits(int.from_bytes(data, "little"), len(data), *_classic_header(can_id, extended, remote, dlc),
-                           _CRC15, _STUFF8, _STUFF7)
+    return int(CLASSIC_DATA_BITS(int.from_bytes(data, "little"), len(data),
+                                 *_classic_header(can_id, extended, remote, dlc)))
 
 
 @lru_cache(maxsize=4096)
@@ -394,6 +409,8 @@ class CanLink:
         self.bitrate = bitrate
         self.data_bitrate = data_bitrate
         self.tx_queue_depth = tx_queue_depth
+        if bitrate is not None:
+            CLASSIC_DATA_BITS.resolve()   # compiled (or loaded from the cache) now: frames' bits in ~1 us, not ~7
         #: Frames refused because the sender's transmit queue was full.
         self.tx_overflow = 0
         self.latency_s = float(latency_s)
@@ -406,6 +423,7 @@ class CanLink:
         self._node_list: list[_Node] = []
         self._submitted: list = []     # heap of (t, seq, queue entry)
         self._queued = 0               # entries in node queues, ready to arbitrate
+        self._waiting: list[_Node] = []   # the nodes whose queues hold them
         self._arrivals: list = []      # heap of (time, seq, *Delivery fields)
         self._seq = 0
         self._now = -math.inf
@@ -558,7 +576,7 @@ class CanLink:
 
     def _run_bus(self, t_until: float) -> None:
         """Put on the wire, one after another, every frame whose transmission starts by ``t_until`` [s]."""
-        submitted, nodes, depth = self._submitted, self._node_list, self.tx_queue_depth
+        submitted, depth = self._submitted, self.tx_queue_depth
         pop, push = heapq.heappop, heapq.heappush
         while True:
             start = self._bus_free
@@ -573,6 +591,8 @@ class CanLink:
                     self.tx_overflow += 1
                     node.overflow += 1
                     continue
+                if not node.queue:
+                    self._waiting.append(node)
                 if node.by_id:
                     push(node.queue, entry)
                 else:
@@ -583,15 +603,18 @@ class CanLink:
             # arbitration among the nodes' head frames: the lowest rank wins (twin: run_bus of
             # hydrahil.sim.compiled.link compares the same (key, t, seq) field by field, keys from
             # _arbitration_key; a call per frame here would slow the node engine)
-            winner: _Node | None = None
-            best = None
-            for node in nodes:
-                if node.queue:
-                    rank = node.queue[0][0]
-                    if best is None or rank < best:
-                        winner, best = node, rank
-            assert winner is not None, "a frame is queued, so some node's queue has a head"
-            self._transmit(start, pop(winner.queue) if winner.by_id else winner.queue.popleft())
+            # ranks are unique (seq), so the nodes' order does not matter
+            waiting = self._waiting
+            winner = waiting[0]
+            best = winner.queue[0][0]
+            for node in waiting:
+                rank = node.queue[0][0]
+                if rank < best:
+                    winner, best = node, rank
+            entry = pop(winner.queue) if winner.by_id else winner.queue.popleft()
+            if not winner.queue:
+                waiting.remove(winner)
+            self._transmit(start, entry)
 
     def _transmit(self, start: float, entry: tuple) -> None:
         """Put the frame of queue ``entry`` on the wire at ``start`` [s] and schedule its arrivals."""
