@@ -216,9 +216,20 @@ class HostSpec:
                 RANGES[name].check(name, getattr(self, name))
 
     def prepare(self) -> dict:
-        """Apply the tunings; those in effect."""
+        """Apply the tunings; those in effect (:meth:`applied` undoes them after a block)."""
         from hydrahil.runtime.host import prepare_realtime
         return prepare_realtime(self.gc_freeze, self.rt_priority, self.cpu, self.timer_slack_ns)
+
+    @contextmanager
+    def applied(self) -> Iterator[dict]:
+        """The tunings applied for the ``with`` block (yields those in effect), then undone: the
+        collector, scheduler, affinity and timer slack as they were before."""
+        from hydrahil.runtime.host import release_realtime
+        tuning = self.prepare()
+        try:
+            yield tuning
+        finally:
+            release_realtime(tuning)
 
 
 @dataclass(frozen=True)

@@ -57,9 +57,9 @@ def run_devices(spec: RunSpec, args: argparse.Namespace) -> int:
     status.say(f"started, CANopen {spec.device} devices at node IDs "
                f"{', '.join(str(node.node_id) for node in devices.values())}, waiting for the master's NMT")
     with spec.frame_logger(devices) as logger, common.stop_on_signals() as stop, status:
-        host = spec.host.prepare()
-        stats = run_nodes(devices, spec.duration_s, logger=logger, stop=stop, logged=next(iter(devices)),
-                          open_one=spec.bus.open)
+        with spec.host.applied() as host:
+            stats = run_nodes(devices, spec.duration_s, logger=logger, stop=stop, logged=next(iter(devices)),
+                              open_one=spec.bus.open)
     summary = {"role": "canopen-devices", "device": spec.device, "model": spec.model,
                "nodes": {name: node.node_id for name, node in devices.items()}, "host": host,
                "devices": device_summaries(devices, stats)}

@@ -432,8 +432,7 @@ def run_on_bus(spec: RunSpec, node: TickedNode, status: StatusLine,
             load_kernels(status.role)
             if before is not None:
                 before(bus)
-            host = spec.host.prepare()
-            with status:
+            with spec.host.applied() as host, status:
                 stats = spec.run_realtime(node, bus, stop, logger=logger)
     finally:
         bus.shutdown()
@@ -451,9 +450,9 @@ def run_beside_rest_bus(spec: RunSpec, nodes: dict, rest: RestBus | None, status
     beside = {} if rest is None else run_nodes_of(rest, one_thread=True)
     with spec.frame_logger(nodes) as logger, stop_on_signals() as stop, status:
         load_kernels(status.role)
-        host = spec.host.prepare()
-        stats = run_nodes({**nodes, **beside}, spec.duration_s, logger=logger, stop=stop,
-                          logged=next(iter(nodes)), open_one=spec.bus.open)
+        with spec.host.applied() as host:
+            stats = run_nodes({**nodes, **beside}, spec.duration_s, logger=logger, stop=stop,
+                              logged=next(iter(nodes)), open_one=spec.bus.open)
     return stats, host
 
 
@@ -519,12 +518,8 @@ def bus_spec(args: argparse.Namespace) -> BusSpec:
 @contextmanager
 def host_tuning(args: argparse.Namespace) -> Iterator[dict]:
     """The host tuning of the flags applied for the ``with`` block (the tunings in effect), then undone."""
-    from hydrahil.runtime.host import release_realtime
-    tuning = host_spec(args).prepare()
-    try:
+    with host_spec(args).applied() as tuning:
         yield tuning
-    finally:
-        release_realtime(tuning)
 
 
 def host_spec(args: argparse.Namespace) -> HostSpec:

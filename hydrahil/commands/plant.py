@@ -141,9 +141,9 @@ def run_devices(spec: RunSpec, args: argparse.Namespace, rest: RestBus | None = 
             stats, host = common.run_beside_rest_bus(spec, nodes, rest, status)
         else:
             with spec.frame_logger(nodes) as logger, common.stop_on_signals() as stop, status:
-                host = spec.host.prepare()
-                stats = run_nodes(nodes, spec.duration_s, logger=logger, stop=stop, logged=next(iter(nodes)),
-                                  open_one=spec.bus.open)
+                with spec.host.applied() as host:
+                    stats = run_nodes(nodes, spec.duration_s, logger=logger, stop=stop, logged=next(iter(nodes)),
+                                      open_one=spec.bus.open)
     valve, name = next(iter(nodes.values())), next(iter(nodes))
     summary = {**plant_summary(valve, stats[name]), "host": host, "devices": device_summary(nodes, stats),
                "unprotected_messages": unprotected_messages(*nodes.values()),   # every device's messages
