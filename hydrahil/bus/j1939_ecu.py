@@ -19,6 +19,8 @@ in :meth:`J1939Ecu.on_message`.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import can
 
 from hydrahil.bus import j1939_diagnostics as dm
@@ -94,6 +96,7 @@ class J1939Ecu(TickedNode):
         self._accepts: dict[int, bool] = {}   # accepts_frame's answers per 29-bit identifier
         self._accepts_address: int | None = None
         self._accepts_listens: frozenset[int] | None = None
+        self._filter_watcher: Callable[[], None] | None = None
 
     @property
     def address(self) -> int:
@@ -138,12 +141,24 @@ class J1939Ecu(TickedNode):
         if not extended or remote:
             return False
         if self.claim.address != self._accepts_address or self.listens is not self._accepts_listens:
-            self._accepts.clear()
-            self._accepts_address, self._accepts_listens = self.claim.address, self.listens
+            self._check_filter()
         accepted = self._accepts.get(can_id)
         if accepted is None:
             accepted = self._accepts[can_id] = self._accepts_id(can_id)
         return accepted
+
+    def watch_filter(self, changed: Callable[[], None]) -> None:
+        """Have ``changed()`` called whenever :meth:`accepts_frame`'s answers change (the address
+        moves, or :attr:`listens` is set anew by the device's own code), so that a caller may keep them."""
+        self._filter_watcher = changed
+
+    def _check_filter(self) -> None:
+        """Tell the filter's watcher when the address or :attr:`listens` changed since last asked."""
+        if self.claim.address != self._accepts_address or self.listens is not self._accepts_listens:
+            self._accepts.clear()
+            self._accepts_address, self._accepts_listens = self.claim.address, self.listens
+            if self._filter_watcher is not None:
+                self._filter_watcher()
 
     def _accepts_id(self, can_id: int) -> bool:
         pgn, destination, source = _split(can_id)
@@ -162,6 +177,7 @@ class J1939Ecu(TickedNode):
             return
         self.transport.poll(now)
         self.device_tick(now)
+        self._check_filter()
         if now >= self._next_dm1 or self.diagnostics.changed:
             self.send_dm1(now)
 
@@ -224,6 +240,7 @@ class J1939Ecu(TickedNode):
             answered = True
         else:
             answered = self.answer_request(pgn, requester, now)
+            self._check_filter()
             if not answered and to_us:
                 self._acknowledge(NACK, pgn, requester, now)
         self.requests_answered += answered
@@ -234,6 +251,7 @@ class J1939Ecu(TickedNode):
                 self._move(message.data[8], message.time)
             return
         self.on_message(message)
+        self._check_filter()
 
     def _move(self, address: int, now: float) -> None:
         if address >= 0xFE or address == self.address:
@@ -241,6 +259,7 @@ class J1939Ecu(TickedNode):
         self.moves.append((now, address))
         self.transport.move_to(address)
         self._raw(self.claim.move_to(address, now))
+        self._check_filter()
 
     # -- frames ------------------------------------------------------------------------------------
     def _gated(self, msg: can.Message) -> None:

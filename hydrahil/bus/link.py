@@ -327,12 +327,14 @@ FrameFilter = Callable[[int, bool, bool], bool]
 
 
 class _Node:
-    __slots__ = ("accepts", "by_id", "last_arrival", "name", "overflow", "queue", "receivers", "sent")
+    __slots__ = ("accepts", "accepts_kept", "by_id", "last_arrival", "name", "overflow", "queue", "receivers",
+                 "routes", "sent")
 
-    def __init__(self, name: str, by_id: bool, accepts: FrameFilter | None = None):
+    def __init__(self, name: str, by_id: bool, accepts: FrameFilter | None = None, accepts_kept: bool = False):
         self.name = name
         self.by_id = by_id
         self.accepts = accepts
+        self.accepts_kept = accepts_kept
         # entries (rank, node, fields, duration, draws); rank = (arbitration key, t, seq); a heap
         # (list, lowest rank first) when by_id, else a FIFO deque: Any, as the two pop differently
         self.queue: Any = [] if by_id else deque()
@@ -341,6 +343,23 @@ class _Node:
         self.overflow = 0
         #: The other nodes, in attachment order: the receivers of this node's frames.
         self.receivers: tuple[_Node, ...] = ()
+        #: Per frame key (:func:`_route_key`), what each receiver does with this node's frames: True
+        #: takes it, False does not, a filter is asked each time (one not kept).
+        self.routes: dict[int, tuple[bool | FrameFilter, ...]] = {}
+
+    def route(self, can_id: int, extended: bool, remote: bool) -> tuple[bool | FrameFilter, ...]:
+        """What each receiver does with a frame of this identifier (kept in :attr:`routes`)."""
+        route = tuple(True if node.accepts is None
+                      else bool(node.accepts(can_id, extended, remote)) if node.accepts_kept
+                      else node.accepts
+                      for node in self.receivers)
+        self.routes[_route_key(can_id, extended, remote)] = route
+        return route
+
+
+def _route_key(can_id: int, extended: bool, remote: bool) -> int:
+    """One integer for an identifier with its format and remote flags."""
+    return can_id | extended << 29 | remote << 30
 
 
 class _SettableClock(Protocol):
@@ -437,7 +456,8 @@ class CanLink:
 
     # -- nodes and submission -------------------------------------------------------
 
-    def add_node(self, name: str, by_id: bool = False, accepts: FrameFilter | None = None) -> None:
+    def add_node(self, name: str, by_id: bool = False, accepts: FrameFilter | None = None,
+                 accepts_kept: bool = False) -> None:
         """Attach node ``name``; it hears every frame sent from now on.
 
         ``by_id``: offer the lowest pending ID first, like a controller's transmit
@@ -445,14 +465,23 @@ class CanLink:
         A node first seen by :meth:`submit` is attached as FIFO. ``accepts(can_id,
         extended, remote)``: frames it returns False for are not handed to the node (a
         node that would ignore them; their arrival times and order at it are as without).
+        ``accepts_kept``: its answer per identifier is asked once and kept until
+        :meth:`filter_changed` is called for the node.
         """
         if name in self._nodes:
             raise ValueError(f"node {name!r} is already on the link")
-        node = _Node(name, by_id, accepts)
+        node = _Node(name, by_id, accepts, accepts_kept)
         self._nodes[name] = node
         self._node_list.append(node)
         for each in self._node_list:
             each.receivers = tuple(other for other in self._node_list if other is not each)
+            each.routes.clear()
+
+    def filter_changed(self, name: str) -> None:
+        """Node ``name``'s kept ``accepts`` answers no longer hold: it is asked anew from the next frame on."""
+        if self._nodes[name].accepts_kept:
+            for each in self._node_list:
+                each.routes.clear()
 
     @property
     def nodes(self) -> list[str]:
@@ -639,11 +668,14 @@ class CanLink:
             data = bytes(flipped)
         arrival = end + self.latency_s + u_jitter * self.jitter_s
         seq, sender_name, push, arrivals = self._seq, sender.name, heapq.heappush, self._arrivals
-        for node in sender.receivers:
+        route = sender.routes.get(can_id | extended << 29 | remote << 30)   # _route_key, inlined
+        if route is None:
+            route = sender.route(can_id, extended, remote)
+        for node, takes in zip(sender.receivers, route, strict=True):
             t = arrival if arrival > node.last_arrival else node.last_arrival
             node.last_arrival = t
             seq += 1
-            if node.accepts is not None and not node.accepts(can_id, extended, remote):
+            if takes is not True and (takes is False or not takes(can_id, extended, remote)):
                 continue
             # positional: timestamp, ID, extended, remote, error, channel, dlc, data, fd, rx, BRS, ESI
             push(arrivals, (t, seq, node.name, Frame(t, can_id, extended, remote, False, channel, dlc, data,

@@ -112,6 +112,9 @@ class HydraulicsNode(TickedNode):
         """None: the link hands the hydraulics no frame."""
         return False
 
+    def watch_filter(self, changed: Callable[[], None]) -> None:
+        """:meth:`accepts_frame`'s answer never changes: ``changed`` is never called."""
+
     def on_tick(self, now: float) -> None:
         """Integrate the plant to ``now`` [s] with the commands its sections hold."""
         self._tick(now)

@@ -8,6 +8,7 @@ in the order given, so a run is a pure function of its inputs and seed.
 """
 from __future__ import annotations
 
+import functools
 import heapq
 import math
 from array import array
@@ -89,7 +90,8 @@ def drive_nodes(nodes: Mapping[str, TickedNode], link: CanLink, duration: float,
 
     ``logger`` (a python-can listener) records every frame as it arrives on the bus. A node
     with an ``accepts_frame(can_id, extended, remote)`` method is handed only the frames it
-    accepts (:meth:`CanLink.add_node`). A node with a ``tick_schedule(phase_s, period_s, ticks_run)``
+    accepts (:meth:`CanLink.add_node`); with a ``watch_filter(changed)`` method too, its answers are kept
+    per identifier until it calls ``changed()``. A node with a ``tick_schedule(phase_s, period_s, ticks_run)``
     method is told, before its start, that it ticks at ``phase_s + n * period_s`` [s], n = 0, 1, ...;
     when it returns True its ticks only take the time (nothing else happens in them), and instead
     of calling them the driver leaves the node to make them itself when it is next looked at:
@@ -105,7 +107,10 @@ def drive_nodes(nodes: Mapping[str, TickedNode], link: CanLink, duration: float,
     phases: list[float] = []
     lazy: list[Callable[[], int] | None] = []   # ticks_run of the nodes that make their ticks themselves
     for name in names:
-        link.add_node(name, accepts=getattr(nodes[name], "accepts_frame", None))
+        watch_filter = getattr(nodes[name], "watch_filter", None)
+        link.add_node(name, accepts=getattr(nodes[name], "accepts_frame", None), accepts_kept=watch_filter is not None)
+        if watch_filter is not None:
+            watch_filter(functools.partial(link.filter_changed, name))
     if logger is not None:
         link.add_node(LOG_NODE)
     for name in names:
