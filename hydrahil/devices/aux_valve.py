@@ -166,13 +166,14 @@ class RawLayout:
             raise ConfigError(f"a packer names every field once: {', '.join(self.fields)}")
         to_scale = [self.fields[name] for name in scaled]
         as_raw = [self.fields[name][:2] for name in raw]
-        unused, length = self.unused, self.length
+        unused, length, n_scaled = self.unused, self.length, len(to_scale)
 
         def pack(*values: float) -> bytes:
             word = unused
             for value, (start, mask, scale, offset) in zip(values, to_scale, strict=False):
-                word |= _clipped_raw(value, mask, scale, offset) << start
-            for value, (start, mask) in zip(values[len(to_scale):], as_raw, strict=True):
+                raw = round((value - offset) / scale)   # _clipped_raw, inlined: a call per field costs
+                word |= (raw if 0 <= raw <= mask else 0 if raw < 0 else mask) << start
+            for value, (start, mask) in zip(values[n_scaled:], as_raw, strict=True):
                 word |= (int(value) & mask) << start
             return word.to_bytes(length, "little")
         return pack
