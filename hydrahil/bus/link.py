@@ -343,16 +343,16 @@ class _Node:
         self.overflow = 0
         #: The other nodes, in attachment order: the receivers of this node's frames.
         self.receivers: tuple[_Node, ...] = ()
-        #: Per frame key (:func:`_route_key`), what each receiver does with this node's frames: True
-        #: takes it, False does not, a filter is asked each time (one not kept).
-        self.routes: dict[int, tuple[bool | FrameFilter, ...]] = {}
+        #: Per frame key (:func:`_route_key`), the receivers that may take this node's frames:
+        #: (place among :attr:`receivers`, node, None when it takes them, else its filter to ask
+        #: each time: one not kept).
+        self.routes: dict[int, tuple[tuple[int, _Node, FrameFilter | None], ...]] = {}
 
-    def route(self, can_id: int, extended: bool, remote: bool) -> tuple[bool | FrameFilter, ...]:
-        """What each receiver does with a frame of this identifier (kept in :attr:`routes`)."""
-        route = tuple(True if node.accepts is None
-                      else bool(node.accepts(can_id, extended, remote)) if node.accepts_kept
-                      else node.accepts
-                      for node in self.receivers)
+    def route(self, can_id: int, extended: bool, remote: bool) -> tuple[tuple[int, _Node, FrameFilter | None], ...]:
+        """The receivers that may take a frame of this identifier (kept in :attr:`routes`)."""
+        route = tuple((place, node, None if node.accepts is None or node.accepts_kept else node.accepts)
+                      for place, node in enumerate(self.receivers)
+                      if node.accepts is None or not node.accepts_kept or node.accepts(can_id, extended, remote))
         self.routes[_route_key(can_id, extended, remote)] = route
         return route
 
@@ -445,6 +445,10 @@ class CanLink:
         self._waiting: list[_Node] = []   # the nodes whose queues hold them
         self._arrivals: list = []      # heap of (time, seq, *Delivery fields)
         self._seq = 0
+        # the latest arrival of all frames delivered since the last node was attached [s], its
+        # sender, and the latest of those from the other senders: a node's last arrival is
+        # the greater of its own last_arrival and the first (the second for that sender)
+        self._latest, self._latest_sender, self._latest_other = -math.inf, None, -math.inf
         self._now = -math.inf
         self._bus_free = -math.inf
         self._tx_start = array("d")
@@ -470,12 +474,20 @@ class CanLink:
         """
         if name in self._nodes:
             raise ValueError(f"node {name!r} is already on the link")
+        for each in self._node_list:
+            each.last_arrival = self._last_arrival(each)
+        self._latest, self._latest_sender, self._latest_other = -math.inf, None, -math.inf
         node = _Node(name, by_id, accepts, accepts_kept)
         self._nodes[name] = node
         self._node_list.append(node)
         for each in self._node_list:
             each.receivers = tuple(other for other in self._node_list if other is not each)
             each.routes.clear()
+
+    def _last_arrival(self, node: _Node) -> float:
+        """The last time a frame arrived (or would have, had it taken it) at ``node`` [s]."""
+        latest = self._latest_other if node is self._latest_sender else self._latest
+        return latest if latest > node.last_arrival else node.last_arrival
 
     def filter_changed(self, name: str) -> None:
         """Node ``name``'s kept ``accepts`` answers no longer hold: it is asked anew from the next frame on."""
@@ -671,16 +683,28 @@ class CanLink:
         route = sender.routes.get(can_id | extended << 29 | remote << 30)   # _route_key, inlined
         if route is None:
             route = sender.route(can_id, extended, remote)
-        for node, takes in zip(sender.receivers, route, strict=True):
-            t = arrival if arrival > node.last_arrival else node.last_arrival
-            node.last_arrival = t
-            seq += 1
-            if takes is not True and (takes is False or not takes(can_id, extended, remote)):
+        # each receiver in turn: its arrival no earlier than its last one, the next seq (the
+        # route leaves out those that do not take the frame; _latest stands for their last arrival)
+        latest, latest_sender, latest_other = self._latest, self._latest_sender, self._latest_other
+        for place, node, asks in route:
+            if asks is not None and not asks(can_id, extended, remote):
                 continue
+            last = latest_other if node is latest_sender else latest
+            if node.last_arrival > last:
+                last = node.last_arrival
+            t = arrival if arrival > last else last
             # positional: timestamp, ID, extended, remote, error, channel, dlc, data, fd, rx, BRS, ESI
-            push(arrivals, (t, seq, node.name, Frame(t, can_id, extended, remote, False, channel, dlc, data,
-                                                     is_fd, True, brs, esi), sender_name, start, end, corrupted))
-        self._seq = seq
+            push(arrivals, (t, seq + 1 + place, node.name, Frame(t, can_id, extended, remote, False, channel, dlc,
+                                                                 data, is_fd, True, brs, esi),
+                            sender_name, start, end, corrupted))
+        self._seq = seq + len(sender.receivers)
+        if sender is latest_sender:
+            if arrival > latest:
+                self._latest = arrival
+        elif arrival > latest:
+            self._latest, self._latest_sender, self._latest_other = arrival, sender, latest
+        elif arrival > latest_other:
+            self._latest_other = arrival
 
     # -- bus load -------------------------------------------------------------------
 

@@ -40,3 +40,57 @@ def test_a_moved_section_answers_a_request_to_its_new_address():
     assert valve.requests_answered == 1                    # the request after the move, not the one before
     answers = [m for m in commander.heard if m.pgn == PGN_DM1 and m.source == NEW_ADDRESS and m.time > 1.0]
     assert answers and answers[0].time < 1.01
+
+
+def _filtered_traffic(filtered: bool) -> list:
+    """Three senders under jitter to receivers of which two filter (one kept, one asked each time),
+    three more attached on the way (filtering, kept): every delivery, in order."""
+    import can
+
+    def odd(can_id, extended, remote):
+        return can_id % 2 == 1
+
+    def low(can_id, extended, remote):
+        return can_id < 0x104
+
+    link = CanLink(500_000, seed=7, latency_s=1e-4, jitter_s=4e-4)
+    link.add_node("odd", accepts=odd if filtered else None, accepts_kept=True)
+    link.add_node("low", accepts=low if filtered else None)
+    out = []
+    for k in range(600):
+        if k in (150, 300, 450):
+            link.add_node(f"late{k}", accepts=odd if filtered else None, accepts_kept=True)
+        t = k * 2e-4
+        for sender, can_id in (("a", 0x100 + k % 7), ("b", 0x101 + 2 * (k % 3)), ("odd", 0x0F0 + k % 5)):
+            link.submit(sender, can.Message(arbitration_id=can_id, is_extended_id=False, data=bytes([k & 0xFF] * 4)), t)
+        out += link.advance((k + 1) * 2e-4)
+    out += link.advance(1.0)
+    return [(d.receiver, d.sender, d.msg.arbitration_id, bytes(d.msg.data), d.tx_start, d.time) for d in out]
+
+
+def test_filtered_receivers_get_their_frames_at_the_times_and_in_the_order_of_an_unfiltered_link():
+    takes = {"odd": lambda can_id: can_id % 2 == 1, "low": lambda can_id: can_id < 0x104,
+             **{f"late{k}": lambda can_id: can_id % 2 == 1 for k in (150, 300, 450)}}
+    unfiltered = _filtered_traffic(False)
+    for receiver in {row[0] for row in unfiltered}:   # a receiver's arrivals keep the bus order
+        starts = [row[4] for row in unfiltered if row[0] == receiver]
+        assert starts == sorted(starts)
+    expected = [row for row in unfiltered if row[0] not in takes or takes[row[0]](row[2])]
+    assert len(expected) < len(unfiltered) and {row[0] for row in expected} >= set(takes)
+    assert _filtered_traffic(True) == expected
+
+
+def test_a_node_attached_late_waits_for_no_arrival_before_it_came():
+    import can
+
+    link = CanLink(500_000, latency_s=10e-3)
+    link.add_node("a")
+    link.add_node("b", accepts=lambda can_id, extended, remote: True, accepts_kept=True)
+    link.submit("a", can.Message(arbitration_id=0x100, is_extended_id=False, data=b"1"), 0.0)
+    link.advance(1e-3)            # on the wire, arriving at b 10 ms later
+    link.latency_s = 0.0
+    link.add_node("c", accepts=lambda can_id, extended, remote: True, accepts_kept=True)
+    link.submit("a", can.Message(arbitration_id=0x100, is_extended_id=False, data=b"2"), 2e-3)
+    arrivals = {(d.receiver, bytes(d.msg.data)): d.time for d in link.advance(1.0)}
+    assert arrivals[("b", b"2")] == arrivals[("b", b"1")] > 10e-3      # b keeps the bus order
+    assert arrivals[("c", b"2")] < 3e-3                                   # c had heard nothing before
