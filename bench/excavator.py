@@ -146,6 +146,19 @@ def measure(seconds: float, seed: int = 0) -> dict:
             "hydraulics_integration": integration, "ticks_per_s": ticks_per_s, "boom_position_m": emulator.plant.sensors()["BoomPosition"]}
 
 
+def measure_untimed(seconds: float, seed: int = 0) -> dict:
+    """The run of :func:`measure` without its per-part timers (which cost time of their own): wall and
+    CPU microseconds per simulated ms, and the real-time factors."""
+    emulator = build_machine_emulator("excavator", seed=seed, positions=START)
+    commander = SectionCommander(script(seconds), keep=False)
+    t0, cpu0 = time.perf_counter(), time.process_time()
+    drive_nodes({**emulator.nodes, "controller": commander}, CanLink(250_000), seconds)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - cpu0
+    per_ms = 1e6 / (seconds * 1e3)
+    return {"us_per_simulated_ms": wall * per_ms, "cpu_us_per_simulated_ms": cpu * per_ms,
+            "real_time_factor": seconds / wall, "cpu_real_time_factor": seconds / cpu}
+
+
 def measure_realtime(seconds: float, seed: int = 0) -> dict:
     """The emulator and the commander on the wall clock for ``seconds``: the emulator's tick lateness [us]."""
     emulator = build_machine_emulator("excavator", seed=seed, positions=START)
@@ -205,6 +218,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  {'total':<18} {result['total_us_per_simulated_ms']:7.1f} us per simulated ms "
           f"(CPU {result['cpu_us_per_simulated_ms']:.1f} us: {result['cpu_real_time_factor']:.1f}x real time)")
     print("  ticks per simulated s: " + ", ".join(f"{part} {n:.0f}" for part, n in result["ticks_per_s"].items()))
+    untimed = result["untimed"] = measure_untimed(args.seconds)
+    print(f"  without the per-part timers: {untimed['us_per_simulated_ms']:.1f} us per simulated ms "
+          f"(CPU {untimed['cpu_us_per_simulated_ms']:.1f} us: {untimed['cpu_real_time_factor']:.1f}x real time)")
     integration = result["hydraulics_integration"]
     if integration["kernel_calls"]:
         print(f"  hydraulics: {integration['ticks']} ticks of 1 ms (made by the node when read), "
