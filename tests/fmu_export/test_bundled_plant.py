@@ -8,12 +8,18 @@ import sys
 
 import fmpy
 
+# Each child ends by os._exit once its figures are out: once in CI, after a correct run had
+# printed them, glibc aborted the interpreter's finalisation ("corrupted double-linked list",
+# exit -6) with pythonfmu3's FMU binary still loaded. The run itself (simulate_fmu, freeing
+# the instance) is all checked; the interpreter's teardown with a foreign FMU binary in it is not.
+
 RUN = """
-import json, sys
+import json, os, sys
 import fmpy
 result = fmpy.simulate_fmu(sys.argv[1], stop_time=0.02, start_values={"ValveCommand": 0.2, "m": 13.0})
 plant = next(m for name, m in sys.modules.items() if name.endswith(".plants.valve_cylinder"))
-print(json.dumps({"plant": plant.__file__, "x": list(result["state.x"])}))
+print(json.dumps({"plant": plant.__file__, "x": list(result["state.x"])}), flush=True)
+os._exit(0)   # see the note above RUN
 """
 
 
@@ -29,11 +35,12 @@ def test_a_python_without_hydrahil_runs_the_plant_the_fmu_carries(fmus, tmp_path
 
 
 SEQUENCE = """
-import sys
+import os, sys
 import fmpy
 for path in sys.argv[1:]:
     result = fmpy.simulate_fmu(path, stop_time=0.003)
-    print(len(result))
+    print(len(result), flush=True)
+os._exit(0)   # see the note above RUN
 """
 
 
